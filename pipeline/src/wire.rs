@@ -1,0 +1,269 @@
+//! The message types that travel between pipeline stages.
+//!
+//! Every message is an [`Envelope`]: a fixed header (time stamps, the transport's per-link
+//! sequence number, the message kind, an error code) followed by a fixed-size payload.
+//! Control messages (start / end of pass, end of stream, error) travel on the same link as
+//! the samples, so they stay ordered with them.
+//!
+//! | link | message | payload |
+//! |---|---|---|
+//! | source -> compensator | [`RawImuMsg`] | [`ImuSample`] (raw) |
+//! | compensator -> navigator | [`CompensatedMsg`] | [`ImuSample`] (compensated) |
+//! | navigator -> estimator | [`NavMsg`] | [`NavSample`] |
+//! | estimator -> compensator | [`ParameterMsg`] | [`ParameterUpdate`] |
+//!
+//! # Zero-copy marker
+//!
+//! iceoryx2 needs [`ZeroCopySend`] on whatever it places in shared memory. The core types
+//! [`ImuSample`] and [`NavSample`] live in the `sinscal` crate and do not implement it (and
+//! the orphan rule forbids implementing a foreign trait for a foreign type here). Instead of
+//! mirroring them field by field, this crate defines the local marker trait
+//! [`WirePayload`], implements it (unsafely, with the layout argument) for the core types,
+//! and implements [`ZeroCopySend`] for `Envelope<T: WirePayload>`. The type name each
+//! envelope reports to iceoryx2 comes from [`WirePayload::ENVELOPE_TYPE_NAME`], so every
+//! binary agrees on the type's identity. [`ParameterUpdate`] is defined here and derives
+//! [`ZeroCopySend`] directly.
+//!
+//! ```
+//! use sinscal::messages::ImuSample;
+//! use sinscal_pipeline::stamps::Stamps;
+//! use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
+//!
+//! let msg = RawImuMsg::sample(Stamps::new(7, 0), ImuSample { seq: 7, ..Default::default() });
+//! assert_eq!(msg.kind(), Ok(MessageKind::Sample));
+//! let eos = RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(8, 0));
+//! assert!(eos.is_control());
+//! ```
+
+use core::fmt::Debug;
+
+use iceoryx2::prelude::ZeroCopySend;
+pub use sinscal::messages::{ImuSample, NavSample};
+
+use crate::stamps::Stamps;
+
+/// Number of sensor-error filter states a parameter update carries (the core's
+/// `SensorErrors::to_state()` order, SPEC section 5).
+pub const PARAMETER_STATES: usize = 27;
+
+/// What an envelope carries.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum MessageKind {
+    /// A data sample: the payload is valid.
+    Sample = 0,
+    /// The pass in `stamps.pass` starts; no payload.
+    StartOfPass = 1,
+    /// The pass in `stamps.pass` ended; no payload.
+    EndOfPass = 2,
+    /// No more messages will follow on this link; no payload.
+    EndOfStream = 3,
+    /// The upstream stage failed; `error_code` says why; no payload.
+    Error = 4,
+}
+
+impl MessageKind {
+    const ALL: [MessageKind; 5] = [
+        MessageKind::Sample,
+        MessageKind::StartOfPass,
+        MessageKind::EndOfPass,
+        MessageKind::EndOfStream,
+        MessageKind::Error,
+    ];
+
+    /// The kind with this wire value.
+    pub fn from_wire(value: u32) -> Result<Self, UnknownKind> {
+        Self::ALL
+            .into_iter()
+            .find(|k| *k as u32 == value)
+            .ok_or(UnknownKind(value))
+    }
+}
+
+/// An envelope's kind field held a value no [`MessageKind`] has (a corrupted or foreign
+/// message).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("unknown message kind {0} on the wire")]
+pub struct UnknownKind(pub u32);
+
+/// Marker for fixed-size payload types that may be placed in shared memory inside an
+/// [`Envelope`].
+///
+/// # Safety
+///
+/// The implementing type must be `#[repr(C)]` (or `#[repr(transparent)]`), contain no
+/// pointers, references or other process-local resources, have every bit pattern its
+/// sender writes readable by its receiver, and have the same layout in every binary that
+/// uses [`Self::ENVELOPE_TYPE_NAME`].
+pub unsafe trait WirePayload: Copy + Debug + Default + Send + 'static {
+    /// Name iceoryx2 uses to identify `Envelope<Self>` across processes; unique per payload
+    /// type.
+    const ENVELOPE_TYPE_NAME: &'static str;
+}
+
+// SAFETY: ImuSample is #[repr(C)], Copy, made of u64 and f64 fields only (no padding, no
+// pointers; see sinscal::messages), so any process can read what another wrote.
+unsafe impl WirePayload for ImuSample {
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ImuSample>";
+}
+
+// SAFETY: NavSample is #[repr(C)], Copy, made of u64, u32 (with explicit padding) and f64
+// fields only, no pointers; see sinscal::messages.
+unsafe impl WirePayload for NavSample {
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<NavSample>";
+}
+
+/// Parameter corrections from the estimator, folded into the compensator's parameter set at
+/// the start of pass `pass`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[type_name("sinscal::ParameterUpdate")]
+pub struct ParameterUpdate {
+    /// The pass these corrections apply to.
+    pub pass: u32,
+    /// Explicit padding so the layout has no hidden bytes.
+    pub reserved: u32,
+    /// The 27 sensor-error states (SI units), as `SensorErrors::to_state()` orders them.
+    pub state: [f64; PARAMETER_STATES],
+    /// 1-sigma of each state from the filter's covariance, same order and units.
+    pub sigma: [f64; PARAMETER_STATES],
+}
+
+impl Default for ParameterUpdate {
+    fn default() -> Self {
+        Self {
+            pass: 0,
+            reserved: 0,
+            state: [0.0; PARAMETER_STATES],
+            sigma: [0.0; PARAMETER_STATES],
+        }
+    }
+}
+
+// SAFETY: #[repr(C)], Copy, u32 and f64 fields only, no pointers (the ZeroCopySend derive
+// above checks the fields too).
+unsafe impl WirePayload for ParameterUpdate {
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ParameterUpdate>";
+}
+
+/// One message on a link: header plus payload.
+///
+/// The transport owns `link_seq` (it numbers the messages it sends on a link and checks
+/// continuity on receipt) and the stamp slots configured for the sender and the receiver;
+/// the stage owns everything else.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Envelope<T> {
+    /// Sequence number, pass and time stamps.
+    pub stamps: Stamps,
+    /// Per-link message counter, written by the sending transport, from 0.
+    pub link_seq: u64,
+    /// [`MessageKind`] as its wire value; read it with [`Envelope::kind`].
+    kind: u32,
+    /// Application error code when `kind` is [`MessageKind::Error`], else 0.
+    pub error_code: u32,
+    /// The payload; meaningful only for [`MessageKind::Sample`].
+    pub payload: T,
+}
+
+impl<T: WirePayload> Envelope<T> {
+    /// A data sample.
+    pub fn sample(stamps: Stamps, payload: T) -> Self {
+        Self::with_kind(MessageKind::Sample, stamps, payload)
+    }
+
+    /// A control message of `kind` (its payload is the default value).
+    pub fn control(kind: MessageKind, stamps: Stamps) -> Self {
+        Self::with_kind(kind, stamps, T::default())
+    }
+
+    /// An error report carrying `code`.
+    pub fn error(code: u32, stamps: Stamps) -> Self {
+        Self {
+            error_code: code,
+            ..Self::control(MessageKind::Error, stamps)
+        }
+    }
+
+    fn with_kind(kind: MessageKind, stamps: Stamps, payload: T) -> Self {
+        Self {
+            stamps,
+            link_seq: 0,
+            kind: kind as u32,
+            error_code: 0,
+            payload,
+        }
+    }
+
+    /// What this envelope carries.
+    pub fn kind(&self) -> Result<MessageKind, UnknownKind> {
+        MessageKind::from_wire(self.kind)
+    }
+
+    /// True for anything but a data sample (including an unknown kind).
+    pub fn is_control(&self) -> bool {
+        self.kind() != Ok(MessageKind::Sample)
+    }
+}
+
+// SAFETY: Envelope is #[repr(C)]; its header fields are plain integers (Stamps is #[repr(C)]
+// integers only) laid out without hidden padding (80 + 8 + 4 + 4 bytes), and its payload is
+// a WirePayload, whose contract requires the same of it. The type name is unique per payload
+// type (WirePayload::ENVELOPE_TYPE_NAME).
+unsafe impl<T: WirePayload> ZeroCopySend for Envelope<T> {
+    unsafe fn type_name() -> &'static str {
+        T::ENVELOPE_TYPE_NAME
+    }
+}
+
+/// Raw IMU sample, source -> compensator.
+pub type RawImuMsg = Envelope<ImuSample>;
+/// Compensated IMU sample, compensator -> navigator.
+pub type CompensatedMsg = Envelope<ImuSample>;
+/// Navigation sample, navigator -> estimator.
+pub type NavMsg = Envelope<NavSample>;
+/// Parameter update, estimator -> compensator (at pass boundaries).
+pub type ParameterMsg = Envelope<ParameterUpdate>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn envelope_header_has_no_hidden_padding() {
+        const HEADER_BYTES: usize = 96;
+        assert_eq!(core::mem::size_of::<Stamps>(), 80);
+        assert_eq!(
+            core::mem::size_of::<RawImuMsg>(),
+            HEADER_BYTES + core::mem::size_of::<ImuSample>()
+        );
+        assert_eq!(
+            core::mem::size_of::<NavMsg>(),
+            HEADER_BYTES + core::mem::size_of::<NavSample>()
+        );
+    }
+
+    #[test]
+    fn kinds_round_trip_and_unknown_is_reported() {
+        for kind in MessageKind::ALL {
+            assert_eq!(MessageKind::from_wire(kind as u32), Ok(kind));
+        }
+        assert_eq!(MessageKind::from_wire(99), Err(UnknownKind(99)));
+        let err = NavMsg::error(17, Stamps::new(0, 0));
+        assert_eq!((err.kind(), err.error_code), (Ok(MessageKind::Error), 17));
+    }
+
+    #[test]
+    fn type_names_are_distinct() {
+        // SAFETY: type_name is only unsafe because implementors promise layout equality.
+        let names = unsafe {
+            [
+                <RawImuMsg as ZeroCopySend>::type_name(),
+                <NavMsg as ZeroCopySend>::type_name(),
+                <ParameterMsg as ZeroCopySend>::type_name(),
+            ]
+        };
+        assert_ne!(names[0], names[1]);
+        assert_ne!(names[1], names[2]);
+    }
+}

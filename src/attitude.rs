@@ -1,0 +1,143 @@
+//! Attitude algebra on nalgebra static types: skew matrices, rotation vectors,
+//! the project's Euler convention.
+//!
+//! Convention (SPEC section 1): navigation frame ENU, attitude `C_b^n` maps body
+//! vectors into the navigation frame, and
+//! `C_b^n = Rz(psi) Rx(theta) Ry(gamma)` with heading `psi` about Up (positive turns
+//! North toward West), pitch `theta` about x, roll `gamma` about y.
+//!
+//! ```
+//! use sinscal::attitude::{c_bn_from_euler, euler_from_c_bn, Euler};
+//! let euler = Euler { heading_rad: 0.3, pitch_rad: -0.1, roll_rad: 0.2 };
+//! let back = euler_from_c_bn(&c_bn_from_euler(&euler));
+//! assert!((back.heading_rad - 0.3).abs() < 1e-15);
+//! ```
+
+use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
+
+/// Euler angles in the SPEC section 1 convention.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Euler {
+    /// Heading psi, rad, about Up; positive turns North toward West.
+    pub heading_rad: f64,
+    /// Pitch theta, rad, about the body x axis.
+    pub pitch_rad: f64,
+    /// Roll gamma, rad, about the body y axis.
+    pub roll_rad: f64,
+}
+
+/// The cross-product matrix: `skew(a) b = a x b`.
+pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)
+}
+
+/// Rotation matrix by `angle_rad` about coordinate axis `axis` (0 = x, 1 = y, 2 = z).
+pub fn axis_rotation(axis: usize, angle_rad: f64) -> Matrix3<f64> {
+    let (s, c) = angle_rad.sin_cos();
+    match axis {
+        0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
+        1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+        _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+    }
+}
+
+/// `C_b^n = Rz(psi) Rx(theta) Ry(gamma)`.
+pub fn c_bn_from_euler(euler: &Euler) -> Matrix3<f64> {
+    axis_rotation(2, euler.heading_rad)
+        * axis_rotation(0, euler.pitch_rad)
+        * axis_rotation(1, euler.roll_rad)
+}
+
+/// Inverse of [`c_bn_from_euler`] for pitch inside (-90, 90) deg.
+pub fn euler_from_c_bn(c_bn: &Matrix3<f64>) -> Euler {
+    // With C = Rz Rx Ry: C[2][1] = sin(theta), C[2][0] = -cos(theta) sin(gamma),
+    // C[2][2] = cos(theta) cos(gamma), C[0][1] = -sin(psi) cos(theta), C[1][1] = cos(psi) cos(theta).
+    Euler {
+        heading_rad: (-c_bn[(0, 1)]).atan2(c_bn[(1, 1)]),
+        pitch_rad: c_bn[(2, 1)].clamp(-1.0, 1.0).asin(),
+        roll_rad: (-c_bn[(2, 0)]).atan2(c_bn[(2, 2)]),
+    }
+}
+
+/// Body angular rate `w_nb^b` of an attitude `Rz(psi) Rx(theta) Ry(gamma)` whose
+/// Euler angles change at the given rates:
+/// `w_nb^b = Ry^T Rx^T (0, 0, psi') + Ry^T (theta', 0, 0) + (0, gamma', 0)`.
+pub fn body_rate_from_euler_rates(euler: &Euler, rates: &Euler) -> Vector3<f64> {
+    let (sin_theta, cos_theta) = euler.pitch_rad.sin_cos();
+    let (sin_gamma, cos_gamma) = euler.roll_rad.sin_cos();
+    Vector3::new(
+        -cos_theta * sin_gamma * rates.heading_rad + cos_gamma * rates.pitch_rad,
+        sin_theta * rates.heading_rad + rates.roll_rad,
+        cos_theta * cos_gamma * rates.heading_rad + sin_gamma * rates.pitch_rad,
+    )
+}
+
+/// The quaternion of a rotation vector, `q = (cos(|phi|/2), sin(|phi|/2) phi / |phi|)`.
+pub fn quaternion_from_rotation_vector(phi: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let angle = phi.norm();
+    let half = 0.5 * angle;
+    // sin(x)/x to full precision near zero; the series is exact in f64 below 1e-4.
+    let sin_half_over_angle = if angle < 1e-4 {
+        0.5 * (1.0 - half * half / 6.0)
+    } else {
+        half.sin() / angle
+    };
+    UnitQuaternion::new_unchecked(Quaternion::new(
+        half.cos(),
+        sin_half_over_angle * phi.x,
+        sin_half_over_angle * phi.y,
+        sin_half_over_angle * phi.z,
+    ))
+}
+
+/// The rotation vector of a quaternion (inverse of [`quaternion_from_rotation_vector`]).
+pub fn rotation_vector_from_quaternion(q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    q.scaled_axis()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn level_attitude_is_identity_and_heading_turns_north_to_west() {
+        assert_eq!(c_bn_from_euler(&Euler::default()), Matrix3::identity());
+        let c_bn = c_bn_from_euler(&Euler { heading_rad: 90f64.to_radians(), ..Euler::default() });
+        // Body y (forward) points North at zero heading and West after +90 deg.
+        let forward_n = c_bn * Vector3::y();
+        assert!((forward_n - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-15);
+    }
+
+    #[test]
+    fn body_rate_matches_finite_difference() {
+        let euler_at = |t: f64| Euler { heading_rad: 0.3 + 0.1 * t, pitch_rad: 0.2 - 0.05 * t, roll_rad: -0.4 + 0.07 * t };
+        let rates = Euler { heading_rad: 0.1, pitch_rad: -0.05, roll_rad: 0.07 };
+        let h = 1e-6;
+        let c0 = c_bn_from_euler(&euler_at(-h));
+        let c1 = c_bn_from_euler(&euler_at(h));
+        let c = c_bn_from_euler(&euler_at(0.0));
+        // C' = C [w x]  =>  [w x] = C^T C'.
+        let w_skew = c.transpose() * (c1 - c0) / (2.0 * h);
+        let w_fd = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]);
+        let w = body_rate_from_euler_rates(&euler_at(0.0), &rates);
+        assert!((w - w_fd).norm() < 1e-9, "{w} vs {w_fd}");
+    }
+
+    #[test]
+    fn rotation_vector_round_trip_small_and_large() {
+        for phi in [Vector3::new(1e-9, -2e-9, 3e-9), Vector3::new(1e-3, 2e-3, -5e-4), Vector3::new(0.5, -1.0, 2.0)] {
+            let q = quaternion_from_rotation_vector(&phi);
+            assert!((q.quaternion().norm() - 1.0).abs() < 1e-15);
+            assert!((rotation_vector_from_quaternion(&q) - phi).norm() < 1e-15 * (1.0 + phi.norm()));
+            let expected = nalgebra::Rotation3::from_scaled_axis(phi);
+            assert!((q.to_rotation_matrix().matrix() - expected.matrix()).norm() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn skew_is_cross_product() {
+        let a = Vector3::new(1.0, -2.0, 3.0);
+        let b = Vector3::new(0.5, 4.0, -1.0);
+        assert_eq!(skew(&a) * b, a.cross(&b));
+    }
+}

@@ -1,0 +1,127 @@
+//! The calibration loop (SPEC section 6, the paper's Steps 1-7).
+//!
+//! A pass runs the same raw data through compensator -> navigator -> estimator; at its
+//! end the estimated residual is folded into the accumulated parameter set, which the
+//! next pass's compensator applies, with navigation re-aligned and the filter's
+//! parameter states restarted at zero. Within a pass the data flow is feed-forward, so
+//! any host (this in-process loop, threads, processes) gives the same bits.
+//!
+//! ```no_run
+//! use sinscal::calibration::Calibration;
+//! use sinscal::config::Config;
+//! let config = Config::from_file(std::path::Path::new("config/static.toml")).unwrap();
+//! let raw: Vec<_> = config.simulator().unwrap().collect();
+//! let mut calibration = Calibration::from_config(&config).unwrap();
+//! calibration.run_in_process(&raw).unwrap();
+//! println!("{:?}", calibration.estimate());
+//! ```
+
+use crate::alignment::AlignmentError;
+use crate::compensator::Compensator;
+use crate::config::{Config, ConfigError};
+use crate::errors::{ParameterSet, SensorErrors};
+use crate::estimator::{Estimator, EstimatorSettings, PassEstimate};
+use crate::messages::ImuSample;
+use crate::navigator::{Navigator, NavigatorSettings};
+
+/// The state of a calibration across passes.
+#[derive(Clone, Debug)]
+pub struct Calibration {
+    navigator: NavigatorSettings,
+    estimator: EstimatorSettings,
+    passes: u32,
+    accumulated: SensorErrors,
+    history: Vec<ParameterSet>,
+    last_pass: Option<PassEstimate>,
+}
+
+impl Calibration {
+    /// A calibration that starts from a perfect-IMU parameter set.
+    pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: u32) -> Self {
+        Calibration { navigator, estimator, passes, accumulated: SensorErrors::zero(), history: Vec::new(), last_pass: None }
+    }
+
+    /// The calibration a config describes.
+    pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
+        Ok(Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes))
+    }
+
+    /// Passes configured.
+    pub fn passes(&self) -> u32 {
+        self.passes
+    }
+
+    /// Passes finished so far.
+    pub fn passes_done(&self) -> usize {
+        self.history.len()
+    }
+
+    /// True once every configured pass has run.
+    pub fn is_done(&self) -> bool {
+        self.history.len() as u32 >= self.passes
+    }
+
+    /// The compensator of the next pass.
+    pub fn compensator(&self) -> Compensator {
+        Compensator::new(self.accumulated)
+    }
+
+    /// A fresh navigator for the next pass.
+    pub fn navigator(&self) -> Navigator {
+        Navigator::new(self.navigator)
+    }
+
+    /// A fresh estimator for the next pass.
+    pub fn estimator(&self) -> Estimator {
+        Estimator::new(self.estimator)
+    }
+
+    /// The accumulated parameter set (the compensator's, SI).
+    pub fn accumulated(&self) -> &SensorErrors {
+        &self.accumulated
+    }
+
+    /// Fold a finished pass into the accumulated parameter set.
+    pub fn end_pass(&mut self, estimate: PassEstimate) {
+        self.accumulated = self.accumulated.fold(&estimate.residual);
+        self.history.push(self.accumulated.to_parameters());
+        self.last_pass = Some(estimate);
+    }
+
+    /// The accumulated estimate in report units.
+    pub fn estimate(&self) -> ParameterSet {
+        self.accumulated.to_parameters()
+    }
+
+    /// 1-sigma of the estimate from the last pass's filter, report units.
+    pub fn sigma(&self) -> Option<ParameterSet> {
+        let sigma = SensorErrors::from_state(&self.last_pass?.sigma_state).to_parameters();
+        Some(ParameterSet::from_array(&sigma.to_array().map(f64::abs)))
+    }
+
+    /// The estimate after each pass.
+    pub fn history(&self) -> &[ParameterSet] {
+        &self.history
+    }
+
+    /// One pass over `raw` in this thread: the plain in-process host.
+    pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, AlignmentError> {
+        let compensator = self.compensator();
+        let mut navigator = self.navigator();
+        let mut estimator = self.estimator();
+        for sample in raw {
+            let nav = navigator.process(&compensator.process(sample))?;
+            estimator.process(&nav);
+        }
+        Ok(estimator.finish())
+    }
+
+    /// All remaining passes in this thread.
+    pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), AlignmentError> {
+        while !self.is_done() {
+            let estimate = self.run_pass_in_process(raw)?;
+            self.end_pass(estimate);
+        }
+        Ok(())
+    }
+}

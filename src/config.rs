@@ -1,0 +1,425 @@
+//! Run configuration from TOML: the site, the base and its swing, the scheme, the
+//! preset errors and noise of a simulated IMU, and the navigation, filter and
+//! calibration settings. Unknown keys, wrong types and out-of-range values are
+//! rejected with the file, the field and the reason.
+//!
+//! ```
+//! use sinscal::config::Config;
+//! let config = Config::from_toml_str(r#"
+//!     scheme = "schemes/paper.toml"
+//!     [site]
+//!     latitude_deg = 34.0
+//! "#, std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/inline.toml"))).unwrap();
+//! assert_eq!(config.calibration.passes, 3);
+//! assert!(Config::from_toml_str("colour = 1", std::path::Path::new("x.toml")).unwrap_err().to_string().contains("colour"));
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::alignment::AlignmentMethod;
+use crate::attitude::Euler;
+use crate::earth::Earth;
+use crate::errors::{ParameterSet, SensorErrors};
+use crate::estimator::EstimatorSettings;
+use crate::filter::FilterTuning;
+use crate::navigator::NavigatorSettings;
+use crate::scheme::{Scheme, SchemeError, Timeline};
+use crate::simulator::{ImuSimulator, NoiseModel};
+use crate::trajectory::{Oscillation, Swing, Trajectory};
+use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
+
+/// Filter process noise used when neither the config nor the IMU model gives any:
+/// a floor that keeps the covariance well conditioned on noise-free data.
+pub const FILTER_ARW_FLOOR_DEG_PER_SQRT_H: f64 = 1e-4;
+/// See [`FILTER_ARW_FLOOR_DEG_PER_SQRT_H`].
+pub const FILTER_VRW_FLOOR_UG_PER_SQRT_HZ: f64 = 1.0;
+/// Largest latitude accepted: the ENU equations divide by cos L.
+pub const MAX_LATITUDE_DEG: f64 = 89.0;
+
+/// A config that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{path}: cannot read config: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("{path}: {message}")]
+    Parse { path: PathBuf, message: String },
+    #[error("{path}: field `{field}` = {value}: {reason}")]
+    Range { path: PathBuf, field: String, value: String, reason: String },
+    #[error("{path}: scheme: {source}")]
+    Scheme { path: PathBuf, source: SchemeError },
+}
+
+/// Where the IMU is.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Site {
+    pub latitude_deg: f64,
+    #[serde(default)]
+    pub height_m: f64,
+}
+
+/// Initial attitude of the base (SPEC Euler convention), deg.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BaseAttitude {
+    pub heading_deg: f64,
+    pub pitch_deg: f64,
+    pub roll_deg: f64,
+}
+
+/// One Euler angle's swing, `A sin(2 pi t / T + phase)`.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OscillationConfig {
+    pub amplitude_deg: f64,
+    pub period_s: f64,
+    #[serde(default)]
+    pub phase_deg: f64,
+}
+
+/// Base swing; an absent angle does not swing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SwingConfig {
+    pub heading: Option<OscillationConfig>,
+    pub pitch: Option<OscillationConfig>,
+    pub roll: Option<OscillationConfig>,
+}
+
+/// Sensor noise of the simulated IMU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseConfig {
+    pub arw_deg_per_sqrt_h: f64,
+    pub vrw_ug_per_sqrt_hz: f64,
+    pub gyro_quantum_arcsec: f64,
+    pub accel_quantum_m_per_s: f64,
+    pub gyro_bias_instability_deg_per_h: f64,
+    pub accel_bias_instability_ug: f64,
+    pub bias_correlation_time_s: f64,
+}
+
+/// Navigation settings.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NavigationConfig {
+    pub alignment: AlignmentMethod,
+    /// Alignment window; default: the scheme's initial dwell.
+    pub align_seconds: Option<f64>,
+}
+
+impl Default for NavigationConfig {
+    fn default() -> Self {
+        NavigationConfig { alignment: AlignmentMethod::Inertial, align_seconds: None }
+    }
+}
+
+/// Initial 1-sigma of the filter states, in report units.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitialSigmaConfig {
+    pub attitude_deg: [f64; 3],
+    pub velocity_m_per_s: f64,
+    pub gyro_bias_deg_per_h: f64,
+    pub accel_bias_ug: f64,
+    pub gyro_scale_ppm: f64,
+    pub gyro_misalignment_arcsec: f64,
+    pub accel_scale_ppm: f64,
+    pub accel_misalignment_arcsec: f64,
+    pub accel_quadratic_micro_s2_per_m: f64,
+}
+
+impl Default for InitialSigmaConfig {
+    fn default() -> Self {
+        InitialSigmaConfig {
+            attitude_deg: [0.5, 0.5, 1.0],
+            velocity_m_per_s: 0.01,
+            gyro_bias_deg_per_h: 0.1,
+            accel_bias_ug: 500.0,
+            gyro_scale_ppm: 500.0,
+            gyro_misalignment_arcsec: 200.0,
+            accel_scale_ppm: 500.0,
+            accel_misalignment_arcsec: 200.0,
+            accel_quadratic_micro_s2_per_m: 100.0,
+        }
+    }
+}
+
+/// Filter tuning.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FilterConfig {
+    pub measurement_interval_samples: u32,
+    pub measurement_sigma_m_per_s: f64,
+    pub measure_while_rotating: bool,
+    pub rotation_threshold_deg_per_s: f64,
+    /// Process noise assumed; default: the IMU's noise, or a floor if it has none.
+    pub arw_deg_per_sqrt_h: Option<f64>,
+    pub vrw_ug_per_sqrt_hz: Option<f64>,
+    pub initial_sigma: InitialSigmaConfig,
+}
+
+impl Default for FilterConfig {
+    fn default() -> Self {
+        FilterConfig {
+            measurement_interval_samples: 10,
+            measurement_sigma_m_per_s: 1e-5,
+            measure_while_rotating: true,
+            rotation_threshold_deg_per_s: 1.0,
+            arw_deg_per_sqrt_h: None,
+            vrw_ug_per_sqrt_hz: None,
+            initial_sigma: InitialSigmaConfig::default(),
+        }
+    }
+}
+
+/// Calibration loop settings.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CalibrationConfig {
+    pub passes: u32,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        CalibrationConfig { passes: 3 }
+    }
+}
+
+fn default_sample_rate() -> f64 {
+    100.0
+}
+
+/// A whole run configuration.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    #[serde(default)]
+    pub name: String,
+    /// Scheme file, relative to this config file.
+    pub scheme: PathBuf,
+    #[serde(default = "default_sample_rate")]
+    pub sample_rate_hz: f64,
+    #[serde(default)]
+    pub seed: u64,
+    pub site: Site,
+    #[serde(default)]
+    pub base: BaseAttitude,
+    #[serde(default)]
+    pub swing: SwingConfig,
+    /// Preset errors of the simulated IMU (absent: a perfect IMU).
+    #[serde(default)]
+    pub errors: ParameterSet,
+    #[serde(default)]
+    pub noise: NoiseConfig,
+    #[serde(default)]
+    pub navigation: NavigationConfig,
+    #[serde(default)]
+    pub filter: FilterConfig,
+    #[serde(default)]
+    pub calibration: CalibrationConfig,
+    /// The file this came from (set on load).
+    #[serde(skip)]
+    pub path: PathBuf,
+    /// The loaded scheme (set on load).
+    #[serde(skip)]
+    pub scheme_data: Option<Scheme>,
+}
+
+/// Checks a value against a range and names the field if it is outside.
+struct Checker<'a> {
+    path: &'a Path,
+}
+
+impl Checker<'_> {
+    fn check(&self, field: &str, value: f64, ok: bool, reason: &str) -> Result<(), ConfigError> {
+        if value.is_finite() && ok {
+            return Ok(());
+        }
+        Err(ConfigError::Range { path: self.path.to_path_buf(), field: field.to_string(), value: value.to_string(), reason: reason.to_string() })
+    }
+
+    fn non_negative(&self, field: &str, value: f64) -> Result<(), ConfigError> {
+        self.check(field, value, value >= 0.0, "must be a finite number >= 0")
+    }
+
+    fn positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
+        self.check(field, value, value > 0.0, "must be a finite number > 0")
+    }
+}
+
+impl Config {
+    /// Load and validate a config file (and the scheme it names).
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Parse and validate TOML text as if read from `path` (the scheme path is relative to it).
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        config.path = path.to_path_buf();
+        config.validate()?;
+        let scheme_path = path.parent().unwrap_or(Path::new(".")).join(&config.scheme);
+        let scheme = Scheme::from_file(&scheme_path).map_err(|source| ConfigError::Scheme { path: path.to_path_buf(), source })?;
+        config.scheme_data = Some(scheme);
+        let align = config.navigation.align_seconds.unwrap_or(0.0);
+        Checker { path }.check("navigation.align_seconds", align, align <= config.timeline()?.duration_s(), "longer than the scheme")?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        let c = Checker { path: &self.path };
+        let latitude = self.site.latitude_deg;
+        c.check("site.latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
+        c.check("site.height_m", self.site.height_m, self.site.height_m.abs() <= 20_000.0, "must be within +-20000 m")?;
+        c.check("sample_rate_hz", self.sample_rate_hz, (1.0..=100_000.0).contains(&self.sample_rate_hz), "must be in [1, 100000] Hz")?;
+        c.check("base.pitch_deg", self.base.pitch_deg, self.base.pitch_deg.abs() < 80.0, "must be within +-80 deg")?;
+        c.non_negative("base.heading_deg", self.base.heading_deg.abs())?;
+        c.non_negative("base.roll_deg", self.base.roll_deg.abs())?;
+        for (name, oscillation) in [("heading", self.swing.heading), ("pitch", self.swing.pitch), ("roll", self.swing.roll)] {
+            if let Some(o) = oscillation {
+                c.check(&format!("swing.{name}.amplitude_deg"), o.amplitude_deg, o.amplitude_deg.abs() <= 30.0, "must be within +-30 deg")?;
+                c.positive(&format!("swing.{name}.period_s"), o.period_s)?;
+                c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
+            }
+        }
+        for (value, (name, _unit)) in self.errors.to_array().iter().zip(crate::errors::PARAMETER_NAMES) {
+            c.check(&format!("errors ({name})"), *value, value.abs() < 1e6, "must be a finite number of modest size")?;
+        }
+        let n = &self.noise;
+        let noise_fields = [
+            ("noise.arw_deg_per_sqrt_h", n.arw_deg_per_sqrt_h),
+            ("noise.vrw_ug_per_sqrt_hz", n.vrw_ug_per_sqrt_hz),
+            ("noise.gyro_quantum_arcsec", n.gyro_quantum_arcsec),
+            ("noise.accel_quantum_m_per_s", n.accel_quantum_m_per_s),
+            ("noise.gyro_bias_instability_deg_per_h", n.gyro_bias_instability_deg_per_h),
+            ("noise.accel_bias_instability_ug", n.accel_bias_instability_ug),
+            ("noise.bias_correlation_time_s", n.bias_correlation_time_s),
+        ];
+        for (field, value) in noise_fields {
+            c.non_negative(field, value)?;
+        }
+        if let Some(align) = self.navigation.align_seconds {
+            c.positive("navigation.align_seconds", align)?;
+        }
+        let f = &self.filter;
+        c.check("filter.measurement_interval_samples", f.measurement_interval_samples as f64, f.measurement_interval_samples >= 1, "must be >= 1")?;
+        c.positive("filter.measurement_sigma_m_per_s", f.measurement_sigma_m_per_s)?;
+        c.non_negative("filter.rotation_threshold_deg_per_s", f.rotation_threshold_deg_per_s)?;
+        if let Some(v) = f.arw_deg_per_sqrt_h {
+            c.non_negative("filter.arw_deg_per_sqrt_h", v)?;
+        }
+        if let Some(v) = f.vrw_ug_per_sqrt_hz {
+            c.non_negative("filter.vrw_ug_per_sqrt_hz", v)?;
+        }
+        let s = &f.initial_sigma;
+        for (axis, value) in s.attitude_deg.iter().enumerate() {
+            c.positive(&format!("filter.initial_sigma.attitude_deg[{axis}]"), *value)?;
+        }
+        let sigma_fields = [
+            ("velocity_m_per_s", s.velocity_m_per_s),
+            ("gyro_bias_deg_per_h", s.gyro_bias_deg_per_h),
+            ("accel_bias_ug", s.accel_bias_ug),
+            ("gyro_scale_ppm", s.gyro_scale_ppm),
+            ("gyro_misalignment_arcsec", s.gyro_misalignment_arcsec),
+            ("accel_scale_ppm", s.accel_scale_ppm),
+            ("accel_misalignment_arcsec", s.accel_misalignment_arcsec),
+            ("accel_quadratic_micro_s2_per_m", s.accel_quadratic_micro_s2_per_m),
+        ];
+        for (field, value) in sigma_fields {
+            c.positive(&format!("filter.initial_sigma.{field}"), value)?;
+        }
+        let passes = self.calibration.passes;
+        c.check("calibration.passes", passes as f64, (1..=50).contains(&passes), "must be in [1, 50]")?;
+        Ok(())
+    }
+
+    /// The Earth model at the site.
+    pub fn earth(&self) -> Earth {
+        Earth::at(self.site.latitude_deg * DEG, self.site.height_m)
+    }
+
+    /// The scheme's timeline.
+    pub fn timeline(&self) -> Result<Timeline, ConfigError> {
+        let scheme = self.scheme_data.as_ref().ok_or_else(|| ConfigError::Parse { path: self.path.clone(), message: "scheme not loaded".into() })?;
+        scheme.timeline().map_err(|source| ConfigError::Scheme { path: self.path.clone(), source })
+    }
+
+    /// The true motion of a simulated run.
+    pub fn trajectory(&self) -> Result<Trajectory, ConfigError> {
+        let oscillation = |o: Option<OscillationConfig>| {
+            o.map_or(Oscillation::default(), |o| Oscillation { amplitude_rad: o.amplitude_deg * DEG, period_s: o.period_s, phase_rad: o.phase_deg * DEG })
+        };
+        Ok(Trajectory {
+            timeline: self.timeline()?,
+            base_attitude: Euler { heading_rad: self.base.heading_deg * DEG, pitch_rad: self.base.pitch_deg * DEG, roll_rad: self.base.roll_deg * DEG },
+            swing: Swing { heading: oscillation(self.swing.heading), pitch: oscillation(self.swing.pitch), roll: oscillation(self.swing.roll) },
+            earth: self.earth(),
+        })
+    }
+
+    /// The preset errors of the simulated IMU, SI.
+    pub fn sensor_errors(&self) -> SensorErrors {
+        SensorErrors::from_parameters(&self.errors)
+    }
+
+    /// The simulated IMU's noise, SI.
+    pub fn noise_model(&self) -> NoiseModel {
+        let n = &self.noise;
+        NoiseModel {
+            arw_rad_per_sqrt_s: n.arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+            vrw_m_per_s_per_sqrt_s: n.vrw_ug_per_sqrt_hz * MICRO_G_PER_SQRT_HZ,
+            gyro_quantum_rad: n.gyro_quantum_arcsec * ARCSEC,
+            accel_quantum_m_per_s: n.accel_quantum_m_per_s,
+            gyro_bias_instability_rad_per_s: n.gyro_bias_instability_deg_per_h * DEG_PER_H,
+            accel_bias_instability_m_per_s2: n.accel_bias_instability_ug * MICRO_G,
+            bias_correlation_time_s: n.bias_correlation_time_s,
+        }
+    }
+
+    /// The navigator's settings.
+    pub fn navigator_settings(&self) -> Result<NavigatorSettings, ConfigError> {
+        let align_seconds = match self.navigation.align_seconds {
+            Some(seconds) => seconds,
+            None => self.timeline()?.initial_dwell_s(),
+        };
+        Checker { path: &self.path }.positive("navigation.align_seconds (default: the scheme's initial dwell)", align_seconds)?;
+        Ok(NavigatorSettings { earth: self.earth(), alignment: self.navigation.alignment, align_seconds })
+    }
+
+    /// The estimator's settings.
+    pub fn estimator_settings(&self) -> EstimatorSettings {
+        let f = &self.filter;
+        let s = &f.initial_sigma;
+        let arw = f.arw_deg_per_sqrt_h.unwrap_or(if self.noise.arw_deg_per_sqrt_h > 0.0 { self.noise.arw_deg_per_sqrt_h } else { FILTER_ARW_FLOOR_DEG_PER_SQRT_H });
+        let vrw = f.vrw_ug_per_sqrt_hz.unwrap_or(if self.noise.vrw_ug_per_sqrt_hz > 0.0 { self.noise.vrw_ug_per_sqrt_hz } else { FILTER_VRW_FLOOR_UG_PER_SQRT_HZ });
+        EstimatorSettings {
+            earth: self.earth(),
+            tuning: FilterTuning {
+                attitude_sigma_rad: s.attitude_deg.map(|a| a * DEG),
+                velocity_sigma_m_per_s: s.velocity_m_per_s,
+                gyro_bias_sigma_rad_per_s: s.gyro_bias_deg_per_h * DEG_PER_H,
+                accel_bias_sigma_m_per_s2: s.accel_bias_ug * MICRO_G,
+                gyro_scale_sigma: s.gyro_scale_ppm * PPM,
+                gyro_misalignment_sigma_rad: s.gyro_misalignment_arcsec * ARCSEC,
+                accel_scale_sigma: s.accel_scale_ppm * PPM,
+                accel_misalignment_sigma_rad: s.accel_misalignment_arcsec * ARCSEC,
+                accel_quadratic_sigma_s2_per_m: s.accel_quadratic_micro_s2_per_m * MICRO_S2_PER_M,
+                arw_rad_per_sqrt_s: arw * DEG_PER_SQRT_H,
+                vrw_m_per_s_per_sqrt_s: vrw * MICRO_G_PER_SQRT_HZ,
+                measurement_sigma_m_per_s: f.measurement_sigma_m_per_s,
+            },
+            measurement_interval_samples: f.measurement_interval_samples,
+            measure_while_rotating: f.measure_while_rotating,
+            rotation_threshold_rad_per_s: f.rotation_threshold_deg_per_s * DEG,
+        }
+    }
+
+    /// The simulated IMU of this config.
+    pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
+        Ok(ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed))
+    }
+}

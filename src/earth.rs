@@ -1,0 +1,127 @@
+//! The Earth model: WGS-84 ellipsoid, normal gravity, Earth rate, and the
+//! navigation-frame rates of an ENU frame at a point (SPEC section 1).
+//!
+//! ```
+//! use sinscal::earth::Earth;
+//! let earth = Earth::at(45f64.to_radians(), 0.0);
+//! assert!((earth.gravity_m_per_s2 - 9.806199).abs() < 1e-5);
+//! ```
+
+use nalgebra::Vector3;
+
+/// Earth rotation rate relative to inertial space, rad/s (WGS-84).
+pub const EARTH_RATE_RAD_PER_S: f64 = 7.292115e-5;
+/// WGS-84 semi-major axis, m.
+pub const SEMI_MAJOR_AXIS_M: f64 = 6_378_137.0;
+/// WGS-84 first eccentricity squared.
+pub const ECCENTRICITY_SQUARED: f64 = 0.006_694_379_990_13;
+/// WGS-84 normal gravity at the equator, m/s^2.
+pub const EQUATORIAL_GRAVITY_M_PER_S2: f64 = 9.780_325_335_9;
+/// Somigliana's constant k = (b g_p) / (a g_e) - 1 for WGS-84.
+pub const SOMIGLIANA_K: f64 = 0.001_931_852_652_41;
+/// Free-air gradient of normal gravity, (m/s^2) per m of height.
+pub const FREE_AIR_GRADIENT_PER_S2: f64 = 3.086e-6;
+
+/// Everything the navigation equations need to know about a fixed point on Earth.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Earth {
+    /// Geodetic latitude L, rad.
+    pub latitude_rad: f64,
+    /// Height above the ellipsoid h, m.
+    pub height_m: f64,
+    /// Normal gravity magnitude g, m/s^2: Somigliana's formula with a free-air term.
+    pub gravity_m_per_s2: f64,
+    /// Meridian radius of curvature R_M, m.
+    pub meridian_radius_m: f64,
+    /// Prime-vertical radius of curvature R_N, m.
+    pub normal_radius_m: f64,
+    /// Earth rate in the ENU frame, `w_ie^n = (0, W cos L, W sin L)`, rad/s.
+    pub w_ie_n: Vector3<f64>,
+}
+
+impl Earth {
+    /// The Earth model at latitude `latitude_rad` and height `height_m`.
+    ///
+    /// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h`.
+    pub fn at(latitude_rad: f64, height_m: f64) -> Self {
+        let sin_l = latitude_rad.sin();
+        let sin2_l = sin_l * sin_l;
+        let one_minus_e2_sin2 = 1.0 - ECCENTRICITY_SQUARED * sin2_l;
+        let gravity_m_per_s2 = EQUATORIAL_GRAVITY_M_PER_S2 * (1.0 + SOMIGLIANA_K * sin2_l)
+            / one_minus_e2_sin2.sqrt()
+            - FREE_AIR_GRADIENT_PER_S2 * height_m;
+        let normal_radius_m = SEMI_MAJOR_AXIS_M / one_minus_e2_sin2.sqrt();
+        let meridian_radius_m = normal_radius_m * (1.0 - ECCENTRICITY_SQUARED) / one_minus_e2_sin2;
+        Earth {
+            latitude_rad,
+            height_m,
+            gravity_m_per_s2,
+            meridian_radius_m,
+            normal_radius_m,
+            w_ie_n: Vector3::new(
+                0.0,
+                EARTH_RATE_RAD_PER_S * latitude_rad.cos(),
+                EARTH_RATE_RAD_PER_S * sin_l,
+            ),
+        }
+    }
+
+    /// Gravity vector in ENU, `g^n = (0, 0, -g)`.
+    pub fn g_n(&self) -> Vector3<f64> {
+        Vector3::new(0.0, 0.0, -self.gravity_m_per_s2)
+    }
+
+    /// Transport rate of the ENU frame for ground velocity `v_n`:
+    /// `w_en^n = (-v_N / (R_M + h), v_E / (R_N + h), v_E tan L / (R_N + h))`.
+    pub fn w_en_n(&self, v_n: &Vector3<f64>) -> Vector3<f64> {
+        let r_m = self.meridian_radius_m + self.height_m;
+        let r_n = self.normal_radius_m + self.height_m;
+        Vector3::new(-v_n.y / r_m, v_n.x / r_n, v_n.x * self.latitude_rad.tan() / r_n)
+    }
+
+    /// The Jacobian of `w_en^n` with respect to `v_n`: the matrix that
+    /// maps a velocity error into a navigation-frame rate error.
+    pub fn d_w_en_d_v(&self) -> nalgebra::Matrix3<f64> {
+        let r_m = self.meridian_radius_m + self.height_m;
+        let r_n = self.normal_radius_m + self.height_m;
+        nalgebra::Matrix3::new(
+            0.0, -1.0 / r_m, 0.0,
+            1.0 / r_n, 0.0, 0.0,
+            self.latitude_rad.tan() / r_n, 0.0, 0.0,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Published WGS-84 normal gravity (NIMA TR8350.2, table 3.4 values on the ellipsoid).
+    #[test]
+    fn normal_gravity_matches_published_values() {
+        let cases = [(0.0, 9.780_325_3), (45.0, 9.806_199_2), (90.0, 9.832_184_9)];
+        for (latitude_deg, published) in cases {
+            let earth = Earth::at(f64::to_radians(latitude_deg), 0.0);
+            assert!(
+                (earth.gravity_m_per_s2 - published).abs() < 2e-7,
+                "latitude {latitude_deg}: {} vs {published}",
+                earth.gravity_m_per_s2
+            );
+        }
+    }
+
+    #[test]
+    fn gravity_falls_with_height() {
+        let low = Earth::at(0.5, 0.0).gravity_m_per_s2;
+        let high = Earth::at(0.5, 1000.0).gravity_m_per_s2;
+        assert!((low - high - 3.086e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn earth_rate_components() {
+        let earth = Earth::at(30f64.to_radians(), 0.0);
+        assert!(earth.w_ie_n.x == 0.0);
+        assert!((earth.w_ie_n.norm() - EARTH_RATE_RAD_PER_S).abs() < 1e-18);
+        assert!((earth.w_ie_n.z - EARTH_RATE_RAD_PER_S * 0.5).abs() < 1e-18);
+    }
+}

@@ -1,0 +1,393 @@
+//! The sensor error model (SPEC section 2): 24 parameters, the forward model that
+//! corrupts true rates and specific forces, its exact inverse, and the fold that
+//! composes a residual estimate into an accumulated parameter set.
+//!
+//! Per axis i, with j, k the other two:
+//!
+//! ```text
+//! gyro   w~_i = w_i + Bg_i + Kg_i w_i + Mg_ij w_j + Mg_ik w_k
+//! accel  f~_i = f_i + Ba_i + Ka_i f_i + Ma_ij f_j + Ma_ik f_k + Da_i f_i^2
+//! ```
+//!
+//! In matrix form `w~ = Bg + (I + dKg) w` and `f~ = Ba + (I + dKa) f + Da .* f.^2`,
+//! where `dKg` has the scale factors on its diagonal and the misalignments off it
+//! (`dKg[i][j] = Mg_ij`), and `dKa` likewise with its upper triangle zero because the
+//! accelerometers define the body axes.
+//!
+//! ```
+//! use nalgebra::Vector3;
+//! use sinscal::errors::{ParameterSet, SensorErrors};
+//! let errors = SensorErrors::from_parameters(&ParameterSet::paper_preset());
+//! let f = Vector3::new(0.1, -0.2, 9.8);
+//! let back = errors.compensate_specific_force(&errors.corrupt_specific_force(&f));
+//! assert!((back - f).norm() < 1e-14);
+//! ```
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::units::{ARCSEC, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM};
+
+/// The 24 error parameters in SI units, in the matrix form the equations use.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorErrors {
+    /// Gyro bias Bg, rad/s.
+    pub gyro_bias_rad_per_s: Vector3<f64>,
+    /// Gyro error matrix dKg: diagonal Kg (scale factor), off-diagonal Mg (misalignment), rad/rad.
+    pub gyro_matrix: Matrix3<f64>,
+    /// Accelerometer bias Ba, m/s^2.
+    pub accel_bias_m_per_s2: Vector3<f64>,
+    /// Accelerometer error matrix dKa: diagonal Ka, strictly lower Ma, upper triangle zero.
+    pub accel_matrix: Matrix3<f64>,
+    /// Accelerometer quadratic Da, s^2/m (multiplies f_i^2).
+    pub accel_quadratic_s2_per_m: Vector3<f64>,
+}
+
+/// The number of error-model entries the filter carries: Bg 3, Ba 3, dKg 9, dKa 9, Da 3.
+pub const ERROR_STATE_COUNT: usize = 27;
+
+/// Upper-triangle entries of dKa (row-major index into the 9 entries) that are
+/// pinned at zero because the accelerometers define the body frame: xy, xz, yz.
+pub const PINNED_ACCEL_MATRIX_ENTRIES: [usize; 3] = [1, 2, 5];
+
+impl Default for SensorErrors {
+    fn default() -> Self {
+        Self::zero()
+    }
+}
+
+impl SensorErrors {
+    /// A perfect IMU.
+    pub fn zero() -> Self {
+        SensorErrors {
+            gyro_bias_rad_per_s: Vector3::zeros(),
+            gyro_matrix: Matrix3::zeros(),
+            accel_bias_m_per_s2: Vector3::zeros(),
+            accel_matrix: Matrix3::zeros(),
+            accel_quadratic_s2_per_m: Vector3::zeros(),
+        }
+    }
+
+    /// `w~ = Bg + (I + dKg) w`.
+    pub fn corrupt_rate(&self, w_ib_b: &Vector3<f64>) -> Vector3<f64> {
+        self.gyro_bias_rad_per_s + w_ib_b + self.gyro_matrix * w_ib_b
+    }
+
+    /// `f~ = Ba + (I + dKa) f + Da .* f.^2`.
+    pub fn corrupt_specific_force(&self, f_b: &Vector3<f64>) -> Vector3<f64> {
+        self.accel_bias_m_per_s2
+            + f_b
+            + self.accel_matrix * f_b
+            + self.accel_quadratic_s2_per_m.component_mul(&f_b.component_mul(f_b))
+    }
+
+    /// Exact inverse of [`Self::corrupt_rate`]: `w = (I + dKg)^-1 (w~ - Bg)`.
+    pub fn compensate_rate(&self, w_measured: &Vector3<f64>) -> Vector3<f64> {
+        self.gyro_inverse() * (w_measured - self.gyro_bias_rad_per_s)
+    }
+
+    /// `(I + dKg)^-1`, computed once by the compensator and reused per sample.
+    pub fn gyro_inverse(&self) -> Matrix3<f64> {
+        (Matrix3::identity() + self.gyro_matrix)
+            .try_inverse()
+            .unwrap_or_else(Matrix3::identity)
+    }
+
+    /// Exact inverse of [`Self::corrupt_specific_force`], quadratic term included.
+    ///
+    /// Because dKa is lower triangular, row i involves only `f_0..f_i`, so the
+    /// rows are solved in order, each a quadratic `Da_i f_i^2 + (1 + Ka_i) f_i = r_i`
+    /// taken by its root near `r_i / (1 + Ka_i)` in the cancellation-free form
+    /// `f_i = 2 r_i / (b + sqrt(b^2 + 4 Da_i r_i))`.
+    pub fn compensate_specific_force(&self, f_measured: &Vector3<f64>) -> Vector3<f64> {
+        debug_assert!(PINNED_ACCEL_MATRIX_ENTRIES.iter().all(|&e| self.accel_matrix[(e / 3, e % 3)] == 0.0));
+        let mut f = Vector3::zeros();
+        for i in 0..3 {
+            let mut rhs = f_measured[i] - self.accel_bias_m_per_s2[i];
+            for j in 0..i {
+                rhs -= self.accel_matrix[(i, j)] * f[j];
+            }
+            let b = 1.0 + self.accel_matrix[(i, i)];
+            let a = self.accel_quadratic_s2_per_m[i];
+            let discriminant = (b * b + 4.0 * a * rhs).max(0.0);
+            f[i] = 2.0 * rhs / (b + discriminant.sqrt());
+        }
+        f
+    }
+
+    /// The 27 filter states of this parameter set, in the SPEC section 5 order:
+    /// Bg (3), Ba (3), dKg (9, row-major), dKa (9, row-major), Da (3).
+    pub fn to_state(&self) -> [f64; ERROR_STATE_COUNT] {
+        let mut state = [0.0; ERROR_STATE_COUNT];
+        for i in 0..3 {
+            state[i] = self.gyro_bias_rad_per_s[i];
+            state[3 + i] = self.accel_bias_m_per_s2[i];
+            state[24 + i] = self.accel_quadratic_s2_per_m[i];
+            for j in 0..3 {
+                state[6 + 3 * i + j] = self.gyro_matrix[(i, j)];
+                state[15 + 3 * i + j] = self.accel_matrix[(i, j)];
+            }
+        }
+        state
+    }
+
+    /// Inverse of [`Self::to_state`].
+    pub fn from_state(state: &[f64; ERROR_STATE_COUNT]) -> Self {
+        SensorErrors {
+            gyro_bias_rad_per_s: Vector3::new(state[0], state[1], state[2]),
+            accel_bias_m_per_s2: Vector3::new(state[3], state[4], state[5]),
+            gyro_matrix: Matrix3::from_row_slice(&state[6..15]),
+            accel_matrix: Matrix3::from_row_slice(&state[15..24]),
+            accel_quadratic_s2_per_m: Vector3::new(state[24], state[25], state[26]),
+        }
+    }
+
+    /// Compose a residual estimated on data already compensated with `self`.
+    ///
+    /// If the compensated data obey `w_c = dBg + (I + ddKg) w`, the raw data obey
+    /// `w~ = Bg + (I + dKg) w_c`, so exactly `Bg' = Bg + (I + dKg) dBg` and
+    /// `I + dKg' = (I + dKg)(I + ddKg)`. The accelerometer fold is the same to
+    /// first order in the residual, plus the two cross terms the quadratic makes:
+    /// `Ka'_i += 2 Da_i dBa_i` and `Da'_i = Da_i + (1 + Ka_i) dDa_i + 2 Da_i dKa_i`.
+    pub fn fold(&self, residual: &SensorErrors) -> SensorErrors {
+        let identity = Matrix3::identity();
+        let gyro_scale = identity + self.gyro_matrix;
+        let accel_scale = identity + self.accel_matrix;
+        let mut accel_matrix = accel_scale * (identity + residual.accel_matrix) - identity;
+        let mut accel_quadratic = self.accel_quadratic_s2_per_m;
+        for i in 0..3 {
+            let da = self.accel_quadratic_s2_per_m[i];
+            accel_matrix[(i, i)] += 2.0 * da * residual.accel_bias_m_per_s2[i];
+            accel_quadratic[i] += accel_scale[(i, i)] * residual.accel_quadratic_s2_per_m[i]
+                + 2.0 * da * residual.accel_matrix[(i, i)];
+        }
+        for &entry in &PINNED_ACCEL_MATRIX_ENTRIES {
+            accel_matrix[(entry / 3, entry % 3)] = 0.0;
+        }
+        SensorErrors {
+            gyro_bias_rad_per_s: self.gyro_bias_rad_per_s + gyro_scale * residual.gyro_bias_rad_per_s,
+            gyro_matrix: gyro_scale * (identity + residual.gyro_matrix) - identity,
+            accel_bias_m_per_s2: self.accel_bias_m_per_s2 + accel_scale * residual.accel_bias_m_per_s2,
+            accel_matrix,
+            accel_quadratic_s2_per_m: accel_quadratic,
+        }
+    }
+
+    /// The parameter set in the units of the result schema (SPEC section 8).
+    pub fn to_parameters(&self) -> ParameterSet {
+        let g = &self.gyro_matrix;
+        let a = &self.accel_matrix;
+        let scaled = |v: Vector3<f64>, unit: f64| [v.x / unit, v.y / unit, v.z / unit];
+        ParameterSet {
+            gyro_bias_deg_per_h: scaled(self.gyro_bias_rad_per_s, DEG_PER_H),
+            gyro_scale_ppm: scaled(g.diagonal(), PPM),
+            gyro_misalignment_arcsec: GyroMisalignment {
+                xy: g[(0, 1)] / ARCSEC,
+                xz: g[(0, 2)] / ARCSEC,
+                yx: g[(1, 0)] / ARCSEC,
+                yz: g[(1, 2)] / ARCSEC,
+                zx: g[(2, 0)] / ARCSEC,
+                zy: g[(2, 1)] / ARCSEC,
+            },
+            accel_bias_ug: scaled(self.accel_bias_m_per_s2, MICRO_G),
+            accel_scale_ppm: scaled(a.diagonal(), PPM),
+            accel_misalignment_arcsec: AccelMisalignment {
+                yx: a[(1, 0)] / ARCSEC,
+                zx: a[(2, 0)] / ARCSEC,
+                zy: a[(2, 1)] / ARCSEC,
+            },
+            accel_quadratic_micro_s2_per_m: scaled(self.accel_quadratic_s2_per_m, MICRO_S2_PER_M),
+        }
+    }
+
+    /// The SI parameter set of a report-unit one.
+    pub fn from_parameters(p: &ParameterSet) -> Self {
+        let vector = |v: &[f64; 3], unit: f64| Vector3::new(v[0], v[1], v[2]) * unit;
+        let m = &p.gyro_misalignment_arcsec;
+        let s = &p.gyro_scale_ppm;
+        let gyro_matrix = Matrix3::new(
+            s[0] * PPM, m.xy * ARCSEC, m.xz * ARCSEC,
+            m.yx * ARCSEC, s[1] * PPM, m.yz * ARCSEC,
+            m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM,
+        );
+        let m = &p.accel_misalignment_arcsec;
+        let s = &p.accel_scale_ppm;
+        let accel_matrix = Matrix3::new(
+            s[0] * PPM, 0.0, 0.0,
+            m.yx * ARCSEC, s[1] * PPM, 0.0,
+            m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM,
+        );
+        SensorErrors {
+            gyro_bias_rad_per_s: vector(&p.gyro_bias_deg_per_h, DEG_PER_H),
+            gyro_matrix,
+            accel_bias_m_per_s2: vector(&p.accel_bias_ug, MICRO_G),
+            accel_matrix,
+            accel_quadratic_s2_per_m: vector(&p.accel_quadratic_micro_s2_per_m, MICRO_S2_PER_M),
+        }
+    }
+}
+
+/// Gyro misalignments Mg_ij, arcsec: the sensitivity of gyro i to rate about axis j.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GyroMisalignment {
+    pub xy: f64,
+    pub xz: f64,
+    pub yx: f64,
+    pub yz: f64,
+    pub zx: f64,
+    pub zy: f64,
+}
+
+/// Accelerometer misalignments Ma_ij, arcsec (xy = xz = yz = 0 by definition of the body axes).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccelMisalignment {
+    pub yx: f64,
+    pub zx: f64,
+    pub zy: f64,
+}
+
+/// The 24 parameters in the units of SPEC section 8 (also the config's preset errors).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ParameterSet {
+    pub gyro_bias_deg_per_h: [f64; 3],
+    pub gyro_scale_ppm: [f64; 3],
+    pub gyro_misalignment_arcsec: GyroMisalignment,
+    pub accel_bias_ug: [f64; 3],
+    pub accel_scale_ppm: [f64; 3],
+    pub accel_misalignment_arcsec: AccelMisalignment,
+    pub accel_quadratic_micro_s2_per_m: [f64; 3],
+}
+
+/// Names of the 24 parameters in report order, with their units.
+pub const PARAMETER_NAMES: [(&str, &str); 24] = [
+    ("Bg_x", "deg/h"), ("Bg_y", "deg/h"), ("Bg_z", "deg/h"),
+    ("Kg_x", "ppm"), ("Kg_y", "ppm"), ("Kg_z", "ppm"),
+    ("Mg_xy", "arcsec"), ("Mg_xz", "arcsec"), ("Mg_yx", "arcsec"),
+    ("Mg_yz", "arcsec"), ("Mg_zx", "arcsec"), ("Mg_zy", "arcsec"),
+    ("Ba_x", "ug"), ("Ba_y", "ug"), ("Ba_z", "ug"),
+    ("Ka_x", "ppm"), ("Ka_y", "ppm"), ("Ka_z", "ppm"),
+    ("Ma_yx", "arcsec"), ("Ma_zx", "arcsec"), ("Ma_zy", "arcsec"),
+    ("Da_x", "1e-6 s^2/m"), ("Da_y", "1e-6 s^2/m"), ("Da_z", "1e-6 s^2/m"),
+];
+
+impl ParameterSet {
+    /// The paper's preset errors (SPEC section 7, Table 1).
+    pub fn paper_preset() -> Self {
+        ParameterSet {
+            gyro_bias_deg_per_h: [0.03, 0.05, 0.04],
+            gyro_scale_ppm: [150.0, 100.0, 200.0],
+            gyro_misalignment_arcsec: GyroMisalignment { xy: 50.0, xz: -50.0, yx: 50.0, yz: -50.0, zx: 50.0, zy: -50.0 },
+            accel_bias_ug: [150.0, 100.0, 200.0],
+            accel_scale_ppm: [100.0, 150.0, 200.0],
+            accel_misalignment_arcsec: AccelMisalignment { yx: -100.0, zx: 100.0, zy: -100.0 },
+            accel_quadratic_micro_s2_per_m: [20.0, 15.0, 25.0],
+        }
+    }
+
+    /// The 24 values in [`PARAMETER_NAMES`] order.
+    pub fn to_array(&self) -> [f64; 24] {
+        let g = &self.gyro_misalignment_arcsec;
+        let a = &self.accel_misalignment_arcsec;
+        let mut out = [0.0; 24];
+        let parts: [&[f64]; 7] = [
+            &self.gyro_bias_deg_per_h,
+            &self.gyro_scale_ppm,
+            &[g.xy, g.xz, g.yx, g.yz, g.zx, g.zy],
+            &self.accel_bias_ug,
+            &self.accel_scale_ppm,
+            &[a.yx, a.zx, a.zy],
+            &self.accel_quadratic_micro_s2_per_m,
+        ];
+        let mut index = 0;
+        for part in parts {
+            out[index..index + part.len()].copy_from_slice(part);
+            index += part.len();
+        }
+        out
+    }
+
+    /// Inverse of [`Self::to_array`].
+    pub fn from_array(v: &[f64; 24]) -> Self {
+        let three = |at: usize| [v[at], v[at + 1], v[at + 2]];
+        ParameterSet {
+            gyro_bias_deg_per_h: three(0),
+            gyro_scale_ppm: three(3),
+            gyro_misalignment_arcsec: GyroMisalignment { xy: v[6], xz: v[7], yx: v[8], yz: v[9], zx: v[10], zy: v[11] },
+            accel_bias_ug: three(12),
+            accel_scale_ppm: three(15),
+            accel_misalignment_arcsec: AccelMisalignment { yx: v[18], zx: v[19], zy: v[20] },
+            accel_quadratic_micro_s2_per_m: three(21),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn preset() -> SensorErrors {
+        SensorErrors::from_parameters(&ParameterSet::paper_preset())
+    }
+
+    #[test]
+    fn compensate_inverts_corrupt_to_1e_15() {
+        let errors = preset();
+        let rates = [Vector3::new(0.17, -0.02, 3e-5), Vector3::new(-1e-5, 2e-5, 7e-5), Vector3::zeros()];
+        for w in rates {
+            let back = errors.compensate_rate(&errors.corrupt_rate(&w));
+            assert!((back - w).amax() < 1e-15, "{back} vs {w}");
+        }
+        let forces = [Vector3::new(0.0, 0.0, 9.8), Vector3::new(-9.8, 0.3, -0.1), Vector3::new(5.0, -5.0, 6.0)];
+        for f in forces {
+            let back = errors.compensate_specific_force(&errors.corrupt_specific_force(&f));
+            assert!((back - f).amax() < 1e-15 * 10.0, "{back} vs {f}");
+            // Relative to the 1 g scale of the input, that is 1e-15.
+            assert!((back - f).amax() / 9.8 < 1e-15);
+        }
+    }
+
+    #[test]
+    fn state_and_parameter_round_trips() {
+        let errors = preset();
+        assert_eq!(SensorErrors::from_state(&errors.to_state()), errors);
+        let p = ParameterSet::paper_preset();
+        let back = SensorErrors::from_parameters(&p).to_parameters();
+        for (a, b) in p.to_array().iter().zip(back.to_array()) {
+            assert!((a - b).abs() < 1e-12 * a.abs().max(1.0));
+        }
+        assert_eq!(ParameterSet::from_array(&p.to_array()), p);
+    }
+
+    #[test]
+    fn fold_composes_gyro_exactly() {
+        let first = preset();
+        let residual = SensorErrors {
+            gyro_bias_rad_per_s: Vector3::new(1e-8, -2e-8, 3e-9),
+            gyro_matrix: Matrix3::new(1e-6, 2e-6, 0.0, -1e-6, 3e-6, 1e-7, 0.0, 5e-7, -2e-6),
+            ..SensorErrors::zero()
+        };
+        let folded = first.fold(&residual);
+        let w = Vector3::new(0.1, -0.05, 0.02);
+        let two_step = first.corrupt_rate(&residual.corrupt_rate(&w));
+        assert!((folded.corrupt_rate(&w) - two_step).amax() < 1e-17);
+    }
+
+    #[test]
+    fn fold_composes_accel_to_first_order() {
+        let first = preset();
+        let residual = SensorErrors {
+            accel_bias_m_per_s2: Vector3::new(1e-5, -2e-5, 3e-5),
+            accel_matrix: Matrix3::new(1e-6, 0.0, 0.0, 2e-6, -1e-6, 0.0, 3e-6, 1e-6, 2e-6),
+            accel_quadratic_s2_per_m: Vector3::new(1e-7, -1e-7, 2e-7),
+            ..SensorErrors::zero()
+        };
+        let folded = first.fold(&residual);
+        let f = Vector3::new(0.0, 0.0, 9.8);
+        let two_step = first.corrupt_specific_force(&residual.corrupt_specific_force(&f));
+        // What is left is second order in the residual (1e-5 squared scale).
+        assert!((folded.corrupt_specific_force(&f) - two_step).amax() < 1e-11);
+    }
+}

@@ -1,0 +1,314 @@
+//! The 33-state calibration Kalman filter (SPEC section 5).
+//!
+//! State `x = [phi (3), dv (3), Bg (3), Ba (3), dKg (9), dKa (9), Da (3)]`: the first six
+//! are the navigation errors `e`, the other 27 the constant sensor-error parameters `p`.
+//! Continuous dynamics, from the phi-angle error equations in ENU:
+//!
+//! ```text
+//! phi' = -w_in^n x phi + dw_in^n - C_b^n dw_ib^b,       dw_ib^b = Bg + dKg w_ib^b
+//! dv'  =  f^n x phi - (2 w_ie^n + w_en^n) x dv + C_b^n df^b,  df^b = Ba + dKa f^b + Da .* f^b.^2
+//! ```
+//!
+//! so `F = [[A, B], [0, 0]]` with `A` (6x6) the navigation-error block and `B` (6x27) the
+//! sensor-error coupling, which changes every sample as the IMU turns.
+//!
+//! Discretisation and the structure that makes it cheap: over a block of samples
+//! between measurements (length `T`), `A` is constant to first order while `B` is not.
+//! The transition is `Phi = [[Phi_ee, Phi_ep], [0, I]]` with the second-order forms
+//! `Phi_ee = I + A T + (A T)^2 / 2` and `Phi_ep = sum_k (I + A (T - tau_k)) B_k dt_k`,
+//! `tau_k` the middle of sample k, each `B_k` evaluated at the mid-interval attitude.
+//! The per-sample work is two running sums of `B_k dt_k` (81 non-zero entries); the
+//! covariance is propagated once per block, and because the parameter block is
+//! constant it needs no dense 33x33 triple product:
+//!
+//! ```text
+//! M      = Phi_ee P_ep + Phi_ep P_pp                       (the new P_ep)
+//! P_ee  <- (Phi_ee P_ee + Phi_ep P_pe) Phi_ee^T + M Phi_ep^T + Q_d
+//! P_pp  <- P_pp
+//! ```
+//!
+//! Process noise enters only phi and dv through `G = [-C_b^n 0; 0 C_b^n; 0 0]`; with
+//! isotropic white noise `G q G^T = diag(ARW^2 I, VRW^2 I)`, whatever the attitude.
+//! The measurement is the velocity error, `H = [0 I 0]`, and the covariance update is
+//! the Joseph form `P = (I - K H) P (I - K H)^T + K R K^T`, chosen because it keeps `P`
+//! symmetric positive definite when the parameter variances shrink by ten orders of
+//! magnitude over a pass; `P` is re-symmetrised after it and checked in debug builds.
+
+use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
+
+use crate::attitude::skew;
+use crate::earth::Earth;
+use crate::errors::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
+
+/// Number of filter states.
+pub const STATE_COUNT: usize = 33;
+/// Navigation-error states (phi, dv).
+pub const NAV_STATE_COUNT: usize = 6;
+/// Column offsets of the parameter groups inside the 27-entry parameter block.
+const BG: usize = 0;
+const BA: usize = 3;
+const DKG: usize = 6;
+const DKA: usize = 15;
+const DA: usize = 24;
+/// Row offset of dv within the navigation-error block.
+const DV: usize = 3;
+
+pub type StateVector = SVector<f64, STATE_COUNT>;
+pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
+type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
+
+/// Initial 1-sigma of every state and the noise the filter assumes, SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FilterTuning {
+    /// Attitude error phi, rad (per axis: E, N, U).
+    pub attitude_sigma_rad: [f64; 3],
+    /// Velocity error, m/s.
+    pub velocity_sigma_m_per_s: f64,
+    /// Gyro bias, rad/s.
+    pub gyro_bias_sigma_rad_per_s: f64,
+    /// Accelerometer bias, m/s^2.
+    pub accel_bias_sigma_m_per_s2: f64,
+    /// Gyro scale factors (diagonal of dKg).
+    pub gyro_scale_sigma: f64,
+    /// Gyro misalignments (off-diagonal of dKg), rad.
+    pub gyro_misalignment_sigma_rad: f64,
+    /// Accelerometer scale factors (diagonal of dKa).
+    pub accel_scale_sigma: f64,
+    /// Accelerometer misalignments (lower triangle of dKa), rad.
+    pub accel_misalignment_sigma_rad: f64,
+    /// Accelerometer quadratic, s^2/m.
+    pub accel_quadratic_sigma_s2_per_m: f64,
+    /// Angle random walk assumed, rad/sqrt(s).
+    pub arw_rad_per_sqrt_s: f64,
+    /// Velocity random walk assumed, (m/s)/sqrt(s).
+    pub vrw_m_per_s_per_sqrt_s: f64,
+    /// Velocity measurement noise, m/s (1-sigma).
+    pub measurement_sigma_m_per_s: f64,
+}
+
+impl FilterTuning {
+    /// The initial covariance `P_0` (diagonal; the upper triangle of dKa pinned at zero).
+    pub fn initial_covariance(&self) -> Covariance {
+        let mut sigma = StateVector::zeros();
+        for i in 0..3 {
+            sigma[i] = self.attitude_sigma_rad[i];
+            sigma[DV + i] = self.velocity_sigma_m_per_s;
+            let p = NAV_STATE_COUNT;
+            sigma[p + BG + i] = self.gyro_bias_sigma_rad_per_s;
+            sigma[p + BA + i] = self.accel_bias_sigma_m_per_s2;
+            sigma[p + DA + i] = self.accel_quadratic_sigma_s2_per_m;
+            for j in 0..3 {
+                let (gyro, accel) = if i == j {
+                    (self.gyro_scale_sigma, self.accel_scale_sigma)
+                } else {
+                    (self.gyro_misalignment_sigma_rad, self.accel_misalignment_sigma_rad)
+                };
+                sigma[p + DKG + 3 * i + j] = gyro;
+                sigma[p + DKA + 3 * i + j] = accel;
+            }
+        }
+        for &entry in &PINNED_ACCEL_MATRIX_ENTRIES {
+            sigma[NAV_STATE_COUNT + DKA + entry] = 0.0;
+        }
+        Covariance::from_diagonal(&sigma.component_mul(&sigma))
+    }
+}
+
+/// Running sums over the samples of one propagation block.
+#[derive(Clone, Copy, Debug)]
+struct Block {
+    /// `sum B_k dt_k`.
+    b_dt: Coupling,
+    /// `sum B_k dt_k tau_k`, `tau_k` the middle of sample k from the block start.
+    b_dt_tau: Coupling,
+    /// `sum f^n dt`, for the mean specific force in `A`.
+    f_n_dt: Vector3<f64>,
+    /// Block length so far, s.
+    duration_s: f64,
+}
+
+impl Block {
+    fn new() -> Self {
+        Block { b_dt: Coupling::zeros(), b_dt_tau: Coupling::zeros(), f_n_dt: Vector3::zeros(), duration_s: 0.0 }
+    }
+}
+
+/// In debug builds, check that the Joseph update left `P` symmetric to rounding,
+/// relative to the scale of each entry's row and column.
+fn debug_assert_symmetric(p: &Covariance) {
+    if cfg!(debug_assertions) {
+        for i in 0..STATE_COUNT {
+            for j in 0..i {
+                let scale = (p[(i, i)] * p[(j, j)]).abs().sqrt() + f64::MIN_POSITIVE;
+                let asymmetry = (p[(i, j)] - p[(j, i)]).abs() / scale;
+                assert!(asymmetry < 1e-8, "P asymmetric at ({i}, {j}): {asymmetry:e}");
+            }
+        }
+    }
+}
+
+/// The 33-state filter.
+///
+/// ```
+/// use nalgebra::{Matrix3, Vector3};
+/// use sinscal::earth::Earth;
+/// use sinscal::filter::{CalibrationFilter, FilterTuning};
+/// let tuning = FilterTuning {
+///     attitude_sigma_rad: [1e-3; 3], velocity_sigma_m_per_s: 0.1,
+///     gyro_bias_sigma_rad_per_s: 1e-6, accel_bias_sigma_m_per_s2: 1e-3,
+///     gyro_scale_sigma: 1e-3, gyro_misalignment_sigma_rad: 1e-3,
+///     accel_scale_sigma: 1e-3, accel_misalignment_sigma_rad: 1e-3,
+///     accel_quadratic_sigma_s2_per_m: 1e-4,
+///     arw_rad_per_sqrt_s: 1e-7, vrw_m_per_s_per_sqrt_s: 1e-5, measurement_sigma_m_per_s: 1e-4,
+/// };
+/// let mut filter = CalibrationFilter::new(Earth::at(0.6, 0.0), &tuning);
+/// let f_b = Vector3::new(0.0, 0.0, 9.8);
+/// for _ in 0..10 {
+///     filter.accumulate(&Matrix3::identity(), &Vector3::zeros(), &f_b, 0.01);
+/// }
+/// filter.propagate(&Vector3::zeros());
+/// filter.update(&Vector3::zeros());
+/// assert!(filter.sigma()[3] < 0.1);
+/// ```
+#[derive(Clone, Debug)]
+pub struct CalibrationFilter {
+    earth: Earth,
+    /// State estimate `x`.
+    pub x: StateVector,
+    /// Error covariance `P`.
+    pub p: Covariance,
+    q_phi: f64,
+    q_dv: f64,
+    r: Matrix3<f64>,
+    block: Block,
+}
+
+impl CalibrationFilter {
+    /// A filter at rest: `x = 0`, `P = P_0`.
+    pub fn new(earth: Earth, tuning: &FilterTuning) -> Self {
+        let measurement_variance = tuning.measurement_sigma_m_per_s.powi(2);
+        CalibrationFilter {
+            earth,
+            x: StateVector::zeros(),
+            p: tuning.initial_covariance(),
+            q_phi: tuning.arw_rad_per_sqrt_s.powi(2),
+            q_dv: tuning.vrw_m_per_s_per_sqrt_s.powi(2),
+            r: Matrix3::from_diagonal_element(measurement_variance),
+            block: Block::new(),
+        }
+    }
+
+    /// Add one sample to the current block: `c_bn_mid` the attitude at the middle of the
+    /// interval, `w_ib_b` and `f_b` the mean measured rate and specific force over it.
+    ///
+    /// `B_k` has rows phi: `-C` on Bg, `-C[r][i] w_j` on dKg(i, j); rows dv: `C` on Ba,
+    /// `C[r][i] f_j` on dKa(i, j), `C[r][i] f_i^2` on Da(i).
+    pub fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64) {
+        let block = &mut self.block;
+        let tau = block.duration_s + 0.5 * dt;
+        let weights = [dt, dt * tau];
+        for (sum, weight) in [&mut block.b_dt, &mut block.b_dt_tau].into_iter().zip(weights) {
+            for r in 0..3 {
+                for i in 0..3 {
+                    let c = c_bn_mid[(r, i)] * weight;
+                    sum[(r, BG + i)] -= c;
+                    sum[(DV + r, BA + i)] += c;
+                    sum[(DV + r, DA + i)] += c * f_b[i] * f_b[i];
+                    for j in 0..3 {
+                        sum[(r, DKG + 3 * i + j)] -= c * w_ib_b[j];
+                        sum[(DV + r, DKA + 3 * i + j)] += c * f_b[j];
+                    }
+                }
+            }
+        }
+        block.f_n_dt += c_bn_mid * f_b * dt;
+        block.duration_s += dt;
+    }
+
+    /// Length of the block accumulated so far, s.
+    pub fn block_duration_s(&self) -> f64 {
+        self.block.duration_s
+    }
+
+    /// The navigation-error dynamics `A` at velocity `v_n` and mean specific force `f_n`.
+    ///
+    /// `A = [[-[w_in x], D], [[f^n x], -[(2 w_ie + w_en) x] + [v x] D]]` with
+    /// `D = d w_en / d v` (the Schuler coupling) and `w_in = w_ie + w_en`.
+    fn nav_dynamics(&self, v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
+        let w_ie = self.earth.w_ie_n;
+        let w_en = self.earth.w_en_n(v_n);
+        let d = self.earth.d_w_en_d_v();
+        let mut a = Matrix6::zeros();
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&(w_ie + w_en))));
+        a.fixed_view_mut::<3, 3>(0, DV).copy_from(&d);
+        a.fixed_view_mut::<3, 3>(DV, 0).copy_from(&skew(f_n));
+        a.fixed_view_mut::<3, 3>(DV, DV).copy_from(&(-skew(&(2.0 * w_ie + w_en)) + skew(v_n) * d));
+        a
+    }
+
+    /// Propagate `x` and `P` over the accumulated block, then start a new block.
+    /// `v_n` is the navigator's velocity (for the transport-rate terms of `A`).
+    pub fn propagate(&mut self, v_n: &Vector3<f64>) {
+        let block = std::mem::replace(&mut self.block, Block::new());
+        let t = block.duration_s;
+        if t <= 0.0 {
+            return;
+        }
+        let a = self.nav_dynamics(v_n, &(block.f_n_dt / t));
+        let a_t = a * t;
+        let phi_ee = Matrix6::identity() + a_t + 0.5 * a_t * a_t;
+        // sum_k (I + A (T - tau_k)) B_k dt_k = S0 + A (T S0 - S_tau).
+        let phi_ep: Coupling = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
+
+        let (x_e, x_p) = (self.x.fixed_rows::<NAV_STATE_COUNT>(0).into_owned(), self.x.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned());
+        self.x.fixed_rows_mut::<NAV_STATE_COUNT>(0).copy_from(&(phi_ee * x_e + phi_ep * x_p));
+
+        let p_ee = self.p.fixed_view::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).into_owned();
+        let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).into_owned();
+        let p_pp = self.p.fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT);
+        let m: Coupling = phi_ee * p_ep + phi_ep * p_pp;
+        let n: Matrix6<f64> = phi_ee * p_ee + phi_ep * p_ep.transpose();
+        let mut p_ee_new = n * phi_ee.transpose() + m * phi_ep.transpose();
+        let q = Vector6::new(self.q_phi, self.q_phi, self.q_phi, self.q_dv, self.q_dv, self.q_dv) * t;
+        p_ee_new += Matrix6::from_diagonal(&q);
+        // Symmetrise the small block; the rest is copied, so P stays exactly symmetric.
+        let p_ee_new = 0.5 * (p_ee_new + p_ee_new.transpose());
+        self.p.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&p_ee_new);
+        self.p.fixed_view_mut::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).copy_from(&m);
+        self.p.fixed_view_mut::<ERROR_STATE_COUNT, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m.transpose());
+    }
+
+    /// Measurement update with the navigator's velocity `z = v_n` (the velocity error,
+    /// as the true velocity is zero): `H = [0 I 0]`, `S = H P H^T + R`,
+    /// `K = P H^T S^-1`, `x += K (z - H x)`, Joseph-form covariance.
+    pub fn update(&mut self, z: &Vector3<f64>) {
+        let h_p: SMatrix<f64, 3, STATE_COUNT> = self.p.fixed_rows::<3>(DV).into_owned();
+        let s = h_p.fixed_columns::<3>(DV) + self.r;
+        let Some(s_inv) = s.try_inverse() else { return };
+        let k_gain: SMatrix<f64, STATE_COUNT, 3> = h_p.transpose() * s_inv;
+        let innovation = z - self.x.fixed_rows::<3>(DV);
+        self.x += k_gain * innovation;
+        // (I - K H) P = P - K (H P); then times (I - K H)^T = L - (L H^T) K^T.
+        let l = self.p - k_gain * h_p;
+        let l_h_t: SMatrix<f64, STATE_COUNT, 3> = l.fixed_columns::<3>(DV).into_owned();
+        let p = l - l_h_t * k_gain.transpose() + k_gain * self.r * k_gain.transpose();
+        debug_assert_symmetric(&p);
+        self.p = 0.5 * (p + p.transpose());
+        debug_assert!(self.p.diagonal().iter().all(|v| *v >= 0.0), "P lost its positive diagonal");
+    }
+
+    /// 1-sigma of every state, `sqrt(diag P)`.
+    pub fn sigma(&self) -> StateVector {
+        self.p.diagonal().map(|v| v.max(0.0).sqrt())
+    }
+
+    /// The 27 parameter estimates.
+    pub fn parameter_estimate(&self) -> [f64; ERROR_STATE_COUNT] {
+        self.x.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned().into()
+    }
+
+    /// The 27 parameter 1-sigmas.
+    pub fn parameter_sigma(&self) -> [f64; ERROR_STATE_COUNT] {
+        self.sigma().fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned().into()
+    }
+}

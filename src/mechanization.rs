@@ -1,0 +1,118 @@
+//! ENU strapdown mechanization for a base that does not travel (SPEC section 4).
+//!
+//! Each update runs, in this order (KF-GINS style): velocity from the attitude at the
+//! start of the interval, then position (held: the base does not travel, so latitude,
+//! longitude and the surveyed height stay put and the vertical channel cannot
+//! diverge), then attitude.
+//!
+//! Velocity, with `dtheta_k`, `dvel_k` the increments of this sample and `k-1` the last:
+//!
+//! ```text
+//! dvel_sf^b = dvel + 1/2 dtheta x dvel                                  (rotation)
+//!           + 1/12 (dtheta_{k-1} x dvel_k + dvel_{k-1} x dtheta_k)       (sculling)
+//!           + 1/6 dtheta x (dtheta x dvel)                              (second order)
+//! v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dvel_sf^b + (g^n - (2 w_ie^n + w_en^n) x v) dt
+//! ```
+//!
+//! with `zeta = w_in^n dt` the turn of the navigation frame. The second-order term
+//! completes the series `(I + A/2 + A^2/12) dvel`, `A = [dtheta x]`, that a constant
+//! rate gives exactly; leaving it out drifts the velocity by about 1.6e-3 m/s over the
+//! paper scheme. Attitude, with the two-sample coning correction:
+//!
+//! ```text
+//! phi = dtheta_k + 1/12 dtheta_{k-1} x dtheta_k
+//! q_b^n(k) = q(-zeta) * q_b^n(k-1) * q(phi)
+//! ```
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+
+use crate::attitude::{quaternion_from_rotation_vector, skew};
+use crate::earth::Earth;
+
+/// Rotation- and sculling-compensated velocity increment in the body frame at the
+/// start of the interval, `dvel_sf^b` above. Shared by navigation and alignment.
+pub fn body_velocity_increment(
+    dtheta: &Vector3<f64>,
+    dvel: &Vector3<f64>,
+    previous_dtheta: &Vector3<f64>,
+    previous_dvel: &Vector3<f64>,
+) -> Vector3<f64> {
+    let rotation = 0.5 * dtheta.cross(dvel);
+    let sculling = (previous_dtheta.cross(dvel) + previous_dvel.cross(dtheta)) / 12.0;
+    let second_order = dtheta.cross(&dtheta.cross(dvel)) / 6.0;
+    dvel + rotation + sculling + second_order
+}
+
+/// Coning-corrected rotation vector of the body over the interval, `phi` above.
+pub fn body_rotation_vector(dtheta: &Vector3<f64>, previous_dtheta: &Vector3<f64>) -> Vector3<f64> {
+    dtheta + previous_dtheta.cross(dtheta) / 12.0
+}
+
+/// The navigation state and the last increments the corrections need.
+#[derive(Clone, Debug)]
+pub struct Strapdown {
+    earth: Earth,
+    q_bn: UnitQuaternion<f64>,
+    v_n: Vector3<f64>,
+    previous_dtheta: Vector3<f64>,
+    previous_dvel: Vector3<f64>,
+}
+
+impl Strapdown {
+    /// Start navigating from attitude `q_bn` and velocity `v_n`. The first update has no
+    /// previous increments and so no coning or sculling term; pass the last alignment
+    /// increments with [`Self::with_previous_increments`] to keep the series continuous.
+    pub fn new(earth: Earth, q_bn: UnitQuaternion<f64>, v_n: Vector3<f64>) -> Self {
+        Strapdown { earth, q_bn, v_n, previous_dtheta: Vector3::zeros(), previous_dvel: Vector3::zeros() }
+    }
+
+    /// Seed the coning and sculling terms with the increments just before the start.
+    pub fn with_previous_increments(mut self, dtheta: Vector3<f64>, dvel: Vector3<f64>) -> Self {
+        self.previous_dtheta = dtheta;
+        self.previous_dvel = dvel;
+        self
+    }
+
+    /// Attitude `q_b^n`.
+    pub fn q_bn(&self) -> UnitQuaternion<f64> {
+        self.q_bn
+    }
+
+    /// Attitude matrix `C_b^n`.
+    pub fn c_bn(&self) -> Matrix3<f64> {
+        self.q_bn.to_rotation_matrix().into_inner()
+    }
+
+    /// Velocity in ENU, m/s.
+    pub fn v_n(&self) -> Vector3<f64> {
+        self.v_n
+    }
+
+    /// The Earth model navigation runs on.
+    pub fn earth(&self) -> &Earth {
+        &self.earth
+    }
+
+    /// Advance by one sample of increments `dtheta` (rad), `dvel` (m/s) over `dt` (s).
+    pub fn update(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
+        let w_ie_n = self.earth.w_ie_n;
+        let w_en_n = self.earth.w_en_n(&self.v_n);
+        let zeta = (w_ie_n + w_en_n) * dt;
+
+        // 1. Velocity, from the attitude at the start of the interval.
+        let dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);
+        let dvel_sf_n = (Matrix3::identity() - 0.5 * skew(&zeta)) * (self.q_bn * dvel_sf_b);
+        let coriolis_and_gravity = self.earth.g_n() - (2.0 * w_ie_n + w_en_n).cross(&self.v_n);
+        self.v_n += dvel_sf_n + coriolis_and_gravity * dt;
+
+        // 2. Position: held at the surveyed point.
+
+        // 3. Attitude.
+        let phi = body_rotation_vector(dtheta, &self.previous_dtheta);
+        let q_nn = quaternion_from_rotation_vector(&(-zeta));
+        self.q_bn = UnitQuaternion::new_normalize((q_nn * self.q_bn * quaternion_from_rotation_vector(&phi)).into_inner());
+
+        self.previous_dtheta = *dtheta;
+        self.previous_dvel = *dvel;
+    }
+}
