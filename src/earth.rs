@@ -96,14 +96,16 @@ impl Earth {
 mod tests {
     use super::*;
 
-    /// Published WGS-84 normal gravity (NIMA TR8350.2, table 3.4 values on the ellipsoid).
+    /// WGS-84 normal gravity on the ellipsoid: the published equatorial and polar values
+    /// (NIMA TR8350.2, 9.7803253359 and 9.8321849378 m/s^2) and the 45 deg value of
+    /// Somigliana's closed form evaluated separately in 30-digit decimal arithmetic.
     #[test]
     fn normal_gravity_matches_published_values() {
-        let cases = [(0.0, 9.780_325_3), (45.0, 9.806_199_2), (90.0, 9.832_184_9)];
+        let cases = [(0.0, 9.780_325_335_9), (45.0, 9.806_197_769_4), (90.0, 9.832_184_937_8)];
         for (latitude_deg, published) in cases {
             let earth = Earth::at(f64::to_radians(latitude_deg), 0.0);
             assert!(
-                (earth.gravity_m_per_s2 - published).abs() < 2e-7,
+                (earth.gravity_m_per_s2 - published).abs() < 1e-9,
                 "latitude {latitude_deg}: {} vs {published}",
                 earth.gravity_m_per_s2
             );

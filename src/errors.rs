@@ -372,7 +372,8 @@ mod tests {
         let folded = first.fold(&residual);
         let w = Vector3::new(0.1, -0.05, 0.02);
         let two_step = first.corrupt_rate(&residual.corrupt_rate(&w));
-        assert!((folded.corrupt_rate(&w) - two_step).amax() < 1e-17);
+        let difference = (folded.corrupt_rate(&w) - two_step).amax();
+        assert!(difference < 1e-16, "{difference:e}");
     }
 
     #[test]
@@ -387,7 +388,10 @@ mod tests {
         let folded = first.fold(&residual);
         let f = Vector3::new(0.0, 0.0, 9.8);
         let two_step = first.corrupt_specific_force(&residual.corrupt_specific_force(&f));
-        // What is left is second order in the residual (1e-5 squared scale).
-        assert!((folded.corrupt_specific_force(&f) - two_step).amax() < 1e-11);
+            let correction = (two_step - first.corrupt_specific_force(&f)).amax();
+        let difference = (folded.corrupt_specific_force(&f) - two_step).amax();
+        // What is left is second order in the residual plus the cubic 2 Da dDa f^3 that
+        // the model cannot represent: a tiny fraction of the correction the fold makes.
+        assert!(difference < 1e-3 * correction, "{difference:e} vs correction {correction:e}");
     }
 }

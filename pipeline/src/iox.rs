@@ -1,0 +1,391 @@
+//! The iceoryx2 environment of one pipeline: configuration, logging, nodes, clean-up.
+//!
+//! [`IoxEnv::new`] builds the pipeline's iceoryx2 [`Config`]: the project's
+//! `config/iceoryx2.toml` when present (iceoryx2's own lookup path, relative to the working
+//! directory), else iceoryx2's built-in defaults, with `global.prefix` replaced by the
+//! pipeline's prefix (see [`crate::names`]). Every file the pipeline creates therefore
+//! starts with `sinscal.<pipeline>.`, which is what makes [`IoxEnv::leftover_files`] and
+//! [`IoxEnv::remove_all`] exact.
+//!
+//! It also raises iceoryx2's log level (default [`DEFAULT_LOG_LEVEL`], unless the
+//! `IOX2_LOG_LEVEL` environment variable says otherwise), which silences the "No config
+//! file was loaded" warning every process would print.
+//!
+//! # Clean-up after a crash
+//!
+//! A process killed with SIGKILL leaves a *dead node*: its ports stay registered in the
+//! services, so a publisher would keep waiting for its dead subscriber's buffer. iceoryx2
+//! 0.10 removes such nodes with `Node::list` + `DeadNodeView::try_remove_stale_resources`
+//! (and also does so on its own when a node is created or a service opened, with the
+//! default `cleanup-dead-nodes-on-*` settings). [`IoxEnv::remove_dead_nodes`] does the
+//! first; [`IoxEnv::remove_all`] additionally removes every remaining file of the pipeline
+//! once none of its nodes is alive.
+//!
+//! ```no_run
+//! use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
+//! use sinscal_pipeline::names::PipelineName;
+//!
+//! let env = IoxEnv::new(&PipelineName::new("demo")?, &IoxOptions::new())?;
+//! for node in env.nodes()? {
+//!     println!("{} pid {:?}: {:?}", node.name, node.pid, node.liveness);
+//! }
+//! let report = env.remove_all()?; // after the pipeline's processes have ended
+//! println!("removed {} dead nodes, {} files", report.dead_nodes.len(), report.files.len());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use iceoryx2::config::Config;
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::{
+    ipc, set_log_level_from_env_or, CallbackProgression, FileName, FilePath, LogLevel, Node,
+    NodeState, SemanticString, SignalHandlingMode,
+};
+use iceoryx2_bb_posix::signal::SignalHandler;
+
+use crate::error::TransportError;
+use crate::names::PipelineName;
+
+/// Where iceoryx2 itself looks for a project-local config file, relative to the working
+/// directory; [`IoxOptions::new`] uses it when it exists.
+pub const DEFAULT_CONFIG_FILE: &str = "config/iceoryx2.toml";
+
+/// iceoryx2 log level set by [`IoxEnv::new`] unless `IOX2_LOG_LEVEL` is set.
+pub const DEFAULT_LOG_LEVEL: LogLevel = LogLevel::Error;
+
+/// Directory where POSIX shared memory objects appear on Linux.
+pub const SHM_DIR: &str = "/dev/shm";
+
+/// What happens to SIGTERM / SIGINT in a process using the iceoryx2 transport.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SignalHandling {
+    /// iceoryx2 captures the signals, and every blocking transport call returns
+    /// [`TransportError::TerminationRequested`], so the stage can drop its ports and node and
+    /// leave no stale resources. The default.
+    #[default]
+    Surface,
+    /// Leave the signals alone: they end the process at once, leaving a dead node for the
+    /// supervisor to remove.
+    Untouched,
+}
+
+impl SignalHandling {
+    pub(crate) fn iceoryx_mode(self) -> SignalHandlingMode {
+        match self {
+            Self::Surface => SignalHandlingMode::HandleTerminationRequests,
+            Self::Untouched => SignalHandlingMode::Disabled,
+        }
+    }
+
+    /// True when a termination signal arrived (always false for [`Self::Untouched`]).
+    /// Consumes the signal, as iceoryx2's WaitSet does.
+    pub(crate) fn termination_requested(self) -> bool {
+        self == Self::Surface && SignalHandler::termination_requested()
+    }
+}
+
+/// Options of [`IoxEnv::new`].
+#[derive(Clone, Debug)]
+pub struct IoxOptions {
+    config_file: Option<PathBuf>,
+    log_level: LogLevel,
+    signal_handling: SignalHandling,
+}
+
+impl Default for IoxOptions {
+    fn default() -> Self {
+        Self {
+            config_file: Some(PathBuf::from(DEFAULT_CONFIG_FILE)).filter(|p| p.exists()),
+            log_level: DEFAULT_LOG_LEVEL,
+            signal_handling: SignalHandling::default(),
+        }
+    }
+}
+
+impl IoxOptions {
+    /// [`DEFAULT_CONFIG_FILE`] if it exists (else built-in defaults),
+    /// [`DEFAULT_LOG_LEVEL`], [`SignalHandling::Surface`].
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// Read the base configuration from `path` (`None`: iceoryx2's built-in defaults).
+    pub fn config_file(mut self, path: Option<&Path>) -> Self {
+        self.config_file = path.map(Path::to_path_buf);
+        self
+    }
+    /// iceoryx2 log level unless `IOX2_LOG_LEVEL` is set.
+    pub fn log_level(mut self, level: LogLevel) -> Self {
+        self.log_level = level;
+        self
+    }
+    /// What SIGTERM / SIGINT do.
+    pub fn signal_handling(mut self, mode: SignalHandling) -> Self {
+        self.signal_handling = mode;
+        self
+    }
+}
+
+/// Whether a node's process is alive, as iceoryx2 sees it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NodeLiveness {
+    /// The process is running.
+    Alive,
+    /// The process died without cleaning up.
+    Dead,
+    /// This process may not inspect it.
+    Inaccessible,
+    /// Its resources are inconsistent.
+    Undefined,
+}
+
+/// One iceoryx2 node of the pipeline.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// The node's name (the stage name, for nodes made by [`crate::transport::ipc`]).
+    pub name: String,
+    /// The node's process id, when known.
+    pub pid: Option<i32>,
+    /// Alive or dead.
+    pub liveness: NodeLiveness,
+}
+
+impl NodeInfo {
+    fn from_state(state: &NodeState<ipc::Service>) -> Self {
+        let details = |view: &dyn NodeView| {
+            view.details().as_ref().map(|d| {
+                (
+                    d.name().as_str().to_owned(),
+                    d.process_id().value(),
+                )
+            })
+        };
+        let (details, liveness) = match state {
+            NodeState::Alive(view) => (details(view), NodeLiveness::Alive),
+            NodeState::Dead(view) => (details(view), NodeLiveness::Dead),
+            NodeState::Inaccessible(_) => (None, NodeLiveness::Inaccessible),
+            NodeState::Undefined(_) => (None, NodeLiveness::Undefined),
+        };
+        let (name, pid) = match details {
+            Some((name, pid)) => (name, Some(pid)),
+            None => (format!("node {}", state.node_id().value()), None),
+        };
+        Self {
+            name,
+            pid,
+            liveness,
+        }
+    }
+}
+
+/// What [`IoxEnv::remove_all`] removed.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct RemovalReport {
+    /// Dead nodes whose stale resources were removed.
+    pub dead_nodes: Vec<NodeInfo>,
+    /// Remaining files of the pipeline that were deleted.
+    pub files: Vec<PathBuf>,
+}
+
+/// Errors of the clean-up functions.
+#[derive(Debug, thiserror::Error)]
+pub enum CleanupError {
+    /// Nodes of the pipeline are still alive: stop their processes first.
+    #[error("pipeline {pipeline} still has live nodes: {}", names(.alive))]
+    StillAlive {
+        /// The pipeline.
+        pipeline: String,
+        /// Its live nodes.
+        alive: Vec<NodeInfo>,
+    },
+    /// A dead node's resources could not be removed.
+    #[error("removing the stale resources of dead node {node}: {detail}")]
+    StaleNode {
+        /// The node.
+        node: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+    /// Listing nodes failed.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    /// Deleting a file failed.
+    #[error("removing {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The error.
+        source: std::io::Error,
+    },
+}
+
+fn names(nodes: &[NodeInfo]) -> String {
+    nodes
+        .iter()
+        .map(|n| match n.pid {
+            Some(pid) => format!("{} (pid {pid})", n.name),
+            None => n.name.clone(),
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The iceoryx2 configuration and resources of one pipeline.
+#[derive(Debug, Clone)]
+pub struct IoxEnv {
+    pipeline: PipelineName,
+    config: Config,
+    signal_handling: SignalHandling,
+}
+
+impl IoxEnv {
+    /// Loads the base configuration, scopes it to `pipeline`, sets the log level and, for
+    /// [`SignalHandling::Surface`], installs iceoryx2's signal capture right away (so a
+    /// SIGTERM before the first wait is not lost).
+    pub fn new(pipeline: &PipelineName, options: &IoxOptions) -> Result<Self, TransportError> {
+        set_log_level_from_env_or(options.log_level);
+        let mut config = match &options.config_file {
+            Some(path) => load_config(path)?,
+            None => Config::default(),
+        };
+        let prefix = pipeline.iceoryx_prefix();
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
+            TransportError::Config(format!("prefix {prefix:?} is not a valid file name: {e:?}"))
+        })?;
+        if options.signal_handling == SignalHandling::Surface {
+            // Touching the handler installs it; a signal already pending is dropped, which
+            // cannot matter before the pipeline has started.
+            let _ = SignalHandler::termination_requested();
+        }
+        Ok(Self {
+            pipeline: pipeline.clone(),
+            config,
+            signal_handling: options.signal_handling,
+        })
+    }
+
+    /// The pipeline's name.
+    pub fn pipeline(&self) -> &PipelineName {
+        &self.pipeline
+    }
+
+    /// The pipeline's iceoryx2 configuration.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The signal handling chosen at construction.
+    pub fn signal_handling(&self) -> SignalHandling {
+        self.signal_handling
+    }
+
+    /// All iceoryx2 nodes of this pipeline, alive or dead.
+    pub fn nodes(&self) -> Result<Vec<NodeInfo>, TransportError> {
+        let mut nodes = Vec::new();
+        self.for_each_node(|state| nodes.push(NodeInfo::from_state(&state)))?;
+        Ok(nodes)
+    }
+
+    /// Removes the stale resources of every dead node of this pipeline; returns those nodes.
+    pub fn remove_dead_nodes(&self) -> Result<Vec<NodeInfo>, CleanupError> {
+        let mut dead = Vec::new();
+        self.for_each_node(|state| {
+            if let NodeState::Dead(view) = state {
+                let info = NodeInfo::from_state(&NodeState::Dead(view.clone()));
+                dead.push((info, view));
+            }
+        })?;
+        let mut removed = Vec::with_capacity(dead.len());
+        for (info, view) in dead {
+            view.try_remove_stale_resources()
+                .map_err(|e| CleanupError::StaleNode {
+                    node: info.name.clone(),
+                    detail: format!("{e:?}"),
+                })?;
+            removed.push(info);
+        }
+        Ok(removed)
+    }
+
+    /// Removes everything this pipeline left behind: the stale resources of its dead nodes,
+    /// then every remaining file with its prefix. Fails, removing nothing, while any of its
+    /// nodes is alive.
+    pub fn remove_all(&self) -> Result<RemovalReport, CleanupError> {
+        let alive: Vec<NodeInfo> = self
+            .nodes()?
+            .into_iter()
+            .filter(|n| n.liveness == NodeLiveness::Alive)
+            .collect();
+        if !alive.is_empty() {
+            return Err(CleanupError::StillAlive {
+                pipeline: self.pipeline.to_string(),
+                alive,
+            });
+        }
+        let dead_nodes = self.remove_dead_nodes()?;
+        let files = self.leftover_files();
+        for path in &files {
+            match std::fs::remove_file(path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(source) => {
+                    return Err(CleanupError::Io {
+                        path: path.clone(),
+                        source,
+                    })
+                }
+            }
+        }
+        Ok(RemovalReport { dead_nodes, files })
+    }
+
+    /// Every file of this pipeline under the iceoryx2 root directory and in [`SHM_DIR`].
+    pub fn leftover_files(&self) -> Vec<PathBuf> {
+        let prefix = self.pipeline.iceoryx_prefix();
+        let root = String::from_utf8_lossy(self.config.global.root_path().as_bytes()).into_owned();
+        let mut files = Vec::new();
+        collect_prefixed(Path::new(&root), &prefix, true, &mut files);
+        collect_prefixed(Path::new(SHM_DIR), &prefix, false, &mut files);
+        files.sort();
+        files
+    }
+
+    fn for_each_node(
+        &self,
+        mut f: impl FnMut(NodeState<ipc::Service>),
+    ) -> Result<(), TransportError> {
+        Node::<ipc::Service>::list(&self.config, |state| {
+            f(state);
+            CallbackProgression::Continue
+        })
+        .map_err(|e| TransportError::iceoryx("list nodes", self.pipeline.as_str(), e))
+    }
+}
+
+fn load_config(path: &Path) -> Result<Config, TransportError> {
+    let text = path.to_string_lossy();
+    let file = FilePath::new(text.as_bytes())
+        .map_err(|e| TransportError::Config(format!("{text}: not a valid path ({e:?})")))?;
+    Config::from_file(&file).map_err(|e| TransportError::Config(format!("{text}: {e:?}")))
+}
+
+/// Appends the files in `dir` (recursively if `recurse`) whose name starts with `prefix`.
+/// Unreadable directories are skipped: they hold nothing this pipeline could have made.
+fn collect_prefixed(dir: &Path, prefix: &str, recurse: bool, out: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let Ok(kind) = entry.file_type() else {
+            continue;
+        };
+        if kind.is_dir() {
+            if recurse {
+                collect_prefixed(&path, prefix, recurse, out);
+            }
+        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+            out.push(path);
+        }
+    }
+}

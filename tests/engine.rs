@@ -1,0 +1,160 @@
+//! Behaviour of the engine's parts against analytic answers: the simulator and the
+//! mechanization agree, the coning correction works, the alignment and the filter do
+//! what they claim on data with a known answer.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
+use sinscal::alignment::{AlignmentMethod, CoarseAlignment};
+use sinscal::attitude::{axis_rotation, quaternion_from_rotation_vector};
+use sinscal::config::Config;
+use sinscal::errors::{ParameterSet, SensorErrors};
+use sinscal::mechanization::{body_rotation_vector, Strapdown};
+use sinscal::units::{DEG, MICRO_G};
+
+fn config_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
+}
+
+fn perfect(name: &str) -> Config {
+    let mut config = Config::from_file(&config_path(name)).unwrap();
+    config.errors = ParameterSet::default();
+    config
+}
+
+/// An error-free, noise-free IMU on the full paper scheme with swing, started from the
+/// true attitude, must navigate with |v| < 1e-5 m/s throughout: the simulator and the
+/// mechanization agree.
+#[test]
+fn perfect_imu_navigates_the_swing_scheme_at_rest() {
+    let config = perfect("swing.toml");
+    let simulator = config.simulator().unwrap();
+    let truth_start = simulator.trajectory().state_at(0.0);
+    let truth_end = simulator.trajectory().state_at(simulator.trajectory().timeline.duration_s());
+    let q_bn = UnitQuaternion::from_matrix(&truth_start.c_bn);
+    let mut strapdown = Strapdown::new(config.earth(), q_bn, Vector3::zeros());
+    let mut worst_speed: f64 = 0.0;
+    for sample in simulator {
+        strapdown.update(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
+        worst_speed = worst_speed.max(strapdown.v_n().norm());
+    }
+    assert!(worst_speed < 1e-5, "worst |v| = {worst_speed:e} m/s");
+    let attitude_error = (strapdown.c_bn() * truth_end.c_bn.transpose() - Matrix3::identity()).amax();
+    assert!(attitude_error < 1e-7, "attitude error {attitude_error:e} rad");
+}
+
+/// Classical coning, `C_b^i(t) = Rz(W t) Rx(a) Rz(-W t)`, has the closed-form rate
+/// `w^b = W (C^T e_z - e_z) = W (-sin a sin Wt, sin a cos Wt, cos a - 1)`. Its increments
+/// integrate in closed form too; the two-sample coning correction must reproduce the
+/// attitude, and without it the error must be far larger.
+#[test]
+fn coning_correction_matches_closed_form() {
+    let cone_half_angle = 1.0 * DEG;
+    let w = std::f64::consts::TAU; // 1 Hz coning
+    let dt = 0.01;
+    let steps = 10_000;
+    let attitude = |t: f64| axis_rotation(2, w * t) * axis_rotation(0, cone_half_angle) * axis_rotation(2, -w * t);
+    let increment = |t0: f64, t1: f64| {
+        let s = cone_half_angle.sin();
+        Vector3::new(s * ((w * t1).cos() - (w * t0).cos()), s * ((w * t1).sin() - (w * t0).sin()), w * (cone_half_angle.cos() - 1.0) * (t1 - t0))
+    };
+    let run = |with_coning: bool| {
+        let mut q = UnitQuaternion::from_matrix(&attitude(0.0));
+        let mut previous = increment(-dt, 0.0);
+        for k in 0..steps {
+            let dtheta = increment(k as f64 * dt, (k + 1) as f64 * dt);
+            let phi = if with_coning { body_rotation_vector(&dtheta, &previous) } else { dtheta };
+            q = UnitQuaternion::new_normalize((q * quaternion_from_rotation_vector(&phi)).into_inner());
+            previous = dtheta;
+        }
+        (q.to_rotation_matrix().into_inner() * attitude(steps as f64 * dt).transpose() - Matrix3::identity()).amax()
+    };
+    let corrected = run(true);
+    let uncorrected = run(false);
+    // Measured: 5.0e-8 rad with, 6.3e-5 rad without, after 100 s of 1 Hz coning at 1 deg
+    // (far harsher than the 8 s swing). The residual is the algorithm's O((W dt)^2)-smaller
+    // drift; the uncorrected one is the classical coning drift.
+    assert!(corrected < 1e-7, "with coning correction: {corrected:e} rad");
+    assert!(uncorrected > 500.0 * corrected, "without: {uncorrected:e} rad, with: {corrected:e} rad");
+}
+
+/// Both coarse alignments on the perfect IMU's data, swing and static: the
+/// inertial-frame method works on both, the analytic one on the static base.
+#[test]
+fn coarse_alignment_finds_the_attitude_without_truth() {
+    for (name, method, tolerance_rad) in [
+        ("static.toml", AlignmentMethod::Analytic, 1e-6),
+        ("static.toml", AlignmentMethod::Inertial, 1e-5),
+        ("swing.toml", AlignmentMethod::Inertial, 1e-5),
+    ] {
+        let mut config = perfect(name);
+        config.base.heading_deg = 37.0;
+        let simulator = config.simulator().unwrap();
+        let window_s = simulator.trajectory().timeline.initial_dwell_s();
+        let truth = simulator.trajectory().state_at(window_s).c_bn;
+        let mut alignment = CoarseAlignment::new(method, config.earth(), window_s);
+        for sample in simulator {
+            if alignment.is_complete() {
+                break;
+            }
+            alignment.add(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
+        }
+        let c_bn = alignment.attitude().unwrap().to_rotation_matrix().into_inner();
+        let error = (c_bn * truth.transpose() - Matrix3::identity()).amax();
+        assert!(error < tolerance_rad, "{name} {method:?}: {error:e} rad");
+    }
+}
+
+/// The analytic method fails on a swing base, which is why the swing config uses the
+/// inertial-frame one.
+#[test]
+fn analytic_alignment_fails_on_a_swing_base() {
+    let config = perfect("swing.toml");
+    let simulator = config.simulator().unwrap();
+    let window_s = simulator.trajectory().timeline.initial_dwell_s();
+    let truth = simulator.trajectory().state_at(window_s).c_bn;
+    let mut alignment = CoarseAlignment::new(AlignmentMethod::Analytic, config.earth(), window_s);
+    for sample in simulator.take_while(|s| s.time_s <= window_s + 1e-9) {
+        alignment.add(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
+    }
+    let c_bn = alignment.attitude().unwrap().to_rotation_matrix().into_inner();
+    assert!((c_bn * truth.transpose() - Matrix3::identity()).amax() > 1e-3);
+}
+
+/// One pass of the filter on the short scheme, with a single injected accelerometer
+/// bias: it finds that bias and nothing else of note.
+#[test]
+fn filter_estimates_a_single_injected_bias() {
+    let mut config = Config::from_toml_str(
+        "scheme = \"schemes/short.toml\"\n[site]\nlatitude_deg = 34.0\n[navigation]\nalignment = \"analytic\"\n[calibration]\npasses = 1\n",
+        &config_path("inline.toml"),
+    )
+    .unwrap();
+    config.errors.accel_bias_ug = [0.0, 120.0, 0.0];
+    let raw: Vec<_> = config.simulator().unwrap().collect();
+    let mut calibration = sinscal::calibration::Calibration::from_config(&config).unwrap();
+    calibration.run_in_process(&raw).unwrap();
+    let estimate = calibration.estimate();
+    let bias = estimate.accel_bias_ug[1];
+    assert!((bias - 120.0).abs() < 0.5, "Ba_y = {bias} ug");
+    let others = SensorErrors::from_parameters(&ParameterSet { accel_bias_ug: [estimate.accel_bias_ug[0], 0.0, estimate.accel_bias_ug[2]], ..estimate });
+    assert!(others.accel_bias_m_per_s2.amax() < 0.5 * MICRO_G, "{estimate:?}");
+    assert!(others.gyro_bias_rad_per_s.amax() < 1e-3 * sinscal::units::DEG_PER_H, "{estimate:?}");
+}
+
+#[test]
+fn bad_configs_name_the_field() {
+    let path = config_path("inline.toml");
+    let cases = [
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 95.0\n", "site.latitude_deg"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\nflavour = 1\n", "flavour"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = \"north\"\n", "latitude_deg"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\n[noise]\narw_deg_per_sqrt_h = -1.0\n", "noise.arw_deg_per_sqrt_h"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\n[calibration]\npasses = 0\n", "calibration.passes"),
+        ("scheme = \"schemes/missing.toml\"\n[site]\nlatitude_deg = 30.0\n", "missing.toml"),
+    ];
+    for (text, field) in cases {
+        let message = Config::from_toml_str(text, &path).unwrap_err().to_string();
+        assert!(message.contains(field) && message.contains("inline.toml"), "{message}");
+    }
+}
