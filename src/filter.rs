@@ -55,7 +55,8 @@ const DV: usize = 3;
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
-type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
+/// The sensor-error coupling block `B` of `F` (6 x 27).
+pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 
 /// Initial 1-sigma of every state and the noise the filter assumes, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -112,6 +113,26 @@ impl FilterTuning {
         }
         Covariance::from_diagonal(&sigma.component_mul(&sigma))
     }
+}
+
+/// The coupling `B` of one sample, written out as a matrix (the filter itself only keeps
+/// running sums of it): rows phi `-C_b^n [I | w^T (x) I]` on Bg and dKg, rows dv
+/// `C_b^n [I | f^T (x) I | diag(f.^2)]` on Ba, dKa and Da.
+pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>) -> Coupling {
+    let mut b = Coupling::zeros();
+    for r in 0..3 {
+        for i in 0..3 {
+            let c = c_bn[(r, i)];
+            b[(r, BG + i)] = -c;
+            b[(DV + r, BA + i)] = c;
+            b[(DV + r, DA + i)] = c * f_b[i] * f_b[i];
+            for j in 0..3 {
+                b[(r, DKG + 3 * i + j)] = -c * w_ib_b[j];
+                b[(DV + r, DKA + 3 * i + j)] = c * f_b[j];
+            }
+        }
+    }
+    b
 }
 
 /// Running sums over the samples of one propagation block.
@@ -206,21 +227,9 @@ impl CalibrationFilter {
     pub fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64) {
         let block = &mut self.block;
         let tau = block.duration_s + 0.5 * dt;
-        let weights = [dt, dt * tau];
-        for (sum, weight) in [&mut block.b_dt, &mut block.b_dt_tau].into_iter().zip(weights) {
-            for r in 0..3 {
-                for i in 0..3 {
-                    let c = c_bn_mid[(r, i)] * weight;
-                    sum[(r, BG + i)] -= c;
-                    sum[(DV + r, BA + i)] += c;
-                    sum[(DV + r, DA + i)] += c * f_b[i] * f_b[i];
-                    for j in 0..3 {
-                        sum[(r, DKG + 3 * i + j)] -= c * w_ib_b[j];
-                        sum[(DV + r, DKA + 3 * i + j)] += c * f_b[j];
-                    }
-                }
-            }
-        }
+        let b = sensor_coupling(c_bn_mid, w_ib_b, f_b);
+        block.b_dt += b * dt;
+        block.b_dt_tau += b * (dt * tau);
         block.f_n_dt += c_bn_mid * f_b * dt;
         block.duration_s += dt;
     }
@@ -234,7 +243,7 @@ impl CalibrationFilter {
     ///
     /// `A = [[-[w_in x], D], [[f^n x], -[(2 w_ie + w_en) x] + [v x] D]]` with
     /// `D = d w_en / d v` (the Schuler coupling) and `w_in = w_ie + w_en`.
-    fn nav_dynamics(&self, v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
+    pub fn nav_dynamics(&self, v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
         let w_ie = self.earth.w_ie_n;
         let w_en = self.earth.w_en_n(v_n);
         let d = self.earth.d_w_en_d_v();
