@@ -9,6 +9,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
 use sinscal::report::CalibrationResult;
+use sinscal_services::stages::Silent;
 
 #[derive(Parser)]
 #[command(name = "sinscal", version, about = "Systematic calibration of an RLG strapdown INS")]
@@ -21,12 +22,15 @@ struct Cli {
 enum Transport {
     /// All stages chained in one loop in this process.
     InProcess,
+    /// One thread per stage, crossbeam channels between them.
+    Threads,
 }
 
 impl Transport {
     fn name(self) -> &'static str {
         match self {
             Transport::InProcess => "in-process",
+            Transport::Threads => "threads",
         }
     }
 }
@@ -63,8 +67,14 @@ fn calibrate(config_path: PathBuf, transport: Transport, passes: Option<u32>, js
     let dt_s = simulator.dt_s();
     let raw: Vec<_> = simulator.collect();
     let mut calibration = Calibration::from_config(&config)?;
+    let mut latency_ns = Default::default();
     match transport {
         Transport::InProcess => calibration.run_in_process(&raw).context("calibration pass failed")?,
+        Transport::Threads => {
+            let outcome = sinscal_services::threads::run(&raw, config.navigator_settings()?, calibration, &mut Silent)?;
+            latency_ns = sinscal_services::latency_summaries(&outcome.latency);
+            calibration = outcome.calibration;
+        }
     }
     let result = CalibrationResult {
         estimate: calibration.estimate(),
@@ -75,7 +85,7 @@ fn calibrate(config_path: PathBuf, transport: Transport, passes: Option<u32>, js
         data_seconds: raw.len() as f64 * dt_s,
         wall_seconds: started.elapsed().as_secs_f64(),
         transport: transport.name().to_string(),
-        latency_ns: Default::default(),
+        latency_ns,
     };
     println!("{}", result.table());
     if let Some(worst) = result.worst_relative_error_percent() {

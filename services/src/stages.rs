@@ -1,0 +1,236 @@
+//! The four stage loops, written once against the transport interface, so the same
+//! code runs in threads (crossbeam) and in processes (iceoryx2).
+//!
+//! Protocol on every feed-forward link, per pass `p`: `StartOfPass(p)`, the samples
+//! (sequence numbers from 0), `EndOfPass(p)`; after the last pass, `EndOfStream`. The
+//! only back edge, estimator -> compensator, carries the accumulated parameter set at
+//! each pass boundary; the compensator waits for it before it compensates pass `p > 0`.
+//! That wait is what makes the result independent of timing, and so bit-identical to
+//! the in-process loop.
+
+use std::time::{Duration, Instant};
+
+use anyhow::{anyhow, bail, Context, Result};
+use sinscal::calibration::Calibration;
+use sinscal::compensator::Compensator;
+use sinscal::errors::SensorErrors;
+use sinscal::messages::ImuSample;
+use sinscal::navigator::{Navigator, NavigatorSettings};
+use sinscal_pipeline::latency::LatencyRecorder;
+use sinscal_pipeline::stamps::Stamps;
+use sinscal_pipeline::topology::{Stage, STAGES};
+use sinscal_pipeline::transport::{Message, Receiver, Sender};
+use sinscal_pipeline::wire::{CompensatedMsg, Envelope, MessageKind, NavMsg, ParameterMsg, ParameterUpdate, RawImuMsg, WirePayload};
+
+/// How long a stage waits for its next message before it counts as hung: long enough
+/// for a pass boundary (the estimator folding and the compensator waiting), short enough
+/// to end a run whose upstream is stuck.
+pub const DEFAULT_IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+/// One wait of a receive loop; between waits the loop checks the idle timeout.
+const RECEIVE_SLICE: Duration = Duration::from_millis(200);
+
+/// Something the estimator reports while it runs.
+pub trait Progress {
+    /// `done` samples of `pass` have been filtered.
+    fn pass_progress(&mut self, pass: u32, done: u64);
+    /// `pass` has ended.
+    fn pass_done(&mut self, pass: u32);
+}
+
+/// No progress reporting.
+pub struct Silent;
+
+impl Progress for Silent {
+    fn pass_progress(&mut self, _pass: u32, _done: u64) {}
+    fn pass_done(&mut self, _pass: u32) {}
+}
+
+/// Waits for the next message on `rx`, up to `idle_timeout` in all.
+pub fn receive<M: Message, R: Receiver<M> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<M> {
+    let started = Instant::now();
+    loop {
+        if let Some(message) = rx.recv(RECEIVE_SLICE)? {
+            return Ok(message);
+        }
+        if started.elapsed() >= idle_timeout {
+            bail!("no message on link {:?} for {:?}: the upstream stage is hung", rx.link(), idle_timeout);
+        }
+    }
+}
+
+/// The kind of a received envelope, or an error naming the link.
+fn kind_of<T: WirePayload>(message: &Envelope<T>, link: &str) -> Result<MessageKind> {
+    let kind = message.kind().with_context(|| format!("on link {link:?}"))?;
+    if kind == MessageKind::Error {
+        bail!("upstream of link {link:?} failed (error code {})", message.error_code);
+    }
+    Ok(kind)
+}
+
+fn check_sample_order(link: &str, expected: u64, received: u64, pass: u32) -> Result<()> {
+    if expected != received {
+        bail!("link {link:?}, pass {pass}: sample {received} arrived where {expected} was due");
+    }
+    Ok(())
+}
+
+/// The source: publishes `raw` once per pass, `passes` times, then ends the stream.
+pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(raw: &[ImuSample], passes: u32, tx: &mut S) -> Result<()> {
+    for pass in 0..passes {
+        tx.send(&RawImuMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
+        for sample in raw {
+            tx.send(&RawImuMsg::sample(Stamps::new(sample.seq, pass), *sample))?;
+        }
+        tx.send(&RawImuMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
+    }
+    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
+    Ok(())
+}
+
+/// The compensator: applies the accumulated parameter set, replaced at each pass start.
+pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, idle_timeout: Duration) -> Result<()>
+where
+    R: Receiver<RawImuMsg> + ?Sized,
+    P: Receiver<ParameterMsg> + ?Sized,
+    S: Sender<CompensatedMsg> + ?Sized,
+{
+    let mut compensator = Compensator::new(SensorErrors::zero());
+    let mut expected_seq = 0;
+    loop {
+        let message = receive(rx, idle_timeout)?;
+        let pass = message.stamps.pass;
+        match kind_of(&message, rx.link())? {
+            MessageKind::StartOfPass => {
+                if pass > 0 {
+                    let update = receive(params, idle_timeout).context("waiting for the parameter update")?;
+                    kind_of(&update, params.link())?;
+                    if update.payload.pass != pass {
+                        bail!("parameter update for pass {} arrived at the start of pass {pass}", update.payload.pass);
+                    }
+                    compensator = Compensator::new(SensorErrors::from_state(&update.payload.state));
+                }
+                expected_seq = 0;
+                tx.send(&message)?;
+            }
+            MessageKind::Sample => {
+                check_sample_order(rx.link(), expected_seq, message.payload.seq, pass)?;
+                expected_seq += 1;
+                tx.send(&CompensatedMsg::sample(message.stamps, compensator.process(&message.payload)))?;
+            }
+            MessageKind::EndOfPass => tx.send(&message)?,
+            MessageKind::EndOfStream => {
+                tx.send(&message)?;
+                return Ok(());
+            }
+            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+        }
+    }
+}
+
+/// The navigator: re-aligns at each pass start, then navigates.
+pub fn run_navigator<R, S>(settings: NavigatorSettings, rx: &mut R, tx: &mut S, idle_timeout: Duration) -> Result<()>
+where
+    R: Receiver<CompensatedMsg> + ?Sized,
+    S: Sender<NavMsg> + ?Sized,
+{
+    let mut navigator = Navigator::new(settings);
+    loop {
+        let message = receive(rx, idle_timeout)?;
+        let pass = message.stamps.pass;
+        let control = |kind| NavMsg::control(kind, message.stamps);
+        match kind_of(&message, rx.link())? {
+            MessageKind::StartOfPass => {
+                navigator = Navigator::new(settings);
+                tx.send(&control(MessageKind::StartOfPass))?;
+            }
+            MessageKind::Sample => {
+                let nav = navigator.process(&message.payload).map_err(|e| anyhow!("pass {pass}, sample {}: {e}", message.payload.seq))?;
+                tx.send(&NavMsg::sample(message.stamps, nav))?;
+            }
+            MessageKind::EndOfPass => tx.send(&control(MessageKind::EndOfPass))?,
+            MessageKind::EndOfStream => {
+                tx.send(&control(MessageKind::EndOfStream))?;
+                return Ok(());
+            }
+            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+        }
+    }
+}
+
+/// What the estimator hands back at the end of the stream.
+pub struct EstimatorOutcome {
+    pub calibration: Calibration,
+    /// Samples per pass.
+    pub samples: u64,
+    /// Length of one pass's data, s.
+    pub data_seconds: f64,
+    pub latency: LatencyRecorder,
+}
+
+/// How many samples between progress reports.
+const PROGRESS_EVERY: u64 = 50_000;
+
+/// The estimator: filters each pass, folds it, and sends the accumulated parameter set
+/// back for the next pass. Every sample's stamps go into the latency recorder.
+pub fn run_estimator<R, S>(
+    mut calibration: Calibration,
+    rx: &mut R,
+    params: &mut S,
+    idle_timeout: Duration,
+    progress: &mut dyn Progress,
+) -> Result<EstimatorOutcome>
+where
+    R: Receiver<NavMsg> + ?Sized,
+    S: Sender<ParameterMsg> + ?Sized,
+{
+    let mut latency = LatencyRecorder::new(&STAGES)?;
+    let done_slot = Stage::Estimator.leave_slot();
+    let mut estimator = calibration.estimator();
+    let mut expected_seq = 0;
+    let mut samples = 0;
+    let mut data_seconds = 0.0;
+    loop {
+        let mut message = receive(rx, idle_timeout)?;
+        let pass = message.stamps.pass;
+        match kind_of(&message, rx.link())? {
+            MessageKind::StartOfPass => {
+                estimator = calibration.estimator();
+                expected_seq = 0;
+            }
+            MessageKind::Sample => {
+                check_sample_order(rx.link(), expected_seq, message.payload.seq, pass)?;
+                expected_seq += 1;
+                estimator.process(&message.payload);
+                data_seconds = message.payload.time_s;
+                if let Some(slot) = done_slot {
+                    message.stamps.stamp(slot);
+                }
+                latency.record(&message.stamps);
+                if expected_seq % PROGRESS_EVERY == 0 {
+                    progress.pass_progress(pass, expected_seq);
+                }
+            }
+            MessageKind::EndOfPass => {
+                samples = expected_seq;
+                let finished = std::mem::replace(&mut estimator, calibration.estimator());
+                calibration.end_pass(finished.finish());
+                progress.pass_done(pass);
+                if !calibration.is_done() {
+                    let update = ParameterUpdate {
+                        pass: pass + 1,
+                        state: calibration.accumulated().to_state(),
+                        ..ParameterUpdate::default()
+                    };
+                    params.send(&ParameterMsg::sample(Stamps::new(0, pass + 1), update))?;
+                }
+            }
+            MessageKind::EndOfStream => {
+                if !calibration.is_done() {
+                    bail!("the stream ended after {} of {} passes", calibration.passes_done(), calibration.passes());
+                }
+                return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency });
+            }
+            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+        }
+    }
+}
