@@ -1,1 +1,30 @@
-pub fn placeholder() {}
+//! Transport layer of the sinscal multi-process pipeline.
+//!
+//! The calibration pipeline runs as four stages, imu source -> compensator -> navigator ->
+//! estimator, with a parameter-update back edge estimator -> compensator used at pass
+//! boundaries (SPEC section 6). This crate carries messages between them:
+//!
+//! - [`stamps`]: per-message sequence number, pass and `CLOCK_MONOTONIC` time stamps;
+//! - [`wire`]: the fixed-size `#[repr(C)]` message types ([`wire::Envelope`] and its
+//!   payloads) and their iceoryx2 zero-copy marker;
+//! - [`names`]: pipeline names and the service names / file prefixes scoped by them;
+//! - [`transport`]: one [`transport::Sender`] / [`transport::Receiver`] interface over
+//!   iceoryx2 ([`transport::ipc`]), crossbeam ([`transport::threads`]) and a plain
+//!   in-process queue ([`transport::local`]);
+//! - [`iox`]: the pipeline's iceoryx2 configuration, nodes and resource clean-up;
+//! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
+//!   report and HdrHistogram interval logs;
+//! - [`supervisor`]: starting, watching and stopping the stage processes;
+//! - [`topology`]: the four stages and their links by name.
+
+pub mod error;
+pub mod iox;
+pub mod latency;
+pub mod names;
+pub mod stamps;
+pub mod supervisor;
+pub mod topology;
+pub mod transport;
+pub mod wire;
+
+pub use error::TransportError;
