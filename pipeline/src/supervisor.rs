@@ -73,7 +73,7 @@ impl Incident {
     /// Order in which simultaneous incidents are blamed: a child killed by a signal is more
     /// likely the cause than one that hung, and one that hung more than one that exited with
     /// an error (often the consequence of a dead neighbour).
-    fn blame_rank(&self) -> u8 {
+    pub fn blame_rank(&self) -> u8 {
         match self {
             Self::Died { signal: Some(_), .. } => 0,
             Self::Hung { .. } => 1,

@@ -1,7 +1,9 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod process;
 pub mod stages;
+pub mod supervise;
 pub mod threads;
 
 use std::collections::BTreeMap;

@@ -1,0 +1,17 @@
+//! `sinscal-compensator`: the compensator service of the sinscal pipeline, one process.
+
+use std::process::ExitCode;
+
+use clap::Parser;
+use sinscal_services::process::{main_for, Service, ServiceArgs};
+
+#[derive(Parser)]
+#[command(name = "sinscal-compensator", version, about = "The compensator stage of a sinscal pipeline")]
+struct Cli {
+    #[command(flatten)]
+    args: ServiceArgs,
+}
+
+fn main() -> ExitCode {
+    main_for(Service::Compensator, &Cli::parse().args)
+}
