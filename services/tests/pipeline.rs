@@ -1,0 +1,177 @@
+//! The multi-process pipeline end to end: same bits as the in-process loop, every sample
+//! counted, a killed service named and cleaned up after, two pipelines side by side.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use sinscal::report::CalibrationResult;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn sinscal() -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_sinscal"));
+    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
+    command
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sinscal-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn calibrate(config: &str, transport: &str, pipeline: Option<&str>, json: &Path) -> Output {
+    let mut command = sinscal();
+    command.args(["calibrate", "--config", config, "--transport", transport, "--json"]).arg(json);
+    if let Some(name) = pipeline {
+        command.args(["--pipeline", name]);
+    }
+    command.output().unwrap()
+}
+
+fn read_result(path: &Path) -> CalibrationResult {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Files a pipeline named `name` left under iceoryx2's directories.
+fn leftovers(name: &str) -> Vec<PathBuf> {
+    let prefix = format!("sinscal.{name}.");
+    ["/dev/shm", "/tmp/iceoryx2"]
+        .iter()
+        .flat_map(|dir| walk(Path::new(dir)))
+        .filter(|p| p.file_name().and_then(|f| f.to_str()).is_some_and(|f| f.starts_with(&prefix)))
+        .collect()
+}
+
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else { return Vec::new() };
+    entries
+        .flatten()
+        .flat_map(|e| {
+            let path = e.path();
+            if path.is_dir() { walk(&path) } else { vec![path] }
+        })
+        .collect()
+}
+
+/// Processes whose command line mentions `needle`.
+fn processes_mentioning(needle: &str) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else { return Vec::new() };
+    entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .map(|c| String::from_utf8_lossy(&c).replace('\0', " ").contains(needle))
+                .unwrap_or(false)
+        })
+        .collect()
+}
+
+#[test]
+fn iceoryx2_result_equals_in_process_bit_for_bit() {
+    let dir = scratch("equal");
+    let (iox, local) = (dir.join("iox.json"), dir.join("local.json"));
+    let out = calibrate("config/swing.toml", "iceoryx2", None, &iox);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = calibrate("config/swing.toml", "in-process", None, &local);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let (iox, local) = (read_result(&iox), read_result(&local));
+    assert_eq!(iox.estimate, local.estimate);
+    assert_eq!(iox.sigma, local.sigma);
+    assert_eq!(iox.passes, local.passes);
+    assert_eq!(iox.transport, "iceoryx2");
+    // Every latency series counts every sample of every pass.
+    let expected = iox.samples * iox.passes.len() as u64;
+    for key in ["hop:imu->compensator", "hop:compensator->navigator", "hop:navigator->estimator", "stage:compensator", "stage:navigator", "stage:estimator", "end_to_end"] {
+        let series = iox.latency_ns.get(key).unwrap_or_else(|| panic!("no series {key}"));
+        assert_eq!(series.count, expected, "{key}");
+        assert!(series.p50 <= series.p99 && series.p99 <= series.p999 && series.p999 <= series.max, "{key}: {series:?}");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn threads_result_equals_in_process_bit_for_bit() {
+    let dir = scratch("threads");
+    let (threads, local) = (dir.join("threads.json"), dir.join("local.json"));
+    assert!(calibrate("config/short.toml", "threads", None, &threads).status.success());
+    assert!(calibrate("config/short.toml", "in-process", None, &local).status.success());
+    let (threads, local) = (read_result(&threads), read_result(&local));
+    assert_eq!(threads.estimate, local.estimate);
+    assert_eq!(threads.latency_ns["end_to_end"].count, threads.samples * 2);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_killed_estimator_is_named_and_cleaned_up() {
+    let name = format!("kill-{}", std::process::id());
+    let dir = scratch("kill");
+    let mut supervisor = sinscal()
+        .args(["calibrate", "--config", "config/swing.toml", "--pipeline", &name, "--json"])
+        .arg(dir.join("never.json"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the estimator runs and has had time to connect, then SIGKILL it.
+    let started = Instant::now();
+    let estimator = loop {
+        let found: Vec<u32> = processes_mentioning(&name).into_iter().filter(|pid| {
+            std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == "sinscal-estimat")
+        }).collect();
+        if let Some(pid) = found.first() {
+            break *pid;
+        }
+        assert!(started.elapsed() < Duration::from_secs(20), "the estimator never started");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    let killed_at = Instant::now();
+    // SAFETY: kill(2) on a pid this test found; no memory is involved.
+    assert_eq!(unsafe { libc::kill(estimator as i32, libc::SIGKILL) }, 0);
+    let output = supervisor.wait_with_output().unwrap();
+    let took = killed_at.elapsed();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "the supervisor exited 0 after a service was killed");
+    assert!(stderr.contains("sinscal-estimator") && stderr.contains("SIGKILL"), "stderr: {stderr}");
+    assert!(took < Duration::from_secs(10), "took {took:?} to notice");
+    assert!(processes_mentioning(&name).is_empty(), "services still running: {:?}", processes_mentioning(&name));
+    assert!(leftovers(&name).is_empty(), "stale resources: {:?}", leftovers(&name));
+    // The next run with the same name works without manual clean-up.
+    let out = calibrate("config/short.toml", "iceoryx2", Some(&name), &dir.join("again.json"));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(leftovers(&name).is_empty());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn two_pipelines_run_side_by_side() {
+    let dir = scratch("two");
+    let local = dir.join("local.json");
+    assert!(calibrate("config/short.toml", "in-process", None, &local).status.success());
+    let expected = read_result(&local);
+    let names = [format!("side-a-{}", std::process::id()), format!("side-b-{}", std::process::id())];
+    let runs: Vec<_> = names
+        .iter()
+        .map(|name| {
+            sinscal()
+                .args(["calibrate", "--config", "config/short.toml", "--pipeline", name, "--json"])
+                .arg(dir.join(format!("{name}.json")))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    for (name, run) in names.iter().zip(runs) {
+        let output = run.wait_with_output().unwrap();
+        assert!(output.status.success(), "{name}: {}", String::from_utf8_lossy(&output.stderr));
+        assert_eq!(read_result(&dir.join(format!("{name}.json"))).estimate, expected.estimate, "{name}");
+        assert!(leftovers(name).is_empty(), "{name}: {:?}", leftovers(name));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
