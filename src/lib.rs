@@ -27,6 +27,7 @@ pub mod filter;
 pub mod mechanization;
 pub mod messages;
 pub mod navigator;
+pub mod recording;
 pub mod report;
 pub mod scheme;
 pub mod simulator;

@@ -37,6 +37,9 @@ pub struct CalibrationResult {
     /// Latency series keyed `hop:<from>-><to>`, `stage:<name>`, `end_to_end`.
     #[serde(default)]
     pub latency_ns: BTreeMap<String, LatencySummary>,
+    /// Paced runs: samples whose end-to-end latency exceeded one sample period.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub late_samples: Option<u64>,
 }
 
 /// Relative error of `estimate` against `truth`, percent.

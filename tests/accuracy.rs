@@ -23,6 +23,7 @@ fn calibrate(config: &Config) -> CalibrationResult {
         wall_seconds: 0.0,
         transport: "in-process".into(),
         latency_ns: Default::default(),
+        late_samples: None,
     }
 }
 

@@ -17,7 +17,12 @@ use sinscal_pipeline::topology::{Link, Stage};
 use sinscal_pipeline::transport::ipc::IpcContext;
 use sinscal_pipeline::transport::WaitMode;
 
-use crate::stages::{run_compensator, run_estimator, run_navigator, run_source, Progress, DEFAULT_IDLE_TIMEOUT};
+use std::time::Duration;
+
+use sinscal_pipeline::transport::Sender;
+use sinscal_pipeline::wire::RawImuMsg;
+
+use crate::stages::{baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -26,6 +31,8 @@ pub enum Service {
     Compensator,
     Navigator,
     Estimator,
+    /// A bare receiver of the source's samples: the baseline hop of latency runs.
+    Baseline,
 }
 
 impl Service {
@@ -39,16 +46,18 @@ impl Service {
             Service::Compensator => "sinscal-compensator",
             Service::Navigator => "sinscal-navigator",
             Service::Estimator => "sinscal-estimator",
+            Service::Baseline => "sinscal-baseline",
         }
     }
 
-    /// The pipeline stage it hosts.
-    pub fn stage(self) -> Stage {
+    /// The iceoryx2 node name.
+    pub fn node_name(self) -> &'static str {
         match self {
-            Service::ImuSim => Stage::Imu,
-            Service::Compensator => Stage::Compensator,
-            Service::Navigator => Stage::Navigator,
-            Service::Estimator => Stage::Estimator,
+            Service::ImuSim => Stage::Imu.name(),
+            Service::Compensator => Stage::Compensator.name(),
+            Service::Navigator => Stage::Navigator.name(),
+            Service::Estimator => Stage::Estimator.name(),
+            Service::Baseline => BASELINE_STAGES[1],
         }
     }
 
@@ -59,7 +68,62 @@ impl Service {
             Service::Compensator => "compensator",
             Service::Navigator => "navigator",
             Service::Estimator => "estimator",
+            Service::Baseline => "baseline",
         }
+    }
+}
+
+/// Settings that override the config file, the same for every service of a pipeline.
+#[derive(Args, Clone, Debug, Default)]
+pub struct ConfigOverrides {
+    /// Number of passes (overrides the config).
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// Sample rate of the simulated IMU, Hz (overrides the config).
+    #[arg(long)]
+    pub sample_rate_hz: Option<f64>,
+    /// Alignment window, s (overrides the config).
+    #[arg(long)]
+    pub align_seconds: Option<f64>,
+}
+
+impl ConfigOverrides {
+    /// Load `path` and apply the overrides, checking each.
+    pub fn load(&self, path: &std::path::Path) -> Result<Config> {
+        let mut config = Config::from_file(path)?;
+        if let Some(passes) = self.passes {
+            if !(1..=50).contains(&passes) {
+                bail!("--passes {passes}: must be in [1, 50]");
+            }
+            config.calibration.passes = passes;
+        }
+        if let Some(rate) = self.sample_rate_hz {
+            if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+                bail!("--sample-rate-hz {rate}: must be in [1, 100000]");
+            }
+            config.sample_rate_hz = rate;
+        }
+        if let Some(seconds) = self.align_seconds {
+            if !(seconds.is_finite() && seconds > 0.0) {
+                bail!("--align-seconds {seconds}: must be > 0");
+            }
+            config.navigation.align_seconds = Some(seconds);
+        }
+        Ok(config)
+    }
+
+    /// The same overrides as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        let mut push = |flag: &str, value: Option<String>| {
+            if let Some(value) = value {
+                args.extend([flag.to_string(), value]);
+            }
+        };
+        push("--passes", self.passes.map(|v| v.to_string()));
+        push("--sample-rate-hz", self.sample_rate_hz.map(|v| v.to_string()));
+        push("--align-seconds", self.align_seconds.map(|v| v.to_string()));
+        args
     }
 }
 
@@ -72,9 +136,20 @@ pub struct ServiceArgs {
     /// Run configuration (TOML).
     #[arg(long, default_value = "config/swing.toml")]
     pub config: PathBuf,
-    /// Number of passes (overrides the config; source and estimator must agree).
+    #[command(flatten)]
+    pub overrides: ConfigOverrides,
+    /// Source: publish only the first N samples of the scheme.
     #[arg(long)]
-    pub passes: Option<u32>,
+    pub max_samples: Option<u64>,
+    /// Source: pace the samples in real time at this rate, Hz (default: as fast as possible).
+    #[arg(long)]
+    pub pace_hz: Option<f64>,
+    /// Source: also publish every sample on the bare baseline link.
+    #[arg(long)]
+    pub baseline: bool,
+    /// Estimator: count samples whose end-to-end latency exceeds this, us.
+    #[arg(long)]
+    pub late_threshold_us: Option<f64>,
     /// Busy-poll for messages instead of sleeping on iceoryx2 events (latency runs).
     #[arg(long)]
     pub spin: bool,
@@ -117,32 +192,52 @@ impl Progress for FileProgress {
     }
 }
 
-fn load_config(args: &ServiceArgs) -> Result<Config> {
-    let mut config = Config::from_file(&args.config)?;
-    if let Some(passes) = args.passes {
-        if !(1..=50).contains(&passes) {
-            bail!("--passes {passes}: must be in [1, 50]");
-        }
-        config.calibration.passes = passes;
-    }
-    Ok(config)
+/// Link name of the baseline hop.
+pub const BASELINE_LINK: &str = "baseline";
+
+/// What the baseline service writes: its hop latency and the count of samples.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct BaselineResult {
+    pub hop: sinscal::report::LatencySummary,
 }
 
 /// Run one service to the end of the stream.
 pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
     set_process_name(service.process_name());
-    let config = load_config(args).with_context(|| format!("{}: configuration", service.process_name()))?;
+    let config = args.overrides.load(&args.config).with_context(|| format!("{}: configuration", service.process_name()))?;
     let pipeline = PipelineName::new(&args.pipeline).context("--pipeline")?;
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
-    let ctx = IpcContext::new(&env, service.stage().name())?;
+    let ctx = IpcContext::new(&env, service.node_name())?;
     let wait = if args.spin { WaitMode::Spin } else { WaitMode::Event };
     let receiver = |link: Link| link.receiver_options().wait(wait);
     let passes = config.calibration.passes;
     match service {
         Service::ImuSim => {
-            let raw: Vec<_> = config.simulator()?.collect();
+            let limit = args.max_samples.unwrap_or(u64::MAX) as usize;
+            let raw: Vec<_> = config.simulator()?.take(limit).collect();
+            let pacing = match args.pace_hz {
+                Some(rate_hz) if rate_hz.is_finite() && rate_hz > 0.0 => Pacing::RealTime { rate_hz },
+                Some(rate_hz) => bail!("--pace-hz {rate_hz}: must be > 0"),
+                None => Pacing::AsFastAsPossible,
+            };
             let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
-            run_source(&raw, passes, &mut tx)
+            let mut baseline = match args.baseline {
+                true => Some(ctx.sender::<RawImuMsg>(BASELINE_LINK, Link::Raw.sender_options().peer(BASELINE_STAGES[1]))?),
+                false => None,
+            };
+            run_source(&raw, passes, pacing, &mut tx, baseline.as_mut().map(|b| b as &mut dyn Sender<RawImuMsg>))
+        }
+        Service::Baseline => {
+            let options = Link::Raw.receiver_options().wait(wait);
+            let mut rx = ctx.receiver::<RawImuMsg>(BASELINE_LINK, options)?;
+            let latency = run_baseline(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
+            let hop = baseline_hop(&latency);
+            let text = serde_json::to_string_pretty(&BaselineResult { hop })?;
+            match &args.result {
+                Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
+                None => println!("{text}"),
+            }
+            Ok(())
         }
         Service::Compensator => {
             // Receivers first, then senders: a sender waits for its receivers to connect.
@@ -164,7 +259,8 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
                 None => Box::new(crate::stages::Silent),
             };
-            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, progress.as_mut())?;
+            let late_threshold = args.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
+            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, progress.as_mut())?;
             if let Some(path) = &args.hlog {
                 let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
                 outcome.latency.write_interval_log(&mut file)?;
@@ -180,6 +276,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 wall_seconds: 0.0,
                 transport: "iceoryx2".into(),
                 latency_ns: crate::latency_summaries(&outcome.latency),
+                late_samples: late_threshold.map(|_| outcome.late_samples),
             };
             let text = serde_json::to_string_pretty(&result)?;
             match &args.result {

@@ -74,17 +74,79 @@ fn check_sample_order(link: &str, expected: u64, received: u64, pass: u32) -> Re
     Ok(())
 }
 
-/// The source: publishes `raw` once per pass, `passes` times, then ends the stream.
-pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(raw: &[ImuSample], passes: u32, tx: &mut S) -> Result<()> {
-    for pass in 0..passes {
-        tx.send(&RawImuMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
-        for sample in raw {
-            tx.send(&RawImuMsg::sample(Stamps::new(sample.seq, pass), *sample))?;
+/// How the source paces its samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pacing {
+    /// As fast as the pipeline takes them (batch mode; the links block, never drop).
+    AsFastAsPossible,
+    /// Sample k of a pass leaves at `k / rate_hz` after the pass started, as a live IMU
+    /// would deliver it.
+    RealTime { rate_hz: f64 },
+}
+
+impl Pacing {
+    fn wait_for(self, pass_start: Instant, index: u64) {
+        if let Pacing::RealTime { rate_hz } = self {
+            let due = pass_start + Duration::from_secs_f64(index as f64 / rate_hz);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
         }
-        tx.send(&RawImuMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
     }
-    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
+}
+
+/// The source: publishes `raw` once per pass, `passes` times, then ends the stream.
+/// Each sample also goes to `baseline`, if given: a bare hop with the same payload and
+/// wake-up method, measured in the same run to show what the pipeline adds.
+pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
+    raw: &[ImuSample],
+    passes: u32,
+    pacing: Pacing,
+    tx: &mut S,
+    mut baseline: Option<&mut dyn Sender<RawImuMsg>>,
+) -> Result<()> {
+    let mut send = |message: RawImuMsg| -> Result<()> {
+        tx.send(&message)?;
+        if let Some(baseline) = baseline.as_deref_mut() {
+            baseline.send(&message)?;
+        }
+        Ok(())
+    };
+    for pass in 0..passes {
+        send(RawImuMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
+        let pass_start = Instant::now();
+        for (index, sample) in raw.iter().enumerate() {
+            pacing.wait_for(pass_start, index as u64);
+            send(RawImuMsg::sample(Stamps::new(sample.seq, pass), *sample))?;
+        }
+        send(RawImuMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
+    }
+    send(RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
     Ok(())
+}
+
+/// Stage names of the baseline hop's latency recorder.
+pub const BASELINE_STAGES: [&str; 2] = ["imu", "baseline"];
+
+/// The baseline hop's latency from its recorder.
+pub fn baseline_hop(latency: &LatencyRecorder) -> sinscal::report::LatencySummary {
+    let key = format!("hop:{}->{}", BASELINE_STAGES[0], BASELINE_STAGES[1]);
+    crate::latency_summaries(latency).remove(&key).unwrap_or_default()
+}
+
+/// The baseline receiver: takes every message off its link, does no work, and records
+/// the hop latency (the link stamps the arrival).
+pub fn run_baseline<R: Receiver<RawImuMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<LatencyRecorder> {
+    let mut latency = LatencyRecorder::new(&BASELINE_STAGES)?;
+    loop {
+        let message = receive(rx, idle_timeout)?;
+        match kind_of(&message, rx.link())? {
+            MessageKind::Sample => latency.record(&message.stamps),
+            MessageKind::EndOfStream => return Ok(latency),
+            _ => {}
+        }
+    }
 }
 
 /// The compensator: applies the accumulated parameter set, replaced at each pass start.
@@ -165,18 +227,22 @@ pub struct EstimatorOutcome {
     /// Length of one pass's data, s.
     pub data_seconds: f64,
     pub latency: LatencyRecorder,
+    /// Samples whose end-to-end latency exceeded the late threshold.
+    pub late_samples: u64,
 }
 
 /// How many samples between progress reports.
 const PROGRESS_EVERY: u64 = 50_000;
 
 /// The estimator: filters each pass, folds it, and sends the accumulated parameter set
-/// back for the next pass. Every sample's stamps go into the latency recorder.
+/// back for the next pass. Every sample's stamps go into the latency recorder; a sample
+/// whose end-to-end latency exceeds `late_threshold` (when given) counts as late.
 pub fn run_estimator<R, S>(
     mut calibration: Calibration,
     rx: &mut R,
     params: &mut S,
     idle_timeout: Duration,
+    late_threshold: Option<Duration>,
     progress: &mut dyn Progress,
 ) -> Result<EstimatorOutcome>
 where
@@ -185,6 +251,9 @@ where
 {
     let mut latency = LatencyRecorder::new(&STAGES)?;
     let done_slot = Stage::Estimator.leave_slot();
+    let published_slot = Stage::Imu.leave_slot();
+    let late_threshold_ns = late_threshold.map(|t| t.as_nanos() as u64);
+    let mut late_samples = 0;
     let mut estimator = calibration.estimator();
     let mut expected_seq = 0;
     let mut samples = 0;
@@ -206,6 +275,9 @@ where
                     message.stamps.stamp(slot);
                 }
                 latency.record(&message.stamps);
+                if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
+                    late_samples += u64::from(message.stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                }
                 if expected_seq % PROGRESS_EVERY == 0 {
                     progress.pass_progress(pass, expected_seq);
                 }
@@ -228,7 +300,7 @@ where
                 if !calibration.is_done() {
                     bail!("the stream ended after {} of {} passes", calibration.passes_done(), calibration.passes());
                 }
-                return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency });
+                return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency, late_samples });
             }
             MessageKind::Error => unreachable!("kind_of turns errors into Err"),
         }

@@ -20,7 +20,7 @@ use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::supervisor::Supervisor;
 
-use crate::process::Service;
+use crate::process::{BaselineResult, ConfigOverrides, Service};
 
 /// A service that reports no progress for this long counts as hung.
 pub const HANG_TIMEOUT: Duration = Duration::from_secs(30);
@@ -29,6 +29,7 @@ pub const STOP_GRACE: Duration = Duration::from_secs(2);
 /// Files of the run directory the estimator writes.
 const RESULT_FILE: &str = "result.json";
 const PROGRESS_FILE: &str = "progress";
+const BASELINE_FILE: &str = "baseline.json";
 /// How often the supervisor looks at its children.
 const POLL_INTERVAL: Duration = Duration::from_millis(20);
 
@@ -52,10 +53,21 @@ fn catch_interrupts() {
 #[derive(Clone, Debug)]
 pub struct PipelineRun {
     pub config: PathBuf,
+    /// Overrides of the config, passed to every service.
+    pub overrides: ConfigOverrides,
+    /// Passes the source publishes (the config's, or the override).
     pub passes: u32,
     /// Pipeline name; `None`: unique to this run.
     pub pipeline: Option<String>,
     pub spin: bool,
+    /// Publish only the first N samples.
+    pub max_samples: Option<u64>,
+    /// Pace the source in real time at this rate.
+    pub pace_hz: Option<f64>,
+    /// Run the baseline hop beside the pipeline.
+    pub baseline: bool,
+    /// Count samples later than this end to end, us.
+    pub late_threshold_us: Option<f64>,
     /// Write the HdrHistogram interval log here.
     pub hlog: Option<PathBuf>,
     /// Show a progress bar (on a terminal).
@@ -85,7 +97,8 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     let mut command = Command::new(exe);
     std::os::unix::process::CommandExt::arg0(&mut command, service.process_name());
     command
-        .args(["service", service.arg(), "--pipeline", pipeline.as_str(), "--passes", &run.passes.to_string()])
+        .args(["service", service.arg(), "--pipeline", pipeline.as_str()])
+        .args(run.overrides.to_args())
         .arg("--config")
         .arg(&run.config)
         .stdin(Stdio::null())
@@ -93,13 +106,46 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     if run.spin {
         command.arg("--spin");
     }
-    if service == Service::Estimator {
-        command.arg("--result").arg(directory.join(RESULT_FILE)).arg("--progress").arg(directory.join(PROGRESS_FILE));
-        if let Some(hlog) = &run.hlog {
-            command.arg("--hlog").arg(hlog);
+    match service {
+        Service::ImuSim => {
+            if let Some(n) = run.max_samples {
+                command.args(["--max-samples", &n.to_string()]);
+            }
+            if let Some(rate) = run.pace_hz {
+                command.args(["--pace-hz", &rate.to_string()]);
+            }
+            if run.baseline {
+                command.arg("--baseline");
+            }
         }
+        Service::Estimator => {
+            command.arg("--result").arg(directory.join(RESULT_FILE)).arg("--progress").arg(directory.join(PROGRESS_FILE));
+            if let Some(hlog) = &run.hlog {
+                command.arg("--hlog").arg(hlog);
+            }
+            if let Some(us) = run.late_threshold_us {
+                command.args(["--late-threshold-us", &us.to_string()]);
+            }
+        }
+        Service::Baseline => {
+            command.arg("--result").arg(directory.join(BASELINE_FILE));
+        }
+        Service::Compensator | Service::Navigator => {}
     }
     command
+}
+
+/// What a pipeline run produced.
+pub struct PipelineOutcome {
+    /// The estimator's result (`wall_seconds` and `truth` left for the caller).
+    pub result: CalibrationResult,
+    /// The baseline hop, when it ran.
+    pub baseline: Option<BaselineResult>,
+}
+
+fn read_json<T: serde::de::DeserializeOwned>(path: &Path, who: &str) -> Result<T> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("the {who} wrote no result to {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not a {who} result", path.display()))
 }
 
 fn progress_bar(run: &PipelineRun) -> ProgressBar {
@@ -112,8 +158,8 @@ fn progress_bar(run: &PipelineRun) -> ProgressBar {
     bar
 }
 
-/// Run the pipeline to its result (`wall_seconds` and `truth` left for the caller).
-pub fn run(run: &PipelineRun) -> Result<CalibrationResult> {
+/// Run the pipeline to its result.
+pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     catch_interrupts();
     let pipeline = match &run.pipeline {
         Some(name) => PipelineName::new(name).context("--pipeline")?,
@@ -128,7 +174,8 @@ pub fn run(run: &PipelineRun) -> Result<CalibrationResult> {
     let exe = std::env::current_exe().context("cannot find this executable to start the services")?;
 
     let mut supervisor = Supervisor::new().grace(STOP_GRACE).poll_interval(POLL_INTERVAL);
-    for service in Service::ALL {
+    let baseline = run.baseline.then_some(Service::Baseline);
+    for service in Service::ALL.into_iter().chain(baseline) {
         let mut command = service_command(&exe, service, run, &pipeline, &directory.0);
         supervisor.spawn(service.process_name(), &mut command)?;
     }
@@ -147,8 +194,12 @@ pub fn run(run: &PipelineRun) -> Result<CalibrationResult> {
         };
         return Err(error.context(format!("pipeline {pipeline} failed; every service stopped{cleaned}")));
     }
-    let text = std::fs::read_to_string(&result_path).with_context(|| format!("the estimator wrote no result to {}", result_path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("{}: not a calibration result", result_path.display()))
+    let result = read_json(&result_path, "estimator")?;
+    let baseline = match run.baseline {
+        true => Some(read_json(&directory.0.join(BASELINE_FILE), "baseline")?),
+        false => None,
+    };
+    Ok(PipelineOutcome { result, baseline })
 }
 
 /// Watch the children until all ended cleanly, one failed, or an interrupt arrived.

@@ -2,16 +2,19 @@
 //! crossbeam bounded channels behind the same transport interface as iceoryx2.
 
 use std::thread;
+use std::time::Duration;
 
 use anyhow::{anyhow, Context, Result};
 use sinscal::calibration::Calibration;
 use sinscal::messages::ImuSample;
 use sinscal::navigator::NavigatorSettings;
+use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSender};
-use sinscal_pipeline::transport::Message;
+use sinscal_pipeline::transport::{Message, Sender};
+use sinscal_pipeline::wire::RawImuMsg;
 
-use crate::stages::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Progress, DEFAULT_IDLE_TIMEOUT};
+use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
 /// Messages a feed-forward link holds before its sender blocks.
 pub const LINK_CAPACITY: usize = 1024;
@@ -20,28 +23,62 @@ fn link<T: Message>(link: Link, capacity: usize) -> (ChannelSender<T>, ChannelRe
     channel(link.name(), capacity, link.sender_options(), link.receiver_options())
 }
 
-/// Run a whole calibration with one thread per stage.
-pub fn run(raw: &[ImuSample], navigator: NavigatorSettings, calibration: Calibration, progress: &mut dyn Progress) -> Result<EstimatorOutcome> {
+/// How a threads run is driven.
+#[derive(Clone, Copy, Debug)]
+pub struct ThreadsOptions {
+    pub pacing: Pacing,
+    /// Run a bare baseline hop (a fifth thread) beside the pipeline.
+    pub baseline: bool,
+    /// Count samples later than this end to end.
+    pub late_threshold: Option<Duration>,
+}
+
+impl Default for ThreadsOptions {
+    fn default() -> Self {
+        ThreadsOptions { pacing: Pacing::AsFastAsPossible, baseline: false, late_threshold: None }
+    }
+}
+
+/// Run a whole calibration with one thread per stage; with the baseline's recorder if asked.
+pub fn run(
+    raw: &[ImuSample],
+    navigator: NavigatorSettings,
+    calibration: Calibration,
+    options: ThreadsOptions,
+    progress: &mut dyn Progress,
+) -> Result<(EstimatorOutcome, Option<LatencyRecorder>)> {
     let passes = calibration.passes();
     let (mut raw_tx, mut raw_rx) = link(Link::Raw, LINK_CAPACITY);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
     let (mut nav_tx, mut nav_rx) = link(Link::Nav, LINK_CAPACITY);
     let (mut params_tx, mut params_rx) = link(Link::Params, 2);
+    let (mut baseline_tx, mut baseline_rx) =
+        channel::<RawImuMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
-        let source = thread::Builder::new()
-            .name("imu".into())
-            .spawn_scoped(scope, move || run_source(raw, passes, &mut raw_tx))?;
+        let baseline = options
+            .baseline
+            .then(|| thread::Builder::new().name("baseline".into()).spawn_scoped(scope, move || run_baseline(&mut baseline_rx, DEFAULT_IDLE_TIMEOUT)))
+            .transpose()?;
+        let with_baseline = baseline.is_some();
+        let source = thread::Builder::new().name("imu".into()).spawn_scoped(scope, move || {
+            let baseline_sender = with_baseline.then_some(&mut baseline_tx as &mut dyn Sender<RawImuMsg>);
+            run_source(raw, passes, options.pacing, &mut raw_tx, baseline_sender)
+        })?;
         let compensator = thread::Builder::new()
             .name("compensator".into())
             .spawn_scoped(scope, move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, DEFAULT_IDLE_TIMEOUT))?;
         let navigator = thread::Builder::new()
             .name("navigator".into())
             .spawn_scoped(scope, move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
-        let outcome = run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, progress);
+        let outcome = run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress);
         // Report the first stage that failed, upstream first: its failure explains the rest.
         for (name, handle) in [("imu", source), ("compensator", compensator), ("navigator", navigator)] {
             handle.join().map_err(|_| anyhow!("stage {name} panicked"))?.with_context(|| format!("stage {name} failed"))?;
         }
-        outcome.context("stage estimator failed")
+        let baseline = match baseline {
+            Some(handle) => Some(handle.join().map_err(|_| anyhow!("the baseline thread panicked"))?.context("baseline hop failed")?),
+            None => None,
+        };
+        Ok((outcome.context("stage estimator failed")?, baseline))
     })
 }

@@ -110,7 +110,7 @@ fn threads_result_equals_in_process_bit_for_bit() {
 fn a_killed_estimator_is_named_and_cleaned_up() {
     let name = format!("kill-{}", std::process::id());
     let dir = scratch("kill");
-    let mut supervisor = sinscal()
+    let supervisor = sinscal()
         .args(["calibrate", "--config", "config/swing.toml", "--pipeline", &name, "--json"])
         .arg(dir.join("never.json"))
         .stdout(Stdio::null())

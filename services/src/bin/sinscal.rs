@@ -11,8 +11,9 @@ use clap::{Parser, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
 use sinscal::report::CalibrationResult;
-use sinscal_services::process::{Service, ServiceArgs};
-use sinscal_services::stages::Silent;
+use sinscal_services::process::{ConfigOverrides, Service, ServiceArgs};
+use sinscal_services::stages::{Pacing, Silent};
+use sinscal_services::threads::ThreadsOptions;
 use sinscal_services::supervise::{self, PipelineRun};
 
 #[derive(Parser)]
@@ -68,6 +69,31 @@ enum Command {
         #[arg(long)]
         hlog: Option<PathBuf>,
     },
+    /// Run the pipeline paced in real time and report per-hop, per-stage and end-to-end
+    /// latency, with a bare baseline hop measured in the same run.
+    Latency {
+        /// Sample rate, Hz: the source publishes one sample per period.
+        #[arg(long, default_value_t = 100.0)]
+        rate_hz: f64,
+        /// Length of the run, s.
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+        /// How the stages exchange samples (iceoryx2 or threads).
+        #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
+        transport: Transport,
+        /// Run configuration (TOML); its sample rate is replaced by --rate-hz.
+        #[arg(long, default_value = "config/swing.toml")]
+        config: PathBuf,
+        /// Write the latency result (JSON) here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// Write the HdrHistogram interval log here.
+        #[arg(long)]
+        hlog: Option<PathBuf>,
+        /// iceoryx2: busy-poll instead of sleeping on events.
+        #[arg(long)]
+        spin: bool,
+    },
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -100,15 +126,22 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
             let samples_per_pass = config.simulator()?.sample_count();
+            let overrides = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() };
             supervise::run(&PipelineRun {
                 config: args.config.clone(),
+                overrides,
                 passes: config.calibration.passes,
                 pipeline: args.pipeline,
                 spin: args.spin,
+                max_samples: None,
+                pace_hz: None,
+                baseline: false,
+                late_threshold_us: None,
                 hlog: args.hlog,
                 show_progress: std::io::stderr().is_terminal(),
                 samples_per_pass,
             })?
+            .result
         }
         Transport::Threads | Transport::InProcess => {
             let simulator = config.simulator()?;
@@ -117,7 +150,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             let mut calibration = Calibration::from_config(&config)?;
             let mut latency_ns = Default::default();
             if args.transport == Transport::Threads {
-                let mut outcome = sinscal_services::threads::run(&raw, config.navigator_settings()?, calibration, &mut Silent)?;
+                let (mut outcome, _) = sinscal_services::threads::run(&raw, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
                 latency_ns = sinscal_services::latency_summaries(&outcome.latency);
                 if let Some(path) = &args.hlog {
                     let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -137,6 +170,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 wall_seconds: 0.0,
                 transport: String::new(),
                 latency_ns,
+                late_samples: None,
             }
         }
     };
@@ -152,6 +186,115 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
+struct LatencyArgs {
+    rate_hz: f64,
+    seconds: f64,
+    transport: Transport,
+    config: PathBuf,
+    json: Option<PathBuf>,
+    hlog: Option<PathBuf>,
+    spin: bool,
+}
+
+/// Alignment window of a latency run: long enough to align, short enough that most of
+/// the run exercises navigation and the filter.
+const LATENCY_ALIGN_FRACTION: f64 = 0.1;
+
+/// The `sinscal latency` result.
+#[derive(serde::Serialize)]
+struct LatencyResult {
+    rate_hz: f64,
+    seconds: f64,
+    transport: String,
+    samples: u64,
+    late_samples: u64,
+    late_threshold_ns: u64,
+    latency_ns: std::collections::BTreeMap<String, sinscal::report::LatencySummary>,
+}
+
+fn latency(args: LatencyArgs) -> Result<()> {
+    if !(args.rate_hz.is_finite() && (1.0..=20_000.0).contains(&args.rate_hz)) {
+        bail!("--rate-hz {}: must be in [1, 20000]", args.rate_hz);
+    }
+    if !(args.seconds.is_finite() && args.seconds >= 1.0 && args.seconds <= 3600.0) {
+        bail!("--seconds {}: must be in [1, 3600]", args.seconds);
+    }
+    let overrides = ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION) };
+    let config = overrides.load(&args.config)?;
+    let samples = (args.rate_hz * args.seconds).round() as u64;
+    if samples > config.simulator()?.sample_count() {
+        bail!("--seconds {}: longer than the scheme of {}", args.seconds, args.config.display());
+    }
+    let period_us = 1e6 / args.rate_hz;
+    let (latency_ns, late_samples, baseline_hop) = match args.transport {
+        Transport::Iceoryx2 => {
+            let outcome = supervise::run(&PipelineRun {
+                config: args.config.clone(),
+                overrides,
+                passes: 1,
+                pipeline: None,
+                spin: args.spin,
+                max_samples: Some(samples),
+                pace_hz: Some(args.rate_hz),
+                baseline: true,
+                late_threshold_us: Some(period_us),
+                hlog: args.hlog.clone(),
+                show_progress: false,
+                samples_per_pass: samples,
+            })?;
+            let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
+            (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)
+        }
+        Transport::Threads => {
+            let raw: Vec<_> = config.simulator()?.take(samples as usize).collect();
+            let options = ThreadsOptions {
+                pacing: Pacing::RealTime { rate_hz: args.rate_hz },
+                baseline: true,
+                late_threshold: Some(std::time::Duration::from_secs_f64(period_us * 1e-6)),
+            };
+            let (mut outcome, baseline) = sinscal_services::threads::run(&raw, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
+            if let Some(path) = &args.hlog {
+                let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+                outcome.latency.write_interval_log(&mut file)?;
+            }
+            let baseline = baseline.context("the baseline hop reported nothing")?;
+            let hop = sinscal_services::stages::baseline_hop(&baseline);
+            (sinscal_services::latency_summaries(&outcome.latency), outcome.late_samples, hop)
+        }
+        Transport::InProcess => bail!("--transport in-process has no hops to measure: use iceoryx2 or threads"),
+    };
+    let mut latency_ns = latency_ns;
+    latency_ns.insert("baseline_hop".to_string(), baseline_hop);
+    let result = LatencyResult {
+        rate_hz: args.rate_hz,
+        seconds: args.seconds,
+        transport: args.transport.name().to_string(),
+        samples,
+        late_samples,
+        late_threshold_ns: (period_us * 1e3) as u64,
+        latency_ns,
+    };
+    println!("{} Hz for {} s over {}: {} samples, {} later than one period ({:.0} us) end to end", result.rate_hz, result.seconds, result.transport, result.samples, result.late_samples, period_us);
+    print_latency(&result.latency_ns, Some(&baseline_hop));
+    if let Some(path) = args.json {
+        std::fs::write(&path, serde_json::to_string_pretty(&result)?).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The latency table, in us, with each hop's p99 against the baseline hop's.
+fn print_latency(series: &std::collections::BTreeMap<String, sinscal::report::LatencySummary>, baseline: Option<&sinscal::report::LatencySummary>) {
+    let us = |ns: u64| ns as f64 / 1e3;
+    println!("\nlatency, us                     count        p50        p99      p99.9        max{}", if baseline.is_some() { "  p99/baseline" } else { "" });
+    for (key, s) in series {
+        let ratio = match baseline {
+            Some(b) if key.starts_with("hop:") && b.p99 > 0 => format!("  {:>12.2}", s.p99 as f64 / b.p99 as f64),
+            _ => String::new(),
+        };
+        println!("{key:<28} {:>9} {:>10.1} {:>10.1} {:>10.1} {:>10.1}{ratio}", s.count, us(s.p50), us(s.p99), us(s.p999), us(s.max));
+    }
+}
+
 fn print_result(result: &CalibrationResult) {
     println!("{}", result.table());
     if let Some(worst) = result.worst_relative_error_percent() {
@@ -161,11 +304,7 @@ fn print_result(result: &CalibrationResult) {
         println!("sum (error/sigma)^2 over 24: {chi_square:.2}; worst |error/sigma|: {worst_sigma:.2}");
     }
     if !result.latency_ns.is_empty() {
-        println!("\nlatency, us            count        p50        p99      p99.9        max");
-        for (key, s) in &result.latency_ns {
-            let us = |ns: u64| ns as f64 / 1e3;
-            println!("{key:<28} {:>9} {:>10.1} {:>10.1} {:>10.1} {:>10.1}", s.count, us(s.p50), us(s.p99), us(s.p999), us(s.max));
-        }
+        print_latency(&result.latency_ns, None);
     }
     println!(
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
@@ -182,6 +321,9 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Calibrate { config, transport, passes, json, pipeline, spin, hlog } => {
             calibrate(CalibrateArgs { config, transport, passes, json, pipeline, spin, hlog })
+        }
+        Command::Latency { rate_hz, seconds, transport, config, json, hlog, spin } => {
+            latency(LatencyArgs { rate_hz, seconds, transport, config, json, hlog, spin })
         }
         Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
     };

@@ -1,0 +1,1669 @@
+//! Recorded IMU data: the CSV exchange format (SPEC section 9), the native binary
+//! format (the fast path), axis and unit mapping onto the IMU body frame, and what can
+//! be learned from the data alone (the alignment window and the sensor noise).
+//!
+//! # Sample timing
+//!
+//! A row's (or a sample's) timestamp is the **end** of its interval: the row at
+//! `time_s = t_k` holds the mean rate / mean specific force (rates form) or the
+//! increments (increments form) over `(t_{k-1}, t_k]`, exactly as
+//! [`ImuSample`](crate::messages::ImuSample) holds `(time_s - dt_s, time_s]`.
+//!
+//! The interval length `dt_s` of a row is the step from the previous row's timestamp,
+//! with two rules:
+//! - the **first row** has no previous row: its interval is the **nominal step**;
+//! - a step within `jitter_tolerance` (default 1 %) of the nominal step is taken as the
+//!   nominal step, so that timestamp rounding and logging jitter do not leak into the
+//!   increments (a hardware-clocked IMU integrates over its own clock's interval).
+//!
+//! The nominal step is `1 / sample_rate_hz` when [`ReadOptions::sample_rate_hz`] is
+//! given, else the median of the first [`NOMINAL_DT_STEPS`] time steps; if that median's
+//! rate `1 / median` lies within rounding (relative [`RATE_SNAP_TOLERANCE`], or the
+//! timestamps' resolution `2 |t| eps / median` if larger) of a whole number of
+//! [`RATE_SNAP_RESOLUTION_HZ`], the step is `1 / that rate` exactly (this only removes
+//! floating-point rounding of the timestamps: 100 Hz data give exactly `dt = 0.01`).
+//!
+//! # CSV
+//!
+//! Optional `#` comment lines (anywhere; ignored, as are blank lines), a header line,
+//! one row per sample, fields separated by `,` (spaces around fields allowed). The
+//! header names the form; its seven columns may come in any order:
+//!
+//! | form | header | units (SI defaults) |
+//! |---|---|---|
+//! | rates | `time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z` | s; rad/s; m/s^2: means over the interval ending at `time_s` |
+//! | increments | `time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z` | s; rad; m/s over that interval |
+//!
+//! Other units and axis conventions are declared in [`ReadOptions`] (parsed from strings
+//! so a command line can take them): see [`GyroUnit`], [`AccelUnit`], [`AxisMap`].
+//! Latitude and height come from the options (the command line or the config), not from
+//! the file. Every data defect is an error naming the file, the line and the reason;
+//! nothing is skipped.
+//!
+//! ```text
+//! # IMU log, level and still, 100 Hz
+//! time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z
+//! 0.01,0,6.05e-5,4.08e-5,0,0,9.7966
+//! 0.02,0,6.05e-5,4.08e-5,0,0,9.7966
+//! ```
+//!
+//! [`write_csv`] prints every number in Rust's shortest round-trip form, so reading
+//! the increments form back gives bit-identical samples. The rates form stores
+//! `dtheta / dt`; reading multiplies by `dt` again, which can differ from the original
+//! increment in the last bit (1 ulp), so it round-trips to within 1 ulp.
+//!
+//! # Binary (native, fast path)
+//!
+//! Little-endian throughout:
+//!
+//! | bytes | content |
+//! |---|---|
+//! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
+//! | 4 | format version, u32 ([`BINARY_VERSION`]) |
+//! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
+//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count |
+//! | 4 | CRC32 of the header bytes |
+//! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
+//! | 4 | end marker: a block count of 0; nothing may follow |
+//!
+//! Samples are stored in SI increments (`rad`, `m/s`); `seq` is not stored (it is the
+//! index). Errors name the byte offset (and the block for a checksum mismatch).
+//!
+//! ```
+//! use sinscal::recording::{read_csv_from, ReadOptions};
+//! let text = "# a comment\ntime_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z\n\
+//!             0.01,0,0,0,0,0,0.098\n0.02,0,0,0,0,0,0.098\n0.03,0,0,0,0,0,0.098\n";
+//! let recording = read_csv_from(text.as_bytes(), "inline", &ReadOptions::default()).unwrap();
+//! assert_eq!(recording.samples.len(), 3);
+//! assert_eq!(recording.samples[0].dt_s, 0.01); // the first row: the nominal step
+//! assert_eq!(recording.metadata.sample_rate_hz, 100.0);
+//! let bad = "time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z\n0.01,0,0,x,0,0,0.098\n";
+//! let error = read_csv_from(bad.as_bytes(), "inline", &ReadOptions::default()).unwrap_err();
+//! assert!(error.to_string().contains("line 2"), "{error}");
+//! ```
+
+use std::fmt;
+use std::fs::File;
+use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::MAX_LATITUDE_DEG;
+use crate::messages::ImuSample;
+use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
+
+/// Largest angular rate accepted, rad/s (any axis): far beyond any turntable or vehicle.
+pub const MAX_RATE_RAD_PER_S: f64 = 1e3;
+/// Largest specific force accepted, m/s^2 (any axis): about 100 g.
+pub const MAX_SPECIFIC_FORCE_M_PER_S2: f64 = 1e3;
+/// Default largest time step, as a multiple of the nominal step, before a gap is an error
+/// (and the smallest is the nominal step divided by it).
+pub const DEFAULT_MAX_GAP_FACTOR: f64 = 1.5;
+/// Default fraction of the nominal step within which a step is taken as nominal.
+pub const DEFAULT_JITTER_TOLERANCE: f64 = 0.01;
+/// Number of leading time steps whose median gives the nominal step.
+pub const NOMINAL_DT_STEPS: usize = 100;
+/// Grid a median-derived sample rate is snapped to when it is that close, Hz.
+pub const RATE_SNAP_RESOLUTION_HZ: f64 = 1e-3;
+/// Relative distance from the grid within which the rate is snapped (rounding only).
+pub const RATE_SNAP_TOLERANCE: f64 = 1e-9;
+/// Largest CSV line accepted, bytes (keeps a binary file fed to the CSV reader bounded).
+pub const MAX_LINE_BYTES: usize = 64 * 1024;
+/// Largest sample rate accepted in the options or a binary header, Hz.
+pub const MAX_SAMPLE_RATE_HZ: f64 = 1e6;
+/// Largest |height| accepted, m (as the config).
+pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// The axis label of data in the project's IMU body frame (the accelerometer axes).
+pub const SINSCAL_BODY_AXES: &str = "sinscal-body";
+
+/// First bytes of a native binary recording.
+pub const BINARY_MAGIC: [u8; 8] = *b"SINSCAL\0";
+/// The binary format version this build writes and reads.
+pub const BINARY_VERSION: u32 = 1;
+/// Samples per block of a binary recording (the writer fills blocks to this).
+pub const BLOCK_SAMPLES: usize = 4096;
+/// Largest binary header accepted, bytes.
+pub const MAX_HEADER_BYTES: u32 = 64 * 1024;
+/// Gyro units of the samples in a binary recording.
+pub const BINARY_GYRO_UNITS: &str = "rad";
+/// Accelerometer units of the samples in a binary recording.
+pub const BINARY_ACCEL_UNITS: &str = "m/s";
+/// Bytes per stored sample: eight f64.
+const SAMPLE_BYTES: usize = 64;
+/// Byte offset of the binary header (after magic, version and header length).
+const HEADER_OFFSET: u64 = 16;
+
+/// Length of the moving mean of the angular rate used to tell still from moving, s.
+pub const MOTION_AVERAGE_S: f64 = 1.0;
+/// Shortest still stretch at the start accepted as an alignment window, s.
+pub const MIN_STILL_S: f64 = 60.0;
+/// The motion threshold is this multiple of the largest 1 s mean rate of the first
+/// [`MIN_STILL_S`] (the still level: Earth rate and noise, or the base swing).
+pub const STILL_THRESHOLD_FACTOR: f64 = 2.0;
+/// Floor of the motion threshold, rad/s (0.05 deg/s, about 12 x the Earth rate), so a
+/// noise-free static record does not turn rounding into motion.
+pub const STILL_THRESHOLD_FLOOR_RAD_PER_S: f64 = 0.05 * DEG;
+/// Largest still level accepted, rad/s (5 deg/s): a swing base reaches about 2 deg/s,
+/// turntable rotations are about 10 deg/s.
+pub const MAX_STILL_RATE_RAD_PER_S: f64 = 5.0 * DEG;
+/// Order of the differences [`estimate_noise`] takes of the increments.
+pub const NOISE_DIFFERENCE_ORDER: usize = 3;
+/// `C(2n, n)` for n = [`NOISE_DIFFERENCE_ORDER`]: the variance gain of n-th differences of white noise.
+const NOISE_DIFFERENCE_GAIN: f64 = 20.0;
+/// Fewest samples [`estimate_noise`] works on.
+pub const MIN_NOISE_SAMPLES: usize = 100;
+
+/// Longest field value quoted in an error message, characters.
+const QUOTE_CHARS: usize = 40;
+
+/// A recording that cannot be read or written, or data that do not allow an answer.
+/// Every variant names the file (or origin) and where: the line for CSV, the byte offset
+/// for binary.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{path}: cannot open recording: {source}")]
+    Open { path: PathBuf, source: io::Error },
+    #[error("{origin}: line {line}: read failed: {source}")]
+    Io { origin: String, line: u64, source: io::Error },
+    #[error("{origin}: line {line}: not UTF-8 text")]
+    NotText { origin: String, line: u64 },
+    #[error("{origin}: line {line}: longer than {limit} bytes", limit = MAX_LINE_BYTES)]
+    LineTooLong { origin: String, line: u64 },
+    #[error("{origin}: empty recording: {reason}")]
+    Empty { origin: String, reason: String },
+    #[error("{origin}: only {rows} data row(s): {reason}")]
+    TooShort { origin: String, rows: usize, reason: String },
+    #[error("{origin}: line {line}: header: {reason}")]
+    Header { origin: String, line: u64, reason: String },
+    #[error("{origin}: line {line}: {found} fields, the header has {expected}")]
+    FieldCount { origin: String, line: u64, found: usize, expected: usize },
+    #[error("{origin}: line {line}, column `{column}`: `{value}` is not a number")]
+    NotNumeric { origin: String, line: u64, column: String, value: String },
+    #[error("{origin}: line {line}, column `{column}`: `{value}` is not finite (NaN or infinity)")]
+    NotFinite { origin: String, line: u64, column: String, value: String },
+    #[error("{origin}: line {line}, column `{column}`: `{value}`: {reason}")]
+    OutOfRange { origin: String, line: u64, column: String, value: String, reason: String },
+    #[error("{origin}: line {line}: time {time_s} s {reason} the previous row's {previous_s} s")]
+    TimeOrder { origin: String, line: u64, time_s: f64, previous_s: f64, reason: &'static str },
+    #[error("{origin}: line {line}: {reason}")]
+    TimeStep { origin: String, line: u64, reason: String },
+    #[error("{origin}: byte 0: not a sinscal binary recording: magic bytes {found}, expected {expected}")]
+    BadMagic { origin: String, found: String, expected: String },
+    #[error("{origin}: byte {offset}: binary format version {found}; this build reads version {supported}")]
+    Version { origin: String, offset: u64, found: u32, supported: u32 },
+    #[error("{origin}: truncated at byte {offset}: {reason}")]
+    Truncated { origin: String, offset: u64, reason: String },
+    #[error("{origin}: {what} at byte {offset}: checksum mismatch (stored {stored:08x}, computed {computed:08x})")]
+    Checksum { origin: String, what: String, offset: u64, stored: u32, computed: u32 },
+    #[error("{origin}: byte {offset}: header: {reason}")]
+    BinaryHeader { origin: String, offset: u64, reason: String },
+    #[error("{origin}: byte {offset}: {reason}")]
+    BinaryData { origin: String, offset: u64, reason: String },
+    #[error("{origin}: byte {offset}: read failed: {source}")]
+    BinaryIo { origin: String, offset: u64, source: io::Error },
+    #[error("{option} `{value}`: {reason}")]
+    Option { option: String, value: String, reason: String },
+    #[error("{origin}: sample {index}: {reason}")]
+    InvalidRecording { origin: String, index: usize, reason: String },
+    #[error("{origin}: cannot write: {source}")]
+    Write { origin: String, source: io::Error },
+    #[error("{reason}")]
+    Data { reason: String },
+}
+
+/// The two forms of a CSV recording.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CsvForm {
+    /// Mean angular rate (rad/s) and mean specific force (m/s^2) over each interval.
+    Rates,
+    /// Angle increment (rad) and velocity increment (m/s) over each interval.
+    Increments,
+}
+
+/// Columns of the rates form, in canonical order.
+pub const RATE_COLUMNS: [&str; 7] = ["time_s", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"];
+/// Columns of the increments form, in canonical order.
+pub const INCREMENT_COLUMNS: [&str; 7] = ["time_s", "dtheta_x", "dtheta_y", "dtheta_z", "dvel_x", "dvel_y", "dvel_z"];
+
+impl CsvForm {
+    /// The header columns of this form, in canonical order.
+    pub fn columns(self) -> [&'static str; 7] {
+        match self {
+            CsvForm::Rates => RATE_COLUMNS,
+            CsvForm::Increments => INCREMENT_COLUMNS,
+        }
+    }
+}
+
+impl fmt::Display for CsvForm {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            CsvForm::Rates => "rates",
+            CsvForm::Increments => "increments",
+        })
+    }
+}
+
+impl FromStr for CsvForm {
+    type Err = RecordingError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        match text.trim().to_ascii_lowercase().as_str() {
+            "rates" => Ok(CsvForm::Rates),
+            "increments" => Ok(CsvForm::Increments),
+            _ => Err(option_error("CSV form", text, "expected `rates` or `increments`")),
+        }
+    }
+}
+
+fn option_error(option: &str, value: &str, reason: &str) -> RecordingError {
+    RecordingError::Option { option: option.to_string(), value: quote(value), reason: reason.to_string() }
+}
+
+/// Parse a pulse weight `pulses:<weight>`; `None` if `text` is not of that form.
+fn pulse_weight(option: &str, text: &str) -> Option<Result<f64, RecordingError>> {
+    let weight = text.strip_prefix("pulses:")?;
+    Some(match weight.trim().parse::<f64>() {
+        Ok(w) if w.is_finite() && w > 0.0 => Ok(w),
+        _ => Err(option_error(option, text, "the pulse weight after `pulses:` must be a finite number > 0")),
+    })
+}
+
+/// Units of the gyro columns. The rate units go with the rates form, the angle units
+/// (including pulse counts) with the increments form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GyroUnit {
+    /// `rad/s` (rates form, SI).
+    RadPerS,
+    /// `deg/s` (rates form).
+    DegPerS,
+    /// `deg/h` (rates form).
+    DegPerH,
+    /// `rad` (increments form, SI).
+    Rad,
+    /// `deg` (increments form).
+    Deg,
+    /// `pulses:<arcsec per pulse>` (increments form): pulse counts of a ring-laser gyro.
+    Pulses { arcsec_per_pulse: f64 },
+}
+
+impl GyroUnit {
+    /// The SI unit of a form.
+    pub fn si(form: CsvForm) -> Self {
+        match form {
+            CsvForm::Rates => GyroUnit::RadPerS,
+            CsvForm::Increments => GyroUnit::Rad,
+        }
+    }
+
+    /// The form this unit belongs to.
+    pub fn form(self) -> CsvForm {
+        match self {
+            GyroUnit::RadPerS | GyroUnit::DegPerS | GyroUnit::DegPerH => CsvForm::Rates,
+            GyroUnit::Rad | GyroUnit::Deg | GyroUnit::Pulses { .. } => CsvForm::Increments,
+        }
+    }
+
+    /// One unit in SI: rad/s (rates) or rad (increments).
+    pub fn to_si(self) -> f64 {
+        match self {
+            GyroUnit::RadPerS | GyroUnit::Rad => 1.0,
+            GyroUnit::DegPerS | GyroUnit::Deg => DEG,
+            GyroUnit::DegPerH => DEG_PER_H,
+            GyroUnit::Pulses { arcsec_per_pulse } => arcsec_per_pulse * ARCSEC,
+        }
+    }
+}
+
+impl fmt::Display for GyroUnit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            GyroUnit::RadPerS => f.write_str("rad/s"),
+            GyroUnit::DegPerS => f.write_str("deg/s"),
+            GyroUnit::DegPerH => f.write_str("deg/h"),
+            GyroUnit::Rad => f.write_str("rad"),
+            GyroUnit::Deg => f.write_str("deg"),
+            GyroUnit::Pulses { arcsec_per_pulse } => write!(f, "pulses:{arcsec_per_pulse}"),
+        }
+    }
+}
+
+impl FromStr for GyroUnit {
+    type Err = RecordingError;
+
+    /// `rad/s`, `deg/s`, `deg/h`, `rad`, `deg` or `pulses:<arcsec per pulse>`.
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        const OPTION: &str = "gyro units";
+        let lower = text.trim().to_ascii_lowercase();
+        if let Some(weight) = pulse_weight(OPTION, &lower) {
+            return weight.map(|arcsec_per_pulse| GyroUnit::Pulses { arcsec_per_pulse });
+        }
+        match lower.as_str() {
+            "rad/s" => Ok(GyroUnit::RadPerS),
+            "deg/s" => Ok(GyroUnit::DegPerS),
+            "deg/h" => Ok(GyroUnit::DegPerH),
+            "rad" => Ok(GyroUnit::Rad),
+            "deg" => Ok(GyroUnit::Deg),
+            _ => Err(option_error(OPTION, text, "expected rad/s, deg/s, deg/h (rates form) or rad, deg, pulses:<arcsec per pulse> (increments form)")),
+        }
+    }
+}
+
+/// Units of the accelerometer columns. The specific-force units go with the rates form,
+/// the velocity units (including pulse counts) with the increments form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum AccelUnit {
+    /// `m/s2` or `m/s^2` (rates form, SI).
+    MPerS2,
+    /// `g`, standard gravity 9.80665 m/s^2 (rates form).
+    G,
+    /// `m/s` (increments form, SI).
+    MPerS,
+    /// `pulses:<m/s per pulse>` (increments form).
+    Pulses { m_per_s_per_pulse: f64 },
+}
+
+impl AccelUnit {
+    /// The SI unit of a form.
+    pub fn si(form: CsvForm) -> Self {
+        match form {
+            CsvForm::Rates => AccelUnit::MPerS2,
+            CsvForm::Increments => AccelUnit::MPerS,
+        }
+    }
+
+    /// The form this unit belongs to.
+    pub fn form(self) -> CsvForm {
+        match self {
+            AccelUnit::MPerS2 | AccelUnit::G => CsvForm::Rates,
+            AccelUnit::MPerS | AccelUnit::Pulses { .. } => CsvForm::Increments,
+        }
+    }
+
+    /// One unit in SI: m/s^2 (rates) or m/s (increments).
+    pub fn to_si(self) -> f64 {
+        match self {
+            AccelUnit::MPerS2 | AccelUnit::MPerS => 1.0,
+            AccelUnit::G => STANDARD_GRAVITY_M_PER_S2,
+            AccelUnit::Pulses { m_per_s_per_pulse } => m_per_s_per_pulse,
+        }
+    }
+}
+
+impl fmt::Display for AccelUnit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            AccelUnit::MPerS2 => f.write_str("m/s2"),
+            AccelUnit::G => f.write_str("g"),
+            AccelUnit::MPerS => f.write_str("m/s"),
+            AccelUnit::Pulses { m_per_s_per_pulse } => write!(f, "pulses:{m_per_s_per_pulse}"),
+        }
+    }
+}
+
+impl FromStr for AccelUnit {
+    type Err = RecordingError;
+
+    /// `m/s2` (or `m/s^2`), `g`, `m/s` or `pulses:<m/s per pulse>`.
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        const OPTION: &str = "accel units";
+        let lower = text.trim().to_ascii_lowercase();
+        if let Some(weight) = pulse_weight(OPTION, &lower) {
+            return weight.map(|m_per_s_per_pulse| AccelUnit::Pulses { m_per_s_per_pulse });
+        }
+        match lower.as_str() {
+            "m/s2" | "m/s^2" => Ok(AccelUnit::MPerS2),
+            "g" => Ok(AccelUnit::G),
+            "m/s" => Ok(AccelUnit::MPerS),
+            _ => Err(option_error(OPTION, text, "expected m/s2, g (rates form) or m/s, pulses:<m/s per pulse> (increments form)")),
+        }
+    }
+}
+
+/// A signed permutation taking the recording's axes onto the IMU body frame:
+/// `ours[i] = sign[i] * source[axis[i]]`, the same for the gyros and the accelerometers.
+///
+/// Parsed from `"x=+y,y=+x,z=-z"` (each of our axes = a signed source axis; the sign may
+/// be left out for `+`) or a preset name:
+///
+/// | name | source frame | map |
+/// |---|---|---|
+/// | `identity` (also `sinscal-body`) | already ours | `x=+x,y=+y,z=+z` |
+/// | `frd` | x forward, y right, z down | `x=+y,y=+x,z=-z` (ours x = right, y = forward, z = up) |
+/// | `flu` | x forward, y left, z up | `x=-y,y=+x,z=+z` |
+///
+/// A map must be a permutation of the source axes and a rotation (determinant +1): a
+/// reflection would turn a right-handed frame into a left-handed one, and the gyro rates
+/// (axial vectors) would not follow the accelerometers.
+///
+/// ```
+/// use sinscal::recording::AxisMap;
+/// let frd: AxisMap = "frd".parse().unwrap();
+/// assert_eq!(frd, "x=+y,y=+x,z=-z".parse().unwrap());
+/// assert_eq!(frd.apply([1.0, 2.0, 3.0]), [2.0, 1.0, -3.0]);
+/// assert!("x=+y,y=+y,z=+z".parse::<AxisMap>().is_err());
+/// ```
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AxisMap {
+    axis: [usize; 3],
+    negate: [bool; 3],
+}
+
+const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
+
+impl Default for AxisMap {
+    fn default() -> Self {
+        AxisMap::IDENTITY
+    }
+}
+
+impl AxisMap {
+    /// Data already in the body frame.
+    pub const IDENTITY: AxisMap = AxisMap { axis: [0, 1, 2], negate: [false, false, false] };
+    /// Source x forward, y right, z down.
+    pub const FRD: AxisMap = AxisMap { axis: [1, 0, 2], negate: [false, false, true] };
+    /// Source x forward, y left, z up.
+    pub const FLU: AxisMap = AxisMap { axis: [1, 0, 2], negate: [true, false, false] };
+
+    /// A map from `axis[i]` (source axis index of our axis i) and `negate[i]`; it must be
+    /// a permutation and a rotation.
+    pub fn new(axis: [usize; 3], negate: [bool; 3]) -> Result<Self, RecordingError> {
+        let map = AxisMap { axis, negate };
+        let text = map.to_string();
+        if axis.iter().any(|&a| a > 2) {
+            return Err(option_error("axes", &text, "source axis index out of range"));
+        }
+        let mut used = [false; 3];
+        for &a in &axis {
+            if used[a] {
+                return Err(option_error("axes", &text, &format!("source axis {} used twice: not a permutation", AXIS_NAMES[a])));
+            }
+            used[a] = true;
+        }
+        if map.determinant() < 0 {
+            return Err(option_error("axes", &text, "a reflection (determinant -1): the mapped frame would be left-handed"));
+        }
+        Ok(map)
+    }
+
+    /// Determinant of the signed permutation matrix, +1 or -1.
+    fn determinant(&self) -> i32 {
+        let mut inversions = 0;
+        for i in 0..3 {
+            for j in i + 1..3 {
+                if self.axis[i] > self.axis[j] {
+                    inversions += 1;
+                }
+            }
+        }
+        let negations = self.negate.iter().filter(|&&n| n).count();
+        if (inversions + negations) % 2 == 0 {
+            1
+        } else {
+            -1
+        }
+    }
+
+    /// True for the identity map.
+    pub fn is_identity(&self) -> bool {
+        *self == AxisMap::IDENTITY
+    }
+
+    /// Map one source vector onto our axes (exact: a permutation and sign flips).
+    pub fn apply(&self, source: [f64; 3]) -> [f64; 3] {
+        std::array::from_fn(|i| {
+            let v = source[self.axis[i]];
+            if self.negate[i] {
+                -v
+            } else {
+                v
+            }
+        })
+    }
+}
+
+impl fmt::Display for AxisMap {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, ours) in AXIS_NAMES.iter().enumerate() {
+            let sign = if self.negate[i] { '-' } else { '+' };
+            let source = AXIS_NAMES.get(self.axis[i]).copied().unwrap_or("?");
+            write!(f, "{}{ours}={sign}{source}", if i > 0 { "," } else { "" })?;
+        }
+        Ok(())
+    }
+}
+
+fn axis_index(name: &str) -> Option<usize> {
+    AXIS_NAMES.iter().position(|a| *a == name)
+}
+
+impl FromStr for AxisMap {
+    type Err = RecordingError;
+
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let lower = text.trim().to_ascii_lowercase();
+        match lower.as_str() {
+            "identity" | "sinscal-body" => return Ok(AxisMap::IDENTITY),
+            "frd" => return Ok(AxisMap::FRD),
+            "flu" => return Ok(AxisMap::FLU),
+            _ => {}
+        }
+        let expected = "expected a preset (identity, frd, flu) or `x=<sign><axis>,y=<sign><axis>,z=<sign><axis>` such as `x=+y,y=+x,z=-z`";
+        let mut axis = [usize::MAX; 3];
+        let mut negate = [false; 3];
+        let assignments: Vec<&str> = lower.split(',').map(str::trim).collect();
+        if assignments.len() != 3 {
+            return Err(option_error("axes", text, &format!("{} assignment(s); {expected}", assignments.len())));
+        }
+        for assignment in assignments {
+            let bad = || option_error("axes", text, &format!("`{assignment}` is not `<axis>=<sign><axis>`; {expected}"));
+            let (ours, source) = assignment.split_once('=').ok_or_else(bad)?;
+            let ours = axis_index(ours.trim()).ok_or_else(bad)?;
+            let source = source.trim();
+            let (negative, source) = match source.as_bytes().first() {
+                Some(b'-') => (true, &source[1..]),
+                Some(b'+') => (false, &source[1..]),
+                _ => (false, source),
+            };
+            let source = axis_index(source.trim()).ok_or_else(bad)?;
+            if axis[ours] != usize::MAX {
+                return Err(option_error("axes", text, &format!("axis {} assigned twice", AXIS_NAMES[ours])));
+            }
+            axis[ours] = source;
+            negate[ours] = negative;
+        }
+        AxisMap::new(axis, negate).map_err(|e| match e {
+            RecordingError::Option { reason, .. } => option_error("axes", text, &reason),
+            other => other,
+        })
+    }
+}
+
+/// How to read a recording: its axis convention and units, what is known about the site,
+/// and the time-step tolerances (CSV only).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReadOptions {
+    /// From the recording's axes onto the body frame (default: identity).
+    pub axes: AxisMap,
+    /// Gyro units; `None`: SI for the header's form (rad/s or rad).
+    pub gyro_units: Option<GyroUnit>,
+    /// Accelerometer units; `None`: SI for the header's form (m/s^2 or m/s).
+    pub accel_units: Option<AccelUnit>,
+    /// Nominal sample rate, Hz; `None`: from the median of the first time steps. When given,
+    /// the data must agree with it (within `jitter_tolerance`).
+    pub sample_rate_hz: Option<f64>,
+    /// Site latitude, deg (for the metadata; takes precedence over a binary header's).
+    pub latitude_deg: Option<f64>,
+    /// Site height, m (likewise).
+    pub height_m: Option<f64>,
+    /// A time step above `max_gap_factor` x the nominal step (or below nominal /
+    /// `max_gap_factor`) is an error. Must be > 1.
+    pub max_gap_factor: f64,
+    /// A step within this fraction of the nominal step is taken as the nominal step.
+    /// In `[0, max_gap_factor - 1)` and below 0.5.
+    pub jitter_tolerance: f64,
+}
+
+impl Default for ReadOptions {
+    fn default() -> Self {
+        ReadOptions {
+            axes: AxisMap::IDENTITY,
+            gyro_units: None,
+            accel_units: None,
+            sample_rate_hz: None,
+            latitude_deg: None,
+            height_m: None,
+            max_gap_factor: DEFAULT_MAX_GAP_FACTOR,
+            jitter_tolerance: DEFAULT_JITTER_TOLERANCE,
+        }
+    }
+}
+
+impl ReadOptions {
+    /// Check the options' own values.
+    pub fn validate(&self) -> Result<(), RecordingError> {
+        let number = |option: &str, value: f64, ok: bool, reason: &str| {
+            if value.is_finite() && ok {
+                Ok(())
+            } else {
+                Err(option_error(option, &value.to_string(), reason))
+            }
+        };
+        number("max_gap_factor", self.max_gap_factor, self.max_gap_factor > 1.0, "must be a finite number > 1")?;
+        number(
+            "jitter_tolerance",
+            self.jitter_tolerance,
+            self.jitter_tolerance >= 0.0 && self.jitter_tolerance < 0.5 && self.jitter_tolerance < self.max_gap_factor - 1.0,
+            "must be in [0, 0.5) and below max_gap_factor - 1",
+        )?;
+        if let Some(rate) = self.sample_rate_hz {
+            number("sample_rate_hz", rate, rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ, "must be in (0, 1e6] Hz")?;
+        }
+        if let Some(latitude) = self.latitude_deg {
+            number("latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
+        }
+        if let Some(height) = self.height_m {
+            number("height_m", height, height.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
+        }
+        Ok(())
+    }
+}
+
+/// What a recording says about itself.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordingMetadata {
+    /// Nominal sample rate, Hz.
+    pub sample_rate_hz: f64,
+    /// Site latitude, deg, if known.
+    pub latitude_deg: Option<f64>,
+    /// Site height, m, if known.
+    pub height_m: Option<f64>,
+    /// The axis convention the samples are in (after any mapping): [`SINSCAL_BODY_AXES`]
+    /// for the IMU body frame.
+    pub axes: String,
+    /// Where the data came from and how they were read.
+    pub source: String,
+}
+
+/// A whole recording: metadata and the samples in SI increments.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recording {
+    pub metadata: RecordingMetadata,
+    pub samples: Vec<ImuSample>,
+}
+
+impl Recording {
+    /// Time from the start of the first interval to the end of the last, s.
+    pub fn duration_s(&self) -> f64 {
+        match (self.samples.first(), self.samples.last()) {
+            (Some(first), Some(last)) => last.time_s - (first.time_s - first.dt_s),
+            _ => 0.0,
+        }
+    }
+
+    /// Map the samples from their axes onto the body frame and label them
+    /// [`SINSCAL_BODY_AXES`].
+    pub fn map_axes(&mut self, map: AxisMap) {
+        for sample in &mut self.samples {
+            sample.dtheta_rad = map.apply(sample.dtheta_rad);
+            sample.dvel_m_per_s = map.apply(sample.dvel_m_per_s);
+        }
+        self.metadata.axes = SINSCAL_BODY_AXES.to_string();
+    }
+
+    /// Check what a writer needs: a positive finite sample rate, finite values, positive
+    /// intervals, strictly increasing times and values within the physical limits.
+    pub fn validate(&self, origin: &str) -> Result<(), RecordingError> {
+        let rate = self.metadata.sample_rate_hz;
+        if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
+            return Err(RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata sample rate {rate} Hz must be in (0, 1e6]") });
+        }
+        let mut previous = f64::NEG_INFINITY;
+        for (index, sample) in self.samples.iter().enumerate() {
+            check_sample(sample, previous).map_err(|reason| RecordingError::InvalidRecording { origin: origin.to_string(), index, reason })?;
+            previous = sample.time_s;
+        }
+        Ok(())
+    }
+}
+
+/// The checks a stored sample must pass; the reason if it does not.
+fn check_sample(sample: &ImuSample, previous_time_s: f64) -> Result<(), String> {
+    let values = [sample.time_s, sample.dt_s].into_iter().chain(sample.dtheta_rad).chain(sample.dvel_m_per_s);
+    if values.into_iter().any(|v| !v.is_finite()) {
+        return Err("a value is not finite (NaN or infinity)".into());
+    }
+    if sample.dt_s <= 0.0 {
+        return Err(format!("interval dt_s = {} s must be > 0", sample.dt_s));
+    }
+    if sample.time_s <= previous_time_s {
+        return Err(format!("time {} s does not increase on the previous sample's {} s", sample.time_s, previous_time_s));
+    }
+    for (axis, name) in AXIS_NAMES.iter().enumerate() {
+        let rate = sample.dtheta_rad[axis] / sample.dt_s;
+        if rate.is_nan() || rate.abs() > MAX_RATE_RAD_PER_S {
+            return Err(format!("rate {rate} rad/s about {name} exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s"));
+        }
+        let force = sample.dvel_m_per_s[axis] / sample.dt_s;
+        if force.is_nan() || force.abs() > MAX_SPECIFIC_FORCE_M_PER_S2 {
+            return Err(format!("specific force {force} m/s^2 along {name} exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2"));
+        }
+    }
+    Ok(())
+}
+
+/// A field value as quoted in messages: at most [`QUOTE_CHARS`] characters, controls escaped.
+fn quote(value: &str) -> String {
+    let mut out: String = value.chars().take(QUOTE_CHARS).flat_map(char::escape_debug).collect();
+    if value.chars().count() > QUOTE_CHARS {
+        out.push_str("...");
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------
+// CSV reading
+// ---------------------------------------------------------------------------------------
+
+/// Reads lines with their numbers, bounded in length, as UTF-8.
+struct LineReader<R> {
+    reader: R,
+    origin: String,
+    buffer: Vec<u8>,
+    line: u64,
+}
+
+impl<R: BufRead> LineReader<R> {
+    /// The next line (number, text without the line ending), or `None` at the end.
+    fn next_line(&mut self) -> Result<Option<(u64, &str)>, RecordingError> {
+        self.buffer.clear();
+        let line = self.line + 1;
+        let read = (&mut self.reader)
+            .take(MAX_LINE_BYTES as u64 + 1)
+            .read_until(b'\n', &mut self.buffer)
+            .map_err(|source| RecordingError::Io { origin: self.origin.clone(), line, source })?;
+        if read == 0 {
+            return Ok(None);
+        }
+        self.line = line;
+        if self.buffer.last() == Some(&b'\n') {
+            self.buffer.pop();
+        } else if self.buffer.len() > MAX_LINE_BYTES {
+            return Err(RecordingError::LineTooLong { origin: self.origin.clone(), line });
+        }
+        if self.buffer.last() == Some(&b'\r') {
+            self.buffer.pop();
+        }
+        let text = std::str::from_utf8(&self.buffer).map_err(|_| RecordingError::NotText { origin: self.origin.clone(), line })?;
+        // A UTF-8 byte-order mark may open the file.
+        Ok(Some((line, if line == 1 { text.trim_start_matches('\u{feff}') } else { text })))
+    }
+}
+
+/// Blank and `#` comment lines carry no data.
+fn is_skippable(text: &str) -> bool {
+    let trimmed = text.trim_start();
+    trimmed.is_empty() || trimmed.starts_with('#')
+}
+
+/// A parsed header: the form and, per file column, its name and canonical index.
+struct CsvHeader {
+    form: CsvForm,
+    names: Vec<String>,
+    canonical: Vec<usize>,
+}
+
+impl CsvHeader {
+    fn parse(text: &str, origin: &str, line: u64) -> Result<Self, RecordingError> {
+        let error = |reason: String| RecordingError::Header { origin: origin.to_string(), line, reason };
+        let names: Vec<String> = text.split(',').map(|n| n.trim().to_string()).collect();
+        let expected = format!("expected the rates form `{}` or the increments form `{}`", RATE_COLUMNS.join(","), INCREMENT_COLUMNS.join(","));
+        if names.first().is_some_and(|n| n.parse::<f64>().is_ok()) {
+            return Err(error(format!("no header: the first line `{}` is data; {expected}", quote(text))));
+        }
+        let mut form: Option<(CsvForm, &str)> = None;
+        let mut canonical = Vec::with_capacity(names.len());
+        for name in &names {
+            if name.is_empty() {
+                return Err(error(format!("empty column name; {expected}")));
+            }
+            let (index, column_form) = if let Some(i) = RATE_COLUMNS.iter().position(|c| c == name) {
+                (i, (i > 0).then_some(CsvForm::Rates))
+            } else if let Some(i) = INCREMENT_COLUMNS.iter().position(|c| c == name) {
+                (i, Some(CsvForm::Increments))
+            } else {
+                return Err(error(format!("unknown column `{}`; {expected}", quote(name))));
+            };
+            if let Some(column_form) = column_form {
+                match form {
+                    None => form = Some((column_form, name)),
+                    Some((f, first)) if f != column_form => {
+                        return Err(error(format!("column `{name}` belongs to the {column_form} form but `{first}` to the {f} form")));
+                    }
+                    Some(_) => {}
+                }
+            }
+            if canonical.contains(&index) {
+                return Err(error(format!("column `{name}` appears twice")));
+            }
+            canonical.push(index);
+        }
+        let form = form.map_or(CsvForm::Rates, |(f, _)| f);
+        let missing: Vec<&str> = form.columns().iter().enumerate().filter(|(i, _)| !canonical.contains(i)).map(|(_, c)| *c).collect();
+        if !missing.is_empty() {
+            return Err(error(format!("missing column(s) `{}`; {expected}", missing.join("`, `"))));
+        }
+        Ok(CsvHeader { form, names, canonical })
+    }
+
+    /// Parse one data row into canonical order.
+    fn parse_row(&self, text: &str, origin: &str, line: u64) -> Result<RawRow, RecordingError> {
+        let mut values = [0.0; 7];
+        let mut count = 0;
+        for (position, field) in text.split(',').enumerate() {
+            if position >= self.names.len() {
+                return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: text.split(',').count(), expected: self.names.len() });
+            }
+            let field = field.trim();
+            let value: f64 = field.parse().map_err(|_| RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) })?;
+            if !value.is_finite() {
+                return Err(RecordingError::NotFinite { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) });
+            }
+            values[self.canonical[position]] = value;
+            count += 1;
+        }
+        if count != self.names.len() {
+            return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: count, expected: self.names.len() });
+        }
+        Ok(RawRow { line, time_s: values[0], gyro: [values[1], values[2], values[3]], accel: [values[4], values[5], values[6]] })
+    }
+}
+
+/// A data row as written, in canonical column order.
+#[derive(Clone, Copy, Debug)]
+struct RawRow {
+    line: u64,
+    time_s: f64,
+    gyro: [f64; 3],
+    accel: [f64; 3],
+}
+
+/// Turns rows into samples: time checks, the nominal step, units, ranges, axes.
+struct SampleBuilder<'a> {
+    origin: &'a str,
+    options: &'a ReadOptions,
+    form: CsvForm,
+    gyro_unit: GyroUnit,
+    accel_unit: AccelUnit,
+    pending: Vec<RawRow>,
+    nominal_dt_s: Option<f64>,
+    previous_time_s: Option<f64>,
+    samples: Vec<ImuSample>,
+}
+
+impl SampleBuilder<'_> {
+    fn push(&mut self, row: RawRow) -> Result<(), RecordingError> {
+        if let Some(previous_s) = self.previous_time_s {
+            if row.time_s <= previous_s {
+                let reason = if row.time_s == previous_s { "repeats" } else { "goes backwards from" };
+                return Err(RecordingError::TimeOrder { origin: self.origin.to_string(), line: row.line, time_s: row.time_s, previous_s, reason });
+            }
+        }
+        self.previous_time_s = Some(row.time_s);
+        if self.nominal_dt_s.is_some() {
+            return self.emit(row);
+        }
+        self.pending.push(row);
+        if self.pending.len() > NOMINAL_DT_STEPS {
+            self.flush_pending()?;
+        }
+        Ok(())
+    }
+
+    /// Fix the nominal step from the pending rows, then emit them.
+    fn flush_pending(&mut self) -> Result<(), RecordingError> {
+        let steps: Vec<f64> = self.pending.windows(2).map(|w| w[1].time_s - w[0].time_s).collect();
+        let nominal = match self.options.sample_rate_hz {
+            Some(rate) => {
+                let nominal = 1.0 / rate;
+                if let Some(median) = median(&steps) {
+                    let tolerance = self.options.jitter_tolerance.max(RATE_SNAP_TOLERANCE);
+                    if (median - nominal).abs() > tolerance * nominal {
+                        return Err(RecordingError::TimeStep {
+                            origin: self.origin.to_string(),
+                            line: self.pending[0].line,
+                            reason: format!("the sample rate is given as {rate} Hz (step {nominal} s) but the median of the first {} time steps is {median} s", steps.len()),
+                        });
+                    }
+                }
+                nominal
+            }
+            None => match median(&steps) {
+                Some(median) => {
+                    // The steps are differences of timestamps, each rounded to its ulp.
+                    let largest_time_s = self.pending.iter().map(|r| r.time_s.abs()).fold(0.0, f64::max);
+                    snap_step(median, 2.0 * largest_time_s * f64::EPSILON / median)
+                }
+                None => {
+                    return Err(RecordingError::TooShort {
+                        origin: self.origin.to_string(),
+                        rows: self.pending.len(),
+                        reason: "the sample interval cannot be inferred from one row; give the sample rate".into(),
+                    })
+                }
+            },
+        };
+        self.nominal_dt_s = Some(nominal);
+        for row in std::mem::take(&mut self.pending) {
+            self.emit(row)?;
+        }
+        Ok(())
+    }
+
+    fn emit(&mut self, row: RawRow) -> Result<(), RecordingError> {
+        let nominal = self.nominal_dt_s.unwrap_or(f64::NAN);
+        let dt = match self.samples.last() {
+            None => nominal,
+            Some(previous) => {
+                let step = row.time_s - previous.time_s;
+                let factor = self.options.max_gap_factor;
+                let step_error = |kind: &str, bound: String| RecordingError::TimeStep {
+                    origin: self.origin.to_string(),
+                    line: row.line,
+                    reason: format!(
+                        "{kind}: time step {step} s (from {} s to {} s) is {:.3}x the nominal step {nominal} s; {bound} (max_gap_factor)",
+                        previous.time_s,
+                        row.time_s,
+                        step / nominal
+                    ),
+                };
+                if step > factor * nominal {
+                    return Err(step_error("gap", format!("steps up to {factor}x are tolerated")));
+                }
+                if step < nominal / factor {
+                    return Err(step_error("irregular step", format!("steps down to 1/{factor} = {:.3}x are tolerated", 1.0 / factor)));
+                }
+                if (step - nominal).abs() <= self.options.jitter_tolerance * nominal {
+                    nominal
+                } else {
+                    step
+                }
+            }
+        };
+        let gyro_scale = self.gyro_unit.to_si();
+        let accel_scale = self.accel_unit.to_si();
+        let mut dtheta = [0.0; 3];
+        let mut dvel = [0.0; 3];
+        for axis in 0..3 {
+            let (rate, angle) = match self.form {
+                CsvForm::Rates => {
+                    let rate = row.gyro[axis] * gyro_scale;
+                    (rate, rate * dt)
+                }
+                CsvForm::Increments => {
+                    let angle = row.gyro[axis] * gyro_scale;
+                    (angle / dt, angle)
+                }
+            };
+            let (force, velocity) = match self.form {
+                CsvForm::Rates => {
+                    let force = row.accel[axis] * accel_scale;
+                    (force, force * dt)
+                }
+                CsvForm::Increments => {
+                    let velocity = row.accel[axis] * accel_scale;
+                    (velocity / dt, velocity)
+                }
+            };
+            let columns = self.form.columns();
+            if rate.is_nan() || rate.abs() > MAX_RATE_RAD_PER_S {
+                return Err(RecordingError::OutOfRange {
+                    origin: self.origin.to_string(),
+                    line: row.line,
+                    column: columns[1 + axis].to_string(),
+                    value: row.gyro[axis].to_string(),
+                    reason: format!("angular rate {rate} rad/s exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s (units {})", self.gyro_unit),
+                });
+            }
+            if force.is_nan() || force.abs() > MAX_SPECIFIC_FORCE_M_PER_S2 {
+                return Err(RecordingError::OutOfRange {
+                    origin: self.origin.to_string(),
+                    line: row.line,
+                    column: columns[4 + axis].to_string(),
+                    value: row.accel[axis].to_string(),
+                    reason: format!("specific force {force} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", self.accel_unit),
+                });
+            }
+            dtheta[axis] = angle;
+            dvel[axis] = velocity;
+        }
+        let seq = self.samples.len() as u64;
+        self.samples.push(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(dtheta), dvel_m_per_s: self.options.axes.apply(dvel) });
+        Ok(())
+    }
+}
+
+/// Median of a slice (mean of the middle two for an even length); `None` if empty.
+fn median(values: &[f64]) -> Option<f64> {
+    if values.is_empty() {
+        return None;
+    }
+    let mut sorted = values.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let mid = sorted.len() / 2;
+    Some(if sorted.len() % 2 == 1 { sorted[mid] } else { 0.5 * (sorted[mid - 1] + sorted[mid]) })
+}
+
+/// The nominal step from a median step: `1 / rate` exactly when the rate is within
+/// rounding of the [`RATE_SNAP_RESOLUTION_HZ`] grid, else the median itself. Rounding
+/// is [`RATE_SNAP_TOLERANCE`] (relative), or the timestamps' own resolution relative to
+/// the step (`timestamp_tolerance`) if larger.
+fn snap_step(median_s: f64, timestamp_tolerance: f64) -> f64 {
+    let rate = 1.0 / median_s;
+    let grid = 1.0 / RATE_SNAP_RESOLUTION_HZ;
+    let snapped = (rate * grid).round() / grid;
+    if snapped > 0.0 && (snapped - rate).abs() <= RATE_SNAP_TOLERANCE.max(timestamp_tolerance) * rate {
+        1.0 / snapped
+    } else {
+        median_s
+    }
+}
+
+/// Read a CSV recording (SPEC section 9) from a file. See the module doc for the format.
+pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
+    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    read_csv_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string(), options)
+}
+
+/// Read a CSV recording from any buffered reader; `origin` names it in errors.
+pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
+    options.validate()?;
+    let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+    let (header_line, header) = loop {
+        match lines.next_line()? {
+            None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
+            Some((_, text)) if is_skippable(text) => continue,
+            Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
+        }
+    };
+    let form = header.form;
+    let gyro_unit = options.gyro_units.unwrap_or(GyroUnit::si(form));
+    let accel_unit = options.accel_units.unwrap_or(AccelUnit::si(form));
+    for (kind, unit, unit_form) in [("gyro", gyro_unit.to_string(), gyro_unit.form()), ("accel", accel_unit.to_string(), accel_unit.form())] {
+        if unit_form != form {
+            return Err(RecordingError::Header {
+                origin: origin.to_string(),
+                line: header_line,
+                reason: format!("{kind} units `{unit}` are for the {unit_form} form, but the header is the {form} form"),
+            });
+        }
+    }
+    let mut builder = SampleBuilder {
+        origin,
+        options,
+        form,
+        gyro_unit,
+        accel_unit,
+        pending: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+        nominal_dt_s: None,
+        previous_time_s: None,
+        samples: Vec::new(),
+    };
+    while let Some((line, text)) = lines.next_line()? {
+        if is_skippable(text) {
+            continue;
+        }
+        let row = header.parse_row(text, origin, line)?;
+        builder.push(row)?;
+    }
+    if builder.pending.is_empty() && builder.samples.is_empty() {
+        return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("no data rows after the header on line {header_line}") });
+    }
+    if builder.nominal_dt_s.is_none() {
+        builder.flush_pending()?;
+    }
+    let nominal = builder.nominal_dt_s.unwrap_or(f64::NAN);
+    let sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
+    let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
+    Ok(Recording {
+        metadata: RecordingMetadata { sample_rate_hz, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source },
+        samples: builder.samples,
+    })
+}
+
+// ---------------------------------------------------------------------------------------
+// CSV writing
+// ---------------------------------------------------------------------------------------
+
+/// One line of free text for a `#` comment: line breaks and other controls become spaces.
+fn comment_text(text: &str) -> String {
+    text.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
+}
+
+/// Write a recording as CSV in the given form (SI units, the recording's axes).
+pub fn write_csv(path: &Path, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
+    let origin = path.display().to_string();
+    recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
+    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), source })?;
+    write_csv_to(BufWriter::with_capacity(1 << 16, file), &origin, recording, form)
+}
+
+/// Write a recording as CSV to any writer; `origin` names it in errors. Informative `#`
+/// comments (source, rate, site, axes, units) precede the header; readers ignore them.
+pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
+    recording.validate(origin)?;
+    let mut w = writer;
+    let write_error = |source| RecordingError::Write { origin: origin.to_string(), source };
+    let m = &recording.metadata;
+    let optional = |v: Option<f64>| v.map_or("not given".to_string(), |v| v.to_string());
+    let units = match form {
+        CsvForm::Rates => "time s; gyro rad/s; accel m/s^2 (means over the interval ending at time_s)",
+        CsvForm::Increments => "time s; dtheta rad; dvel m/s (increments over the interval ending at time_s)",
+    };
+    let comments = format!(
+        "# sinscal IMU recording, CSV {form} form: one row per sample; time_s is the END of the sample interval\n\
+         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# axes: {}\n# units: {units}\n",
+        comment_text(&m.source),
+        m.sample_rate_hz,
+        optional(m.latitude_deg),
+        optional(m.height_m),
+        comment_text(&m.axes),
+    );
+    w.write_all(comments.as_bytes()).map_err(write_error)?;
+    writeln!(w, "{}", form.columns().join(",")).map_err(write_error)?;
+    for s in &recording.samples {
+        let (g, a) = match form {
+            CsvForm::Rates => (s.dtheta_rad.map(|v| v / s.dt_s), s.dvel_m_per_s.map(|v| v / s.dt_s)),
+            CsvForm::Increments => (s.dtheta_rad, s.dvel_m_per_s),
+        };
+        // `{}` / `{:e}` print the shortest text that parses back to the same f64.
+        writeln!(w, "{},{:e},{:e},{:e},{:e},{:e},{:e}", s.time_s, g[0], g[1], g[2], a[0], a[1], a[2]).map_err(write_error)?;
+    }
+    w.flush().map_err(write_error)
+}
+
+// ---------------------------------------------------------------------------------------
+// Binary
+// ---------------------------------------------------------------------------------------
+
+/// The bincode-encoded header of a binary recording.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct BinaryHeader {
+    sample_rate_hz: f64,
+    latitude_deg: Option<f64>,
+    height_m: Option<f64>,
+    gyro_units: String,
+    accel_units: String,
+    axes: String,
+    source: String,
+    sample_count: u64,
+}
+
+/// bincode 1.3 settings of the header: fixed-width little-endian integers, a size
+/// limit, no trailing bytes.
+fn header_codec() -> impl bincode::Options {
+    use bincode::Options;
+    bincode::DefaultOptions::new().with_fixint_encoding().with_little_endian().with_limit(MAX_HEADER_BYTES as u64).reject_trailing_bytes()
+}
+
+/// Write a recording in the native binary format.
+pub fn write_binary(path: &Path, recording: &Recording) -> Result<(), RecordingError> {
+    let origin = path.display().to_string();
+    recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
+    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), source })?;
+    write_binary_to(BufWriter::with_capacity(1 << 16, file), &origin, recording)
+}
+
+/// Write a recording in the native binary format to any writer; `origin` names it in errors.
+pub fn write_binary_to(writer: impl Write, origin: &str, recording: &Recording) -> Result<(), RecordingError> {
+    use bincode::Options;
+    recording.validate(origin)?;
+    let mut w = writer;
+    let write_error = |source| RecordingError::Write { origin: origin.to_string(), source };
+    let m = &recording.metadata;
+    let header = BinaryHeader {
+        sample_rate_hz: m.sample_rate_hz,
+        latitude_deg: m.latitude_deg,
+        height_m: m.height_m,
+        gyro_units: BINARY_GYRO_UNITS.to_string(),
+        accel_units: BINARY_ACCEL_UNITS.to_string(),
+        axes: m.axes.clone(),
+        source: m.source.clone(),
+        sample_count: recording.samples.len() as u64,
+    };
+    let header_bytes = header_codec()
+        .serialize(&header)
+        .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
+    w.write_all(&BINARY_MAGIC).map_err(write_error)?;
+    w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
+    w.write_all(&(header_bytes.len() as u32).to_le_bytes()).map_err(write_error)?;
+    w.write_all(&header_bytes).map_err(write_error)?;
+    w.write_all(&crc32fast::hash(&header_bytes).to_le_bytes()).map_err(write_error)?;
+    let mut payload = Vec::with_capacity(BLOCK_SAMPLES * SAMPLE_BYTES);
+    for block in recording.samples.chunks(BLOCK_SAMPLES) {
+        payload.clear();
+        for s in block {
+            for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
+                payload.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        w.write_all(&(block.len() as u32).to_le_bytes()).map_err(write_error)?;
+        w.write_all(&crc32fast::hash(&payload).to_le_bytes()).map_err(write_error)?;
+        w.write_all(&payload).map_err(write_error)?;
+    }
+    w.write_all(&0u32.to_le_bytes()).map_err(write_error)?;
+    w.flush().map_err(write_error)
+}
+
+/// A reader that knows its byte offset and reports short reads as truncation there.
+struct OffsetReader<'a, R> {
+    inner: R,
+    origin: &'a str,
+    offset: u64,
+}
+
+impl<R: Read> OffsetReader<'_, R> {
+    /// Read up to `buffer.len()` bytes; the count read (short only at the end of the data).
+    fn fill(&mut self, buffer: &mut [u8]) -> Result<usize, RecordingError> {
+        let mut got = 0;
+        while got < buffer.len() {
+            match self.inner.read(&mut buffer[got..]) {
+                Ok(0) => break,
+                Ok(n) => got += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
+                Err(source) => return Err(RecordingError::BinaryIo { origin: self.origin.to_string(), offset: self.offset + got as u64, source }),
+            }
+        }
+        self.offset += got as u64;
+        Ok(got)
+    }
+
+    /// Read exactly `buffer.len()` bytes of `what`, else a truncation error.
+    fn exact(&mut self, buffer: &mut [u8], what: &str) -> Result<(), RecordingError> {
+        let start = self.offset;
+        let got = self.fill(buffer)?;
+        if got < buffer.len() {
+            return Err(RecordingError::Truncated {
+                origin: self.origin.to_string(),
+                offset: self.offset,
+                reason: format!("{what}: {} bytes from byte {start} expected, the data end after {got}", buffer.len()),
+            });
+        }
+        Ok(())
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, RecordingError> {
+        let mut bytes = [0; 4];
+        self.exact(&mut bytes, what)?;
+        Ok(u32::from_le_bytes(bytes))
+    }
+}
+
+/// Read a native binary recording from a file.
+pub fn read_binary(path: &Path) -> Result<Recording, RecordingError> {
+    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    read_binary_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string())
+}
+
+/// Read a native binary recording from any reader; `origin` names it in errors.
+pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, RecordingError> {
+    use bincode::Options;
+    let mut r = OffsetReader { inner: reader, origin, offset: 0 };
+    let mut magic = [0u8; 8];
+    let got = r.fill(&mut magic)?;
+    if magic[..got] != BINARY_MAGIC[..got] || got < magic.len() {
+        if magic[..got] == BINARY_MAGIC[..got] {
+            return Err(RecordingError::Truncated { origin: origin.to_string(), offset: got as u64, reason: "magic bytes: 8 bytes expected".into() });
+        }
+        return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
+    }
+    let version = r.u32("format version")?;
+    if version != BINARY_VERSION {
+        return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
+    }
+    let header_length = r.u32("header length")?;
+    if header_length > MAX_HEADER_BYTES {
+        return Err(RecordingError::BinaryHeader { origin: origin.to_string(), offset: 12, reason: format!("header length {header_length} bytes exceeds MAX_HEADER_BYTES = {MAX_HEADER_BYTES}") });
+    }
+    let mut header_bytes = vec![0u8; header_length as usize];
+    r.exact(&mut header_bytes, "header")?;
+    let stored = r.u32("header checksum")?;
+    let computed = crc32fast::hash(&header_bytes);
+    if stored != computed {
+        return Err(RecordingError::Checksum { origin: origin.to_string(), what: "header".into(), offset: HEADER_OFFSET, stored, computed });
+    }
+    let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
+    let header: BinaryHeader = header_codec().deserialize(&header_bytes).map_err(|e| header_error(format!("cannot decode: {e}")))?;
+    let rate = header.sample_rate_hz;
+    if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
+        return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
+    }
+    if header.gyro_units != BINARY_GYRO_UNITS || header.accel_units != BINARY_ACCEL_UNITS {
+        return Err(header_error(format!(
+            "units `{}`, `{}`: this reader takes `{BINARY_GYRO_UNITS}`, `{BINARY_ACCEL_UNITS}`",
+            quote(&header.gyro_units),
+            quote(&header.accel_units)
+        )));
+    }
+    for (name, value) in [("latitude_deg", header.latitude_deg), ("height_m", header.height_m)] {
+        if value.is_some_and(|v| !v.is_finite()) {
+            return Err(header_error(format!("{name} is not finite")));
+        }
+    }
+
+    let mut samples: Vec<ImuSample> = Vec::with_capacity(header.sample_count.min(1 << 20) as usize);
+    let mut payload = vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES];
+    let mut previous_time_s = f64::NEG_INFINITY;
+    for block in 0u64.. {
+        let block_offset = r.offset;
+        let count = r.u32(&format!("block {block} sample count"))? as usize;
+        if count == 0 {
+            break;
+        }
+        if count > BLOCK_SAMPLES {
+            return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: block_offset, reason: format!("block {block}: sample count {count} exceeds BLOCK_SAMPLES = {BLOCK_SAMPLES}") });
+        }
+        if samples.len() as u64 + count as u64 > header.sample_count {
+            return Err(RecordingError::BinaryData {
+                origin: origin.to_string(),
+                offset: block_offset,
+                reason: format!("block {block}: {} samples so far plus {count} exceed the header's count {}", samples.len(), header.sample_count),
+            });
+        }
+        let stored = r.u32(&format!("block {block} checksum"))?;
+        let payload_offset = r.offset;
+        let bytes = &mut payload[..count * SAMPLE_BYTES];
+        r.exact(bytes, &format!("block {block} samples"))?;
+        let computed = crc32fast::hash(bytes);
+        if stored != computed {
+            return Err(RecordingError::Checksum { origin: origin.to_string(), what: format!("block {block}"), offset: block_offset, stored, computed });
+        }
+        for (i, chunk) in bytes.chunks_exact(SAMPLE_BYTES).enumerate() {
+            let value = |k: usize| {
+                let mut b = [0u8; 8];
+                b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
+                f64::from_le_bytes(b)
+            };
+            let sample = ImuSample {
+                seq: samples.len() as u64,
+                time_s: value(0),
+                dt_s: value(1),
+                dtheta_rad: [value(2), value(3), value(4)],
+                dvel_m_per_s: [value(5), value(6), value(7)],
+            };
+            check_sample(&sample, previous_time_s).map_err(|reason| RecordingError::BinaryData {
+                origin: origin.to_string(),
+                offset: payload_offset + (i * SAMPLE_BYTES) as u64,
+                reason: format!("sample {}: {reason}", sample.seq),
+            })?;
+            previous_time_s = sample.time_s;
+            samples.push(sample);
+        }
+    }
+    if samples.len() as u64 != header.sample_count {
+        return Err(RecordingError::BinaryData {
+            origin: origin.to_string(),
+            offset: r.offset - 4,
+            reason: format!("end marker after {} samples, the header says {}", samples.len(), header.sample_count),
+        });
+    }
+    let end = r.offset;
+    let mut extra = [0u8; 1];
+    if r.fill(&mut extra)? > 0 {
+        return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
+    }
+    Ok(Recording {
+        metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source },
+        samples,
+    })
+}
+
+/// Read a recording of either format: binary if the file opens with [`BINARY_MAGIC`],
+/// else CSV.
+///
+/// For a binary recording the samples are already SI, so unit options are an error; an
+/// axis map other than the identity applies only to a recording not already labelled
+/// [`SINSCAL_BODY_AXES`] (and relabels it); a given sample rate must agree with the
+/// header (within `jitter_tolerance`); a given latitude or height takes precedence over
+/// the header's. The time-step tolerances apply to CSV only (binary samples carry their
+/// own intervals).
+pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
+    options.validate()?;
+    let origin = path.display().to_string();
+    let mut file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    let mut head = [0u8; 8];
+    let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
+    let reader = BufReader::with_capacity(1 << 16, io::Cursor::new(head[..got].to_vec()).chain(file));
+    if got < head.len() || head != BINARY_MAGIC {
+        return read_csv_from(reader, &origin, options);
+    }
+    for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
+        if let Some(value) = given {
+            return Err(option_error(option, &value, &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only")));
+        }
+    }
+    let mut recording = read_binary_from(reader, &origin)?;
+    if !options.axes.is_identity() {
+        if recording.metadata.axes == SINSCAL_BODY_AXES {
+            return Err(option_error("axes", &options.axes.to_string(), &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes")));
+        }
+        recording.map_axes(options.axes);
+    }
+    if let Some(rate) = options.sample_rate_hz {
+        let stored = recording.metadata.sample_rate_hz;
+        if (rate - stored).abs() > options.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * stored {
+            return Err(option_error("sample_rate_hz", &rate.to_string(), &format!("{origin} is recorded at {stored} Hz")));
+        }
+    }
+    if options.latitude_deg.is_some() {
+        recording.metadata.latitude_deg = options.latitude_deg;
+    }
+    if options.height_m.is_some() {
+        recording.metadata.height_m = options.height_m;
+    }
+    Ok(recording)
+}
+
+// ---------------------------------------------------------------------------------------
+// From the data alone
+// ---------------------------------------------------------------------------------------
+
+fn data_error(reason: String) -> RecordingError {
+    RecordingError::Data { reason }
+}
+
+/// One trailing window of [`MOTION_AVERAGE_S`]: its start and end time and the magnitude
+/// of the mean angular rate over it.
+#[derive(Clone, Copy, Debug)]
+struct MeanRateWindow {
+    start_s: f64,
+    end_s: f64,
+    rate_rad_per_s: f64,
+}
+
+/// The trailing windows of at least [`MOTION_AVERAGE_S`] (the fewest whole samples
+/// covering it) ending at each sample, by running sums.
+struct MeanRateWindows<'a> {
+    samples: &'a [ImuSample],
+    next: usize,
+    tail: usize,
+    sum: [f64; 3],
+    span_s: f64,
+}
+
+impl<'a> MeanRateWindows<'a> {
+    fn new(samples: &'a [ImuSample]) -> Self {
+        MeanRateWindows { samples, next: 0, tail: 0, sum: [0.0; 3], span_s: 0.0 }
+    }
+}
+
+impl Iterator for MeanRateWindows<'_> {
+    type Item = MeanRateWindow;
+
+    fn next(&mut self) -> Option<MeanRateWindow> {
+        let samples = self.samples;
+        let interval_start = |s: &ImuSample| s.time_s - s.dt_s;
+        // Tolerance on the window length: rounding of the timestamps.
+        let full = MOTION_AVERAGE_S - 1e-9;
+        loop {
+            let k = self.next;
+            let s = samples.get(k)?;
+            self.next += 1;
+            for axis in 0..3 {
+                self.sum[axis] += s.dtheta_rad[axis];
+            }
+            self.span_s += s.dt_s;
+            while self.tail < k && s.time_s - interval_start(&samples[self.tail + 1]) >= full {
+                for axis in 0..3 {
+                    self.sum[axis] -= samples[self.tail].dtheta_rad[axis];
+                }
+                self.span_s -= samples[self.tail].dt_s;
+                self.tail += 1;
+            }
+            let start_s = interval_start(&samples[self.tail]);
+            if s.time_s - start_s >= full {
+                let [x, y, z] = self.sum;
+                return Some(MeanRateWindow { start_s, end_s: s.time_s, rate_rad_per_s: (x * x + y * y + z * z).sqrt() / self.span_s });
+            }
+        }
+    }
+}
+
+/// The length (s) of the still stretch at the start of a recording, before the first
+/// turntable rotation: the alignment window. Nothing is assumed about the scheme.
+///
+/// Rule:
+/// 1. `m(t)` = the magnitude of the mean angular rate over the trailing
+///    [`MOTION_AVERAGE_S`] = 1 s, `|sum dtheta| / sum dt` (a vector mean: it averages out
+///    per-sample noise and quantization, which an average of `|w|` would not).
+/// 2. The still level `L` = the largest `m` over the first [`MIN_STILL_S`] = 60 s. It
+///    must stay below [`MAX_STILL_RATE_RAD_PER_S`] (5 deg/s), else the record does not
+///    start still. On a static base `L` is about the Earth rate; on a swing base (2 deg
+///    at 8 s: rates up to about 1.6 deg/s) it is the swing.
+/// 3. Motion threshold `T = max(2 L, 0.05 deg/s)` ([`STILL_THRESHOLD_FACTOR`],
+///    [`STILL_THRESHOLD_FLOOR_RAD_PER_S`]); turntable rotations (about 10 deg/s) cross it.
+/// 4. At the first window with `m > T`, step back to the last window before it with
+///    `m <= L`; the still stretch ends at the **start** of that window. The window is
+///    then at most as lively as the known still stretch, so the turn can at most have
+///    just begun inside it: the answer errs short (by up to about 1 s), never long.
+///
+/// The length runs from the start of the first sample's interval. Errors: fewer than
+/// 60 s of data, no still start, a still stretch under 60 s, or no rotation at all.
+pub fn detect_alignment_window(samples: &[ImuSample]) -> Result<f64, RecordingError> {
+    let first = samples.first().ok_or_else(|| data_error("alignment window: no samples".into()))?;
+    let start_s = first.time_s - first.dt_s;
+    let duration_s = samples.last().map_or(0.0, |s| s.time_s) - start_s;
+    if duration_s < MIN_STILL_S {
+        return Err(data_error(format!("alignment window: the recording is {duration_s} s long; a still stretch of at least {MIN_STILL_S} s is needed")));
+    }
+    let still_level = MeanRateWindows::new(samples).take_while(|w| w.end_s <= start_s + MIN_STILL_S + 1e-9).map(|w| w.rate_rad_per_s).fold(0.0, f64::max);
+    if still_level.is_nan() || still_level >= MAX_STILL_RATE_RAD_PER_S {
+        return Err(data_error(format!(
+            "alignment window: no still stretch at the start: the 1 s mean rate reaches {:.3} deg/s within the first {MIN_STILL_S} s (still allows up to {} deg/s)",
+            still_level / DEG,
+            MAX_STILL_RATE_RAD_PER_S / DEG
+        )));
+    }
+    let threshold = (STILL_THRESHOLD_FACTOR * still_level).max(STILL_THRESHOLD_FLOOR_RAD_PER_S);
+    let mut quiet_start_s = start_s;
+    let mut crossing = None;
+    for window in MeanRateWindows::new(samples) {
+        if window.rate_rad_per_s > threshold {
+            crossing = Some(window);
+            break;
+        }
+        if window.rate_rad_per_s <= still_level {
+            quiet_start_s = window.start_s;
+        }
+    }
+    let crossing = crossing.ok_or_else(|| {
+        data_error(format!(
+            "alignment window: no turntable rotation found: the 1 s mean rate never exceeds {:.4} deg/s ({STILL_THRESHOLD_FACTOR} x the still level {:.4} deg/s, at least {} deg/s)",
+            threshold / DEG,
+            still_level / DEG,
+            STILL_THRESHOLD_FLOOR_RAD_PER_S / DEG
+        ))
+    })?;
+    let length = quiet_start_s - start_s;
+    if length < MIN_STILL_S {
+        return Err(data_error(format!(
+            "alignment window: the still stretch at the start is only {length:.2} s (motion above {:.4} deg/s at {:.2} s); at least {MIN_STILL_S} s is needed",
+            threshold / DEG,
+            crossing.end_s
+        )));
+    }
+    Ok(length)
+}
+
+/// White-noise densities estimated from a still stretch of the data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NoiseEstimate {
+    /// Angle random walk, rad/sqrt(s): the RMS over the three gyros.
+    pub arw_rad_per_sqrt_s: f64,
+    /// Velocity random walk, (m/s)/sqrt(s): the RMS over the three accelerometers.
+    pub vrw_m_per_s_per_sqrt_s: f64,
+    /// Per gyro axis, rad/sqrt(s).
+    pub arw_axes_rad_per_sqrt_s: [f64; 3],
+    /// Per accelerometer axis, (m/s)/sqrt(s).
+    pub vrw_axes_m_per_s_per_sqrt_s: [f64; 3],
+    /// Samples used.
+    pub samples: usize,
+    /// How the numbers were obtained.
+    pub method: &'static str,
+}
+
+impl NoiseEstimate {
+    /// The estimate raised to floors: a noise-free (simulated) recording gives about 0,
+    /// which a filter cannot use as process noise. For example, floor at the config's
+    /// [`FILTER_ARW_FLOOR_DEG_PER_SQRT_H`](crate::config::FILTER_ARW_FLOOR_DEG_PER_SQRT_H)
+    /// x `DEG_PER_SQRT_H` and
+    /// [`FILTER_VRW_FLOOR_UG_PER_SQRT_HZ`](crate::config::FILTER_VRW_FLOOR_UG_PER_SQRT_HZ)
+    /// x `MICRO_G_PER_SQRT_HZ`.
+    pub fn floored(mut self, arw_floor_rad_per_sqrt_s: f64, vrw_floor_m_per_s_per_sqrt_s: f64) -> Self {
+        self.arw_rad_per_sqrt_s = self.arw_rad_per_sqrt_s.max(arw_floor_rad_per_sqrt_s);
+        self.vrw_m_per_s_per_sqrt_s = self.vrw_m_per_s_per_sqrt_s.max(vrw_floor_m_per_s_per_sqrt_s);
+        self.arw_axes_rad_per_sqrt_s = self.arw_axes_rad_per_sqrt_s.map(|v| v.max(arw_floor_rad_per_sqrt_s));
+        self.vrw_axes_m_per_s_per_sqrt_s = self.vrw_axes_m_per_s_per_sqrt_s.map(|v| v.max(vrw_floor_m_per_s_per_sqrt_s));
+        self
+    }
+}
+
+const NOISE_METHOD: &str = "third-order differences of the increments over the still window: increment std = std(d3) / sqrt(20), density = std / sqrt(dt), RMS over the three axes";
+
+/// Estimate the angle and velocity random walk from the first `window_s` seconds of the
+/// data (a still stretch, e.g. from [`detect_alignment_window`]).
+///
+/// Per axis, with `x_k` the increments, the third differences
+/// `d_k = x_{k+3} - 3 x_{k+2} + 3 x_{k+1} - x_k` of white increments of standard deviation
+/// `s` have variance `C(6,3) s^2 = 20 s^2`, so `s = std(d) / sqrt(20)`, and the density
+/// is `N = s / sqrt(dt)` (white rate noise of density N gives increments of std
+/// `N sqrt(dt)`). Third rather than first differences (`std / sqrt(2)`): differences
+/// remove a slowly varying signal, but the n-th difference of a smooth signal still
+/// leaves about `x^(n) dt^n`; on the swing base at 100 Hz the first difference of the
+/// swing's angle increments (about 2e-6 rad) is far above the ARW's (about 3e-8 rad),
+/// while the third difference leaves about 1e-10 rad. A constant rate (Earth rate,
+/// bias, gravity) vanishes in any difference.
+///
+/// Quantization shows in the differences too: pulse counting with the remainder carried
+/// adds `r_{k-1} - r_k` to each increment (`r` about uniform, variance `q^2/12`), whose
+/// third difference has variance `C(8,4) q^2/12 = 70 q^2/12`. The estimate is then
+/// about `sqrt(N^2 + 3.5 q^2 / (12 dt))`: for q = 0.466 arcsec at 100 Hz that is about
+/// 1.2e-5 rad/sqrt(s) (0.04 deg/sqrt(h)), tens of times a navigation-grade ARW, so on
+/// pulse data the gyro figure is an upper bound dominated by the pulse weight (the
+/// ARW itself then needs a long-tau Allan variance on a static base).
+///
+/// On a noise-free recording the result is about 0 (rounding); floor it with
+/// [`NoiseEstimate::floored`] before using it as filter process noise.
+pub fn estimate_noise(samples: &[ImuSample], window_s: f64) -> Result<NoiseEstimate, RecordingError> {
+    if !(window_s.is_finite() && window_s > 0.0) {
+        return Err(data_error(format!("noise estimate: window {window_s} s must be a finite number > 0")));
+    }
+    let first = samples.first().ok_or_else(|| data_error("noise estimate: no samples".into()))?;
+    let end_s = first.time_s - first.dt_s + window_s;
+    let count = samples.iter().take_while(|s| s.time_s <= end_s + 1e-9 * end_s.abs().max(1.0)).count();
+    if count < MIN_NOISE_SAMPLES {
+        return Err(data_error(format!("noise estimate: {count} samples in the {window_s} s window; at least {MIN_NOISE_SAMPLES} are needed")));
+    }
+    let window = &samples[..count];
+    let dt = window.iter().map(|s| s.dt_s).sum::<f64>() / count as f64;
+    let density = |value: &dyn Fn(&ImuSample) -> f64| {
+        let x: Vec<f64> = window.iter().map(value).collect();
+        let d: Vec<f64> = x.windows(NOISE_DIFFERENCE_ORDER + 1).map(|w| w[3] - 3.0 * w[2] + 3.0 * w[1] - w[0]).collect();
+        let mean = d.iter().sum::<f64>() / d.len() as f64;
+        let variance = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (d.len() - 1) as f64;
+        (variance / NOISE_DIFFERENCE_GAIN / dt).sqrt()
+    };
+    let arw: [f64; 3] = std::array::from_fn(|axis| density(&|s: &ImuSample| s.dtheta_rad[axis]));
+    let vrw: [f64; 3] = std::array::from_fn(|axis| density(&|s: &ImuSample| s.dvel_m_per_s[axis]));
+    let rms = |v: [f64; 3]| ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) / 3.0).sqrt();
+    Ok(NoiseEstimate {
+        arw_rad_per_sqrt_s: rms(arw),
+        vrw_m_per_s_per_sqrt_s: rms(vrw),
+        arw_axes_rad_per_sqrt_s: arw,
+        vrw_axes_m_per_s_per_sqrt_s: vrw,
+        samples: count,
+        method: NOISE_METHOD,
+    })
+}
