@@ -86,7 +86,9 @@ pub enum TransportError {
     },
 
     /// The expected receivers did not connect in time (readiness handshake).
-    #[error("{connected} of {expected} receiver(s) ({peer:?}) connected to {link:?} within {waited:?}")]
+    #[error(
+        "{connected} of {expected} receiver(s) ({peer:?}) connected to {link:?} within {waited:?}"
+    )]
     NotConnected {
         /// The link.
         link: String,
@@ -96,6 +98,20 @@ pub enum TransportError {
         expected: usize,
         /// How many were connected at the deadline.
         connected: usize,
+        /// How long the sender waited.
+        waited: Duration,
+    },
+
+    /// [`crate::transport::Sender::finish`] gave up: a receiver was still on the link after
+    /// the linger time, and may not have read everything.
+    #[error(
+        "receiver {peer:?} of {link:?} still there after {waited:?}: may not have read everything"
+    )]
+    NotDrained {
+        /// The link.
+        link: String,
+        /// The receiver.
+        peer: String,
         /// How long the sender waited.
         waited: Duration,
     },

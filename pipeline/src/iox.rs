@@ -153,12 +153,9 @@ pub struct NodeInfo {
 impl NodeInfo {
     fn from_state(state: &NodeState<ipc::Service>) -> Self {
         let details = |view: &dyn NodeView| {
-            view.details().as_ref().map(|d| {
-                (
-                    d.name().as_str().to_owned(),
-                    d.process_id().value(),
-                )
-            })
+            view.details()
+                .as_ref()
+                .map(|d| (d.name().as_str().to_owned(), d.process_id().value()))
         };
         let (details, liveness) = match state {
             NodeState::Alive(view) => (details(view), NodeLiveness::Alive),

@@ -340,7 +340,10 @@ impl LatencyRecorder {
         }
         let mut serializer = V2DeflateSerializer::new();
         let mut writer = IntervalLogWriterBuilder::new()
-            .add_comment(&format!("sinscal latency, stages {}", self.stages.join(" -> ")))
+            .add_comment(&format!(
+                "sinscal latency, stages {}",
+                self.stages.join(" -> ")
+            ))
             .add_comment("values in ns")
             .with_base_time(self.epoch.1)
             .with_start_time(self.epoch.1)

@@ -17,6 +17,8 @@
 //! - [`supervisor`]: starting, watching and stopping the stage processes;
 //! - [`topology`]: the four stages and their links by name.
 
+#![warn(missing_docs)]
+
 pub mod error;
 pub mod iox;
 pub mod latency;

@@ -75,7 +75,9 @@ impl Incident {
     /// an error (often the consequence of a dead neighbour).
     pub fn blame_rank(&self) -> u8 {
         match self {
-            Self::Died { signal: Some(_), .. } => 0,
+            Self::Died {
+                signal: Some(_), ..
+            } => 0,
             Self::Hung { .. } => 1,
             Self::Died { .. } => 2,
         }
@@ -99,10 +101,10 @@ fn signal_name(signal: i32) -> String {
         (libc::SIGBUS, "SIGBUS"),
         (libc::SIGFPE, "SIGFPE"),
     ];
-    NAMES
-        .iter()
-        .find(|(n, _)| *n == signal)
-        .map_or_else(|| format!("signal {signal}"), |(_, name)| (*name).to_owned())
+    NAMES.iter().find(|(n, _)| *n == signal).map_or_else(
+        || format!("signal {signal}"),
+        |(_, name)| (*name).to_owned(),
+    )
 }
 
 impl fmt::Display for Incident {
@@ -113,7 +115,11 @@ impl fmt::Display for Incident {
                 pid,
                 signal: Some(signal),
                 ..
-            } => write!(f, "{name} (pid {pid}) was killed by {}", signal_name(*signal)),
+            } => write!(
+                f,
+                "{name} (pid {pid}) was killed by {}",
+                signal_name(*signal)
+            ),
             Self::Died {
                 name, pid, code, ..
             } => match code {
@@ -202,10 +208,13 @@ impl Supervised {
     /// Reaps the child if it ended; true when it has ended.
     fn reap(&mut self) -> Result<bool, SupervisorError> {
         if self.status.is_none() {
-            self.status = self.child.try_wait().map_err(|source| SupervisorError::Wait {
-                name: self.name.clone(),
-                source,
-            })?;
+            self.status = self
+                .child
+                .try_wait()
+                .map_err(|source| SupervisorError::Wait {
+                    name: self.name.clone(),
+                    source,
+                })?;
         }
         Ok(self.status.is_some())
     }
@@ -272,7 +281,9 @@ impl Supervisor {
     /// Starts `command` as the child `name`; returns its pid.
     pub fn spawn(&mut self, name: &str, command: &mut Command) -> Result<u32, SupervisorError> {
         if self.children.iter().any(|c| c.name == name) {
-            return Err(SupervisorError::Name(format!("a child named {name} already exists")));
+            return Err(SupervisorError::Name(format!(
+                "a child named {name} already exists"
+            )));
         }
         let child = command.spawn().map_err(|source| SupervisorError::Spawn {
             name: name.to_owned(),
@@ -318,7 +329,10 @@ impl Supervisor {
 
     /// The pid of child `name`.
     pub fn pid(&self, name: &str) -> Option<u32> {
-        self.children.iter().find(|c| c.name == name).map(Supervised::pid)
+        self.children
+            .iter()
+            .find(|c| c.name == name)
+            .map(Supervised::pid)
     }
 
     /// Names of the children not known to have ended.
@@ -410,7 +424,7 @@ impl Supervisor {
                 _ => StopKind::AlreadyEnded,
             })
             .collect();
-        let deadline = Instant::now() + self.grace;
+        let deadline = crate::transport::instant_after(Instant::now(), self.grace);
         while Instant::now() < deadline
             && self.children.iter_mut().any(|c| !c.reap().unwrap_or(true))
         {
@@ -474,7 +488,10 @@ mod tests {
         sup.spawn("long", &mut sleeper("30")).unwrap();
         sup.spawn("bad", &mut Command::new("false")).unwrap();
         let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err();
-        assert!(matches!(&err, SupervisorError::Failed(i) if i.name() == "bad"), "{err}");
+        assert!(
+            matches!(&err, SupervisorError::Failed(i) if i.name() == "bad"),
+            "{err}"
+        );
         assert!(err.to_string().contains("exited with code 1"), "{err}");
         assert!(sup.running().is_empty());
     }
@@ -486,7 +503,9 @@ mod tests {
         sup.set_hang_timeout("quiet", Some(Duration::from_millis(50)))
             .unwrap();
         let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err();
-        assert!(matches!(&err, SupervisorError::Failed(Incident::Hung { name, .. }) if name == "quiet"));
+        assert!(
+            matches!(&err, SupervisorError::Failed(Incident::Hung { name, .. }) if name == "quiet")
+        );
         let stopped = sup.exit_statuses();
         assert_eq!(stopped[0].1.signal(), Some(libc::SIGTERM));
     }

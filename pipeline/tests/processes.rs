@@ -34,7 +34,13 @@ fn sample(seq: u64) -> RawImuMsg {
     )
 }
 
-fn stream_to_end(env: &IoxEnv, stage: &str, link: &str, count: u64, period: Option<Duration>) -> Result<(), TransportError> {
+fn stream_to_end(
+    env: &IoxEnv,
+    stage: &str,
+    link: &str,
+    count: u64,
+    period: Option<Duration>,
+) -> Result<(), TransportError> {
     let ctx = IpcContext::new(env, stage)?;
     let mut tx = ctx.sender::<RawImuMsg>(link, SenderOptions::new().peer("test-receiver"))?;
     for seq in 0..count {
@@ -43,7 +49,11 @@ fn stream_to_end(env: &IoxEnv, stage: &str, link: &str, count: u64, period: Opti
             std::thread::sleep(p);
         }
     }
-    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(count, 0)))
+    tx.send(&RawImuMsg::control(
+        MessageKind::EndOfStream,
+        Stamps::new(count, 0),
+    ))?;
+    tx.finish()
 }
 
 /// Receives until the link ends, a termination request, or an error.
@@ -71,12 +81,14 @@ fn relay(env: &IoxEnv, stage: Stage) -> Result<(), TransportError> {
     };
     let mut output = match stage {
         Stage::Estimator => None,
-        _ => Some(ctx.sender::<RawImuMsg>(
-            &format!("relay-{}", stage.index() + 1),
-            SenderOptions::new()
-                .peer(STAGES[stage.index() + 1])
-                .connect_timeout(TEST_TIMEOUT),
-        )?),
+        _ => Some(
+            ctx.sender::<RawImuMsg>(
+                &format!("relay-{}", stage.index() + 1),
+                SenderOptions::new()
+                    .peer(STAGES[stage.index() + 1])
+                    .connect_timeout(TEST_TIMEOUT),
+            )?,
+        ),
     };
     let mut seq = 0;
     loop {
@@ -110,7 +122,13 @@ fn run_role(role: &str, pipeline: &PipelineName, arg: &str) -> Result<(), String
             let count = arg.parse().map_err(|e| format!("count {arg:?}: {e}"))?;
             stream_to_end(&env, "peer-sender", "raw", count, None)
         }
-        "slow-stream" => stream_to_end(&env, "peer-sender", "raw", u64::MAX, Some(Duration::from_millis(1))),
+        "slow-stream" => stream_to_end(
+            &env,
+            "peer-sender",
+            "raw",
+            u64::MAX,
+            Some(Duration::from_millis(1)),
+        ),
         "idle-receiver" => IpcContext::new(&env, "peer-receiver").and_then(|ctx| {
             let _rx = ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new())?;
             std::thread::sleep(TEST_TIMEOUT);
@@ -143,6 +161,7 @@ fn peer_entry() {
 fn lossless_ordered_transfer_between_processes() {
     let pipeline = test_pipeline("lossless");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let ctx = IpcContext::new(&env, "test-receiver").unwrap();
     let mut rx = ctx
         .receiver::<RawImuMsg>("raw", ReceiverOptions::new().peer("peer-sender"))
@@ -165,24 +184,56 @@ fn lossless_ordered_transfer_between_processes() {
     }
     let elapsed = start.elapsed();
     assert_eq!(received, LOSSLESS_COUNT);
+    // rx is still alive: the sender's finish() returned on our end-of-stream acknowledgement.
     assert!(child.wait().unwrap().success());
     eprintln!(
         "{LOSSLESS_COUNT} messages in {elapsed:?} ({:.0} msg/s)",
         LOSSLESS_COUNT as f64 / elapsed.as_secs_f64()
     );
     drop((rx, ctx));
-    env.remove_all().unwrap();
+    assert!(env.remove_all().unwrap().dead_nodes.is_empty());
+}
+
+#[test]
+fn short_stream_survives_a_late_reader() {
+    const SHORT: u64 = 10;
+    let pipeline = test_pipeline("late");
+    let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
+    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
+    let mut rx = ctx
+        .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
+        .unwrap();
+    let mut child = spawn_peer(ENTRY, "stream", &pipeline, &SHORT.to_string());
+    // Everything is sent before we first look; the sender's finish() keeps it readable.
+    std::thread::sleep(Duration::from_millis(300));
+    for seq in 0..=SHORT {
+        let msg = rx.recv(TEST_TIMEOUT).unwrap().expect("message");
+        assert_eq!(msg.link_seq, seq);
+    }
+    let start = Instant::now();
+    assert!(child.wait().unwrap().success());
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "finish() returned on the acknowledgement"
+    );
 }
 
 #[test]
 fn gap_on_the_wire_is_an_error() {
     let pipeline = test_pipeline("gap");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let ctx = IpcContext::new(&env, "test-receiver").unwrap();
-    let mut rx = ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new()).unwrap();
+    let mut rx = ctx
+        .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
+        .unwrap();
 
     // A foreign publisher on the same service, writing link sequence numbers 0, 1, 3.
-    let node = NodeBuilder::new().config(env.config()).create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new()
+        .config(env.config())
+        .create::<ipc::Service>()
+        .unwrap();
     let name = pipeline.service_name("raw").unwrap();
     let service = node
         .service_builder(&ServiceName::new(&name).unwrap())
@@ -218,24 +269,32 @@ fn two_pipelines_do_not_cross_talk() {
             let pipeline = pipeline.clone();
             std::thread::spawn(move || {
                 let env = parent_env(&pipeline);
+                let _cleanup = CleanupGuard(env.clone());
+                let _cleanup = CleanupGuard(env.clone());
                 let ctx = IpcContext::new(&env, "receiver").unwrap();
-                let mut rx = ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new()).unwrap();
+                let mut rx = ctx
+                    .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
+                    .unwrap();
                 let sender_env = env.clone();
                 let sender = std::thread::spawn(move || {
                     let ctx = IpcContext::new(&sender_env, "sender").unwrap();
-                    let mut tx = ctx.sender::<RawImuMsg>("raw", SenderOptions::new()).unwrap();
-                    for seq in 0..COUNT {
+                    let mut tx = ctx
+                        .sender::<RawImuMsg>("raw", SenderOptions::new())
+                        .unwrap();
+                    for seq in 0..=COUNT {
                         let mut msg = sample(seq);
                         msg.payload.time_s = id as f64; // which pipeline sent it
                         tx.send(&msg).unwrap();
                     }
+                    tx.finish().unwrap();
                 });
-                for seq in 0..COUNT {
+                for seq in 0..=COUNT {
                     let msg = rx.recv(TEST_TIMEOUT).unwrap().expect("message");
                     assert_eq!((msg.link_seq, msg.payload.time_s), (seq, id as f64));
                 }
-                sender.join().unwrap();
                 assert!(rx.try_recv().unwrap().is_none(), "nothing extra");
+                drop(rx);
+                sender.join().unwrap();
             })
         })
         .collect();
@@ -248,9 +307,15 @@ fn two_pipelines_do_not_cross_talk() {
 fn blocked_sender_names_its_dead_receiver() {
     let pipeline = test_pipeline("deadrx");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let ctx = IpcContext::new(&env, "test-sender").unwrap();
     let mut tx = ctx
-        .sender::<RawImuMsg>("raw", SenderOptions::new().peer("peer-receiver").connect_timeout(TEST_TIMEOUT))
+        .sender::<RawImuMsg>(
+            "raw",
+            SenderOptions::new()
+                .peer("peer-receiver")
+                .connect_timeout(TEST_TIMEOUT),
+        )
         .unwrap();
     let mut child = spawn_peer(ENTRY, "idle-receiver", &pipeline, "");
     tx.wait_connected().unwrap();
@@ -263,7 +328,10 @@ fn blocked_sender_names_its_dead_receiver() {
         })
     };
     let start = Instant::now();
-    let err = (0..).map(|seq| tx.send(&sample(seq))).find_map(Result::err).unwrap();
+    let err = (0..)
+        .map(|seq| tx.send(&sample(seq)))
+        .find_map(Result::err)
+        .unwrap();
     killer.join().unwrap();
     child.wait().unwrap();
     match &err {
@@ -273,7 +341,11 @@ fn blocked_sender_names_its_dead_receiver() {
         }
         other => panic!("expected PeerDead, got {other}"),
     }
-    assert!(start.elapsed() < Duration::from_secs(3), "{:?}", start.elapsed());
+    assert!(
+        start.elapsed() < Duration::from_secs(3),
+        "{:?}",
+        start.elapsed()
+    );
     drop((tx, ctx));
     env.remove_all().unwrap();
     assert!(files_mentioning(&pipeline).is_empty());
@@ -283,6 +355,7 @@ fn blocked_sender_names_its_dead_receiver() {
 fn waiting_receiver_names_its_dead_sender() {
     let pipeline = test_pipeline("deadtx");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let ctx = IpcContext::new(&env, "test-receiver").unwrap();
     let mut rx = ctx
         .receiver::<RawImuMsg>("raw", ReceiverOptions::new().peer("peer-sender"))
@@ -303,7 +376,11 @@ fn waiting_receiver_names_its_dead_sender() {
         matches!(&err, TransportError::PeerDead { peer, .. } if peer == "peer-sender"),
         "{err}"
     );
-    assert!(start.elapsed() < Duration::from_secs(2), "{:?}", start.elapsed());
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "{:?}",
+        start.elapsed()
+    );
     drop((rx, ctx));
     env.remove_all().unwrap();
 }
@@ -312,6 +389,7 @@ fn waiting_receiver_names_its_dead_sender() {
 fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     let pipeline = test_pipeline("sup");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let mut sup = Supervisor::new().grace(Duration::from_secs(3));
     // Receivers first is not required: senders wait for their receivers.
     for stage in Stage::ALL {
@@ -327,7 +405,10 @@ fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     let mut killed = false;
     let err = sup
         .wait(Some(TEST_TIMEOUT), |_| {
-            let all_up = env.nodes().map(|n| n.len() == STAGES.len()).unwrap_or(false);
+            let all_up = env
+                .nodes()
+                .map(|n| n.len() == STAGES.len())
+                .unwrap_or(false);
             if !killed && all_up && start.elapsed() > Duration::from_millis(300) {
                 send_signal(victim_pid, libc::SIGKILL);
                 killed = true;
@@ -352,21 +433,29 @@ fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     }
     let (stopped, removed) = sup.stop_and_clean(&env).unwrap();
     assert!(stopped.iter().all(|s| s.kind == StopKind::AlreadyEnded));
-    assert_eq!(
-        removed.dead_nodes.iter().map(|n| n.name.as_str()).collect::<Vec<_>>(),
-        [victim.name()]
+    // The dead node is removed either here or already by a survivor's node on its way out
+    // (iceoryx2 cleans up dead nodes when a node is dropped); either way none is left.
+    assert!(
+        removed.dead_nodes.iter().all(|n| n.name == victim.name()),
+        "{removed:?}"
     );
     assert!(env.nodes().unwrap().is_empty());
     assert!(env.leftover_files().is_empty());
-    assert!(files_mentioning(&pipeline).is_empty(), "{:?}", files_mentioning(&pipeline));
+    assert!(
+        files_mentioning(&pipeline).is_empty(),
+        "{:?}",
+        files_mentioning(&pipeline)
+    );
 }
 
 #[test]
 fn sigterm_stops_a_waiting_receiver_cleanly() {
     let pipeline = test_pipeline("term");
     let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
     let mut sup = Supervisor::new();
-    sup.spawn("drain", &mut peer_command(ENTRY, "drain", &pipeline, "")).unwrap();
+    sup.spawn("drain", &mut peer_command(ENTRY, "drain", &pipeline, ""))
+        .unwrap();
     let start = Instant::now();
     while env.nodes().unwrap().is_empty() && start.elapsed() < TEST_TIMEOUT {
         std::thread::sleep(Duration::from_millis(10));
@@ -374,7 +463,14 @@ fn sigterm_stops_a_waiting_receiver_cleanly() {
     let stopped = sup.stop_all();
     assert_eq!(stopped[0].kind, StopKind::Terminated);
     assert!(sup.exit_statuses()[0].1.success());
-    // A clean exit leaves nothing behind, without any clean-up.
+    // A clean exit leaves no node; the pipeline's global management segment stays until
+    // remove_all().
     assert!(env.nodes().unwrap().is_empty());
-    assert!(env.leftover_files().is_empty(), "{:?}", env.leftover_files());
+    let removed = env.remove_all().unwrap();
+    assert!(removed.dead_nodes.is_empty());
+    assert!(
+        files_mentioning(&pipeline).is_empty(),
+        "{:?}",
+        files_mentioning(&pipeline)
+    );
 }

@@ -123,6 +123,12 @@ pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
         send(RawImuMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
     }
     send(RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
+    // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet
+    // taken: wait until each receiver has read the end of stream.
+    tx.finish()?;
+    if let Some(baseline) = baseline {
+        baseline.finish()?;
+    }
     Ok(())
 }
 
@@ -182,6 +188,7 @@ where
             MessageKind::EndOfPass => tx.send(&message)?,
             MessageKind::EndOfStream => {
                 tx.send(&message)?;
+                tx.finish()?;
                 return Ok(());
             }
             MessageKind::Error => unreachable!("kind_of turns errors into Err"),
@@ -212,6 +219,7 @@ where
             MessageKind::EndOfPass => tx.send(&control(MessageKind::EndOfPass))?,
             MessageKind::EndOfStream => {
                 tx.send(&control(MessageKind::EndOfStream))?;
+                tx.finish()?;
                 return Ok(());
             }
             MessageKind::Error => unreachable!("kind_of turns errors into Err"),

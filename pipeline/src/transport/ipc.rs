@@ -22,8 +22,22 @@
 //! then calls `update_connections()` so the publisher is connected to them. The wait happens
 //! on the first [`Sender::send`] or explicitly with [`IpcSender::wait_connected`], and fails
 //! with [`TransportError::NotConnected`] after [`SenderOptions::connect_timeout`]. Receivers
-//! need no action beyond being created, so the rule for stage hosts is: create all
-//! receivers first, then the senders.
+//! need no action beyond being created (stage hosts: create receivers before sending).
+//!
+//! Two more gaps are closed (both found by the tests, iceoryx2 0.10):
+//!
+//! - A registered subscriber opens its end of the connection only on its first
+//!   `receive()`. Until then the publisher fills its buffer, and once it is full
+//!   `send_copy` reports 0 receivers instead of blocking. [`Sender::send`] treats
+//!   "delivered to nobody while the receivers are registered" as "not connected yet" and
+//!   offers the same message again (it reached nobody, so this cannot duplicate it), within
+//!   the stall timeout and the liveness checks below.
+//! - Samples of a publisher that is dropped before the subscriber connected are lost. Call
+//!   [`Sender::finish`] after the last message: it waits until every receiver has read the
+//!   end of stream (the receiving transport acknowledges it on the link's `<link>:ack` event
+//!   service, see [`Message::is_end_of_stream`]) or left the link, at most
+//!   [`SenderOptions::linger`], and reports [`TransportError::NotDrained`] otherwise. It
+//!   does not wait for the receiving stage to exit, so the back edge cannot deadlock it.
 //!
 //! # Dead and stalled peers
 //!
@@ -105,7 +119,7 @@ use iceoryx2::service::port_factory::{event, publish_subscribe, PortFactory};
 use iceoryx2::waitset::WaitSetRunResult;
 
 use super::{
-    deadline_after, remaining, IncomingChecker, Message, OutgoingStamper, Receiver,
+    deadline_after, instant_after, remaining, IncomingChecker, Message, OutgoingStamper, Receiver,
     ReceiverOptions, Sender, SenderOptions, WaitMode,
 };
 use crate::error::TransportError;
@@ -125,8 +139,12 @@ pub const MAX_SUBSCRIBERS_PER_LINK: usize = 4;
 /// Nodes (processes) that may have a link service open at once.
 pub const MAX_NODES_PER_LINK: usize = 8;
 
-/// How often the readiness handshake looks at the subscriber count.
+/// How often the readiness handshake and [`Sender::finish`] look at the link.
 pub const HANDSHAKE_POLL: Duration = Duration::from_millis(1);
+
+/// Appended to a link's service name to name its end-of-stream acknowledgement event
+/// service (`:` cannot occur in a link name, so this cannot collide with a link).
+pub const ACK_SERVICE_SUFFIX: &str = ":ack";
 
 /// Samples a publisher may loan at once (this transport copies each message in).
 const PUBLISHER_LOANS: usize = 2;
@@ -134,8 +152,9 @@ const PUBLISHER_LOANS: usize = 2;
 /// Samples a subscriber holds at once (each is copied out and released at once).
 const SUBSCRIBER_BORROWS: usize = 2;
 
-/// Service settings of a link. Both ends must use the same values (iceoryx2 refuses to
-/// open a service with stricter settings than it was created with).
+/// Service settings of a link (its publish-subscribe service, and its event service with as
+/// many notifiers as publishers and listeners as subscribers). Both ends must use the same
+/// values: iceoryx2 refuses to open a service asking for more than it was created with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LinkQos {
     /// Messages buffered per receiver before the sender blocks.
@@ -174,8 +193,8 @@ pub struct IpcContext {
 impl IpcContext {
     /// Creates the node `stage` in `env`'s pipeline, with the default [`LinkQos`].
     pub fn new(env: &IoxEnv, stage: &str) -> Result<Self, TransportError> {
-        let name = NodeName::new(stage)
-            .map_err(|e| TransportError::iceoryx("name node", stage, e))?;
+        let name =
+            NodeName::new(stage).map_err(|e| TransportError::iceoryx("name node", stage, e))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(env.config())
@@ -208,28 +227,36 @@ impl IpcContext {
 
     /// Opens the sending end of `link`. Does not wait for receivers yet (see the module
     /// docs on readiness).
-    pub fn sender<M>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError>
+    pub fn sender<M>(
+        &self,
+        link: &str,
+        options: SenderOptions,
+    ) -> Result<IpcSender<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
         let service = self.data_service::<M>(link)?;
         let failure = Arc::new(Mutex::new(None));
-        let watch = StallWatch {
-            link: link.to_owned(),
-            peer: options.peer.clone(),
-            stall_timeout: options.stall_timeout,
-            liveness_interval: options.liveness_interval,
-            signal: self.env.signal_handling(),
-            config: self.env.config().clone(),
-            service: self.data_service::<M>(link)?,
-            failure: Arc::clone(&failure),
-            next_check: Cell::new(Duration::ZERO),
-        };
+        let handler_watch = self.stall_watch::<M>(link, &options)?;
+        let handler_failure = Arc::clone(&failure);
         let publisher = service
             .publisher_builder()
             .max_loaned_samples(PUBLISHER_LOANS)
             .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(move |info: &BackpressureInfo| watch.on_backpressure(info))
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if info.retries == 0 {
+                    handler_watch.restart();
+                }
+                match handler_watch.check(info.elapsed_time, Some(info.receiver_port_id)) {
+                    None => BackpressureAction::Retry,
+                    Some(why) => {
+                        *handler_failure
+                            .lock()
+                            .unwrap_or_else(PoisonError::into_inner) = Some(why);
+                        BackpressureAction::DiscardDataAndFail
+                    }
+                }
+            })
             .create()
             .map_err(|e| TransportError::iceoryx("create publisher", link, e))?;
         let notifier = self
@@ -237,9 +264,16 @@ impl IpcContext {
             .notifier_builder()
             .create()
             .map_err(|e| TransportError::iceoryx("create notifier", link, e))?;
+        let acks = self
+            .ack_service(link)?
+            .listener_builder()
+            .create()
+            .map_err(|e| TransportError::iceoryx("create ack listener", link, e))?;
         Ok(IpcSender {
+            acks,
             link: link.to_owned(),
             out: OutgoingStamper::new(options.stamp),
+            watch: self.stall_watch::<M>(link, &options)?,
             options,
             signal: self.env.signal_handling(),
             service,
@@ -247,6 +281,26 @@ impl IpcContext {
             notifier,
             failure,
             connected: false,
+        })
+    }
+
+    fn stall_watch<M>(
+        &self,
+        link: &str,
+        options: &SenderOptions,
+    ) -> Result<StallWatch<M>, TransportError>
+    where
+        M: Message + ZeroCopySend + Debug,
+    {
+        Ok(StallWatch {
+            link: link.to_owned(),
+            peer: options.peer.clone(),
+            stall_timeout: options.stall_timeout,
+            liveness_interval: options.liveness_interval,
+            signal: self.env.signal_handling(),
+            config: self.env.config().clone(),
+            service: self.data_service::<M>(link)?,
+            next_check: Cell::new(options.liveness_interval),
         })
     }
 
@@ -270,15 +324,21 @@ impl IpcContext {
             )?),
             WaitMode::Spin => None,
         };
+        let ack = self
+            .ack_service(link)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| TransportError::iceoryx("create ack notifier", link, e))?;
         let subscriber = service
             .subscriber_builder()
             .buffer_size(self.qos.buffer)
             .create()
             .map_err(|e| TransportError::iceoryx("create subscriber", link, e))?;
         Ok(IpcReceiver {
+            ack,
             link: link.to_owned(),
             incoming: IncomingChecker::new(link, options.stamp),
-            next_liveness_check: Instant::now() + options.liveness_interval,
+            next_liveness_check: instant_after(Instant::now(), options.liveness_interval),
             options,
             signal: self.env.signal_handling(),
             config: self.env.config().clone(),
@@ -290,8 +350,25 @@ impl IpcContext {
     }
 
     fn service_name(&self, link: &str) -> Result<ServiceName, TransportError> {
-        let name = self.env.pipeline().service_name(link)?;
+        self.named_service(link, "")
+    }
+
+    fn named_service(&self, link: &str, suffix: &str) -> Result<ServiceName, TransportError> {
+        let name = self.env.pipeline().service_name(link)? + suffix;
         ServiceName::new(&name).map_err(|e| TransportError::iceoryx("name service", link, e))
+    }
+
+    /// The event service on which receivers acknowledge the end of stream (they notify,
+    /// the sender listens: the roles of the data event, reversed).
+    fn ack_service(&self, link: &str) -> Result<EventService, TransportError> {
+        self.node
+            .service_builder(&self.named_service(link, ACK_SERVICE_SUFFIX)?)
+            .event()
+            .max_notifiers(self.qos.max_subscribers)
+            .max_listeners(self.qos.max_publishers)
+            .max_nodes(self.qos.max_nodes)
+            .open_or_create()
+            .map_err(|e| TransportError::iceoryx("open link ack event", link, e))
     }
 
     fn data_service<M>(&self, link: &str) -> Result<DataService<M>, TransportError>
@@ -316,13 +393,21 @@ impl IpcContext {
         self.node
             .service_builder(&self.service_name(link)?)
             .event()
+            .max_notifiers(self.qos.max_publishers)
+            .max_listeners(self.qos.max_subscribers)
+            .max_nodes(self.qos.max_nodes)
             .open_or_create()
             .map_err(|e| TransportError::iceoryx("open link event", link, e))
     }
 }
 
 /// The [`TransportError::PeerDead`] for `node_id`, if that node is dead.
-fn death_of(config: &Config, node_id: UniqueNodeId, link: &str, peer: &str) -> Option<TransportError> {
+fn death_of(
+    config: &Config,
+    node_id: UniqueNodeId,
+    link: &str,
+    peer: &str,
+) -> Option<TransportError> {
     match Node::<ipc::Service>::state_of(config, node_id) {
         Ok(Some(NodeState::Dead(view))) => {
             let (name, pid) = view
@@ -340,7 +425,9 @@ fn death_of(config: &Config, node_id: UniqueNodeId, link: &str, peer: &str) -> O
     }
 }
 
-/// State of the backpressure handler of one publisher.
+/// Decides when a sender that cannot deliver gives up: stall timeout, dead receiver,
+/// termination request. Used by the backpressure handler (receiver buffer full) and by
+/// [`IpcSender::send`] (receiver registered but not yet connected).
 struct StallWatch<M: Message + ZeroCopySend + Debug> {
     link: String,
     peer: String,
@@ -348,66 +435,63 @@ struct StallWatch<M: Message + ZeroCopySend + Debug> {
     liveness_interval: Duration,
     signal: SignalHandling,
     config: Config,
-    /// A second handle to the link's service, to map a blocking subscriber to its node.
+    /// An own handle to the link's service, to map subscribers to their nodes.
     service: DataService<M>,
-    /// Why the handler gave up, for `send` to report.
-    failure: Arc<Mutex<Option<TransportError>>>,
-    /// Elapsed blocking time at which to check the peer next.
+    /// Blocked time at which to check the receivers next.
     next_check: Cell<Duration>,
 }
 
 impl<M: Message + ZeroCopySend + Debug> StallWatch<M> {
-    fn on_backpressure(&self, info: &BackpressureInfo) -> BackpressureAction {
-        if info.retries == 0 {
-            self.next_check.set(self.liveness_interval);
-        }
-        if let Some(timeout) = self.stall_timeout {
-            if info.elapsed_time >= timeout {
-                return self.give_up(TransportError::PeerStalled {
-                    link: self.link.clone(),
-                    peer: self.peer.clone(),
-                    waited: info.elapsed_time,
-                });
-            }
-        }
-        if info.elapsed_time < self.next_check.get() {
-            return BackpressureAction::Retry;
-        }
-        self.next_check.set(info.elapsed_time + self.liveness_interval);
-        if let Some(dead) = self.dead_receiver(info.receiver_port_id) {
-            return self.give_up(dead);
-        }
-        if self.signal.termination_requested() {
-            return self.give_up(TransportError::TerminationRequested {
+    /// Call when a new blocking episode starts.
+    fn restart(&self) {
+        self.next_check.set(self.liveness_interval);
+    }
+
+    /// Why to give up after being blocked for `blocked`, if there is a reason: the receiver
+    /// `receiver` (or, for `None`, any receiver) died, the stall timeout passed, or
+    /// termination was requested. Looks at the receivers only once per liveness interval.
+    fn check(&self, blocked: Duration, receiver: Option<u128>) -> Option<TransportError> {
+        if self.stall_timeout.is_some_and(|t| blocked >= t) {
+            return Some(TransportError::PeerStalled {
                 link: self.link.clone(),
+                peer: self.peer.clone(),
+                waited: blocked,
             });
         }
-        BackpressureAction::Retry
+        if blocked < self.next_check.get() {
+            return None;
+        }
+        self.next_check.set(blocked + self.liveness_interval);
+        if let Some(dead) = self.dead_receiver(receiver) {
+            return Some(dead);
+        }
+        self.signal
+            .termination_requested()
+            .then(|| TransportError::TerminationRequested {
+                link: self.link.clone(),
+            })
     }
 
-    fn dead_receiver(&self, receiver_port_id: u128) -> Option<TransportError> {
-        let mut node = None;
+    fn dead_receiver(&self, receiver: Option<u128>) -> Option<TransportError> {
+        let mut nodes = Vec::new();
         self.service.dynamic_config().list_subscribers(|s| {
-            if s.subscriber_id.value() == receiver_port_id {
-                node = Some(s.node_id);
-                CallbackProgression::Stop
-            } else {
-                CallbackProgression::Continue
+            if receiver.is_none_or(|id| id == s.subscriber_id.value()) {
+                nodes.push(s.node_id);
             }
+            CallbackProgression::Continue
         });
-        death_of(&self.config, node?, &self.link, &self.peer)
-    }
-
-    fn give_up(&self, why: TransportError) -> BackpressureAction {
-        *self.failure.lock().unwrap_or_else(PoisonError::into_inner) = Some(why);
-        BackpressureAction::DiscardDataAndFail
+        nodes
+            .into_iter()
+            .find_map(|node| death_of(&self.config, node, &self.link, &self.peer))
     }
 }
 
 /// Sending end of an iceoryx2 link.
 pub struct IpcSender<M: Message + ZeroCopySend + Debug> {
+    acks: Listener<ipc::Service>,
     link: String,
     out: OutgoingStamper,
+    watch: StallWatch<M>,
     options: SenderOptions,
     signal: SignalHandling,
     service: DataService<M>,
@@ -477,25 +561,77 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
 }
 
 impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
+    /// Publishes a copy of `msg`. Delivered to no receiver although the expected ones are
+    /// registered means a receiver has not opened the link yet and its buffer is full:
+    /// the message is offered again (it reached nobody, so this cannot duplicate it) until
+    /// the receiver connects, dies, or the stall timeout passes.
     fn send(&mut self, msg: &M) -> Result<(), TransportError> {
         if !self.connected {
             self.wait_connected()?;
         }
-        let delivered = self
-            .publisher
-            .send_copy(self.out.prepare(msg))
-            .map_err(|e| self.failure_or(e))?;
-        if delivered < self.options.expected_receivers {
-            return Err(TransportError::PeerGone {
-                link: self.link.clone(),
-                peer: self.options.peer.clone(),
+        let out = self.out.prepare(msg);
+        let mut blocked_since: Option<Instant> = None;
+        loop {
+            let delivered = self
+                .publisher
+                .send_copy(out)
+                .map_err(|e| self.failure_or(e))?;
+            let expected = self.options.expected_receivers;
+            if delivered >= expected {
+                break;
+            }
+            if delivered > 0 || self.receiver_count() < expected {
+                return Err(TransportError::PeerGone {
+                    link: self.link.clone(),
+                    peer: self.options.peer.clone(),
+                });
+            }
+            let since = *blocked_since.get_or_insert_with(|| {
+                self.watch.restart();
+                Instant::now()
             });
+            if let Some(why) = self.watch.check(since.elapsed(), None) {
+                return Err(why);
+            }
+            std::thread::sleep(HANDSHAKE_POLL);
         }
         self.out.commit();
         self.notifier
             .notify()
             .map_err(|e| TransportError::iceoryx("notify", &self.link, e))?;
         Ok(())
+    }
+
+    /// Waits until every expected receiver has acknowledged the end of stream or left the
+    /// link, at most [`SenderOptions::linger`]; see the module docs.
+    fn finish(&mut self) -> Result<(), TransportError> {
+        let start = Instant::now();
+        let mut acknowledged = 0u64;
+        self.watch.restart();
+        loop {
+            self.acks
+                .timed_wait(
+                    |activation| acknowledged += activation.count,
+                    HANDSHAKE_POLL,
+                )
+                .map_err(|e| TransportError::iceoryx("wait for acknowledgement", &self.link, e))?;
+            let expected = self.options.expected_receivers as u64;
+            if acknowledged >= expected || self.receiver_count() == 0 {
+                return Ok(());
+            }
+            let waited = start.elapsed();
+            if waited >= self.options.linger {
+                return Err(TransportError::NotDrained {
+                    link: self.link.clone(),
+                    peer: self.options.peer.clone(),
+                    waited,
+                });
+            }
+            match self.watch.check(waited, None) {
+                Some(TransportError::PeerStalled { .. }) | None => {}
+                Some(why) => return Err(why),
+            }
+        }
     }
 
     fn link(&self) -> &str {
@@ -511,7 +647,11 @@ struct Waker {
 }
 
 impl Waker {
-    fn new(event: EventService, signal: SignalHandling, link: &str) -> Result<Self, TransportError> {
+    fn new(
+        event: EventService,
+        signal: SignalHandling,
+        link: &str,
+    ) -> Result<Self, TransportError> {
         let listener = event
             .listener_builder()
             .create()
@@ -562,6 +702,7 @@ enum PeerState {
 
 /// Receiving end of an iceoryx2 link.
 pub struct IpcReceiver<M: Message + ZeroCopySend + Debug> {
+    ack: Notifier<ipc::Service>,
     link: String,
     incoming: IncomingChecker,
     options: ReceiverOptions,
@@ -585,6 +726,17 @@ impl<M: Message + ZeroCopySend + Debug> Debug for IpcReceiver<M> {
 }
 
 impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
+    /// Checks and stamps `msg`; acknowledges an end of stream to the sender.
+    fn accept(&mut self, msg: M) -> Result<M, TransportError> {
+        let msg = self.incoming.accept(msg)?;
+        if msg.is_end_of_stream() {
+            self.ack
+                .notify()
+                .map_err(|e| TransportError::iceoryx("acknowledge end of stream", &self.link, e))?;
+        }
+        Ok(msg)
+    }
+
     fn take(&self) -> Result<Option<M>, TransportError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(*sample.payload())),
@@ -627,7 +779,7 @@ impl<M: Message + ZeroCopySend + Debug> Receiver<M> for IpcReceiver<M> {
         let deadline = deadline_after(timeout);
         loop {
             if let Some(msg) = self.take()? {
-                return self.incoming.accept(msg).map(Some);
+                return self.accept(msg).map(Some);
             }
             let left = remaining(deadline);
             if left.is_zero() {
@@ -635,11 +787,11 @@ impl<M: Message + ZeroCopySend + Debug> Receiver<M> for IpcReceiver<M> {
             }
             let now = Instant::now();
             if now >= self.next_liveness_check {
-                self.next_liveness_check = now + self.options.liveness_interval;
+                self.next_liveness_check = instant_after(now, self.options.liveness_interval);
                 if let PeerState::Closed = self.check_peer()? {
                     // Whatever it sent before leaving is still readable; only then is it gone.
                     return match self.take()? {
-                        Some(msg) => self.incoming.accept(msg).map(Some),
+                        Some(msg) => self.accept(msg).map(Some),
                         None => Err(TransportError::PeerGone {
                             link: self.link.clone(),
                             peer: self.options.peer.clone(),

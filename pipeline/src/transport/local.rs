@@ -24,7 +24,9 @@ use std::collections::VecDeque;
 use std::rc::Rc;
 use std::time::Duration;
 
-use super::{IncomingChecker, Message, OutgoingStamper, Receiver, ReceiverOptions, Sender, SenderOptions};
+use super::{
+    IncomingChecker, Message, OutgoingStamper, Receiver, ReceiverOptions, Sender, SenderOptions,
+};
 use crate::error::TransportError;
 
 type Queue<T> = Rc<RefCell<VecDeque<T>>>;

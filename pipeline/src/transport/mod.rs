@@ -54,6 +54,9 @@ pub const DEFAULT_CONNECT_TIMEOUT: Duration = Duration::from_secs(10);
 /// How often a blocked end checks whether its peer is still alive, by default.
 pub const DEFAULT_LIVENESS_INTERVAL: Duration = Duration::from_millis(50);
 
+/// How long [`Sender::finish`] waits for the receivers, by default.
+pub const DEFAULT_LINGER: Duration = Duration::from_secs(10);
+
 /// Peer name used in errors when none was configured.
 pub const UNNAMED_PEER: &str = "<unnamed peer>";
 
@@ -65,6 +68,11 @@ pub trait Message: Copy + Send + 'static {
     fn set_link_seq(&mut self, seq: u64);
     /// The message's time stamps.
     fn stamps_mut(&mut self) -> &mut Stamps;
+    /// True for the last message of a stream; a receiver acknowledges it so that the
+    /// sender's [`Sender::finish`] can return (iceoryx2). Default: never.
+    fn is_end_of_stream(&self) -> bool {
+        false
+    }
 }
 
 impl<T: WirePayload> Message for Envelope<T> {
@@ -77,6 +85,9 @@ impl<T: WirePayload> Message for Envelope<T> {
     fn stamps_mut(&mut self) -> &mut Stamps {
         &mut self.stamps
     }
+    fn is_end_of_stream(&self) -> bool {
+        self.kind() == Ok(crate::wire::MessageKind::EndOfStream)
+    }
 }
 
 /// The sending end of a link.
@@ -84,6 +95,14 @@ pub trait Sender<T: Message> {
     /// Sends a copy of `msg`, numbered with the next link sequence number and stamped if
     /// configured. Blocks while the link is full (lossless), up to the stall timeout.
     fn send(&mut self, msg: &T) -> Result<(), TransportError>;
+
+    /// Call after the last message of a stream (before dropping the sender): returns once
+    /// no receiver can lose what was sent. A no-op where dropping the sender loses nothing
+    /// (crossbeam, local); for iceoryx2 it waits until each receiver has read the end of
+    /// stream ([`Message::is_end_of_stream`]) or left the link.
+    fn finish(&mut self) -> Result<(), TransportError> {
+        Ok(())
+    }
 
     /// The link's name.
     fn link(&self) -> &str;
@@ -124,6 +143,7 @@ pub struct SenderOptions {
     pub(crate) connect_timeout: Duration,
     pub(crate) expected_receivers: usize,
     pub(crate) liveness_interval: Duration,
+    pub(crate) linger: Duration,
 }
 
 impl Default for SenderOptions {
@@ -135,6 +155,7 @@ impl Default for SenderOptions {
             connect_timeout: DEFAULT_CONNECT_TIMEOUT,
             expected_receivers: 1,
             liveness_interval: DEFAULT_LIVENESS_INTERVAL,
+            linger: DEFAULT_LINGER,
         }
     }
 }
@@ -175,6 +196,11 @@ impl SenderOptions {
     /// How often a blocked sender checks that its receivers are alive (iceoryx2 only).
     pub fn liveness_interval(mut self, interval: Duration) -> Self {
         self.liveness_interval = interval;
+        self
+    }
+    /// How long [`Sender::finish`] waits for the receivers (iceoryx2 only).
+    pub fn linger(mut self, linger: Duration) -> Self {
+        self.linger = linger;
         self
     }
 }
@@ -335,9 +361,19 @@ pub(crate) fn deadline_after(timeout: Duration) -> Option<Instant> {
     Instant::now().checked_add(timeout)
 }
 
+/// Stand-in for "never" where an `Instant` is needed: a year.
+const FAR_FUTURE: Duration = Duration::from_secs(365 * 24 * 3600);
+
+/// `from + d`, saturating at a year from `from` (an absurd duration cannot panic).
+pub(crate) fn instant_after(from: Instant, d: Duration) -> Instant {
+    from.checked_add(d.min(FAR_FUTURE)).unwrap_or(from)
+}
+
 /// Time left until `deadline` (`Duration::MAX` for no deadline).
 pub(crate) fn remaining(deadline: Option<Instant>) -> Duration {
-    deadline.map_or(Duration::MAX, |d| d.saturating_duration_since(Instant::now()))
+    deadline.map_or(Duration::MAX, |d| {
+        d.saturating_duration_since(Instant::now())
+    })
 }
 
 #[cfg(test)]
@@ -364,7 +400,11 @@ mod tests {
         c.check(1).unwrap();
         assert!(matches!(
             c.check(1),
-            Err(TransportError::SequenceReorder { expected: 2, received: 1, .. })
+            Err(TransportError::SequenceReorder {
+                expected: 2,
+                received: 1,
+                ..
+            })
         ));
     }
 }

@@ -43,6 +43,18 @@ pub fn parent_env(pipeline: &PipelineName) -> IoxEnv {
     .expect("iceoryx2 environment")
 }
 
+/// Removes a pipeline's iceoryx2 files when dropped, even if the test panicked. Declare it
+/// before any context of the pipeline, so it is dropped after them.
+pub struct CleanupGuard(pub IoxEnv);
+
+impl Drop for CleanupGuard {
+    fn drop(&mut self) {
+        if let Err(e) = self.0.remove_all() {
+            eprintln!("cleaning up {}: {e}", self.0.pipeline());
+        }
+    }
+}
+
 /// The environment of a peer process: SIGTERM surfaces as a clean termination request.
 pub fn peer_env(pipeline: &PipelineName) -> IoxEnv {
     IoxEnv::new(pipeline, &IoxOptions::new().config_file(None)).expect("iceoryx2 environment")
@@ -102,7 +114,9 @@ pub fn send_signal(pid: u32, signal: i32) {
 /// Files anywhere under /tmp/iceoryx2 or in /dev/shm whose name mentions `pipeline`.
 pub fn files_mentioning(pipeline: &PipelineName) -> Vec<std::path::PathBuf> {
     fn walk(dir: &std::path::Path, needle: &str, out: &mut Vec<std::path::PathBuf>) {
-        let Ok(entries) = std::fs::read_dir(dir) else { return };
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
         for e in entries.flatten() {
             let p = e.path();
             if p.is_dir() {
@@ -113,7 +127,15 @@ pub fn files_mentioning(pipeline: &PipelineName) -> Vec<std::path::PathBuf> {
         }
     }
     let mut out = Vec::new();
-    walk(std::path::Path::new("/tmp/iceoryx2"), pipeline.as_str(), &mut out);
-    walk(std::path::Path::new("/dev/shm"), pipeline.as_str(), &mut out);
+    walk(
+        std::path::Path::new("/tmp/iceoryx2"),
+        pipeline.as_str(),
+        &mut out,
+    );
+    walk(
+        std::path::Path::new("/dev/shm"),
+        pipeline.as_str(),
+        &mut out,
+    );
     out
 }
