@@ -37,6 +37,8 @@ pub const FILTER_ARW_FLOOR_DEG_PER_SQRT_H: f64 = 1e-4;
 pub const FILTER_VRW_FLOOR_UG_PER_SQRT_HZ: f64 = 1.0;
 /// Largest latitude accepted: the ENU equations divide by cos L.
 pub const MAX_LATITUDE_DEG: f64 = 89.0;
+/// Largest |height| accepted, m.
+pub const MAX_HEIGHT_M: f64 = 20_000.0;
 
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -274,7 +276,7 @@ impl Config {
         let c = Checker { path: &self.path };
         let latitude = self.site.latitude_deg;
         c.check("site.latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
-        c.check("site.height_m", self.site.height_m, self.site.height_m.abs() <= 20_000.0, "must be within +-20000 m")?;
+        c.check("site.height_m", self.site.height_m, self.site.height_m.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
         c.check("sample_rate_hz", self.sample_rate_hz, (1.0..=100_000.0).contains(&self.sample_rate_hz), "must be in [1, 100000] Hz")?;
         c.check("base.pitch_deg", self.base.pitch_deg, self.base.pitch_deg.abs() < 80.0, "must be within +-80 deg")?;
         c.non_negative("base.heading_deg", self.base.heading_deg.abs())?;

@@ -9,7 +9,8 @@ use std::process::ExitCode;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::calibration::Calibration;
-use sinscal::config::Config;
+use sinscal::alignment::AlignmentMethod;
+use sinscal::config::{Config, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
@@ -85,6 +86,37 @@ pub struct ConfigOverrides {
     /// Alignment window, s (overrides the config).
     #[arg(long)]
     pub align_seconds: Option<f64>,
+    /// Alignment method (overrides the config).
+    #[arg(long, value_enum)]
+    pub alignment: Option<AlignmentArg>,
+    /// Latitude of the site, deg (overrides the config).
+    #[arg(long, allow_negative_numbers = true)]
+    pub latitude: Option<f64>,
+    /// Height of the site, m (overrides the config).
+    #[arg(long, allow_negative_numbers = true)]
+    pub height: Option<f64>,
+    /// Angle random walk the filter assumes, deg/sqrt(h) (overrides the config).
+    #[arg(long)]
+    pub arw: Option<f64>,
+    /// Velocity random walk the filter assumes, ug/sqrt(Hz) (overrides the config).
+    #[arg(long)]
+    pub vrw: Option<f64>,
+}
+
+/// The alignment methods, as command-line values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AlignmentArg {
+    Analytic,
+    Inertial,
+}
+
+impl From<AlignmentArg> for AlignmentMethod {
+    fn from(value: AlignmentArg) -> Self {
+        match value {
+            AlignmentArg::Analytic => AlignmentMethod::Analytic,
+            AlignmentArg::Inertial => AlignmentMethod::Inertial,
+        }
+    }
 }
 
 impl ConfigOverrides {
@@ -109,6 +141,29 @@ impl ConfigOverrides {
             }
             config.navigation.align_seconds = Some(seconds);
         }
+        if let Some(method) = self.alignment {
+            config.navigation.alignment = method.into();
+        }
+        if let Some(latitude) = self.latitude {
+            if !(latitude.is_finite() && latitude.abs() <= MAX_LATITUDE_DEG) {
+                bail!("--latitude {latitude}: must be within +-{MAX_LATITUDE_DEG} deg");
+            }
+            config.site.latitude_deg = latitude;
+        }
+        if let Some(height) = self.height {
+            if !(height.is_finite() && height.abs() <= MAX_HEIGHT_M) {
+                bail!("--height {height}: must be within +-{MAX_HEIGHT_M} m");
+            }
+            config.site.height_m = height;
+        }
+        for (flag, value, field) in [("--arw", self.arw, &mut config.filter.arw_deg_per_sqrt_h), ("--vrw", self.vrw, &mut config.filter.vrw_ug_per_sqrt_hz)] {
+            if let Some(value) = value {
+                if !(value.is_finite() && value >= 0.0) {
+                    bail!("{flag} {value}: must be a finite number >= 0");
+                }
+                *field = Some(value);
+            }
+        }
         Ok(config)
     }
 
@@ -123,6 +178,11 @@ impl ConfigOverrides {
         push("--passes", self.passes.map(|v| v.to_string()));
         push("--sample-rate-hz", self.sample_rate_hz.map(|v| v.to_string()));
         push("--align-seconds", self.align_seconds.map(|v| v.to_string()));
+        push("--alignment", self.alignment.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
+        push("--latitude", self.latitude.map(|v| v.to_string()));
+        push("--height", self.height.map(|v| v.to_string()));
+        push("--arw", self.arw.map(|v| v.to_string()));
+        push("--vrw", self.vrw.map(|v| v.to_string()));
         args
     }
 }

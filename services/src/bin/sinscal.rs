@@ -219,7 +219,7 @@ fn latency(args: LatencyArgs) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds >= 1.0 && args.seconds <= 3600.0) {
         bail!("--seconds {}: must be in [1, 3600]", args.seconds);
     }
-    let overrides = ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION) };
+    let overrides = ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
     let config = overrides.load(&args.config)?;
     let samples = (args.rate_hz * args.seconds).round() as u64;
     if samples > config.simulator()?.sample_count() {
