@@ -935,6 +935,15 @@ impl SampleBuilder<'_> {
                 }
             },
         };
+        // The rate the metadata will carry; a writer accepts at most MAX_SAMPLE_RATE_HZ.
+        let rate = self.options.sample_rate_hz.unwrap_or(1.0 / nominal);
+        if !(nominal.is_finite() && nominal > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
+            return Err(RecordingError::TimeStep {
+                origin: self.origin.to_string(),
+                line: self.pending[0].line,
+                reason: format!("nominal time step {nominal} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz"),
+            });
+        }
         self.nominal_dt_s = Some(nominal);
         for row in std::mem::take(&mut self.pending) {
             self.emit(row)?;
@@ -977,26 +986,13 @@ impl SampleBuilder<'_> {
         let mut dtheta = [0.0; 3];
         let mut dvel = [0.0; 3];
         for axis in 0..3 {
-            let (rate, angle) = match self.form {
-                CsvForm::Rates => {
-                    let rate = row.gyro[axis] * gyro_scale;
-                    (rate, rate * dt)
-                }
-                CsvForm::Increments => {
-                    let angle = row.gyro[axis] * gyro_scale;
-                    (angle / dt, angle)
-                }
+            let (angle, velocity) = match self.form {
+                CsvForm::Rates => (row.gyro[axis] * gyro_scale * dt, row.accel[axis] * accel_scale * dt),
+                CsvForm::Increments => (row.gyro[axis] * gyro_scale, row.accel[axis] * accel_scale),
             };
-            let (force, velocity) = match self.form {
-                CsvForm::Rates => {
-                    let force = row.accel[axis] * accel_scale;
-                    (force, force * dt)
-                }
-                CsvForm::Increments => {
-                    let velocity = row.accel[axis] * accel_scale;
-                    (velocity / dt, velocity)
-                }
-            };
+            // The limits apply to the mean rate and force of the stored increments, as
+            // [`Recording::validate`] checks them.
+            let (rate, force) = (angle / dt, velocity / dt);
             let columns = self.form.columns();
             if rate.is_nan() || rate.abs() > MAX_RATE_RAD_PER_S {
                 return Err(RecordingError::OutOfRange {
@@ -1634,8 +1630,11 @@ const NOISE_METHOD: &str = "third-order differences of the increments over the s
 /// pulse data the gyro figure is an upper bound dominated by the pulse weight (the
 /// ARW itself then needs a long-tau Allan variance on a static base).
 ///
-/// On a noise-free recording the result is about 0 (rounding); floor it with
-/// [`NoiseEstimate::floored`] before using it as filter process noise.
+/// On a noise-free recording the result is about 0: rounding on a static base (below
+/// 1e-11); on the paper's swing base at 100 Hz what the third differences leave of the
+/// swing, about 2e-10 rad/sqrt(s) and 2e-9 m/s/sqrt(s) (below 1e-3 of a
+/// navigation-grade IMU's noise). Floor it with [`NoiseEstimate::floored`] before using
+/// it as filter process noise.
 pub fn estimate_noise(samples: &[ImuSample], window_s: f64) -> Result<NoiseEstimate, RecordingError> {
     if !(window_s.is_finite() && window_s > 0.0) {
         return Err(data_error(format!("noise estimate: window {window_s} s must be a finite number > 0")));
@@ -1666,4 +1665,45 @@ pub fn estimate_noise(samples: &[ImuSample], window_s: f64) -> Result<NoiseEstim
         samples: count,
         method: NOISE_METHOD,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_of_odd_and_even_lengths() {
+        assert_eq!(median(&[]), None);
+        assert_eq!(median(&[3.0, 1.0, 2.0]), Some(2.0));
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), Some(2.5));
+    }
+
+    #[test]
+    fn nominal_step_snaps_only_rounding() {
+        // 100 Hz timestamps k * 0.01 differ from 0.01 in the last bits.
+        let step = 10.02 - 10.01;
+        assert_ne!(step, 0.01);
+        assert_eq!(snap_step(step, 0.0), 0.01);
+        // A real 100.0004 Hz clock is not moved onto the grid.
+        let step = 1.0 / 100.0004;
+        assert_eq!(snap_step(step, 0.0), step);
+    }
+
+    #[test]
+    fn axis_map_determinant_and_display() {
+        assert_eq!(AxisMap::IDENTITY.determinant(), 1);
+        assert_eq!(AxisMap::FRD.determinant(), 1);
+        assert_eq!(AxisMap::FLU.determinant(), 1);
+        assert_eq!(AxisMap { axis: [1, 0, 2], negate: [false; 3] }.determinant(), -1);
+        assert_eq!(AxisMap { axis: [1, 2, 0], negate: [false; 3] }.determinant(), 1);
+        assert!(AxisMap::new([0, 0, 1], [false; 3]).is_err());
+        assert!(AxisMap::new([0, 1, 3], [false; 3]).is_err());
+        assert_eq!(AxisMap::FLU.to_string(), "x=-y,y=+x,z=+z");
+    }
+
+    #[test]
+    fn quoted_values_are_bounded_and_escaped() {
+        assert_eq!(quote("a\nb"), "a\\nb");
+        assert!(quote(&"x".repeat(100)).ends_with("..."));
+    }
 }
