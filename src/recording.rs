@@ -1588,6 +1588,13 @@ pub struct NoiseEstimate {
     pub samples: usize,
     /// How the numbers were obtained.
     pub method: &'static str,
+    /// Per gyro axis, the pulse weight (rad) when the increments are whole multiples of
+    /// one; its share has been taken out of [`Self::arw_axes_rad_per_sqrt_s`].
+    pub gyro_quantum_rad: [Option<f64>; 3],
+    /// False when, on some gyro axis, the pulse quantization accounts for more than half of
+    /// the differences' variance: the ARW left after taking it out is then too uncertain
+    /// to use, and a caller must be told the ARW instead (for example `--arw`).
+    pub arw_separable: bool,
 }
 
 impl NoiseEstimate {
@@ -1606,7 +1613,7 @@ impl NoiseEstimate {
     }
 }
 
-const NOISE_METHOD: &str = "third-order differences of the increments over the still window: increment std = std(d3) / sqrt(20), density = std / sqrt(dt), RMS over the three axes";
+const NOISE_METHOD: &str = "third-order differences of the increments over the still window: increment std = std(d3) / sqrt(20), density = std / sqrt(dt), the share of a detected pulse quantization taken out, RMS over the three axes";
 
 /// Estimate the angle and velocity random walk from the first `window_s` seconds of the
 /// data (a still stretch, e.g. from [`detect_alignment_window`]).
@@ -1627,8 +1634,11 @@ const NOISE_METHOD: &str = "third-order differences of the increments over the s
 /// third difference has variance `C(8,4) q^2/12 = 70 q^2/12`. The estimate is then
 /// about `sqrt(N^2 + 3.5 q^2 / (12 dt))`: for q = 0.466 arcsec at 100 Hz that is about
 /// 1.2e-5 rad/sqrt(s) (0.04 deg/sqrt(h)), tens of times a navigation-grade ARW, so on
-/// pulse data the gyro figure is an upper bound dominated by the pulse weight (the
-/// ARW itself then needs a long-tau Allan variance on a static base).
+/// pulse data the raw figure is dominated by the pulse weight. So the pulse weight is
+/// detected ([`detect_quantum`]) and its share taken out; when it is more than half of
+/// the total the remainder is too uncertain and [`NoiseEstimate::arw_separable`] is false
+/// (the ARW itself then needs a long-tau Allan variance on a static base, or the
+/// maker's figure).
 ///
 /// On a noise-free recording the result is about 0: rounding on a static base (below
 /// 1e-11); on the paper's swing base at 100 Hz what the third differences leave of the
@@ -1654,7 +1664,17 @@ pub fn estimate_noise(samples: &[ImuSample], window_s: f64) -> Result<NoiseEstim
         let variance = d.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / (d.len() - 1) as f64;
         (variance / NOISE_DIFFERENCE_GAIN / dt).sqrt()
     };
-    let arw: [f64; 3] = std::array::from_fn(|axis| density(&|s: &ImuSample| s.dtheta_rad[axis]));
+    let gyro_quantum_rad: [Option<f64>; 3] = std::array::from_fn(|axis| detect_quantum(window.iter().map(|s| s.dtheta_rad[axis])));
+    let mut arw_separable = true;
+    let arw: [f64; 3] = std::array::from_fn(|axis| {
+        let total = density(&|s: &ImuSample| s.dtheta_rad[axis]);
+        let Some(q) = gyro_quantum_rad[axis] else { return total };
+        // The quantization's share of the squared density, 3.5 q^2 / (12 dt) (see above).
+        let quantization = QUANTIZATION_DIFFERENCE_SHARE * q * q / (12.0 * dt);
+        let remainder = total * total - quantization;
+        arw_separable &= remainder > quantization;
+        remainder.max(0.0).sqrt()
+    });
     let vrw: [f64; 3] = std::array::from_fn(|axis| density(&|s: &ImuSample| s.dvel_m_per_s[axis]));
     let rms = |v: [f64; 3]| ((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) / 3.0).sqrt();
     Ok(NoiseEstimate {
@@ -1664,7 +1684,42 @@ pub fn estimate_noise(samples: &[ImuSample], window_s: f64) -> Result<NoiseEstim
         vrw_axes_m_per_s_per_sqrt_s: vrw,
         samples: count,
         method: NOISE_METHOD,
+        gyro_quantum_rad,
+        arw_separable,
     })
+}
+
+/// Variance of the third difference of carried-remainder quantization noise relative to
+/// that of white increments: `C(8,4) / C(6,3) = 70 / 20`.
+const QUANTIZATION_DIFFERENCE_SHARE: f64 = 3.5;
+/// Quantized data take few distinct values: at most this fraction of the samples.
+const MAX_DISTINCT_FRACTION_QUANTIZED: f64 = 0.1;
+/// How close to a whole number of pulses every value must be.
+const PULSE_COUNT_TOLERANCE: f64 = 1e-6;
+/// More pulses than this in one sample means the "quantum" is rounding, not a pulse weight.
+const MAX_PULSES_PER_SAMPLE: f64 = 1e6;
+
+/// The pulse weight of quantized increments: the smallest gap between distinct values,
+/// if every value is a whole multiple of it and the values are few; `None` otherwise.
+pub fn detect_quantum(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let mut sorted: Vec<f64> = values.collect();
+    let count = sorted.len();
+    sorted.sort_by(f64::total_cmp);
+    sorted.dedup();
+    if count == 0 || sorted.len() as f64 > MAX_DISTINCT_FRACTION_QUANTIZED * count as f64 {
+        return None;
+    }
+    let quantum = sorted.windows(2).map(|w| w[1] - w[0]).fold(f64::INFINITY, f64::min);
+    if !(quantum.is_finite() && quantum > 0.0) {
+        return None;
+    }
+    sorted
+        .iter()
+        .all(|v| {
+            let pulses = v / quantum;
+            pulses.abs() <= MAX_PULSES_PER_SAMPLE && (pulses - pulses.round()).abs() < PULSE_COUNT_TOLERANCE
+        })
+        .then_some(quantum)
 }
 
 #[cfg(test)]

@@ -643,9 +643,11 @@ fn noise_estimate_is_near_zero_without_noise() {
 }
 
 /// The realistic profile: ARW 0.001 deg/sqrt(h), VRW 10 ug/sqrt(Hz), gyro pulses of
-/// 0.466 arcsec, on the swing base. The VRW comes out within 10 % of truth; the gyro
-/// figure is dominated by the pulse weight and matches `sqrt(N^2 + 3.5 q^2 / (12 dt))`;
-/// with the quantization switched off, the ARW itself comes out within 10 %.
+/// 0.466 arcsec, on the swing base. The VRW comes out within 10 % of truth; the pulse
+/// weight is detected exactly, and since it dominates the gyro differences (the raw figure
+/// would be `sqrt(N^2 + 3.5 q^2 / (12 dt))`, 42 x the ARW) the ARW is reported as not
+/// separable rather than guessed; with the quantization switched off, the ARW itself comes
+/// out within 10 %.
 #[test]
 fn noise_estimate_matches_the_realistic_profile() {
     let true_arw = 0.001 * std::f64::consts::PI / 180.0 / 60.0;
@@ -665,12 +667,19 @@ fn noise_estimate_matches_the_realistic_profile() {
     for axis in noise.vrw_axes_m_per_s_per_sqrt_s {
         assert!((axis / true_vrw - 1.0).abs() < 0.1, "{noise:?}");
     }
-    assert!((noise.arw_rad_per_sqrt_s / arw_with_pulses - 1.0).abs() < 0.1, "{noise:?}");
+    assert!(arw_with_pulses > 40.0 * true_arw);
+    for quantum in noise.gyro_quantum_rad {
+        let quantum = quantum.expect("the pulse weight is detected on every gyro");
+        assert!((quantum / q - 1.0).abs() < 1e-9, "{noise:?}");
+    }
+    assert!(!noise.arw_separable, "{noise:?}");
 
     config.noise.gyro_quantum_arcsec = 0.0;
     let samples: Vec<ImuSample> = config.simulator().unwrap().take(FIRST_700_S).collect();
     let noise = estimate_noise(&samples, window).unwrap();
     eprintln!("realistic without pulses: ARW {:.4e} (true {true_arw:.4e})", noise.arw_rad_per_sqrt_s);
+    assert_eq!(noise.gyro_quantum_rad, [None; 3]);
+    assert!(noise.arw_separable);
     assert!((noise.arw_rad_per_sqrt_s / true_arw - 1.0).abs() < 0.1, "{noise:?}");
     for axis in noise.arw_axes_rad_per_sqrt_s {
         assert!((axis / true_arw - 1.0).abs() < 0.1, "{noise:?}");
@@ -810,4 +819,15 @@ fn what_the_csv_reader_accepts_the_writers_accept() {
     let (error, message) = expect_err(read(&format!("{INCREMENTS}\n1e-9,0,0,0,0,0,0\n2e-9,0,0,0,0,0,0\n")));
     assert!(matches!(error, RecordingError::TimeStep { line: 2, .. }), "{error:?}");
     assert!(message.contains("at most 1000000 Hz"), "{message}");
+}
+
+/// Noise-free data, whose increments repeat to rounding on a static base, are not taken
+/// for pulse data.
+#[test]
+fn rounding_is_not_a_pulse_weight() {
+    let samples: Vec<ImuSample> = config("static.toml").simulator().unwrap().take(FIRST_700_S).collect();
+    let noise = estimate_noise(&samples, 590.0).unwrap();
+    assert_eq!(noise.gyro_quantum_rad, [None; 3], "{noise:?}");
+    assert!(noise.arw_separable);
+    assert_eq!(sinscal::recording::detect_quantum([3.0, 6.0, 9.0, 3.0, 6.0, 0.0, -3.0].into_iter().cycle().take(1000)), Some(3.0));
 }
