@@ -2,6 +2,7 @@
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
 pub mod process;
+pub mod replay;
 pub mod stages;
 pub mod supervise;
 pub mod threads;

@@ -23,7 +23,8 @@ use std::time::Duration;
 use sinscal_pipeline::transport::Sender;
 use sinscal_pipeline::wire::RawImuMsg;
 
-use crate::stages::{baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use crate::replay::ReadArgs;
+use crate::stages::{baseline_hop, run_baseline, run_recorder, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -34,12 +35,13 @@ pub enum Service {
     Estimator,
     /// A bare receiver of the source's samples: the baseline hop of latency runs.
     Baseline,
+    /// The source for recorded data: publishes a recording on the raw link.
+    Replay,
+    /// A tap on the raw link: writes what the source publishes (its first pass) to a file.
+    Record,
 }
 
 impl Service {
-    /// All pipeline services, in pipeline order.
-    pub const ALL: [Service; 4] = [Service::ImuSim, Service::Compensator, Service::Navigator, Service::Estimator];
-
     /// The process name, as `ps` shows it.
     pub fn process_name(self) -> &'static str {
         match self {
@@ -48,6 +50,8 @@ impl Service {
             Service::Navigator => "sinscal-navigator",
             Service::Estimator => "sinscal-estimator",
             Service::Baseline => "sinscal-baseline",
+            Service::Replay => "sinscal-replay",
+            Service::Record => "sinscal-record",
         }
     }
 
@@ -59,6 +63,8 @@ impl Service {
             Service::Navigator => Stage::Navigator.name(),
             Service::Estimator => Stage::Estimator.name(),
             Service::Baseline => BASELINE_STAGES[1],
+            Service::Replay => Stage::Imu.name(),
+            Service::Record => RECORD_NODE,
         }
     }
 
@@ -70,6 +76,8 @@ impl Service {
             Service::Navigator => "navigator",
             Service::Estimator => "estimator",
             Service::Baseline => "baseline",
+            Service::Replay => "replay",
+            Service::Record => "record",
         }
     }
 }
@@ -207,6 +215,23 @@ pub struct ServiceArgs {
     /// Source: also publish every sample on the bare baseline link.
     #[arg(long)]
     pub baseline: bool,
+    /// Source: receivers on the raw link beyond the compensator (e.g. a `sinscal-record`).
+    #[arg(long, default_value_t = 0)]
+    pub taps: usize,
+    /// Replay: the recording to publish (CSV or binary).
+    #[arg(long)]
+    pub recording: Option<PathBuf>,
+    #[command(flatten)]
+    pub read: ReadArgs,
+    /// Replay: pace the samples in real time at the recorded rate.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Replay: with --realtime, play this many times faster than recorded.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// Record: write the recording here (.bin: binary; otherwise CSV increments).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Estimator: count samples whose end-to-end latency exceeds this, us.
     #[arg(long)]
     pub late_threshold_us: Option<f64>,
@@ -252,6 +277,38 @@ impl Progress for FileProgress {
     }
 }
 
+/// Node name of the recording tap.
+pub const RECORD_NODE: &str = "record";
+
+/// The pacing a source was asked for.
+fn pacing(args: &ServiceArgs, recorded_rate_hz: f64) -> Result<Pacing> {
+    let rate_hz = match (args.pace_hz, args.realtime) {
+        (Some(rate), _) => rate,
+        (None, true) => {
+            if !(args.speed.is_finite() && args.speed > 0.0) {
+                bail!("--speed {}: must be > 0", args.speed);
+            }
+            recorded_rate_hz * args.speed
+        }
+        (None, false) => return Ok(Pacing::AsFastAsPossible),
+    };
+    if !(rate_hz.is_finite() && rate_hz > 0.0) {
+        bail!("pace {rate_hz} Hz: must be > 0");
+    }
+    Ok(Pacing::RealTime { rate_hz })
+}
+
+/// Write a recording, binary for a `.bin` name, else CSV increments.
+pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::Recording) -> Result<()> {
+    let binary = path.extension().is_some_and(|e| e == "bin");
+    if binary {
+        sinscal::recording::write_binary(path, recording)?;
+    } else {
+        sinscal::recording::write_csv(path, recording, sinscal::recording::CsvForm::Increments)?;
+    }
+    Ok(())
+}
+
 /// Link name of the baseline hop.
 pub const BASELINE_LINK: &str = "baseline";
 
@@ -272,20 +329,40 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
     let receiver = |link: Link| link.receiver_options().wait(wait);
     let passes = config.calibration.passes;
     match service {
-        Service::ImuSim => {
+        Service::ImuSim | Service::Replay => {
             let limit = args.max_samples.unwrap_or(u64::MAX) as usize;
-            let raw: Vec<_> = config.simulator()?.take(limit).collect();
-            let pacing = match args.pace_hz {
-                Some(rate_hz) if rate_hz.is_finite() && rate_hz > 0.0 => Pacing::RealTime { rate_hz },
-                Some(rate_hz) => bail!("--pace-hz {rate_hz}: must be > 0"),
-                None => Pacing::AsFastAsPossible,
+            let (raw, rate_hz): (Vec<_>, f64) = match service {
+                Service::Replay => {
+                    let path = args.recording.as_ref().context("--recording FILE is required")?;
+                    let recording = crate::replay::load(path, &args.read)?;
+                    let rate = recording.metadata.sample_rate_hz;
+                    (recording.samples.into_iter().take(limit).collect(), rate)
+                }
+                _ => (config.simulator()?.take(limit).collect(), config.sample_rate_hz),
             };
-            let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
+            let pacing = pacing(args, rate_hz)?;
+            let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options().expected_receivers(1 + args.taps))?;
             let mut baseline = match args.baseline {
                 true => Some(ctx.sender::<RawImuMsg>(BASELINE_LINK, Link::Raw.sender_options().peer(BASELINE_STAGES[1]))?),
                 false => None,
             };
             run_source(&raw, passes, pacing, &mut tx, baseline.as_mut().map(|b| b as &mut dyn Sender<RawImuMsg>))
+        }
+        Service::Record => {
+            let path = args.out.as_ref().context("--out FILE is required")?;
+            let mut rx = ctx.receiver::<RawImuMsg>(Link::Raw.name(), Link::Raw.receiver_options().wait(wait))?;
+            let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
+            let recording = sinscal::recording::Recording {
+                metadata: sinscal::recording::RecordingMetadata {
+                    sample_rate_hz: config.sample_rate_hz,
+                    latitude_deg: Some(config.site.latitude_deg),
+                    height_m: Some(config.site.height_m),
+                    axes: sinscal::recording::SINSCAL_BODY_AXES.to_string(),
+                    source: format!("sinscal-record of pipeline {}", args.pipeline),
+                },
+                samples,
+            };
+            write_recording(path, &recording)
         }
         Service::Baseline => {
             let options = Link::Raw.receiver_options().wait(wait);

@@ -135,6 +135,19 @@ pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
 /// Stage names of the baseline hop's latency recorder.
 pub const BASELINE_STAGES: [&str; 2] = ["imu", "baseline"];
 
+/// The recording tap: keeps the samples of the first pass the source publishes.
+pub fn run_recorder<R: Receiver<RawImuMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<Vec<ImuSample>> {
+    let mut samples = Vec::new();
+    loop {
+        let message = receive(rx, idle_timeout)?;
+        match kind_of(&message, rx.link())? {
+            MessageKind::Sample if message.stamps.pass == 0 => samples.push(message.payload),
+            MessageKind::EndOfStream => return Ok(samples),
+            _ => {}
+        }
+    }
+}
+
 /// The baseline hop's latency from its recorder.
 pub fn baseline_hop(latency: &LatencyRecorder) -> sinscal::report::LatencySummary {
     let key = format!("hop:{}->{}", BASELINE_STAGES[0], BASELINE_STAGES[1]);

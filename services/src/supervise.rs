@@ -21,6 +21,7 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::supervisor::Supervisor;
 
 use crate::process::{BaselineResult, ConfigOverrides, Service};
+use crate::replay::ReadArgs;
 
 /// A service that reports no progress for this long counts as hung.
 pub const HANG_TIMEOUT: Duration = Duration::from_secs(30);
@@ -49,9 +50,21 @@ fn catch_interrupts() {
     }
 }
 
+/// Where the samples come from.
+#[derive(Clone, Debug)]
+pub enum Source {
+    /// The simulator of the config (`sinscal-imu-sim`).
+    Simulator,
+    /// A recording (`sinscal-replay`), paced at its rate times `speed` if `realtime`.
+    Replay { recording: PathBuf, read: ReadArgs, realtime: bool, speed: f64 },
+}
+
 /// What to run.
 #[derive(Clone, Debug)]
 pub struct PipelineRun {
+    pub source: Source,
+    /// Also record the raw samples to this file (`sinscal-record`).
+    pub record: Option<PathBuf>,
     pub config: PathBuf,
     /// Overrides of the config, passed to every service.
     pub overrides: ConfigOverrides,
@@ -107,7 +120,16 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         command.arg("--spin");
     }
     match service {
-        Service::ImuSim => {
+        Service::ImuSim | Service::Replay => {
+            if let Source::Replay { recording, read, realtime, speed } = &run.source {
+                command.arg("--recording").arg(recording).args(read.to_args());
+                if *realtime {
+                    command.args(["--realtime", "--speed", &speed.to_string()]);
+                }
+            }
+            if run.record.is_some() {
+                command.args(["--taps", "1"]);
+            }
             if let Some(n) = run.max_samples {
                 command.args(["--max-samples", &n.to_string()]);
             }
@@ -129,6 +151,11 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         }
         Service::Baseline => {
             command.arg("--result").arg(directory.join(BASELINE_FILE));
+        }
+        Service::Record => {
+            if let Some(out) = &run.record {
+                command.arg("--out").arg(out);
+            }
         }
         Service::Compensator | Service::Navigator => {}
     }
@@ -174,8 +201,13 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     let exe = std::env::current_exe().context("cannot find this executable to start the services")?;
 
     let mut supervisor = Supervisor::new().grace(STOP_GRACE).poll_interval(POLL_INTERVAL);
-    let baseline = run.baseline.then_some(Service::Baseline);
-    for service in Service::ALL.into_iter().chain(baseline) {
+    let source = match run.source {
+        Source::Simulator => Service::ImuSim,
+        Source::Replay { .. } => Service::Replay,
+    };
+    let pipeline_services = [source, Service::Compensator, Service::Navigator, Service::Estimator];
+    let extras = [run.baseline.then_some(Service::Baseline), run.record.as_ref().map(|_| Service::Record)];
+    for service in pipeline_services.into_iter().chain(extras.into_iter().flatten()) {
         let mut command = service_command(&exe, service, run, &pipeline, &directory.0);
         supervisor.spawn(service.process_name(), &mut command)?;
     }

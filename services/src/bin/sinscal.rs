@@ -1,20 +1,26 @@
 //! `sinscal`: the command-line tool.
 
+use std::collections::BTreeMap;
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use sinscal::calibration::Calibration;
+use sinscal::compensator::Compensator;
 use sinscal::config::Config;
-use sinscal::report::CalibrationResult;
-use sinscal_services::process::{ConfigOverrides, Service, ServiceArgs};
-use sinscal_services::stages::{Pacing, Silent};
+use sinscal::errors::SensorErrors;
+use sinscal::messages::ImuSample;
+use sinscal::recording::{Recording, RecordingMetadata, SINSCAL_BODY_AXES};
+use sinscal::report::{CalibrationResult, LatencySummary};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
+use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
+use sinscal_services::stages::{baseline_hop, Pacing, Silent};
+use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
-use sinscal_services::supervise::{self, PipelineRun};
 
 #[derive(Parser)]
 #[command(name = "sinscal", version, about = "Systematic calibration of an RLG strapdown INS")]
@@ -45,55 +51,17 @@ impl Transport {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Simulate the configured scheme and calibrate the IMU from it.
-    Calibrate {
-        /// Run configuration (TOML).
-        #[arg(long, default_value = "config/swing.toml")]
-        config: PathBuf,
-        /// How the stages exchange samples.
-        #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
-        transport: Transport,
-        /// Number of passes (overrides the config).
-        #[arg(long)]
-        passes: Option<u32>,
-        /// Write the result (SPEC section 8 schema) to this JSON file.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// iceoryx2: pipeline name (default: unique to this run).
-        #[arg(long)]
-        pipeline: Option<String>,
-        /// iceoryx2: busy-poll instead of sleeping on events.
-        #[arg(long)]
-        spin: bool,
-        /// Write the latency histograms as an HdrHistogram interval log.
-        #[arg(long)]
-        hlog: Option<PathBuf>,
-    },
+    /// Calibrate: the configured scheme simulated, or a recording (--replay).
+    Calibrate(CalibrateArgs),
     /// Run the pipeline paced in real time and report per-hop, per-stage and end-to-end
     /// latency, with a bare baseline hop measured in the same run.
-    Latency {
-        /// Sample rate, Hz: the source publishes one sample per period.
-        #[arg(long, default_value_t = 100.0)]
-        rate_hz: f64,
-        /// Length of the run, s.
-        #[arg(long, default_value_t = 60.0)]
-        seconds: f64,
-        /// How the stages exchange samples (iceoryx2 or threads).
-        #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
-        transport: Transport,
-        /// Run configuration (TOML); its sample rate is replaced by --rate-hz.
-        #[arg(long, default_value = "config/swing.toml")]
-        config: PathBuf,
-        /// Write the latency result (JSON) here.
-        #[arg(long)]
-        json: Option<PathBuf>,
-        /// Write the HdrHistogram interval log here.
-        #[arg(long)]
-        hlog: Option<PathBuf>,
-        /// iceoryx2: busy-poll instead of sleeping on events.
-        #[arg(long)]
-        spin: bool,
-    },
+    Latency(LatencyArgs),
+    /// Write what the simulator would publish to a recording (.csv or .bin).
+    Simulate(SimulateArgs),
+    /// Convert a recording between CSV and binary (and axes or units on the way).
+    Convert(ConvertArgs),
+    /// Apply a calibration result to a recording.
+    Compensate(CompensateArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -104,78 +72,142 @@ enum Command {
     },
 }
 
+#[derive(Args)]
 struct CalibrateArgs {
+    /// Run configuration (TOML): the simulated case, or the filter tuning for a replay.
+    #[arg(long, default_value = "config/swing.toml")]
     config: PathBuf,
+    /// How the stages exchange samples.
+    #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
     transport: Transport,
+    /// Number of passes (overrides the config).
+    #[arg(long)]
     passes: Option<u32>,
+    /// Write the result (SPEC section 8 schema) to this JSON file.
+    #[arg(long)]
     json: Option<PathBuf>,
+    /// iceoryx2: pipeline name (default: unique to this run).
+    #[arg(long)]
     pipeline: Option<String>,
+    /// iceoryx2: busy-poll instead of sleeping on events.
+    #[arg(long)]
     spin: bool,
+    /// Write the latency histograms as an HdrHistogram interval log.
+    #[arg(long)]
     hlog: Option<PathBuf>,
+    /// iceoryx2: also record the raw samples to this file (sinscal-record).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Calibrate this recording (CSV or binary) instead of a simulation.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Replay: site latitude, deg (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    latitude: Option<f64>,
+    /// Replay: site height, m (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    height: Option<f64>,
+    /// Replay: alignment window, s (default: the still stretch found in the data).
+    #[arg(long)]
+    align_seconds: Option<f64>,
+    /// Replay: alignment method (default: inertial, which works on still and swinging bases).
+    #[arg(long, value_enum)]
+    alignment: Option<AlignmentArg>,
+    /// Replay: angle random walk for the filter, deg/sqrt(h) (default: estimated from the data).
+    #[arg(long)]
+    arw: Option<f64>,
+    /// Replay: velocity random walk for the filter, ug/sqrt(Hz) (default: estimated from the data).
+    #[arg(long)]
+    vrw: Option<f64>,
+    /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
+    #[arg(long)]
+    realtime: bool,
+    /// With --realtime: this many times faster than recorded.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+}
+
+/// What the run's data are.
+enum Data {
+    Simulated { config: Config },
+    Replayed { recording: Recording, resolved: replay::ResolvedReplay },
 }
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
-    let mut config = Config::from_file(&args.config)?;
-    if let Some(passes) = args.passes {
-        if !(1..=50).contains(&passes) {
-            bail!("--passes {passes}: must be in [1, 50]");
-        }
-        config.calibration.passes = passes;
-    }
     let started = Instant::now();
+    let data = match &args.replay {
+        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
+        Some(path) => {
+            let recording = replay::load(path, &args.read)?;
+            let request = ReplayRequest {
+                latitude: args.latitude,
+                height: args.height,
+                align_seconds: args.align_seconds,
+                arw: args.arw,
+                vrw: args.vrw,
+                alignment: args.alignment,
+                passes: args.passes,
+            };
+            let resolved = replay::resolve(path, &recording, &request)?;
+            for line in &resolved.report {
+                eprintln!("{line}");
+            }
+            Data::Replayed { recording, resolved }
+        }
+    };
+    let overrides = match &data {
+        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() },
+        Data::Replayed { resolved, .. } => resolved.overrides.clone(),
+    };
+    let config = overrides.load(&args.config)?;
+    if args.record.is_some() && args.transport != Transport::Iceoryx2 {
+        bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
+    }
+    if args.realtime && (args.replay.is_none() || args.transport != Transport::Iceoryx2) {
+        bail!("--realtime paces a replay over iceoryx2: give --replay FILE and --transport iceoryx2");
+    }
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
-            let samples_per_pass = config.simulator()?.sample_count();
-            let overrides = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() };
-            supervise::run(&PipelineRun {
+            let (source, samples_per_pass) = match &data {
+                Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
+                Data::Replayed { recording, resolved } => (
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed: args.speed },
+                    recording.samples.len() as u64,
+                ),
+            };
+            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * args.speed));
+            let outcome = supervise::run(&PipelineRun {
+                source,
+                record: args.record.clone(),
                 config: args.config.clone(),
                 overrides,
                 passes: config.calibration.passes,
-                pipeline: args.pipeline,
+                pipeline: args.pipeline.clone(),
                 spin: args.spin,
                 max_samples: None,
                 pace_hz: None,
                 baseline: false,
-                late_threshold_us: None,
-                hlog: args.hlog,
+                late_threshold_us,
+                hlog: args.hlog.clone(),
                 show_progress: std::io::stderr().is_terminal(),
                 samples_per_pass,
-            })?
-            .result
+            })?;
+            outcome.result
         }
         Transport::Threads | Transport::InProcess => {
-            let simulator = config.simulator()?;
-            let dt_s = simulator.dt_s();
-            let raw: Vec<_> = simulator.collect();
-            let mut calibration = Calibration::from_config(&config)?;
-            let mut latency_ns = Default::default();
-            if args.transport == Transport::Threads {
-                let (mut outcome, _) = sinscal_services::threads::run(&raw, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
-                latency_ns = sinscal_services::latency_summaries(&outcome.latency);
-                if let Some(path) = &args.hlog {
-                    let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                    outcome.latency.write_interval_log(&mut file)?;
-                }
-                calibration = outcome.calibration;
-            } else {
-                calibration.run_in_process(&raw).context("calibration pass failed")?;
-            }
-            CalibrationResult {
-                estimate: calibration.estimate(),
-                sigma: calibration.sigma().context("no pass ran")?,
-                truth: None,
-                passes: calibration.history().to_vec(),
-                samples: raw.len() as u64,
-                data_seconds: raw.len() as f64 * dt_s,
-                wall_seconds: 0.0,
-                transport: String::new(),
-                latency_ns,
-                late_samples: None,
-            }
+            let raw: Vec<ImuSample> = match data {
+                Data::Simulated { ref config } => config.simulator()?.collect(),
+                Data::Replayed { ref recording, .. } => recording.samples.clone(),
+            };
+            calibrate_here(&config, &raw, args.transport, args.hlog.as_deref())?
         }
     };
     // A simulated run knows its truth; the estimator never saw it.
-    result.truth = Some(config.errors);
+    if let Data::Simulated { config } = &data {
+        result.truth = Some(config.errors);
+    }
     result.wall_seconds = started.elapsed().as_secs_f64();
     result.transport = args.transport.name().to_string();
     print_result(&result);
@@ -186,13 +218,143 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
-struct LatencyArgs {
-    rate_hz: f64,
-    seconds: f64,
-    transport: Transport,
+/// Calibrate `raw` in this process, in one loop or one thread per stage.
+fn calibrate_here(config: &Config, raw: &[ImuSample], transport: Transport, hlog: Option<&Path>) -> Result<CalibrationResult> {
+    let mut calibration = Calibration::from_config(config)?;
+    let mut latency_ns = BTreeMap::new();
+    if transport == Transport::Threads {
+        let (mut outcome, _) = sinscal_services::threads::run(raw, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
+        latency_ns = sinscal_services::latency_summaries(&outcome.latency);
+        if let Some(path) = hlog {
+            write_hlog(path, &mut outcome.latency)?;
+        }
+        calibration = outcome.calibration;
+    } else {
+        calibration.run_in_process(raw).context("calibration pass failed")?;
+    }
+    Ok(CalibrationResult {
+        estimate: calibration.estimate(),
+        sigma: calibration.sigma().context("no pass ran")?,
+        truth: None,
+        passes: calibration.history().to_vec(),
+        samples: raw.len() as u64,
+        data_seconds: raw.iter().map(|s| s.dt_s).sum(),
+        wall_seconds: 0.0,
+        transport: String::new(),
+        latency_ns,
+        late_samples: None,
+    })
+}
+
+fn write_hlog(path: &Path, latency: &mut sinscal_pipeline::latency::LatencyRecorder) -> Result<()> {
+    let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    latency.write_interval_log(&mut file)?;
+    Ok(())
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// Run configuration (TOML).
+    #[arg(long, default_value = "config/swing.toml")]
     config: PathBuf,
+    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+fn simulate(args: SimulateArgs) -> Result<()> {
+    let config = Config::from_file(&args.config)?;
+    let samples: Vec<ImuSample> = config.simulator()?.collect();
+    let recording = Recording {
+        metadata: RecordingMetadata {
+            sample_rate_hz: config.sample_rate_hz,
+            latitude_deg: Some(config.site.latitude_deg),
+            height_m: Some(config.site.height_m),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source: format!("sinscal simulate --config {}", args.config.display()),
+        },
+        samples,
+    };
+    write_recording(&args.out, &recording)?;
+    eprintln!("{}: {} samples, {:.0} s at {} Hz", args.out.display(), recording.samples.len(), recording.duration_s(), config.sample_rate_hz);
+    Ok(())
+}
+
+#[derive(Args)]
+struct ConvertArgs {
+    /// The recording to read (CSV or binary).
+    input: PathBuf,
+    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    output: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Latitude to record in the metadata, deg.
+    #[arg(long, allow_negative_numbers = true)]
+    latitude: Option<f64>,
+    /// Height to record in the metadata, m.
+    #[arg(long, allow_negative_numbers = true)]
+    height: Option<f64>,
+}
+
+fn convert(args: ConvertArgs) -> Result<()> {
+    let mut options = args.read.options()?;
+    options.latitude_deg = args.latitude;
+    options.height_m = args.height;
+    let recording = sinscal::recording::read_recording(&args.input, &options)?;
+    write_recording(&args.output, &recording)?;
+    eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
+    Ok(())
+}
+
+#[derive(Args)]
+struct CompensateArgs {
+    /// A calibration result (JSON, as `sinscal calibrate --json` writes).
+    #[arg(long)]
+    calibration: PathBuf,
+    /// The recording to compensate (CSV or binary).
+    input: PathBuf,
+    /// The compensated recording to write: .bin for binary, otherwise CSV (increments).
+    output: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+fn compensate(args: CompensateArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&args.calibration).with_context(|| format!("cannot read {}", args.calibration.display()))?;
+    let result: CalibrationResult = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration result", args.calibration.display()))?;
+    let compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
+    let mut recording = replay::load(&args.input, &args.read)?;
+    for sample in &mut recording.samples {
+        *sample = compensator.process(sample);
+    }
+    recording.metadata.source = format!("{} compensated with {}", recording.metadata.source, args.calibration.display());
+    write_recording(&args.output, &recording)?;
+    eprintln!("{} -> {}: {} samples compensated", args.input.display(), args.output.display(), recording.samples.len());
+    Ok(())
+}
+
+#[derive(Args)]
+struct LatencyArgs {
+    /// Sample rate, Hz: the source publishes one sample per period.
+    #[arg(long, default_value_t = 100.0)]
+    rate_hz: f64,
+    /// Length of the run, s.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// How the stages exchange samples (iceoryx2 or threads).
+    #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
+    transport: Transport,
+    /// Run configuration (TOML); its sample rate is replaced by --rate-hz.
+    #[arg(long, default_value = "config/swing.toml")]
+    config: PathBuf,
+    /// Write the latency result (JSON) here.
+    #[arg(long)]
     json: Option<PathBuf>,
+    /// Write the HdrHistogram interval log here.
+    #[arg(long)]
     hlog: Option<PathBuf>,
+    /// iceoryx2: busy-poll instead of sleeping on events.
+    #[arg(long)]
     spin: bool,
 }
 
@@ -209,7 +371,7 @@ struct LatencyResult {
     samples: u64,
     late_samples: u64,
     late_threshold_ns: u64,
-    latency_ns: std::collections::BTreeMap<String, sinscal::report::LatencySummary>,
+    latency_ns: BTreeMap<String, LatencySummary>,
 }
 
 fn latency(args: LatencyArgs) -> Result<()> {
@@ -229,6 +391,8 @@ fn latency(args: LatencyArgs) -> Result<()> {
     let (latency_ns, late_samples, baseline_hop) = match args.transport {
         Transport::Iceoryx2 => {
             let outcome = supervise::run(&PipelineRun {
+                source: Source::Simulator,
+                record: None,
                 config: args.config.clone(),
                 overrides,
                 passes: 1,
@@ -250,15 +414,14 @@ fn latency(args: LatencyArgs) -> Result<()> {
             let options = ThreadsOptions {
                 pacing: Pacing::RealTime { rate_hz: args.rate_hz },
                 baseline: true,
-                late_threshold: Some(std::time::Duration::from_secs_f64(period_us * 1e-6)),
+                late_threshold: Some(Duration::from_secs_f64(period_us * 1e-6)),
             };
             let (mut outcome, baseline) = sinscal_services::threads::run(&raw, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
             if let Some(path) = &args.hlog {
-                let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                outcome.latency.write_interval_log(&mut file)?;
+                write_hlog(path, &mut outcome.latency)?;
             }
             let baseline = baseline.context("the baseline hop reported nothing")?;
-            let hop = sinscal_services::stages::baseline_hop(&baseline);
+            let hop = baseline_hop(&baseline);
             (sinscal_services::latency_summaries(&outcome.latency), outcome.late_samples, hop)
         }
         Transport::InProcess => bail!("--transport in-process has no hops to measure: use iceoryx2 or threads"),
@@ -283,7 +446,7 @@ fn latency(args: LatencyArgs) -> Result<()> {
 }
 
 /// The latency table, in us, with each hop's p99 against the baseline hop's.
-fn print_latency(series: &std::collections::BTreeMap<String, sinscal::report::LatencySummary>, baseline: Option<&sinscal::report::LatencySummary>) {
+fn print_latency(series: &BTreeMap<String, LatencySummary>, baseline: Option<&LatencySummary>) {
     let us = |ns: u64| ns as f64 / 1e3;
     println!("\nlatency, us                     count        p50        p99      p99.9        max{}", if baseline.is_some() { "  p99/baseline" } else { "" });
     for (key, s) in series {
@@ -306,6 +469,9 @@ fn print_result(result: &CalibrationResult) {
     if !result.latency_ns.is_empty() {
         print_latency(&result.latency_ns, None);
     }
+    if let Some(late) = result.late_samples {
+        println!("samples later than one sample period end to end: {late}");
+    }
     println!(
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
         result.samples,
@@ -316,15 +482,15 @@ fn print_result(result: &CalibrationResult) {
     );
 }
 
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let outcome = match cli.command {
-        Command::Calibrate { config, transport, passes, json, pipeline, spin, hlog } => {
-            calibrate(CalibrateArgs { config, transport, passes, json, pipeline, spin, hlog })
-        }
-        Command::Latency { rate_hz, seconds, transport, config, json, hlog, spin } => {
-            latency(LatencyArgs { rate_hz, seconds, transport, config, json, hlog, spin })
-        }
+        Command::Calibrate(args) => calibrate(args),
+        Command::Latency(args) => latency(args),
+        Command::Simulate(args) => simulate(args),
+        Command::Convert(args) => convert(args),
+        Command::Compensate(args) => compensate(args),
         Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
     };
     match outcome {

@@ -1,0 +1,143 @@
+//! Recorded data in place of the simulator: how a recording is read (axes, units), and
+//! how the settings a recording does not carry are resolved from the data themselves:
+//! the alignment window (the still stretch before the first rotation) and the filter's
+//! process noise. Nothing about the scheme, the preset errors or the initial attitude is
+//! assumed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
+use sinscal::recording::{detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording};
+use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
+
+use crate::process::{AlignmentArg, ConfigOverrides};
+
+/// How to read a recording (CSV header tells rates or increments).
+#[derive(Args, Clone, Debug, Default)]
+pub struct ReadArgs {
+    /// Map the recording's axes onto the IMU frame: `identity`, `frd`, `flu`, or e.g.
+    /// `x=+y,y=+x,z=-z` (each IMU axis as a signed recording axis).
+    #[arg(long)]
+    pub axes: Option<String>,
+    /// Gyro units of a CSV: rad/s, deg/s, deg/h (rates), rad, deg (increments), pulses:<arcsec per pulse>.
+    #[arg(long)]
+    pub gyro_units: Option<String>,
+    /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
+    #[arg(long)]
+    pub accel_units: Option<String>,
+}
+
+impl ReadArgs {
+    /// The reader options these arguments give.
+    pub fn options(&self) -> Result<ReadOptions> {
+        let mut options = ReadOptions::default();
+        if let Some(axes) = &self.axes {
+            options.axes = axes.parse().with_context(|| "--axes")?;
+        }
+        if let Some(units) = &self.gyro_units {
+            options.gyro_units = Some(units.parse().with_context(|| "--gyro-units")?);
+        }
+        if let Some(units) = &self.accel_units {
+            options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
+        }
+        Ok(options)
+    }
+
+    /// The same as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units)]
+            .into_iter()
+            .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
+            .flatten()
+            .collect()
+    }
+}
+
+/// Read a recording with these arguments.
+pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {
+    Ok(read_recording(path, &read.options()?)?)
+}
+
+/// Settings resolved for calibrating one recording.
+#[derive(Clone, Debug)]
+pub struct ResolvedReplay {
+    pub recording: PathBuf,
+    /// Everything the services need beyond the base config.
+    pub overrides: ConfigOverrides,
+    /// What was resolved and how, one line each, for the user.
+    pub report: Vec<String>,
+}
+
+/// What the user gave on the command line for a replay.
+#[derive(Clone, Debug, Default)]
+pub struct ReplayRequest {
+    pub latitude: Option<f64>,
+    pub height: Option<f64>,
+    pub align_seconds: Option<f64>,
+    pub arw: Option<f64>,
+    pub vrw: Option<f64>,
+    pub alignment: Option<AlignmentArg>,
+    pub passes: Option<u32>,
+}
+
+/// Resolve site, alignment window and noise for `recording`.
+pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> Result<ResolvedReplay> {
+    let origin = path.display();
+    let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", recording.samples.len(), recording.metadata.sample_rate_hz, recording.duration_s())];
+    let latitude = request.latitude.or(recording.metadata.latitude_deg).with_context(|| format!("{origin} does not say its latitude: give --latitude DEG"))?;
+    let height = request.height.or(recording.metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
+    let from = |given: bool| if given { "given" } else { "from the recording" };
+    report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
+    let align_seconds = match request.align_seconds {
+        Some(seconds) => {
+            report.push(format!("alignment window: {seconds} s (given)"));
+            seconds
+        }
+        None => {
+            let seconds = detect_alignment_window(&recording.samples).with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
+            report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
+            seconds
+        }
+    };
+    let (arw, vrw) = match (request.arw, request.vrw) {
+        (Some(arw), Some(vrw)) => {
+            report.push(format!("filter noise: ARW {arw} deg/sqrt(h), VRW {vrw} ug/sqrt(Hz) (given)"));
+            (arw, vrw)
+        }
+        (arw_given, vrw_given) => {
+            let noise = estimate_noise(&recording.samples, align_seconds).with_context(|| format!("{origin}: estimating the noise (or give --arw and --vrw)"))?;
+            if arw_given.is_none() && !noise.arw_separable {
+                let quantum = noise.gyro_quantum_rad.iter().flatten().next().map_or(0.0, |q| q / sinscal::units::ARCSEC);
+                bail!(
+                    "{origin}: the gyro increments are {quantum:.4} arcsec pulses, whose quantization swamps the angle random walk \
+                     in the still stretch ({:.2} s): it cannot be estimated from these data without inflating the sigma; give --arw DEG_PER_SQRT_H",
+                    align_seconds
+                );
+            }
+            let arw = arw_given.unwrap_or((noise.arw_rad_per_sqrt_s / DEG_PER_SQRT_H).max(FILTER_ARW_FLOOR_DEG_PER_SQRT_H));
+            let vrw = vrw_given.unwrap_or((noise.vrw_m_per_s_per_sqrt_s / MICRO_G_PER_SQRT_HZ).max(FILTER_VRW_FLOOR_UG_PER_SQRT_HZ));
+            report.push(format!(
+                "filter noise: ARW {arw:.3e} deg/sqrt(h) ({}), VRW {vrw:.3e} ug/sqrt(Hz) ({}); estimated from {} still samples, floors {FILTER_ARW_FLOOR_DEG_PER_SQRT_H} and {FILTER_VRW_FLOOR_UG_PER_SQRT_HZ}",
+                if arw_given.is_some() { "given" } else { "estimated" },
+                if vrw_given.is_some() { "given" } else { "estimated" },
+                noise.samples
+            ));
+            (arw, vrw)
+        }
+    };
+    let overrides = ConfigOverrides {
+        passes: request.passes,
+        sample_rate_hz: Some(recording.metadata.sample_rate_hz),
+        align_seconds: Some(align_seconds),
+        // The inertial-frame alignment works on a still and a swinging base alike, and a
+        // recording does not say which it is.
+        alignment: Some(request.alignment.unwrap_or(AlignmentArg::Inertial)),
+        latitude: Some(latitude),
+        height: Some(height),
+        arw: Some(arw),
+        vrw: Some(vrw),
+    };
+    Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report })
+}
