@@ -37,7 +37,8 @@ pub enum Service {
     Baseline,
     /// The source for recorded data: publishes a recording on the raw link.
     Replay,
-    /// A tap on the raw link: writes what the source publishes (its first pass) to a file.
+    /// A tap of the raw samples (the source's `--record-tap` link): writes what the source
+    /// publishes (its first pass) to a file.
     Record,
 }
 
@@ -215,9 +216,9 @@ pub struct ServiceArgs {
     /// Source: also publish every sample on the bare baseline link.
     #[arg(long)]
     pub baseline: bool,
-    /// Source: receivers on the raw link beyond the compensator (e.g. a `sinscal-record`).
-    #[arg(long, default_value_t = 0)]
-    pub taps: usize,
+    /// Source: also publish every sample on the record tap link, for a `sinscal-record`.
+    #[arg(long)]
+    pub record_tap: bool,
     /// Replay: the recording to publish (CSV or binary).
     #[arg(long)]
     pub recording: Option<PathBuf>,
@@ -279,6 +280,8 @@ impl Progress for FileProgress {
 
 /// Node name of the recording tap.
 pub const RECORD_NODE: &str = "record";
+/// The link the source publishes its copy for the recorder on.
+pub const RECORD_LINK: &str = "raw-tap";
 
 /// The pacing a source was asked for.
 fn pacing(args: &ServiceArgs, recorded_rate_hz: f64) -> Result<Pacing> {
@@ -341,16 +344,20 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 _ => (config.simulator()?.take(limit).collect(), config.sample_rate_hz),
             };
             let pacing = pacing(args, rate_hz)?;
-            let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options().expected_receivers(1 + args.taps))?;
-            let mut baseline = match args.baseline {
-                true => Some(ctx.sender::<RawImuMsg>(BASELINE_LINK, Link::Raw.sender_options().peer(BASELINE_STAGES[1]))?),
-                false => None,
+            let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
+            let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
+                Ok(if wanted { Some(ctx.sender::<RawImuMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
             };
-            run_source(&raw, passes, pacing, &mut tx, baseline.as_mut().map(|b| b as &mut dyn Sender<RawImuMsg>))
+            let mut baseline = tap(args.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
+            let mut record = tap(args.record_tap, RECORD_LINK, RECORD_NODE)?;
+            let mut taps: Vec<&mut dyn Sender<RawImuMsg>> = Vec::new();
+            taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawImuMsg>));
+            taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawImuMsg>));
+            run_source(&raw, passes, pacing, &mut tx, &mut taps)
         }
         Service::Record => {
             let path = args.out.as_ref().context("--out FILE is required")?;
-            let mut rx = ctx.receiver::<RawImuMsg>(Link::Raw.name(), Link::Raw.receiver_options().wait(wait))?;
+            let mut rx = ctx.receiver::<RawImuMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?;
             let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let recording = sinscal::recording::Recording {
                 metadata: sinscal::recording::RecordingMetadata {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
+use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::recording::{detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording};
 use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
@@ -86,6 +86,13 @@ pub struct ReplayRequest {
 pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> Result<ResolvedReplay> {
     let origin = path.display();
     let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", recording.samples.len(), recording.metadata.sample_rate_hz, recording.duration_s())];
+    for (flag, value, limit) in [("--latitude", request.latitude, MAX_LATITUDE_DEG), ("--height", request.height, MAX_HEIGHT_M)] {
+        if let Some(value) = value {
+            if !(value.is_finite() && value.abs() <= limit) {
+                bail!("{flag} {value}: must be within +-{limit}");
+            }
+        }
+    }
     let latitude = request.latitude.or(recording.metadata.latitude_deg).with_context(|| format!("{origin} does not say its latitude: give --latitude DEG"))?;
     let height = request.height.or(recording.metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };

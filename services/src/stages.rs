@@ -97,19 +97,21 @@ impl Pacing {
 }
 
 /// The source: publishes `raw` once per pass, `passes` times, then ends the stream.
-/// Each sample also goes to `baseline`, if given: a bare hop with the same payload and
-/// wake-up method, measured in the same run to show what the pipeline adds.
+/// Each message also goes to every tap: the baseline hop (a bare hop with the same
+/// payload and wake-up method, measured in the same run to show what the pipeline adds)
+/// or the recorder. Taps have links of their own, each with one receiver, so that a
+/// late-connecting tap can never make the pipeline's link lose a sample.
 pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
     raw: &[ImuSample],
     passes: u32,
     pacing: Pacing,
     tx: &mut S,
-    mut baseline: Option<&mut dyn Sender<RawImuMsg>>,
+    taps: &mut [&mut dyn Sender<RawImuMsg>],
 ) -> Result<()> {
     let mut send = |message: RawImuMsg| -> Result<()> {
         tx.send(&message)?;
-        if let Some(baseline) = baseline.as_deref_mut() {
-            baseline.send(&message)?;
+        for tap in taps.iter_mut() {
+            tap.send(&message)?;
         }
         Ok(())
     };
@@ -126,8 +128,8 @@ pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
     // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet
     // taken: wait until each receiver has read the end of stream.
     tx.finish()?;
-    if let Some(baseline) = baseline {
-        baseline.finish()?;
+    for tap in taps.iter_mut() {
+        tap.finish()?;
     }
     Ok(())
 }

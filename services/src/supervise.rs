@@ -128,7 +128,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
                 }
             }
             if run.record.is_some() {
-                command.args(["--taps", "1"]);
+                command.arg("--record-tap");
             }
             if let Some(n) = run.max_samples {
                 command.args(["--max-samples", &n.to_string()]);

@@ -61,8 +61,11 @@ pub fn run(
             .transpose()?;
         let with_baseline = baseline.is_some();
         let source = thread::Builder::new().name("imu".into()).spawn_scoped(scope, move || {
-            let baseline_sender = with_baseline.then_some(&mut baseline_tx as &mut dyn Sender<RawImuMsg>);
-            run_source(raw, passes, options.pacing, &mut raw_tx, baseline_sender)
+            let mut taps: Vec<&mut dyn Sender<RawImuMsg>> = Vec::new();
+            if with_baseline {
+                taps.push(&mut baseline_tx);
+            }
+            run_source(raw, passes, options.pacing, &mut raw_tx, &mut taps)
         })?;
         let compensator = thread::Builder::new()
             .name("compensator".into())
