@@ -254,8 +254,10 @@ pub struct EstimatorOutcome {
     pub late_samples: u64,
 }
 
-/// How many samples between progress reports.
-const PROGRESS_EVERY: u64 = 50_000;
+/// How often the estimator reports progress (a supervisor takes silence for a hang).
+const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
+/// Samples between looks at the clock for the progress report.
+const PROGRESS_CHECK_EVERY: u64 = 128;
 
 /// The estimator: filters each pass, folds it, and sends the accumulated parameter set
 /// back for the next pass. Every sample's stamps go into the latency recorder; a sample
@@ -277,6 +279,7 @@ where
     let published_slot = Stage::Imu.leave_slot();
     let late_threshold_ns = late_threshold.map(|t| t.as_nanos() as u64);
     let mut late_samples = 0;
+    let mut last_report = Instant::now();
     let mut estimator = calibration.estimator();
     let mut expected_seq = 0;
     let mut samples = 0;
@@ -301,8 +304,9 @@ where
                 if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
                     late_samples += u64::from(message.stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
                 }
-                if expected_seq % PROGRESS_EVERY == 0 {
+                if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
                     progress.pass_progress(pass, expected_seq);
+                    last_report = Instant::now();
                 }
             }
             MessageKind::EndOfPass => {
