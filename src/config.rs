@@ -288,8 +288,8 @@ impl Config {
                 c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
             }
         }
-        for (value, (name, _unit)) in self.errors.to_array().iter().zip(crate::errors::PARAMETER_NAMES) {
-            c.check(&format!("errors ({name})"), *value, value.abs() < 1e6, "must be a finite number of modest size")?;
+        if let Some((name, unit, value)) = self.errors.out_of_bounds() {
+            c.check(&format!("errors ({name}, {unit})"), value, false, "must be a finite number below 1e5 in magnitude")?;
         }
         let n = &self.noise;
         let noise_fields = [

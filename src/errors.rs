@@ -86,7 +86,10 @@ impl SensorErrors {
         self.gyro_inverse() * (w_measured - self.gyro_bias_rad_per_s)
     }
 
-    /// `(I + dKg)^-1`, computed once by the compensator and reused per sample.
+    /// `(I + dKg)^-1`, computed once by the compensator and reused per sample. Parameter
+    /// sets from users are checked against [`MAX_PARAMETER_MAGNITUDE`] (config presets,
+    /// calibration files), which keeps `I + dKg` invertible; the identity fallback is
+    /// unreachable for them.
     pub fn gyro_inverse(&self) -> Matrix3<f64> {
         (Matrix3::identity() + self.gyro_matrix)
             .try_inverse()
@@ -261,6 +264,10 @@ pub struct ParameterSet {
     pub accel_quadratic_micro_s2_per_m: [f64; 3],
 }
 
+/// Largest magnitude of a parameter in its report unit (ppm, arcsec, deg/h, ug,
+/// 1e-6 s^2/m): it keeps `I + dKg` and `I + dKa` diagonally dominant, so invertible.
+pub const MAX_PARAMETER_MAGNITUDE: f64 = 1e5;
+
 /// Names of the 24 parameters in report order, with their units.
 pub const PARAMETER_NAMES: [(&str, &str); 24] = [
     ("Bg_x", "deg/h"), ("Bg_y", "deg/h"), ("Bg_z", "deg/h"),
@@ -285,6 +292,16 @@ impl ParameterSet {
             accel_misalignment_arcsec: AccelMisalignment { yx: -100.0, zx: 100.0, zy: -100.0 },
             accel_quadratic_micro_s2_per_m: [20.0, 15.0, 25.0],
         }
+    }
+
+    /// The first parameter that is not finite or exceeds [`MAX_PARAMETER_MAGNITUDE`] in its
+    /// report unit, with its name, unit and value.
+    pub fn out_of_bounds(&self) -> Option<(&'static str, &'static str, f64)> {
+        self.to_array()
+            .into_iter()
+            .zip(PARAMETER_NAMES)
+            .find(|(value, _)| !(value.is_finite() && value.abs() < MAX_PARAMETER_MAGNITUDE))
+            .map(|(value, (name, unit))| (name, unit, value))
     }
 
     /// The 24 values in [`PARAMETER_NAMES`] order.

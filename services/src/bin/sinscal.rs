@@ -322,6 +322,9 @@ struct CompensateArgs {
 fn compensate(args: CompensateArgs) -> Result<()> {
     let text = std::fs::read_to_string(&args.calibration).with_context(|| format!("cannot read {}", args.calibration.display()))?;
     let result: CalibrationResult = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration result", args.calibration.display()))?;
+    if let Some((name, unit, value)) = result.estimate.out_of_bounds() {
+        bail!("{}: estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude", args.calibration.display());
+    }
     let compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
     let mut recording = replay::load(&args.input, &args.read)?;
     for sample in &mut recording.samples {
