@@ -131,14 +131,14 @@ struct CalibrateArgs {
 
 /// What the run's data are.
 enum Data {
-    Simulated { config: Config },
+    Simulated { config: Box<Config> },
     Replayed { recording: Recording, resolved: replay::ResolvedReplay },
 }
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     let data = match &args.replay {
-        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
+        None => Data::Simulated { config: Box::new(ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?) },
         Some(path) => {
             let recording = replay::load(path, &args.read)?;
             let request = ReplayRequest {
