@@ -113,6 +113,63 @@ unsafe impl WirePayload for NavSample {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<NavSample>";
 }
 
+/// Most samples one batch message carries.
+pub const MAX_BATCH: usize = 32;
+
+/// A fixed-size batch of up to [`MAX_BATCH`] consecutive samples: the first `count` of
+/// `items` are valid. In batch mode the source fills batches, which divides the per-message
+/// cost of every hop (wake-ups, iceoryx2 bookkeeping) by up to [`MAX_BATCH`]; paced in real
+/// time it sends each sample alone, as it arrives.
+#[repr(C)]
+#[derive(Clone, Copy, Debug)]
+pub struct Batch<T> {
+    /// Valid items at the front of `items`.
+    pub count: u32,
+    /// Explicit padding so the layout has no hidden bytes.
+    pub reserved: u32,
+    /// The samples, in order.
+    pub items: [T; MAX_BATCH],
+}
+
+impl<T: Copy + Default> Default for Batch<T> {
+    fn default() -> Self {
+        Batch { count: 0, reserved: 0, items: [T::default(); MAX_BATCH] }
+    }
+}
+
+impl<T: Copy + Default> Batch<T> {
+    /// The valid items.
+    pub fn as_slice(&self) -> &[T] {
+        &self.items[..(self.count as usize).min(MAX_BATCH)]
+    }
+
+    /// True when no more item fits.
+    pub fn is_full(&self) -> bool {
+        self.count as usize >= MAX_BATCH
+    }
+
+    /// Appends `item`; returns false (and drops nothing) when full.
+    pub fn push(&mut self, item: T) -> bool {
+        if self.is_full() {
+            return false;
+        }
+        self.items[self.count as usize] = item;
+        self.count += 1;
+        true
+    }
+}
+
+// SAFETY: Batch<ImuSample> is #[repr(C)]: two u32 then an array of ImuSample, itself
+// WirePayload (plain u64/f64 fields, no padding, no pointers).
+unsafe impl WirePayload for Batch<ImuSample> {
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<ImuSample, 32>>";
+}
+
+// SAFETY: as above, with NavSample (plain fields, explicit padding, no pointers).
+unsafe impl WirePayload for Batch<NavSample> {
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<NavSample, 32>>";
+}
+
 /// Parameter corrections from the estimator, folded into the compensator's parameter set at
 /// the start of pass `pass`.
 #[repr(C)]
@@ -216,6 +273,12 @@ unsafe impl<T: WirePayload> ZeroCopySend for Envelope<T> {
     }
 }
 
+/// A batch of raw IMU samples, source -> compensator (and to the taps).
+pub type RawBatchMsg = Envelope<Batch<ImuSample>>;
+/// A batch of compensated samples, compensator -> navigator.
+pub type CompensatedBatchMsg = Envelope<Batch<ImuSample>>;
+/// A batch of navigation samples, navigator -> estimator.
+pub type NavBatchMsg = Envelope<Batch<NavSample>>;
 /// Raw IMU sample, source -> compensator.
 pub type RawImuMsg = Envelope<ImuSample>;
 /// Compensated IMU sample, compensator -> navigator.

@@ -21,7 +21,7 @@ use sinscal_pipeline::transport::WaitMode;
 use std::time::Duration;
 
 use sinscal_pipeline::transport::Sender;
-use sinscal_pipeline::wire::RawImuMsg;
+use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::replay::ReadArgs;
 use crate::stages::{baseline_hop, run_baseline, run_recorder, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
@@ -346,18 +346,18 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
             let pacing = pacing(args, rate_hz)?;
             let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
             let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
-                Ok(if wanted { Some(ctx.sender::<RawImuMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
+                Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
             };
             let mut baseline = tap(args.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
             let mut record = tap(args.record_tap, RECORD_LINK, RECORD_NODE)?;
-            let mut taps: Vec<&mut dyn Sender<RawImuMsg>> = Vec::new();
-            taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawImuMsg>));
-            taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawImuMsg>));
+            let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
+            taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
+            taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
             run_source(&raw, passes, pacing, &mut tx, &mut taps)
         }
         Service::Record => {
             let path = args.out.as_ref().context("--out FILE is required")?;
-            let mut rx = ctx.receiver::<RawImuMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?;
+            let mut rx = ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?;
             let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let recording = sinscal::recording::Recording {
                 metadata: sinscal::recording::RecordingMetadata {
@@ -373,7 +373,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
         }
         Service::Baseline => {
             let options = Link::Raw.receiver_options().wait(wait);
-            let mut rx = ctx.receiver::<RawImuMsg>(BASELINE_LINK, options)?;
+            let mut rx = ctx.receiver::<RawBatchMsg>(BASELINE_LINK, options)?;
             let latency = run_baseline(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let hop = baseline_hop(&latency);
             let text = serde_json::to_string_pretty(&BaselineResult { hop })?;

@@ -7,6 +7,12 @@
 //! each pass boundary; the compensator waits for it before it compensates pass `p > 0`.
 //! That wait is what makes the result independent of timing, and so bit-identical to
 //! the in-process loop.
+//!
+//! Samples travel in fixed-size batches ([`Batch`]): as fast as possible the source fills
+//! them ([`MAX_BATCH`] samples), which divides every hop's per-message cost; paced in real
+//! time it sends each sample alone the moment it is due, so no sample waits for others.
+//! The stamps are per message: every sample of a batch is counted in the latency series
+//! with its batch's hop times (and its own estimator-done time).
 
 use std::time::{Duration, Instant};
 
@@ -20,7 +26,7 @@ use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::{Stage, STAGES};
 use sinscal_pipeline::transport::{Message, Receiver, Sender};
-use sinscal_pipeline::wire::{CompensatedMsg, Envelope, MessageKind, NavMsg, ParameterMsg, ParameterUpdate, RawImuMsg, WirePayload};
+use sinscal_pipeline::wire::{Batch, CompensatedBatchMsg, Envelope, MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate, RawBatchMsg, WirePayload, MAX_BATCH};
 
 /// How long a stage waits for its next message before it counts as hung: long enough
 /// for a pass boundary (the estimator folding and the compensator waiting), short enough
@@ -74,6 +80,16 @@ fn check_sample_order(link: &str, expected: u64, received: u64, pass: u32) -> Re
     Ok(())
 }
 
+/// Checks that a batch continues the sample sequence at `expected`; returns the next.
+fn check_batch_order<T: Copy + Default>(link: &str, expected: u64, batch: &Batch<T>, seq_of: impl Fn(&T) -> u64, pass: u32) -> Result<u64> {
+    let mut next = expected;
+    for item in batch.as_slice() {
+        check_sample_order(link, next, seq_of(item), pass)?;
+        next += 1;
+    }
+    Ok(next)
+}
+
 /// How the source paces its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Pacing {
@@ -101,30 +117,38 @@ impl Pacing {
 /// payload and wake-up method, measured in the same run to show what the pipeline adds)
 /// or the recorder. Taps have links of their own, each with one receiver, so that a
 /// late-connecting tap can never make the pipeline's link lose a sample.
-pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
+pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
     raw: &[ImuSample],
     passes: u32,
     pacing: Pacing,
     tx: &mut S,
-    taps: &mut [&mut dyn Sender<RawImuMsg>],
+    taps: &mut [&mut dyn Sender<RawBatchMsg>],
 ) -> Result<()> {
-    let mut send = |message: RawImuMsg| -> Result<()> {
+    let mut send = |message: RawBatchMsg| -> Result<()> {
         tx.send(&message)?;
         for tap in taps.iter_mut() {
             tap.send(&message)?;
         }
         Ok(())
     };
+    let batch_size = match pacing {
+        Pacing::AsFastAsPossible => MAX_BATCH,
+        Pacing::RealTime { .. } => 1,
+    };
     for pass in 0..passes {
-        send(RawImuMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
+        send(RawBatchMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
         let pass_start = Instant::now();
-        for (index, sample) in raw.iter().enumerate() {
-            pacing.wait_for(pass_start, index as u64);
-            send(RawImuMsg::sample(Stamps::new(sample.seq, pass), *sample))?;
+        for (chunk_index, chunk) in raw.chunks(batch_size).enumerate() {
+            pacing.wait_for(pass_start, (chunk_index * batch_size) as u64);
+            let mut batch = Batch::default();
+            for sample in chunk {
+                batch.push(*sample);
+            }
+            send(RawBatchMsg::sample(Stamps::new(chunk[0].seq, pass), batch))?;
         }
-        send(RawImuMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
+        send(RawBatchMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
     }
-    send(RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
+    send(RawBatchMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
     // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet
     // taken: wait until each receiver has read the end of stream.
     tx.finish()?;
@@ -138,12 +162,12 @@ pub fn run_source<S: Sender<RawImuMsg> + ?Sized>(
 pub const BASELINE_STAGES: [&str; 2] = ["imu", "baseline"];
 
 /// The recording tap: keeps the samples of the first pass the source publishes.
-pub fn run_recorder<R: Receiver<RawImuMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<Vec<ImuSample>> {
+pub fn run_recorder<R: Receiver<RawBatchMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<Vec<ImuSample>> {
     let mut samples = Vec::new();
     loop {
         let message = receive(rx, idle_timeout)?;
         match kind_of(&message, rx.link())? {
-            MessageKind::Sample if message.stamps.pass == 0 => samples.push(message.payload),
+            MessageKind::Sample if message.stamps.pass == 0 => samples.extend_from_slice(message.payload.as_slice()),
             MessageKind::EndOfStream => return Ok(samples),
             _ => {}
         }
@@ -158,12 +182,16 @@ pub fn baseline_hop(latency: &LatencyRecorder) -> sinscal::report::LatencySummar
 
 /// The baseline receiver: takes every message off its link, does no work, and records
 /// the hop latency (the link stamps the arrival).
-pub fn run_baseline<R: Receiver<RawImuMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<LatencyRecorder> {
+pub fn run_baseline<R: Receiver<RawBatchMsg> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<LatencyRecorder> {
     let mut latency = LatencyRecorder::new(&BASELINE_STAGES)?;
     loop {
         let message = receive(rx, idle_timeout)?;
         match kind_of(&message, rx.link())? {
-            MessageKind::Sample => latency.record(&message.stamps),
+            MessageKind::Sample => {
+                for _ in message.payload.as_slice() {
+                    latency.record(&message.stamps);
+                }
+            }
             MessageKind::EndOfStream => return Ok(latency),
             _ => {}
         }
@@ -173,9 +201,9 @@ pub fn run_baseline<R: Receiver<RawImuMsg> + ?Sized>(rx: &mut R, idle_timeout: D
 /// The compensator: applies the accumulated parameter set, replaced at each pass start.
 pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, idle_timeout: Duration) -> Result<()>
 where
-    R: Receiver<RawImuMsg> + ?Sized,
+    R: Receiver<RawBatchMsg> + ?Sized,
     P: Receiver<ParameterMsg> + ?Sized,
-    S: Sender<CompensatedMsg> + ?Sized,
+    S: Sender<CompensatedBatchMsg> + ?Sized,
 {
     let mut compensator = Compensator::new(SensorErrors::zero());
     let mut expected_seq = 0;
@@ -196,9 +224,12 @@ where
                 tx.send(&message)?;
             }
             MessageKind::Sample => {
-                check_sample_order(rx.link(), expected_seq, message.payload.seq, pass)?;
-                expected_seq += 1;
-                tx.send(&CompensatedMsg::sample(message.stamps, compensator.process(&message.payload)))?;
+                expected_seq = check_batch_order(rx.link(), expected_seq, &message.payload, |s| s.seq, pass)?;
+                let mut compensated = message.payload;
+                for sample in &mut compensated.items[..message.payload.as_slice().len()] {
+                    *sample = compensator.process(sample);
+                }
+                tx.send(&CompensatedBatchMsg::sample(message.stamps, compensated))?;
             }
             MessageKind::EndOfPass => tx.send(&message)?,
             MessageKind::EndOfStream => {
@@ -214,22 +245,26 @@ where
 /// The navigator: re-aligns at each pass start, then navigates.
 pub fn run_navigator<R, S>(settings: NavigatorSettings, rx: &mut R, tx: &mut S, idle_timeout: Duration) -> Result<()>
 where
-    R: Receiver<CompensatedMsg> + ?Sized,
-    S: Sender<NavMsg> + ?Sized,
+    R: Receiver<CompensatedBatchMsg> + ?Sized,
+    S: Sender<NavBatchMsg> + ?Sized,
 {
     let mut navigator = Navigator::new(settings);
     loop {
         let message = receive(rx, idle_timeout)?;
         let pass = message.stamps.pass;
-        let control = |kind| NavMsg::control(kind, message.stamps);
+        let control = |kind| NavBatchMsg::control(kind, message.stamps);
         match kind_of(&message, rx.link())? {
             MessageKind::StartOfPass => {
                 navigator = Navigator::new(settings);
                 tx.send(&control(MessageKind::StartOfPass))?;
             }
             MessageKind::Sample => {
-                let nav = navigator.process(&message.payload).map_err(|e| anyhow!("pass {pass}, sample {}: {e}", message.payload.seq))?;
-                tx.send(&NavMsg::sample(message.stamps, nav))?;
+                let mut navigated = Batch::default();
+                for sample in message.payload.as_slice() {
+                    let nav = navigator.process(sample).map_err(|e| anyhow!("pass {pass}, sample {}: {e}", sample.seq))?;
+                    navigated.push(nav);
+                }
+                tx.send(&NavBatchMsg::sample(message.stamps, navigated))?;
             }
             MessageKind::EndOfPass => tx.send(&control(MessageKind::EndOfPass))?,
             MessageKind::EndOfStream => {
@@ -271,7 +306,7 @@ pub fn run_estimator<R, S>(
     progress: &mut dyn Progress,
 ) -> Result<EstimatorOutcome>
 where
-    R: Receiver<NavMsg> + ?Sized,
+    R: Receiver<NavBatchMsg> + ?Sized,
     S: Sender<ParameterMsg> + ?Sized,
 {
     let mut latency = LatencyRecorder::new(&STAGES)?;
@@ -293,20 +328,22 @@ where
                 expected_seq = 0;
             }
             MessageKind::Sample => {
-                check_sample_order(rx.link(), expected_seq, message.payload.seq, pass)?;
-                expected_seq += 1;
-                estimator.process(&message.payload);
-                data_seconds = message.payload.time_s;
-                if let Some(slot) = done_slot {
-                    message.stamps.stamp(slot);
-                }
-                latency.record(&message.stamps);
-                if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
-                    late_samples += u64::from(message.stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
-                }
-                if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
-                    progress.pass_progress(pass, expected_seq);
-                    last_report = Instant::now();
+                check_batch_order(rx.link(), expected_seq, &message.payload, |s| s.seq, pass)?;
+                for nav in message.payload.as_slice() {
+                    expected_seq += 1;
+                    estimator.process(nav);
+                    data_seconds = nav.time_s;
+                    if let Some(slot) = done_slot {
+                        message.stamps.stamp(slot);
+                    }
+                    latency.record(&message.stamps);
+                    if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
+                        late_samples += u64::from(message.stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                    }
+                    if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
+                        progress.pass_progress(pass, expected_seq);
+                        last_report = Instant::now();
+                    }
                 }
             }
             MessageKind::EndOfPass => {

@@ -12,7 +12,7 @@ use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSender};
 use sinscal_pipeline::transport::{Message, Sender};
-use sinscal_pipeline::wire::RawImuMsg;
+use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
@@ -53,7 +53,7 @@ pub fn run(
     let (mut nav_tx, mut nav_rx) = link(Link::Nav, LINK_CAPACITY);
     let (mut params_tx, mut params_rx) = link(Link::Params, 2);
     let (mut baseline_tx, mut baseline_rx) =
-        channel::<RawImuMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
+        channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
         let baseline = options
             .baseline
@@ -61,7 +61,7 @@ pub fn run(
             .transpose()?;
         let with_baseline = baseline.is_some();
         let source = thread::Builder::new().name("imu".into()).spawn_scoped(scope, move || {
-            let mut taps: Vec<&mut dyn Sender<RawImuMsg>> = Vec::new();
+            let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }

@@ -111,7 +111,8 @@ fn a_killed_estimator_is_named_and_cleaned_up() {
     let name = format!("kill-{}", std::process::id());
     let dir = scratch("kill");
     let supervisor = sinscal()
-        .args(["calibrate", "--config", "config/swing.toml", "--pipeline", &name, "--json"])
+        // Twelve passes: long enough (about 10 s) that the kill lands mid-run.
+        .args(["calibrate", "--config", "config/swing.toml", "--passes", "12", "--pipeline", &name, "--json"])
         .arg(dir.join("never.json"))
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
