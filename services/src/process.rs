@@ -315,7 +315,7 @@ pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::R
 /// Link name of the baseline hop.
 pub const BASELINE_LINK: &str = "baseline";
 
-/// What the baseline service writes: its hop latency and the count of samples.
+/// What the baseline service writes: the latency of its bare hop.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BaselineResult {
     pub hop: sinscal::report::LatencySummary,
