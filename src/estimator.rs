@@ -3,9 +3,10 @@
 //! only what the navigator publishes.
 //!
 //! Per navigating sample: form the mid-interval attitude
-//! `q_b^n(mid) = q(-zeta/2) q_b^n(k-1) q(dtheta_k/2)` (where the error equations are
-//! evaluated; using the end of the interval instead biases the misalignments by a few
-//! tenths of a percent at 10 deg/s), add the sample to the filter's block, and every
+//! `q_b^n(mid) = q(-zeta/2) q_b^n(k-1) q(dtheta_k/2)`, where the interval's error
+//! increments are centred (on the paper's swing case the end-of-interval attitude gives
+//! the same accuracy, 8.4e-5 % against 8.5e-5 %: the difference is second order at
+//! 10 deg/s and 100 Hz), add the sample to the filter's block, and every
 //! `measurement_interval_samples` propagate the filter and update it with the velocity.
 
 use nalgebra::{UnitQuaternion, Vector3};
