@@ -7,20 +7,14 @@ use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use sinscal::config::Config;
-use sinscal::recording::{read_binary, read_csv, write_binary, write_csv, CsvForm, ReadOptions, Recording, RecordingMetadata, SINSCAL_BODY_AXES};
+use sinscal::recording::{read_binary, read_csv, write_binary, write_csv, CsvForm, ReadOptions, Recording, RecordingMetadata};
 
 const ROWS: usize = 600_000;
 
 fn recording() -> Recording {
     let config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/realistic.toml")).unwrap();
     Recording {
-        metadata: RecordingMetadata {
-            sample_rate_hz: config.sample_rate_hz,
-            latitude_deg: Some(config.site.latitude_deg),
-            height_m: Some(config.site.height_m),
-            axes: SINSCAL_BODY_AXES.to_string(),
-            source: "bench".into(),
-        },
+        metadata: RecordingMetadata::for_config(&config, "bench".into()),
         samples: config.simulator().unwrap().take(ROWS).collect(),
     }
 }

@@ -667,6 +667,19 @@ pub struct RecordingMetadata {
     pub source: String,
 }
 
+impl RecordingMetadata {
+    /// The metadata of body-frame samples taken with `config`'s sample rate at its site.
+    pub fn for_config(config: &crate::config::Config, source: String) -> Self {
+        RecordingMetadata {
+            sample_rate_hz: config.sample_rate_hz,
+            latitude_deg: Some(config.site.latitude_deg),
+            height_m: Some(config.site.height_m),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source,
+        }
+    }
+}
+
 /// A whole recording: metadata and the samples in SI increments.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Recording {

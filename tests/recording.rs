@@ -28,13 +28,7 @@ fn config(name: &str) -> Config {
 fn simulated(config: &Config, count: usize) -> Recording {
     let samples: Vec<ImuSample> = config.simulator().unwrap().take(count).collect();
     Recording {
-        metadata: RecordingMetadata {
-            sample_rate_hz: config.sample_rate_hz,
-            latitude_deg: Some(config.site.latitude_deg),
-            height_m: Some(config.site.height_m),
-            axes: SINSCAL_BODY_AXES.to_string(),
-            source: format!("simulated {}", config.name),
-        },
+        metadata: RecordingMetadata::for_config(config, format!("simulated {}", config.name)),
         samples,
     }
 }

@@ -360,13 +360,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
             let mut rx = ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?;
             let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let recording = sinscal::recording::Recording {
-                metadata: sinscal::recording::RecordingMetadata {
-                    sample_rate_hz: config.sample_rate_hz,
-                    latitude_deg: Some(config.site.latitude_deg),
-                    height_m: Some(config.site.height_m),
-                    axes: sinscal::recording::SINSCAL_BODY_AXES.to_string(),
-                    source: format!("sinscal-record of pipeline {}", args.pipeline),
-                },
+                metadata: sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {}", args.pipeline)),
                 samples,
             };
             write_recording(path, &recording)

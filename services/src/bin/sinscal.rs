@@ -14,7 +14,7 @@ use sinscal::compensator::Compensator;
 use sinscal::config::Config;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
-use sinscal::recording::{Recording, RecordingMetadata, SINSCAL_BODY_AXES};
+use sinscal::recording::{Recording, RecordingMetadata};
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
@@ -72,6 +72,17 @@ enum Command {
     },
 }
 
+/// Where a recording was made, when it does not say (a CSV never does).
+#[derive(Args, Clone, Copy)]
+struct SiteArgs {
+    /// Site latitude, deg (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    latitude: Option<f64>,
+    /// Site height, m (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    height: Option<f64>,
+}
+
 #[derive(Args)]
 struct CalibrateArgs {
     /// Run configuration (TOML): the simulated case, or the filter tuning for a replay.
@@ -103,12 +114,8 @@ struct CalibrateArgs {
     replay: Option<PathBuf>,
     #[command(flatten)]
     read: ReadArgs,
-    /// Replay: site latitude, deg (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
-    latitude: Option<f64>,
-    /// Replay: site height, m (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
-    height: Option<f64>,
+    #[command(flatten)]
+    site: SiteArgs,
     /// Replay: alignment window, s (default: the still stretch found in the data).
     #[arg(long)]
     align_seconds: Option<f64>,
@@ -142,8 +149,8 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Some(path) => {
             let recording = replay::load(path, &args.read)?;
             let request = ReplayRequest {
-                latitude: args.latitude,
-                height: args.height,
+                latitude: args.site.latitude,
+                height: args.site.height,
                 align_seconds: args.align_seconds,
                 arw: args.arw,
                 vrw: args.vrw,
@@ -266,13 +273,7 @@ fn simulate(args: SimulateArgs) -> Result<()> {
     let config = Config::from_file(&args.config)?;
     let samples: Vec<ImuSample> = config.simulator()?.collect();
     let recording = Recording {
-        metadata: RecordingMetadata {
-            sample_rate_hz: config.sample_rate_hz,
-            latitude_deg: Some(config.site.latitude_deg),
-            height_m: Some(config.site.height_m),
-            axes: SINSCAL_BODY_AXES.to_string(),
-            source: format!("sinscal simulate --config {}", args.config.display()),
-        },
+        metadata: RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display())),
         samples,
     };
     write_recording(&args.out, &recording)?;
@@ -288,18 +289,14 @@ struct ConvertArgs {
     output: PathBuf,
     #[command(flatten)]
     read: ReadArgs,
-    /// Latitude to record in the metadata, deg.
-    #[arg(long, allow_negative_numbers = true)]
-    latitude: Option<f64>,
-    /// Height to record in the metadata, m.
-    #[arg(long, allow_negative_numbers = true)]
-    height: Option<f64>,
+    #[command(flatten)]
+    site: SiteArgs,
 }
 
 fn convert(args: ConvertArgs) -> Result<()> {
     let mut options = args.read.options()?;
-    options.latitude_deg = args.latitude;
-    options.height_m = args.height;
+    options.latitude_deg = args.site.latitude;
+    options.height_m = args.site.height;
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
     write_recording(&args.output, &recording)?;
     eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
