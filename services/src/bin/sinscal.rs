@@ -136,16 +136,17 @@ struct CalibrateArgs {
     speed: f64,
 }
 
-/// What the run's data are.
+/// What the run's data are. One value per run, so the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 enum Data {
-    Simulated { config: Box<Config> },
+    Simulated { config: Config },
     Replayed { recording: Recording, resolved: replay::ResolvedReplay },
 }
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     let data = match &args.replay {
-        None => Data::Simulated { config: Box::new(ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?) },
+        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
             let recording = replay::load(path, &args.read)?;
             let request = ReplayRequest {
