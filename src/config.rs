@@ -43,14 +43,14 @@ pub const MAX_HEIGHT_M: f64 = 20_000.0;
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
-    #[error("{path}: cannot read config: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot read config: {cause}")]
+    Read { path: PathBuf, cause: std::io::Error },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
     #[error("{path}: field `{field}` = {value}: {reason}")]
     Range { path: PathBuf, field: String, value: String, reason: String },
-    #[error("{path}: scheme: {source}")]
-    Scheme { path: PathBuf, source: SchemeError },
+    #[error("{path}: scheme: {cause}")]
+    Scheme { path: PathBuf, cause: SchemeError },
 }
 
 /// Where the IMU is.
@@ -255,7 +255,7 @@ impl Checker<'_> {
 impl Config {
     /// Load and validate a config file (and the scheme it names).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read { path: path.to_path_buf(), cause: source })?;
         Self::from_toml_str(&text, path)
     }
 
@@ -265,7 +265,7 @@ impl Config {
         config.path = path.to_path_buf();
         config.validate()?;
         let scheme_path = path.parent().unwrap_or(Path::new(".")).join(&config.scheme);
-        let scheme = Scheme::from_file(&scheme_path).map_err(|source| ConfigError::Scheme { path: path.to_path_buf(), source })?;
+        let scheme = Scheme::from_file(&scheme_path).map_err(|source| ConfigError::Scheme { path: path.to_path_buf(), cause: source })?;
         config.scheme_data = Some(scheme);
         let align = config.navigation.align_seconds.unwrap_or(0.0);
         Checker { path }.check("navigation.align_seconds", align, align <= config.timeline()?.duration_s(), "longer than the scheme")?;
@@ -347,7 +347,7 @@ impl Config {
     /// The scheme's timeline.
     pub fn timeline(&self) -> Result<Timeline, ConfigError> {
         let scheme = self.scheme_data.as_ref().ok_or_else(|| ConfigError::Parse { path: self.path.clone(), message: "scheme not loaded".into() })?;
-        scheme.timeline().map_err(|source| ConfigError::Scheme { path: self.path.clone(), source })
+        scheme.timeline().map_err(|source| ConfigError::Scheme { path: self.path.clone(), cause: source })
     }
 
     /// The true motion of a simulated run.

@@ -163,10 +163,10 @@ const QUOTE_CHARS: usize = 40;
 /// for binary.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
-    #[error("{path}: cannot open recording: {source}")]
-    Open { path: PathBuf, source: io::Error },
-    #[error("{origin}: line {line}: read failed: {source}")]
-    Io { origin: String, line: u64, source: io::Error },
+    #[error("{path}: cannot open recording: {cause}")]
+    Open { path: PathBuf, cause: io::Error },
+    #[error("{origin}: line {line}: read failed: {cause}")]
+    Io { origin: String, line: u64, cause: io::Error },
     #[error("{origin}: line {line}: not UTF-8 text")]
     NotText { origin: String, line: u64 },
     #[error("{origin}: line {line}: longer than {limit} bytes", limit = MAX_LINE_BYTES)]
@@ -201,14 +201,14 @@ pub enum RecordingError {
     BinaryHeader { origin: String, offset: u64, reason: String },
     #[error("{origin}: byte {offset}: {reason}")]
     BinaryData { origin: String, offset: u64, reason: String },
-    #[error("{origin}: byte {offset}: read failed: {source}")]
-    BinaryIo { origin: String, offset: u64, source: io::Error },
+    #[error("{origin}: byte {offset}: read failed: {cause}")]
+    BinaryIo { origin: String, offset: u64, cause: io::Error },
     #[error("{option} `{value}`: {reason}")]
     Option { option: String, value: String, reason: String },
     #[error("{origin}: sample {index}: {reason}")]
     InvalidRecording { origin: String, index: usize, reason: String },
-    #[error("{origin}: cannot write: {source}")]
-    Write { origin: String, source: io::Error },
+    #[error("{origin}: cannot write: {cause}")]
+    Write { origin: String, cause: io::Error },
     #[error("{reason}")]
     Data { reason: String },
 }
@@ -776,7 +776,7 @@ impl<R: BufRead> LineReader<R> {
         let read = (&mut self.reader)
             .take(MAX_LINE_BYTES as u64 + 1)
             .read_until(b'\n', &mut self.buffer)
-            .map_err(|source| RecordingError::Io { origin: self.origin.clone(), line, source })?;
+            .map_err(|source| RecordingError::Io { origin: self.origin.clone(), line, cause: source })?;
         if read == 0 {
             return Ok(None);
         }
@@ -1062,7 +1062,7 @@ fn snap_step(median_s: f64, timestamp_tolerance: f64) -> f64 {
 
 /// Read a CSV recording (SPEC section 9) from a file. See the module doc for the format.
 pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
-    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
     read_csv_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string(), options)
 }
 
@@ -1135,7 +1135,7 @@ fn comment_text(text: &str) -> String {
 pub fn write_csv(path: &Path, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
     let origin = path.display().to_string();
     recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
-    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), source })?;
+    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), cause: source })?;
     write_csv_to(BufWriter::with_capacity(1 << 16, file), &origin, recording, form)
 }
 
@@ -1144,7 +1144,7 @@ pub fn write_csv(path: &Path, recording: &Recording, form: CsvForm) -> Result<()
 pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
     recording.validate(origin)?;
     let mut w = writer;
-    let write_error = |source| RecordingError::Write { origin: origin.to_string(), source };
+    let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
     let m = &recording.metadata;
     let optional = |v: Option<f64>| v.map_or("not given".to_string(), |v| v.to_string());
     let units = match form {
@@ -1201,7 +1201,7 @@ fn header_codec() -> impl bincode::Options {
 pub fn write_binary(path: &Path, recording: &Recording) -> Result<(), RecordingError> {
     let origin = path.display().to_string();
     recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
-    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), source })?;
+    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), cause: source })?;
     write_binary_to(BufWriter::with_capacity(1 << 16, file), &origin, recording)
 }
 
@@ -1210,7 +1210,7 @@ pub fn write_binary_to(writer: impl Write, origin: &str, recording: &Recording) 
     use bincode::Options;
     recording.validate(origin)?;
     let mut w = writer;
-    let write_error = |source| RecordingError::Write { origin: origin.to_string(), source };
+    let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
     let m = &recording.metadata;
     let header = BinaryHeader {
         sample_rate_hz: m.sample_rate_hz,
@@ -1262,7 +1262,7 @@ impl<R: Read> OffsetReader<'_, R> {
                 Ok(0) => break,
                 Ok(n) => got += n,
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
-                Err(source) => return Err(RecordingError::BinaryIo { origin: self.origin.to_string(), offset: self.offset + got as u64, source }),
+                Err(source) => return Err(RecordingError::BinaryIo { origin: self.origin.to_string(), offset: self.offset + got as u64, cause: source }),
             }
         }
         self.offset += got as u64;
@@ -1292,7 +1292,7 @@ impl<R: Read> OffsetReader<'_, R> {
 
 /// Read a native binary recording from a file.
 pub fn read_binary(path: &Path) -> Result<Recording, RecordingError> {
-    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
     read_binary_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string())
 }
 
@@ -1421,7 +1421,7 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
 pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
     options.validate()?;
     let origin = path.display().to_string();
-    let mut file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), source })?;
+    let mut file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
     let mut head = [0u8; 8];
     let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
     let reader = BufReader::with_capacity(1 << 16, io::Cursor::new(head[..got].to_vec()).chain(file));

@@ -83,8 +83,8 @@ pub struct Scheme {
 /// A scheme that cannot be run, with the reason.
 #[derive(Debug, thiserror::Error)]
 pub enum SchemeError {
-    #[error("{origin}: cannot read scheme: {source}")]
-    Read { origin: String, source: std::io::Error },
+    #[error("{origin}: cannot read scheme: {cause}")]
+    Read { origin: String, cause: std::io::Error },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("{origin}: segment {index}: {reason}")]
@@ -186,7 +186,7 @@ impl Scheme {
     /// Read a scheme from a TOML file.
     pub fn from_file(path: &Path) -> Result<Self, SchemeError> {
         let origin = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SchemeError::Read { origin: origin.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| SchemeError::Read { origin: origin.clone(), cause: source })?;
         Self::from_toml_str(&text, &origin)
     }
 

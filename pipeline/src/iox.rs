@@ -207,12 +207,12 @@ pub enum CleanupError {
     #[error(transparent)]
     Transport(#[from] TransportError),
     /// Deleting a file failed.
-    #[error("removing {path}: {source}")]
+    #[error("removing {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -328,7 +328,7 @@ impl IoxEnv {
                 Err(source) => {
                     return Err(CleanupError::Io {
                         path: path.clone(),
-                        source,
+                        cause: source,
                     })
                 }
             }

@@ -139,23 +139,23 @@ impl fmt::Display for Incident {
 #[derive(Debug, thiserror::Error)]
 pub enum SupervisorError {
     /// A child could not be started.
-    #[error("starting {name}: {source}")]
+    #[error("starting {name}: {cause}")]
     Spawn {
         /// The child's name.
         name: String,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A child name is already taken or unknown.
     #[error("{0}")]
     Name(String),
     /// Querying a child's status failed.
-    #[error("watching {name}: {source}")]
+    #[error("watching {name}: {cause}")]
     Wait {
         /// The child's name.
         name: String,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A child died or hung; the others were stopped.
     #[error("{0}")]
@@ -213,7 +213,7 @@ impl Supervised {
                 .try_wait()
                 .map_err(|source| SupervisorError::Wait {
                     name: self.name.clone(),
-                    source,
+                    cause: source,
                 })?;
         }
         Ok(self.status.is_some())
@@ -287,7 +287,7 @@ impl Supervisor {
         }
         let child = command.spawn().map_err(|source| SupervisorError::Spawn {
             name: name.to_owned(),
-            source,
+            cause: source,
         })?;
         let pid = child.id();
         self.children.push(Supervised {
