@@ -176,3 +176,26 @@ fn two_pipelines_run_side_by_side() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `sinscal latency` paces the pipeline and reports every series, the baseline hop and the
+/// late-sample count for every sample (the figures themselves belong in BENCHMARKS.md).
+#[test]
+fn latency_command_reports_every_series() {
+    let dir = scratch("latency");
+    for transport in ["iceoryx2", "threads"] {
+        let json = dir.join(format!("{transport}.json"));
+        let out = sinscal()
+            .args(["latency", "--rate-hz", "200", "--seconds", "3", "--config", "config/short.toml", "--transport", transport, "--json"])
+            .arg(&json)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
+        let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        assert_eq!(result["samples"], 600, "{transport}");
+        assert!(result["late_samples"].as_u64().is_some(), "{transport}");
+        for key in ["end_to_end", "baseline_hop", "hop:imu->compensator", "hop:compensator->navigator", "hop:navigator->estimator", "stage:estimator"] {
+            assert_eq!(result["latency_ns"][key]["count"], 600, "{transport} {key}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
