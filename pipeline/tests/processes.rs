@@ -13,7 +13,7 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::supervisor::{Incident, StopKind, Supervisor, SupervisorError};
 use sinscal_pipeline::topology::{Link, Stage, STAGES};
-use sinscal_pipeline::transport::ipc::IpcContext;
+use sinscal_pipeline::transport::ipc::{IpcContext, IpcReceiver};
 use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions};
 use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
 use sinscal_pipeline::TransportError;
@@ -149,6 +149,25 @@ fn run_role(role: &str, pipeline: &PipelineName, arg: &str) -> Result<(), String
     result.map_err(|e| e.to_string())
 }
 
+/// The parent's side of a process test: a pipeline of its own (cleaned up when dropped)
+/// and a receiver on its "raw" link.
+struct Receiving {
+    pipeline: PipelineName,
+    env: IoxEnv,
+    _cleanup: CleanupGuard,
+    ctx: IpcContext,
+    rx: IpcReceiver<RawImuMsg>,
+}
+
+fn receiving(name: &str, options: ReceiverOptions) -> Receiving {
+    let pipeline = test_pipeline(name);
+    let env = parent_env(&pipeline);
+    let _cleanup = CleanupGuard(env.clone());
+    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
+    let rx = ctx.receiver::<RawImuMsg>("raw", options).unwrap();
+    Receiving { pipeline, env, _cleanup, ctx, rx }
+}
+
 /// Entry point of the peer processes; does nothing in a normal test run.
 #[test]
 fn peer_entry() {
@@ -159,13 +178,7 @@ fn peer_entry() {
 
 #[test]
 fn lossless_ordered_transfer_between_processes() {
-    let pipeline = test_pipeline("lossless");
-    let env = parent_env(&pipeline);
-    let _cleanup = CleanupGuard(env.clone());
-    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
-    let mut rx = ctx
-        .receiver::<RawImuMsg>("raw", ReceiverOptions::new().peer("peer-sender"))
-        .unwrap();
+    let Receiving { pipeline, env, _cleanup, ctx, mut rx } = receiving("lossless", ReceiverOptions::new().peer("peer-sender"));
     let mut child = spawn_peer(ENTRY, "stream", &pipeline, &LOSSLESS_COUNT.to_string());
 
     let start = Instant::now();
@@ -197,13 +210,7 @@ fn lossless_ordered_transfer_between_processes() {
 #[test]
 fn short_stream_survives_a_late_reader() {
     const SHORT: u64 = 10;
-    let pipeline = test_pipeline("late");
-    let env = parent_env(&pipeline);
-    let _cleanup = CleanupGuard(env.clone());
-    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
-    let mut rx = ctx
-        .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
-        .unwrap();
+    let Receiving { pipeline, env: _env, _cleanup, ctx: _ctx, mut rx } = receiving("late", ReceiverOptions::new());
     let mut child = spawn_peer(ENTRY, "stream", &pipeline, &SHORT.to_string());
     // Everything is sent before we first look; the sender's finish() keeps it readable.
     std::thread::sleep(Duration::from_millis(300));
@@ -221,13 +228,7 @@ fn short_stream_survives_a_late_reader() {
 
 #[test]
 fn gap_on_the_wire_is_an_error() {
-    let pipeline = test_pipeline("gap");
-    let env = parent_env(&pipeline);
-    let _cleanup = CleanupGuard(env.clone());
-    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
-    let mut rx = ctx
-        .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
-        .unwrap();
+    let Receiving { pipeline, env, _cleanup, ctx: _ctx, mut rx } = receiving("gap", ReceiverOptions::new());
 
     // A foreign publisher on the same service, writing link sequence numbers 0, 1, 3.
     let node = NodeBuilder::new()
@@ -353,13 +354,7 @@ fn blocked_sender_names_its_dead_receiver() {
 
 #[test]
 fn waiting_receiver_names_its_dead_sender() {
-    let pipeline = test_pipeline("deadtx");
-    let env = parent_env(&pipeline);
-    let _cleanup = CleanupGuard(env.clone());
-    let ctx = IpcContext::new(&env, "test-receiver").unwrap();
-    let mut rx = ctx
-        .receiver::<RawImuMsg>("raw", ReceiverOptions::new().peer("peer-sender"))
-        .unwrap();
+    let Receiving { pipeline, env, _cleanup, ctx, mut rx } = receiving("deadtx", ReceiverOptions::new().peer("peer-sender"));
     let mut child = spawn_peer(ENTRY, "slow-stream", &pipeline, "");
     assert!(rx.recv(TEST_TIMEOUT).unwrap().is_some());
     send_signal(child.id(), libc::SIGKILL);
