@@ -328,8 +328,8 @@ where
                 expected_seq = 0;
             }
             MessageKind::Sample => {
-                check_batch_order(rx.link(), expected_seq, &message.payload, |s| s.seq, pass)?;
                 for nav in message.payload.as_slice() {
+                    check_sample_order(rx.link(), expected_seq, nav.seq, pass)?;
                     expected_seq += 1;
                     estimator.process(nav);
                     data_seconds = nav.time_s;
