@@ -252,6 +252,43 @@ impl Checker<'_> {
     }
 }
 
+/// The configs and schemes shipped in the repository's `config/`, compiled in, keyed by
+/// their path from the repository root. They make the shipped cases run from any working
+/// directory (see [`Config::load`]).
+const BUILTIN_FILES: &[(&str, &str)] = &[
+    ("config/static.toml", include_str!("../config/static.toml")),
+    ("config/swing.toml", include_str!("../config/swing.toml")),
+    ("config/realistic.toml", include_str!("../config/realistic.toml")),
+    ("config/short.toml", include_str!("../config/short.toml")),
+    ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),
+    ("config/schemes/paper.toml", include_str!("../config/schemes/paper.toml")),
+    ("config/schemes/paper_xyz.toml", include_str!("../config/schemes/paper_xyz.toml")),
+    ("config/schemes/short.toml", include_str!("../config/schemes/short.toml")),
+    ("config/schemes/two_minutes.toml", include_str!("../config/schemes/two_minutes.toml")),
+];
+
+/// Where a loaded config came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigOrigin {
+    /// The file at the path given.
+    File,
+    /// A shipped config compiled into the program, because the path given does not exist
+    /// from this working directory but names one of the shipped configs.
+    Builtin,
+}
+
+/// The compiled-in text of a shipped file, for a relative `path` such as
+/// `config/swing.toml`, `./config/swing.toml` or `swing.toml` / `swing` (a shipped config by name).
+fn builtin_text(path: &Path) -> Option<(&'static str, &'static str)> {
+    if path.is_absolute() {
+        return None;
+    }
+    let text = path.to_string_lossy().replace('\\', "/");
+    let relative = text.trim_start_matches("./");
+    let candidates = [relative.to_string(), format!("config/{relative}"), format!("config/{relative}.toml")];
+    BUILTIN_FILES.iter().find(|(name, _)| candidates.iter().any(|c| c == name)).map(|&(name, text)| (name, text))
+}
+
 impl Config {
     /// Load and validate a config file (and the scheme it names).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
@@ -259,13 +296,42 @@ impl Config {
         Self::from_toml_str(&text, path)
     }
 
+    /// Load `path` if it exists; otherwise, when it names a shipped config (`config/swing.toml`,
+    /// or just `swing`), the compiled-in copy of it and of its scheme, so the shipped cases run
+    /// from any working directory. The origin says which was used.
+    ///
+    /// ```
+    /// use sinscal::config::{Config, ConfigOrigin};
+    /// let (config, origin) = Config::load(std::path::Path::new("swing")).unwrap();
+    /// assert_eq!((config.name.as_str(), origin), ("paper-swing", ConfigOrigin::Builtin));
+    /// assert!(Config::load(std::path::Path::new("config/no_such_case.toml")).is_err());
+    /// ```
+    pub fn load(path: &Path) -> Result<(Self, ConfigOrigin), ConfigError> {
+        if path.exists() {
+            return Ok((Self::from_file(path)?, ConfigOrigin::File));
+        }
+        match builtin_text(path) {
+            Some((name, text)) => Ok((Self::parse(text, Path::new(name), true)?, ConfigOrigin::Builtin)),
+            None => Self::from_file(path).map(|config| (config, ConfigOrigin::File)),
+        }
+    }
+
     /// Parse and validate TOML text as if read from `path` (the scheme path is relative to it).
     pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        Self::parse(text, path, false)
+    }
+
+    fn parse(text: &str, path: &Path, builtin: bool) -> Result<Self, ConfigError> {
         let mut config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
         config.path = path.to_path_buf();
         config.validate()?;
         let scheme_path = path.parent().unwrap_or(Path::new(".")).join(&config.scheme);
-        let scheme = Scheme::from_file(&scheme_path).map_err(|source| ConfigError::Scheme { path: path.to_path_buf(), cause: source })?;
+        let scheme_error = |source| ConfigError::Scheme { path: path.to_path_buf(), cause: source };
+        // A compiled-in config names a compiled-in scheme; a file on disk only ever a file.
+        let scheme = match builtin.then(|| builtin_text(&scheme_path)).flatten() {
+            Some((name, text)) => Scheme::from_toml_str(text, name).map_err(scheme_error)?,
+            None => Scheme::from_file(&scheme_path).map_err(scheme_error)?,
+        };
         config.scheme_data = Some(scheme);
         let align = config.navigation.align_seconds.unwrap_or(0.0);
         Checker { path }.check("navigation.align_seconds", align, align <= config.timeline()?.duration_s(), "longer than the scheme")?;

@@ -1,8 +1,8 @@
 //! The iceoryx2 environment of one pipeline: configuration, logging, nodes, clean-up.
 //!
-//! [`IoxEnv::new`] builds the pipeline's iceoryx2 [`Config`]: the project's
-//! `config/iceoryx2.toml` when present (iceoryx2's own lookup path, relative to the working
-//! directory), else iceoryx2's built-in defaults, with `global.prefix` replaced by the
+//! [`IoxEnv::new`] builds the pipeline's iceoryx2 [`Config`]: the settings of the repository's
+//! `config/iceoryx2.toml`, compiled into the binary (so no run depends on its working
+//! directory), or a file given explicitly, with `global.prefix` replaced by the
 //! pipeline's prefix (see [`crate::names`]). Every file the pipeline creates therefore
 //! starts with `sinscal.<pipeline>.`, which is what makes [`IoxEnv::leftover_files`] and
 //! [`IoxEnv::remove_all`] exact.
@@ -46,10 +46,6 @@ use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::error::TransportError;
 use crate::names::PipelineName;
-
-/// Where iceoryx2 itself looks for a project-local config file, relative to the working
-/// directory; [`IoxOptions::new`] uses it when it exists.
-pub const DEFAULT_CONFIG_FILE: &str = "config/iceoryx2.toml";
 
 /// iceoryx2 log level set by [`IoxEnv::new`] unless `IOX2_LOG_LEVEL` is set.
 pub const DEFAULT_LOG_LEVEL: LogLevel = LogLevel::Error;
@@ -96,7 +92,7 @@ pub struct IoxOptions {
 impl Default for IoxOptions {
     fn default() -> Self {
         Self {
-            config_file: Some(PathBuf::from(DEFAULT_CONFIG_FILE)).filter(|p| p.exists()),
+            config_file: None,
             log_level: DEFAULT_LOG_LEVEL,
             signal_handling: SignalHandling::default(),
         }
@@ -104,12 +100,12 @@ impl Default for IoxOptions {
 }
 
 impl IoxOptions {
-    /// [`DEFAULT_CONFIG_FILE`] if it exists (else built-in defaults),
-    /// [`DEFAULT_LOG_LEVEL`], [`SignalHandling::Surface`].
+    /// The embedded [`EMBEDDED_CONFIG`] (the same settings as `config/iceoryx2.toml`, so the
+    /// working directory never matters), [`DEFAULT_LOG_LEVEL`], [`SignalHandling::Surface`].
     pub fn new() -> Self {
         Self::default()
     }
-    /// Read the base configuration from `path` (`None`: iceoryx2's built-in defaults).
+    /// Read the base configuration from `path` (`None`: the embedded [`EMBEDDED_CONFIG`]).
     pub fn config_file(mut self, path: Option<&Path>) -> Self {
         self.config_file = path.map(Path::to_path_buf);
         self
@@ -243,7 +239,7 @@ impl IoxEnv {
         set_log_level_from_env_or(options.log_level);
         let mut config = match &options.config_file {
             Some(path) => load_config(path)?,
-            None => Config::default(),
+            None => embedded_config()?,
         };
         let prefix = pipeline.iceoryx_prefix();
         config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
@@ -357,6 +353,14 @@ impl IoxEnv {
         })
         .map_err(|e| TransportError::iceoryx("list nodes", self.pipeline.as_str(), e))
     }
+}
+
+/// The pipeline's iceoryx2 settings, compiled in: `config/iceoryx2.toml` of the repository.
+pub const EMBEDDED_CONFIG: &str = include_str!("../../config/iceoryx2.toml");
+
+fn embedded_config() -> Result<Config, TransportError> {
+    toml::from_str(EMBEDDED_CONFIG)
+        .map_err(|e| TransportError::Config(format!("embedded iceoryx2 settings: {e}")))
 }
 
 fn load_config(path: &Path) -> Result<Config, TransportError> {

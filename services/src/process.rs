@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{Config, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
@@ -128,10 +128,25 @@ impl From<AlignmentArg> for AlignmentMethod {
     }
 }
 
+/// Loads a config file, or the compiled-in copy of a shipped one when `path` does not exist
+/// from here but names one (`config/swing.toml` run from another directory), saying so on
+/// stderr unless this process is a service started by the supervisor (which said it already).
+pub fn load_config(path: &std::path::Path) -> Result<Config> {
+    let (config, origin) = Config::load(path)?;
+    static SAID: std::sync::Once = std::sync::Once::new();
+    if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
+        SAID.call_once(|| eprintln!("sinscal: {} not found from {}; using the built-in copy of the shipped config", path.display(), std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())));
+    }
+    Ok(config)
+}
+
+/// Set by the supervisor in the environment of the services it starts.
+pub const SUPERVISED_ENV: &str = "SINSCAL_SUPERVISED";
+
 impl ConfigOverrides {
-    /// Load `path` and apply the overrides, checking each.
+    /// Load `path` (see [`load_config`]) and apply the overrides, checking each.
     pub fn load(&self, path: &std::path::Path) -> Result<Config> {
-        let mut config = Config::from_file(path)?;
+        let mut config = load_config(path)?;
         if let Some(passes) = self.passes {
             if !(1..=50).contains(&passes) {
                 bail!("--passes {passes}: must be in [1, 50]");

@@ -114,6 +114,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         .args(run.overrides.to_args())
         .arg("--config")
         .arg(&run.config)
+        .env(crate::process::SUPERVISED_ENV, "1")
         .stdin(Stdio::null())
         .stdout(Stdio::null());
     if run.spin {

@@ -199,3 +199,27 @@ fn latency_command_reports_every_series() {
     }
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// The README's main command names `config/swing.toml` and relies on the iceoryx2 settings:
+/// both must work from any working directory (here a scratch directory with no `config/`).
+#[test]
+fn shipped_config_runs_from_another_directory() {
+    let dir = scratch("elsewhere");
+    let json = dir.join("result.json");
+    let out = Command::new(env!("CARGO_BIN_EXE_sinscal"))
+        .current_dir(&dir)
+        .env("IOX2_LOG_LEVEL", "Error")
+        .args(["calibrate", "--config", "config/short.toml", "--passes", "1", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("built-in copy"), "the fallback must be announced: {stderr}");
+    assert_eq!(stderr.matches("built-in copy").count(), 1, "announced once: {stderr}");
+    assert_eq!(read_result(&json).passes.len(), 1);
+    let missing = Command::new(env!("CARGO_BIN_EXE_sinscal")).current_dir(&dir).args(["calibrate", "--config", "config/nope.toml"]).output().unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("config/nope.toml"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -271,7 +271,7 @@ struct SimulateArgs {
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    let config = Config::from_file(&args.config)?;
+    let config = sinscal_services::process::load_config(&args.config)?;
     let samples: Vec<ImuSample> = config.simulator()?.collect();
     let recording = Recording {
         metadata: RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display())),
