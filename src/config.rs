@@ -26,7 +26,7 @@ use crate::estimator::EstimatorSettings;
 use crate::filter::FilterTuning;
 use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
-use crate::simulator::{ImuSimulator, NoiseModel};
+use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
 
@@ -102,6 +102,32 @@ pub struct NoiseConfig {
     pub accel_bias_instability_ug: f64,
     pub bias_correlation_time_s: f64,
 }
+
+/// Where the simulated IMU's accelerometers sit and when they sample (SPEC section 8, the
+/// extended model's effects). Absent: the paper's ideal IMU.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GeometryConfig {
+    /// Positions of accelerometers x and y relative to accelerometer z, body axes, m.
+    pub inner_lever_arm_m: InnerLeverArmConfig,
+    /// Accelerometer samples late relative to the gyros (negative: ahead), s.
+    pub accel_delay_s: f64,
+    /// Reference point (accelerometer z) relative to the centre the table and base rotate about, body axes, m.
+    pub rotation_centre_offset_m: [f64; 3],
+}
+
+/// `inner_lever_arm_m = { x = [..], y = [..] }`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InnerLeverArmConfig {
+    pub x: [f64; 3],
+    pub y: [f64; 3],
+}
+
+/// Largest lever arm or rotation-centre offset accepted, m: an IMU is not bigger than this.
+pub const MAX_LEVER_ARM_M: f64 = 1.0;
+/// Largest accelerometer delay accepted, s.
+pub const MAX_ACCEL_DELAY_S: f64 = 0.1;
 
 /// Navigation settings.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
@@ -216,6 +242,9 @@ pub struct Config {
     pub errors: ParameterSet,
     #[serde(default)]
     pub noise: NoiseConfig,
+    /// Accelerometer placement and timing of the simulated IMU.
+    #[serde(default)]
+    pub geometry: GeometryConfig,
     #[serde(default)]
     pub navigation: NavigationConfig,
     #[serde(default)]
@@ -370,6 +399,14 @@ impl Config {
         for (field, value) in noise_fields {
             c.non_negative(field, value)?;
         }
+        let g = &self.geometry;
+        let lengths = [("geometry.inner_lever_arm_m.x", g.inner_lever_arm_m.x), ("geometry.inner_lever_arm_m.y", g.inner_lever_arm_m.y), ("geometry.rotation_centre_offset_m", g.rotation_centre_offset_m)];
+        for (field, vector) in lengths {
+            for (axis, value) in vector.iter().enumerate() {
+                c.check(&format!("{field}[{axis}]"), *value, value.abs() <= MAX_LEVER_ARM_M, "must be within +-1 m")?;
+            }
+        }
+        c.check("geometry.accel_delay_s", g.accel_delay_s, g.accel_delay_s.abs() <= MAX_ACCEL_DELAY_S, "must be within +-0.1 s")?;
         if let Some(align) = self.navigation.align_seconds {
             c.positive("navigation.align_seconds", align)?;
         }
@@ -486,8 +523,19 @@ impl Config {
         }
     }
 
+    /// The simulated IMU's accelerometer placement and timing, SI.
+    pub fn geometry(&self) -> ImuGeometry {
+        let g = &self.geometry;
+        ImuGeometry {
+            inner_lever_arm_x_m: g.inner_lever_arm_m.x.into(),
+            inner_lever_arm_y_m: g.inner_lever_arm_m.y.into(),
+            accel_delay_s: g.accel_delay_s,
+            rotation_centre_offset_m: g.rotation_centre_offset_m.into(),
+        }
+    }
+
     /// The simulated IMU of this config.
     pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
-        Ok(ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed))
+        Ok(ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed).with_geometry(self.geometry()))
     }
 }

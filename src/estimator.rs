@@ -82,14 +82,15 @@ impl Estimator {
         }
         let q_bn = quaternion_from_array(&nav.q_bn);
         let v_n = Vector3::from(nav.v_n_m_per_s);
-        let Some((q_previous, v_previous)) = self.previous.replace((q_bn, v_n)) else {
+        let Some((q_previous, _)) = self.previous.replace((q_bn, v_n)) else {
             return; // the first navigating sample is the starting point
         };
         let dt = nav.dt_s;
         let dtheta = Vector3::from(nav.dtheta_rad);
         let w_ib_b = dtheta / dt;
         let f_b = Vector3::from(nav.dvel_m_per_s) / dt;
-        let zeta = (self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_previous)) * dt;
+        // The navigation frame turns with the Earth only (the mechanization holds the position).
+        let zeta = self.settings.earth.w_ie_n * dt;
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
         self.filter.accumulate(&q_mid.to_rotation_matrix().into_inner(), &w_ib_b, &f_b, dt);
         self.samples += 1;

@@ -5,8 +5,8 @@
 //! Continuous dynamics, from the phi-angle error equations in ENU:
 //!
 //! ```text
-//! phi' = -w_in^n x phi + dw_in^n - C_b^n dw_ib^b,       dw_ib^b = Bg + dKg w_ib^b
-//! dv'  =  f^n x phi - (2 w_ie^n + w_en^n) x dv + C_b^n df^b,  df^b = Ba + dKa f^b + Da .* f^b.^2
+//! phi' = -w_ie^n x phi - C_b^n dw_ib^b,                 dw_ib^b = Bg + dKg w_ib^b
+//! dv'  =  f^n x phi - 2 w_ie^n x dv + C_b^n df^b,  df^b = Ba + dKa f^b + Da .* f^b.^2
 //! ```
 //!
 //! so `F = [[A, B], [0, 0]]` with `A` (6x6) the navigation-error block and `B` (6x27) the
@@ -239,19 +239,18 @@ impl CalibrationFilter {
         self.block.duration_s
     }
 
-    /// The navigation-error dynamics `A` at velocity `v_n` and mean specific force `f_n`.
+    /// The navigation-error dynamics `A` at mean specific force `f_n`.
     ///
-    /// `A = [[-[w_in x], D], [[f^n x], -[(2 w_ie + w_en) x] + [v x] D]]` with
-    /// `D = d w_en / d v` (the Schuler coupling) and `w_in = w_ie + w_en`.
-    pub fn nav_dynamics(&self, v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
+    /// `A = [[-[w_ie x], 0], [[f^n x], -[2 w_ie x]]]`: the mechanization holds the position
+    /// and its frame turns with the Earth only (no transport rate, see
+    /// [`crate::mechanization`]), so a velocity error couples into neither the frame rate
+    /// nor the Coriolis term. (`v_n` is kept for the signature; it no longer enters.)
+    pub fn nav_dynamics(&self, _v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
         let w_ie = self.earth.w_ie_n;
-        let w_en = self.earth.w_en_n(v_n);
-        let d = self.earth.d_w_en_d_v();
         let mut a = Matrix6::zeros();
-        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&(w_ie + w_en))));
-        a.fixed_view_mut::<3, 3>(0, DV).copy_from(&d);
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&w_ie)));
         a.fixed_view_mut::<3, 3>(DV, 0).copy_from(&skew(f_n));
-        a.fixed_view_mut::<3, 3>(DV, DV).copy_from(&(-skew(&(2.0 * w_ie + w_en)) + skew(v_n) * d));
+        a.fixed_view_mut::<3, 3>(DV, DV).copy_from(&(-skew(&(2.0 * w_ie))));
         a
     }
 

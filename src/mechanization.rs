@@ -11,10 +11,15 @@
 //! dvel_sf^b = dvel + 1/2 dtheta x dvel                                  (rotation)
 //!           + 1/12 (dtheta_{k-1} x dvel_k + dvel_{k-1} x dtheta_k)       (sculling)
 //!           + 1/6 dtheta x (dtheta x dvel)                              (second order)
-//! v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dvel_sf^b + (g^n - (2 w_ie^n + w_en^n) x v) dt
+//! v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dvel_sf^b + (g^n - 2 w_ie^n x v) dt
 //! ```
 //!
-//! with `zeta = w_in^n dt` the turn of the navigation frame. The second-order term
+//! with `zeta = w_ie^n dt` the turn of the navigation frame. The frame is the local level
+//! frame of the surveyed point and turns with the Earth only: no transport rate `w_en`,
+//! because the position is held. (Applying `w_en(v)` while holding the position would tilt
+//! the frame by the distance the IMU's measuring point moves over the Earth's radius: an
+//! IMU 5 cm off the table's axis moves 10 cm in a half turn, a 1.7e-8 rad tilt that drifts
+//! the velocity by 1.6e-7 m/s^2 for the rest of the run.) The second-order term
 //! completes the series `(I + A/2 + A^2/12) dvel`, `A = [dtheta x]`, that a constant
 //! rate gives exactly; leaving it out drifts the velocity by about 1.6e-3 m/s over the
 //! paper scheme. Attitude, with the two-sample coning correction:
@@ -96,13 +101,12 @@ impl Strapdown {
     /// Advance by one sample of increments `dtheta` (rad), `dvel` (m/s) over `dt` (s).
     pub fn update(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
         let w_ie_n = self.earth.w_ie_n;
-        let w_en_n = self.earth.w_en_n(&self.v_n);
-        let zeta = (w_ie_n + w_en_n) * dt;
+        let zeta = w_ie_n * dt;
 
         // 1. Velocity, from the attitude at the start of the interval.
         let dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);
         let dvel_sf_n = (Matrix3::identity() - 0.5 * skew(&zeta)) * (self.q_bn * dvel_sf_b);
-        let coriolis_and_gravity = self.earth.g_n() - (2.0 * w_ie_n + w_en_n).cross(&self.v_n);
+        let coriolis_and_gravity = self.earth.g_n() - (2.0 * w_ie_n).cross(&self.v_n);
         self.v_n += dvel_sf_n + coriolis_and_gravity * dt;
 
         // 2. Position: held at the surveyed point.

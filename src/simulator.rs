@@ -4,7 +4,10 @@
 //! Per sample `k` over `(t_{k-1}, t_k]`:
 //! 1. true increments `dtheta = int w_ib^b dt`, `dvel = int f^b dt`, by 4-node
 //!    Gauss-Legendre quadrature on each smooth piece of the timeline the interval
-//!    overlaps (the truncation error is far below f64 resolution at 100 Hz);
+//!    overlaps (the truncation error is far below f64 resolution at 100 Hz); with an
+//!    [`ImuGeometry`], accelerometer `i` at `r_i` from the rotation centre senses
+//!    `e_i . (f^b + dw/dt x r_i + w x (w x r_i))`, `w = w_ib^b`, and its increments cover
+//!    `(t_{k-1} - tau, t_k - tau]` for an accelerometer delay `tau`;
 //! 2. the error model applied to the mean rate and mean specific force;
 //! 3. white noise (ARW, VRW) and optional Gauss-Markov bias instability on the means;
 //! 4. back to increments, then optional quantization with the remainder carried,
@@ -19,7 +22,8 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::errors::SensorErrors;
 use crate::messages::ImuSample;
-use crate::trajectory::Trajectory;
+use crate::scheme::Piece;
+use crate::trajectory::{Trajectory, TrueState};
 
 /// Gauss-Legendre nodes on [-1, 1] and weights, 4 points (exact for degree 7).
 const GAUSS_NODES: [f64; 4] = [-0.861_136_311_594_052_6, -0.339_981_043_584_856_3, 0.339_981_043_584_856_3, 0.861_136_311_594_052_6];
@@ -45,6 +49,41 @@ pub struct NoiseModel {
     /// Correlation time of the bias instability, s.
     pub bias_correlation_time_s: f64,
 }
+
+/// Where the accelerometers sit and when they sample, relative to the gyros: the effects of
+/// a real IMU on a real turntable that the paper's model leaves out. All zero: the paper's
+/// ideal IMU, which turns about the point its accelerometers measure at.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ImuGeometry {
+    /// Position of accelerometer x relative to accelerometer z (the reference point), body axes, m.
+    pub inner_lever_arm_x_m: Vector3<f64>,
+    /// Position of accelerometer y relative to accelerometer z, body axes, m.
+    pub inner_lever_arm_y_m: Vector3<f64>,
+    /// Accelerometer samples late relative to the gyros' (negative: ahead), s.
+    pub accel_delay_s: f64,
+    /// The reference point relative to the centre the turntable and the base rotate about,
+    /// body axes, m. Its true velocity is `C_b^n (w_nb^b x l)`, not zero.
+    pub rotation_centre_offset_m: Vector3<f64>,
+}
+
+impl ImuGeometry {
+    /// Positions of the three accelerometers from the rotation centre, body axes, m.
+    fn accelerometer_positions_m(&self) -> [Vector3<f64>; 3] {
+        let l = self.rotation_centre_offset_m;
+        [l + self.inner_lever_arm_x_m, l + self.inner_lever_arm_y_m, l]
+    }
+
+    /// True when an accelerometer is off the rotation centre (the size and off-centre effects).
+    fn has_lever_arms(&self) -> bool {
+        self.accelerometer_positions_m().iter().any(|r| *r != Vector3::zeros())
+    }
+}
+
+/// Step of the central difference that gives `dw/dt`, s: small enough that the
+/// fourth-order truncation error (h^4 / 30 times the fifth derivative of the rate, under
+/// 1e-12 rad/s^2 for the 1 s ramps) and the rounding error (about 1e-16 |w| / h) both stay
+/// far below what a centimetre lever arm turns into a measurable force.
+const RATE_DERIVATIVE_STEP_S: f64 = 1e-3;
 
 /// Carries the sub-quantum remainder from sample to sample.
 #[derive(Clone, Copy, Debug, Default)]
@@ -81,10 +120,10 @@ pub struct ImuSimulator {
     trajectory: Trajectory,
     errors: SensorErrors,
     noise: NoiseModel,
+    geometry: ImuGeometry,
     dt_s: f64,
     sample_count: u64,
     next_index: u64,
-    piece_cursor: usize,
     rng: ChaCha8Rng,
     gyro_quantizer: Quantizer,
     accel_quantizer: Quantizer,
@@ -98,20 +137,38 @@ impl ImuSimulator {
         let dt_s = 1.0 / sample_rate_hz;
         // Whole samples only; the tolerance absorbs rounding of the scheme's length.
         let sample_count = (trajectory.timeline.duration_s() * sample_rate_hz + 1e-6).floor() as u64;
-        ImuSimulator {
+        let mut simulator = ImuSimulator {
             trajectory,
             errors,
             noise,
+            geometry: ImuGeometry::default(),
             dt_s,
             sample_count,
             next_index: 0,
-            piece_cursor: 0,
             rng: ChaCha8Rng::seed_from_u64(seed),
             gyro_quantizer: Quantizer::default(),
             accel_quantizer: Quantizer::default(),
             gyro_drift_rad_per_s: Vector3::zeros(),
             accel_drift_m_per_s2: Vector3::zeros(),
+        };
+        // A bias that has been wandering long before the recording starts: its stationary
+        // distribution N(0, sigma^2), not zero.
+        simulator.gyro_drift_rad_per_s = simulator.stationary_drift(noise.gyro_bias_instability_rad_per_s);
+        simulator.accel_drift_m_per_s2 = simulator.stationary_drift(noise.accel_bias_instability_m_per_s2);
+        simulator
+    }
+
+    /// The same simulator with the accelerometers placed and timed by `geometry`.
+    pub fn with_geometry(mut self, geometry: ImuGeometry) -> Self {
+        self.geometry = geometry;
+        self
+    }
+
+    fn stationary_drift(&mut self, sigma: f64) -> Vector3<f64> {
+        if self.noise.bias_correlation_time_s <= 0.0 {
+            return Vector3::zeros();
         }
+        self.white(sigma)
     }
 
     /// Samples in the whole scheme.
@@ -129,30 +186,65 @@ impl ImuSimulator {
         &self.trajectory
     }
 
-    /// True increments over `[start_s, end_s]`, piece by piece.
-    fn true_increments(&mut self, start_s: f64, end_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+    /// `int integrand(piece, t) dt` over `[start_s, end_s]`, piece by piece (each smooth
+    /// piece by 4-node Gauss-Legendre). With `extend`, a window that reaches past either end
+    /// of the timeline is integrated there too, on the end piece's motion; without it, the
+    /// window is clipped to the timeline (which only ever removes rounding residue).
+    fn integrate<const N: usize>(&self, start_s: f64, end_s: f64, extend: bool, mut integrand: impl FnMut(&Piece, f64) -> [Vector3<f64>; N]) -> [Vector3<f64>; N] {
         let pieces = &self.trajectory.timeline.pieces;
-        while self.piece_cursor + 1 < pieces.len() && pieces[self.piece_cursor].end_s <= start_s {
-            self.piece_cursor += 1;
-        }
-        let mut dtheta = Vector3::zeros();
-        let mut dvel = Vector3::zeros();
-        for piece in &pieces[self.piece_cursor..] {
-            let a = start_s.max(piece.start_s);
-            let b = end_s.min(piece.end_s);
+        let first = pieces.partition_point(|p| p.end_s <= start_s).min(pieces.len().saturating_sub(1));
+        let mut sums = [Vector3::zeros(); N];
+        for piece in &pieces[first..] {
+            // Beyond the timeline (a delayed accelerometer's first interval starts before
+            // t = 0, an early one's last ends after the end) the end pieces' still motion extends.
+            let a = if extend && std::ptr::eq(piece, &pieces[0]) { start_s } else { start_s.max(piece.start_s) };
+            let b = if extend && std::ptr::eq(piece, &pieces[pieces.len() - 1]) { end_s } else { end_s.min(piece.end_s) };
             if b - a > NEGLIGIBLE_SPAN_S {
                 let half = 0.5 * (b - a);
                 let mid = 0.5 * (a + b);
                 for (node, weight) in GAUSS_NODES.iter().zip(GAUSS_WEIGHTS) {
-                    let state = self.trajectory.state_in(piece, mid + half * node);
-                    dtheta += state.w_ib_b * (weight * half);
-                    dvel += state.f_b * (weight * half);
+                    for (sum, value) in sums.iter_mut().zip(integrand(piece, mid + half * node)) {
+                        *sum += value * (weight * half);
+                    }
                 }
             }
             if piece.end_s >= end_s {
                 break;
             }
         }
+        sums
+    }
+
+    /// The specific force the accelerometer triad senses at `t_s` on `piece`: the
+    /// reference-point force `f^b` plus, for accelerometer `i` at `r_i` from the rotation
+    /// centre, `e_i . (dw/dt x r_i + w x (w x r_i))` (rigid-body kinematics; the gravity
+    /// gradient over centimetres, about 3e-7 m/s^2 per metre, is left out).
+    fn sensed_specific_force(&self, piece: &Piece, t_s: f64, state: &TrueState) -> Vector3<f64> {
+        if !self.geometry.has_lever_arms() {
+            return state.f_b;
+        }
+        let h = RATE_DERIVATIVE_STEP_S;
+        let rate = |t: f64| self.trajectory.state_in(piece, t).w_ib_b;
+        // Fourth-order central difference of the piece's own smooth motion.
+        let w_dot = (rate(t_s - 2.0 * h) - rate(t_s + 2.0 * h) + 8.0 * (rate(t_s + h) - rate(t_s - h))) / (12.0 * h);
+        let w = state.w_ib_b;
+        let positions = self.geometry.accelerometer_positions_m();
+        Vector3::from_fn(|axis, _| state.f_b[axis] + (w_dot.cross(&positions[axis]) + w.cross(&w.cross(&positions[axis])))[axis])
+    }
+
+    /// True increments of sample `(start_s, end_s]`: the gyros' over that interval, the
+    /// accelerometers' over the same interval shifted by their delay.
+    fn true_increments(&self, start_s: f64, end_s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let delay = self.geometry.accel_delay_s;
+        if delay == 0.0 {
+            let [dtheta, dvel] = self.integrate(start_s, end_s, false, |piece, t| {
+                let state = self.trajectory.state_in(piece, t);
+                [state.w_ib_b, self.sensed_specific_force(piece, t, &state)]
+            });
+            return (dtheta, dvel);
+        }
+        let [dtheta] = self.integrate(start_s, end_s, false, |piece, t| [self.trajectory.state_in(piece, t).w_ib_b]);
+        let [dvel] = self.integrate(start_s - delay, end_s - delay, true, |piece, t| [self.sensed_specific_force(piece, t, &self.trajectory.state_in(piece, t))]);
         (dtheta, dvel)
     }
 
