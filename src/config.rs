@@ -290,6 +290,8 @@ const BUILTIN_FILES: &[(&str, &str)] = &[
     ("config/realistic.toml", include_str!("../config/realistic.toml")),
     ("config/short.toml", include_str!("../config/short.toml")),
     ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),
+    ("config/turntable_static.toml", include_str!("../config/turntable_static.toml")),
+    ("config/turntable_swing.toml", include_str!("../config/turntable_swing.toml")),
     ("config/schemes/paper.toml", include_str!("../config/schemes/paper.toml")),
     ("config/schemes/paper_xyz.toml", include_str!("../config/schemes/paper_xyz.toml")),
     ("config/schemes/short.toml", include_str!("../config/schemes/short.toml")),
