@@ -22,7 +22,10 @@ use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors};
 use crate::estimator::{Estimator, EstimatorSettings, PassEstimate};
 use crate::messages::ImuSample;
+use crate::filter::NAV_STATE_COUNT;
 use crate::navigator::{Navigator, NavigatorSettings};
+use crate::plan::observability_ratios;
+use crate::report::ResultCovariance;
 
 /// The state of a calibration across passes.
 #[derive(Clone, Debug)]
@@ -97,6 +100,19 @@ impl Calibration {
     pub fn sigma(&self) -> Option<ParameterSet> {
         let sigma = SensorErrors::from_state(&self.last_pass?.sigma_state).to_parameters();
         Some(ParameterSet::from_array(&sigma.to_array().map(f64::abs)))
+    }
+
+    /// Covariance of the estimate from the last pass's filter, result units, in
+    /// [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
+    pub fn covariance(&self) -> Option<ResultCovariance> {
+        Some(ResultCovariance::from_state(&self.last_pass?.covariance_state))
+    }
+
+    /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
+    pub fn observability(&self) -> Option<[f64; 24]> {
+        let prior = self.estimator.tuning.initial_covariance().diagonal().map(f64::sqrt);
+        let prior_state = std::array::from_fn(|i| prior[NAV_STATE_COUNT + i]);
+        Some(observability_ratios(&self.last_pass?.sigma_state, &prior_state))
     }
 
     /// The estimate after each pass.

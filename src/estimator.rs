@@ -14,7 +14,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use crate::attitude::quaternion_from_rotation_vector;
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
-use crate::filter::{CalibrationFilter, FilterTuning};
+use crate::filter::{CalibrationFilter, FilterTuning, ParameterCovariance};
 use crate::messages::NavSample;
 use crate::navigator::quaternion_from_array;
 
@@ -38,6 +38,8 @@ pub struct PassEstimate {
     pub residual: SensorErrors,
     /// 1-sigma of the 27 parameter states (Bg, Ba, dKg, dKa, Da), SI.
     pub sigma_state: [f64; ERROR_STATE_COUNT],
+    /// Their full covariance, SI (the parameters are correlated: Ba with Da at about -0.98).
+    pub covariance_state: ParameterCovariance,
     /// Navigation samples the filter used.
     pub samples: u64,
     /// Velocity measurements applied.
@@ -115,6 +117,7 @@ impl Estimator {
         PassEstimate {
             residual: SensorErrors::from_state(&self.filter.parameter_estimate()),
             sigma_state: self.filter.parameter_sigma(),
+            covariance_state: self.filter.parameter_covariance(),
             samples: self.samples,
             measurements: self.measurements,
         }

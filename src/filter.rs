@@ -55,6 +55,8 @@ const DV: usize = 3;
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
+/// The covariance of the 27 parameter states, SI.
+pub type ParameterCovariance = SMatrix<f64, ERROR_STATE_COUNT, ERROR_STATE_COUNT>;
 /// The sensor-error coupling block `B` of `F` (6 x 27).
 pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 
@@ -313,6 +315,11 @@ impl CalibrationFilter {
     /// The 27 parameter estimates.
     pub fn parameter_estimate(&self) -> [f64; ERROR_STATE_COUNT] {
         self.x.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned().into()
+    }
+
+    /// The covariance of the 27 parameter states (the parameter block of `P`).
+    pub fn parameter_covariance(&self) -> ParameterCovariance {
+        self.p.fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).into_owned()
     }
 
     /// The 27 parameter 1-sigmas.

@@ -25,6 +25,7 @@ pub mod errors;
 pub mod estimator;
 pub mod filter;
 pub mod mechanization;
+pub mod plan;
 pub mod messages;
 pub mod navigator;
 pub mod recording;

@@ -6,7 +6,12 @@ use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 
-use crate::errors::{ParameterSet, PARAMETER_NAMES};
+use nalgebra::{SMatrix, SVector};
+
+use crate::calibration::Calibration;
+use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
+use crate::filter::ParameterCovariance;
+use crate::plan::{unobservable_names, UNOBSERVABLE_RATIO};
 
 /// Percentiles of one latency series, ns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -40,6 +45,60 @@ pub struct CalibrationResult {
     /// Paced runs: samples whose end-to-end latency exceeded one sample period.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub late_samples: Option<u64>,
+    /// Full covariance of the estimate, result units (absent in results of older versions).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub covariance: Option<ResultCovariance>,
+    /// `sigma_posterior / sigma_prior` of each parameter in the last pass.
+    #[serde(default)]
+    pub observability: BTreeMap<String, f64>,
+    /// The parameters whose observability ratio is above [`UNOBSERVABLE_RATIO`]: the data
+    /// did not determine them, and their estimate is mostly the prior.
+    #[serde(default)]
+    pub unobservable: Vec<String>,
+}
+
+/// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
+/// covariance of `parameters[i]` and `parameters[j]`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ResultCovariance {
+    pub parameters: Vec<String>,
+    pub matrix: Vec<Vec<f64>>,
+}
+
+impl ResultCovariance {
+    /// The covariance of the 27 filter states (SI) mapped to the 24 result parameters:
+    /// `J P J^T`, where column `j` of `J` is what state `j` alone becomes in result units
+    /// (one entry `1 / unit`, none for the three pinned states).
+    pub fn from_state(covariance_state: &ParameterCovariance) -> Self {
+        let mut jacobian = SMatrix::<f64, 24, ERROR_STATE_COUNT>::zeros();
+        for state in 0..ERROR_STATE_COUNT {
+            let mut unit = [0.0; ERROR_STATE_COUNT];
+            unit[state] = 1.0;
+            jacobian.set_column(state, &SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
+        }
+        let matrix = jacobian * covariance_state * jacobian.transpose();
+        ResultCovariance {
+            parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).collect(),
+            matrix: matrix.row_iter().map(|row| row.iter().copied().collect()).collect(),
+        }
+    }
+
+    /// `e^T P^-1 e` for the error `e` (result units, [`PARAMETER_NAMES`] order), by Cholesky;
+    /// `None` when the covariance is not positive definite or not 24 x 24.
+    pub fn nees(&self, error: &[f64; 24]) -> Option<f64> {
+        if self.matrix.len() != 24 || self.matrix.iter().any(|row| row.len() != 24) {
+            return None;
+        }
+        let p = SMatrix::<f64, 24, 24>::from_fn(|i, j| self.matrix[i][j]);
+        let cholesky = p.cholesky()?;
+        let e = SVector::<f64, 24>::from(*error);
+        Some(e.dot(&cholesky.solve(&e)))
+    }
+
+    /// The correlation of parameters `i` and `j`.
+    pub fn correlation(&self, i: usize, j: usize) -> f64 {
+        self.matrix[i][j] / (self.matrix[i][i] * self.matrix[j][j]).sqrt()
+    }
 }
 
 /// Relative error of `estimate` against `truth`, percent.
@@ -48,6 +107,36 @@ pub fn relative_error_percent(estimate: f64, truth: f64) -> f64 {
 }
 
 impl CalibrationResult {
+    /// The parameter part of a result, assembled from a finished calibration (every host
+    /// calls this, then sets what it measured: samples, times, transport, latency).
+    /// `None` before the first pass has ended.
+    pub fn from_calibration(calibration: &Calibration) -> Option<Self> {
+        let observability = calibration.observability()?;
+        Some(CalibrationResult {
+            estimate: calibration.estimate(),
+            sigma: calibration.sigma()?,
+            truth: None,
+            passes: calibration.history().to_vec(),
+            samples: 0,
+            data_seconds: 0.0,
+            wall_seconds: 0.0,
+            transport: String::new(),
+            latency_ns: BTreeMap::new(),
+            late_samples: None,
+            covariance: calibration.covariance(),
+            observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
+            unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
+        })
+    }
+
+    /// `e^T P^-1 e` over the 24 with the full covariance (for simulated runs): the
+    /// consistency figure, chi-square with 24 degrees of freedom when the sigma is honest.
+    pub fn nees(&self) -> Option<f64> {
+        let truth = self.truth?.to_array();
+        let error: [f64; 24] = std::array::from_fn(|i| self.estimate.to_array()[i] - truth[i]);
+        self.covariance.as_ref()?.nees(&error)
+    }
+
     /// The table: one row per parameter with preset, estimate, relative error (%) and
     /// 1-sigma; then the relative error after each pass.
     pub fn table(&self) -> String {
@@ -56,7 +145,7 @@ impl CalibrationResult {
         let truth = self.truth.map(|t| t.to_array());
         let passes: Vec<[f64; 24]> = self.passes.iter().map(ParameterSet::to_array).collect();
         let mut out = String::new();
-        let _ = write!(out, "{:<8} {:<11} {:>12} {:>16} {:>12} {:>12}", "param", "unit", "preset", "estimate", "rel.err %", "1-sigma");
+        let _ = write!(out, "{:<8} {:<11} {:>12} {:>16} {:>12} {:>12} {:>9}", "param", "unit", "preset", "estimate", "rel.err %", "1-sigma", "obs");
         if truth.is_some() {
             for pass in 1..=passes.len() {
                 let _ = write!(out, " {:>11}", format!("pass{pass} %"));
@@ -68,7 +157,13 @@ impl CalibrationResult {
                 Some(t) => (format!("{:.6}", t[index]), format!("{:+.6}", relative_error_percent(estimate[index], t[index]))),
                 None => ("-".into(), "-".into()),
             };
-            let _ = write!(out, "{name:<8} {unit:<11} {preset:>12} {:>16.8} {relative:>12} {:>12.3e}", estimate[index], sigma[index]);
+            let ratio = self.observability.get(*name).copied();
+            let estimate = match ratio {
+                Some(r) if r > UNOBSERVABLE_RATIO => "NOT CALIBRATED".to_string(),
+                _ => format!("{:.8}", estimate[index]),
+            };
+            let ratio = ratio.map_or("-".to_string(), |r| format!("{r:.1e}"));
+            let _ = write!(out, "{name:<8} {unit:<11} {preset:>12} {estimate:>16} {relative:>12} {:>12.3e} {ratio:>9}", sigma[index]);
             if let Some(t) = truth {
                 for pass in &passes {
                     let _ = write!(out, " {:>+11.2e}", relative_error_percent(pass[index], t[index]));
@@ -92,16 +187,24 @@ impl CalibrationResult {
         )
     }
 
-    /// Sum over the 24 of ((estimate - truth) / sigma)^2, and the largest |error / sigma|.
-    pub fn chi_square(&self) -> Option<(f64, f64)> {
+    /// The largest |error / sigma| over the 24 (for simulated runs). A per-parameter view;
+    /// the consistency of the whole estimate is [`Self::nees`], since the parameters are
+    /// correlated (the sum of (error / sigma)^2 is not chi-square distributed).
+    pub fn worst_normalized_error(&self) -> Option<f64> {
         let truth = self.truth?.to_array();
-        let mut sum = 0.0;
-        let mut worst: f64 = 0.0;
-        for ((e, t), s) in self.estimate.to_array().iter().zip(truth).zip(self.sigma.to_array()) {
-            let normalized = (e - t) / s;
-            sum += normalized * normalized;
-            worst = worst.max(normalized.abs());
-        }
-        Some((sum, worst))
+        Some(self.estimate.to_array().iter().zip(truth).zip(self.sigma.to_array()).map(|((e, t), s)| ((e - t) / s).abs()).fold(0.0, f64::max))
+    }
+
+    /// Pairs of parameters correlated beyond `threshold` in magnitude, strongest first.
+    pub fn strong_correlations(&self, threshold: f64) -> Vec<(&str, &str, f64)> {
+        let Some(covariance) = &self.covariance else { return Vec::new() };
+        let n = covariance.parameters.len();
+        let mut pairs: Vec<_> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .map(|(i, j)| (covariance.parameters[i].as_str(), covariance.parameters[j].as_str(), covariance.correlation(i, j)))
+            .filter(|(_, _, rho)| rho.abs() > threshold)
+            .collect();
+        pairs.sort_by(|a, b| b.2.abs().total_cmp(&a.2.abs()));
+        pairs
     }
 }

@@ -13,18 +13,7 @@ fn calibrate(config: &Config) -> CalibrationResult {
     let raw: Vec<_> = config.simulator().unwrap().collect();
     let mut calibration = Calibration::from_config(config).unwrap();
     calibration.run_in_process(&raw).unwrap();
-    CalibrationResult {
-        estimate: calibration.estimate(),
-        sigma: calibration.sigma().unwrap(),
-        truth: Some(config.errors),
-        passes: calibration.history().to_vec(),
-        samples: raw.len() as u64,
-        data_seconds: 0.0,
-        wall_seconds: 0.0,
-        transport: "in-process".into(),
-        latency_ns: Default::default(),
-        late_samples: None,
-    }
+    CalibrationResult { truth: Some(config.errors), samples: raw.len() as u64, ..CalibrationResult::from_calibration(&calibration).unwrap() }
 }
 
 fn load(name: &str) -> Config {
@@ -51,9 +40,11 @@ fn paper_swing_case_within_0_01_percent() {
 fn realistic_noise_sigma_is_honest() {
     let config = load("realistic.toml");
     let result = calibrate(&config);
-    let (chi_square, worst_sigma) = result.chi_square().unwrap();
+    let worst_sigma = result.worst_normalized_error().unwrap();
+    let nees = result.nees().unwrap();
     assert!(worst_sigma < 4.5, "an estimate is {worst_sigma:.2} sigma off\n{}", result.table());
-    assert!(chi_square <= 51.0, "chi-square {chi_square:.1} over 24\n{}", result.table());
+    // 51.2 is the 99.9 % point of chi-square(24).
+    assert!(nees <= 51.2, "e^T P^-1 e = {nees:.1} over 24\n{}", result.table());
 }
 
 /// The estimator never reads truth: other presets (signs flipped, sizes changed) give

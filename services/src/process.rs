@@ -420,16 +420,12 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
             }
             // The estimator never sees truth: the supervisor adds it for simulated runs.
             let result = CalibrationResult {
-                estimate: outcome.calibration.estimate(),
-                sigma: outcome.calibration.sigma().context("no pass ran")?,
-                truth: None,
-                passes: outcome.calibration.history().to_vec(),
                 samples: outcome.samples,
                 data_seconds: outcome.data_seconds,
-                wall_seconds: 0.0,
                 transport: "iceoryx2".into(),
                 latency_ns: crate::latency_summaries(&outcome.latency),
                 late_samples: late_threshold.map(|_| outcome.late_samples),
+                ..CalibrationResult::from_calibration(&outcome.calibration).context("no pass ran")?
             };
             let text = serde_json::to_string_pretty(&result)?;
             match &args.result {

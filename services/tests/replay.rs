@@ -108,6 +108,9 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
         transport: "none".into(),
         latency_ns: Default::default(),
         late_samples: None,
+        covariance: None,
+        observability: Default::default(),
+        unobservable: vec![],
     };
     std::fs::write(&truth_json, serde_json::to_string(&truth).unwrap()).unwrap();
     ok(sinscal(["compensate", "--calibration", s(&truth_json), s(&raw), s(&compensated)]));
@@ -137,8 +140,8 @@ fn noisy_replay_needs_the_arw_and_keeps_sigma_honest() {
     ok(sinscal(["calibrate", "--replay", s(&bin), "--arw", "0.001", "--transport", "in-process", "--json", s(&out)]));
     let mut replayed = result(&out);
     replayed.truth = Some(Config::from_file(&workspace().join("config/realistic.toml")).unwrap().errors);
-    let (chi_square, worst) = replayed.chi_square().unwrap();
-    assert!(worst < 4.5 && chi_square <= 51.0, "chi-square {chi_square}, worst {worst} sigma\n{}", replayed.table());
+    let (nees, worst) = (replayed.nees().unwrap(), replayed.worst_normalized_error().unwrap());
+    assert!(worst < 4.5 && nees <= 51.2, "e^T P^-1 e {nees}, worst {worst} sigma\n{}", replayed.table());
     let _ = std::fs::remove_dir_all(dir);
 }
 

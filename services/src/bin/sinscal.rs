@@ -15,6 +15,7 @@ use sinscal::config::Config;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::recording::{Recording, RecordingMetadata};
+use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
@@ -62,6 +63,9 @@ enum Command {
     Convert(ConvertArgs),
     /// Apply a calibration result to a recording.
     Compensate(CompensateArgs),
+    /// Covariance analysis of a scheme: the predicted sigma and observability of every
+    /// parameter, before the scheme is run (no data simulated).
+    Plan(sinscal_services::plan::PlanArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -241,16 +245,10 @@ fn calibrate_here(config: &Config, raw: &[ImuSample], transport: Transport, hlog
         calibration.run_in_process(raw).context("calibration pass failed")?;
     }
     Ok(CalibrationResult {
-        estimate: calibration.estimate(),
-        sigma: calibration.sigma().context("no pass ran")?,
-        truth: None,
-        passes: calibration.history().to_vec(),
         samples: raw.len() as u64,
         data_seconds: raw.iter().map(|s| s.dt_s).sum(),
-        wall_seconds: 0.0,
-        transport: String::new(),
         latency_ns,
-        late_samples: None,
+        ..CalibrationResult::from_calibration(&calibration).context("no pass ran")?
     })
 }
 
@@ -459,13 +457,24 @@ fn print_latency(series: &BTreeMap<String, LatencySummary>, baseline: Option<&La
     }
 }
 
+/// Correlations listed under the table.
+const STRONG_CORRELATION: f64 = 0.9;
+
 fn print_result(result: &CalibrationResult) {
     println!("{}", result.table());
     if let Some(worst) = result.worst_relative_error_percent() {
         println!("worst relative error: {worst:.3e} %");
     }
-    if let Some((chi_square, worst_sigma)) = result.chi_square() {
-        println!("sum (error/sigma)^2 over 24: {chi_square:.2}; worst |error/sigma|: {worst_sigma:.2}");
+    if let (Some(nees), Some(worst_sigma)) = (result.nees(), result.worst_normalized_error()) {
+        println!("e^T P^-1 e over 24 (full covariance; chi-square(24) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
+    }
+    let correlations = result.strong_correlations(STRONG_CORRELATION);
+    if !correlations.is_empty() {
+        let listed: Vec<String> = correlations.iter().map(|(a, b, rho)| format!("{a}/{b} {rho:+.2}")).collect();
+        println!("correlations beyond {STRONG_CORRELATION}: {}", listed.join(", "));
+    }
+    if !result.unobservable.is_empty() {
+        println!("NOT CALIBRATED (sigma above {UNOBSERVABLE_RATIO} of its prior: the data do not determine it): {}", result.unobservable.join(", "));
     }
     if !result.latency_ns.is_empty() {
         print_latency(&result.latency_ns, None);
@@ -492,6 +501,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate(args),
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
+        Command::Plan(args) => sinscal_services::plan::run(args),
         Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
     };
     match outcome {

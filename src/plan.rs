@@ -1,0 +1,107 @@
+//! Covariance analysis of a scheme before anyone spends hours on a turntable.
+//!
+//! The Kalman covariance of a linear(ised) filter does not depend on the measured values,
+//! only on the motion through `F`: so one pass of the navigator and the estimator over the
+//! increments of a *perfect* IMU on the scheme's nominal motion gives the covariance a real
+//! pass would end with, for the filter noise the config assumes. From it:
+//!
+//! - the predicted 1-sigma of every parameter, in the result's units;
+//! - the observability ratio `sigma_posterior / sigma_prior` of each parameter: near 0 the
+//!   scheme determines the parameter, near 1 the data say nothing about it and the
+//!   "estimate" is the prior (zero) with the prior's sigma;
+//! - the parameters above [`UNOBSERVABLE_RATIO`]: those the scheme leaves unobservable.
+//!
+//! ```no_run
+//! use sinscal::config::Config;
+//! use sinscal::plan::SchemePlan;
+//! let config = Config::from_file(std::path::Path::new("config/realistic.toml")).unwrap();
+//! let plan = SchemePlan::for_config(&config).unwrap();
+//! assert!(plan.unobservable().is_empty());
+//! ```
+
+use crate::alignment::AlignmentError;
+use crate::compensator::Compensator;
+use crate::config::{Config, ConfigError};
+use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
+use crate::estimator::Estimator;
+use crate::filter::{StateVector, NAV_STATE_COUNT};
+use crate::navigator::Navigator;
+use crate::simulator::{ImuSimulator, NoiseModel};
+
+/// A parameter whose posterior sigma is above this fraction of its prior sigma is not
+/// calibrated by the scheme: the data have removed less than 90 % of the prior
+/// uncertainty, so what the filter reports for it is mostly the prior.
+pub const UNOBSERVABLE_RATIO: f64 = 0.1;
+
+/// What one pass of a scheme can determine.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SchemePlan {
+    /// Predicted 1-sigma of every parameter after one pass, result units.
+    pub sigma: ParameterSet,
+    /// The prior 1-sigma the filter starts each pass from, result units.
+    pub prior_sigma: ParameterSet,
+    /// `sigma_posterior / sigma_prior` per parameter, in [`PARAMETER_NAMES`] order.
+    pub observability: [f64; 24],
+    /// Length of the scheme, s.
+    pub duration_s: f64,
+}
+
+/// A plan that cannot be made.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("the alignment of the nominal motion failed: {0}")]
+    Alignment(#[from] AlignmentError),
+}
+
+impl SchemePlan {
+    /// The plan of the config's scheme, base, site, rate and filter tuning.
+    pub fn for_config(config: &Config) -> Result<Self, PlanError> {
+        let perfect = ImuSimulator::new(config.trajectory()?, SensorErrors::zero(), NoiseModel::default(), config.sample_rate_hz, config.seed);
+        let estimator_settings = config.estimator_settings();
+        let compensator = Compensator::new(SensorErrors::zero());
+        let mut navigator = Navigator::new(config.navigator_settings()?);
+        let mut estimator = Estimator::new(estimator_settings);
+        for sample in perfect {
+            estimator.process(&navigator.process(&compensator.process(&sample))?);
+        }
+        let pass = estimator.finish();
+        let prior = estimator_settings.tuning.initial_covariance().diagonal().map(f64::sqrt);
+        let prior_state = parameter_block(&prior);
+        Ok(SchemePlan {
+            sigma: state_sigma_to_parameters(&pass.sigma_state),
+            prior_sigma: state_sigma_to_parameters(&prior_state),
+            observability: observability_ratios(&pass.sigma_state, &prior_state),
+            duration_s: config.timeline()?.duration_s(),
+        })
+    }
+
+    /// Names of the parameters the scheme leaves unobservable.
+    pub fn unobservable(&self) -> Vec<&'static str> {
+        unobservable_names(&self.observability)
+    }
+}
+
+/// The 27 parameter states of a full state vector.
+fn parameter_block(state: &StateVector) -> [f64; ERROR_STATE_COUNT] {
+    std::array::from_fn(|i| state[NAV_STATE_COUNT + i])
+}
+
+/// 1-sigma of the 27 states as a result-unit parameter set (magnitudes).
+pub fn state_sigma_to_parameters(sigma_state: &[f64; ERROR_STATE_COUNT]) -> ParameterSet {
+    ParameterSet::from_array(&SensorErrors::from_state(sigma_state).to_parameters().to_array().map(f64::abs))
+}
+
+/// `sigma_posterior / sigma_prior` of the 24 parameters, in [`PARAMETER_NAMES`] order. Unit
+/// conversions cancel in the ratio, so it is formed on the result-unit sets.
+pub fn observability_ratios(posterior_state: &[f64; ERROR_STATE_COUNT], prior_state: &[f64; ERROR_STATE_COUNT]) -> [f64; 24] {
+    let posterior = state_sigma_to_parameters(posterior_state).to_array();
+    let prior = state_sigma_to_parameters(prior_state).to_array();
+    std::array::from_fn(|i| posterior[i] / prior[i])
+}
+
+/// Names of the parameters whose observability ratio is above [`UNOBSERVABLE_RATIO`].
+pub fn unobservable_names(observability: &[f64; 24]) -> Vec<&'static str> {
+    PARAMETER_NAMES.iter().zip(observability).filter(|(_, ratio)| **ratio > UNOBSERVABLE_RATIO).map(|((name, _), _)| *name).collect()
+}
