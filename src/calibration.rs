@@ -106,11 +106,18 @@ impl Calibration {
 
     /// One pass over `raw` in this thread: the plain in-process host.
     pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, AlignmentError> {
+        self.run_pass_streaming(raw.iter().map(|sample| Ok::<_, AlignmentError>(*sample)))
+    }
+
+    /// One pass over a stream of samples in this thread, one sample in memory at a time
+    /// (a simulator re-created for the pass, or a recording read block by block); the
+    /// stream's first error ends the pass.
+    pub fn run_pass_streaming<E: From<AlignmentError>>(&self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<PassEstimate, E> {
         let compensator = self.compensator();
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
-        for sample in raw {
-            let nav = navigator.process(&compensator.process(sample))?;
+        for sample in samples {
+            let nav = navigator.process(&compensator.process(&sample?))?;
             estimator.process(&nav);
         }
         Ok(estimator.finish())

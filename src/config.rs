@@ -39,6 +39,11 @@ pub const FILTER_VRW_FLOOR_UG_PER_SQRT_HZ: f64 = 1.0;
 pub const MAX_LATITUDE_DEG: f64 = 89.0;
 /// Largest |height| accepted, m.
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Most samples one pass of a simulated scheme may have (scheme duration x sample rate):
+/// 1e9, about 11.6 days at 1 kHz and some 15 minutes of computing per pass. The samples are
+/// streamed, never held, so the limit bounds run time, not memory; it is checked when the
+/// config is loaded and again when a simulator is made (an override may change the rate).
+pub const MAX_SAMPLES_PER_PASS: u64 = 1_000_000_000;
 
 /// A config that cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -335,6 +340,7 @@ impl Config {
         config.scheme_data = Some(scheme);
         let align = config.navigation.align_seconds.unwrap_or(0.0);
         Checker { path }.check("navigation.align_seconds", align, align <= config.timeline()?.duration_s(), "longer than the scheme")?;
+        config.samples_per_pass()?;
         Ok(config)
     }
 
@@ -486,8 +492,19 @@ impl Config {
         }
     }
 
+    /// Samples in one pass of the simulated scheme (its duration x the sample rate), refused
+    /// beyond [`MAX_SAMPLES_PER_PASS`].
+    pub fn samples_per_pass(&self) -> Result<u64, ConfigError> {
+        let duration_s = self.timeline()?.duration_s();
+        let samples = duration_s * self.sample_rate_hz;
+        let reason = format!("the scheme's {duration_s} s at {} Hz: more than MAX_SAMPLES_PER_PASS = {MAX_SAMPLES_PER_PASS} samples per pass", self.sample_rate_hz);
+        Checker { path: &self.path }.check("scheme duration x sample_rate_hz (samples per pass)", samples, samples <= MAX_SAMPLES_PER_PASS as f64, &reason)?;
+        Ok(samples as u64)
+    }
+
     /// The simulated IMU of this config.
     pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
+        self.samples_per_pass()?;
         Ok(ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed))
     }
 }

@@ -82,9 +82,10 @@
 //! assert!(error.to_string().contains("line 2"), "{error}");
 //! ```
 
+use std::collections::VecDeque;
 use std::fmt;
 use std::fs::File;
-use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{self, BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -883,20 +884,24 @@ struct RawRow {
     accel: [f64; 3],
 }
 
-/// Turns rows into samples: time checks, the nominal step, units, ranges, axes.
-struct SampleBuilder<'a> {
-    origin: &'a str,
-    options: &'a ReadOptions,
+/// Turns rows into samples: time checks, the nominal step, units, ranges, axes. The samples
+/// wait in `ready` for the reader to take them, so memory does not grow with the file.
+struct SampleBuilder {
+    origin: String,
+    options: ReadOptions,
     form: CsvForm,
     gyro_unit: GyroUnit,
     accel_unit: AccelUnit,
     pending: Vec<RawRow>,
     nominal_dt_s: Option<f64>,
     previous_time_s: Option<f64>,
-    samples: Vec<ImuSample>,
+    ready: VecDeque<ImuSample>,
+    /// Time of the last sample emitted, and how many were.
+    last_emitted_s: Option<f64>,
+    emitted: u64,
 }
 
-impl SampleBuilder<'_> {
+impl SampleBuilder {
     fn push(&mut self, row: RawRow) -> Result<(), RecordingError> {
         if let Some(previous_s) = self.previous_time_s {
             if row.time_s <= previous_s {
@@ -966,17 +971,17 @@ impl SampleBuilder<'_> {
 
     fn emit(&mut self, row: RawRow) -> Result<(), RecordingError> {
         let nominal = self.nominal_dt_s.unwrap_or(f64::NAN);
-        let dt = match self.samples.last() {
+        let dt = match self.last_emitted_s {
             None => nominal,
-            Some(previous) => {
-                let step = row.time_s - previous.time_s;
+            Some(previous_s) => {
+                let step = row.time_s - previous_s;
                 let factor = self.options.max_gap_factor;
                 let step_error = |kind: &str, bound: String| RecordingError::TimeStep {
                     origin: self.origin.to_string(),
                     line: row.line,
                     reason: format!(
                         "{kind}: time step {step} s (from {} s to {} s) is {:.3}x the nominal step {nominal} s; {bound} (max_gap_factor)",
-                        previous.time_s,
+                        previous_s,
                         row.time_s,
                         step / nominal
                     ),
@@ -1028,8 +1033,10 @@ impl SampleBuilder<'_> {
             dtheta[axis] = angle;
             dvel[axis] = velocity;
         }
-        let seq = self.samples.len() as u64;
-        self.samples.push(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(dtheta), dvel_m_per_s: self.options.axes.apply(dvel) });
+        let seq = self.emitted;
+        self.ready.push_back(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(dtheta), dvel_m_per_s: self.options.axes.apply(dvel) });
+        self.last_emitted_s = Some(row.time_s);
+        self.emitted += 1;
         Ok(())
     }
 }
@@ -1068,58 +1075,114 @@ pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, Recordi
 
 /// Read a CSV recording from any buffered reader; `origin` names it in errors.
 pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
-    options.validate()?;
-    let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
-    let (header_line, header) = loop {
-        match lines.next_line()? {
-            None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
-            Some((_, text)) if is_skippable(text) => continue,
-            Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
+    let mut rows = CsvReader::new(reader, origin, options)?;
+    let samples = rows.by_ref().collect::<Result<Vec<_>, _>>()?;
+    Ok(Recording { metadata: rows.metadata, samples })
+}
+
+/// A CSV recording read row by row: an iterator over its samples that holds only the rows
+/// not yet taken (at most [`NOMINAL_DT_STEPS`] + 1, while the nominal step is found), so a
+/// pass over a file of any length runs in constant memory. The same checks and errors as
+/// [`read_csv_from`], which collects it; after an error it ends.
+pub struct CsvReader<R> {
+    lines: LineReader<R>,
+    header: CsvHeader,
+    builder: SampleBuilder,
+    metadata: RecordingMetadata,
+    done: bool,
+}
+
+impl<R: BufRead> CsvReader<R> {
+    /// Read the header and the rows up to the first sample (the nominal step and with it
+    /// the metadata are then known).
+    pub fn new(reader: R, origin: &str, options: &ReadOptions) -> Result<Self, RecordingError> {
+        options.validate()?;
+        let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+        let (header_line, header) = loop {
+            match lines.next_line()? {
+                None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
+                Some((_, text)) if is_skippable(text) => continue,
+                Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
+            }
+        };
+        let form = header.form;
+        let gyro_unit = options.gyro_units.unwrap_or(GyroUnit::si(form));
+        let accel_unit = options.accel_units.unwrap_or(AccelUnit::si(form));
+        for (kind, unit, unit_form) in [("gyro", gyro_unit.to_string(), gyro_unit.form()), ("accel", accel_unit.to_string(), accel_unit.form())] {
+            if unit_form != form {
+                return Err(RecordingError::Header {
+                    origin: origin.to_string(),
+                    line: header_line,
+                    reason: format!("{kind} units `{unit}` are for the {unit_form} form, but the header is the {form} form"),
+                });
+            }
         }
-    };
-    let form = header.form;
-    let gyro_unit = options.gyro_units.unwrap_or(GyroUnit::si(form));
-    let accel_unit = options.accel_units.unwrap_or(AccelUnit::si(form));
-    for (kind, unit, unit_form) in [("gyro", gyro_unit.to_string(), gyro_unit.form()), ("accel", accel_unit.to_string(), accel_unit.form())] {
-        if unit_form != form {
-            return Err(RecordingError::Header {
-                origin: origin.to_string(),
-                line: header_line,
-                reason: format!("{kind} units `{unit}` are for the {unit_form} form, but the header is the {form} form"),
-            });
+        let builder = SampleBuilder {
+            origin: origin.to_string(),
+            options: *options,
+            form,
+            gyro_unit,
+            accel_unit,
+            pending: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+            nominal_dt_s: None,
+            previous_time_s: None,
+            ready: VecDeque::with_capacity(NOMINAL_DT_STEPS + 1),
+            last_emitted_s: None,
+            emitted: 0,
+        };
+        let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
+        let metadata = RecordingMetadata { sample_rate_hz: f64::NAN, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source };
+        let mut reader = CsvReader { lines, header, builder, metadata, done: false };
+        while reader.builder.nominal_dt_s.is_none() && !reader.done {
+            reader.read_row()?;
+        }
+        if reader.builder.pending.is_empty() && reader.builder.ready.is_empty() {
+            return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("no data rows after the header on line {header_line}") });
+        }
+        if reader.builder.nominal_dt_s.is_none() {
+            reader.builder.flush_pending()?;
+        }
+        let nominal = reader.builder.nominal_dt_s.unwrap_or(f64::NAN);
+        reader.metadata.sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
+        Ok(reader)
+    }
+
+    /// What the recording says about itself.
+    pub fn metadata(&self) -> &RecordingMetadata {
+        &self.metadata
+    }
+
+    /// Read up to the next data row into the builder; at the end of the file, mark done.
+    fn read_row(&mut self) -> Result<(), RecordingError> {
+        loop {
+            match self.lines.next_line()? {
+                None => {
+                    self.done = true;
+                    return Ok(());
+                }
+                Some((_, text)) if is_skippable(text) => continue,
+                Some((line, text)) => {
+                    let row = self.header.parse_row(text, &self.builder.origin, line)?;
+                    return self.builder.push(row);
+                }
+            }
         }
     }
-    let mut builder = SampleBuilder {
-        origin,
-        options,
-        form,
-        gyro_unit,
-        accel_unit,
-        pending: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
-        nominal_dt_s: None,
-        previous_time_s: None,
-        samples: Vec::new(),
-    };
-    while let Some((line, text)) = lines.next_line()? {
-        if is_skippable(text) {
-            continue;
+}
+
+impl<R: BufRead> Iterator for CsvReader<R> {
+    type Item = Result<ImuSample, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        while self.builder.ready.is_empty() && !self.done {
+            if let Err(error) = self.read_row() {
+                self.done = true;
+                self.builder.ready.clear();
+                return Some(Err(error));
+            }
         }
-        let row = header.parse_row(text, origin, line)?;
-        builder.push(row)?;
+        self.builder.ready.pop_front().map(Ok)
     }
-    if builder.pending.is_empty() && builder.samples.is_empty() {
-        return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("no data rows after the header on line {header_line}") });
-    }
-    if builder.nominal_dt_s.is_none() {
-        builder.flush_pending()?;
-    }
-    let nominal = builder.nominal_dt_s.unwrap_or(f64::NAN);
-    let sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
-    let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
-    Ok(Recording {
-        metadata: RecordingMetadata { sample_rate_hz, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source },
-        samples: builder.samples,
-    })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1207,43 +1270,111 @@ pub fn write_binary(path: &Path, recording: &Recording) -> Result<(), RecordingE
 
 /// Write a recording in the native binary format to any writer; `origin` names it in errors.
 pub fn write_binary_to(writer: impl Write, origin: &str, recording: &Recording) -> Result<(), RecordingError> {
-    use bincode::Options;
     recording.validate(origin)?;
-    let mut w = writer;
-    let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
-    let m = &recording.metadata;
-    let header = BinaryHeader {
-        sample_rate_hz: m.sample_rate_hz,
-        latitude_deg: m.latitude_deg,
-        height_m: m.height_m,
-        gyro_units: BINARY_GYRO_UNITS.to_string(),
-        accel_units: BINARY_ACCEL_UNITS.to_string(),
-        axes: m.axes.clone(),
-        source: m.source.clone(),
-        sample_count: recording.samples.len() as u64,
-    };
-    let header_bytes = header_codec()
-        .serialize(&header)
-        .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
-    w.write_all(&BINARY_MAGIC).map_err(write_error)?;
-    w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
-    w.write_all(&(header_bytes.len() as u32).to_le_bytes()).map_err(write_error)?;
-    w.write_all(&header_bytes).map_err(write_error)?;
-    w.write_all(&crc32fast::hash(&header_bytes).to_le_bytes()).map_err(write_error)?;
-    let mut payload = Vec::with_capacity(BLOCK_SAMPLES * SAMPLE_BYTES);
-    for block in recording.samples.chunks(BLOCK_SAMPLES) {
-        payload.clear();
-        for s in block {
-            for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
-                payload.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        w.write_all(&(block.len() as u32).to_le_bytes()).map_err(write_error)?;
-        w.write_all(&crc32fast::hash(&payload).to_le_bytes()).map_err(write_error)?;
-        w.write_all(&payload).map_err(write_error)?;
+    let mut blocks = BinaryWriter::new(writer, origin, &recording.metadata, recording.samples.len() as u64)?;
+    for sample in &recording.samples {
+        blocks.push(sample)?;
     }
-    w.write_all(&0u32.to_le_bytes()).map_err(write_error)?;
-    w.flush().map_err(write_error)
+    blocks.finish().map(|_| ())
+}
+
+/// The native binary format written sample by sample, one block of [`BLOCK_SAMPLES`] in
+/// memory: for recordings too long to hold (a simulated scheme, a live tap). The sample
+/// count goes in the header, so it is declared up front; [`finish`](Self::finish) refuses a
+/// stream that did not deliver it. Each sample gets the checks of [`Recording::validate`].
+pub struct BinaryWriter<W: Write> {
+    w: W,
+    origin: String,
+    declared: u64,
+    written: u64,
+    checks: StreamChecks,
+    payload: Vec<u8>,
+    in_block: usize,
+}
+
+impl<W: Write> BinaryWriter<W> {
+    /// Write the preamble and the header of a recording of `sample_count` samples.
+    pub fn new(writer: W, origin: &str, metadata: &RecordingMetadata, sample_count: u64) -> Result<Self, RecordingError> {
+        use bincode::Options;
+        let rate = metadata.sample_rate_hz;
+        if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
+            return Err(RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata sample rate {rate} Hz must be in (0, 1e6]") });
+        }
+        let mut w = writer;
+        let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
+        let header = BinaryHeader {
+            sample_rate_hz: rate,
+            latitude_deg: metadata.latitude_deg,
+            height_m: metadata.height_m,
+            gyro_units: BINARY_GYRO_UNITS.to_string(),
+            accel_units: BINARY_ACCEL_UNITS.to_string(),
+            axes: metadata.axes.clone(),
+            source: metadata.source.clone(),
+            sample_count,
+        };
+        let header_bytes = header_codec()
+            .serialize(&header)
+            .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
+        w.write_all(&BINARY_MAGIC).map_err(write_error)?;
+        w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
+        w.write_all(&(header_bytes.len() as u32).to_le_bytes()).map_err(write_error)?;
+        w.write_all(&header_bytes).map_err(write_error)?;
+        w.write_all(&crc32fast::hash(&header_bytes).to_le_bytes()).map_err(write_error)?;
+        let payload = Vec::with_capacity(BLOCK_SAMPLES * SAMPLE_BYTES);
+        Ok(BinaryWriter { w, origin: origin.to_string(), declared: sample_count, written: 0, checks: StreamChecks::new(), payload, in_block: 0 })
+    }
+
+    fn write_error(&self, source: io::Error) -> RecordingError {
+        RecordingError::Write { origin: self.origin.clone(), cause: source }
+    }
+
+    /// Append one sample (its `seq` is not stored: it is the index).
+    pub fn push(&mut self, s: &ImuSample) -> Result<(), RecordingError> {
+        let index = self.written as usize;
+        let invalid = |reason: String| RecordingError::InvalidRecording { origin: self.origin.clone(), index, reason };
+        if self.written >= self.declared {
+            return Err(invalid(format!("more samples than the {} declared in the header", self.declared)));
+        }
+        self.checks.check(s).map_err(invalid)?;
+        for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
+            self.payload.extend_from_slice(&v.to_le_bytes());
+        }
+        self.written += 1;
+        self.in_block += 1;
+        if self.in_block == BLOCK_SAMPLES {
+            self.write_block()?;
+        }
+        Ok(())
+    }
+
+    fn write_block(&mut self) -> Result<(), RecordingError> {
+        if self.in_block == 0 {
+            return Ok(());
+        }
+        let frame = [(self.in_block as u32).to_le_bytes(), crc32fast::hash(&self.payload).to_le_bytes()];
+        for bytes in [&frame[0][..], &frame[1][..]] {
+            self.w.write_all(bytes).map_err(|e| self.write_error(e))?;
+        }
+        self.w.write_all(&self.payload).map_err(|e| self.write_error(e))?;
+        self.payload.clear();
+        self.in_block = 0;
+        Ok(())
+    }
+
+    /// Write the last block and the end marker; the writer back.
+    pub fn finish(mut self) -> Result<W, RecordingError> {
+        if self.written != self.declared {
+            return Err(RecordingError::InvalidRecording {
+                origin: self.origin.clone(),
+                index: self.written as usize,
+                reason: format!("the stream ended after {} samples; the header declares {}", self.written, self.declared),
+            });
+        }
+        self.write_block()?;
+        self.w.write_all(&0u32.to_le_bytes()).map_err(|e| self.write_error(e))?;
+        self.w.flush().map_err(|e| self.write_error(e))?;
+        Ok(self.w)
+    }
 }
 
 /// A reader that knows its byte offset and reports short reads as truncation there.
@@ -1298,115 +1429,346 @@ pub fn read_binary(path: &Path) -> Result<Recording, RecordingError> {
 
 /// Read a native binary recording from any reader; `origin` names it in errors.
 pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, RecordingError> {
-    use bincode::Options;
-    let mut r = OffsetReader { inner: reader, origin, offset: 0 };
-    let mut magic = [0u8; 8];
-    let got = r.fill(&mut magic)?;
-    if magic[..got] != BINARY_MAGIC[..got] || got < magic.len() {
-        if magic[..got] == BINARY_MAGIC[..got] {
-            return Err(RecordingError::Truncated { origin: origin.to_string(), offset: got as u64, reason: "magic bytes: 8 bytes expected".into() });
-        }
-        return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
-    }
-    let version = r.u32("format version")?;
-    if version != BINARY_VERSION {
-        return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
-    }
-    let header_length = r.u32("header length")?;
-    if header_length > MAX_HEADER_BYTES {
-        return Err(RecordingError::BinaryHeader { origin: origin.to_string(), offset: 12, reason: format!("header length {header_length} bytes exceeds MAX_HEADER_BYTES = {MAX_HEADER_BYTES}") });
-    }
-    let mut header_bytes = vec![0u8; header_length as usize];
-    r.exact(&mut header_bytes, "header")?;
-    let stored = r.u32("header checksum")?;
-    let computed = crc32fast::hash(&header_bytes);
-    if stored != computed {
-        return Err(RecordingError::Checksum { origin: origin.to_string(), what: "header".into(), offset: HEADER_OFFSET, stored, computed });
-    }
-    let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
-    let header: BinaryHeader = header_codec().deserialize(&header_bytes).map_err(|e| header_error(format!("cannot decode: {e}")))?;
-    let rate = header.sample_rate_hz;
-    if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
-        return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
-    }
-    if header.gyro_units != BINARY_GYRO_UNITS || header.accel_units != BINARY_ACCEL_UNITS {
-        return Err(header_error(format!(
-            "units `{}`, `{}`: this reader takes `{BINARY_GYRO_UNITS}`, `{BINARY_ACCEL_UNITS}`",
-            quote(&header.gyro_units),
-            quote(&header.accel_units)
-        )));
-    }
-    for (name, value) in [("latitude_deg", header.latitude_deg), ("height_m", header.height_m)] {
-        if value.is_some_and(|v| !v.is_finite()) {
-            return Err(header_error(format!("{name} is not finite")));
-        }
+    let mut blocks = BinaryReader::new(reader, origin)?;
+    let samples = blocks.by_ref().collect::<Result<Vec<_>, _>>()?;
+    Ok(Recording { metadata: blocks.metadata, samples })
+}
+
+/// The checks every sample of a binary recording passes as it is read, with the state they
+/// carry from one sample to the next; a rewind starts them afresh. Per-sample checks of a
+/// stream (the time stamps against the previous ones and the header's rate) belong here, so
+/// that every pass over the file makes them.
+#[derive(Clone, Debug)]
+struct StreamChecks {
+    previous_time_s: f64,
+}
+
+impl StreamChecks {
+    fn new() -> Self {
+        StreamChecks { previous_time_s: f64::NEG_INFINITY }
     }
 
-    let mut samples: Vec<ImuSample> = Vec::with_capacity(header.sample_count.min(1 << 20) as usize);
-    let mut payload = vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES];
-    let mut previous_time_s = f64::NEG_INFINITY;
-    for block in 0u64.. {
+    /// The reason `sample` is refused, if it is.
+    fn check(&mut self, sample: &ImuSample) -> Result<(), String> {
+        check_sample(sample, self.previous_time_s)?;
+        self.previous_time_s = sample.time_s;
+        Ok(())
+    }
+}
+
+/// A binary recording read block by block: an iterator over its samples that holds one
+/// block of [`BLOCK_SAMPLES`] at a time, so a pass over a file of any length runs in
+/// constant memory. Every block's CRC and every sample are checked as they are read, with
+/// the same errors as [`read_binary_from`] (which collects it): the end marker, the header's
+/// sample count and trailing bytes when the end is reached. After an error it ends.
+/// [`BinaryReader::rewind`] starts a new pass from the first sample.
+pub struct BinaryReader<R> {
+    inner: R,
+    origin: String,
+    /// Byte offset of `inner`.
+    offset: u64,
+    metadata: RecordingMetadata,
+    sample_count: u64,
+    /// Byte offset of the first block.
+    data_offset: u64,
+    /// Applied to every sample (a recording not in the body axes, read with an axis map).
+    axes: AxisMap,
+    checks: StreamChecks,
+    payload: Vec<u8>,
+    block: u64,
+    block_samples: usize,
+    next_in_block: usize,
+    payload_offset: u64,
+    produced: u64,
+    done: bool,
+}
+
+impl BinaryReader<BufReader<File>> {
+    /// Open a binary recording and read its header.
+    pub fn open(path: &Path) -> Result<Self, RecordingError> {
+        let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
+        BinaryReader::new(BufReader::with_capacity(1 << 16, file), &path.display().to_string())
+    }
+}
+
+impl<R: Read> BinaryReader<R> {
+    /// Read the preamble and header from `reader`; `origin` names it in errors.
+    pub fn new(reader: R, origin: &str) -> Result<Self, RecordingError> {
+        use bincode::Options;
+        let mut r = OffsetReader { inner: reader, origin, offset: 0 };
+        let mut magic = [0u8; 8];
+        let got = r.fill(&mut magic)?;
+        if magic[..got] != BINARY_MAGIC[..got] || got < magic.len() {
+            if magic[..got] == BINARY_MAGIC[..got] {
+                return Err(RecordingError::Truncated { origin: origin.to_string(), offset: got as u64, reason: "magic bytes: 8 bytes expected".into() });
+            }
+            return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
+        }
+        let version = r.u32("format version")?;
+        if version != BINARY_VERSION {
+            return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
+        }
+        let header_length = r.u32("header length")?;
+        if header_length > MAX_HEADER_BYTES {
+            return Err(RecordingError::BinaryHeader { origin: origin.to_string(), offset: 12, reason: format!("header length {header_length} bytes exceeds MAX_HEADER_BYTES = {MAX_HEADER_BYTES}") });
+        }
+        let mut header_bytes = vec![0u8; header_length as usize];
+        r.exact(&mut header_bytes, "header")?;
+        let stored = r.u32("header checksum")?;
+        let computed = crc32fast::hash(&header_bytes);
+        if stored != computed {
+            return Err(RecordingError::Checksum { origin: origin.to_string(), what: "header".into(), offset: HEADER_OFFSET, stored, computed });
+        }
+        let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
+        let header: BinaryHeader = header_codec().deserialize(&header_bytes).map_err(|e| header_error(format!("cannot decode: {e}")))?;
+        let rate = header.sample_rate_hz;
+        if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
+            return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
+        }
+        if header.gyro_units != BINARY_GYRO_UNITS || header.accel_units != BINARY_ACCEL_UNITS {
+            return Err(header_error(format!(
+                "units `{}`, `{}`: this reader takes `{BINARY_GYRO_UNITS}`, `{BINARY_ACCEL_UNITS}`",
+                quote(&header.gyro_units),
+                quote(&header.accel_units)
+            )));
+        }
+        for (name, value) in [("latitude_deg", header.latitude_deg), ("height_m", header.height_m)] {
+            if value.is_some_and(|v| !v.is_finite()) {
+                return Err(header_error(format!("{name} is not finite")));
+            }
+        }
+        let metadata = RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source };
+        Ok(BinaryReader {
+            offset: r.offset,
+            data_offset: r.offset,
+            inner: r.inner,
+            origin: origin.to_string(),
+            metadata,
+            sample_count: header.sample_count,
+            axes: AxisMap::IDENTITY,
+            checks: StreamChecks::new(),
+            payload: vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES],
+            block: 0,
+            block_samples: 0,
+            next_in_block: 0,
+            payload_offset: 0,
+            produced: 0,
+            done: false,
+        })
+    }
+
+    /// What the header says about the recording (with any axis map applied).
+    pub fn metadata(&self) -> &RecordingMetadata {
+        &self.metadata
+    }
+
+    /// The number of samples the header declares (the end of a pass checks it).
+    pub fn sample_count(&self) -> u64 {
+        self.sample_count
+    }
+
+    /// Read the next block into `payload`; false at the end marker (after the end checks).
+    fn read_block(&mut self) -> Result<bool, RecordingError> {
+        let origin = self.origin.as_str();
+        let mut r = OffsetReader { inner: &mut self.inner, origin, offset: self.offset };
+        let block = self.block;
         let block_offset = r.offset;
         let count = r.u32(&format!("block {block} sample count"))? as usize;
         if count == 0 {
-            break;
+            if self.produced != self.sample_count {
+                return Err(RecordingError::BinaryData {
+                    origin: origin.to_string(),
+                    offset: r.offset - 4,
+                    reason: format!("end marker after {} samples, the header says {}", self.produced, self.sample_count),
+                });
+            }
+            let end = r.offset;
+            let mut extra = [0u8; 1];
+            if r.fill(&mut extra)? > 0 {
+                return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
+            }
+            self.offset = r.offset;
+            return Ok(false);
         }
         if count > BLOCK_SAMPLES {
             return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: block_offset, reason: format!("block {block}: sample count {count} exceeds BLOCK_SAMPLES = {BLOCK_SAMPLES}") });
         }
-        if samples.len() as u64 + count as u64 > header.sample_count {
+        if self.produced + count as u64 > self.sample_count {
             return Err(RecordingError::BinaryData {
                 origin: origin.to_string(),
                 offset: block_offset,
-                reason: format!("block {block}: {} samples so far plus {count} exceed the header's count {}", samples.len(), header.sample_count),
+                reason: format!("block {block}: {} samples so far plus {count} exceed the header's count {}", self.produced, self.sample_count),
             });
         }
         let stored = r.u32(&format!("block {block} checksum"))?;
         let payload_offset = r.offset;
-        let bytes = &mut payload[..count * SAMPLE_BYTES];
+        let bytes = &mut self.payload[..count * SAMPLE_BYTES];
         r.exact(bytes, &format!("block {block} samples"))?;
         let computed = crc32fast::hash(bytes);
         if stored != computed {
             return Err(RecordingError::Checksum { origin: origin.to_string(), what: format!("block {block}"), offset: block_offset, stored, computed });
         }
-        for (i, chunk) in bytes.chunks_exact(SAMPLE_BYTES).enumerate() {
-            let value = |k: usize| {
-                let mut b = [0u8; 8];
-                b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
-                f64::from_le_bytes(b)
-            };
-            let sample = ImuSample {
-                seq: samples.len() as u64,
-                time_s: value(0),
-                dt_s: value(1),
-                dtheta_rad: [value(2), value(3), value(4)],
-                dvel_m_per_s: [value(5), value(6), value(7)],
-            };
-            check_sample(&sample, previous_time_s).map_err(|reason| RecordingError::BinaryData {
-                origin: origin.to_string(),
-                offset: payload_offset + (i * SAMPLE_BYTES) as u64,
-                reason: format!("sample {}: {reason}", sample.seq),
-            })?;
-            previous_time_s = sample.time_s;
-            samples.push(sample);
+        self.offset = r.offset;
+        self.payload_offset = payload_offset;
+        self.block += 1;
+        self.block_samples = count;
+        self.next_in_block = 0;
+        Ok(true)
+    }
+
+    /// The next sample, decoded and checked; `None` after the end marker.
+    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
+        if self.next_in_block == self.block_samples && !self.read_block()? {
+            return Ok(None);
+        }
+        let i = self.next_in_block;
+        let chunk = &self.payload[i * SAMPLE_BYTES..(i + 1) * SAMPLE_BYTES];
+        let value = |k: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
+            f64::from_le_bytes(b)
+        };
+        let sample = ImuSample {
+            seq: self.produced,
+            time_s: value(0),
+            dt_s: value(1),
+            dtheta_rad: [value(2), value(3), value(4)],
+            dvel_m_per_s: [value(5), value(6), value(7)],
+        };
+        self.checks.check(&sample).map_err(|reason| RecordingError::BinaryData {
+            origin: self.origin.clone(),
+            offset: self.payload_offset + (i * SAMPLE_BYTES) as u64,
+            reason: format!("sample {}: {reason}", sample.seq),
+        })?;
+        self.next_in_block += 1;
+        self.produced += 1;
+        Ok(Some(ImuSample { dtheta_rad: self.axes.apply(sample.dtheta_rad), dvel_m_per_s: self.axes.apply(sample.dvel_m_per_s), ..sample }))
+    }
+}
+
+impl<R: Read + Seek> BinaryReader<R> {
+    /// Back to the first sample, for another pass (the header is not read again).
+    pub fn rewind(&mut self) -> Result<(), RecordingError> {
+        self.inner
+            .seek(SeekFrom::Start(self.data_offset))
+            .map_err(|source| RecordingError::BinaryIo { origin: self.origin.clone(), offset: self.data_offset, cause: source })?;
+        self.offset = self.data_offset;
+        self.checks = StreamChecks::new();
+        (self.block, self.block_samples, self.next_in_block, self.produced, self.done) = (0, 0, 0, 0, false);
+        Ok(())
+    }
+}
+
+impl<R: Read> Iterator for BinaryReader<R> {
+    type Item = Result<ImuSample, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.done {
+            return None;
+        }
+        let next = self.next_sample();
+        if !matches!(next, Ok(Some(_))) {
+            self.done = true;
+        }
+        next.transpose()
+    }
+}
+
+/// A recording of either format opened for streaming: binary if the file opens with
+/// [`BINARY_MAGIC`], else CSV, with the same option rules as [`read_recording`] (which
+/// collects it). An iterator over the samples in constant memory; [`RecordingReader::rewind`]
+/// starts the next pass (a binary seeks back to its first block, a CSV is opened again and
+/// read row by row: no copy of the data is made).
+pub struct RecordingReader {
+    path: PathBuf,
+    options: ReadOptions,
+    format: RecordingFormat,
+}
+
+enum RecordingFormat {
+    Binary(BinaryReader<BufReader<File>>),
+    Csv(CsvReader<BufReader<File>>),
+}
+
+impl RecordingReader {
+    /// Open `path` and read what precedes the first sample (binary header, CSV header and
+    /// the rows that fix the nominal step).
+    pub fn open(path: &Path, options: &ReadOptions) -> Result<Self, RecordingError> {
+        options.validate()?;
+        let origin = path.display().to_string();
+        let open_error = |source| RecordingError::Open { path: path.to_path_buf(), cause: source };
+        let mut file = File::open(path).map_err(open_error)?;
+        let mut head = [0u8; 8];
+        let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
+        file.seek(SeekFrom::Start(0)).map_err(open_error)?;
+        let reader = BufReader::with_capacity(1 << 16, file);
+        if got < head.len() || head != BINARY_MAGIC {
+            let format = RecordingFormat::Csv(CsvReader::new(reader, &origin, options)?);
+            return Ok(RecordingReader { path: path.to_path_buf(), options: *options, format });
+        }
+        for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
+            if let Some(value) = given {
+                return Err(option_error(option, &value, &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only")));
+            }
+        }
+        let mut binary = BinaryReader::new(reader, &origin)?;
+        if !options.axes.is_identity() {
+            if binary.metadata.axes == SINSCAL_BODY_AXES {
+                return Err(option_error("axes", &options.axes.to_string(), &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes")));
+            }
+            binary.axes = options.axes;
+            binary.metadata.axes = SINSCAL_BODY_AXES.to_string();
+        }
+        if let Some(rate) = options.sample_rate_hz {
+            let stored = binary.metadata.sample_rate_hz;
+            if (rate - stored).abs() > options.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * stored {
+                return Err(option_error("sample_rate_hz", &rate.to_string(), &format!("{origin} is recorded at {stored} Hz")));
+            }
+        }
+        if options.latitude_deg.is_some() {
+            binary.metadata.latitude_deg = options.latitude_deg;
+        }
+        if options.height_m.is_some() {
+            binary.metadata.height_m = options.height_m;
+        }
+        Ok(RecordingReader { path: path.to_path_buf(), options: *options, format: RecordingFormat::Binary(binary) })
+    }
+
+    /// What the recording says about itself (after the options).
+    pub fn metadata(&self) -> &RecordingMetadata {
+        match &self.format {
+            RecordingFormat::Binary(reader) => reader.metadata(),
+            RecordingFormat::Csv(reader) => reader.metadata(),
         }
     }
-    if samples.len() as u64 != header.sample_count {
-        return Err(RecordingError::BinaryData {
-            origin: origin.to_string(),
-            offset: r.offset - 4,
-            reason: format!("end marker after {} samples, the header says {}", samples.len(), header.sample_count),
-        });
+
+    /// True for a binary recording.
+    pub fn is_binary(&self) -> bool {
+        matches!(self.format, RecordingFormat::Binary(_))
     }
-    let end = r.offset;
-    let mut extra = [0u8; 1];
-    if r.fill(&mut extra)? > 0 {
-        return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
+
+    /// Back to the first sample, for another pass.
+    pub fn rewind(&mut self) -> Result<(), RecordingError> {
+        match &mut self.format {
+            RecordingFormat::Binary(reader) => reader.rewind(),
+            RecordingFormat::Csv(reader) => {
+                let file = File::open(&self.path).map_err(|source| RecordingError::Open { path: self.path.clone(), cause: source })?;
+                *reader = CsvReader::new(BufReader::with_capacity(1 << 16, file), &self.path.display().to_string(), &self.options)?;
+                Ok(())
+            }
+        }
     }
-    Ok(Recording {
-        metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source },
-        samples,
-    })
+}
+
+impl Iterator for RecordingReader {
+    type Item = Result<ImuSample, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match &mut self.format {
+            RecordingFormat::Binary(reader) => reader.next(),
+            RecordingFormat::Csv(reader) => reader.next(),
+        }
+    }
 }
 
 /// Read a recording of either format: binary if the file opens with [`BINARY_MAGIC`],
@@ -1417,42 +1779,11 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
 /// [`SINSCAL_BODY_AXES`] (and relabels it); a given sample rate must agree with the
 /// header (within `jitter_tolerance`); a given latitude or height takes precedence over
 /// the header's. The time-step tolerances apply to CSV only (binary samples carry their
-/// own intervals).
+/// own intervals). [`RecordingReader`] streams the same samples without holding them.
 pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
-    options.validate()?;
-    let origin = path.display().to_string();
-    let mut file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
-    let mut head = [0u8; 8];
-    let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
-    let reader = BufReader::with_capacity(1 << 16, io::Cursor::new(head[..got].to_vec()).chain(file));
-    if got < head.len() || head != BINARY_MAGIC {
-        return read_csv_from(reader, &origin, options);
-    }
-    for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
-        if let Some(value) = given {
-            return Err(option_error(option, &value, &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only")));
-        }
-    }
-    let mut recording = read_binary_from(reader, &origin)?;
-    if !options.axes.is_identity() {
-        if recording.metadata.axes == SINSCAL_BODY_AXES {
-            return Err(option_error("axes", &options.axes.to_string(), &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes")));
-        }
-        recording.map_axes(options.axes);
-    }
-    if let Some(rate) = options.sample_rate_hz {
-        let stored = recording.metadata.sample_rate_hz;
-        if (rate - stored).abs() > options.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * stored {
-            return Err(option_error("sample_rate_hz", &rate.to_string(), &format!("{origin} is recorded at {stored} Hz")));
-        }
-    }
-    if options.latitude_deg.is_some() {
-        recording.metadata.latitude_deg = options.latitude_deg;
-    }
-    if options.height_m.is_some() {
-        recording.metadata.height_m = options.height_m;
-    }
-    Ok(recording)
+    let mut reader = RecordingReader::open(path, options)?;
+    let samples = reader.by_ref().collect::<Result<Vec<_>, _>>()?;
+    Ok(Recording { metadata: reader.metadata().clone(), samples })
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1473,50 +1804,132 @@ struct MeanRateWindow {
 }
 
 /// The trailing windows of at least [`MOTION_AVERAGE_S`] (the fewest whole samples
-/// covering it) ending at each sample, by running sums.
-struct MeanRateWindows<'a> {
-    samples: &'a [ImuSample],
-    next: usize,
-    tail: usize,
+/// covering it) ending at each sample, by running sums over the samples pushed; it holds
+/// only the samples of the current window.
+struct MeanRateWindows {
+    window: VecDeque<ImuSample>,
     sum: [f64; 3],
     span_s: f64,
 }
 
-impl<'a> MeanRateWindows<'a> {
-    fn new(samples: &'a [ImuSample]) -> Self {
-        MeanRateWindows { samples, next: 0, tail: 0, sum: [0.0; 3], span_s: 0.0 }
+impl MeanRateWindows {
+    fn new() -> Self {
+        MeanRateWindows { window: VecDeque::new(), sum: [0.0; 3], span_s: 0.0 }
     }
-}
 
-impl Iterator for MeanRateWindows<'_> {
-    type Item = MeanRateWindow;
-
-    fn next(&mut self) -> Option<MeanRateWindow> {
-        let samples = self.samples;
+    /// Add the next sample; the window ending at it, once one covers [`MOTION_AVERAGE_S`].
+    fn push(&mut self, s: &ImuSample) -> Option<MeanRateWindow> {
         let interval_start = |s: &ImuSample| s.time_s - s.dt_s;
         // Tolerance on the window length: rounding of the timestamps.
         let full = MOTION_AVERAGE_S - 1e-9;
-        loop {
-            let k = self.next;
-            let s = samples.get(k)?;
-            self.next += 1;
-            for axis in 0..3 {
-                self.sum[axis] += s.dtheta_rad[axis];
-            }
-            self.span_s += s.dt_s;
-            while self.tail < k && s.time_s - interval_start(&samples[self.tail + 1]) >= full {
-                for axis in 0..3 {
-                    self.sum[axis] -= samples[self.tail].dtheta_rad[axis];
-                }
-                self.span_s -= samples[self.tail].dt_s;
-                self.tail += 1;
-            }
-            let start_s = interval_start(&samples[self.tail]);
-            if s.time_s - start_s >= full {
-                let [x, y, z] = self.sum;
-                return Some(MeanRateWindow { start_s, end_s: s.time_s, rate_rad_per_s: (x * x + y * y + z * z).sqrt() / self.span_s });
-            }
+        self.window.push_back(*s);
+        for axis in 0..3 {
+            self.sum[axis] += s.dtheta_rad[axis];
         }
+        self.span_s += s.dt_s;
+        while self.window.len() > 1 && s.time_s - interval_start(&self.window[1]) >= full {
+            let Some(old) = self.window.pop_front() else { break };
+            for axis in 0..3 {
+                self.sum[axis] -= old.dtheta_rad[axis];
+            }
+            self.span_s -= old.dt_s;
+        }
+        let start_s = interval_start(self.window.front()?);
+        if s.time_s - start_s >= full {
+            let [x, y, z] = self.sum;
+            return Some(MeanRateWindow { start_s, end_s: s.time_s, rate_rad_per_s: (x * x + y * y + z * z).sqrt() / self.span_s });
+        }
+        None
+    }
+}
+
+/// [`detect_alignment_window`] on a stream: push the samples in order, in one pass and
+/// constant memory (one [`MOTION_AVERAGE_S`] window), then [`finish`](Self::finish). The
+/// still level is fixed by the windows of the first [`MIN_STILL_S`], all of which are at
+/// most that level, so the one pass gives the same answer as two over the whole data.
+#[derive(Default)]
+pub struct AlignmentWindowDetector {
+    windows: Option<MeanRateWindows>,
+    start_s: Option<f64>,
+    last_time_s: f64,
+    still_level: f64,
+    threshold: Option<f64>,
+    quiet_start_s: f64,
+    crossing: Option<MeanRateWindow>,
+}
+
+impl AlignmentWindowDetector {
+    /// A detector that has seen no sample.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Take the next sample of the recording.
+    pub fn push(&mut self, sample: &ImuSample) {
+        let start_s = *self.start_s.get_or_insert_with(|| {
+            self.quiet_start_s = sample.time_s - sample.dt_s;
+            self.quiet_start_s
+        });
+        self.last_time_s = sample.time_s;
+        if self.crossing.is_some() {
+            return;
+        }
+        let Some(window) = self.windows.get_or_insert_with(MeanRateWindows::new).push(sample) else { return };
+        let threshold = match self.threshold {
+            Some(threshold) => threshold,
+            None if window.end_s <= start_s + MIN_STILL_S + 1e-9 => {
+                self.still_level = self.still_level.max(window.rate_rad_per_s);
+                // Every window of the first MIN_STILL_S is at most the still level: quiet.
+                self.quiet_start_s = window.start_s;
+                return;
+            }
+            None => *self.threshold.insert((STILL_THRESHOLD_FACTOR * self.still_level).max(STILL_THRESHOLD_FLOOR_RAD_PER_S)),
+        };
+        if window.rate_rad_per_s > threshold {
+            self.crossing = Some(window);
+        } else if window.rate_rad_per_s <= self.still_level {
+            self.quiet_start_s = window.start_s;
+        }
+    }
+
+    /// True once the first rotation has been seen: more samples change nothing.
+    pub fn is_decided(&self) -> bool {
+        self.crossing.is_some()
+    }
+
+    /// The alignment window, s, or why there is none (see [`detect_alignment_window`]).
+    pub fn finish(&self) -> Result<f64, RecordingError> {
+        let start_s = self.start_s.ok_or_else(|| data_error("alignment window: no samples".into()))?;
+        let duration_s = self.last_time_s - start_s;
+        if duration_s < MIN_STILL_S {
+            return Err(data_error(format!("alignment window: the recording is {duration_s} s long; a still stretch of at least {MIN_STILL_S} s is needed")));
+        }
+        let still_level = self.still_level;
+        if still_level.is_nan() || still_level >= MAX_STILL_RATE_RAD_PER_S {
+            return Err(data_error(format!(
+                "alignment window: no still stretch at the start: the 1 s mean rate reaches {:.3} deg/s within the first {MIN_STILL_S} s (still allows up to {} deg/s)",
+                still_level / DEG,
+                MAX_STILL_RATE_RAD_PER_S / DEG
+            )));
+        }
+        let threshold = (STILL_THRESHOLD_FACTOR * still_level).max(STILL_THRESHOLD_FLOOR_RAD_PER_S);
+        let crossing = self.crossing.ok_or_else(|| {
+            data_error(format!(
+                "alignment window: no turntable rotation found: the 1 s mean rate never exceeds {:.4} deg/s ({STILL_THRESHOLD_FACTOR} x the still level {:.4} deg/s, at least {} deg/s)",
+                threshold / DEG,
+                still_level / DEG,
+                STILL_THRESHOLD_FLOOR_RAD_PER_S / DEG
+            ))
+        })?;
+        let length = self.quiet_start_s - start_s;
+        if length < MIN_STILL_S {
+            return Err(data_error(format!(
+                "alignment window: the still stretch at the start is only {length:.2} s (motion above {:.4} deg/s at {:.2} s); at least {MIN_STILL_S} s is needed",
+                threshold / DEG,
+                crossing.end_s
+            )));
+        }
+        Ok(length)
     }
 }
 
@@ -1540,50 +1953,13 @@ impl Iterator for MeanRateWindows<'_> {
 ///
 /// The length runs from the start of the first sample's interval. Errors: fewer than
 /// 60 s of data, no still start, a still stretch under 60 s, or no rotation at all.
+/// [`AlignmentWindowDetector`] gives the same answer on a stream.
 pub fn detect_alignment_window(samples: &[ImuSample]) -> Result<f64, RecordingError> {
-    let first = samples.first().ok_or_else(|| data_error("alignment window: no samples".into()))?;
-    let start_s = first.time_s - first.dt_s;
-    let duration_s = samples.last().map_or(0.0, |s| s.time_s) - start_s;
-    if duration_s < MIN_STILL_S {
-        return Err(data_error(format!("alignment window: the recording is {duration_s} s long; a still stretch of at least {MIN_STILL_S} s is needed")));
+    let mut detector = AlignmentWindowDetector::new();
+    for sample in samples {
+        detector.push(sample);
     }
-    let still_level = MeanRateWindows::new(samples).take_while(|w| w.end_s <= start_s + MIN_STILL_S + 1e-9).map(|w| w.rate_rad_per_s).fold(0.0, f64::max);
-    if still_level.is_nan() || still_level >= MAX_STILL_RATE_RAD_PER_S {
-        return Err(data_error(format!(
-            "alignment window: no still stretch at the start: the 1 s mean rate reaches {:.3} deg/s within the first {MIN_STILL_S} s (still allows up to {} deg/s)",
-            still_level / DEG,
-            MAX_STILL_RATE_RAD_PER_S / DEG
-        )));
-    }
-    let threshold = (STILL_THRESHOLD_FACTOR * still_level).max(STILL_THRESHOLD_FLOOR_RAD_PER_S);
-    let mut quiet_start_s = start_s;
-    let mut crossing = None;
-    for window in MeanRateWindows::new(samples) {
-        if window.rate_rad_per_s > threshold {
-            crossing = Some(window);
-            break;
-        }
-        if window.rate_rad_per_s <= still_level {
-            quiet_start_s = window.start_s;
-        }
-    }
-    let crossing = crossing.ok_or_else(|| {
-        data_error(format!(
-            "alignment window: no turntable rotation found: the 1 s mean rate never exceeds {:.4} deg/s ({STILL_THRESHOLD_FACTOR} x the still level {:.4} deg/s, at least {} deg/s)",
-            threshold / DEG,
-            still_level / DEG,
-            STILL_THRESHOLD_FLOOR_RAD_PER_S / DEG
-        ))
-    })?;
-    let length = quiet_start_s - start_s;
-    if length < MIN_STILL_S {
-        return Err(data_error(format!(
-            "alignment window: the still stretch at the start is only {length:.2} s (motion above {:.4} deg/s at {:.2} s); at least {MIN_STILL_S} s is needed",
-            threshold / DEG,
-            crossing.end_s
-        )));
-    }
-    Ok(length)
+    detector.finish()
 }
 
 /// White-noise densities estimated from a still stretch of the data.

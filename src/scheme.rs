@@ -29,6 +29,10 @@ use serde::Deserialize;
 use crate::attitude::axis_rotation;
 use crate::units::DEG;
 
+/// Longest dwell accepted, s (about 11.6 days; a calibration dwell is minutes): a longer one is
+/// a typo, refused when the scheme is read, before any sample exists.
+pub const MAX_DWELL_S: f64 = 1e6;
+
 /// A body axis of the IMU.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -205,8 +209,8 @@ impl Scheme {
         if !(self.ramp_s.is_finite() && self.ramp_s >= 0.0) {
             return Err(invalid(format!("ramp_s = {}: must be >= 0", self.ramp_s)));
         }
-        if !(self.dwell_s.is_finite() && self.dwell_s >= 0.0) {
-            return Err(invalid(format!("dwell_s = {}: must be >= 0", self.dwell_s)));
+        if !(self.dwell_s.is_finite() && self.dwell_s >= 0.0 && self.dwell_s <= MAX_DWELL_S) {
+            return Err(invalid(format!("dwell_s = {}: must be in [0, MAX_DWELL_S = {MAX_DWELL_S}] s", self.dwell_s)));
         }
         if self.segments.is_empty() {
             return Err(invalid("no segments: a scheme needs at least one [[segment]]".into()));
@@ -216,8 +220,8 @@ impl Scheme {
             match *segment {
                 Segment::Dwell { seconds } => {
                     if let Some(s) = seconds {
-                        if !(s.is_finite() && s >= 0.0) {
-                            return Err(bad(format!("seconds = {s}: must be >= 0")));
+                        if !(s.is_finite() && s >= 0.0 && s <= MAX_DWELL_S) {
+                            return Err(bad(format!("seconds = {s}: must be in [0, MAX_DWELL_S = {MAX_DWELL_S}] s")));
                         }
                     }
                 }

@@ -24,7 +24,7 @@ use sinscal_pipeline::transport::Sender;
 use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::replay::ReadArgs;
-use crate::stages::{baseline_hop, run_baseline, run_recorder, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use crate::stages::{baseline_hop, run_baseline, run_recorder, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, Replayed, SampleSource, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -348,15 +348,15 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
     let passes = config.calibration.passes;
     match service {
         Service::ImuSim | Service::Replay => {
-            let limit = args.max_samples.unwrap_or(u64::MAX) as usize;
-            let (raw, rate_hz): (Vec<_>, f64) = match service {
+            // Streamed for every pass, never held: memory does not grow with the data.
+            let (mut source, rate_hz): (Box<dyn SampleSource>, f64) = match service {
                 Service::Replay => {
                     let path = args.recording.as_ref().context("--recording FILE is required")?;
-                    let recording = crate::replay::load(path, &args.read)?;
-                    let rate = recording.metadata.sample_rate_hz;
-                    (recording.samples.into_iter().take(limit).collect(), rate)
+                    let reader = crate::replay::open(path, &args.read)?;
+                    let rate = reader.metadata().sample_rate_hz;
+                    (Box::new(Replayed::new(reader, args.max_samples)), rate)
                 }
-                _ => (config.simulator()?.take(limit).collect(), config.sample_rate_hz),
+                _ => (Box::new(Simulated::new(config.simulator()?, args.max_samples)), config.sample_rate_hz),
             };
             let pacing = pacing(args, rate_hz)?;
             let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
@@ -368,7 +368,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
             let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
             taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
             taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
-            run_source(&raw, passes, pacing, &mut tx, &mut taps)
+            run_source(source.as_mut(), passes, pacing, &mut tx, &mut taps)
         }
         Service::Record => {
             let path = args.out.as_ref().context("--out FILE is required")?;

@@ -3,13 +3,18 @@
 //! the alignment window (the still stretch before the first rotation) and the filter's
 //! process noise. Nothing about the scheme, the preset errors or the initial attitude is
 //! assumed.
+//!
+//! Nothing here holds the recording: [`resolve`] reads it once, as a stream, before the
+//! run (so every defect is found before the first pass), keeping only a bounded prefix of
+//! the still stretch for the noise estimate; each pass then streams it again from disk.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
-use sinscal::recording::{detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording};
+use sinscal::recording::{estimate_noise, read_recording, AlignmentWindowDetector, ReadOptions, Recording, RecordingReader};
+use sinscal::messages::ImuSample;
 use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
 use crate::process::{AlignmentArg, ConfigOverrides};
@@ -60,6 +65,51 @@ pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {
     Ok(read_recording(path, &read.options()?)?)
 }
 
+/// Open a recording for streaming with these arguments.
+pub fn open(path: &Path, read: &ReadArgs) -> Result<RecordingReader> {
+    Ok(RecordingReader::open(path, &read.options()?)?)
+}
+
+/// Most samples of the still stretch kept for the noise estimate (2^18: 2621 s at 100 Hz,
+/// 262 s at 1 kHz, 19 MB): the third-difference estimate is then good to about 0.3 %, and
+/// memory does not grow with a longer still stretch.
+pub const NOISE_PREFIX_MAX_SAMPLES: usize = 1 << 18;
+
+/// What one streaming pass over a recording finds.
+struct Scan {
+    samples: u64,
+    duration_s: f64,
+    /// The leading samples the noise estimate may use (at most [`NOISE_PREFIX_MAX_SAMPLES`]).
+    prefix: Vec<ImuSample>,
+    alignment: AlignmentWindowDetector,
+}
+
+/// Read `reader` to the end (every sample checked), then rewind it. The prefix runs up to
+/// `align_seconds` past the first sample's start, or (found in the data) up to the first
+/// rotation.
+fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, keep_prefix: bool) -> Result<Scan> {
+    let mut alignment = AlignmentWindowDetector::new();
+    let (mut samples, mut start_s, mut end_s) = (0, None, 0.0);
+    let mut prefix = Vec::new();
+    for sample in reader.by_ref() {
+        let sample = sample?;
+        let start_s = *start_s.get_or_insert(sample.time_s - sample.dt_s);
+        samples += 1;
+        end_s = sample.time_s;
+        let in_window = match align_seconds {
+            // Past the window by up to a sample interval: estimate_noise picks its own.
+            Some(seconds) => sample.time_s - start_s <= seconds + sample.dt_s,
+            None => !alignment.is_decided(),
+        };
+        alignment.push(&sample);
+        if keep_prefix && in_window && prefix.len() < NOISE_PREFIX_MAX_SAMPLES {
+            prefix.push(sample);
+        }
+    }
+    reader.rewind()?;
+    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment })
+}
+
 /// Settings resolved for calibrating one recording.
 #[derive(Clone, Debug)]
 pub struct ResolvedReplay {
@@ -68,6 +118,8 @@ pub struct ResolvedReplay {
     pub overrides: ConfigOverrides,
     /// What was resolved and how, one line each, for the user.
     pub report: Vec<String>,
+    /// Samples in the recording (one pass).
+    pub samples: u64,
 }
 
 /// What the user gave on the command line for a replay.
@@ -82,10 +134,13 @@ pub struct ReplayRequest {
     pub passes: Option<u32>,
 }
 
-/// Resolve site, alignment window and noise for `recording`.
-pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> Result<ResolvedReplay> {
+/// Resolve site, alignment window and noise for the recording `reader` streams, in one
+/// pass over it (left rewound for the run).
+pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayRequest) -> Result<ResolvedReplay> {
     let origin = path.display();
-    let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", recording.samples.len(), recording.metadata.sample_rate_hz, recording.duration_s())];
+    let metadata = reader.metadata().clone();
+    let scan = scan(reader, request.align_seconds, request.arw.is_none() || request.vrw.is_none())?;
+    let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", scan.samples, metadata.sample_rate_hz, scan.duration_s)];
     for (flag, value, limit) in [("--latitude", request.latitude, MAX_LATITUDE_DEG), ("--height", request.height, MAX_HEIGHT_M)] {
         if let Some(value) = value {
             if !(value.is_finite() && value.abs() <= limit) {
@@ -93,8 +148,8 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
             }
         }
     }
-    let latitude = request.latitude.or(recording.metadata.latitude_deg).with_context(|| format!("{origin} does not say its latitude: give --latitude DEG"))?;
-    let height = request.height.or(recording.metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
+    let latitude = request.latitude.or(metadata.latitude_deg).with_context(|| format!("{origin} does not say its latitude: give --latitude DEG"))?;
+    let height = request.height.or(metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };
     report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
     let align_seconds = match request.align_seconds {
@@ -103,7 +158,7 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
             seconds
         }
         None => {
-            let seconds = detect_alignment_window(&recording.samples).with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
+            let seconds = scan.alignment.finish().with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
             report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
             seconds
         }
@@ -114,7 +169,7 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
             (arw, vrw)
         }
         (arw_given, vrw_given) => {
-            let noise = estimate_noise(&recording.samples, align_seconds).with_context(|| format!("{origin}: estimating the noise (or give --arw and --vrw)"))?;
+            let noise = estimate_noise(&scan.prefix, align_seconds).with_context(|| format!("{origin}: estimating the noise (or give --arw and --vrw)"))?;
             if arw_given.is_none() && !noise.arw_separable {
                 let quantum = noise.gyro_quantum_rad.iter().flatten().next().map_or(0.0, |q| q / sinscal::units::ARCSEC);
                 bail!(
@@ -136,7 +191,7 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
     };
     let overrides = ConfigOverrides {
         passes: request.passes,
-        sample_rate_hz: Some(recording.metadata.sample_rate_hz),
+        sample_rate_hz: Some(metadata.sample_rate_hz),
         align_seconds: Some(align_seconds),
         // The inertial-frame alignment works on a still and a swinging base alike, and a
         // recording does not say which it is.
@@ -146,5 +201,5 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
         arw: Some(arw),
         vrw: Some(vrw),
     };
-    Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report })
+    Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
 }

@@ -22,6 +22,8 @@ use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::navigator::{Navigator, NavigatorSettings};
+use sinscal::recording::RecordingReader;
+use sinscal::simulator::ImuSimulator;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::{Stage, STAGES};
@@ -112,13 +114,62 @@ impl Pacing {
     }
 }
 
-/// The source: publishes `raw` once per pass, `passes` times, then ends the stream.
+/// Where a source's samples come from: the same samples in every pass, streamed one at a
+/// time and never held, so a pass over any length of data runs in constant memory.
+pub trait SampleSource: Send {
+    /// The samples of `pass`, from the first; an error ends the pass (and the run).
+    fn pass(&mut self, pass: u32) -> Result<Box<dyn Iterator<Item = Result<ImuSample>> + '_>>;
+}
+
+/// The simulator of a config: re-created for every pass from its state before the first
+/// sample, so each pass gets the same samples (the noise stream restarts from the seed).
+pub struct Simulated {
+    simulator: ImuSimulator,
+    limit: u64,
+}
+
+impl Simulated {
+    /// Every pass publishes the first `limit` samples (all of them for `None`).
+    pub fn new(simulator: ImuSimulator, limit: Option<u64>) -> Self {
+        Simulated { simulator, limit: limit.unwrap_or(u64::MAX) }
+    }
+}
+
+impl SampleSource for Simulated {
+    fn pass(&mut self, _pass: u32) -> Result<Box<dyn Iterator<Item = Result<ImuSample>> + '_>> {
+        Ok(Box::new(self.simulator.clone().take(self.limit.try_into().unwrap_or(usize::MAX)).map(Ok)))
+    }
+}
+
+/// A recording on disk, read again from its start for every pass (block by block for a
+/// binary, row by row for a CSV).
+pub struct Replayed {
+    reader: RecordingReader,
+    limit: u64,
+}
+
+impl Replayed {
+    /// Every pass publishes the first `limit` samples (all of them for `None`).
+    pub fn new(reader: RecordingReader, limit: Option<u64>) -> Self {
+        Replayed { reader, limit: limit.unwrap_or(u64::MAX) }
+    }
+}
+
+impl SampleSource for Replayed {
+    fn pass(&mut self, _pass: u32) -> Result<Box<dyn Iterator<Item = Result<ImuSample>> + '_>> {
+        self.reader.rewind()?;
+        let limit = self.limit.try_into().unwrap_or(usize::MAX);
+        Ok(Box::new(self.reader.by_ref().take(limit).map(|sample| sample.map_err(anyhow::Error::from))))
+    }
+}
+
+/// The source: publishes its samples once per pass, `passes` times, then ends the stream.
 /// Each message also goes to every tap: the baseline hop (a bare hop with the same
 /// payload and wake-up method, measured in the same run to show what the pipeline adds)
 /// or the recorder. Taps have links of their own, each with one receiver, so that a
 /// late-connecting tap can never make the pipeline's link lose a sample.
 pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
-    raw: &[ImuSample],
+    source: &mut dyn SampleSource,
     passes: u32,
     pacing: Pacing,
     tx: &mut S,
@@ -138,15 +189,23 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
     for pass in 0..passes {
         send(RawBatchMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
         let pass_start = Instant::now();
-        for (chunk_index, chunk) in raw.chunks(batch_size).enumerate() {
-            pacing.wait_for(pass_start, (chunk_index * batch_size) as u64);
+        let mut samples = source.pass(pass)?;
+        let mut published = 0;
+        loop {
             let mut batch = Batch::default();
-            for sample in chunk {
-                batch.push(*sample);
+            while batch.as_slice().len() < batch_size {
+                match samples.next() {
+                    Some(sample) => batch.push(sample?),
+                    None => break,
+                };
             }
-            send(RawBatchMsg::sample(Stamps::new(chunk[0].seq, pass), batch))?;
+            let Some(first) = batch.as_slice().first() else { break };
+            let first_seq = first.seq;
+            pacing.wait_for(pass_start, published);
+            published += batch.as_slice().len() as u64;
+            send(RawBatchMsg::sample(Stamps::new(first_seq, pass), batch))?;
         }
-        send(RawBatchMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
+        send(RawBatchMsg::control(MessageKind::EndOfPass, Stamps::new(published, pass)))?;
     }
     send(RawBatchMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
     // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet

@@ -6,7 +6,6 @@ use std::time::Duration;
 
 use anyhow::{anyhow, Context, Result};
 use sinscal::calibration::Calibration;
-use sinscal::messages::ImuSample;
 use sinscal::navigator::NavigatorSettings;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::topology::Link;
@@ -14,7 +13,7 @@ use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSend
 use sinscal_pipeline::transport::{Message, Sender};
 use sinscal_pipeline::wire::RawBatchMsg;
 
-use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, SampleSource, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
 
 /// Messages a feed-forward link holds before its sender blocks.
 pub const LINK_CAPACITY: usize = 1024;
@@ -41,7 +40,7 @@ impl Default for ThreadsOptions {
 
 /// Run a whole calibration with one thread per stage; with the baseline's recorder if asked.
 pub fn run(
-    raw: &[ImuSample],
+    source: &mut dyn SampleSource,
     navigator: NavigatorSettings,
     calibration: Calibration,
     options: ThreadsOptions,
@@ -65,7 +64,7 @@ pub fn run(
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }
-            run_source(raw, passes, options.pacing, &mut raw_tx, &mut taps)
+            run_source(source, passes, options.pacing, &mut raw_tx, &mut taps)
         })?;
         let compensator = thread::Builder::new()
             .name("compensator".into())

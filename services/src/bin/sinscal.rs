@@ -14,11 +14,11 @@ use sinscal::compensator::Compensator;
 use sinscal::config::Config;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
-use sinscal::recording::{Recording, RecordingMetadata};
+use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
-use sinscal_services::stages::{baseline_hop, Pacing, Silent};
+use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
 
@@ -140,7 +140,7 @@ struct CalibrateArgs {
 #[allow(clippy::large_enum_variant)]
 enum Data {
     Simulated { config: Config },
-    Replayed { recording: Recording, resolved: replay::ResolvedReplay },
+    Replayed { reader: RecordingReader, resolved: replay::ResolvedReplay },
 }
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
@@ -148,7 +148,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     let data = match &args.replay {
         None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
-            let recording = replay::load(path, &args.read)?;
+            let mut reader = replay::open(path, &args.read)?;
             let request = ReplayRequest {
                 latitude: args.site.latitude,
                 height: args.site.height,
@@ -158,11 +158,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 alignment: args.alignment,
                 passes: args.passes,
             };
-            let resolved = replay::resolve(path, &recording, &request)?;
+            let resolved = replay::resolve(path, &mut reader, &request)?;
             for line in &resolved.report {
                 eprintln!("{line}");
             }
-            Data::Replayed { recording, resolved }
+            Data::Replayed { reader, resolved }
         }
     };
     let overrides = match &data {
@@ -176,13 +176,18 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     if args.realtime && (args.replay.is_none() || args.transport != Transport::Iceoryx2) {
         bail!("--realtime paces a replay over iceoryx2: give --replay FILE and --transport iceoryx2");
     }
+    // A simulated run knows its truth; the estimator never sees it.
+    let truth = match &data {
+        Data::Simulated { config } => Some(config.errors),
+        Data::Replayed { .. } => None,
+    };
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { recording, resolved } => (
+                Data::Replayed { resolved, .. } => (
                     Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed: args.speed },
-                    recording.samples.len() as u64,
+                    resolved.samples,
                 ),
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * args.speed));
@@ -205,17 +210,15 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             outcome.result
         }
         Transport::Threads | Transport::InProcess => {
-            let raw: Vec<ImuSample> = match data {
-                Data::Simulated { ref config } => config.simulator()?.collect(),
-                Data::Replayed { ref recording, .. } => recording.samples.clone(),
+            // Streamed for every pass (the simulator re-created, the file read again).
+            let mut source: Box<dyn SampleSource> = match data {
+                Data::Simulated { config } => Box::new(Simulated::new(config.simulator()?, None)),
+                Data::Replayed { reader, .. } => Box::new(Replayed::new(reader, None)),
             };
-            calibrate_here(&config, &raw, args.transport, args.hlog.as_deref())?
+            calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref())?
         }
     };
-    // A simulated run knows its truth; the estimator never saw it.
-    if let Data::Simulated { config } = &data {
-        result.truth = Some(config.errors);
-    }
+    result.truth = truth;
     result.wall_seconds = started.elapsed().as_secs_f64();
     result.transport = args.transport.name().to_string();
     print_result(&result);
@@ -226,27 +229,40 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Calibrate `raw` in this process, in one loop or one thread per stage.
-fn calibrate_here(config: &Config, raw: &[ImuSample], transport: Transport, hlog: Option<&Path>) -> Result<CalibrationResult> {
+/// Calibrate the samples of `source` in this process, in one loop or one thread per stage.
+fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Transport, hlog: Option<&Path>) -> Result<CalibrationResult> {
     let mut calibration = Calibration::from_config(config)?;
     let mut latency_ns = BTreeMap::new();
+    let (mut samples, mut data_seconds) = (0, 0.0);
     if transport == Transport::Threads {
-        let (mut outcome, _) = sinscal_services::threads::run(raw, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
+        let (mut outcome, _) = sinscal_services::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
         latency_ns = sinscal_services::latency_summaries(&outcome.latency);
         if let Some(path) = hlog {
             write_hlog(path, &mut outcome.latency)?;
         }
+        (samples, data_seconds) = (outcome.samples, outcome.data_seconds);
         calibration = outcome.calibration;
     } else {
-        calibration.run_in_process(raw).context("calibration pass failed")?;
+        while !calibration.is_done() {
+            let pass = calibration.passes_done() as u32;
+            (samples, data_seconds) = (0, 0.0);
+            let stream = source.pass(pass)?.inspect(|sample| {
+                if let Ok(sample) = sample {
+                    samples += 1;
+                    data_seconds += sample.dt_s;
+                }
+            });
+            let estimate = calibration.run_pass_streaming(stream).with_context(|| format!("calibration pass {} failed", pass + 1))?;
+            calibration.end_pass(estimate);
+        }
     }
     Ok(CalibrationResult {
         estimate: calibration.estimate(),
         sigma: calibration.sigma().context("no pass ran")?,
         truth: None,
         passes: calibration.history().to_vec(),
-        samples: raw.len() as u64,
-        data_seconds: raw.iter().map(|s| s.dt_s).sum(),
+        samples,
+        data_seconds,
         wall_seconds: 0.0,
         transport: String::new(),
         latency_ns,
@@ -272,14 +288,33 @@ struct SimulateArgs {
 
 fn simulate(args: SimulateArgs) -> Result<()> {
     let config = sinscal_services::process::load_config(&args.config)?;
-    let samples: Vec<ImuSample> = config.simulator()?.collect();
-    let recording = Recording {
-        metadata: RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display())),
-        samples,
-    };
-    write_recording(&args.out, &recording)?;
-    eprintln!("{}: {} samples, {:.0} s at {} Hz", args.out.display(), recording.samples.len(), recording.duration_s(), config.sample_rate_hz);
+    let simulator = config.simulator()?;
+    let metadata = RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display()));
+    let count = simulator.sample_count();
+    if args.out.extension().is_some_and(|e| e == "bin") {
+        // Streamed to the file block by block: a recording of any length in constant memory.
+        stream_binary(&args.out, &metadata, count, simulator)?;
+    } else {
+        write_recording(&args.out, &Recording { metadata, samples: simulator.collect() })?;
+    }
+    eprintln!("{}: {count} samples, {:.0} s at {} Hz", args.out.display(), count as f64 / config.sample_rate_hz, config.sample_rate_hz);
     Ok(())
+}
+
+/// Write `count` samples to a binary recording as they come; a failed write leaves no file.
+fn stream_binary(path: &Path, metadata: &RecordingMetadata, count: u64, samples: impl Iterator<Item = ImuSample>) -> Result<()> {
+    let write = || -> Result<()> {
+        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut writer = BinaryWriter::new(std::io::BufWriter::with_capacity(1 << 16, file), &path.display().to_string(), metadata, count)?;
+        for sample in samples {
+            writer.push(&sample)?;
+        }
+        writer.finish()?;
+        Ok(())
+    };
+    write().inspect_err(|_| {
+        let _ = std::fs::remove_file(path);
+    })
 }
 
 #[derive(Args)]
@@ -411,13 +446,13 @@ fn latency(args: LatencyArgs) -> Result<()> {
             (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)
         }
         Transport::Threads => {
-            let raw: Vec<_> = config.simulator()?.take(samples as usize).collect();
+            let mut source = Simulated::new(config.simulator()?, Some(samples));
             let options = ThreadsOptions {
                 pacing: Pacing::RealTime { rate_hz: args.rate_hz },
                 baseline: true,
                 late_threshold: Some(Duration::from_secs_f64(period_us * 1e-6)),
             };
-            let (mut outcome, baseline) = sinscal_services::threads::run(&raw, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
+            let (mut outcome, baseline) = sinscal_services::threads::run(&mut source, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
             if let Some(path) = &args.hlog {
                 write_hlog(path, &mut outcome.latency)?;
             }
