@@ -9,19 +9,20 @@
 //! increments (increments form) over `(t_{k-1}, t_k]`, exactly as
 //! [`ImuSample`](crate::messages::ImuSample) holds `(time_s - dt_s, time_s]`.
 //!
-//! The interval length `dt_s` of a row is the step from the previous row's timestamp,
-//! with two rules:
-//! - the **first row** has no previous row: its interval is the **nominal step**;
-//! - a step within `jitter_tolerance` (default 1 %) of the nominal step is taken as the
-//!   nominal step, so that timestamp rounding and logging jitter do not leak into the
-//!   increments (a hardware-clocked IMU integrates over its own clock's interval).
+//! Every row's interval `dt_s` is the **nominal step** of the recording's clock, never
+//! the difference of two (jittered) time stamps: a hardware-clocked IMU integrates over
+//! its own clock's interval, and logging jitter must not leak into the increments.
 //!
 //! The nominal step is `1 / sample_rate_hz` when [`ReadOptions::sample_rate_hz`] is
-//! given, else the median of the first [`NOMINAL_DT_STEPS`] time steps; if that median's
-//! rate `1 / median` lies within rounding (relative [`RATE_SNAP_TOLERANCE`], or the
-//! timestamps' resolution `2 |t| eps / median` if larger) of a whole number of
-//! [`RATE_SNAP_RESOLUTION_HZ`], the step is `1 / that rate` exactly (this only removes
-//! floating-point rounding of the timestamps: 100 Hz data give exactly `dt = 0.01`).
+//! given, else the slope of a least-squares line through **all** the time stamps
+//! ([`TimestampCheck`]); if its rate lies within rounding (relative
+//! [`RATE_SNAP_TOLERANCE`], the time stamps' resolution `2 |t| eps / step`, or 3 sigma of
+//! the fit, whichever is largest) of a whole number of [`RATE_SNAP_RESOLUTION_HZ`], the step
+//! is `1 / that rate` exactly (100 Hz data give exactly `dt = 0.01`). The time stamps
+//! must follow that clock: a step beyond `max_gap_factor` (1.5) x nominal is a missing
+//! sample, and a time stamp further than `jitter_tolerance` ([`DEFAULT_JITTER_TOLERANCE`],
+//! 10 % of the step) from the line is an error; the jitter (rms, max) is reported by
+//! [`clock_of`].
 //!
 //! # CSV
 //!
@@ -101,9 +102,12 @@ pub const MAX_SPECIFIC_FORCE_M_PER_S2: f64 = 1e3;
 /// Default largest time step, as a multiple of the nominal step, before a gap is an error
 /// (and the smallest is the nominal step divided by it).
 pub const DEFAULT_MAX_GAP_FACTOR: f64 = 1.5;
-/// Default fraction of the nominal step within which a step is taken as nominal.
-pub const DEFAULT_JITTER_TOLERANCE: f64 = 0.01;
-/// Number of leading time steps whose median gives the nominal step.
+/// Default largest jitter: a time stamp may lie at most this fraction of the step from the
+/// clock line fitted over the whole recording. 10 % (1 ms at 100 Hz) is 20x the +-50 us of
+/// a host-stamped logger, yet keeps every step within 0.8x..1.2x of nominal, well inside
+/// the 1.5x gap limit, so a missing sample can never pass for jitter.
+pub const DEFAULT_JITTER_TOLERANCE: f64 = 0.1;
+/// Number of leading time steps whose median gives the provisional step (gap checks).
 pub const NOMINAL_DT_STEPS: usize = 100;
 /// Grid a median-derived sample rate is snapped to when it is that close, Hz.
 pub const RATE_SNAP_RESOLUTION_HZ: f64 = 1e-3;
@@ -130,6 +134,9 @@ pub const MAX_HEADER_BYTES: u32 = 64 * 1024;
 pub const BINARY_GYRO_UNITS: &str = "rad";
 /// Accelerometer units of the samples in a binary recording.
 pub const BINARY_ACCEL_UNITS: &str = "m/s";
+/// How far a binary sample's stored interval may be from the header's step (relative):
+/// rounding only, as the writer stores the one nominal step in every sample.
+pub const DT_AGREEMENT_TOLERANCE: f64 = 1e-9;
 /// Bytes per stored sample: eight f64.
 const SAMPLE_BYTES: usize = 64;
 /// Byte offset of the binary header (after magic, version and header length).
@@ -185,7 +192,7 @@ pub enum RecordingError {
     NotFinite { origin: String, line: u64, column: String, value: String },
     #[error("{origin}: line {line}, column `{column}`: `{value}`: {reason}")]
     OutOfRange { origin: String, line: u64, column: String, value: String, reason: String },
-    #[error("{origin}: line {line}: time {time_s} s {reason} the previous row's {previous_s} s")]
+    #[error("{origin}: line {line}: time {} s {reason} the previous row's {} s", number(*time_s), number(*previous_s))]
     TimeOrder { origin: String, line: u64, time_s: f64, previous_s: f64, reason: &'static str },
     #[error("{origin}: line {line}: {reason}")]
     TimeStep { origin: String, line: u64, reason: String },
@@ -205,6 +212,8 @@ pub enum RecordingError {
     BinaryIo { origin: String, offset: u64, cause: io::Error },
     #[error("{option} `{value}`: {reason}")]
     Option { option: String, value: String, reason: String },
+    #[error("{origin}: sample {index} (time {} s): {reason}", number(*time_s))]
+    Jitter { origin: String, index: u64, time_s: f64, reason: String },
     #[error("{origin}: sample {index}: {reason}")]
     InvalidRecording { origin: String, index: usize, reason: String },
     #[error("{origin}: cannot write: {cause}")]
@@ -591,8 +600,8 @@ pub struct ReadOptions {
     pub gyro_units: Option<GyroUnit>,
     /// Accelerometer units; `None`: SI for the header's form (m/s^2 or m/s).
     pub accel_units: Option<AccelUnit>,
-    /// Nominal sample rate, Hz; `None`: from the median of the first time steps. When given,
-    /// the data must agree with it (within `jitter_tolerance`).
+    /// Nominal sample rate, Hz; `None`: from a clock fit over all the time stamps. When given,
+    /// the time stamps must follow it (within `jitter_tolerance` of the step).
     pub sample_rate_hz: Option<f64>,
     /// Site latitude, deg (for the metadata; takes precedence over a binary header's).
     pub latitude_deg: Option<f64>,
@@ -601,7 +610,8 @@ pub struct ReadOptions {
     /// A time step above `max_gap_factor` x the nominal step (or below nominal /
     /// `max_gap_factor`) is an error. Must be > 1.
     pub max_gap_factor: f64,
-    /// A step within this fraction of the nominal step is taken as the nominal step.
+    /// Largest distance of a time stamp from the fitted clock line, as a fraction of the
+    /// nominal step (and how far a stated rate may be from the median of the first steps).
     /// In `[0, max_gap_factor - 1)` and below 0.5.
     pub jitter_tolerance: f64,
 }
@@ -757,6 +767,330 @@ fn quote(value: &str) -> String {
 }
 
 // ---------------------------------------------------------------------------------------
+// Time stamps: one clock for the whole recording
+// ---------------------------------------------------------------------------------------
+
+/// A time stamp that breaks the rules of [`TimestampCheck`]: the sample's index (from 0)
+/// and the reason. Readers turn the index into a line or a byte offset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimestampIssue {
+    pub index: u64,
+    pub reason: String,
+    /// True for jitter beyond the tolerance (found at the end, about the whole clock);
+    /// false for an error of one step (order, gap, rate), which names its sample's place.
+    pub jitter: bool,
+}
+
+/// The clock a recording's time stamps follow: `t_k = t_0 + k * step_s + r_k`, fitted by
+/// least squares over all of them (or with the stated step), and the jitter `r_k` left.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClockFit {
+    /// The nominal step, s: every sample's interval.
+    pub step_s: f64,
+    /// `1 / step_s`, or the stated rate exactly when one was stated.
+    pub sample_rate_hz: f64,
+    /// RMS of the residuals `r_k`, s.
+    pub jitter_rms_s: f64,
+    /// Largest `|r_k|`, s, and the sample it occurs at.
+    pub jitter_max_s: f64,
+    pub jitter_max_index: u64,
+    /// Time stamps fitted.
+    pub samples: u64,
+    /// True when the step is the stated one (`--rate-hz`, a binary header), not fitted.
+    pub stated: bool,
+}
+
+/// Largest number of vertices kept per convex hull in [`TimestampCheck`]: jittered time
+/// stamps have a few dozen; only a clock that curves (drifts) has more, and there halving
+/// the vertices moves the largest residual by less than the curve's own spacing.
+const MAX_HULL_VERTICES: usize = 1 << 12;
+
+/// Incremental check of a recording's time stamps, fed one at a time by any reader (CSV
+/// row by row, binary block by block): memory is bounded by
+/// [`NOMINAL_DT_STEPS`] time stamps and two convex hulls, not by the recording.
+///
+/// - Each time stamp must exceed the previous one ([`Self::push`] says by how much it does not).
+/// - A provisional step: the stated one (which must agree with the median of the first
+///   [`NOMINAL_DT_STEPS`] steps within `jitter_tolerance`), else that median (snapped to the
+///   [`RATE_SNAP_RESOLUTION_HZ`] grid within rounding). A step above `max_gap_factor` x
+///   it (a missing sample) or below 1 / `max_gap_factor` x it is an error.
+/// - At the end ([`Self::finish`]) the clock line: the least-squares fit over all time
+///   stamps `t_k = a + b k` (or the stated step as `b`, `a` fitted), computed on
+///   `y_k = t_k - t_0 - k b_0` with running co-moments (so nothing cancels), and the
+///   largest residual exactly, from the upper and lower convex hulls of the points `(k, y_k)`
+///   (the largest of `y - m k` over the points is at a hull vertex). A fitted step within
+///   rounding or 3 sigma of the fit of the grid is snapped to it. The largest `|r_k|` must be
+///   at most `jitter_tolerance` x the step ([`DEFAULT_JITTER_TOLERANCE`]).
+#[derive(Clone, Debug)]
+pub struct TimestampCheck {
+    stated_rate_hz: Option<f64>,
+    stated_as: &'static str,
+    max_gap_factor: f64,
+    jitter_tolerance: f64,
+    first: Vec<f64>,
+    step_s: Option<f64>,
+    count: u64,
+    previous_s: f64,
+    origin_s: f64,
+    largest_abs_s: f64,
+    mean_k: f64,
+    mean_y: f64,
+    c_kk: f64,
+    c_ky: f64,
+    c_yy: f64,
+    upper: Vec<(f64, f64)>,
+    lower: Vec<(f64, f64)>,
+}
+
+impl TimestampCheck {
+    /// A check for time stamps of a stated rate (`None`: found from the data), named
+    /// `stated_as` in messages (for example "given sample rate", "header sample rate").
+    pub fn new(stated_rate_hz: Option<f64>, stated_as: &'static str, max_gap_factor: f64, jitter_tolerance: f64) -> Self {
+        TimestampCheck {
+            stated_rate_hz,
+            stated_as,
+            max_gap_factor,
+            jitter_tolerance,
+            first: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+            step_s: None,
+            count: 0,
+            previous_s: f64::NEG_INFINITY,
+            origin_s: 0.0,
+            largest_abs_s: 0.0,
+            mean_k: 0.0,
+            mean_y: 0.0,
+            c_kk: 0.0,
+            c_ky: 0.0,
+            c_yy: 0.0,
+            upper: Vec::new(),
+            lower: Vec::new(),
+        }
+    }
+
+    /// The check a reader's options ask for.
+    pub fn for_options(options: &ReadOptions, stated_as: &'static str) -> Self {
+        TimestampCheck::new(options.sample_rate_hz, stated_as, options.max_gap_factor, options.jitter_tolerance)
+    }
+
+    /// Time stamps pushed so far.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The provisional step (gap checks), once known.
+    pub fn provisional_step_s(&self) -> Option<f64> {
+        self.step_s
+    }
+
+    /// Add the next time stamp: it must exceed the previous one, and its step must lie
+    /// within the gap limits of the provisional step (checked when that settles).
+    pub fn push(&mut self, time_s: f64) -> Result<(), TimestampIssue> {
+        let index = self.count;
+        if !time_s.is_finite() {
+            return Err(TimestampIssue { jitter: false, index, reason: format!("time {} s is not finite", number(time_s)) });
+        }
+        if time_s <= self.previous_s {
+            let how = if time_s == self.previous_s { "repeats" } else { "goes backwards from" };
+            return Err(TimestampIssue { jitter: false, index, reason: format!("time {} s {how} the previous sample's {} s", number(time_s), number(self.previous_s)) });
+        }
+        if index == 0 {
+            self.origin_s = time_s;
+        }
+        self.count += 1;
+        let previous_s = std::mem::replace(&mut self.previous_s, time_s);
+        self.largest_abs_s = self.largest_abs_s.max(time_s.abs());
+        match self.step_s {
+            Some(step) => {
+                if index > 0 {
+                    self.check_step(index, previous_s, time_s, step)?;
+                }
+                self.accumulate(index, time_s, step);
+                Ok(())
+            }
+            None => {
+                self.first.push(time_s);
+                if self.first.len() > NOMINAL_DT_STEPS {
+                    self.settle()?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Fix the provisional step from the time stamps pushed so far and check them; a
+    /// reader calls it before reporting a later error, so the first error in file order
+    /// is the one reported. Without a stated rate, one time stamp is too few.
+    pub fn settle(&mut self) -> Result<(), TimestampIssue> {
+        if self.step_s.is_some() {
+            return Ok(());
+        }
+        let first = std::mem::take(&mut self.first);
+        let steps: Vec<f64> = first.windows(2).map(|w| w[1] - w[0]).collect();
+        let median = median(&steps);
+        let step = match (self.stated_rate_hz, median) {
+            (Some(rate), median) => {
+                let step = 1.0 / rate;
+                if let Some(median) = median {
+                    if (median - step).abs() > self.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * step {
+                        return Err(TimestampIssue {
+                            jitter: false,
+                            index: 0,
+                            reason: format!(
+                                "the {} is {} Hz (step {} s) but the median of the first {} time steps is {} s",
+                                self.stated_as,
+                                number(rate),
+                                number(step),
+                                steps.len(),
+                                number(median)
+                            ),
+                        });
+                    }
+                }
+                step
+            }
+            // The steps are differences of time stamps, each rounded to its ulp.
+            (None, Some(median)) => snap_step(median, 2.0 * self.largest_abs_s * f64::EPSILON / median),
+            (None, None) => return Err(TimestampIssue { jitter: false, index: 0, reason: "the sample interval cannot be inferred from one time stamp; give the sample rate".into() }),
+        };
+        if !(step.is_finite() && step > 0.0 && 1.0 / step <= MAX_SAMPLE_RATE_HZ) {
+            return Err(TimestampIssue { jitter: false, index: 0, reason: format!("nominal time step {} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz", number(step)) });
+        }
+        self.step_s = Some(step);
+        for (k, &t) in first.iter().enumerate() {
+            if k > 0 {
+                self.check_step(k as u64, first[k - 1], t, step)?;
+            }
+            self.accumulate(k as u64, t, step);
+        }
+        Ok(())
+    }
+
+    fn check_step(&self, index: u64, previous_s: f64, time_s: f64, nominal: f64) -> Result<(), TimestampIssue> {
+        let step = time_s - previous_s;
+        let factor = self.max_gap_factor;
+        let issue = |kind: &str, bound: String| TimestampIssue {
+            jitter: false,
+            index,
+            reason: format!(
+                "{kind}: time step {} s (from {} s to {} s) is {:.3}x the nominal step {} s; {bound} (max_gap_factor)",
+                number(step),
+                number(previous_s),
+                number(time_s),
+                step / nominal,
+                number(nominal)
+            ),
+        };
+        if step > factor * nominal {
+            return Err(issue("gap (a missing sample?)", format!("steps up to {factor}x are tolerated")));
+        }
+        if step < nominal / factor {
+            return Err(issue("irregular step", format!("steps down to 1/{factor} = {:.3}x are tolerated", 1.0 / factor)));
+        }
+        Ok(())
+    }
+
+    /// Add `(k, y_k)`, `y_k = t_k - t_0 - k step`, to the co-moments and the hulls.
+    fn accumulate(&mut self, index: u64, time_s: f64, step: f64) {
+        let k = index as f64;
+        let y = (time_s - self.origin_s) - k * step;
+        let n = (index + 1) as f64;
+        let dk = k - self.mean_k;
+        let dy = y - self.mean_y;
+        self.mean_k += dk / n;
+        self.mean_y += dy / n;
+        self.c_kk += dk * (k - self.mean_k);
+        self.c_ky += dk * (y - self.mean_y);
+        self.c_yy += dy * (y - self.mean_y);
+        let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+        for (hull, sign) in [(&mut self.upper, 1.0), (&mut self.lower, -1.0)] {
+            while hull.len() >= 2 && sign * cross(hull[hull.len() - 2], hull[hull.len() - 1], (k, y)) >= 0.0 {
+                hull.pop();
+            }
+            hull.push((k, y));
+            if hull.len() > MAX_HULL_VERTICES {
+                let last = hull.len() - 1;
+                let mut i = 0;
+                hull.retain(|_| {
+                    i += 1;
+                    (i - 1) % 2 == 0 || i - 1 == last
+                });
+            }
+        }
+    }
+
+    /// The clock fit over everything pushed, or the issue: too few time stamps, or jitter
+    /// beyond the tolerance (named by the sample with the largest residual).
+    pub fn finish(mut self) -> Result<ClockFit, TimestampIssue> {
+        self.settle()?;
+        let step0 = self.step_s.unwrap_or(f64::NAN);
+        let n = self.count as f64;
+        let (step, rate, slope) = match self.stated_rate_hz {
+            Some(rate) => (step0, rate, 0.0),
+            None => {
+                let slope = if self.c_kk > 0.0 { self.c_ky / self.c_kk } else { 0.0 };
+                let fitted = step0 + slope;
+                let rss = (self.c_yy - slope * self.c_ky).max(0.0);
+                let slope_sigma = if self.count > 2 { (rss / (n - 2.0) / self.c_kk).sqrt() } else { 0.0 };
+                let tolerance = (2.0 * self.largest_abs_s * f64::EPSILON / fitted).max(3.0 * slope_sigma / fitted);
+                let step = snap_step(fitted, tolerance);
+                (step, 1.0 / step, step - step0)
+            }
+        };
+        // Residuals about the line of slope `slope` (in y) through the centroid.
+        let residual = |&(k, y): &(f64, f64)| y - self.mean_y - slope * (k - self.mean_k);
+        let rms = ((self.c_yy - 2.0 * slope * self.c_ky + slope * slope * self.c_kk).max(0.0) / n).sqrt();
+        let high = self.upper.iter().map(|p| (residual(p), p.0)).fold((f64::NEG_INFINITY, 0.0), |a, b| if b.0 > a.0 { b } else { a });
+        let low = self.lower.iter().map(|p| (residual(p), p.0)).fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
+        let (max, at) = if high.0 >= -low.0 { (high.0, high.1) } else { (-low.0, low.1) };
+        let fit = ClockFit { step_s: step, sample_rate_hz: rate, jitter_rms_s: rms, jitter_max_s: max.max(0.0), jitter_max_index: at as u64, samples: self.count, stated: self.stated_rate_hz.is_some() };
+        if fit.jitter_max_s > self.jitter_tolerance * step {
+            let what = if fit.stated { format!("the {} {} Hz", self.stated_as, number(rate)) } else { format!("the least-squares clock {} Hz", number(rate)) };
+            return Err(TimestampIssue {
+                jitter: true,
+                index: fit.jitter_max_index,
+                reason: format!(
+                    "time stamps jitter by up to {:.3e} s (rms {:.3e} s) about {what}: {:.1} % of the step {} s, beyond the tolerated {} % (jitter_tolerance); \
+                     the samples cannot be one clock's (a drifting or irregular clock; a wrong rate)",
+                    fit.jitter_max_s,
+                    fit.jitter_rms_s,
+                    100.0 * fit.jitter_max_s / step,
+                    number(step),
+                    100.0 * self.jitter_tolerance
+                ),
+            });
+        }
+        Ok(fit)
+    }
+}
+
+impl fmt::Display for ClockFit {
+    /// `100 Hz (least-squares clock fit over 1163400 time stamps), jitter rms 2.9e-5 s, max 5.0e-5 s (0.50 % of the step)`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let how = if self.stated { "stated, checked against".to_string() } else { "least-squares clock fit over".to_string() };
+        write!(
+            f,
+            "{} Hz ({how} {} time stamps), jitter rms {:.2e} s, max {:.2e} s ({:.2} % of the step)",
+            number(self.sample_rate_hz),
+            self.samples,
+            self.jitter_rms_s,
+            self.jitter_max_s,
+            100.0 * self.jitter_max_s / self.step_s
+        )
+    }
+}
+
+/// A number for a message, in its shortest round-trip form, with an exponent when it is
+/// very large or small (`1e300`, not 301 digits).
+pub fn number(value: f64) -> String {
+    let magnitude = value.abs();
+    if magnitude != 0.0 && !(1e-5..1e16).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        value.to_string()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
 // CSV reading
 // ---------------------------------------------------------------------------------------
 
@@ -883,155 +1217,133 @@ struct RawRow {
     accel: [f64; 3],
 }
 
-/// Turns rows into samples: time checks, the nominal step, units, ranges, axes.
+/// Turns rows into samples: time order and steps (a [`TimestampCheck`]), units, ranges,
+/// axes. The samples' intervals are set at the end, from the clock fit over the whole file.
 struct SampleBuilder<'a> {
     origin: &'a str,
     options: &'a ReadOptions,
     form: CsvForm,
     gyro_unit: GyroUnit,
     accel_unit: AccelUnit,
-    pending: Vec<RawRow>,
-    nominal_dt_s: Option<f64>,
+    timestamps: TimestampCheck,
+    /// Lines of the first rows, whose step errors are found when the step settles.
+    lines: Vec<u64>,
+    /// Increments form: the first row, range-checked once its interval is known.
+    first_row: Option<RawRow>,
     previous_time_s: Option<f64>,
+    /// SI values in body axes: rates (rates form, times `dt` at the end) or increments.
     samples: Vec<ImuSample>,
 }
 
 impl SampleBuilder<'_> {
+    fn time_error(&self, issue: TimestampIssue, line: u64) -> RecordingError {
+        let line = self.lines.get(issue.index as usize).copied().unwrap_or(line);
+        RecordingError::TimeStep { origin: self.origin.to_string(), line, reason: issue.reason }
+    }
+
+    /// Before reporting an error found on a later line: the step errors of the rows
+    /// before it, which are found only when the step settles (first error in file order).
+    fn earlier_error(&mut self, later: RecordingError) -> RecordingError {
+        if self.timestamps.count() < 3 {
+            return later;
+        }
+        match self.timestamps.settle() {
+            Ok(()) => later,
+            Err(issue) => self.time_error(issue, 0),
+        }
+    }
+
     fn push(&mut self, row: RawRow) -> Result<(), RecordingError> {
         if let Some(previous_s) = self.previous_time_s {
             if row.time_s <= previous_s {
                 let reason = if row.time_s == previous_s { "repeats" } else { "goes backwards from" };
-                return Err(RecordingError::TimeOrder { origin: self.origin.to_string(), line: row.line, time_s: row.time_s, previous_s, reason });
+                let error = RecordingError::TimeOrder { origin: self.origin.to_string(), line: row.line, time_s: row.time_s, previous_s, reason };
+                return Err(self.earlier_error(error));
+            }
+        }
+        if self.lines.len() <= NOMINAL_DT_STEPS {
+            self.lines.push(row.line);
+        }
+        if let Err(issue) = self.timestamps.push(row.time_s) {
+            return Err(self.time_error(issue, row.line));
+        }
+        // The range of an increment is that of its mean rate: over the row's own step
+        // until the whole file's clock is known (the first row: the stated step or the
+        // second row's step).
+        let own_step_s = self.previous_time_s.map(|p| snap_step(row.time_s - p, 2.0 * row.time_s.abs() * f64::EPSILON / (row.time_s - p))).or(self.options.sample_rate_hz.map(|r| 1.0 / r));
+        match (self.form, own_step_s) {
+            (CsvForm::Rates, _) => self.check_range(&row, 1.0)?,
+            (CsvForm::Increments, None) => self.first_row = Some(row),
+            (CsvForm::Increments, Some(step)) => {
+                if let Some(first) = self.first_row.take() {
+                    self.check_range(&first, step)?;
+                }
+                self.check_range(&row, step)?;
             }
         }
         self.previous_time_s = Some(row.time_s);
-        if self.nominal_dt_s.is_some() {
-            return self.emit(row);
-        }
-        self.pending.push(row);
-        if self.pending.len() > NOMINAL_DT_STEPS {
-            self.flush_pending()?;
-        }
+        let gyro = row.gyro.map(|v| v * self.gyro_unit.to_si());
+        let accel = row.accel.map(|v| v * self.accel_unit.to_si());
+        let seq = self.samples.len() as u64;
+        self.samples.push(ImuSample { seq, time_s: row.time_s, dt_s: f64::NAN, dtheta_rad: self.options.axes.apply(gyro), dvel_m_per_s: self.options.axes.apply(accel) });
         Ok(())
     }
 
-    /// Fix the nominal step from the pending rows, then emit them.
-    fn flush_pending(&mut self) -> Result<(), RecordingError> {
-        let steps: Vec<f64> = self.pending.windows(2).map(|w| w[1].time_s - w[0].time_s).collect();
-        let nominal = match self.options.sample_rate_hz {
-            Some(rate) => {
-                let nominal = 1.0 / rate;
-                if let Some(median) = median(&steps) {
-                    let tolerance = self.options.jitter_tolerance.max(RATE_SNAP_TOLERANCE);
-                    if (median - nominal).abs() > tolerance * nominal {
-                        return Err(RecordingError::TimeStep {
-                            origin: self.origin.to_string(),
-                            line: self.pending[0].line,
-                            reason: format!("the sample rate is given as {rate} Hz (step {nominal} s) but the median of the first {} time steps is {median} s", steps.len()),
-                        });
-                    }
-                }
-                nominal
-            }
-            None => match median(&steps) {
-                Some(median) => {
-                    // The steps are differences of timestamps, each rounded to its ulp.
-                    let largest_time_s = self.pending.iter().map(|r| r.time_s.abs()).fold(0.0, f64::max);
-                    snap_step(median, 2.0 * largest_time_s * f64::EPSILON / median)
-                }
-                None => {
-                    return Err(RecordingError::TooShort {
-                        origin: self.origin.to_string(),
-                        rows: self.pending.len(),
-                        reason: "the sample interval cannot be inferred from one row; give the sample rate".into(),
-                    })
-                }
-            },
-        };
-        // The rate the metadata will carry; a writer accepts at most MAX_SAMPLE_RATE_HZ.
-        let rate = self.options.sample_rate_hz.unwrap_or(1.0 / nominal);
-        if !(nominal.is_finite() && nominal > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
-            return Err(RecordingError::TimeStep {
-                origin: self.origin.to_string(),
-                line: self.pending[0].line,
-                reason: format!("nominal time step {nominal} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz"),
-            });
-        }
-        self.nominal_dt_s = Some(nominal);
-        for row in std::mem::take(&mut self.pending) {
-            self.emit(row)?;
-        }
-        Ok(())
-    }
-
-    fn emit(&mut self, row: RawRow) -> Result<(), RecordingError> {
-        let nominal = self.nominal_dt_s.unwrap_or(f64::NAN);
-        let dt = match self.samples.last() {
-            None => nominal,
-            Some(previous) => {
-                let step = row.time_s - previous.time_s;
-                let factor = self.options.max_gap_factor;
-                let step_error = |kind: &str, bound: String| RecordingError::TimeStep {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    reason: format!(
-                        "{kind}: time step {step} s (from {} s to {} s) is {:.3}x the nominal step {nominal} s; {bound} (max_gap_factor)",
-                        previous.time_s,
-                        row.time_s,
-                        step / nominal
-                    ),
-                };
-                if step > factor * nominal {
-                    return Err(step_error("gap", format!("steps up to {factor}x are tolerated")));
-                }
-                if step < nominal / factor {
-                    return Err(step_error("irregular step", format!("steps down to 1/{factor} = {:.3}x are tolerated", 1.0 / factor)));
-                }
-                if (step - nominal).abs() <= self.options.jitter_tolerance * nominal {
-                    nominal
-                } else {
-                    step
-                }
-            }
-        };
-        let gyro_scale = self.gyro_unit.to_si();
-        let accel_scale = self.accel_unit.to_si();
-        let mut dtheta = [0.0; 3];
-        let mut dvel = [0.0; 3];
+    /// The limits on the mean rate and force of a row (`dt_s` turns increments into means;
+    /// 1 for the rates form).
+    fn check_range(&self, row: &RawRow, dt_s: f64) -> Result<(), RecordingError> {
+        let columns = self.form.columns();
         for axis in 0..3 {
-            let (angle, velocity) = match self.form {
-                CsvForm::Rates => (row.gyro[axis] * gyro_scale * dt, row.accel[axis] * accel_scale * dt),
-                CsvForm::Increments => (row.gyro[axis] * gyro_scale, row.accel[axis] * accel_scale),
+            let rate = row.gyro[axis] * self.gyro_unit.to_si() / dt_s;
+            let force = row.accel[axis] * self.accel_unit.to_si() / dt_s;
+            let error = |column: usize, value: f64, reason: String| RecordingError::OutOfRange {
+                origin: self.origin.to_string(),
+                line: row.line,
+                column: columns[column].to_string(),
+                value: number(value),
+                reason,
             };
-            // The limits apply to the mean rate and force of the stored increments, as
-            // [`Recording::validate`] checks them.
-            let (rate, force) = (angle / dt, velocity / dt);
-            let columns = self.form.columns();
             if rate.is_nan() || rate.abs() > MAX_RATE_RAD_PER_S {
-                return Err(RecordingError::OutOfRange {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    column: columns[1 + axis].to_string(),
-                    value: row.gyro[axis].to_string(),
-                    reason: format!("angular rate {rate} rad/s exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s (units {})", self.gyro_unit),
-                });
+                let reason = format!("angular rate {} rad/s exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s (units {})", number(rate), self.gyro_unit);
+                return Err(error(1 + axis, row.gyro[axis], reason));
             }
             if force.is_nan() || force.abs() > MAX_SPECIFIC_FORCE_M_PER_S2 {
-                return Err(RecordingError::OutOfRange {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    column: columns[4 + axis].to_string(),
-                    value: row.accel[axis].to_string(),
-                    reason: format!("specific force {force} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", self.accel_unit),
-                });
+                let reason = format!("specific force {} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", number(force), self.accel_unit);
+                return Err(error(4 + axis, row.accel[axis], reason));
             }
-            dtheta[axis] = angle;
-            dvel[axis] = velocity;
         }
-        let seq = self.samples.len() as u64;
-        self.samples.push(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(dtheta), dvel_m_per_s: self.options.axes.apply(dvel) });
         Ok(())
     }
+
+    /// The clock over the whole file; every sample's interval is its step.
+    fn finish(mut self) -> Result<(Vec<ImuSample>, ClockFit), RecordingError> {
+        let rows = self.samples.len();
+        if rows == 1 && self.options.sample_rate_hz.is_none() {
+            return Err(RecordingError::TooShort { origin: self.origin.to_string(), rows, reason: "the sample interval cannot be inferred from one row; give the sample rate".into() });
+        }
+        let fit = std::mem::replace(&mut self.timestamps, TimestampCheck::new(None, "", 2.0, 0.0)).finish();
+        let fit = match fit {
+            Ok(fit) => fit,
+            Err(issue) if !issue.jitter => return Err(self.time_error(issue, 0)),
+            Err(issue) => {
+                let time_s = self.samples.get(issue.index as usize).map_or(f64::NAN, |s| s.time_s);
+                return Err(RecordingError::Jitter { origin: self.origin.to_string(), index: issue.index, time_s, reason: issue.reason });
+            }
+        };
+        if let Some(first) = self.first_row.take() {
+            self.check_range(&first, fit.step_s)?;
+        }
+        let dt = fit.step_s;
+        for sample in &mut self.samples {
+            sample.dt_s = dt;
+            if self.form == CsvForm::Rates {
+                sample.dtheta_rad = sample.dtheta_rad.map(|v| v * dt);
+                sample.dvel_m_per_s = sample.dvel_m_per_s.map(|v| v * dt);
+            }
+        }
+        Ok((self.samples, fit))
+    }
+
 }
 
 /// Median of a slice (mean of the middle two for an even length); `None` if empty.
@@ -1070,10 +1382,11 @@ pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, Recordi
 pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
     options.validate()?;
     let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+    let mut site = CommentSite::default();
     let (header_line, header) = loop {
         match lines.next_line()? {
             None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
-            Some((_, text)) if is_skippable(text) => continue,
+            Some((line, text)) if is_skippable(text) => site.read(text, origin, line)?,
             Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
         }
     };
@@ -1095,31 +1408,74 @@ pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) 
         form,
         gyro_unit,
         accel_unit,
-        pending: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
-        nominal_dt_s: None,
+        timestamps: TimestampCheck::for_options(options, "given sample rate"),
+        lines: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+        first_row: None,
         previous_time_s: None,
         samples: Vec::new(),
     };
-    while let Some((line, text)) = lines.next_line()? {
-        if is_skippable(text) {
-            continue;
+    loop {
+        let row = match lines.next_line() {
+            Ok(None) => break,
+            Ok(Some((_, text))) if is_skippable(text) => continue,
+            Ok(Some((line, text))) => header.parse_row(text, origin, line),
+            Err(error) => Err(error),
+        };
+        match row {
+            Ok(row) => builder.push(row)?,
+            Err(error) => return Err(builder.earlier_error(error)),
         }
-        let row = header.parse_row(text, origin, line)?;
-        builder.push(row)?;
     }
-    if builder.pending.is_empty() && builder.samples.is_empty() {
+    if builder.samples.is_empty() {
         return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("no data rows after the header on line {header_line}") });
     }
-    if builder.nominal_dt_s.is_none() {
-        builder.flush_pending()?;
-    }
-    let nominal = builder.nominal_dt_s.unwrap_or(f64::NAN);
-    let sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
+    let (samples, clock) = builder.finish()?;
     let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
     Ok(Recording {
-        metadata: RecordingMetadata { sample_rate_hz, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source },
-        samples: builder.samples,
+        metadata: RecordingMetadata {
+            sample_rate_hz: clock.sample_rate_hz,
+            latitude_deg: options.latitude_deg.or(site.latitude_deg),
+            height_m: options.height_m.or(site.height_m),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source,
+        },
+        samples,
     })
+}
+
+/// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` comments before the
+/// header state (as [`write_csv`] writes them; `not given` is none).
+#[derive(Default)]
+struct CommentSite {
+    latitude_deg: Option<f64>,
+    height_m: Option<f64>,
+}
+
+impl CommentSite {
+    fn read(&mut self, text: &str, origin: &str, line: u64) -> Result<(), RecordingError> {
+        let Some(comment) = text.trim_start().strip_prefix('#') else { return Ok(()) };
+        let Some((key, value)) = comment.split_once(':') else { return Ok(()) };
+        let (slot, limit, unit) = match key.trim() {
+            "latitude_deg" => (&mut self.latitude_deg, MAX_LATITUDE_DEG, "deg"),
+            "height_m" => (&mut self.height_m, MAX_HEIGHT_M, "m"),
+            _ => return Ok(()),
+        };
+        let value = value.trim();
+        if value == "not given" {
+            return Ok(());
+        }
+        match value.parse::<f64>() {
+            Ok(v) if v.is_finite() && v.abs() <= limit => {
+                *slot = Some(v);
+                Ok(())
+            }
+            _ => Err(RecordingError::Header {
+                origin: origin.to_string(),
+                line,
+                reason: format!("comment `{}`: {} must be a number within +-{limit} {unit} (or `not given`)", quote(text.trim()), key.trim()),
+            }),
+        }
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1341,6 +1697,13 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
             return Err(header_error(format!("{name} is not finite")));
         }
     }
+    if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
+        return Err(header_error(format!("axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)", quote(&header.axes))));
+    }
+    let step_s = 1.0 / rate;
+    let mut timestamps = TimestampCheck::new(Some(rate), "header sample rate", DEFAULT_MAX_GAP_FACTOR, DEFAULT_JITTER_TOLERANCE);
+    // Offsets of the first samples, whose step errors are found when the step settles.
+    let mut first_offsets: Vec<u64> = Vec::with_capacity(NOMINAL_DT_STEPS + 1);
 
     let mut samples: Vec<ImuSample> = Vec::with_capacity(header.sample_count.min(1 << 20) as usize);
     let mut payload = vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES];
@@ -1382,11 +1745,18 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
                 dtheta_rad: [value(2), value(3), value(4)],
                 dvel_m_per_s: [value(5), value(6), value(7)],
             };
-            check_sample(&sample, previous_time_s).map_err(|reason| RecordingError::BinaryData {
-                origin: origin.to_string(),
-                offset: payload_offset + (i * SAMPLE_BYTES) as u64,
-                reason: format!("sample {}: {reason}", sample.seq),
-            })?;
+            let offset = payload_offset + (i * SAMPLE_BYTES) as u64;
+            let data_error = |offset: u64, index: u64, reason: String| RecordingError::BinaryData { origin: origin.to_string(), offset, reason: format!("sample {index}: {reason}") };
+            check_sample(&sample, previous_time_s).map_err(|reason| data_error(offset, sample.seq, reason))?;
+            // Every sample holds one interval of the header's clock.
+            if (sample.dt_s - step_s).abs() > DT_AGREEMENT_TOLERANCE * step_s {
+                let reason = format!("interval dt_s = {} s disagrees with the header sample rate {} Hz (step {} s)", number(sample.dt_s), number(rate), number(step_s));
+                return Err(data_error(offset, sample.seq, reason));
+            }
+            if first_offsets.len() <= NOMINAL_DT_STEPS {
+                first_offsets.push(offset);
+            }
+            timestamps.push(sample.time_s).map_err(|issue| data_error(first_offsets.get(issue.index as usize).copied().unwrap_or(offset), issue.index, issue.reason))?;
             previous_time_s = sample.time_s;
             samples.push(sample);
         }
@@ -1402,6 +1772,13 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
     let mut extra = [0u8; 1];
     if r.fill(&mut extra)? > 0 {
         return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
+    }
+    if let Err(issue) = timestamps.finish() {
+        let time_s = samples.get(issue.index as usize).map_or(f64::NAN, |s| s.time_s);
+        return Err(match issue.jitter {
+            true => RecordingError::Jitter { origin: origin.to_string(), index: issue.index, time_s, reason: issue.reason },
+            false => RecordingError::BinaryData { origin: origin.to_string(), offset: first_offsets.get(issue.index as usize).copied().unwrap_or(end), reason: format!("sample {}: {}", issue.index, issue.reason) },
+        });
     }
     Ok(Recording {
         metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source },
@@ -1439,11 +1816,14 @@ pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, R
             return Err(option_error("axes", &options.axes.to_string(), &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes")));
         }
         recording.map_axes(options.axes);
+    } else if let Ok(map) = recording.metadata.axes.parse::<AxisMap>() {
+        // The header names the axes the samples are in (the reader checked it parses).
+        recording.map_axes(map);
     }
     if let Some(rate) = options.sample_rate_hz {
         let stored = recording.metadata.sample_rate_hz;
-        if (rate - stored).abs() > options.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * stored {
-            return Err(option_error("sample_rate_hz", &rate.to_string(), &format!("{origin} is recorded at {stored} Hz")));
+        if (rate - stored).abs() > RATE_SNAP_TOLERANCE * stored {
+            return Err(option_error("sample_rate_hz", &number(rate), &format!("{origin} is recorded at {} Hz (its header, checked against its time stamps)", number(stored))));
         }
     }
     if options.latitude_deg.is_some() {
@@ -1453,6 +1833,22 @@ pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, R
         recording.metadata.height_m = options.height_m;
     }
     Ok(recording)
+}
+
+/// The clock of a recording's time stamps at its sample rate (the rate in use): the
+/// jitter (rms, max) about it, for a report. Errors as the readers' (a gap, jitter
+/// beyond `options.jitter_tolerance`).
+pub fn clock_of(recording: &Recording, options: &ReadOptions) -> Result<ClockFit, RecordingError> {
+    let origin = &recording.metadata.source;
+    let mut check = TimestampCheck::new(Some(recording.metadata.sample_rate_hz), "sample rate", options.max_gap_factor, options.jitter_tolerance);
+    let issue = |issue: TimestampIssue| {
+        let time_s = recording.samples.get(issue.index as usize).map_or(f64::NAN, |s| s.time_s);
+        RecordingError::Jitter { origin: origin.clone(), index: issue.index, time_s, reason: issue.reason }
+    };
+    for sample in &recording.samples {
+        check.push(sample.time_s).map_err(issue)?;
+    }
+    check.finish().map_err(issue)
 }
 
 // ---------------------------------------------------------------------------------------

@@ -10,7 +10,7 @@ use sinscal::config::Config;
 use sinscal::earth::EARTH_RATE_RAD_PER_S;
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
-    detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv,
+    clock_of, detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv,
     write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BLOCK_SAMPLES,
     MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
 };
@@ -183,24 +183,35 @@ fn gap_larger_than_tolerated_is_rejected_and_the_tolerance_is_an_option() {
     // A gap inside the first rows is found too: the median is robust to it.
     let (_, message) = expect_err(read(&format!("{INCREMENTS}\n0.01,0,0,0,0,0,0\n0.02,0,0,0,0,0,0\n0.05,0,0,0,0,0,0\n0.06,0,0,0,0,0,0\n0.07,0,0,0,0,0,0\n")));
     assert!(message.contains("line 4") && message.contains("gap"), "{message}");
-    // Tolerated with a larger factor; that row's interval is then the real step.
-    let recording = read_with(&text, &ReadOptions { max_gap_factor: 2.5, ..ReadOptions::default() }).unwrap();
-    let last = recording.samples.last().unwrap();
-    assert!((last.dt_s - 0.02).abs() < 1e-12, "{}", last.dt_s);
+    // A larger factor lets the step pass, but every interval is the one nominal step, so
+    // the late time stamp is then off the clock: refused as jitter, naming the sample.
+    let (error, message) = expect_err(read_with(&text, &ReadOptions { max_gap_factor: 2.5, ..ReadOptions::default() }));
+    assert!(matches!(error, RecordingError::Jitter { index: 200, .. }), "{error:?}");
+    assert!(message.contains("sample 200 (time 2.02 s)") && message.contains("jitter_tolerance"), "{message}");
     // A step far below nominal is an irregularity of the same kind.
     let (_, message) = expect_err(read(&format!("{INCREMENTS}\n{}2.003,0,0,0,0,0,0.098\n", rows(200))));
     assert!(message.contains("line 202") && message.contains("irregular step"), "{message}");
 }
 
 #[test]
-fn small_jitter_is_taken_as_the_nominal_step() {
-    let text = format!("{INCREMENTS}\n{}0.10005,0,0,0,0,0,0.098\n0.11,0,0,0,0,0,0.098\n0.1212,0,0,0,0,0,0.098\n", rows(9));
+fn every_interval_is_the_clock_step_and_jitter_beyond_the_tolerance_is_refused() {
+    // +-0.5 % jitter: every interval is the one fitted step (the first row's too), not the
+    // difference of two time stamps (0.0095 s to 0.01005 s here).
+    let text = format!("{INCREMENTS}\n{}0.10005,0,0,0,0,0,0.098\n0.11,0,0,0,0,0,0.098\n0.11995,0,0,0,0,0,0.098\n0.13,0,0,0,0,0,0.098\n", rows(9));
     let recording = read(&text).unwrap();
-    let dts: Vec<f64> = recording.samples.iter().map(|s| s.dt_s).collect();
-    assert!(dts[..11].iter().all(|&dt| dt == 0.01), "0.5 % jitter within the default 1 %: {dts:?}");
-    assert!((dts[11] - 0.0112).abs() < 1e-12, "12 % off nominal: the real step, {}", dts[11]);
-    let exact = read_with(&text, &ReadOptions { jitter_tolerance: 0.0, ..ReadOptions::default() }).unwrap();
-    assert!((exact.samples[9].dt_s - 0.01005).abs() < 1e-12, "tolerance 0: every step as it is");
+    let step = recording.samples[0].dt_s;
+    assert!(recording.samples.iter().all(|s| s.dt_s == step) && (step - 0.01).abs() < 1e-6, "{:?}", recording.samples.iter().map(|s| s.dt_s).collect::<Vec<_>>());
+    assert_eq!(recording.metadata.sample_rate_hz, 1.0 / step);
+    let clock = clock_of(&recording, &ReadOptions::default()).unwrap();
+    assert!((clock.jitter_max_s - 5e-5).abs() < 2e-5 && clock.jitter_rms_s < clock.jitter_max_s, "{clock}");
+    // One time stamp 1.5 ms (15 % of the step) off the clock: refused, naming it.
+    let text = format!("{INCREMENTS}\n{}0.1015,0,0,0,0,0,0.098\n0.11,0,0,0,0,0,0.098\n0.12,0,0,0,0,0,0.098\n", rows(9));
+    let (error, message) = expect_err(read(&text));
+    assert!(matches!(error, RecordingError::Jitter { index: 9, .. }), "{error:?}");
+    assert!(message.contains("sample 9 (time 0.1015 s)") && message.contains("beyond the tolerated 10 %"), "{message}");
+    // A looser tolerance accepts it, with the fitted step in every interval.
+    let loose = read_with(&text, &ReadOptions { jitter_tolerance: 0.2, ..ReadOptions::default() }).unwrap();
+    assert!(loose.samples.iter().all(|s| s.dt_s == loose.samples[0].dt_s && (s.dt_s - 0.01).abs() < 1e-4));
 }
 
 #[test]
