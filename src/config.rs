@@ -37,6 +37,13 @@ pub const FILTER_ARW_FLOOR_DEG_PER_SQRT_H: f64 = 1e-4;
 pub const FILTER_VRW_FLOOR_UG_PER_SQRT_HZ: f64 = 1.0;
 /// Largest latitude accepted: the ENU equations divide by cos L.
 pub const MAX_LATITUDE_DEG: f64 = 89.0;
+/// Shortest swing period accepted, s: a swing base (a ship, a motion table) moves at a
+/// few tenths of a hertz; 2 Hz is already beyond any, and faster is vibration, which the
+/// small-angle swing model is not.
+pub const MIN_SWING_PERIOD_S: f64 = 0.5;
+/// Fewest samples per swing period: below it the coning and sculling corrections, which
+/// assume the motion is smooth over a sample, no longer hold.
+pub const MIN_SAMPLES_PER_SWING_PERIOD: f64 = 20.0;
 /// Largest |height| accepted, m.
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
 
@@ -350,12 +357,21 @@ impl Config {
         for (name, oscillation) in [("heading", self.swing.heading), ("pitch", self.swing.pitch), ("roll", self.swing.roll)] {
             if let Some(o) = oscillation {
                 c.check(&format!("swing.{name}.amplitude_deg"), o.amplitude_deg, o.amplitude_deg.abs() <= 30.0, "must be within +-30 deg")?;
-                c.positive(&format!("swing.{name}.period_s"), o.period_s)?;
+                let shortest = MIN_SWING_PERIOD_S.max(MIN_SAMPLES_PER_SWING_PERIOD / self.sample_rate_hz);
+                c.check(
+                    &format!("swing.{name}.period_s"),
+                    o.period_s,
+                    o.period_s >= shortest,
+                    &format!("must be at least {shortest} s (a swing base moves at most at {} Hz, and a period needs {MIN_SAMPLES_PER_SWING_PERIOD} samples)", 1.0 / MIN_SWING_PERIOD_S),
+                )?;
                 c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
             }
         }
         if let Some((name, unit, value)) = self.errors.out_of_bounds() {
             c.check(&format!("errors ({name}, {unit})"), value, false, "must be a finite number below 1e5 in magnitude")?;
+        }
+        if let Some((name, unit, value, limit)) = self.errors.beyond_model_limits() {
+            c.check(&format!("errors ({name}, {unit})"), value, false, &format!("must be within +-{limit} {unit}: beyond it the linear error model does not hold (see errors::model_limit)"))?;
         }
         let n = &self.noise;
         let noise_fields = [

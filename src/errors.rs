@@ -102,7 +102,19 @@ impl SensorErrors {
     /// rows are solved in order, each a quadratic `Da_i f_i^2 + (1 + Ka_i) f_i = r_i`
     /// taken by its root near `r_i / (1 + Ka_i)` in the cancellation-free form
     /// `f_i = 2 r_i / (b + sqrt(b^2 + 4 Da_i r_i))`.
+    /// Where the quadratic has no real root (`b^2 + 4 Da_i r_i < 0`, far beyond any real
+    /// sensor's range for the Da a calibration finds) the discriminant is clamped to 0, the
+    /// nearest real answer; [`Self::try_compensate_specific_force`] refuses instead.
     pub fn compensate_specific_force(&self, f_measured: &Vector3<f64>) -> Vector3<f64> {
+        self.solve_specific_force(f_measured, false).unwrap_or_else(|_| Vector3::zeros())
+    }
+
+    /// [`Self::compensate_specific_force`], or the axis whose quadratic has no real root.
+    pub fn try_compensate_specific_force(&self, f_measured: &Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot> {
+        self.solve_specific_force(f_measured, true)
+    }
+
+    fn solve_specific_force(&self, f_measured: &Vector3<f64>, strict: bool) -> Result<Vector3<f64>, NoRealRoot> {
         debug_assert!(PINNED_ACCEL_MATRIX_ENTRIES.iter().all(|&e| self.accel_matrix[(e / 3, e % 3)] == 0.0));
         let mut f = Vector3::zeros();
         for i in 0..3 {
@@ -112,10 +124,13 @@ impl SensorErrors {
             }
             let b = 1.0 + self.accel_matrix[(i, i)];
             let a = self.accel_quadratic_s2_per_m[i];
-            let discriminant = (b * b + 4.0 * a * rhs).max(0.0);
-            f[i] = 2.0 * rhs / (b + discriminant.sqrt());
+            let discriminant = b * b + 4.0 * a * rhs;
+            if strict && !(discriminant >= 0.0) {
+                return Err(NoRealRoot { axis: i, measured_m_per_s2: f_measured[i], discriminant });
+            }
+            f[i] = 2.0 * rhs / (b + discriminant.max(0.0).sqrt());
         }
-        f
+        Ok(f)
     }
 
     /// The 27 filter states of this parameter set, in the SPEC section 5 order:
@@ -264,9 +279,35 @@ pub struct ParameterSet {
     pub accel_quadratic_micro_s2_per_m: [f64; 3],
 }
 
+/// An accelerometer reading the error model cannot have produced: its quadratic
+/// `Da_i f^2 + (1 + Ka_i) f = r_i` has no real root.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("accelerometer {}: measured {measured_m_per_s2} m/s^2: the quadratic Da f^2 + (1 + Ka) f = r has no real root (discriminant {discriminant:e} < 0)", ["x", "y", "z"][*axis])]
+pub struct NoRealRoot {
+    pub axis: usize,
+    pub measured_m_per_s2: f64,
+    pub discriminant: f64,
+}
+
 /// Largest magnitude of a parameter in its report unit (ppm, arcsec, deg/h, ug,
 /// 1e-6 s^2/m): it keeps `I + dKg` and `I + dKa` diagonally dominant, so invertible.
 pub const MAX_PARAMETER_MAGNITUDE: f64 = 1e5;
+
+/// The largest magnitude of a preset error the model describes, per report unit: 100 deg/h
+/// of gyro bias, 1 % of scale factor, 1 deg of misalignment, 10 mg of accelerometer bias,
+/// and a quadratic of 1e-3 s^2/m (10 mg at 1 g). The filter's model is linear in the
+/// errors (SPEC section 5 drops their products); at these sizes a product is about 1e-4,
+/// the accuracy the calibration aims at, and beyond them the estimates would not mean
+/// what they say (a 99999 ppm scale factor is a different sensor, not an error).
+pub fn model_limit(unit: &str) -> f64 {
+    match unit {
+        "deg/h" => 100.0,
+        "ppm" => 1e4,
+        "arcsec" => 3600.0,
+        "ug" => 1e4,
+        _ => 1e3,
+    }
+}
 
 /// Names of the 24 parameters in report order, with their units.
 pub const PARAMETER_NAMES: [(&str, &str); 24] = [
@@ -302,6 +343,16 @@ impl ParameterSet {
             .zip(PARAMETER_NAMES)
             .find(|(value, _)| !(value.is_finite() && value.abs() < MAX_PARAMETER_MAGNITUDE))
             .map(|(value, (name, unit))| (name, unit, value))
+    }
+
+    /// The first parameter beyond what the error model can describe
+    /// ([`model_limit`] for its unit), with its name, unit, value and the limit.
+    pub fn beyond_model_limits(&self) -> Option<(&'static str, &'static str, f64, f64)> {
+        self.to_array()
+            .into_iter()
+            .zip(PARAMETER_NAMES)
+            .map(|(value, (name, unit))| (name, unit, value, model_limit(unit)))
+            .find(|&(_, _, value, limit)| !(value.is_finite() && value.abs() <= limit))
     }
 
     /// The 24 values in [`PARAMETER_NAMES`] order.

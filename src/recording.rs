@@ -92,6 +92,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::config::MAX_LATITUDE_DEG;
+use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::messages::ImuSample;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
 
@@ -1064,14 +1065,12 @@ impl TimestampCheck {
 }
 
 impl fmt::Display for ClockFit {
-    /// `100 Hz (least-squares clock fit over 1163400 time stamps), jitter rms 2.9e-5 s, max 5.0e-5 s (0.50 % of the step)`.
+    /// `100 Hz, time stamps jitter rms 2.89e-5 s, max 5.00e-5 s (0.50 % of the step)`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let how = if self.stated { "stated, checked against".to_string() } else { "least-squares clock fit over".to_string() };
         write!(
             f,
-            "{} Hz ({how} {} time stamps), jitter rms {:.2e} s, max {:.2e} s ({:.2} % of the step)",
+            "{} Hz, time stamps jitter rms {:.2e} s, max {:.2e} s ({:.2} % of the step)",
             number(self.sample_rate_hz),
-            self.samples,
             self.jitter_rms_s,
             self.jitter_max_s,
             100.0 * self.jitter_max_s / self.step_s
@@ -1217,6 +1216,9 @@ struct RawRow {
     accel: [f64; 3],
 }
 
+/// Fewest steps whose median may judge the steps before a later error.
+const MIN_SETTLE_STEPS: usize = 5;
+
 /// Turns rows into samples: time order and steps (a [`TimestampCheck`]), units, ranges,
 /// axes. The samples' intervals are set at the end, from the clock fit over the whole file.
 struct SampleBuilder<'a> {
@@ -1242,9 +1244,10 @@ impl SampleBuilder<'_> {
     }
 
     /// Before reporting an error found on a later line: the step errors of the rows
-    /// before it, which are found only when the step settles (first error in file order).
+    /// before it, which are found only when the step settles (first error in file order),
+    /// once there are [`MIN_SETTLE_STEPS`] steps for a median robust to two bad ones.
     fn earlier_error(&mut self, later: RecordingError) -> RecordingError {
-        if self.timestamps.count() < 3 {
+        if self.timestamps.count() <= MIN_SETTLE_STEPS as u64 {
             return later;
         }
         match self.timestamps.settle() {
@@ -1980,6 +1983,118 @@ pub fn detect_alignment_window(samples: &[ImuSample]) -> Result<f64, RecordingEr
         )));
     }
     Ok(length)
+}
+
+/// How far the mean `|f|` of the still stretch may be from the site's gravity, relative:
+/// a real accelerometer's bias (up to 10 mg) and scale factor error (up to 1 %) stay
+/// within 2 %, while a unit error is a factor of 9.8 (g against m/s^2) or more.
+pub const GRAVITY_TOLERANCE: f64 = 0.02;
+/// Added to [`GRAVITY_TOLERANCE`] when the site is unknown: normal gravity over +-89 deg
+/// and +-20 km spans 9.72 to 9.90 m/s^2, within 1 % of the standard 9.80665 m/s^2.
+pub const UNKNOWN_SITE_GRAVITY_SPREAD: f64 = 0.01;
+/// The still stretch's mean rate `|w|` must lie within this factor of the Earth rate: a
+/// gyro bias up to about 400 deg/h (27x the Earth rate) fits, and so does a swing base,
+/// whose bounded angle and coning leave a rate in the mean (the paper's swing: 7.6x over
+/// its 600 s window, 17.7x over the first 60 s), while on a still base deg/s read as rad/s
+/// is a factor of 57 more, and rad/s read as deg/s 57 less.
+pub const EARTH_RATE_FACTOR: f64 = 30.0;
+
+/// What the still stretch at the start of a recording measures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StillLevels {
+    /// The stretch's length, s, and samples.
+    pub window_s: f64,
+    pub samples: usize,
+    /// Mean over the samples of `|dvel| / dt`, m/s^2 (invariant to a swinging base's tilt).
+    pub specific_force_m_per_s2: f64,
+    /// `|sum dtheta| / sum dt`, rad/s (a vector mean: noise and quantization average out).
+    pub rate_rad_per_s: f64,
+}
+
+/// The levels of the first `window_s` seconds of the samples.
+pub fn still_levels(samples: &[ImuSample], window_s: f64) -> Result<StillLevels, RecordingError> {
+    let first = samples.first().ok_or_else(|| data_error("units check: no samples".into()))?;
+    let end_s = first.time_s - first.dt_s + window_s;
+    let window: Vec<&ImuSample> = samples.iter().take_while(|s| s.time_s <= end_s + 1e-9 * end_s.abs().max(1.0)).collect();
+    if window.is_empty() {
+        return Err(data_error(format!("units check: no sample in the first {window_s} s")));
+    }
+    let span_s: f64 = window.iter().map(|s| s.dt_s).sum();
+    let force = window.iter().map(|s| norm(s.dvel_m_per_s) / s.dt_s).sum::<f64>() / window.len() as f64;
+    let angle = window.iter().fold([0.0; 3], |sum, s| std::array::from_fn(|i| sum[i] + s.dtheta_rad[i]));
+    Ok(StillLevels { window_s, samples: window.len(), specific_force_m_per_s2: force, rate_rad_per_s: norm(angle) / span_s })
+}
+
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// The unit the data are probably in: of the candidates (name, SI per unit), the one
+/// that brings `ratio` (the level read with `read_as_si` over the expected level) within
+/// `[1 / band, band]`, closest to 1; else the pulse weight that would, for pulse data.
+fn suggest_unit(candidates: &[(&str, f64)], read_as_si: f64, ratio: f64, band: f64, pulses: Option<(&str, f64)>) -> Option<String> {
+    let corrected = |si: f64| (ratio * si / read_as_si).ln().abs();
+    let best = candidates.iter().filter(|c| corrected(c.1) <= band.ln()).min_by(|a, b| corrected(a.1).total_cmp(&corrected(b.1)));
+    match (best, pulses) {
+        (Some(best), _) => Some(best.0.to_string()),
+        (None, Some((unit, per))) => Some(format!("pulses:{:.4} (the pulse weight, {unit}, that the data imply)", read_as_si / ratio / per)),
+        (None, None) => None,
+    }
+}
+
+/// Check the units of a recording against physics in its still stretch (the first
+/// `window_s` s): the mean `|f|` against gravity (`gravity_m_per_s2`, the site's; `None`
+/// if unknown: the standard gravity with [`UNKNOWN_SITE_GRAVITY_SPREAD`] more tolerance)
+/// within [`GRAVITY_TOLERANCE`], and the mean rate against the Earth rate within a factor
+/// [`EARTH_RATE_FACTOR`]. The units the data were read with (`None`: SI) let the error say
+/// which unit the data are probably in and which option fixes it.
+pub fn check_units(samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Option<f64>, gyro: Option<GyroUnit>, accel: Option<AccelUnit>) -> Result<StillLevels, RecordingError> {
+    let levels = still_levels(samples, window_s)?;
+    let (gravity, tolerance, site) = match gravity_m_per_s2 {
+        Some(g) => (g, GRAVITY_TOLERANCE, "the site's gravity"),
+        None => (STANDARD_GRAVITY_M_PER_S2, GRAVITY_TOLERANCE + UNKNOWN_SITE_GRAVITY_SPREAD, "standard gravity (site unknown)"),
+    };
+    let stretch = format!("in the still stretch (the first {window_s:.1} s, {} samples)", levels.samples);
+    let ratio = levels.specific_force_m_per_s2 / gravity;
+    if !((ratio - 1.0).abs() <= tolerance) {
+        let read_as = accel.map_or("SI (m/s2 or m/s)".to_string(), |u| u.to_string());
+        let candidates: &[(&str, f64)] = match accel.map(AccelUnit::form) {
+            Some(CsvForm::Increments) => &[("m/s", 1.0)],
+            Some(CsvForm::Rates) => &[("m/s2", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
+            None => &[("m/s2 (rates) or m/s (increments)", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
+        };
+        let pulses = matches!(accel, Some(AccelUnit::Pulses { .. })).then_some(("m/s per pulse", 1.0));
+        let hint = match suggest_unit(candidates, accel.map_or(1.0, AccelUnit::to_si), ratio, 1.0 + tolerance, pulses) {
+            Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --accel-units {}", unit.split(' ').next().unwrap_or(&unit)),
+            None => format!("check --accel-units (read as `{read_as}`) and the data"),
+        };
+        return Err(data_error(format!(
+            "units check: the mean specific force {stretch} is {} m/s^2, {}x {site} {gravity:.4} m/s^2 (a real accelerometer is within {} %): {hint}",
+            number(levels.specific_force_m_per_s2),
+            number((ratio * 1e4).round() / 1e4),
+            100.0 * tolerance
+        )));
+    }
+    let ratio = levels.rate_rad_per_s / EARTH_RATE_RAD_PER_S;
+    if !(ratio <= EARTH_RATE_FACTOR && ratio >= 1.0 / EARTH_RATE_FACTOR) {
+        let read_as = gyro.map_or("SI (rad/s or rad)".to_string(), |u| u.to_string());
+        let candidates: &[(&str, f64)] = match gyro.map(GyroUnit::form) {
+            Some(CsvForm::Increments) => &[("rad", 1.0), ("deg", DEG)],
+            Some(CsvForm::Rates) => &[("rad/s", 1.0), ("deg/s", DEG), ("deg/h", DEG_PER_H)],
+            None => &[("rad/s (rates) or rad (increments)", 1.0), ("deg/s (rates) or deg (increments)", DEG), ("deg/h", DEG_PER_H)],
+        };
+        let pulses = matches!(gyro, Some(GyroUnit::Pulses { .. })).then_some(("arcsec per pulse", ARCSEC));
+        let hint = match suggest_unit(candidates, gyro.map_or(1.0, GyroUnit::to_si), ratio, EARTH_RATE_FACTOR, pulses) {
+            Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --gyro-units {}", unit.split(' ').next().unwrap_or(&unit)),
+            None => format!("check --gyro-units (read as `{read_as}`) and the data"),
+        };
+        return Err(data_error(format!(
+            "units check: the mean angular rate {stretch} is {} rad/s, {}x the Earth rate {EARTH_RATE_RAD_PER_S} rad/s (a real gyro on a still or swinging base is within {EARTH_RATE_FACTOR}x): {hint}",
+            number(levels.rate_rad_per_s),
+            number((ratio * 1e4).round() / 1e4)
+        )));
+    }
+    Ok(levels)
 }
 
 /// White-noise densities estimated from a still stretch of the data.

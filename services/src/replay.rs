@@ -9,8 +9,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
-use sinscal::recording::{detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording};
-use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
+use sinscal::earth::{Earth, EARTH_RATE_RAD_PER_S};
+use sinscal::recording::{check_units, clock_of, detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording, RecordingError, MIN_STILL_S};
+use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
 use crate::process::{AlignmentArg, ConfigOverrides};
 
@@ -27,6 +28,10 @@ pub struct ReadArgs {
     /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
     #[arg(long)]
     pub accel_units: Option<String>,
+    /// The sample rate, Hz, for a user who knows it (default: a least-squares clock fit over
+    /// all the time stamps); the time stamps must follow it within the jitter tolerance.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
 }
 
 impl ReadArgs {
@@ -42,12 +47,15 @@ impl ReadArgs {
         if let Some(units) = &self.accel_units {
             options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
         }
+        options.sample_rate_hz = self.rate_hz;
+        options.validate().map_err(|e| anyhow::anyhow!("--rate-hz: {e}"))?;
         Ok(options)
     }
 
     /// The same as command-line arguments, for a child process.
     pub fn to_args(&self) -> Vec<String> {
-        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units)]
+        let rate = self.rate_hz.map(|r| r.to_string());
+        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--rate-hz", &rate)]
             .into_iter()
             .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
             .flatten()
@@ -80,12 +88,15 @@ pub struct ReplayRequest {
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
     pub passes: Option<u32>,
+    /// How the recording was read (units for the units check, the jitter tolerance).
+    pub read: ReadOptions,
 }
 
 /// Resolve site, alignment window and noise for `recording`.
 pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> Result<ResolvedReplay> {
     let origin = path.display();
-    let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", recording.samples.len(), recording.metadata.sample_rate_hz, recording.duration_s())];
+    let clock = clock_of(recording, &request.read).with_context(|| format!("{origin}: time stamps"))?;
+    let mut report = vec![format!("{origin}: {} samples at {}, {:.1} s", recording.samples.len(), clock, recording.duration_s())];
     for (flag, value, limit) in [("--latitude", request.latitude, MAX_LATITUDE_DEG), ("--height", request.height, MAX_HEIGHT_M)] {
         if let Some(value) = value {
             if !(value.is_finite() && value.abs() <= limit) {
@@ -97,17 +108,24 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
     let height = request.height.or(recording.metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };
     report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
+    let gravity = Earth::at(latitude * DEG, height).gravity_m_per_s2;
     let align_seconds = match request.align_seconds {
         Some(seconds) => {
+            check_align_seconds(seconds, recording.duration_s())?;
             report.push(format!("alignment window: {seconds} s (given)"));
             seconds
         }
         None => {
-            let seconds = detect_alignment_window(&recording.samples).with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
+            let seconds = still_window(path, recording, Some(gravity), &request.read)?.with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
             report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
             seconds
         }
     };
+    let levels = check_units(&recording.samples, align_seconds, Some(gravity), request.read.gyro_units, request.read.accel_units).with_context(|| units_context(path))?;
+    report.push(format!(
+        "units: still |f| {:.5} m/s^2 (gravity {gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
+        levels.specific_force_m_per_s2, levels.rate_rad_per_s
+    ));
     let (arw, vrw) = match (request.arw, request.vrw) {
         (Some(arw), Some(vrw)) => {
             report.push(format!("filter noise: ARW {arw} deg/sqrt(h), VRW {vrw} ug/sqrt(Hz) (given)"));
@@ -147,4 +165,35 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
         vrw: Some(vrw),
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report })
+}
+
+/// A given alignment window must lie within the data and be at least [`MIN_STILL_S`]: the
+/// inertial-frame alignment finds the heading from how gravity turns with the Earth in
+/// inertial space, and in 60 s it turns by only 0.25 deg.
+pub fn check_align_seconds(seconds: f64, duration_s: f64) -> Result<()> {
+    if !(seconds.is_finite() && seconds >= MIN_STILL_S) {
+        bail!("--align-seconds {seconds}: the still stretch must be at least {MIN_STILL_S} s (the alignment finds the heading from gravity turning with the Earth: 0.25 deg in 60 s)");
+    }
+    if seconds > duration_s {
+        bail!("--align-seconds {seconds}: beyond the data ({duration_s:.2} s)");
+    }
+    Ok(())
+}
+
+/// The still stretch found in the data (the alignment window), or why none was found. A
+/// unit error is the likeliest reason for finding none (deg/s read as rad/s is no still
+/// start), so then the units are checked over the first [`MIN_STILL_S`] and a unit error,
+/// if that is it, is the error; `gravity_m_per_s2` and `read` as [`check_units`]'s.
+pub fn still_window(path: &Path, recording: &Recording, gravity_m_per_s2: Option<f64>, read: &ReadOptions) -> Result<Result<f64, RecordingError>> {
+    let window = detect_alignment_window(&recording.samples);
+    if window.is_err() {
+        let first_s = MIN_STILL_S.min(recording.duration_s());
+        check_units(&recording.samples, first_s, gravity_m_per_s2, read.gyro_units, read.accel_units).with_context(|| units_context(path))?;
+    }
+    Ok(window)
+}
+
+/// The context of a failed units check.
+pub fn units_context(path: &Path) -> String {
+    format!("{}: the still stretch does not look like an IMU at rest in these units", path.display())
 }

@@ -7,7 +7,9 @@ use std::process::{Command, Output};
 
 use sinscal::config::Config;
 use sinscal::errors::ParameterSet;
+use sinscal::recording::{write_csv, CsvForm, Recording};
 use sinscal::report::CalibrationResult;
+use sinscal::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
@@ -90,15 +92,10 @@ fn a_recorded_live_run_replays_identically() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// Compensating a recording with its own preset errors gives back a perfect IMU's data.
-#[test]
-fn compensate_with_the_truth_recovers_the_perfect_imu() {
-    let dir = scratch("compensate");
-    let (raw, compensated, truth_json) = (dir.join("raw.bin"), dir.join("compensated.bin"), dir.join("truth.json"));
-    ok(sinscal(["simulate", "--config", "config/short.toml", "--out", s(&raw)]));
-    let config = Config::from_file(&workspace().join("config/short.toml")).unwrap();
-    let truth = CalibrationResult {
-        estimate: config.errors,
+/// A calibration result holding only `estimate`, for `sinscal compensate`.
+fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
+    CalibrationResult {
+        estimate,
         sigma: ParameterSet::default(),
         truth: None,
         passes: vec![],
@@ -108,7 +105,17 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
         transport: "none".into(),
         latency_ns: Default::default(),
         late_samples: None,
-    };
+    }
+}
+
+/// Compensating a recording with its own preset errors gives back a perfect IMU's data.
+#[test]
+fn compensate_with_the_truth_recovers_the_perfect_imu() {
+    let dir = scratch("compensate");
+    let (raw, compensated, truth_json) = (dir.join("raw.bin"), dir.join("compensated.bin"), dir.join("truth.json"));
+    ok(sinscal(["simulate", "--config", "config/short.toml", "--out", s(&raw)]));
+    let config = Config::from_file(&workspace().join("config/short.toml")).unwrap();
+    let truth = calibration_of(config.errors);
     std::fs::write(&truth_json, serde_json::to_string(&truth).unwrap()).unwrap();
     ok(sinscal(["compensate", "--calibration", s(&truth_json), s(&raw), s(&compensated)]));
     let recording = sinscal::recording::read_binary(&compensated).unwrap();
@@ -159,5 +166,113 @@ fn bad_command_lines_fail_clearly() {
     std::fs::write(&config, "scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = \"thirty\"\n").unwrap();
     fails_with(sinscal(["calibrate", "--config", s(&config), "--transport", "in-process"]), &["bad.toml", "latitude_deg"]);
     fails_with(sinscal(["calibrate", "--passes", "0", "--transport", "in-process"]), &["--passes"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A uniform value in [-1, 1) for sample `k` (a low-discrepancy sequence: deterministic).
+fn uniform(k: usize) -> f64 {
+    2.0 * ((k as f64 * 0.618_033_988_749_895 + 0.5).fract()) - 1.0
+}
+
+/// Write `recording` as CSV with +-`amplitude_s` uniform jitter on its time stamps.
+fn write_jittered(recording: &Recording, amplitude_s: f64, path: &Path) {
+    let mut jittered = recording.clone();
+    for (k, sample) in jittered.samples.iter_mut().enumerate() {
+        sample.time_s += amplitude_s * uniform(k);
+    }
+    write_csv(path, &jittered, CsvForm::Increments).unwrap();
+}
+
+/// `config/short.toml` simulated to `short.bin` in `dir`, and read back.
+fn simulate_short(dir: &Path) -> (PathBuf, Recording) {
+    let bin = dir.join("short.bin");
+    ok(sinscal(["simulate", "--config", "config/short.toml", "--out", s(&bin)]));
+    let recording = sinscal::recording::read_binary(&bin).unwrap();
+    (bin, recording)
+}
+
+fn worst_relative_error(path: &Path) -> f64 {
+    let truth = ParameterSet::paper_preset().to_array();
+    result(path).estimate.to_array().iter().zip(truth).map(|(e, t)| ((e - t) / t).abs()).fold(0.0, f64::max)
+}
+
+/// A logger's +-50 us jitter on the paper's swing recording: the step comes from the whole
+/// file and every interval is the nominal one, so it calibrates as the clean recording
+/// does (the median of the first 100 steps gave a 228 % error). The CSV's site comments
+/// stand in for --latitude / --height. Jitter beyond the tolerance is refused.
+#[test]
+fn jittered_time_stamps_calibrate_like_clean_ones() {
+    let dir = scratch("jitter");
+    let (bin, csv, out) = (dir.join("swing.bin"), dir.join("jittered.csv"), dir.join("jittered.json"));
+    ok(sinscal(["simulate", "--config", "config/swing.toml", "--out", s(&bin)]));
+    let recording = sinscal::recording::read_binary(&bin).unwrap();
+    write_jittered(&recording, 50e-6, &csv);
+    let output = ok(sinscal(["calibrate", "--replay", s(&csv), "--align-seconds", "600", "--transport", "in-process", "--json", s(&out)]));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("100 Hz, time stamps jitter rms 2.89e-5 s, max 5.00e-5 s"), "{stderr}");
+    assert!(stderr.contains("latitude 34 deg (from the recording)"), "{stderr}");
+    let worst = worst_relative_error(&out);
+    assert!(worst < 1e-4, "worst relative error {worst:e}");
+    // The given rate is the step; a wrong one is refused.
+    let (_, short) = simulate_short(&dir);
+    let short_csv = dir.join("short.csv");
+    write_jittered(&short, 50e-6, &short_csv);
+    ok(sinscal(["convert", s(&short_csv), s(&dir.join("given.bin")), "--rate-hz", "100"]));
+    fails_with(sinscal(["convert", s(&short_csv), s(&dir.join("given.bin")), "--rate-hz", "100.01"]), &["short.csv", "given sample rate 100.01 Hz"]);
+    write_jittered(&short, 1.5e-3, &short_csv);
+    fails_with(sinscal(["calibrate", "--replay", s(&short_csv), "--transport", "in-process"]), &["short.csv", "jitter by up to 1.500e-3 s", "beyond the tolerated 10 %"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Accelerometers in g or gyros in deg/s read as SI: the still stretch says which unit is
+/// wrong and which option fixes it, in `calibrate` and in `convert`.
+#[test]
+fn wrong_units_are_found_in_the_still_stretch() {
+    let dir = scratch("units");
+    let (_, recording) = simulate_short(&dir);
+    let (in_g, in_deg) = (dir.join("in_g.csv"), dir.join("in_deg.csv"));
+    let mut g = recording.clone();
+    g.samples.iter_mut().for_each(|s| s.dvel_m_per_s = s.dvel_m_per_s.map(|v| v / STANDARD_GRAVITY_M_PER_S2));
+    write_csv(&in_g, &g, CsvForm::Rates).unwrap();
+    let mut deg = recording.clone();
+    deg.samples.iter_mut().for_each(|s| s.dtheta_rad = s.dtheta_rad.map(|v| v / DEG));
+    write_csv(&in_deg, &deg, CsvForm::Rates).unwrap();
+    fails_with(sinscal(["calibrate", "--replay", s(&in_g), "--transport", "in-process"]), &["in_g.csv", "specific force", "--accel-units g"]);
+    fails_with(sinscal(["convert", s(&in_g), s(&dir.join("out.bin"))]), &["in_g.csv", "--accel-units g"]);
+    ok(sinscal(["convert", s(&in_g), s(&dir.join("out.bin")), "--accel-units", "g"]));
+    fails_with(sinscal(["calibrate", "--replay", s(&in_deg), "--transport", "in-process"]), &["in_deg.csv", "angular rate", "--gyro-units deg/s"]);
+    fails_with(sinscal(["convert", s(&in_deg), s(&dir.join("out.bin"))]), &["in_deg.csv", "--gyro-units deg/s"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Settings that make no physical sense are refused, naming the setting.
+#[test]
+fn nonsense_windows_presets_and_periods_are_refused() {
+    let dir = scratch("nonsense");
+    let (bin, _) = simulate_short(&dir);
+    fails_with(sinscal(["calibrate", "--replay", s(&bin), "--align-seconds", "99999", "--transport", "in-process"]), &["--align-seconds 99999", "beyond the data"]);
+    fails_with(sinscal(["calibrate", "--replay", s(&bin), "--align-seconds", "10", "--transport", "in-process"]), &["--align-seconds 10", "at least 60 s"]);
+    let text = std::fs::read_to_string(workspace().join("config/short.toml")).unwrap();
+    let config = dir.join("bad.toml");
+    std::fs::write(&config, text.replacen("period_s = 8.0", "period_s = 0.001", 1)).unwrap();
+    fails_with(sinscal(["calibrate", "--config", s(&config), "--transport", "in-process"]), &["bad.toml", "swing.pitch.period_s", "at least 0.5 s"]);
+    std::fs::write(&config, text.replacen("gyro_scale_ppm = [150.0,", "gyro_scale_ppm = [99999.0,", 1)).unwrap();
+    fails_with(sinscal(["calibrate", "--config", s(&config), "--transport", "in-process"]), &["bad.toml", "Kg_x", "10000 ppm"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A calibration whose accelerometer quadratic has no real root for a sample is refused,
+/// naming the sample, instead of clamping it.
+#[test]
+fn compensate_refuses_a_quadratic_without_a_real_root() {
+    let dir = scratch("noroot");
+    let (raw, out, calibration) = (dir.join("raw.bin"), dir.join("out.bin"), dir.join("bad.json"));
+    ok(sinscal(["simulate", "--config", "config/short.toml", "--out", s(&raw)]));
+    let mut estimate = ParameterSet::default();
+    // 4 Da f > (1 + Ka)^2 at f = 9.8 m/s^2 along z: Da = -0.05 s^2/m.
+    estimate.accel_quadratic_micro_s2_per_m[2] = -5e4;
+    std::fs::write(&calibration, serde_json::to_string(&calibration_of(estimate)).unwrap()).unwrap();
+    fails_with(sinscal(["compensate", "--calibration", s(&calibration), s(&raw), s(&out)]), &["raw.bin", "sample 0", "accelerometer z", "no real root"]);
+    assert!(!out.exists(), "nothing written");
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -157,6 +157,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 vrw: args.vrw,
                 alignment: args.alignment,
                 passes: args.passes,
+                read: args.read.options()?,
             };
             let resolved = replay::resolve(path, &recording, &request)?;
             for line in &resolved.report {
@@ -299,8 +300,26 @@ fn convert(args: ConvertArgs) -> Result<()> {
     options.latitude_deg = args.site.latitude;
     options.height_m = args.site.height;
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
+    check_units_of(&args.input, &recording, &options)?;
     write_recording(&args.output, &recording)?;
     eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
+    Ok(())
+}
+
+/// The units check of `calibrate --replay` on a recording being converted: in the still
+/// stretch found in the data, against the site's gravity when the recording or the options
+/// give the site, else against standard gravity with a tolerance covering every site.
+fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::recording::ReadOptions) -> Result<()> {
+    let m = &recording.metadata;
+    let gravity = m.latitude_deg.map(|latitude| sinscal::earth::Earth::at(latitude * sinscal::units::DEG, m.height_m.unwrap_or(0.0)).gravity_m_per_s2);
+    let window_s = match replay::still_window(path, recording, gravity, options)? {
+        Ok(window_s) => window_s,
+        Err(reason) => {
+            eprintln!("{}: units checked over the first seconds only: no still stretch before a rotation ({reason})", path.display());
+            return Ok(());
+        }
+    };
+    sinscal::recording::check_units(&recording.samples, window_s, gravity, options.gyro_units, options.accel_units).with_context(|| replay::units_context(path))?;
     Ok(())
 }
 
@@ -325,8 +344,15 @@ fn compensate(args: CompensateArgs) -> Result<()> {
     }
     let compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
     let mut recording = replay::load(&args.input, &args.read)?;
-    for sample in &mut recording.samples {
-        *sample = compensator.process(sample);
+    for (index, sample) in recording.samples.iter_mut().enumerate() {
+        *sample = compensator.process_checked(sample).map_err(|root| {
+            anyhow::anyhow!(
+                "{}: sample {index} (time {} s): {root}: the calibration's Da does not fit this recording's specific force ({})",
+                args.input.display(),
+                sinscal::recording::number(sample.time_s),
+                args.calibration.display()
+            )
+        })?;
     }
     recording.metadata.source = format!("{} compensated with {}", recording.metadata.source, args.calibration.display());
     write_recording(&args.output, &recording)?;
