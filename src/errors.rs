@@ -401,6 +401,18 @@ mod tests {
     }
 
     #[test]
+    fn a_quadratic_without_a_real_root_is_refused_when_asked() {
+        let mut errors = SensorErrors::zero();
+        errors.accel_quadratic_s2_per_m = Vector3::new(0.0, 0.0, -0.05);
+        let f = Vector3::new(0.0, 0.0, 9.8);
+        let root = errors.try_compensate_specific_force(&f).unwrap_err();
+        assert_eq!(root.axis, 2);
+        assert!(root.to_string().contains("accelerometer z") && root.discriminant < 0.0, "{root}");
+        assert!(errors.compensate_specific_force(&f).iter().all(|v| v.is_finite()), "the pipeline's clamp stays");
+        assert!(errors.try_compensate_specific_force(&Vector3::new(0.0, 0.0, 1.0)).is_ok());
+    }
+
+    #[test]
     fn compensate_inverts_corrupt_to_1e_15() {
         let errors = preset();
         let rates = [Vector3::new(0.17, -0.02, 3e-5), Vector3::new(-1e-5, 2e-5, 7e-5), Vector3::zeros()];

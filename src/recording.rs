@@ -1044,7 +1044,8 @@ impl TimestampCheck {
         let low = self.lower.iter().map(|p| (residual(p), p.0)).fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a });
         let (max, at) = if high.0 >= -low.0 { (high.0, high.1) } else { (-low.0, low.1) };
         let fit = ClockFit { step_s: step, sample_rate_hz: rate, jitter_rms_s: rms, jitter_max_s: max.max(0.0), jitter_max_index: at as u64, samples: self.count, stated: self.stated_rate_hz.is_some() };
-        if fit.jitter_max_s > self.jitter_tolerance * step {
+        // Rounding of the time stamps themselves is never jitter (a tolerance of 0 accepts clean data).
+        if fit.jitter_max_s > self.jitter_tolerance * step + 4.0 * self.largest_abs_s * f64::EPSILON {
             let what = if fit.stated { format!("the {} {} Hz", self.stated_as, number(rate)) } else { format!("the least-squares clock {} Hz", number(rate)) };
             return Err(TimestampIssue {
                 jitter: true,

@@ -19,7 +19,7 @@ fuzz_target!(|data: &[u8]| {
     }
     if selector & 4 != 0 {
         options.max_gap_factor = 3.0;
-        options.jitter_tolerance = 0.0;
+        options.jitter_tolerance = 0.4;
     }
     if selector & 8 != 0 {
         options.gyro_units = Some(GyroUnit::Pulses { arcsec_per_pulse: 0.466 });
