@@ -9,19 +9,20 @@
 //! increments (increments form) over `(t_{k-1}, t_k]`, exactly as
 //! [`ImuSample`](crate::messages::ImuSample) holds `(time_s - dt_s, time_s]`.
 //!
-//! The interval length `dt_s` of a row is the step from the previous row's timestamp,
-//! with two rules:
-//! - the **first row** has no previous row: its interval is the **nominal step**;
-//! - a step within `jitter_tolerance` (default 1 %) of the nominal step is taken as the
-//!   nominal step, so that timestamp rounding and logging jitter do not leak into the
-//!   increments (a hardware-clocked IMU integrates over its own clock's interval).
+//! Every row's interval `dt_s` is the **nominal step** of the recording's clock, never
+//! the difference of two (jittered) time stamps: a hardware-clocked IMU integrates over
+//! its own clock's interval, and logging jitter must not leak into the increments.
 //!
 //! The nominal step is `1 / sample_rate_hz` when [`ReadOptions::sample_rate_hz`] is
-//! given, else the median of the first [`NOMINAL_DT_STEPS`] time steps; if that median's
-//! rate `1 / median` lies within rounding (relative [`RATE_SNAP_TOLERANCE`], or the
-//! timestamps' resolution `2 |t| eps / median` if larger) of a whole number of
-//! [`RATE_SNAP_RESOLUTION_HZ`], the step is `1 / that rate` exactly (this only removes
-//! floating-point rounding of the timestamps: 100 Hz data give exactly `dt = 0.01`).
+//! given, else the slope of a least-squares line through **all** the time stamps
+//! ([`TimestampCheck`]); if its rate lies within rounding (relative
+//! [`RATE_SNAP_TOLERANCE`], the time stamps' resolution `2 |t| eps / step`, or 3 sigma of
+//! the fit, whichever is largest) of a whole number of [`RATE_SNAP_RESOLUTION_HZ`], the step
+//! is `1 / that rate` exactly (100 Hz data give exactly `dt = 0.01`). The time stamps
+//! must follow that clock: a step beyond `max_gap_factor` (1.5) x nominal is a missing
+//! sample, and a time stamp further than `jitter_tolerance` ([`DEFAULT_JITTER_TOLERANCE`],
+//! 10 % of the step) from the line is an error; the jitter (rms, max) is reported by
+//! [`clock_of`].
 //!
 //! # CSV
 //!
@@ -92,6 +93,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::config::MAX_LATITUDE_DEG;
+use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::messages::ImuSample;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
 
@@ -102,9 +104,12 @@ pub const MAX_SPECIFIC_FORCE_M_PER_S2: f64 = 1e3;
 /// Default largest time step, as a multiple of the nominal step, before a gap is an error
 /// (and the smallest is the nominal step divided by it).
 pub const DEFAULT_MAX_GAP_FACTOR: f64 = 1.5;
-/// Default fraction of the nominal step within which a step is taken as nominal.
-pub const DEFAULT_JITTER_TOLERANCE: f64 = 0.01;
-/// Number of leading time steps whose median gives the nominal step.
+/// Default largest jitter: a time stamp may lie at most this fraction of the step from the
+/// clock line fitted over the whole recording. 10 % (1 ms at 100 Hz) is 20x the +-50 us of
+/// a host-stamped logger, yet keeps every step within 0.8x..1.2x of nominal, well inside
+/// the 1.5x gap limit, so a missing sample can never pass for jitter.
+pub const DEFAULT_JITTER_TOLERANCE: f64 = 0.1;
+/// Number of leading time steps whose median gives the provisional step (gap checks).
 pub const NOMINAL_DT_STEPS: usize = 100;
 /// Grid a median-derived sample rate is snapped to when it is that close, Hz.
 pub const RATE_SNAP_RESOLUTION_HZ: f64 = 1e-3;
@@ -131,6 +136,9 @@ pub const MAX_HEADER_BYTES: u32 = 64 * 1024;
 pub const BINARY_GYRO_UNITS: &str = "rad";
 /// Accelerometer units of the samples in a binary recording.
 pub const BINARY_ACCEL_UNITS: &str = "m/s";
+/// How far a binary sample's stored interval may be from the header's step (relative):
+/// rounding only, as the writer stores the one nominal step in every sample.
+pub const DT_AGREEMENT_TOLERANCE: f64 = 1e-9;
 /// Bytes per stored sample: eight f64.
 const SAMPLE_BYTES: usize = 64;
 /// Byte offset of the binary header (after magic, version and header length).
@@ -186,7 +194,7 @@ pub enum RecordingError {
     NotFinite { origin: String, line: u64, column: String, value: String },
     #[error("{origin}: line {line}, column `{column}`: `{value}`: {reason}")]
     OutOfRange { origin: String, line: u64, column: String, value: String, reason: String },
-    #[error("{origin}: line {line}: time {time_s} s {reason} the previous row's {previous_s} s")]
+    #[error("{origin}: line {line}: time {} s {reason} the previous row's {} s", number(*time_s), number(*previous_s))]
     TimeOrder { origin: String, line: u64, time_s: f64, previous_s: f64, reason: &'static str },
     #[error("{origin}: line {line}: {reason}")]
     TimeStep { origin: String, line: u64, reason: String },
@@ -206,6 +214,8 @@ pub enum RecordingError {
     BinaryIo { origin: String, offset: u64, cause: io::Error },
     #[error("{option} `{value}`: {reason}")]
     Option { option: String, value: String, reason: String },
+    #[error("{origin}: sample {index} (time {} s): {reason}", number(*time_s))]
+    Jitter { origin: String, index: u64, time_s: f64, reason: String },
     #[error("{origin}: sample {index}: {reason}")]
     InvalidRecording { origin: String, index: usize, reason: String },
     #[error("{origin}: cannot write: {cause}")]
@@ -592,8 +602,8 @@ pub struct ReadOptions {
     pub gyro_units: Option<GyroUnit>,
     /// Accelerometer units; `None`: SI for the header's form (m/s^2 or m/s).
     pub accel_units: Option<AccelUnit>,
-    /// Nominal sample rate, Hz; `None`: from the median of the first time steps. When given,
-    /// the data must agree with it (within `jitter_tolerance`).
+    /// Nominal sample rate, Hz; `None`: from a clock fit over all the time stamps. When given,
+    /// the time stamps must follow it (within `jitter_tolerance` of the step).
     pub sample_rate_hz: Option<f64>,
     /// Site latitude, deg (for the metadata; takes precedence over a binary header's).
     pub latitude_deg: Option<f64>,
@@ -602,7 +612,8 @@ pub struct ReadOptions {
     /// A time step above `max_gap_factor` x the nominal step (or below nominal /
     /// `max_gap_factor`) is an error. Must be > 1.
     pub max_gap_factor: f64,
-    /// A step within this fraction of the nominal step is taken as the nominal step.
+    /// Largest distance of a time stamp from the fitted clock line, as a fraction of the
+    /// nominal step (and how far a stated rate may be from the median of the first steps).
     /// In `[0, max_gap_factor - 1)` and below 0.5.
     pub jitter_tolerance: f64,
 }
@@ -758,6 +769,336 @@ fn quote(value: &str) -> String {
 }
 
 // ---------------------------------------------------------------------------------------
+// Time stamps: one clock for the whole recording
+// ---------------------------------------------------------------------------------------
+
+/// A time stamp that breaks the rules of [`TimestampCheck`]: the sample's index (from 0)
+/// and the reason. Readers turn the index into a line or a byte offset.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimestampIssue {
+    pub index: u64,
+    pub reason: String,
+    /// True for jitter beyond the tolerance (found at the end, about the whole clock);
+    /// false for an error of one step (order, gap, rate), which names its sample's place.
+    pub jitter: bool,
+    /// The time stamp with the largest residual, s, for jitter (a streaming reader no longer
+    /// holds it); NaN otherwise.
+    pub time_s: f64,
+}
+
+/// The clock a recording's time stamps follow: `t_k = t_0 + k * step_s + r_k`, fitted by
+/// least squares over all of them (or with the stated step), and the jitter `r_k` left.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClockFit {
+    /// The nominal step, s: every sample's interval.
+    pub step_s: f64,
+    /// `1 / step_s`, or the stated rate exactly when one was stated.
+    pub sample_rate_hz: f64,
+    /// RMS of the residuals `r_k`, s.
+    pub jitter_rms_s: f64,
+    /// Largest `|r_k|`, s, and the sample it occurs at.
+    pub jitter_max_s: f64,
+    pub jitter_max_index: u64,
+    /// Time stamps fitted.
+    pub samples: u64,
+    /// True when the step is the stated one (`--rate-hz`, a binary header), not fitted.
+    pub stated: bool,
+}
+
+/// Largest number of vertices kept per convex hull in [`TimestampCheck`]: jittered time
+/// stamps have a few dozen; only a clock that curves (drifts) has more, and there halving
+/// the vertices moves the largest residual by less than the curve's own spacing.
+const MAX_HULL_VERTICES: usize = 1 << 12;
+
+/// Incremental check of a recording's time stamps, fed one at a time by any reader (CSV
+/// row by row, binary block by block): memory is bounded by
+/// [`NOMINAL_DT_STEPS`] time stamps and two convex hulls, not by the recording.
+///
+/// - Each time stamp must exceed the previous one ([`Self::push`] says by how much it does not).
+/// - A provisional step: the stated one (which must agree with the median of the first
+///   [`NOMINAL_DT_STEPS`] steps within `jitter_tolerance`), else that median (snapped to the
+///   [`RATE_SNAP_RESOLUTION_HZ`] grid within rounding). A step above `max_gap_factor` x
+///   it (a missing sample) or below 1 / `max_gap_factor` x it is an error.
+/// - At the end ([`Self::finish`]) the clock line: the least-squares fit over all time
+///   stamps `t_k = a + b k` (or the stated step as `b`, `a` fitted), computed on
+///   `y_k = t_k - t_0 - k b_0` with running co-moments (so nothing cancels), and the
+///   largest residual exactly, from the upper and lower convex hulls of the points `(k, y_k)`
+///   (the largest of `y - m k` over the points is at a hull vertex). A fitted step within
+///   rounding or 3 sigma of the fit of the grid is snapped to it. The largest `|r_k|` must be
+///   at most `jitter_tolerance` x the step ([`DEFAULT_JITTER_TOLERANCE`]).
+#[derive(Clone, Debug)]
+pub struct TimestampCheck {
+    stated_rate_hz: Option<f64>,
+    stated_as: &'static str,
+    max_gap_factor: f64,
+    jitter_tolerance: f64,
+    first: Vec<f64>,
+    step_s: Option<f64>,
+    count: u64,
+    previous_s: f64,
+    origin_s: f64,
+    largest_abs_s: f64,
+    mean_k: f64,
+    mean_y: f64,
+    c_kk: f64,
+    c_ky: f64,
+    c_yy: f64,
+    /// Hull vertices `(k, y_k, t_k)`.
+    upper: Vec<(f64, f64, f64)>,
+    lower: Vec<(f64, f64, f64)>,
+}
+
+impl TimestampCheck {
+    /// A check for time stamps of a stated rate (`None`: found from the data), named
+    /// `stated_as` in messages (for example "given sample rate", "header sample rate").
+    pub fn new(stated_rate_hz: Option<f64>, stated_as: &'static str, max_gap_factor: f64, jitter_tolerance: f64) -> Self {
+        TimestampCheck {
+            stated_rate_hz,
+            stated_as,
+            max_gap_factor,
+            jitter_tolerance,
+            first: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+            step_s: None,
+            count: 0,
+            previous_s: f64::NEG_INFINITY,
+            origin_s: 0.0,
+            largest_abs_s: 0.0,
+            mean_k: 0.0,
+            mean_y: 0.0,
+            c_kk: 0.0,
+            c_ky: 0.0,
+            c_yy: 0.0,
+            upper: Vec::new(),
+            lower: Vec::new(),
+        }
+    }
+
+    /// The check a reader's options ask for.
+    pub fn for_options(options: &ReadOptions, stated_as: &'static str) -> Self {
+        TimestampCheck::new(options.sample_rate_hz, stated_as, options.max_gap_factor, options.jitter_tolerance)
+    }
+
+    /// Time stamps pushed so far.
+    pub fn count(&self) -> u64 {
+        self.count
+    }
+
+    /// The provisional step (gap checks), once known.
+    pub fn provisional_step_s(&self) -> Option<f64> {
+        self.step_s
+    }
+
+    /// Add the next time stamp: it must exceed the previous one, and its step must lie
+    /// within the gap limits of the provisional step (checked when that settles).
+    pub fn push(&mut self, time_s: f64) -> Result<(), TimestampIssue> {
+        let index = self.count;
+        if !time_s.is_finite() {
+            return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index, reason: format!("time {} s is not finite", number(time_s)) });
+        }
+        if time_s <= self.previous_s {
+            let how = if time_s == self.previous_s { "repeats" } else { "goes backwards from" };
+            return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index, reason: format!("time {} s {how} the previous sample's {} s", number(time_s), number(self.previous_s)) });
+        }
+        if index == 0 {
+            self.origin_s = time_s;
+        }
+        self.count += 1;
+        let previous_s = std::mem::replace(&mut self.previous_s, time_s);
+        self.largest_abs_s = self.largest_abs_s.max(time_s.abs());
+        match self.step_s {
+            Some(step) => {
+                if index > 0 {
+                    self.check_step(index, previous_s, time_s, step)?;
+                }
+                self.accumulate(index, time_s, step);
+                Ok(())
+            }
+            None => {
+                self.first.push(time_s);
+                if self.first.len() > NOMINAL_DT_STEPS {
+                    self.settle()?;
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// Fix the provisional step from the time stamps pushed so far and check them; a
+    /// reader calls it before reporting a later error, so the first error in file order
+    /// is the one reported. Without a stated rate, one time stamp is too few.
+    pub fn settle(&mut self) -> Result<(), TimestampIssue> {
+        if self.step_s.is_some() {
+            return Ok(());
+        }
+        let first = std::mem::take(&mut self.first);
+        let steps: Vec<f64> = first.windows(2).map(|w| w[1] - w[0]).collect();
+        let median = median(&steps);
+        let step = match (self.stated_rate_hz, median) {
+            (Some(rate), median) => {
+                let step = 1.0 / rate;
+                if let Some(median) = median {
+                    if (median - step).abs() > self.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * step {
+                        return Err(TimestampIssue {
+                            time_s: f64::NAN,
+                            jitter: false,
+                            index: 0,
+                            reason: format!(
+                                "the {} is {} Hz (step {} s) but the median of the first {} time steps is {} s",
+                                self.stated_as,
+                                number(rate),
+                                number(step),
+                                steps.len(),
+                                number(median)
+                            ),
+                        });
+                    }
+                }
+                step
+            }
+            // The steps are differences of time stamps, each rounded to its ulp.
+            (None, Some(median)) => snap_step(median, 2.0 * self.largest_abs_s * f64::EPSILON / median),
+            (None, None) => return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index: 0, reason: "the sample interval cannot be inferred from one time stamp; give the sample rate".into() }),
+        };
+        if !(step.is_finite() && step > 0.0 && 1.0 / step <= MAX_SAMPLE_RATE_HZ) {
+            return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index: 0, reason: format!("nominal time step {} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz", number(step)) });
+        }
+        self.step_s = Some(step);
+        for (k, &t) in first.iter().enumerate() {
+            if k > 0 {
+                self.check_step(k as u64, first[k - 1], t, step)?;
+            }
+            self.accumulate(k as u64, t, step);
+        }
+        Ok(())
+    }
+
+    fn check_step(&self, index: u64, previous_s: f64, time_s: f64, nominal: f64) -> Result<(), TimestampIssue> {
+        let step = time_s - previous_s;
+        let factor = self.max_gap_factor;
+        let issue = |kind: &str, bound: String| TimestampIssue {
+            time_s: f64::NAN,
+            jitter: false,
+            index,
+            reason: format!(
+                "{kind}: time step {} s (from {} s to {} s) is {:.3}x the nominal step {} s; {bound} (max_gap_factor)",
+                number(step),
+                number(previous_s),
+                number(time_s),
+                step / nominal,
+                number(nominal)
+            ),
+        };
+        if step > factor * nominal {
+            return Err(issue("gap (a missing sample?)", format!("steps up to {factor}x are tolerated")));
+        }
+        if step < nominal / factor {
+            return Err(issue("irregular step", format!("steps down to 1/{factor} = {:.3}x are tolerated", 1.0 / factor)));
+        }
+        Ok(())
+    }
+
+    /// Add `(k, y_k)`, `y_k = t_k - t_0 - k step`, to the co-moments and the hulls.
+    fn accumulate(&mut self, index: u64, time_s: f64, step: f64) {
+        let k = index as f64;
+        let y = (time_s - self.origin_s) - k * step;
+        let n = (index + 1) as f64;
+        let dk = k - self.mean_k;
+        let dy = y - self.mean_y;
+        self.mean_k += dk / n;
+        self.mean_y += dy / n;
+        self.c_kk += dk * (k - self.mean_k);
+        self.c_ky += dk * (y - self.mean_y);
+        self.c_yy += dy * (y - self.mean_y);
+        let cross = |o: (f64, f64, f64), a: (f64, f64, f64), b: (f64, f64, f64)| (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0);
+        for (hull, sign) in [(&mut self.upper, 1.0), (&mut self.lower, -1.0)] {
+            while hull.len() >= 2 && sign * cross(hull[hull.len() - 2], hull[hull.len() - 1], (k, y, time_s)) >= 0.0 {
+                hull.pop();
+            }
+            hull.push((k, y, time_s));
+            if hull.len() > MAX_HULL_VERTICES {
+                let last = hull.len() - 1;
+                let mut i = 0;
+                hull.retain(|_| {
+                    i += 1;
+                    (i - 1) % 2 == 0 || i - 1 == last
+                });
+            }
+        }
+    }
+
+    /// The clock fit over everything pushed, or the issue: too few time stamps, or jitter
+    /// beyond the tolerance (named by the sample with the largest residual).
+    pub fn finish(mut self) -> Result<ClockFit, TimestampIssue> {
+        self.settle()?;
+        let step0 = self.step_s.unwrap_or(f64::NAN);
+        let n = self.count as f64;
+        let (step, rate, slope) = match self.stated_rate_hz {
+            Some(rate) => (step0, rate, 0.0),
+            None => {
+                let slope = if self.c_kk > 0.0 { self.c_ky / self.c_kk } else { 0.0 };
+                let fitted = step0 + slope;
+                let rss = (self.c_yy - slope * self.c_ky).max(0.0);
+                let slope_sigma = if self.count > 2 { (rss / (n - 2.0) / self.c_kk).sqrt() } else { 0.0 };
+                let tolerance = (2.0 * self.largest_abs_s * f64::EPSILON / fitted).max(3.0 * slope_sigma / fitted);
+                let step = snap_step(fitted, tolerance);
+                (step, 1.0 / step, step - step0)
+            }
+        };
+        // Residuals about the line of slope `slope` (in y) through the centroid.
+        let residual = |&(k, y, _): &(f64, f64, f64)| y - self.mean_y - slope * (k - self.mean_k);
+        let rms = ((self.c_yy - 2.0 * slope * self.c_ky + slope * slope * self.c_kk).max(0.0) / n).sqrt();
+        let high = self.upper.iter().map(|p| (residual(p), *p)).fold((f64::NEG_INFINITY, (0.0, 0.0, f64::NAN)), |a, b| if b.0 > a.0 { b } else { a });
+        let low = self.lower.iter().map(|p| (residual(p), *p)).fold((f64::INFINITY, (0.0, 0.0, f64::NAN)), |a, b| if b.0 < a.0 { b } else { a });
+        let (max, (at, _, at_time_s)) = if high.0 >= -low.0 { (high.0, high.1) } else { (-low.0, low.1) };
+        let fit = ClockFit { step_s: step, sample_rate_hz: rate, jitter_rms_s: rms, jitter_max_s: max.max(0.0), jitter_max_index: at as u64, samples: self.count, stated: self.stated_rate_hz.is_some() };
+        // Rounding of the time stamps themselves is never jitter (a tolerance of 0 accepts clean data).
+        if fit.jitter_max_s > self.jitter_tolerance * step + 4.0 * self.largest_abs_s * f64::EPSILON {
+            let what = if fit.stated { format!("the {} {} Hz", self.stated_as, number(rate)) } else { format!("the least-squares clock {} Hz", number(rate)) };
+            return Err(TimestampIssue {
+                jitter: true,
+                index: fit.jitter_max_index,
+                time_s: at_time_s,
+                reason: format!(
+                    "time stamps jitter by up to {:.3e} s (rms {:.3e} s) about {what}: {:.1} % of the step {} s, beyond the tolerated {} % (jitter_tolerance); \
+                     the samples cannot be one clock's (a drifting or irregular clock; a wrong rate)",
+                    fit.jitter_max_s,
+                    fit.jitter_rms_s,
+                    100.0 * fit.jitter_max_s / step,
+                    number(step),
+                    100.0 * self.jitter_tolerance
+                ),
+            });
+        }
+        Ok(fit)
+    }
+}
+
+impl fmt::Display for ClockFit {
+    /// `100 Hz, time stamps jitter rms 2.89e-5 s, max 5.00e-5 s (0.50 % of the step)`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} Hz, time stamps jitter rms {:.2e} s, max {:.2e} s ({:.2} % of the step)",
+            number(self.sample_rate_hz),
+            self.jitter_rms_s,
+            self.jitter_max_s,
+            100.0 * self.jitter_max_s / self.step_s
+        )
+    }
+}
+
+/// A number for a message, in its shortest round-trip form, with an exponent when it is
+/// very large or small (`1e300`, not 301 digits).
+pub fn number(value: f64) -> String {
+    let magnitude = value.abs();
+    if magnitude != 0.0 && !(1e-5..1e16).contains(&magnitude) {
+        format!("{value:e}")
+    } else {
+        value.to_string()
+    }
+}
+
+// ---------------------------------------------------------------------------------------
 // CSV reading
 // ---------------------------------------------------------------------------------------
 
@@ -884,160 +1225,160 @@ struct RawRow {
     accel: [f64; 3],
 }
 
-/// Turns rows into samples: time checks, the nominal step, units, ranges, axes. The samples
-/// wait in `ready` for the reader to take them, so memory does not grow with the file.
+/// Fewest steps whose median may judge the steps before a later error.
+const MIN_SETTLE_STEPS: usize = 5;
+
+/// Turns rows into samples: time order and steps (a [`TimestampCheck`]), units, ranges,
+/// axes. Every sample's interval is the step of the clock fitted over the whole file, so a
+/// first pass (`step_s` unknown) checks every row and fits the clock; a pass that knows the
+/// step (`step_s`) builds each sample as its row is read, so memory does not grow with the file.
 struct SampleBuilder {
     origin: String,
     options: ReadOptions,
     form: CsvForm,
     gyro_unit: GyroUnit,
     accel_unit: AccelUnit,
-    pending: Vec<RawRow>,
-    nominal_dt_s: Option<f64>,
+    timestamps: TimestampCheck,
+    /// Lines of the first rows, whose step errors are found when the step settles.
+    lines: Vec<u64>,
+    /// Increments form: the first row, range-checked once its interval is known.
+    first_row: Option<RawRow>,
     previous_time_s: Option<f64>,
-    ready: VecDeque<ImuSample>,
-    /// Time of the last sample emitted, and how many were.
-    last_emitted_s: Option<f64>,
+    /// The clock's step, s, once known (from an earlier pass over the same file).
+    step_s: Option<f64>,
+    /// Samples built so far.
     emitted: u64,
 }
 
 impl SampleBuilder {
-    fn push(&mut self, row: RawRow) -> Result<(), RecordingError> {
+    fn time_error(&self, issue: TimestampIssue, line: u64) -> RecordingError {
+        let line = self.lines.get(issue.index as usize).copied().unwrap_or(line);
+        RecordingError::TimeStep { origin: self.origin.to_string(), line, reason: issue.reason }
+    }
+
+    /// Before reporting an error found on a later line: the step errors of the rows
+    /// before it, which are found only when the step settles (first error in file order),
+    /// once there are [`MIN_SETTLE_STEPS`] steps for a median robust to two bad ones.
+    fn earlier_error(&mut self, later: RecordingError) -> RecordingError {
+        if self.timestamps.count() <= MIN_SETTLE_STEPS as u64 {
+            return later;
+        }
+        match self.timestamps.settle() {
+            Ok(()) => later,
+            Err(issue) => self.time_error(issue, 0),
+        }
+    }
+
+    /// The sample of a row, in SI and body axes. Its interval is the clock's step when
+    /// known; before that (the checking pass) NaN, the rates form's values then being the
+    /// means, which [`scale_to_clock`] turns into increments once the clock is fitted.
+    fn push(&mut self, row: RawRow) -> Result<ImuSample, RecordingError> {
         if let Some(previous_s) = self.previous_time_s {
             if row.time_s <= previous_s {
                 let reason = if row.time_s == previous_s { "repeats" } else { "goes backwards from" };
-                return Err(RecordingError::TimeOrder { origin: self.origin.to_string(), line: row.line, time_s: row.time_s, previous_s, reason });
+                let error = RecordingError::TimeOrder { origin: self.origin.to_string(), line: row.line, time_s: row.time_s, previous_s, reason };
+                return Err(self.earlier_error(error));
             }
+        }
+        // The steps and ranges were checked by the pass that fitted the clock.
+        if self.step_s.is_none() {
+            self.check_row(&row)?;
         }
         self.previous_time_s = Some(row.time_s);
-        if self.nominal_dt_s.is_some() {
-            return self.emit(row);
-        }
-        self.pending.push(row);
-        if self.pending.len() > NOMINAL_DT_STEPS {
-            self.flush_pending()?;
-        }
-        Ok(())
+        let (dt, per) = match (self.step_s, self.form) {
+            (Some(step), CsvForm::Rates) => (step, step),
+            (Some(step), CsvForm::Increments) => (step, 1.0),
+            (None, _) => (f64::NAN, 1.0),
+        };
+        let gyro = row.gyro.map(|v| v * self.gyro_unit.to_si() * per);
+        let accel = row.accel.map(|v| v * self.accel_unit.to_si() * per);
+        let seq = self.emitted;
+        self.emitted += 1;
+        Ok(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(gyro), dvel_m_per_s: self.options.axes.apply(accel) })
     }
 
-    /// Fix the nominal step from the pending rows, then emit them.
-    fn flush_pending(&mut self) -> Result<(), RecordingError> {
-        let steps: Vec<f64> = self.pending.windows(2).map(|w| w[1].time_s - w[0].time_s).collect();
-        let nominal = match self.options.sample_rate_hz {
-            Some(rate) => {
-                let nominal = 1.0 / rate;
-                if let Some(median) = median(&steps) {
-                    let tolerance = self.options.jitter_tolerance.max(RATE_SNAP_TOLERANCE);
-                    if (median - nominal).abs() > tolerance * nominal {
-                        return Err(RecordingError::TimeStep {
-                            origin: self.origin.to_string(),
-                            line: self.pending[0].line,
-                            reason: format!("the sample rate is given as {rate} Hz (step {nominal} s) but the median of the first {} time steps is {median} s", steps.len()),
-                        });
-                    }
-                }
-                nominal
+    /// The checking pass: the row's time stamp against the clock so far, and its ranges.
+    fn check_row(&mut self, row: &RawRow) -> Result<(), RecordingError> {
+        if self.lines.len() <= NOMINAL_DT_STEPS {
+            self.lines.push(row.line);
+        }
+        if let Err(issue) = self.timestamps.push(row.time_s) {
+            return Err(self.time_error(issue, row.line));
+        }
+        // The range of an increment is that of its mean rate: over the row's own step
+        // until the whole file's clock is known (the first row: the stated step or the
+        // second row's step).
+        let own_step_s = self.previous_time_s.map(|p| snap_step(row.time_s - p, 2.0 * row.time_s.abs() * f64::EPSILON / (row.time_s - p))).or(self.options.sample_rate_hz.map(|r| 1.0 / r));
+        match (self.form, own_step_s) {
+            (CsvForm::Rates, _) => self.check_range(row, 1.0),
+            (CsvForm::Increments, None) => {
+                self.first_row = Some(*row);
+                Ok(())
             }
-            None => match median(&steps) {
-                Some(median) => {
-                    // The steps are differences of timestamps, each rounded to its ulp.
-                    let largest_time_s = self.pending.iter().map(|r| r.time_s.abs()).fold(0.0, f64::max);
-                    snap_step(median, 2.0 * largest_time_s * f64::EPSILON / median)
+            (CsvForm::Increments, Some(step)) => {
+                if let Some(first) = self.first_row.take() {
+                    self.check_range(&first, step)?;
                 }
-                None => {
-                    return Err(RecordingError::TooShort {
-                        origin: self.origin.to_string(),
-                        rows: self.pending.len(),
-                        reason: "the sample interval cannot be inferred from one row; give the sample rate".into(),
-                    })
-                }
-            },
-        };
-        // The rate the metadata will carry; a writer accepts at most MAX_SAMPLE_RATE_HZ.
-        let rate = self.options.sample_rate_hz.unwrap_or(1.0 / nominal);
-        if !(nominal.is_finite() && nominal > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
-            return Err(RecordingError::TimeStep {
-                origin: self.origin.to_string(),
-                line: self.pending[0].line,
-                reason: format!("nominal time step {nominal} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz"),
-            });
+                self.check_range(row, step)
+            }
         }
-        self.nominal_dt_s = Some(nominal);
-        for row in std::mem::take(&mut self.pending) {
-            self.emit(row)?;
-        }
-        Ok(())
     }
 
-    fn emit(&mut self, row: RawRow) -> Result<(), RecordingError> {
-        let nominal = self.nominal_dt_s.unwrap_or(f64::NAN);
-        let dt = match self.last_emitted_s {
-            None => nominal,
-            Some(previous_s) => {
-                let step = row.time_s - previous_s;
-                let factor = self.options.max_gap_factor;
-                let step_error = |kind: &str, bound: String| RecordingError::TimeStep {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    reason: format!(
-                        "{kind}: time step {step} s (from {} s to {} s) is {:.3}x the nominal step {nominal} s; {bound} (max_gap_factor)",
-                        previous_s,
-                        row.time_s,
-                        step / nominal
-                    ),
-                };
-                if step > factor * nominal {
-                    return Err(step_error("gap", format!("steps up to {factor}x are tolerated")));
-                }
-                if step < nominal / factor {
-                    return Err(step_error("irregular step", format!("steps down to 1/{factor} = {:.3}x are tolerated", 1.0 / factor)));
-                }
-                if (step - nominal).abs() <= self.options.jitter_tolerance * nominal {
-                    nominal
-                } else {
-                    step
-                }
-            }
-        };
-        let gyro_scale = self.gyro_unit.to_si();
-        let accel_scale = self.accel_unit.to_si();
-        let mut dtheta = [0.0; 3];
-        let mut dvel = [0.0; 3];
+    /// The limits on the mean rate and force of a row (`dt_s` turns increments into means;
+    /// 1 for the rates form).
+    fn check_range(&self, row: &RawRow, dt_s: f64) -> Result<(), RecordingError> {
+        let columns = self.form.columns();
         for axis in 0..3 {
-            let (angle, velocity) = match self.form {
-                CsvForm::Rates => (row.gyro[axis] * gyro_scale * dt, row.accel[axis] * accel_scale * dt),
-                CsvForm::Increments => (row.gyro[axis] * gyro_scale, row.accel[axis] * accel_scale),
+            let rate = row.gyro[axis] * self.gyro_unit.to_si() / dt_s;
+            let force = row.accel[axis] * self.accel_unit.to_si() / dt_s;
+            let error = |column: usize, value: f64, reason: String| RecordingError::OutOfRange {
+                origin: self.origin.to_string(),
+                line: row.line,
+                column: columns[column].to_string(),
+                value: number(value),
+                reason,
             };
-            // The limits apply to the mean rate and force of the stored increments, as
-            // [`Recording::validate`] checks them.
-            let (rate, force) = (angle / dt, velocity / dt);
-            let columns = self.form.columns();
             if rate.is_nan() || rate.abs() > MAX_RATE_RAD_PER_S {
-                return Err(RecordingError::OutOfRange {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    column: columns[1 + axis].to_string(),
-                    value: row.gyro[axis].to_string(),
-                    reason: format!("angular rate {rate} rad/s exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s (units {})", self.gyro_unit),
-                });
+                let reason = format!("angular rate {} rad/s exceeds MAX_RATE_RAD_PER_S = {MAX_RATE_RAD_PER_S} rad/s (units {})", number(rate), self.gyro_unit);
+                return Err(error(1 + axis, row.gyro[axis], reason));
             }
             if force.is_nan() || force.abs() > MAX_SPECIFIC_FORCE_M_PER_S2 {
-                return Err(RecordingError::OutOfRange {
-                    origin: self.origin.to_string(),
-                    line: row.line,
-                    column: columns[4 + axis].to_string(),
-                    value: row.accel[axis].to_string(),
-                    reason: format!("specific force {force} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", self.accel_unit),
-                });
+                let reason = format!("specific force {} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", number(force), self.accel_unit);
+                return Err(error(4 + axis, row.accel[axis], reason));
             }
-            dtheta[axis] = angle;
-            dvel[axis] = velocity;
         }
-        let seq = self.emitted;
-        self.ready.push_back(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(dtheta), dvel_m_per_s: self.options.axes.apply(dvel) });
-        self.last_emitted_s = Some(row.time_s);
-        self.emitted += 1;
         Ok(())
+    }
+
+    /// The end of the checking pass: the clock over the whole file (its step is every
+    /// sample's interval).
+    fn finish(&mut self) -> Result<ClockFit, RecordingError> {
+        let rows = self.emitted as usize;
+        if rows == 1 && self.options.sample_rate_hz.is_none() {
+            return Err(RecordingError::TooShort { origin: self.origin.to_string(), rows, reason: "the sample interval cannot be inferred from one row; give the sample rate".into() });
+        }
+        let fit = match std::mem::replace(&mut self.timestamps, TimestampCheck::new(None, "", 2.0, 0.0)).finish() {
+            Ok(fit) => fit,
+            Err(issue) if !issue.jitter => return Err(self.time_error(issue, 0)),
+            Err(issue) => return Err(RecordingError::Jitter { origin: self.origin.to_string(), index: issue.index, time_s: issue.time_s, reason: issue.reason }),
+        };
+        if let Some(first) = self.first_row.take() {
+            self.check_range(&first, fit.step_s)?;
+        }
+        Ok(fit)
+    }
+}
+
+/// The samples of a checking pass on the fitted clock: every interval its step, the rates
+/// form's means times it.
+fn scale_to_clock(samples: &mut [ImuSample], form: CsvForm, clock: &ClockFit) {
+    let dt = clock.step_s;
+    for sample in samples {
+        sample.dt_s = dt;
+        if form == CsvForm::Rates {
+            sample.dtheta_rad = sample.dtheta_rad.map(|v| v * dt);
+            sample.dvel_m_per_s = sample.dvel_m_per_s.map(|v| v * dt);
+        }
     }
 }
 
@@ -1073,35 +1414,64 @@ pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, Recordi
     read_csv_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string(), options)
 }
 
-/// Read a CSV recording from any buffered reader; `origin` names it in errors.
+/// Read a CSV recording from any buffered reader; `origin` names it in errors. One pass:
+/// the samples are held until the clock over all their time stamps is known.
 pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
-    let mut rows = CsvReader::new(reader, origin, options)?;
-    let samples = rows.by_ref().collect::<Result<Vec<_>, _>>()?;
+    let mut rows = CsvReader::start(reader, origin, options, None)?;
+    let mut samples = Vec::new();
+    let clock = rows.check_pass(|sample| samples.push(sample))?;
+    scale_to_clock(&mut samples, rows.header.form, &clock);
     Ok(Recording { metadata: rows.metadata, samples })
 }
 
-/// A CSV recording read row by row: an iterator over its samples that holds only the rows
-/// not yet taken (at most [`NOMINAL_DT_STEPS`] + 1, while the nominal step is found), so a
-/// pass over a file of any length runs in constant memory. The same checks and errors as
-/// [`read_csv_from`], which collects it; after an error it ends.
+/// A CSV recording read row by row: an iterator over its samples that holds one row at a
+/// time, so a pass over a file of any length runs in constant memory. Every interval is the
+/// step of the clock fitted over all the time stamps, so [`CsvReader::new`] first reads the
+/// whole file once (every row checked, the clock fitted in bounded memory by a
+/// [`TimestampCheck`]) and goes back to the first row; the same checks and errors as
+/// [`read_csv_from`], which collects it. [`CsvReader::with_clock`] starts a later pass over
+/// the same file without checking it again. After an error it ends.
 pub struct CsvReader<R> {
     lines: LineReader<R>,
     header: CsvHeader,
+    header_line: u64,
     builder: SampleBuilder,
     metadata: RecordingMetadata,
+    clock: Option<ClockFit>,
     done: bool,
 }
 
-impl<R: BufRead> CsvReader<R> {
-    /// Read the header and the rows up to the first sample (the nominal step and with it
-    /// the metadata are then known).
+impl<R: BufRead + Seek> CsvReader<R> {
+    /// Check the whole file and fit its clock (one pass over the rows, bounded memory), then
+    /// back to the first row: the metadata (the clock's rate) are then known.
     pub fn new(reader: R, origin: &str, options: &ReadOptions) -> Result<Self, RecordingError> {
+        let mut reader = reader;
+        let seek_error = |source| RecordingError::Io { origin: origin.to_string(), line: 0, cause: source };
+        let start = reader.stream_position().map_err(seek_error)?;
+        let mut checking = CsvReader::start(reader, origin, options, None)?;
+        let clock = checking.check_pass(|_| ())?;
+        let mut reader = checking.lines.reader;
+        reader.seek(SeekFrom::Start(start)).map_err(seek_error)?;
+        CsvReader::with_clock(reader, origin, options, clock)
+    }
+}
+
+impl<R: BufRead> CsvReader<R> {
+    /// A pass over a CSV whose clock an earlier pass over the same file fitted (and whose
+    /// rows it checked): each sample is built as its row is read.
+    pub fn with_clock(reader: R, origin: &str, options: &ReadOptions, clock: ClockFit) -> Result<Self, RecordingError> {
+        CsvReader::start(reader, origin, options, Some(clock))
+    }
+
+    /// Read the comments and the header, up to the first data row.
+    fn start(reader: R, origin: &str, options: &ReadOptions, clock: Option<ClockFit>) -> Result<Self, RecordingError> {
         options.validate()?;
         let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+        let mut site = CommentSite::default();
         let (header_line, header) = loop {
             match lines.next_line()? {
                 None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
-                Some((_, text)) if is_skippable(text) => continue,
+                Some((line, text)) if is_skippable(text) => site.read(text, origin, line)?,
                 Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
             }
         };
@@ -1123,28 +1493,46 @@ impl<R: BufRead> CsvReader<R> {
             form,
             gyro_unit,
             accel_unit,
-            pending: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
-            nominal_dt_s: None,
+            timestamps: TimestampCheck::for_options(options, "given sample rate"),
+            lines: Vec::with_capacity(NOMINAL_DT_STEPS + 1),
+            first_row: None,
             previous_time_s: None,
-            ready: VecDeque::with_capacity(NOMINAL_DT_STEPS + 1),
-            last_emitted_s: None,
+            step_s: clock.map(|c| c.step_s),
             emitted: 0,
         };
         let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
-        let metadata = RecordingMetadata { sample_rate_hz: f64::NAN, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source };
-        let mut reader = CsvReader { lines, header, builder, metadata, done: false };
-        while reader.builder.nominal_dt_s.is_none() && !reader.done {
-            reader.read_row()?;
+        let metadata = RecordingMetadata {
+            sample_rate_hz: clock.map_or(f64::NAN, |c| c.sample_rate_hz),
+            latitude_deg: options.latitude_deg.or(site.latitude_deg),
+            height_m: options.height_m.or(site.height_m),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source,
+        };
+        Ok(CsvReader { lines, header, header_line, builder, metadata, clock, done: false })
+    }
+
+    /// Read every row (each sample to `keep`, its interval not yet known) and fit the
+    /// clock; the first error in file order.
+    fn check_pass(&mut self, mut keep: impl FnMut(ImuSample)) -> Result<ClockFit, RecordingError> {
+        loop {
+            let row = match self.lines.next_line() {
+                Ok(None) => break,
+                Ok(Some((_, text))) if is_skippable(text) => continue,
+                Ok(Some((line, text))) => self.header.parse_row(text, &self.builder.origin, line),
+                Err(error) => Err(error),
+            };
+            match row {
+                Ok(row) => keep(self.builder.push(row)?),
+                Err(error) => return Err(self.builder.earlier_error(error)),
+            }
         }
-        if reader.builder.pending.is_empty() && reader.builder.ready.is_empty() {
-            return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("no data rows after the header on line {header_line}") });
+        if self.builder.emitted == 0 {
+            return Err(RecordingError::Empty { origin: self.builder.origin.clone(), reason: format!("no data rows after the header on line {}", self.header_line) });
         }
-        if reader.builder.nominal_dt_s.is_none() {
-            reader.builder.flush_pending()?;
-        }
-        let nominal = reader.builder.nominal_dt_s.unwrap_or(f64::NAN);
-        reader.metadata.sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
-        Ok(reader)
+        let clock = self.builder.finish()?;
+        self.metadata.sample_rate_hz = clock.sample_rate_hz;
+        self.clock = Some(clock);
+        Ok(clock)
     }
 
     /// What the recording says about itself.
@@ -1152,21 +1540,51 @@ impl<R: BufRead> CsvReader<R> {
         &self.metadata
     }
 
-    /// Read up to the next data row into the builder; at the end of the file, mark done.
-    fn read_row(&mut self) -> Result<(), RecordingError> {
+    /// The clock fitted over all the time stamps.
+    pub fn clock(&self) -> Option<ClockFit> {
+        self.clock
+    }
+
+    /// The sample of the next data row; `None` at the end of the file.
+    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
         loop {
             match self.lines.next_line()? {
-                None => {
-                    self.done = true;
-                    return Ok(());
-                }
+                None => return Ok(None),
                 Some((_, text)) if is_skippable(text) => continue,
                 Some((line, text)) => {
                     let row = self.header.parse_row(text, &self.builder.origin, line)?;
-                    return self.builder.push(row);
+                    return self.builder.push(row).map(Some);
                 }
             }
         }
+    }
+}
+
+/// A reader of samples one at a time, ending at the end of the data or at an error.
+trait SampleStream {
+    /// The next sample; `None` at the end.
+    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError>;
+    /// Set once the stream has ended.
+    fn done(&mut self) -> &mut bool;
+}
+
+/// The iterator item of a [`SampleStream`]: after its end or an error, nothing more.
+fn next_item(stream: &mut impl SampleStream) -> Option<Result<ImuSample, RecordingError>> {
+    if *stream.done() {
+        return None;
+    }
+    let next = stream.next_sample();
+    *stream.done() = !matches!(next, Ok(Some(_)));
+    next.transpose()
+}
+
+impl<R: BufRead> SampleStream for CsvReader<R> {
+    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
+        CsvReader::next_sample(self)
+    }
+
+    fn done(&mut self) -> &mut bool {
+        &mut self.done
     }
 }
 
@@ -1174,14 +1592,42 @@ impl<R: BufRead> Iterator for CsvReader<R> {
     type Item = Result<ImuSample, RecordingError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        while self.builder.ready.is_empty() && !self.done {
-            if let Err(error) = self.read_row() {
-                self.done = true;
-                self.builder.ready.clear();
-                return Some(Err(error));
-            }
+        next_item(self)
+    }
+}
+
+/// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` comments before the
+/// header state (as [`write_csv`] writes them; `not given` is none).
+#[derive(Default)]
+struct CommentSite {
+    latitude_deg: Option<f64>,
+    height_m: Option<f64>,
+}
+
+impl CommentSite {
+    fn read(&mut self, text: &str, origin: &str, line: u64) -> Result<(), RecordingError> {
+        let Some(comment) = text.trim_start().strip_prefix('#') else { return Ok(()) };
+        let Some((key, value)) = comment.split_once(':') else { return Ok(()) };
+        let (slot, limit, unit) = match key.trim() {
+            "latitude_deg" => (&mut self.latitude_deg, MAX_LATITUDE_DEG, "deg"),
+            "height_m" => (&mut self.height_m, MAX_HEIGHT_M, "m"),
+            _ => return Ok(()),
+        };
+        let value = value.trim();
+        if value == "not given" {
+            return Ok(());
         }
-        self.builder.ready.pop_front().map(Ok)
+        match value.parse::<f64>() {
+            Ok(v) if v.is_finite() && v.abs() <= limit => {
+                *slot = Some(v);
+                Ok(())
+            }
+            _ => Err(RecordingError::Header {
+                origin: origin.to_string(),
+                line,
+                reason: format!("comment `{}`: {} must be a number within +-{limit} {unit} (or `not given`)", quote(text.trim()), key.trim()),
+            }),
+        }
     }
 }
 
@@ -1335,7 +1781,7 @@ impl<W: Write> BinaryWriter<W> {
         if self.written >= self.declared {
             return Err(invalid(format!("more samples than the {} declared in the header", self.declared)));
         }
-        self.checks.check(s).map_err(invalid)?;
+        self.checks.check(s, 0).map_err(|refusal| invalid(refusal.reason))?;
         for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
             self.payload.extend_from_slice(&v.to_le_bytes());
         }
@@ -1434,25 +1880,88 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
     Ok(Recording { metadata: blocks.metadata, samples })
 }
 
-/// The checks every sample of a binary recording passes as it is read, with the state they
-/// carry from one sample to the next; a rewind starts them afresh. Per-sample checks of a
-/// stream (the time stamps against the previous ones and the header's rate) belong here, so
-/// that every pass over the file makes them.
+/// The checks every sample of a binary recording passes as it is read (or written), with
+/// the state they carry from one sample to the next; a rewind starts them afresh. Per-sample
+/// checks of a stream belong here, so that every pass over the file makes them; a reader's
+/// also hold the file to the header's clock (`clock`): every interval its step, the time
+/// stamps checked as a CSV's by a [`TimestampCheck`] (gaps, the rate, and at the end the
+/// jitter about the clock line, see [`StreamChecks::finish`]).
 #[derive(Clone, Debug)]
 struct StreamChecks {
     previous_time_s: f64,
+    /// Samples checked.
+    count: u64,
+    clock: Option<HeaderClock>,
+}
+
+/// What a reader's [`StreamChecks`] hold the samples to: the header's clock.
+#[derive(Clone, Debug)]
+struct HeaderClock {
+    rate_hz: f64,
+    timestamps: TimestampCheck,
+    /// Byte offsets of the first samples, whose step errors are found when the step settles.
+    first_offsets: Vec<u64>,
+}
+
+/// A sample refused by [`StreamChecks`]: the sample at fault (an earlier one for a step
+/// error found only when the step settles), its byte offset, and why.
+struct Refusal {
+    index: u64,
+    offset: u64,
+    reason: String,
 }
 
 impl StreamChecks {
+    /// A writer's checks: each sample valid on its own and after the previous one.
     fn new() -> Self {
-        StreamChecks { previous_time_s: f64::NEG_INFINITY }
+        StreamChecks { previous_time_s: f64::NEG_INFINITY, count: 0, clock: None }
     }
 
-    /// The reason `sample` is refused, if it is.
-    fn check(&mut self, sample: &ImuSample) -> Result<(), String> {
-        check_sample(sample, self.previous_time_s)?;
+    /// A reader's checks: also the header's clock of `rate_hz`.
+    fn reading(rate_hz: f64) -> Self {
+        let timestamps = TimestampCheck::new(Some(rate_hz), "header sample rate", DEFAULT_MAX_GAP_FACTOR, DEFAULT_JITTER_TOLERANCE);
+        StreamChecks { clock: Some(HeaderClock { rate_hz, timestamps, first_offsets: Vec::with_capacity(NOMINAL_DT_STEPS + 1) }), ..StreamChecks::new() }
+    }
+
+    /// Why `sample` (stored at byte `offset`) is refused, if it is.
+    fn check(&mut self, sample: &ImuSample, offset: u64) -> Result<(), Refusal> {
+        let index = self.count;
+        let refuse = |reason: String| Refusal { index, offset, reason };
+        check_sample(sample, self.previous_time_s).map_err(refuse)?;
+        if let Some(clock) = &mut self.clock {
+            // Every sample holds one interval of the header's clock.
+            let step_s = 1.0 / clock.rate_hz;
+            if (sample.dt_s - step_s).abs() > DT_AGREEMENT_TOLERANCE * step_s {
+                return Err(refuse(format!(
+                    "interval dt_s = {} s disagrees with the header sample rate {} Hz (step {} s)",
+                    number(sample.dt_s),
+                    number(clock.rate_hz),
+                    number(step_s)
+                )));
+            }
+            if clock.first_offsets.len() <= NOMINAL_DT_STEPS {
+                clock.first_offsets.push(offset);
+            }
+            let first_offsets = &clock.first_offsets;
+            clock.timestamps.push(sample.time_s).map_err(|issue| Refusal { index: issue.index, offset: first_offsets.get(issue.index as usize).copied().unwrap_or(offset), reason: issue.reason })?;
+        }
         self.previous_time_s = sample.time_s;
+        self.count += 1;
         Ok(())
+    }
+
+    /// At the end marker (byte `end`): the clock over the whole file (a reader's), or the
+    /// error: jitter beyond the tolerance, or a step error of the first samples.
+    fn finish(&mut self, origin: &str, end: u64) -> Result<Option<ClockFit>, RecordingError> {
+        let Some(clock) = self.clock.take() else { return Ok(None) };
+        clock.timestamps.finish().map(Some).map_err(|issue| match issue.jitter {
+            true => RecordingError::Jitter { origin: origin.to_string(), index: issue.index, time_s: issue.time_s, reason: issue.reason },
+            false => RecordingError::BinaryData {
+                origin: origin.to_string(),
+                offset: clock.first_offsets.get(issue.index as usize).copied().unwrap_or(end),
+                reason: format!("sample {}: {}", issue.index, issue.reason),
+            },
+        })
     }
 }
 
@@ -1474,6 +1983,8 @@ pub struct BinaryReader<R> {
     /// Applied to every sample (a recording not in the body axes, read with an axis map).
     axes: AxisMap,
     checks: StreamChecks,
+    /// The clock over the whole file, once a pass has reached the end marker.
+    clock: Option<ClockFit>,
     payload: Vec<u8>,
     block: u64,
     block_samples: usize,
@@ -1537,6 +2048,9 @@ impl<R: Read> BinaryReader<R> {
                 return Err(header_error(format!("{name} is not finite")));
             }
         }
+        if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
+            return Err(header_error(format!("axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)", quote(&header.axes))));
+        }
         let metadata = RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source };
         Ok(BinaryReader {
             offset: r.offset,
@@ -1546,7 +2060,8 @@ impl<R: Read> BinaryReader<R> {
             metadata,
             sample_count: header.sample_count,
             axes: AxisMap::IDENTITY,
-            checks: StreamChecks::new(),
+            checks: StreamChecks::reading(rate),
+            clock: None,
             payload: vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES],
             block: 0,
             block_samples: 0,
@@ -1565,6 +2080,12 @@ impl<R: Read> BinaryReader<R> {
     /// The number of samples the header declares (the end of a pass checks it).
     pub fn sample_count(&self) -> u64 {
         self.sample_count
+    }
+
+    /// The clock of the header's rate and the jitter about it, once a pass has read the
+    /// whole file (the end marker).
+    pub fn clock(&self) -> Option<ClockFit> {
+        self.clock
     }
 
     /// Read the next block into `payload`; false at the end marker (after the end checks).
@@ -1588,6 +2109,8 @@ impl<R: Read> BinaryReader<R> {
                 return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
             }
             self.offset = r.offset;
+            // The whole file's verdict on its time stamps: the jitter about the clock line.
+            self.clock = self.checks.finish(&self.origin, end)?;
             return Ok(false);
         }
         if count > BLOCK_SAMPLES {
@@ -1635,10 +2158,11 @@ impl<R: Read> BinaryReader<R> {
             dtheta_rad: [value(2), value(3), value(4)],
             dvel_m_per_s: [value(5), value(6), value(7)],
         };
-        self.checks.check(&sample).map_err(|reason| RecordingError::BinaryData {
+        let offset = self.payload_offset + (i * SAMPLE_BYTES) as u64;
+        self.checks.check(&sample, offset).map_err(|refusal| RecordingError::BinaryData {
             origin: self.origin.clone(),
-            offset: self.payload_offset + (i * SAMPLE_BYTES) as u64,
-            reason: format!("sample {}: {reason}", sample.seq),
+            offset: refusal.offset,
+            reason: format!("sample {}: {}", refusal.index, refusal.reason),
         })?;
         self.next_in_block += 1;
         self.produced += 1;
@@ -1653,9 +2177,19 @@ impl<R: Read + Seek> BinaryReader<R> {
             .seek(SeekFrom::Start(self.data_offset))
             .map_err(|source| RecordingError::BinaryIo { origin: self.origin.clone(), offset: self.data_offset, cause: source })?;
         self.offset = self.data_offset;
-        self.checks = StreamChecks::new();
+        self.checks = StreamChecks::reading(self.metadata.sample_rate_hz);
         (self.block, self.block_samples, self.next_in_block, self.produced, self.done) = (0, 0, 0, 0, false);
         Ok(())
+    }
+}
+
+impl<R: Read> SampleStream for BinaryReader<R> {
+    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
+        BinaryReader::next_sample(self)
+    }
+
+    fn done(&mut self) -> &mut bool {
+        &mut self.done
     }
 }
 
@@ -1663,14 +2197,7 @@ impl<R: Read> Iterator for BinaryReader<R> {
     type Item = Result<ImuSample, RecordingError>;
 
     fn next(&mut self) -> Option<Self::Item> {
-        if self.done {
-            return None;
-        }
-        let next = self.next_sample();
-        if !matches!(next, Ok(Some(_))) {
-            self.done = true;
-        }
-        next.transpose()
+        next_item(self)
     }
 }
 
@@ -1718,11 +2245,15 @@ impl RecordingReader {
             }
             binary.axes = options.axes;
             binary.metadata.axes = SINSCAL_BODY_AXES.to_string();
+        } else if let Ok(map) = binary.metadata.axes.parse::<AxisMap>() {
+            // The header names the axes the samples are in (the reader checked it parses).
+            binary.axes = map;
+            binary.metadata.axes = SINSCAL_BODY_AXES.to_string();
         }
         if let Some(rate) = options.sample_rate_hz {
             let stored = binary.metadata.sample_rate_hz;
-            if (rate - stored).abs() > options.jitter_tolerance.max(RATE_SNAP_TOLERANCE) * stored {
-                return Err(option_error("sample_rate_hz", &rate.to_string(), &format!("{origin} is recorded at {stored} Hz")));
+            if (rate - stored).abs() > RATE_SNAP_TOLERANCE * stored {
+                return Err(option_error("sample_rate_hz", &number(rate), &format!("{origin} is recorded at {} Hz (its header, checked against its time stamps)", number(stored))));
             }
         }
         if options.latitude_deg.is_some() {
@@ -1742,6 +2273,15 @@ impl RecordingReader {
         }
     }
 
+    /// The clock of the time stamps: a CSV's fitted when it was opened, a binary's (the
+    /// header's rate) once a pass has read the whole file.
+    pub fn clock(&self) -> Option<ClockFit> {
+        match &self.format {
+            RecordingFormat::Binary(reader) => reader.clock(),
+            RecordingFormat::Csv(reader) => reader.clock(),
+        }
+    }
+
     /// True for a binary recording.
     pub fn is_binary(&self) -> bool {
         matches!(self.format, RecordingFormat::Binary(_))
@@ -1753,7 +2293,13 @@ impl RecordingReader {
             RecordingFormat::Binary(reader) => reader.rewind(),
             RecordingFormat::Csv(reader) => {
                 let file = File::open(&self.path).map_err(|source| RecordingError::Open { path: self.path.clone(), cause: source })?;
-                *reader = CsvReader::new(BufReader::with_capacity(1 << 16, file), &self.path.display().to_string(), &self.options)?;
+                let file = BufReader::with_capacity(1 << 16, file);
+                let origin = self.path.display().to_string();
+                // The file was checked and its clock fitted when it was opened.
+                *reader = match reader.clock() {
+                    Some(clock) => CsvReader::with_clock(file, &origin, &self.options, clock)?,
+                    None => CsvReader::new(file, &origin, &self.options)?,
+                };
                 Ok(())
             }
         }
@@ -1776,14 +2322,62 @@ impl Iterator for RecordingReader {
 ///
 /// For a binary recording the samples are already SI, so unit options are an error; an
 /// axis map other than the identity applies only to a recording not already labelled
-/// [`SINSCAL_BODY_AXES`] (and relabels it); a given sample rate must agree with the
-/// header (within `jitter_tolerance`); a given latitude or height takes precedence over
-/// the header's. The time-step tolerances apply to CSV only (binary samples carry their
-/// own intervals). [`RecordingReader`] streams the same samples without holding them.
+/// [`SINSCAL_BODY_AXES`] (and relabels it; a header naming an axis map is mapped by it);
+/// a given sample rate must agree with the header (within rounding); a given latitude or
+/// height takes precedence over the header's. A binary's time stamps are held to the
+/// header's clock with the default tolerances. [`RecordingReader`] streams the same
+/// samples without holding them.
 pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
     let mut reader = RecordingReader::open(path, options)?;
     let samples = reader.by_ref().collect::<Result<Vec<_>, _>>()?;
     Ok(Recording { metadata: reader.metadata().clone(), samples })
+}
+
+/// The clock of a recording's time stamps at its sample rate (the rate in use): the
+/// jitter (rms, max) about it, for a report. Errors as the readers' (a gap, jitter
+/// beyond `options.jitter_tolerance`). [`ClockCheck`] does the same on a stream.
+pub fn clock_of(recording: &Recording, options: &ReadOptions) -> Result<ClockFit, RecordingError> {
+    let mut check = ClockCheck::new(&recording.metadata, options);
+    for sample in &recording.samples {
+        check.push(sample.time_s)?;
+    }
+    check.finish()
+}
+
+/// [`clock_of`] on a stream: push every sample's time stamp in order, then
+/// [`finish`](Self::finish); it holds a [`TimestampCheck`] and the first time stamps (to
+/// name the sample of an error found when the step settles).
+pub struct ClockCheck {
+    origin: String,
+    check: TimestampCheck,
+    first_times_s: Vec<f64>,
+}
+
+impl ClockCheck {
+    /// A check at the rate of `metadata`, with the tolerances of `options`.
+    pub fn new(metadata: &RecordingMetadata, options: &ReadOptions) -> Self {
+        let check = TimestampCheck::new(Some(metadata.sample_rate_hz), "sample rate", options.max_gap_factor, options.jitter_tolerance);
+        ClockCheck { origin: metadata.source.clone(), check, first_times_s: Vec::with_capacity(NOMINAL_DT_STEPS + 1) }
+    }
+
+    fn error(&self, issue: TimestampIssue, time_s: f64) -> RecordingError {
+        let time_s = if issue.jitter { issue.time_s } else { self.first_times_s.get(issue.index as usize).copied().unwrap_or(time_s) };
+        RecordingError::Jitter { origin: self.origin.clone(), index: issue.index, time_s, reason: issue.reason }
+    }
+
+    /// The next time stamp.
+    pub fn push(&mut self, time_s: f64) -> Result<(), RecordingError> {
+        if self.first_times_s.len() <= NOMINAL_DT_STEPS {
+            self.first_times_s.push(time_s);
+        }
+        self.check.push(time_s).map_err(|issue| self.error(issue, time_s))
+    }
+
+    /// The clock over every time stamp pushed.
+    pub fn finish(mut self) -> Result<ClockFit, RecordingError> {
+        let check = std::mem::replace(&mut self.check, TimestampCheck::new(None, "", 2.0, 0.0));
+        check.finish().map_err(|issue| self.error(issue, f64::NAN))
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1960,6 +2554,118 @@ pub fn detect_alignment_window(samples: &[ImuSample]) -> Result<f64, RecordingEr
         detector.push(sample);
     }
     detector.finish()
+}
+
+/// How far the mean `|f|` of the still stretch may be from the site's gravity, relative:
+/// a real accelerometer's bias (up to 10 mg) and scale factor error (up to 1 %) stay
+/// within 2 %, while a unit error is a factor of 9.8 (g against m/s^2) or more.
+pub const GRAVITY_TOLERANCE: f64 = 0.02;
+/// Added to [`GRAVITY_TOLERANCE`] when the site is unknown: normal gravity over +-89 deg
+/// and +-20 km spans 9.72 to 9.90 m/s^2, within 1 % of the standard 9.80665 m/s^2.
+pub const UNKNOWN_SITE_GRAVITY_SPREAD: f64 = 0.01;
+/// The still stretch's mean rate `|w|` must lie within this factor of the Earth rate: a
+/// gyro bias up to about 400 deg/h (27x the Earth rate) fits, and so does a swing base,
+/// whose bounded angle and coning leave a rate in the mean (the paper's swing: 7.6x over
+/// its 600 s window, 17.7x over the first 60 s), while on a still base deg/s read as rad/s
+/// is a factor of 57 more, and rad/s read as deg/s 57 less.
+pub const EARTH_RATE_FACTOR: f64 = 30.0;
+
+/// What the still stretch at the start of a recording measures.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StillLevels {
+    /// The stretch's length, s, and samples.
+    pub window_s: f64,
+    pub samples: usize,
+    /// Mean over the samples of `|dvel| / dt`, m/s^2 (invariant to a swinging base's tilt).
+    pub specific_force_m_per_s2: f64,
+    /// `|sum dtheta| / sum dt`, rad/s (a vector mean: noise and quantization average out).
+    pub rate_rad_per_s: f64,
+}
+
+/// The levels of the first `window_s` seconds of the samples.
+pub fn still_levels(samples: &[ImuSample], window_s: f64) -> Result<StillLevels, RecordingError> {
+    let first = samples.first().ok_or_else(|| data_error("units check: no samples".into()))?;
+    let end_s = first.time_s - first.dt_s + window_s;
+    let window: Vec<&ImuSample> = samples.iter().take_while(|s| s.time_s <= end_s + 1e-9 * end_s.abs().max(1.0)).collect();
+    if window.is_empty() {
+        return Err(data_error(format!("units check: no sample in the first {window_s} s")));
+    }
+    let span_s: f64 = window.iter().map(|s| s.dt_s).sum();
+    let force = window.iter().map(|s| norm(s.dvel_m_per_s) / s.dt_s).sum::<f64>() / window.len() as f64;
+    let angle = window.iter().fold([0.0; 3], |sum, s| std::array::from_fn(|i| sum[i] + s.dtheta_rad[i]));
+    Ok(StillLevels { window_s, samples: window.len(), specific_force_m_per_s2: force, rate_rad_per_s: norm(angle) / span_s })
+}
+
+fn norm(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+/// The unit the data are probably in: of the candidates (name, SI per unit), the one
+/// that brings `ratio` (the level read with `read_as_si` over the expected level) within
+/// `[1 / band, band]`, closest to 1; else the pulse weight that would, for pulse data.
+fn suggest_unit(candidates: &[(&str, f64)], read_as_si: f64, ratio: f64, band: f64, pulses: Option<(&str, f64)>) -> Option<String> {
+    let corrected = |si: f64| (ratio * si / read_as_si).ln().abs();
+    let best = candidates.iter().filter(|c| corrected(c.1) <= band.ln()).min_by(|a, b| corrected(a.1).total_cmp(&corrected(b.1)));
+    match (best, pulses) {
+        (Some(best), _) => Some(best.0.to_string()),
+        (None, Some((unit, per))) => Some(format!("pulses:{:.4} (the pulse weight, {unit}, that the data imply)", read_as_si / ratio / per)),
+        (None, None) => None,
+    }
+}
+
+/// Check the units of a recording against physics in its still stretch (the first
+/// `window_s` s): the mean `|f|` against gravity (`gravity_m_per_s2`, the site's; `None`
+/// if unknown: the standard gravity with [`UNKNOWN_SITE_GRAVITY_SPREAD`] more tolerance)
+/// within [`GRAVITY_TOLERANCE`], and the mean rate against the Earth rate within a factor
+/// [`EARTH_RATE_FACTOR`]. The units the data were read with (`None`: SI) let the error say
+/// which unit the data are probably in and which option fixes it.
+pub fn check_units(samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Option<f64>, gyro: Option<GyroUnit>, accel: Option<AccelUnit>) -> Result<StillLevels, RecordingError> {
+    let levels = still_levels(samples, window_s)?;
+    let (gravity, tolerance, site) = match gravity_m_per_s2 {
+        Some(g) => (g, GRAVITY_TOLERANCE, "the site's gravity"),
+        None => (STANDARD_GRAVITY_M_PER_S2, GRAVITY_TOLERANCE + UNKNOWN_SITE_GRAVITY_SPREAD, "standard gravity (site unknown)"),
+    };
+    let stretch = format!("in the still stretch (the first {window_s:.1} s, {} samples)", levels.samples);
+    let ratio = levels.specific_force_m_per_s2 / gravity;
+    if !((ratio - 1.0).abs() <= tolerance) {
+        let read_as = accel.map_or("SI (m/s2 or m/s)".to_string(), |u| u.to_string());
+        let candidates: &[(&str, f64)] = match accel.map(AccelUnit::form) {
+            Some(CsvForm::Increments) => &[("m/s", 1.0)],
+            Some(CsvForm::Rates) => &[("m/s2", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
+            None => &[("m/s2 (rates) or m/s (increments)", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
+        };
+        let pulses = matches!(accel, Some(AccelUnit::Pulses { .. })).then_some(("m/s per pulse", 1.0));
+        let hint = match suggest_unit(candidates, accel.map_or(1.0, AccelUnit::to_si), ratio, 1.0 + tolerance, pulses) {
+            Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --accel-units {}", unit.split(' ').next().unwrap_or(&unit)),
+            None => format!("check --accel-units (read as `{read_as}`) and the data"),
+        };
+        return Err(data_error(format!(
+            "units check: the mean specific force {stretch} is {} m/s^2, {}x {site} {gravity:.4} m/s^2 (a real accelerometer is within {} %): {hint}",
+            number(levels.specific_force_m_per_s2),
+            number((ratio * 1e4).round() / 1e4),
+            100.0 * tolerance
+        )));
+    }
+    let ratio = levels.rate_rad_per_s / EARTH_RATE_RAD_PER_S;
+    if !(ratio <= EARTH_RATE_FACTOR && ratio >= 1.0 / EARTH_RATE_FACTOR) {
+        let read_as = gyro.map_or("SI (rad/s or rad)".to_string(), |u| u.to_string());
+        let candidates: &[(&str, f64)] = match gyro.map(GyroUnit::form) {
+            Some(CsvForm::Increments) => &[("rad", 1.0), ("deg", DEG)],
+            Some(CsvForm::Rates) => &[("rad/s", 1.0), ("deg/s", DEG), ("deg/h", DEG_PER_H)],
+            None => &[("rad/s (rates) or rad (increments)", 1.0), ("deg/s (rates) or deg (increments)", DEG), ("deg/h", DEG_PER_H)],
+        };
+        let pulses = matches!(gyro, Some(GyroUnit::Pulses { .. })).then_some(("arcsec per pulse", ARCSEC));
+        let hint = match suggest_unit(candidates, gyro.map_or(1.0, GyroUnit::to_si), ratio, EARTH_RATE_FACTOR, pulses) {
+            Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --gyro-units {}", unit.split(' ').next().unwrap_or(&unit)),
+            None => format!("check --gyro-units (read as `{read_as}`) and the data"),
+        };
+        return Err(data_error(format!(
+            "units check: the mean angular rate {stretch} is {} rad/s, {}x the Earth rate {EARTH_RATE_RAD_PER_S} rad/s (a real gyro on a still or swinging base is within {EARTH_RATE_FACTOR}x): {hint}",
+            number(levels.rate_rad_per_s),
+            number((ratio * 1e4).round() / 1e4)
+        )));
+    }
+    Ok(levels)
 }
 
 /// White-noise densities estimated from a still stretch of the data.

@@ -13,9 +13,12 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
-use sinscal::recording::{estimate_noise, read_recording, AlignmentWindowDetector, ReadOptions, Recording, RecordingReader};
+use sinscal::earth::{Earth, EARTH_RATE_RAD_PER_S};
 use sinscal::messages::ImuSample;
-use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
+use sinscal::recording::{
+    check_units, detect_alignment_window, estimate_noise, read_recording, AlignmentWindowDetector, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader, MIN_STILL_S,
+};
+use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
 use crate::process::{AlignmentArg, ConfigOverrides};
 
@@ -32,6 +35,10 @@ pub struct ReadArgs {
     /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
     #[arg(long)]
     pub accel_units: Option<String>,
+    /// The sample rate, Hz, for a user who knows it (default: a least-squares clock fit over
+    /// all the time stamps); the time stamps must follow it within the jitter tolerance.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
 }
 
 impl ReadArgs {
@@ -47,12 +54,15 @@ impl ReadArgs {
         if let Some(units) = &self.accel_units {
             options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
         }
+        options.sample_rate_hz = self.rate_hz;
+        options.validate().map_err(|e| anyhow::anyhow!("--rate-hz: {e}"))?;
         Ok(options)
     }
 
     /// The same as command-line arguments, for a child process.
     pub fn to_args(&self) -> Vec<String> {
-        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units)]
+        let rate = self.rate_hz.map(|r| r.to_string());
+        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--rate-hz", &rate)]
             .into_iter()
             .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
             .flatten()
@@ -70,25 +80,29 @@ pub fn open(path: &Path, read: &ReadArgs) -> Result<RecordingReader> {
     Ok(RecordingReader::open(path, &read.options()?)?)
 }
 
-/// Most samples of the still stretch kept for the noise estimate (2^18: 2621 s at 100 Hz,
-/// 262 s at 1 kHz, 19 MB): the third-difference estimate is then good to about 0.3 %, and
-/// memory does not grow with a longer still stretch.
+/// Most samples of the still stretch kept for the noise estimate and the units check
+/// (2^18: 2621 s at 100 Hz, 262 s at 1 kHz, 19 MB): the third-difference estimate is then
+/// good to about 0.3 %, and memory does not grow with a longer still stretch.
 pub const NOISE_PREFIX_MAX_SAMPLES: usize = 1 << 18;
 
 /// What one streaming pass over a recording finds.
 struct Scan {
     samples: u64,
     duration_s: f64,
-    /// The leading samples the noise estimate may use (at most [`NOISE_PREFIX_MAX_SAMPLES`]).
+    /// The leading samples the noise estimate and the units check use (at most
+    /// [`NOISE_PREFIX_MAX_SAMPLES`]).
     prefix: Vec<ImuSample>,
     alignment: AlignmentWindowDetector,
+    /// The clock of the time stamps at the recording's rate, and the jitter about it.
+    clock: ClockFit,
 }
 
 /// Read `reader` to the end (every sample checked), then rewind it. The prefix runs up to
 /// `align_seconds` past the first sample's start, or (found in the data) up to the first
 /// rotation.
-fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, keep_prefix: bool) -> Result<Scan> {
+fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, read: &ReadOptions) -> Result<Scan> {
     let mut alignment = AlignmentWindowDetector::new();
+    let mut clock = ClockCheck::new(reader.metadata(), read);
     let (mut samples, mut start_s, mut end_s) = (0, None, 0.0);
     let mut prefix = Vec::new();
     for sample in reader.by_ref() {
@@ -102,12 +116,14 @@ fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, keep_prefix: b
             None => !alignment.is_decided(),
         };
         alignment.push(&sample);
-        if keep_prefix && in_window && prefix.len() < NOISE_PREFIX_MAX_SAMPLES {
+        clock.push(sample.time_s).context("time stamps")?;
+        if in_window && prefix.len() < NOISE_PREFIX_MAX_SAMPLES {
             prefix.push(sample);
         }
     }
+    let clock = clock.finish().context("time stamps")?;
     reader.rewind()?;
-    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment })
+    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment, clock })
 }
 
 /// Settings resolved for calibrating one recording.
@@ -132,6 +148,8 @@ pub struct ReplayRequest {
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
     pub passes: Option<u32>,
+    /// How the recording was read (units for the units check, the jitter tolerance).
+    pub read: ReadOptions,
 }
 
 /// Resolve site, alignment window and noise for the recording `reader` streams, in one
@@ -139,8 +157,8 @@ pub struct ReplayRequest {
 pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayRequest) -> Result<ResolvedReplay> {
     let origin = path.display();
     let metadata = reader.metadata().clone();
-    let scan = scan(reader, request.align_seconds, request.arw.is_none() || request.vrw.is_none())?;
-    let mut report = vec![format!("{origin}: {} samples at {} Hz, {:.1} s", scan.samples, metadata.sample_rate_hz, scan.duration_s)];
+    let scan = scan(reader, request.align_seconds, &request.read)?;
+    let mut report = vec![format!("{origin}: {} samples at {}, {:.1} s", scan.samples, scan.clock, scan.duration_s)];
     for (flag, value, limit) in [("--latitude", request.latitude, MAX_LATITUDE_DEG), ("--height", request.height, MAX_HEIGHT_M)] {
         if let Some(value) = value {
             if !(value.is_finite() && value.abs() <= limit) {
@@ -152,17 +170,25 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
     let height = request.height.or(metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };
     report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
+    let gravity = Earth::at(latitude * DEG, height).gravity_m_per_s2;
     let align_seconds = match request.align_seconds {
         Some(seconds) => {
+            check_align_seconds(seconds, scan.duration_s)?;
             report.push(format!("alignment window: {seconds} s (given)"));
             seconds
         }
         None => {
-            let seconds = scan.alignment.finish().with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
+            let window = units_if_not_still(path, scan.alignment.finish(), &scan.prefix, scan.duration_s, Some(gravity), &request.read)?;
+            let seconds = window.with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
             report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
             seconds
         }
     };
+    let levels = check_units(&scan.prefix, align_seconds, Some(gravity), request.read.gyro_units, request.read.accel_units).with_context(|| units_context(path))?;
+    report.push(format!(
+        "units: still |f| {:.5} m/s^2 (gravity {gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
+        levels.specific_force_m_per_s2, levels.rate_rad_per_s
+    ));
     let (arw, vrw) = match (request.arw, request.vrw) {
         (Some(arw), Some(vrw)) => {
             report.push(format!("filter noise: ARW {arw} deg/sqrt(h), VRW {vrw} ug/sqrt(Hz) (given)"));
@@ -202,4 +228,48 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         vrw: Some(vrw),
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
+}
+
+/// A given alignment window must lie within the data and be at least [`MIN_STILL_S`]: the
+/// inertial-frame alignment finds the heading from how gravity turns with the Earth in
+/// inertial space, and in 60 s it turns by only 0.25 deg.
+pub fn check_align_seconds(seconds: f64, duration_s: f64) -> Result<()> {
+    if !(seconds.is_finite() && seconds >= MIN_STILL_S) {
+        bail!("--align-seconds {seconds}: the still stretch must be at least {MIN_STILL_S} s (the alignment finds the heading from gravity turning with the Earth: 0.25 deg in 60 s)");
+    }
+    if seconds > duration_s {
+        bail!("--align-seconds {seconds}: beyond the data ({duration_s:.2} s)");
+    }
+    Ok(())
+}
+
+/// The still stretch found in the data (the alignment window), or why none was found. A
+/// unit error is the likeliest reason for finding none (deg/s read as rad/s is no still
+/// start), so then the units are checked over the first [`MIN_STILL_S`] and a unit error,
+/// if that is it, is the error; `gravity_m_per_s2` and `read` as [`check_units`]'s.
+pub fn still_window(path: &Path, recording: &Recording, gravity_m_per_s2: Option<f64>, read: &ReadOptions) -> Result<Result<f64, RecordingError>> {
+    units_if_not_still(path, detect_alignment_window(&recording.samples), &recording.samples, recording.duration_s(), gravity_m_per_s2, read)
+}
+
+/// [`still_window`] on a stream: `window` as the detector found it, `leading` the first
+/// samples (the still stretch, or the first [`MIN_STILL_S`] if there is none), of a
+/// recording `duration_s` long.
+fn units_if_not_still(
+    path: &Path,
+    window: Result<f64, RecordingError>,
+    leading: &[ImuSample],
+    duration_s: f64,
+    gravity_m_per_s2: Option<f64>,
+    read: &ReadOptions,
+) -> Result<Result<f64, RecordingError>> {
+    if window.is_err() {
+        let first_s = MIN_STILL_S.min(duration_s);
+        check_units(leading, first_s, gravity_m_per_s2, read.gyro_units, read.accel_units).with_context(|| units_context(path))?;
+    }
+    Ok(window)
+}
+
+/// The context of a failed units check.
+pub fn units_context(path: &Path) -> String {
+    format!("{}: the still stretch does not look like an IMU at rest in these units", path.display())
 }
