@@ -20,7 +20,7 @@ use serde::Deserialize;
 
 use crate::alignment::AlignmentMethod;
 use crate::attitude::Euler;
-use crate::earth::Earth;
+use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use crate::errors::{ParameterSet, SensorErrors};
 use crate::estimator::EstimatorSettings;
 use crate::filter::FilterTuning;
@@ -60,7 +60,32 @@ pub struct Site {
     pub latitude_deg: f64,
     #[serde(default)]
     pub height_m: f64,
+    /// The site's measured gravity, m/s^2 (a gravimeter survey or a gravity model of the
+    /// site); absent: WGS-84 normal gravity, and every Ka then carries the anomaly as dg/g.
+    #[serde(default)]
+    pub gravity_m_s2: Option<f64>,
+    /// Simulated truth only: the simulated site's gravity is normal gravity plus this
+    /// anomaly, ug. Navigation never sees it; it uses `gravity_m_s2` (or normal gravity).
+    #[serde(default)]
+    pub gravity_anomaly_ug: f64,
+    /// The site's deflection of the vertical, north component xi, arcsec (the plumb-line
+    /// zenith north of the ellipsoid normal; from a gravity model or astro-geodesy).
+    /// Navigation levels on the plumb line, so it runs the Earth rate at the astronomic
+    /// latitude `L + xi`; the east component eta only turns the aligned heading (Laplace)
+    /// and is not needed.
+    #[serde(default)]
+    pub deflection_north_arcsec: f64,
+    /// Simulated truth only: the simulated site's deflection of the vertical, arcsec,
+    /// north (xi) and east (eta) components. Navigation never sees it.
+    #[serde(default)]
+    pub simulated_deflection_north_arcsec: f64,
+    #[serde(default)]
+    pub simulated_deflection_east_arcsec: f64,
 }
+
+/// Largest simulated deflection of the vertical accepted, arcsec (observed ones reach
+/// about one arcminute in mountains).
+pub const MAX_DEFLECTION_ARCSEC: f64 = 300.0;
 
 /// Initial attitude of the base (SPEC Euler convention), deg.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
@@ -228,6 +253,10 @@ pub struct Config {
     /// The loaded scheme (set on load).
     #[serde(skip)]
     pub scheme_data: Option<Scheme>,
+    /// A gravity given outside the file (command line, recording header); it takes the
+    /// place of `[site] gravity_m_s2`. Set with [`Config::set_gravity`].
+    #[serde(skip)]
+    pub gravity_given: Option<(f64, GravitySource)>,
 }
 
 /// Checks a value against a range and names the field if it is outside.
@@ -343,6 +372,19 @@ impl Config {
         let latitude = self.site.latitude_deg;
         c.check("site.latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
         c.check("site.height_m", self.site.height_m, self.site.height_m.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
+        if let Some(gravity) = self.site.gravity_m_s2 {
+            self.check_gravity("site.gravity_m_s2", gravity)?;
+        }
+        let anomaly = self.site.gravity_anomaly_ug;
+        c.check("site.gravity_anomaly_ug", anomaly, anomaly.abs() * MICRO_G <= MAX_GRAVITY_ANOMALY_M_S2, "must be within +-1000 mGal (1020 ug)")?;
+        let deflections = [
+            ("site.deflection_north_arcsec", self.site.deflection_north_arcsec),
+            ("site.simulated_deflection_north_arcsec", self.site.simulated_deflection_north_arcsec),
+            ("site.simulated_deflection_east_arcsec", self.site.simulated_deflection_east_arcsec),
+        ];
+        for (field, value) in deflections {
+            c.check(field, value, value.abs() <= MAX_DEFLECTION_ARCSEC, "must be within +-300 arcsec")?;
+        }
         c.check("sample_rate_hz", self.sample_rate_hz, (1.0..=100_000.0).contains(&self.sample_rate_hz), "must be in [1, 100000] Hz")?;
         c.check("base.pitch_deg", self.base.pitch_deg, self.base.pitch_deg.abs() < 80.0, "must be within +-80 deg")?;
         c.non_negative("base.heading_deg", self.base.heading_deg.abs())?;
@@ -405,9 +447,53 @@ impl Config {
         Ok(())
     }
 
-    /// The Earth model at the site.
+    /// WGS-84 normal gravity at the site, m/s^2.
+    pub fn normal_gravity_m_s2(&self) -> f64 {
+        normal_gravity_m_s2(self.site.latitude_deg * DEG, self.site.height_m)
+    }
+
+    /// A given gravity must lie within [`MAX_GRAVITY_ANOMALY_M_S2`] of normal gravity at the site.
+    fn check_gravity(&self, field: &str, gravity_m_s2: f64) -> Result<(), ConfigError> {
+        let normal = self.normal_gravity_m_s2();
+        let reason = format!("must be within {MAX_GRAVITY_ANOMALY_M_S2} m/s^2 (1000 mGal) of normal gravity at the site, {normal:.6} m/s^2");
+        Checker { path: &self.path }.check(field, gravity_m_s2, (gravity_m_s2 - normal).abs() <= MAX_GRAVITY_ANOMALY_M_S2, &reason)
+    }
+
+    /// Use `gravity_m_s2` from `source` (the command line, a recording's header) in place of
+    /// the config's; checked against normal gravity at the site as it is now, so set the
+    /// site first.
+    pub fn set_gravity(&mut self, gravity_m_s2: f64, source: GravitySource) -> Result<(), ConfigError> {
+        self.check_gravity(&format!("gravity ({source})"), gravity_m_s2)?;
+        self.gravity_given = Some((gravity_m_s2, source));
+        Ok(())
+    }
+
+    /// The gravity navigation uses and where it came from: a given one (command line,
+    /// recording header), else `[site] gravity_m_s2`, else WGS-84 normal gravity. Never the
+    /// simulator's true gravity (`gravity_anomaly_ug`).
+    pub fn gravity(&self) -> Gravity {
+        let normal_m_s2 = self.normal_gravity_m_s2();
+        let (m_s2, source) = self.gravity_given.unwrap_or(match self.site.gravity_m_s2 {
+            Some(gravity) => (gravity, GravitySource::Config),
+            None => (normal_m_s2, GravitySource::NormalFormula),
+        });
+        Gravity { m_s2, source, normal_m_s2 }
+    }
+
+    /// The Earth model navigation runs on at the site, with the gravity of [`Config::gravity`]
+    /// and the Earth rate of the plumb-line frame (`[site] deflection_north_arcsec`).
     pub fn earth(&self) -> Earth {
-        Earth::at(self.site.latitude_deg * DEG, self.site.height_m)
+        Earth::at(self.site.latitude_deg * DEG, self.site.height_m).with_gravity(self.gravity().m_s2).with_deflection_north(self.site.deflection_north_arcsec * ARCSEC)
+    }
+
+    /// The simulated site's true gravity, `-g^n` in ENU (what a body at rest feels as
+    /// specific force): normal gravity plus the anomaly, along the plumb line, which a
+    /// deflection (xi north, eta east) tilts from the ellipsoid normal:
+    /// `f^n = g (sin eta, sin xi cos eta, cos xi cos eta)`.
+    fn true_rest_force_n(&self) -> nalgebra::Vector3<f64> {
+        let g = self.normal_gravity_m_s2() + self.site.gravity_anomaly_ug * MICRO_G;
+        let (xi, eta) = (self.site.simulated_deflection_north_arcsec * ARCSEC, self.site.simulated_deflection_east_arcsec * ARCSEC);
+        g * nalgebra::Vector3::new(eta.sin(), xi.sin() * eta.cos(), xi.cos() * eta.cos())
     }
 
     /// The scheme's timeline.
@@ -425,7 +511,8 @@ impl Config {
             timeline: self.timeline()?,
             base_attitude: Euler { heading_rad: self.base.heading_deg * DEG, pitch_rad: self.base.pitch_deg * DEG, roll_rad: self.base.roll_deg * DEG },
             swing: Swing { heading: oscillation(self.swing.heading), pitch: oscillation(self.swing.pitch), roll: oscillation(self.swing.roll) },
-            earth: self.earth(),
+            earth: Earth::at(self.site.latitude_deg * DEG, self.site.height_m),
+            rest_force_n: self.true_rest_force_n(),
         })
     }
 

@@ -21,6 +21,87 @@ pub const EQUATORIAL_GRAVITY_M_PER_S2: f64 = 9.780_325_335_9;
 pub const SOMIGLIANA_K: f64 = 0.001_931_852_652_41;
 /// Free-air gradient of normal gravity, (m/s^2) per m of height.
 pub const FREE_AIR_GRADIENT_PER_S2: f64 = 3.086e-6;
+/// One milligal, m/s^2: the unit of gravity anomalies (1 mGal = 1.02 ug).
+pub const MILLIGAL_M_S2: f64 = 1e-5;
+/// A typical gravity anomaly, m/s^2: 50 mGal. Anomalies of tens of
+/// mGal are common on land; mountains reach 100 mGal and more.
+pub const TYPICAL_GRAVITY_ANOMALY_M_S2: f64 = 50e-5;
+/// Largest departure of a given gravity from normal gravity at the site accepted, m/s^2
+/// (1000 mGal: about twice the largest anomalies observed on Earth), so a typing slip or
+/// a value in the wrong unit is refused rather than calibrated into every Ka.
+pub const MAX_GRAVITY_ANOMALY_M_S2: f64 = 0.01;
+/// Range of surface gravity accepted where the site is not known (a recording's header),
+/// m/s^2: normal gravity spans 9.780 to 9.832 on the ellipsoid, less 0.06 at 20 km.
+pub const GRAVITY_RANGE_M_S2: std::ops::RangeInclusive<f64> = 9.7..=9.9;
+
+/// WGS-84 normal gravity at latitude `latitude_rad` and height `height_m`, m/s^2:
+/// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h` (SPEC section 1).
+pub fn normal_gravity_m_s2(latitude_rad: f64, height_m: f64) -> f64 {
+    let sin2_l = latitude_rad.sin().powi(2);
+    EQUATORIAL_GRAVITY_M_PER_S2 * (1.0 + SOMIGLIANA_K * sin2_l) / (1.0 - ECCENTRICITY_SQUARED * sin2_l).sqrt() - FREE_AIR_GRADIENT_PER_S2 * height_m
+}
+
+/// Where the gravity that navigation uses came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum GravitySource {
+    /// Only the normal-gravity formula: the site's anomaly is unknown and goes into every Ka.
+    #[serde(rename = "normal formula (WGS-84)")]
+    NormalFormula,
+    /// `[site] gravity_m_s2` of the config.
+    #[serde(rename = "config")]
+    Config,
+    /// `--gravity` on the command line.
+    #[serde(rename = "command line")]
+    CommandLine,
+    /// The gravity field of the recording's header (or its CSV `# gravity_m_s2:` comment).
+    #[serde(rename = "recording header")]
+    RecordingHeader,
+}
+
+impl std::fmt::Display for GravitySource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            GravitySource::NormalFormula => "normal formula (WGS-84)",
+            GravitySource::Config => "config",
+            GravitySource::CommandLine => "command line",
+            GravitySource::RecordingHeader => "recording header",
+        })
+    }
+}
+
+/// The gravity magnitude navigation runs on, where it came from, and the normal gravity
+/// at the same site for comparison.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Gravity {
+    pub m_s2: f64,
+    pub source: GravitySource,
+    /// WGS-84 normal gravity at the site, m/s^2.
+    pub normal_m_s2: f64,
+}
+
+impl Gravity {
+    /// The relative change of every accelerometer scale factor an error `dg` in the assumed
+    /// gravity makes, ppm: the accelerometers are scaled against gravity, so `dKa = dg / g`.
+    pub fn scale_factor_shift_ppm(&self, dg_m_s2: f64) -> f64 {
+        dg_m_s2 / self.m_s2 * 1e6
+    }
+
+    /// One line for the user: the gravity used and its source; when it is only the normal
+    /// formula, what that costs the accelerometer scale factors.
+    pub fn describe(&self) -> String {
+        let used = format!("gravity: {:.7} m/s^2 ({})", self.m_s2, self.source);
+        if self.source == GravitySource::NormalFormula {
+            format!(
+                "{used}; no measured gravity was given, so every accelerometer scale factor Ka carries the site's anomaly dg as dg/g: \
+                 a typical {:.0} mGal anomaly moves every Ka by {:.1} ppm (give the site's gravity: --gravity M_S2 or [site] gravity_m_s2)",
+                TYPICAL_GRAVITY_ANOMALY_M_S2 / MILLIGAL_M_S2,
+                self.scale_factor_shift_ppm(TYPICAL_GRAVITY_ANOMALY_M_S2)
+            )
+        } else {
+            format!("{used}, {:+.1} mGal from normal gravity", (self.m_s2 - self.normal_m_s2) / MILLIGAL_M_S2)
+        }
+    }
+}
 
 /// Everything the navigation equations need to know about a fixed point on Earth.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,7 +110,8 @@ pub struct Earth {
     pub latitude_rad: f64,
     /// Height above the ellipsoid h, m.
     pub height_m: f64,
-    /// Normal gravity magnitude g, m/s^2: Somigliana's formula with a free-air term.
+    /// Gravity magnitude g, m/s^2: normal gravity (Somigliana's formula with a free-air
+    /// term) unless a measured one was given ([`Earth::with_gravity`]).
     pub gravity_m_per_s2: f64,
     /// Meridian radius of curvature R_M, m.
     pub meridian_radius_m: f64,
@@ -47,9 +129,7 @@ impl Earth {
         let sin_l = latitude_rad.sin();
         let sin2_l = sin_l * sin_l;
         let one_minus_e2_sin2 = 1.0 - ECCENTRICITY_SQUARED * sin2_l;
-        let gravity_m_per_s2 = EQUATORIAL_GRAVITY_M_PER_S2 * (1.0 + SOMIGLIANA_K * sin2_l)
-            / one_minus_e2_sin2.sqrt()
-            - FREE_AIR_GRADIENT_PER_S2 * height_m;
+        let gravity_m_per_s2 = normal_gravity_m_s2(latitude_rad, height_m);
         let normal_radius_m = SEMI_MAJOR_AXIS_M / one_minus_e2_sin2.sqrt();
         let meridian_radius_m = normal_radius_m * (1.0 - ECCENTRICITY_SQUARED) / one_minus_e2_sin2;
         Earth {
@@ -64,6 +144,24 @@ impl Earth {
                 EARTH_RATE_RAD_PER_S * sin_l,
             ),
         }
+    }
+
+    /// The same site with a measured gravity magnitude in place of normal gravity (a
+    /// gravimeter survey or a gravity model of the site): alignment and mechanization
+    /// then run on the gravity the accelerometers really see.
+    pub fn with_gravity(self, gravity_m_per_s2: f64) -> Self {
+        Earth { gravity_m_per_s2, ..self }
+    }
+
+    /// The same site navigated in the plumb-line frame of a deflection of the vertical
+    /// with north component `xi_rad`. An alignment levels on the plumb line (and takes its
+    /// heading from the horizontal Earth rate), so the frame it finds sees the Earth rate
+    /// at the astronomic latitude `L + xi`: `w_ie^n = (0, W cos(L + xi), W sin(L + xi))`
+    /// to first order. With the geodetic `L` instead, the difference `W xi` (3.6e-4 deg/h
+    /// for 5 arcsec) is a rate error the filter partly takes for gyro biases.
+    pub fn with_deflection_north(self, xi_rad: f64) -> Self {
+        let astronomic_rad = self.latitude_rad + xi_rad;
+        Earth { w_ie_n: Vector3::new(0.0, EARTH_RATE_RAD_PER_S * astronomic_rad.cos(), EARTH_RATE_RAD_PER_S * astronomic_rad.sin()), ..self }
     }
 
     /// Gravity vector in ENU, `g^n = (0, 0, -g)`.

@@ -61,7 +61,7 @@
 //! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
 //! | 4 | format version, u32 ([`BINARY_VERSION`]) |
 //! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
-//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count |
+//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, and (version 2) the site's gravity |
 //! | 4 | CRC32 of the header bytes |
 //! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
 //! | 4 | end marker: a block count of 0; nothing may follow |
@@ -91,6 +91,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::config::MAX_LATITUDE_DEG;
+use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
 
@@ -115,13 +116,21 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 pub const MAX_SAMPLE_RATE_HZ: f64 = 1e6;
 /// Largest |height| accepted, m (as the config).
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Why a recorded gravity is refused.
+const GRAVITY_RANGE_REASON: &str = "must be a surface gravity in [9.7, 9.9] m/s^2";
+/// The `#` comment of a CSV that carries the site's gravity (`# gravity_m_s2: 9.7964`).
+pub const CSV_GRAVITY_COMMENT: &str = "gravity_m_s2:";
 /// The axis label of data in the project's IMU body frame (the accelerometer axes).
 pub const SINSCAL_BODY_AXES: &str = "sinscal-body";
 
 /// First bytes of a native binary recording.
 pub const BINARY_MAGIC: [u8; 8] = *b"SINSCAL\0";
-/// The binary format version this build writes and reads.
-pub const BINARY_VERSION: u32 = 1;
+/// The binary format version this build writes (and reads, with version 1).
+/// Version 2 adds the site's measured gravity to the header; a version 1 file is read as
+/// one that gives no gravity.
+pub const BINARY_VERSION: u32 = 2;
+/// The first binary format version, still read: its header has no gravity.
+pub const BINARY_VERSION_NO_GRAVITY: u32 = 1;
 /// Samples per block of a binary recording (the writer fills blocks to this).
 pub const BLOCK_SAMPLES: usize = 4096;
 /// Largest binary header accepted, bytes.
@@ -191,7 +200,7 @@ pub enum RecordingError {
     TimeStep { origin: String, line: u64, reason: String },
     #[error("{origin}: byte 0: not a sinscal binary recording: magic bytes {found}, expected {expected}")]
     BadMagic { origin: String, found: String, expected: String },
-    #[error("{origin}: byte {offset}: binary format version {found}; this build reads version {supported}")]
+    #[error("{origin}: byte {offset}: binary format version {found}; this build reads versions 1 to {supported}")]
     Version { origin: String, offset: u64, found: u32, supported: u32 },
     #[error("{origin}: truncated at byte {offset}: {reason}")]
     Truncated { origin: String, offset: u64, reason: String },
@@ -598,6 +607,8 @@ pub struct ReadOptions {
     pub latitude_deg: Option<f64>,
     /// Site height, m (likewise).
     pub height_m: Option<f64>,
+    /// The site's measured gravity, m/s^2 (likewise: over a header's or a CSV comment's).
+    pub gravity_m_s2: Option<f64>,
     /// A time step above `max_gap_factor` x the nominal step (or below nominal /
     /// `max_gap_factor`) is an error. Must be > 1.
     pub max_gap_factor: f64,
@@ -615,6 +626,7 @@ impl Default for ReadOptions {
             sample_rate_hz: None,
             latitude_deg: None,
             height_m: None,
+            gravity_m_s2: None,
             max_gap_factor: DEFAULT_MAX_GAP_FACTOR,
             jitter_tolerance: DEFAULT_JITTER_TOLERANCE,
         }
@@ -647,6 +659,9 @@ impl ReadOptions {
         if let Some(height) = self.height_m {
             number("height_m", height, height.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
         }
+        if let Some(gravity) = self.gravity_m_s2 {
+            number("gravity_m_s2", gravity, GRAVITY_RANGE_M_S2.contains(&gravity), GRAVITY_RANGE_REASON)?;
+        }
         Ok(())
     }
 }
@@ -660,6 +675,9 @@ pub struct RecordingMetadata {
     pub latitude_deg: Option<f64>,
     /// Site height, m, if known.
     pub height_m: Option<f64>,
+    /// The site's measured gravity, m/s^2, if known (binary version 2, CSV comment).
+    #[serde(default)]
+    pub gravity_m_s2: Option<f64>,
     /// The axis convention the samples are in (after any mapping): [`SINSCAL_BODY_AXES`]
     /// for the IMU body frame.
     pub axes: String,
@@ -674,6 +692,9 @@ impl RecordingMetadata {
             sample_rate_hz: config.sample_rate_hz,
             latitude_deg: Some(config.site.latitude_deg),
             height_m: Some(config.site.height_m),
+            // The gravity the site is said to have, never the simulator's truth; only the
+            // normal formula says nothing about the site.
+            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != crate::earth::GravitySource::NormalFormula).map(|g| g.m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
         }
@@ -794,6 +815,24 @@ impl<R: BufRead> LineReader<R> {
         Ok(Some((line, if line == 1 { text.trim_start_matches('\u{feff}') } else { text })))
     }
 }
+
+/// The gravity a `# gravity_m_s2: VALUE` comment line before the header gives (`not
+/// given`: none); other comments say nothing. A value that is not a surface gravity is an error.
+fn gravity_comment(text: &str, origin: &str, line: u64) -> Result<Option<f64>, RecordingError> {
+    let Some(value) = text.trim_start().trim_start_matches('#').trim_start().strip_prefix(CSV_GRAVITY_COMMENT).map(str::trim) else {
+        return Ok(None);
+    };
+    if value == NOT_GIVEN {
+        return Ok(None);
+    }
+    match value.parse::<f64>() {
+        Ok(gravity) if GRAVITY_RANGE_M_S2.contains(&gravity) => Ok(Some(gravity)),
+        _ => Err(RecordingError::Header { origin: origin.to_string(), line, reason: format!("comment `{CSV_GRAVITY_COMMENT} {}`: {GRAVITY_RANGE_REASON}", quote(value)) }),
+    }
+}
+
+/// What the CSV comments say for a site value the recording does not know.
+const NOT_GIVEN: &str = "not given";
 
 /// Blank and `#` comment lines carry no data.
 fn is_skippable(text: &str) -> bool {
@@ -1070,10 +1109,14 @@ pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, Recordi
 pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
     options.validate()?;
     let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+    let mut gravity_m_s2 = None;
     let (header_line, header) = loop {
         match lines.next_line()? {
             None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
-            Some((_, text)) if is_skippable(text) => continue,
+            Some((line, text)) if is_skippable(text) => {
+                gravity_m_s2 = gravity_comment(text, origin, line)?.or(gravity_m_s2);
+                continue;
+            }
             Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
         }
     };
@@ -1117,7 +1160,14 @@ pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) 
     let sample_rate_hz = options.sample_rate_hz.unwrap_or(1.0 / nominal);
     let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
     Ok(Recording {
-        metadata: RecordingMetadata { sample_rate_hz, latitude_deg: options.latitude_deg, height_m: options.height_m, axes: SINSCAL_BODY_AXES.to_string(), source },
+        metadata: RecordingMetadata {
+            sample_rate_hz,
+            latitude_deg: options.latitude_deg,
+            height_m: options.height_m,
+            gravity_m_s2: options.gravity_m_s2.or(gravity_m_s2),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source,
+        },
         samples: builder.samples,
     })
 }
@@ -1146,18 +1196,19 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
     let mut w = writer;
     let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
     let m = &recording.metadata;
-    let optional = |v: Option<f64>| v.map_or("not given".to_string(), |v| v.to_string());
+    let optional = |v: Option<f64>| v.map_or(NOT_GIVEN.to_string(), |v| v.to_string());
     let units = match form {
         CsvForm::Rates => "time s; gyro rad/s; accel m/s^2 (means over the interval ending at time_s)",
         CsvForm::Increments => "time s; dtheta rad; dvel m/s (increments over the interval ending at time_s)",
     };
     let comments = format!(
         "# sinscal IMU recording, CSV {form} form: one row per sample; time_s is the END of the sample interval\n\
-         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# axes: {}\n# units: {units}\n",
+         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# {CSV_GRAVITY_COMMENT} {}\n# axes: {}\n# units: {units}\n",
         comment_text(&m.source),
         m.sample_rate_hz,
         optional(m.latitude_deg),
         optional(m.height_m),
+        optional(m.gravity_m_s2),
         comment_text(&m.axes),
     );
     w.write_all(comments.as_bytes()).map_err(write_error)?;
@@ -1177,7 +1228,8 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
 // Binary
 // ---------------------------------------------------------------------------------------
 
-/// The bincode-encoded header of a binary recording.
+/// The bincode-encoded header of a binary recording as version 1 has it; version 2
+/// encodes `(BinaryHeader, gravity_m_s2: Option<f64>)`, the same fields then the gravity.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct BinaryHeader {
     sample_rate_hz: f64,
@@ -1223,7 +1275,7 @@ pub fn write_binary_to(writer: impl Write, origin: &str, recording: &Recording) 
         sample_count: recording.samples.len() as u64,
     };
     let header_bytes = header_codec()
-        .serialize(&header)
+        .serialize(&(header, m.gravity_m_s2))
         .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
     w.write_all(&BINARY_MAGIC).map_err(write_error)?;
     w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
@@ -1309,7 +1361,7 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
         return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
     }
     let version = r.u32("format version")?;
-    if version != BINARY_VERSION {
+    if version != BINARY_VERSION && version != BINARY_VERSION_NO_GRAVITY {
         return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
     }
     let header_length = r.u32("header length")?;
@@ -1324,7 +1376,11 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
         return Err(RecordingError::Checksum { origin: origin.to_string(), what: "header".into(), offset: HEADER_OFFSET, stored, computed });
     }
     let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
-    let header: BinaryHeader = header_codec().deserialize(&header_bytes).map_err(|e| header_error(format!("cannot decode: {e}")))?;
+    let decoded = match version {
+        BINARY_VERSION_NO_GRAVITY => header_codec().deserialize::<BinaryHeader>(&header_bytes).map(|header| (header, None)),
+        _ => header_codec().deserialize::<(BinaryHeader, Option<f64>)>(&header_bytes),
+    };
+    let (header, gravity_m_s2) = decoded.map_err(|e| header_error(format!("cannot decode: {e}")))?;
     let rate = header.sample_rate_hz;
     if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
         return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
@@ -1340,6 +1396,9 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
         if value.is_some_and(|v| !v.is_finite()) {
             return Err(header_error(format!("{name} is not finite")));
         }
+    }
+    if let Some(gravity) = gravity_m_s2.filter(|g| !GRAVITY_RANGE_M_S2.contains(g)) {
+        return Err(header_error(format!("gravity_m_s2 {gravity}: {GRAVITY_RANGE_REASON}")));
     }
 
     let mut samples: Vec<ImuSample> = Vec::with_capacity(header.sample_count.min(1 << 20) as usize);
@@ -1404,7 +1463,14 @@ pub fn read_binary_from(reader: impl Read, origin: &str) -> Result<Recording, Re
         return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: end, reason: "data after the end marker".into() });
     }
     Ok(Recording {
-        metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source },
+        metadata: RecordingMetadata {
+            sample_rate_hz: rate,
+            latitude_deg: header.latitude_deg,
+            height_m: header.height_m,
+            gravity_m_s2,
+            axes: header.axes,
+            source: header.source,
+        },
         samples,
     })
 }
@@ -1451,6 +1517,9 @@ pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, R
     }
     if options.height_m.is_some() {
         recording.metadata.height_m = options.height_m;
+    }
+    if options.gravity_m_s2.is_some() {
+        recording.metadata.gravity_m_s2 = options.gravity_m_s2;
     }
     Ok(recording)
 }

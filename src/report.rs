@@ -6,6 +6,7 @@ use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 
+use crate::earth::Gravity;
 use crate::errors::{ParameterSet, PARAMETER_NAMES};
 
 /// Percentiles of one latency series, ns.
@@ -40,6 +41,10 @@ pub struct CalibrationResult {
     /// Paced runs: samples whose end-to-end latency exceeded one sample period.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub late_samples: Option<u64>,
+    /// The gravity navigation ran on and where it came from (absent in results written
+    /// before it was recorded).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub gravity: Option<Gravity>,
 }
 
 /// Relative error of `estimate` against `truth`, percent.

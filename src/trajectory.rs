@@ -59,6 +59,10 @@ pub struct Trajectory {
     pub base_attitude: Euler,
     pub swing: Swing,
     pub earth: Earth,
+    /// The site's true specific force at rest, `-g^n` in ENU, m/s^2: `(0, 0, g)` along the
+    /// ellipsoid normal, or tilted by a deflection of the vertical. Its magnitude is the
+    /// site's true gravity, which need not be `earth`'s normal gravity.
+    pub rest_force_n: Vector3<f64>,
 }
 
 impl Trajectory {
@@ -80,7 +84,7 @@ impl Trajectory {
     ///
     /// `w_nb^b = C_p^b w_np^p + w_pb^b` (base swing seen in the body, plus the turntable),
     /// `w_ib^b = w_nb^b + C_n^b w_ie^n` (the frame is Earth-fixed and the velocity zero,
-    /// so `w_en^n = 0`), and `f^b = C_n^b (0, 0, g)`.
+    /// so `w_en^n = 0`), and `f^b = C_n^b (-g^n)` (`(0, 0, g)` without deflection).
     pub fn state_in(&self, piece: &Piece, t_s: f64) -> TrueState {
         let (table_rate, table_angle) = piece.rate_and_angle(t_s);
         let c_bp = piece.c_bp_start * axis_rotation(piece.axis, table_angle);
@@ -90,7 +94,7 @@ impl Trajectory {
         let c_bn = c_pn * c_bp;
         let c_nb = c_bn.transpose();
         let w_ib_b = c_bp.transpose() * w_np_p + w_pb_b + c_nb * self.earth.w_ie_n;
-        let f_b = c_nb * Vector3::new(0.0, 0.0, self.earth.gravity_m_per_s2);
+        let f_b = c_nb * self.rest_force_n;
         TrueState { c_bn, w_ib_b, f_b }
     }
 

@@ -10,7 +10,7 @@ use sinscal::attitude::{axis_rotation, quaternion_from_rotation_vector};
 use sinscal::config::Config;
 use sinscal::errors::{ParameterSet, SensorErrors};
 use sinscal::mechanization::{body_rotation_vector, Strapdown};
-use sinscal::units::{DEG, MICRO_G};
+use sinscal::units::{ARCSEC, DEG, MICRO_G};
 
 fn config_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
@@ -109,7 +109,12 @@ fn coarse_alignment_finds_the_attitude_without_truth() {
 /// inertial-frame one.
 #[test]
 fn analytic_alignment_fails_on_a_swing_base() {
-    let config = perfect("swing.toml");
+    let error = analytic_alignment_error(&perfect("swing.toml"));
+    assert!((error - Matrix3::identity()).amax() > 1e-3);
+}
+
+/// `C' C^T`: the analytic alignment's attitude over the scheme's first dwell against the truth.
+fn analytic_alignment_error(config: &Config) -> Matrix3<f64> {
     let simulator = config.simulator().unwrap();
     let window_s = simulator.trajectory().timeline.initial_dwell_s();
     let truth = simulator.trajectory().state_at(window_s).c_bn;
@@ -117,8 +122,26 @@ fn analytic_alignment_fails_on_a_swing_base() {
     for sample in simulator.take_while(|s| s.time_s <= window_s + 1e-9) {
         alignment.add(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
     }
-    let c_bn = alignment.attitude().unwrap().to_rotation_matrix().into_inner();
-    assert!((c_bn * truth.transpose() - Matrix3::identity()).amax() > 1e-3);
+    alignment.attitude().unwrap().to_rotation_matrix().into_inner() * truth.transpose()
+}
+
+/// A deflection of the vertical (the simulated plumb line tilted xi north, eta east of the
+/// ellipsoid normal) tilts the alignment by just that: the aligned frame maps the plumb
+/// line (eta, xi, 1) onto up, `C' C^T - I = [phi x]` with phi = (xi, -eta, .), so its (0, 2)
+/// and (1, 2) entries are -eta and -xi. On the still base the analytic alignment is exact
+/// to 0.2 arcsec. (tests/accuracy.rs shows what it does to the 24 parameters.)
+#[test]
+fn deflection_of_the_vertical_tilts_the_alignment() {
+    const XI_ARCSEC: f64 = 5.0;
+    const ETA_ARCSEC: f64 = -3.0;
+    let mut config = perfect("static.toml");
+    config.site.simulated_deflection_north_arcsec = XI_ARCSEC;
+    config.site.simulated_deflection_east_arcsec = ETA_ARCSEC;
+    let error = analytic_alignment_error(&config);
+    let tilt_arcsec = [error[(0, 2)] / ARCSEC, error[(1, 2)] / ARCSEC];
+    for (axis, (tilt, expected)) in tilt_arcsec.iter().zip([-ETA_ARCSEC, -XI_ARCSEC]).enumerate() {
+        assert!((tilt - expected).abs() < 0.3, "tilt[{axis}] {tilt} arcsec, expected {expected} arcsec");
+    }
 }
 
 /// One pass of the filter on the short scheme, with a single injected accelerometer

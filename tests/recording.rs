@@ -455,7 +455,7 @@ fn six_hundred_thousand_rows_read_fast() {
         })
         .collect();
     let recording = Recording {
-        metadata: RecordingMetadata { sample_rate_hz: 100.0, latitude_deg: None, height_m: None, axes: SINSCAL_BODY_AXES.into(), source: "synthetic".into() },
+        metadata: RecordingMetadata { sample_rate_hz: 100.0, latitude_deg: None, height_m: None, gravity_m_s2: None, axes: SINSCAL_BODY_AXES.into(), source: "synthetic".into() },
         samples,
     };
     let csv = TempFile::new("big.csv");
@@ -737,7 +737,7 @@ fn arbitrary_recording() -> impl Strategy<Value = Recording> {
                 })
                 .collect();
             Recording {
-                metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: latitude, height_m: Some(12.5), axes: SINSCAL_BODY_AXES.into(), source: "proptest\nline".into() },
+                metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: latitude, height_m: Some(12.5), gravity_m_s2: None, axes: SINSCAL_BODY_AXES.into(), source: "proptest\nline".into() },
                 samples,
             }
         })

@@ -11,6 +11,7 @@ use clap::{Args, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::alignment::AlignmentMethod;
 use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::earth::GravitySource;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
@@ -110,6 +111,14 @@ pub struct ConfigOverrides {
     /// Velocity random walk the filter assumes, ug/sqrt(Hz) (overrides the config).
     #[arg(long)]
     pub vrw: Option<f64>,
+    /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
+    /// and WGS-84 normal gravity): alignment and mechanization run on it.
+    #[arg(long)]
+    pub gravity: Option<f64>,
+    /// Where `gravity` came from (not a command-line option: a service given `--gravity`
+    /// records it as the command line's).
+    #[arg(skip)]
+    pub gravity_source: Option<GravitySource>,
 }
 
 /// The alignment methods, as command-line values.
@@ -188,6 +197,11 @@ impl ConfigOverrides {
                 *field = Some(value);
             }
         }
+        // Last: the gravity is checked against normal gravity at the site as overridden.
+        if let Some(gravity) = self.gravity {
+            let source = self.gravity_source.unwrap_or(GravitySource::CommandLine);
+            config.set_gravity(gravity, source).with_context(|| format!("--gravity {gravity}"))?;
+        }
         Ok(config)
     }
 
@@ -207,6 +221,7 @@ impl ConfigOverrides {
         push("--height", self.height.map(|v| v.to_string()));
         push("--arw", self.arw.map(|v| v.to_string()));
         push("--vrw", self.vrw.map(|v| v.to_string()));
+        push("--gravity", self.gravity.map(|v| v.to_string()));
         args
     }
 }
@@ -430,6 +445,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 transport: "iceoryx2".into(),
                 latency_ns: crate::latency_summaries(&outcome.latency),
                 late_samples: late_threshold.map(|_| outcome.late_samples),
+                gravity: Some(config.gravity()),
             };
             let text = serde_json::to_string_pretty(&result)?;
             match &args.result {

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::earth::GravitySource;
 use sinscal::recording::{detect_alignment_window, estimate_noise, read_recording, ReadOptions, Recording};
 use sinscal::units::{DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
@@ -80,6 +81,8 @@ pub struct ReplayRequest {
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
     pub passes: Option<u32>,
+    /// The site's measured gravity, m/s^2 (`--gravity`).
+    pub gravity: Option<f64>,
 }
 
 /// Resolve site, alignment window and noise for `recording`.
@@ -97,6 +100,15 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
     let height = request.height.or(recording.metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };
     report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
+    // A gravity given beats the recording's; without either the config's (or normal gravity) stands.
+    let gravity = match (request.gravity, recording.metadata.gravity_m_s2) {
+        (Some(gravity), _) => Some((gravity, GravitySource::CommandLine)),
+        (None, Some(gravity)) => Some((gravity, GravitySource::RecordingHeader)),
+        (None, None) => None,
+    };
+    if let Some((gravity, source)) = gravity {
+        report.push(format!("gravity: {gravity} m/s^2 ({})", if source == GravitySource::CommandLine { "given" } else { "from the recording" }));
+    }
     let align_seconds = match request.align_seconds {
         Some(seconds) => {
             report.push(format!("alignment window: {seconds} s (given)"));
@@ -145,6 +157,8 @@ pub fn resolve(path: &Path, recording: &Recording, request: &ReplayRequest) -> R
         height: Some(height),
         arw: Some(arw),
         vrw: Some(vrw),
+        gravity: gravity.map(|(gravity, _)| gravity),
+        gravity_source: gravity.map(|(_, source)| source),
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report })
 }

@@ -108,6 +108,7 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
         transport: "none".into(),
         latency_ns: Default::default(),
         late_samples: None,
+        gravity: None,
     };
     std::fs::write(&truth_json, serde_json::to_string(&truth).unwrap()).unwrap();
     ok(sinscal(["compensate", "--calibration", s(&truth_json), s(&raw), s(&compensated)]));

@@ -81,6 +81,10 @@ struct SiteArgs {
     /// Site height, m (default: the recording's header).
     #[arg(long, allow_negative_numbers = true)]
     height: Option<f64>,
+    /// The site's measured gravity, m/s^2 (default: the recording's header, else the
+    /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.
+    #[arg(long)]
+    gravity: Option<f64>,
 }
 
 #[derive(Args)]
@@ -146,7 +150,7 @@ enum Data {
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     let data = match &args.replay {
-        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
+        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
             let recording = replay::load(path, &args.read)?;
             let request = ReplayRequest {
@@ -157,6 +161,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 vrw: args.vrw,
                 alignment: args.alignment,
                 passes: args.passes,
+                gravity: args.site.gravity,
             };
             let resolved = replay::resolve(path, &recording, &request)?;
             for line in &resolved.report {
@@ -166,7 +171,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
     };
     let overrides = match &data {
-        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() },
+        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
@@ -218,6 +223,8 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     }
     result.wall_seconds = started.elapsed().as_secs_f64();
     result.transport = args.transport.name().to_string();
+    // This process knows where the gravity came from (a service only sees `--gravity`).
+    result.gravity = Some(config.gravity());
     print_result(&result);
     if let Some(path) = args.json {
         let text = serde_json::to_string_pretty(&result)?;
@@ -251,6 +258,7 @@ fn calibrate_here(config: &Config, raw: &[ImuSample], transport: Transport, hlog
         transport: String::new(),
         latency_ns,
         late_samples: None,
+        gravity: None,
     })
 }
 
@@ -268,10 +276,14 @@ struct SimulateArgs {
     /// The recording to write: .bin for binary, otherwise CSV (increments).
     #[arg(long)]
     out: PathBuf,
+    /// The site's measured gravity, m/s^2, for the recording's header (overrides the
+    /// config's `[site] gravity_m_s2`; the simulated truth stays the config's anomaly).
+    #[arg(long)]
+    gravity: Option<f64>,
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    let config = sinscal_services::process::load_config(&args.config)?;
+    let config = ConfigOverrides { gravity: args.gravity, ..ConfigOverrides::default() }.load(&args.config)?;
     let samples: Vec<ImuSample> = config.simulator()?.collect();
     let recording = Recording {
         metadata: RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display())),
@@ -298,6 +310,7 @@ fn convert(args: ConvertArgs) -> Result<()> {
     let mut options = args.read.options()?;
     options.latitude_deg = args.site.latitude;
     options.height_m = args.site.height;
+    options.gravity_m_s2 = args.site.gravity;
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
     write_recording(&args.output, &recording)?;
     eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
@@ -472,6 +485,9 @@ fn print_result(result: &CalibrationResult) {
     }
     if let Some(late) = result.late_samples {
         println!("samples later than one sample period end to end: {late}");
+    }
+    if let Some(gravity) = &result.gravity {
+        println!("\n{}", gravity.describe());
     }
     println!(
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
