@@ -76,11 +76,9 @@ pub struct Site {
     #[serde(default)]
     pub deflection_north_arcsec: f64,
     /// Simulated truth only: the simulated site's deflection of the vertical, arcsec,
-    /// north (xi) and east (eta) components. Navigation never sees it.
+    /// `[north (xi), east (eta)]`. Navigation never sees it.
     #[serde(default)]
-    pub simulated_deflection_north_arcsec: f64,
-    #[serde(default)]
-    pub simulated_deflection_east_arcsec: f64,
+    pub simulated_deflection_arcsec: [f64; 2],
 }
 
 /// Largest simulated deflection of the vertical accepted, arcsec (observed ones reach
@@ -379,8 +377,8 @@ impl Config {
         c.check("site.gravity_anomaly_ug", anomaly, anomaly.abs() * MICRO_G <= MAX_GRAVITY_ANOMALY_M_S2, "must be within +-1000 mGal (1020 ug)")?;
         let deflections = [
             ("site.deflection_north_arcsec", self.site.deflection_north_arcsec),
-            ("site.simulated_deflection_north_arcsec", self.site.simulated_deflection_north_arcsec),
-            ("site.simulated_deflection_east_arcsec", self.site.simulated_deflection_east_arcsec),
+            ("site.simulated_deflection_arcsec[0]", self.site.simulated_deflection_arcsec[0]),
+            ("site.simulated_deflection_arcsec[1]", self.site.simulated_deflection_arcsec[1]),
         ];
         for (field, value) in deflections {
             c.check(field, value, value.abs() <= MAX_DEFLECTION_ARCSEC, "must be within +-300 arcsec")?;
@@ -492,7 +490,7 @@ impl Config {
     /// `f^n = g (sin eta, sin xi cos eta, cos xi cos eta)`.
     fn true_rest_force_n(&self) -> nalgebra::Vector3<f64> {
         let g = self.normal_gravity_m_s2() + self.site.gravity_anomaly_ug * MICRO_G;
-        let (xi, eta) = (self.site.simulated_deflection_north_arcsec * ARCSEC, self.site.simulated_deflection_east_arcsec * ARCSEC);
+        let [xi, eta] = self.site.simulated_deflection_arcsec.map(|a| a * ARCSEC);
         g * nalgebra::Vector3::new(eta.sin(), xi.sin() * eta.cos(), xi.cos() * eta.cos())
     }
 

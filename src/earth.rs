@@ -98,7 +98,8 @@ impl Gravity {
                 self.scale_factor_shift_ppm(TYPICAL_GRAVITY_ANOMALY_M_S2)
             )
         } else {
-            format!("{used}, {:+.1} mGal from normal gravity", (self.m_s2 - self.normal_m_s2) / MILLIGAL_M_S2)
+            let dg = self.m_s2 - self.normal_m_s2;
+            format!("{used}, {:+.1} mGal ({:+.1} ug) from normal gravity", dg / MILLIGAL_M_S2, dg / crate::units::MICRO_G)
         }
     }
 }

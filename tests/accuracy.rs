@@ -104,16 +104,16 @@ fn gravity_anomaly_goes_into_every_ka_unless_the_site_gravity_is_given() {
 /// (the simulated specific force at rest tilted by xi north, eta east). The alignment
 /// levels on the plumb line, so its attitude is tilted by the deflection (tests/engine.rs
 /// `deflection_of_the_vertical_tilts_the_alignment`). The frame it finds sees the Earth
-/// rate at the astronomic latitude L + xi: navigated at the geodetic latitude, the difference (W xi, 3.6e-4 deg/h for 5 arcsec) biases the gyro biases past
-/// 0.01 %; with the site's xi given (`[site] deflection_north_arcsec`) all 24 are within
-/// 0.01 %, and eta, which only turns the heading, is not needed.
+/// rate at the astronomic latitude L + xi: navigated at the geodetic latitude, the
+/// difference (W xi, 3.6e-4 deg/h for 5 arcsec) biases the gyro biases past 0.01 %; with
+/// the site's xi given (`[site] deflection_north_arcsec`) all 24 are within 0.01 %, and
+/// eta, which only turns the heading, is not needed.
 #[test]
 fn deflection_of_the_vertical_biases_the_gyros_unless_its_north_component_is_given() {
     const XI_ARCSEC: f64 = 5.0;
     const ETA_ARCSEC: f64 = -3.0;
     let mut config = load("swing.toml");
-    config.site.simulated_deflection_north_arcsec = XI_ARCSEC;
-    config.site.simulated_deflection_east_arcsec = ETA_ARCSEC;
+    config.site.simulated_deflection_arcsec = [XI_ARCSEC, ETA_ARCSEC];
     let unmodelled = calibrate(&config);
     let worst = unmodelled.worst_relative_error_percent().unwrap();
     assert!(worst > 0.05, "deflection not given: worst relative error only {worst:e} %\n{}", unmodelled.table());

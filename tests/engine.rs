@@ -8,6 +8,7 @@ use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use sinscal::alignment::{AlignmentMethod, CoarseAlignment};
 use sinscal::attitude::{axis_rotation, quaternion_from_rotation_vector};
 use sinscal::config::Config;
+use sinscal::earth::GravitySource;
 use sinscal::errors::{ParameterSet, SensorErrors};
 use sinscal::mechanization::{body_rotation_vector, Strapdown};
 use sinscal::units::{ARCSEC, DEG, MICRO_G};
@@ -135,8 +136,7 @@ fn deflection_of_the_vertical_tilts_the_alignment() {
     const XI_ARCSEC: f64 = 5.0;
     const ETA_ARCSEC: f64 = -3.0;
     let mut config = perfect("static.toml");
-    config.site.simulated_deflection_north_arcsec = XI_ARCSEC;
-    config.site.simulated_deflection_east_arcsec = ETA_ARCSEC;
+    config.site.simulated_deflection_arcsec = [XI_ARCSEC, ETA_ARCSEC];
     let error = analytic_alignment_error(&config);
     let tilt_arcsec = [error[(0, 2)] / ARCSEC, error[(1, 2)] / ARCSEC];
     for (axis, (tilt, expected)) in tilt_arcsec.iter().zip([-ETA_ARCSEC, -XI_ARCSEC]).enumerate() {
@@ -175,9 +175,33 @@ fn bad_configs_name_the_field() {
         ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\n[noise]\narw_deg_per_sqrt_h = -1.0\n", "noise.arw_deg_per_sqrt_h"),
         ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\n[calibration]\npasses = 0\n", "calibration.passes"),
         ("scheme = \"schemes/missing.toml\"\n[site]\nlatitude_deg = 30.0\n", "missing.toml"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\ngravity_m_s2 = 980.0\n", "site.gravity_m_s2"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\ngravity_anomaly_ug = 5000.0\n", "site.gravity_anomaly_ug"),
+        ("scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = 30.0\nsimulated_deflection_arcsec = [0.0, 400.0]\n", "site.simulated_deflection_arcsec[1]"),
     ];
     for (text, field) in cases {
         let message = Config::from_toml_str(text, &path).unwrap_err().to_string();
         assert!(message.contains(field) && message.contains("inline.toml"), "{message}");
     }
+}
+
+/// The gravity navigation runs on: normal gravity unless the config gives the site's, and a
+/// gravity given outside the file (command line, recording header) over both; never the
+/// simulator's anomaly. Alignment and mechanization take it from `Config::earth`.
+#[test]
+fn the_gravity_used_is_the_one_given_never_the_simulated_truth() {
+    let text = "scheme = \"schemes/short.toml\"\n[site]\nlatitude_deg = 34.0\nheight_m = 400.0\ngravity_anomaly_ug = 60.0\n";
+    let mut config = Config::from_toml_str(text, &config_path("inline.toml")).unwrap();
+    let normal = sinscal::earth::Earth::at(34.0 * DEG, 400.0).gravity_m_per_s2;
+    assert_eq!((config.gravity().m_s2, config.gravity().source), (normal, GravitySource::NormalFormula));
+    assert_eq!(config.earth().gravity_m_per_s2, normal, "the simulated anomaly reached navigation");
+    let true_force = config.trajectory().unwrap().rest_force_n;
+    assert!((true_force.z - normal - 60.0 * MICRO_G).abs() < 1e-12, "the simulated site is normal + anomaly");
+    config.site.gravity_m_s2 = Some(9.7964);
+    assert_eq!((config.gravity().m_s2, config.gravity().source), (9.7964, GravitySource::Config));
+    config.set_gravity(9.7966, GravitySource::CommandLine).unwrap();
+    assert_eq!((config.gravity().m_s2, config.gravity().source), (9.7966, GravitySource::CommandLine));
+    assert_eq!(config.earth().gravity_m_per_s2, 9.7966);
+    let message = config.set_gravity(9.0, GravitySource::RecordingHeader).unwrap_err().to_string();
+    assert!(message.contains("recording header") && message.contains("normal gravity"), "{message}");
 }

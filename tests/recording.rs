@@ -12,7 +12,7 @@ use sinscal::messages::ImuSample;
 use sinscal::recording::{
     detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv,
     write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BLOCK_SAMPLES,
-    MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
+    MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES, BINARY_VERSION, BINARY_VERSION_NO_GRAVITY,
 };
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
 
@@ -312,7 +312,7 @@ fn binary_wrong_version_is_rejected() {
     let mut bytes = binary_bytes(&simulated(&config("static.toml"), 10));
     bytes[8..12].copy_from_slice(&7u32.to_le_bytes());
     let (error, message) = binary_error(&bytes);
-    assert!(matches!(error, RecordingError::Version { found: 7, supported: 1, offset: 8, .. }), "{error:?}");
+    assert!(matches!(error, RecordingError::Version { found: 7, supported: BINARY_VERSION, offset: 8, .. }), "{error:?}");
     assert!(message.contains("byte 8") && message.contains("version 7"), "{message}");
 }
 
@@ -441,6 +441,57 @@ fn binary_round_trip_is_exact_and_read_recording_picks_the_format() {
     let csv = TempFile::new("round.csv");
     write_csv(&csv.0, &recording, CsvForm::Increments).unwrap();
     assert_eq!(read_recording(&csv.0, &ReadOptions::default()).unwrap().samples, recording.samples);
+}
+
+/// The site's gravity travels with a recording: in the version 2 binary header and in the
+/// CSV's `# gravity_m_s2:` comment, read back from both; a given one takes precedence; a
+/// version 1 file (no gravity in its header) still reads, as one that gives none.
+#[test]
+fn the_site_gravity_round_trips_and_version_1_files_still_read() {
+    let mut site = config("static.toml");
+    assert_eq!(simulated(&site, 10).metadata.gravity_m_s2, None, "normal gravity says nothing about the site");
+    site.site.gravity_m_s2 = Some(9.7965);
+    let recording = simulated(&site, 10);
+    assert_eq!(recording.metadata.gravity_m_s2, Some(9.7965));
+    let bytes = binary_bytes(&recording);
+    assert_eq!(read_binary_from(&bytes[..], "v2.bin").unwrap(), recording);
+    let mut csv = Vec::new();
+    write_csv_to(&mut csv, "memory", &recording, CsvForm::Increments).unwrap();
+    let text = String::from_utf8(csv).unwrap();
+    assert!(text.contains("# gravity_m_s2: 9.7965\n"), "{text}");
+    assert_eq!(read(&text).unwrap().metadata.gravity_m_s2, Some(9.7965));
+    let given = ReadOptions { gravity_m_s2: Some(9.8), ..ReadOptions::default() };
+    assert_eq!(read_with(&text, &given).unwrap().metadata.gravity_m_s2, Some(9.8), "a given gravity takes precedence");
+
+    // Version 1: the same header without the trailing `Option<f64>` (None: one zero byte).
+    let mut v1 = binary_bytes(&simulated(&config("static.toml"), 10));
+    let header_end = first_block_offset(&v1) - 4;
+    assert_eq!(v1[header_end - 1], 0, "a None gravity encodes as one zero byte");
+    v1.remove(header_end - 1);
+    let header_length = u32::from_le_bytes(v1[12..16].try_into().unwrap()) - 1;
+    v1[8..12].copy_from_slice(&BINARY_VERSION_NO_GRAVITY.to_le_bytes());
+    v1[12..16].copy_from_slice(&header_length.to_le_bytes());
+    let crc = crc32fast::hash(&v1[16..header_end - 1]);
+    v1[header_end - 1..header_end + 3].copy_from_slice(&crc.to_le_bytes());
+    let old = read_binary_from(&v1[..], "v1.bin").unwrap();
+    assert_eq!((old.metadata.gravity_m_s2, old.samples.len()), (None, 10));
+}
+
+/// A gravity comment or header field that is not a surface gravity is an error naming it.
+#[test]
+fn a_bad_recorded_gravity_is_rejected() {
+    for value in ["9.81e3", "abc", "nan"] {
+        let (error, message) = expect_err(read(&format!("# gravity_m_s2: {value}\n{INCREMENTS}\n{}", rows(3))));
+        assert!(matches!(error, RecordingError::Header { line: 1, .. }), "{error:?}");
+        assert!(message.contains("gravity_m_s2") && message.contains(value), "{message}");
+    }
+    assert_eq!(read(&format!("# gravity_m_s2: not given\n{INCREMENTS}\n{}", rows(3))).unwrap().metadata.gravity_m_s2, None);
+    let mut recording = simulated(&config("static.toml"), 10);
+    recording.metadata.gravity_m_s2 = Some(98.1);
+    let (_, message) = binary_error(&binary_bytes(&recording));
+    assert!(message.contains("gravity_m_s2 98.1"), "{message}");
+    let error = read_with(INCREMENTS, &ReadOptions { gravity_m_s2: Some(0.0), ..ReadOptions::default() }).unwrap_err();
+    assert!(error.to_string().contains("gravity_m_s2"), "{error}");
 }
 
 #[test]

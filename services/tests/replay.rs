@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use sinscal::config::Config;
+use sinscal::earth::GravitySource;
 use sinscal::errors::ParameterSet;
 use sinscal::report::CalibrationResult;
 
@@ -160,5 +161,45 @@ fn bad_command_lines_fail_clearly() {
     std::fs::write(&config, "scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = \"thirty\"\n").unwrap();
     fails_with(sinscal(["calibrate", "--config", s(&config), "--transport", "in-process"]), &["bad.toml", "latitude_deg"]);
     fails_with(sinscal(["calibrate", "--passes", "0", "--transport", "in-process"]), &["--passes"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The site's gravity (issue 14): `--gravity` reaches the navigator and estimator processes
+/// (iceoryx2 gives the in-process estimate exactly), `sinscal simulate --gravity` stamps it
+/// into a recording's header (binary) or comment (CSV) and a replay takes it from there,
+/// and the result says which gravity was used and where it came from.
+#[test]
+fn the_site_gravity_reaches_every_service_and_the_result_says_where_it_came_from() {
+    let dir = scratch("gravity");
+    let config = Config::from_file(&workspace().join("config/short.toml")).unwrap();
+    let site_gravity = config.normal_gravity_m_s2() + 60.0 * sinscal::units::MICRO_G;
+    let g = site_gravity.to_string();
+    let calibrate = |extra: &[&str], name: &str| {
+        let out = dir.join(name);
+        let mut args = vec!["calibrate", "--config", "config/short.toml", "--json", s(&out)];
+        args.extend(extra);
+        let output = ok(sinscal(&args));
+        (result(&out), String::from_utf8_lossy(&output.stdout).to_string())
+    };
+    let (normal, stdout) = calibrate(&["--transport", "in-process"], "normal.json");
+    let gravity = normal.gravity.unwrap();
+    assert_eq!((gravity.source, gravity.m_s2), (GravitySource::NormalFormula, config.normal_gravity_m_s2()));
+    assert!(stdout.contains("normal formula (WGS-84)") && stdout.contains("moves every Ka by 51.0 ppm"), "{stdout}");
+    let (given, stdout) = calibrate(&["--transport", "in-process", "--gravity", &g], "given.json");
+    assert_eq!((given.gravity.unwrap().source, given.gravity.unwrap().m_s2), (GravitySource::CommandLine, site_gravity));
+    assert!(stdout.contains("(command line), +58.8 mGal (+60.0 ug) from normal gravity"), "{stdout}");
+    assert_ne!(given.estimate, normal.estimate, "the gravity given changes nothing");
+    let (processes, _) = calibrate(&["--gravity", &g], "processes.json");
+    assert_eq!(processes.estimate, given.estimate, "iceoryx2 services did not get --gravity");
+    for (name, extra) in [("short.bin", vec![]), ("short.csv", vec!["--latitude", "34", "--height", "400"])] {
+        let recording = dir.join(name);
+        ok(sinscal(["simulate", "--config", "config/short.toml", "--gravity", &g, "--out", s(&recording)]));
+        let mut args = vec!["--replay", s(&recording), "--align-seconds", "120", "--transport", "in-process"];
+        args.extend(extra);
+        let (replayed, _) = calibrate(&args, "replayed.json");
+        assert_eq!(replayed.gravity.unwrap().source, GravitySource::RecordingHeader, "{name}");
+        assert_eq!(replayed.estimate, given.estimate, "{name}");
+    }
+    fails_with(sinscal(["calibrate", "--config", "config/short.toml", "--gravity", "98.1", "--transport", "in-process"]), &["--gravity 98.1", "normal gravity"]);
     let _ = std::fs::remove_dir_all(dir);
 }
