@@ -285,6 +285,7 @@ impl Checker<'_> {
 const BUILTIN_FILES: &[(&str, &str)] = &[
     ("config/static.toml", include_str!("../config/static.toml")),
     ("config/swing.toml", include_str!("../config/swing.toml")),
+    ("config/swing_anomaly.toml", include_str!("../config/swing_anomaly.toml")),
     ("config/realistic.toml", include_str!("../config/realistic.toml")),
     ("config/short.toml", include_str!("../config/short.toml")),
     ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),

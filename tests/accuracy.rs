@@ -77,11 +77,12 @@ fn estimates_follow_their_own_truth() {
 /// The site's gravity, issue 14: the accelerometer scale factors are read against gravity,
 /// so a site 60 ug above normal gravity that navigation takes for normal puts dg/g = 60 ppm
 /// into every Ka; given the site's gravity (as `--gravity` does), all 24 are within 0.01 %.
+/// The paper's swing case, noise-free (`config/swing_anomaly.toml`: swing.toml + 60 ug).
 #[test]
 fn gravity_anomaly_goes_into_every_ka_unless_the_site_gravity_is_given() {
     const ANOMALY_UG: f64 = 60.0;
-    let mut config = load("swing.toml");
-    config.site.gravity_anomaly_ug = ANOMALY_UG;
+    let mut config = load("swing_anomaly.toml");
+    assert_eq!((config.site.gravity_anomaly_ug, config.site.gravity_m_s2), (ANOMALY_UG, None));
     let normal = calibrate(&config);
     let gravity = normal.gravity.unwrap();
     assert_eq!(gravity.source, GravitySource::NormalFormula);
