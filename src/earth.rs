@@ -37,7 +37,8 @@ pub const GRAVITY_RANGE_M_S2: std::ops::RangeInclusive<f64> = 9.7..=9.9;
 /// WGS-84 normal gravity at latitude `latitude_rad` and height `height_m`, m/s^2:
 /// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h` (SPEC section 1).
 pub fn normal_gravity_m_s2(latitude_rad: f64, height_m: f64) -> f64 {
-    let sin2_l = latitude_rad.sin().powi(2);
+    let sin_l = latitude_rad.sin();
+    let sin2_l = sin_l * sin_l;
     EQUATORIAL_GRAVITY_M_PER_S2 * (1.0 + SOMIGLIANA_K * sin2_l) / (1.0 - ECCENTRICITY_SQUARED * sin2_l).sqrt() - FREE_AIR_GRADIENT_PER_S2 * height_m
 }
 

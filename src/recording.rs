@@ -25,7 +25,8 @@
 //!
 //! # CSV
 //!
-//! Optional `#` comment lines (anywhere; ignored, as are blank lines), a header line,
+//! Optional `#` comment lines (anywhere; ignored, as are blank lines, except that a
+//! `# gravity_m_s2: VALUE` comment before the header gives the site's gravity), a header line,
 //! one row per sample, fields separated by `,` (spaces around fields allowed). The
 //! header names the form; its seven columns may come in any order:
 //!

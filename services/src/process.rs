@@ -200,7 +200,8 @@ impl ConfigOverrides {
         // Last: the gravity is checked against normal gravity at the site as overridden.
         if let Some(gravity) = self.gravity {
             let source = self.gravity_source.unwrap_or(GravitySource::CommandLine);
-            config.set_gravity(gravity, source).with_context(|| format!("--gravity {gravity}"))?;
+            let given = if source == GravitySource::CommandLine { format!("--gravity {gravity}") } else { format!("gravity {gravity} m/s^2 of the {source}") };
+            config.set_gravity(gravity, source).context(given)?;
         }
         Ok(config)
     }
