@@ -217,8 +217,11 @@ impl ImuSimulator {
 
     /// The specific force the accelerometer triad senses at `t_s` on `piece`: the
     /// reference-point force `f^b` plus, for accelerometer `i` at `r_i` from the rotation
-    /// centre, `e_i . (dw/dt x r_i + w x (w x r_i))` (rigid-body kinematics; the gravity
-    /// gradient over centimetres, about 3e-7 m/s^2 per metre, is left out).
+    /// centre, `e_i . (dw/dt x r_i + w x (w x r_i))` (rigid-body kinematics). Left out: the
+    /// change of gravitation over `r_i` (the normal gravity gradient: the plumb line turns by
+    /// the horizontal displacement over the Earth's radius, `g / R` = 1.5e-6 /s^2, and gravity
+    /// weakens by 3.086e-6 /s^2 per metre of height), about 1.5e-7 m/s^2 (0.015 ug) for 10 cm:
+    /// below any calibration target but the 1e-4 % floor of a noise-free case.
     fn sensed_specific_force(&self, piece: &Piece, t_s: f64, state: &TrueState) -> Vector3<f64> {
         if !self.geometry.has_lever_arms() {
             return state.f_b;

@@ -48,10 +48,14 @@ fn off_centre_point_navigates_along_its_true_velocity() {
         worst_error = worst_error.max((strapdown.v_n() - v_true).norm());
         largest_speed = largest_speed.max(v_true.norm());
     }
-    // The table turns at 10 deg/s and the base swings: the point moves at 1 cm/s; measured
-    // worst error 5.6e-7 m/s (the mechanization's own error through the ramps).
+    // The table turns at 10 deg/s and the base swings: the point moves at 1 cm/s. The
+    // mechanization holds the position but turns its frame by the transport rate, so the
+    // point's 5 cm moves tilt the frame by up to 1.7e-8 rad, which the simulator's
+    // gravitation (taken at the centre; see `ImuSimulator`) does not follow: a drift of at
+    // most g 2|l| / R = 1.7e-7 m/s^2, 9e-5 m/s over the 528 s. Measured: 2.5e-5 m/s. A wrong
+    // kinematic term would be off by the velocity itself (1e-2 m/s).
     assert!(largest_speed > 5e-3, "largest true speed {largest_speed:e} m/s");
-    assert!(worst_error < 1e-6, "worst velocity error {worst_error:e} m/s against {largest_speed:e} m/s");
+    assert!(worst_error < 1e-4, "worst velocity error {worst_error:e} m/s against {largest_speed:e} m/s");
 }
 
 /// Accelerometer i reads axis i of the force at its own position: with only accelerometer x
