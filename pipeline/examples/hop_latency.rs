@@ -83,12 +83,13 @@ fn receive(pipeline: &PipelineName, spin: bool) -> Result<(), BoxError> {
     )?;
     let mut recorder = LatencyRecorder::new(&STAGES)?;
     let done = slot(1, false).ok_or("no slot")?;
-    while let Some(mut msg) = rx.recv(RECV_TIMEOUT)? {
+    while let Some(msg) = rx.recv(RECV_TIMEOUT)? {
         if msg.kind() == Ok(MessageKind::EndOfStream) {
             break;
         }
-        msg.stamps.stamp(done);
-        recorder.record(&msg.stamps);
+        let mut stamps = *msg.stamps();
+        stamps.stamp(done);
+        recorder.record(&stamps);
     }
     println!("{}", serde_json::to_string(&recorder.report())?);
     Ok(())

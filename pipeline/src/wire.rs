@@ -93,8 +93,10 @@ pub struct UnknownKind(pub u32);
 ///
 /// The implementing type must be `#[repr(C)]` (or `#[repr(transparent)]`), contain no
 /// pointers, references or other process-local resources, have every bit pattern its
-/// sender writes readable by its receiver, and have the same layout in every binary that
-/// uses [`Self::ENVELOPE_TYPE_NAME`].
+/// sender writes readable by its receiver, accept every bit pattern as a value (plain
+/// integers and floats: no `bool`, enum or `char` fields; an iceoryx2 loan starts as
+/// whatever bytes its shared-memory chunk holds), and have the same layout in every binary
+/// that uses [`Self::ENVELOPE_TYPE_NAME`].
 pub unsafe trait WirePayload: Copy + Debug + Default + Send + 'static {
     /// Name iceoryx2 uses to identify `Envelope<Self>` across processes; unique per payload
     /// type.
@@ -141,6 +143,11 @@ impl<T: Copy + Default> Batch<T> {
     /// The valid items.
     pub fn as_slice(&self) -> &[T] {
         &self.items[..(self.count as usize).min(MAX_BATCH)]
+    }
+
+    /// Empties the batch (the items stay as they are, past `count`).
+    pub fn clear(&mut self) {
+        self.count = 0;
     }
 
     /// True when no more item fits.
@@ -250,6 +257,15 @@ impl<T: WirePayload> Envelope<T> {
             error_code: 0,
             payload,
         }
+    }
+
+    /// Writes the header of a message built in place (a transport loan): `kind`, `stamps`,
+    /// no error code; the sending transport writes `link_seq`. The payload is left as it is:
+    /// the caller writes it for a [`MessageKind::Sample`].
+    pub fn set_header(&mut self, kind: MessageKind, stamps: Stamps) {
+        self.stamps = stamps;
+        self.kind = kind as u32;
+        self.error_code = 0;
     }
 
     /// What this envelope carries.

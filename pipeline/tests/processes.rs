@@ -13,7 +13,7 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::supervisor::{Incident, StopKind, Supervisor, SupervisorError};
 use sinscal_pipeline::topology::{Link, Stage, STAGES};
-use sinscal_pipeline::transport::ipc::{IpcContext, IpcReceiver};
+use sinscal_pipeline::transport::ipc::{IpcContext, IpcReceiver, DEFAULT_LINK_BUFFER};
 use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions};
 use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
 use sinscal_pipeline::TransportError;
@@ -94,7 +94,7 @@ fn relay(env: &IoxEnv, stage: Stage) -> Result<(), TransportError> {
     loop {
         let msg = match input {
             Some(ref mut rx) => match rx.recv(Duration::from_millis(100)) {
-                Ok(Some(m)) => m,
+                Ok(Some(m)) => *m,
                 Ok(None) => continue,
                 Err(e) if e.is_termination() => return Ok(()),
                 Err(e) => return Err(e),
@@ -207,14 +207,12 @@ fn lossless_ordered_transfer_between_processes() {
     assert!(env.remove_all().unwrap().dead_nodes.is_empty());
 }
 
-#[test]
-fn short_stream_survives_a_late_reader() {
-    const SHORT: u64 = 10;
-    let Receiving { pipeline, env: _env, _cleanup, ctx: _ctx, mut rx } = receiving("late", ReceiverOptions::new());
-    let mut child = spawn_peer(ENTRY, "stream", &pipeline, &SHORT.to_string());
-    // Everything is sent before we first look; the sender's finish() keeps it readable.
+/// A stream of `count` samples, sent before the receiver first looks, arrives whole.
+fn stream_survives_a_late_reader(name: &str, count: u64) {
+    let Receiving { pipeline, env: _env, _cleanup, ctx: _ctx, mut rx } = receiving(name, ReceiverOptions::new());
+    let mut child = spawn_peer(ENTRY, "stream", &pipeline, &count.to_string());
     std::thread::sleep(Duration::from_millis(300));
-    for seq in 0..=SHORT {
+    for seq in 0..=count {
         let msg = rx.recv(TEST_TIMEOUT).unwrap().expect("message");
         assert_eq!(msg.link_seq, seq);
     }
@@ -224,6 +222,19 @@ fn short_stream_survives_a_late_reader() {
         start.elapsed() < Duration::from_secs(2),
         "finish() returned on the acknowledgement"
     );
+}
+
+#[test]
+fn short_stream_survives_a_late_reader() {
+    // Everything is sent before we first look; the sender's finish() keeps it readable.
+    stream_survives_a_late_reader("late", 10);
+}
+
+#[test]
+fn long_stream_survives_a_late_reader() {
+    // More than the receiver's buffer: iceoryx2 reports the first message past it as
+    // delivered to nobody until we first look, and the sender offers it again from its copy.
+    stream_survives_a_late_reader("latelong", 3 * DEFAULT_LINK_BUFFER as u64);
 }
 
 #[test]

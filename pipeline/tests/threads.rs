@@ -39,7 +39,7 @@ fn consume<R: Receiver<RawImuMsg>>(rx: &mut R) -> Result<u64, TransportError> {
             return Ok(n);
         }
         assert_eq!(msg.payload.seq, n);
-        assert!(msg.stamps.elapsed_ns(leave, enter).is_some(), "hop stamped");
+        assert!(msg.stamps().elapsed_ns(leave, enter).is_some(), "hop stamped");
         n += 1;
     }
     panic!("stream ended without end of stream after {n}");

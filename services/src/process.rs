@@ -20,7 +20,7 @@ use sinscal_pipeline::transport::WaitMode;
 
 use std::time::Duration;
 
-use sinscal_pipeline::transport::Sender;
+use sinscal_pipeline::transport::CopySender;
 use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::replay::ReadArgs;
@@ -365,9 +365,9 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
             };
             let mut baseline = tap(args.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
             let mut record = tap(args.record_tap, RECORD_LINK, RECORD_NODE)?;
-            let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
-            taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
-            taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
+            let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
+            taps.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
+            taps.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
             run_source(&raw, passes, pacing, &mut tx, &mut taps)
         }
         Service::Record => {

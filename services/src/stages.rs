@@ -13,6 +13,10 @@
 //! time it sends each sample alone the moment it is due, so no sample waits for others.
 //! The stamps are per message: every sample of a batch is counted in the latency series
 //! with its batch's hop times (and its own estimator-done time).
+//!
+//! Zero copy: every stage reads its input where the transport put it (a receive guard)
+//! and writes its output straight into a slot loaned from its output link, which it then
+//! commits; for iceoryx2 both are shared memory (see `sinscal_pipeline::transport`).
 
 use std::time::{Duration, Instant};
 
@@ -25,7 +29,7 @@ use sinscal::navigator::{Navigator, NavigatorSettings};
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::{Stage, STAGES};
-use sinscal_pipeline::transport::{Message, Receiver, Sender};
+use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sender};
 use sinscal_pipeline::wire::{Batch, CompensatedBatchMsg, Envelope, MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate, RawBatchMsg, WirePayload, MAX_BATCH};
 
 /// How long a stage waits for its next message before it counts as hung: long enough
@@ -51,8 +55,8 @@ impl Progress for Silent {
     fn pass_done(&mut self, _pass: u32) {}
 }
 
-/// Waits for the next message on `rx`, up to `idle_timeout` in all.
-pub fn receive<M: Message, R: Receiver<M> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<M> {
+/// Waits for the next message on `rx`, up to `idle_timeout` in all; it is read in place.
+pub fn receive<M: Message, R: Receiver<M> + ?Sized>(rx: &mut R, idle_timeout: Duration) -> Result<Received<R::Guard>> {
     let started = Instant::now();
     loop {
         if let Some(message) = rx.recv(RECEIVE_SLICE)? {
@@ -90,6 +94,23 @@ fn check_batch_order<T: Copy + Default>(link: &str, expected: u64, batch: &Batch
     Ok(next)
 }
 
+/// Sends a control message of `kind` (no payload) with `stamps`, built in a loan.
+fn send_control<T: WirePayload, S: Sender<Envelope<T>> + ?Sized>(tx: &mut S, kind: MessageKind, stamps: Stamps) -> Result<()> {
+    let mut out = tx.loan()?;
+    out.set_header(kind, stamps);
+    tx.commit(out)?;
+    Ok(())
+}
+
+/// Sends a sample message with `stamps`, its payload written in place by `write`.
+fn send_sample<T: WirePayload, S: Sender<Envelope<T>> + ?Sized>(tx: &mut S, stamps: Stamps, write: impl FnOnce(&mut T) -> Result<()>) -> Result<()> {
+    let mut out = tx.loan()?;
+    out.set_header(MessageKind::Sample, stamps);
+    write(&mut out.payload)?;
+    tx.commit(out)?;
+    Ok(())
+}
+
 /// How the source paces its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Pacing {
@@ -122,13 +143,20 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
     passes: u32,
     pacing: Pacing,
     tx: &mut S,
-    taps: &mut [&mut dyn Sender<RawBatchMsg>],
+    taps: &mut [&mut dyn CopySender<RawBatchMsg>],
 ) -> Result<()> {
-    let mut send = |message: RawBatchMsg| -> Result<()> {
-        tx.send(&message)?;
-        for tap in taps.iter_mut() {
-            tap.send(&message)?;
+    // The message is written into the link's loan; each tap gets a copy of it.
+    let mut send = |kind: MessageKind, stamps: Stamps, chunk: &[ImuSample]| -> Result<()> {
+        let mut out = tx.loan()?;
+        out.set_header(kind, stamps);
+        out.payload.clear();
+        for sample in chunk {
+            out.payload.push(*sample);
         }
+        for tap in taps.iter_mut() {
+            tap.send_copy(&out)?;
+        }
+        tx.commit(out)?;
         Ok(())
     };
     let batch_size = match pacing {
@@ -136,19 +164,15 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
         Pacing::RealTime { .. } => 1,
     };
     for pass in 0..passes {
-        send(RawBatchMsg::control(MessageKind::StartOfPass, Stamps::new(0, pass)))?;
+        send(MessageKind::StartOfPass, Stamps::new(0, pass), &[])?;
         let pass_start = Instant::now();
         for (chunk_index, chunk) in raw.chunks(batch_size).enumerate() {
             pacing.wait_for(pass_start, (chunk_index * batch_size) as u64);
-            let mut batch = Batch::default();
-            for sample in chunk {
-                batch.push(*sample);
-            }
-            send(RawBatchMsg::sample(Stamps::new(chunk[0].seq, pass), batch))?;
+            send(MessageKind::Sample, Stamps::new(chunk[0].seq, pass), chunk)?;
         }
-        send(RawBatchMsg::control(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass)))?;
+        send(MessageKind::EndOfPass, Stamps::new(raw.len() as u64, pass), &[])?;
     }
-    send(RawBatchMsg::control(MessageKind::EndOfStream, Stamps::new(0, passes)))?;
+    send(MessageKind::EndOfStream, Stamps::new(0, passes), &[])?;
     // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet
     // taken: wait until each receiver has read the end of stream.
     tx.finish()?;
@@ -189,7 +213,7 @@ pub fn run_baseline<R: Receiver<RawBatchMsg> + ?Sized>(rx: &mut R, idle_timeout:
         match kind_of(&message, rx.link())? {
             MessageKind::Sample => {
                 for _ in message.payload.as_slice() {
-                    latency.record(&message.stamps);
+                    latency.record(message.stamps());
                 }
             }
             MessageKind::EndOfStream => return Ok(latency),
@@ -221,19 +245,21 @@ where
                     compensator = Compensator::new(SensorErrors::from_state(&update.payload.state));
                 }
                 expected_seq = 0;
-                tx.send(&message)?;
+                send_control(tx, MessageKind::StartOfPass, *message.stamps())?;
             }
             MessageKind::Sample => {
                 expected_seq = check_batch_order(rx.link(), expected_seq, &message.payload, |s| s.seq, pass)?;
-                let mut compensated = message.payload;
-                for sample in &mut compensated.items[..message.payload.as_slice().len()] {
-                    *sample = compensator.process(sample);
-                }
-                tx.send(&CompensatedBatchMsg::sample(message.stamps, compensated))?;
+                send_sample(tx, *message.stamps(), |compensated| {
+                    compensated.clear();
+                    for sample in message.payload.as_slice() {
+                        compensated.push(compensator.process(sample));
+                    }
+                    Ok(())
+                })?;
             }
-            MessageKind::EndOfPass => tx.send(&message)?,
+            MessageKind::EndOfPass => send_control(tx, MessageKind::EndOfPass, *message.stamps())?,
             MessageKind::EndOfStream => {
-                tx.send(&message)?;
+                send_control(tx, MessageKind::EndOfStream, *message.stamps())?;
                 tx.finish()?;
                 return Ok(());
             }
@@ -252,23 +278,23 @@ where
     loop {
         let message = receive(rx, idle_timeout)?;
         let pass = message.stamps.pass;
-        let control = |kind| NavBatchMsg::control(kind, message.stamps);
+        let stamps = *message.stamps();
         match kind_of(&message, rx.link())? {
             MessageKind::StartOfPass => {
                 navigator = Navigator::new(settings);
-                tx.send(&control(MessageKind::StartOfPass))?;
+                send_control(tx, MessageKind::StartOfPass, stamps)?;
             }
-            MessageKind::Sample => {
-                let mut navigated = Batch::default();
+            MessageKind::Sample => send_sample(tx, stamps, |navigated| {
+                navigated.clear();
                 for sample in message.payload.as_slice() {
                     let nav = navigator.process(sample).map_err(|e| anyhow!("pass {pass}, sample {}: {e}", sample.seq))?;
                     navigated.push(nav);
                 }
-                tx.send(&NavBatchMsg::sample(message.stamps, navigated))?;
-            }
-            MessageKind::EndOfPass => tx.send(&control(MessageKind::EndOfPass))?,
+                Ok(())
+            })?,
+            MessageKind::EndOfPass => send_control(tx, MessageKind::EndOfPass, stamps)?,
             MessageKind::EndOfStream => {
-                tx.send(&control(MessageKind::EndOfStream))?;
+                send_control(tx, MessageKind::EndOfStream, stamps)?;
                 tx.finish()?;
                 return Ok(());
             }
@@ -320,7 +346,7 @@ where
     let mut samples = 0;
     let mut data_seconds = 0.0;
     loop {
-        let mut message = receive(rx, idle_timeout)?;
+        let message = receive(rx, idle_timeout)?;
         let pass = message.stamps.pass;
         match kind_of(&message, rx.link())? {
             MessageKind::StartOfPass => {
@@ -328,17 +354,18 @@ where
                 expected_seq = 0;
             }
             MessageKind::Sample => {
+                let mut stamps = *message.stamps();
                 for nav in message.payload.as_slice() {
                     check_sample_order(rx.link(), expected_seq, nav.seq, pass)?;
                     expected_seq += 1;
                     estimator.process(nav);
                     data_seconds = nav.time_s;
                     if let Some(slot) = done_slot {
-                        message.stamps.stamp(slot);
+                        stamps.stamp(slot);
                     }
-                    latency.record(&message.stamps);
+                    latency.record(&stamps);
                     if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
-                        late_samples += u64::from(message.stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                        late_samples += u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
                     }
                     if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
                         progress.pass_progress(pass, expected_seq);
@@ -352,12 +379,10 @@ where
                 calibration.end_pass(finished.finish());
                 progress.pass_done(pass);
                 if !calibration.is_done() {
-                    let update = ParameterUpdate {
-                        pass: pass + 1,
-                        state: calibration.accumulated().to_state(),
-                        ..ParameterUpdate::default()
-                    };
-                    params.send(&ParameterMsg::sample(Stamps::new(0, pass + 1), update))?;
+                    send_sample(params, Stamps::new(0, pass + 1), |update| {
+                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
+                        Ok(())
+                    })?;
                 }
             }
             MessageKind::EndOfStream => {

@@ -11,7 +11,7 @@ use sinscal::navigator::NavigatorSettings;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSender};
-use sinscal_pipeline::transport::{Message, Sender};
+use sinscal_pipeline::transport::{CopySender, Message};
 use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
@@ -61,7 +61,7 @@ pub fn run(
             .transpose()?;
         let with_baseline = baseline.is_some();
         let source = thread::Builder::new().name("imu".into()).spawn_scoped(scope, move || {
-            let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
+            let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }

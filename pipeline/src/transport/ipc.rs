@@ -27,11 +27,15 @@
 //! Two more gaps are closed (both found by the tests, iceoryx2 0.10):
 //!
 //! - A registered subscriber opens its end of the connection only on its first
-//!   `receive()`. Until then the publisher fills its buffer, and once it is full
-//!   `send_copy` reports 0 receivers instead of blocking. [`Sender::send`] treats
-//!   "delivered to nobody while the receivers are registered" as "not connected yet" and
-//!   offers the same message again (it reached nobody, so this cannot duplicate it), within
-//!   the stall timeout and the liveness checks below.
+//!   `receive()`. Until then the publisher fills its buffer, and once it is full `send`
+//!   reports 0 receivers instead of blocking, and the sample is gone. [`Sender::commit`]
+//!   treats "delivered to nobody while the receivers are registered" as "not connected yet"
+//!   and offers the same message again in a new sample (it reached nobody, so this cannot
+//!   duplicate it), within the stall timeout and the liveness checks below. To have it to
+//!   offer again, the sender keeps a copy of each message while that can happen: until it
+//!   has delivered more messages than the receiver's buffer holds (then the receiver has
+//!   taken one, so it is connected). Past that, a message that reached nobody means the
+//!   receiver is dead or gone, which the liveness checks report.
 //! - Samples of a publisher that is dropped before the subscriber connected are lost. Call
 //!   [`Sender::finish`] after the last message: it waits until every receiver has read the
 //!   end of stream (the receiving transport acknowledges it on the link's `<link>:ack` event
@@ -54,6 +58,15 @@
 //! - With [`SignalHandling::Surface`] (the default), SIGTERM / SIGINT make any blocking
 //!   call return [`TransportError::TerminationRequested`] (the WaitSet reports
 //!   `TerminationRequest`; blocked senders and spinning receivers check between retries).
+//!
+//! # Zero copy
+//!
+//! [`Sender::loan`] lends a sample of the publisher's shared-memory segment
+//! (`Publisher::loan_uninit`); the stage writes its message into it and
+//! [`Sender::commit`] numbers, stamps and sends it (`SampleMut::send`): no copy. The receiver
+//! hands out the iceoryx2 `Sample` itself ([`IpcGuard`]), which reads the message in place
+//! and releases it to the publisher when dropped: no copy (only the 80-byte stamps block, to
+//! add the arrival stamp; the subscriber maps the segment read-only).
 //!
 //! # Waiting
 //!
@@ -86,8 +99,11 @@
 //!     "raw",
 //!     SenderOptions::new().peer("compensator").stamp(StampSlot::leave(0)),
 //! )?;
-//! tx.send(&RawImuMsg::sample(Stamps::new(0, 0), ImuSample::default()))?;
-//! tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(1, 0)))?;
+//! let mut loan = tx.loan()?;
+//! loan.set_header(MessageKind::Sample, Stamps::new(0, 0));
+//! loan.payload = ImuSample::default();
+//! tx.commit(loan)?;
+//! tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(1, 0)))?; // a copy
 //!
 //! while let Some(msg) = raw.recv(Duration::from_secs(1))? {
 //!     if msg.kind() == Ok(MessageKind::EndOfStream) {
@@ -111,6 +127,8 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo, SendError};
+use iceoryx2::sample::Sample;
+use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::prelude::{
     ipc, BackpressureStrategy, CallbackProgression, Node, NodeBuilder, NodeName, NodeState,
     ServiceName, WaitSet, WaitSetBuilder, ZeroCopySend,
@@ -119,8 +137,8 @@ use iceoryx2::service::port_factory::{event, publish_subscribe, PortFactory};
 use iceoryx2::waitset::WaitSetRunResult;
 
 use super::{
-    deadline_after, instant_after, remaining, IncomingChecker, Message, OutgoingStamper, Receiver,
-    ReceiverOptions, Sender, SenderOptions, WaitMode,
+    deadline_after, instant_after, remaining, IncomingChecker, Message, OutgoingStamper, Received,
+    Receiver, ReceiverOptions, Sender, SenderOptions, WaitMode,
 };
 use crate::error::TransportError;
 use crate::iox::{IoxEnv, SignalHandling};
@@ -146,11 +164,19 @@ pub const HANDSHAKE_POLL: Duration = Duration::from_millis(1);
 /// service (`:` cannot occur in a link name, so this cannot collide with a link).
 pub const ACK_SERVICE_SUFFIX: &str = ":ack";
 
-/// Samples a publisher may loan at once (this transport copies each message in).
+/// Samples a publisher may loan at once: the stage's loan, and the new sample of a resend.
 const PUBLISHER_LOANS: usize = 2;
 
-/// Samples a subscriber holds at once (each is copied out and released at once).
+/// Samples a subscriber holds at once: a stage holds the one it reads while it writes its
+/// output; one more for a caller that looks ahead.
 const SUBSCRIBER_BORROWS: usize = 2;
+
+/// A loaned iceoryx2 sample: the message is written in shared memory.
+pub type IpcLoan<M> = SampleMut<ipc::Service, M, ()>;
+
+/// A received iceoryx2 sample: the message is read in shared memory; dropping it releases
+/// the sample to the publisher.
+pub type IpcGuard<M> = Sample<ipc::Service, M, ()>;
 
 /// Service settings of a link (its publish-subscribe service, and its event service with as
 /// many notifiers as publishers and listeners as subscribers). Both ends must use the same
@@ -236,6 +262,7 @@ impl IpcContext {
         M: Message + ZeroCopySend + Debug,
     {
         let service = self.data_service::<M>(link)?;
+        let resend_window = service.static_config().subscriber_max_buffer_size() as u64;
         let failure = Arc::new(Mutex::new(None));
         let handler_watch = self.stall_watch::<M>(link, &options)?;
         let handler_failure = Arc::clone(&failure);
@@ -281,6 +308,7 @@ impl IpcContext {
             notifier,
             failure,
             connected: false,
+            resend_window,
         })
     }
 
@@ -499,6 +527,9 @@ pub struct IpcSender<M: Message + ZeroCopySend + Debug> {
     notifier: Notifier<ipc::Service>,
     failure: Arc<Mutex<Option<TransportError>>>,
     connected: bool,
+    /// Messages delivered before which "reached nobody" can mean "not connected yet": the
+    /// largest buffer a receiver of the link can have.
+    resend_window: u64,
 }
 
 impl<M: Message + ZeroCopySend + Debug> Debug for IpcSender<M> {
@@ -560,40 +591,70 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
     }
 }
 
+impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
+    /// Waits, after a message reached no receiver, until a resend may reach it (`Ok`), or
+    /// fails: a receiver left ([`TransportError::PeerGone`]), died, stalled, or termination
+    /// was requested. `blocked_since` spans the attempts for one message.
+    fn wait_to_resend(&self, delivered: usize, blocked_since: &mut Option<Instant>) -> Result<(), TransportError> {
+        let expected = self.options.expected_receivers;
+        if delivered > 0 || self.receiver_count() < expected {
+            return Err(TransportError::PeerGone {
+                link: self.link.clone(),
+                peer: self.options.peer.clone(),
+            });
+        }
+        let since = *blocked_since.get_or_insert_with(|| {
+            self.watch.restart();
+            Instant::now()
+        });
+        if let Some(why) = self.watch.check(since.elapsed(), None) {
+            return Err(why);
+        }
+        std::thread::sleep(HANDSHAKE_POLL);
+        Ok(())
+    }
+}
+
 impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
-    /// Publishes a copy of `msg`. Delivered to no receiver although the expected ones are
-    /// registered means a receiver has not opened the link yet and its buffer is full:
-    /// the message is offered again (it reached nobody, so this cannot duplicate it) until
-    /// the receiver connects, dies, or the stall timeout passes.
-    fn send(&mut self, msg: &M) -> Result<(), TransportError> {
+    type Loan = IpcLoan<M>;
+
+    fn loan(&mut self) -> Result<IpcLoan<M>, TransportError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
+        // SAFETY: the sample is a chunk of this publisher's shared-memory data segment, which
+        // the OS zero-filled when it was mapped and in which only this publisher writes, and
+        // only messages of type `M`: its bytes are zeros or an earlier `M`, all initialized.
+        // `M` is an `Envelope` of a `WirePayload`, whose contract is that every bit pattern
+        // is a value (plain integers and floats; the kind is a `u32` checked on receipt).
+        // The trait's contract tells the caller the content is unspecified.
+        Ok(unsafe { sample.assume_init() })
+    }
+
+    /// Publishes the loaned sample in place. Delivered to no receiver although the expected
+    /// ones are registered means a receiver has not opened the link yet and its buffer is
+    /// full: within the resend window the message is offered again in a new sample (it
+    /// reached nobody, so this cannot duplicate it) until the receiver connects, dies, or
+    /// the stall timeout passes.
+    fn commit(&mut self, mut loan: IpcLoan<M>) -> Result<(), TransportError> {
         if !self.connected {
             self.wait_connected()?;
         }
-        let out = self.out.prepare(msg);
+        self.out.prepare(loan.payload_mut());
+        let resend = (self.out.committed() <= self.resend_window).then(|| *loan.payload());
+        let expected = self.options.expected_receivers;
         let mut blocked_since: Option<Instant> = None;
-        loop {
-            let delivered = self
-                .publisher
-                .send_copy(out)
-                .map_err(|e| self.failure_or(e))?;
-            let expected = self.options.expected_receivers;
-            if delivered >= expected {
-                break;
+        let mut delivered = loan.send().map_err(|e| self.failure_or(e))?;
+        while delivered < expected {
+            self.wait_to_resend(delivered, &mut blocked_since)?;
+            if let Some(msg) = resend {
+                let sample = self
+                    .publisher
+                    .loan_uninit()
+                    .map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
+                delivered = sample.write_payload(msg).send().map_err(|e| self.failure_or(e))?;
             }
-            if delivered > 0 || self.receiver_count() < expected {
-                return Err(TransportError::PeerGone {
-                    link: self.link.clone(),
-                    peer: self.options.peer.clone(),
-                });
-            }
-            let since = *blocked_since.get_or_insert_with(|| {
-                self.watch.restart();
-                Instant::now()
-            });
-            if let Some(why) = self.watch.check(since.elapsed(), None) {
-                return Err(why);
-            }
-            std::thread::sleep(HANDSHAKE_POLL);
         }
         self.out.commit();
         self.notifier
@@ -727,7 +788,7 @@ impl<M: Message + ZeroCopySend + Debug> Debug for IpcReceiver<M> {
 
 impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
     /// Checks and stamps `msg`; acknowledges an end of stream to the sender.
-    fn accept(&mut self, msg: M) -> Result<M, TransportError> {
+    fn accept(&mut self, msg: IpcGuard<M>) -> Result<Received<IpcGuard<M>>, TransportError> {
         let msg = self.incoming.accept(msg)?;
         if msg.is_end_of_stream() {
             self.ack
@@ -737,12 +798,10 @@ impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
         Ok(msg)
     }
 
-    fn take(&self) -> Result<Option<M>, TransportError> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(TransportError::iceoryx("receive", &self.link, e)),
-        }
+    fn take(&self) -> Result<Option<IpcGuard<M>>, TransportError> {
+        self.subscriber
+            .receive()
+            .map_err(|e| TransportError::iceoryx("receive", &self.link, e))
     }
 
     fn check_peer(&mut self) -> Result<PeerState, TransportError> {
@@ -775,7 +834,9 @@ impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
 }
 
 impl<M: Message + ZeroCopySend + Debug> Receiver<M> for IpcReceiver<M> {
-    fn recv(&mut self, timeout: Duration) -> Result<Option<M>, TransportError> {
+    type Guard = IpcGuard<M>;
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received<IpcGuard<M>>>, TransportError> {
         let deadline = deadline_after(timeout);
         loop {
             if let Some(msg) = self.take()? {

@@ -15,11 +15,33 @@
 //! arrives ([`SenderOptions::stamp`], [`ReceiverOptions::stamp`]), which is how hop
 //! latencies are measured.
 //!
+//! # Zero copy: loan, write in place, commit; read in place
+//!
+//! A producer [`Sender::loan`]s a message slot, writes the message into it and
+//! [`Sender::commit`]s it; a consumer gets a [`Received`] guard that reads the message where
+//! it lies and gives the slot back when dropped. A stage holds its input guard while it
+//! computes its output straight into its own loan. What a slot is, and so what a message
+//! costs in copies by design:
+//!
+//! | transport | slot | copies on send | copies on receive |
+//! |---|---|---|---|
+//! | [`ipc`] | an iceoryx2 sample in the link's shared-memory segment | 0 | 0 |
+//! | [`threads`] | a pooled `Box`; the channel moves the pointer, the receiver's guard sends the box back | 0 | 0 |
+//! | [`local`] | a pooled `Box`, as for threads | 0 | 0 |
+//!
+//! Two small exceptions, both by design: the receiving end keeps the 80-byte [`Stamps`]
+//! block of each message apart to add its arrival stamp (an iceoryx2 subscriber's view of
+//! shared memory is read-only), so read the stamps with [`Received::stamps`]; and an
+//! iceoryx2 sender keeps a copy of each of the first messages on a link, as many as the
+//! receiver's buffer holds, to offer it again if iceoryx2 reports that it reached nobody
+//! (see [`ipc`], readiness). [`Sender::send`] is the one-copy convenience for a message built
+//! elsewhere (tests, taps: [`CopySender`]).
+//!
 //! ```
 //! use std::time::Duration;
 //! use sinscal_pipeline::stamps::{StampSlot, Stamps};
 //! use sinscal_pipeline::transport::{threads, Receiver, ReceiverOptions, Sender, SenderOptions};
-//! use sinscal_pipeline::wire::{ImuSample, RawImuMsg};
+//! use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
 //!
 //! let (mut tx, mut rx) = threads::channel::<RawImuMsg>(
 //!     "raw",
@@ -27,13 +49,18 @@
 //!     SenderOptions::new().peer("compensator").stamp(StampSlot::leave(0)),
 //!     ReceiverOptions::new().peer("imu").stamp(StampSlot::enter(1)),
 //! );
-//! tx.send(&RawImuMsg::sample(Stamps::new(0, 0), ImuSample::default()))?;
+//! let mut loan = tx.loan()?;
+//! loan.set_header(MessageKind::Sample, Stamps::new(0, 0));
+//! loan.payload = ImuSample::default();
+//! tx.commit(loan)?;
 //! let got = rx.recv(Duration::from_secs(1))?.expect("a message");
 //! assert_eq!(got.link_seq, 0);
-//! assert!(got.stamps.elapsed_ns(StampSlot::leave(0).unwrap(), StampSlot::enter(1).unwrap()).is_some());
+//! assert!(got.stamps().elapsed_ns(StampSlot::leave(0).unwrap(), StampSlot::enter(1).unwrap()).is_some());
 //! # Ok::<(), sinscal_pipeline::TransportError>(())
 //! ```
 
+use core::fmt::Debug;
+use core::ops::{Deref, DerefMut};
 use std::time::{Duration, Instant};
 
 use crate::error::TransportError;
@@ -61,12 +88,15 @@ pub const DEFAULT_LINGER: Duration = Duration::from_secs(10);
 pub const UNNAMED_PEER: &str = "<unnamed peer>";
 
 /// What the transport needs from a message: a per-link sequence number and time stamps.
-pub trait Message: Copy + Send + 'static {
+/// `Default` is the value of a slot a pooled transport allocates before it has one to reuse.
+pub trait Message: Copy + Default + Send + 'static {
     /// The per-link sequence number the sending transport wrote.
     fn link_seq(&self) -> u64;
     /// Sets the per-link sequence number (the sending transport does this).
     fn set_link_seq(&mut self, seq: u64);
     /// The message's time stamps.
+    fn stamps(&self) -> &Stamps;
+    /// The message's time stamps, to write.
     fn stamps_mut(&mut self) -> &mut Stamps;
     /// True for the last message of a stream; a receiver acknowledges it so that the
     /// sender's [`Sender::finish`] can return (iceoryx2). Default: never.
@@ -82,6 +112,9 @@ impl<T: WirePayload> Message for Envelope<T> {
     fn set_link_seq(&mut self, seq: u64) {
         self.link_seq = seq;
     }
+    fn stamps(&self) -> &Stamps {
+        &self.stamps
+    }
     fn stamps_mut(&mut self) -> &mut Stamps {
         &mut self.stamps
     }
@@ -92,9 +125,25 @@ impl<T: WirePayload> Message for Envelope<T> {
 
 /// The sending end of a link.
 pub trait Sender<T: Message> {
-    /// Sends a copy of `msg`, numbered with the next link sequence number and stamped if
+    /// A message slot owned by the link, written in place through `DerefMut`.
+    type Loan: DerefMut<Target = T>;
+
+    /// Lends the next message slot. Its content is unspecified (an earlier message of the
+    /// link, or zeros): write every field the receiver reads; the transport writes the link
+    /// sequence number and the leave stamp on [`Sender::commit`]. Dropping a loan without
+    /// committing it gives the slot back unsent.
+    fn loan(&mut self) -> Result<Self::Loan, TransportError>;
+
+    /// Publishes `loan`, numbered with the next link sequence number and stamped if
     /// configured. Blocks while the link is full (lossless), up to the stall timeout.
-    fn send(&mut self, msg: &T) -> Result<(), TransportError>;
+    fn commit(&mut self, loan: Self::Loan) -> Result<(), TransportError>;
+
+    /// Sends a copy of `msg` (one copy, into a loan): for a message not built in place.
+    fn send(&mut self, msg: &T) -> Result<(), TransportError> {
+        let mut loan = self.loan()?;
+        *loan = *msg;
+        self.commit(loan)
+    }
 
     /// Call after the last message of a stream (before dropping the sender): returns once
     /// no receiver can lose what was sent. A no-op where dropping the sender loses nothing
@@ -108,19 +157,106 @@ pub trait Sender<T: Message> {
     fn link(&self) -> &str;
 }
 
+/// A sender as a trait object, sending copies: for the source's taps (baseline hop,
+/// recorder), which each get a copy of the message the source writes into its own loan.
+pub trait CopySender<T> {
+    /// [`Sender::send`].
+    fn send_copy(&mut self, msg: &T) -> Result<(), TransportError>;
+    /// [`Sender::finish`].
+    fn finish(&mut self) -> Result<(), TransportError>;
+}
+
+impl<T: Message, S: Sender<T>> CopySender<T> for S {
+    fn send_copy(&mut self, msg: &T) -> Result<(), TransportError> {
+        self.send(msg)
+    }
+    fn finish(&mut self) -> Result<(), TransportError> {
+        Sender::finish(self)
+    }
+}
+
 /// The receiving end of a link.
 pub trait Receiver<T: Message> {
+    /// Holds a received message where the transport put it; dropping it frees the slot.
+    type Guard: Deref<Target = T>;
+
     /// The next message, waiting up to `timeout` for one; `Ok(None)` when none arrived in
     /// time. The message's link sequence number has been checked for continuity.
-    fn recv(&mut self, timeout: Duration) -> Result<Option<T>, TransportError>;
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received<Self::Guard>>, TransportError>;
 
     /// The next message if one is already there.
-    fn try_recv(&mut self) -> Result<Option<T>, TransportError> {
+    fn try_recv(&mut self) -> Result<Option<Received<Self::Guard>>, TransportError> {
         self.recv(Duration::ZERO)
     }
 
     /// The link's name.
     fn link(&self) -> &str;
+}
+
+/// A received message, read in place (`Deref`), with its time stamps beside it: the
+/// message's own plus the receiving end's arrival stamp. Read the stamps with
+/// [`Received::stamps`], not through the message, which lacks the arrival stamp.
+pub struct Received<G> {
+    guard: G,
+    stamps: Stamps,
+}
+
+impl<T: Message, G: Deref<Target = T>> Received<G> {
+    /// The message's stamps with the arrival stamp.
+    pub fn stamps(&self) -> &Stamps {
+        &self.stamps
+    }
+}
+
+impl<T: Message, G: Deref<Target = T>> Deref for Received<G> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.guard
+    }
+}
+
+impl<T: Message + Debug, G: Deref<Target = T>> Debug for Received<G> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.debug_struct("Received")
+            .field("message", &*self.guard)
+            .field("stamps", &self.stamps)
+            .finish()
+    }
+}
+
+/// Where a pooled slot goes back to when its guard is dropped.
+pub trait SlotPool<T> {
+    /// Takes `slot` back for the sender to lend again.
+    fn give_back(&self, slot: Box<T>);
+}
+
+/// The receive guard of the pooled transports ([`threads`], [`local`]): the boxed message,
+/// returned to its sender's pool on drop, so a warmed-up link allocates nothing.
+pub struct Pooled<T, P: SlotPool<T>> {
+    slot: Option<Box<T>>,
+    pool: P,
+}
+
+impl<T, P: SlotPool<T>> Pooled<T, P> {
+    pub(crate) fn new(slot: Box<T>, pool: P) -> Self {
+        Self { slot: Some(slot), pool }
+    }
+}
+
+impl<T, P: SlotPool<T>> Deref for Pooled<T, P> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        // The slot is only taken in drop.
+        self.slot.as_deref().unwrap_or_else(|| unreachable!("slot taken before drop"))
+    }
+}
+
+impl<T, P: SlotPool<T>> Drop for Pooled<T, P> {
+    fn drop(&mut self) {
+        if let Some(slot) = self.slot.take() {
+            self.pool.give_back(slot);
+        }
+    }
 }
 
 /// How a receiver waits for the next message.
@@ -315,14 +451,17 @@ impl OutgoingStamper {
         Self { next_seq: 0, stamp }
     }
 
-    /// A copy of `msg` with the next link sequence number and the leave stamp.
-    pub(crate) fn prepare<T: Message>(&self, msg: &T) -> T {
-        let mut out = *msg;
-        out.set_link_seq(self.next_seq);
+    /// Writes the next link sequence number and the leave stamp into `msg`, in place.
+    pub(crate) fn prepare<T: Message>(&self, msg: &mut T) {
+        msg.set_link_seq(self.next_seq);
         if let Some(slot) = self.stamp {
-            out.stamps_mut().stamp(slot);
+            msg.stamps_mut().stamp(slot);
         }
-        out
+    }
+
+    /// Messages committed so far.
+    pub(crate) fn committed(&self) -> u64 {
+        self.next_seq
     }
 
     /// Call once the prepared message was handed to the link.
@@ -346,13 +485,14 @@ impl IncomingChecker {
         }
     }
 
-    /// Checks continuity and stamps the arrival.
-    pub(crate) fn accept<T: Message>(&mut self, mut msg: T) -> Result<T, TransportError> {
+    /// Checks continuity and stamps the arrival (beside the message, which stays in place).
+    pub(crate) fn accept<T: Message, G: Deref<Target = T>>(&mut self, guard: G) -> Result<Received<G>, TransportError> {
+        let mut stamps = *guard.stamps();
         if let Some(slot) = self.stamp {
-            msg.stamps_mut().stamp(slot);
+            stamps.stamp(slot);
         }
-        self.sequence.check(msg.link_seq())?;
-        Ok(msg)
+        self.sequence.check(guard.link_seq())?;
+        Ok(Received { guard, stamps })
     }
 }
 

@@ -5,6 +5,12 @@
 //! ([`TransportError::PeerGone`]). A receiver whose sender was dropped drains what is left
 //! and then reports [`TransportError::PeerGone`].
 //!
+//! Zero copy: a message is a pooled `Box`. The sender lends one from its pool (allocating
+//! only while the pool is empty, i.e. until the link has warmed up), the channel moves the
+//! pointer, and the receiver's guard ([`ChannelGuard`]) sends the box back to the pool when
+//! dropped, through a second, unbounded channel. The pool never holds more boxes than were
+//! in flight at once (the link's capacity plus the loans and guards held).
+//!
 //! ```
 //! use std::time::Duration;
 //! use sinscal_pipeline::stamps::Stamps;
@@ -15,12 +21,14 @@
 //!     threads::channel::<NavMsg>("nav", 4, SenderOptions::new(), ReceiverOptions::new());
 //! let producer = std::thread::spawn(move || -> Result<(), sinscal_pipeline::TransportError> {
 //!     for seq in 0..10 {
-//!         tx.send(&NavMsg::control(MessageKind::StartOfPass, Stamps::new(seq, 0)))?;
+//!         let mut loan = tx.loan()?;
+//!         loan.set_header(MessageKind::StartOfPass, Stamps::new(seq, 0));
+//!         tx.commit(loan)?;
 //!     }
 //!     Ok(())
 //! });
 //! for seq in 0..10 {
-//!     assert_eq!(rx.recv(Duration::from_secs(1))?.map(|m| m.stamps.seq), Some(seq));
+//!     assert_eq!(rx.recv(Duration::from_secs(1))?.map(|m| m.stamps().seq), Some(seq));
 //! }
 //! producer.join().expect("producer thread")?;
 //! # Ok::<(), sinscal_pipeline::TransportError>(())
@@ -31,8 +39,8 @@ use std::time::Duration;
 use crossbeam_channel as cb;
 
 use super::{
-    deadline_after, remaining, IncomingChecker, Message, OutgoingStamper, Receiver,
-    ReceiverOptions, Sender, SenderOptions, WaitMode,
+    deadline_after, remaining, IncomingChecker, Message, OutgoingStamper, Pooled, Received, Receiver,
+    ReceiverOptions, Sender, SenderOptions, SlotPool, WaitMode,
 };
 use crate::error::TransportError;
 
@@ -44,15 +52,18 @@ pub fn channel<T: Message>(
     receiver: ReceiverOptions,
 ) -> (ChannelSender<T>, ChannelReceiver<T>) {
     let (tx, rx) = cb::bounded(capacity.max(1));
+    let (home, pool) = cb::unbounded();
     (
         ChannelSender {
             tx,
+            pool,
             link: link.to_owned(),
             out: OutgoingStamper::new(sender.stamp),
             options: sender,
         },
         ChannelReceiver {
             rx,
+            home,
             link: link.to_owned(),
             incoming: IncomingChecker::new(link, receiver.stamp),
             options: receiver,
@@ -63,15 +74,23 @@ pub fn channel<T: Message>(
 /// Sending end of a crossbeam link.
 #[derive(Debug)]
 pub struct ChannelSender<T> {
-    tx: cb::Sender<T>,
+    tx: cb::Sender<Box<T>>,
+    /// Boxes the receiver is done with.
+    pool: cb::Receiver<Box<T>>,
     link: String,
     out: OutgoingStamper,
     options: SenderOptions,
 }
 
 impl<T: Message> Sender<T> for ChannelSender<T> {
-    fn send(&mut self, msg: &T) -> Result<(), TransportError> {
-        let out = self.out.prepare(msg);
+    type Loan = Box<T>;
+
+    fn loan(&mut self) -> Result<Box<T>, TransportError> {
+        Ok(self.pool.try_recv().unwrap_or_default())
+    }
+
+    fn commit(&mut self, mut out: Box<T>) -> Result<(), TransportError> {
+        self.out.prepare(&mut *out);
         let result = match self.options.stall_timeout {
             Some(timeout) => self.tx.send_timeout(out, timeout).map_err(|e| match e {
                 cb::SendTimeoutError::Timeout(_) => TransportError::PeerStalled {
@@ -105,14 +124,32 @@ impl<T> ChannelSender<T> {
 /// Receiving end of a crossbeam link.
 #[derive(Debug)]
 pub struct ChannelReceiver<T> {
-    rx: cb::Receiver<T>,
+    rx: cb::Receiver<Box<T>>,
+    /// Where the guards send the boxes back.
+    home: cb::Sender<Box<T>>,
     link: String,
     incoming: IncomingChecker,
     options: ReceiverOptions,
 }
 
+/// The sender's pool, seen from a guard.
+#[derive(Debug)]
+pub struct PoolHome<T>(cb::Sender<Box<T>>);
+
+impl<T> SlotPool<T> for PoolHome<T> {
+    fn give_back(&self, slot: Box<T>) {
+        // A sender that is gone needs no box back.
+        let _ = self.0.send(slot);
+    }
+}
+
+/// A received crossbeam message, read in place; the box returns to the sender's pool on drop.
+pub type ChannelGuard<T> = Pooled<T, PoolHome<T>>;
+
 impl<T: Message> Receiver<T> for ChannelReceiver<T> {
-    fn recv(&mut self, timeout: Duration) -> Result<Option<T>, TransportError> {
+    type Guard = ChannelGuard<T>;
+
+    fn recv(&mut self, timeout: Duration) -> Result<Option<Received<ChannelGuard<T>>>, TransportError> {
         let received = match self.options.wait {
             WaitMode::Event => match self.rx.recv_timeout(timeout) {
                 Ok(msg) => Some(msg),
@@ -121,7 +158,9 @@ impl<T: Message> Receiver<T> for ChannelReceiver<T> {
             },
             WaitMode::Spin => self.spin(timeout)?,
         };
-        received.map(|msg| self.incoming.accept(msg)).transpose()
+        received
+            .map(|msg| self.incoming.accept(Pooled::new(msg, PoolHome(self.home.clone()))))
+            .transpose()
     }
 
     fn link(&self) -> &str {
@@ -130,7 +169,7 @@ impl<T: Message> Receiver<T> for ChannelReceiver<T> {
 }
 
 impl<T> ChannelReceiver<T> {
-    fn spin(&self, timeout: Duration) -> Result<Option<T>, TransportError> {
+    fn spin(&self, timeout: Duration) -> Result<Option<Box<T>>, TransportError> {
         let deadline = deadline_after(timeout);
         loop {
             match self.rx.try_recv() {
@@ -189,6 +228,23 @@ mod tests {
             rx.recv(Duration::from_millis(10)),
             Err(TransportError::PeerGone { .. })
         ));
+    }
+
+    #[test]
+    fn a_read_message_is_lent_again_in_place() {
+        let (mut tx, mut rx) = channel::<RawImuMsg>("raw", 4, SenderOptions::new(), ReceiverOptions::new());
+        let mut loan = tx.loan().unwrap();
+        loan.set_header(MessageKind::Sample, Stamps::new(5, 0));
+        let slot: *const RawImuMsg = &*loan;
+        tx.commit(loan).unwrap();
+        let got = rx.recv(Duration::from_millis(10)).unwrap().expect("a message");
+        assert!(core::ptr::eq(&*got, slot), "read where it was written");
+        assert_eq!((got.stamps().seq, got.link_seq), (5, 0));
+        let other = tx.loan().unwrap();
+        assert!(!core::ptr::eq(&*other, slot), "a slot being read is not lent");
+        drop(got);
+        let again = tx.loan().unwrap();
+        assert!(core::ptr::eq(&*again, slot), "the slot came back to the pool");
     }
 
     #[test]
