@@ -332,6 +332,24 @@ impl IoxEnv {
         Ok(RemovalReport { dead_nodes, files })
     }
 
+    /// Removes what this pipeline left behind ([`Self::remove_all`]) only if it is
+    /// abandoned: every node it has is dead (none alive, being created or unreadable), and
+    /// none of its files changed in the last `min_age` (a pipeline whose first node is still
+    /// being created has young files). `Ok(None)`: not abandoned, nothing touched.
+    pub fn remove_if_abandoned(&self, min_age: std::time::Duration) -> Result<Option<RemovalReport>, CleanupError> {
+        if self.nodes()?.iter().any(|n| n.liveness != NodeLiveness::Dead) {
+            return Ok(None);
+        }
+        let files = self.leftover_files();
+        let young = |path: &PathBuf| {
+            std::fs::symlink_metadata(path).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < min_age)
+        };
+        if files.is_empty() || files.iter().any(young) {
+            return Ok(None);
+        }
+        self.remove_all().map(Some)
+    }
+
     /// Every file of this pipeline under the iceoryx2 root directory and in [`SHM_DIR`].
     pub fn leftover_files(&self) -> Vec<PathBuf> {
         let prefix = self.pipeline.iceoryx_prefix();
@@ -353,6 +371,31 @@ impl IoxEnv {
         })
         .map_err(|e| TransportError::iceoryx("list nodes", self.pipeline.as_str(), e))
     }
+}
+
+/// The pipelines that have files under the iceoryx2 root directory of `options`' settings or
+/// in [`SHM_DIR`] (names taken from the `sinscal.<pipeline>.` prefix), alive or not.
+pub fn pipelines_with_files(options: &IoxOptions) -> Result<Vec<PipelineName>, TransportError> {
+    let config = match &options.config_file {
+        Some(path) => load_config(path)?,
+        None => embedded_config()?,
+    };
+    let root = String::from_utf8_lossy(config.global.root_path().as_bytes()).into_owned();
+    let root_prefix = format!("{}.", crate::names::NAME_ROOT);
+    let mut files = Vec::new();
+    collect_prefixed(Path::new(&root), &root_prefix, true, &mut files);
+    collect_prefixed(Path::new(SHM_DIR), &root_prefix, false, &mut files);
+    let mut names: Vec<PipelineName> = files
+        .iter()
+        .filter_map(|path| {
+            let file = path.file_name()?.to_str()?;
+            let name = file.strip_prefix(&root_prefix)?.split('.').next()?;
+            PipelineName::new(name).ok()
+        })
+        .collect();
+    names.sort();
+    names.dedup();
+    Ok(names)
 }
 
 /// The pipeline's iceoryx2 settings, compiled in: `config/iceoryx2.toml` of the repository.

@@ -8,7 +8,21 @@
 //! incident and returns it, naming the child (of incidents seen in the same poll, a death by
 //! signal is blamed first). [`Supervisor::stop_all`] sends SIGTERM, waits
 //! a grace period, then sends SIGKILL to whatever is left, and reaps everything. Dropping a
-//! supervisor stops its children too, so none outlives it.
+//! supervisor stops its children too, so none outlives it; and a child started by
+//! [`Supervisor::spawn`] gets the Linux parent-death signal (SIGKILL), so none outlives even a
+//! supervisor killed with SIGKILL. The signal is tied to the *thread* that spawned the child:
+//! keep a supervisor on the thread that created it.
+//!
+//! # Progress and blame
+//!
+//! A child may share a [`ProgressFile`] with the supervisor ([`Supervisor::watch_progress`]):
+//! a message counter and what the child is doing (working, waiting to receive, waiting to
+//! send). A child whose counter stands still longer than its hang timeout is reported as
+//! [`Incident::Hung`], with the cause: stopped by a signal (`/proc/<pid>/stat` state `T`),
+//! stuck while working, or waiting on a neighbour. The incidents of the first
+//! [`DEFAULT_SETTLE`] after the first one are ranked ([`Incident::blame_rank`]) so that the
+//! child that caused a failure is named, not the neighbours that failed because of it (a
+//! child that exits with [`PEER_FAILED_EXIT_CODE`] says it failed because of a peer).
 //!
 //! After a crash, [`Supervisor::stop_and_clean`] also removes the pipeline's iceoryx2
 //! resources ([`IoxEnv::remove_all`]: dead-node clean-up, then every remaining file with
@@ -31,8 +45,11 @@
 //! ```
 
 use core::fmt;
-use std::os::unix::process::ExitStatusExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
+use std::ptr::NonNull;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::iox::{CleanupError, IoxEnv, RemovalReport};
@@ -43,6 +60,41 @@ pub const DEFAULT_GRACE: Duration = Duration::from_secs(2);
 /// How often [`Supervisor::wait`] and [`Supervisor::stop_all`] look at the children, by
 /// default.
 pub const DEFAULT_POLL_INTERVAL: Duration = Duration::from_millis(20);
+
+/// How long [`Supervisor::wait`] keeps collecting incidents after the first one, by default,
+/// before it blames one: a neighbour of a failed child often fails within milliseconds.
+pub const DEFAULT_SETTLE: Duration = Duration::from_millis(500);
+
+/// Exit code of a child that failed because one of its peers failed or left (it says which
+/// on stderr): blamed after every other incident.
+pub const PEER_FAILED_EXIT_CODE: i32 = 3;
+
+/// Why a child counts as hung.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum HangCause {
+    /// The process is stopped (SIGSTOP, SIGTSTP, a debugger).
+    Stopped,
+    /// It was working (not waiting on a link) and made no progress.
+    Working,
+    /// It was waiting to receive: the cause is more likely upstream.
+    Receiving,
+    /// It was waiting for room or a receiver: the cause is more likely downstream.
+    Sending,
+    /// It reports no activity (no [`ProgressFile`]).
+    Silent,
+}
+
+impl HangCause {
+    fn describe(self) -> &'static str {
+        match self {
+            Self::Stopped => "stopped by a signal (SIGSTOP?)",
+            Self::Working => "while working",
+            Self::Receiving => "while waiting to receive",
+            Self::Sending => "while waiting to send",
+            Self::Silent => "",
+        }
+    }
+}
 
 /// Something went wrong with one child.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -66,20 +118,35 @@ pub enum Incident {
         pid: u32,
         /// Time since its last progress.
         silent_for: Duration,
+        /// What it was doing.
+        cause: HangCause,
     },
 }
 
 impl Incident {
-    /// Order in which simultaneous incidents are blamed: a child killed by a signal is more
-    /// likely the cause than one that hung, and one that hung more than one that exited with
-    /// an error (often the consequence of a dead neighbour).
+    /// Order in which simultaneous incidents are blamed (lowest first): a child killed by a
+    /// signal, then one stopped by a signal, one stuck while working, one that exited with
+    /// an error of its own, one that exited because of a peer ([`PEER_FAILED_EXIT_CODE`]),
+    /// and last one that hung waiting on a neighbour (the neighbour is the likelier cause).
     pub fn blame_rank(&self) -> u8 {
         match self {
             Self::Died {
                 signal: Some(_), ..
             } => 0,
-            Self::Hung { .. } => 1,
-            Self::Died { .. } => 2,
+            Self::Hung {
+                cause: HangCause::Stopped,
+                ..
+            } => 1,
+            Self::Hung {
+                cause: HangCause::Working | HangCause::Silent,
+                ..
+            } => 2,
+            Self::Died {
+                code: Some(PEER_FAILED_EXIT_CODE),
+                ..
+            } => 4,
+            Self::Died { .. } => 3,
+            Self::Hung { .. } => 5,
         }
     }
 
@@ -92,10 +159,11 @@ impl Incident {
 }
 
 fn signal_name(signal: i32) -> String {
-    const NAMES: [(i32, &str); 7] = [
+    const NAMES: [(i32, &str); 8] = [
         (libc::SIGKILL, "SIGKILL"),
         (libc::SIGTERM, "SIGTERM"),
         (libc::SIGINT, "SIGINT"),
+        (libc::SIGHUP, "SIGHUP"),
         (libc::SIGSEGV, "SIGSEGV"),
         (libc::SIGABRT, "SIGABRT"),
         (libc::SIGBUS, "SIGBUS"),
@@ -130,7 +198,14 @@ impl fmt::Display for Incident {
                 name,
                 pid,
                 silent_for,
-            } => write!(f, "{name} (pid {pid}) hung: no progress for {silent_for:?}"),
+                cause,
+            } => {
+                write!(f, "{name} (pid {pid}) hung: no progress for {:.1} s", silent_for.as_secs_f64())?;
+                match cause {
+                    HangCause::Silent => Ok(()),
+                    cause => write!(f, ", {}", cause.describe()),
+                }
+            }
         }
     }
 }
@@ -190,6 +265,133 @@ pub struct Stopped {
     pub kind: StopKind,
 }
 
+/// What a child is doing, as it tells its [`ProgressFile`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Activity {
+    /// Computing (or anything but waiting on a link).
+    Working = 0,
+    /// Waiting for a message.
+    Receiving = 1,
+    /// Waiting for room on a link, or for a receiver.
+    Sending = 2,
+}
+
+/// Words of a progress file: the message counter, the [`Activity`].
+const PROGRESS_WORDS: usize = 2;
+const PROGRESS_BYTES: usize = PROGRESS_WORDS * std::mem::size_of::<u64>();
+
+/// Errors of [`ProgressFile`].
+#[derive(Debug, thiserror::Error)]
+#[error("progress file {path}: {cause}")]
+pub struct ProgressFileError {
+    /// The file.
+    pub path: PathBuf,
+    /// The OS error.
+    pub cause: std::io::Error,
+}
+
+/// Counters a child shares with its supervisor through a small memory-mapped file: the
+/// number of messages it has handled and what it is doing. Updating them is one atomic store
+/// (no system call), so a stage can do it for every message. The supervisor creates the
+/// file ([`Self::create`]), the child opens it ([`Self::open`]).
+#[derive(Debug)]
+pub struct ProgressFile {
+    words: NonNull<AtomicU64>,
+    path: PathBuf,
+}
+
+// SAFETY: the mapping is only accessed through atomics, and it lives until drop.
+unsafe impl Send for ProgressFile {}
+// SAFETY: as above: every access is an atomic operation.
+unsafe impl Sync for ProgressFile {}
+
+impl ProgressFile {
+    /// Creates (or resets) the file at `path`, all counters zero.
+    pub fn create(path: &Path) -> Result<Self, ProgressFileError> {
+        let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
+        let file = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(error)?;
+        file.set_len(PROGRESS_BYTES as u64).map_err(error)?;
+        Self::map(&file, path)
+    }
+
+    /// Opens the file a supervisor created.
+    pub fn open(path: &Path) -> Result<Self, ProgressFileError> {
+        let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
+        let file = std::fs::OpenOptions::new().read(true).write(true).open(path).map_err(error)?;
+        let len = file.metadata().map_err(error)?.len();
+        if len != PROGRESS_BYTES as u64 {
+            return Err(error(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{len} bytes, expected {PROGRESS_BYTES}"))));
+        }
+        Self::map(&file, path)
+    }
+
+    fn map(file: &std::fs::File, path: &Path) -> Result<Self, ProgressFileError> {
+        use std::os::fd::AsRawFd;
+        // SAFETY: a fresh shared mapping of a file of exactly PROGRESS_BYTES (checked or set
+        // above); the fd may be closed afterwards, the mapping stays valid until munmap.
+        let ptr = unsafe { libc::mmap(std::ptr::null_mut(), PROGRESS_BYTES, libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, file.as_raw_fd(), 0) };
+        if ptr == libc::MAP_FAILED {
+            return Err(ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::last_os_error() });
+        }
+        let words = NonNull::new(ptr.cast::<AtomicU64>()).ok_or_else(|| ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::other("mmap returned null") })?;
+        Ok(Self { words, path: path.to_path_buf() })
+    }
+
+    fn word(&self, index: usize) -> &AtomicU64 {
+        debug_assert!(index < PROGRESS_WORDS);
+        // SAFETY: index < PROGRESS_WORDS, inside the mapping; mmap returns page-aligned
+        // memory, so every u64 word is aligned; the mapping lives as long as self.
+        unsafe { &*self.words.as_ptr().add(index) }
+    }
+
+    /// The file's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Messages handled so far.
+    pub fn count(&self) -> u64 {
+        self.word(0).load(Ordering::Relaxed)
+    }
+
+    /// Counts `n` more messages.
+    pub fn add(&self, n: u64) {
+        self.word(0).fetch_add(n, Ordering::Relaxed);
+    }
+
+    /// What the child is doing.
+    pub fn activity(&self) -> Activity {
+        match self.word(1).load(Ordering::Relaxed) {
+            1 => Activity::Receiving,
+            2 => Activity::Sending,
+            _ => Activity::Working,
+        }
+    }
+
+    /// Tells what the child is doing.
+    pub fn set_activity(&self, activity: Activity) {
+        self.word(1).store(activity as u64, Ordering::Relaxed);
+    }
+}
+
+impl Drop for ProgressFile {
+    fn drop(&mut self) {
+        // SAFETY: the mapping made in `map`, unmapped once.
+        unsafe {
+            libc::munmap(self.words.as_ptr().cast(), PROGRESS_BYTES);
+        }
+    }
+}
+
+/// True when the process `pid` is stopped (state `T` or `t` in `/proc/<pid>/stat`).
+fn is_stopped(pid: u32) -> bool {
+    let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) else {
+        return false;
+    };
+    // The state follows the command name, which is in parentheses and may contain anything.
+    stat.rfind(')').and_then(|i| stat[i + 1..].split_whitespace().next()).is_some_and(|state| state == "T" || state == "t")
+}
+
 #[derive(Debug)]
 struct Supervised {
     name: String,
@@ -198,6 +400,7 @@ struct Supervised {
     reported: bool,
     hang_timeout: Option<Duration>,
     last_progress: Instant,
+    progress: Option<(ProgressFile, u64)>,
 }
 
 impl Supervised {
@@ -231,6 +434,35 @@ impl Supervised {
         }
     }
 
+    /// Moves the hang clock if the child's progress counter moved.
+    fn read_progress(&mut self) {
+        if let Some((file, last)) = &mut self.progress {
+            let now = file.count();
+            if now != *last {
+                *last = now;
+                self.last_progress = Instant::now();
+            }
+        }
+    }
+
+    fn hang(&self) -> Option<Incident> {
+        let silent_for = self.last_progress.elapsed();
+        if self.hang_timeout.is_none_or(|t| silent_for <= t) {
+            return None;
+        }
+        let cause = if is_stopped(self.pid()) {
+            HangCause::Stopped
+        } else {
+            match self.progress.as_ref().map(|(file, _)| file.activity()) {
+                None => HangCause::Silent,
+                Some(Activity::Working) => HangCause::Working,
+                Some(Activity::Receiving) => HangCause::Receiving,
+                Some(Activity::Sending) => HangCause::Sending,
+            }
+        };
+        Some(Incident::Hung { name: self.name.clone(), pid: self.pid(), silent_for, cause })
+    }
+
     fn incident(&self) -> Option<Incident> {
         let status = self.status?;
         (!status.success()).then(|| Incident::Died {
@@ -248,6 +480,7 @@ pub struct Supervisor {
     children: Vec<Supervised>,
     grace: Duration,
     poll_interval: Duration,
+    settle: Duration,
 }
 
 impl Default for Supervisor {
@@ -256,6 +489,7 @@ impl Default for Supervisor {
             children: Vec::new(),
             grace: DEFAULT_GRACE,
             poll_interval: DEFAULT_POLL_INTERVAL,
+            settle: DEFAULT_SETTLE,
         }
     }
 }
@@ -278,12 +512,36 @@ impl Supervisor {
         self
     }
 
-    /// Starts `command` as the child `name`; returns its pid.
+    /// How long incidents are collected after the first before one is blamed.
+    pub fn settle(mut self, settle: Duration) -> Self {
+        self.settle = settle;
+        self
+    }
+
+    /// Starts `command` as the child `name`; returns its pid. The child gets SIGKILL when
+    /// the thread calling this ends (Linux parent-death signal), so it cannot outlive a
+    /// supervisor that was killed.
     pub fn spawn(&mut self, name: &str, command: &mut Command) -> Result<u32, SupervisorError> {
         if self.children.iter().any(|c| c.name == name) {
             return Err(SupervisorError::Name(format!(
                 "a child named {name} already exists"
             )));
+        }
+        // SAFETY: getpid has no preconditions.
+        let parent = unsafe { libc::getpid() };
+        // SAFETY: the hook runs in the child between fork and exec and calls only the
+        // async-signal-safe prctl and getppid; it allocates nothing.
+        unsafe {
+            command.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The parent may have died before prctl took effect: then no signal comes.
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::other("the supervisor died while starting this child"));
+                }
+                Ok(())
+            });
         }
         let child = command.spawn().map_err(|source| SupervisorError::Spawn {
             name: name.to_owned(),
@@ -297,8 +555,20 @@ impl Supervisor {
             reported: false,
             hang_timeout: None,
             last_progress: Instant::now(),
+            progress: None,
         });
         Ok(pid)
+    }
+
+    /// Watches the child `name`'s [`ProgressFile`]: every change of its counter is progress,
+    /// and it counts as hung after `hang_timeout` without any. The clock starts now.
+    pub fn watch_progress(&mut self, name: &str, file: ProgressFile, hang_timeout: Duration) -> Result<(), SupervisorError> {
+        let child = self.child_mut(name)?;
+        let count = file.count();
+        child.progress = Some((file, count));
+        child.hang_timeout = Some(hang_timeout);
+        child.last_progress = Instant::now();
+        Ok(())
     }
 
     fn child_mut(&mut self, name: &str) -> Result<&mut Supervised, SupervisorError> {
@@ -361,23 +631,29 @@ impl Supervisor {
             if c.reported {
                 continue;
             }
-            let incident = if ended {
-                c.incident()
-            } else {
-                c.hang_timeout
-                    .filter(|t| c.last_progress.elapsed() > *t)
-                    .map(|_| Incident::Hung {
-                        name: c.name.clone(),
-                        pid: c.pid(),
-                        silent_for: c.last_progress.elapsed(),
-                    })
-            };
+            c.read_progress();
+            let incident = if ended { c.incident() } else { c.hang() };
             if let Some(incident) = incident {
                 c.reported = true;
                 incidents.push(incident);
             }
         }
         Ok(incidents)
+    }
+
+    /// [`Self::poll`]; after a first incident, keeps polling for the settle time (or until
+    /// every child ended) and returns the incident to blame ([`Incident::blame_rank`]).
+    pub fn poll_blamed(&mut self) -> Result<Option<Incident>, SupervisorError> {
+        let mut incidents = self.poll()?;
+        if incidents.is_empty() {
+            return Ok(None);
+        }
+        let deadline = crate::transport::instant_after(Instant::now(), self.settle);
+        while Instant::now() < deadline && !self.running().is_empty() {
+            std::thread::sleep(self.poll_interval);
+            incidents.extend(self.poll()?);
+        }
+        Ok(incidents.into_iter().min_by_key(Incident::blame_rank))
     }
 
     /// Watches until every child ended cleanly (`Ok`), a child died or hung (stops the
@@ -392,7 +668,7 @@ impl Supervisor {
         let start = Instant::now();
         loop {
             on_tick(self);
-            if let Some(first) = self.poll()?.into_iter().min_by_key(Incident::blame_rank) {
+            if let Some(first) = self.poll_blamed()? {
                 self.stop_all();
                 return Err(SupervisorError::Failed(first));
             }

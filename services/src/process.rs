@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::{Args, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::alignment::AlignmentMethod;
 use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
@@ -20,7 +20,11 @@ use sinscal_pipeline::transport::WaitMode;
 
 use std::time::Duration;
 
-use sinscal_pipeline::transport::Sender;
+use std::sync::Arc;
+
+use sinscal_pipeline::error::TransportError;
+use sinscal_pipeline::supervisor::{Activity, ProgressFile, PEER_FAILED_EXIT_CODE};
+use sinscal_pipeline::transport::{Message, Receiver, Sender};
 use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::replay::ReadArgs;
@@ -211,58 +215,194 @@ impl ConfigOverrides {
     }
 }
 
-/// Command-line options every service takes.
+/// Options of every service: which pipeline, how to wait.
 #[derive(Args, Clone, Debug)]
-pub struct ServiceArgs {
+pub struct LinkArgs {
     /// Pipeline name: every service of one pipeline must use the same one.
     #[arg(long)]
     pub pipeline: String,
+    /// Busy-poll for messages instead of sleeping on iceoryx2 events (latency runs).
+    #[arg(long)]
+    pub spin: bool,
+}
+
+/// The run configuration, for the services that read it.
+#[derive(Args, Clone, Debug)]
+pub struct ConfigArgs {
     /// Run configuration (TOML).
     #[arg(long, default_value = "config/swing.toml")]
     pub config: PathBuf,
     #[command(flatten)]
     pub overrides: ConfigOverrides,
-    /// Source: publish only the first N samples of the scheme.
+}
+
+/// Options of both sources (simulator and replay).
+#[derive(Args, Clone, Debug)]
+pub struct SourceArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Publish only the first N samples.
     #[arg(long)]
     pub max_samples: Option<u64>,
-    /// Source: pace the samples in real time at this rate, Hz (default: as fast as possible).
-    #[arg(long)]
-    pub pace_hz: Option<f64>,
-    /// Source: also publish every sample on the bare baseline link.
+    /// Also publish every sample on the bare baseline link (for a `sinscal service baseline`).
     #[arg(long)]
     pub baseline: bool,
-    /// Source: also publish every sample on the record tap link, for a `sinscal-record`.
+    /// Also publish every sample on the record tap link, for a `sinscal-record`.
     #[arg(long)]
     pub record_tap: bool,
-    /// Replay: the recording to publish (CSV or binary).
+}
+
+/// The simulated IMU of the config: publishes its samples on link `raw`, once per pass.
+#[derive(Args, Clone, Debug)]
+pub struct ImuSimArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Pace the samples in real time at this rate, Hz (default: as fast as possible).
     #[arg(long)]
-    pub recording: Option<PathBuf>,
+    pub pace_hz: Option<f64>,
+}
+
+/// A recording in place of the simulator: publishes it on link `raw`, once per pass.
+#[derive(Args, Clone, Debug)]
+pub struct ReplayArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// The recording to publish (CSV or binary).
+    #[arg(long)]
+    pub recording: PathBuf,
     #[command(flatten)]
     pub read: ReadArgs,
-    /// Replay: pace the samples in real time at the recorded rate.
+    /// Pace the samples in real time at the recorded rate.
     #[arg(long)]
     pub realtime: bool,
-    /// Replay: with --realtime, play this many times faster than recorded.
-    #[arg(long, default_value_t = 1.0)]
-    pub speed: f64,
-    /// Record: write the recording here (.bin: binary; otherwise CSV increments).
-    #[arg(long)]
-    pub out: Option<PathBuf>,
-    /// Estimator: count samples whose end-to-end latency exceeds this, us.
-    #[arg(long)]
-    pub late_threshold_us: Option<f64>,
-    /// Busy-poll for messages instead of sleeping on iceoryx2 events (latency runs).
-    #[arg(long)]
-    pub spin: bool,
-    /// Estimator: write the result (JSON) here.
+    /// With --realtime: play this many times faster than recorded (see [`SPEED_RANGE`]).
+    #[arg(long, requires = "realtime")]
+    pub speed: Option<f64>,
+}
+
+/// The compensator: applies the estimator's parameters (link `params`) to the raw samples
+/// (`raw`) and publishes them on `compensated`. It reads no configuration.
+#[derive(Args, Clone, Debug)]
+pub struct CompensatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// The navigator: aligns and navigates on the compensated samples (`compensated`), publishes
+/// on `nav`.
+#[derive(Args, Clone, Debug)]
+pub struct NavigatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+}
+
+/// The estimator: filters the navigation output (`nav`), sends the parameters back at each
+/// pass boundary (`params`) and writes the result.
+#[derive(Args, Clone, Debug)]
+pub struct EstimatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Write the result (JSON) here (default: stdout).
     #[arg(long)]
     pub result: Option<PathBuf>,
-    /// Estimator: write the latency histograms as an HdrHistogram interval log here.
+    /// Write the latency histograms as an HdrHistogram interval log here.
     #[arg(long)]
     pub hlog: Option<PathBuf>,
-    /// Estimator: keep `<pass> <samples done>` in this file for a supervisor to watch.
+    /// Count samples whose end-to-end latency exceeds this, us.
     #[arg(long)]
+    pub late_threshold_us: Option<f64>,
+    /// Keep `<pass> <samples done>` in this file for a supervisor's progress bar.
+    #[arg(long, hide = true)]
     pub progress: Option<PathBuf>,
+}
+
+/// The bare receiver of a latency run's baseline hop (link `baseline`).
+#[derive(Args, Clone, Debug)]
+pub struct BaselineArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Write the hop's latency (JSON) here (default: stdout).
+    #[arg(long)]
+    pub result: Option<PathBuf>,
+}
+
+/// The recorder: writes what a source started with `--record-tap` publishes (link `raw-tap`).
+#[derive(Args, Clone, Debug)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Write the recording here (.bin: binary; otherwise CSV increments).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// One service and its own options (`sinscal service <name> ...`).
+#[derive(Subcommand, Clone, Debug)]
+pub enum ServiceCommand {
+    ImuSim(ImuSimArgs),
+    Compensator(CompensatorArgs),
+    Navigator(NavigatorArgs),
+    Estimator(EstimatorArgs),
+    Baseline(BaselineArgs),
+    Replay(ReplayArgs),
+    Record(RecordArgs),
+}
+
+impl ServiceCommand {
+    /// The service.
+    pub fn service(&self) -> Service {
+        match self {
+            ServiceCommand::ImuSim(_) => Service::ImuSim,
+            ServiceCommand::Compensator(_) => Service::Compensator,
+            ServiceCommand::Navigator(_) => Service::Navigator,
+            ServiceCommand::Estimator(_) => Service::Estimator,
+            ServiceCommand::Baseline(_) => Service::Baseline,
+            ServiceCommand::Replay(_) => Service::Replay,
+            ServiceCommand::Record(_) => Service::Record,
+        }
+    }
+
+    fn link(&self) -> &LinkArgs {
+        match self {
+            ServiceCommand::ImuSim(a) => &a.source.link,
+            ServiceCommand::Compensator(a) => &a.link,
+            ServiceCommand::Navigator(a) => &a.link,
+            ServiceCommand::Estimator(a) => &a.link,
+            ServiceCommand::Baseline(a) => &a.link,
+            ServiceCommand::Replay(a) => &a.source.link,
+            ServiceCommand::Record(a) => &a.link,
+        }
+    }
+}
+
+/// Accepted `--speed` of a real-time replay: slower than 1/1000 of the recorded rate is not
+/// a live IMU any more, faster than 10000x is what "as fast as possible" is for.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e4;
+/// Accepted `--pace-hz`.
+pub const PACE_RANGE_HZ: std::ops::RangeInclusive<f64> = 1e-2..=1e6;
+
+/// Checks a `--speed`.
+pub fn check_speed(speed: f64) -> Result<f64> {
+    if !SPEED_RANGE.contains(&speed) {
+        bail!("--speed {speed}: must be in [{}, {}] (times the recorded rate)", SPEED_RANGE.start(), SPEED_RANGE.end());
+    }
+    Ok(speed)
+}
+
+/// Checks a pacing rate, Hz (`what` names where it came from).
+pub fn check_pace_hz(rate_hz: f64, what: &str) -> Result<f64> {
+    if !PACE_RANGE_HZ.contains(&rate_hz) {
+        bail!("{what} {rate_hz} Hz: must be in [{}, {}] Hz", PACE_RANGE_HZ.start(), PACE_RANGE_HZ.end());
+    }
+    Ok(rate_hz)
 }
 
 /// Name this process as `ps` shows it (`/proc/self/comm`); argv[0] is set by whoever
@@ -298,22 +438,91 @@ pub const RECORD_NODE: &str = "record";
 /// The link the source publishes its copy for the recorder on.
 pub const RECORD_LINK: &str = "raw-tap";
 
-/// The pacing a source was asked for.
-fn pacing(args: &ServiceArgs, recorded_rate_hz: f64) -> Result<Pacing> {
-    let rate_hz = match (args.pace_hz, args.realtime) {
-        (Some(rate), _) => rate,
-        (None, true) => {
-            if !(args.speed.is_finite() && args.speed > 0.0) {
-                bail!("--speed {}: must be > 0", args.speed);
-            }
-            recorded_rate_hz * args.speed
-        }
-        (None, false) => return Ok(Pacing::AsFastAsPossible),
+/// The pacing a source was asked for: `pace_hz`, or the recorded rate times `speed`.
+fn pacing(pace_hz: Option<f64>, realtime: Option<f64>, recorded_rate_hz: f64) -> Result<Pacing> {
+    let rate_hz = match (pace_hz, realtime) {
+        (Some(rate), _) => check_pace_hz(rate, "--pace-hz")?,
+        (None, Some(speed)) => check_pace_hz(recorded_rate_hz * check_speed(speed)?, "the recorded rate times --speed:")?,
+        (None, None) => return Ok(Pacing::AsFastAsPossible),
     };
-    if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        bail!("pace {rate_hz} Hz: must be > 0");
-    }
     Ok(Pacing::RealTime { rate_hz })
+}
+
+/// Environment variable naming the [`ProgressFile`] the supervisor made for this service.
+pub const PROGRESS_ENV: &str = "SINSCAL_PROGRESS_FILE";
+
+/// A link end that counts its messages and, when the supervisor gave this process a
+/// progress file, shows each one there together with what the stage is doing (waiting to
+/// receive, waiting to send, working), so the supervisor can tell which stage stopped.
+pub struct Tracked<T> {
+    inner: T,
+    progress: Option<Arc<ProgressFile>>,
+    count: u64,
+}
+
+impl<T> Tracked<T> {
+    fn new(progress: &Option<Arc<ProgressFile>>, inner: T) -> Self {
+        Tracked { inner, progress: progress.clone(), count: 0 }
+    }
+
+    fn set(&self, activity: Activity) {
+        if let Some(p) = &self.progress {
+            p.set_activity(activity);
+        }
+    }
+
+    fn counted(&mut self) {
+        self.count += 1;
+        if let Some(p) = &self.progress {
+            p.add(1);
+        }
+    }
+}
+
+impl<M: Message, T: Sender<M>> Sender<M> for Tracked<T> {
+    fn send(&mut self, msg: &M) -> Result<(), TransportError> {
+        self.set(Activity::Sending);
+        self.inner.send(msg)?;
+        self.set(Activity::Working);
+        self.counted();
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), TransportError> {
+        self.set(Activity::Sending);
+        self.inner.finish()
+    }
+    fn link(&self) -> &str {
+        self.inner.link()
+    }
+}
+
+impl<M: Message, T: Receiver<M>> Receiver<M> for Tracked<T> {
+    fn recv(&mut self, timeout: Duration) -> Result<Option<M>, TransportError> {
+        self.set(Activity::Receiving);
+        // Still waiting when nothing came: the stage will wait again at once.
+        let message = self.inner.recv(timeout)?;
+        if message.is_some() {
+            self.set(Activity::Working);
+            self.counted();
+        }
+        Ok(message)
+    }
+    fn link(&self) -> &str {
+        self.inner.link()
+    }
+}
+
+/// The progress file the supervisor made for this process, if any.
+fn progress_file() -> Result<Option<Arc<ProgressFile>>> {
+    match std::env::var_os(PROGRESS_ENV) {
+        None => Ok(None),
+        Some(path) => Ok(Some(Arc::new(ProgressFile::open(std::path::Path::new(&path))?))),
+    }
+}
+
+/// True when the supervisor started this process.
+fn supervised() -> bool {
+    std::env::var_os(SUPERVISED_ENV).is_some()
 }
 
 /// Write a recording, binary for a `.bin` name, else CSV increments.
@@ -336,87 +545,137 @@ pub struct BaselineResult {
     pub hop: sinscal::report::LatencySummary,
 }
 
-/// Run one service to the end of the stream.
-pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
+/// What a service started by hand waits for, by service.
+fn waiting_for(service: Service) -> &'static str {
+    match service {
+        Service::ImuSim | Service::Replay => "waiting for sinscal-compensator to connect to link \"raw\" (and for the baseline or record tap, if asked)",
+        Service::Compensator => "waiting for a source (sinscal-imu-sim or sinscal-replay) on link \"raw\", and for sinscal-navigator to connect to \"compensated\"",
+        Service::Navigator => "waiting for sinscal-compensator on link \"compensated\", and for sinscal-estimator to connect to \"nav\"",
+        Service::Estimator => "waiting for sinscal-navigator on link \"nav\", and for sinscal-compensator to connect to \"params\"",
+        Service::Baseline => "waiting for a source started with --baseline on link \"baseline\"",
+        Service::Record => "waiting for a source started with --record-tap on link \"raw-tap\"",
+    }
+}
+
+/// Writes `text` to `path`, or to stdout; says where.
+fn write_or_print(path: Option<&std::path::Path>, text: &str, what: &str) -> Result<String> {
+    match path {
+        Some(path) => {
+            std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+            Ok(format!("wrote {what} to {}", path.display()))
+        }
+        None => {
+            println!("{text}");
+            Ok(format!("printed {what} on stdout"))
+        }
+    }
+}
+
+/// Run one service to the end of the stream; returns what it wrote, in words.
+pub fn run(command: &ServiceCommand) -> Result<String> {
+    let service = command.service();
     set_process_name(service.process_name());
-    let config = args.overrides.load(&args.config).with_context(|| format!("{}: configuration", service.process_name()))?;
-    let pipeline = PipelineName::new(&args.pipeline).context("--pipeline")?;
+    let link_args = command.link();
+    let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
+    let load = |c: &ConfigArgs| c.overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
+    // Configuration errors first, before anything waits on a link.
+    let loaded = match command {
+        ServiceCommand::ImuSim(ImuSimArgs { source, .. }) | ServiceCommand::Replay(ReplayArgs { source, .. }) => Some(load(&source.config)?),
+        ServiceCommand::Navigator(a) => Some(load(&a.config)?),
+        ServiceCommand::Estimator(a) => Some(load(&a.config)?),
+        ServiceCommand::Record(a) => Some(load(&a.config)?),
+        ServiceCommand::Compensator(_) | ServiceCommand::Baseline(_) => None,
+    };
+    let progress = progress_file()?;
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
     let ctx = IpcContext::new(&env, service.node_name())?;
-    let wait = if args.spin { WaitMode::Spin } else { WaitMode::Event };
+    if !supervised() {
+        eprintln!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service));
+    }
+    let wait = if link_args.spin { WaitMode::Spin } else { WaitMode::Event };
     let receiver = |link: Link| link.receiver_options().wait(wait);
-    let passes = config.calibration.passes;
-    match service {
-        Service::ImuSim | Service::Replay => {
-            let limit = args.max_samples.unwrap_or(u64::MAX) as usize;
-            let (raw, rate_hz): (Vec<_>, f64) = match service {
-                Service::Replay => {
-                    let path = args.recording.as_ref().context("--recording FILE is required")?;
-                    let recording = crate::replay::load(path, &args.read)?;
+    let config = || loaded.clone().context("no configuration");
+    match command {
+        ServiceCommand::ImuSim(_) | ServiceCommand::Replay(_) => {
+            let config = config()?;
+            let (source, pace_hz, realtime) = match command {
+                ServiceCommand::ImuSim(a) => (&a.source, a.pace_hz, None),
+                ServiceCommand::Replay(a) => (&a.source, None, a.realtime.then_some(a.speed.unwrap_or(1.0))),
+                _ => unreachable!("matched above"),
+            };
+            let limit = source.max_samples.unwrap_or(u64::MAX) as usize;
+            let (raw, rate_hz): (Vec<_>, f64) = match command {
+                ServiceCommand::Replay(a) => {
+                    let recording = crate::replay::load(&a.recording, &a.read)?;
                     let rate = recording.metadata.sample_rate_hz;
                     (recording.samples.into_iter().take(limit).collect(), rate)
                 }
                 _ => (config.simulator()?.take(limit).collect(), config.sample_rate_hz),
             };
-            let pacing = pacing(args, rate_hz)?;
-            let mut tx = ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?;
+            let pacing = pacing(pace_hz, realtime, rate_hz)?;
+            let passes = config.calibration.passes;
+            let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
             let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
                 Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
             };
-            let mut baseline = tap(args.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
-            let mut record = tap(args.record_tap, RECORD_LINK, RECORD_NODE)?;
+            let mut baseline = tap(source.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
+            let mut record = tap(source.record_tap, RECORD_LINK, RECORD_NODE)?;
             let mut taps: Vec<&mut dyn Sender<RawBatchMsg>> = Vec::new();
             taps.extend(baseline.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
             taps.extend(record.as_mut().map(|t| t as &mut dyn Sender<RawBatchMsg>));
-            run_source(&raw, passes, pacing, &mut tx, &mut taps)
+            run_source(&raw, passes, pacing, &mut tx, &mut taps)?;
+            Ok(format!("published {} samples x {passes} pass(es) on link \"raw\"", raw.len()))
         }
-        Service::Record => {
-            let path = args.out.as_ref().context("--out FILE is required")?;
-            let mut rx = ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?;
+        ServiceCommand::Record(a) => {
+            let config = config()?;
+            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?);
             let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let recording = sinscal::recording::Recording {
-                metadata: sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {}", args.pipeline)),
+                metadata: sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {pipeline}")),
                 samples,
             };
-            write_recording(path, &recording)
+            write_recording(&a.out, &recording)?;
+            Ok(format!("wrote {} samples to {}", recording.samples.len(), a.out.display()))
         }
-        Service::Baseline => {
+        ServiceCommand::Baseline(a) => {
             let options = Link::Raw.receiver_options().wait(wait);
-            let mut rx = ctx.receiver::<RawBatchMsg>(BASELINE_LINK, options)?;
+            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(BASELINE_LINK, options)?);
             let latency = run_baseline(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
             let hop = baseline_hop(&latency);
             let text = serde_json::to_string_pretty(&BaselineResult { hop })?;
-            match &args.result {
-                Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
-                None => println!("{text}"),
-            }
-            Ok(())
+            write_or_print(a.result.as_deref(), &text, "the baseline hop's latency")
         }
-        Service::Compensator => {
+        ServiceCommand::Compensator(_) => {
             // Receivers first, then senders: a sender waits for its receivers to connect.
-            let mut rx = ctx.receiver(Link::Raw.name(), receiver(Link::Raw))?;
-            let mut params = ctx.receiver(Link::Params.name(), receiver(Link::Params))?;
-            let mut tx = ctx.sender(Link::Compensated.name(), Link::Compensated.sender_options())?;
-            run_compensator(&mut rx, &mut params, &mut tx, DEFAULT_IDLE_TIMEOUT)
+            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Raw.name(), receiver(Link::Raw))?);
+            let mut params = Tracked::new(&progress, ctx.receiver(Link::Params.name(), receiver(Link::Params))?);
+            let mut tx = Tracked::new(&progress, ctx.sender(Link::Compensated.name(), Link::Compensated.sender_options())?);
+            run_compensator(&mut rx, &mut params, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
+            Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", tx.count, params.count))
         }
-        Service::Navigator => {
-            let mut rx = ctx.receiver(Link::Compensated.name(), receiver(Link::Compensated))?;
-            let mut tx = ctx.sender(Link::Nav.name(), Link::Nav.sender_options())?;
-            run_navigator(config.navigator_settings()?, &mut rx, &mut tx, DEFAULT_IDLE_TIMEOUT)
+        ServiceCommand::Navigator(_) => {
+            let config = config()?;
+            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Compensated.name(), receiver(Link::Compensated))?);
+            let mut tx = Tracked::new(&progress, ctx.sender(Link::Nav.name(), Link::Nav.sender_options())?);
+            run_navigator(config.navigator_settings()?, &mut rx, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
+            Ok(format!("navigated {} messages from link \"compensated\" onto \"nav\"", tx.count))
         }
-        Service::Estimator => {
-            let mut rx = ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?;
-            let mut params = ctx.sender(Link::Params.name(), Link::Params.sender_options())?;
+        ServiceCommand::Estimator(a) => {
+            let config = config()?;
+            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
+            let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
-            let mut progress: Box<dyn Progress> = match &args.progress {
+            let mut bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
                 None => Box::new(crate::stages::Silent),
             };
-            let late_threshold = args.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, progress.as_mut())?;
-            if let Some(path) = &args.hlog {
+            let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
+            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut())?;
+            let mut wrote = Vec::new();
+            if let Some(path) = &a.hlog {
                 let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
                 outcome.latency.write_interval_log(&mut file)?;
+                wrote.push(format!("wrote the latency log to {}", path.display()));
             }
             // The estimator never sees truth: the supervisor adds it for simulated runs.
             let result = CalibrationResult {
@@ -432,22 +691,53 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 late_samples: late_threshold.map(|_| outcome.late_samples),
             };
             let text = serde_json::to_string_pretty(&result)?;
-            match &args.result {
-                Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
-                None => println!("{text}"),
-            }
-            Ok(())
+            wrote.insert(0, write_or_print(a.result.as_deref(), &text, &format!("the result of {} pass(es) of {} samples", result.passes.len(), result.samples))?);
+            Ok(wrote.join("; "))
         }
     }
 }
 
-/// `main` of a service binary: run it, report a failure by the service's name.
-pub fn main_for(service: Service, args: &ServiceArgs) -> ExitCode {
-    match run(service, args) {
-        Ok(()) => ExitCode::SUCCESS,
+/// The transport error at the root of `error`, if any.
+fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
+    error.chain().find_map(|e| e.downcast_ref::<TransportError>())
+}
+
+/// `main` of a service: run it, report a failure by the service's name. A service stopped
+/// by SIGTERM / SIGINT (after dropping its iceoryx2 node) dies by SIGTERM, so a supervisor
+/// blames the signal and not the service; one that failed because a peer died or left exits
+/// with [`PEER_FAILED_EXIT_CODE`], so the supervisor blames the peer.
+pub fn main_for(command: ServiceCommand) -> ExitCode {
+    let name = command.service().process_name();
+    match run(&command) {
+        Ok(summary) => {
+            if !supervised() {
+                eprintln!("{name}: done: {summary}");
+            }
+            ExitCode::SUCCESS
+        }
         Err(error) => {
-            eprintln!("{}: error: {error:#}", service.process_name());
-            ExitCode::FAILURE
+            let cause = transport_error(&error);
+            if cause.is_some_and(TransportError::is_termination) {
+                eprintln!("{name}: stopped by a termination signal");
+                // SAFETY: restoring the default action and raising a signal have no memory
+                // preconditions; the process ends here.
+                unsafe {
+                    libc::signal(libc::SIGTERM, libc::SIG_DFL);
+                    libc::raise(libc::SIGTERM);
+                }
+            }
+            eprintln!("{name}: error: {error:#}");
+            match cause {
+                Some(TransportError::PeerDead { .. } | TransportError::PeerGone { .. } | TransportError::PeerStalled { .. }) => ExitCode::from(PEER_FAILED_EXIT_CODE as u8),
+                _ => ExitCode::FAILURE,
+            }
         }
     }
+}
+
+/// `main` of a `sinscal-<service>` binary: parse its own options `A` (and only those), run it.
+pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'static str, wrap: fn(A) -> ServiceCommand) -> ExitCode {
+    let command = A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about);
+    let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
+    main_for(wrap(args))
 }

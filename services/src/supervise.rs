@@ -8,23 +8,34 @@
 //! their code is always the supervisor's; the `sinscal-<service>` binaries run the same
 //! code by hand.
 
+use std::fs::File;
+use std::io::{Read, Write};
+use std::os::fd::AsRawFd;
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sinscal::report::CalibrationResult;
-use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
+use sinscal_pipeline::iox::{pipelines_with_files, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::supervisor::Supervisor;
+use sinscal_pipeline::supervisor::{ProgressFile, Supervisor};
 
-use crate::process::{BaselineResult, ConfigOverrides, Service};
+use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use crate::replay::ReadArgs;
 
-/// A service that reports no progress for this long counts as hung.
-pub const HANG_TIMEOUT: Duration = Duration::from_secs(30);
+/// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
+/// of a paced source) counts as hung. Shorter than the transport's 30 s stall timeout, so a
+/// stopped stage is found before its neighbours give up on it.
+pub const HANG_TIMEOUT: Duration = Duration::from_secs(20);
+/// Environment variable that replaces [`HANG_TIMEOUT`], in seconds (tests).
+pub const HANG_TIMEOUT_ENV: &str = "SINSCAL_HANG_TIMEOUT_S";
+/// Sample periods of a paced source a service may spend without a message, on top of
+/// [`HANG_TIMEOUT`]: a source paced at 2 Hz is not hung because it sends twice a second.
+pub const PACING_PERIODS: f64 = 10.0;
 /// Time between SIGTERM and SIGKILL when stopping the services.
 pub const STOP_GRACE: Duration = Duration::from_secs(2);
 /// Files of the run directory the estimator writes.
@@ -33,20 +44,41 @@ const PROGRESS_FILE: &str = "progress";
 const BASELINE_FILE: &str = "baseline.json";
 /// How often the supervisor looks at its children.
 const POLL_INTERVAL: Duration = Duration::from_millis(20);
+/// Directory (under the temporary directory) holding one directory per running pipeline.
+pub const RUNS_DIR: &str = "sinscal-runs";
+/// File of a run directory that the run's supervisor holds locked (flock) while it lives,
+/// with its pid in it: a lock nobody holds is a dead run.
+const LOCK_FILE: &str = "supervisor.lock";
+/// iceoryx2 files of a pipeline with no run directory (a run by hand, or by an older
+/// sinscal) are removed only when all its nodes are dead and its files are this old.
+pub const ABANDONED_MIN_AGE: Duration = Duration::from_secs(60);
+/// How often a claim of a pipeline name retries while a sweep holds its dead run's lock.
+const CLAIM_ATTEMPTS: u32 = 40;
+const CLAIM_RETRY: Duration = Duration::from_millis(50);
 
-static INTERRUPTED: AtomicBool = AtomicBool::new(false);
+/// The signal that interrupted the supervisor, 0 for none.
+static INTERRUPTED: AtomicI32 = AtomicI32::new(0);
 
-extern "C" fn on_interrupt(_signal: libc::c_int) {
-    INTERRUPTED.store(true, Ordering::SeqCst);
+extern "C" fn on_interrupt(signal: libc::c_int) {
+    INTERRUPTED.store(signal, Ordering::SeqCst);
 }
 
-/// Catch SIGINT and SIGTERM in the supervisor so it can stop and clean up first.
+/// Catch SIGINT, SIGTERM and SIGHUP in the supervisor so it can stop and clean up first.
 fn catch_interrupts() {
-    for signal in [libc::SIGINT, libc::SIGTERM] {
+    for signal in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
         // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
         unsafe {
             libc::signal(signal, on_interrupt as extern "C" fn(libc::c_int) as libc::sighandler_t);
         }
+    }
+}
+
+fn signal_name(signal: i32) -> String {
+    match signal {
+        libc::SIGINT => "SIGINT".into(),
+        libc::SIGTERM => "SIGTERM".into(),
+        libc::SIGHUP => "SIGHUP".into(),
+        other => format!("signal {other}"),
     }
 }
 
@@ -89,39 +121,163 @@ pub struct PipelineRun {
     pub samples_per_pass: u64,
 }
 
-/// A scratch directory for one pipeline's result file, removed when dropped.
-struct RunDirectory(PathBuf);
+/// The directory of one running pipeline (`<tmp>/sinscal-runs/<pipeline>`): the lock that
+/// says the run is alive, the result files, the services' progress files. Removed when
+/// dropped.
+struct RunDirectory {
+    path: PathBuf,
+    _lock: File,
+}
+
+enum Lock {
+    Held(File),
+    /// Held by someone else; the pid written in the file, if any.
+    Busy(Option<i32>),
+    /// The file does not exist (only when not creating).
+    Missing,
+}
+
+/// Takes the lock file at `path` without waiting (creating it and its directory if
+/// `create`). A lock whose file was unlinked while we waited for it is not a lock: retry.
+fn try_lock(path: &Path, create: bool) -> Result<Lock> {
+    loop {
+        if create {
+            if let Some(dir) = path.parent() {
+                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+            }
+        }
+        let file = match std::fs::OpenOptions::new().read(true).write(true).create(create).truncate(false).open(path) {
+            Ok(file) => file,
+            // Removed by a sweep between create_dir_all and open: start again.
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && create => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Lock::Missing),
+            Err(e) => return Err(e).with_context(|| format!("cannot open {}", path.display())),
+        };
+        // SAFETY: flock on a file descriptor we own; no memory is involved.
+        if unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } != 0 {
+            let error = std::io::Error::last_os_error();
+            if error.raw_os_error() == Some(libc::EWOULDBLOCK) {
+                return Ok(Lock::Busy(read_pid(&file)));
+            }
+            return Err(error).with_context(|| format!("cannot lock {}", path.display()));
+        }
+        let same = |m: &std::fs::Metadata, n: &std::fs::Metadata| m.ino() == n.ino() && m.dev() == n.dev();
+        match (file.metadata(), std::fs::metadata(path)) {
+            (Ok(ours), Ok(now)) if same(&ours, &now) => return Ok(Lock::Held(file)),
+            _ if !create => return Ok(Lock::Missing),
+            _ => continue,
+        }
+    }
+}
+
+fn read_pid(mut file: &File) -> Option<i32> {
+    let mut text = String::new();
+    file.read_to_string(&mut text).ok()?;
+    text.trim().parse().ok()
+}
+
+/// True while process `pid` exists (kill(pid, 0); EPERM: it exists, owned by someone else).
+fn process_alive(pid: i32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    pid > 0 && (unsafe { libc::kill(pid, 0) } == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM))
+}
+
+fn runs_root() -> PathBuf {
+    std::env::temp_dir().join(RUNS_DIR)
+}
 
 impl RunDirectory {
-    fn new(pipeline: &PipelineName) -> Result<Self> {
-        let path = std::env::temp_dir().join(format!("sinscal-{pipeline}"));
-        std::fs::create_dir_all(&path).with_context(|| format!("cannot create {}", path.display()))?;
-        Ok(RunDirectory(path))
+    /// Claims `pipeline` for this process, or says who holds it.
+    fn claim(pipeline: &PipelineName) -> Result<Self> {
+        let path = runs_root().join(pipeline.as_str());
+        for _ in 0..CLAIM_ATTEMPTS {
+            match try_lock(&path.join(LOCK_FILE), true)? {
+                Lock::Held(mut file) => {
+                    file.set_len(0).and_then(|_| write!(file, "{}", std::process::id())).with_context(|| format!("cannot write {}", path.join(LOCK_FILE).display()))?;
+                    return Ok(RunDirectory { path, _lock: file });
+                }
+                Lock::Busy(Some(pid)) if process_alive(pid) => {
+                    bail!("pipeline {pipeline} is in use by sinscal pid {pid}: wait for it to end, or choose another --pipeline name")
+                }
+                // A sweep is removing what a dead run of this name left: wait for it.
+                Lock::Busy(_) | Lock::Missing => std::thread::sleep(CLAIM_RETRY),
+            }
+        }
+        bail!("pipeline {pipeline} is in use: {} stays locked", path.join(LOCK_FILE).display())
     }
 }
 
 impl Drop for RunDirectory {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        // Removed while still locked; whoever opened the lock file meanwhile sees it unlinked.
+        let _ = std::fs::remove_dir_all(&self.path);
     }
 }
 
+fn describe_removal(removed: &RemovalReport) -> Option<String> {
+    (!removed.dead_nodes.is_empty() || !removed.files.is_empty()).then(|| format!("{} stale node(s), {} file(s)", removed.dead_nodes.len(), removed.files.len()))
+}
+
+/// Removes what dead runs left behind, saying what: the iceoryx2 resources and run
+/// directory of every run whose supervisor is gone (its lock is free), and the iceoryx2 files
+/// of pipelines without a run directory whose nodes are all dead ([`ABANDONED_MIN_AGE`]).
+/// A pipeline with a live supervisor or a live node is never touched. Failures are reported,
+/// not fatal: they concern other runs.
+fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
+    let mut said = Vec::new();
+    let mut report = |name: &PipelineName, why: &str, outcome: Result<RemovalReport, String>| match outcome {
+        Ok(removed) => said.extend(describe_removal(&removed).map(|what| format!("removed what dead run {name} left ({why}): {what}"))),
+        Err(e) => said.push(format!("could not clean dead run {name}: {e}")),
+    };
+    let entries = std::fs::read_dir(runs_root()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
+    for entry in entries {
+        let Some(name) = entry.file_name().to_str().and_then(|n| PipelineName::new(n).ok()) else { continue };
+        if &name == own {
+            continue;
+        }
+        let Ok(Lock::Held(file)) = try_lock(&entry.path().join(LOCK_FILE), false) else { continue };
+        let why = match read_pid(&file) {
+            Some(pid) => format!("supervisor pid {pid} gone"),
+            None => "supervisor gone".to_string(),
+        };
+        let cleaned = IoxEnv::new(&name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string()).and_then(|env| env.remove_all().map_err(|e| e.to_string()));
+        let done = cleaned.is_ok();
+        report(&name, &why, cleaned);
+        if done {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
+    let names = pipelines_with_files(&IoxOptions::new()).unwrap_or_default();
+    for name in names.iter().filter(|n| *n != own && !runs_root().join(n.as_str()).exists()) {
+        let outcome = IoxEnv::new(name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string()).and_then(|env| env.remove_if_abandoned(ABANDONED_MIN_AGE).map_err(|e| e.to_string()));
+        match outcome {
+            Ok(Some(removed)) => report(name, "no supervisor, every node dead", Ok(removed)),
+            Ok(None) => {}
+            Err(e) => report(name, "", Err(e)),
+        }
+    }
+    said
+}
+
+/// The arguments of one service, as `sinscal service <name>` takes them.
 fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &PipelineName, directory: &Path) -> Command {
     let mut command = Command::new(exe);
     std::os::unix::process::CommandExt::arg0(&mut command, service.process_name());
     command
         .args(["service", service.arg(), "--pipeline", pipeline.as_str()])
-        .args(run.overrides.to_args())
-        .arg("--config")
-        .arg(&run.config)
         .env(crate::process::SUPERVISED_ENV, "1")
+        .env(PROGRESS_ENV, progress_path(directory, service))
         .stdin(Stdio::null())
         .stdout(Stdio::null());
     if run.spin {
         command.arg("--spin");
     }
+    let with_config = |command: &mut Command| {
+        command.arg("--config").arg(&run.config).args(run.overrides.to_args());
+    };
     match service {
         Service::ImuSim | Service::Replay => {
+            with_config(&mut command);
             if let Source::Replay { recording, read, realtime, speed } = &run.source {
                 command.arg("--recording").arg(recording).args(read.to_args());
                 if *realtime {
@@ -142,6 +298,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             }
         }
         Service::Estimator => {
+            with_config(&mut command);
             command.arg("--result").arg(directory.join(RESULT_FILE)).arg("--progress").arg(directory.join(PROGRESS_FILE));
             if let Some(hlog) = &run.hlog {
                 command.arg("--hlog").arg(hlog);
@@ -154,13 +311,39 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             command.arg("--result").arg(directory.join(BASELINE_FILE));
         }
         Service::Record => {
+            with_config(&mut command);
             if let Some(out) = &run.record {
                 command.arg("--out").arg(out);
             }
         }
-        Service::Compensator | Service::Navigator => {}
+        Service::Navigator => with_config(&mut command),
+        Service::Compensator => {}
     }
     command
+}
+
+fn progress_path(directory: &Path, service: Service) -> PathBuf {
+    directory.join(format!("progress.{}", service.arg()))
+}
+
+/// How long a service may go without a message: [`HANG_TIMEOUT`] (or [`HANG_TIMEOUT_ENV`])
+/// plus [`PACING_PERIODS`] sample periods of a paced source.
+fn hang_timeout(run: &PipelineRun) -> Result<Duration> {
+    let base = match std::env::var(HANG_TIMEOUT_ENV) {
+        Ok(text) => {
+            let seconds: f64 = text.parse().ok().filter(|s: &f64| s.is_finite() && *s > 0.0 && *s < 1e6).ok_or_else(|| anyhow!("{HANG_TIMEOUT_ENV}={text}: must be a number of seconds in (0, 1e6)"))?;
+            Duration::from_secs_f64(seconds)
+        }
+        Err(_) => HANG_TIMEOUT,
+    };
+    let pace_hz = match &run.source {
+        Source::Replay { realtime: true, speed, .. } => {
+            let rate = run.overrides.load(&run.config)?.sample_rate_hz;
+            Some(check_pace_hz(rate * check_speed(*speed)?, "the recorded rate times --speed:")?)
+        }
+        _ => run.pace_hz.map(|rate| check_pace_hz(rate, "pace")).transpose()?,
+    };
+    Ok(base + pace_hz.map_or(Duration::ZERO, |rate| Duration::from_secs_f64(PACING_PERIODS / rate)))
 }
 
 /// What a pipeline run produced.
@@ -193,12 +376,24 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
         Some(name) => PipelineName::new(name).context("--pipeline")?,
         None => PipelineName::unique(),
     };
+    let timeout = hang_timeout(run)?;
+    let directory = RunDirectory::claim(&pipeline)?;
+    for line in sweep_dead_runs(&pipeline) {
+        eprintln!("sinscal: {line}");
+    }
     let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched))?;
-    // A named pipeline may have been left behind by a crashed run: clean it first.
-    env.remove_dead_nodes().map_err(|e| anyhow!("pipeline {pipeline}: {e}"))?;
-    let directory = RunDirectory::new(&pipeline)?;
-    let result_path = directory.0.join(RESULT_FILE);
-    let progress_path = directory.0.join(PROGRESS_FILE);
+    // No other supervisor holds the name; services started by hand may still use it.
+    let alive: Vec<String> = env.nodes()?.into_iter().filter(|n| n.liveness == NodeLiveness::Alive).map(|n| format!("{} (pid {})", n.name, n.pid.map_or("?".into(), |p| p.to_string()))).collect();
+    if !alive.is_empty() {
+        bail!("pipeline {pipeline} is in use by live iceoryx2 node(s) {}: stop them, or choose another --pipeline name", alive.join(", "));
+    }
+    // A run of this name that died left its resources: remove them first.
+    let removed = env.remove_all().map_err(|e| anyhow!("pipeline {pipeline}: {e}"))?;
+    if let Some(what) = describe_removal(&removed) {
+        eprintln!("sinscal: removed what a dead run of pipeline {pipeline} left: {what}");
+    }
+    let result_path = directory.path.join(RESULT_FILE);
+    let progress_path_bar = directory.path.join(PROGRESS_FILE);
     let exe = std::env::current_exe().context("cannot find this executable to start the services")?;
 
     let mut supervisor = Supervisor::new().grace(STOP_GRACE).poll_interval(POLL_INTERVAL);
@@ -209,27 +404,23 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     let pipeline_services = [source, Service::Compensator, Service::Navigator, Service::Estimator];
     let extras = [run.baseline.then_some(Service::Baseline), run.record.as_ref().map(|_| Service::Record)];
     for service in pipeline_services.into_iter().chain(extras.into_iter().flatten()) {
-        let mut command = service_command(&exe, service, run, &pipeline, &directory.0);
+        let progress = ProgressFile::create(&progress_path(&directory.path, service))?;
+        let mut command = service_command(&exe, service, run, &pipeline, &directory.path);
         supervisor.spawn(service.process_name(), &mut command)?;
+        supervisor.watch_progress(service.process_name(), progress, timeout)?;
     }
-    let estimator = Service::Estimator.process_name();
-    supervisor.set_hang_timeout(estimator, Some(HANG_TIMEOUT))?;
 
     let bar = progress_bar(run);
-    let outcome = watch(&mut supervisor, &progress_path, &bar, run.samples_per_pass);
+    let outcome = watch(&mut supervisor, &progress_path_bar, &bar, run.samples_per_pass);
     bar.finish_and_clear();
     let (_, removed) = supervisor.stop_and_clean(&env).map_err(|e| anyhow!("pipeline {pipeline}: cleaning up: {e}"))?;
     if let Err(error) = outcome {
-        let cleaned = if removed.dead_nodes.is_empty() && removed.files.is_empty() {
-            String::new()
-        } else {
-            format!(" (removed {} stale node(s), {} file(s))", removed.dead_nodes.len(), removed.files.len())
-        };
+        let cleaned = describe_removal(&removed).map(|what| format!(" (removed {what})")).unwrap_or_default();
         return Err(error.context(format!("pipeline {pipeline} failed; every service stopped{cleaned}")));
     }
     let result = read_json(&result_path, "estimator")?;
     let baseline = match run.baseline {
-        true => Some(read_json(&directory.0.join(BASELINE_FILE), "baseline")?),
+        true => Some(read_json(&directory.path.join(BASELINE_FILE), "baseline")?),
         false => None,
     };
     Ok(PipelineOutcome { result, baseline })
@@ -237,13 +428,11 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
 
 /// Watch the children until all ended cleanly, one failed, or an interrupt arrived.
 fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, samples_per_pass: u64) -> Result<()> {
-    let estimator = Service::Estimator.process_name();
     let started = Instant::now();
     let mut last = String::new();
     loop {
         let now = std::fs::read_to_string(progress).unwrap_or_default();
         if now != last {
-            supervisor.note_progress(estimator)?;
             let mut words = now.split_whitespace().map(|w| w.parse::<u64>().ok());
             if let (Some(Some(pass)), Some(Some(done))) = (words.next(), words.next()) {
                 bar.set_message(format!("{}", pass + 1));
@@ -251,10 +440,11 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, sample
             }
             last = now;
         }
-        if INTERRUPTED.load(Ordering::SeqCst) {
-            bail!("interrupted after {:.1} s", started.elapsed().as_secs_f64());
+        let signal = INTERRUPTED.load(Ordering::SeqCst);
+        if signal != 0 {
+            bail!("interrupted by {} after {:.1} s", signal_name(signal), started.elapsed().as_secs_f64());
         }
-        if let Some(incident) = supervisor.poll()?.into_iter().min_by_key(|i| i.blame_rank()) {
+        if let Some(incident) = supervisor.poll_blamed()? {
             bail!("service {incident}");
         }
         if supervisor.running().is_empty() {

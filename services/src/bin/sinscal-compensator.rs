@@ -1,17 +1,9 @@
-//! `sinscal-compensator`: the compensator service of the sinscal pipeline, one process.
+//! `sinscal-compensator`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-compensator", version, about = "The compensator stage of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::Compensator, &Cli::parse().args)
+    main_with("sinscal-compensator", "The compensator stage of a sinscal pipeline", ServiceCommand::Compensator)
 }

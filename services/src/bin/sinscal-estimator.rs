@@ -1,17 +1,9 @@
-//! `sinscal-estimator`: the estimator service of the sinscal pipeline, one process.
+//! `sinscal-estimator`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-estimator", version, about = "The estimator stage of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::Estimator, &Cli::parse().args)
+    main_with("sinscal-estimator", "The estimator stage of a sinscal pipeline", ServiceCommand::Estimator)
 }

@@ -1,17 +1,9 @@
-//! `sinscal-imu-sim`: the imu-sim service of the sinscal pipeline, one process.
+//! `sinscal-imu-sim`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-imu-sim", version, about = "The imu-sim stage of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::ImuSim, &Cli::parse().args)
+    main_with("sinscal-imu-sim", "The simulated IMU of a sinscal pipeline (the source)", ServiceCommand::ImuSim)
 }

@@ -1,17 +1,9 @@
-//! `sinscal-navigator`: the navigator service of the sinscal pipeline, one process.
+//! `sinscal-navigator`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-navigator", version, about = "The navigator stage of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::Navigator, &Cli::parse().args)
+    main_with("sinscal-navigator", "The navigator stage of a sinscal pipeline", ServiceCommand::Navigator)
 }

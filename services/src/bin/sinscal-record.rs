@@ -1,17 +1,9 @@
-//! `sinscal-record`: the record service of the sinscal pipeline, one process.
+//! `sinscal-record`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-record", version, about = "The record service of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::Record, &Cli::parse().args)
+    main_with("sinscal-record", "Records the raw samples of a sinscal pipeline", ServiceCommand::Record)
 }

@@ -1,17 +1,9 @@
-//! `sinscal-replay`: the replay service of the sinscal pipeline, one process.
+//! `sinscal-replay`: one service of the sinscal pipeline, one process; takes only its own options.
 
 use std::process::ExitCode;
 
-use clap::Parser;
-use sinscal_services::process::{main_for, Service, ServiceArgs};
-
-#[derive(Parser)]
-#[command(name = "sinscal-replay", version, about = "The replay service of a sinscal pipeline")]
-struct Cli {
-    #[command(flatten)]
-    args: ServiceArgs,
-}
+use sinscal_services::process::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
-    main_for(Service::Replay, &Cli::parse().args)
+    main_with("sinscal-replay", "The source for recorded data of a sinscal pipeline", ServiceCommand::Replay)
 }

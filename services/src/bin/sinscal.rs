@@ -16,7 +16,7 @@ use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::recording::{Recording, RecordingMetadata};
 use sinscal::report::{CalibrationResult, LatencySummary};
-use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::stages::{baseline_hop, Pacing, Silent};
 use sinscal_services::supervise::{self, PipelineRun, Source};
@@ -65,10 +65,8 @@ enum Command {
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
-        #[arg(value_enum)]
-        service: Service,
-        #[command(flatten)]
-        args: ServiceArgs,
+        #[command(subcommand)]
+        service: ServiceCommand,
     },
 }
 
@@ -131,9 +129,9 @@ struct CalibrateArgs {
     /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
     #[arg(long)]
     realtime: bool,
-    /// With --realtime: this many times faster than recorded.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
+    #[arg(long, requires = "realtime")]
+    speed: Option<f64>,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -145,6 +143,8 @@ enum Data {
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
+    check_calibrate_options(&args)?;
+    let speed = args.speed.unwrap_or(1.0);
     let data = match &args.replay {
         None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
@@ -181,11 +181,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
                 Data::Replayed { recording, resolved } => (
-                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed: args.speed },
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed },
                     recording.samples.len() as u64,
                 ),
             };
-            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * args.speed));
+            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
                 source,
                 record: args.record.clone(),
@@ -222,6 +222,23 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     if let Some(path) = args.json {
         let text = serde_json::to_string_pretty(&result)?;
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Options that apply to one transport only are refused with another, not ignored.
+fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
+    for (flag, given) in iceoryx2_only {
+        if given && args.transport != Transport::Iceoryx2 {
+            bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
+        }
+    }
+    if args.hlog.is_some() && args.transport == Transport::InProcess {
+        bail!("--hlog: --transport in-process has no hops to log: use iceoryx2 or threads");
+    }
+    if let Some(speed) = args.speed {
+        sinscal_services::process::check_speed(speed)?;
     }
     Ok(())
 }
@@ -492,7 +509,7 @@ fn main() -> ExitCode {
         Command::Simulate(args) => simulate(args),
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
-        Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
+        Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
