@@ -401,6 +401,8 @@ struct Supervised {
     hang_timeout: Option<Duration>,
     last_progress: Instant,
     progress: Option<(ProgressFile, u64)>,
+    /// Allowed silence until the progress counter first moves (start-up work).
+    startup_timeout: Option<Duration>,
 }
 
 impl Supervised {
@@ -441,13 +443,15 @@ impl Supervised {
             if now != *last {
                 *last = now;
                 self.last_progress = Instant::now();
+                self.startup_timeout = None;
             }
         }
     }
 
     fn hang(&self) -> Option<Incident> {
         let silent_for = self.last_progress.elapsed();
-        if self.hang_timeout.is_none_or(|t| silent_for <= t) {
+        let allowed = self.hang_timeout.map(|t| self.startup_timeout.map_or(t, |s| s.max(t)));
+        if allowed.is_none_or(|t| silent_for <= t) {
             return None;
         }
         let cause = if is_stopped(self.pid()) {
@@ -556,17 +560,20 @@ impl Supervisor {
             hang_timeout: None,
             last_progress: Instant::now(),
             progress: None,
+            startup_timeout: None,
         });
         Ok(pid)
     }
 
     /// Watches the child `name`'s [`ProgressFile`]: every change of its counter is progress,
-    /// and it counts as hung after `hang_timeout` without any. The clock starts now.
-    pub fn watch_progress(&mut self, name: &str, file: ProgressFile, hang_timeout: Duration) -> Result<(), SupervisorError> {
+    /// and it counts as hung after `hang_timeout` without any (`startup_timeout`, if longer,
+    /// until its first progress). The clock starts now.
+    pub fn watch_progress(&mut self, name: &str, file: ProgressFile, hang_timeout: Duration, startup_timeout: Duration) -> Result<(), SupervisorError> {
         let child = self.child_mut(name)?;
         let count = file.count();
         child.progress = Some((file, count));
         child.hang_timeout = Some(hang_timeout);
+        child.startup_timeout = Some(startup_timeout);
         child.last_progress = Instant::now();
         Ok(())
     }

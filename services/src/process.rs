@@ -278,7 +278,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub realtime: bool,
     /// With --realtime: play this many times faster than recorded (see [`SPEED_RANGE`]).
-    #[arg(long, requires = "realtime")]
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     pub speed: Option<f64>,
 }
 
@@ -718,7 +718,9 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
         Err(error) => {
             let cause = transport_error(&error);
             if cause.is_some_and(TransportError::is_termination) {
-                eprintln!("{name}: stopped by a termination signal");
+                if !supervised() {
+                    eprintln!("{name}: stopped by a termination signal");
+                }
                 // SAFETY: restoring the default action and raising a signal have no memory
                 // preconditions; the process ends here.
                 unsafe {

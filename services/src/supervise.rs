@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use sinscal::report::CalibrationResult;
-use sinscal_pipeline::iox::{pipelines_with_files, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
+use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::supervisor::{ProgressFile, Supervisor};
 
@@ -31,7 +31,9 @@ use crate::replay::ReadArgs;
 /// of a paced source) counts as hung. Shorter than the transport's 30 s stall timeout, so a
 /// stopped stage is found before its neighbours give up on it.
 pub const HANG_TIMEOUT: Duration = Duration::from_secs(20);
-/// Environment variable that replaces [`HANG_TIMEOUT`], in seconds (tests).
+/// Environment variable that replaces [`HANG_TIMEOUT`] once a service has made its first
+/// progress, in seconds (tests; start-up work such as simulating the scheme keeps
+/// [`HANG_TIMEOUT`]).
 pub const HANG_TIMEOUT_ENV: &str = "SINSCAL_HANG_TIMEOUT_S";
 /// Sample periods of a paced source a service may spend without a message, on top of
 /// [`HANG_TIMEOUT`]: a source paced at 2 Hz is not hung because it sends twice a second.
@@ -218,6 +220,22 @@ fn describe_removal(removed: &RemovalReport) -> Option<String> {
     (!removed.dead_nodes.is_empty() || !removed.files.is_empty()).then(|| format!("{} stale node(s), {} file(s)", removed.dead_nodes.len(), removed.files.len()))
 }
 
+/// The files of `env`'s pipeline and their size in bytes, before a clean-up (the stale
+/// nodes' resources included, which [`RemovalReport::files`] does not list).
+fn inventory(env: &IoxEnv) -> (usize, u64) {
+    let files = env.leftover_files();
+    (files.len(), files.iter().filter_map(|f| std::fs::symlink_metadata(f).ok()).map(|m| m.len()).sum())
+}
+
+/// Removes what the dead run `name` left if `remove` finds it dead (`Ok(None)`: it does
+/// not), described as "N stale node(s), M file(s) (B bytes)".
+fn clean_dead_run(name: &PipelineName, remove: impl FnOnce(&IoxEnv) -> Result<Option<RemovalReport>, CleanupError>) -> Result<Option<String>, String> {
+    let env = IoxEnv::new(name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string())?;
+    let (files, bytes) = inventory(&env);
+    let removed = remove(&env).map_err(|e| e.to_string())?;
+    Ok(removed.filter(|r| !r.dead_nodes.is_empty() || files > 0).map(|r| format!("{} stale node(s), {files} file(s) ({:.1} MB)", r.dead_nodes.len(), bytes as f64 / 1e6)))
+}
+
 /// Removes what dead runs left behind, saying what: the iceoryx2 resources and run
 /// directory of every run whose supervisor is gone (its lock is free), and the iceoryx2 files
 /// of pipelines without a run directory whose nodes are all dead ([`ABANDONED_MIN_AGE`]).
@@ -225,10 +243,6 @@ fn describe_removal(removed: &RemovalReport) -> Option<String> {
 /// not fatal: they concern other runs.
 fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
     let mut said = Vec::new();
-    let mut report = |name: &PipelineName, why: &str, outcome: Result<RemovalReport, String>| match outcome {
-        Ok(removed) => said.extend(describe_removal(&removed).map(|what| format!("removed what dead run {name} left ({why}): {what}"))),
-        Err(e) => said.push(format!("could not clean dead run {name}: {e}")),
-    };
     let entries = std::fs::read_dir(runs_root()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
     for entry in entries {
         let Some(name) = entry.file_name().to_str().and_then(|n| PipelineName::new(n).ok()) else { continue };
@@ -236,24 +250,20 @@ fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
             continue;
         }
         let Ok(Lock::Held(file)) = try_lock(&entry.path().join(LOCK_FILE), false) else { continue };
-        let why = match read_pid(&file) {
-            Some(pid) => format!("supervisor pid {pid} gone"),
-            None => "supervisor gone".to_string(),
-        };
-        let cleaned = IoxEnv::new(&name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string()).and_then(|env| env.remove_all().map_err(|e| e.to_string()));
-        let done = cleaned.is_ok();
-        report(&name, &why, cleaned);
-        if done {
-            let _ = std::fs::remove_dir_all(entry.path());
+        let why = read_pid(&file).map_or("its supervisor is gone".to_string(), |pid| format!("supervisor pid {pid} gone"));
+        match clean_dead_run(&name, |env| env.remove_all().map(Some)) {
+            Ok(what) => {
+                said.extend(what.map(|what| format!("removed what dead run {name} left ({why}): {what}")));
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+            Err(e) => said.push(format!("could not clean dead run {name} ({why}): {e}")),
         }
     }
     let names = pipelines_with_files(&IoxOptions::new()).unwrap_or_default();
     for name in names.iter().filter(|n| *n != own && !runs_root().join(n.as_str()).exists()) {
-        let outcome = IoxEnv::new(name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string()).and_then(|env| env.remove_if_abandoned(ABANDONED_MIN_AGE).map_err(|e| e.to_string()));
-        match outcome {
-            Ok(Some(removed)) => report(name, "no supervisor, every node dead", Ok(removed)),
-            Ok(None) => {}
-            Err(e) => report(name, "", Err(e)),
+        match clean_dead_run(name, |env| env.remove_if_abandoned(ABANDONED_MIN_AGE)) {
+            Ok(what) => said.extend(what.map(|what| format!("removed what dead run {name} left (no supervisor, every node dead): {what}"))),
+            Err(e) => said.push(format!("could not clean dead run {name}: {e}")),
         }
     }
     said
@@ -407,7 +417,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
         let progress = ProgressFile::create(&progress_path(&directory.path, service))?;
         let mut command = service_command(&exe, service, run, &pipeline, &directory.path);
         supervisor.spawn(service.process_name(), &mut command)?;
-        supervisor.watch_progress(service.process_name(), progress, timeout)?;
+        supervisor.watch_progress(service.process_name(), progress, timeout, HANG_TIMEOUT)?;
     }
 
     let bar = progress_bar(run);

@@ -1,6 +1,7 @@
 //! The multi-process pipeline end to end: same bits as the in-process loop, every sample
 //! counted, a killed service named and cleaned up after, two pipelines side by side.
 
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -222,4 +223,241 @@ fn shipped_config_runs_from_another_directory() {
     assert!(!missing.status.success());
     assert!(String::from_utf8_lossy(&missing.stderr).contains("config/nope.toml"));
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A calibration long enough (twelve swing passes, about 10 s) that a fault lands mid-run,
+/// started with the hang timeout cut to `hang_s` seconds once the services have started.
+fn long_run(name: &str, hang_s: &str) -> std::process::Child {
+    sinscal()
+        .args(["calibrate", "--config", "config/swing.toml", "--passes", "12", "--pipeline", name])
+        .env("SINSCAL_HANG_TIMEOUT_S", hang_s)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// Waits until the run `name` is under way (its estimator reports progress).
+fn wait_until_running(name: &str) {
+    let progress = std::env::temp_dir().join("sinscal-runs").join(name).join("progress");
+    let started = Instant::now();
+    while std::fs::metadata(&progress).map(|m| m.len()).unwrap_or(0) == 0 {
+        assert!(started.elapsed() < Duration::from_secs(60), "the run {name} never made progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The pid of the service `comm` (as /proc shows it, at most 15 bytes) of pipeline `name`.
+fn service_pid(name: &str, comm: &str) -> u32 {
+    let pids: Vec<u32> = processes_mentioning(name).into_iter().filter(|pid| std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == comm)).collect();
+    *pids.first().unwrap_or_else(|| panic!("no {comm} in pipeline {name}"))
+}
+
+fn signal(pid: u32, signal: i32) {
+    // SAFETY: kill(2) on a pid this test found; no memory is involved.
+    assert_eq!(unsafe { libc::kill(pid as i32, signal) }, 0);
+}
+
+/// The supervisor's last line: the error it ended with.
+fn final_error(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).lines().rfind(|l| l.starts_with("sinscal: error")).unwrap_or_default().to_string()
+}
+
+/// Signals one service mid-run; returns the supervisor's output, after checking that it
+/// failed and left nothing behind.
+fn fault_service(tag: &str, comm: &str, sig: i32) -> Output {
+    let name = format!("{tag}-{}", std::process::id());
+    let run = long_run(&name, "2");
+    wait_until_running(&name);
+    signal(service_pid(&name, comm), sig);
+    let output = run.wait_with_output().unwrap();
+    assert!(!output.status.success(), "exit 0 after a fault");
+    assert!(processes_mentioning(&name).is_empty(), "services still running: {:?}", processes_mentioning(&name));
+    assert!(leftovers(&name).is_empty(), "stale resources: {:?}", leftovers(&name));
+    output
+}
+
+#[test]
+fn a_stopped_navigator_is_blamed_on_the_navigator() {
+    let output = fault_service("stop-nav", "sinscal-navigat", libc::SIGSTOP);
+    let error = final_error(&output);
+    assert!(error.contains("service sinscal-navigator (pid") && error.contains("hung") && error.contains("stopped"), "{error}");
+}
+
+#[test]
+fn a_terminated_navigator_is_blamed_on_the_navigator() {
+    let output = fault_service("term-nav", "sinscal-navigat", libc::SIGTERM);
+    let error = final_error(&output);
+    assert!(error.contains("service sinscal-navigator (pid") && error.contains("SIGTERM"), "{error}");
+}
+
+#[test]
+fn a_killed_supervisor_takes_its_services_along_and_the_next_run_cleans_up() {
+    let name = format!("kill-sup-{}", std::process::id());
+    let run = long_run(&name, "20");
+    wait_until_running(&name);
+    let pid = run.id();
+    signal(pid, libc::SIGKILL);
+    let output = run.wait_with_output().unwrap();
+    assert_eq!(output.status.signal(), Some(libc::SIGKILL));
+    let killed_at = Instant::now();
+    while !processes_mentioning(&name).is_empty() {
+        assert!(killed_at.elapsed() < Duration::from_secs(5), "services outlived their supervisor: {:?}", processes_mentioning(&name));
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // SIGKILL leaves dead nodes and their files: the next run, of any name, removes them.
+    assert!(!leftovers(&name).is_empty(), "a SIGKILLed run left nothing: the test shows nothing");
+    let dir = scratch("kill-sup");
+    let out = calibrate("config/short.toml", "iceoryx2", Some(&format!("next-{}", std::process::id())), &dir.join("next.json"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains(&format!("removed what dead run {name} left (supervisor pid {pid} gone)")), "{stderr}");
+    assert!(leftovers(&name).is_empty(), "not cleaned: {:?}", leftovers(&name));
+    assert!(!std::env::temp_dir().join("sinscal-runs").join(&name).exists());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn sighup_stops_the_services_and_cleans_up() {
+    let name = format!("hup-{}", std::process::id());
+    let run = long_run(&name, "20");
+    wait_until_running(&name);
+    signal(run.id(), libc::SIGHUP);
+    let output = run.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(1), "{output:?}");
+    assert!(final_error(&output).contains("interrupted by SIGHUP"), "{}", final_error(&output));
+    assert!(processes_mentioning(&name).is_empty(), "{:?}", processes_mentioning(&name));
+    assert!(leftovers(&name).is_empty(), "{:?}", leftovers(&name));
+}
+
+#[test]
+fn a_pipeline_name_in_use_is_refused_at_once() {
+    let name = format!("in-use-{}", std::process::id());
+    let mut first = long_run(&name, "20");
+    let first_pid = first.id();
+    wait_until_running(&name);
+    let dir = scratch("in-use");
+    let second = calibrate("config/short.toml", "iceoryx2", Some(&name), &dir.join("second.json"));
+    let still_running = first.try_wait().unwrap().is_none();
+    signal(first.id(), libc::SIGINT);
+    let first = first.wait_with_output().unwrap();
+    assert!(still_running, "the first run did not survive the second: {}", String::from_utf8_lossy(&first.stderr));
+    assert!(!second.status.success());
+    let error = final_error(&second);
+    assert!(error.contains(&format!("pipeline {name} is in use by sinscal pid {}", first_pid)), "{error}");
+    assert!(final_error(&first).contains("interrupted by SIGINT"), "the first run was disturbed: {}", final_error(&first));
+    assert!(leftovers(&name).is_empty());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn speed_out_of_range_or_without_realtime_is_refused() {
+    let dir = scratch("speed");
+    let recording = dir.join("short.bin");
+    let out = sinscal().args(["simulate", "--config", "config/short.toml", "--out"]).arg(&recording).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for speed in ["0", "1e-25", "-1", "inf", "NaN", "1e9"] {
+        let out = sinscal().args(["calibrate", "--replay"]).arg(&recording).args(["--realtime", "--speed", speed]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "--speed {speed}: {stderr}");
+        assert!(stderr.contains("--speed") && stderr.contains("must be in [0.001, 10000]") && !stderr.contains("panicked"), "--speed {speed}: {stderr}");
+    }
+    let out = sinscal().args(["calibrate", "--replay"]).arg(&recording).args(["--speed", "2"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("--realtime"), "{}", String::from_utf8_lossy(&out.stderr));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A slow real-time replay sends a sample every 2 s, longer than the (test) hang timeout of
+/// 1 s: the allowance grows with the sample period, so no hang is reported while samples flow.
+#[test]
+fn a_slow_realtime_replay_is_not_a_hang() {
+    let dir = scratch("slow");
+    let recording = dir.join("short.bin");
+    assert!(sinscal().args(["simulate", "--config", "config/short.toml", "--out"]).arg(&recording).output().unwrap().status.success());
+    let name = format!("slow-{}", std::process::id());
+    let run = sinscal()
+        .args(["calibrate", "--replay"])
+        .arg(&recording)
+        .args(["--realtime", "--speed", "0.005", "--pipeline", &name])
+        .env("SINSCAL_HANG_TIMEOUT_S", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Long enough for three samples at 0.5 Hz once the services are up.
+    let started = Instant::now();
+    while processes_mentioning(&name).len() < 4 {
+        assert!(started.elapsed() < Duration::from_secs(30), "the services never started");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_secs(5));
+    signal(run.id(), libc::SIGINT);
+    let output = run.wait_with_output().unwrap();
+    let error = final_error(&output);
+    assert!(error.contains("interrupted by SIGINT") && !error.contains("hung"), "{error}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn options_that_do_not_apply_are_refused() {
+    let cases: [&[&str]; 6] = [
+        &["calibrate", "--transport", "in-process", "--hlog", "x.hlog"],
+        &["calibrate", "--transport", "in-process", "--spin"],
+        &["calibrate", "--transport", "in-process", "--pipeline", "p"],
+        &["calibrate", "--transport", "threads", "--pipeline", "p"],
+        &["calibrate", "--speed", "2"],
+        &["service", "compensator", "--pipeline", "p", "--result", "r.json"],
+    ];
+    for args in cases {
+        let out = sinscal().args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} accepted");
+        let flag = args.iter().rev().find(|a| a.starts_with("--")).unwrap();
+        assert!(stderr.contains(flag), "{args:?}: {stderr}");
+    }
+    // Each service binary takes only its own options.
+    for (binary, foreign) in [(env!("CARGO_BIN_EXE_sinscal-compensator"), "--config"), (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"), (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"), (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples")] {
+        let out = Command::new(binary).args(["--pipeline", "p", foreign, "x"]).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains(&format!("unexpected argument '{foreign}'")), "{binary} {foreign}: {stderr}");
+    }
+}
+
+/// The four services started by hand, as the README shows: each says what it waits for,
+/// and at the end what it wrote.
+#[test]
+fn services_started_by_hand_say_what_they_wait_for_and_wrote() {
+    let name = format!("by-hand-{}", std::process::id());
+    let dir = scratch("by-hand");
+    let result = dir.join("result.json");
+    let start = |binary: &str, extra: &[&str]| {
+        Command::new(binary)
+            .current_dir(workspace())
+            .env("IOX2_LOG_LEVEL", "Error")
+            .args(["--pipeline", &name])
+            .args(extra)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let result_arg = result.to_str().unwrap();
+    let services = [
+        ("estimator", start(env!("CARGO_BIN_EXE_sinscal-estimator"), &["--config", "config/short.toml", "--result", result_arg])),
+        ("navigator", start(env!("CARGO_BIN_EXE_sinscal-navigator"), &["--config", "config/short.toml"])),
+        ("compensator", start(env!("CARGO_BIN_EXE_sinscal-compensator"), &[])),
+        ("imu-sim", start(env!("CARGO_BIN_EXE_sinscal-imu-sim"), &["--config", "config/short.toml"])),
+    ];
+    for (service, child) in services {
+        let output = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(output.status.success(), "{service}: {stderr}");
+        assert!(stderr.contains(&format!("sinscal-{service}: pipeline {name}: waiting for")), "{service}: {stderr}");
+        assert!(stderr.contains(&format!("sinscal-{service}: done: ")), "{service}: {stderr}");
+        if service == "estimator" {
+            assert!(stderr.contains(&format!("wrote the result of 2 pass(es) of 52800 samples to {result_arg}")), "{stderr}");
+        }
+    }
+    assert_eq!(read_result(&result).passes.len(), 2);
+    let _ = std::fs::remove_dir_all(dir);
 }

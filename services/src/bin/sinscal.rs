@@ -130,7 +130,7 @@ struct CalibrateArgs {
     #[arg(long)]
     realtime: bool,
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
-    #[arg(long, requires = "realtime")]
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
 }
 
