@@ -792,4 +792,78 @@ mod tests {
         let stopped = sup.exit_statuses();
         assert_eq!(stopped[0].1.signal(), Some(libc::SIGTERM));
     }
+
+    fn progress_file(tag: &str) -> (ProgressFile, PathBuf) {
+        let path = std::env::temp_dir().join(format!("sinscal-progress-test-{}-{tag}", std::process::id()));
+        (ProgressFile::create(&path).unwrap(), path)
+    }
+
+    #[test]
+    fn progress_file_is_shared_between_two_maps() {
+        let (supervisor_side, path) = progress_file("shared");
+        let child_side = ProgressFile::open(&path).unwrap();
+        child_side.add(3);
+        child_side.set_activity(Activity::Sending);
+        assert_eq!(supervisor_side.count(), 3);
+        assert_eq!(supervisor_side.activity(), Activity::Sending);
+        std::fs::write(&path, b"short").unwrap();
+        assert!(ProgressFile::open(&path).is_err(), "a file of the wrong size is refused");
+        let _ = std::fs::remove_file(path);
+    }
+
+    /// Of a stopped child and a child waiting on it, the stopped one is blamed, though both
+    /// are silent; a waiting child is blamed last.
+    #[test]
+    fn a_stopped_child_is_blamed_before_a_waiting_one() {
+        let mut sup = Supervisor::new().grace(Duration::from_millis(500)).settle(Duration::from_millis(200));
+        let timeout = Duration::from_millis(100);
+        let (waiting, waiting_path) = progress_file("waiting");
+        waiting.set_activity(Activity::Receiving);
+        sup.spawn("waiting", &mut sleeper("30")).unwrap();
+        sup.watch_progress("waiting", waiting, timeout, timeout).unwrap();
+        let (stopped, stopped_path) = progress_file("stopped");
+        sup.spawn("stopped", &mut sleeper("30")).unwrap();
+        sup.watch_progress("stopped", stopped, timeout, timeout).unwrap();
+        // SAFETY: kill(2) on our own child, not yet reaped.
+        unsafe { libc::kill(sup.pid("stopped").unwrap() as i32, libc::SIGSTOP) };
+        let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err();
+        assert!(matches!(&err, SupervisorError::Failed(Incident::Hung { name, cause: HangCause::Stopped, .. }) if name == "stopped"), "{err}");
+        assert!(err.to_string().contains("stopped by a signal"), "{err}");
+        assert!(sup.running().is_empty(), "a stopped child is killed too");
+        let _ = (std::fs::remove_file(waiting_path), std::fs::remove_file(stopped_path));
+    }
+
+    /// A child that exits because its peer failed is blamed after one killed by a signal.
+    #[test]
+    fn blame_order() {
+        let died = |code, signal| Incident::Died { name: "x".into(), pid: 1, code, signal };
+        let hung = |cause| Incident::Hung { name: "x".into(), pid: 1, silent_for: Duration::ZERO, cause };
+        let order = [died(None, Some(libc::SIGKILL)), hung(HangCause::Stopped), hung(HangCause::Working), died(Some(1), None), died(Some(PEER_FAILED_EXIT_CODE), None), hung(HangCause::Receiving)];
+        assert!(order.windows(2).all(|w| w[0].blame_rank() < w[1].blame_rank()));
+    }
+
+    /// The parent-death signal: a child goes with its supervisor. The kernel sends it when
+    /// the spawning thread ends (as it does when a SIGKILLed process's threads end), which a
+    /// test can show without killing itself.
+    #[test]
+    fn a_child_dies_with_its_supervisor() {
+        let pid = std::thread::spawn(|| {
+            let mut sup = Supervisor::new();
+            let pid = sup.spawn("orphan", &mut sleeper("30")).unwrap();
+            // Forget the supervisor: its Drop would stop the child, the test is about the
+            // kernel doing it when the spawning thread is gone.
+            std::mem::forget(sup);
+            pid
+        })
+        .join()
+        .unwrap();
+        let start = Instant::now();
+        let mut status = 0;
+        // SAFETY: waitpid on our own child; status is a valid out pointer.
+        while unsafe { libc::waitpid(pid as i32, &mut status, libc::WNOHANG) } == 0 {
+            assert!(start.elapsed() < Duration::from_secs(5), "the child outlived the thread that spawned it");
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        assert!(libc::WIFSIGNALED(status) && libc::WTERMSIG(status) == libc::SIGKILL);
+    }
 }
