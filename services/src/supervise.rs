@@ -300,7 +300,8 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             if let Some(n) = run.max_samples {
                 command.args(["--max-samples", &n.to_string()]);
             }
-            if let Some(rate) = run.pace_hz {
+            // Only the simulator takes a pace; a replay is paced by --realtime.
+            if let (Service::ImuSim, Some(rate)) = (service, run.pace_hz) {
                 command.args(["--pace-hz", &rate.to_string()]);
             }
             if run.baseline {
