@@ -17,7 +17,7 @@ use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
-use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
@@ -69,10 +69,8 @@ enum Command {
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
-        #[arg(value_enum)]
-        service: Service,
-        #[command(flatten)]
-        args: ServiceArgs,
+        #[command(subcommand)]
+        service: ServiceCommand,
     },
 }
 
@@ -139,9 +137,9 @@ struct CalibrateArgs {
     /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
     #[arg(long)]
     realtime: bool,
-    /// With --realtime: this many times faster than recorded.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    speed: Option<f64>,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -153,6 +151,8 @@ enum Data {
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
+    check_calibrate_options(&args)?;
+    let speed = args.speed.unwrap_or(1.0);
     let data = match &args.replay {
         None => Data::Simulated { config: ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
@@ -195,11 +195,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
                 Data::Replayed { resolved, .. } => (
-                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed: args.speed },
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed },
                     resolved.samples,
                 ),
             };
-            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * args.speed));
+            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
                 source,
                 record: args.record.clone(),
@@ -236,6 +236,23 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     if let Some(path) = args.json {
         let text = serde_json::to_string_pretty(&result)?;
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Options that apply to one transport only are refused with another, not ignored.
+fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
+    for (flag, given) in iceoryx2_only {
+        if given && args.transport != Transport::Iceoryx2 {
+            bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
+        }
+    }
+    if args.hlog.is_some() && args.transport == Transport::InProcess {
+        bail!("--hlog: --transport in-process has no hops to log: use iceoryx2 or threads");
+    }
+    if let Some(speed) = args.speed {
+        sinscal_services::process::check_speed(speed)?;
     }
     Ok(())
 }
@@ -552,7 +569,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
-        Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
+        Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
