@@ -26,7 +26,8 @@
 //!
 //! # CSV
 //!
-//! Optional `#` comment lines (anywhere; ignored, as are blank lines), a header line,
+//! Optional `#` comment lines (anywhere; ignored, as are blank lines, except that a
+//! `# gravity_m_s2: VALUE` comment before the header gives the site's gravity), a header line,
 //! one row per sample, fields separated by `,` (spaces around fields allowed). The
 //! header names the form; its seven columns may come in any order:
 //!
@@ -62,7 +63,7 @@
 //! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
 //! | 4 | format version, u32 ([`BINARY_VERSION`]) |
 //! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
-//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count |
+//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, and (version 2) the site's gravity |
 //! | 4 | CRC32 of the header bytes |
 //! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
 //! | 4 | end marker: a block count of 0; nothing may follow |
@@ -93,7 +94,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 use crate::config::MAX_LATITUDE_DEG;
-use crate::earth::EARTH_RATE_RAD_PER_S;
+use crate::earth::{EARTH_RATE_RAD_PER_S, GRAVITY_RANGE_M_S2};
 use crate::messages::ImuSample;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
 
@@ -121,13 +122,21 @@ pub const MAX_LINE_BYTES: usize = 64 * 1024;
 pub const MAX_SAMPLE_RATE_HZ: f64 = 1e6;
 /// Largest |height| accepted, m (as the config).
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Why a recorded gravity is refused.
+const GRAVITY_RANGE_REASON: &str = "must be a surface gravity in [9.7, 9.9] m/s^2";
+/// The `#` comment of a CSV that carries the site's gravity (`# gravity_m_s2: 9.7964`).
+pub const CSV_GRAVITY_COMMENT: &str = "gravity_m_s2:";
 /// The axis label of data in the project's IMU body frame (the accelerometer axes).
 pub const SINSCAL_BODY_AXES: &str = "sinscal-body";
 
 /// First bytes of a native binary recording.
 pub const BINARY_MAGIC: [u8; 8] = *b"SINSCAL\0";
-/// The binary format version this build writes and reads.
-pub const BINARY_VERSION: u32 = 1;
+/// The binary format version this build writes (and reads, with version 1).
+/// Version 2 adds the site's measured gravity to the header; a version 1 file is read as
+/// one that gives no gravity.
+pub const BINARY_VERSION: u32 = 2;
+/// The first binary format version, still read: its header has no gravity.
+pub const BINARY_VERSION_NO_GRAVITY: u32 = 1;
 /// Samples per block of a binary recording (the writer fills blocks to this).
 pub const BLOCK_SAMPLES: usize = 4096;
 /// Largest binary header accepted, bytes.
@@ -200,7 +209,7 @@ pub enum RecordingError {
     TimeStep { origin: String, line: u64, reason: String },
     #[error("{origin}: byte 0: not a sinscal binary recording: magic bytes {found}, expected {expected}")]
     BadMagic { origin: String, found: String, expected: String },
-    #[error("{origin}: byte {offset}: binary format version {found}; this build reads version {supported}")]
+    #[error("{origin}: byte {offset}: binary format version {found}; this build reads versions 1 to {supported}")]
     Version { origin: String, offset: u64, found: u32, supported: u32 },
     #[error("{origin}: truncated at byte {offset}: {reason}")]
     Truncated { origin: String, offset: u64, reason: String },
@@ -609,6 +618,8 @@ pub struct ReadOptions {
     pub latitude_deg: Option<f64>,
     /// Site height, m (likewise).
     pub height_m: Option<f64>,
+    /// The site's measured gravity, m/s^2 (likewise: over a header's or a CSV comment's).
+    pub gravity_m_s2: Option<f64>,
     /// A time step above `max_gap_factor` x the nominal step (or below nominal /
     /// `max_gap_factor`) is an error. Must be > 1.
     pub max_gap_factor: f64,
@@ -627,6 +638,7 @@ impl Default for ReadOptions {
             sample_rate_hz: None,
             latitude_deg: None,
             height_m: None,
+            gravity_m_s2: None,
             max_gap_factor: DEFAULT_MAX_GAP_FACTOR,
             jitter_tolerance: DEFAULT_JITTER_TOLERANCE,
         }
@@ -659,6 +671,9 @@ impl ReadOptions {
         if let Some(height) = self.height_m {
             number("height_m", height, height.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
         }
+        if let Some(gravity) = self.gravity_m_s2 {
+            number("gravity_m_s2", gravity, GRAVITY_RANGE_M_S2.contains(&gravity), GRAVITY_RANGE_REASON)?;
+        }
         Ok(())
     }
 }
@@ -672,6 +687,9 @@ pub struct RecordingMetadata {
     pub latitude_deg: Option<f64>,
     /// Site height, m, if known.
     pub height_m: Option<f64>,
+    /// The site's measured gravity, m/s^2, if known (binary version 2, CSV comment).
+    #[serde(default)]
+    pub gravity_m_s2: Option<f64>,
     /// The axis convention the samples are in (after any mapping): [`SINSCAL_BODY_AXES`]
     /// for the IMU body frame.
     pub axes: String,
@@ -686,6 +704,9 @@ impl RecordingMetadata {
             sample_rate_hz: config.sample_rate_hz,
             latitude_deg: Some(config.site.latitude_deg),
             height_m: Some(config.site.height_m),
+            // The gravity the site is said to have, never the simulator's truth; only the
+            // normal formula says nothing about the site.
+            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != crate::earth::GravitySource::NormalFormula).map(|g| g.m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
         }
@@ -1137,6 +1158,24 @@ impl<R: BufRead> LineReader<R> {
     }
 }
 
+/// The gravity a `# gravity_m_s2: VALUE` comment line before the header gives (`not
+/// given`: none); other comments say nothing. A value that is not a surface gravity is an error.
+fn gravity_comment(text: &str, origin: &str, line: u64) -> Result<Option<f64>, RecordingError> {
+    let Some(value) = text.trim_start().trim_start_matches('#').trim_start().strip_prefix(CSV_GRAVITY_COMMENT).map(str::trim) else {
+        return Ok(None);
+    };
+    if value == NOT_GIVEN {
+        return Ok(None);
+    }
+    match value.parse::<f64>() {
+        Ok(gravity) if GRAVITY_RANGE_M_S2.contains(&gravity) => Ok(Some(gravity)),
+        _ => Err(RecordingError::Header { origin: origin.to_string(), line, reason: format!("comment `{CSV_GRAVITY_COMMENT} {}`: {GRAVITY_RANGE_REASON}", quote(value)) }),
+    }
+}
+
+/// What the CSV comments say for a site value the recording does not know.
+const NOT_GIVEN: &str = "not given";
+
 /// Blank and `#` comment lines carry no data.
 fn is_skippable(text: &str) -> bool {
     let trimmed = text.trim_start();
@@ -1505,6 +1544,7 @@ impl<R: BufRead> CsvReader<R> {
             sample_rate_hz: clock.map_or(f64::NAN, |c| c.sample_rate_hz),
             latitude_deg: options.latitude_deg.or(site.latitude_deg),
             height_m: options.height_m.or(site.height_m),
+            gravity_m_s2: options.gravity_m_s2.or(site.gravity_m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
         };
@@ -1596,16 +1636,19 @@ impl<R: BufRead> Iterator for CsvReader<R> {
     }
 }
 
-/// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` comments before the
-/// header state (as [`write_csv`] writes them; `not given` is none).
+/// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` / `# gravity_m_s2: <m/s^2>`
+/// comments before the header state (as [`write_csv`] writes them; `not given` is none).
 #[derive(Default)]
 struct CommentSite {
     latitude_deg: Option<f64>,
     height_m: Option<f64>,
+    /// `# gravity_m_s2: <m/s^2>` ([`CSV_GRAVITY_COMMENT`]).
+    gravity_m_s2: Option<f64>,
 }
 
 impl CommentSite {
     fn read(&mut self, text: &str, origin: &str, line: u64) -> Result<(), RecordingError> {
+        self.gravity_m_s2 = gravity_comment(text, origin, line)?.or(self.gravity_m_s2);
         let Some(comment) = text.trim_start().strip_prefix('#') else { return Ok(()) };
         let Some((key, value)) = comment.split_once(':') else { return Ok(()) };
         let (slot, limit, unit) = match key.trim() {
@@ -1614,7 +1657,7 @@ impl CommentSite {
             _ => return Ok(()),
         };
         let value = value.trim();
-        if value == "not given" {
+        if value == NOT_GIVEN {
             return Ok(());
         }
         match value.parse::<f64>() {
@@ -1655,18 +1698,19 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
     let mut w = writer;
     let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
     let m = &recording.metadata;
-    let optional = |v: Option<f64>| v.map_or("not given".to_string(), |v| v.to_string());
+    let optional = |v: Option<f64>| v.map_or(NOT_GIVEN.to_string(), |v| v.to_string());
     let units = match form {
         CsvForm::Rates => "time s; gyro rad/s; accel m/s^2 (means over the interval ending at time_s)",
         CsvForm::Increments => "time s; dtheta rad; dvel m/s (increments over the interval ending at time_s)",
     };
     let comments = format!(
         "# sinscal IMU recording, CSV {form} form: one row per sample; time_s is the END of the sample interval\n\
-         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# axes: {}\n# units: {units}\n",
+         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# {CSV_GRAVITY_COMMENT} {}\n# axes: {}\n# units: {units}\n",
         comment_text(&m.source),
         m.sample_rate_hz,
         optional(m.latitude_deg),
         optional(m.height_m),
+        optional(m.gravity_m_s2),
         comment_text(&m.axes),
     );
     w.write_all(comments.as_bytes()).map_err(write_error)?;
@@ -1686,7 +1730,8 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
 // Binary
 // ---------------------------------------------------------------------------------------
 
-/// The bincode-encoded header of a binary recording.
+/// The bincode-encoded header of a binary recording as version 1 has it; version 2
+/// encodes `(BinaryHeader, gravity_m_s2: Option<f64>)`, the same fields then the gravity.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct BinaryHeader {
     sample_rate_hz: f64,
@@ -1759,7 +1804,7 @@ impl<W: Write> BinaryWriter<W> {
             sample_count,
         };
         let header_bytes = header_codec()
-            .serialize(&header)
+            .serialize(&(header, metadata.gravity_m_s2))
             .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
         w.write_all(&BINARY_MAGIC).map_err(write_error)?;
         w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
@@ -2016,7 +2061,7 @@ impl<R: Read> BinaryReader<R> {
             return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
         }
         let version = r.u32("format version")?;
-        if version != BINARY_VERSION {
+        if version != BINARY_VERSION && version != BINARY_VERSION_NO_GRAVITY {
             return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
         }
         let header_length = r.u32("header length")?;
@@ -2031,7 +2076,11 @@ impl<R: Read> BinaryReader<R> {
             return Err(RecordingError::Checksum { origin: origin.to_string(), what: "header".into(), offset: HEADER_OFFSET, stored, computed });
         }
         let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
-        let header: BinaryHeader = header_codec().deserialize(&header_bytes).map_err(|e| header_error(format!("cannot decode: {e}")))?;
+        let decoded = match version {
+            BINARY_VERSION_NO_GRAVITY => header_codec().deserialize::<BinaryHeader>(&header_bytes).map(|header| (header, None)),
+            _ => header_codec().deserialize::<(BinaryHeader, Option<f64>)>(&header_bytes),
+        };
+        let (header, gravity_m_s2): (BinaryHeader, Option<f64>) = decoded.map_err(|e| header_error(format!("cannot decode: {e}")))?;
         let rate = header.sample_rate_hz;
         if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
             return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
@@ -2051,7 +2100,10 @@ impl<R: Read> BinaryReader<R> {
         if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
             return Err(header_error(format!("axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)", quote(&header.axes))));
         }
-        let metadata = RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, axes: header.axes, source: header.source };
+        if let Some(gravity) = gravity_m_s2.filter(|g| !GRAVITY_RANGE_M_S2.contains(g)) {
+            return Err(header_error(format!("gravity_m_s2 {gravity}: {GRAVITY_RANGE_REASON}")));
+        }
+        let metadata = RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, gravity_m_s2, axes: header.axes, source: header.source };
         Ok(BinaryReader {
             offset: r.offset,
             data_offset: r.offset,
@@ -2261,6 +2313,9 @@ impl RecordingReader {
         }
         if options.height_m.is_some() {
             binary.metadata.height_m = options.height_m;
+        }
+        if options.gravity_m_s2.is_some() {
+            binary.metadata.gravity_m_s2 = options.gravity_m_s2;
         }
         Ok(RecordingReader { path: path.to_path_buf(), options: *options, format: RecordingFormat::Binary(binary) })
     }

@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use nalgebra::{SMatrix, SVector};
 
 use crate::calibration::Calibration;
+use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::filter::ParameterCovariance;
 use crate::plan::{unobservable_names, UNOBSERVABLE_RATIO};
@@ -45,6 +46,10 @@ pub struct CalibrationResult {
     /// Paced runs: samples whose end-to-end latency exceeded one sample period.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub late_samples: Option<u64>,
+    /// The gravity navigation ran on and where it came from (absent in results written
+    /// before it was recorded).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub gravity: Option<Gravity>,
     /// Full covariance of the estimate, result units (absent in results of older versions).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub covariance: Option<ResultCovariance>,
@@ -123,6 +128,7 @@ impl CalibrationResult {
             transport: String::new(),
             latency_ns: BTreeMap::new(),
             late_samples: None,
+            gravity: None,
             covariance: calibration.covariance(),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),

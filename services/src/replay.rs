@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
-use sinscal::earth::{Earth, EARTH_RATE_RAD_PER_S};
+use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
     check_units, detect_alignment_window, estimate_noise, read_recording, AlignmentWindowDetector, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader, MIN_STILL_S,
@@ -150,6 +150,8 @@ pub struct ReplayRequest {
     pub passes: Option<u32>,
     /// How the recording was read (units for the units check, the jitter tolerance).
     pub read: ReadOptions,
+    /// The site's measured gravity, m/s^2 (`--gravity`).
+    pub gravity: Option<f64>,
 }
 
 /// Resolve site, alignment window and noise for the recording `reader` streams, in one
@@ -170,7 +172,17 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
     let height = request.height.or(metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;
     let from = |given: bool| if given { "given" } else { "from the recording" };
     report.push(format!("site: latitude {latitude} deg ({}), height {height} m ({})", from(request.latitude.is_some()), from(request.height.is_some())));
-    let gravity = Earth::at(latitude * DEG, height).gravity_m_per_s2;
+    // A gravity given beats the recording's; without either the config's (or normal gravity) stands.
+    let gravity = match (request.gravity, metadata.gravity_m_s2) {
+        (Some(gravity), _) => Some((gravity, GravitySource::CommandLine)),
+        (None, Some(gravity)) => Some((gravity, GravitySource::RecordingHeader)),
+        (None, None) => None,
+    };
+    if let Some((gravity, source)) = gravity {
+        report.push(format!("gravity: {gravity} m/s^2 ({})", if source == GravitySource::CommandLine { "given" } else { "from the recording" }));
+    }
+    // The units check holds the still |f| to the site's gravity: measured, else normal.
+    let still_gravity = gravity.map_or_else(|| normal_gravity_m_s2(latitude * DEG, height), |(gravity, _)| gravity);
     let align_seconds = match request.align_seconds {
         Some(seconds) => {
             check_align_seconds(seconds, scan.duration_s)?;
@@ -178,15 +190,15 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             seconds
         }
         None => {
-            let window = units_if_not_still(path, scan.alignment.finish(), &scan.prefix, scan.duration_s, Some(gravity), &request.read)?;
+            let window = units_if_not_still(path, scan.alignment.finish(), &scan.prefix, scan.duration_s, Some(still_gravity), &request.read)?;
             let seconds = window.with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
             report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
             seconds
         }
     };
-    let levels = check_units(&scan.prefix, align_seconds, Some(gravity), request.read.gyro_units, request.read.accel_units).with_context(|| units_context(path))?;
+    let levels = check_units(&scan.prefix, align_seconds, Some(still_gravity), request.read.gyro_units, request.read.accel_units).with_context(|| units_context(path))?;
     report.push(format!(
-        "units: still |f| {:.5} m/s^2 (gravity {gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
+        "units: still |f| {:.5} m/s^2 (gravity {still_gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
         levels.specific_force_m_per_s2, levels.rate_rad_per_s
     ));
     let (arw, vrw) = match (request.arw, request.vrw) {
@@ -226,6 +238,8 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         height: Some(height),
         arw: Some(arw),
         vrw: Some(vrw),
+        gravity: gravity.map(|(gravity, _)| gravity),
+        gravity_source: gravity.map(|(_, source)| source),
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
 }

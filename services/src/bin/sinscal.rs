@@ -17,7 +17,7 @@ use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
-use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, Service, ServiceArgs};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
@@ -69,10 +69,8 @@ enum Command {
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
-        #[arg(value_enum)]
-        service: Service,
-        #[command(flatten)]
-        args: ServiceArgs,
+        #[command(subcommand)]
+        service: ServiceCommand,
     },
 }
 
@@ -85,6 +83,10 @@ struct SiteArgs {
     /// Site height, m (default: the recording's header).
     #[arg(long, allow_negative_numbers = true)]
     height: Option<f64>,
+    /// The site's measured gravity, m/s^2 (default: the recording's header, else the
+    /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.
+    #[arg(long)]
+    gravity: Option<f64>,
 }
 
 #[derive(Args)]
@@ -135,9 +137,9 @@ struct CalibrateArgs {
     /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
     #[arg(long)]
     realtime: bool,
-    /// With --realtime: this many times faster than recorded.
-    #[arg(long, default_value_t = 1.0)]
-    speed: f64,
+    /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    speed: Option<f64>,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -149,8 +151,10 @@ enum Data {
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
+    check_calibrate_options(&args)?;
+    let speed = args.speed.unwrap_or(1.0);
     let data = match &args.replay {
-        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
+        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
             let mut reader = replay::open(path, &args.read)?;
             let request = ReplayRequest {
@@ -162,6 +166,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 alignment: args.alignment,
                 passes: args.passes,
                 read: args.read.options()?,
+                gravity: args.site.gravity,
             };
             let resolved = replay::resolve(path, &mut reader, &request)?;
             for line in &resolved.report {
@@ -171,7 +176,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
     };
     let overrides = match &data {
-        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() },
+        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
@@ -191,11 +196,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
                 Data::Replayed { resolved, .. } => (
-                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed: args.speed },
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed },
                     resolved.samples,
                 ),
             };
-            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * args.speed));
+            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
                 source,
                 record: args.record.clone(),
@@ -226,10 +231,29 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     result.truth = truth;
     result.wall_seconds = started.elapsed().as_secs_f64();
     result.transport = args.transport.name().to_string();
+    // This process knows where the gravity came from (a service only sees `--gravity`).
+    result.gravity = Some(config.gravity());
     print_result(&result);
     if let Some(path) = args.json {
         let text = serde_json::to_string_pretty(&result)?;
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Options that apply to one transport only are refused with another, not ignored.
+fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
+    for (flag, given) in iceoryx2_only {
+        if given && args.transport != Transport::Iceoryx2 {
+            bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
+        }
+    }
+    if args.hlog.is_some() && args.transport == Transport::InProcess {
+        bail!("--hlog: --transport in-process has no hops to log: use iceoryx2 or threads");
+    }
+    if let Some(speed) = args.speed {
+        sinscal_services::process::check_speed(speed)?;
     }
     Ok(())
 }
@@ -283,10 +307,14 @@ struct SimulateArgs {
     /// The recording to write: .bin for binary, otherwise CSV (increments).
     #[arg(long)]
     out: PathBuf,
+    /// The site's measured gravity, m/s^2, for the recording's header (overrides the
+    /// config's `[site] gravity_m_s2`; the simulated truth stays the config's anomaly).
+    #[arg(long)]
+    gravity: Option<f64>,
 }
 
 fn simulate(args: SimulateArgs) -> Result<()> {
-    let config = sinscal_services::process::load_config(&args.config)?;
+    let config = ConfigOverrides { gravity: args.gravity, ..ConfigOverrides::default() }.load(&args.config)?;
     let simulator = config.simulator()?;
     let metadata = RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display()));
     let count = simulator.sample_count();
@@ -332,6 +360,7 @@ fn convert(args: ConvertArgs) -> Result<()> {
     let mut options = args.read.options()?;
     options.latitude_deg = args.site.latitude;
     options.height_m = args.site.height;
+    options.gravity_m_s2 = args.site.gravity;
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
     check_units_of(&args.input, &recording, &options)?;
     write_recording(&args.output, &recording)?;
@@ -344,7 +373,8 @@ fn convert(args: ConvertArgs) -> Result<()> {
 /// give the site, else against standard gravity with a tolerance covering every site.
 fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::recording::ReadOptions) -> Result<()> {
     let m = &recording.metadata;
-    let gravity = m.latitude_deg.map(|latitude| sinscal::earth::Earth::at(latitude * sinscal::units::DEG, m.height_m.unwrap_or(0.0)).gravity_m_per_s2);
+    let normal = m.latitude_deg.map(|latitude| sinscal::earth::normal_gravity_m_s2(latitude * sinscal::units::DEG, m.height_m.unwrap_or(0.0)));
+    let gravity = m.gravity_m_s2.or(normal);
     let window_s = match replay::still_window(path, recording, gravity, options)? {
         Ok(window_s) => window_s,
         Err(reason) => {
@@ -543,6 +573,9 @@ fn print_result(result: &CalibrationResult) {
     if let Some(late) = result.late_samples {
         println!("samples later than one sample period end to end: {late}");
     }
+    if let Some(gravity) = &result.gravity {
+        println!("\n{}", gravity.describe());
+    }
     println!(
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
         result.samples,
@@ -563,7 +596,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
-        Command::Service { service, args } => return sinscal_services::process::main_for(service, &args),
+        Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
