@@ -19,10 +19,22 @@
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
-use crate::errors::{ParameterSet, SensorErrors};
-use crate::estimator::{Estimator, EstimatorSettings, PassEstimate};
+use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
+use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
 use crate::messages::ImuSample;
 use crate::navigator::{Navigator, NavigatorSettings};
+
+/// Why a calibration stopped.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("pass {pass_number}: {error}", pass_number = pass + 1)]
+    Alignment { pass: u32, error: AlignmentError },
+    #[error(transparent)]
+    Diverged(#[from] EstimatorError),
+    /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
+    #[error("the filter diverged in pass {pass_number}: the accumulated estimate of {parameter} is {value} after the fold", pass_number = pass + 1)]
+    NotFinite { pass: u32, parameter: &'static str, value: f64 },
+}
 
 /// The state of a calibration across passes.
 #[derive(Clone, Debug)]
@@ -73,7 +85,7 @@ impl Calibration {
 
     /// A fresh estimator for the next pass.
     pub fn estimator(&self) -> Estimator {
-        Estimator::new(self.estimator)
+        Estimator::new(self.estimator).for_pass(self.history.len() as u32)
     }
 
     /// The accumulated parameter set (the compensator's, SI).
@@ -81,11 +93,19 @@ impl Calibration {
         &self.accumulated
     }
 
-    /// Fold a finished pass into the accumulated parameter set.
-    pub fn end_pass(&mut self, estimate: PassEstimate) {
-        self.accumulated = self.accumulated.fold(&estimate.residual);
+    /// Fold a finished pass into the accumulated parameter set; an error (and nothing
+    /// kept) if the result, or its 1-sigma, is not finite.
+    pub fn end_pass(&mut self, estimate: PassEstimate) -> Result<(), CalibrationError> {
+        let accumulated = self.accumulated.fold(&estimate.residual);
+        let sigma = SensorErrors::from_state(&estimate.sigma_state).to_parameters().to_array();
+        let values = accumulated.to_parameters().to_array().into_iter().zip(PARAMETER_NAMES).chain(sigma.into_iter().zip(PARAMETER_NAMES));
+        if let Some((value, (name, _))) = values.into_iter().find(|(v, _)| !v.is_finite()) {
+            return Err(CalibrationError::NotFinite { pass: self.history.len() as u32, parameter: name, value });
+        }
+        self.accumulated = accumulated;
         self.history.push(self.accumulated.to_parameters());
         self.last_pass = Some(estimate);
+        Ok(())
     }
 
     /// The accumulated estimate in report units.
@@ -105,22 +125,23 @@ impl Calibration {
     }
 
     /// One pass over `raw` in this thread: the plain in-process host.
-    pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, AlignmentError> {
+    pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, CalibrationError> {
         let compensator = self.compensator();
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
+        let pass = self.history.len() as u32;
         for sample in raw {
-            let nav = navigator.process(&compensator.process(sample))?;
-            estimator.process(&nav);
+            let nav = navigator.process(&compensator.process(sample)).map_err(|error| CalibrationError::Alignment { pass, error })?;
+            estimator.process(&nav)?;
         }
         Ok(estimator.finish())
     }
 
     /// All remaining passes in this thread.
-    pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), AlignmentError> {
+    pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), CalibrationError> {
         while !self.is_done() {
             let estimate = self.run_pass_in_process(raw)?;
-            self.end_pass(estimate);
+            self.end_pass(estimate)?;
         }
         Ok(())
     }

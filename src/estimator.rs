@@ -8,13 +8,26 @@
 //! the same accuracy, 8.4e-5 % against 8.5e-5 %: the difference is second order at
 //! 10 deg/s and 100 Hz), add the sample to the filter's block, and every
 //! `measurement_interval_samples` propagate the filter and update it with the velocity.
+//!
+//! A run that diverges stops with an [`EstimatorError`] naming the pass, the data time and
+//! the likely cause, never a result. After every update the estimator checks:
+//! - the state and covariance are finite (no NaN, no infinity);
+//! - no parameter estimate is beyond [`EXPLODED_ESTIMATE_SIGMAS`] of its initial 1-sigma,
+//!   and no parameter variance has grown (it can only shrink: there is no process noise
+//!   on the parameters) beyond [`GROWN_SIGMA_FACTOR`] of its initial 1-sigma;
+//! - the time-averaged normalised innovation squared (Bar-Shalom's consistency test),
+//!   `mean NIS = (1/W) sum_{k in window} nu_k^T S_k^-1 nu_k` over consecutive windows of
+//!   [`NIS_WINDOW_MEASUREMENTS`] updates, stays below [`NIS_DIVERGENCE_LIMIT`]. For a
+//!   consistent filter `W mean NIS` is chi-square with `3 W` degrees of freedom (mean 3);
+//!   the limit is far beyond any chance value, so only a sustained run of innovations far
+//!   beyond their covariance trips it, never one outlier.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::attitude::quaternion_from_rotation_vector;
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
-use crate::filter::{CalibrationFilter, FilterTuning};
+use crate::filter::{parameter_state_name, CalibrationFilter, FilterError, FilterTuning, NAV_STATE_COUNT};
 use crate::messages::NavSample;
 use crate::navigator::quaternion_from_array;
 
@@ -31,6 +44,50 @@ pub struct EstimatorSettings {
     pub rotation_threshold_rad_per_s: f64,
 }
 
+/// Velocity updates per window of the time-averaged NIS test (10 s at the default
+/// 10 Hz measurement rate).
+pub const NIS_WINDOW_MEASUREMENTS: u32 = 100;
+/// Mean NIS over one window beyond which the filter has diverged: innovations 10 times
+/// their predicted sigma (rms) for a whole window. A consistent filter averages 3; the
+/// shipped noise-free and noisy cases stay below 0.5 (the `worst_mean_nis` of each pass).
+pub const NIS_DIVERGENCE_LIMIT: f64 = 300.0;
+/// A parameter estimate this many initial 1-sigmas from zero has exploded.
+pub const EXPLODED_ESTIMATE_SIGMAS: f64 = 1e3;
+/// A parameter 1-sigma this many times its initial value has grown, which a filter
+/// without process noise on the parameters cannot do: the covariance broke down.
+pub const GROWN_SIGMA_FACTOR: f64 = 2.0;
+
+/// How the filter diverged.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum Divergence {
+    #[error("{0}")]
+    Update(#[from] FilterError),
+    #[error("the filter state or covariance is not finite (NaN or infinity)")]
+    NotFinite,
+    #[error("the velocity innovations averaged {mean_nis:.3e} times their variance over the last {NIS_WINDOW_MEASUREMENTS} updates (normalised innovation squared; consistent: 3, limit {NIS_DIVERGENCE_LIMIT})")]
+    Innovations { mean_nis: f64 },
+    #[error("parameter {} estimated at {estimate:.3e} (SI), {sigmas:.1e} times its initial 1-sigma (limit {EXPLODED_ESTIMATE_SIGMAS:e})", parameter_state_name(*state))]
+    /// `state` in the 27-entry parameter order.
+    ExplodedEstimate { state: usize, estimate: f64, sigmas: f64 },
+    #[error("the 1-sigma of parameter {} grew to {factor:.3} times its initial value (limit {GROWN_SIGMA_FACTOR}): the covariance broke down", parameter_state_name(*state))]
+    GrownSigma { state: usize, factor: f64 },
+}
+
+/// The likely cause of a divergence, for the user.
+const LIKELY_CAUSE: &str = "the sensor errors are far beyond what the filter allows ([filter.initial_sigma] in the config; e.g. a MEMS-grade gyro bias on an RLG preset), \
+or the data's units or axes are not what was declared (a recording: --accel-units, --gyro-units, --axes)";
+
+/// The estimator stopped: the filter diverged.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("the filter diverged in pass {pass_number} at data time {time_s:.2} s: {divergence}; likely cause: {LIKELY_CAUSE}", pass_number = pass + 1)]
+pub struct EstimatorError {
+    /// Pass, from 0.
+    pub pass: u32,
+    /// Data time of the navigation sample that showed it, s.
+    pub time_s: f64,
+    pub divergence: Divergence,
+}
+
 /// What one pass of the estimator concludes.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PassEstimate {
@@ -42,6 +99,30 @@ pub struct PassEstimate {
     pub samples: u64,
     /// Velocity measurements applied.
     pub measurements: u64,
+    /// The largest time-averaged NIS of any full window (0 if none completed).
+    pub worst_mean_nis: f64,
+}
+
+/// The time-averaged NIS over consecutive windows of [`NIS_WINDOW_MEASUREMENTS`].
+#[derive(Clone, Copy, Debug, Default)]
+struct NisWindow {
+    sum: f64,
+    count: u32,
+    worst_mean: f64,
+}
+
+impl NisWindow {
+    /// Add one update's NIS; at the end of a window, its mean.
+    fn add(&mut self, nis: f64) -> Option<f64> {
+        self.sum += nis;
+        self.count += 1;
+        if self.count < NIS_WINDOW_MEASUREMENTS {
+            return None;
+        }
+        let mean = self.sum / f64::from(self.count);
+        *self = NisWindow { worst_mean: self.worst_mean.max(mean), ..NisWindow::default() };
+        Some(mean)
+    }
 }
 
 /// The Kalman estimator host.
@@ -54,19 +135,59 @@ pub struct Estimator {
     block_is_rotating: bool,
     samples: u64,
     measurements: u64,
+    pass: u32,
+    nis: NisWindow,
+    /// 1-sigma of every state at the start, for the explosion checks.
+    initial_sigma: crate::filter::StateVector,
 }
 
 impl Estimator {
     /// An estimator at the start of a pass (parameter states at zero).
     pub fn new(settings: EstimatorSettings) -> Self {
+        let filter = CalibrationFilter::new(settings.earth, &settings.tuning);
         Estimator {
-            filter: CalibrationFilter::new(settings.earth, &settings.tuning),
+            initial_sigma: filter.sigma(),
+            filter,
             settings,
             previous: None,
             samples_in_block: 0,
             block_is_rotating: false,
             samples: 0,
             measurements: 0,
+            pass: 0,
+            nis: NisWindow::default(),
+        }
+    }
+
+    /// The same estimator, for pass `pass` (from 0; named in its errors).
+    pub fn for_pass(self, pass: u32) -> Self {
+        Estimator { pass, ..self }
+    }
+
+    /// The divergence checks after an update with normalised innovation squared `nis`.
+    fn check(&mut self, nis: f64) -> Result<(), Divergence> {
+        let filter = &self.filter;
+        if !(filter.x.iter().all(|v| v.is_finite()) && filter.p.diagonal().iter().all(|v| v.is_finite())) {
+            return Err(Divergence::NotFinite);
+        }
+        let sigma = filter.sigma();
+        for state in NAV_STATE_COUNT..sigma.len() {
+            let initial = self.initial_sigma[state];
+            if initial == 0.0 {
+                continue; // a pinned state
+            }
+            let sigmas = filter.x[state].abs() / initial;
+            if sigmas > EXPLODED_ESTIMATE_SIGMAS {
+                return Err(Divergence::ExplodedEstimate { state: state - NAV_STATE_COUNT, estimate: filter.x[state], sigmas });
+            }
+            let factor = sigma[state] / initial;
+            if factor > GROWN_SIGMA_FACTOR {
+                return Err(Divergence::GrownSigma { state: state - NAV_STATE_COUNT, factor });
+            }
+        }
+        match self.nis.add(nis) {
+            Some(mean_nis) if !(mean_nis <= NIS_DIVERGENCE_LIMIT) => Err(Divergence::Innovations { mean_nis }),
+            _ => Ok(()),
         }
     }
 
@@ -75,15 +196,15 @@ impl Estimator {
         &self.filter
     }
 
-    /// Process one navigation sample.
-    pub fn process(&mut self, nav: &NavSample) {
+    /// Process one navigation sample; an error when the filter has diverged.
+    pub fn process(&mut self, nav: &NavSample) -> Result<(), EstimatorError> {
         if nav.navigating == 0 {
-            return;
+            return Ok(());
         }
         let q_bn = quaternion_from_array(&nav.q_bn);
         let v_n = Vector3::from(nav.v_n_m_per_s);
         let Some((q_previous, v_previous)) = self.previous.replace((q_bn, v_n)) else {
-            return; // the first navigating sample is the starting point
+            return Ok(()); // the first navigating sample is the starting point
         };
         let dt = nav.dt_s;
         let dtheta = Vector3::from(nav.dtheta_rad);
@@ -98,12 +219,14 @@ impl Estimator {
         if self.samples_in_block >= self.settings.measurement_interval_samples {
             self.filter.propagate(&v_n);
             if self.settings.measure_while_rotating || !self.block_is_rotating {
-                self.filter.update(&v_n);
+                let checked = self.filter.update(&v_n).map_err(Divergence::from).and_then(|nis| self.check(nis));
+                checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
                 self.measurements += 1;
             }
             self.samples_in_block = 0;
             self.block_is_rotating = false;
         }
+        Ok(())
     }
 
     /// End the pass: the residual estimate and its 1-sigma.
@@ -116,6 +239,7 @@ impl Estimator {
             sigma_state: self.filter.parameter_sigma(),
             samples: self.samples,
             measurements: self.measurements,
+            worst_mean_nis: self.nis.worst_mean,
         }
     }
 }

@@ -135,6 +135,35 @@ pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3
     b
 }
 
+/// The name of parameter state `state` (0..27, the [`crate::errors::SensorErrors::to_state`]
+/// order), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
+pub fn parameter_state_name(state: usize) -> String {
+    const AXES: [&str; 3] = ["x", "y", "z"];
+    let (group, index) = match state {
+        s if s < BA => ("Bg", s - BG),
+        s if s < DKG => ("Ba", s - BA),
+        s if s < DKA => ("dKg", s - DKG),
+        s if s < DA => ("dKa", s - DKA),
+        s => ("Da", s - DA),
+    };
+    match group {
+        "dKg" | "dKa" => format!("{group}_{}{}", AXES[index / 3], AXES[index % 3]),
+        _ => format!("{group}_{}", AXES.get(index).unwrap_or(&"?")),
+    }
+}
+
+/// Why a measurement update could not be made.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// NaN or infinity in the innovation or its covariance: the state has blown up.
+    #[error("the velocity innovation {innovation_m_per_s:?} m/s or its variance {variance_m2_per_s2:?} m^2/s^2 is not finite")]
+    NotFinite { innovation_m_per_s: [f64; 3], variance_m2_per_s2: [f64; 3] },
+    /// The innovation covariance failed its Cholesky decomposition: `P` is no longer a
+    /// covariance (numerical breakdown).
+    #[error("the innovation covariance is not positive definite (variances {variance_m2_per_s2:?} m^2/s^2): the filter covariance broke down")]
+    NotPositiveDefinite { variance_m2_per_s2: [f64; 3] },
+}
+
 /// Running sums over the samples of one propagation block.
 #[derive(Clone, Copy, Debug)]
 struct Block {
@@ -188,7 +217,8 @@ fn debug_assert_symmetric(p: &Covariance) {
 ///     filter.accumulate(&Matrix3::identity(), &Vector3::zeros(), &f_b, 0.01);
 /// }
 /// filter.propagate(&Vector3::zeros());
-/// filter.update(&Vector3::zeros());
+/// let nis = filter.update(&Vector3::zeros()).unwrap();
+/// assert!(nis.abs() < 1e-12);
 /// assert!(filter.sigma()[3] < 0.1);
 /// ```
 #[derive(Clone, Debug)]
@@ -288,14 +318,27 @@ impl CalibrationFilter {
     }
 
     /// Measurement update with the navigator's velocity `z = v_n` (the velocity error,
-    /// as the true velocity is zero): `H = [0 I 0]`, `S = H P H^T + R`,
+    /// as the true velocity is zero): `H = [0 I 0]`, `S = H P H^T + R = L L^T` (Cholesky),
     /// `K = P H^T S^-1`, `x += K (z - H x)`, Joseph-form covariance.
-    pub fn update(&mut self, z: &Vector3<f64>) {
+    ///
+    /// Returns the normalised innovation squared `NIS = nu^T S^-1 nu` (`nu = z - H x`),
+    /// chi-square with 3 degrees of freedom while the filter is consistent. An `S` that is
+    /// not finite or not positive definite is an error, never a skipped measurement.
+    pub fn update(&mut self, z: &Vector3<f64>) -> Result<f64, FilterError> {
         let h_p: SMatrix<f64, 3, STATE_COUNT> = self.p.fixed_rows::<3>(DV).into_owned();
         let s = h_p.fixed_columns::<3>(DV) + self.r;
-        let Some(s_inv) = s.try_inverse() else { return };
-        let k_gain: SMatrix<f64, STATE_COUNT, 3> = h_p.transpose() * s_inv;
         let innovation = z - self.x.fixed_rows::<3>(DV);
+        if !(s.iter().all(|v| v.is_finite()) && innovation.iter().all(|v| v.is_finite())) {
+            return Err(FilterError::NotFinite { innovation_m_per_s: innovation.into(), variance_m2_per_s2: s.diagonal().into() });
+        }
+        let not_positive_definite = FilterError::NotPositiveDefinite { variance_m2_per_s2: s.diagonal().into() };
+        let cholesky = s.cholesky().ok_or(not_positive_definite)?;
+        let nis = innovation.dot(&cholesky.solve(&innovation));
+        // The gain keeps the closed-form 3x3 inverse of the (now known positive definite) S:
+        // `K = (L L^T)^-1`-solved instead changes the estimates by up to 1e-8 relative
+        // (rounding only), and this keeps them bit-identical with earlier results.
+        let s_inv = s.try_inverse().ok_or(not_positive_definite)?;
+        let k_gain: SMatrix<f64, STATE_COUNT, 3> = h_p.transpose() * s_inv;
         self.x += k_gain * innovation;
         // (I - K H) P = P - K (H P); then times (I - K H)^T = L - (L H^T) K^T.
         let l = self.p - k_gain * h_p;
@@ -304,6 +347,7 @@ impl CalibrationFilter {
         debug_assert_symmetric(&p);
         self.p = 0.5 * (p + p.transpose());
         debug_assert!(self.p.diagonal().iter().all(|v| *v >= 0.0), "P lost its positive diagonal");
+        Ok(nis)
     }
 
     /// 1-sigma of every state, `sqrt(diag P)`.

@@ -42,12 +42,34 @@ pub struct CalibrationResult {
     pub late_samples: Option<u64>,
 }
 
+/// A result that holds a NaN or an infinity, which JSON cannot (serde_json writes `null`).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("the result's {field} is {value}, not a finite number: refusing to write it")]
+pub struct NonFiniteResult {
+    pub field: String,
+    pub value: f64,
+}
+
 /// Relative error of `estimate` against `truth`, percent.
 pub fn relative_error_percent(estimate: f64, truth: f64) -> f64 {
     100.0 * (estimate - truth) / truth
 }
 
 impl CalibrationResult {
+    /// The result as pretty JSON, refusing one with a non-finite number (which would
+    /// become `null`).
+    pub fn to_json(&self) -> Result<String, NonFiniteResult> {
+        let sets = [("estimate", Some(&self.estimate)), ("sigma", Some(&self.sigma)), ("truth", self.truth.as_ref())];
+        let passes = self.passes.iter().enumerate().map(|(i, set)| (format!("passes[{i}]"), set));
+        let sets = sets.into_iter().filter_map(|(name, set)| Some((name.to_string(), set?))).chain(passes);
+        let values = sets.flat_map(|(name, set)| set.to_array().into_iter().zip(PARAMETER_NAMES).map(move |(value, (parameter, _))| (format!("{name}.{parameter}"), value)));
+        let scalars = [("data_seconds".to_string(), self.data_seconds), ("wall_seconds".to_string(), self.wall_seconds)];
+        if let Some((field, value)) = values.chain(scalars).find(|(_, value)| !value.is_finite()) {
+            return Err(NonFiniteResult { field, value });
+        }
+        Ok(serde_json::to_string_pretty(self).expect("a result of finite numbers and strings always serializes"))
+    }
+
     /// The table: one row per parameter with preset, estimate, relative error (%) and
     /// 1-sigma; then the relative error after each pass.
     pub fn table(&self) -> String {
@@ -103,5 +125,39 @@ impl CalibrationResult {
             worst = worst.max(normalized.abs());
         }
         Some((sum, worst))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn result() -> CalibrationResult {
+        let preset = ParameterSet::paper_preset();
+        CalibrationResult {
+            estimate: preset,
+            sigma: preset,
+            truth: None,
+            passes: vec![preset, preset],
+            samples: 1,
+            data_seconds: 1.0,
+            wall_seconds: 1.0,
+            transport: "in-process".into(),
+            latency_ns: BTreeMap::new(),
+            late_samples: None,
+        }
+    }
+
+    /// serde_json writes a NaN as `null`, which is why `to_json` checks every number.
+    #[test]
+    fn a_non_finite_result_is_refused_not_written_as_null() {
+        assert!(serde_json::to_string(&f64::NAN).unwrap() == "null");
+        let mut bad = result();
+        bad.passes[1].accel_scale_ppm[2] = f64::NAN;
+        let error = bad.to_json().unwrap_err();
+        assert_eq!(error.field, "passes[1].Ka_z", "{error}");
+        let text = result().to_json().unwrap();
+        assert!(!text.contains("null"));
+        assert_eq!(serde_json::from_str::<CalibrationResult>(&text).unwrap(), result());
     }
 }

@@ -12,6 +12,12 @@ use std::collections::BTreeMap;
 use sinscal::report::LatencySummary;
 use sinscal_pipeline::latency::LatencyRecorder;
 
+/// True when `error` is the estimator's own finding that the filter diverged (not a
+/// consequence of another stage failing): the root cause to report on every transport.
+pub fn is_divergence(error: &anyhow::Error) -> bool {
+    error.chain().any(|cause| cause.is::<sinscal::estimator::EstimatorError>() || cause.is::<sinscal::calibration::CalibrationError>())
+}
+
 /// The recorder's series in the result schema's form.
 pub fn latency_summaries(recorder: &LatencyRecorder) -> BTreeMap<String, LatencySummary> {
     recorder

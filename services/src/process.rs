@@ -327,6 +327,9 @@ pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::R
     Ok(())
 }
 
+/// How the estimator's progress file starts when the filter diverged; the message follows.
+pub const DIVERGED_PREFIX: &str = "diverged: ";
+
 /// Link name of the baseline hop.
 pub const BASELINE_LINK: &str = "baseline";
 
@@ -413,7 +416,15 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = args.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, progress.as_mut())?;
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, progress.as_mut());
+            // Tell the supervisor why, before this service's ports close and its neighbours
+            // fail in turn; a write failure leaves the exit status to say it.
+            if let (Err(error), Some(path)) = (&outcome, &args.progress) {
+                if crate::is_divergence(error) {
+                    let _ = std::fs::write(path, format!("{DIVERGED_PREFIX}{error:#}"));
+                }
+            }
+            let mut outcome = outcome?;
             if let Some(path) = &args.hlog {
                 let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
                 outcome.latency.write_interval_log(&mut file)?;
@@ -431,7 +442,7 @@ pub fn run(service: Service, args: &ServiceArgs) -> Result<()> {
                 latency_ns: crate::latency_summaries(&outcome.latency),
                 late_samples: late_threshold.map(|_| outcome.late_samples),
             };
-            let text = serde_json::to_string_pretty(&result)?;
+            let text = result.to_json()?;
             match &args.result {
                 Some(path) => std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?,
                 None => println!("{text}"),

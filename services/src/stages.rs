@@ -331,7 +331,7 @@ where
                 for nav in message.payload.as_slice() {
                     check_sample_order(rx.link(), expected_seq, nav.seq, pass)?;
                     expected_seq += 1;
-                    estimator.process(nav);
+                    estimator.process(nav)?;
                     data_seconds = nav.time_s;
                     if let Some(slot) = done_slot {
                         message.stamps.stamp(slot);
@@ -349,7 +349,7 @@ where
             MessageKind::EndOfPass => {
                 samples = expected_seq;
                 let finished = std::mem::replace(&mut estimator, calibration.estimator());
-                calibration.end_pass(finished.finish());
+                calibration.end_pass(finished.finish())?;
                 progress.pass_done(pass);
                 if !calibration.is_done() {
                     let update = ParameterUpdate {

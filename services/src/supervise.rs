@@ -18,7 +18,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::supervisor::Supervisor;
+use sinscal_pipeline::supervisor::{Incident, Supervisor};
 
 use crate::process::{BaselineResult, ConfigOverrides, Service};
 use crate::replay::ReadArgs;
@@ -255,7 +255,13 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, sample
             bail!("interrupted after {:.1} s", started.elapsed().as_secs_f64());
         }
         if let Some(incident) = supervisor.poll()?.into_iter().min_by_key(|i| i.blame_rank()) {
-            bail!("service {incident}");
+            // A child killed or hung is the cause; otherwise a divergence the estimator
+            // reported is, whichever of the exits (it and its neighbours) came first.
+            let report = std::fs::read_to_string(progress).unwrap_or_default();
+            match report.strip_prefix(crate::process::DIVERGED_PREFIX) {
+                Some(message) if matches!(incident, Incident::Died { signal: None, .. }) => bail!("service {estimator} failed: {message}"),
+                _ => bail!("service {incident}"),
+            }
         }
         if supervisor.running().is_empty() {
             return Ok(());

@@ -50,8 +50,8 @@ pub fn run(
     let passes = calibration.passes();
     let (mut raw_tx, mut raw_rx) = link(Link::Raw, LINK_CAPACITY);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
-    let (mut nav_tx, mut nav_rx) = link(Link::Nav, LINK_CAPACITY);
-    let (mut params_tx, mut params_rx) = link(Link::Params, 2);
+    let (mut nav_tx, nav_rx) = link(Link::Nav, LINK_CAPACITY);
+    let (params_tx, mut params_rx) = link(Link::Params, 2);
     let (mut baseline_tx, mut baseline_rx) =
         channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
@@ -73,10 +73,19 @@ pub fn run(
         let navigator = thread::Builder::new()
             .name("navigator".into())
             .spawn_scoped(scope, move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
-        let outcome = run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress);
-        // Report the first stage that failed, upstream first: its failure explains the rest.
-        for (name, handle) in [("imu", source), ("compensator", compensator), ("navigator", navigator)] {
-            handle.join().map_err(|_| anyhow!("stage {name} panicked"))?.with_context(|| format!("stage {name} failed"))?;
+        // The estimator's ends of its links close when it returns, so that on a failure the
+        // upstream stages stop at once (their peer is gone) instead of waiting on full links.
+        let outcome = {
+            let (mut nav_rx, mut params_tx) = (nav_rx, params_tx);
+            run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress)
+        };
+        // Report the first stage that failed, upstream first: its failure explains the rest;
+        // but a divergence is the estimator's own finding, and the upstream failures it
+        // causes (their peer gone) are its consequence (the scope still joins them).
+        if !outcome.as_ref().is_err_and(crate::is_divergence) {
+            for (name, handle) in [("imu", source), ("compensator", compensator), ("navigator", navigator)] {
+                handle.join().map_err(|_| anyhow!("stage {name} panicked"))?.with_context(|| format!("stage {name} failed"))?;
+            }
         }
         let baseline = match baseline {
             Some(handle) => Some(handle.join().map_err(|_| anyhow!("the baseline thread panicked"))?.context("baseline hop failed")?),

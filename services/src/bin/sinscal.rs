@@ -145,6 +145,8 @@ enum Data {
 
 fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--hlog", args.hlog.as_deref())?;
     let data = match &args.replay {
         None => Data::Simulated { config: ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)? },
         Some(path) => {
@@ -220,8 +222,26 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     result.transport = args.transport.name().to_string();
     print_result(&result);
     if let Some(path) = args.json {
-        let text = serde_json::to_string_pretty(&result)?;
+        let text = result.to_json()?;
         std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// Fails at once, naming the option and the path, when `path` could not be written at the
+/// end of the run: opens it for writing (no truncation), and removes it again if that
+/// created it, so a run that fails later leaves no file behind.
+fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let existed = path.exists();
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(path)
+        .with_context(|| format!("{option} {}: cannot write there", path.display()))?;
+    if !existed {
+        std::fs::remove_file(path).with_context(|| format!("{option} {}: cannot remove the test file", path.display()))?;
     }
     Ok(())
 }
@@ -376,6 +396,8 @@ struct LatencyResult {
 }
 
 fn latency(args: LatencyArgs) -> Result<()> {
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--hlog", args.hlog.as_deref())?;
     if !(args.rate_hz.is_finite() && (1.0..=20_000.0).contains(&args.rate_hz)) {
         bail!("--rate-hz {}: must be in [1, 20000]", args.rate_hz);
     }
