@@ -45,3 +45,30 @@ impl Compensator {
         ImuSample { dtheta_rad: (w * dt).into(), dvel_m_per_s: (f * dt).into(), ..*raw }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::errors::ParameterSet;
+
+    /// Corrupting a sample with a parameter set (ten times the paper's preset) and
+    /// compensating it with the same set gives the sample back, to rounding.
+    #[test]
+    fn compensate_undoes_corrupt_on_samples() {
+        let preset = ParameterSet::paper_preset().to_array().map(|v| 10.0 * v);
+        let errors = SensorErrors::from_parameters(&ParameterSet::from_array(&preset));
+        let compensator = Compensator::new(errors);
+        let dt = 0.01;
+        for k in 0..50 {
+            let phase = k as f64 * 0.37;
+            let w = Vector3::new(0.2 * phase.sin(), -0.1 * phase.cos(), 0.05 + 0.3 * (2.0 * phase).sin());
+            let f = Vector3::new(3.0 * phase.cos(), -2.0 * phase.sin(), 9.8 * (0.5 * phase).cos());
+            let raw = ImuSample { seq: k, time_s: (k + 1) as f64 * dt, dt_s: dt, dtheta_rad: (errors.corrupt_rate(&w) * dt).into(), dvel_m_per_s: (errors.corrupt_specific_force(&f) * dt).into() };
+            let back = compensator.process(&raw);
+            let (dtheta, dvel) = (Vector3::from(back.dtheta_rad), Vector3::from(back.dvel_m_per_s));
+            assert!((dtheta - w * dt).amax() < 1e-15 * (w * dt).amax().max(1e-3 * dt), "sample {k}: dtheta {dtheta:?}");
+            assert!((dvel - f * dt).amax() < 1e-14 * (f * dt).amax(), "sample {k}: dvel {dvel:?}");
+            assert_eq!((back.seq, back.time_s, back.dt_s), (raw.seq, raw.time_s, raw.dt_s));
+        }
+    }
+}

@@ -17,10 +17,11 @@
 //!   on the parameters) beyond [`GROWN_SIGMA_FACTOR`] of its initial 1-sigma;
 //! - the time-averaged normalised innovation squared (Bar-Shalom's consistency test),
 //!   `mean NIS = (1/W) sum_{k in window} nu_k^T S_k^-1 nu_k` over consecutive windows of
-//!   [`NIS_WINDOW_MEASUREMENTS`] updates, stays below [`NIS_DIVERGENCE_LIMIT`]. For a
-//!   consistent filter `W mean NIS` is chi-square with `3 W` degrees of freedom (mean 3);
-//!   the limit is far beyond any chance value, so only a sustained run of innovations far
-//!   beyond their covariance trips it, never one outlier.
+//!   [`NIS_WINDOW_MEASUREMENTS`] updates, is not above [`NIS_DIVERGENCE_LIMIT`] in
+//!   [`NIS_DIVERGED_WINDOWS`] windows in a row. For a consistent filter `W mean NIS` is
+//!   chi-square with `3 W` degrees of freedom (mean 3); the limit is far beyond any chance
+//!   value, and one outlier, however large, spoils only one window: only innovations far
+//!   beyond their covariance for a sustained stretch trip it.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
@@ -48,9 +49,14 @@ pub struct EstimatorSettings {
 /// 10 Hz measurement rate).
 pub const NIS_WINDOW_MEASUREMENTS: u32 = 100;
 /// Mean NIS over one window beyond which the filter has diverged: innovations 10 times
-/// their predicted sigma (rms) for a whole window. A consistent filter averages 3; the
-/// shipped noise-free and noisy cases stay below 0.5 (the `worst_mean_nis` of each pass).
+/// their predicted sigma (rms per axis) for a whole window. A consistent filter averages 3;
+/// the shipped configs peak at 11.9 (`static.toml`, pass 1, where the first-order error
+/// model meets the full preset errors; later passes below 1e-5) and `realistic.toml` at
+/// 3.3 in every pass (`PassEstimate::worst_mean_nis`).
 pub const NIS_DIVERGENCE_LIMIT: f64 = 300.0;
+/// Consecutive windows above [`NIS_DIVERGENCE_LIMIT`] that make a divergence (30 s at the
+/// default rate).
+pub const NIS_DIVERGED_WINDOWS: u32 = 3;
 /// A parameter estimate this many initial 1-sigmas from zero has exploded.
 pub const EXPLODED_ESTIMATE_SIGMAS: f64 = 1e3;
 /// A parameter 1-sigma this many times its initial value has grown, which a filter
@@ -64,7 +70,7 @@ pub enum Divergence {
     Update(#[from] FilterError),
     #[error("the filter state or covariance is not finite (NaN or infinity)")]
     NotFinite,
-    #[error("the velocity innovations averaged {mean_nis:.3e} times their variance over the last {NIS_WINDOW_MEASUREMENTS} updates (normalised innovation squared; consistent: 3, limit {NIS_DIVERGENCE_LIMIT})")]
+    #[error("the velocity innovations averaged {mean_nis:.3e} times their variance over the last {NIS_WINDOW_MEASUREMENTS} updates, {NIS_DIVERGED_WINDOWS} such windows in a row (normalised innovation squared; consistent: 3, limit {NIS_DIVERGENCE_LIMIT})")]
     Innovations { mean_nis: f64 },
     #[error("parameter {} estimated at {estimate:.3e} (SI), {sigmas:.1e} times its initial 1-sigma (limit {EXPLODED_ESTIMATE_SIGMAS:e})", parameter_state_name(*state))]
     /// `state` in the 27-entry parameter order.
@@ -108,20 +114,27 @@ pub struct PassEstimate {
 struct NisWindow {
     sum: f64,
     count: u32,
+    /// Full windows in a row whose mean was above the limit.
+    windows_over: u32,
     worst_mean: f64,
 }
 
 impl NisWindow {
-    /// Add one update's NIS; at the end of a window, its mean.
-    fn add(&mut self, nis: f64) -> Option<f64> {
+    /// Add one update's NIS; an error when it completes the last of
+    /// [`NIS_DIVERGED_WINDOWS`] windows in a row above the limit.
+    fn add(&mut self, nis: f64) -> Result<(), Divergence> {
         self.sum += nis;
         self.count += 1;
         if self.count < NIS_WINDOW_MEASUREMENTS {
-            return None;
+            return Ok(());
         }
-        let mean = self.sum / f64::from(self.count);
-        *self = NisWindow { worst_mean: self.worst_mean.max(mean), ..NisWindow::default() };
-        Some(mean)
+        let mean_nis = self.sum / f64::from(self.count);
+        let over = !(mean_nis <= NIS_DIVERGENCE_LIMIT);
+        *self = NisWindow { windows_over: if over { self.windows_over + 1 } else { 0 }, worst_mean: self.worst_mean.max(mean_nis), ..NisWindow::default() };
+        match self.windows_over >= NIS_DIVERGED_WINDOWS {
+            true => Err(Divergence::Innovations { mean_nis }),
+            false => Ok(()),
+        }
     }
 }
 
@@ -185,10 +198,7 @@ impl Estimator {
                 return Err(Divergence::GrownSigma { state: state - NAV_STATE_COUNT, factor });
             }
         }
-        match self.nis.add(nis) {
-            Some(mean_nis) if !(mean_nis <= NIS_DIVERGENCE_LIMIT) => Err(Divergence::Innovations { mean_nis }),
-            _ => Ok(()),
-        }
+        self.nis.add(nis)
     }
 
     /// The filter, for inspection.
@@ -241,5 +251,26 @@ impl Estimator {
             measurements: self.measurements,
             worst_mean_nis: self.nis.worst_mean,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One outlier, however large, spoils one window and is forgotten; innovations far
+    /// beyond their covariance for three windows in a row are a divergence.
+    #[test]
+    fn nis_test_trips_on_sustained_innovations_not_on_one_outlier() {
+        let mut window = NisWindow::default();
+        let consistent = 3.0;
+        for k in 0..10 * NIS_WINDOW_MEASUREMENTS {
+            let nis = if k % (2 * NIS_WINDOW_MEASUREMENTS) == 7 { 1e12 } else { consistent };
+            assert_eq!(window.add(nis), Ok(()), "update {k}");
+        }
+        let sustained = 2.0 * NIS_DIVERGENCE_LIMIT;
+        let trips = (0..NIS_DIVERGED_WINDOWS * NIS_WINDOW_MEASUREMENTS).map(|_| window.add(sustained)).position(|r| r.is_err());
+        assert_eq!(trips, Some((NIS_DIVERGED_WINDOWS * NIS_WINDOW_MEASUREMENTS - 1) as usize));
+        assert!(window.worst_mean > 1e9);
     }
 }

@@ -116,3 +116,52 @@ impl Strapdown {
         self.previous_dvel = *dvel;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::attitude::axis_rotation;
+
+    const DT_S: f64 = 0.01;
+
+    /// Feed a still IMU at attitude `c_bn` (reading Earth rate and `-g^n`, plus a body
+    /// specific-force error `df_b`) for `seconds`; the strapdown at the end.
+    fn still(c_bn: Matrix3<f64>, df_b: Vector3<f64>, seconds: f64) -> Strapdown {
+        let earth = Earth::at(34f64.to_radians(), 400.0);
+        let q_bn = UnitQuaternion::from_matrix(&c_bn);
+        let (w_b, f_b) = (c_bn.transpose() * earth.w_ie_n, c_bn.transpose() * -earth.g_n() + df_b);
+        let mut strapdown = Strapdown::new(earth, q_bn, Vector3::zeros()).with_previous_increments(w_b * DT_S, f_b * DT_S);
+        for _ in 0..(seconds / DT_S).round() as usize {
+            strapdown.update(&(w_b * DT_S), &(f_b * DT_S), DT_S);
+        }
+        strapdown
+    }
+
+    /// A still IMU, level or tilted, navigates at zero velocity and keeps its attitude for
+    /// an hour: measured 5e-8 m/s and 2.7e-11 rad tilted, the rounding of 360,000 updates (a
+    /// 1e-9 rad tilt error would give 3.5e-5 m/s).
+    #[test]
+    fn a_still_imu_stays_at_rest() {
+        for c_bn in [Matrix3::identity(), axis_rotation(2, 0.7) * axis_rotation(0, 0.2) * axis_rotation(1, -0.4)] {
+            let strapdown = still(c_bn, Vector3::zeros(), 3600.0);
+            assert!(strapdown.v_n().amax() < 1e-7, "v = {:?} m/s", strapdown.v_n());
+            assert!((strapdown.c_bn() - c_bn).amax() < 1e-10, "attitude moved by {:e}", (strapdown.c_bn() - c_bn).amax());
+        }
+    }
+
+    /// A constant East specific-force error `b` on a level IMU, over a time far shorter
+    /// than the Schuler period: `v_E = b t`, and the Coriolis term `-2 w_ie x v` turns it
+    /// into `v_N = -W sin L b t^2`, `v_U = W cos L b t^2` (higher orders are `W t` and
+    /// `t^2 g / R` smaller).
+    #[test]
+    fn a_constant_specific_force_error_integrates_in_closed_form() {
+        let (b, t) = (1e-3, 10.0);
+        let strapdown = still(Matrix3::identity(), Vector3::new(b, 0.0, 0.0), t);
+        let (v, w_ie) = (strapdown.v_n(), strapdown.earth().w_ie_n);
+        let expected = Vector3::new(b * t, -w_ie.z * b * t * t, w_ie.y * b * t * t);
+        // Measured: v_E 2.6e-5 low (the Schuler term g b t^3 / 6R), v_N and v_U 1e-3 (W t).
+        for (axis, tolerance) in [(0, 1e-4), (1, 1e-2), (2, 1e-2)] {
+            assert!((v[axis] - expected[axis]).abs() < tolerance * expected[axis].abs(), "v = {v:?}, expected {expected:?}");
+        }
+    }
+}

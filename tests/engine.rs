@@ -158,3 +158,26 @@ fn bad_configs_name_the_field() {
         assert!(message.contains(field) && message.contains("inline.toml"), "{message}");
     }
 }
+
+/// Accelerometers that read in g while declared m/s^2 (the short scheme, through the
+/// library): the filter diverges in the first pass, and the run stops with an error that
+/// names the pass and the data time instead of giving estimates around 1e13.
+#[test]
+fn accelerometers_in_g_read_as_m_per_s2_stop_the_run() {
+    let config = Config::from_file(&config_path("short.toml")).unwrap();
+    let in_g: Vec<_> = config
+        .simulator()
+        .unwrap()
+        .map(|mut sample| {
+            sample.dvel_m_per_s = sample.dvel_m_per_s.map(|v| v / sinscal::units::STANDARD_GRAVITY_M_PER_S2);
+            sample
+        })
+        .collect();
+    let mut calibration = sinscal::calibration::Calibration::from_config(&config).unwrap();
+    let error = calibration.run_in_process(&in_g).unwrap_err();
+    let message = error.to_string();
+    let sinscal::calibration::CalibrationError::Diverged(diverged) = error else { panic!("not a divergence: {message}") };
+    assert_eq!(diverged.pass, 0, "{message}");
+    assert!(message.contains("diverged in pass 1 at data time") && message.contains("units"), "{message}");
+    assert_eq!(calibration.passes_done(), 0);
+}

@@ -223,3 +223,51 @@ fn shipped_config_runs_from_another_directory() {
     assert!(String::from_utf8_lossy(&missing.stderr).contains("config/nope.toml"));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A diverging run (a MEMS-grade gyro bias of hundreds of deg/h on the RLG tuning of the
+/// short scheme) fails on every transport with the estimator's message, naming the pass
+/// and the data time, and writes no JSON; iceoryx2 leaves nothing behind.
+#[test]
+fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
+    let dir = scratch("diverge");
+    let short = std::fs::read_to_string(workspace().join("config/short.toml")).unwrap();
+    let scheme = workspace().join("config/schemes/short.toml");
+    let mems = short
+        .lines()
+        .map(|line| match line {
+            l if l.starts_with("scheme =") => format!("scheme = {:?}", scheme.display().to_string()),
+            l if l.starts_with("gyro_bias_deg_per_h") => "gyro_bias_deg_per_h = [300.0, -300.0, 150.0]".to_string(),
+            l => l.to_string(),
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let config = dir.join("mems.toml");
+    std::fs::write(&config, mems).unwrap();
+    let name = format!("diverge-{}", std::process::id());
+    for (transport, pipeline) in [("in-process", None), ("threads", None), ("iceoryx2", Some(name.as_str()))] {
+        let json = dir.join(format!("{transport}.json"));
+        let out = calibrate(config.to_str().unwrap(), transport, pipeline, &json);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{transport}: exit 0 on a diverging run");
+        let last = stderr.lines().last().unwrap_or_default();
+        assert!(last.contains("diverged in pass 1 at data time") && last.contains("likely cause"), "{transport}: {stderr}");
+        assert!(!json.exists(), "{transport}: a result was written");
+    }
+    assert!(processes_mentioning(&name).is_empty() && leftovers(&name).is_empty());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// An output path that cannot be written is refused before the run, naming the option.
+#[test]
+fn an_unwritable_output_path_is_refused_before_the_run() {
+    let dir = scratch("unwritable");
+    for option in ["--json", "--hlog"] {
+        let path = dir.join("no-such-directory").join("out");
+        let out = sinscal().args(["calibrate", "--config", "config/swing.toml", "--transport", "in-process", option]).arg(&path).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && stderr.contains(option) && stderr.contains(&*path.to_string_lossy()), "{stderr}");
+        // The check comes first: no run, so no result table.
+        assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
