@@ -129,7 +129,7 @@ impl NisWindow {
             return Ok(());
         }
         let mean_nis = self.sum / f64::from(self.count);
-        let over = !(mean_nis <= NIS_DIVERGENCE_LIMIT);
+        let over = mean_nis.is_nan() || mean_nis > NIS_DIVERGENCE_LIMIT;
         *self = NisWindow { windows_over: if over { self.windows_over + 1 } else { 0 }, worst_mean: self.worst_mean.max(mean_nis), ..NisWindow::default() };
         match self.windows_over >= NIS_DIVERGED_WINDOWS {
             true => Err(Divergence::Innovations { mean_nis }),
