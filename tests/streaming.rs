@@ -121,7 +121,7 @@ fn a_streamed_pass_gives_the_slice_estimate_bit_for_bit() {
     let calibration = Calibration::from_config(&config).unwrap();
     let from_slice = calibration.run_pass_in_process(&raw).unwrap();
     let simulator = config.simulator().unwrap();
-    let streamed = calibration.run_pass_streaming(simulator.map(Ok::<_, sinscal::alignment::AlignmentError>)).unwrap();
+    let streamed = calibration.run_pass_streaming(simulator.map(Ok::<_, sinscal::calibration::CalibrationError>)).unwrap();
     assert_eq!(streamed.residual.to_parameters(), from_slice.residual.to_parameters());
     assert_eq!(streamed.sigma_state, from_slice.sigma_state);
 }

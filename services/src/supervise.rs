@@ -22,7 +22,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::supervisor::{ProgressFile, Supervisor};
+use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use crate::replay::ReadArgs;
@@ -439,6 +439,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
 
 /// Watch the children until all ended cleanly, one failed, or an interrupt arrived.
 fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, samples_per_pass: u64) -> Result<()> {
+    let estimator = Service::Estimator.process_name();
     let started = Instant::now();
     let mut last = String::new();
     loop {
@@ -456,7 +457,13 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, sample
             bail!("interrupted by {} after {:.1} s", signal_name(signal), started.elapsed().as_secs_f64());
         }
         if let Some(incident) = supervisor.poll_blamed()? {
-            bail!("service {incident}");
+            // A child killed or hung is the cause; otherwise a divergence the estimator
+            // reported is, whichever of the exits (it and its neighbours) came first.
+            let report = std::fs::read_to_string(progress).unwrap_or_default();
+            match report.strip_prefix(crate::process::DIVERGED_PREFIX) {
+                Some(message) if matches!(incident, Incident::Died { signal: None, .. }) => bail!("service {estimator} failed: {message}"),
+                _ => bail!("service {incident}"),
+            }
         }
         if supervisor.running().is_empty() {
             return Ok(());
