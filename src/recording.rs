@@ -1744,6 +1744,7 @@ pub struct RecordingReader {
     format: RecordingFormat,
 }
 
+#[allow(clippy::large_enum_variant)] // one per open recording
 enum RecordingFormat {
     Binary(BinaryReader<BufReader<File>>),
     Csv(CsvReader<BufReader<File>>),

@@ -220,7 +220,7 @@ impl Scheme {
             match *segment {
                 Segment::Dwell { seconds } => {
                     if let Some(s) = seconds {
-                        if !(s.is_finite() && s >= 0.0 && s <= MAX_DWELL_S) {
+                        if !(s.is_finite() && (0.0..=MAX_DWELL_S).contains(&s)) {
                             return Err(bad(format!("seconds = {s}: must be in [0, MAX_DWELL_S = {MAX_DWELL_S}] s")));
                         }
                     }

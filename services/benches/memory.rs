@@ -40,7 +40,9 @@ fn scheme(total_s: f64) -> String {
 const CONFIG: &str = "name = \"memory-bench\"\nscheme = \"scheme.toml\"\nsample_rate_hz = 1000.0\nseed = 1\n\
                       [site]\nlatitude_deg = 34.0\nheight_m = 400.0\n[calibration]\npasses = 1\n";
 
-/// Run `sinscal ARGS` to the end; its peak RSS in MiB.
+/// Run `sinscal ARGS` to the end; its peak RSS in MiB. The child is reaped by `wait4`, which
+/// also gives its peak RSS, not by `Child::wait`.
+#[allow(clippy::zombie_processes)]
 fn peak_rss_mib(args: &[&str]) -> f64 {
     let child = Command::new(env!("CARGO_BIN_EXE_sinscal"))
         .env("IOX2_LOG_LEVEL", "Error")
