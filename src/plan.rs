@@ -23,7 +23,7 @@ use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::estimator::Estimator;
+use crate::estimator::{Estimator, EstimatorError};
 use crate::filter::{StateVector, NAV_STATE_COUNT};
 use crate::navigator::Navigator;
 use crate::simulator::{ImuSimulator, NoiseModel};
@@ -53,6 +53,8 @@ pub enum PlanError {
     Config(#[from] ConfigError),
     #[error("the alignment of the nominal motion failed: {0}")]
     Alignment(#[from] AlignmentError),
+    #[error("the filter failed on the nominal motion: {0}")]
+    Estimator(#[from] EstimatorError),
 }
 
 impl SchemePlan {
@@ -64,7 +66,7 @@ impl SchemePlan {
         let mut navigator = Navigator::new(config.navigator_settings()?);
         let mut estimator = Estimator::new(estimator_settings);
         for sample in perfect {
-            estimator.process(&navigator.process(&compensator.process(&sample))?);
+            estimator.process(&navigator.process(&compensator.process(&sample))?)?;
         }
         let pass = estimator.finish();
         let prior = estimator_settings.tuning.initial_covariance().diagonal().map(f64::sqrt);

@@ -563,6 +563,9 @@ pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::R
     Ok(())
 }
 
+/// How the estimator's progress file starts when the filter diverged; the message follows.
+pub const DIVERGED_PREFIX: &str = "diverged: ";
+
 /// Link name of the baseline hop.
 pub const BASELINE_LINK: &str = "baseline";
 
@@ -697,7 +700,15 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut())?;
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut());
+            // Tell the supervisor why, before this service's ports close and its neighbours
+            // fail in turn; a write failure leaves the exit status to say it.
+            if let (Err(error), Some(path)) = (&outcome, &a.progress) {
+                if crate::is_divergence(error) {
+                    let _ = std::fs::write(path, format!("{DIVERGED_PREFIX}{error:#}"));
+                }
+            }
+            let mut outcome = outcome?;
             let mut wrote = Vec::new();
             if let Some(path) = &a.hlog {
                 let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -714,7 +725,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 gravity: Some(config.gravity()),
                 ..CalibrationResult::from_calibration(&outcome.calibration).context("no pass ran")?
             };
-            let text = serde_json::to_string_pretty(&result)?;
+            let text = result.to_json()?;
             wrote.insert(0, write_or_print(a.result.as_deref(), &text, &format!("the result of {} pass(es) of {} samples", result.passes.len(), result.samples))?);
             Ok(wrote.join("; "))
         }
