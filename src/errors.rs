@@ -125,7 +125,7 @@ impl SensorErrors {
             let b = 1.0 + self.accel_matrix[(i, i)];
             let a = self.accel_quadratic_s2_per_m[i];
             let discriminant = b * b + 4.0 * a * rhs;
-            if strict && !(discriminant >= 0.0) {
+            if strict && (discriminant.is_nan() || discriminant < 0.0) {
                 return Err(NoRealRoot { axis: i, measured_m_per_s2: f_measured[i], discriminant });
             }
             f[i] = 2.0 * rhs / (b + discriminant.max(0.0).sqrt());

@@ -2683,7 +2683,7 @@ pub fn check_units(samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Optio
     };
     let stretch = format!("in the still stretch (the first {window_s:.1} s, {} samples)", levels.samples);
     let ratio = levels.specific_force_m_per_s2 / gravity;
-    if !((ratio - 1.0).abs() <= tolerance) {
+    if ratio.is_nan() || (ratio - 1.0).abs() > tolerance {
         let read_as = accel.map_or("SI (m/s2 or m/s)".to_string(), |u| u.to_string());
         let candidates: &[(&str, f64)] = match accel.map(AccelUnit::form) {
             Some(CsvForm::Increments) => &[("m/s", 1.0)],
@@ -2703,7 +2703,7 @@ pub fn check_units(samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Optio
         )));
     }
     let ratio = levels.rate_rad_per_s / EARTH_RATE_RAD_PER_S;
-    if !(ratio <= EARTH_RATE_FACTOR && ratio >= 1.0 / EARTH_RATE_FACTOR) {
+    if !(1.0 / EARTH_RATE_FACTOR..=EARTH_RATE_FACTOR).contains(&ratio) {
         let read_as = gyro.map_or("SI (rad/s or rad)".to_string(), |u| u.to_string());
         let candidates: &[(&str, f64)] = match gyro.map(GyroUnit::form) {
             Some(CsvForm::Increments) => &[("rad", 1.0), ("deg", DEG)],

@@ -999,8 +999,8 @@ fn units_are_checked_against_gravity_and_the_earth_rate_in_the_still_stretch() {
                 true => format!("{line}\n"),
                 false => {
                     let mut fields: Vec<String> = line.split(',').map(String::from).collect();
-                    for c in column..column + 3 {
-                        fields[c] = format!("{:e}", fields[c].parse::<f64>().unwrap() * factor);
+                    for field in &mut fields[column..column + 3] {
+                        *field = format!("{:e}", field.parse::<f64>().unwrap() * factor);
                     }
                     fields.join(",") + "\n"
                 }
