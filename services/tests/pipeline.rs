@@ -461,8 +461,8 @@ fn services_started_by_hand_say_what_they_wait_for_and_wrote() {
     assert_eq!(read_result(&result).passes.len(), 2);
 }
 
-/// A diverging run (a MEMS-grade gyro bias of hundreds of deg/h on the RLG tuning of the
-/// short scheme) fails on every transport with the estimator's message, naming the pass
+/// A diverging run (a MEMS-grade gyro bias of 100 deg/h, the most a config accepts, on the
+/// RLG tuning of the short scheme) fails on every transport with the estimator's message, naming the pass
 /// and the data time, and writes no JSON; iceoryx2 leaves nothing behind.
 #[test]
 fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
@@ -473,7 +473,7 @@ fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
         .lines()
         .map(|line| match line {
             l if l.starts_with("scheme =") => format!("scheme = {:?}", scheme.display().to_string()),
-            l if l.starts_with("gyro_bias_deg_per_h") => "gyro_bias_deg_per_h = [300.0, -300.0, 150.0]".to_string(),
+            l if l.starts_with("gyro_bias_deg_per_h") => "gyro_bias_deg_per_h = [100.0, -100.0, 50.0]".to_string(),
             l => l.to_string(),
         })
         .collect::<Vec<_>>()
