@@ -13,10 +13,7 @@ const ROWS: usize = 600_000;
 
 fn recording() -> Recording {
     let config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/realistic.toml")).unwrap();
-    Recording {
-        metadata: RecordingMetadata::for_config(&config, "bench".into()),
-        samples: config.simulator().unwrap().take(ROWS).collect(),
-    }
+    Recording { metadata: RecordingMetadata::for_config(&config, "bench".into()), samples: config.simulator().unwrap().take(ROWS).collect() }
 }
 
 fn reading(c: &mut Criterion) {

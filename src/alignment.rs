@@ -45,12 +45,7 @@ fn triad(primary: &Vector3<f64>, secondary: &Vector3<f64>, what: &'static str) -
 }
 
 /// The rotation matrix taking frame-a vectors to frame-b vectors for two vector pairs.
-fn triad_rotation(
-    primary_a: &Vector3<f64>,
-    secondary_a: &Vector3<f64>,
-    primary_b: &Vector3<f64>,
-    secondary_b: &Vector3<f64>,
-) -> Result<Matrix3<f64>, AlignmentError> {
+fn triad_rotation(primary_a: &Vector3<f64>, secondary_a: &Vector3<f64>, primary_b: &Vector3<f64>, secondary_b: &Vector3<f64>) -> Result<Matrix3<f64>, AlignmentError> {
     Ok(triad(primary_b, secondary_b, "reference")? * triad(primary_a, secondary_a, "measured")?.transpose())
 }
 

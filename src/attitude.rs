@@ -43,20 +43,14 @@ pub fn axis_rotation(axis: usize, angle_rad: f64) -> Matrix3<f64> {
 
 /// `C_b^n = Rz(psi) Rx(theta) Ry(gamma)`.
 pub fn c_bn_from_euler(euler: &Euler) -> Matrix3<f64> {
-    axis_rotation(2, euler.heading_rad)
-        * axis_rotation(0, euler.pitch_rad)
-        * axis_rotation(1, euler.roll_rad)
+    axis_rotation(2, euler.heading_rad) * axis_rotation(0, euler.pitch_rad) * axis_rotation(1, euler.roll_rad)
 }
 
 /// Inverse of [`c_bn_from_euler`] for pitch inside (-90, 90) deg.
 pub fn euler_from_c_bn(c_bn: &Matrix3<f64>) -> Euler {
     // With C = Rz Rx Ry: C[2][1] = sin(theta), C[2][0] = -cos(theta) sin(gamma),
     // C[2][2] = cos(theta) cos(gamma), C[0][1] = -sin(psi) cos(theta), C[1][1] = cos(psi) cos(theta).
-    Euler {
-        heading_rad: (-c_bn[(0, 1)]).atan2(c_bn[(1, 1)]),
-        pitch_rad: c_bn[(2, 1)].clamp(-1.0, 1.0).asin(),
-        roll_rad: (-c_bn[(2, 0)]).atan2(c_bn[(2, 2)]),
-    }
+    Euler { heading_rad: (-c_bn[(0, 1)]).atan2(c_bn[(1, 1)]), pitch_rad: c_bn[(2, 1)].clamp(-1.0, 1.0).asin(), roll_rad: (-c_bn[(2, 0)]).atan2(c_bn[(2, 2)]) }
 }
 
 /// Body angular rate `w_nb^b` of an attitude `Rz(psi) Rx(theta) Ry(gamma)` whose
@@ -77,17 +71,8 @@ pub fn quaternion_from_rotation_vector(phi: &Vector3<f64>) -> UnitQuaternion<f64
     let angle = phi.norm();
     let half = 0.5 * angle;
     // sin(x)/x to full precision near zero; the series is exact in f64 below 1e-4.
-    let sin_half_over_angle = if angle < 1e-4 {
-        0.5 * (1.0 - half * half / 6.0)
-    } else {
-        half.sin() / angle
-    };
-    UnitQuaternion::new_unchecked(Quaternion::new(
-        half.cos(),
-        sin_half_over_angle * phi.x,
-        sin_half_over_angle * phi.y,
-        sin_half_over_angle * phi.z,
-    ))
+    let sin_half_over_angle = if angle < 1e-4 { 0.5 * (1.0 - half * half / 6.0) } else { half.sin() / angle };
+    UnitQuaternion::new_unchecked(Quaternion::new(half.cos(), sin_half_over_angle * phi.x, sin_half_over_angle * phi.y, sin_half_over_angle * phi.z))
 }
 
 /// The rotation vector of a quaternion (inverse of [`quaternion_from_rotation_vector`]).

@@ -74,7 +74,13 @@ mod tests {
             let phase = k as f64 * 0.37;
             let w = Vector3::new(0.2 * phase.sin(), -0.1 * phase.cos(), 0.05 + 0.3 * (2.0 * phase).sin());
             let f = Vector3::new(3.0 * phase.cos(), -2.0 * phase.sin(), 9.8 * (0.5 * phase).cos());
-            let raw = ImuSample { seq: k, time_s: (k + 1) as f64 * dt, dt_s: dt, dtheta_rad: (errors.corrupt_rate(&w) * dt).into(), dvel_m_per_s: (errors.corrupt_specific_force(&f) * dt).into() };
+            let raw = ImuSample {
+                seq: k,
+                time_s: (k + 1) as f64 * dt,
+                dt_s: dt,
+                dtheta_rad: (errors.corrupt_rate(&w) * dt).into(),
+                dvel_m_per_s: (errors.corrupt_specific_force(&f) * dt).into(),
+            };
             let back = compensator.process(&raw);
             let (dtheta, dvel) = (Vector3::from(back.dtheta_rad), Vector3::from(back.dvel_m_per_s));
             assert!((dtheta - w * dt).amax() < 1e-15 * (w * dt).amax().max(1e-3 * dt), "sample {k}: dtheta {dtheta:?}");

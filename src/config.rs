@@ -440,7 +440,10 @@ impl Config {
                     &format!("swing.{name}.period_s"),
                     o.period_s,
                     o.period_s >= shortest,
-                    &format!("must be at least {shortest} s (a swing base moves at most at {} Hz, and a period needs {MIN_SAMPLES_PER_SWING_PERIOD} samples)", 1.0 / MIN_SWING_PERIOD_S),
+                    &format!(
+                        "must be at least {shortest} s (a swing base moves at most at {} Hz, and a period needs {MIN_SAMPLES_PER_SWING_PERIOD} samples)",
+                        1.0 / MIN_SWING_PERIOD_S
+                    ),
                 )?;
                 c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
             }
@@ -449,7 +452,12 @@ impl Config {
             c.check(&format!("errors ({name}, {unit})"), value, false, "must be a finite number below 1e5 in magnitude")?;
         }
         if let Some((name, unit, value, limit)) = self.errors.beyond_model_limits() {
-            c.check(&format!("errors ({name}, {unit})"), value, false, &format!("must be within +-{limit} {unit}: beyond it the linear error model does not hold (see errors::model_limit)"))?;
+            c.check(
+                &format!("errors ({name}, {unit})"),
+                value,
+                false,
+                &format!("must be within +-{limit} {unit}: beyond it the linear error model does not hold (see errors::model_limit)"),
+            )?;
         }
         let n = &self.noise;
         let noise_fields = [
@@ -465,7 +473,11 @@ impl Config {
             c.non_negative(field, value)?;
         }
         let g = &self.geometry;
-        let lengths = [("geometry.inner_lever_arm_m.x", g.inner_lever_arm_m.x), ("geometry.inner_lever_arm_m.y", g.inner_lever_arm_m.y), ("geometry.rotation_centre_offset_m", g.rotation_centre_offset_m)];
+        let lengths = [
+            ("geometry.inner_lever_arm_m.x", g.inner_lever_arm_m.x),
+            ("geometry.inner_lever_arm_m.y", g.inner_lever_arm_m.y),
+            ("geometry.rotation_centre_offset_m", g.rotation_centre_offset_m),
+        ];
         for (field, vector) in lengths {
             for (axis, value) in vector.iter().enumerate() {
                 c.check(&format!("{field}[{axis}]"), *value, value.abs() <= MAX_LEVER_ARM_M, "must be within +-1 m")?;

@@ -140,11 +140,7 @@ impl Earth {
             gravity_m_per_s2,
             meridian_radius_m,
             normal_radius_m,
-            w_ie_n: Vector3::new(
-                0.0,
-                EARTH_RATE_RAD_PER_S * latitude_rad.cos(),
-                EARTH_RATE_RAD_PER_S * sin_l,
-            ),
+            w_ie_n: Vector3::new(0.0, EARTH_RATE_RAD_PER_S * latitude_rad.cos(), EARTH_RATE_RAD_PER_S * sin_l),
         }
     }
 
@@ -184,11 +180,7 @@ impl Earth {
     pub fn d_w_en_d_v(&self) -> nalgebra::Matrix3<f64> {
         let r_m = self.meridian_radius_m + self.height_m;
         let r_n = self.normal_radius_m + self.height_m;
-        nalgebra::Matrix3::new(
-            0.0, -1.0 / r_m, 0.0,
-            1.0 / r_n, 0.0, 0.0,
-            self.latitude_rad.tan() / r_n, 0.0, 0.0,
-        )
+        nalgebra::Matrix3::new(0.0, -1.0 / r_m, 0.0, 1.0 / r_n, 0.0, 0.0, self.latitude_rad.tan() / r_n, 0.0, 0.0)
     }
 }
 
@@ -204,11 +196,7 @@ mod tests {
         let cases = [(0.0, 9.780_325_335_9), (45.0, 9.806_197_769_4), (90.0, 9.832_184_937_8)];
         for (latitude_deg, published) in cases {
             let earth = Earth::at(f64::to_radians(latitude_deg), 0.0);
-            assert!(
-                (earth.gravity_m_per_s2 - published).abs() < 1e-9,
-                "latitude {latitude_deg}: {} vs {published}",
-                earth.gravity_m_per_s2
-            );
+            assert!((earth.gravity_m_per_s2 - published).abs() < 1e-9, "latitude {latitude_deg}: {} vs {published}", earth.gravity_m_per_s2);
         }
     }
 

@@ -75,10 +75,7 @@ impl SensorErrors {
 
     /// `f~ = Ba + (I + dKa) f + Da .* f.^2`.
     pub fn corrupt_specific_force(&self, f_b: &Vector3<f64>) -> Vector3<f64> {
-        self.accel_bias_m_per_s2
-            + f_b
-            + self.accel_matrix * f_b
-            + self.accel_quadratic_s2_per_m.component_mul(&f_b.component_mul(f_b))
+        self.accel_bias_m_per_s2 + f_b + self.accel_matrix * f_b + self.accel_quadratic_s2_per_m.component_mul(&f_b.component_mul(f_b))
     }
 
     /// Exact inverse of [`Self::corrupt_rate`]: `w = (I + dKg)^-1 (w~ - Bg)`.
@@ -91,9 +88,7 @@ impl SensorErrors {
     /// calibration files), which keeps `I + dKg` invertible; the identity fallback is
     /// unreachable for them.
     pub fn gyro_inverse(&self) -> Matrix3<f64> {
-        (Matrix3::identity() + self.gyro_matrix)
-            .try_inverse()
-            .unwrap_or_else(Matrix3::identity)
+        (Matrix3::identity() + self.gyro_matrix).try_inverse().unwrap_or_else(Matrix3::identity)
     }
 
     /// Exact inverse of [`Self::corrupt_specific_force`], quadratic term included.
@@ -176,8 +171,7 @@ impl SensorErrors {
         for i in 0..3 {
             let da = self.accel_quadratic_s2_per_m[i];
             accel_matrix[(i, i)] += 2.0 * da * residual.accel_bias_m_per_s2[i];
-            accel_quadratic[i] += accel_scale[(i, i)] * residual.accel_quadratic_s2_per_m[i]
-                + 2.0 * da * residual.accel_matrix[(i, i)];
+            accel_quadratic[i] += accel_scale[(i, i)] * residual.accel_quadratic_s2_per_m[i] + 2.0 * da * residual.accel_matrix[(i, i)];
         }
         for &entry in &PINNED_ACCEL_MATRIX_ENTRIES {
             accel_matrix[(entry / 3, entry % 3)] = 0.0;
@@ -209,11 +203,7 @@ impl SensorErrors {
             },
             accel_bias_ug: scaled(self.accel_bias_m_per_s2, MICRO_G),
             accel_scale_ppm: scaled(a.diagonal(), PPM),
-            accel_misalignment_arcsec: AccelMisalignment {
-                yx: a[(1, 0)] / ARCSEC,
-                zx: a[(2, 0)] / ARCSEC,
-                zy: a[(2, 1)] / ARCSEC,
-            },
+            accel_misalignment_arcsec: AccelMisalignment { yx: a[(1, 0)] / ARCSEC, zx: a[(2, 0)] / ARCSEC, zy: a[(2, 1)] / ARCSEC },
             accel_quadratic_micro_s2_per_m: scaled(self.accel_quadratic_s2_per_m, MICRO_S2_PER_M),
         }
     }
@@ -223,18 +213,10 @@ impl SensorErrors {
         let vector = |v: &[f64; 3], unit: f64| Vector3::new(v[0], v[1], v[2]) * unit;
         let m = &p.gyro_misalignment_arcsec;
         let s = &p.gyro_scale_ppm;
-        let gyro_matrix = Matrix3::new(
-            s[0] * PPM, m.xy * ARCSEC, m.xz * ARCSEC,
-            m.yx * ARCSEC, s[1] * PPM, m.yz * ARCSEC,
-            m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM,
-        );
+        let gyro_matrix = Matrix3::new(s[0] * PPM, m.xy * ARCSEC, m.xz * ARCSEC, m.yx * ARCSEC, s[1] * PPM, m.yz * ARCSEC, m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM);
         let m = &p.accel_misalignment_arcsec;
         let s = &p.accel_scale_ppm;
-        let accel_matrix = Matrix3::new(
-            s[0] * PPM, 0.0, 0.0,
-            m.yx * ARCSEC, s[1] * PPM, 0.0,
-            m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM,
-        );
+        let accel_matrix = Matrix3::new(s[0] * PPM, 0.0, 0.0, m.yx * ARCSEC, s[1] * PPM, 0.0, m.zx * ARCSEC, m.zy * ARCSEC, s[2] * PPM);
         SensorErrors {
             gyro_bias_rad_per_s: vector(&p.gyro_bias_deg_per_h, DEG_PER_H),
             gyro_matrix,
@@ -311,14 +293,30 @@ pub fn model_limit(unit: &str) -> f64 {
 
 /// Names of the 24 parameters in report order, with their units.
 pub const PARAMETER_NAMES: [(&str, &str); 24] = [
-    ("Bg_x", "deg/h"), ("Bg_y", "deg/h"), ("Bg_z", "deg/h"),
-    ("Kg_x", "ppm"), ("Kg_y", "ppm"), ("Kg_z", "ppm"),
-    ("Mg_xy", "arcsec"), ("Mg_xz", "arcsec"), ("Mg_yx", "arcsec"),
-    ("Mg_yz", "arcsec"), ("Mg_zx", "arcsec"), ("Mg_zy", "arcsec"),
-    ("Ba_x", "ug"), ("Ba_y", "ug"), ("Ba_z", "ug"),
-    ("Ka_x", "ppm"), ("Ka_y", "ppm"), ("Ka_z", "ppm"),
-    ("Ma_yx", "arcsec"), ("Ma_zx", "arcsec"), ("Ma_zy", "arcsec"),
-    ("Da_x", "1e-6 s^2/m"), ("Da_y", "1e-6 s^2/m"), ("Da_z", "1e-6 s^2/m"),
+    ("Bg_x", "deg/h"),
+    ("Bg_y", "deg/h"),
+    ("Bg_z", "deg/h"),
+    ("Kg_x", "ppm"),
+    ("Kg_y", "ppm"),
+    ("Kg_z", "ppm"),
+    ("Mg_xy", "arcsec"),
+    ("Mg_xz", "arcsec"),
+    ("Mg_yx", "arcsec"),
+    ("Mg_yz", "arcsec"),
+    ("Mg_zx", "arcsec"),
+    ("Mg_zy", "arcsec"),
+    ("Ba_x", "ug"),
+    ("Ba_y", "ug"),
+    ("Ba_z", "ug"),
+    ("Ka_x", "ppm"),
+    ("Ka_y", "ppm"),
+    ("Ka_z", "ppm"),
+    ("Ma_yx", "arcsec"),
+    ("Ma_zx", "arcsec"),
+    ("Ma_zy", "arcsec"),
+    ("Da_x", "1e-6 s^2/m"),
+    ("Da_y", "1e-6 s^2/m"),
+    ("Da_z", "1e-6 s^2/m"),
 ];
 
 impl ParameterSet {
@@ -468,7 +466,7 @@ mod tests {
         let folded = first.fold(&residual);
         let f = Vector3::new(0.0, 0.0, 9.8);
         let two_step = first.corrupt_specific_force(&residual.corrupt_specific_force(&f));
-            let correction = (two_step - first.corrupt_specific_force(&f)).amax();
+        let correction = (two_step - first.corrupt_specific_force(&f)).amax();
         let difference = (folded.corrupt_specific_force(&f) - two_step).amax();
         // What is left is second order in the residual plus the cubic 2 Da dDa f^3 that
         // the model cannot represent: a tiny fraction of the correction the fold makes.

@@ -80,7 +80,8 @@ pub enum Divergence {
 }
 
 /// The likely cause of a divergence, for the user.
-const LIKELY_CAUSE: &str = "the sensor errors are far beyond what the filter allows ([filter.initial_sigma] in the config; e.g. a MEMS-grade gyro bias on an RLG preset), \
+const LIKELY_CAUSE: &str =
+    "the sensor errors are far beyond what the filter allows ([filter.initial_sigma] in the config; e.g. a MEMS-grade gyro bias on an RLG preset), \
 or the data's units or axes are not what was declared (a recording: --accel-units, --gyro-units, --axes)";
 
 /// The estimator stopped: the filter diverged.

@@ -101,11 +101,8 @@ impl FilterTuning {
             sigma[p + BA + i] = self.accel_bias_sigma_m_per_s2;
             sigma[p + DA + i] = self.accel_quadratic_sigma_s2_per_m;
             for j in 0..3 {
-                let (gyro, accel) = if i == j {
-                    (self.gyro_scale_sigma, self.accel_scale_sigma)
-                } else {
-                    (self.gyro_misalignment_sigma_rad, self.accel_misalignment_sigma_rad)
-                };
+                let (gyro, accel) =
+                    if i == j { (self.gyro_scale_sigma, self.accel_scale_sigma) } else { (self.gyro_misalignment_sigma_rad, self.accel_misalignment_sigma_rad) };
                 sigma[p + DKG + 3 * i + j] = gyro;
                 sigma[p + DKA + 3 * i + j] = accel;
             }

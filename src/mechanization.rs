@@ -31,12 +31,7 @@ use crate::earth::Earth;
 
 /// Rotation- and sculling-compensated velocity increment in the body frame at the
 /// start of the interval, `dvel_sf^b` above. Shared by navigation and alignment.
-pub fn body_velocity_increment(
-    dtheta: &Vector3<f64>,
-    dvel: &Vector3<f64>,
-    previous_dtheta: &Vector3<f64>,
-    previous_dvel: &Vector3<f64>,
-) -> Vector3<f64> {
+pub fn body_velocity_increment(dtheta: &Vector3<f64>, dvel: &Vector3<f64>, previous_dtheta: &Vector3<f64>, previous_dvel: &Vector3<f64>) -> Vector3<f64> {
     let rotation = 0.5 * dtheta.cross(dvel);
     let sculling = (previous_dtheta.cross(dvel) + previous_dvel.cross(dtheta)) / 12.0;
     let second_order = dtheta.cross(&dtheta.cross(dvel)) / 6.0;

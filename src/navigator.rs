@@ -85,8 +85,7 @@ impl Navigator {
                 }
                 let q_bn = alignment.attitude()?;
                 let (previous_dtheta, previous_dvel) = alignment.last_increments();
-                let strapdown = Strapdown::new(self.settings.earth, q_bn, Vector3::zeros())
-                    .with_previous_increments(previous_dtheta, previous_dvel);
+                let strapdown = Strapdown::new(self.settings.earth, q_bn, Vector3::zeros()).with_previous_increments(previous_dtheta, previous_dvel);
                 self.phase = Phase::Navigating(strapdown);
             }
             Phase::Navigating(strapdown) => strapdown.update(&dtheta, &dvel, sample.dt_s),

@@ -918,7 +918,12 @@ impl TimestampCheck {
         }
         if time_s <= self.previous_s {
             let how = if time_s == self.previous_s { "repeats" } else { "goes backwards from" };
-            return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index, reason: format!("time {} s {how} the previous sample's {} s", number(time_s), number(self.previous_s)) });
+            return Err(TimestampIssue {
+                time_s: f64::NAN,
+                jitter: false,
+                index,
+                reason: format!("time {} s {how} the previous sample's {} s", number(time_s), number(self.previous_s)),
+            });
         }
         if index == 0 {
             self.origin_s = time_s;
@@ -978,10 +983,22 @@ impl TimestampCheck {
             }
             // The steps are differences of time stamps, each rounded to its ulp.
             (None, Some(median)) => snap_step(median, 2.0 * self.largest_abs_s * f64::EPSILON / median),
-            (None, None) => return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index: 0, reason: "the sample interval cannot be inferred from one time stamp; give the sample rate".into() }),
+            (None, None) => {
+                return Err(TimestampIssue {
+                    time_s: f64::NAN,
+                    jitter: false,
+                    index: 0,
+                    reason: "the sample interval cannot be inferred from one time stamp; give the sample rate".into(),
+                })
+            }
         };
         if !(step.is_finite() && step > 0.0 && 1.0 / step <= MAX_SAMPLE_RATE_HZ) {
-            return Err(TimestampIssue { time_s: f64::NAN, jitter: false, index: 0, reason: format!("nominal time step {} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz", number(step)) });
+            return Err(TimestampIssue {
+                time_s: f64::NAN,
+                jitter: false,
+                index: 0,
+                reason: format!("nominal time step {} s: the sample rate must be at most {MAX_SAMPLE_RATE_HZ} Hz", number(step)),
+            });
         }
         self.step_s = Some(step);
         for (k, &t) in first.iter().enumerate() {
@@ -1071,7 +1088,15 @@ impl TimestampCheck {
         let high = self.upper.iter().map(|p| (residual(p), *p)).fold((f64::NEG_INFINITY, (0.0, 0.0, f64::NAN)), |a, b| if b.0 > a.0 { b } else { a });
         let low = self.lower.iter().map(|p| (residual(p), *p)).fold((f64::INFINITY, (0.0, 0.0, f64::NAN)), |a, b| if b.0 < a.0 { b } else { a });
         let (max, (at, _, at_time_s)) = if high.0 >= -low.0 { (high.0, high.1) } else { (-low.0, low.1) };
-        let fit = ClockFit { step_s: step, sample_rate_hz: rate, jitter_rms_s: rms, jitter_max_s: max.max(0.0), jitter_max_index: at as u64, samples: self.count, stated: self.stated_rate_hz.is_some() };
+        let fit = ClockFit {
+            step_s: step,
+            sample_rate_hz: rate,
+            jitter_rms_s: rms,
+            jitter_max_s: max.max(0.0),
+            jitter_max_index: at as u64,
+            samples: self.count,
+            stated: self.stated_rate_hz.is_some(),
+        };
         // Rounding of the time stamps themselves is never jitter (a tolerance of 0 accepts clean data).
         if fit.jitter_max_s > self.jitter_tolerance * step + 4.0 * self.largest_abs_s * f64::EPSILON {
             let what = if fit.stated { format!("the {} {} Hz", self.stated_as, number(rate)) } else { format!("the least-squares clock {} Hz", number(rate)) };
@@ -1136,10 +1161,11 @@ impl<R: BufRead> LineReader<R> {
     fn next_line(&mut self) -> Result<Option<(u64, &str)>, RecordingError> {
         self.buffer.clear();
         let line = self.line + 1;
-        let read = (&mut self.reader)
-            .take(MAX_LINE_BYTES as u64 + 1)
-            .read_until(b'\n', &mut self.buffer)
-            .map_err(|source| RecordingError::Io { origin: self.origin.clone(), line, cause: source })?;
+        let read = (&mut self.reader).take(MAX_LINE_BYTES as u64 + 1).read_until(b'\n', &mut self.buffer).map_err(|source| RecordingError::Io {
+            origin: self.origin.clone(),
+            line,
+            cause: source,
+        })?;
         if read == 0 {
             return Ok(None);
         }
@@ -1169,7 +1195,9 @@ fn gravity_comment(text: &str, origin: &str, line: u64) -> Result<Option<f64>, R
     }
     match value.parse::<f64>() {
         Ok(gravity) if GRAVITY_RANGE_M_S2.contains(&gravity) => Ok(Some(gravity)),
-        _ => Err(RecordingError::Header { origin: origin.to_string(), line, reason: format!("comment `{CSV_GRAVITY_COMMENT} {}`: {GRAVITY_RANGE_REASON}", quote(value)) }),
+        _ => {
+            Err(RecordingError::Header { origin: origin.to_string(), line, reason: format!("comment `{CSV_GRAVITY_COMMENT} {}`: {GRAVITY_RANGE_REASON}", quote(value)) })
+        }
     }
 }
 
@@ -1241,7 +1269,8 @@ impl CsvHeader {
                 return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: text.split(',').count(), expected: self.names.len() });
             }
             let field = field.trim();
-            let value: f64 = field.parse().map_err(|_| RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) })?;
+            let value: f64 =
+                field.parse().map_err(|_| RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) })?;
             if !value.is_finite() {
                 return Err(RecordingError::NotFinite { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) });
             }
@@ -1347,7 +1376,10 @@ impl SampleBuilder {
         // The range of an increment is that of its mean rate: over the row's own step
         // until the whole file's clock is known (the first row: the stated step or the
         // second row's step).
-        let own_step_s = self.previous_time_s.map(|p| snap_step(row.time_s - p, 2.0 * row.time_s.abs() * f64::EPSILON / (row.time_s - p))).or(self.options.sample_rate_hz.map(|r| 1.0 / r));
+        let own_step_s = self
+            .previous_time_s
+            .map(|p| snap_step(row.time_s - p, 2.0 * row.time_s.abs() * f64::EPSILON / (row.time_s - p)))
+            .or(self.options.sample_rate_hz.map(|r| 1.0 / r));
         match (self.form, own_step_s) {
             (CsvForm::Rates, _) => self.check_range(row, 1.0),
             (CsvForm::Increments, None) => {
@@ -1382,7 +1414,11 @@ impl SampleBuilder {
                 return Err(error(1 + axis, row.gyro[axis], reason));
             }
             if force.is_nan() || force.abs() > MAX_SPECIFIC_FORCE_M_PER_S2 {
-                let reason = format!("specific force {} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})", number(force), self.accel_unit);
+                let reason = format!(
+                    "specific force {} m/s^2 exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2 (units {})",
+                    number(force),
+                    self.accel_unit
+                );
                 return Err(error(4 + axis, row.accel[axis], reason));
             }
         }
@@ -1394,7 +1430,11 @@ impl SampleBuilder {
     fn finish(&mut self) -> Result<ClockFit, RecordingError> {
         let rows = self.emitted as usize;
         if rows == 1 && self.options.sample_rate_hz.is_none() {
-            return Err(RecordingError::TooShort { origin: self.origin.to_string(), rows, reason: "the sample interval cannot be inferred from one row; give the sample rate".into() });
+            return Err(RecordingError::TooShort {
+                origin: self.origin.to_string(),
+                rows,
+                reason: "the sample interval cannot be inferred from one row; give the sample rate".into(),
+            });
         }
         let fit = match std::mem::replace(&mut self.timestamps, TimestampCheck::new(None, "", 2.0, 0.0)).finish() {
             Ok(fit) => fit,
@@ -1803,9 +1843,11 @@ impl<W: Write> BinaryWriter<W> {
             source: metadata.source.clone(),
             sample_count,
         };
-        let header_bytes = header_codec()
-            .serialize(&(header, metadata.gravity_m_s2))
-            .map_err(|e| RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}") })?;
+        let header_bytes = header_codec().serialize(&(header, metadata.gravity_m_s2)).map_err(|e| RecordingError::InvalidRecording {
+            origin: origin.to_string(),
+            index: 0,
+            reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}"),
+        })?;
         w.write_all(&BINARY_MAGIC).map_err(write_error)?;
         w.write_all(&BINARY_VERSION.to_le_bytes()).map_err(write_error)?;
         w.write_all(&(header_bytes.len() as u32).to_le_bytes()).map_err(write_error)?;
@@ -1988,7 +2030,11 @@ impl StreamChecks {
                 clock.first_offsets.push(offset);
             }
             let first_offsets = &clock.first_offsets;
-            clock.timestamps.push(sample.time_s).map_err(|issue| Refusal { index: issue.index, offset: first_offsets.get(issue.index as usize).copied().unwrap_or(offset), reason: issue.reason })?;
+            clock.timestamps.push(sample.time_s).map_err(|issue| Refusal {
+                index: issue.index,
+                offset: first_offsets.get(issue.index as usize).copied().unwrap_or(offset),
+                reason: issue.reason,
+            })?;
         }
         self.previous_time_s = sample.time_s;
         self.count += 1;
@@ -2066,7 +2112,11 @@ impl<R: Read> BinaryReader<R> {
         }
         let header_length = r.u32("header length")?;
         if header_length > MAX_HEADER_BYTES {
-            return Err(RecordingError::BinaryHeader { origin: origin.to_string(), offset: 12, reason: format!("header length {header_length} bytes exceeds MAX_HEADER_BYTES = {MAX_HEADER_BYTES}") });
+            return Err(RecordingError::BinaryHeader {
+                origin: origin.to_string(),
+                offset: 12,
+                reason: format!("header length {header_length} bytes exceeds MAX_HEADER_BYTES = {MAX_HEADER_BYTES}"),
+            });
         }
         let mut header_bytes = vec![0u8; header_length as usize];
         r.exact(&mut header_bytes, "header")?;
@@ -2098,12 +2148,22 @@ impl<R: Read> BinaryReader<R> {
             }
         }
         if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
-            return Err(header_error(format!("axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)", quote(&header.axes))));
+            return Err(header_error(format!(
+                "axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)",
+                quote(&header.axes)
+            )));
         }
         if let Some(gravity) = gravity_m_s2.filter(|g| !GRAVITY_RANGE_M_S2.contains(g)) {
             return Err(header_error(format!("gravity_m_s2 {gravity}: {GRAVITY_RANGE_REASON}")));
         }
-        let metadata = RecordingMetadata { sample_rate_hz: rate, latitude_deg: header.latitude_deg, height_m: header.height_m, gravity_m_s2, axes: header.axes, source: header.source };
+        let metadata = RecordingMetadata {
+            sample_rate_hz: rate,
+            latitude_deg: header.latitude_deg,
+            height_m: header.height_m,
+            gravity_m_s2,
+            axes: header.axes,
+            source: header.source,
+        };
         Ok(BinaryReader {
             offset: r.offset,
             data_offset: r.offset,
@@ -2166,7 +2226,11 @@ impl<R: Read> BinaryReader<R> {
             return Ok(false);
         }
         if count > BLOCK_SAMPLES {
-            return Err(RecordingError::BinaryData { origin: origin.to_string(), offset: block_offset, reason: format!("block {block}: sample count {count} exceeds BLOCK_SAMPLES = {BLOCK_SAMPLES}") });
+            return Err(RecordingError::BinaryData {
+                origin: origin.to_string(),
+                offset: block_offset,
+                reason: format!("block {block}: sample count {count} exceeds BLOCK_SAMPLES = {BLOCK_SAMPLES}"),
+            });
         }
         if self.produced + count as u64 > self.sample_count {
             return Err(RecordingError::BinaryData {
@@ -2203,13 +2267,8 @@ impl<R: Read> BinaryReader<R> {
             b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
             f64::from_le_bytes(b)
         };
-        let sample = ImuSample {
-            seq: self.produced,
-            time_s: value(0),
-            dt_s: value(1),
-            dtheta_rad: [value(2), value(3), value(4)],
-            dvel_m_per_s: [value(5), value(6), value(7)],
-        };
+        let sample =
+            ImuSample { seq: self.produced, time_s: value(0), dt_s: value(1), dtheta_rad: [value(2), value(3), value(4)], dvel_m_per_s: [value(5), value(6), value(7)] };
         let offset = self.payload_offset + (i * SAMPLE_BYTES) as u64;
         self.checks.check(&sample, offset).map_err(|refusal| RecordingError::BinaryData {
             origin: self.origin.clone(),
@@ -2225,9 +2284,11 @@ impl<R: Read> BinaryReader<R> {
 impl<R: Read + Seek> BinaryReader<R> {
     /// Back to the first sample, for another pass (the header is not read again).
     pub fn rewind(&mut self) -> Result<(), RecordingError> {
-        self.inner
-            .seek(SeekFrom::Start(self.data_offset))
-            .map_err(|source| RecordingError::BinaryIo { origin: self.origin.clone(), offset: self.data_offset, cause: source })?;
+        self.inner.seek(SeekFrom::Start(self.data_offset)).map_err(|source| RecordingError::BinaryIo {
+            origin: self.origin.clone(),
+            offset: self.data_offset,
+            cause: source,
+        })?;
         self.offset = self.data_offset;
         self.checks = StreamChecks::reading(self.metadata.sample_rate_hz);
         (self.block, self.block_samples, self.next_in_block, self.produced, self.done) = (0, 0, 0, 0, false);
@@ -2288,13 +2349,21 @@ impl RecordingReader {
         }
         for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
             if let Some(value) = given {
-                return Err(option_error(option, &value, &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only")));
+                return Err(option_error(
+                    option,
+                    &value,
+                    &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only"),
+                ));
             }
         }
         let mut binary = BinaryReader::new(reader, &origin)?;
         if !options.axes.is_identity() {
             if binary.metadata.axes == SINSCAL_BODY_AXES {
-                return Err(option_error("axes", &options.axes.to_string(), &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes")));
+                return Err(option_error(
+                    "axes",
+                    &options.axes.to_string(),
+                    &format!("{origin} is already in {SINSCAL_BODY_AXES} axes; an axis map applies to data in other axes"),
+                ));
             }
             binary.axes = options.axes;
             binary.metadata.axes = SINSCAL_BODY_AXES.to_string();
@@ -2306,7 +2375,11 @@ impl RecordingReader {
         if let Some(rate) = options.sample_rate_hz {
             let stored = binary.metadata.sample_rate_hz;
             if (rate - stored).abs() > RATE_SNAP_TOLERANCE * stored {
-                return Err(option_error("sample_rate_hz", &number(rate), &format!("{origin} is recorded at {} Hz (its header, checked against its time stamps)", number(stored))));
+                return Err(option_error(
+                    "sample_rate_hz",
+                    &number(rate),
+                    &format!("{origin} is recorded at {} Hz (its header, checked against its time stamps)", number(stored)),
+                ));
             }
         }
         if options.latitude_deg.is_some() {
@@ -2675,7 +2748,13 @@ fn suggest_unit(candidates: &[(&str, f64)], read_as_si: f64, ratio: f64, band: f
 /// within [`GRAVITY_TOLERANCE`], and the mean rate against the Earth rate within a factor
 /// [`EARTH_RATE_FACTOR`]. The units the data were read with (`None`: SI) let the error say
 /// which unit the data are probably in and which option fixes it.
-pub fn check_units(samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Option<f64>, gyro: Option<GyroUnit>, accel: Option<AccelUnit>) -> Result<StillLevels, RecordingError> {
+pub fn check_units(
+    samples: &[ImuSample],
+    window_s: f64,
+    gravity_m_per_s2: Option<f64>,
+    gyro: Option<GyroUnit>,
+    accel: Option<AccelUnit>,
+) -> Result<StillLevels, RecordingError> {
     let levels = still_levels(samples, window_s)?;
     let (gravity, tolerance, site) = match gravity_m_per_s2 {
         Some(g) => (g, GRAVITY_TOLERANCE, "the site's gravity"),

@@ -157,7 +157,8 @@ impl CalibrationResult {
         let sets = [("estimate", Some(&self.estimate)), ("sigma", Some(&self.sigma)), ("truth", self.truth.as_ref())];
         let passes = self.passes.iter().enumerate().map(|(i, set)| (format!("passes[{i}]"), set));
         let sets = sets.into_iter().filter_map(|(name, set)| Some((name.to_string(), set?))).chain(passes);
-        let values = sets.flat_map(|(name, set)| set.to_array().into_iter().zip(PARAMETER_NAMES).map(move |(value, (parameter, _))| (format!("{name}.{parameter}"), value)));
+        let values =
+            sets.flat_map(|(name, set)| set.to_array().into_iter().zip(PARAMETER_NAMES).map(move |(value, (parameter, _))| (format!("{name}.{parameter}"), value)));
         let scalars = [("data_seconds".to_string(), self.data_seconds), ("wall_seconds".to_string(), self.wall_seconds)];
         if let Some((field, value)) = values.chain(scalars).find(|(_, value)| !value.is_finite()) {
             return Err(NonFiniteResult { field, value });
@@ -205,14 +206,7 @@ impl CalibrationResult {
     /// The largest |relative error| (%) over the 24, for simulated runs.
     pub fn worst_relative_error_percent(&self) -> Option<f64> {
         let truth = self.truth?.to_array();
-        Some(
-            self.estimate
-                .to_array()
-                .iter()
-                .zip(truth)
-                .map(|(e, t)| relative_error_percent(*e, t).abs())
-                .fold(0.0, f64::max),
-        )
+        Some(self.estimate.to_array().iter().zip(truth).map(|(e, t)| relative_error_percent(*e, t).abs()).fold(0.0, f64::max))
     }
 
     /// The largest |error / sigma| over the 24 (for simulated runs). A per-parameter view;

@@ -61,12 +61,7 @@ pub enum Segment {
     Dwell { seconds: Option<f64> },
     /// Turn about a body axis by `angle_deg` (sign gives the sense), at the scheme's
     /// rate and ramp unless given here.
-    Rotate {
-        axis: Axis,
-        angle_deg: f64,
-        rate_deg_per_s: Option<f64>,
-        ramp_s: Option<f64>,
-    },
+    Rotate { axis: Axis, angle_deg: f64, rate_deg_per_s: Option<f64>, ramp_s: Option<f64> },
 }
 
 /// An excitation scheme: defaults plus the ordered segments.
@@ -171,18 +166,12 @@ impl Timeline {
 
     /// Length of the still stretch at the start (the alignment dwell), s.
     pub fn initial_dwell_s(&self) -> f64 {
-        self.pieces
-            .iter()
-            .take_while(|p| p.motion == PieceMotion::Still)
-            .last()
-            .map_or(0.0, |p| p.end_s)
+        self.pieces.iter().take_while(|p| p.motion == PieceMotion::Still).last().map_or(0.0, |p| p.end_s)
     }
 
     /// Turntable attitude `C_b^p` at the end of the scheme.
     pub fn final_c_bp(&self) -> Matrix3<f64> {
-        self.pieces.last().map_or_else(Matrix3::identity, |p| {
-            p.c_bp_start * axis_rotation(p.axis, p.total_angle())
-        })
+        self.pieces.last().map_or_else(Matrix3::identity, |p| p.c_bp_start * axis_rotation(p.axis, p.total_angle()))
     }
 }
 
@@ -238,9 +227,7 @@ impl Scheme {
                         return Err(bad(format!("ramp_s = {ramp}: must be >= 0")));
                     }
                     if angle_deg.abs() / rate < ramp {
-                        return Err(bad(format!(
-                            "angle {angle_deg} deg at {rate} deg/s is shorter than the {ramp} s ramp"
-                        )));
+                        return Err(bad(format!("angle {angle_deg} deg at {rate} deg/s is shorter than the {ramp} s ramp")));
                     }
                 }
             }
@@ -312,11 +299,9 @@ mod tests {
 
     #[test]
     fn ramps_integrate_to_the_commanded_angle() {
-        let scheme = Scheme::from_toml_str(
-            "rate_deg_per_s = 10.0\nramp_s = 2.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"x\"\nangle_deg = -90.0\n",
-            "test",
-        )
-        .unwrap();
+        let scheme =
+            Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 2.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"x\"\nangle_deg = -90.0\n", "test")
+                .unwrap();
         let timeline = scheme.timeline().unwrap();
         let total: f64 = timeline.pieces.iter().map(Piece::total_angle).sum();
         assert!((total + 90.0 * DEG).abs() < 1e-15);
@@ -333,9 +318,11 @@ mod tests {
     fn bad_schemes_are_rejected_with_the_field() {
         let unknown = Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 1.0\ndwell_s = 1.0\nspeed = 3\n[[segment]]\ntype = \"dwell\"\n", "s.toml");
         assert!(unknown.unwrap_err().to_string().contains("speed"));
-        let short = Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 5.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"y\"\nangle_deg = 10.0\n", "s.toml");
+        let short =
+            Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 5.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"y\"\nangle_deg = 10.0\n", "s.toml");
         assert!(short.unwrap_err().to_string().contains("segment 1"));
-        let axis = Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 1.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"w\"\nangle_deg = 10.0\n", "s.toml");
+        let axis =
+            Scheme::from_toml_str("rate_deg_per_s = 10.0\nramp_s = 1.0\ndwell_s = 1.0\n[[segment]]\ntype = \"rotate\"\naxis = \"w\"\nangle_deg = 10.0\n", "s.toml");
         assert!(axis.is_err());
     }
 }

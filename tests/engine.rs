@@ -83,11 +83,9 @@ fn coning_correction_matches_closed_form() {
 /// inertial-frame method works on both, the analytic one on the static base.
 #[test]
 fn coarse_alignment_finds_the_attitude_without_truth() {
-    for (name, method, tolerance_rad) in [
-        ("static.toml", AlignmentMethod::Analytic, 1e-6),
-        ("static.toml", AlignmentMethod::Inertial, 1e-5),
-        ("swing.toml", AlignmentMethod::Inertial, 1e-5),
-    ] {
+    for (name, method, tolerance_rad) in
+        [("static.toml", AlignmentMethod::Analytic, 1e-6), ("static.toml", AlignmentMethod::Inertial, 1e-5), ("swing.toml", AlignmentMethod::Inertial, 1e-5)]
+    {
         let mut config = perfect(name);
         config.base.heading_deg = 37.0;
         let simulator = config.simulator().unwrap();

@@ -92,7 +92,13 @@ fn accelerometer_delay_shifts_the_integration_window() {
     let rounding = |sample: &ImuSample| 8.0 * f64::EPSILON * sample.time_s / dt * Vector3::from(sample.dvel_m_per_s).amax();
     for (late, early) in one_late[1..].iter().zip(&on_time) {
         for axis in 0..3 {
-            assert!((late.dvel_m_per_s[axis] - early.dvel_m_per_s[axis]).abs() < rounding(late), "sample {} axis {axis}: {:e} vs {:e}", late.seq, late.dvel_m_per_s[axis], early.dvel_m_per_s[axis]);
+            assert!(
+                (late.dvel_m_per_s[axis] - early.dvel_m_per_s[axis]).abs() < rounding(late),
+                "sample {} axis {axis}: {:e} vs {:e}",
+                late.seq,
+                late.dvel_m_per_s[axis],
+                early.dvel_m_per_s[axis]
+            );
         }
     }
     assert_eq!(one_late[5].dtheta_rad, on_time[5].dtheta_rad, "the gyros stay on time");

@@ -71,11 +71,14 @@ fn monte_carlo_nees_is_chi_square() {
             .map(|worker| {
                 let base = base.clone();
                 scope.spawn(move || {
-                    (0..SEEDS).filter(|seed| seed % 2 == worker).map(|seed| {
-                        let mut config = base.clone();
-                        config.seed = 100 + seed;
-                        calibrate(&config).nees().unwrap()
-                    }).collect::<Vec<f64>>()
+                    (0..SEEDS)
+                        .filter(|seed| seed % 2 == worker)
+                        .map(|seed| {
+                            let mut config = base.clone();
+                            config.seed = 100 + seed;
+                            calibrate(&config).nees().unwrap()
+                        })
+                        .collect::<Vec<f64>>()
                 })
             })
             .collect();

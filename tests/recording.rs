@@ -10,9 +10,9 @@ use sinscal::config::Config;
 use sinscal::earth::EARTH_RATE_RAD_PER_S;
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
-    check_units, clock_of, detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv,
-    write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BLOCK_SAMPLES,
-    MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES, BINARY_VERSION, BINARY_VERSION_NO_GRAVITY,
+    check_units, clock_of, detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary,
+    write_binary_to, write_csv, write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC,
+    BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES, MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
 };
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
 
@@ -27,10 +27,7 @@ fn config(name: &str) -> Config {
 
 fn simulated(config: &Config, count: usize) -> Recording {
     let samples: Vec<ImuSample> = config.simulator().unwrap().take(count).collect();
-    Recording {
-        metadata: RecordingMetadata::for_config(config, format!("simulated {}", config.name)),
-        samples,
-    }
+    Recording { metadata: RecordingMetadata::for_config(config, format!("simulated {}", config.name)), samples }
 }
 
 /// A file path of this test process in the temp dir, removed on drop.
@@ -280,7 +277,8 @@ fn options_are_checked() {
 
 #[test]
 fn comments_blank_lines_crlf_and_spaces_are_accepted() {
-    let text = "\u{feff}# exported\r\n\r\n time_s , dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z\r\n0.01, 0,0,0,0,0,0.098\r\n# mid-file note\r\n0.02,0,0,0,0,0, 0.098\r\n";
+    let text =
+        "\u{feff}# exported\r\n\r\n time_s , dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z\r\n0.01, 0,0,0,0,0,0.098\r\n# mid-file note\r\n0.02,0,0,0,0,0, 0.098\r\n";
     let recording = read(text).unwrap();
     assert_eq!(recording.samples.len(), 2);
     assert_eq!(recording.samples[1].seq, 1);
@@ -517,7 +515,14 @@ fn six_hundred_thousand_rows_read_fast() {
         })
         .collect();
     let recording = Recording {
-        metadata: RecordingMetadata { sample_rate_hz: 100.0, latitude_deg: None, height_m: None, gravity_m_s2: None, axes: SINSCAL_BODY_AXES.into(), source: "synthetic".into() },
+        metadata: RecordingMetadata {
+            sample_rate_hz: 100.0,
+            latitude_deg: None,
+            height_m: None,
+            gravity_m_s2: None,
+            axes: SINSCAL_BODY_AXES.into(),
+            source: "synthetic".into(),
+        },
         samples,
     };
     let csv = TempFile::new("big.csv");
@@ -599,11 +604,7 @@ fn rate_units_convert_to_si_increments() {
 
 #[test]
 fn pulse_units_convert_to_si_increments() {
-    let options = ReadOptions {
-        gyro_units: Some("pulses:0.466".parse().unwrap()),
-        accel_units: Some("pulses:0.0001".parse().unwrap()),
-        ..ReadOptions::default()
-    };
+    let options = ReadOptions { gyro_units: Some("pulses:0.466".parse().unwrap()), accel_units: Some("pulses:0.0001".parse().unwrap()), ..ReadOptions::default() };
     let recording = read_with(&format!("{INCREMENTS}\n0.01,3,-1,0,2,0,981\n0.02,3,-1,0,2,0,980\n"), &options).unwrap();
     let s = recording.samples[0];
     assert_eq!(s.dtheta_rad, [3.0 * 0.466 * ARCSEC, -0.466 * ARCSEC, 0.0]);
@@ -772,9 +773,15 @@ fn csv_token() -> impl Strategy<Value = String> {
 }
 
 fn arbitrary_options() -> impl Strategy<Value = ReadOptions> {
-    (prop::option::of(prop_oneof![Just(100.0), Just(1e-3), Just(1e6)]), 1.01f64..10.0, prop_oneof![Just("identity"), Just("frd"), Just("flu")]).prop_map(|(rate, gap, axes)| {
-        ReadOptions { sample_rate_hz: rate, max_gap_factor: gap, jitter_tolerance: 0.0, axes: axes.parse().unwrap_or_default(), ..ReadOptions::default() }
-    })
+    (prop::option::of(prop_oneof![Just(100.0), Just(1e-3), Just(1e6)]), 1.01f64..10.0, prop_oneof![Just("identity"), Just("frd"), Just("flu")]).prop_map(
+        |(rate, gap, axes)| ReadOptions {
+            sample_rate_hz: rate,
+            max_gap_factor: gap,
+            jitter_tolerance: 0.0,
+            axes: axes.parse().unwrap_or_default(),
+            ..ReadOptions::default()
+        },
+    )
 }
 
 /// A valid recording: `n` samples at a common rate from `t0`, random increments.
@@ -795,11 +802,18 @@ fn arbitrary_recording() -> impl Strategy<Value = Recording> {
                     time_s: t0 + (k + 1) as f64 * dt,
                     dt_s: dt,
                     dtheta_rad: [v[0] * 1e-3, v[1] * 1e-6, v[2] * 1e-9],
-                    dvel_m_per_s: [v[3] * 1e-1, v[4] * 1e-4, v[5]* 1e-7],
+                    dvel_m_per_s: [v[3] * 1e-1, v[4] * 1e-4, v[5] * 1e-7],
                 })
                 .collect();
             Recording {
-                metadata: RecordingMetadata { sample_rate_hz: rate, latitude_deg: latitude, height_m: Some(12.5), gravity_m_s2: None, axes: SINSCAL_BODY_AXES.into(), source: "proptest\nline".into() },
+                metadata: RecordingMetadata {
+                    sample_rate_hz: rate,
+                    latitude_deg: latitude,
+                    height_m: Some(12.5),
+                    gravity_m_s2: None,
+                    axes: SINSCAL_BODY_AXES.into(),
+                    source: "proptest\nline".into(),
+                },
                 samples,
             }
         })
@@ -863,7 +877,6 @@ proptest! {
         prop_assert!(read_binary_from(&bytes[..], "memory").is_err(), "corruption at byte {} of {} not detected", at, bytes.len());
     }
 }
-
 
 #[test]
 fn what_the_csv_reader_accepts_the_writers_accept() {
@@ -1038,7 +1051,9 @@ fn the_first_error_in_file_order_is_reported_with_numbers_as_written() {
     assert!(matches!(error, RecordingError::OutOfRange { line: 4, .. }), "{error:?}");
     assert!(message.contains("`1e300`") && message.len() < 300, "{message}");
     // A gap on line 4 among the first rows, a non-number on line 8.
-    let (error, _) = expect_err(read(&format!("{INCREMENTS}\n0.01,0,0,0,0,0,0\n0.02,0,0,0,0,0,0\n0.05,0,0,0,0,0,0\n0.06,0,0,0,0,0,0\n0.07,0,0,0,0,0,0\n0.08,0,0,0,0,0,0\n0.09,0,x,0,0,0,0\n")));
+    let (error, _) = expect_err(read(&format!(
+        "{INCREMENTS}\n0.01,0,0,0,0,0,0\n0.02,0,0,0,0,0,0\n0.05,0,0,0,0,0,0\n0.06,0,0,0,0,0,0\n0.07,0,0,0,0,0,0\n0.08,0,0,0,0,0,0\n0.09,0,x,0,0,0,0\n"
+    )));
     assert!(matches!(error, RecordingError::TimeStep { line: 4, .. }), "{error:?}");
     let (_, message) = expect_err(read(&format!("{INCREMENTS}\n{}1e300,0,0,0,0,0,0\n1e299,0,0,0,0,0,0\n", rows(2))));
     assert!(message.contains("time 1e299 s goes backwards from the previous row's 1e300 s"), "{message}");

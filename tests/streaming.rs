@@ -9,8 +9,8 @@ use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ConfigError};
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
-    read_binary, read_csv, write_binary, write_binary_to, write_csv, BinaryReader, BinaryWriter, CsvForm, ReadOptions, Recording, RecordingMetadata,
-    RecordingReader, BLOCK_SAMPLES,
+    read_binary, read_csv, write_binary, write_binary_to, write_csv, BinaryReader, BinaryWriter, CsvForm, ReadOptions, Recording, RecordingMetadata, RecordingReader,
+    BLOCK_SAMPLES,
 };
 
 fn config(name: &str) -> Config {

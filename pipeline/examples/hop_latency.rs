@@ -37,12 +37,7 @@ struct Args {
 }
 
 fn parse_args() -> Result<Args, BoxError> {
-    let mut args = Args {
-        child: None,
-        spin: false,
-        rate_hz: DEFAULT_RATE_HZ,
-        seconds: DEFAULT_SECONDS,
-    };
+    let mut args = Args { child: None, spin: false, rate_hz: DEFAULT_RATE_HZ, seconds: DEFAULT_SECONDS };
     let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
         let mut value = || it.next().ok_or_else(|| format!("{arg} needs a value"));
@@ -69,18 +64,8 @@ fn slot(stage: usize, enter: bool) -> Option<StampSlot> {
 fn receive(pipeline: &PipelineName, spin: bool) -> Result<(), BoxError> {
     let env = IoxEnv::new(pipeline, &IoxOptions::new())?;
     let ctx = IpcContext::new(&env, STAGES[1])?;
-    let wait = if spin {
-        WaitMode::Spin
-    } else {
-        WaitMode::Event
-    };
-    let mut rx = ctx.receiver::<RawImuMsg>(
-        LINK,
-        ReceiverOptions::new()
-            .peer(STAGES[0])
-            .stamp(slot(1, true))
-            .wait(wait),
-    )?;
+    let wait = if spin { WaitMode::Spin } else { WaitMode::Event };
+    let mut rx = ctx.receiver::<RawImuMsg>(LINK, ReceiverOptions::new().peer(STAGES[0]).stamp(slot(1, true)).wait(wait))?;
     let mut recorder = LatencyRecorder::new(&STAGES)?;
     let done = slot(1, false).ok_or("no slot")?;
     while let Some(msg) = rx.recv(RECV_TIMEOUT)? {
@@ -100,19 +85,14 @@ fn publish(args: &Args) -> Result<(), BoxError> {
     let pipeline = PipelineName::unique();
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
     let mut child_cmd = Command::new(std::env::current_exe()?);
-    child_cmd
-        .args(["--child", pipeline.as_str()])
-        .stdout(Stdio::piped());
+    child_cmd.args(["--child", pipeline.as_str()]).stdout(Stdio::piped());
     if args.spin {
         child_cmd.arg("--spin");
     }
     let child = child_cmd.spawn()?;
 
     let ctx = IpcContext::new(&env, STAGES[0])?;
-    let mut tx = ctx.sender::<RawImuMsg>(
-        LINK,
-        SenderOptions::new().peer(STAGES[1]).stamp(slot(0, false)),
-    )?;
+    let mut tx = ctx.sender::<RawImuMsg>(LINK, SenderOptions::new().peer(STAGES[1]).stamp(slot(0, false)))?;
     tx.wait_connected()?;
     let period = Duration::from_secs_f64(1.0 / args.rate_hz);
     let count = (args.rate_hz * args.seconds).round() as u64;
@@ -122,18 +102,9 @@ fn publish(args: &Args) -> Result<(), BoxError> {
         if let Some(wait) = due.checked_duration_since(Instant::now()) {
             std::thread::sleep(wait);
         }
-        tx.send(&RawImuMsg::sample(
-            Stamps::new(seq, 0),
-            ImuSample {
-                seq,
-                ..Default::default()
-            },
-        ))?;
+        tx.send(&RawImuMsg::sample(Stamps::new(seq, 0), ImuSample { seq, ..Default::default() }))?;
     }
-    tx.send(&RawImuMsg::control(
-        MessageKind::EndOfStream,
-        Stamps::new(count, 0),
-    ))?;
+    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(count, 0)))?;
     tx.finish()?;
 
     let output = child.wait_with_output()?;
@@ -142,10 +113,7 @@ fn publish(args: &Args) -> Result<(), BoxError> {
     }
     let report: LatencyReport = serde_json::from_slice(&output.stdout)?;
     let mode = if args.spin { "spin" } else { "WaitSet wake-up" };
-    println!(
-        "one hop, {count} messages at {} Hz, receiver: {mode}",
-        args.rate_hz
-    );
+    println!("one hop, {count} messages at {} Hz, receiver: {mode}", args.rate_hz);
     print!("{}", report.to_table());
     drop((tx, ctx));
     env.remove_all()?;

@@ -86,9 +86,7 @@ pub enum TransportError {
     },
 
     /// The expected receivers did not connect in time (readiness handshake).
-    #[error(
-        "{connected} of {expected} receiver(s) ({peer:?}) connected to {link:?} within {waited:?}"
-    )]
+    #[error("{connected} of {expected} receiver(s) ({peer:?}) connected to {link:?} within {waited:?}")]
     NotConnected {
         /// The link.
         link: String,
@@ -104,9 +102,7 @@ pub enum TransportError {
 
     /// [`crate::transport::Sender::finish`] gave up: a receiver was still on the link after
     /// the linger time, and may not have read everything.
-    #[error(
-        "receiver {peer:?} of {link:?} still there after {waited:?}: may not have read everything"
-    )]
+    #[error("receiver {peer:?} of {link:?} still there after {waited:?}: may not have read everything")]
     NotDrained {
         /// The link.
         link: String,
@@ -127,16 +123,8 @@ pub enum TransportError {
 
 impl TransportError {
     /// Wraps an iceoryx2 error.
-    pub(crate) fn iceoryx(
-        operation: &'static str,
-        link: &str,
-        detail: impl core::fmt::Debug,
-    ) -> Self {
-        Self::Iceoryx {
-            operation,
-            link: link.to_owned(),
-            detail: format!("{detail:?}"),
-        }
+    pub(crate) fn iceoryx(operation: &'static str, link: &str, detail: impl core::fmt::Debug) -> Self {
+        Self::Iceoryx { operation, link: link.to_owned(), detail: format!("{detail:?}") }
     }
 
     /// True when the error means "stop now, cleanly" rather than a failure.

@@ -38,10 +38,7 @@ use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
-use iceoryx2::prelude::{
-    ipc, set_log_level_from_env_or, CallbackProgression, FileName, FilePath, LogLevel, Node,
-    NodeState, SemanticString, SignalHandlingMode,
-};
+use iceoryx2::prelude::{ipc, set_log_level_from_env_or, CallbackProgression, FileName, FilePath, LogLevel, Node, NodeState, SemanticString, SignalHandlingMode};
 use iceoryx2_bb_posix::signal::SignalHandler;
 
 use crate::error::TransportError;
@@ -91,11 +88,7 @@ pub struct IoxOptions {
 
 impl Default for IoxOptions {
     fn default() -> Self {
-        Self {
-            config_file: None,
-            log_level: DEFAULT_LOG_LEVEL,
-            signal_handling: SignalHandling::default(),
-        }
+        Self { config_file: None, log_level: DEFAULT_LOG_LEVEL, signal_handling: SignalHandling::default() }
     }
 }
 
@@ -148,11 +141,7 @@ pub struct NodeInfo {
 
 impl NodeInfo {
     fn from_state(state: &NodeState<ipc::Service>) -> Self {
-        let details = |view: &dyn NodeView| {
-            view.details()
-                .as_ref()
-                .map(|d| (d.name().as_str().to_owned(), d.process_id().value()))
-        };
+        let details = |view: &dyn NodeView| view.details().as_ref().map(|d| (d.name().as_str().to_owned(), d.process_id().value()));
         let (details, liveness) = match state {
             NodeState::Alive(view) => (details(view), NodeLiveness::Alive),
             NodeState::Dead(view) => (details(view), NodeLiveness::Dead),
@@ -163,11 +152,7 @@ impl NodeInfo {
             Some((name, pid)) => (name, Some(pid)),
             None => (format!("node {}", state.node_id().value()), None),
         };
-        Self {
-            name,
-            pid,
-            liveness,
-        }
+        Self { name, pid, liveness }
     }
 }
 
@@ -242,19 +227,13 @@ impl IoxEnv {
             None => embedded_config()?,
         };
         let prefix = pipeline.iceoryx_prefix();
-        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| {
-            TransportError::Config(format!("prefix {prefix:?} is not a valid file name: {e:?}"))
-        })?;
+        config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Config(format!("prefix {prefix:?} is not a valid file name: {e:?}")))?;
         if options.signal_handling == SignalHandling::Surface {
             // Touching the handler installs it; a signal already pending is dropped, which
             // cannot matter before the pipeline has started.
             let _ = SignalHandler::termination_requested();
         }
-        Ok(Self {
-            pipeline: pipeline.clone(),
-            config,
-            signal_handling: options.signal_handling,
-        })
+        Ok(Self { pipeline: pipeline.clone(), config, signal_handling: options.signal_handling })
     }
 
     /// The pipeline's name.
@@ -290,11 +269,7 @@ impl IoxEnv {
         })?;
         let mut removed = Vec::with_capacity(dead.len());
         for (info, view) in dead {
-            view.try_remove_stale_resources()
-                .map_err(|e| CleanupError::StaleNode {
-                    node: info.name.clone(),
-                    detail: format!("{e:?}"),
-                })?;
+            view.try_remove_stale_resources().map_err(|e| CleanupError::StaleNode { node: info.name.clone(), detail: format!("{e:?}") })?;
             removed.push(info);
         }
         Ok(removed)
@@ -304,16 +279,9 @@ impl IoxEnv {
     /// then every remaining file with its prefix. Fails, removing nothing, while any of its
     /// nodes is alive.
     pub fn remove_all(&self) -> Result<RemovalReport, CleanupError> {
-        let alive: Vec<NodeInfo> = self
-            .nodes()?
-            .into_iter()
-            .filter(|n| n.liveness == NodeLiveness::Alive)
-            .collect();
+        let alive: Vec<NodeInfo> = self.nodes()?.into_iter().filter(|n| n.liveness == NodeLiveness::Alive).collect();
         if !alive.is_empty() {
-            return Err(CleanupError::StillAlive {
-                pipeline: self.pipeline.to_string(),
-                alive,
-            });
+            return Err(CleanupError::StillAlive { pipeline: self.pipeline.to_string(), alive });
         }
         let dead_nodes = self.remove_dead_nodes()?;
         let files = self.leftover_files();
@@ -321,12 +289,7 @@ impl IoxEnv {
             match std::fs::remove_file(path) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(source) => {
-                    return Err(CleanupError::Io {
-                        path: path.clone(),
-                        cause: source,
-                    })
-                }
+                Err(source) => return Err(CleanupError::Io { path: path.clone(), cause: source }),
             }
         }
         Ok(RemovalReport { dead_nodes, files })
@@ -341,9 +304,7 @@ impl IoxEnv {
             return Ok(None);
         }
         let files = self.leftover_files();
-        let young = |path: &PathBuf| {
-            std::fs::symlink_metadata(path).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < min_age)
-        };
+        let young = |path: &PathBuf| std::fs::symlink_metadata(path).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok()).is_none_or(|age| age < min_age);
         if files.is_empty() || files.iter().any(young) {
             return Ok(None);
         }
@@ -361,10 +322,7 @@ impl IoxEnv {
         files
     }
 
-    fn for_each_node(
-        &self,
-        mut f: impl FnMut(NodeState<ipc::Service>),
-    ) -> Result<(), TransportError> {
+    fn for_each_node(&self, mut f: impl FnMut(NodeState<ipc::Service>)) -> Result<(), TransportError> {
         Node::<ipc::Service>::list(&self.config, |state| {
             f(state);
             CallbackProgression::Continue
@@ -402,14 +360,12 @@ pub fn pipelines_with_files(options: &IoxOptions) -> Result<Vec<PipelineName>, T
 pub const EMBEDDED_CONFIG: &str = include_str!("../../config/iceoryx2.toml");
 
 fn embedded_config() -> Result<Config, TransportError> {
-    toml::from_str(EMBEDDED_CONFIG)
-        .map_err(|e| TransportError::Config(format!("embedded iceoryx2 settings: {e}")))
+    toml::from_str(EMBEDDED_CONFIG).map_err(|e| TransportError::Config(format!("embedded iceoryx2 settings: {e}")))
 }
 
 fn load_config(path: &Path) -> Result<Config, TransportError> {
     let text = path.to_string_lossy();
-    let file = FilePath::new(text.as_bytes())
-        .map_err(|e| TransportError::Config(format!("{text}: not a valid path ({e:?})")))?;
+    let file = FilePath::new(text.as_bytes()).map_err(|e| TransportError::Config(format!("{text}: not a valid path ({e:?})")))?;
     Config::from_file(&file).map_err(|e| TransportError::Config(format!("{text}: {e:?}")))
 }
 

@@ -95,13 +95,7 @@ pub struct LatencyStats {
 
 impl LatencyStats {
     fn of(h: &Histogram<u64>) -> Self {
-        Self {
-            count: h.len(),
-            p50: h.value_at_quantile(0.50),
-            p99: h.value_at_quantile(0.99),
-            p999: h.value_at_quantile(0.999),
-            max: h.max(),
-        }
+        Self { count: h.len(), p50: h.value_at_quantile(0.50), p99: h.value_at_quantile(0.99), p999: h.value_at_quantile(0.999), max: h.max() }
     }
 }
 
@@ -121,10 +115,7 @@ impl LatencyReport {
     pub fn to_table(&self) -> String {
         const US: f64 = 1e3;
         let width = self.0.keys().map(String::len).max().unwrap_or(0).max(6);
-        let mut out = format!(
-            "{:<width$} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
-            "series", "count", "p50 us", "p99 us", "p99.9 us", "max us"
-        );
+        let mut out = format!("{:<width$} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "series", "count", "p50 us", "p99 us", "p99.9 us", "max us");
         for (key, s) in &self.0 {
             out.push_str(&format!(
                 "{key:<width$} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}\n",
@@ -170,8 +161,7 @@ pub struct LatencyRecorder {
 }
 
 fn new_histogram() -> Result<Histogram<u64>, LatencyError> {
-    Histogram::new_with_bounds(1, MAX_TRACKABLE_NS, SIGNIFICANT_DIGITS)
-        .map_err(|e| LatencyError::Histogram(e.to_string()))
+    Histogram::new_with_bounds(1, MAX_TRACKABLE_NS, SIGNIFICANT_DIGITS).map_err(|e| LatencyError::Histogram(e.to_string()))
 }
 
 fn slot(index: Option<StampSlot>, stages: usize) -> Result<StampSlot, LatencyError> {
@@ -185,43 +175,20 @@ impl LatencyRecorder {
         if !(2..=MAX_STAGES).contains(&n) {
             return Err(LatencyError::StageCount(n));
         }
-        if let Some(bad) = stages
-            .iter()
-            .find(|s| s.is_empty() || Tag::new(s).is_none())
-        {
+        if let Some(bad) = stages.iter().find(|s| s.is_empty() || Tag::new(s).is_none()) {
             return Err(LatencyError::StageName((*bad).to_owned()));
         }
         let mut spans = Vec::new();
         for k in 0..n - 1 {
-            spans.push((
-                format!("hop:{}->{}", stages[k], stages[k + 1]),
-                slot(StampSlot::leave(k), n)?,
-                slot(StampSlot::enter(k + 1), n)?,
-            ));
+            spans.push((format!("hop:{}->{}", stages[k], stages[k + 1]), slot(StampSlot::leave(k), n)?, slot(StampSlot::enter(k + 1), n)?));
         }
         for (k, stage) in stages.iter().enumerate().skip(1) {
-            spans.push((
-                format!("stage:{stage}"),
-                slot(StampSlot::enter(k), n)?,
-                slot(StampSlot::leave(k), n)?,
-            ));
+            spans.push((format!("stage:{stage}"), slot(StampSlot::enter(k), n)?, slot(StampSlot::leave(k), n)?));
         }
-        spans.push((
-            END_TO_END_KEY.to_owned(),
-            slot(StampSlot::leave(0), n)?,
-            slot(StampSlot::leave(n - 1), n)?,
-        ));
+        spans.push((END_TO_END_KEY.to_owned(), slot(StampSlot::leave(0), n)?, slot(StampSlot::leave(n - 1), n)?));
         let series = spans
             .into_iter()
-            .map(|(key, from, to)| {
-                Ok(Series {
-                    key,
-                    from,
-                    to,
-                    total: new_histogram()?,
-                    interval: new_histogram()?,
-                })
-            })
+            .map(|(key, from, to)| Ok(Series { key, from, to, total: new_histogram()?, interval: new_histogram()? }))
             .collect::<Result<_, LatencyError>>()?;
         Ok(Self {
             stages: stages.iter().map(|s| (*s).to_owned()).collect(),
@@ -286,11 +253,7 @@ impl LatencyRecorder {
                 h
             })
             .collect();
-        self.intervals.push(Interval {
-            start_ns,
-            end_ns,
-            histograms,
-        });
+        self.intervals.push(Interval { start_ns, end_ns, histograms });
     }
 
     /// Adds `other`'s samples (same stage list required). Interval histograms are appended.
@@ -299,9 +262,7 @@ impl LatencyRecorder {
             return Err(LatencyError::Mismatch);
         }
         for (mine, theirs) in self.series.iter_mut().zip(&other.series) {
-            mine.total
-                .add(&theirs.total)
-                .map_err(|e| LatencyError::Histogram(format!("{e:?}")))?;
+            mine.total.add(&theirs.total).map_err(|e| LatencyError::Histogram(format!("{e:?}")))?;
         }
         self.intervals.extend(other.intervals.iter().cloned());
         self.intervals.sort_by_key(|i| i.start_ns);
@@ -310,12 +271,7 @@ impl LatencyRecorder {
 
     /// The summary of every series.
     pub fn report(&self) -> LatencyReport {
-        LatencyReport(
-            self.series
-                .iter()
-                .map(|s| (s.key.clone(), LatencyStats::of(&s.total)))
-                .collect(),
-        )
+        LatencyReport(self.series.iter().map(|s| (s.key.clone(), LatencyStats::of(&s.total))).collect())
     }
 
     /// The whole-run histogram of series `key`.
@@ -332,18 +288,11 @@ impl LatencyRecorder {
         let open_start = self.interval_start_ns.unwrap_or(self.epoch.0);
         self.close_interval(open_start, now);
         if self.interval_len_ns.is_none() {
-            self.intervals = vec![Interval {
-                start_ns: self.epoch.0,
-                end_ns: now,
-                histograms: self.series.iter().map(|s| s.total.clone()).collect(),
-            }];
+            self.intervals = vec![Interval { start_ns: self.epoch.0, end_ns: now, histograms: self.series.iter().map(|s| s.total.clone()).collect() }];
         }
         let mut serializer = V2DeflateSerializer::new();
         let mut writer = IntervalLogWriterBuilder::new()
-            .add_comment(&format!(
-                "sinscal latency, stages {}",
-                self.stages.join(" -> ")
-            ))
+            .add_comment(&format!("sinscal latency, stages {}", self.stages.join(" -> ")))
             .add_comment("values in ns")
             .with_base_time(self.epoch.1)
             .with_start_time(self.epoch.1)
@@ -356,9 +305,7 @@ impl LatencyRecorder {
                 if h.is_empty() {
                     continue;
                 }
-                writer
-                    .write_histogram(h, start, length, Tag::new(&s.key))
-                    .map_err(|e| LatencyError::Histogram(e.to_string()))?;
+                writer.write_histogram(h, start, length, Tag::new(&s.key)).map_err(|e| LatencyError::Histogram(e.to_string()))?;
             }
         }
         Ok(())
@@ -452,9 +399,7 @@ mod tests {
     #[test]
     fn interval_log_round_trips() {
         const INTERVAL_NS: u64 = 1_000_000;
-        let mut rec = LatencyRecorder::new(&STAGES)
-            .unwrap()
-            .with_intervals(Duration::from_nanos(INTERVAL_NS));
+        let mut rec = LatencyRecorder::new(&STAGES).unwrap().with_intervals(Duration::from_nanos(INTERVAL_NS));
         let t0 = rec.epoch.0;
         for i in 0..30u64 {
             rec.record(&synthetic(i, t0 + i * INTERVAL_NS / 10, 1_000, 1_000));
@@ -468,9 +413,7 @@ mod tests {
                 if h.tag().map(|t| t.as_str() == "end_to_end") == Some(true) {
                     tagged += 1;
                     let bytes = base64_decode(h.encoded_histogram());
-                    let hist: Histogram<u64> = hdrhistogram::serialization::Deserializer::new()
-                        .deserialize(&mut bytes.as_slice())
-                        .unwrap();
+                    let hist: Histogram<u64> = hdrhistogram::serialization::Deserializer::new().deserialize(&mut bytes.as_slice()).unwrap();
                     counted += hist.len();
                 }
             }

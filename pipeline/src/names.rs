@@ -59,45 +59,21 @@ fn is_name_char(c: char) -> bool {
     c.is_ascii_alphanumeric() || c == '_' || c == '-'
 }
 
-fn validate(
-    what: &'static str,
-    name: &str,
-    max: usize,
-    allowed: &'static str,
-    ok: impl Fn(char) -> bool,
-) -> Result<(), NameError> {
+fn validate(what: &'static str, name: &str, max: usize, allowed: &'static str, ok: impl Fn(char) -> bool) -> Result<(), NameError> {
     if name.is_empty() || name.len() > max {
-        return Err(NameError::Length {
-            what,
-            name: name.to_owned(),
-            max,
-        });
+        return Err(NameError::Length { what, name: name.to_owned(), max });
     }
     if !name.chars().all(ok) {
-        return Err(NameError::Character {
-            what,
-            name: name.to_owned(),
-            allowed,
-        });
+        return Err(NameError::Character { what, name: name.to_owned(), allowed });
     }
     Ok(())
 }
 
 /// Validates a link name: `[A-Za-z0-9_-]` segments separated by `/`.
 pub fn validate_link_name(link: &str) -> Result<(), NameError> {
-    validate(
-        "link",
-        link,
-        MAX_LINK_NAME_LEN,
-        "ASCII letters, digits, '_', '-' and '/'",
-        |c| is_name_char(c) || c == '/',
-    )?;
+    validate("link", link, MAX_LINK_NAME_LEN, "ASCII letters, digits, '_', '-' and '/'", |c| is_name_char(c) || c == '/')?;
     if link.split('/').any(str::is_empty) {
-        return Err(NameError::Character {
-            what: "link",
-            name: link.to_owned(),
-            allowed: "non-empty segments between '/'",
-        });
+        return Err(NameError::Character { what: "link", name: link.to_owned(), allowed: "non-empty segments between '/'" });
     }
     Ok(())
 }
@@ -109,23 +85,13 @@ pub struct PipelineName(String);
 impl PipelineName {
     /// Validates `name`.
     pub fn new(name: &str) -> Result<Self, NameError> {
-        validate(
-            "pipeline",
-            name,
-            MAX_PIPELINE_NAME_LEN,
-            "ASCII letters, digits, '_' and '-'",
-            is_name_char,
-        )?;
+        validate("pipeline", name, MAX_PIPELINE_NAME_LEN, "ASCII letters, digits, '_' and '-'", is_name_char)?;
         Ok(Self(name.to_owned()))
     }
 
     /// A name unique to this run: `run-<pid>-<monotonic ns>`.
     pub fn unique() -> Self {
-        Self(format!(
-            "run-{}-{}",
-            std::process::id(),
-            crate::stamps::monotonic_now_ns()
-        ))
+        Self(format!("run-{}-{}", std::process::id(), crate::stamps::monotonic_now_ns()))
     }
 
     /// The name as text.

@@ -48,19 +48,14 @@ pub const MAX_STAGES: usize = MAX_STAMPS / 2;
 /// The same clock in every process of the machine, so readings from different processes
 /// can be compared. Never returns [`UNSTAMPED`].
 pub fn monotonic_now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
     // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC is always supported on
     // Linux, so the call cannot fail (and if it did, `ts` stays zeroed, handled below).
     unsafe {
         libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
     }
     const NS_PER_S: u64 = 1_000_000_000;
-    let ns = (ts.tv_sec as u64)
-        .saturating_mul(NS_PER_S)
-        .saturating_add(ts.tv_nsec as u64);
+    let ns = (ts.tv_sec as u64).saturating_mul(NS_PER_S).saturating_add(ts.tv_nsec as u64);
     ns.max(UNSTAMPED + 1)
 }
 
@@ -120,12 +115,7 @@ pub struct Stamps {
 impl Stamps {
     /// Stamps for sample `seq` of pass `pass`, with no time stamp written yet.
     pub const fn new(seq: u64, pass: u32) -> Self {
-        Self {
-            seq,
-            pass,
-            reserved: 0,
-            t_ns: [UNSTAMPED; MAX_STAMPS],
-        }
+        Self { seq, pass, reserved: 0, t_ns: [UNSTAMPED; MAX_STAMPS] }
     }
 
     /// Writes the current monotonic time into `slot` and returns it.

@@ -130,21 +130,10 @@ impl Incident {
     /// and last one that hung waiting on a neighbour (the neighbour is the likelier cause).
     pub fn blame_rank(&self) -> u8 {
         match self {
-            Self::Died {
-                signal: Some(_), ..
-            } => 0,
-            Self::Hung {
-                cause: HangCause::Stopped,
-                ..
-            } => 1,
-            Self::Hung {
-                cause: HangCause::Working | HangCause::Silent,
-                ..
-            } => 2,
-            Self::Died {
-                code: Some(PEER_FAILED_EXIT_CODE),
-                ..
-            } => 4,
+            Self::Died { signal: Some(_), .. } => 0,
+            Self::Hung { cause: HangCause::Stopped, .. } => 1,
+            Self::Hung { cause: HangCause::Working | HangCause::Silent, .. } => 2,
+            Self::Died { code: Some(PEER_FAILED_EXIT_CODE), .. } => 4,
             Self::Died { .. } => 3,
             Self::Hung { .. } => 5,
         }
@@ -169,37 +158,18 @@ fn signal_name(signal: i32) -> String {
         (libc::SIGBUS, "SIGBUS"),
         (libc::SIGFPE, "SIGFPE"),
     ];
-    NAMES.iter().find(|(n, _)| *n == signal).map_or_else(
-        || format!("signal {signal}"),
-        |(_, name)| (*name).to_owned(),
-    )
+    NAMES.iter().find(|(n, _)| *n == signal).map_or_else(|| format!("signal {signal}"), |(_, name)| (*name).to_owned())
 }
 
 impl fmt::Display for Incident {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Died {
-                name,
-                pid,
-                signal: Some(signal),
-                ..
-            } => write!(
-                f,
-                "{name} (pid {pid}) was killed by {}",
-                signal_name(*signal)
-            ),
-            Self::Died {
-                name, pid, code, ..
-            } => match code {
+            Self::Died { name, pid, signal: Some(signal), .. } => write!(f, "{name} (pid {pid}) was killed by {}", signal_name(*signal)),
+            Self::Died { name, pid, code, .. } => match code {
                 Some(code) => write!(f, "{name} (pid {pid}) exited with code {code}"),
                 None => write!(f, "{name} (pid {pid}) ended abnormally"),
             },
-            Self::Hung {
-                name,
-                pid,
-                silent_for,
-                cause,
-            } => {
+            Self::Hung { name, pid, silent_for, cause } => {
                 write!(f, "{name} (pid {pid}) hung: no progress for {:.1} s", silent_for.as_secs_f64())?;
                 match cause {
                     HangCause::Silent => Ok(()),
@@ -333,7 +303,8 @@ impl ProgressFile {
         if ptr == libc::MAP_FAILED {
             return Err(ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::last_os_error() });
         }
-        let words = NonNull::new(ptr.cast::<AtomicU64>()).ok_or_else(|| ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::other("mmap returned null") })?;
+        let words =
+            NonNull::new(ptr.cast::<AtomicU64>()).ok_or_else(|| ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::other("mmap returned null") })?;
         Ok(Self { words, path: path.to_path_buf() })
     }
 
@@ -413,13 +384,7 @@ impl Supervised {
     /// Reaps the child if it ended; true when it has ended.
     fn reap(&mut self) -> Result<bool, SupervisorError> {
         if self.status.is_none() {
-            self.status = self
-                .child
-                .try_wait()
-                .map_err(|source| SupervisorError::Wait {
-                    name: self.name.clone(),
-                    cause: source,
-                })?;
+            self.status = self.child.try_wait().map_err(|source| SupervisorError::Wait { name: self.name.clone(), cause: source })?;
         }
         Ok(self.status.is_some())
     }
@@ -469,12 +434,7 @@ impl Supervised {
 
     fn incident(&self) -> Option<Incident> {
         let status = self.status?;
-        (!status.success()).then(|| Incident::Died {
-            name: self.name.clone(),
-            pid: self.pid(),
-            code: status.code(),
-            signal: status.signal(),
-        })
+        (!status.success()).then(|| Incident::Died { name: self.name.clone(), pid: self.pid(), code: status.code(), signal: status.signal() })
     }
 }
 
@@ -489,12 +449,7 @@ pub struct Supervisor {
 
 impl Default for Supervisor {
     fn default() -> Self {
-        Self {
-            children: Vec::new(),
-            grace: DEFAULT_GRACE,
-            poll_interval: DEFAULT_POLL_INTERVAL,
-            settle: DEFAULT_SETTLE,
-        }
+        Self { children: Vec::new(), grace: DEFAULT_GRACE, poll_interval: DEFAULT_POLL_INTERVAL, settle: DEFAULT_SETTLE }
     }
 }
 
@@ -527,9 +482,7 @@ impl Supervisor {
     /// supervisor that was killed.
     pub fn spawn(&mut self, name: &str, command: &mut Command) -> Result<u32, SupervisorError> {
         if self.children.iter().any(|c| c.name == name) {
-            return Err(SupervisorError::Name(format!(
-                "a child named {name} already exists"
-            )));
+            return Err(SupervisorError::Name(format!("a child named {name} already exists")));
         }
         // SAFETY: getpid has no preconditions.
         let parent = unsafe { libc::getpid() };
@@ -547,10 +500,7 @@ impl Supervisor {
                 Ok(())
             });
         }
-        let child = command.spawn().map_err(|source| SupervisorError::Spawn {
-            name: name.to_owned(),
-            cause: source,
-        })?;
+        let child = command.spawn().map_err(|source| SupervisorError::Spawn { name: name.to_owned(), cause: source })?;
         let pid = child.id();
         self.children.push(Supervised {
             name: name.to_owned(),
@@ -579,19 +529,12 @@ impl Supervisor {
     }
 
     fn child_mut(&mut self, name: &str) -> Result<&mut Supervised, SupervisorError> {
-        self.children
-            .iter_mut()
-            .find(|c| c.name == name)
-            .ok_or_else(|| SupervisorError::Name(format!("no child named {name}")))
+        self.children.iter_mut().find(|c| c.name == name).ok_or_else(|| SupervisorError::Name(format!("no child named {name}")))
     }
 
     /// Reports the child `name` as hung after `timeout` without [`Self::note_progress`]
     /// (`None`: never). The clock starts now.
-    pub fn set_hang_timeout(
-        &mut self,
-        name: &str,
-        timeout: Option<Duration>,
-    ) -> Result<(), SupervisorError> {
+    pub fn set_hang_timeout(&mut self, name: &str, timeout: Option<Duration>) -> Result<(), SupervisorError> {
         let child = self.child_mut(name)?;
         child.hang_timeout = timeout;
         child.last_progress = Instant::now();
@@ -606,27 +549,17 @@ impl Supervisor {
 
     /// The pid of child `name`.
     pub fn pid(&self, name: &str) -> Option<u32> {
-        self.children
-            .iter()
-            .find(|c| c.name == name)
-            .map(Supervised::pid)
+        self.children.iter().find(|c| c.name == name).map(Supervised::pid)
     }
 
     /// Names of the children not known to have ended.
     pub fn running(&self) -> Vec<String> {
-        self.children
-            .iter()
-            .filter(|c| c.status.is_none())
-            .map(|c| c.name.clone())
-            .collect()
+        self.children.iter().filter(|c| c.status.is_none()).map(|c| c.name.clone()).collect()
     }
 
     /// Exit status of each child that ended, by name.
     pub fn exit_statuses(&self) -> Vec<(String, ExitStatus)> {
-        self.children
-            .iter()
-            .filter_map(|c| c.status.map(|s| (c.name.clone(), s)))
-            .collect()
+        self.children.iter().filter_map(|c| c.status.map(|s| (c.name.clone(), s))).collect()
     }
 
     /// Reaps ended children without blocking; returns the new incidents (each reported
@@ -667,11 +600,7 @@ impl Supervisor {
     /// rest, returns [`SupervisorError::Failed`] naming it), or `timeout` passed (stops all,
     /// [`SupervisorError::Timeout`]). `on_tick` runs once per poll, e.g. to show progress
     /// or call [`Self::note_progress`].
-    pub fn wait(
-        &mut self,
-        timeout: Option<Duration>,
-        mut on_tick: impl FnMut(&mut Supervisor),
-    ) -> Result<(), SupervisorError> {
+    pub fn wait(&mut self, timeout: Option<Duration>, mut on_tick: impl FnMut(&mut Supervisor)) -> Result<(), SupervisorError> {
         let start = Instant::now();
         loop {
             on_tick(self);
@@ -685,10 +614,7 @@ impl Supervisor {
             if timeout.is_some_and(|t| start.elapsed() >= t) {
                 let running = self.running();
                 self.stop_all();
-                return Err(SupervisorError::Timeout {
-                    waited: start.elapsed(),
-                    running,
-                });
+                return Err(SupervisorError::Timeout { waited: start.elapsed(), running });
             }
             std::thread::sleep(self.poll_interval);
         }
@@ -708,9 +634,7 @@ impl Supervisor {
             })
             .collect();
         let deadline = crate::transport::instant_after(Instant::now(), self.grace);
-        while Instant::now() < deadline
-            && self.children.iter_mut().any(|c| !c.reap().unwrap_or(true))
-        {
+        while Instant::now() < deadline && self.children.iter_mut().any(|c| !c.reap().unwrap_or(true)) {
             std::thread::sleep(self.poll_interval);
         }
         for (c, kind) in self.children.iter_mut().zip(kinds.iter_mut()) {
@@ -721,21 +645,11 @@ impl Supervisor {
                 c.status = c.child.wait().ok();
             }
         }
-        self.children
-            .iter()
-            .zip(kinds)
-            .map(|(c, kind)| Stopped {
-                name: c.name.clone(),
-                kind,
-            })
-            .collect()
+        self.children.iter().zip(kinds).map(|(c, kind)| Stopped { name: c.name.clone(), kind }).collect()
     }
 
     /// [`Self::stop_all`], then removes the pipeline's iceoryx2 resources.
-    pub fn stop_and_clean(
-        &mut self,
-        env: &IoxEnv,
-    ) -> Result<(Vec<Stopped>, RemovalReport), CleanupError> {
+    pub fn stop_and_clean(&mut self, env: &IoxEnv) -> Result<(Vec<Stopped>, RemovalReport), CleanupError> {
         let stopped = self.stop_all();
         let removed = env.remove_all()?;
         Ok((stopped, removed))
@@ -771,10 +685,7 @@ mod tests {
         sup.spawn("long", &mut sleeper("30")).unwrap();
         sup.spawn("bad", &mut Command::new("false")).unwrap();
         let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err();
-        assert!(
-            matches!(&err, SupervisorError::Failed(i) if i.name() == "bad"),
-            "{err}"
-        );
+        assert!(matches!(&err, SupervisorError::Failed(i) if i.name() == "bad"), "{err}");
         assert!(err.to_string().contains("exited with code 1"), "{err}");
         assert!(sup.running().is_empty());
     }
@@ -783,12 +694,9 @@ mod tests {
     fn hung_child_is_reported() {
         let mut sup = Supervisor::new().grace(Duration::from_millis(500));
         sup.spawn("quiet", &mut sleeper("30")).unwrap();
-        sup.set_hang_timeout("quiet", Some(Duration::from_millis(50)))
-            .unwrap();
+        sup.set_hang_timeout("quiet", Some(Duration::from_millis(50))).unwrap();
         let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err();
-        assert!(
-            matches!(&err, SupervisorError::Failed(Incident::Hung { name, .. }) if name == "quiet")
-        );
+        assert!(matches!(&err, SupervisorError::Failed(Incident::Hung { name, .. }) if name == "quiet"));
         let stopped = sup.exit_statuses();
         assert_eq!(stopped[0].1.signal(), Some(libc::SIGTERM));
     }
@@ -838,7 +746,14 @@ mod tests {
     fn blame_order() {
         let died = |code, signal| Incident::Died { name: "x".into(), pid: 1, code, signal };
         let hung = |cause| Incident::Hung { name: "x".into(), pid: 1, silent_for: Duration::ZERO, cause };
-        let order = [died(None, Some(libc::SIGKILL)), hung(HangCause::Stopped), hung(HangCause::Working), died(Some(1), None), died(Some(PEER_FAILED_EXIT_CODE), None), hung(HangCause::Receiving)];
+        let order = [
+            died(None, Some(libc::SIGKILL)),
+            hung(HangCause::Stopped),
+            hung(HangCause::Working),
+            died(Some(1), None),
+            died(Some(PEER_FAILED_EXIT_CODE), None),
+            hung(HangCause::Receiving),
+        ];
         assert!(order.windows(2).all(|w| w[0].blame_rank() < w[1].blame_rank()));
     }
 

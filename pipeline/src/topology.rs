@@ -34,12 +34,7 @@ pub const STAGES: [&str; 4] = ["imu", "compensator", "navigator", "estimator"];
 
 impl Stage {
     /// All stages in pipeline order.
-    pub const ALL: [Stage; 4] = [
-        Stage::Imu,
-        Stage::Compensator,
-        Stage::Navigator,
-        Stage::Estimator,
-    ];
+    pub const ALL: [Stage; 4] = [Stage::Imu, Stage::Compensator, Stage::Navigator, Stage::Estimator];
 
     /// Position in the pipeline, from 0.
     pub const fn index(self) -> usize {
@@ -116,21 +111,13 @@ impl Link {
 
     /// Sender options: peer named, stamping the sender's leave slot on forward links.
     pub fn sender_options(self) -> SenderOptions {
-        let stamp = if self.is_forward() {
-            self.from().leave_slot()
-        } else {
-            None
-        };
+        let stamp = if self.is_forward() { self.from().leave_slot() } else { None };
         SenderOptions::new().peer(self.to().name()).stamp(stamp)
     }
 
     /// Receiver options: peer named, stamping the receiver's enter slot on forward links.
     pub fn receiver_options(self) -> ReceiverOptions {
-        let stamp = if self.is_forward() {
-            self.to().enter_slot()
-        } else {
-            None
-        };
+        let stamp = if self.is_forward() { self.to().enter_slot() } else { None };
         ReceiverOptions::new().peer(self.from().name()).stamp(stamp)
     }
 }

@@ -63,20 +63,11 @@ pub enum MessageKind {
 }
 
 impl MessageKind {
-    const ALL: [MessageKind; 5] = [
-        MessageKind::Sample,
-        MessageKind::StartOfPass,
-        MessageKind::EndOfPass,
-        MessageKind::EndOfStream,
-        MessageKind::Error,
-    ];
+    const ALL: [MessageKind; 5] = [MessageKind::Sample, MessageKind::StartOfPass, MessageKind::EndOfPass, MessageKind::EndOfStream, MessageKind::Error];
 
     /// The kind with this wire value.
     pub fn from_wire(value: u32) -> Result<Self, UnknownKind> {
-        Self::ALL
-            .into_iter()
-            .find(|k| *k as u32 == value)
-            .ok_or(UnknownKind(value))
+        Self::ALL.into_iter().find(|k| *k as u32 == value).ok_or(UnknownKind(value))
     }
 }
 
@@ -195,12 +186,7 @@ pub struct ParameterUpdate {
 
 impl Default for ParameterUpdate {
     fn default() -> Self {
-        Self {
-            pass: 0,
-            reserved: 0,
-            state: [0.0; PARAMETER_STATES],
-            sigma: [0.0; PARAMETER_STATES],
-        }
+        Self { pass: 0, reserved: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES] }
     }
 }
 
@@ -243,20 +229,11 @@ impl<T: WirePayload> Envelope<T> {
 
     /// An error report carrying `code`.
     pub fn error(code: u32, stamps: Stamps) -> Self {
-        Self {
-            error_code: code,
-            ..Self::control(MessageKind::Error, stamps)
-        }
+        Self { error_code: code, ..Self::control(MessageKind::Error, stamps) }
     }
 
     fn with_kind(kind: MessageKind, stamps: Stamps, payload: T) -> Self {
-        Self {
-            stamps,
-            link_seq: 0,
-            kind: kind as u32,
-            error_code: 0,
-            payload,
-        }
+        Self { stamps, link_seq: 0, kind: kind as u32, error_code: 0, payload }
     }
 
     /// Writes the header of a message built in place (a transport loan): `kind`, `stamps`,
@@ -312,14 +289,8 @@ mod tests {
     fn envelope_header_has_no_hidden_padding() {
         const HEADER_BYTES: usize = 96;
         assert_eq!(core::mem::size_of::<Stamps>(), 80);
-        assert_eq!(
-            core::mem::size_of::<RawImuMsg>(),
-            HEADER_BYTES + core::mem::size_of::<ImuSample>()
-        );
-        assert_eq!(
-            core::mem::size_of::<NavMsg>(),
-            HEADER_BYTES + core::mem::size_of::<NavSample>()
-        );
+        assert_eq!(core::mem::size_of::<RawImuMsg>(), HEADER_BYTES + core::mem::size_of::<ImuSample>());
+        assert_eq!(core::mem::size_of::<NavMsg>(), HEADER_BYTES + core::mem::size_of::<NavSample>());
     }
 
     #[test]
@@ -335,13 +306,7 @@ mod tests {
     #[test]
     fn type_names_are_distinct() {
         // SAFETY: type_name is only unsafe because implementors promise layout equality.
-        let names = unsafe {
-            [
-                <RawImuMsg as ZeroCopySend>::type_name(),
-                <NavMsg as ZeroCopySend>::type_name(),
-                <ParameterMsg as ZeroCopySend>::type_name(),
-            ]
-        };
+        let names = unsafe { [<RawImuMsg as ZeroCopySend>::type_name(), <NavMsg as ZeroCopySend>::type_name(), <ParameterMsg as ZeroCopySend>::type_name()] };
         assert_ne!(names[0], names[1]);
         assert_ne!(names[1], names[2]);
     }

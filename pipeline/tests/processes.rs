@@ -24,23 +24,10 @@ const LOSSLESS_COUNT: u64 = 200_000;
 const RELAY_PERIOD: Duration = Duration::from_micros(500);
 
 fn sample(seq: u64) -> RawImuMsg {
-    RawImuMsg::sample(
-        Stamps::new(seq, 0),
-        ImuSample {
-            seq,
-            time_s: seq as f64 * 1e-3,
-            ..Default::default()
-        },
-    )
+    RawImuMsg::sample(Stamps::new(seq, 0), ImuSample { seq, time_s: seq as f64 * 1e-3, ..Default::default() })
 }
 
-fn stream_to_end(
-    env: &IoxEnv,
-    stage: &str,
-    link: &str,
-    count: u64,
-    period: Option<Duration>,
-) -> Result<(), TransportError> {
+fn stream_to_end(env: &IoxEnv, stage: &str, link: &str, count: u64, period: Option<Duration>) -> Result<(), TransportError> {
     let ctx = IpcContext::new(env, stage)?;
     let mut tx = ctx.sender::<RawImuMsg>(link, SenderOptions::new().peer("test-receiver"))?;
     for seq in 0..count {
@@ -49,10 +36,7 @@ fn stream_to_end(
             std::thread::sleep(p);
         }
     }
-    tx.send(&RawImuMsg::control(
-        MessageKind::EndOfStream,
-        Stamps::new(count, 0),
-    ))?;
+    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(count, 0)))?;
     tx.finish()
 }
 
@@ -74,21 +58,11 @@ fn relay(env: &IoxEnv, stage: Stage) -> Result<(), TransportError> {
     let ctx = IpcContext::new(env, stage.name())?;
     let mut input = match stage {
         Stage::Imu => None,
-        _ => Some(ctx.receiver::<RawImuMsg>(
-            &format!("relay-{}", stage.index()),
-            ReceiverOptions::new().peer(STAGES[stage.index() - 1]),
-        )?),
+        _ => Some(ctx.receiver::<RawImuMsg>(&format!("relay-{}", stage.index()), ReceiverOptions::new().peer(STAGES[stage.index() - 1]))?),
     };
     let mut output = match stage {
         Stage::Estimator => None,
-        _ => Some(
-            ctx.sender::<RawImuMsg>(
-                &format!("relay-{}", stage.index() + 1),
-                SenderOptions::new()
-                    .peer(STAGES[stage.index() + 1])
-                    .connect_timeout(TEST_TIMEOUT),
-            )?,
-        ),
+        _ => Some(ctx.sender::<RawImuMsg>(&format!("relay-{}", stage.index() + 1), SenderOptions::new().peer(STAGES[stage.index() + 1]).connect_timeout(TEST_TIMEOUT))?),
     };
     let mut seq = 0;
     loop {
@@ -122,26 +96,15 @@ fn run_role(role: &str, pipeline: &PipelineName, arg: &str) -> Result<(), String
             let count = arg.parse().map_err(|e| format!("count {arg:?}: {e}"))?;
             stream_to_end(&env, "peer-sender", "raw", count, None)
         }
-        "slow-stream" => stream_to_end(
-            &env,
-            "peer-sender",
-            "raw",
-            u64::MAX,
-            Some(Duration::from_millis(1)),
-        ),
+        "slow-stream" => stream_to_end(&env, "peer-sender", "raw", u64::MAX, Some(Duration::from_millis(1))),
         "idle-receiver" => IpcContext::new(&env, "peer-receiver").and_then(|ctx| {
             let _rx = ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new())?;
             std::thread::sleep(TEST_TIMEOUT);
             Ok(())
         }),
-        "drain" => IpcContext::new(&env, "peer-receiver").and_then(|ctx| {
-            drain_until_terminated(&mut ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new())?)
-        }),
+        "drain" => IpcContext::new(&env, "peer-receiver").and_then(|ctx| drain_until_terminated(&mut ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new())?)),
         "relay" => {
-            let stage = Stage::ALL
-                .into_iter()
-                .find(|s| s.name() == arg)
-                .ok_or_else(|| format!("no stage {arg}"))?;
+            let stage = Stage::ALL.into_iter().find(|s| s.name() == arg).ok_or_else(|| format!("no stage {arg}"))?;
             relay(&env, stage)
         }
         other => return Err(format!("unknown role {other}")),
@@ -184,10 +147,7 @@ fn lossless_ordered_transfer_between_processes() {
     let start = Instant::now();
     let mut received = 0u64;
     loop {
-        let msg = rx
-            .recv(TEST_TIMEOUT)
-            .expect("no transport error")
-            .expect("a message before the timeout");
+        let msg = rx.recv(TEST_TIMEOUT).expect("no transport error").expect("a message before the timeout");
         assert_eq!(msg.link_seq, received, "link sequence");
         if msg.kind() == Ok(MessageKind::EndOfStream) {
             break;
@@ -199,10 +159,7 @@ fn lossless_ordered_transfer_between_processes() {
     assert_eq!(received, LOSSLESS_COUNT);
     // rx is still alive: the sender's finish() returned on our end-of-stream acknowledgement.
     assert!(child.wait().unwrap().success());
-    eprintln!(
-        "{LOSSLESS_COUNT} messages in {elapsed:?} ({:.0} msg/s)",
-        LOSSLESS_COUNT as f64 / elapsed.as_secs_f64()
-    );
+    eprintln!("{LOSSLESS_COUNT} messages in {elapsed:?} ({:.0} msg/s)", LOSSLESS_COUNT as f64 / elapsed.as_secs_f64());
     drop((rx, ctx));
     assert!(env.remove_all().unwrap().dead_nodes.is_empty());
 }
@@ -218,10 +175,7 @@ fn stream_survives_a_late_reader(name: &str, count: u64) {
     }
     let start = Instant::now();
     assert!(child.wait().unwrap().success());
-    assert!(
-        start.elapsed() < Duration::from_secs(2),
-        "finish() returned on the acknowledgement"
-    );
+    assert!(start.elapsed() < Duration::from_secs(2), "finish() returned on the acknowledgement");
 }
 
 #[test]
@@ -242,16 +196,9 @@ fn gap_on_the_wire_is_an_error() {
     let Receiving { pipeline, env, _cleanup, ctx: _ctx, mut rx } = receiving("gap", ReceiverOptions::new());
 
     // A foreign publisher on the same service, writing link sequence numbers 0, 1, 3.
-    let node = NodeBuilder::new()
-        .config(env.config())
-        .create::<ipc::Service>()
-        .unwrap();
+    let node = NodeBuilder::new().config(env.config()).create::<ipc::Service>().unwrap();
     let name = pipeline.service_name("raw").unwrap();
-    let service = node
-        .service_builder(&ServiceName::new(&name).unwrap())
-        .publish_subscribe::<RawImuMsg>()
-        .open()
-        .unwrap();
+    let service = node.service_builder(&ServiceName::new(&name).unwrap()).publish_subscribe::<RawImuMsg>().open().unwrap();
     let publisher = service.publisher_builder().create().unwrap();
     for link_seq in [0, 1, 3] {
         let mut msg = sample(link_seq);
@@ -261,11 +208,7 @@ fn gap_on_the_wire_is_an_error() {
     assert_eq!(rx.recv(TEST_TIMEOUT).unwrap().map(|m| m.link_seq), Some(0));
     assert_eq!(rx.recv(TEST_TIMEOUT).unwrap().map(|m| m.link_seq), Some(1));
     match rx.recv(TEST_TIMEOUT) {
-        Err(TransportError::SequenceGap {
-            expected: 2,
-            received: 3,
-            link,
-        }) => assert_eq!(link, "raw"),
+        Err(TransportError::SequenceGap { expected: 2, received: 3, link }) => assert_eq!(link, "raw"),
         other => panic!("expected a gap, got {other:?}"),
     }
 }
@@ -284,15 +227,11 @@ fn two_pipelines_do_not_cross_talk() {
                 let _cleanup = CleanupGuard(env.clone());
                 let _cleanup = CleanupGuard(env.clone());
                 let ctx = IpcContext::new(&env, "receiver").unwrap();
-                let mut rx = ctx
-                    .receiver::<RawImuMsg>("raw", ReceiverOptions::new())
-                    .unwrap();
+                let mut rx = ctx.receiver::<RawImuMsg>("raw", ReceiverOptions::new()).unwrap();
                 let sender_env = env.clone();
                 let sender = std::thread::spawn(move || {
                     let ctx = IpcContext::new(&sender_env, "sender").unwrap();
-                    let mut tx = ctx
-                        .sender::<RawImuMsg>("raw", SenderOptions::new())
-                        .unwrap();
+                    let mut tx = ctx.sender::<RawImuMsg>("raw", SenderOptions::new()).unwrap();
                     for seq in 0..=COUNT {
                         let mut msg = sample(seq);
                         msg.payload.time_s = id as f64; // which pipeline sent it
@@ -321,14 +260,7 @@ fn blocked_sender_names_its_dead_receiver() {
     let env = parent_env(&pipeline);
     let _cleanup = CleanupGuard(env.clone());
     let ctx = IpcContext::new(&env, "test-sender").unwrap();
-    let mut tx = ctx
-        .sender::<RawImuMsg>(
-            "raw",
-            SenderOptions::new()
-                .peer("peer-receiver")
-                .connect_timeout(TEST_TIMEOUT),
-        )
-        .unwrap();
+    let mut tx = ctx.sender::<RawImuMsg>("raw", SenderOptions::new().peer("peer-receiver").connect_timeout(TEST_TIMEOUT)).unwrap();
     let mut child = spawn_peer(ENTRY, "idle-receiver", &pipeline, "");
     tx.wait_connected().unwrap();
     // Fill the receiver's buffer, then kill it while the sender is blocked.
@@ -340,10 +272,7 @@ fn blocked_sender_names_its_dead_receiver() {
         })
     };
     let start = Instant::now();
-    let err = (0..)
-        .map(|seq| tx.send(&sample(seq)))
-        .find_map(Result::err)
-        .unwrap();
+    let err = (0..).map(|seq| tx.send(&sample(seq))).find_map(Result::err).unwrap();
     killer.join().unwrap();
     child.wait().unwrap();
     match &err {
@@ -353,11 +282,7 @@ fn blocked_sender_names_its_dead_receiver() {
         }
         other => panic!("expected PeerDead, got {other}"),
     }
-    assert!(
-        start.elapsed() < Duration::from_secs(3),
-        "{:?}",
-        start.elapsed()
-    );
+    assert!(start.elapsed() < Duration::from_secs(3), "{:?}", start.elapsed());
     drop((tx, ctx));
     env.remove_all().unwrap();
     assert!(files_mentioning(&pipeline).is_empty());
@@ -378,15 +303,8 @@ fn waiting_receiver_names_its_dead_sender() {
             Err(e) => break e,
         }
     };
-    assert!(
-        matches!(&err, TransportError::PeerDead { peer, .. } if peer == "peer-sender"),
-        "{err}"
-    );
-    assert!(
-        start.elapsed() < Duration::from_secs(2),
-        "{:?}",
-        start.elapsed()
-    );
+    assert!(matches!(&err, TransportError::PeerDead { peer, .. } if peer == "peer-sender"), "{err}");
+    assert!(start.elapsed() < Duration::from_secs(2), "{:?}", start.elapsed());
     drop((rx, ctx));
     env.remove_all().unwrap();
 }
@@ -399,11 +317,7 @@ fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     let mut sup = Supervisor::new().grace(Duration::from_secs(3));
     // Receivers first is not required: senders wait for their receivers.
     for stage in Stage::ALL {
-        sup.spawn(
-            stage.name(),
-            &mut peer_command(ENTRY, "relay", &pipeline, stage.name()),
-        )
-        .unwrap();
+        sup.spawn(stage.name(), &mut peer_command(ENTRY, "relay", &pipeline, stage.name())).unwrap();
     }
     let victim = Link::Nav.to(); // the estimator
     let victim_pid = sup.pid(victim.name()).unwrap();
@@ -411,10 +325,7 @@ fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     let mut killed = false;
     let err = sup
         .wait(Some(TEST_TIMEOUT), |_| {
-            let all_up = env
-                .nodes()
-                .map(|n| n.len() == STAGES.len())
-                .unwrap_or(false);
+            let all_up = env.nodes().map(|n| n.len() == STAGES.len()).unwrap_or(false);
             if !killed && all_up && start.elapsed() > Duration::from_millis(300) {
                 send_signal(victim_pid, libc::SIGKILL);
                 killed = true;
@@ -441,17 +352,10 @@ fn supervisor_names_killed_child_stops_the_rest_and_cleans_up() {
     assert!(stopped.iter().all(|s| s.kind == StopKind::AlreadyEnded));
     // The dead node is removed either here or already by a survivor's node on its way out
     // (iceoryx2 cleans up dead nodes when a node is dropped); either way none is left.
-    assert!(
-        removed.dead_nodes.iter().all(|n| n.name == victim.name()),
-        "{removed:?}"
-    );
+    assert!(removed.dead_nodes.iter().all(|n| n.name == victim.name()), "{removed:?}");
     assert!(env.nodes().unwrap().is_empty());
     assert!(env.leftover_files().is_empty());
-    assert!(
-        files_mentioning(&pipeline).is_empty(),
-        "{:?}",
-        files_mentioning(&pipeline)
-    );
+    assert!(files_mentioning(&pipeline).is_empty(), "{:?}", files_mentioning(&pipeline));
 }
 
 #[test]
@@ -460,8 +364,7 @@ fn sigterm_stops_a_waiting_receiver_cleanly() {
     let env = parent_env(&pipeline);
     let _cleanup = CleanupGuard(env.clone());
     let mut sup = Supervisor::new();
-    sup.spawn("drain", &mut peer_command(ENTRY, "drain", &pipeline, ""))
-        .unwrap();
+    sup.spawn("drain", &mut peer_command(ENTRY, "drain", &pipeline, "")).unwrap();
     let start = Instant::now();
     while env.nodes().unwrap().is_empty() && start.elapsed() < TEST_TIMEOUT {
         std::thread::sleep(Duration::from_millis(10));
@@ -474,9 +377,5 @@ fn sigterm_stops_a_waiting_receiver_cleanly() {
     assert!(env.nodes().unwrap().is_empty());
     let removed = env.remove_all().unwrap();
     assert!(removed.dead_nodes.is_empty());
-    assert!(
-        files_mentioning(&pipeline).is_empty(),
-        "{:?}",
-        files_mentioning(&pipeline)
-    );
+    assert!(files_mentioning(&pipeline).is_empty(), "{:?}", files_mentioning(&pipeline));
 }

@@ -15,16 +15,10 @@ const TIMEOUT: Duration = Duration::from_secs(20);
 /// Source stage code: `count` samples, then end of stream.
 fn produce<S: Sender<RawImuMsg>>(tx: &mut S, count: u64) -> Result<(), TransportError> {
     for seq in 0..count {
-        let sample = ImuSample {
-            seq,
-            ..Default::default()
-        };
+        let sample = ImuSample { seq, ..Default::default() };
         tx.send(&RawImuMsg::sample(Stamps::new(seq, 0), sample))?;
     }
-    tx.send(&RawImuMsg::control(
-        MessageKind::EndOfStream,
-        Stamps::new(count, 0),
-    ))?;
+    tx.send(&RawImuMsg::control(MessageKind::EndOfStream, Stamps::new(count, 0)))?;
     tx.finish()
 }
 
@@ -46,12 +40,7 @@ fn consume<R: Receiver<RawImuMsg>>(rx: &mut R) -> Result<u64, TransportError> {
 }
 
 fn crossbeam_run(wait: WaitMode) {
-    let (mut tx, mut rx) = threads::channel::<RawImuMsg>(
-        Link::Raw.name(),
-        CAPACITY,
-        Link::Raw.sender_options(),
-        Link::Raw.receiver_options().wait(wait),
-    );
+    let (mut tx, mut rx) = threads::channel::<RawImuMsg>(Link::Raw.name(), CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options().wait(wait));
     let start = Instant::now();
     let producer = std::thread::spawn(move || produce(&mut tx, COUNT));
     assert_eq!(consume(&mut rx).unwrap(), COUNT);
@@ -71,11 +60,7 @@ fn crossbeam_spin_mode_is_lossless_and_ordered() {
 
 #[test]
 fn local_queue_runs_the_same_stage_code() {
-    let (mut tx, mut rx) = local::queue::<RawImuMsg>(
-        Link::Raw.name(),
-        Link::Raw.sender_options(),
-        Link::Raw.receiver_options(),
-    );
+    let (mut tx, mut rx) = local::queue::<RawImuMsg>(Link::Raw.name(), Link::Raw.sender_options(), Link::Raw.receiver_options());
     produce(&mut tx, 1_000).unwrap();
     assert_eq!(rx.len(), 1_001);
     assert_eq!(consume(&mut rx).unwrap(), 1_000);

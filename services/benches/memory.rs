@@ -44,13 +44,8 @@ const CONFIG: &str = "name = \"memory-bench\"\nscheme = \"scheme.toml\"\nsample_
 /// also gives its peak RSS, not by `Child::wait`.
 #[allow(clippy::zombie_processes)]
 fn peak_rss_mib(args: &[&str]) -> f64 {
-    let child = Command::new(env!("CARGO_BIN_EXE_sinscal"))
-        .env("IOX2_LOG_LEVEL", "Error")
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start sinscal");
+    let child =
+        Command::new(env!("CARGO_BIN_EXE_sinscal")).env("IOX2_LOG_LEVEL", "Error").args(args).stdout(Stdio::null()).stderr(Stdio::null()).spawn().expect("start sinscal");
     let mut status = 0;
     // SAFETY: an all-zero rusage is a valid value; wait4 fills it for our own child.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
@@ -86,7 +81,10 @@ fn main() {
     std::fs::create_dir_all(&dir).expect("create the bench directory");
     let (config, recording) = (dir.join("config.toml"), dir.join("recording.bin"));
     std::fs::write(&config, CONFIG).expect("write the config");
-    println!("{:>6} {:>11} {:>10} | peak RSS, MiB: {:>9} {:>18} {:>18} {:>20}", "hours", "samples", "file, MB", "simulate", "replay in-process", "replay iceoryx2", "simulated in-process");
+    println!(
+        "{:>6} {:>11} {:>10} | peak RSS, MiB: {:>9} {:>18} {:>18} {:>20}",
+        "hours", "samples", "file, MB", "simulate", "replay in-process", "replay iceoryx2", "simulated in-process"
+    );
     let mut rows = Vec::new();
     for h in hours {
         let needed = h * 3600.0 * RATE_HZ * BYTES_PER_SAMPLE;

@@ -21,10 +21,5 @@ pub fn is_divergence(error: &anyhow::Error) -> bool {
 
 /// The recorder's series in the result schema's form.
 pub fn latency_summaries(recorder: &LatencyRecorder) -> BTreeMap<String, LatencySummary> {
-    recorder
-        .report()
-        .0
-        .into_iter()
-        .map(|(key, s)| (key, LatencySummary { count: s.count, p50: s.p50, p99: s.p99, p999: s.p999, max: s.max }))
-        .collect()
+    recorder.report().0.into_iter().map(|(key, s)| (key, LatencySummary { count: s.count, p50: s.p50, p99: s.p99, p999: s.p999, max: s.max })).collect()
 }

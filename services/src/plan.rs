@@ -7,8 +7,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use sinscal::errors::PARAMETER_NAMES;
 use sinscal::errors::ParameterSet;
+use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{SchemePlan, UNOBSERVABLE_RATIO};
 use sinscal::scheme::Scheme;
 
@@ -87,7 +87,11 @@ fn table(plans: &[(&std::path::Path, SchemePlan)]) -> String {
     }
     for (path, plan) in plans {
         let unobservable = plan.unobservable();
-        let verdict = if unobservable.is_empty() { "every parameter observable".to_string() } else { format!("NOT observable (ratio > {UNOBSERVABLE_RATIO}): {}", unobservable.join(", ")) };
+        let verdict = if unobservable.is_empty() {
+            "every parameter observable".to_string()
+        } else {
+            format!("NOT observable (ratio > {UNOBSERVABLE_RATIO}): {}", unobservable.join(", "))
+        };
         out += &format!("\n{}: {:.0} s; {verdict}", path.display(), plan.duration_s);
     }
     out

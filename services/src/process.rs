@@ -8,8 +8,8 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
-use sinscal::calibration::Calibration;
 use sinscal::alignment::AlignmentMethod;
+use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::earth::GravitySource;
 use sinscal::report::CalibrationResult;
@@ -29,7 +29,10 @@ use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sende
 use sinscal_pipeline::wire::RawBatchMsg;
 
 use crate::replay::ReadArgs;
-use crate::stages::{baseline_hop, run_baseline, run_recorder, run_compensator, run_estimator, run_navigator, run_source, Pacing, Progress, Replayed, SampleSource, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use crate::stages::{
+    baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, Pacing, Progress, Replayed, SampleSource, Simulated,
+    BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
+};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -148,7 +151,13 @@ pub fn load_config(path: &std::path::Path) -> Result<Config> {
     let (config, origin) = Config::load(path)?;
     static SAID: std::sync::Once = std::sync::Once::new();
     if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
-        SAID.call_once(|| eprintln!("sinscal: {} not found from {}; using the built-in copy of the shipped config", path.display(), std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())));
+        SAID.call_once(|| {
+            eprintln!(
+                "sinscal: {} not found from {}; using the built-in copy of the shipped config",
+                path.display(),
+                std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())
+            )
+        });
     }
     Ok(config)
 }
@@ -765,7 +774,9 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
             }
             eprintln!("{name}: error: {error:#}");
             match cause {
-                Some(TransportError::PeerDead { .. } | TransportError::PeerGone { .. } | TransportError::PeerStalled { .. }) => ExitCode::from(PEER_FAILED_EXIT_CODE as u8),
+                Some(TransportError::PeerDead { .. } | TransportError::PeerGone { .. } | TransportError::PeerStalled { .. }) => {
+                    ExitCode::from(PEER_FAILED_EXIT_CODE as u8)
+                }
                 _ => ExitCode::FAILURE,
             }
         }

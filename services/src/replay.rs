@@ -16,7 +16,8 @@ use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_S
 use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
-    check_units, detect_alignment_window, estimate_noise, read_recording, AlignmentWindowDetector, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader, MIN_STILL_S,
+    check_units, detect_alignment_window, estimate_noise, read_recording, AlignmentWindowDetector, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError,
+    RecordingReader, MIN_STILL_S,
 };
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 

@@ -112,7 +112,13 @@ fn publish_control<S: Sender<RawBatchMsg> + ?Sized>(tx: &mut S, taps: &mut [&mut
 }
 
 /// Stamps the loaned `out` as `kind`, hands each tap a copy of it and publishes it.
-fn publish<S: Sender<RawBatchMsg> + ?Sized>(tx: &mut S, taps: &mut [&mut dyn CopySender<RawBatchMsg>], mut out: S::Loan, kind: MessageKind, stamps: Stamps) -> Result<()> {
+fn publish<S: Sender<RawBatchMsg> + ?Sized>(
+    tx: &mut S,
+    taps: &mut [&mut dyn CopySender<RawBatchMsg>],
+    mut out: S::Loan,
+    kind: MessageKind,
+    stamps: Stamps,
+) -> Result<()> {
     out.set_header(kind, stamps);
     for tap in taps.iter_mut() {
         tap.send_copy(&out)?;

@@ -342,7 +342,11 @@ fn progress_path(directory: &Path, service: Service) -> PathBuf {
 fn hang_timeout(run: &PipelineRun) -> Result<Duration> {
     let base = match std::env::var(HANG_TIMEOUT_ENV) {
         Ok(text) => {
-            let seconds: f64 = text.parse().ok().filter(|s: &f64| s.is_finite() && *s > 0.0 && *s < 1e6).ok_or_else(|| anyhow!("{HANG_TIMEOUT_ENV}={text}: must be a number of seconds in (0, 1e6)"))?;
+            let seconds: f64 = text
+                .parse()
+                .ok()
+                .filter(|s: &f64| s.is_finite() && *s > 0.0 && *s < 1e6)
+                .ok_or_else(|| anyhow!("{HANG_TIMEOUT_ENV}={text}: must be a number of seconds in (0, 1e6)"))?;
             Duration::from_secs_f64(seconds)
         }
         Err(_) => HANG_TIMEOUT,
@@ -394,7 +398,12 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     }
     let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched))?;
     // No other supervisor holds the name; services started by hand may still use it.
-    let alive: Vec<String> = env.nodes()?.into_iter().filter(|n| n.liveness == NodeLiveness::Alive).map(|n| format!("{} (pid {})", n.name, n.pid.map_or("?".into(), |p| p.to_string()))).collect();
+    let alive: Vec<String> = env
+        .nodes()?
+        .into_iter()
+        .filter(|n| n.liveness == NodeLiveness::Alive)
+        .map(|n| format!("{} (pid {})", n.name, n.pid.map_or("?".into(), |p| p.to_string())))
+        .collect();
     if !alive.is_empty() {
         bail!("pipeline {pipeline} is in use by live iceoryx2 node(s) {}: stop them, or choose another --pipeline name", alive.join(", "));
     }

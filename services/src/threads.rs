@@ -13,7 +13,9 @@ use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSend
 use sinscal_pipeline::transport::{CopySender, Message};
 use sinscal_pipeline::wire::RawBatchMsg;
 
-use crate::stages::{run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, SampleSource, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use crate::stages::{
+    run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, SampleSource, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
+};
 
 /// Messages a feed-forward link holds before its sender blocks.
 pub const LINK_CAPACITY: usize = 1024;
@@ -51,8 +53,7 @@ pub fn run(
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
     let (mut nav_tx, nav_rx) = link(Link::Nav, LINK_CAPACITY);
     let (params_tx, mut params_rx) = link(Link::Params, 2);
-    let (mut baseline_tx, mut baseline_rx) =
-        channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
+    let (mut baseline_tx, mut baseline_rx) = channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
         let baseline = options
             .baseline

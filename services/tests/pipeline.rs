@@ -53,7 +53,11 @@ fn walk(dir: &Path) -> Vec<PathBuf> {
         .flatten()
         .flat_map(|e| {
             let path = e.path();
-            if path.is_dir() { walk(&path) } else { vec![path] }
+            if path.is_dir() {
+                walk(&path)
+            } else {
+                vec![path]
+            }
         })
         .collect()
 }
@@ -64,11 +68,7 @@ fn processes_mentioning(needle: &str) -> Vec<u32> {
     entries
         .flatten()
         .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
-        .filter(|pid| {
-            std::fs::read(format!("/proc/{pid}/cmdline"))
-                .map(|c| String::from_utf8_lossy(&c).replace('\0', " ").contains(needle))
-                .unwrap_or(false)
-        })
+        .filter(|pid| std::fs::read(format!("/proc/{pid}/cmdline")).map(|c| String::from_utf8_lossy(&c).replace('\0', " ").contains(needle)).unwrap_or(false))
         .collect()
 }
 
@@ -87,7 +87,8 @@ fn iceoryx2_result_equals_in_process_bit_for_bit() {
     assert_eq!(iox.transport, "iceoryx2");
     // Every latency series counts every sample of every pass.
     let expected = iox.samples * iox.passes.len() as u64;
-    for key in ["hop:imu->compensator", "hop:compensator->navigator", "hop:navigator->estimator", "stage:compensator", "stage:navigator", "stage:estimator", "end_to_end"] {
+    for key in ["hop:imu->compensator", "hop:compensator->navigator", "hop:navigator->estimator", "stage:compensator", "stage:navigator", "stage:estimator", "end_to_end"]
+    {
         let series = iox.latency_ns.get(key).unwrap_or_else(|| panic!("no series {key}"));
         assert_eq!(series.count, expected, "{key}");
         assert!(series.p50 <= series.p99 && series.p99 <= series.p999 && series.p999 <= series.max, "{key}: {series:?}");
@@ -122,9 +123,10 @@ fn a_killed_estimator_is_named_and_cleaned_up() {
     // Wait until the estimator runs and has had time to connect, then SIGKILL it.
     let started = Instant::now();
     let estimator = loop {
-        let found: Vec<u32> = processes_mentioning(&name).into_iter().filter(|pid| {
-            std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == "sinscal-estimat")
-        }).collect();
+        let found: Vec<u32> = processes_mentioning(&name)
+            .into_iter()
+            .filter(|pid| std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == "sinscal-estimat"))
+            .collect();
         if let Some(pid) = found.first() {
             break *pid;
         }
@@ -249,7 +251,8 @@ fn wait_until_running(name: &str) {
 
 /// The pid of the service `comm` (as /proc shows it, at most 15 bytes) of pipeline `name`.
 fn service_pid(name: &str, comm: &str) -> u32 {
-    let pids: Vec<u32> = processes_mentioning(name).into_iter().filter(|pid| std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == comm)).collect();
+    let pids: Vec<u32> =
+        processes_mentioning(name).into_iter().filter(|pid| std::fs::read_to_string(format!("/proc/{pid}/comm")).is_ok_and(|c| c.trim() == comm)).collect();
     *pids.first().unwrap_or_else(|| panic!("no {comm} in pipeline {name}"))
 }
 
@@ -416,7 +419,12 @@ fn options_that_do_not_apply_are_refused() {
         assert!(stderr.contains(flag), "{args:?}: {stderr}");
     }
     // Each service binary takes only its own options.
-    for (binary, foreign) in [(env!("CARGO_BIN_EXE_sinscal-compensator"), "--config"), (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"), (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"), (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples")] {
+    for (binary, foreign) in [
+        (env!("CARGO_BIN_EXE_sinscal-compensator"), "--config"),
+        (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"),
+        (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"),
+        (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples"),
+    ] {
         let out = Command::new(binary).args(["--pipeline", "p", foreign, "x"]).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success() && stderr.contains(&format!("unexpected argument '{foreign}'")), "{binary} {foreign}: {stderr}");

@@ -127,19 +127,13 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo, SendError};
+use iceoryx2::prelude::{ipc, BackpressureStrategy, CallbackProgression, Node, NodeBuilder, NodeName, NodeState, ServiceName, WaitSet, WaitSetBuilder, ZeroCopySend};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
-use iceoryx2::prelude::{
-    ipc, BackpressureStrategy, CallbackProgression, Node, NodeBuilder, NodeName, NodeState,
-    ServiceName, WaitSet, WaitSetBuilder, ZeroCopySend,
-};
 use iceoryx2::service::port_factory::{event, publish_subscribe, PortFactory};
 use iceoryx2::waitset::WaitSetRunResult;
 
-use super::{
-    deadline_after, instant_after, remaining, IncomingChecker, Message, OutgoingStamper, Received,
-    Receiver, ReceiverOptions, Sender, SenderOptions, WaitMode,
-};
+use super::{deadline_after, instant_after, remaining, IncomingChecker, Message, OutgoingStamper, Received, Receiver, ReceiverOptions, Sender, SenderOptions, WaitMode};
 use crate::error::TransportError;
 use crate::iox::{IoxEnv, SignalHandling};
 
@@ -195,12 +189,7 @@ pub struct LinkQos {
 
 impl Default for LinkQos {
     fn default() -> Self {
-        Self {
-            buffer: DEFAULT_LINK_BUFFER,
-            max_publishers: MAX_PUBLISHERS_PER_LINK,
-            max_subscribers: MAX_SUBSCRIBERS_PER_LINK,
-            max_nodes: MAX_NODES_PER_LINK,
-        }
+        Self { buffer: DEFAULT_LINK_BUFFER, max_publishers: MAX_PUBLISHERS_PER_LINK, max_subscribers: MAX_SUBSCRIBERS_PER_LINK, max_nodes: MAX_NODES_PER_LINK }
     }
 }
 
@@ -219,20 +208,14 @@ pub struct IpcContext {
 impl IpcContext {
     /// Creates the node `stage` in `env`'s pipeline, with the default [`LinkQos`].
     pub fn new(env: &IoxEnv, stage: &str) -> Result<Self, TransportError> {
-        let name =
-            NodeName::new(stage).map_err(|e| TransportError::iceoryx("name node", stage, e))?;
+        let name = NodeName::new(stage).map_err(|e| TransportError::iceoryx("name node", stage, e))?;
         let node = NodeBuilder::new()
             .name(&name)
             .config(env.config())
             .signal_handling_mode(env.signal_handling().iceoryx_mode())
             .create::<ipc::Service>()
             .map_err(|e| TransportError::iceoryx("create node", stage, e))?;
-        Ok(Self {
-            env: env.clone(),
-            node,
-            stage: stage.to_owned(),
-            qos: LinkQos::default(),
-        })
+        Ok(Self { env: env.clone(), node, stage: stage.to_owned(), qos: LinkQos::default() })
     }
 
     /// Uses `qos` for the links opened from now on.
@@ -253,11 +236,7 @@ impl IpcContext {
 
     /// Opens the sending end of `link`. Does not wait for receivers yet (see the module
     /// docs on readiness).
-    pub fn sender<M>(
-        &self,
-        link: &str,
-        options: SenderOptions,
-    ) -> Result<IpcSender<M>, TransportError>
+    pub fn sender<M>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
@@ -277,25 +256,15 @@ impl IpcContext {
                 match handler_watch.check(info.elapsed_time, Some(info.receiver_port_id)) {
                     None => BackpressureAction::Retry,
                     Some(why) => {
-                        *handler_failure
-                            .lock()
-                            .unwrap_or_else(PoisonError::into_inner) = Some(why);
+                        *handler_failure.lock().unwrap_or_else(PoisonError::into_inner) = Some(why);
                         BackpressureAction::DiscardDataAndFail
                     }
                 }
             })
             .create()
             .map_err(|e| TransportError::iceoryx("create publisher", link, e))?;
-        let notifier = self
-            .event_service(link)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| TransportError::iceoryx("create notifier", link, e))?;
-        let acks = self
-            .ack_service(link)?
-            .listener_builder()
-            .create()
-            .map_err(|e| TransportError::iceoryx("create ack listener", link, e))?;
+        let notifier = self.event_service(link)?.notifier_builder().create().map_err(|e| TransportError::iceoryx("create notifier", link, e))?;
+        let acks = self.ack_service(link)?.listener_builder().create().map_err(|e| TransportError::iceoryx("create ack listener", link, e))?;
         Ok(IpcSender {
             acks,
             link: link.to_owned(),
@@ -312,11 +281,7 @@ impl IpcContext {
         })
     }
 
-    fn stall_watch<M>(
-        &self,
-        link: &str,
-        options: &SenderOptions,
-    ) -> Result<StallWatch<M>, TransportError>
+    fn stall_watch<M>(&self, link: &str, options: &SenderOptions) -> Result<StallWatch<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
@@ -334,34 +299,18 @@ impl IpcContext {
 
     /// Opens the receiving end of `link`; it is visible to the sender's handshake as soon
     /// as this returns.
-    pub fn receiver<M>(
-        &self,
-        link: &str,
-        options: ReceiverOptions,
-    ) -> Result<IpcReceiver<M>, TransportError>
+    pub fn receiver<M>(&self, link: &str, options: ReceiverOptions) -> Result<IpcReceiver<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
         let service = self.data_service::<M>(link)?;
         // The waker exists before the subscriber, so no notification can be missed.
         let waker = match options.wait {
-            WaitMode::Event => Some(Waker::new(
-                self.event_service(link)?,
-                self.env.signal_handling(),
-                link,
-            )?),
+            WaitMode::Event => Some(Waker::new(self.event_service(link)?, self.env.signal_handling(), link)?),
             WaitMode::Spin => None,
         };
-        let ack = self
-            .ack_service(link)?
-            .notifier_builder()
-            .create()
-            .map_err(|e| TransportError::iceoryx("create ack notifier", link, e))?;
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(self.qos.buffer)
-            .create()
-            .map_err(|e| TransportError::iceoryx("create subscriber", link, e))?;
+        let ack = self.ack_service(link)?.notifier_builder().create().map_err(|e| TransportError::iceoryx("create ack notifier", link, e))?;
+        let subscriber = service.subscriber_builder().buffer_size(self.qos.buffer).create().map_err(|e| TransportError::iceoryx("create subscriber", link, e))?;
         Ok(IpcReceiver {
             ack,
             link: link.to_owned(),
@@ -430,24 +379,11 @@ impl IpcContext {
 }
 
 /// The [`TransportError::PeerDead`] for `node_id`, if that node is dead.
-fn death_of(
-    config: &Config,
-    node_id: UniqueNodeId,
-    link: &str,
-    peer: &str,
-) -> Option<TransportError> {
+fn death_of(config: &Config, node_id: UniqueNodeId, link: &str, peer: &str) -> Option<TransportError> {
     match Node::<ipc::Service>::state_of(config, node_id) {
         Ok(Some(NodeState::Dead(view))) => {
-            let (name, pid) = view
-                .details()
-                .as_ref()
-                .map(|d| (d.name().as_str().to_owned(), Some(d.process_id().value())))
-                .unwrap_or_else(|| (peer.to_owned(), None));
-            Some(TransportError::PeerDead {
-                link: link.to_owned(),
-                peer: name,
-                pid,
-            })
+            let (name, pid) = view.details().as_ref().map(|d| (d.name().as_str().to_owned(), Some(d.process_id().value()))).unwrap_or_else(|| (peer.to_owned(), None));
+            Some(TransportError::PeerDead { link: link.to_owned(), peer: name, pid })
         }
         _ => None,
     }
@@ -480,11 +416,7 @@ impl<M: Message + ZeroCopySend + Debug> StallWatch<M> {
     /// termination was requested. Looks at the receivers only once per liveness interval.
     fn check(&self, blocked: Duration, receiver: Option<u128>) -> Option<TransportError> {
         if self.stall_timeout.is_some_and(|t| blocked >= t) {
-            return Some(TransportError::PeerStalled {
-                link: self.link.clone(),
-                peer: self.peer.clone(),
-                waited: blocked,
-            });
+            return Some(TransportError::PeerStalled { link: self.link.clone(), peer: self.peer.clone(), waited: blocked });
         }
         if blocked < self.next_check.get() {
             return None;
@@ -493,11 +425,7 @@ impl<M: Message + ZeroCopySend + Debug> StallWatch<M> {
         if let Some(dead) = self.dead_receiver(receiver) {
             return Some(dead);
         }
-        self.signal
-            .termination_requested()
-            .then(|| TransportError::TerminationRequested {
-                link: self.link.clone(),
-            })
+        self.signal.termination_requested().then(|| TransportError::TerminationRequested { link: self.link.clone() })
     }
 
     fn dead_receiver(&self, receiver: Option<u128>) -> Option<TransportError> {
@@ -508,9 +436,7 @@ impl<M: Message + ZeroCopySend + Debug> StallWatch<M> {
             }
             CallbackProgression::Continue
         });
-        nodes
-            .into_iter()
-            .find_map(|node| death_of(&self.config, node, &self.link, &self.peer))
+        nodes.into_iter().find_map(|node| death_of(&self.config, node, &self.link, &self.peer))
     }
 }
 
@@ -534,11 +460,7 @@ pub struct IpcSender<M: Message + ZeroCopySend + Debug> {
 
 impl<M: Message + ZeroCopySend + Debug> Debug for IpcSender<M> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("IpcSender")
-            .field("link", &self.link)
-            .field("peer", &self.options.peer)
-            .field("connected", &self.connected)
-            .finish_non_exhaustive()
+        f.debug_struct("IpcSender").field("link", &self.link).field("peer", &self.options.peer).field("connected", &self.connected).finish_non_exhaustive()
     }
 }
 
@@ -552,26 +474,16 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
         loop {
             let connected = self.receiver_count();
             if connected >= expected {
-                self.publisher
-                    .update_connections()
-                    .map_err(|e| TransportError::iceoryx("connect publisher", &self.link, e))?;
+                self.publisher.update_connections().map_err(|e| TransportError::iceoryx("connect publisher", &self.link, e))?;
                 self.connected = true;
                 return Ok(());
             }
             let waited = start.elapsed();
             if waited >= self.options.connect_timeout {
-                return Err(TransportError::NotConnected {
-                    link: self.link.clone(),
-                    peer: self.options.peer.clone(),
-                    expected,
-                    connected,
-                    waited,
-                });
+                return Err(TransportError::NotConnected { link: self.link.clone(), peer: self.options.peer.clone(), expected, connected, waited });
             }
             if self.signal.termination_requested() {
-                return Err(TransportError::TerminationRequested {
-                    link: self.link.clone(),
-                });
+                return Err(TransportError::TerminationRequested { link: self.link.clone() });
             }
             std::thread::sleep(HANDSHAKE_POLL);
         }
@@ -583,11 +495,7 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
     }
 
     fn failure_or(&self, error: SendError) -> TransportError {
-        self.failure
-            .lock()
-            .unwrap_or_else(PoisonError::into_inner)
-            .take()
-            .unwrap_or_else(|| TransportError::iceoryx("send", &self.link, error))
+        self.failure.lock().unwrap_or_else(PoisonError::into_inner).take().unwrap_or_else(|| TransportError::iceoryx("send", &self.link, error))
     }
 }
 
@@ -598,10 +506,7 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
     fn wait_to_resend(&self, delivered: usize, blocked_since: &mut Option<Instant>) -> Result<(), TransportError> {
         let expected = self.options.expected_receivers;
         if delivered > 0 || self.receiver_count() < expected {
-            return Err(TransportError::PeerGone {
-                link: self.link.clone(),
-                peer: self.options.peer.clone(),
-            });
+            return Err(TransportError::PeerGone { link: self.link.clone(), peer: self.options.peer.clone() });
         }
         let since = *blocked_since.get_or_insert_with(|| {
             self.watch.restart();
@@ -619,10 +524,7 @@ impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
     type Loan = IpcLoan<M>;
 
     fn loan(&mut self) -> Result<IpcLoan<M>, TransportError> {
-        let sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
+        let sample = self.publisher.loan_uninit().map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
         // SAFETY: the sample is a chunk of this publisher's shared-memory data segment, which
         // the OS zero-filled when it was mapped and in which only this publisher writes, and
         // only messages of type `M`: its bytes are zeros or an earlier `M`, all initialized.
@@ -649,17 +551,12 @@ impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
         while delivered < expected {
             self.wait_to_resend(delivered, &mut blocked_since)?;
             if let Some(msg) = resend {
-                let sample = self
-                    .publisher
-                    .loan_uninit()
-                    .map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
+                let sample = self.publisher.loan_uninit().map_err(|e| TransportError::iceoryx("loan", &self.link, e))?;
                 delivered = sample.write_payload(msg).send().map_err(|e| self.failure_or(e))?;
             }
         }
         self.out.commit();
-        self.notifier
-            .notify()
-            .map_err(|e| TransportError::iceoryx("notify", &self.link, e))?;
+        self.notifier.notify().map_err(|e| TransportError::iceoryx("notify", &self.link, e))?;
         Ok(())
     }
 
@@ -671,10 +568,7 @@ impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
         self.watch.restart();
         loop {
             self.acks
-                .timed_wait(
-                    |activation| acknowledged += activation.count,
-                    HANDSHAKE_POLL,
-                )
+                .timed_wait(|activation| acknowledged += activation.count, HANDSHAKE_POLL)
                 .map_err(|e| TransportError::iceoryx("wait for acknowledgement", &self.link, e))?;
             let expected = self.options.expected_receivers as u64;
             if acknowledged >= expected || self.receiver_count() == 0 {
@@ -682,11 +576,7 @@ impl<M: Message + ZeroCopySend + Debug> Sender<M> for IpcSender<M> {
             }
             let waited = start.elapsed();
             if waited >= self.options.linger {
-                return Err(TransportError::NotDrained {
-                    link: self.link.clone(),
-                    peer: self.options.peer.clone(),
-                    waited,
-                });
+                return Err(TransportError::NotDrained { link: self.link.clone(), peer: self.options.peer.clone(), waited });
             }
             match self.watch.check(waited, None) {
                 Some(TransportError::PeerStalled { .. }) | None => {}
@@ -708,46 +598,21 @@ struct Waker {
 }
 
 impl Waker {
-    fn new(
-        event: EventService,
-        signal: SignalHandling,
-        link: &str,
-    ) -> Result<Self, TransportError> {
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|e| TransportError::iceoryx("create listener", link, e))?;
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(signal.iceoryx_mode())
-            .create::<ipc::Service>()
-            .map_err(|e| TransportError::iceoryx("create waitset", link, e))?;
-        Ok(Self {
-            _event: event,
-            listener,
-            waitset,
-        })
+    fn new(event: EventService, signal: SignalHandling, link: &str) -> Result<Self, TransportError> {
+        let listener = event.listener_builder().create().map_err(|e| TransportError::iceoryx("create listener", link, e))?;
+        let waitset =
+            WaitSetBuilder::new().signal_handling_mode(signal.iceoryx_mode()).create::<ipc::Service>().map_err(|e| TransportError::iceoryx("create waitset", link, e))?;
+        Ok(Self { _event: event, listener, waitset })
     }
 
     /// Sleeps until notified or `timeout`, then consumes the notifications.
     fn wait(&self, timeout: Duration, link: &str) -> Result<(), TransportError> {
-        let guard = self
-            .waitset
-            .attach_notification(&self.listener)
-            .map_err(|e| TransportError::iceoryx("attach listener", link, e))?;
-        let result = self
-            .waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout)
-            .map_err(|e| TransportError::iceoryx("wait", link, e))?;
+        let guard = self.waitset.attach_notification(&self.listener).map_err(|e| TransportError::iceoryx("attach listener", link, e))?;
+        let result = self.waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout).map_err(|e| TransportError::iceoryx("wait", link, e))?;
         drop(guard);
-        self.listener
-            .try_wait(|_| {})
-            .map_err(|e| TransportError::iceoryx("consume notifications", link, e))?;
+        self.listener.try_wait(|_| {}).map_err(|e| TransportError::iceoryx("consume notifications", link, e))?;
         match result {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => {
-                Err(TransportError::TerminationRequested {
-                    link: link.to_owned(),
-                })
-            }
+            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Err(TransportError::TerminationRequested { link: link.to_owned() }),
             WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => Ok(()),
         }
     }
@@ -778,11 +643,7 @@ pub struct IpcReceiver<M: Message + ZeroCopySend + Debug> {
 
 impl<M: Message + ZeroCopySend + Debug> Debug for IpcReceiver<M> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("IpcReceiver")
-            .field("link", &self.link)
-            .field("peer", &self.options.peer)
-            .field("wait", &self.options.wait)
-            .finish_non_exhaustive()
+        f.debug_struct("IpcReceiver").field("link", &self.link).field("peer", &self.options.peer).field("wait", &self.options.wait).finish_non_exhaustive()
     }
 }
 
@@ -791,24 +652,18 @@ impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
     fn accept(&mut self, msg: IpcGuard<M>) -> Result<Received<IpcGuard<M>>, TransportError> {
         let msg = self.incoming.accept(msg)?;
         if msg.is_end_of_stream() {
-            self.ack
-                .notify()
-                .map_err(|e| TransportError::iceoryx("acknowledge end of stream", &self.link, e))?;
+            self.ack.notify().map_err(|e| TransportError::iceoryx("acknowledge end of stream", &self.link, e))?;
         }
         Ok(msg)
     }
 
     fn take(&self) -> Result<Option<IpcGuard<M>>, TransportError> {
-        self.subscriber
-            .receive()
-            .map_err(|e| TransportError::iceoryx("receive", &self.link, e))
+        self.subscriber.receive().map_err(|e| TransportError::iceoryx("receive", &self.link, e))
     }
 
     fn check_peer(&mut self) -> Result<PeerState, TransportError> {
         if self.signal.termination_requested() {
-            return Err(TransportError::TerminationRequested {
-                link: self.link.clone(),
-            });
+            return Err(TransportError::TerminationRequested { link: self.link.clone() });
         }
         let mut publishers = Vec::new();
         self.service.dynamic_config().list_publishers(|p| {
@@ -816,17 +671,10 @@ impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
             CallbackProgression::Continue
         });
         if publishers.is_empty() {
-            return Ok(if self.publisher_seen {
-                PeerState::Closed
-            } else {
-                PeerState::Fine
-            });
+            return Ok(if self.publisher_seen { PeerState::Closed } else { PeerState::Fine });
         }
         self.publisher_seen = true;
-        match publishers
-            .into_iter()
-            .find_map(|node| death_of(&self.config, node, &self.link, &self.options.peer))
-        {
+        match publishers.into_iter().find_map(|node| death_of(&self.config, node, &self.link, &self.options.peer)) {
             Some(dead) => Err(dead),
             None => Ok(PeerState::Fine),
         }
@@ -853,10 +701,7 @@ impl<M: Message + ZeroCopySend + Debug> Receiver<M> for IpcReceiver<M> {
                     // Whatever it sent before leaving is still readable; only then is it gone.
                     return match self.take()? {
                         Some(msg) => self.accept(msg).map(Some),
-                        None => Err(TransportError::PeerGone {
-                            link: self.link.clone(),
-                            peer: self.options.peer.clone(),
-                        }),
+                        None => Err(TransportError::PeerGone { link: self.link.clone(), peer: self.options.peer.clone() }),
                     };
                 }
             }

@@ -29,10 +29,7 @@ use std::collections::VecDeque;
 use std::rc::Rc;
 use std::time::Duration;
 
-use super::{
-    IncomingChecker, Message, OutgoingStamper, Pooled, Received, Receiver, ReceiverOptions,
-    Sender, SenderOptions, SlotPool,
-};
+use super::{IncomingChecker, Message, OutgoingStamper, Pooled, Received, Receiver, ReceiverOptions, Sender, SenderOptions, SlotPool};
 use crate::error::TransportError;
 
 type Queue<T> = Rc<RefCell<VecDeque<Box<T>>>>;
@@ -51,26 +48,12 @@ impl<T> SlotPool<T> for LocalPool<T> {
 pub type LocalGuard<T> = Pooled<T, LocalPool<T>>;
 
 /// An unbounded single-threaded link.
-pub fn queue<T: Message>(
-    link: &str,
-    sender: SenderOptions,
-    receiver: ReceiverOptions,
-) -> (LocalSender<T>, LocalReceiver<T>) {
+pub fn queue<T: Message>(link: &str, sender: SenderOptions, receiver: ReceiverOptions) -> (LocalSender<T>, LocalReceiver<T>) {
     let queue: Queue<T> = Rc::default();
     let pool = Rc::default();
     (
-        LocalSender {
-            queue: Rc::clone(&queue),
-            pool: Rc::clone(&pool),
-            link: link.to_owned(),
-            out: OutgoingStamper::new(sender.stamp),
-        },
-        LocalReceiver {
-            queue,
-            pool,
-            link: link.to_owned(),
-            incoming: IncomingChecker::new(link, receiver.stamp),
-        },
+        LocalSender { queue: Rc::clone(&queue), pool: Rc::clone(&pool), link: link.to_owned(), out: OutgoingStamper::new(sender.stamp) },
+        LocalReceiver { queue, pool, link: link.to_owned(), incoming: IncomingChecker::new(link, receiver.stamp) },
     )
 }
 
@@ -129,8 +112,7 @@ impl<T: Message> Receiver<T> for LocalReceiver<T> {
     /// Pops the next message; never waits, whatever `timeout` says.
     fn recv(&mut self, _timeout: Duration) -> Result<Option<Received<LocalGuard<T>>>, TransportError> {
         let next = self.queue.borrow_mut().pop_front();
-        next.map(|msg| self.incoming.accept(Pooled::new(msg, LocalPool(Rc::clone(&self.pool)))))
-            .transpose()
+        next.map(|msg| self.incoming.accept(Pooled::new(msg, LocalPool(Rc::clone(&self.pool))))).transpose()
     }
 
     fn link(&self) -> &str {

@@ -217,10 +217,7 @@ impl<T: Message, G: Deref<Target = T>> Deref for Received<G> {
 
 impl<T: Message + Debug, G: Deref<Target = T>> Debug for Received<G> {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.debug_struct("Received")
-            .field("message", &*self.guard)
-            .field("stamps", &self.stamps)
-            .finish()
+        f.debug_struct("Received").field("message", &*self.guard).field("stamps", &self.stamps).finish()
     }
 }
 
@@ -352,12 +349,7 @@ pub struct ReceiverOptions {
 
 impl Default for ReceiverOptions {
     fn default() -> Self {
-        Self {
-            peer: UNNAMED_PEER.to_owned(),
-            stamp: None,
-            wait: WaitMode::Event,
-            liveness_interval: DEFAULT_LIVENESS_INTERVAL,
-        }
+        Self { peer: UNNAMED_PEER.to_owned(), stamp: None, wait: WaitMode::Event, liveness_interval: DEFAULT_LIVENESS_INTERVAL }
     }
 }
 
@@ -407,10 +399,7 @@ pub struct SequenceChecker {
 impl SequenceChecker {
     /// A checker expecting 0 first.
     pub fn new(link: &str) -> Self {
-        Self {
-            link: link.to_owned(),
-            next: 0,
-        }
+        Self { link: link.to_owned(), next: 0 }
     }
 
     /// The sequence number expected next.
@@ -425,16 +414,8 @@ impl SequenceChecker {
         self.next = seq.saturating_add(1);
         match seq.cmp(&expected) {
             core::cmp::Ordering::Equal => Ok(()),
-            core::cmp::Ordering::Greater => Err(TransportError::SequenceGap {
-                link: self.link.clone(),
-                expected,
-                received: seq,
-            }),
-            core::cmp::Ordering::Less => Err(TransportError::SequenceReorder {
-                link: self.link.clone(),
-                expected,
-                received: seq,
-            }),
+            core::cmp::Ordering::Greater => Err(TransportError::SequenceGap { link: self.link.clone(), expected, received: seq }),
+            core::cmp::Ordering::Less => Err(TransportError::SequenceReorder { link: self.link.clone(), expected, received: seq }),
         }
     }
 }
@@ -479,10 +460,7 @@ pub(crate) struct IncomingChecker {
 
 impl IncomingChecker {
     pub(crate) fn new(link: &str, stamp: Option<StampSlot>) -> Self {
-        Self {
-            sequence: SequenceChecker::new(link),
-            stamp,
-        }
+        Self { sequence: SequenceChecker::new(link), stamp }
     }
 
     /// Checks continuity and stamps the arrival (beside the message, which stays in place).
@@ -511,9 +489,7 @@ pub(crate) fn instant_after(from: Instant, d: Duration) -> Instant {
 
 /// Time left until `deadline` (`Duration::MAX` for no deadline).
 pub(crate) fn remaining(deadline: Option<Instant>) -> Duration {
-    deadline.map_or(Duration::MAX, |d| {
-        d.saturating_duration_since(Instant::now())
-    })
+    deadline.map_or(Duration::MAX, |d| d.saturating_duration_since(Instant::now()))
 }
 
 #[cfg(test)]
@@ -525,9 +501,7 @@ mod tests {
         let mut c = SequenceChecker::new("l");
         c.check(0).unwrap();
         match c.check(5) {
-            Err(TransportError::SequenceGap {
-                expected, received, ..
-            }) => assert_eq!((expected, received), (1, 5)),
+            Err(TransportError::SequenceGap { expected, received, .. }) => assert_eq!((expected, received), (1, 5)),
             other => panic!("expected a gap, got {other:?}"),
         }
         c.check(6).unwrap();
@@ -538,13 +512,6 @@ mod tests {
         let mut c = SequenceChecker::new("l");
         c.check(0).unwrap();
         c.check(1).unwrap();
-        assert!(matches!(
-            c.check(1),
-            Err(TransportError::SequenceReorder {
-                expected: 2,
-                received: 1,
-                ..
-            })
-        ));
+        assert!(matches!(c.check(1), Err(TransportError::SequenceReorder { expected: 2, received: 1, .. })));
     }
 }

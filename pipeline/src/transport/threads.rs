@@ -39,35 +39,17 @@ use std::time::Duration;
 use crossbeam_channel as cb;
 
 use super::{
-    deadline_after, remaining, IncomingChecker, Message, OutgoingStamper, Pooled, Received, Receiver,
-    ReceiverOptions, Sender, SenderOptions, SlotPool, WaitMode,
+    deadline_after, remaining, IncomingChecker, Message, OutgoingStamper, Pooled, Received, Receiver, ReceiverOptions, Sender, SenderOptions, SlotPool, WaitMode,
 };
 use crate::error::TransportError;
 
 /// A bounded channel of `capacity` messages (at least 1) carrying link `link`.
-pub fn channel<T: Message>(
-    link: &str,
-    capacity: usize,
-    sender: SenderOptions,
-    receiver: ReceiverOptions,
-) -> (ChannelSender<T>, ChannelReceiver<T>) {
+pub fn channel<T: Message>(link: &str, capacity: usize, sender: SenderOptions, receiver: ReceiverOptions) -> (ChannelSender<T>, ChannelReceiver<T>) {
     let (tx, rx) = cb::bounded(capacity.max(1));
     let (home, pool) = cb::unbounded();
     (
-        ChannelSender {
-            tx,
-            pool,
-            link: link.to_owned(),
-            out: OutgoingStamper::new(sender.stamp),
-            options: sender,
-        },
-        ChannelReceiver {
-            rx,
-            home,
-            link: link.to_owned(),
-            incoming: IncomingChecker::new(link, receiver.stamp),
-            options: receiver,
-        },
+        ChannelSender { tx, pool, link: link.to_owned(), out: OutgoingStamper::new(sender.stamp), options: sender },
+        ChannelReceiver { rx, home, link: link.to_owned(), incoming: IncomingChecker::new(link, receiver.stamp), options: receiver },
     )
 }
 
@@ -93,11 +75,7 @@ impl<T: Message> Sender<T> for ChannelSender<T> {
         self.out.prepare(&mut *out);
         let result = match self.options.stall_timeout {
             Some(timeout) => self.tx.send_timeout(out, timeout).map_err(|e| match e {
-                cb::SendTimeoutError::Timeout(_) => TransportError::PeerStalled {
-                    link: self.link.clone(),
-                    peer: self.options.peer.clone(),
-                    waited: timeout,
-                },
+                cb::SendTimeoutError::Timeout(_) => TransportError::PeerStalled { link: self.link.clone(), peer: self.options.peer.clone(), waited: timeout },
                 cb::SendTimeoutError::Disconnected(_) => self.gone(),
             }),
             None => self.tx.send(out).map_err(|_| self.gone()),
@@ -114,10 +92,7 @@ impl<T: Message> Sender<T> for ChannelSender<T> {
 
 impl<T> ChannelSender<T> {
     fn gone(&self) -> TransportError {
-        TransportError::PeerGone {
-            link: self.link.clone(),
-            peer: self.options.peer.clone(),
-        }
+        TransportError::PeerGone { link: self.link.clone(), peer: self.options.peer.clone() }
     }
 }
 
@@ -158,9 +133,7 @@ impl<T: Message> Receiver<T> for ChannelReceiver<T> {
             },
             WaitMode::Spin => self.spin(timeout)?,
         };
-        received
-            .map(|msg| self.incoming.accept(Pooled::new(msg, PoolHome(self.home.clone()))))
-            .transpose()
+        received.map(|msg| self.incoming.accept(Pooled::new(msg, PoolHome(self.home.clone())))).transpose()
     }
 
     fn link(&self) -> &str {
@@ -182,10 +155,7 @@ impl<T> ChannelReceiver<T> {
     }
 
     fn gone(&self) -> TransportError {
-        TransportError::PeerGone {
-            link: self.link.clone(),
-            peer: self.options.peer.clone(),
-        }
+        TransportError::PeerGone { link: self.link.clone(), peer: self.options.peer.clone() }
     }
 }
 
@@ -201,33 +171,20 @@ mod tests {
 
     #[test]
     fn full_channel_stalls_with_the_peer_named() {
-        let (mut tx, _rx) = channel::<RawImuMsg>(
-            "raw",
-            1,
-            SenderOptions::new()
-                .peer("compensator")
-                .stall_timeout(Some(Duration::from_millis(10))),
-            ReceiverOptions::new(),
-        );
+        let (mut tx, _rx) =
+            channel::<RawImuMsg>("raw", 1, SenderOptions::new().peer("compensator").stall_timeout(Some(Duration::from_millis(10))), ReceiverOptions::new());
         tx.send(&msg(0)).unwrap();
         let err = tx.send(&msg(1)).unwrap_err();
-        assert!(
-            matches!(&err, TransportError::PeerStalled { peer, .. } if peer == "compensator"),
-            "{err}"
-        );
+        assert!(matches!(&err, TransportError::PeerStalled { peer, .. } if peer == "compensator"), "{err}");
     }
 
     #[test]
     fn dropped_sender_is_reported_after_draining() {
-        let (mut tx, mut rx) =
-            channel::<RawImuMsg>("raw", 4, SenderOptions::new(), ReceiverOptions::new());
+        let (mut tx, mut rx) = channel::<RawImuMsg>("raw", 4, SenderOptions::new(), ReceiverOptions::new());
         tx.send(&msg(0)).unwrap();
         drop(tx);
         assert!(rx.recv(Duration::from_millis(10)).unwrap().is_some());
-        assert!(matches!(
-            rx.recv(Duration::from_millis(10)),
-            Err(TransportError::PeerGone { .. })
-        ));
+        assert!(matches!(rx.recv(Duration::from_millis(10)), Err(TransportError::PeerGone { .. })));
     }
 
     #[test]
@@ -249,12 +206,7 @@ mod tests {
 
     #[test]
     fn spin_mode_times_out_empty() {
-        let (_tx, mut rx) = channel::<RawImuMsg>(
-            "raw",
-            4,
-            SenderOptions::new(),
-            ReceiverOptions::new().wait(WaitMode::Spin),
-        );
+        let (_tx, mut rx) = channel::<RawImuMsg>("raw", 4, SenderOptions::new(), ReceiverOptions::new().wait(WaitMode::Spin));
         assert!(rx.recv(Duration::from_millis(2)).unwrap().is_none());
     }
 }

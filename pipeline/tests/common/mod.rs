@@ -27,20 +27,13 @@ pub const TEST_TIMEOUT: Duration = Duration::from_secs(20);
 
 /// A fresh pipeline name for one test.
 pub fn test_pipeline(tag: &str) -> PipelineName {
-    PipelineName::new(&format!("t-{tag}-{}", PipelineName::unique().as_str()))
-        .expect("valid test pipeline name")
+    PipelineName::new(&format!("t-{tag}-{}", PipelineName::unique().as_str())).expect("valid test pipeline name")
 }
 
 /// The iceoryx2 environment of the parent test process: signals untouched, so the test
 /// harness keeps its own Ctrl-C behaviour; no config file, so tests do not depend on cwd.
 pub fn parent_env(pipeline: &PipelineName) -> IoxEnv {
-    IoxEnv::new(
-        pipeline,
-        &IoxOptions::new()
-            .config_file(None)
-            .signal_handling(SignalHandling::Untouched),
-    )
-    .expect("iceoryx2 environment")
+    IoxEnv::new(pipeline, &IoxOptions::new().config_file(None).signal_handling(SignalHandling::Untouched)).expect("iceoryx2 environment")
 }
 
 /// Removes a pipeline's iceoryx2 files when dropped, even if the test panicked. Declare it
@@ -64,19 +57,13 @@ pub fn peer_env(pipeline: &PipelineName) -> IoxEnv {
 pub fn peer_command(entry: &str, role: &str, pipeline: &PipelineName, arg: &str) -> Command {
     let exe = std::env::current_exe().expect("test executable path");
     let mut cmd = Command::new(exe);
-    cmd.args([entry, "--exact", "--nocapture", "--test-threads", "1"])
-        .env(ROLE_VAR, role)
-        .env(PIPELINE_VAR, pipeline.as_str())
-        .env(ARG_VAR, arg)
-        .stdout(Stdio::null());
+    cmd.args([entry, "--exact", "--nocapture", "--test-threads", "1"]).env(ROLE_VAR, role).env(PIPELINE_VAR, pipeline.as_str()).env(ARG_VAR, arg).stdout(Stdio::null());
     cmd
 }
 
 /// Spawns a peer.
 pub fn spawn_peer(entry: &str, role: &str, pipeline: &PipelineName, arg: &str) -> Child {
-    peer_command(entry, role, pipeline, arg)
-        .spawn()
-        .expect("spawn peer")
+    peer_command(entry, role, pipeline, arg).spawn().expect("spawn peer")
 }
 
 /// In a peer process: the role, pipeline and argument; `None` in the parent.
@@ -84,11 +71,7 @@ pub fn peer_role() -> Option<(String, PipelineName, String)> {
     let role = std::env::var(ROLE_VAR).ok()?;
     let pipeline = std::env::var(PIPELINE_VAR).expect("pipeline variable");
     let arg = std::env::var(ARG_VAR).unwrap_or_default();
-    Some((
-        role,
-        PipelineName::new(&pipeline).expect("valid pipeline"),
-        arg,
-    ))
+    Some((role, PipelineName::new(&pipeline).expect("valid pipeline"), arg))
 }
 
 /// Ends a peer process with the role's outcome.
@@ -127,15 +110,7 @@ pub fn files_mentioning(pipeline: &PipelineName) -> Vec<std::path::PathBuf> {
         }
     }
     let mut out = Vec::new();
-    walk(
-        std::path::Path::new("/tmp/iceoryx2"),
-        pipeline.as_str(),
-        &mut out,
-    );
-    walk(
-        std::path::Path::new("/dev/shm"),
-        pipeline.as_str(),
-        &mut out,
-    );
+    walk(std::path::Path::new("/tmp/iceoryx2"), pipeline.as_str(), &mut out);
+    walk(std::path::Path::new("/dev/shm"), pipeline.as_str(), &mut out);
     out
 }

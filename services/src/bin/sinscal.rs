@@ -197,10 +197,9 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Transport::Iceoryx2 => {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { resolved, .. } => (
-                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed },
-                    resolved.samples,
-                ),
+                Data::Replayed { resolved, .. } => {
+                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed }, resolved.samples)
+                }
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
@@ -266,12 +265,7 @@ fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
 fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
     let Some(path) = path else { return Ok(()) };
     let existed = path.exists();
-    std::fs::OpenOptions::new()
-        .write(true)
-        .create(true)
-        .truncate(false)
-        .open(path)
-        .with_context(|| format!("{option} {}: cannot write there", path.display()))?;
+    std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).with_context(|| format!("{option} {}: cannot write there", path.display()))?;
     if !existed {
         std::fs::remove_file(path).with_context(|| format!("{option} {}: cannot remove the test file", path.display()))?;
     }
@@ -305,12 +299,7 @@ fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Tra
             calibration.end_pass(estimate)?;
         }
     }
-    Ok(CalibrationResult {
-        samples,
-        data_seconds,
-        latency_ns,
-        ..CalibrationResult::from_calibration(&calibration).context("no pass ran")?
-    })
+    Ok(CalibrationResult { samples, data_seconds, latency_ns, ..CalibrationResult::from_calibration(&calibration).context("no pass ran")? })
 }
 
 fn write_hlog(path: &Path, latency: &mut sinscal_pipeline::latency::LatencyRecorder) -> Result<()> {
@@ -493,7 +482,8 @@ fn latency(args: LatencyArgs) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds >= 1.0 && args.seconds <= 3600.0) {
         bail!("--seconds {}: must be in [1, 3600]", args.seconds);
     }
-    let overrides = ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
+    let overrides =
+        ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
     let config = overrides.load(&args.config)?;
     let samples = (args.rate_hz * args.seconds).round() as u64;
     if samples > config.simulator()?.sample_count() {
@@ -523,12 +513,10 @@ fn latency(args: LatencyArgs) -> Result<()> {
         }
         Transport::Threads => {
             let mut source = Simulated::new(config.simulator()?, Some(samples));
-            let options = ThreadsOptions {
-                pacing: Pacing::RealTime { rate_hz: args.rate_hz },
-                baseline: true,
-                late_threshold: Some(Duration::from_secs_f64(period_us * 1e-6)),
-            };
-            let (mut outcome, baseline) = sinscal_services::threads::run(&mut source, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
+            let options =
+                ThreadsOptions { pacing: Pacing::RealTime { rate_hz: args.rate_hz }, baseline: true, late_threshold: Some(Duration::from_secs_f64(period_us * 1e-6)) };
+            let (mut outcome, baseline) =
+                sinscal_services::threads::run(&mut source, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
             if let Some(path) = &args.hlog {
                 write_hlog(path, &mut outcome.latency)?;
             }
@@ -549,7 +537,10 @@ fn latency(args: LatencyArgs) -> Result<()> {
         late_threshold_ns: (period_us * 1e3) as u64,
         latency_ns,
     };
-    println!("{} Hz for {} s over {}: {} samples, {} later than one period ({:.0} us) end to end", result.rate_hz, result.seconds, result.transport, result.samples, result.late_samples, period_us);
+    println!(
+        "{} Hz for {} s over {}: {} samples, {} later than one period ({:.0} us) end to end",
+        result.rate_hz, result.seconds, result.transport, result.samples, result.late_samples, period_us
+    );
     print_latency(&result.latency_ns, Some(&baseline_hop));
     if let Some(path) = args.json {
         std::fs::write(&path, serde_json::to_string_pretty(&result)?).with_context(|| format!("cannot write {}", path.display()))?;
@@ -607,7 +598,6 @@ fn print_result(result: &CalibrationResult) {
         result.transport
     );
 }
-
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
