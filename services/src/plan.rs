@@ -12,7 +12,7 @@ use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{SchemePlan, UNOBSERVABLE_RATIO};
 use sinscal::scheme::Scheme;
 
-use crate::process::load_config;
+use crate::process::ConfigOverrides;
 
 /// Arguments of `sinscal plan`.
 #[derive(Args)]
@@ -29,6 +29,9 @@ pub struct PlanArgs {
     /// Write the plan as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// The site's measured gravity, m/s^2 (default: the config's, else normal gravity).
+    #[arg(long)]
+    gravity: Option<f64>,
 }
 
 /// The JSON form of one plan.
@@ -58,8 +61,8 @@ impl PlanJson {
     }
 }
 
-fn plan_for(config_path: &std::path::Path, scheme_path: &std::path::Path) -> Result<SchemePlan> {
-    let mut config = load_config(config_path)?;
+fn plan_for(config_path: &std::path::Path, scheme_path: &std::path::Path, gravity: Option<f64>) -> Result<SchemePlan> {
+    let mut config = ConfigOverrides { gravity, ..ConfigOverrides::default() }.load(config_path)?;
     let scheme = Scheme::from_file(scheme_path)?;
     config.scheme = scheme_path.to_path_buf();
     config.scheme_data = Some(scheme);
@@ -99,9 +102,9 @@ fn table(plans: &[(&std::path::Path, SchemePlan)]) -> String {
 
 /// Run `sinscal plan`.
 pub fn run(args: PlanArgs) -> Result<()> {
-    let mut plans = vec![(args.scheme.as_path(), plan_for(&args.config, &args.scheme)?)];
+    let mut plans = vec![(args.scheme.as_path(), plan_for(&args.config, &args.scheme, args.gravity)?)];
     if let Some(other) = &args.compare {
-        plans.push((other.as_path(), plan_for(&args.config, other)?));
+        plans.push((other.as_path(), plan_for(&args.config, other, args.gravity)?));
     }
     println!("predicted 1-sigma after one pass (ratio = sigma / prior sigma), filter noise of {}\n", args.config.display());
     println!("{}", table(&plans));
