@@ -21,10 +21,9 @@ use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
-use crate::filter::NAV_STATE_COUNT;
 use crate::messages::ImuSample;
 use crate::navigator::{Navigator, NavigatorSettings};
-use crate::plan::observability_ratios;
+use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
 
 /// Why a calibration stopped.
@@ -130,9 +129,7 @@ impl Calibration {
 
     /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
     pub fn observability(&self) -> Option<[f64; 24]> {
-        let prior = self.estimator.tuning.initial_covariance().diagonal().map(f64::sqrt);
-        let prior_state = std::array::from_fn(|i| prior[NAV_STATE_COUNT + i]);
-        Some(observability_ratios(&self.last_pass?.sigma_state, &prior_state))
+        Some(observability_ratios(&self.last_pass?.sigma_state, &prior_parameter_sigma(&self.estimator.tuning)))
     }
 
     /// The estimate after each pass.

@@ -357,7 +357,7 @@ fn builtin_text(path: &Path) -> Option<(&'static str, &'static str)> {
     let text = path.to_string_lossy().replace('\\', "/");
     let relative = text.trim_start_matches("./");
     let candidates = [relative.to_string(), format!("config/{relative}"), format!("config/{relative}.toml")];
-    BUILTIN_FILES.iter().find(|(name, _)| candidates.iter().any(|c| c == name)).map(|&(name, text)| (name, text))
+    BUILTIN_FILES.iter().find(|(name, _)| candidates.iter().any(|c| c == name)).copied()
 }
 
 impl Config {

@@ -24,7 +24,7 @@ use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::estimator::{Estimator, EstimatorError};
-use crate::filter::{StateVector, NAV_STATE_COUNT};
+use crate::filter::{FilterTuning, NAV_STATE_COUNT};
 use crate::navigator::Navigator;
 use crate::simulator::{ImuSimulator, NoiseModel};
 
@@ -69,8 +69,7 @@ impl SchemePlan {
             estimator.process(&navigator.process(&compensator.process(&sample))?)?;
         }
         let pass = estimator.finish();
-        let prior = estimator_settings.tuning.initial_covariance().diagonal().map(f64::sqrt);
-        let prior_state = parameter_block(&prior);
+        let prior_state = prior_parameter_sigma(&estimator_settings.tuning);
         Ok(SchemePlan {
             sigma: state_sigma_to_parameters(&pass.sigma_state),
             prior_sigma: state_sigma_to_parameters(&prior_state),
@@ -85,9 +84,10 @@ impl SchemePlan {
     }
 }
 
-/// The 27 parameter states of a full state vector.
-fn parameter_block(state: &StateVector) -> [f64; ERROR_STATE_COUNT] {
-    std::array::from_fn(|i| state[NAV_STATE_COUNT + i])
+/// The prior 1-sigma of the 27 parameter states every pass starts from, SI.
+pub fn prior_parameter_sigma(tuning: &FilterTuning) -> [f64; ERROR_STATE_COUNT] {
+    let prior = tuning.initial_covariance().diagonal().map(f64::sqrt);
+    std::array::from_fn(|i| prior[NAV_STATE_COUNT + i])
 }
 
 /// 1-sigma of the 27 states as a result-unit parameter set (magnitudes).
@@ -103,7 +103,12 @@ pub fn observability_ratios(posterior_state: &[f64; ERROR_STATE_COUNT], prior_st
     std::array::from_fn(|i| posterior[i] / prior[i])
 }
 
+/// True when an observability ratio says the data did not determine the parameter.
+pub fn is_unobservable(ratio: f64) -> bool {
+    ratio > UNOBSERVABLE_RATIO
+}
+
 /// Names of the parameters whose observability ratio is above [`UNOBSERVABLE_RATIO`].
 pub fn unobservable_names(observability: &[f64; 24]) -> Vec<&'static str> {
-    PARAMETER_NAMES.iter().zip(observability).filter(|(_, ratio)| **ratio > UNOBSERVABLE_RATIO).map(|((name, _), _)| *name).collect()
+    PARAMETER_NAMES.iter().zip(observability).filter(|(_, ratio)| is_unobservable(**ratio)).map(|((name, _), _)| *name).collect()
 }

@@ -12,7 +12,7 @@ use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::filter::ParameterCovariance;
-use crate::plan::{unobservable_names, UNOBSERVABLE_RATIO};
+use crate::plan::{is_unobservable, unobservable_names};
 
 /// Percentiles of one latency series, ns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -56,7 +56,7 @@ pub struct CalibrationResult {
     /// `sigma_posterior / sigma_prior` of each parameter in the last pass.
     #[serde(default)]
     pub observability: BTreeMap<String, f64>,
-    /// The parameters whose observability ratio is above [`UNOBSERVABLE_RATIO`]: the data
+    /// The parameters whose observability ratio is above [`crate::plan::UNOBSERVABLE_RATIO`]: the data
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
@@ -146,8 +146,8 @@ impl CalibrationResult {
     /// `e^T P^-1 e` over the 24 with the full covariance (for simulated runs): the
     /// consistency figure, chi-square with 24 degrees of freedom when the sigma is honest.
     pub fn nees(&self) -> Option<f64> {
-        let truth = self.truth?.to_array();
-        let error: [f64; 24] = std::array::from_fn(|i| self.estimate.to_array()[i] - truth[i]);
+        let (estimate, truth) = (self.estimate.to_array(), self.truth?.to_array());
+        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
         self.covariance.as_ref()?.nees(&error)
     }
 
@@ -188,7 +188,7 @@ impl CalibrationResult {
             };
             let ratio = self.observability.get(*name).copied();
             let estimate = match ratio {
-                Some(r) if r > UNOBSERVABLE_RATIO => "NOT CALIBRATED".to_string(),
+                Some(r) if is_unobservable(r) => "NOT CALIBRATED".to_string(),
                 _ => format!("{:.8}", estimate[index]),
             };
             let ratio = ratio.map_or("-".to_string(), |r| format!("{r:.1e}"));

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use sinscal::errors::ParameterSet;
 use sinscal::errors::PARAMETER_NAMES;
-use sinscal::plan::{SchemePlan, UNOBSERVABLE_RATIO};
+use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
 use sinscal::scheme::Scheme;
 
 use crate::process::ConfigOverrides;
@@ -79,12 +79,13 @@ fn table(plans: &[(&std::path::Path, SchemePlan)]) -> String {
     }
     out.push('\n');
     let prior = plans[0].1.prior_sigma.to_array();
+    let sigmas: Vec<[f64; 24]> = plans.iter().map(|(_, plan)| plan.sigma.to_array()).collect();
     for (index, (name, unit)) in PARAMETER_NAMES.iter().enumerate() {
         out += &format!("{name:<8} {unit:<11} {:>12.4e}", prior[index]);
-        for (_, plan) in plans {
+        for ((_, plan), sigma) in plans.iter().zip(&sigmas) {
             let ratio = plan.observability[index];
-            let flag = if ratio > UNOBSERVABLE_RATIO { "NOT CALIBRATED" } else { "" };
-            out += &format!("  {:>12.4e} {:>8.2e} {flag:<15}", plan.sigma.to_array()[index], ratio);
+            let flag = if is_unobservable(ratio) { "NOT CALIBRATED" } else { "" };
+            out += &format!("  {:>12.4e} {:>8.2e} {flag:<15}", sigma[index], ratio);
         }
         out.push('\n');
     }

@@ -145,7 +145,7 @@ struct CalibrateArgs {
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
 #[allow(clippy::large_enum_variant)]
 enum Data {
-    Simulated { config: Config },
+    Simulated,
     Replayed { reader: RecordingReader, resolved: replay::ResolvedReplay },
 }
 
@@ -156,7 +156,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     check_writable("--json", args.json.as_deref())?;
     check_writable("--hlog", args.hlog.as_deref())?;
     let data = match &args.replay {
-        None => Data::Simulated { config: ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() }.load(&args.config)? },
+        None => Data::Simulated,
         Some(path) => {
             let mut reader = replay::open(path, &args.read)?;
             let request = ReplayRequest {
@@ -178,7 +178,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
     };
     let overrides = match &data {
-        Data::Simulated { .. } => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() },
+        Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
@@ -190,13 +190,13 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     }
     // A simulated run knows its truth; the estimator never sees it.
     let truth = match &data {
-        Data::Simulated { config } => Some(config.errors),
+        Data::Simulated => Some(config.errors),
         Data::Replayed { .. } => None,
     };
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
             let (source, samples_per_pass) = match &data {
-                Data::Simulated { config } => (Source::Simulator, config.simulator()?.sample_count()),
+                Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
                 Data::Replayed { resolved, .. } => {
                     (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed }, resolved.samples)
                 }
@@ -223,7 +223,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Transport::Threads | Transport::InProcess => {
             // Streamed for every pass (the simulator re-created, the file read again).
             let mut source: Box<dyn SampleSource> = match data {
-                Data::Simulated { config } => Box::new(Simulated::new(config.simulator()?, None)),
+                Data::Simulated => Box::new(Simulated::new(config.simulator()?, None)),
                 Data::Replayed { reader, .. } => Box::new(Replayed::new(reader, None)),
             };
             calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref())?
