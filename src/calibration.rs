@@ -21,7 +21,7 @@ use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
-use crate::messages::ImuSample;
+use crate::messages::{ImuSample, NavSample};
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
@@ -146,6 +146,16 @@ impl Calibration {
     /// (a simulator re-created for the pass, or a recording read block by block); the
     /// stream's first error ends the pass, and so does an alignment failure or a divergence.
     pub fn run_pass_streaming<E: From<CalibrationError>>(&self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<PassEstimate, E> {
+        self.run_pass_observed(samples, |_, _| Ok(()))
+    }
+
+    /// [`Self::run_pass_streaming`], handing `observe` the estimator after every navigation
+    /// sample it took (a history, a progress report); an error from `observe` ends the pass.
+    pub fn run_pass_observed<E: From<CalibrationError>>(
+        &self,
+        samples: impl IntoIterator<Item = Result<ImuSample, E>>,
+        mut observe: impl FnMut(&Estimator, &NavSample) -> Result<(), E>,
+    ) -> Result<PassEstimate, E> {
         let compensator = self.compensator();
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
@@ -153,6 +163,7 @@ impl Calibration {
         for sample in samples {
             let nav = navigator.process(&compensator.process(&sample?)).map_err(|error| CalibrationError::Alignment { pass, error })?;
             estimator.process(&nav).map_err(CalibrationError::from)?;
+            observe(&estimator, &nav)?;
         }
         Ok(estimator.finish())
     }

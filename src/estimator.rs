@@ -155,6 +155,8 @@ pub struct Estimator {
     measurements: u64,
     pass: u32,
     nis: NisWindow,
+    /// Innovation `nu = z - H x` of the last velocity update, m/s (ENU).
+    last_innovation: Vector3<f64>,
     /// 1-sigma of every state at the start, for the explosion checks.
     initial_sigma: crate::filter::StateVector,
 }
@@ -174,6 +176,7 @@ impl Estimator {
             measurements: 0,
             pass: 0,
             nis: NisWindow::default(),
+            last_innovation: Vector3::zeros(),
         }
     }
 
@@ -211,6 +214,17 @@ impl Estimator {
         &self.filter
     }
 
+    /// Velocity measurements applied so far in this pass (a history records a row each time it grows).
+    pub fn measurements(&self) -> u64 {
+        self.measurements
+    }
+
+    /// The innovation `nu = z - H x` of the last velocity update, ENU, m/s: what the
+    /// filter's prediction did not explain (the velocity residual).
+    pub fn last_innovation_m_per_s(&self) -> [f64; 3] {
+        self.last_innovation.into()
+    }
+
     /// Process one navigation sample; an error when the filter has diverged.
     pub fn process(&mut self, nav: &NavSample) -> Result<(), EstimatorError> {
         if nav.navigating == 0 {
@@ -234,6 +248,8 @@ impl Estimator {
         if self.samples_in_block >= self.settings.measurement_interval_samples {
             self.filter.propagate(&v_n);
             if self.settings.measure_while_rotating || !self.block_is_rotating {
+                // The velocity-error states are 3..6 (`H = [0 I 0]`).
+                self.last_innovation = v_n - self.filter.x.fixed_rows::<3>(3);
                 let checked = self.filter.update(&v_n).map_err(Divergence::from).and_then(|nis| self.check(nis));
                 checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
                 self.measurements += 1;

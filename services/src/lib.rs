@@ -1,9 +1,13 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod history;
 pub mod plan;
+pub mod plots;
 pub mod process;
+pub mod progress;
 pub mod replay;
+pub mod report;
 pub mod stages;
 pub mod supervise;
 pub mod threads;

@@ -152,14 +152,21 @@ pub fn load_config(path: &std::path::Path) -> Result<Config> {
     static SAID: std::sync::Once = std::sync::Once::new();
     if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
         SAID.call_once(|| {
-            eprintln!(
+            say_line(&format!(
                 "sinscal: {} not found from {}; using the built-in copy of the shipped config",
                 path.display(),
                 std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())
-            )
+            ))
         });
     }
     Ok(config)
+}
+
+/// Writes `line` and its newline to stderr in one write: the lines of several services on
+/// one pipe (the supervisor's) never mix mid-line.
+pub fn say_line(line: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().lock().write_all(format!("{line}\n").as_bytes());
 }
 
 /// Set by the supervisor in the environment of the services it starts.
@@ -345,6 +352,12 @@ pub struct EstimatorArgs {
     /// Keep `<pass> <samples done>` in this file for a supervisor's progress bar.
     #[arg(long, hide = true)]
     pub progress: Option<PathBuf>,
+    /// Write every parameter estimate and its sigma at every velocity update here (CSV).
+    #[arg(long)]
+    pub history: Option<PathBuf>,
+    /// Write only every N-th history row (a history only plots read).
+    #[arg(long, hide = true, default_value_t = 1)]
+    pub history_every: u64,
 }
 
 /// The bare receiver of a latency run's baseline hop (link `baseline`).
@@ -629,7 +642,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
     let ctx = IpcContext::new(&env, service.node_name())?;
     if !supervised() {
-        eprintln!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service));
+        say_line(&format!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service)));
     }
     let wait = if link_args.spin { WaitMode::Spin } else { WaitMode::Event };
     let receiver = |link: Link| link.receiver_options().wait(wait);
@@ -709,7 +722,10 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut());
+            let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
+            let mut observer = crate::history::WithHistory { inner: bar.as_mut(), history };
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
+            let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
             if let (Err(error), Some(path)) = (&outcome, &a.progress) {
@@ -755,7 +771,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
     match run(&command) {
         Ok(summary) => {
             if !supervised() {
-                eprintln!("{name}: done: {summary}");
+                say_line(&format!("{name}: done: {summary}"));
             }
             ExitCode::SUCCESS
         }
@@ -763,7 +779,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
             let cause = transport_error(&error);
             if cause.is_some_and(TransportError::is_termination) {
                 if !supervised() {
-                    eprintln!("{name}: stopped by a termination signal");
+                    say_line(&format!("{name}: stopped by a termination signal"));
                 }
                 // SAFETY: restoring the default action and raising a signal have no memory
                 // preconditions; the process ends here.
@@ -772,7 +788,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
                     libc::raise(libc::SIGTERM);
                 }
             }
-            eprintln!("{name}: error: {error:#}");
+            say_line(&format!("{name}: error: {error:#}"));
             match cause {
                 Some(TransportError::PeerDead { .. } | TransportError::PeerGone { .. } | TransportError::PeerStalled { .. }) => {
                     ExitCode::from(PEER_FAILED_EXIT_CODE as u8)

@@ -24,7 +24,9 @@ use anyhow::{anyhow, bail, Context, Result};
 use sinscal::calibration::Calibration;
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
-use sinscal::messages::ImuSample;
+use sinscal::estimator::Estimator;
+use sinscal::history::HistoryRow;
+use sinscal::messages::{ImuSample, NavSample};
 use sinscal::navigator::{Navigator, NavigatorSettings};
 use sinscal::recording::RecordingReader;
 use sinscal::simulator::ImuSimulator;
@@ -47,6 +49,28 @@ pub trait Progress {
     fn pass_progress(&mut self, pass: u32, done: u64);
     /// `pass` has ended.
     fn pass_done(&mut self, pass: u32);
+    /// True when [`Self::history`] wants the rows (they are computed only then).
+    fn wants_history(&self) -> bool {
+        false
+    }
+    /// The state after one velocity update; an error (a failed write) ends the run, so a
+    /// history never silently loses a row.
+    fn history(&mut self, _row: &HistoryRow) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Hands `progress` the history row of the estimator's update, if `nav` made one (its
+/// measurement count passed `*measured`) and `progress` wants it. Every host calls this after
+/// each navigation sample, so every transport writes the same history.
+pub fn observe_update(progress: &mut dyn Progress, pass: u32, accumulated: &SensorErrors, estimator: &Estimator, nav: &NavSample, measured: &mut u64) -> Result<()> {
+    if estimator.measurements() > *measured {
+        *measured = estimator.measurements();
+        if progress.wants_history() {
+            progress.history(&HistoryRow::from_estimator(pass, accumulated, estimator, nav))?;
+        }
+    }
+    Ok(())
 }
 
 /// No progress reporting.
@@ -417,6 +441,7 @@ where
     let mut last_report = Instant::now();
     let mut estimator = calibration.estimator();
     let mut expected_seq = 0;
+    let mut measured = 0;
     let mut samples = 0;
     let mut data_seconds = 0.0;
     loop {
@@ -426,6 +451,7 @@ where
             MessageKind::StartOfPass => {
                 estimator = calibration.estimator();
                 expected_seq = 0;
+                measured = 0;
             }
             MessageKind::Sample => {
                 let mut stamps = *message.stamps();
@@ -433,6 +459,7 @@ where
                     check_sample_order(rx.link(), expected_seq, nav.seq, pass)?;
                     expected_seq += 1;
                     estimator.process(nav)?;
+                    observe_update(progress, pass, calibration.accumulated(), &estimator, nav, &mut measured)?;
                     data_seconds = nav.time_s;
                     if let Some(slot) = done_slot {
                         stamps.stamp(slot);

@@ -18,14 +18,15 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
+use crate::progress::{PassBars, Printer, Verbosity};
 use crate::replay::ReadArgs;
+use crate::stages::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
 /// of a paced source) counts as hung. Shorter than the transport's 30 s stall timeout, so a
@@ -117,10 +118,13 @@ pub struct PipelineRun {
     pub late_threshold_us: Option<f64>,
     /// Write the HdrHistogram interval log here.
     pub hlog: Option<PathBuf>,
-    /// Show a progress bar (on a terminal).
-    pub show_progress: bool,
+    /// Progress bars (or lines) at this verbosity; `None`: none, and the services' lines go
+    /// straight to stderr.
+    pub progress: Option<Verbosity>,
     /// Samples per pass, for the progress bar.
     pub samples_per_pass: u64,
+    /// The estimator writes its history here (`--history`), every N-th row.
+    pub history: Option<(PathBuf, u64)>,
 }
 
 /// The directory of one running pipeline (`<tmp>/sinscal-runs/<pipeline>`): the lock that
@@ -317,6 +321,9 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             if let Some(us) = run.late_threshold_us {
                 command.args(["--late-threshold-us", &us.to_string()]);
             }
+            if let Some((path, every)) = &run.history {
+                command.arg("--history").arg(path).args(["--history-every", &every.to_string()]);
+            }
         }
         Service::Baseline => {
             command.arg("--result").arg(directory.join(BASELINE_FILE));
@@ -374,16 +381,6 @@ fn read_json<T: serde::de::DeserializeOwned>(path: &Path, who: &str) -> Result<T
     serde_json::from_str(&text).with_context(|| format!("{}: not a {who} result", path.display()))
 }
 
-fn progress_bar(run: &PipelineRun) -> ProgressBar {
-    if !run.show_progress {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(run.samples_per_pass * run.passes as u64);
-    let style = ProgressStyle::with_template("{spinner} pass {msg} [{bar:40}] {pos}/{len} samples, {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());
-    bar.set_style(style);
-    bar
-}
-
 /// Run the pipeline to its result.
 pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     catch_interrupts();
@@ -423,17 +420,38 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     };
     let pipeline_services = [source, Service::Compensator, Service::Navigator, Service::Estimator];
     let extras = [run.baseline.then_some(Service::Baseline), run.record.as_ref().map(|_| Service::Record)];
+    let mut bars = PassBars::new(run.progress.unwrap_or(Verbosity::Quiet), run.passes, run.samples_per_pass);
+    // With bars, the services' stderr comes through one pipe to a thread that prints each
+    // whole line with the bars suspended; each service writes a line in one write (at most
+    // PIPE_BUF bytes are atomic), so lines never mix.
+    let (lines, services_stderr) = match run.progress {
+        Some(verbosity) => {
+            let (reader, writer) = std::io::pipe().context("cannot make the pipe for the services' messages")?;
+            (Some(spawn_line_printer(reader, bars.printer(), verbosity)), Some(writer))
+        }
+        None => (None, None),
+    };
     for service in pipeline_services.into_iter().chain(extras.into_iter().flatten()) {
         let progress = ProgressFile::create(&progress_path(&directory.path, service))?;
         let mut command = service_command(&exe, service, run, &pipeline, &directory.path);
+        if let Some(writer) = &services_stderr {
+            command.stderr(writer.try_clone().context("cannot share the services' message pipe")?);
+        }
         supervisor.spawn(service.process_name(), &mut command)?;
         supervisor.watch_progress(service.process_name(), progress, timeout, HANG_TIMEOUT)?;
     }
+    // The children hold the pipe now: the printer ends when the last of them has exited.
+    drop(services_stderr);
 
-    let bar = progress_bar(run);
-    let outcome = watch(&mut supervisor, &progress_path_bar, &bar, run.samples_per_pass);
-    bar.finish_and_clear();
+    let outcome = watch(&mut supervisor, &progress_path_bar, &mut bars);
+    if outcome.is_ok() {
+        bars.finish();
+    }
     let (_, removed) = supervisor.stop_and_clean(&env).map_err(|e| anyhow!("pipeline {pipeline}: cleaning up: {e}"))?;
+    if let Some(lines) = lines {
+        // Every child has exited, so the pipe is closed and the printer has printed all.
+        let _ = lines.join();
+    }
     if let Err(error) = outcome {
         let cleaned = describe_removal(&removed).map(|what| format!(" (removed {what})")).unwrap_or_default();
         return Err(error.context(format!("pipeline {pipeline} failed; every service stopped{cleaned}")));
@@ -447,7 +465,21 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
 }
 
 /// Watch the children until all ended cleanly, one failed, or an interrupt arrived.
-fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, samples_per_pass: u64) -> Result<()> {
+/// Prints every line the services write (all of them when verbose; otherwise only what
+/// is not a routine "waiting for" or "done" line) through `printer`, until the pipe closes.
+fn spawn_line_printer(reader: std::io::PipeReader, printer: Printer, verbosity: Verbosity) -> std::thread::JoinHandle<()> {
+    std::thread::spawn(move || {
+        for line in std::io::BufRead::lines(std::io::BufReader::new(reader)) {
+            let Ok(line) = line else { break };
+            let routine = line.contains(": pipeline ") && line.contains("waiting for") || line.contains(": done: ");
+            if verbosity == Verbosity::Verbose || (!routine && verbosity > Verbosity::Quiet) || line.contains("error") {
+                printer.line(&line);
+            }
+        }
+    })
+}
+
+fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> Result<()> {
     let estimator = Service::Estimator.process_name();
     let started = Instant::now();
     let mut last = String::new();
@@ -456,8 +488,10 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, sample
         if now != last {
             let mut words = now.split_whitespace().map(|w| w.parse::<u64>().ok());
             if let (Some(Some(pass)), Some(Some(done))) = (words.next(), words.next()) {
-                bar.set_message(format!("{}", pass + 1));
-                bar.set_position(pass * samples_per_pass + done.min(samples_per_pass));
+                // `<pass> 0` after a pass ended: the next one starts (the bars end the last).
+                if pass < u64::from(bars.passes()) {
+                    bars.pass_progress(pass as u32, done);
+                }
             }
             last = now;
         }

@@ -1,7 +1,6 @@
 //! `sinscal`: the command-line tool.
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -19,7 +18,10 @@ use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingRe
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
-use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
+use sinscal_services::history::{HistoryWriter, WithHistory};
+use sinscal_services::progress::{PassBars, Verbosity};
+use sinscal_services::report::Provenance;
+use sinscal_services::stages::{baseline_hop, observe_update, Pacing, Progress, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
 
@@ -140,6 +142,47 @@ struct CalibrateArgs {
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
     #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
+    /// Write every parameter estimate and its 1-sigma at every velocity update, every pass, here (CSV).
+    #[arg(long)]
+    history: Option<PathBuf>,
+    /// Write the plots (SVG and PNG) into this directory.
+    #[arg(long)]
+    plots: Option<PathBuf>,
+    /// Write a self-contained HTML report (provenance, warnings, table, plots) here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    verbosity: VerbosityArgs,
+}
+
+/// How much a long job says on stderr.
+#[derive(Args, Clone, Copy)]
+struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    quiet: bool,
+    /// More: every service's messages, and the files written.
+    #[arg(short, long)]
+    verbose: bool,
+}
+
+impl VerbosityArgs {
+    fn level(self) -> Verbosity {
+        Verbosity::from_flags(self.quiet, self.verbose)
+    }
+}
+
+/// History rows per pass kept in the temporary history of a run that only plots or
+/// reports (no `--history`): more than a plot shows, a few MB at most.
+const PLOT_HISTORY_ROWS_PER_PASS: u64 = 20_000;
+
+/// A file removed when dropped (the temporary history of a plots-only run).
+struct TemporaryFile(PathBuf);
+
+impl Drop for TemporaryFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -153,8 +196,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     check_calibrate_options(&args)?;
     let speed = args.speed.unwrap_or(1.0);
+    let verbosity = args.verbosity.level();
     check_writable("--json", args.json.as_deref())?;
     check_writable("--hlog", args.hlog.as_deref())?;
+    check_writable("--history", args.history.as_deref())?;
+    check_writable("--report", args.report.as_deref())?;
     let data = match &args.replay {
         None => Data::Simulated,
         Some(path) => {
@@ -171,8 +217,10 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 gravity: args.site.gravity,
             };
             let resolved = replay::resolve(path, &mut reader, &request)?;
-            for line in &resolved.report {
-                eprintln!("{line}");
+            if verbosity > Verbosity::Quiet {
+                for line in &resolved.report {
+                    eprintln!("{line}");
+                }
             }
             Data::Replayed { reader, resolved }
         }
@@ -193,13 +241,31 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => Some(config.errors),
         Data::Replayed { .. } => None,
     };
+    let replay_report = match &data {
+        Data::Simulated => Vec::new(),
+        Data::Replayed { resolved, .. } => resolved.report.clone(),
+    };
+    let samples_per_pass = match &data {
+        Data::Simulated => config.simulator()?.sample_count(),
+        Data::Replayed { resolved, .. } => resolved.samples,
+    };
+    // The plots and the report read the history back; without --history it goes to a
+    // temporary file, every N-th row only.
+    let (history, _temporary) = match (&args.history, args.plots.is_some() || args.report.is_some()) {
+        (Some(path), _) => (Some((path.clone(), 1)), None),
+        (None, true) => {
+            let path = std::env::temp_dir().join(format!("sinscal-history-{}.csv", std::process::id()));
+            let rows = samples_per_pass / u64::from(config.filter.measurement_interval_samples.max(1));
+            (Some((path.clone(), (rows / PLOT_HISTORY_ROWS_PER_PASS).max(1))), Some(TemporaryFile(path)))
+        }
+        (None, false) => (None, None),
+    };
+    let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass);
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
-            let (source, samples_per_pass) = match &data {
-                Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { resolved, .. } => {
-                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed }, resolved.samples)
-                }
+            let source = match &data {
+                Data::Simulated => Source::Simulator,
+                Data::Replayed { resolved, .. } => Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed },
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
@@ -215,8 +281,9 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 baseline: false,
                 late_threshold_us,
                 hlog: args.hlog.clone(),
-                show_progress: std::io::stderr().is_terminal(),
+                progress: Some(verbosity),
                 samples_per_pass,
+                history: history.clone(),
             })?;
             outcome.result
         }
@@ -226,7 +293,12 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 Data::Simulated => Box::new(Simulated::new(config.simulator()?, None)),
                 Data::Replayed { reader, .. } => Box::new(Replayed::new(reader, None)),
             };
-            calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref())?
+            let writer = history.as_ref().map(|(path, every)| HistoryWriter::create(path, *every)).transpose()?;
+            let mut observer = WithHistory { inner: &mut bars, history: writer };
+            let result = calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref(), &mut observer)?;
+            observer.finish()?;
+            bars.finish();
+            result
         }
     };
     result.truth = truth;
@@ -235,11 +307,109 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     // This process knows where the gravity came from (a service only sees `--gravity`).
     result.gravity = Some(config.gravity());
     print_result(&result);
-    if let Some(path) = args.json {
+    if let Some(path) = &args.json {
         let text = result.to_json()?;
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
+        bars.say(&format!("sinscal: wrote the history to {}", path.display()));
+    }
+    if let Some((history_path, _)) = &history {
+        if args.plots.is_some() || args.report.is_some() {
+            let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
+            let svgs = match &args.plots {
+                Some(dir) => {
+                    let (svgs, written) = sinscal_services::plots::write_all(dir, &figures)?;
+                    bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
+                    svgs
+                }
+                None => figures.iter().map(|f| Ok((f.title.clone(), sinscal_services::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+            };
+            if let Some(path) = &args.report {
+                let provenance = provenance(&args, &config, &result, &replay_report)?;
+                sinscal_services::report::write(path, &result, &provenance, &svgs)?;
+                bars.say(&format!("sinscal: wrote the report to {}", path.display()));
+            }
+        }
     }
     Ok(())
+}
+
+/// Every figure of a calibration: the motion and the IMU outputs (one more pass over the
+/// data: the simulator again, or the recording read again), the parameters' histories and
+/// the velocities, all from bounded memory.
+fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Option<&sinscal::errors::ParameterSet>) -> Result<Vec<sinscal::figures::Figure>> {
+    use sinscal::figures;
+    let summary = sinscal_services::history::summarize(history)?;
+    let imu = match &args.replay {
+        None => figures::imu_envelope(config.simulator()?, sinscal::history::SUMMARY_BUCKETS),
+        Some(path) => {
+            let reader = replay::open(path, &args.read)?;
+            let mut failed = None;
+            let samples = reader.map_while(|sample| sample.map_err(|e| failed = Some(e)).ok());
+            let envelope = figures::imu_envelope(samples, sinscal::history::SUMMARY_BUCKETS);
+            if let Some(error) = failed {
+                return Err(anyhow::Error::from(error).context(format!("reading {} again for the IMU plots", path.display())));
+            }
+            envelope
+        }
+    };
+    let mut all = figures::motion_figures(&summary);
+    all.extend(figures::imu_figures(&imu));
+    all.extend(figures::parameter_figures(&summary, truth));
+    all.push(figures::velocity_error_figure(&summary));
+    all.push(figures::velocity_residual_figure(&summary));
+    Ok(all)
+}
+
+/// What the run was made from, for the report (the result JSON's `provenance`, when it
+/// carries one, holds the same fields).
+fn provenance(args: &CalibrateArgs, config: &Config, result: &CalibrationResult, replay_report: &[String]) -> Result<Provenance> {
+    let mut p = Provenance::default();
+    p.add("sinscal version", env!("CARGO_PKG_VERSION"));
+    p.add("command", std::env::args().collect::<Vec<_>>().join(" "));
+    match &args.replay {
+        Some(path) => {
+            p.add("input", format!("recording {}", path.display()));
+            p.add("input SHA-256", sinscal_services::report::sha256_of(path)?);
+            for line in replay_report {
+                p.add("recording", line.clone());
+            }
+        }
+        None => {
+            p.add("input", format!("simulated: config {} (scheme {}, seed {})", args.config.display(), config.scheme.display(), config.seed));
+            match args.config.exists() {
+                true => p.add("config SHA-256", sinscal_services::report::sha256_of(&args.config)?),
+                false => p.add("config SHA-256", "built-in copy of the shipped config"),
+            }
+        }
+    }
+    p.add("site", format!("latitude {} deg, height {} m", config.site.latitude_deg, config.site.height_m));
+    if let Some(gravity) = &result.gravity {
+        p.add("gravity", gravity.describe());
+    }
+    let navigator = config.navigator_settings()?;
+    p.add("alignment", format!("{:?}, window {:.2} s", navigator.alignment, navigator.align_seconds));
+    let tuning = config.estimator_settings().tuning;
+    let noise_source = match (&args.replay, config.filter.arw_deg_per_sqrt_h) {
+        (Some(_), _) => "see the recording rows (given or estimated from the still stretch)",
+        (None, Some(_)) => "the config's [filter]",
+        (None, None) if config.noise.arw_deg_per_sqrt_h > 0.0 => "the config's [noise] (the simulated IMU's)",
+        (None, None) => "the floor for noise-free data (SPEC: keeps the covariance conditioned)",
+    };
+    p.add(
+        "filter noise",
+        format!(
+            "ARW {:.3e} deg/sqrt(h), VRW {:.3e} ug/sqrt(Hz), measurement {:.1e} m/s; from {noise_source}",
+            tuning.arw_rad_per_sqrt_s / sinscal::units::DEG_PER_SQRT_H,
+            tuning.vrw_m_per_s_per_sqrt_s / sinscal::units::MICRO_G_PER_SQRT_HZ,
+            tuning.measurement_sigma_m_per_s
+        ),
+    );
+    p.add("model", "the paper's: 33-state Kalman filter (attitude, velocity, 27 sensor-error states), 24 parameters Bg Kg Mg Ba Ka Ma Da");
+    p.add("passes", format!("{} of {} samples ({:.0} s of data each)", result.passes.len(), result.samples, result.data_seconds));
+    p.add("transport", format!("{} ({:.2} s wall)", result.transport, result.wall_seconds));
+    Ok(p)
 }
 
 /// Options that apply to one transport only are refused with another, not ignored.
@@ -273,12 +443,12 @@ fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
 }
 
 /// Calibrate the samples of `source` in this process, in one loop or one thread per stage.
-fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Transport, hlog: Option<&Path>) -> Result<CalibrationResult> {
+fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Transport, hlog: Option<&Path>, progress: &mut dyn Progress) -> Result<CalibrationResult> {
     let mut calibration = Calibration::from_config(config)?;
     let mut latency_ns = BTreeMap::new();
     let (mut samples, mut data_seconds) = (0, 0.0);
     if transport == Transport::Threads {
-        let (mut outcome, _) = sinscal_services::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
+        let (mut outcome, _) = sinscal_services::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), progress)?;
         latency_ns = sinscal_services::latency_summaries(&outcome.latency);
         if let Some(path) = hlog {
             write_hlog(path, &mut outcome.latency)?;
@@ -295,12 +465,25 @@ fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Tra
                     data_seconds += sample.dt_s;
                 }
             });
-            let estimate = calibration.run_pass_streaming(stream).with_context(|| format!("calibration pass {} failed", pass + 1))?;
+            let (accumulated, mut measured, mut taken) = (*calibration.accumulated(), 0, 0u64);
+            let estimate = calibration
+                .run_pass_observed(stream, |estimator, nav| {
+                    taken += 1;
+                    if taken % IN_PROCESS_PROGRESS_EVERY == 0 {
+                        progress.pass_progress(pass, taken);
+                    }
+                    observe_update(progress, pass, &accumulated, estimator, nav, &mut measured)
+                })
+                .with_context(|| format!("calibration pass {} failed", pass + 1))?;
             calibration.end_pass(estimate)?;
+            progress.pass_done(pass);
         }
     }
     Ok(CalibrationResult { samples, data_seconds, latency_ns, ..CalibrationResult::from_calibration(&calibration).context("no pass ran")? })
 }
+
+/// Samples between progress reports of the in-process loop.
+const IN_PROCESS_PROGRESS_EVERY: u64 = 4096;
 
 fn write_hlog(path: &Path, latency: &mut sinscal_pipeline::latency::LatencyRecorder) -> Result<()> {
     let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -505,8 +688,9 @@ fn latency(args: LatencyArgs) -> Result<()> {
                 baseline: true,
                 late_threshold_us: Some(period_us),
                 hlog: args.hlog.clone(),
-                show_progress: false,
+                progress: None,
                 samples_per_pass: samples,
+                history: None,
             })?;
             let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
             (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)

@@ -1,0 +1,227 @@
+//! Draws the figures of [`sinscal::figures`] with plotters: an SVG (for the report and
+//! for print) and a PNG (to look at) of each. The font is embedded (DejaVu Sans, see
+//! `assets/DejaVuSans.LICENSE`), so a plot looks the same on every machine.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, Context, Result};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use sinscal::figures::{Figure, Panel, PRESET_COLOR};
+
+static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+const FONT_FAMILY: &str = "sans-serif";
+
+/// Width of every figure, px.
+const WIDTH_PX: u32 = 1200;
+/// Height of one panel, px.
+const PANEL_HEIGHT_PX: u32 = 230;
+/// Title and legend rows above the panels, px.
+const HEADER_PX: u32 = 80;
+/// The x axis label under the last panel, px.
+const FOOTER_PX: u32 = 30;
+
+const TITLE_PT: u32 = 28;
+const LABEL_PT: u32 = 20;
+const TICK_PT: u32 = 17;
+
+/// Pass and axis colours (colour-blind safe: Okabe-Ito), then black for a preset.
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(120, 120, 120),
+    RGBColor(240, 228, 66),
+];
+
+fn color(index: usize) -> RGBColor {
+    match index {
+        PRESET_COLOR => BLACK,
+        i => PALETTE[i % PALETTE.len()],
+    }
+}
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        // The embedded file is a valid TrueType font; a failure would only lose the text.
+        let _ = plotters::style::register_font(FONT_FAMILY, FontStyle::Normal, FONT);
+    });
+}
+
+/// Size of a figure, px.
+fn size(figure: &Figure) -> (u32, u32) {
+    (WIDTH_PX, HEADER_PX + FOOTER_PX + PANEL_HEIGHT_PX * figure.panels.len().max(1) as u32)
+}
+
+/// The figure as an SVG document.
+pub fn svg(figure: &Figure) -> Result<String> {
+    register_font();
+    let mut text = String::new();
+    {
+        let root = SVGBackend::with_string(&mut text, size(figure)).into_drawing_area();
+        draw(&root, figure).with_context(|| format!("cannot draw {}", figure.name))?;
+        root.present().map_err(|e| anyhow!("{e}"))?;
+    }
+    Ok(text)
+}
+
+/// Writes `DIR/<name>.svg` and `DIR/<name>.png` of every figure; returns the SVG texts
+/// (for the report) with the files written.
+pub fn write_all(dir: &Path, figures: &[Figure]) -> Result<(Vec<(String, String)>, Vec<PathBuf>)> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--plots {}: cannot create the directory", dir.display()))?;
+    register_font();
+    let mut svgs = Vec::new();
+    let mut written = Vec::new();
+    for figure in figures {
+        let text = svg(figure)?;
+        let svg_path = dir.join(format!("{}.svg", figure.name));
+        std::fs::write(&svg_path, &text).with_context(|| format!("cannot write {}", svg_path.display()))?;
+        let png_path = dir.join(format!("{}.png", figure.name));
+        {
+            let root = BitMapBackend::new(&png_path, size(figure)).into_drawing_area();
+            draw(&root, figure).with_context(|| format!("cannot draw {}", png_path.display()))?;
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))?;
+        }
+        svgs.push((figure.title.clone(), text));
+        written.extend([svg_path, png_path]);
+    }
+    Ok((svgs, written))
+}
+
+/// Tick labels that fit the range: fixed decimals for ordinary magnitudes, exponents
+/// for tiny or huge ones.
+fn tick_format(low: f64, high: f64) -> impl Fn(&f64) -> String {
+    let span = (high - low).abs();
+    let magnitude = low.abs().max(high.abs());
+    move |v: &f64| {
+        if magnitude >= 1e5 || (span < 1e-3 && magnitude < 1e-2) || span == 0.0 {
+            format!("{v:.3e}")
+        } else {
+            let decimals = (2.0 - span.log10().floor()).clamp(0.0, 8.0) as usize;
+            format!("{v:.decimals$}")
+        }
+    }
+}
+
+/// The x range of every panel, and each panel's y range.
+fn ranges(figure: &Figure) -> ((f64, f64), Vec<(f64, f64)>) {
+    let mut x = (f64::INFINITY, f64::NEG_INFINITY);
+    let y = figure
+        .panels
+        .iter()
+        .map(|panel| {
+            let mut y = (f64::INFINITY, f64::NEG_INFINITY);
+            let points = panel.lines.iter().flat_map(|l| l.points.iter()).chain(panel.bands.iter().flat_map(|b| b.lower.iter().chain(b.upper.iter())));
+            for &(px, py) in points {
+                if px.is_finite() {
+                    x = (x.0.min(px), x.1.max(px));
+                }
+                if py.is_finite() {
+                    y = (y.0.min(py), y.1.max(py));
+                }
+            }
+            let y = panel.y_range.unwrap_or(y);
+            if !(y.0.is_finite() && y.1.is_finite()) {
+                return (-1.0, 1.0);
+            }
+            let pad = ((y.1 - y.0) * 0.05).max(1e-9 * y.0.abs().max(y.1.abs())).max(1e-300);
+            match panel.y_range {
+                Some(_) => y,
+                None => (y.0 - pad, y.1 + pad),
+            }
+        })
+        .collect();
+    if !(x.0.is_finite() && x.1.is_finite() && x.1 > x.0) {
+        x = (0.0, 1.0);
+    }
+    (x, y)
+}
+
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, figure: &Figure) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let fail = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e}");
+    root.fill(&WHITE).map_err(fail)?;
+    let (width, height) = root.dim_in_pixel();
+    let (header, rest) = root.split_vertically(HEADER_PX);
+    let (body, footer) = rest.split_vertically(height - HEADER_PX - FOOTER_PX);
+    header.draw(&Text::new(figure.title.clone(), (20, 8), (FONT_FAMILY, TITLE_PT).into_font())).map_err(fail)?;
+    draw_legend(&header, figure.panels.first()).map_err(fail)?;
+    let x_label_style = TextStyle::from((FONT_FAMILY, LABEL_PT).into_font()).pos(plotters::style::text_anchor::Pos::new(
+        plotters::style::text_anchor::HPos::Center,
+        plotters::style::text_anchor::VPos::Top,
+    ));
+    footer.draw(&Text::new(figure.x_label.clone(), (width as i32 / 2, 2), x_label_style)).map_err(fail)?;
+    let ((x0, x1), y_ranges) = ranges(figure);
+    let areas = body.split_evenly((figure.panels.len().max(1), 1));
+    for ((area, panel), &(y0, y1)) in areas.iter().zip(&figure.panels).zip(&y_ranges) {
+        let mut chart = ChartBuilder::on(area).margin_left(10).margin_right(30).margin_top(8).margin_bottom(4).x_label_area_size(28).y_label_area_size(120).build_cartesian_2d(x0..x1, y0..y1).map_err(fail)?;
+        let y_format = tick_format(y0, y1);
+        let x_format = tick_format(x0, x1);
+        chart
+            .configure_mesh()
+            .y_desc(panel.y_label.clone())
+            .label_style((FONT_FAMILY, TICK_PT))
+            .axis_desc_style((FONT_FAMILY, LABEL_PT))
+            .y_label_formatter(&y_format)
+            .x_label_formatter(&x_format)
+            .x_labels(10)
+            .y_labels(5)
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(210, 210, 210))
+            .draw()
+            .map_err(fail)?;
+        let clamp = |points: &[(f64, f64)]| -> Vec<(f64, f64)> { points.iter().map(|&(x, y)| (x.clamp(x0, x1), y.clamp(y0, y1))).filter(|(x, y)| x.is_finite() && y.is_finite()).collect() };
+        for band in &panel.bands {
+            let mut outline = clamp(&band.upper);
+            outline.extend(clamp(&band.lower).into_iter().rev());
+            chart.draw_series(std::iter::once(Polygon::new(outline, color(band.color).mix(0.18).filled()))).map_err(fail)?;
+        }
+        for line in &panel.lines {
+            let style = color(line.color).stroke_width(2);
+            let points = clamp(&line.points);
+            if line.dashed {
+                chart.draw_series(DashedLineSeries::new(points, 10, 6, style)).map_err(fail)?;
+            } else {
+                chart.draw_series(LineSeries::new(points, style)).map_err(fail)?;
+            }
+        }
+        for (x, label) in &figure.markers {
+            chart.draw_series(LineSeries::new([(*x, y0), (*x, y1)], BLACK.mix(0.5).stroke_width(1))).map_err(fail)?;
+            let at = chart.backend_coord(&(*x, y1));
+            area.draw(&Text::new(label.clone(), (at.0 + 4 - area.get_base_pixel().0, at.1 + 2 - area.get_base_pixel().1), (FONT_FAMILY, TICK_PT).into_font())).map_err(fail)?;
+        }
+    }
+    Ok(())
+}
+
+/// One legend row under the title: the first panel's bands and lines (every panel of a
+/// figure has the same series).
+fn draw_legend<DB: DrawingBackend>(header: &DrawingArea<DB, Shift>, panel: Option<&Panel>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let Some(panel) = panel else { return Ok(()) };
+    let mut x = 20;
+    let y = 50;
+    let font = (FONT_FAMILY, TICK_PT).into_font();
+    for line in &panel.lines {
+        let style = color(line.color).stroke_width(2);
+        // A band of the line's colour is drawn behind its legend entry.
+        if panel.bands.iter().any(|b| b.color == line.color) {
+            header.draw(&Rectangle::new([(x, y - 7), (x + 30, y + 7)], color(line.color).mix(0.18).filled()))?;
+        }
+        if line.dashed {
+            header.draw(&PathElement::new([(x, y), (x + 10, y)], style))?;
+            header.draw(&PathElement::new([(x + 18, y), (x + 30, y)], style))?;
+        } else {
+            header.draw(&PathElement::new([(x, y), (x + 30, y)], style))?;
+        }
+        x += 36;
+        header.draw(&Text::new(line.label.clone(), (x, y - 8), font.clone()))?;
+        x += header.estimate_text_size(&line.label, &TextStyle::from(font.clone()))?.0 as i32 + 24;
+    }
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! Progress of a long job on stderr: one indicatif bar per pass, labelled by pass, with the
+//! rate and the time remaining, on a terminal; plain lines every [`LINE_EVERY_PERCENT`] %
+//! when stderr is not one; nothing with `-q`. Lines from elsewhere (the services' stderr)
+//! go through [`Printer`], which suspends the bars while it writes whole lines.
+
+use std::io::{IsTerminal, Write};
+use std::time::Instant;
+
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+use crate::stages::Progress;
+
+/// How much a command says on stderr.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Verbosity {
+    /// Errors and the result only.
+    Quiet,
+    Normal,
+    /// Also a line per pass and what each service says.
+    Verbose,
+}
+
+impl Verbosity {
+    /// From the `-q` and `-v` flags.
+    pub fn from_flags(quiet: bool, verbose: bool) -> Self {
+        match (quiet, verbose) {
+            (true, _) => Verbosity::Quiet,
+            (false, true) => Verbosity::Verbose,
+            _ => Verbosity::Normal,
+        }
+    }
+}
+
+/// Plain progress lines (stderr not a terminal) come every this many percent of a pass.
+pub const LINE_EVERY_PERCENT: u64 = 10;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    Bars,
+    Lines,
+    Off,
+}
+
+/// Writes whole lines to stderr without tearing the bars (cheap to clone, `Send`).
+#[derive(Clone)]
+pub struct Printer {
+    multi: Option<MultiProgress>,
+}
+
+impl Printer {
+    /// Writes `line` and its newline in one write (so lines of several writers never mix),
+    /// the bars hidden meanwhile.
+    pub fn line(&self, line: &str) {
+        let write = || {
+            let _ = std::io::stderr().lock().write_all(format!("{line}\n").as_bytes());
+        };
+        match &self.multi {
+            Some(multi) => multi.suspend(write),
+            None => write(),
+        }
+    }
+}
+
+/// The bars (or lines) of a job of `passes` passes of `samples_per_pass` samples each.
+pub struct PassBars {
+    mode: Mode,
+    verbosity: Verbosity,
+    multi: MultiProgress,
+    passes: u32,
+    samples_per_pass: u64,
+    /// The pass shown now, its bar, when it started and the next percentage to print a line at.
+    current: Option<(u32, ProgressBar, Instant, u64)>,
+}
+
+impl PassBars {
+    /// Bars on a terminal, lines otherwise, nothing when quiet.
+    pub fn new(verbosity: Verbosity, passes: u32, samples_per_pass: u64) -> Self {
+        let mode = match verbosity {
+            Verbosity::Quiet => Mode::Off,
+            _ if std::io::stderr().is_terminal() => Mode::Bars,
+            _ => Mode::Lines,
+        };
+        PassBars { mode, verbosity, multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()), passes, samples_per_pass: samples_per_pass.max(1), current: None }
+    }
+
+    /// The printer for other lines.
+    pub fn printer(&self) -> Printer {
+        Printer { multi: (self.mode == Mode::Bars).then(|| self.multi.clone()) }
+    }
+
+    /// Passes of the job.
+    pub fn passes(&self) -> u32 {
+        self.passes
+    }
+
+    /// The verbosity this was made with.
+    pub fn verbosity(&self) -> Verbosity {
+        self.verbosity
+    }
+
+    /// Prints `line` unless quiet.
+    pub fn say(&self, line: &str) {
+        if self.verbosity > Verbosity::Quiet {
+            self.printer().line(line);
+        }
+    }
+
+    fn label(&self, pass: u32) -> String {
+        format!("pass {}/{}", pass + 1, self.passes)
+    }
+
+    /// Makes `pass` the current one, ending the one before.
+    fn start(&mut self, pass: u32) {
+        if self.current.as_ref().is_some_and(|(p, ..)| *p == pass) {
+            return;
+        }
+        if let Some((previous, ..)) = self.current {
+            self.pass_done(previous);
+        }
+        let bar = match self.mode {
+            Mode::Bars => {
+                let style = ProgressStyle::with_template("{prefix:>9} [{bar:36}] {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, {elapsed} elapsed, {eta} left")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> ");
+                let bar = self.multi.add(ProgressBar::new(self.samples_per_pass).with_style(style));
+                bar.set_prefix(self.label(pass));
+                bar
+            }
+            _ => ProgressBar::hidden(),
+        };
+        self.current = Some((pass, bar, Instant::now(), LINE_EVERY_PERCENT));
+    }
+
+    /// Ends the current pass if any (at the end of a run).
+    pub fn finish(&mut self) {
+        if let Some((pass, ..)) = self.current {
+            self.pass_done(pass);
+        }
+    }
+}
+
+/// `samples` per second, for the lines.
+fn rate(samples: u64, started: Instant) -> f64 {
+    samples as f64 / started.elapsed().as_secs_f64().max(1e-9)
+}
+
+impl Progress for PassBars {
+    fn pass_progress(&mut self, pass: u32, done: u64) {
+        self.start(pass);
+        let label = self.label(pass);
+        let (mode, total) = (self.mode, self.samples_per_pass);
+        let Some((_, bar, started, next_percent)) = &mut self.current else { return };
+        bar.set_position(done.min(total));
+        let percent = done.min(total) * 100 / total;
+        if mode == Mode::Lines && percent >= *next_percent && percent < 100 {
+            let per_s = rate(done, *started);
+            let left_s = (total - done.min(total)) as f64 / per_s.max(1e-9);
+            Printer { multi: None }.line(&format!("sinscal: {label}: {percent:>3} % ({done} of {total} samples, {per_s:.0} samples/s, about {left_s:.0} s left)"));
+            *next_percent = (percent / LINE_EVERY_PERCENT + 1) * LINE_EVERY_PERCENT;
+        }
+    }
+
+    fn pass_done(&mut self, pass: u32) {
+        if self.current.as_ref().is_none_or(|(p, ..)| *p != pass) {
+            self.start(pass);
+        }
+        let label = self.label(pass);
+        let Some((_, bar, started, _)) = self.current.take() else { return };
+        let elapsed_s = started.elapsed().as_secs_f64();
+        match self.mode {
+            Mode::Bars => {
+                bar.set_position(self.samples_per_pass);
+                bar.finish();
+            }
+            Mode::Lines => Printer { multi: None }.line(&format!("sinscal: {label}: done in {elapsed_s:.1} s ({:.0} samples/s)", rate(self.samples_per_pass, started))),
+            Mode::Off => {}
+        }
+    }
+}

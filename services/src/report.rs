@@ -1,0 +1,161 @@
+//! `calibrate --report FILE.html`: one self-contained file (inline CSS and SVG, no script,
+//! no network, no external reference): provenance, warnings, the result table with sigma,
+//! and the plots.
+
+use std::fmt::Write;
+use std::io::Read;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use sha2::{Digest, Sha256};
+use sinscal::errors::PARAMETER_NAMES;
+use sinscal::plan::{is_unobservable, UNOBSERVABLE_RATIO};
+use sinscal::report::{relative_error_percent, CalibrationResult};
+
+/// What a run was made from, as (field, value) rows in the order shown.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Provenance {
+    pub rows: Vec<(String, String)>,
+}
+
+impl Provenance {
+    /// Adds a row.
+    pub fn add(&mut self, field: &str, value: impl Into<String>) {
+        self.rows.push((field.to_string(), value.into()));
+    }
+}
+
+/// The SHA-256 of a file, hex, read in blocks (a recording of any size).
+pub fn sha256_of(path: &Path) -> Result<String> {
+    let mut file = std::fs::File::open(path).with_context(|| format!("cannot open {} for its SHA-256", path.display()))?;
+    let mut hasher = Sha256::new();
+    let mut buffer = vec![0u8; 1 << 16];
+    loop {
+        let n = file.read(&mut buffer).with_context(|| format!("cannot read {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hasher.finalize().iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// `text` with the five HTML special characters escaped.
+pub fn escape(text: &str) -> String {
+    text.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;").replace('\'', "&#39;")
+}
+
+/// A parameter whose last pass moved it by more than this many of its 1-sigma has not
+/// converged: one more pass would move it again.
+pub const NOT_CONVERGED_SIGMAS: f64 = 1.0;
+
+/// The warnings of a result: parameters the data did not determine, and parameters the
+/// last pass still moved by more than [`NOT_CONVERGED_SIGMAS`] sigma.
+pub fn warnings(result: &CalibrationResult) -> Vec<String> {
+    let mut out = Vec::new();
+    if !result.unobservable.is_empty() {
+        out.push(format!(
+            "NOT CALIBRATED (sigma above {UNOBSERVABLE_RATIO} of its prior: the data do not determine it; the estimate is mostly the prior): {}",
+            result.unobservable.join(", ")
+        ));
+    }
+    if let [.., before, last] = result.passes.as_slice() {
+        let sigma = result.sigma.to_array();
+        let moved: Vec<String> = PARAMETER_NAMES
+            .iter()
+            .zip(before.to_array().iter().zip(last.to_array()))
+            .zip(sigma)
+            .filter(|(((name, _), (b, l)), s)| !result.unobservable.iter().any(|u| u == name) && (l - *b).abs() > NOT_CONVERGED_SIGMAS * s)
+            .map(|(((name, _), (b, l)), s)| format!("{name} ({:.1} sigma)", (l - b).abs() / s))
+            .collect();
+        if !moved.is_empty() {
+            out.push(format!("NOT CONVERGED: the last pass still moved these by more than {NOT_CONVERGED_SIGMAS} sigma (run more passes): {}", moved.join(", ")));
+        }
+    } else if result.passes.len() == 1 {
+        out.push("One pass only: convergence cannot be judged (the fold of pass 1 is first order; run 2 or more passes).".into());
+    }
+    out
+}
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1240px;margin:1em auto;padding:0 1em;color:#222}\
+h1{font-size:1.6em}h2{font-size:1.25em;margin-top:1.6em;border-bottom:1px solid #ccc}\
+table{border-collapse:collapse;font-size:0.9em}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+th{background:#f0f0f0}td.l,th.l{text-align:left}tr.bad td{background:#fde8e8}\
+.warn{border:2px solid #c0392b;background:#fdecea;padding:0.6em 1em;margin:1em 0;border-radius:4px}\
+.ok{border:2px solid #27ae60;background:#eafaf1;padding:0.6em 1em;margin:1em 0;border-radius:4px}\
+figure{margin:1.2em 0}figure svg{width:100%;height:auto}figcaption{font-size:0.9em;color:#555}";
+
+/// The report: `svgs` are (caption, SVG document) of the plots, inlined.
+pub fn html(result: &CalibrationResult, provenance: &Provenance, svgs: &[(String, String)]) -> String {
+    let mut out = String::new();
+    let _ = write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sinscal calibration report</title><style>{STYLE}</style></head><body>\n");
+    out.push_str("<h1>sinscal calibration report</h1>\n");
+    let warnings = warnings(result);
+    if warnings.is_empty() {
+        out.push_str("<div class=\"ok\">Every parameter observable and converged (last pass moved each by less than 1 sigma).</div>\n");
+    }
+    for warning in &warnings {
+        let _ = writeln!(out, "<div class=\"warn\"><b>Warning.</b> {}</div>", escape(warning));
+    }
+    out.push_str("<h2>Provenance</h2>\n<table>\n");
+    for (field, value) in &provenance.rows {
+        let _ = writeln!(out, "<tr><th class=\"l\">{}</th><td class=\"l\">{}</td></tr>", escape(field), escape(value));
+    }
+    out.push_str("</table>\n");
+    result_table(&mut out, result);
+    if !svgs.is_empty() {
+        out.push_str("<h2>Plots</h2>\n");
+    }
+    for (caption, svg) in svgs {
+        // The SVG documents are inlined without their XML declaration.
+        // (and without the namespace attribute, which HTML does not need and which is the
+        // only URL in them).
+        let body = svg.find("<svg").map_or(svg.as_str(), |at| &svg[at..]).replacen(" xmlns=\"http://www.w3.org/2000/svg\"", "", 1);
+        let _ = writeln!(out, "<figure>{body}<figcaption>{}</figcaption></figure>", escape(caption));
+    }
+    out.push_str("</body></html>\n");
+    out
+}
+
+fn result_table(out: &mut String, result: &CalibrationResult) {
+    let estimate = result.estimate.to_array();
+    let sigma = result.sigma.to_array();
+    let truth = result.truth.map(|t| t.to_array());
+    out.push_str("<h2>Result</h2>\n<table>\n<tr><th class=\"l\">parameter</th><th class=\"l\">unit</th>");
+    if truth.is_some() {
+        out.push_str("<th>preset</th>");
+    }
+    out.push_str("<th>estimate</th><th>1-sigma</th>");
+    if truth.is_some() {
+        out.push_str("<th>rel. error %</th>");
+    }
+    out.push_str("<th>obs. ratio</th>");
+    for pass in 1..=result.passes.len() {
+        let _ = write!(out, "<th>after pass {pass}</th>");
+    }
+    out.push_str("</tr>\n");
+    for (index, (name, unit)) in PARAMETER_NAMES.iter().enumerate() {
+        let ratio = result.observability.get(*name).copied();
+        let bad = ratio.is_some_and(is_unobservable);
+        let _ = write!(out, "<tr{}><td class=\"l\">{name}</td><td class=\"l\">{}</td>", if bad { " class=\"bad\"" } else { "" }, escape(unit));
+        if let Some(t) = truth {
+            let _ = write!(out, "<td>{:.6}</td>", t[index]);
+        }
+        let shown = if bad { "NOT CALIBRATED".to_string() } else { format!("{:.8}", estimate[index]) };
+        let _ = write!(out, "<td>{shown}</td><td>{:.3e}</td>", sigma[index]);
+        if let Some(t) = truth {
+            let _ = write!(out, "<td>{:+.3e}</td>", relative_error_percent(estimate[index], t[index]));
+        }
+        let _ = write!(out, "<td>{}</td>", ratio.map_or("-".to_string(), |r| format!("{r:.1e}")));
+        for pass in &result.passes {
+            let _ = write!(out, "<td>{:.6}</td>", pass.to_array()[index]);
+        }
+        out.push_str("</tr>\n");
+    }
+    out.push_str("</table>\n");
+}
+
+/// Writes the report to `path`.
+pub fn write(path: &Path, result: &CalibrationResult, provenance: &Provenance, svgs: &[(String, String)]) -> Result<()> {
+    std::fs::write(path, html(result, provenance, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
+}
