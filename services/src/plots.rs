@@ -99,7 +99,7 @@ fn tick_format(low: f64, high: f64) -> impl Fn(&f64) -> String {
     let magnitude = low.abs().max(high.abs());
     move |v: &f64| {
         if magnitude >= 1e5 || (span < 1e-3 && magnitude < 1e-2) || span == 0.0 {
-            format!("{v:.3e}")
+            format!("{v:.1e}")
         } else {
             let decimals = (2.0 - span.log10().floor()).clamp(0.0, 8.0) as usize;
             format!("{v:.decimals$}")
@@ -183,7 +183,10 @@ where
             chart.draw_series(std::iter::once(Polygon::new(outline, color(band.color).mix(0.18).filled()))).map_err(fail)?;
         }
         for line in &panel.lines {
-            let style = color(line.color).stroke_width(2);
+            // Summarised series zigzag between each bucket's minimum and maximum: a thick
+            // polyline would draw a miter spike at every reversal (the bitmap backend has no
+            // miter limit), so those are one pixel wide.
+            let style = color(line.color).stroke_width(if line.points.len() > 2 { 1 } else { 2 });
             let points = clamp(&line.points);
             if line.dashed {
                 chart.draw_series(DashedLineSeries::new(points, 10, 6, style)).map_err(fail)?;
@@ -194,7 +197,7 @@ where
         for (x, label) in &figure.markers {
             chart.draw_series(LineSeries::new([(*x, y0), (*x, y1)], BLACK.mix(0.5).stroke_width(1))).map_err(fail)?;
             let at = chart.backend_coord(&(*x, y1));
-            area.draw(&Text::new(label.clone(), (at.0 + 4 - area.get_base_pixel().0, at.1 + 2 - area.get_base_pixel().1), (FONT_FAMILY, TICK_PT).into_font())).map_err(fail)?;
+            area.draw(&Text::new(label.clone(), (at.0 + 8 - area.get_base_pixel().0, at.1 + 4 - area.get_base_pixel().1), (FONT_FAMILY, TICK_PT).into_font())).map_err(fail)?;
         }
     }
     Ok(())
@@ -203,7 +206,8 @@ where
 /// One legend row under the title: the first panel's bands and lines (every panel of a
 /// figure has the same series).
 fn draw_legend<DB: DrawingBackend>(header: &DrawingArea<DB, Shift>, panel: Option<&Panel>) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    let Some(panel) = panel else { return Ok(()) };
+    // A panel of one line names it on its y axis: no legend.
+    let Some(panel) = panel.filter(|p| p.lines.len() > 1) else { return Ok(()) };
     let mut x = 20;
     let y = 50;
     let font = (FONT_FAMILY, TICK_PT).into_font();
