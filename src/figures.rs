@@ -163,7 +163,12 @@ fn axes_by_pass(history: &HistorySummary, first: usize, axis_names: [&str; 3], w
                 .passes
                 .iter()
                 .zip(&offsets)
-                .map(|((pass, envelope), offset)| Line { label: format!("pass {pass}"), color: *pass as usize - 1, dashed: false, points: envelope.zigzag(first + axis, *offset, 1.0) })
+                .map(|((pass, envelope), offset)| Line {
+                    label: format!("pass {pass}"),
+                    color: *pass as usize - 1,
+                    dashed: false,
+                    points: envelope.zigzag(first + axis, *offset, 1.0),
+                })
                 .collect(),
             bands: Vec::new(),
             y_range: None,

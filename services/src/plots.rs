@@ -152,15 +152,21 @@ where
     let (body, footer) = rest.split_vertically(height - HEADER_PX - FOOTER_PX);
     header.draw(&Text::new(figure.title.clone(), (20, 8), (FONT_FAMILY, TITLE_PT).into_font())).map_err(fail)?;
     draw_legend(&header, figure.panels.first()).map_err(fail)?;
-    let x_label_style = TextStyle::from((FONT_FAMILY, LABEL_PT).into_font()).pos(plotters::style::text_anchor::Pos::new(
-        plotters::style::text_anchor::HPos::Center,
-        plotters::style::text_anchor::VPos::Top,
-    ));
+    let x_label_style = TextStyle::from((FONT_FAMILY, LABEL_PT).into_font())
+        .pos(plotters::style::text_anchor::Pos::new(plotters::style::text_anchor::HPos::Center, plotters::style::text_anchor::VPos::Top));
     footer.draw(&Text::new(figure.x_label.clone(), (width as i32 / 2, 2), x_label_style)).map_err(fail)?;
     let ((x0, x1), y_ranges) = ranges(figure);
     let areas = body.split_evenly((figure.panels.len().max(1), 1));
     for ((area, panel), &(y0, y1)) in areas.iter().zip(&figure.panels).zip(&y_ranges) {
-        let mut chart = ChartBuilder::on(area).margin_left(10).margin_right(30).margin_top(8).margin_bottom(4).x_label_area_size(28).y_label_area_size(120).build_cartesian_2d(x0..x1, y0..y1).map_err(fail)?;
+        let mut chart = ChartBuilder::on(area)
+            .margin_left(10)
+            .margin_right(30)
+            .margin_top(8)
+            .margin_bottom(4)
+            .x_label_area_size(28)
+            .y_label_area_size(120)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(fail)?;
         let y_format = tick_format(y0, y1);
         let x_format = tick_format(x0, x1);
         chart
@@ -176,7 +182,9 @@ where
             .bold_line_style(RGBColor(210, 210, 210))
             .draw()
             .map_err(fail)?;
-        let clamp = |points: &[(f64, f64)]| -> Vec<(f64, f64)> { points.iter().map(|&(x, y)| (x.clamp(x0, x1), y.clamp(y0, y1))).filter(|(x, y)| x.is_finite() && y.is_finite()).collect() };
+        let clamp = |points: &[(f64, f64)]| -> Vec<(f64, f64)> {
+            points.iter().map(|&(x, y)| (x.clamp(x0, x1), y.clamp(y0, y1))).filter(|(x, y)| x.is_finite() && y.is_finite()).collect()
+        };
         for band in &panel.bands {
             let mut outline = clamp(&band.upper);
             outline.extend(clamp(&band.lower).into_iter().rev());
@@ -197,7 +205,8 @@ where
         for (x, label) in &figure.markers {
             chart.draw_series(LineSeries::new([(*x, y0), (*x, y1)], BLACK.mix(0.5).stroke_width(1))).map_err(fail)?;
             let at = chart.backend_coord(&(*x, y1));
-            area.draw(&Text::new(label.clone(), (at.0 + 8 - area.get_base_pixel().0, at.1 + 4 - area.get_base_pixel().1), (FONT_FAMILY, TICK_PT).into_font())).map_err(fail)?;
+            area.draw(&Text::new(label.clone(), (at.0 + 8 - area.get_base_pixel().0, at.1 + 4 - area.get_base_pixel().1), (FONT_FAMILY, TICK_PT).into_font()))
+                .map_err(fail)?;
         }
     }
     Ok(())

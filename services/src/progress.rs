@@ -80,7 +80,14 @@ impl PassBars {
             _ if std::io::stderr().is_terminal() => Mode::Bars,
             _ => Mode::Lines,
         };
-        PassBars { mode, verbosity, multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()), passes, samples_per_pass: samples_per_pass.max(1), current: None }
+        PassBars {
+            mode,
+            verbosity,
+            multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
+            passes,
+            samples_per_pass: samples_per_pass.max(1),
+            current: None,
+        }
     }
 
     /// The printer for other lines.
@@ -119,9 +126,10 @@ impl PassBars {
         }
         let bar = match self.mode {
             Mode::Bars => {
-                let style = ProgressStyle::with_template("{prefix:>9} [{bar:36}] {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, {elapsed} elapsed, {eta} left")
-                    .unwrap_or_else(|_| ProgressStyle::default_bar())
-                    .progress_chars("=> ");
+                let style =
+                    ProgressStyle::with_template("{prefix:>9} [{bar:36}] {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, {elapsed} elapsed, {eta} left")
+                        .unwrap_or_else(|_| ProgressStyle::default_bar())
+                        .progress_chars("=> ");
                 let bar = self.multi.add(ProgressBar::new(self.samples_per_pass).with_style(style));
                 bar.set_prefix(self.label(pass));
                 bar

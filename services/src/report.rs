@@ -88,7 +88,8 @@ figure{margin:1.2em 0}figure svg{width:100%;height:auto}figcaption{font-size:0.9
 /// The report: `svgs` are (caption, SVG document) of the plots, inlined.
 pub fn html(result: &CalibrationResult, provenance: &Provenance, svgs: &[(String, String)]) -> String {
     let mut out = String::new();
-    let _ = write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sinscal calibration report</title><style>{STYLE}</style></head><body>\n");
+    let _ =
+        write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sinscal calibration report</title><style>{STYLE}</style></head><body>\n");
     out.push_str("<h1>sinscal calibration report</h1>\n");
     let warnings = warnings(result);
     if warnings.is_empty() {
