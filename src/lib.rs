@@ -15,22 +15,21 @@
 //!
 //! [`calibration::Calibration`] ties them into passes.
 
-pub mod alignment;
-pub mod attitude;
 pub mod calibration;
-pub mod compensator;
 pub mod config;
-pub mod earth;
-pub mod errors;
-pub mod estimator;
 pub mod filter;
-pub mod mechanization;
-pub mod messages;
-pub mod navigator;
-pub mod plan;
+pub mod maths;
+pub mod model;
+pub mod motion;
+pub mod navigation;
 pub mod recording;
 pub mod report;
-pub mod scheme;
-pub mod simulator;
-pub mod trajectory;
-pub mod units;
+pub mod stages;
+
+// The flat paths of the first layout (`sinscal::earth`, `crate::filter`, ...) stay valid.
+pub use calibration::plan;
+pub use maths::{attitude, earth, units};
+pub use model::errors;
+pub use motion::{scheme, simulator, trajectory};
+pub use navigation::{alignment, mechanization};
+pub use stages::{compensator, estimator, messages, navigator};

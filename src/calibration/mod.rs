@@ -16,6 +16,8 @@
 //! println!("{:?}", calibration.estimate());
 //! ```
 
+pub mod plan;
+
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};

@@ -1,0 +1,6 @@
+//! The maths every other module stands on: SI units and conversions, the Earth model
+//! (gravity, rotation, radii), attitude (rotation matrices, quaternions, Euler angles).
+
+pub mod attitude;
+pub mod earth;
+pub mod units;

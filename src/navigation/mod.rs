@@ -1,0 +1,4 @@
+//! Strapdown navigation: coarse and fine self-alignment, and ENU mechanization.
+
+pub mod alignment;
+pub mod mechanization;
