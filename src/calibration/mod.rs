@@ -16,6 +16,10 @@
 //! println!("{:?}", calibration.estimate());
 //! ```
 
+pub mod figures;
+pub mod history;
+pub mod plan;
+
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
