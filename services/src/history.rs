@@ -40,7 +40,7 @@ impl HistoryWriter {
     /// Writes `row` (unless decimated away).
     pub fn write(&mut self, row: &HistoryRow) -> Result<()> {
         self.seen += 1;
-        if (self.seen - 1) % self.every != 0 {
+        if !(self.seen - 1).is_multiple_of(self.every) {
             return Ok(());
         }
         self.line.clear();

@@ -69,9 +69,12 @@ pub fn svg(figure: &Figure) -> Result<String> {
     Ok(text)
 }
 
+/// (caption, SVG document) of each figure, for the report.
+pub type Svgs = Vec<(String, String)>;
+
 /// Writes `DIR/<name>.svg` and `DIR/<name>.png` of every figure; returns the SVG texts
 /// (for the report) with the files written.
-pub fn write_all(dir: &Path, figures: &[Figure]) -> Result<(Vec<(String, String)>, Vec<PathBuf>)> {
+pub fn write_all(dir: &Path, figures: &[Figure]) -> Result<(Svgs, Vec<PathBuf>)> {
     std::fs::create_dir_all(dir).with_context(|| format!("--plots {}: cannot create the directory", dir.display()))?;
     register_font();
     let mut svgs = Vec::new();

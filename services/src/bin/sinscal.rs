@@ -16,10 +16,10 @@ use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
-use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
-use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::history::{HistoryWriter, WithHistory};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::progress::{PassBars, Verbosity};
+use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::report::Provenance;
 use sinscal_services::stages::{baseline_hop, observe_update, Pacing, Progress, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
@@ -469,7 +469,7 @@ fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Tra
             let estimate = calibration
                 .run_pass_observed(stream, |estimator, nav| {
                     taken += 1;
-                    if taken % IN_PROCESS_PROGRESS_EVERY == 0 {
+                    if taken.is_multiple_of(IN_PROCESS_PROGRESS_EVERY) {
                         progress.pass_progress(pass, taken);
                     }
                     observe_update(progress, pass, &accumulated, estimator, nav, &mut measured)
