@@ -570,6 +570,14 @@ fn progress_file() -> Result<Option<Arc<ProgressFile>>> {
 }
 
 /// True when the supervisor started this process.
+/// Set by the supervisor of a `-v` run: its services say what they wait for and what they did.
+pub const VERBOSE_ENV: &str = "SINSCAL_VERBOSE";
+
+/// True when this service keeps its routine lines to itself (supervised, not verbose).
+fn quiet_service() -> bool {
+    supervised() && std::env::var_os(VERBOSE_ENV).is_none()
+}
+
 fn supervised() -> bool {
     std::env::var_os(SUPERVISED_ENV).is_some()
 }
@@ -641,7 +649,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     let progress = progress_file()?;
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
     let ctx = IpcContext::new(&env, service.node_name())?;
-    if !supervised() {
+    if !quiet_service() {
         say_line(&format!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service)));
     }
     let wait = if link_args.spin { WaitMode::Spin } else { WaitMode::Event };
@@ -770,7 +778,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
     let name = command.service().process_name();
     match run(&command) {
         Ok(summary) => {
-            if !supervised() {
+            if !quiet_service() {
                 say_line(&format!("{name}: done: {summary}"));
             }
             ExitCode::SUCCESS

@@ -6,7 +6,7 @@
 use std::io::{IsTerminal, Write};
 use std::time::Instant;
 
-use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 
 use crate::stages::Progress;
 
@@ -70,6 +70,12 @@ pub struct PassBars {
     samples_per_pass: u64,
     /// The pass shown now, its bar, when it started and the next percentage to print a line at.
     current: Option<(u32, ProgressBar, Instant, u64)>,
+    /// The bars of the passes done, kept alive: a dropped bar is no longer redrawn after a
+    /// [`Printer`] line, and would vanish.
+    finished: Vec<ProgressBar>,
+    /// When the last pass ended (or the job started): when the next pass began, whenever
+    /// its first report comes.
+    since: Instant,
 }
 
 impl PassBars {
@@ -87,6 +93,8 @@ impl PassBars {
             passes,
             samples_per_pass: samples_per_pass.max(1),
             current: None,
+            finished: Vec::new(),
+            since: Instant::now(),
         }
     }
 
@@ -126,17 +134,19 @@ impl PassBars {
         }
         let bar = match self.mode {
             Mode::Bars => {
-                let style =
-                    ProgressStyle::with_template("{prefix:>9} [{bar:36}] {percent:>3}% {human_pos}/{human_len} samples, {per_sec}, {elapsed} elapsed, {eta} left")
-                        .unwrap_or_else(|_| ProgressStyle::default_bar())
-                        .progress_chars("=> ");
-                let bar = self.multi.add(ProgressBar::new(self.samples_per_pass).with_style(style));
+                let style = ProgressStyle::with_template("{prefix:>9} [{bar:36}] {percent:>3}% {human_pos}/{human_len} samples, {rate}, {elapsed} elapsed, {eta} left")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .with_key("rate", |state: &ProgressState, w: &mut dyn std::fmt::Write| {
+                        let _ = write!(w, "{:.0} samples/s", state.per_sec());
+                    })
+                    .progress_chars("=> ");
+                let bar = self.multi.add(ProgressBar::new(self.samples_per_pass).with_style(style).with_elapsed(self.since.elapsed()));
                 bar.set_prefix(self.label(pass));
                 bar
             }
             _ => ProgressBar::hidden(),
         };
-        self.current = Some((pass, bar, Instant::now(), LINE_EVERY_PERCENT));
+        self.current = Some((pass, bar, self.since, LINE_EVERY_PERCENT));
     }
 
     /// Ends the current pass if any (at the end of a run).
@@ -174,11 +184,13 @@ impl Progress for PassBars {
         }
         let label = self.label(pass);
         let Some((_, bar, started, _)) = self.current.take() else { return };
+        self.since = Instant::now();
         let elapsed_s = started.elapsed().as_secs_f64();
         match self.mode {
             Mode::Bars => {
                 bar.set_position(self.samples_per_pass);
                 bar.finish();
+                self.finished.push(bar);
             }
             Mode::Lines => Printer { multi: None }.line(&format!("sinscal: {label}: done in {elapsed_s:.1} s ({:.0} samples/s)", rate(self.samples_per_pass, started))),
             Mode::Off => {}

@@ -434,6 +434,9 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     for service in pipeline_services.into_iter().chain(extras.into_iter().flatten()) {
         let progress = ProgressFile::create(&progress_path(&directory.path, service))?;
         let mut command = service_command(&exe, service, run, &pipeline, &directory.path);
+        if run.progress == Some(Verbosity::Verbose) {
+            command.env(crate::process::VERBOSE_ENV, "1");
+        }
         if let Some(writer) = &services_stderr {
             command.stderr(writer.try_clone().context("cannot share the services' message pipe")?);
         }
