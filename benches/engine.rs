@@ -11,7 +11,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::filter::{sensor_coupling, CalibrationFilter, Covariance, NAV_STATE_COUNT, STATE_COUNT};
+use sinscal::filter::{sensor_coupling, CalibrationFilter, Covariance, ERROR_STATE_COUNT, NAV_STATE_COUNT, STATE_COUNT};
 use sinscal::messages::ImuSample;
 
 fn swing_config() -> Config {
@@ -79,7 +79,7 @@ fn stages(c: &mut Criterion) {
         b.iter(|| {
             let mut f_full = SMatrix::<f64, STATE_COUNT, STATE_COUNT>::zeros();
             f_full.fixed_view_mut::<6, 6>(0, 0).copy_from(&filter.nav_dynamics(&Vector3::zeros(), &(c_bn * f)));
-            f_full.fixed_view_mut::<6, 27>(0, NAV_STATE_COUNT).copy_from(&sensor_coupling(&c_bn, &w, &f));
+            f_full.fixed_view_mut::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).copy_from(&sensor_coupling(&c_bn, &w, &f));
             let f_dt = f_full * 0.01;
             let phi = Covariance::identity() + f_dt + 0.5 * f_dt * f_dt;
             p = phi * p * phi.transpose();

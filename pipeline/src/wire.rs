@@ -43,8 +43,8 @@ pub use sinscal::messages::{ImuSample, NavSample};
 use crate::stamps::Stamps;
 
 /// Number of sensor-error filter states a parameter update carries (the core's
-/// `SensorErrors::to_state()` order, SPEC section 5).
-pub const PARAMETER_STATES: usize = 27;
+/// `SensorErrors::to_state()` order, SPEC section 5; the one table is `sinscal::model::layout`).
+pub const PARAMETER_STATES: usize = sinscal::model::layout::ERROR_STATE_COUNT;
 
 /// What an envelope carries.
 #[repr(u32)]

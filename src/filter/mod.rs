@@ -38,20 +38,8 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::attitude::skew;
 use crate::earth::Earth;
-use crate::errors::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
-
-/// Number of filter states.
-pub const STATE_COUNT: usize = 33;
-/// Navigation-error states (phi, dv).
-pub const NAV_STATE_COUNT: usize = 6;
-/// Column offsets of the parameter groups inside the 27-entry parameter block.
-const BG: usize = 0;
-const BA: usize = 3;
-const DKG: usize = 6;
-const DKA: usize = 15;
-const DA: usize = 24;
-/// Row offset of dv within the navigation-error block.
-const DV: usize = 3;
+use crate::model::layout::{BA, BG, DA, DKA, DKG, DV};
+pub use crate::model::layout::{ERROR_STATE_COUNT, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;

@@ -23,6 +23,8 @@
 //! assert!((back - f).norm() < 1e-14);
 //! ```
 
+use crate::model::layout::{BA, BG, DA, DKA, DKG};
+pub use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -42,13 +44,6 @@ pub struct SensorErrors {
     /// Accelerometer quadratic Da, s^2/m (multiplies f_i^2).
     pub accel_quadratic_s2_per_m: Vector3<f64>,
 }
-
-/// The number of error-model entries the filter carries: Bg 3, Ba 3, dKg 9, dKa 9, Da 3.
-pub const ERROR_STATE_COUNT: usize = 27;
-
-/// Upper-triangle entries of dKa (row-major index into the 9 entries) that are
-/// pinned at zero because the accelerometers define the body frame: xy, xz, yz.
-pub const PINNED_ACCEL_MATRIX_ENTRIES: [usize; 3] = [1, 2, 5];
 
 impl Default for SensorErrors {
     fn default() -> Self {
@@ -133,12 +128,12 @@ impl SensorErrors {
     pub fn to_state(&self) -> [f64; ERROR_STATE_COUNT] {
         let mut state = [0.0; ERROR_STATE_COUNT];
         for i in 0..3 {
-            state[i] = self.gyro_bias_rad_per_s[i];
-            state[3 + i] = self.accel_bias_m_per_s2[i];
-            state[24 + i] = self.accel_quadratic_s2_per_m[i];
+            state[BG + i] = self.gyro_bias_rad_per_s[i];
+            state[BA + i] = self.accel_bias_m_per_s2[i];
+            state[DA + i] = self.accel_quadratic_s2_per_m[i];
             for j in 0..3 {
-                state[6 + 3 * i + j] = self.gyro_matrix[(i, j)];
-                state[15 + 3 * i + j] = self.accel_matrix[(i, j)];
+                state[DKG + 3 * i + j] = self.gyro_matrix[(i, j)];
+                state[DKA + 3 * i + j] = self.accel_matrix[(i, j)];
             }
         }
         state
@@ -147,11 +142,11 @@ impl SensorErrors {
     /// Inverse of [`Self::to_state`].
     pub fn from_state(state: &[f64; ERROR_STATE_COUNT]) -> Self {
         SensorErrors {
-            gyro_bias_rad_per_s: Vector3::new(state[0], state[1], state[2]),
-            accel_bias_m_per_s2: Vector3::new(state[3], state[4], state[5]),
-            gyro_matrix: Matrix3::from_row_slice(&state[6..15]),
-            accel_matrix: Matrix3::from_row_slice(&state[15..24]),
-            accel_quadratic_s2_per_m: Vector3::new(state[24], state[25], state[26]),
+            gyro_bias_rad_per_s: Vector3::from_row_slice(&state[BG..BA]),
+            accel_bias_m_per_s2: Vector3::from_row_slice(&state[BA..DKG]),
+            gyro_matrix: Matrix3::from_row_slice(&state[DKG..DKA]),
+            accel_matrix: Matrix3::from_row_slice(&state[DKA..DA]),
+            accel_quadratic_s2_per_m: Vector3::from_row_slice(&state[DA..ERROR_STATE_COUNT]),
         }
     }
 

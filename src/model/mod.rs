@@ -2,3 +2,4 @@
 //! (SPEC section 5) that the filter, the fold, the wire types and the report all read.
 
 pub mod errors;
+pub mod layout;
