@@ -332,10 +332,12 @@ const BUILTIN_FILES: &[(&str, &str)] = &[
     ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),
     ("config/turntable_static.toml", include_str!("../config/turntable_static.toml")),
     ("config/turntable_swing.toml", include_str!("../config/turntable_swing.toml")),
+    ("config/validation.toml", include_str!("../config/validation.toml")),
     ("config/schemes/paper.toml", include_str!("../config/schemes/paper.toml")),
     ("config/schemes/paper_xyz.toml", include_str!("../config/schemes/paper_xyz.toml")),
     ("config/schemes/short.toml", include_str!("../config/schemes/short.toml")),
     ("config/schemes/two_minutes.toml", include_str!("../config/schemes/two_minutes.toml")),
+    ("config/schemes/validation.toml", include_str!("../config/schemes/validation.toml")),
 ];
 
 /// Where a loaded config came from.

@@ -34,3 +34,4 @@ pub mod scheme;
 pub mod simulator;
 pub mod trajectory;
 pub mod units;
+pub mod validation;

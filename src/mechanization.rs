@@ -88,6 +88,18 @@ impl Strapdown {
         &self.earth
     }
 
+    /// Move the navigation to another Earth model (a free-inertial navigator whose position
+    /// drifts: the Earth rate, gravity and radii of the point it thinks it is at).
+    pub fn set_earth(&mut self, earth: Earth) {
+        self.earth = earth;
+    }
+
+    /// Hold the vertical channel: zero the Up velocity (the height is fixed at the surveyed
+    /// value, as a still test or a baro-held vertical channel does; undamped, it diverges).
+    pub fn hold_vertical_channel(&mut self) {
+        self.v_n.z = 0.0;
+    }
+
     /// Advance by one sample of increments `dtheta` (rad), `dvel` (m/s) over `dt` (s).
     pub fn update(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
         let w_ie_n = self.earth.w_ie_n;

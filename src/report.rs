@@ -60,6 +60,68 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Where the result came from: tool, input and its hash, site, alignment, noise, model,
+    /// passes (absent in results of older versions).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub provenance: Option<Provenance>,
+}
+
+/// Where a result came from, enough to reproduce it or to tell two results apart.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Provenance {
+    /// `sinscal` and its version (`CARGO_PKG_VERSION`).
+    pub tool: String,
+    pub version: String,
+    /// The command line, as given.
+    pub command: Vec<String>,
+    pub input: ProvenanceInput,
+    pub site: ProvenanceSite,
+    pub alignment: ProvenanceAlignment,
+    pub noise: ProvenanceNoise,
+    /// The error model estimated, e.g. `paper-24 (33-state filter)`.
+    pub model: String,
+    pub passes: u32,
+}
+
+/// The data a result was computed from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProvenanceInput {
+    /// `recording` or `simulation`.
+    pub kind: String,
+    /// The recording (replay) or the config (simulation), as given.
+    pub path: String,
+    /// SHA-256 of the file's bytes, lower-case hex (`None` for a compiled-in config).
+    pub sha256: Option<String>,
+    /// The config the run used (the filter tuning for a replay).
+    pub config: String,
+}
+
+/// The site navigation ran at.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProvenanceSite {
+    pub latitude_deg: f64,
+    pub height_m: f64,
+    pub gravity_m_s2: f64,
+    pub gravity_source: crate::earth::GravitySource,
+}
+
+/// The alignment window: the first `seconds` of the data.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProvenanceAlignment {
+    /// `analytic` or `inertial`.
+    pub method: crate::alignment::AlignmentMethod,
+    pub seconds: f64,
+    /// How the window was chosen: `config`, `command line`, `found in the data`.
+    pub source: String,
+}
+
+/// The white noise the filter assumed, and where it came from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProvenanceNoise {
+    pub arw_deg_per_sqrt_h: f64,
+    pub vrw_ug_per_sqrt_hz: f64,
+    /// e.g. `config [noise] (the simulated IMU's)`, `estimated from the still stretch`, `command line`, `floor`.
+    pub source: String,
 }
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
@@ -140,6 +202,7 @@ impl CalibrationResult {
             covariance: calibration.covariance(),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
+            provenance: None,
         })
     }
 
@@ -252,6 +315,7 @@ mod tests {
             covariance: None,
             observability: BTreeMap::new(),
             unobservable: Vec::new(),
+            provenance: None,
         }
     }
 

@@ -1,7 +1,11 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod calibration_file;
+pub mod export;
+pub mod navigate;
 pub mod plan;
+pub mod provenance;
 pub mod process;
 pub mod replay;
 pub mod stages;

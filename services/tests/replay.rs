@@ -110,6 +110,7 @@ fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
         observability: Default::default(),
         unobservable: vec![],
         gravity: None,
+        provenance: None,
     }
 }
 

@@ -17,6 +17,7 @@ use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
+use sinscal_services::provenance::{provenance, Given};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
@@ -66,6 +67,11 @@ enum Command {
     /// Covariance analysis of a scheme: the predicted sigma and observability of every
     /// parameter, before the scheme is run (no data simulated).
     Plan(sinscal_services::plan::PlanArgs),
+    /// Prove a calibration: free-inertial navigation of a validation recording from its own
+    /// alignment, raw and compensated, with the position, velocity and attitude errors.
+    Navigate(sinscal_services::navigate::NavigateArgs),
+    /// Export a calibration result for flight code (a C header).
+    Export(sinscal_services::export::ExportArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -234,6 +240,8 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     result.transport = args.transport.name().to_string();
     // This process knows where the gravity came from (a service only sees `--gravity`).
     result.gravity = Some(config.gravity());
+    let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
+    result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
     print_result(&result);
     if let Some(path) = args.json {
         let text = result.to_json()?;
@@ -608,6 +616,8 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
+        Command::Navigate(args) => sinscal_services::navigate::run(args),
+        Command::Export(args) => sinscal_services::export::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

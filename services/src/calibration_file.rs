@@ -1,0 +1,153 @@
+//! Reading a calibration result written by `sinscal calibrate --json` for the commands that
+//! apply it (`navigate`, `export`): the 24 parameters of `estimate`, each field checked by
+//! name; the extended parameters (`inner_lever_arm_m`, `accel_delay_s`,
+//! `rotation_centre_offset_m`) checked for shape; every other field ignored, so results of
+//! newer versions with more fields still read.
+
+use std::path::Path;
+
+use anyhow::{bail, Context, Result};
+use serde_json::Value;
+
+use sinscal::errors::ParameterSet;
+
+/// The fields of `estimate` that make up the 24 parameters, and the shape each has.
+const PARAMETER_FIELDS: [(&str, &str); 7] = [
+    ("gyro_bias_deg_per_h", "[x, y, z]"),
+    ("gyro_scale_ppm", "[x, y, z]"),
+    ("gyro_misalignment_arcsec", "{xy, xz, yx, yz, zx, zy}"),
+    ("accel_bias_ug", "[x, y, z]"),
+    ("accel_scale_ppm", "[x, y, z]"),
+    ("accel_misalignment_arcsec", "{yx, zx, zy}"),
+    ("accel_quadratic_micro_s2_per_m", "[x, y, z]"),
+];
+
+/// The extended-model fields of `estimate` (SPEC section 8), with their shapes.
+const EXTENDED_FIELDS: [(&str, &str); 3] = [("inner_lever_arm_m", "{x: [3], y: [3]}"), ("accel_delay_s", "a number"), ("rotation_centre_offset_m", "[3]")];
+
+/// A calibration result as the applying commands need it.
+#[derive(Clone, Debug)]
+pub struct CalibrationFile {
+    /// The 24 parameters of `estimate`.
+    pub estimate: ParameterSet,
+    /// The extended parameters present in the file (names), which the compensator does not
+    /// apply: see [`CalibrationFile::not_applied_note`].
+    pub extended: Vec<&'static str>,
+}
+
+impl CalibrationFile {
+    /// Read and check `path`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read the calibration {}", path.display()))?;
+        Self::parse(&text).with_context(|| format!("{}: not a calibration result (as `sinscal calibrate --json` writes)", path.display()))
+    }
+
+    /// Parse the text of a result.
+    pub fn parse(text: &str) -> Result<Self> {
+        let root: Value = serde_json::from_str(text).context("not valid JSON")?;
+        let estimate = root.get("estimate").context("no field `estimate`")?;
+        let object = estimate.as_object().context("`estimate`: expected an object of parameters")?;
+        let mut known = serde_json::Map::new();
+        for (name, shape) in PARAMETER_FIELDS {
+            let value = object.get(name).with_context(|| format!("`estimate.{name}`: missing ({shape})"))?;
+            known.insert(name.to_string(), value.clone());
+            // Each field alone, so the error names the field.
+            if let Err(error) = check_field(name, value) {
+                bail!("`estimate.{name}`: expected {shape} of numbers: {error}");
+            }
+        }
+        let estimate: ParameterSet = serde_json::from_value(Value::Object(known)).context("`estimate`")?;
+        if let Some((name, unit, value)) = estimate.out_of_bounds() {
+            bail!("estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude");
+        }
+        let mut extended = Vec::new();
+        for (name, shape) in EXTENDED_FIELDS {
+            let Some(value) = object.get(name) else { continue };
+            let ok = match name {
+                "accel_delay_s" => value.as_f64().is_some_and(f64::is_finite),
+                "rotation_centre_offset_m" => serde_json::from_value::<[f64; 3]>(value.clone()).is_ok(),
+                _ => value.as_object().is_some_and(|arms| {
+                    arms.len() == 2 && ["x", "y"].iter().all(|axis| arms.get(*axis).is_some_and(|v| serde_json::from_value::<[f64; 3]>(v.clone()).is_ok()))
+                }),
+            };
+            if !ok {
+                bail!("`estimate.{name}`: expected {shape}, found {value}");
+            }
+            extended.push(name);
+        }
+        Ok(CalibrationFile { estimate, extended })
+    }
+
+    /// What is not applied, for the user; `None` when everything is.
+    pub fn not_applied_note(&self) -> Option<String> {
+        (!self.extended.is_empty()).then(|| {
+            format!(
+                "not applied: {} (the compensator applies the 24 parameters of the paper's model; the extended ones describe the turntable \
+                 and the accelerometer placement, which a separate correction must handle)",
+                self.extended.join(", ")
+            )
+        })
+    }
+}
+
+/// One of the 24's fields on its own, to name it in the error.
+fn check_field(name: &str, value: &Value) -> Result<(), serde_json::Error> {
+    match name {
+        "gyro_misalignment_arcsec" => serde_json::from_value::<sinscal::errors::GyroMisalignment>(value.clone()).map(|_| ()),
+        "accel_misalignment_arcsec" => serde_json::from_value::<sinscal::errors::AccelMisalignment>(value.clone()).map(|_| ()),
+        _ => serde_json::from_value::<[f64; 3]>(value.clone()).map(|_| ()),
+    }
+}
+
+/// SHA-256 of a file's bytes, lower-case hex, read in 64 KiB blocks (any size in constant memory).
+pub fn sha256_file(path: &Path) -> Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut file = std::fs::File::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut hasher = sha2::Sha256::new();
+    let mut buffer = vec![0u8; 1 << 16];
+    loop {
+        let n = file.read(&mut buffer).with_context(|| format!("reading {}", path.display()))?;
+        if n == 0 {
+            break;
+        }
+        hasher.update(&buffer[..n]);
+    }
+    Ok(hasher.finalize().iter().map(|byte| format!("{byte:02x}")).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn estimate_json() -> Value {
+        serde_json::to_value(ParameterSet::paper_preset()).unwrap()
+    }
+
+    #[test]
+    fn extra_fields_are_read_and_a_malformed_field_is_named() {
+        let mut root = serde_json::json!({ "estimate": estimate_json(), "some_future_field": [1, 2] });
+        root["estimate"]["inner_lever_arm_m"] = serde_json::json!({ "x": [0.03, 0.01, -0.01], "y": [-0.01, 0.03, 0.01] });
+        root["estimate"]["accel_delay_s"] = serde_json::json!(5e-4);
+        let file = CalibrationFile::parse(&root.to_string()).unwrap();
+        assert_eq!(file.estimate, ParameterSet::paper_preset());
+        assert_eq!(file.extended, ["inner_lever_arm_m", "accel_delay_s"]);
+        root["estimate"]["accel_scale_ppm"] = serde_json::json!([1.0, "two", 3.0]);
+        let error = format!("{:#}", CalibrationFile::parse(&root.to_string()).unwrap_err());
+        assert!(error.contains("estimate.accel_scale_ppm"), "{error}");
+        root["estimate"]["accel_scale_ppm"] = serde_json::json!([1.0, 2.0, 3.0]);
+        root["estimate"]["accel_delay_s"] = serde_json::json!("late");
+        let error = format!("{:#}", CalibrationFile::parse(&root.to_string()).unwrap_err());
+        assert!(error.contains("estimate.accel_delay_s"), "{error}");
+        let error = format!("{:#}", CalibrationFile::parse(r#"{"estimate": {"gyro_bias_deg_per_h": [0, 0, 0]}}"#).unwrap_err());
+        assert!(error.contains("estimate.gyro_scale_ppm"), "{error}");
+    }
+
+    #[test]
+    fn sha256_of_a_known_text() {
+        let path = std::env::temp_dir().join(format!("sinscal-sha-{}.txt", std::process::id()));
+        std::fs::write(&path, b"abc").unwrap();
+        assert_eq!(sha256_file(&path).unwrap(), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        let _ = std::fs::remove_file(path);
+    }
+}

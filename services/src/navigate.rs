@@ -1,0 +1,264 @@
+//! `sinscal navigate`: prove a calibration by navigating with it (see
+//! [`sinscal::validation`]). The recording is streamed once; the raw and the compensated
+//! navigation run side by side on each sample.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use serde::Serialize;
+
+use sinscal::compensator::Compensator;
+use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
+use sinscal::errors::SensorErrors;
+use sinscal::recording::RecordingMetadata;
+use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationChecker, NavigationSummary, Truth};
+
+use crate::calibration_file::{sha256_file, CalibrationFile};
+use crate::process::{load_config, AlignmentArg};
+use crate::replay::{self, ReadArgs, ReplayRequest};
+
+/// The config whose settings (none of its motion) a recording is navigated with when no
+/// `--config` is given: the site, gravity, alignment window and method come from the
+/// recording or the command line.
+pub const DEFAULT_CONFIG: &str = "config/validation.toml";
+
+/// What `sinscal simulate` writes as a recording's source, before the config path.
+const SIMULATE_SOURCE_PREFIX: &str = "sinscal simulate --config ";
+
+/// How the vertical channel is handled, for the user and the JSON.
+pub const VERTICAL_CHANNEL: &str = "held: height fixed at the surveyed value, v_U = 0 (a free vertical channel diverges in minutes)";
+
+/// Arguments of `sinscal navigate`.
+#[derive(Args)]
+pub struct NavigateArgs {
+    /// The calibration result to check (JSON, as `sinscal calibrate --json` writes).
+    #[arg(long)]
+    pub calibration: PathBuf,
+    /// The validation recording (CSV or binary): a still start to align on, then whatever
+    /// the IMU did (e.g. `sinscal simulate --config config/validation.toml --out v.bin`).
+    #[arg(long)]
+    pub recording: PathBuf,
+    /// The simulation config the recording was made with: its true attitude becomes the
+    /// attitude reference (default: the config named in the recording's header, if it
+    /// loads and matches; otherwise none is needed on a still base).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Site latitude, deg (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    pub latitude: Option<f64>,
+    /// Site height, m (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    pub height: Option<f64>,
+    /// The site's measured gravity, m/s^2 (default: the recording's header, else normal gravity).
+    #[arg(long)]
+    pub gravity: Option<f64>,
+    /// Alignment window, s (default: the still stretch found in the data).
+    #[arg(long)]
+    pub align_seconds: Option<f64>,
+    /// Alignment method (default: inertial, which works on still and swinging bases).
+    #[arg(long, value_enum)]
+    pub alignment: Option<AlignmentArg>,
+    #[command(flatten)]
+    pub read: ReadArgs,
+    /// Write the figures (JSON) here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Rows of the printed table every this many seconds of navigation.
+    #[arg(long, default_value_t = 600.0)]
+    pub table_interval_s: f64,
+}
+
+/// One row of the table (both navigations at one time).
+#[derive(Serialize)]
+struct Row {
+    time_s: f64,
+    raw: Point,
+    compensated: Point,
+}
+
+#[derive(Serialize)]
+struct Point {
+    horizontal_position_error_m: f64,
+    velocity_error_m_s: f64,
+    attitude_drift_arcsec: Option<f64>,
+}
+
+impl Point {
+    fn of(series: &ErrorSeries, index: usize) -> Self {
+        Point {
+            horizontal_position_error_m: series.horizontal_position_m[index],
+            velocity_error_m_s: series.velocity_m_s[index],
+            attitude_drift_arcsec: series.attitude_drift_arcsec[index],
+        }
+    }
+}
+
+/// The JSON `sinscal navigate --json` writes.
+#[derive(Serialize)]
+struct NavigateJson {
+    recording: String,
+    recording_sha256: String,
+    calibration: String,
+    /// The simulation config whose true attitude was the reference, if any.
+    truth_config: Option<String>,
+    attitude_reference: AttitudeReference,
+    vertical_channel: &'static str,
+    align_seconds: f64,
+    navigation_seconds: f64,
+    not_applied: Vec<&'static str>,
+    raw: NavigationSummary,
+    compensated: NavigationSummary,
+    /// `raw.max_horizontal_position_error_m / compensated.max_horizontal_position_error_m`.
+    position_error_ratio: Option<f64>,
+    table: Vec<Row>,
+}
+
+/// Run `sinscal navigate`.
+pub fn run(args: NavigateArgs) -> Result<()> {
+    if !(args.table_interval_s.is_finite() && args.table_interval_s >= 1.0) {
+        bail!("--table-interval-s {}: must be at least 1 s", args.table_interval_s);
+    }
+    let calibration = CalibrationFile::read(&args.calibration)?;
+    if let Some(note) = calibration.not_applied_note() {
+        eprintln!("{}: {note}", args.calibration.display());
+    }
+    let origin = args.recording.display().to_string();
+    let mut reader = replay::open(&args.recording, &args.read)?;
+    // The noise is not needed to navigate: given (as the floors), so it is not estimated.
+    let request = ReplayRequest {
+        latitude: args.latitude,
+        height: args.height,
+        align_seconds: args.align_seconds,
+        arw: Some(FILTER_ARW_FLOOR_DEG_PER_SQRT_H),
+        vrw: Some(FILTER_VRW_FLOOR_UG_PER_SQRT_HZ),
+        alignment: args.alignment,
+        passes: None,
+        read: args.read.options()?,
+        gravity: args.gravity,
+    };
+    let resolved = replay::resolve(&args.recording, &mut reader, &request)?;
+    for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {
+        eprintln!("{line}");
+    }
+    let config = resolved.overrides.load(Path::new(args.config.as_deref().map_or(Path::new(DEFAULT_CONFIG), |p| p)))?;
+    let settings = config.navigator_settings()?;
+    let truth = truth_for(args.config.as_deref(), reader.metadata(), resolved.samples)?;
+    let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
+    let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate));
+    let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
+    for sample in reader.by_ref() {
+        let sample = sample?;
+        checker.push(&sample).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
+    }
+    let check = checker.finish().with_context(|| origin.clone())?;
+    print_check(&check, &args, truth_config.as_deref());
+    if let Some(path) = &args.json {
+        let json = NavigateJson {
+            recording: origin,
+            recording_sha256: sha256_file(&args.recording)?,
+            calibration: args.calibration.display().to_string(),
+            truth_config,
+            attitude_reference: check.attitude_reference,
+            vertical_channel: VERTICAL_CHANNEL,
+            align_seconds: check.align_seconds,
+            navigation_seconds: check.times_s.last().map_or(0.0, |t| t - check.navigation_start_s),
+            not_applied: calibration.extended.clone(),
+            raw: check.raw_summary,
+            compensated: check.compensated_summary,
+            position_error_ratio: check.compensated_summary.position_error_ratio,
+            table: check
+                .rows_every(args.table_interval_s)
+                .into_iter()
+                .map(|i| Row { time_s: check.times_s[i], raw: Point::of(&check.raw, i), compensated: Point::of(&check.compensated, i) })
+                .collect(),
+        };
+        let text = serde_json::to_string_pretty(&json)?;
+        std::fs::write(path, text).with_context(|| format!("--json {}: cannot write there", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The true motion of the recording: from `--config` (which must match the recording), or
+/// from the config its header names (used only if it loads and matches), with its path.
+fn truth_for(config: Option<&Path>, metadata: &RecordingMetadata, samples: u64) -> Result<Option<(Truth, PathBuf)>> {
+    let (path, given) = match config {
+        Some(path) => (path.to_path_buf(), true),
+        None => match metadata.source.strip_prefix(SIMULATE_SOURCE_PREFIX) {
+            Some(path) => (PathBuf::from(path.trim()), false),
+            None => return Ok(None),
+        },
+    };
+    let loaded = load_config(&path).and_then(|config| {
+        let expected = config.samples_per_pass()?;
+        if expected != samples || config.sample_rate_hz != metadata.sample_rate_hz {
+            bail!(
+                "{} simulates {expected} samples at {} Hz, the recording has {samples} at {} Hz: it is not this config's recording",
+                path.display(),
+                config.sample_rate_hz,
+                metadata.sample_rate_hz
+            );
+        }
+        Ok(Truth { trajectory: config.trajectory()?, rotation_centre_offset_m: config.geometry().rotation_centre_offset_m })
+    });
+    match loaded {
+        Ok(truth) => {
+            eprintln!("attitude reference: the true motion of {}{}", path.display(), if given { "" } else { " (named in the recording's header)" });
+            Ok(Some((truth, path)))
+        }
+        Err(error) if given => Err(error.context("--config")),
+        Err(error) => {
+            eprintln!("attitude reference: none from the header's config ({error:#}); the attitude drift is measured over still stretches");
+            Ok(None)
+        }
+    }
+}
+
+fn format_drift(drift: Option<f64>) -> String {
+    drift.map_or("-".to_string(), |d| format!("{d:.3}"))
+}
+
+fn print_check(check: &NavigationCheck, args: &NavigateArgs, truth_config: Option<&str>) {
+    let reference = match (check.attitude_reference, truth_config) {
+        (AttitudeReference::Truth, Some(config)) => format!("attitude drift against the true attitude of {config}"),
+        _ => "attitude drift since the IMU last stopped moving (no truth: still stretches only)".to_string(),
+    };
+    println!(
+        "navigation of {} from its own alignment ({:.1} s), raw and compensated with {}\nreference: position fixed, velocity zero; {reference}\nvertical channel {VERTICAL_CHANNEL}\n",
+        args.recording.display(),
+        check.align_seconds,
+        args.calibration.display()
+    );
+    println!(
+        "{:>9} | {:>14} {:>12} {:>12} | {:>14} {:>12} {:>12} | {:>9}",
+        "time s", "raw pos m", "vel m/s", "att arcsec", "comp. pos m", "vel m/s", "att arcsec", "pos ratio"
+    );
+    for i in check.rows_every(args.table_interval_s) {
+        let (raw, compensated) = (&check.raw, &check.compensated);
+        let ratio = raw.horizontal_position_m[i] / compensated.horizontal_position_m[i];
+        println!(
+            "{:>9.0} | {:>14.4} {:>12.3e} {:>12} | {:>14.6} {:>12.3e} {:>12} | {:>9.3e}",
+            check.times_s[i],
+            raw.horizontal_position_m[i],
+            raw.velocity_m_s[i],
+            format_drift(raw.attitude_drift_arcsec[i]),
+            compensated.horizontal_position_m[i],
+            compensated.velocity_m_s[i],
+            format_drift(compensated.attitude_drift_arcsec[i]),
+            ratio
+        );
+    }
+    for (name, s) in [("raw", &check.raw_summary), ("compensated", &check.compensated_summary)] {
+        println!(
+            "{name:<12} max horizontal position error {:.6} m (final {:.6} m), max velocity error {:.3e} m/s, max attitude drift {} arcsec",
+            s.max_horizontal_position_error_m,
+            s.final_horizontal_position_error_m,
+            s.max_velocity_error_m_s,
+            format_drift(s.max_attitude_drift_arcsec)
+        );
+    }
+    match check.compensated_summary.position_error_ratio {
+        Some(ratio) => println!("position error ratio raw / compensated (maxima): {ratio:.3e}"),
+        None => println!("position error ratio raw / compensated: the compensated error is zero"),
+    }
+}
