@@ -47,11 +47,11 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
     let noise_source = |given_here: bool, from_filter: Option<f64>, simulated: f64, value: f64, floor: f64| -> String {
         match given {
             Some(_) if given_here => "command line".into(),
-            Some(_) if value <= floor => format!("floor {floor} (the estimate from the still stretch was below it)"),
+            Some(_) if value <= floor => "the floor (the estimate from the still stretch was below it)".into(),
             Some(_) => "estimated from the still stretch (third differences)".into(),
             None if from_filter.is_some() => "config [filter]".into(),
             None if simulated > 0.0 => "config [noise] (the simulated IMU's)".into(),
-            None => format!("floor {floor} (noise-free data)"),
+            None => "the floor (noise-free data)".into(),
         }
     };
     let arw = tuning.arw_rad_per_sqrt_s / sinscal::units::DEG_PER_SQRT_H;

@@ -1,0 +1,249 @@
+//! `sinscal navigate` and `sinscal export` end to end: a calibration proven by navigating
+//! with it (the paper's Fig. 5), bad inputs refused, the C header agreeing with the Rust
+//! compensator, and a real result valid against `docs/result.schema.json`.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use sinscal::compensator::Compensator;
+use sinscal::errors::{ParameterSet, SensorErrors};
+use sinscal::messages::ImuSample;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn sinscal(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sinscal")).current_dir(workspace()).args(args).output().unwrap()
+}
+
+fn ok(output: Output) -> Output {
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    output
+}
+
+fn fails_with(output: Output, needles: &[&str]) {
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "exited 0; stderr: {stderr}");
+    assert!(!stderr.contains("panicked"), "panicked: {stderr}");
+    for needle in needles {
+        assert!(stderr.contains(needle), "no {needle:?} in: {stderr}");
+    }
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sinscal-navigate-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn s(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// Final horizontal position errors (raw, compensated) of `sinscal navigate` with `calibration`.
+fn navigate(dir: &Path, recording: &Path, calibration: &Path) -> (f64, f64) {
+    let out = dir.join("navigate.json");
+    ok(sinscal(&["navigate", "--calibration", s(calibration), "--recording", s(recording), "--json", s(&out)]));
+    let figures = json(&out);
+    for side in ["raw", "compensated"] {
+        for field in ["max_horizontal_position_error_m", "max_velocity_error_m_s", "max_attitude_drift_arcsec", "position_error_ratio"] {
+            assert!(figures[side][field].is_number(), "{side}.{field} in {figures}");
+        }
+    }
+    let final_error = |side: &str| figures[side]["final_horizontal_position_error_m"].as_f64().unwrap();
+    (final_error("raw"), final_error("compensated"))
+}
+
+/// On the validation recording (paper preset errors, no noise, an hour still after a turn),
+/// the horizontal position error after the hour, compensated with the noisy realistic run's
+/// calibration, is at least 10x smaller than raw; with the noise-free paper (swing-base)
+/// calibration at least 1000x. Measured: raw 7452 m; realistic 41 m (182x); paper 1.7 mm (4.3e6x).
+#[test]
+fn navigating_with_the_calibration_shrinks_the_position_error() {
+    let dir = scratch("fig5");
+    let recording = dir.join("validation.bin");
+    ok(sinscal(&["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
+    for (config, factor) in [("config/realistic.toml", 10.0), ("config/swing.toml", 1000.0)] {
+        let result = dir.join("result.json");
+        ok(sinscal(&["calibrate", "--config", config, "--transport", "in-process", "--json", s(&result)]));
+        let (raw, compensated) = navigate(&dir, &recording, &result);
+        assert!(raw > 1000.0, "{config}: raw error {raw} m: the validation case does not excite the errors");
+        assert!(raw >= factor * compensated, "{config}: raw {raw} m, compensated {compensated} m: less than {factor}x");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A missing recording, a result of the wrong shape and a recording too short to align are
+/// refused with a message naming the problem, never a panic.
+#[test]
+fn bad_navigate_inputs_are_refused() {
+    let dir = scratch("bad");
+    let good = dir.join("good.json");
+    std::fs::write(&good, serde_json::json!({ "estimate": ParameterSet::paper_preset() }).to_string()).unwrap();
+    let missing = dir.join("missing.bin");
+    fails_with(sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&missing)]), &["missing.bin"]);
+    let wrong = dir.join("wrong.json");
+    let mut estimate = serde_json::to_value(ParameterSet::paper_preset()).unwrap();
+    estimate["gyro_scale_ppm"] = serde_json::json!([1.0, 2.0]);
+    std::fs::write(&wrong, serde_json::json!({ "estimate": estimate }).to_string()).unwrap();
+    let short = dir.join("short.csv");
+    let mut text = String::from("time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z\n");
+    for k in 1..=6050 {
+        text += &format!("{},0,6.05e-7,4.08e-7,0,0,0.0979526\n", k as f64 * 0.01);
+    }
+    std::fs::write(&short, text).unwrap();
+    fails_with(sinscal(&["navigate", "--calibration", s(&wrong), "--recording", s(&short)]), &["wrong.json", "estimate.gyro_scale_ppm"]);
+    fails_with(sinscal(&["navigate", "--calibration", s(&dir.join("none.json")), "--recording", s(&short)]), &["none.json"]);
+    fails_with(sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400"]), &["short.csv"]);
+    let with_window = |seconds: &str| sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
+    fails_with(with_window("100"), &["--align-seconds 100: beyond the data (60.50 s)"]);
+    fails_with(with_window("60"), &["short.csv", "too short to align and navigate: 60.50 s of data"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The generated C header, compiled with `cc` and applied to samples, gives what the Rust
+/// compensator gives (to 1e-14 relative: the same operations, in the same order). Skipped
+/// only when no C compiler is found.
+#[test]
+fn the_c_header_compensates_as_the_rust_compensator() {
+    if Command::new("cc").arg("--version").output().is_err() {
+        eprintln!("no C compiler (cc): skipped");
+        return;
+    }
+    let dir = scratch("c");
+    let calibration = dir.join("calibration.json");
+    let estimate = ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|v| 10.0 * v));
+    std::fs::write(&calibration, serde_json::json!({ "estimate": estimate, "provenance": {"tool": "test"} }).to_string()).unwrap();
+    let header = dir.join("sinscal_calibration.h");
+    ok(sinscal(&["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
+    let program = dir.join("apply.c");
+    std::fs::write(
+        &program,
+        "#include <stdio.h>\n#include \"sinscal_calibration.h\"\nint main(void) {\n  double wm[3], fm[3], w[3], f[3];\n\
+         while (scanf(\"%lf %lf %lf %lf %lf %lf\", &wm[0], &wm[1], &wm[2], &fm[0], &fm[1], &fm[2]) == 6) {\n\
+         if (sinscal_compensate(wm, fm, w, f) != 0) return 2;\n\
+         printf(\"%.17g %.17g %.17g %.17g %.17g %.17g\\n\", w[0], w[1], w[2], f[0], f[1], f[2]);\n  }\n  return 0;\n}\n",
+    )
+    .unwrap();
+    let binary = dir.join("apply");
+    ok(Command::new("cc").args(["-std=c99", "-Wall", "-Werror", "-O2", "-o", s(&binary), s(&program), "-lm"]).output().unwrap());
+    let samples: Vec<[f64; 6]> = (0..20)
+        .map(|k| {
+            let p = k as f64 * 0.41;
+            [0.2 * p.sin(), -0.1 * p.cos(), 0.05 + 0.3 * (2.0 * p).sin(), 3.0 * p.cos(), -2.0 * p.sin(), 9.8 * (0.5 * p).cos()]
+        })
+        .collect();
+    let input: String = samples.iter().map(|v| v.map(|x| format!("{x:e}")).join(" ") + "\n").collect();
+    let mut child = Command::new(&binary).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
+    std::io::Write::write_all(child.stdin.as_mut().unwrap(), input.as_bytes()).unwrap();
+    let output = ok(child.wait_with_output().unwrap());
+    let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(lines.len(), samples.len());
+    let compensator = Compensator::new(SensorErrors::from_parameters(&estimate));
+    for (sample, c) in samples.iter().zip(&lines) {
+        let raw = ImuSample { seq: 0, time_s: 1.0, dt_s: 1.0, dtheta_rad: [sample[0], sample[1], sample[2]], dvel_m_per_s: [sample[3], sample[4], sample[5]] };
+        let rust = compensator.process(&raw);
+        let rust: Vec<f64> = rust.dtheta_rad.iter().chain(&rust.dvel_m_per_s).copied().collect();
+        for (r, c) in rust.iter().zip(c) {
+            assert!((r - c).abs() <= 1e-14 * r.abs().max(1e-3), "C {c} vs Rust {r} for {sample:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A subset of JSON Schema (draft 2020-12) as `docs/result.schema.json` uses it: `type`
+/// (one or a list), `properties`, `required`, `items`, `prefixItems`, `minItems`,
+/// `maxItems`, `additionalProperties` (a schema), `enum`, `$ref` to `#/$defs/...`.
+/// Returns the first violation, with its path.
+fn validate(schema: &Value, root: &Value, value: &Value, path: &str) -> Result<(), String> {
+    if let Some(reference) = schema.get("$ref").and_then(Value::as_str) {
+        let name = reference.strip_prefix("#/$defs/").ok_or_else(|| format!("{path}: unsupported $ref {reference}"))?;
+        return validate(&root["$defs"][name], root, value, path);
+    }
+    if let Some(types) = schema.get("type") {
+        let types: Vec<&str> = match types {
+            Value::String(t) => vec![t.as_str()],
+            Value::Array(list) => list.iter().filter_map(Value::as_str).collect(),
+            _ => return Err(format!("{path}: bad type in schema")),
+        };
+        let matches = |t: &str| match t {
+            "object" => value.is_object(),
+            "array" => value.is_array(),
+            "string" => value.is_string(),
+            "number" => value.is_number(),
+            "integer" => value.is_u64() || value.is_i64(),
+            "boolean" => value.is_boolean(),
+            "null" => value.is_null(),
+            _ => false,
+        };
+        if !types.iter().any(|t| matches(t)) {
+            return Err(format!("{path}: expected {types:?}, found {value}"));
+        }
+    }
+    if let Some(options) = schema.get("enum").and_then(Value::as_array) {
+        if !options.contains(value) {
+            return Err(format!("{path}: {value} not one of {options:?}"));
+        }
+    }
+    if let Some(object) = value.as_object() {
+        for name in schema.get("required").and_then(Value::as_array).into_iter().flatten().filter_map(Value::as_str) {
+            if !object.contains_key(name) {
+                return Err(format!("{path}: missing required {name}"));
+            }
+        }
+        let properties = schema.get("properties").and_then(Value::as_object);
+        for (name, item) in object {
+            let sub = format!("{path}.{name}");
+            match properties.and_then(|p| p.get(name)) {
+                Some(property) => validate(property, root, item, &sub)?,
+                None => match schema.get("additionalProperties") {
+                    Some(Value::Bool(false)) => return Err(format!("{sub}: not allowed")),
+                    Some(additional) if additional.is_object() => validate(additional, root, item, &sub)?,
+                    _ => {}
+                },
+            }
+        }
+    }
+    if let Some(items) = value.as_array() {
+        let count = items.len() as u64;
+        if schema.get("minItems").and_then(Value::as_u64).is_some_and(|min| count < min) || schema.get("maxItems").and_then(Value::as_u64).is_some_and(|max| count > max) {
+            return Err(format!("{path}: {count} items"));
+        }
+        let prefix = schema.get("prefixItems").and_then(Value::as_array);
+        for (index, item) in items.iter().enumerate() {
+            let sub = format!("{path}[{index}]");
+            match prefix.and_then(|p| p.get(index)).or(schema.get("items")) {
+                Some(item_schema) => validate(item_schema, root, item, &sub)?,
+                None => {}
+            }
+        }
+    }
+    Ok(())
+}
+
+/// A real result (the short swing case, simulated, with provenance) is valid against
+/// `docs/result.schema.json`, and the validator catches a result of the wrong shape.
+#[test]
+fn a_real_result_is_valid_against_the_schema() {
+    let dir = scratch("schema");
+    let result = dir.join("result.json");
+    ok(sinscal(&["calibrate", "--config", "config/short.toml", "--transport", "in-process", "--json", s(&result)]));
+    let schema: Value = serde_json::from_str(&std::fs::read_to_string(workspace().join("docs/result.schema.json")).unwrap()).unwrap();
+    assert_eq!(schema["$schema"], "https://json-schema.org/draft/2020-12/schema");
+    let mut value = json(&result);
+    assert!(value["provenance"]["input"]["kind"] == "simulation", "{}", value["provenance"]);
+    validate(&schema, &schema, &value, "$").unwrap();
+    value["estimate"]["gyro_bias_deg_per_h"] = serde_json::json!([1.0, 2.0]);
+    let error = validate(&schema, &schema, &value, "$").unwrap_err();
+    assert!(error.contains("estimate.gyro_bias_deg_per_h"), "{error}");
+    value["estimate"]["gyro_bias_deg_per_h"] = serde_json::json!([1.0, 2.0, 3.0]);
+    value["provenance"]["site"]["latitude_deg"] = serde_json::json!("34");
+    assert!(validate(&schema, &schema, &value, "$").is_err());
+    let _ = std::fs::remove_dir_all(dir);
+}
