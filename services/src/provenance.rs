@@ -26,12 +26,9 @@ pub struct Given {
 pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path, Given)>) -> Result<Provenance> {
     let config_sha256 = if config_path.is_file() { Some(sha256_file(config_path)?) } else { None };
     let input = match recording {
-        Some((path, _)) => ProvenanceInput {
-            kind: "recording".into(),
-            path: path.display().to_string(),
-            sha256: Some(sha256_file(path)?),
-            config: config_path.display().to_string(),
-        },
+        Some((path, _)) => {
+            ProvenanceInput { kind: "recording".into(), path: path.display().to_string(), sha256: Some(sha256_file(path)?), config: config_path.display().to_string() }
+        }
         None => ProvenanceInput { kind: "simulation".into(), path: config_path.display().to_string(), sha256: config_sha256, config: config_path.display().to_string() },
     };
     let gravity = config.gravity();

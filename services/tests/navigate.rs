@@ -101,7 +101,8 @@ fn bad_navigate_inputs_are_refused() {
     fails_with(sinscal(&["navigate", "--calibration", s(&wrong), "--recording", s(&short)]), &["wrong.json", "estimate.gyro_scale_ppm"]);
     fails_with(sinscal(&["navigate", "--calibration", s(&dir.join("none.json")), "--recording", s(&short)]), &["none.json"]);
     fails_with(sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400"]), &["short.csv"]);
-    let with_window = |seconds: &str| sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
+    let with_window =
+        |seconds: &str| sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
     fails_with(with_window("100"), &["--align-seconds 100: beyond the data (60.50 s)"]);
     fails_with(with_window("60"), &["short.csv", "too short to align and navigate: 60.50 s of data"]);
     let _ = std::fs::remove_dir_all(dir);
@@ -212,15 +213,15 @@ fn validate(schema: &Value, root: &Value, value: &Value, path: &str) -> Result<(
     }
     if let Some(items) = value.as_array() {
         let count = items.len() as u64;
-        if schema.get("minItems").and_then(Value::as_u64).is_some_and(|min| count < min) || schema.get("maxItems").and_then(Value::as_u64).is_some_and(|max| count > max) {
+        if schema.get("minItems").and_then(Value::as_u64).is_some_and(|min| count < min) || schema.get("maxItems").and_then(Value::as_u64).is_some_and(|max| count > max)
+        {
             return Err(format!("{path}: {count} items"));
         }
         let prefix = schema.get("prefixItems").and_then(Value::as_array);
         for (index, item) in items.iter().enumerate() {
             let sub = format!("{path}[{index}]");
-            match prefix.and_then(|p| p.get(index)).or(schema.get("items")) {
-                Some(item_schema) => validate(item_schema, root, item, &sub)?,
-                None => {}
+            if let Some(item_schema) = prefix.and_then(|p| p.get(index)).or(schema.get("items")) {
+                validate(item_schema, root, item, &sub)?;
             }
         }
     }

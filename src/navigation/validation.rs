@@ -317,11 +317,8 @@ impl Channel {
     }
 
     fn summary(&self, raw_max_position_m: f64) -> NavigationSummary {
-        let (_, final_position_m, final_velocity_m_s) = self.last.unwrap_or((
-            FreeInertialState { c_bn: Matrix3::identity(), v_n_m_per_s: Vector3::zeros(), north_m: 0.0, east_m: 0.0 },
-            0.0,
-            0.0,
-        ));
+        let (_, final_position_m, final_velocity_m_s) =
+            self.last.unwrap_or((FreeInertialState { c_bn: Matrix3::identity(), v_n_m_per_s: Vector3::zeros(), north_m: 0.0, east_m: 0.0 }, 0.0, 0.0));
         NavigationSummary {
             max_horizontal_position_error_m: self.max_position_m,
             final_horizontal_position_error_m: final_position_m,
@@ -392,8 +389,7 @@ impl NavigationChecker {
 
     /// One raw sample.
     pub fn push(&mut self, raw: &ImuSample) -> Result<(), NavigationCheckError> {
-        let compensated =
-            self.compensator.process_checked(raw).map_err(|root| NavigationCheckError::NoRealRoot { index: raw.seq, time_s: raw.time_s, root })?;
+        let compensated = self.compensator.process_checked(raw).map_err(|root| NavigationCheckError::NoRealRoot { index: raw.seq, time_s: raw.time_s, root })?;
         self.data_s += raw.dt_s;
         let truth_state = self.truth.as_ref().map(|truth| (truth, truth.trajectory.state_at(raw.time_s)));
         let v_true_n = truth_state.as_ref().map_or(Vector3::zeros(), |(truth, state)| {
