@@ -46,11 +46,17 @@ fn json(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
-/// Final horizontal position errors (raw, compensated) of `sinscal navigate` with `calibration`.
-fn navigate(dir: &Path, recording: &Path, calibration: &Path) -> (f64, f64) {
+/// The figures of `sinscal navigate` with `calibration` (JSON).
+fn navigate_json(dir: &Path, recording: &Path, calibration: &Path) -> Value {
     let out = dir.join("navigate.json");
     ok(sinscal(&["navigate", "--calibration", s(calibration), "--recording", s(recording), "--json", s(&out)]));
-    let figures = json(&out);
+    json(&out)
+}
+
+/// Final horizontal position errors (raw, compensated) of `sinscal navigate` with `calibration`.
+fn navigate(dir: &Path, recording: &Path, calibration: &Path) -> (f64, f64) {
+    let figures = navigate_json(dir, recording, calibration);
+    assert_eq!(figures["attitude_reference"], "truth", "the header names config/validation.toml");
     for side in ["raw", "compensated"] {
         for field in ["max_horizontal_position_error_m", "max_velocity_error_m_s", "max_attitude_drift_arcsec", "position_error_ratio"] {
             assert!(figures[side][field].is_number(), "{side}.{field} in {figures}");
@@ -76,6 +82,17 @@ fn navigating_with_the_calibration_shrinks_the_position_error() {
         assert!(raw > 1000.0, "{config}: raw error {raw} m: the validation case does not excite the errors");
         assert!(raw >= factor * compensated, "{config}: raw {raw} m, compensated {compensated} m: less than {factor}x");
     }
+    // Without truth (a header naming no config): the same positions, the drift over still stretches only.
+    let csv = dir.join("validation.csv");
+    ok(sinscal(&["convert", s(&recording), s(&csv)]));
+    let text = std::fs::read_to_string(&csv).unwrap().replacen("# source: sinscal simulate --config config/validation.toml", "# source: a lab", 1);
+    std::fs::write(&csv, text).unwrap();
+    let result = dir.join("result.json");
+    let (with_truth, without) = (navigate_json(&dir, &recording, &result), navigate_json(&dir, &csv, &result));
+    assert_eq!(without["attitude_reference"], "still_since_last_motion");
+    assert_eq!(with_truth["compensated"]["max_horizontal_position_error_m"], without["compensated"]["max_horizontal_position_error_m"]);
+    let drift = |figures: &Value| figures["compensated"]["max_attitude_drift_arcsec"].as_f64().unwrap();
+    assert!(drift(&without) > 0.0 && drift(&without) <= drift(&with_truth), "drift {} without truth, {} with", drift(&without), drift(&with_truth));
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -246,5 +263,25 @@ fn a_real_result_is_valid_against_the_schema() {
     value["estimate"]["gyro_bias_deg_per_h"] = serde_json::json!([1.0, 2.0, 3.0]);
     value["provenance"]["site"]["latitude_deg"] = serde_json::json!("34");
     assert!(validate(&schema, &schema, &value, "$").is_err());
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// A result calibrated from a recording names it with its SHA-256, the site from its header,
+/// the alignment window given and where the noise came from.
+#[test]
+fn the_provenance_names_the_recording_and_its_hash() {
+    let dir = scratch("provenance");
+    let (recording, result) = (dir.join("short.bin"), dir.join("result.json"));
+    ok(sinscal(&["simulate", "--config", "config/short.toml", "--out", s(&recording)]));
+    ok(sinscal(&["calibrate", "--replay", s(&recording), "--align-seconds", "120", "--arw", "0.001", "--transport", "in-process", "--json", s(&result)]));
+    let provenance = &json(&result)["provenance"];
+    assert_eq!(provenance["input"]["kind"], "recording");
+    assert_eq!(provenance["input"]["path"], s(&recording));
+    assert_eq!(provenance["input"]["sha256"], sinscal_services::calibration_file::sha256_file(&recording).unwrap().as_str());
+    assert_eq!((provenance["site"]["latitude_deg"].as_f64(), provenance["site"]["height_m"].as_f64()), (Some(34.0), Some(400.0)));
+    assert_eq!((provenance["alignment"]["seconds"].as_f64(), provenance["alignment"]["source"].as_str()), (Some(120.0), Some("command line")));
+    let noise = provenance["noise"]["source"].as_str().unwrap();
+    assert!(noise.starts_with("ARW: command line; VRW: ") && noise.contains("still stretch"), "{noise}");
+    assert_eq!(provenance["version"], env!("CARGO_PKG_VERSION"));
     let _ = std::fs::remove_dir_all(dir);
 }
