@@ -16,7 +16,9 @@
 //! println!("{:?}", calibration.estimate());
 //! ```
 
+pub mod noise;
 pub mod plan;
+pub mod window;
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;

@@ -1,0 +1,83 @@
+//! What the recording tests share: sample data, temp files, CSV and binary helpers.
+
+// Each test crate uses a part of these.
+#![allow(dead_code, unused_imports)]
+
+pub use std::path::{Path, PathBuf};
+pub use std::time::Instant;
+
+pub use proptest::prelude::*;
+pub use sinscal::config::Config;
+pub use sinscal::earth::EARTH_RATE_RAD_PER_S;
+pub use sinscal::messages::ImuSample;
+pub use sinscal::recording::{
+    check_units, clock_of, detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary,
+    write_binary_to, write_csv, write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC,
+    BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES, MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
+};
+pub use sinscal::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
+
+pub const INCREMENTS: &str = "time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z";
+pub const RATES: &str = "time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";
+/// Samples in the first 700 s at 100 Hz: the 600 s alignment dwell and the first turn.
+pub const FIRST_700_S: usize = 70_000;
+
+pub fn config(name: &str) -> Config {
+    Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)).unwrap()
+}
+
+pub fn simulated(config: &Config, count: usize) -> Recording {
+    let samples: Vec<ImuSample> = config.simulator().unwrap().take(count).collect();
+    Recording { metadata: RecordingMetadata::for_config(config, format!("simulated {}", config.name)), samples }
+}
+
+/// A file path of this test process in the temp dir, removed on drop.
+pub struct TempFile(pub PathBuf);
+
+impl TempFile {
+    pub fn new(name: &str) -> Self {
+        TempFile(std::env::temp_dir().join(format!("sinscal-recording-test-{}-{name}", std::process::id())))
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+pub fn read(text: &str) -> Result<Recording, RecordingError> {
+    read_csv_from(text.as_bytes(), "test.csv", &ReadOptions::default())
+}
+
+pub fn read_with(text: &str, options: &ReadOptions) -> Result<Recording, RecordingError> {
+    read_csv_from(text.as_bytes(), "test.csv", options)
+}
+
+/// `n` still rows of the increments form at 100 Hz.
+pub fn rows(n: usize) -> String {
+    (1..=n).map(|k| format!("{},0,0,0,0,0,0.098\n", k as f64 * 0.01)).collect()
+}
+
+pub fn expect_err(result: Result<Recording, RecordingError>) -> (RecordingError, String) {
+    let error = result.expect_err("expected an error");
+    let message = error.to_string();
+    (error, message)
+}
+
+pub fn binary_bytes(recording: &Recording) -> Vec<u8> {
+    let mut bytes = Vec::new();
+    write_binary_to(&mut bytes, "memory", recording).unwrap();
+    bytes
+}
+
+/// Byte offset of the first block: magic 8, version 4, length 4, header, header CRC 4.
+pub fn first_block_offset(bytes: &[u8]) -> usize {
+    16 + u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize + 4
+}
+
+pub fn binary_error(bytes: &[u8]) -> (RecordingError, String) {
+    let error = read_binary_from(bytes, "file.bin").unwrap_err();
+    let message = error.to_string();
+    (error, message)
+}
