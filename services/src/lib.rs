@@ -1,11 +1,15 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod calibration_file;
+pub mod export;
 pub mod history;
+pub mod navigate;
 pub mod plan;
 pub mod plots;
 pub mod process;
 pub mod progress;
+pub mod provenance;
 pub mod replay;
 pub mod report;
 pub mod stages;

@@ -3,41 +3,40 @@
 //! and the plots.
 
 use std::fmt::Write;
-use std::io::Read;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use sha2::{Digest, Sha256};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, UNOBSERVABLE_RATIO};
 use sinscal::report::{relative_error_percent, CalibrationResult};
 
-/// What a run was made from, as (field, value) rows in the order shown.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Provenance {
-    pub rows: Vec<(String, String)>,
-}
-
-impl Provenance {
-    /// Adds a row.
-    pub fn add(&mut self, field: &str, value: impl Into<String>) {
-        self.rows.push((field.to_string(), value.into()));
+/// The provenance rows of the report, (field, value) in the order shown: the result's
+/// `provenance` (the same fields as its JSON), then what the run measured, then `notes`
+/// (how a recording was resolved, one line each).
+pub fn provenance_rows(result: &CalibrationResult, notes: &[String]) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    let mut add = |field: &str, value: String| rows.push((field.to_string(), value));
+    if let Some(p) = &result.provenance {
+        add("tool", format!("{} {}", p.tool, p.version));
+        add("command", p.command.join(" "));
+        add("input", format!("{} {}", p.input.kind, p.input.path));
+        add("input SHA-256", p.input.sha256.clone().unwrap_or_else(|| "none: the compiled-in copy of a shipped config".into()));
+        add("config", p.input.config.clone());
+        add("site", format!("latitude {} deg, height {} m", p.site.latitude_deg, p.site.height_m));
+        add("alignment", format!("{:?}, the first {:.2} s ({})", p.alignment.method, p.alignment.seconds, p.alignment.source));
+        add("filter noise", format!("ARW {:.3e} deg/sqrt(h), VRW {:.3e} ug/sqrt(Hz) ({})", p.noise.arw_deg_per_sqrt_h, p.noise.vrw_ug_per_sqrt_hz, p.noise.source));
+        add("model", p.model.clone());
+        add("passes", p.passes.to_string());
     }
-}
-
-/// The SHA-256 of a file, hex, read in blocks (a recording of any size).
-pub fn sha256_of(path: &Path) -> Result<String> {
-    let mut file = std::fs::File::open(path).with_context(|| format!("cannot open {} for its SHA-256", path.display()))?;
-    let mut hasher = Sha256::new();
-    let mut buffer = vec![0u8; 1 << 16];
-    loop {
-        let n = file.read(&mut buffer).with_context(|| format!("cannot read {}", path.display()))?;
-        if n == 0 {
-            break;
-        }
-        hasher.update(&buffer[..n]);
+    if let Some(gravity) = &result.gravity {
+        add("gravity", gravity.describe());
     }
-    Ok(hasher.finalize().iter().map(|b| format!("{b:02x}")).collect())
+    add("data", format!("{} samples per pass ({:.0} s), {} pass(es)", result.samples, result.data_seconds, result.passes.len()));
+    add("transport", format!("{} ({:.2} s wall)", result.transport, result.wall_seconds));
+    for note in notes {
+        add("recording", note.clone());
+    }
+    rows
 }
 
 /// `text` with the five HTML special characters escaped.
@@ -86,7 +85,7 @@ th{background:#f0f0f0}td.l,th.l{text-align:left}tr.bad td{background:#fde8e8}\
 figure{margin:1.2em 0}figure svg{width:100%;height:auto}figcaption{font-size:0.9em;color:#555}";
 
 /// The report: `svgs` are (caption, SVG document) of the plots, inlined.
-pub fn html(result: &CalibrationResult, provenance: &Provenance, svgs: &[(String, String)]) -> String {
+pub fn html(result: &CalibrationResult, notes: &[String], svgs: &[(String, String)]) -> String {
     let mut out = String::new();
     let _ =
         write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sinscal calibration report</title><style>{STYLE}</style></head><body>\n");
@@ -99,7 +98,7 @@ pub fn html(result: &CalibrationResult, provenance: &Provenance, svgs: &[(String
         let _ = writeln!(out, "<div class=\"warn\"><b>Warning.</b> {}</div>", escape(warning));
     }
     out.push_str("<h2>Provenance</h2>\n<table>\n");
-    for (field, value) in &provenance.rows {
+    for (field, value) in &provenance_rows(result, notes) {
         let _ = writeln!(out, "<tr><th class=\"l\">{}</th><td class=\"l\">{}</td></tr>", escape(field), escape(value));
     }
     out.push_str("</table>\n");
@@ -157,6 +156,6 @@ fn result_table(out: &mut String, result: &CalibrationResult) {
 }
 
 /// Writes the report to `path`.
-pub fn write(path: &Path, result: &CalibrationResult, provenance: &Provenance, svgs: &[(String, String)]) -> Result<()> {
-    std::fs::write(path, html(result, provenance, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
+pub fn write(path: &Path, result: &CalibrationResult, notes: &[String], svgs: &[(String, String)]) -> Result<()> {
+    std::fs::write(path, html(result, notes, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
 }

@@ -18,7 +18,9 @@
 
 pub mod figures;
 pub mod history;
+pub mod noise;
 pub mod plan;
+pub mod window;
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;

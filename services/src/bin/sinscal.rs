@@ -19,8 +19,8 @@ use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::history::{HistoryWriter, WithHistory};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::progress::{PassBars, Verbosity};
+use sinscal_services::provenance::{provenance, Given};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
-use sinscal_services::report::Provenance;
 use sinscal_services::stages::{baseline_hop, observe_update, Pacing, Progress, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
@@ -68,6 +68,11 @@ enum Command {
     /// Covariance analysis of a scheme: the predicted sigma and observability of every
     /// parameter, before the scheme is run (no data simulated).
     Plan(sinscal_services::plan::PlanArgs),
+    /// Prove a calibration: free-inertial navigation of a validation recording from its own
+    /// alignment, raw and compensated, with the position, velocity and attitude errors.
+    Navigate(sinscal_services::navigate::NavigateArgs),
+    /// Export a calibration result for flight code (a C header).
+    Export(sinscal_services::export::ExportArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -306,6 +311,8 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     result.transport = args.transport.name().to_string();
     // This process knows where the gravity came from (a service only sees `--gravity`).
     result.gravity = Some(config.gravity());
+    let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
+    result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
     print_result(&result);
     if let Some(path) = &args.json {
         let text = result.to_json()?;
@@ -326,8 +333,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 None => figures.iter().map(|f| Ok((f.title.clone(), sinscal_services::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
             };
             if let Some(path) = &args.report {
-                let provenance = provenance(&args, &config, &result, &replay_report)?;
-                sinscal_services::report::write(path, &result, &provenance, &svgs)?;
+                sinscal_services::report::write(path, &result, &replay_report, &svgs)?;
                 bars.say(&format!("sinscal: wrote the report to {}", path.display()));
             }
         }
@@ -362,55 +368,6 @@ fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Opti
     Ok(all)
 }
 
-/// What the run was made from, for the report (the result JSON's `provenance`, when it
-/// carries one, holds the same fields).
-fn provenance(args: &CalibrateArgs, config: &Config, result: &CalibrationResult, replay_report: &[String]) -> Result<Provenance> {
-    let mut p = Provenance::default();
-    p.add("sinscal version", env!("CARGO_PKG_VERSION"));
-    p.add("command", std::env::args().collect::<Vec<_>>().join(" "));
-    match &args.replay {
-        Some(path) => {
-            p.add("input", format!("recording {}", path.display()));
-            p.add("input SHA-256", sinscal_services::report::sha256_of(path)?);
-            for line in replay_report {
-                p.add("recording", line.clone());
-            }
-        }
-        None => {
-            p.add("input", format!("simulated: config {} (scheme {}, seed {})", args.config.display(), config.scheme.display(), config.seed));
-            match args.config.exists() {
-                true => p.add("config SHA-256", sinscal_services::report::sha256_of(&args.config)?),
-                false => p.add("config SHA-256", "built-in copy of the shipped config"),
-            }
-        }
-    }
-    p.add("site", format!("latitude {} deg, height {} m", config.site.latitude_deg, config.site.height_m));
-    if let Some(gravity) = &result.gravity {
-        p.add("gravity", gravity.describe());
-    }
-    let navigator = config.navigator_settings()?;
-    p.add("alignment", format!("{:?}, window {:.2} s", navigator.alignment, navigator.align_seconds));
-    let tuning = config.estimator_settings().tuning;
-    let noise_source = match (&args.replay, config.filter.arw_deg_per_sqrt_h) {
-        (Some(_), _) => "see the recording rows (given or estimated from the still stretch)",
-        (None, Some(_)) => "the config's [filter]",
-        (None, None) if config.noise.arw_deg_per_sqrt_h > 0.0 => "the config's [noise] (the simulated IMU's)",
-        (None, None) => "the floor for noise-free data (SPEC: keeps the covariance conditioned)",
-    };
-    p.add(
-        "filter noise",
-        format!(
-            "ARW {:.3e} deg/sqrt(h), VRW {:.3e} ug/sqrt(Hz), measurement {:.1e} m/s; from {noise_source}",
-            tuning.arw_rad_per_sqrt_s / sinscal::units::DEG_PER_SQRT_H,
-            tuning.vrw_m_per_s_per_sqrt_s / sinscal::units::MICRO_G_PER_SQRT_HZ,
-            tuning.measurement_sigma_m_per_s
-        ),
-    );
-    p.add("model", "the paper's: 33-state Kalman filter (attitude, velocity, 27 sensor-error states), 24 parameters Bg Kg Mg Ba Ka Ma Da");
-    p.add("passes", format!("{} of {} samples ({:.0} s of data each)", result.passes.len(), result.samples, result.data_seconds));
-    p.add("transport", format!("{} ({:.2} s wall)", result.transport, result.wall_seconds));
-    Ok(p)
-}
 
 /// Options that apply to one transport only are refused with another, not ignored.
 fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
@@ -792,6 +749,8 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
+        Command::Navigate(args) => sinscal_services::navigate::run(args),
+        Command::Export(args) => sinscal_services::export::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {
