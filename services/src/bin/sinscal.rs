@@ -368,7 +368,6 @@ fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Opti
     Ok(all)
 }
 
-
 /// Options that apply to one transport only are refused with another, not ignored.
 fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
     let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
