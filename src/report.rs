@@ -60,6 +60,19 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Online runs (`calibrate --online`): how soon the result followed the live data.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub online: Option<OnlineTiming>,
+}
+
+/// When an online calibration's result arrived: the first pass ran paced on the live samples,
+/// the later passes from the on-disk buffer of them as fast as the pipeline goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct OnlineTiming {
+    /// From the source publishing the last live sample to the estimator holding the result, s.
+    pub last_sample_to_result_s: f64,
+    /// Of that, the later passes (from the end of the first pass's fold to the result), s.
+    pub later_passes_s: f64,
 }
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
@@ -140,6 +153,7 @@ impl CalibrationResult {
             covariance: calibration.covariance(),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
+            online: None,
         })
     }
 
@@ -252,6 +266,7 @@ mod tests {
             covariance: None,
             observability: BTreeMap::new(),
             unobservable: Vec::new(),
+            online: None,
         }
     }
 

@@ -305,6 +305,16 @@ pub struct ReplayArgs {
     /// With --realtime: play this many times faster than recorded (see [`SPEED_RANGE`]).
     #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     pub speed: Option<f64>,
+    /// Online calibration: keep the first (real-time) pass in this buffer file and publish the
+    /// later passes from it as fast as the pipeline takes them.
+    #[arg(long, requires = "realtime")]
+    pub online_buffer: Option<PathBuf>,
+    /// With --online-buffer: the samples of one pass (the length of the scheme).
+    #[arg(long, requires = "online_buffer")]
+    pub online_samples: Option<u64>,
+    /// With --online-buffer: the most the buffer may take, MiB.
+    #[arg(long, requires = "online_buffer", default_value_t = crate::online::DEFAULT_BUFFER_MAX_MIB)]
+    pub online_buffer_max_mib: u64,
 }
 
 /// The compensator: applies the estimator's parameters (link `params`) to the raw samples
@@ -345,6 +355,10 @@ pub struct EstimatorArgs {
     /// Keep `<pass> <samples done>` in this file for a supervisor's progress bar.
     #[arg(long, hide = true)]
     pub progress: Option<PathBuf>,
+    /// Online calibration (the source's --online-buffer): late samples are counted in the
+    /// real-time first pass only, and the result says how soon it followed the last sample.
+    #[arg(long)]
+    pub online: bool,
 }
 
 /// The bare receiver of a latency run's baseline hop (link `baseline`).
@@ -462,6 +476,14 @@ impl Progress for FileProgress {
 pub const RECORD_NODE: &str = "record";
 /// The link the source publishes its copy for the recorder on.
 pub const RECORD_LINK: &str = "raw-tap";
+
+/// The online buffer a replay was given, if any.
+fn online_buffer(command: &ServiceCommand) -> Option<&std::path::Path> {
+    match command {
+        ServiceCommand::Replay(a) => a.online_buffer.as_deref(),
+        _ => None,
+    }
+}
 
 /// The pacing a source was asked for: `pace_hz`, or the recorded rate times `speed`.
 fn pacing(pace_hz: Option<f64>, realtime: Option<f64>, recorded_rate_hz: f64) -> Result<Pacing> {
@@ -643,15 +665,23 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 _ => unreachable!("matched above"),
             };
             // Streamed for every pass, never held: memory does not grow with the data.
-            let (mut samples, rate_hz): (Box<dyn SampleSource>, f64) = match command {
+            let (mut samples, metadata): (Box<dyn SampleSource>, _) = match command {
                 ServiceCommand::Replay(a) => {
                     let reader = crate::replay::open(&a.recording, &a.read)?;
-                    let rate = reader.metadata().sample_rate_hz;
-                    (Box::new(Replayed::new(reader, source.max_samples)), rate)
+                    let metadata = reader.metadata().clone();
+                    (Box::new(Replayed::new(reader, source.max_samples)), metadata)
                 }
-                _ => (Box::new(Simulated::new(config.simulator()?, source.max_samples)), config.sample_rate_hz),
+                _ => (Box::new(Simulated::new(config.simulator()?, source.max_samples)), sinscal::recording::RecordingMetadata::for_config(&config, "simulated".into())),
             };
-            let pacing = pacing(pace_hz, realtime, rate_hz)?;
+            let rate_hz = metadata.sample_rate_hz;
+            let mut pacing = pacing(pace_hz, realtime, rate_hz)?;
+            if let (ServiceCommand::Replay(a), Some(path), Pacing::RealTime { rate_hz }) = (command, online_buffer(command), pacing) {
+                let count = a.online_samples.context("--online-buffer needs --online-samples (the samples of one pass)")?;
+                let count = source.max_samples.map_or(count, |max| max.min(count));
+                crate::online::check_buffer_room(path, count, a.online_buffer_max_mib)?;
+                samples = Box::new(crate::online::Buffered::new(samples, path.to_path_buf(), metadata, count));
+                pacing = Pacing::Online { rate_hz };
+            }
             let passes = config.calibration.passes;
             let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
             let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
@@ -718,6 +748,10 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 }
             }
             let mut outcome = outcome?;
+            let online = a.online.then(|| crate::online::timing(&outcome.pass_ends, sinscal_pipeline::stamps::monotonic_now_ns())).flatten();
+            if a.online {
+                outcome.late_samples = outcome.late_by_pass.first().copied().unwrap_or(0);
+            }
             let mut wrote = Vec::new();
             if let Some(path) = &a.hlog {
                 let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -732,6 +766,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 latency_ns: crate::latency_summaries(&outcome.latency),
                 late_samples: late_threshold.map(|_| outcome.late_samples),
                 gravity: Some(config.gravity()),
+                online,
                 ..CalibrationResult::from_calibration(&outcome.calibration).context("no pass ran")?
             };
             let text = result.to_json()?;

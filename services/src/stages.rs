@@ -144,9 +144,21 @@ pub enum Pacing {
     /// Sample k of a pass leaves at `k / rate_hz` after the pass started, as a live IMU
     /// would deliver it.
     RealTime { rate_hz: f64 },
+    /// Online calibration: the first pass in real time (the live IMU, kept in a buffer as it
+    /// arrives), the later passes as fast as the pipeline takes them (read from the buffer).
+    Online { rate_hz: f64 },
 }
 
 impl Pacing {
+    /// The pacing of pass `pass`.
+    pub fn for_pass(self, pass: u32) -> Pacing {
+        match self {
+            Pacing::Online { rate_hz } if pass == 0 => Pacing::RealTime { rate_hz },
+            Pacing::Online { .. } => Pacing::AsFastAsPossible,
+            other => other,
+        }
+    }
+
     fn wait_for(self, pass_start: Instant, index: u64) {
         if let Pacing::RealTime { rate_hz } = self {
             let due = pass_start + Duration::from_secs_f64(index as f64 / rate_hz);
@@ -219,11 +231,9 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
     tx: &mut S,
     taps: &mut [&mut dyn CopySender<RawBatchMsg>],
 ) -> Result<()> {
-    let batch_size = match pacing {
-        Pacing::AsFastAsPossible => MAX_BATCH,
-        Pacing::RealTime { .. } => 1,
-    };
     for pass in 0..passes {
+        let pacing = pacing.for_pass(pass);
+        let batch_size = if pacing == Pacing::AsFastAsPossible { MAX_BATCH } else { 1 };
         publish_control(tx, taps, MessageKind::StartOfPass, Stamps::new(0, pass))?;
         let pass_start = Instant::now();
         let mut samples = source.pass(pass)?;
@@ -387,6 +397,19 @@ pub struct EstimatorOutcome {
     pub latency: LatencyRecorder,
     /// Samples whose end-to-end latency exceeded the late threshold.
     pub late_samples: u64,
+    /// Of those, how many in each pass.
+    pub late_by_pass: Vec<u64>,
+    /// When each pass ended (`CLOCK_MONOTONIC`): its last sample published, and filtered.
+    pub pass_ends: Vec<PassEnd>,
+}
+
+/// When a pass ended, `CLOCK_MONOTONIC` ns (comparable across the pipeline's processes).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PassEnd {
+    /// The source published the pass's last sample (0: not stamped).
+    pub last_sample_published_ns: u64,
+    /// The estimator had filtered it and folded the pass.
+    pub folded_ns: u64,
 }
 
 /// How often the estimator reports progress (a supervisor takes silence for a hang).
@@ -414,6 +437,9 @@ where
     let published_slot = Stage::Imu.leave_slot();
     let late_threshold_ns = late_threshold.map(|t| t.as_nanos() as u64);
     let mut late_samples = 0;
+    let mut late_by_pass = Vec::new();
+    let mut pass_ends = Vec::new();
+    let mut last_published_ns = 0;
     let mut last_report = Instant::now();
     let mut estimator = calibration.estimator();
     let mut expected_seq = 0;
@@ -426,9 +452,11 @@ where
             MessageKind::StartOfPass => {
                 estimator = calibration.estimator();
                 expected_seq = 0;
+                late_by_pass.push(0);
             }
             MessageKind::Sample => {
                 let mut stamps = *message.stamps();
+                last_published_ns = published_slot.and_then(|slot| stamps.get(slot)).unwrap_or(0);
                 for nav in message.payload.as_slice() {
                     check_sample_order(rx.link(), expected_seq, nav.seq, pass)?;
                     expected_seq += 1;
@@ -439,7 +467,9 @@ where
                     }
                     latency.record(&stamps);
                     if let (Some(threshold), Some(from), Some(to)) = (late_threshold_ns, published_slot, done_slot) {
-                        late_samples += u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                        let late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                        late_samples += late;
+                        *late_by_pass.last_mut().context("a sample before the start of its pass")? += late;
                     }
                     if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
                         progress.pass_progress(pass, expected_seq);
@@ -451,6 +481,7 @@ where
                 samples = expected_seq;
                 let finished = std::mem::replace(&mut estimator, calibration.estimator());
                 calibration.end_pass(finished.finish())?;
+                pass_ends.push(PassEnd { last_sample_published_ns: last_published_ns, folded_ns: sinscal_pipeline::stamps::monotonic_now_ns() });
                 progress.pass_done(pass);
                 if !calibration.is_done() {
                     send_sample(params, Stamps::new(0, pass + 1), |update| {
@@ -463,7 +494,7 @@ where
                 if !calibration.is_done() {
                     bail!("the stream ended after {} of {} passes", calibration.passes_done(), calibration.passes());
                 }
-                return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency, late_samples });
+                return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency, late_samples, late_by_pass, pass_ends });
             }
             MessageKind::Error => unreachable!("kind_of turns errors into Err"),
         }

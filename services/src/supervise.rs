@@ -89,8 +89,9 @@ fn signal_name(signal: i32) -> String {
 pub enum Source {
     /// The simulator of the config (`sinscal-imu-sim`).
     Simulator,
-    /// A recording (`sinscal-replay`), paced at its rate times `speed` if `realtime`.
-    Replay { recording: PathBuf, read: ReadArgs, realtime: bool, speed: f64 },
+    /// A recording (`sinscal-replay`), paced at its rate times `speed` if `realtime`; `online`:
+    /// only the first pass paced, kept in a buffer in the run directory for the later passes.
+    Replay { recording: PathBuf, read: ReadArgs, realtime: bool, speed: f64, online: bool },
 }
 
 /// What to run.
@@ -288,10 +289,13 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     match service {
         Service::ImuSim | Service::Replay => {
             with_config(&mut command);
-            if let Source::Replay { recording, read, realtime, speed } = &run.source {
+            if let Source::Replay { recording, read, realtime, speed, online } = &run.source {
                 command.arg("--recording").arg(recording).args(read.to_args());
                 if *realtime {
                     command.args(["--realtime", "--speed", &speed.to_string()]);
+                }
+                if *online {
+                    command.arg("--online-buffer").arg(directory.join(crate::online::BUFFER_FILE)).args(["--online-samples", &run.samples_per_pass.to_string()]);
                 }
             }
             if run.record.is_some() {
@@ -316,6 +320,9 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             }
             if let Some(us) = run.late_threshold_us {
                 command.args(["--late-threshold-us", &us.to_string()]);
+            }
+            if matches!(run.source, Source::Replay { online: true, .. }) {
+                command.arg("--online");
             }
         }
         Service::Baseline => {

@@ -140,6 +140,10 @@ struct CalibrateArgs {
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
     #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
+    /// With --realtime: calibrate online: the first pass paced as the samples arrive, kept in
+    /// a buffer on disk, the later passes from it as fast as the pipeline goes.
+    #[arg(long, requires = "realtime")]
+    online: bool,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -198,7 +202,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
                 Data::Replayed { resolved, .. } => {
-                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed }, resolved.samples)
+                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online }, resolved.samples)
                 }
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
@@ -585,6 +589,12 @@ fn print_result(result: &CalibrationResult) {
     }
     if let Some(late) = result.late_samples {
         println!("samples later than one sample period end to end: {late}");
+    }
+    if let Some(online) = &result.online {
+        println!(
+            "online: the result came {:.2} s after the last live sample, {:.2} s of it the later passes from the buffer",
+            online.last_sample_to_result_s, online.later_passes_s
+        );
     }
     if let Some(gravity) = &result.gravity {
         println!("\n{}", gravity.describe());

@@ -1,0 +1,125 @@
+//! Online calibration (`calibrate --online`): the first pass runs on the live samples as
+//! they arrive, while they are kept in a bounded on-disk buffer (the binary recording format,
+//! written block by block); the later passes read that buffer as fast as the pipeline goes.
+//! The buffer holds the same bits the live source delivered, so the result is the offline
+//! run's on the same data.
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use sinscal::messages::ImuSample;
+use sinscal::recording::{BinaryWriter, ReadOptions, RecordingMetadata, RecordingReader, BLOCK_SAMPLES};
+use sinscal::report::OnlineTiming;
+
+use crate::stages::{PassEnd, SampleSource};
+
+/// Bytes a sample takes in the binary format (`time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]`).
+const BUFFER_SAMPLE_BYTES: u64 = 64;
+/// Bytes each block of [`BLOCK_SAMPLES`] adds (count and CRC32), and the header at most.
+const BUFFER_BLOCK_BYTES: u64 = 8;
+const BUFFER_HEADER_BYTES: u64 = 64 * 1024;
+/// The buffer's default bound, MiB: 16.7 h of a 1 kHz IMU.
+pub const DEFAULT_BUFFER_MAX_MIB: u64 = 4096;
+/// File name of the buffer in a supervised run's directory.
+pub const BUFFER_FILE: &str = "online-buffer.bin";
+
+/// Bytes the buffer of one pass of `samples` takes on disk, at most.
+pub fn buffer_bytes(samples: u64) -> u64 {
+    BUFFER_HEADER_BYTES + samples * BUFFER_SAMPLE_BYTES + samples.div_ceil(BLOCK_SAMPLES as u64) * BUFFER_BLOCK_BYTES
+}
+
+/// Refuses a pass whose buffer would exceed `max_mib` or the free space of `path`'s
+/// file system, before the first sample: an online run must not fail hours in.
+pub fn check_buffer_room(path: &Path, samples: u64, max_mib: u64) -> Result<()> {
+    let needed = buffer_bytes(samples);
+    let mib = |bytes: u64| bytes as f64 / (1024.0 * 1024.0);
+    if needed > max_mib.saturating_mul(1024 * 1024) {
+        bail!("--online: one pass of {samples} samples needs a {:.1} MiB buffer, beyond --online-buffer-max-mib {max_mib}", mib(needed));
+    }
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    if let Some(free) = free_bytes(dir) {
+        if needed > free {
+            bail!("--online: the buffer of {:.1} MiB does not fit in the {:.1} MiB free in {}", mib(needed), mib(free), dir.display());
+        }
+    }
+    Ok(())
+}
+
+/// Free bytes of the file system holding `dir` for this user (`statvfs`), if it can be read.
+fn free_bytes(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    // SAFETY: statvfs writes into the zeroed struct we own; the path is NUL-terminated.
+    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
+    (unsafe { libc::statvfs(path.as_ptr(), &mut stat) } == 0).then(|| stat.f_bavail as u64 * stat.f_frsize as u64)
+}
+
+/// A live source whose first pass is kept on disk for the later passes.
+pub struct Buffered {
+    live: Box<dyn SampleSource>,
+    path: PathBuf,
+    metadata: RecordingMetadata,
+    samples: u64,
+    reader: Option<RecordingReader>,
+}
+
+impl Buffered {
+    /// `live` delivers `samples` samples (the scheme's length) in its first pass; they are
+    /// written to `path`, with `metadata` (rate, site) in its header.
+    pub fn new(live: Box<dyn SampleSource>, path: PathBuf, metadata: RecordingMetadata, samples: u64) -> Self {
+        Buffered { live, path, metadata, samples, reader: None }
+    }
+}
+
+impl SampleSource for Buffered {
+    fn pass(&mut self, pass: u32) -> Result<Box<dyn Iterator<Item = Result<ImuSample>> + '_>> {
+        if pass == 0 {
+            let origin = self.path.display().to_string();
+            let file = File::create(&self.path).with_context(|| format!("cannot create the online buffer {origin}"))?;
+            let writer = BinaryWriter::new(BufWriter::with_capacity(1 << 16, file), &origin, &self.metadata, self.samples)?;
+            return Ok(Box::new(Tee { live: self.live.pass(0)?, writer: Some(writer) }));
+        }
+        if self.reader.is_none() {
+            self.reader = Some(RecordingReader::open(&self.path, &ReadOptions::default()).context("reading the online buffer")?);
+        }
+        let Some(reader) = self.reader.as_mut() else { unreachable!("opened above") };
+        reader.rewind()?;
+        Ok(Box::new(reader.by_ref().map(|sample| sample.map_err(anyhow::Error::from))))
+    }
+}
+
+/// The live samples, each written to the buffer on its way; the buffer is finished (last
+/// block, end marker) when the live pass ends.
+struct Tee<'a> {
+    live: Box<dyn Iterator<Item = Result<ImuSample>> + 'a>,
+    writer: Option<BinaryWriter<BufWriter<File>>>,
+}
+
+impl Iterator for Tee<'_> {
+    type Item = Result<ImuSample>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        match self.live.next() {
+            Some(Ok(sample)) => {
+                let kept = self.writer.as_mut().map_or(Ok(()), |w| w.push(&sample));
+                Some(kept.map(|_| sample).context("writing the online buffer"))
+            }
+            Some(Err(error)) => Some(Err(error)),
+            None => match self.writer.take()?.finish() {
+                Ok(_) => None,
+                Err(error) => Some(Err(anyhow::Error::from(error).context("finishing the online buffer"))),
+            },
+        }
+    }
+}
+
+/// The timing of an online run from its pass ends, the result held at `now_ns`: from the last
+/// live sample (the first pass's last) to the result, and the later passes' share of it.
+pub fn timing(pass_ends: &[PassEnd], now_ns: u64) -> Option<OnlineTiming> {
+    let first = pass_ends.first()?;
+    let seconds = |from: u64| now_ns.saturating_sub(from) as f64 * 1e-9;
+    (first.last_sample_published_ns > 0)
+        .then(|| OnlineTiming { last_sample_to_result_s: seconds(first.last_sample_published_ns), later_passes_s: seconds(first.folded_ns) })
+}

@@ -1,0 +1,79 @@
+//! Online calibration end to end: the first pass paced as a live IMU, the later passes from
+//! the on-disk buffer, gives the offline run's result bit for bit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use sinscal::report::CalibrationResult;
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn sinscal() -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_sinscal"));
+    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
+    command
+}
+
+fn ok(output: Output) -> Output {
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    output
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("sinscal-online-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn result(path: &Path) -> CalibrationResult {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+/// The short scheme recorded, then calibrated offline (in-process, 3 passes) and online (over
+/// iceoryx2, the first pass paced at 50x the recorded rate, passes 2 and 3 from the buffer).
+fn recording_and_offline(dir: &Path) -> (PathBuf, CalibrationResult) {
+    let (recording, offline) = (dir.join("short.bin"), dir.join("offline.json"));
+    ok(sinscal().args(["simulate", "--config", "config/short.toml", "--out"]).arg(&recording).output().unwrap());
+    ok(sinscal().args(["calibrate", "--config", "config/short.toml", "--passes", "3", "--transport", "in-process", "--replay"]).arg(&recording).arg("--json").arg(&offline).output().unwrap());
+    (recording, result(&offline))
+}
+
+fn online_command(recording: &Path, json: &Path, pipeline: &str) -> Command {
+    let mut command = sinscal();
+    command
+        .args(["calibrate", "--config", "config/short.toml", "--passes", "3", "--realtime", "--speed", "50", "--online", "--pipeline", pipeline, "--replay"])
+        .arg(recording)
+        .arg("--json")
+        .arg(json);
+    command
+}
+
+fn assert_same_result(online: &CalibrationResult, offline: &CalibrationResult) {
+    assert_eq!(online.estimate, offline.estimate);
+    assert_eq!(online.sigma, offline.sigma);
+    assert_eq!(online.passes, offline.passes);
+    assert_eq!(online.samples, offline.samples);
+}
+
+#[test]
+fn online_calibration_equals_the_offline_run() {
+    let dir = scratch("equal");
+    let (recording, offline) = recording_and_offline(&dir);
+    let json = dir.join("online.json");
+    ok(online_command(&recording, &json, &format!("online-eq-{}", std::process::id())).output().unwrap());
+    let online = result(&json);
+    assert_same_result(&online, &offline);
+    let timing = online.online.expect("an online run reports its timing");
+    assert!(timing.later_passes_s > 0.0 && timing.last_sample_to_result_s >= timing.later_passes_s, "{timing:?}");
+    assert_eq!(online.transport, "iceoryx2");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn online_needs_realtime() {
+    let out = sinscal().args(["calibrate", "--config", "config/short.toml", "--online", "--replay", "x.bin"]).output().unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--realtime"), "{}", String::from_utf8_lossy(&out.stderr));
+}
