@@ -36,7 +36,13 @@ fn result(path: &Path) -> CalibrationResult {
 fn recording_and_offline(dir: &Path) -> (PathBuf, CalibrationResult) {
     let (recording, offline) = (dir.join("short.bin"), dir.join("offline.json"));
     ok(sinscal().args(["simulate", "--config", "config/short.toml", "--out"]).arg(&recording).output().unwrap());
-    ok(sinscal().args(["calibrate", "--config", "config/short.toml", "--passes", "3", "--transport", "in-process", "--replay"]).arg(&recording).arg("--json").arg(&offline).output().unwrap());
+    ok(sinscal()
+        .args(["calibrate", "--config", "config/short.toml", "--passes", "3", "--transport", "in-process", "--replay"])
+        .arg(&recording)
+        .arg("--json")
+        .arg(&offline)
+        .output()
+        .unwrap());
     (recording, result(&offline))
 }
 

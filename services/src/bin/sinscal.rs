@@ -201,9 +201,10 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Transport::Iceoryx2 => {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { resolved, .. } => {
-                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online }, resolved.samples)
-                }
+                Data::Replayed { resolved, .. } => (
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online },
+                    resolved.samples,
+                ),
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
