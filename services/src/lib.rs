@@ -5,6 +5,7 @@ pub mod online;
 pub mod plan;
 pub mod process;
 pub mod replay;
+pub mod rt;
 pub mod stages;
 pub mod supervise;
 pub mod threads;

@@ -249,6 +249,8 @@ pub struct LinkArgs {
     /// Busy-poll for messages instead of sleeping on iceoryx2 events (latency runs).
     #[arg(long)]
     pub spin: bool,
+    #[command(flatten)]
+    pub rt: crate::rt::RtArgs,
 }
 
 /// The run configuration, for the services that read it.
@@ -637,6 +639,9 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     let service = command.service();
     set_process_name(service.process_name());
     let link_args = command.link();
+    for refused in crate::rt::apply(&link_args.rt) {
+        eprintln!("{}: --rt: {refused}", service.process_name());
+    }
     let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
     let load = |c: &ConfigArgs| c.overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
     // Configuration errors first, before anything waits on a link.

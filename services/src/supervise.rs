@@ -122,6 +122,9 @@ pub struct PipelineRun {
     pub show_progress: bool,
     /// Samples per pass, for the progress bar.
     pub samples_per_pass: u64,
+    /// Real-time scheduling (`--rt`): SCHED_FIFO per stage, locked memory, and the CPUs of
+    /// `--cpu-affinity` (none, one for all, or one per stage).
+    pub rt: Option<Vec<usize>>,
 }
 
 /// The directory of one running pipeline (`<tmp>/sinscal-runs/<pipeline>`): the lock that
@@ -282,6 +285,12 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         .stdout(Stdio::null());
     if run.spin {
         command.arg("--spin");
+    }
+    if let Some(cpus) = &run.rt {
+        command.args(["--rt-priority", &crate::rt::priority_of(service).to_string()]);
+        if let Some(cpu) = crate::rt::cpu_of(service, cpus) {
+            command.args(["--cpu", &cpu.to_string()]);
+        }
     }
     let with_config = |command: &mut Command| {
         command.arg("--config").arg(&run.config).args(run.overrides.to_args());

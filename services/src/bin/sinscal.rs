@@ -19,6 +19,7 @@ use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingRe
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
+use sinscal_services::rt::RtCli;
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
@@ -109,6 +110,8 @@ struct CalibrateArgs {
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    #[command(flatten)]
+    rt: RtCli,
     /// Write the latency histograms as an HdrHistogram interval log.
     #[arg(long)]
     hlog: Option<PathBuf>,
@@ -222,6 +225,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 hlog: args.hlog.clone(),
                 show_progress: std::io::stderr().is_terminal(),
                 samples_per_pass,
+                rt: args.rt.request()?,
             })?;
             outcome.result
         }
@@ -249,7 +253,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
 
 /// Options that apply to one transport only are refused with another, not ignored.
 fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
-    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin), ("--rt", args.rt.rt)];
     for (flag, given) in iceoryx2_only {
         if given && args.transport != Transport::Iceoryx2 {
             bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
@@ -460,6 +464,8 @@ struct LatencyArgs {
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    #[command(flatten)]
+    rt: RtCli,
 }
 
 /// Alignment window of a latency run: long enough to align, short enough that most of
@@ -512,10 +518,12 @@ fn latency(args: LatencyArgs) -> Result<()> {
                 hlog: args.hlog.clone(),
                 show_progress: false,
                 samples_per_pass: samples,
+                rt: args.rt.request()?,
             })?;
             let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
             (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)
         }
+        Transport::Threads if args.rt.rt => bail!("--rt applies to --transport iceoryx2 only (one process per stage)"),
         Transport::Threads => {
             let mut source = Simulated::new(config.simulator()?, Some(samples));
             let options =
