@@ -277,9 +277,10 @@ impl IoxEnv {
 
     /// Removes everything this pipeline left behind: the stale resources of its dead nodes,
     /// then every remaining file with its prefix. Fails, removing nothing, while any of its
-    /// nodes is alive.
+    /// nodes is alive. A live viewer ([`crate::live::OBSERVER_NODE`]) does not count: it holds
+    /// what it mapped until it leaves, and must never keep a pipeline from ending.
     pub fn remove_all(&self) -> Result<RemovalReport, CleanupError> {
-        let alive: Vec<NodeInfo> = self.nodes()?.into_iter().filter(|n| n.liveness == NodeLiveness::Alive).collect();
+        let alive: Vec<NodeInfo> = self.nodes()?.into_iter().filter(|n| n.liveness == NodeLiveness::Alive && n.name != crate::live::OBSERVER_NODE).collect();
         if !alive.is_empty() {
             return Err(CleanupError::StillAlive { pipeline: self.pipeline.to_string(), alive });
         }

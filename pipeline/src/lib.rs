@@ -14,6 +14,7 @@
 //! - [`iox`]: the pipeline's iceoryx2 configuration, nodes and resource clean-up;
 //! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
 //!   report and HdrHistogram interval logs;
+//! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
 //! - [`supervisor`]: starting, watching and stopping the stage processes;
 //! - [`topology`]: the four stages and their links by name.
 
@@ -22,6 +23,7 @@
 pub mod error;
 pub mod iox;
 pub mod latency;
+pub mod live;
 pub mod names;
 pub mod stamps;
 pub mod supervisor;

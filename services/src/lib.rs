@@ -1,6 +1,8 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod live;
+pub mod monitor;
 pub mod online;
 pub mod plan;
 pub mod process;

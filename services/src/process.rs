@@ -361,6 +361,9 @@ pub struct EstimatorArgs {
     /// real-time first pass only, and the result says how soon it followed the last sample.
     #[arg(long)]
     pub online: bool,
+    /// The samples of one pass, for the live health's progress (`sinscal monitor`).
+    #[arg(long)]
+    pub samples_per_pass: Option<u64>,
 }
 
 /// The bare receiver of a latency run's baseline hop (link `baseline`).
@@ -739,12 +742,13 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
             let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
-            let mut bar: Box<dyn Progress> = match &a.progress {
+            let bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut());
+            let mut live = crate::live::LiveProgress::new(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold)?;
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut live);
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
             if let (Err(error), Some(path)) = (&outcome, &a.progress) {

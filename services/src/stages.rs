@@ -34,6 +34,8 @@ use sinscal_pipeline::topology::{Stage, STAGES};
 use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sender};
 use sinscal_pipeline::wire::{Batch, CompensatedBatchMsg, Envelope, MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate, RawBatchMsg, WirePayload, MAX_BATCH};
 
+use crate::live::LiveView;
+
 /// How long a stage waits for its next message before it counts as hung: long enough
 /// for a pass boundary (the estimator folding and the compensator waiting), short enough
 /// to end a run whose upstream is stuck.
@@ -47,6 +49,9 @@ pub trait Progress {
     fn pass_progress(&mut self, pass: u32, done: u64);
     /// `pass` has ended.
     fn pass_done(&mut self, pass: u32);
+    /// The running state, with each progress report and at each pass end, for live views
+    /// (`crate::live`); nothing by default.
+    fn live(&mut self, _view: &LiveView<'_>) {}
 }
 
 /// No progress reporting.
@@ -473,6 +478,7 @@ where
                     }
                     if expected_seq % PROGRESS_CHECK_EVERY == 0 && last_report.elapsed() >= PROGRESS_INTERVAL {
                         progress.pass_progress(pass, expected_seq);
+                        progress.live(&LiveView::new(pass, expected_seq, data_seconds, &calibration, Some(&estimator), &latency, late_samples));
                         last_report = Instant::now();
                     }
                 }
@@ -483,6 +489,7 @@ where
                 calibration.end_pass(finished.finish())?;
                 pass_ends.push(PassEnd { last_sample_published_ns: last_published_ns, folded_ns: sinscal_pipeline::stamps::monotonic_now_ns() });
                 progress.pass_done(pass);
+                progress.live(&LiveView::new(pass, expected_seq, data_seconds, &calibration, None, &latency, late_samples));
                 if !calibration.is_done() {
                     send_sample(params, Stamps::new(0, pass + 1), |update| {
                         *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };

@@ -324,6 +324,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         Service::Estimator => {
             with_config(&mut command);
             command.arg("--result").arg(directory.join(RESULT_FILE)).arg("--progress").arg(directory.join(PROGRESS_FILE));
+            command.args(["--samples-per-pass", &run.samples_per_pass.to_string()]);
             if let Some(hlog) = &run.hlog {
                 command.arg("--hlog").arg(hlog);
             }
@@ -417,7 +418,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     let alive: Vec<String> = env
         .nodes()?
         .into_iter()
-        .filter(|n| n.liveness == NodeLiveness::Alive)
+        .filter(|n| n.liveness == NodeLiveness::Alive && n.name != sinscal_pipeline::live::OBSERVER_NODE)
         .map(|n| format!("{} (pid {})", n.name, n.pid.map_or("?".into(), |p| p.to_string())))
         .collect();
     if !alive.is_empty() {

@@ -83,3 +83,29 @@ fn online_needs_realtime() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--realtime"), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// `sinscal monitor` attached to a running online calibration shows the live estimates; killed
+/// with SIGKILL mid-run (its subscriptions left behind), the pipeline still finishes, with the
+/// offline result.
+#[test]
+fn a_monitor_killed_mid_run_leaves_the_result_unchanged() {
+    use std::io::BufRead;
+    use std::process::Stdio;
+    let dir = scratch("monitor");
+    let (recording, offline) = recording_and_offline(&dir);
+    let (json, name) = (dir.join("online.json"), format!("online-mon-{}", std::process::id()));
+    let run = online_command(&recording, &json, &name).stdout(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    // Attach once the supervisor has claimed the name (a monitor waits for the live services).
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let mut monitor = sinscal().args(["monitor", "--plain", "--pipeline", &name]).stdout(Stdio::piped()).spawn().unwrap();
+    let lines = std::io::BufReader::new(monitor.stdout.take().unwrap()).lines();
+    let seen = lines.map_while(Result::ok).find(|line| line.starts_with("pass 1/3") && line.contains("Bg_x"));
+    monitor.kill().unwrap();
+    monitor.wait().unwrap();
+    let seen = seen.expect("the monitor showed the first pass");
+    assert!(seen.contains("late "), "{seen}");
+    let output = run.wait_with_output().unwrap();
+    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
+    assert_same_result(&result(&json), &offline);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -234,6 +234,11 @@ impl IpcContext {
         &self.stage
     }
 
+    /// The iceoryx2 node, for services beside the links ([`crate::live`]).
+    pub fn node(&self) -> &Node<ipc::Service> {
+        &self.node
+    }
+
     /// Opens the sending end of `link`. Does not wait for receivers yet (see the module
     /// docs on readiness).
     pub fn sender<M>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError>

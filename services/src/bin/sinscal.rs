@@ -67,6 +67,9 @@ enum Command {
     /// Covariance analysis of a scheme: the predicted sigma and observability of every
     /// parameter, before the scheme is run (no data simulated).
     Plan(sinscal_services::plan::PlanArgs),
+    /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
+    /// stage's latency, late samples and progress (it never disturbs the pipeline).
+    Monitor(sinscal_services::monitor::MonitorArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -627,6 +630,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
+        Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

@@ -1,0 +1,160 @@
+//! The estimator's live views: about once a second (of wall time) it publishes the running
+//! estimate with its sigma and the pipeline's health on the lossy services of
+//! [`sinscal_pipeline::live`], for `sinscal monitor`. Publishing never waits for a viewer.
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use anyhow::Result;
+use hdrhistogram::Histogram;
+use sinscal::calibration::Calibration;
+use sinscal::errors::SensorErrors;
+use sinscal::estimator::Estimator;
+use sinscal_pipeline::latency::LatencyRecorder;
+use sinscal_pipeline::live::{Health, LiveEstimate, LiveHeader, LivePublisher, SeriesPercentiles, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES, LIVE_PARAMETERS};
+use sinscal_pipeline::names::PipelineName;
+use sinscal_pipeline::stamps::monotonic_now_ns;
+use sinscal_pipeline::transport::ipc::IpcContext;
+
+use crate::stages::Progress;
+
+/// Wall time between two live samples (pass ends are published at once).
+pub const LIVE_INTERVAL: Duration = Duration::from_secs(1);
+
+/// What the estimator loop shows the live views.
+pub struct LiveView<'a> {
+    /// The pass running (or just finished, when `estimator` is `None`), from 0.
+    pub pass: u32,
+    /// Samples of the pass filtered.
+    pub done: u64,
+    /// Data time of the last sample filtered, s.
+    pub data_time_s: f64,
+    pub calibration: &'a Calibration,
+    /// The running pass's estimator; `None` between passes (the calibration holds the fold).
+    pub estimator: Option<&'a Estimator>,
+    pub latency: &'a LatencyRecorder,
+    pub late_samples: u64,
+}
+
+impl<'a> LiveView<'a> {
+    /// The view of pass `pass` after `done` samples (see the fields).
+    pub fn new(
+        pass: u32,
+        done: u64,
+        data_time_s: f64,
+        calibration: &'a Calibration,
+        estimator: Option<&'a Estimator>,
+        latency: &'a LatencyRecorder,
+        late_samples: u64,
+    ) -> Self {
+        LiveView { pass, done, data_time_s, calibration, estimator, latency, late_samples }
+    }
+
+    /// The running estimate and its 1-sigma in report units: the accumulated set with the
+    /// running pass's residual folded in (as the pass end will), and that filter's sigma.
+    pub fn estimate(&self) -> ([f64; LIVE_PARAMETERS], [f64; LIVE_PARAMETERS]) {
+        match self.estimator {
+            Some(estimator) => {
+                let filter = estimator.filter();
+                let estimate = self.calibration.accumulated().fold(&SensorErrors::from_state(&filter.parameter_estimate()));
+                let sigma = SensorErrors::from_state(&filter.parameter_sigma()).to_parameters().to_array().map(f64::abs);
+                (estimate.to_parameters().to_array(), sigma)
+            }
+            None => (self.calibration.estimate().to_array(), self.calibration.sigma().map_or([0.0; LIVE_PARAMETERS], |s| s.to_array())),
+        }
+    }
+}
+
+/// Publishes the live views of the estimator; forwards progress to `inner`.
+pub struct LiveProgress {
+    inner: Box<dyn Progress>,
+    estimate: LivePublisher<LiveEstimate>,
+    health: LivePublisher<Health>,
+    samples_per_pass: u64,
+    late_threshold_ns: u64,
+    last: Option<Instant>,
+    seq: u64,
+    /// Each series as it was at the last health sample, to give the interval's percentiles.
+    previous: BTreeMap<&'static str, Histogram<u64>>,
+}
+
+impl LiveProgress {
+    /// Opens the live services of `pipeline` on `ctx`'s node.
+    pub fn new(inner: Box<dyn Progress>, ctx: &IpcContext, pipeline: &PipelineName, samples_per_pass: Option<u64>, late_threshold: Option<Duration>) -> Result<Self> {
+        Ok(LiveProgress {
+            inner,
+            estimate: LivePublisher::new(ctx.node(), pipeline, ESTIMATE_LINK)?,
+            health: LivePublisher::new(ctx.node(), pipeline, HEALTH_LINK)?,
+            samples_per_pass: samples_per_pass.unwrap_or(0),
+            late_threshold_ns: late_threshold.map_or(0, |t| t.as_nanos() as u64),
+            last: None,
+            seq: 0,
+            previous: BTreeMap::new(),
+        })
+    }
+
+    /// Percentiles of `key` since the last call.
+    fn interval(&mut self, key: &'static str, latency: &LatencyRecorder) -> SeriesPercentiles {
+        let Some(now) = latency.histogram(key) else { return SeriesPercentiles::default() };
+        let mut window = now.clone();
+        if let Some(before) = self.previous.get(key) {
+            // The recorder only adds counts, so `before` is always within `now`.
+            let _ = window.subtract(before);
+        }
+        self.previous.insert(key, now.clone());
+        if window.is_empty() {
+            return SeriesPercentiles::default();
+        }
+        SeriesPercentiles {
+            count: window.len(),
+            p50_ns: window.value_at_quantile(0.5),
+            p99_ns: window.value_at_quantile(0.99),
+            p999_ns: window.value_at_quantile(0.999),
+            max_ns: window.max(),
+        }
+    }
+
+    fn publish(&mut self, view: &LiveView<'_>) -> Result<()> {
+        let (estimate, sigma) = view.estimate();
+        let now_ns = monotonic_now_ns();
+        let calibration = view.calibration;
+        let (passes, passes_done) = (calibration.passes(), calibration.passes_done() as u32);
+        let header = LiveHeader { seq: self.seq, published_ns: now_ns, pass: view.pass, passes, passes_done, reserved: 0 };
+        let live = LiveEstimate { header, data_time_s: view.data_time_s, estimate, sigma };
+        self.estimate.publish(&live)?;
+        let mut series = [SeriesPercentiles::default(); HEALTH_SERIES.len()];
+        for (slot, key) in series.iter_mut().zip(HEALTH_SERIES) {
+            *slot = self.interval(key, view.latency);
+        }
+        let health = Health {
+            header,
+            samples_done: view.done,
+            samples_per_pass: self.samples_per_pass,
+            late_samples: view.late_samples,
+            late_threshold_ns: self.late_threshold_ns,
+            series,
+        };
+        self.health.publish(&health)?;
+        self.seq += 1;
+        Ok(())
+    }
+}
+
+impl Progress for LiveProgress {
+    fn pass_progress(&mut self, pass: u32, done: u64) {
+        self.inner.pass_progress(pass, done);
+    }
+
+    fn pass_done(&mut self, pass: u32) {
+        self.inner.pass_done(pass);
+    }
+
+    fn live(&mut self, view: &LiveView<'_>) {
+        let due = view.estimator.is_none() || self.last.is_none_or(|t| t.elapsed() >= LIVE_INTERVAL);
+        if due {
+            self.last = Some(Instant::now());
+            // A live view is advisory: a failure to publish never stops the calibration.
+            let _ = self.publish(view);
+        }
+    }
+}

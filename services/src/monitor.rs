@@ -1,0 +1,241 @@
+//! `sinscal monitor --pipeline NAME`: attaches to a running pipeline's live services (see
+//! [`sinscal_pipeline::live`]) and shows each parameter's estimate, sigma and trend, and each
+//! stage's latency, in a terminal UI (ratatui on crossterm), or as one text line per update
+//! (`--plain`, or when stdout is not a terminal). It only subscribes to lossy services, so it
+//! starts, stops or dies without the pipeline noticing.
+
+use std::collections::VecDeque;
+use std::io::IsTerminal;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::Args;
+use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
+use ratatui::layout::{Constraint, Layout};
+use ratatui::style::{Modifier, Style};
+use ratatui::text::Line;
+use ratatui::widgets::{Block, Gauge, Paragraph, Row, Table};
+use ratatui::Frame;
+use sinscal::errors::PARAMETER_NAMES;
+use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
+use sinscal_pipeline::live::{Health, LiveEstimate, LiveSubscriber, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES, LIVE_PARAMETERS, OBSERVER_NODE};
+use sinscal_pipeline::names::PipelineName;
+use sinscal_pipeline::transport::ipc::IpcContext;
+
+/// How often the monitor looks for new samples and keys.
+const REFRESH: Duration = Duration::from_millis(100);
+/// Estimates kept per parameter for its trend.
+const TREND_LEN: usize = 40;
+/// Glyphs of the trend, lowest to highest.
+const SPARK: [char; 8] = ['▁', '▂', '▃', '▄', '▅', '▆', '▇', '█'];
+
+#[derive(Args, Clone, Debug)]
+pub struct MonitorArgs {
+    /// The pipeline to watch (its `--pipeline` name).
+    #[arg(long)]
+    pipeline: String,
+    /// One text line per update instead of the terminal UI (also when stdout is not a terminal);
+    /// exits when the pipeline ends.
+    #[arg(long)]
+    plain: bool,
+}
+
+/// What the monitor has seen.
+#[derive(Default)]
+struct View {
+    estimate: Option<LiveEstimate>,
+    health: Option<Health>,
+    trend: Vec<VecDeque<f64>>,
+    seen_publisher: bool,
+    ended: bool,
+}
+
+impl View {
+    fn add_estimate(&mut self, estimate: LiveEstimate) {
+        if self.trend.is_empty() {
+            self.trend = vec![VecDeque::with_capacity(TREND_LEN); LIVE_PARAMETERS];
+        }
+        for (history, value) in self.trend.iter_mut().zip(estimate.estimate) {
+            if history.len() == TREND_LEN {
+                history.pop_front();
+            }
+            history.push_back(value);
+        }
+        self.estimate = Some(estimate);
+    }
+
+    /// The trend of parameter `index` as a sparkline, and its last change in sigmas.
+    fn trend(&self, index: usize, sigma: f64) -> (String, Option<f64>) {
+        let Some(history) = self.trend.get(index) else { return (String::new(), None) };
+        let (low, high) = history.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(*v), h.max(*v)));
+        let spark = history
+            .iter()
+            .map(|v| {
+                let level = if high > low { ((v - low) / (high - low) * (SPARK.len() - 1) as f64).round() as usize } else { SPARK.len() / 2 };
+                SPARK[level.min(SPARK.len() - 1)]
+            })
+            .collect();
+        let change = (history.len() >= 2 && sigma > 0.0).then(|| (history[history.len() - 1] - history[history.len() - 2]) / sigma);
+        (spark, change)
+    }
+
+    fn status(&self) -> String {
+        match (&self.health, self.ended) {
+            (_, true) => "pipeline ended".into(),
+            (None, _) => "waiting for the pipeline's estimator".into(),
+            (Some(h), _) if h.header.passes_done >= h.header.passes && h.header.passes > 0 => "calibration done".into(),
+            (Some(h), _) => format!("pass {} of {}", h.header.pass + 1, h.header.passes),
+        }
+    }
+}
+
+/// The live services of one pipeline, opened once they exist.
+struct Subscriptions {
+    ctx: IpcContext,
+    pipeline: PipelineName,
+    estimate: Option<LiveSubscriber<LiveEstimate>>,
+    health: Option<LiveSubscriber<Health>>,
+}
+
+impl Subscriptions {
+    fn poll(&mut self, view: &mut View) -> Result<()> {
+        if self.estimate.is_none() {
+            self.estimate = LiveSubscriber::open(self.ctx.node(), &self.pipeline, ESTIMATE_LINK)?;
+        }
+        if self.health.is_none() {
+            self.health = LiveSubscriber::open(self.ctx.node(), &self.pipeline, HEALTH_LINK)?;
+        }
+        if let Some(estimate) = &self.estimate {
+            if let Some(sample) = estimate.latest()? {
+                view.add_estimate(sample);
+            }
+            let live = estimate.has_publisher();
+            view.ended |= view.seen_publisher && !live;
+            view.seen_publisher |= live;
+        }
+        if let Some(health) = &self.health {
+            if let Some(sample) = health.latest()? {
+                view.health = Some(sample);
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Runs the monitor until the user quits (or, plain, until the pipeline ends).
+pub fn run(args: MonitorArgs) -> Result<()> {
+    let pipeline = PipelineName::new(&args.pipeline).context("--pipeline")?;
+    let options = IoxOptions::new().log_level(iceoryx2::prelude::LogLevel::Fatal).signal_handling(SignalHandling::Untouched);
+    let env = IoxEnv::new(&pipeline, &options)?;
+    let ctx = IpcContext::new(&env, OBSERVER_NODE)?;
+    let mut subscriptions = Subscriptions { ctx, pipeline: pipeline.clone(), estimate: None, health: None };
+    let mut view = View::default();
+    if args.plain || !std::io::stdout().is_terminal() {
+        return run_plain(&mut subscriptions, &mut view);
+    }
+    let mut terminal = ratatui::init();
+    let outcome = (|| -> Result<()> {
+        loop {
+            subscriptions.poll(&mut view)?;
+            terminal.draw(|frame| draw(frame, &pipeline, &view))?;
+            if event::poll(REFRESH)? {
+                if let Event::Key(key) = event::read()? {
+                    let ctrl_c = key.code == KeyCode::Char('c') && key.modifiers.contains(KeyModifiers::CONTROL);
+                    if key.kind == KeyEventKind::Press && (matches!(key.code, KeyCode::Char('q') | KeyCode::Esc) || ctrl_c) {
+                        return Ok(());
+                    }
+                }
+            }
+        }
+    })();
+    ratatui::restore();
+    outcome
+}
+
+fn run_plain(subscriptions: &mut Subscriptions, view: &mut View) -> Result<()> {
+    let mut last_seq = None;
+    let started = Instant::now();
+    loop {
+        subscriptions.poll(view)?;
+        if let (Some(estimate), Some(health)) = (&view.estimate, &view.health) {
+            if last_seq != Some(estimate.header.seq) {
+                last_seq = Some(estimate.header.seq);
+                println!("{}", plain_line(estimate, health));
+            }
+        }
+        if view.ended {
+            println!("pipeline ended after {:.1} s", started.elapsed().as_secs_f64());
+            return Ok(());
+        }
+        std::thread::sleep(REFRESH);
+    }
+}
+
+fn us(ns: u64) -> f64 {
+    ns as f64 * 1e-3
+}
+
+/// One update as text: progress, lateness, end-to-end latency, then every parameter.
+fn plain_line(estimate: &LiveEstimate, health: &Health) -> String {
+    let end_to_end = &health.series[HEALTH_SERIES.len() - 1];
+    let parameters: Vec<String> = PARAMETER_NAMES
+        .iter()
+        .zip(estimate.estimate.iter().zip(estimate.sigma))
+        .map(|((name, _), (value, sigma))| format!("{name} {value:.6e} +- {sigma:.2e}"))
+        .collect();
+    format!(
+        "pass {}/{} samples {}/{} late {} e2e_p99_us {:.1} | {}",
+        health.header.pass + 1,
+        health.header.passes,
+        health.samples_done,
+        health.samples_per_pass,
+        health.late_samples,
+        us(end_to_end.p99_ns),
+        parameters.join(", ")
+    )
+}
+
+fn draw(frame: &mut Frame, pipeline: &PipelineName, view: &View) {
+    let [header, gauge, body] = Layout::vertical([Constraint::Length(3), Constraint::Length(3), Constraint::Min(10)]).areas(frame.area());
+    let [parameters, stages] = Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(body);
+    let late = view.health.map_or("-".to_string(), |h| match h.late_threshold_ns {
+        0 => "not counted (not paced)".to_string(),
+        threshold => format!("{} (later than {:.0} us)", h.late_samples, us(threshold)),
+    });
+    let data_time = view.estimate.map_or("-".to_string(), |e| format!("{:.1} s", e.data_time_s));
+    let title = format!(" sinscal monitor: pipeline {pipeline} (q quits; the pipeline is not affected) ");
+    let text = Line::from(format!("{}   data time {data_time}   late samples {late}", view.status()));
+    frame.render_widget(Paragraph::new(text).block(Block::bordered().title(title)), header);
+
+    let ratio = view.health.filter(|h| h.samples_per_pass > 0).map_or(0.0, |h| (h.samples_done as f64 / h.samples_per_pass as f64).clamp(0.0, 1.0));
+    let label = view.health.map_or("-".into(), |h| format!("{} / {} samples of the pass", h.samples_done, h.samples_per_pass));
+    frame.render_widget(Gauge::default().block(Block::bordered().title(" progress ")).ratio(ratio).label(label), gauge);
+
+    let bold = Style::default().add_modifier(Modifier::BOLD);
+    let rows = PARAMETER_NAMES.iter().enumerate().map(|(index, (name, unit))| {
+        let (value, sigma) = view.estimate.map_or((f64::NAN, f64::NAN), |e| (e.estimate[index], e.sigma[index]));
+        let (spark, change) = view.trend(index, sigma);
+        let change = change.map_or(String::new(), |c| format!("{c:+.2}"));
+        Row::new([name.to_string(), unit.to_string(), format!("{value:.6}"), format!("{sigma:.2e}"), change, spark])
+    });
+    let widths = [Constraint::Length(6), Constraint::Length(12), Constraint::Length(13), Constraint::Length(9), Constraint::Length(7), Constraint::Min(10)];
+    let table = Table::new(rows, widths)
+        .header(Row::new(["param", "unit", "estimate", "1-sigma", "d/sig", "trend"]).style(bold))
+        .block(Block::bordered().title(" estimates (running, this pass's filter) "));
+    frame.render_widget(table, parameters);
+
+    let rows = HEALTH_SERIES.iter().enumerate().map(|(index, key)| {
+        let s = view.health.map(|h| h.series[index]).unwrap_or_default();
+        Row::new([
+            key.replace("hop:", "").replace("stage:", ""),
+            s.count.to_string(),
+            format!("{:.1}", us(s.p50_ns)),
+            format!("{:.1}", us(s.p99_ns)),
+            format!("{:.1}", us(s.max_ns)),
+        ])
+    });
+    let widths = [Constraint::Min(14), Constraint::Length(7), Constraint::Length(8), Constraint::Length(8), Constraint::Length(9)];
+    let table =
+        Table::new(rows, widths).header(Row::new(["series", "count", "p50 us", "p99 us", "max us"]).style(bold)).block(Block::bordered().title(" latency, last second "));
+    frame.render_widget(table, stages);
+}
