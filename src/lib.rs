@@ -31,5 +31,5 @@ pub use calibration::plan;
 pub use maths::{attitude, earth, units};
 pub use model::errors;
 pub use motion::{scheme, simulator, trajectory};
-pub use navigation::{alignment, mechanization};
+pub use navigation::{alignment, mechanization, validation};
 pub use stages::{compensator, estimator, messages, navigator};

@@ -111,6 +111,7 @@ fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
         unobservable: vec![],
         online: None,
         gravity: None,
+        provenance: None,
     }
 }
 

@@ -1,4 +1,6 @@
-//! Strapdown navigation: coarse and fine self-alignment, and ENU mechanization.
+//! Strapdown navigation: coarse and fine self-alignment, ENU mechanization, and the free-inertial
+//! navigation check of a calibration (`sinscal navigate`).
 
 pub mod alignment;
 pub mod mechanization;
+pub mod validation;
