@@ -60,10 +60,23 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Online runs (`calibrate --online`): how soon the result followed the live data.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub online: Option<OnlineTiming>,
     /// Where the result came from: tool, input and its hash, site, alignment, noise, model,
     /// passes (absent in results of older versions).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub provenance: Option<Provenance>,
+}
+
+/// When an online calibration's result arrived: the first pass ran paced on the live samples,
+/// the later passes from the on-disk buffer of them as fast as the pipeline goes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct OnlineTiming {
+    /// From the source publishing the last live sample to the estimator holding the result, s.
+    pub last_sample_to_result_s: f64,
+    /// Of that, the later passes (from the end of the first pass's fold to the result), s.
+    pub later_passes_s: f64,
 }
 
 /// Where a result came from, enough to reproduce it or to tell two results apart.
@@ -203,6 +216,7 @@ impl CalibrationResult {
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
             provenance: None,
+            online: None,
         })
     }
 
@@ -316,6 +330,7 @@ mod tests {
             observability: BTreeMap::new(),
             unobservable: Vec::new(),
             provenance: None,
+            online: None,
         }
     }
 

@@ -20,6 +20,7 @@ use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
 use sinscal_services::provenance::{provenance, Given};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
+use sinscal_services::rt::RtCli;
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
@@ -72,6 +73,9 @@ enum Command {
     Navigate(sinscal_services::navigate::NavigateArgs),
     /// Export a calibration result for flight code (a C header).
     Export(sinscal_services::export::ExportArgs),
+    /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
+    /// stage's latency, late samples and progress (it never disturbs the pipeline).
+    Monitor(sinscal_services::monitor::MonitorArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -115,6 +119,8 @@ struct CalibrateArgs {
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    #[command(flatten)]
+    rt: RtCli,
     /// Write the latency histograms as an HdrHistogram interval log.
     #[arg(long)]
     hlog: Option<PathBuf>,
@@ -146,6 +152,10 @@ struct CalibrateArgs {
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
     #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
+    /// With --realtime: calibrate online: the first pass paced as the samples arrive, kept in
+    /// a buffer on disk, the later passes from it as fast as the pipeline goes.
+    #[arg(long, requires = "realtime")]
+    online: bool,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -203,9 +213,10 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Transport::Iceoryx2 => {
             let (source, samples_per_pass) = match &data {
                 Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { resolved, .. } => {
-                    (Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed }, resolved.samples)
-                }
+                Data::Replayed { resolved, .. } => (
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online },
+                    resolved.samples,
+                ),
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
@@ -223,6 +234,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 hlog: args.hlog.clone(),
                 show_progress: std::io::stderr().is_terminal(),
                 samples_per_pass,
+                rt: args.rt.request()?,
             })?;
             outcome.result
         }
@@ -252,7 +264,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
 
 /// Options that apply to one transport only are refused with another, not ignored.
 fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
-    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin)];
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin), ("--rt", args.rt.rt)];
     for (flag, given) in iceoryx2_only {
         if given && args.transport != Transport::Iceoryx2 {
             bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
@@ -463,6 +475,8 @@ struct LatencyArgs {
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    #[command(flatten)]
+    rt: RtCli,
 }
 
 /// Alignment window of a latency run: long enough to align, short enough that most of
@@ -515,10 +529,12 @@ fn latency(args: LatencyArgs) -> Result<()> {
                 hlog: args.hlog.clone(),
                 show_progress: false,
                 samples_per_pass: samples,
+                rt: args.rt.request()?,
             })?;
             let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
             (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)
         }
+        Transport::Threads if args.rt.rt => bail!("--rt applies to --transport iceoryx2 only (one process per stage)"),
         Transport::Threads => {
             let mut source = Simulated::new(config.simulator()?, Some(samples));
             let options =
@@ -594,6 +610,12 @@ fn print_result(result: &CalibrationResult) {
     if let Some(late) = result.late_samples {
         println!("samples later than one sample period end to end: {late}");
     }
+    if let Some(online) = &result.online {
+        println!(
+            "online: the result came {:.2} s after the last live sample, {:.2} s of it the later passes from the buffer",
+            online.last_sample_to_result_s, online.later_passes_s
+        );
+    }
     if let Some(gravity) = &result.gravity {
         println!("\n{}", gravity.describe());
     }
@@ -618,6 +640,7 @@ fn main() -> ExitCode {
         Command::Plan(args) => sinscal_services::plan::run(args),
         Command::Navigate(args) => sinscal_services::navigate::run(args),
         Command::Export(args) => sinscal_services::export::run(args),
+        Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {
