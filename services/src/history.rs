@@ -67,6 +67,9 @@ impl Progress for WithHistory<'_> {
     fn pass_done(&mut self, pass: u32) {
         self.inner.pass_done(pass);
     }
+    fn live(&mut self, view: &crate::live::LiveView<'_>) {
+        self.inner.live(view);
+    }
     fn wants_history(&self) -> bool {
         self.history.is_some()
     }

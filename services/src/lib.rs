@@ -4,7 +4,10 @@
 pub mod calibration_file;
 pub mod export;
 pub mod history;
+pub mod live;
+pub mod monitor;
 pub mod navigate;
+pub mod online;
 pub mod plan;
 pub mod plots;
 pub mod process;
@@ -12,6 +15,7 @@ pub mod progress;
 pub mod provenance;
 pub mod replay;
 pub mod report;
+pub mod rt;
 pub mod stages;
 pub mod supervise;
 pub mod threads;
