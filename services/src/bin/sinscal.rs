@@ -280,7 +280,9 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Transport::Iceoryx2 => {
             let source = match &data {
                 Data::Simulated => Source::Simulator,
-                Data::Replayed { resolved, .. } => Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online },
+                Data::Replayed { resolved, .. } => {
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online }
+                }
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
