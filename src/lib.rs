@@ -27,7 +27,7 @@ pub mod report;
 pub mod stages;
 
 // The flat paths of the first layout (`sinscal::earth`, `crate::filter`, ...) stay valid.
-pub use calibration::plan;
+pub use calibration::{figures, history, plan};
 pub use maths::{attitude, earth, units};
 pub use model::errors;
 pub use motion::{scheme, simulator, trajectory};

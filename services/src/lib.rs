@@ -3,14 +3,18 @@
 
 pub mod calibration_file;
 pub mod export;
+pub mod history;
 pub mod live;
 pub mod monitor;
 pub mod navigate;
 pub mod online;
 pub mod plan;
+pub mod plots;
 pub mod process;
+pub mod progress;
 pub mod provenance;
 pub mod replay;
+pub mod report;
 pub mod rt;
 pub mod stages;
 pub mod supervise;

@@ -1,7 +1,6 @@
 //! `sinscal`: the command-line tool.
 
 use std::collections::BTreeMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -17,11 +16,13 @@ use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
+use sinscal_services::history::{HistoryWriter, WithHistory};
 use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
+use sinscal_services::progress::{PassBars, Verbosity};
 use sinscal_services::provenance::{provenance, Given};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::rt::RtCli;
-use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
+use sinscal_services::stages::{baseline_hop, observe_update, Pacing, Progress, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
 use sinscal_services::threads::ThreadsOptions;
 
@@ -156,6 +157,47 @@ struct CalibrateArgs {
     /// a buffer on disk, the later passes from it as fast as the pipeline goes.
     #[arg(long, requires = "realtime")]
     online: bool,
+    /// Write every parameter estimate and its 1-sigma at every velocity update, every pass, here (CSV).
+    #[arg(long)]
+    history: Option<PathBuf>,
+    /// Write the plots (SVG and PNG) into this directory.
+    #[arg(long)]
+    plots: Option<PathBuf>,
+    /// Write a self-contained HTML report (provenance, warnings, table, plots) here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    #[command(flatten)]
+    verbosity: VerbosityArgs,
+}
+
+/// How much a long job says on stderr.
+#[derive(Args, Clone, Copy)]
+struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    quiet: bool,
+    /// More: every service's messages, and the files written.
+    #[arg(short, long)]
+    verbose: bool,
+}
+
+impl VerbosityArgs {
+    fn level(self) -> Verbosity {
+        Verbosity::from_flags(self.quiet, self.verbose)
+    }
+}
+
+/// History rows per pass kept in the temporary history of a run that only plots or
+/// reports (no `--history`): more than a plot shows, a few MB at most.
+const PLOT_HISTORY_ROWS_PER_PASS: u64 = 20_000;
+
+/// A file removed when dropped (the temporary history of a plots-only run).
+struct TemporaryFile(PathBuf);
+
+impl Drop for TemporaryFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -169,8 +211,11 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     check_calibrate_options(&args)?;
     let speed = args.speed.unwrap_or(1.0);
+    let verbosity = args.verbosity.level();
     check_writable("--json", args.json.as_deref())?;
     check_writable("--hlog", args.hlog.as_deref())?;
+    check_writable("--history", args.history.as_deref())?;
+    check_writable("--report", args.report.as_deref())?;
     let data = match &args.replay {
         None => Data::Simulated,
         Some(path) => {
@@ -187,8 +232,10 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 gravity: args.site.gravity,
             };
             let resolved = replay::resolve(path, &mut reader, &request)?;
-            for line in &resolved.report {
-                eprintln!("{line}");
+            if verbosity > Verbosity::Quiet {
+                for line in &resolved.report {
+                    eprintln!("{line}");
+                }
             }
             Data::Replayed { reader, resolved }
         }
@@ -209,14 +256,33 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => Some(config.errors),
         Data::Replayed { .. } => None,
     };
+    let replay_report = match &data {
+        Data::Simulated => Vec::new(),
+        Data::Replayed { resolved, .. } => resolved.report.clone(),
+    };
+    let samples_per_pass = match &data {
+        Data::Simulated => config.simulator()?.sample_count(),
+        Data::Replayed { resolved, .. } => resolved.samples,
+    };
+    // The plots and the report read the history back; without --history it goes to a
+    // temporary file, every N-th row only.
+    let (history, _temporary) = match (&args.history, args.plots.is_some() || args.report.is_some()) {
+        (Some(path), _) => (Some((path.clone(), 1)), None),
+        (None, true) => {
+            let path = std::env::temp_dir().join(format!("sinscal-history-{}.csv", std::process::id()));
+            let rows = samples_per_pass / u64::from(config.filter.measurement_interval_samples.max(1));
+            (Some((path.clone(), (rows / PLOT_HISTORY_ROWS_PER_PASS).max(1))), Some(TemporaryFile(path)))
+        }
+        (None, false) => (None, None),
+    };
+    let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass);
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
-            let (source, samples_per_pass) = match &data {
-                Data::Simulated => (Source::Simulator, config.simulator()?.sample_count()),
-                Data::Replayed { resolved, .. } => (
-                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online },
-                    resolved.samples,
-                ),
+            let source = match &data {
+                Data::Simulated => Source::Simulator,
+                Data::Replayed { resolved, .. } => {
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online }
+                }
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
             let outcome = supervise::run(&PipelineRun {
@@ -232,8 +298,9 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 baseline: false,
                 late_threshold_us,
                 hlog: args.hlog.clone(),
-                show_progress: std::io::stderr().is_terminal(),
+                progress: Some(verbosity),
                 samples_per_pass,
+                history: history.clone(),
                 rt: args.rt.request()?,
             })?;
             outcome.result
@@ -244,7 +311,12 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 Data::Simulated => Box::new(Simulated::new(config.simulator()?, None)),
                 Data::Replayed { reader, .. } => Box::new(Replayed::new(reader, None)),
             };
-            calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref())?
+            let writer = history.as_ref().map(|(path, every)| HistoryWriter::create(path, *every)).transpose()?;
+            let mut observer = WithHistory { inner: &mut bars, history: writer };
+            let result = calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref(), &mut observer)?;
+            observer.finish()?;
+            bars.finish();
+            result
         }
     };
     result.truth = truth;
@@ -255,11 +327,58 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
     result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
     print_result(&result);
-    if let Some(path) = args.json {
+    if let Some(path) = &args.json {
         let text = result.to_json()?;
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
+        bars.say(&format!("sinscal: wrote the history to {}", path.display()));
+    }
+    if let Some((history_path, _)) = &history {
+        if args.plots.is_some() || args.report.is_some() {
+            let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
+            let svgs = match &args.plots {
+                Some(dir) => {
+                    let (svgs, written) = sinscal_services::plots::write_all(dir, &figures)?;
+                    bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
+                    svgs
+                }
+                None => figures.iter().map(|f| Ok((f.title.clone(), sinscal_services::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+            };
+            if let Some(path) = &args.report {
+                sinscal_services::report::write(path, &result, &replay_report, &svgs)?;
+                bars.say(&format!("sinscal: wrote the report to {}", path.display()));
+            }
+        }
     }
     Ok(())
+}
+
+/// Every figure of a calibration: the motion and the IMU outputs (one more pass over the
+/// data: the simulator again, or the recording read again), the parameters' histories and
+/// the velocities, all from bounded memory.
+fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Option<&sinscal::errors::ParameterSet>) -> Result<Vec<sinscal::figures::Figure>> {
+    use sinscal::figures;
+    let summary = sinscal_services::history::summarize(history)?;
+    let imu = match &args.replay {
+        None => figures::imu_envelope(config.simulator()?, sinscal::history::SUMMARY_BUCKETS),
+        Some(path) => {
+            let reader = replay::open(path, &args.read)?;
+            let mut failed = None;
+            let samples = reader.map_while(|sample| sample.map_err(|e| failed = Some(e)).ok());
+            let envelope = figures::imu_envelope(samples, sinscal::history::SUMMARY_BUCKETS);
+            if let Some(error) = failed {
+                return Err(anyhow::Error::from(error).context(format!("reading {} again for the IMU plots", path.display())));
+            }
+            envelope
+        }
+    };
+    let mut all = figures::motion_figures(&summary);
+    all.extend(figures::imu_figures(&imu));
+    all.extend(figures::parameter_figures(&summary, truth));
+    all.push(figures::velocity_error_figure(&summary));
+    all.push(figures::velocity_residual_figure(&summary));
+    Ok(all)
 }
 
 /// Options that apply to one transport only are refused with another, not ignored.
@@ -293,12 +412,12 @@ fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
 }
 
 /// Calibrate the samples of `source` in this process, in one loop or one thread per stage.
-fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Transport, hlog: Option<&Path>) -> Result<CalibrationResult> {
+fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Transport, hlog: Option<&Path>, progress: &mut dyn Progress) -> Result<CalibrationResult> {
     let mut calibration = Calibration::from_config(config)?;
     let mut latency_ns = BTreeMap::new();
     let (mut samples, mut data_seconds) = (0, 0.0);
     if transport == Transport::Threads {
-        let (mut outcome, _) = sinscal_services::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), &mut Silent)?;
+        let (mut outcome, _) = sinscal_services::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), progress)?;
         latency_ns = sinscal_services::latency_summaries(&outcome.latency);
         if let Some(path) = hlog {
             write_hlog(path, &mut outcome.latency)?;
@@ -315,12 +434,25 @@ fn calibrate_here(config: &Config, source: &mut dyn SampleSource, transport: Tra
                     data_seconds += sample.dt_s;
                 }
             });
-            let estimate = calibration.run_pass_streaming(stream).with_context(|| format!("calibration pass {} failed", pass + 1))?;
+            let (accumulated, mut measured, mut taken) = (*calibration.accumulated(), 0, 0u64);
+            let estimate = calibration
+                .run_pass_observed(stream, |estimator, nav| {
+                    taken += 1;
+                    if taken.is_multiple_of(IN_PROCESS_PROGRESS_EVERY) {
+                        progress.pass_progress(pass, taken);
+                    }
+                    observe_update(progress, pass, &accumulated, estimator, nav, &mut measured)
+                })
+                .with_context(|| format!("calibration pass {} failed", pass + 1))?;
             calibration.end_pass(estimate)?;
+            progress.pass_done(pass);
         }
     }
     Ok(CalibrationResult { samples, data_seconds, latency_ns, ..CalibrationResult::from_calibration(&calibration).context("no pass ran")? })
 }
+
+/// Samples between progress reports of the in-process loop.
+const IN_PROCESS_PROGRESS_EVERY: u64 = 4096;
 
 fn write_hlog(path: &Path, latency: &mut sinscal_pipeline::latency::LatencyRecorder) -> Result<()> {
     let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -527,8 +659,9 @@ fn latency(args: LatencyArgs) -> Result<()> {
                 baseline: true,
                 late_threshold_us: Some(period_us),
                 hlog: args.hlog.clone(),
-                show_progress: false,
+                progress: None,
                 samples_per_pass: samples,
+                history: None,
                 rt: args.rt.request()?,
             })?;
             let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
