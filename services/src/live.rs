@@ -79,12 +79,28 @@ pub struct LiveProgress {
 }
 
 impl LiveProgress {
-    /// Opens the live services of `pipeline` on `ctx`'s node.
-    pub fn new(inner: Box<dyn Progress>, ctx: &IpcContext, pipeline: &PipelineName, samples_per_pass: Option<u64>, late_threshold: Option<Duration>) -> Result<Self> {
-        Ok(LiveProgress {
+    /// `inner` with the live views of `pipeline` published on `ctx`'s node; `inner` alone,
+    /// said on stderr, when the live services cannot be opened (the views are advisory: they
+    /// never stop a calibration).
+    pub fn wrap(
+        inner: Box<dyn Progress>,
+        ctx: &IpcContext,
+        pipeline: &PipelineName,
+        samples_per_pass: Option<u64>,
+        late_threshold: Option<Duration>,
+    ) -> Box<dyn Progress> {
+        let publishers = LivePublisher::new(ctx.node(), pipeline, ESTIMATE_LINK).and_then(|e| Ok((e, LivePublisher::new(ctx.node(), pipeline, HEALTH_LINK)?)));
+        let (estimate, health) = match publishers {
+            Ok(publishers) => publishers,
+            Err(error) => {
+                eprintln!("sinscal-estimator: live views off (sinscal monitor will see nothing): {error}");
+                return inner;
+            }
+        };
+        Box::new(LiveProgress {
             inner,
-            estimate: LivePublisher::new(ctx.node(), pipeline, ESTIMATE_LINK)?,
-            health: LivePublisher::new(ctx.node(), pipeline, HEALTH_LINK)?,
+            estimate,
+            health,
             samples_per_pass: samples_per_pass.unwrap_or(0),
             late_threshold_ns: late_threshold.map_or(0, |t| t.as_nanos() as u64),
             last: None,

@@ -747,8 +747,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut live = crate::live::LiveProgress::new(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold)?;
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut live);
+            let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, live.as_mut());
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
             if let (Err(error), Some(path)) = (&outcome, &a.progress) {
