@@ -768,9 +768,9 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut live = crate::live::LiveProgress::new(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold)?;
+            let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
-            let mut observer = crate::history::WithHistory { inner: &mut live, history };
+            let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
             let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
