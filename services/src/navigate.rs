@@ -141,7 +141,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {
         eprintln!("{line}");
     }
-    let config = resolved.overrides.load(Path::new(args.config.as_deref().map_or(Path::new(DEFAULT_CONFIG), |p| p)))?;
+    let config = resolved.overrides.load(args.config.as_deref().unwrap_or(Path::new(DEFAULT_CONFIG)))?;
     let settings = config.navigator_settings()?;
     let truth = truth_for(args.config.as_deref(), reader.metadata(), resolved.samples)?;
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());

@@ -317,8 +317,7 @@ impl Channel {
     }
 
     fn summary(&self, raw_max_position_m: f64) -> NavigationSummary {
-        let (_, final_position_m, final_velocity_m_s) =
-            self.last.unwrap_or((FreeInertialState { c_bn: Matrix3::identity(), v_n_m_per_s: Vector3::zeros(), north_m: 0.0, east_m: 0.0 }, 0.0, 0.0));
+        let (final_position_m, final_velocity_m_s) = self.last.map_or((0.0, 0.0), |(_, position_m, velocity_m_s)| (position_m, velocity_m_s));
         NavigationSummary {
             max_horizontal_position_error_m: self.max_position_m,
             final_horizontal_position_error_m: final_position_m,
