@@ -3,11 +3,15 @@
 
 pub mod calibration_file;
 pub mod export;
+pub mod live;
+pub mod monitor;
 pub mod navigate;
+pub mod online;
 pub mod plan;
 pub mod process;
 pub mod provenance;
 pub mod replay;
+pub mod rt;
 pub mod stages;
 pub mod supervise;
 pub mod threads;

@@ -89,8 +89,9 @@ fn signal_name(signal: i32) -> String {
 pub enum Source {
     /// The simulator of the config (`sinscal-imu-sim`).
     Simulator,
-    /// A recording (`sinscal-replay`), paced at its rate times `speed` if `realtime`.
-    Replay { recording: PathBuf, read: ReadArgs, realtime: bool, speed: f64 },
+    /// A recording (`sinscal-replay`), paced at its rate times `speed` if `realtime`; `online`:
+    /// only the first pass paced, kept in a buffer in the run directory for the later passes.
+    Replay { recording: PathBuf, read: ReadArgs, realtime: bool, speed: f64, online: bool },
 }
 
 /// What to run.
@@ -121,6 +122,9 @@ pub struct PipelineRun {
     pub show_progress: bool,
     /// Samples per pass, for the progress bar.
     pub samples_per_pass: u64,
+    /// Real-time scheduling (`--rt`): SCHED_FIFO per stage, locked memory, and the CPUs of
+    /// `--cpu-affinity` (none, one for all, or one per stage).
+    pub rt: Option<Vec<usize>>,
 }
 
 /// The directory of one running pipeline (`<tmp>/sinscal-runs/<pipeline>`): the lock that
@@ -282,16 +286,25 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     if run.spin {
         command.arg("--spin");
     }
+    if let Some(cpus) = &run.rt {
+        command.args(["--rt-priority", &crate::rt::priority_of(service).to_string()]);
+        if let Some(cpu) = crate::rt::cpu_of(service, cpus) {
+            command.args(["--cpu", &cpu.to_string()]);
+        }
+    }
     let with_config = |command: &mut Command| {
         command.arg("--config").arg(&run.config).args(run.overrides.to_args());
     };
     match service {
         Service::ImuSim | Service::Replay => {
             with_config(&mut command);
-            if let Source::Replay { recording, read, realtime, speed } = &run.source {
+            if let Source::Replay { recording, read, realtime, speed, online } = &run.source {
                 command.arg("--recording").arg(recording).args(read.to_args());
                 if *realtime {
                     command.args(["--realtime", "--speed", &speed.to_string()]);
+                }
+                if *online {
+                    command.arg("--online-buffer").arg(directory.join(crate::online::BUFFER_FILE)).args(["--online-samples", &run.samples_per_pass.to_string()]);
                 }
             }
             if run.record.is_some() {
@@ -311,11 +324,15 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         Service::Estimator => {
             with_config(&mut command);
             command.arg("--result").arg(directory.join(RESULT_FILE)).arg("--progress").arg(directory.join(PROGRESS_FILE));
+            command.args(["--samples-per-pass", &run.samples_per_pass.to_string()]);
             if let Some(hlog) = &run.hlog {
                 command.arg("--hlog").arg(hlog);
             }
             if let Some(us) = run.late_threshold_us {
                 command.args(["--late-threshold-us", &us.to_string()]);
+            }
+            if matches!(run.source, Source::Replay { online: true, .. }) {
+                command.arg("--online");
             }
         }
         Service::Baseline => {
@@ -401,7 +418,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     let alive: Vec<String> = env
         .nodes()?
         .into_iter()
-        .filter(|n| n.liveness == NodeLiveness::Alive)
+        .filter(|n| n.liveness == NodeLiveness::Alive && n.name != sinscal_pipeline::live::OBSERVER_NODE)
         .map(|n| format!("{} (pid {})", n.name, n.pid.map_or("?".into(), |p| p.to_string())))
         .collect();
     if !alive.is_empty() {
