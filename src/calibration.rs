@@ -20,7 +20,8 @@ use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
-use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
+use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, PassEstimate};
+use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 use crate::messages::ImuSample;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
@@ -45,6 +46,8 @@ pub struct Calibration {
     estimator: EstimatorSettings,
     passes: u32,
     accumulated: SensorErrors,
+    /// The extended model's accumulated geometry (zero with the paper model).
+    accumulated_geometry: ImuGeometry,
     history: Vec<ParameterSet>,
     last_pass: Option<PassEstimate>,
 }
@@ -52,7 +55,7 @@ pub struct Calibration {
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
     pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: u32) -> Self {
-        Calibration { navigator, estimator, passes, accumulated: SensorErrors::zero(), history: Vec::new(), last_pass: None }
+        Calibration { navigator, estimator, passes, accumulated: SensorErrors::zero(), accumulated_geometry: ImuGeometry::default(), history: Vec::new(), last_pass: None }
     }
 
     /// The calibration a config describes.
@@ -77,7 +80,7 @@ impl Calibration {
 
     /// The compensator of the next pass.
     pub fn compensator(&self) -> Compensator {
-        Compensator::new(self.accumulated)
+        Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry)
     }
 
     /// A fresh navigator for the next pass.
@@ -87,7 +90,28 @@ impl Calibration {
 
     /// A fresh estimator for the next pass.
     pub fn estimator(&self) -> Estimator {
-        Estimator::new(self.estimator).for_pass(self.history.len() as u32)
+        Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_centre_offset(self.accumulated_geometry.rotation_centre_offset_m)
+    }
+
+    /// The accumulated geometry (the compensator's and the estimator's, SI; zero with the paper model).
+    pub fn accumulated_geometry(&self) -> &ImuGeometry {
+        &self.accumulated_geometry
+    }
+
+    /// A calibration resumed with this accumulated geometry (a pipeline stage that received it).
+    pub fn set_accumulated_geometry(&mut self, geometry: ImuGeometry) {
+        self.accumulated_geometry = geometry;
+    }
+
+    /// True when the filter carries the extended model.
+    pub fn is_extended(&self) -> bool {
+        matches!(self.estimator.model, FilterModel::Extended(_))
+    }
+
+    /// The accumulated geometry estimate, and its 1-sigma from the last pass (extended model only).
+    pub fn geometry(&self) -> Option<(ImuGeometry, ImuGeometry)> {
+        let last = self.last_pass?.geometry?;
+        Some((self.accumulated_geometry, ImuGeometry::from_state(&last.sigma_state)))
     }
 
     /// The accumulated parameter set (the compensator's, SI).
@@ -99,12 +123,16 @@ impl Calibration {
     /// kept) if the result, or its 1-sigma, is not finite.
     pub fn end_pass(&mut self, estimate: PassEstimate) -> Result<(), CalibrationError> {
         let accumulated = self.accumulated.fold(&estimate.residual);
+        let geometry = estimate.geometry.map_or(self.accumulated_geometry, |g| self.accumulated_geometry.fold(&g.residual));
         let sigma = SensorErrors::from_state(&estimate.sigma_state).to_parameters().to_array();
-        let values = accumulated.to_parameters().to_array().into_iter().zip(PARAMETER_NAMES).chain(sigma.into_iter().zip(PARAMETER_NAMES));
-        if let Some((value, (name, _))) = values.into_iter().find(|(v, _)| !v.is_finite()) {
+        let geometry_sigma = estimate.geometry.map_or([0.0; GEOMETRY_STATE_COUNT], |g| g.sigma_state);
+        let values = accumulated.to_parameters().to_array().into_iter().zip(PARAMETER_NAMES.map(|(name, _)| name)).chain(sigma.into_iter().zip(PARAMETER_NAMES.map(|(name, _)| name)));
+        let values = values.chain(geometry.to_state().into_iter().chain(geometry_sigma).zip(GEOMETRY_STATE_NAMES.into_iter().chain(GEOMETRY_STATE_NAMES)));
+        if let Some((value, name)) = values.into_iter().find(|(v, _)| !v.is_finite()) {
             return Err(CalibrationError::NotFinite { pass: self.history.len() as u32, parameter: name, value });
         }
         self.accumulated = accumulated;
+        self.accumulated_geometry = geometry;
         self.history.push(self.accumulated.to_parameters());
         self.last_pass = Some(estimate);
         Ok(())
@@ -146,7 +174,7 @@ impl Calibration {
     /// (a simulator re-created for the pass, or a recording read block by block); the
     /// stream's first error ends the pass, and so does an alignment failure or a divergence.
     pub fn run_pass_streaming<E: From<CalibrationError>>(&self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<PassEstimate, E> {
-        let compensator = self.compensator();
+        let mut compensator = self.compensator();
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
         let pass = self.history.len() as u32;

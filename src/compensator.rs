@@ -1,11 +1,42 @@
 //! The compensator stage: raw IMU samples in, compensated samples out, with the exact
 //! inverse of the sensor error model (SPEC section 2) on the mean rate and mean
 //! specific force of each interval.
+//!
+//! With a geometry ([`ImuGeometry`], the extended model), after that inverse:
+//! 1. the time offset: the stream that is ahead is delayed by `|tau|` (the gyros when the
+//!    accelerometers are late, `tau > 0`), so both cover the same intervals. With the
+//!    angle (or velocity) integral interpolated through the last three sample boundaries,
+//!    the increment over `(t_{k-1} - d, t_k - d]` is `x_k - (d / dt) (x_k - x_{k-1})`
+//!    (`x` the increments): causal, exact for a quadratic integral, and its local error
+//!    does not accumulate (the sum over samples telescopes);
+//! 2. the size effect: `f_i -= e_i^T (dW + W^2) rho_i` for i = x, y, with `W = [w x]` of
+//!    the sample's mean rate and `dW` from the rate at the interval's ends, each
+//!    extrapolated from the last two means (`w(t_k) ~ (3 w_k - w_{k-1}) / 2`), so that the
+//!    velocity this removes, `int dW rho dt = [(w(t_k) - w(t_{k-1})) x] rho`, telescopes too.
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::attitude::skew;
 use crate::errors::{NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
+use crate::simulator::ImuGeometry;
+
+/// What the geometry compensation remembers from the previous sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Previous {
+    /// Mean rate and specific force after the error-model inverse, before the time shift.
+    w: Vector3<f64>,
+    f: Vector3<f64>,
+    /// Time-aligned mean rate.
+    w_aligned: Vector3<f64>,
+    /// Rate extrapolated to the end of the interval.
+    w_end: Vector3<f64>,
+}
+
+/// The increment mean over the interval delayed by `delay_s`: `x - (d / dt) (x - x_prev)`.
+fn delayed(x: Vector3<f64>, x_previous: Vector3<f64>, delay_s: f64, dt: f64) -> Vector3<f64> {
+    x - (x - x_previous) * (delay_s / dt)
+}
 
 /// Applies a parameter set to IMU samples.
 ///
@@ -13,7 +44,7 @@ use crate::messages::ImuSample;
 /// use sinscal::compensator::Compensator;
 /// use sinscal::errors::SensorErrors;
 /// use sinscal::messages::ImuSample;
-/// let compensator = Compensator::new(SensorErrors::zero());
+/// let mut compensator = Compensator::new(SensorErrors::zero());
 /// let raw = ImuSample { seq: 0, time_s: 0.01, dt_s: 0.01, dtheta_rad: [1e-6; 3], dvel_m_per_s: [0.0, 0.0, 0.098] };
 /// assert_eq!(compensator.process(&raw), raw);
 /// ```
@@ -21,12 +52,25 @@ use crate::messages::ImuSample;
 pub struct Compensator {
     errors: SensorErrors,
     gyro_inverse: Matrix3<f64>,
+    geometry: ImuGeometry,
+    previous: Option<Previous>,
 }
 
 impl Compensator {
     /// A compensator for the parameter set `errors`.
     pub fn new(errors: SensorErrors) -> Self {
-        Compensator { gyro_inverse: errors.gyro_inverse(), errors }
+        Compensator { gyro_inverse: errors.gyro_inverse(), errors, geometry: ImuGeometry::default(), previous: None }
+    }
+
+    /// The same compensator, also undoing the time offset and the size effect of `geometry`
+    /// (the rotation-centre offset is the estimator's: it changes no sample).
+    pub fn with_geometry(self, geometry: ImuGeometry) -> Self {
+        Compensator { geometry, previous: None, ..self }
+    }
+
+    /// The geometry applied.
+    pub fn geometry(&self) -> &ImuGeometry {
+        &self.geometry
     }
 
     /// The parameter set applied.
@@ -36,24 +80,47 @@ impl Compensator {
 
     /// Compensate one sample: `w = (I + dKg)^-1 (w~ - Bg)`, and `f` the exact root of
     /// `f~ = Ba + (I + dKa) f + Da .* f.^2`, each on the interval means.
-    pub fn process(&self, raw: &ImuSample) -> ImuSample {
-        self.compensate(raw, |f| Ok(self.errors.compensate_specific_force(f))).unwrap_or(*raw)
+    pub fn process(&mut self, raw: &ImuSample) -> ImuSample {
+        let errors = self.errors;
+        self.compensate(raw, |f| Ok(errors.compensate_specific_force(f))).unwrap_or(*raw)
     }
 
     /// [`Self::process`], refusing a specific force whose quadratic has no real root
     /// instead of clamping it (for recorded data, where it means the calibration does
     /// not fit).
-    pub fn process_checked(&self, raw: &ImuSample) -> Result<ImuSample, NoRealRoot> {
-        self.compensate(raw, |f| self.errors.try_compensate_specific_force(f))
+    pub fn process_checked(&mut self, raw: &ImuSample) -> Result<ImuSample, NoRealRoot> {
+        let errors = self.errors;
+        self.compensate(raw, |f| errors.try_compensate_specific_force(f))
     }
 
-    fn compensate(&self, raw: &ImuSample, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
+    fn compensate(&mut self, raw: &ImuSample, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
         let dt = raw.dt_s;
         let w_measured = Vector3::from(raw.dtheta_rad) / dt;
         let f_measured = Vector3::from(raw.dvel_m_per_s) / dt;
         let w = self.gyro_inverse * (w_measured - self.errors.gyro_bias_rad_per_s);
         let f = solve(&f_measured)?;
+        let (w, f) = if self.geometry.is_ideal() { (w, f) } else { self.undo_geometry(w, f, dt) };
         Ok(ImuSample { dtheta_rad: (w * dt).into(), dvel_m_per_s: (f * dt).into(), ..*raw })
+    }
+
+    /// Steps 1 and 2 of the module doc on the means `w`, `f` of one sample.
+    fn undo_geometry(&mut self, w: Vector3<f64>, f: Vector3<f64>, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let g = self.geometry;
+        // The first sample (still, at the start of a scheme) has no history: repeat it.
+        let previous = self.previous.unwrap_or(Previous { w, f, w_aligned: w, w_end: w });
+        let (w_aligned, f_aligned) = match g.accel_delay_s {
+            d if d > 0.0 => (delayed(w, previous.w, d, dt), f),
+            d => (w, delayed(f, previous.f, -d, dt)),
+        };
+        let w_end = 1.5 * w_aligned - 0.5 * previous.w_aligned;
+        let w_skew = skew(&w_aligned);
+        let lever = skew(&((w_end - previous.w_end) / dt)) + w_skew * w_skew;
+        let mut f_out = f_aligned;
+        for (axis, rho) in [(0, g.inner_lever_arm_x_m), (1, g.inner_lever_arm_y_m)] {
+            f_out[axis] -= (lever * rho)[axis];
+        }
+        self.previous = Some(Previous { w, f, w_aligned, w_end });
+        (w_aligned, f_out)
     }
 }
 
@@ -68,7 +135,7 @@ mod tests {
     fn compensate_undoes_corrupt_on_samples() {
         let preset = ParameterSet::paper_preset().to_array().map(|v| 10.0 * v);
         let errors = SensorErrors::from_parameters(&ParameterSet::from_array(&preset));
-        let compensator = Compensator::new(errors);
+        let mut compensator = Compensator::new(errors);
         let dt = 0.01;
         for k in 0..50 {
             let phase = k as f64 * 0.37;

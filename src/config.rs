@@ -22,13 +22,18 @@ use crate::alignment::AlignmentMethod;
 use crate::attitude::Euler;
 use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use crate::errors::{ParameterSet, SensorErrors};
-use crate::estimator::EstimatorSettings;
-use crate::filter::FilterTuning;
+use crate::estimator::{EstimatorSettings, FilterModel};
+use crate::filter::{ExtensionTuning, FilterTuning};
 use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
 use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
+
+/// One millimetre, m.
+const MM: f64 = 1e-3;
+/// One microsecond, s.
+const MICROSECOND: f64 = 1e-6;
 
 /// Filter process noise used when neither the config nor the IMU model gives any:
 /// a floor that keeps the covariance well conditioned on noise-free data.
@@ -192,6 +197,12 @@ pub struct InitialSigmaConfig {
     pub accel_scale_ppm: f64,
     pub accel_misalignment_arcsec: f64,
     pub accel_quadratic_micro_s2_per_m: f64,
+    /// Extended model: inner lever arms, each component, mm.
+    pub inner_lever_arm_mm: f64,
+    /// Extended model: accelerometer delay, us.
+    pub accel_delay_us: f64,
+    /// Extended model: rotation-centre offset, each component, mm.
+    pub rotation_centre_offset_mm: f64,
 }
 
 impl Default for InitialSigmaConfig {
@@ -206,6 +217,32 @@ impl Default for InitialSigmaConfig {
             accel_scale_ppm: 500.0,
             accel_misalignment_arcsec: 200.0,
             accel_quadratic_micro_s2_per_m: 100.0,
+            inner_lever_arm_mm: 100.0,
+            accel_delay_us: 2000.0,
+            rotation_centre_offset_mm: 200.0,
+        }
+    }
+}
+
+/// The filter's error model (`[filter] model`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModelName {
+    /// The paper's 33 states.
+    #[default]
+    Paper,
+    /// The 33 plus inner lever arms, accelerometer delay and rotation-centre offset.
+    Extended,
+}
+
+impl std::str::FromStr for ModelName {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "paper" => Ok(ModelName::Paper),
+            "extended" => Ok(ModelName::Extended),
+            other => Err(format!("unknown model \"{other}\": expected \"paper\" or \"extended\"")),
         }
     }
 }
@@ -222,6 +259,8 @@ pub struct FilterConfig {
     pub arw_deg_per_sqrt_h: Option<f64>,
     pub vrw_ug_per_sqrt_hz: Option<f64>,
     pub initial_sigma: InitialSigmaConfig,
+    /// `"paper"` (the 33 states) or `"extended"`.
+    pub model: ModelName,
 }
 
 impl Default for FilterConfig {
@@ -234,6 +273,7 @@ impl Default for FilterConfig {
             arw_deg_per_sqrt_h: None,
             vrw_ug_per_sqrt_hz: None,
             initial_sigma: InitialSigmaConfig::default(),
+            model: ModelName::Paper,
         }
     }
 }
@@ -510,6 +550,9 @@ impl Config {
             ("accel_scale_ppm", s.accel_scale_ppm),
             ("accel_misalignment_arcsec", s.accel_misalignment_arcsec),
             ("accel_quadratic_micro_s2_per_m", s.accel_quadratic_micro_s2_per_m),
+            ("inner_lever_arm_mm", s.inner_lever_arm_mm),
+            ("accel_delay_us", s.accel_delay_us),
+            ("rotation_centre_offset_mm", s.rotation_centre_offset_mm),
         ];
         for (field, value) in sigma_fields {
             c.positive(&format!("filter.initial_sigma.{field}"), value)?;
@@ -642,6 +685,14 @@ impl Config {
             measurement_interval_samples: f.measurement_interval_samples,
             measure_while_rotating: f.measure_while_rotating,
             rotation_threshold_rad_per_s: f.rotation_threshold_deg_per_s * DEG,
+            model: match f.model {
+                ModelName::Paper => FilterModel::Paper,
+                ModelName::Extended => FilterModel::Extended(ExtensionTuning {
+                    inner_lever_arm_sigma_m: s.inner_lever_arm_mm * MM,
+                    accel_delay_sigma_s: s.accel_delay_us * MICROSECOND,
+                    rotation_centre_offset_sigma_m: s.rotation_centre_offset_mm * MM,
+                }),
+            },
         }
     }
 

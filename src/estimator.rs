@@ -23,14 +23,28 @@
 //!   value, and one outlier, however large, spoils only one window: only innovations far
 //!   beyond their covariance for a sustained stretch trip it.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::attitude::quaternion_from_rotation_vector;
+use crate::attitude::{quaternion_from_rotation_vector, skew};
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
-use crate::filter::{parameter_state_name, CalibrationFilter, FilterError, FilterTuning, ParameterCovariance, NAV_STATE_COUNT};
+use crate::filter::{
+    parameter_state_name, BodyMotion, CalibrationFilter, ExtendedFilter, ExtendedParameterCovariance, ExtensionTuning, FilterError, FilterTuning, ParameterCovariance, EXTENSION,
+    NAV_STATE_COUNT,
+};
 use crate::messages::NavSample;
 use crate::navigator::quaternion_from_array;
+use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT};
+
+/// Which error model the filter carries.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum FilterModel {
+    /// The paper's 33 states.
+    Paper,
+    /// The 33 plus inner lever arms, accelerometer delay and rotation-centre offset
+    /// ([`crate::filter::ExtendedFilter`]), with their initial 1-sigma.
+    Extended(ExtensionTuning),
+}
 
 /// How the estimator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -43,6 +57,8 @@ pub struct EstimatorSettings {
     pub measure_while_rotating: bool,
     /// With `measure_while_rotating` off, a block whose rate exceeds this is not measured, rad/s.
     pub rotation_threshold_rad_per_s: f64,
+    /// The paper's model or the extended one.
+    pub model: FilterModel,
 }
 
 /// Velocity updates per window of the time-averaged NIS test (10 s at the default
@@ -112,6 +128,70 @@ pub struct PassEstimate {
     pub measurements: u64,
     /// The largest time-averaged NIS of any full window (0 if none completed).
     pub worst_mean_nis: f64,
+    /// The extended model's geometry states; `None` with the paper model.
+    pub geometry: Option<GeometryEstimate>,
+}
+
+/// What one pass of the extended model concludes about the geometry.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GeometryEstimate {
+    /// Estimated residual geometry of the data as compensated in this pass.
+    pub residual: ImuGeometry,
+    /// 1-sigma of the ten geometry states, SI.
+    pub sigma_state: [f64; GEOMETRY_STATE_COUNT],
+    /// Covariance of all 37 parameter states (the 27, then the ten), SI.
+    pub covariance_state: ExtendedParameterCovariance,
+}
+
+/// The filter of either model.
+#[derive(Clone, Debug)]
+enum ModelFilter {
+    Paper(CalibrationFilter),
+    Extended(Box<ExtendedFilter>),
+}
+
+/// Runs `$body` with `$f` bound to the filter of either model.
+macro_rules! with_filter {
+    ($filter:expr, $f:ident => $body:expr) => {
+        match $filter {
+            ModelFilter::Paper($f) => $body,
+            ModelFilter::Extended($f) => $body,
+        }
+    };
+}
+
+/// The divergence checks on a filter's state after an update (see the module doc).
+fn check_filter<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>, initial_sigma: &[f64]) -> Result<(), Divergence> {
+    if !(filter.x.iter().all(|v| v.is_finite()) && filter.p.diagonal().iter().all(|v| v.is_finite())) {
+        return Err(Divergence::NotFinite);
+    }
+    let sigma = filter.sigma();
+    for state in NAV_STATE_COUNT..N {
+        let initial = initial_sigma[state];
+        if initial == 0.0 {
+            continue; // a pinned state
+        }
+        let sigmas = filter.x[state].abs() / initial;
+        if sigmas > EXPLODED_ESTIMATE_SIGMAS {
+            return Err(Divergence::ExplodedEstimate { state: state - NAV_STATE_COUNT, estimate: filter.x[state], sigmas });
+        }
+        let factor = sigma[state] / initial;
+        if factor > GROWN_SIGMA_FACTOR {
+            return Err(Divergence::GrownSigma { state: state - NAV_STATE_COUNT, factor });
+        }
+    }
+    Ok(())
+}
+
+/// The first 27 of a parameter vector.
+fn paper_part<const P: usize>(v: &[f64; P]) -> [f64; ERROR_STATE_COUNT] {
+    std::array::from_fn(|i| v[i])
+}
+
+/// The paper's part of a pass's result from either filter.
+fn paper_estimate<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>) -> (SensorErrors, [f64; ERROR_STATE_COUNT], ParameterCovariance) {
+    let covariance = filter.parameter_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).into_owned();
+    (SensorErrors::from_state(&paper_part(&filter.parameter_estimate())), paper_part(&filter.parameter_sigma()), covariance)
 }
 
 /// The time-averaged NIS over consecutive windows of [`NIS_WINDOW_MEASUREMENTS`].
@@ -147,8 +227,13 @@ impl NisWindow {
 #[derive(Clone, Debug)]
 pub struct Estimator {
     settings: EstimatorSettings,
-    filter: CalibrationFilter,
+    filter: ModelFilter,
     previous: Option<(UnitQuaternion<f64>, Vector3<f64>)>,
+    /// Extended model: the previous sample's mean rate (for `dw/dt` and the rate at the
+    /// measurement instant).
+    previous_rate: Option<Vector3<f64>>,
+    /// The accumulated rotation-centre offset (body, m) whose velocity the measurement removes.
+    centre_offset_m: Vector3<f64>,
     samples_in_block: u32,
     block_is_rotating: bool,
     samples: u64,
@@ -156,18 +241,23 @@ pub struct Estimator {
     pass: u32,
     nis: NisWindow,
     /// 1-sigma of every state at the start, for the explosion checks.
-    initial_sigma: crate::filter::StateVector,
+    initial_sigma: Vec<f64>,
 }
 
 impl Estimator {
     /// An estimator at the start of a pass (parameter states at zero).
     pub fn new(settings: EstimatorSettings) -> Self {
-        let filter = CalibrationFilter::new(settings.earth, &settings.tuning);
+        let filter = match settings.model {
+            FilterModel::Paper => ModelFilter::Paper(CalibrationFilter::new(settings.earth, &settings.tuning)),
+            FilterModel::Extended(extension) => ModelFilter::Extended(Box::new(ExtendedFilter::extended(settings.earth, &settings.tuning, &extension))),
+        };
         Estimator {
-            initial_sigma: filter.sigma(),
+            initial_sigma: with_filter!(&filter, f => f.sigma().iter().copied().collect()),
             filter,
             settings,
             previous: None,
+            previous_rate: None,
+            centre_offset_m: Vector3::zeros(),
             samples_in_block: 0,
             block_is_rotating: false,
             samples: 0,
@@ -182,33 +272,16 @@ impl Estimator {
         Estimator { pass, ..self }
     }
 
-    /// The divergence checks after an update with normalised innovation squared `nis`.
-    fn check(&mut self, nis: f64) -> Result<(), Divergence> {
-        let filter = &self.filter;
-        if !(filter.x.iter().all(|v| v.is_finite()) && filter.p.diagonal().iter().all(|v| v.is_finite())) {
-            return Err(Divergence::NotFinite);
-        }
-        let sigma = filter.sigma();
-        for state in NAV_STATE_COUNT..sigma.len() {
-            let initial = self.initial_sigma[state];
-            if initial == 0.0 {
-                continue; // a pinned state
-            }
-            let sigmas = filter.x[state].abs() / initial;
-            if sigmas > EXPLODED_ESTIMATE_SIGMAS {
-                return Err(Divergence::ExplodedEstimate { state: state - NAV_STATE_COUNT, estimate: filter.x[state], sigmas });
-            }
-            let factor = sigma[state] / initial;
-            if factor > GROWN_SIGMA_FACTOR {
-                return Err(Divergence::GrownSigma { state: state - NAV_STATE_COUNT, factor });
-            }
-        }
-        self.nis.add(nis)
+    /// The same estimator, taking the velocity of the rotation-centre offset `offset_m`
+    /// (body, m: the accumulated estimate) out of every measurement (extended model).
+    pub fn with_centre_offset(self, offset_m: Vector3<f64>) -> Self {
+        Estimator { centre_offset_m: offset_m, ..self }
     }
 
-    /// The filter, for inspection.
-    pub fn filter(&self) -> &CalibrationFilter {
-        &self.filter
+    /// The divergence checks after an update with normalised innovation squared `nis`.
+    fn check(&mut self, nis: f64) -> Result<(), Divergence> {
+        with_filter!(&self.filter, f => check_filter(f, &self.initial_sigma))?;
+        self.nis.add(nis)
     }
 
     /// Process one navigation sample; an error when the filter has diverged.
@@ -227,14 +300,38 @@ impl Estimator {
         let f_b = Vector3::from(nav.dvel_m_per_s) / dt;
         let zeta = (self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_previous)) * dt;
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
-        self.filter.accumulate(&q_mid.to_rotation_matrix().into_inner(), &w_ib_b, &f_b, dt);
+        let c_bn_mid = q_mid.to_rotation_matrix().into_inner();
+        let w_in_n = self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_n);
+        // Extended model: the rate at the end of the interval, extrapolated from the last two
+        // means (the first sample repeats its own), and `dw/dt` between them.
+        let rate_end = match &mut self.filter {
+            ModelFilter::Paper(filter) => {
+                filter.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt);
+                None
+            }
+            ModelFilter::Extended(filter) => {
+                let previous_rate = self.previous_rate.replace(w_ib_b).unwrap_or(w_ib_b);
+                let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous_rate) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
+                filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt);
+                Some(1.5 * w_ib_b - 0.5 * previous_rate)
+            }
+        };
         self.samples += 1;
         self.samples_in_block += 1;
         self.block_is_rotating |= w_ib_b.norm() > self.settings.rotation_threshold_rad_per_s;
         if self.samples_in_block >= self.settings.measurement_interval_samples {
-            self.filter.propagate(&v_n);
+            with_filter!(&mut self.filter, f => f.propagate(&v_n));
             if self.settings.measure_while_rotating || !self.block_is_rotating {
-                let checked = self.filter.update(&v_n).map_err(Divergence::from).and_then(|nis| self.check(nis));
+                let updated = match (&mut self.filter, rate_end) {
+                    (ModelFilter::Extended(filter), Some(rate_end)) => {
+                        // The reference point moves at C_b^n (w_nb^b x l) about the rotation centre.
+                        let c_bn = q_bn.to_rotation_matrix().into_inner();
+                        let h_centre: Matrix3<f64> = c_bn * skew(&(rate_end - c_bn.transpose() * w_in_n));
+                        filter.update_off_centre(&(v_n - h_centre * self.centre_offset_m), Some(&h_centre))
+                    }
+                    (filter, _) => with_filter!(filter, f => f.update(&v_n)),
+                };
+                let checked = updated.map_err(Divergence::from).and_then(|nis| self.check(nis));
                 checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
                 self.measurements += 1;
             }
@@ -247,16 +344,18 @@ impl Estimator {
     /// End the pass: the residual estimate and its 1-sigma.
     pub fn finish(mut self) -> PassEstimate {
         if let Some((_, v_n)) = self.previous {
-            self.filter.propagate(&v_n);
+            with_filter!(&mut self.filter, f => f.propagate(&v_n));
         }
-        PassEstimate {
-            residual: SensorErrors::from_state(&self.filter.parameter_estimate()),
-            sigma_state: self.filter.parameter_sigma(),
-            covariance_state: self.filter.parameter_covariance(),
-            samples: self.samples,
-            measurements: self.measurements,
-            worst_mean_nis: self.nis.worst_mean,
-        }
+        let (residual, sigma_state, covariance_state) = with_filter!(&self.filter, f => paper_estimate(f));
+        let geometry = match &self.filter {
+            ModelFilter::Paper(_) => None,
+            ModelFilter::Extended(filter) => {
+                let (estimate, sigma) = (filter.parameter_estimate(), filter.parameter_sigma());
+                let extension = |v: &[f64; EXTENSION + GEOMETRY_STATE_COUNT]| -> [f64; GEOMETRY_STATE_COUNT] { std::array::from_fn(|i| v[EXTENSION + i]) };
+                Some(GeometryEstimate { residual: ImuGeometry::from_state(&extension(&estimate)), sigma_state: extension(&sigma), covariance_state: filter.parameter_covariance() })
+            }
+        };
+        PassEstimate { residual, sigma_state, covariance_state, samples: self.samples, measurements: self.measurements, worst_mean_nis: self.nis.worst_mean, geometry }
     }
 }
 

@@ -33,6 +33,22 @@
 //! the Joseph form `P = (I - K H) P (I - K H)^T + K R K^T`, chosen because it keeps `P`
 //! symmetric positive definite when the parameter variances shrink by ten orders of
 //! magnitude over a pass; `P` is re-symmetrised after it and checked in debug builds.
+//!
+//! The extended model (issue 10, [`ExtendedFilter`]) appends ten constant states after the
+//! 27 ([`crate::simulator::ImuGeometry`] order, [`EXTENSION`]): the inner lever arms
+//! `rho_x`, `rho_y` of accelerometers x and y relative to z (m, body), the accelerometer
+//! delay `tau` (s, positive late) and the offset `l` of the reference point from the
+//! rotation centre (m, body). Their couplings, with `W = [w_ib^b x]`, `dW = [dw/dt x]`:
+//!
+//! ```text
+//! size effect  df_i = e_i^T (dW + W^2) rho_i        -> dv' += C_b^n e_i e_i^T (dW + W^2) rho_i
+//! delay        f~(t) = f(t - tau) ~ f - tau df^b/dt, df^b/dt = -w_nb^b x f^b (f^n constant)
+//!                                                    -> dv' += C_b^n (w_nb^b x f^b) tau
+//! off-centre   z = v^n = dv + C_b^n (w_nb^b x l) + noise   (H block C_b^n [w_nb^b x] on l)
+//! ```
+//!
+//! The paper model is the same code at `P = 27` (the extension terms are compiled out), so
+//! its estimates are bit-identical to the 33-state filter's.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
@@ -44,6 +60,17 @@ use crate::errors::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
 pub const STATE_COUNT: usize = 33;
 /// Navigation-error states (phi, dv).
 pub const NAV_STATE_COUNT: usize = 6;
+/// Parameter states of the extended model: the 27 plus the ten of [`EXTENSION`].
+pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + crate::simulator::GEOMETRY_STATE_COUNT;
+/// Filter states of the extended model.
+pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
+/// Column offsets of the extension inside the parameter block: lever arm of accelerometer x
+/// (3), of y (3), accelerometer delay (1), rotation-centre offset (3).
+pub const EXTENSION: usize = ERROR_STATE_COUNT;
+const LEVER_X: usize = EXTENSION;
+const LEVER_Y: usize = EXTENSION + 3;
+const DELAY: usize = EXTENSION + 6;
+const CENTRE: usize = EXTENSION + 7;
 /// Column offsets of the parameter groups inside the 27-entry parameter block.
 const BG: usize = 0;
 const BA: usize = 3;
@@ -59,6 +86,30 @@ pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
 pub type ParameterCovariance = SMatrix<f64, ERROR_STATE_COUNT, ERROR_STATE_COUNT>;
 /// The sensor-error coupling block `B` of `F` (6 x 27).
 pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
+/// The extended model's filter: 6 + 27 + 10 states.
+pub type ExtendedFilter = CalibrationFilter<EXTENDED_STATE_COUNT, EXTENDED_PARAMETER_COUNT>;
+/// The covariance of the extended model's 37 parameter states, SI.
+pub type ExtendedParameterCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>;
+
+/// Initial 1-sigma of the extended model's extra states, SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExtensionTuning {
+    /// Inner lever arms, each component, m.
+    pub inner_lever_arm_sigma_m: f64,
+    /// Accelerometer delay, s.
+    pub accel_delay_sigma_s: f64,
+    /// Rotation-centre offset, each component, m.
+    pub rotation_centre_offset_sigma_m: f64,
+}
+
+/// The body motion the extension's couplings need over one sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BodyMotion {
+    /// `dw_ib^b/dt`, rad/s^2.
+    pub w_dot_rad_per_s2: Vector3<f64>,
+    /// `w_nb^b = w_ib^b - C_n^b w_in^n`, rad/s.
+    pub w_nb_rad_per_s: Vector3<f64>,
+}
 
 /// Initial 1-sigma of every state and the noise the filter assumes, SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -92,7 +143,16 @@ pub struct FilterTuning {
 impl FilterTuning {
     /// The initial covariance `P_0` (diagonal; the upper triangle of dKa pinned at zero).
     pub fn initial_covariance(&self) -> Covariance {
-        let mut sigma = StateVector::zeros();
+        self.initial_covariance_of(None)
+    }
+
+    /// `P_0` of the extended model: the 33 as [`Self::initial_covariance`], then the extension.
+    pub fn extended_initial_covariance(&self, extension: &ExtensionTuning) -> SMatrix<f64, EXTENDED_STATE_COUNT, EXTENDED_STATE_COUNT> {
+        self.initial_covariance_of(Some(extension))
+    }
+
+    fn initial_covariance_of<const N: usize>(&self, extension: Option<&ExtensionTuning>) -> SMatrix<f64, N, N> {
+        let mut sigma = SVector::<f64, N>::zeros();
         for i in 0..3 {
             sigma[i] = self.attitude_sigma_rad[i];
             sigma[DV + i] = self.velocity_sigma_m_per_s;
@@ -110,7 +170,16 @@ impl FilterTuning {
         for &entry in &PINNED_ACCEL_MATRIX_ENTRIES {
             sigma[NAV_STATE_COUNT + DKA + entry] = 0.0;
         }
-        Covariance::from_diagonal(&sigma.component_mul(&sigma))
+        if let Some(e) = extension {
+            let p = NAV_STATE_COUNT;
+            for i in 0..3 {
+                sigma[p + LEVER_X + i] = e.inner_lever_arm_sigma_m;
+                sigma[p + LEVER_Y + i] = e.inner_lever_arm_sigma_m;
+                sigma[p + CENTRE + i] = e.rotation_centre_offset_sigma_m;
+            }
+            sigma[p + DELAY] = e.accel_delay_sigma_s;
+        }
+        SMatrix::<f64, N, N>::from_diagonal(&sigma.component_mul(&sigma))
     }
 }
 
@@ -118,7 +187,14 @@ impl FilterTuning {
 /// running sums of it): rows phi `-C_b^n [I | w^T (x) I]` on Bg and dKg, rows dv
 /// `C_b^n [I | f^T (x) I | diag(f.^2)]` on Ba, dKa and Da.
 pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>) -> Coupling {
-    let mut b = Coupling::zeros();
+    coupling(c_bn, w_ib_b, f_b, None)
+}
+
+/// [`sensor_coupling`] for `P` parameter states; with the extended model's `P` and a
+/// `motion`, also the extension's columns: rows dv `C_b^n e_i e_i^T (dW + W^2)` on `rho_i`
+/// (i = x, y) and `C_b^n (w_nb^b x f^b)` on `tau`.
+pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>) -> SMatrix<f64, NAV_STATE_COUNT, P> {
+    let mut b = SMatrix::<f64, NAV_STATE_COUNT, P>::zeros();
     for r in 0..3 {
         for i in 0..3 {
             let c = c_bn[(r, i)];
@@ -131,6 +207,19 @@ pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3
             }
         }
     }
+    if let (true, Some(m)) = (P >= EXTENDED_PARAMETER_COUNT, motion) {
+        let w = skew(w_ib_b);
+        let lever = skew(&m.w_dot_rad_per_s2) + w * w;
+        let delay = c_bn * m.w_nb_rad_per_s.cross(f_b);
+        for r in 0..3 {
+            for (axis, column) in [(0, LEVER_X), (1, LEVER_Y)] {
+                for j in 0..3 {
+                    b[(DV + r, column + j)] = c_bn[(r, axis)] * lever[(axis, j)];
+                }
+            }
+            b[(DV + r, DELAY)] = delay[r];
+        }
+    }
     b
 }
 
@@ -138,6 +227,9 @@ pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3
 /// order), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
 pub fn parameter_state_name(state: usize) -> String {
     const AXES: [&str; 3] = ["x", "y", "z"];
+    if state >= EXTENSION {
+        return crate::simulator::GEOMETRY_STATE_NAMES.get(state - EXTENSION).map_or_else(|| format!("state {state}"), |name| name.to_string());
+    }
     let (group, index) = match state {
         s if s < BA => ("Bg", s - BG),
         s if s < DKG => ("Ba", s - BA),
@@ -165,28 +257,28 @@ pub enum FilterError {
 
 /// Running sums over the samples of one propagation block.
 #[derive(Clone, Copy, Debug)]
-struct Block {
+struct Block<const P: usize> {
     /// `sum B_k dt_k`.
-    b_dt: Coupling,
+    b_dt: SMatrix<f64, NAV_STATE_COUNT, P>,
     /// `sum B_k dt_k tau_k`, `tau_k` the middle of sample k from the block start.
-    b_dt_tau: Coupling,
+    b_dt_tau: SMatrix<f64, NAV_STATE_COUNT, P>,
     /// `sum f^n dt`, for the mean specific force in `A`.
     f_n_dt: Vector3<f64>,
     /// Block length so far, s.
     duration_s: f64,
 }
 
-impl Block {
+impl<const P: usize> Block<P> {
     fn new() -> Self {
-        Block { b_dt: Coupling::zeros(), b_dt_tau: Coupling::zeros(), f_n_dt: Vector3::zeros(), duration_s: 0.0 }
+        Block { b_dt: SMatrix::zeros(), b_dt_tau: SMatrix::zeros(), f_n_dt: Vector3::zeros(), duration_s: 0.0 }
     }
 }
 
 /// In debug builds, check that the Joseph update left `P` symmetric to rounding,
 /// relative to the scale of each entry's row and column.
-fn debug_assert_symmetric(p: &Covariance) {
+fn debug_assert_symmetric<const N: usize>(p: &SMatrix<f64, N, N>) {
     if cfg!(debug_assertions) {
-        for i in 0..STATE_COUNT {
+        for i in 0..N {
             for j in 0..i {
                 let scale = (p[(i, i)] * p[(j, j)]).abs().sqrt() + f64::MIN_POSITIVE;
                 let asymmetry = (p[(i, j)] - p[(j, i)]).abs() / scale;
@@ -220,27 +312,44 @@ fn debug_assert_symmetric(p: &Covariance) {
 /// assert!(nis.abs() < 1e-12);
 /// assert!(filter.sigma()[3] < 0.1);
 /// ```
+///
+/// `N` states, of which `P = N - 6` parameters: the paper's 33 (the default) or the
+/// extended model's 43 ([`ExtendedFilter`]).
 #[derive(Clone, Debug)]
-pub struct CalibrationFilter {
+pub struct CalibrationFilter<const N: usize = STATE_COUNT, const P: usize = ERROR_STATE_COUNT> {
     earth: Earth,
     /// State estimate `x`.
-    pub x: StateVector,
+    pub x: SVector<f64, N>,
     /// Error covariance `P`.
-    pub p: Covariance,
+    pub p: SMatrix<f64, N, N>,
     q_phi: f64,
     q_dv: f64,
     r: Matrix3<f64>,
-    block: Block,
+    block: Block<P>,
 }
 
 impl CalibrationFilter {
     /// A filter at rest: `x = 0`, `P = P_0`.
     pub fn new(earth: Earth, tuning: &FilterTuning) -> Self {
+        Self::with_covariance(earth, tuning, tuning.initial_covariance())
+    }
+}
+
+impl ExtendedFilter {
+    /// The extended model's filter at rest.
+    pub fn extended(earth: Earth, tuning: &FilterTuning, extension: &ExtensionTuning) -> Self {
+        Self::with_covariance(earth, tuning, tuning.extended_initial_covariance(extension))
+    }
+}
+
+impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
+    fn with_covariance(earth: Earth, tuning: &FilterTuning, p0: SMatrix<f64, N, N>) -> Self {
+        debug_assert_eq!(N, NAV_STATE_COUNT + P);
         let measurement_variance = tuning.measurement_sigma_m_per_s.powi(2);
         CalibrationFilter {
             earth,
-            x: StateVector::zeros(),
-            p: tuning.initial_covariance(),
+            x: SVector::zeros(),
+            p: p0,
             q_phi: tuning.arw_rad_per_sqrt_s.powi(2),
             q_dv: tuning.vrw_m_per_s_per_sqrt_s.powi(2),
             r: Matrix3::from_diagonal_element(measurement_variance),
@@ -254,9 +363,14 @@ impl CalibrationFilter {
     /// `B_k` has rows phi: `-C` on Bg, `-C[r][i] w_j` on dKg(i, j); rows dv: `C` on Ba,
     /// `C[r][i] f_j` on dKa(i, j), `C[r][i] f_i^2` on Da(i).
     pub fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64) {
+        self.accumulate_moving(c_bn_mid, w_ib_b, f_b, None, dt);
+    }
+
+    /// [`Self::accumulate`] with the body motion the extended model's couplings need.
+    pub fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, dt: f64) {
         let block = &mut self.block;
         let tau = block.duration_s + 0.5 * dt;
-        let b = sensor_coupling(c_bn_mid, w_ib_b, f_b);
+        let b = coupling::<P>(c_bn_mid, w_ib_b, f_b, motion);
         block.b_dt += b * dt;
         block.b_dt_tau += b * (dt * tau);
         block.f_n_dt += c_bn_mid * f_b * dt;
@@ -296,15 +410,15 @@ impl CalibrationFilter {
         let a_t = a * t;
         let phi_ee = Matrix6::identity() + a_t + 0.5 * a_t * a_t;
         // sum_k (I + A (T - tau_k)) B_k dt_k = S0 + A (T S0 - S_tau).
-        let phi_ep: Coupling = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
+        let phi_ep: SMatrix<f64, NAV_STATE_COUNT, P> = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
 
-        let (x_e, x_p) = (self.x.fixed_rows::<NAV_STATE_COUNT>(0).into_owned(), self.x.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned());
+        let (x_e, x_p) = (self.x.fixed_rows::<NAV_STATE_COUNT>(0).into_owned(), self.x.fixed_rows::<P>(NAV_STATE_COUNT).into_owned());
         self.x.fixed_rows_mut::<NAV_STATE_COUNT>(0).copy_from(&(phi_ee * x_e + phi_ep * x_p));
 
         let p_ee = self.p.fixed_view::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).into_owned();
-        let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).into_owned();
-        let p_pp = self.p.fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT);
-        let m: Coupling = phi_ee * p_ep + phi_ep * p_pp;
+        let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).into_owned();
+        let p_pp = self.p.fixed_view::<P, P>(NAV_STATE_COUNT, NAV_STATE_COUNT);
+        let m: SMatrix<f64, NAV_STATE_COUNT, P> = phi_ee * p_ep + phi_ep * p_pp;
         let n: Matrix6<f64> = phi_ee * p_ee + phi_ep * p_ep.transpose();
         let mut p_ee_new = n * phi_ee.transpose() + m * phi_ep.transpose();
         let q = Vector6::new(self.q_phi, self.q_phi, self.q_phi, self.q_dv, self.q_dv, self.q_dv) * t;
@@ -312,8 +426,8 @@ impl CalibrationFilter {
         // Symmetrise the small block; the rest is copied, so P stays exactly symmetric.
         let p_ee_new = 0.5 * (p_ee_new + p_ee_new.transpose());
         self.p.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&p_ee_new);
-        self.p.fixed_view_mut::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).copy_from(&m);
-        self.p.fixed_view_mut::<ERROR_STATE_COUNT, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m.transpose());
+        self.p.fixed_view_mut::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).copy_from(&m);
+        self.p.fixed_view_mut::<P, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m.transpose());
     }
 
     /// Measurement update with the navigator's velocity `z = v_n` (the velocity error,
@@ -324,9 +438,27 @@ impl CalibrationFilter {
     /// chi-square with 3 degrees of freedom while the filter is consistent. An `S` that is
     /// not finite or not positive definite is an error, never a skipped measurement.
     pub fn update(&mut self, z: &Vector3<f64>) -> Result<f64, FilterError> {
-        let h_p: SMatrix<f64, 3, STATE_COUNT> = self.p.fixed_rows::<3>(DV).into_owned();
-        let s = h_p.fixed_columns::<3>(DV) + self.r;
-        let innovation = z - self.x.fixed_rows::<3>(DV);
+        self.update_off_centre(z, None)
+    }
+
+    /// [`Self::update`] with the extended model's off-centre term: `H = [0 I 0 .. H_l]`,
+    /// `H_l = C_b^n [w_nb^b x]` on the rotation-centre offset (`z` already has the
+    /// accumulated offset's velocity taken out). `None`: the paper's `H`.
+    pub fn update_off_centre(&mut self, z: &Vector3<f64>, h_centre: Option<&Matrix3<f64>>) -> Result<f64, FilterError> {
+        let centre = NAV_STATE_COUNT + CENTRE;
+        let h_centre = h_centre.filter(|_| P >= EXTENDED_PARAMETER_COUNT);
+        let mut h_p: SMatrix<f64, 3, N> = self.p.fixed_rows::<3>(DV).into_owned();
+        let mut predicted = self.x.fixed_rows::<3>(DV).into_owned();
+        if let Some(h_l) = h_centre {
+            h_p += h_l * self.p.fixed_rows::<3>(centre);
+            predicted += h_l * self.x.fixed_rows::<3>(centre);
+        }
+        let mut s = h_p.fixed_columns::<3>(DV) + self.r;
+        if let Some(h_l) = h_centre {
+            s += h_p.fixed_columns::<3>(centre) * h_l.transpose();
+            s = 0.5 * (s + s.transpose());
+        }
+        let innovation = z - predicted;
         if !(s.iter().all(|v| v.is_finite()) && innovation.iter().all(|v| v.is_finite())) {
             return Err(FilterError::NotFinite { innovation_m_per_s: innovation.into(), variance_m2_per_s2: s.diagonal().into() });
         }
@@ -337,11 +469,14 @@ impl CalibrationFilter {
         // `K = (L L^T)^-1`-solved instead changes the estimates by up to 1e-8 relative
         // (rounding only), and this keeps them bit-identical with earlier results.
         let s_inv = s.try_inverse().ok_or(not_positive_definite)?;
-        let k_gain: SMatrix<f64, STATE_COUNT, 3> = h_p.transpose() * s_inv;
+        let k_gain: SMatrix<f64, N, 3> = h_p.transpose() * s_inv;
         self.x += k_gain * innovation;
         // (I - K H) P = P - K (H P); then times (I - K H)^T = L - (L H^T) K^T.
         let l = self.p - k_gain * h_p;
-        let l_h_t: SMatrix<f64, STATE_COUNT, 3> = l.fixed_columns::<3>(DV).into_owned();
+        let mut l_h_t: SMatrix<f64, N, 3> = l.fixed_columns::<3>(DV).into_owned();
+        if let Some(h_l) = h_centre {
+            l_h_t += l.fixed_columns::<3>(centre) * h_l.transpose();
+        }
         let p = l - l_h_t * k_gain.transpose() + k_gain * self.r * k_gain.transpose();
         debug_assert_symmetric(&p);
         self.p = 0.5 * (p + p.transpose());
@@ -350,23 +485,23 @@ impl CalibrationFilter {
     }
 
     /// 1-sigma of every state, `sqrt(diag P)`.
-    pub fn sigma(&self) -> StateVector {
+    pub fn sigma(&self) -> SVector<f64, N> {
         self.p.diagonal().map(|v| v.max(0.0).sqrt())
     }
 
-    /// The 27 parameter estimates.
-    pub fn parameter_estimate(&self) -> [f64; ERROR_STATE_COUNT] {
-        self.x.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned().into()
+    /// The parameter estimates (27, or 37 in the extended model).
+    pub fn parameter_estimate(&self) -> [f64; P] {
+        self.x.fixed_rows::<P>(NAV_STATE_COUNT).into_owned().into()
     }
 
-    /// The covariance of the 27 parameter states (the parameter block of `P`).
-    pub fn parameter_covariance(&self) -> ParameterCovariance {
-        self.p.fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).into_owned()
+    /// The covariance of the parameter states (the parameter block of `P`).
+    pub fn parameter_covariance(&self) -> SMatrix<f64, P, P> {
+        self.p.fixed_view::<P, P>(NAV_STATE_COUNT, NAV_STATE_COUNT).into_owned()
     }
 
-    /// The 27 parameter 1-sigmas.
-    pub fn parameter_sigma(&self) -> [f64; ERROR_STATE_COUNT] {
-        self.sigma().fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).into_owned().into()
+    /// The parameter 1-sigmas.
+    pub fn parameter_sigma(&self) -> [f64; P] {
+        self.sigma().fixed_rows::<P>(NAV_STATE_COUNT).into_owned().into()
     }
 }
 

@@ -62,7 +62,7 @@ impl SchemePlan {
     pub fn for_config(config: &Config) -> Result<Self, PlanError> {
         let perfect = ImuSimulator::new(config.trajectory()?, SensorErrors::zero(), NoiseModel::default(), config.sample_rate_hz, config.seed);
         let estimator_settings = config.estimator_settings();
-        let compensator = Compensator::new(SensorErrors::zero());
+        let mut compensator = Compensator::new(SensorErrors::zero());
         let mut navigator = Navigator::new(config.navigator_settings()?);
         let mut estimator = Estimator::new(estimator_settings);
         for sample in perfect {

@@ -66,7 +66,42 @@ pub struct ImuGeometry {
     pub rotation_centre_offset_m: Vector3<f64>,
 }
 
+/// Filter states of a geometry ([`ImuGeometry::to_state`]): lever arm x (3), lever arm y (3),
+/// accelerometer delay (1), rotation-centre offset (3).
+pub const GEOMETRY_STATE_COUNT: usize = 10;
+
+/// Names of the geometry states as the result table and covariance print them (after `Da_z`).
+pub const GEOMETRY_STATE_NAMES: [&str; GEOMETRY_STATE_COUNT] = ["Lx_x", "Lx_y", "Lx_z", "Ly_x", "Ly_y", "Ly_z", "tau", "l_x", "l_y", "l_z"];
+
 impl ImuGeometry {
+    /// The ten values in filter-state order, SI.
+    pub fn to_state(&self) -> [f64; GEOMETRY_STATE_COUNT] {
+        let (x, y, l) = (self.inner_lever_arm_x_m, self.inner_lever_arm_y_m, self.rotation_centre_offset_m);
+        [x[0], x[1], x[2], y[0], y[1], y[2], self.accel_delay_s, l[0], l[1], l[2]]
+    }
+
+    /// Inverse of [`Self::to_state`].
+    pub fn from_state(v: &[f64; GEOMETRY_STATE_COUNT]) -> Self {
+        ImuGeometry {
+            inner_lever_arm_x_m: Vector3::new(v[0], v[1], v[2]),
+            inner_lever_arm_y_m: Vector3::new(v[3], v[4], v[5]),
+            accel_delay_s: v[6],
+            rotation_centre_offset_m: Vector3::new(v[7], v[8], v[9]),
+        }
+    }
+
+    /// The accumulated geometry after a pass estimated `residual` (what the data compensated
+    /// with `self` still showed): every entry adds.
+    pub fn fold(&self, residual: &ImuGeometry) -> ImuGeometry {
+        let (a, b) = (self.to_state(), residual.to_state());
+        ImuGeometry::from_state(&std::array::from_fn(|i| a[i] + b[i]))
+    }
+
+    /// True when nothing is off the ideal (all zero).
+    pub fn is_ideal(&self) -> bool {
+        *self == ImuGeometry::default()
+    }
+
     /// Positions of the three accelerometers from the rotation centre, body axes, m.
     fn accelerometer_positions_m(&self) -> [Vector3<f64>; 3] {
         let l = self.rotation_centre_offset_m;
