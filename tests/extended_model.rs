@@ -60,7 +60,7 @@ fn extended_model_calibrates_all_effects_on_a_static_base() {
 #[ignore]
 fn effect_table() {
     for base in ["turntable_static.toml", "turntable_swing.toml"] {
-        let all = load(base).geometry;
+        let all = load(base).geometry();
         let effects = [
             ("inner lever arms", ImuGeometry { inner_lever_arm_x_m: all.inner_lever_arm_x_m, inner_lever_arm_y_m: all.inner_lever_arm_y_m, ..ImuGeometry::default() }),
             ("delay", ImuGeometry { accel_delay_s: all.accel_delay_s, ..ImuGeometry::default() }),
