@@ -26,7 +26,7 @@ fn raw_samples(config: &Config) -> Vec<ImuSample> {
 fn stages(c: &mut Criterion) {
     let config = swing_config();
     let raw = raw_samples(&config);
-    let compensator = Calibration::from_config(&config).unwrap().compensator();
+    let mut compensator = Calibration::from_config(&config).unwrap().compensator();
     let mut group = c.benchmark_group("per_sample");
     group.bench_function("compensate", |b| {
         let mut k = 0;
@@ -94,13 +94,17 @@ fn full_calibration(c: &mut Criterion) {
     let raw: Vec<_> = config.simulator().unwrap().collect();
     let mut group = c.benchmark_group("calibration");
     group.sample_size(10).measurement_time(Duration::from_secs(30));
-    group.bench_function("swing_3_passes_in_process", |b| {
-        b.iter(|| {
-            let mut calibration = Calibration::from_config(&config).unwrap();
-            calibration.run_in_process(&raw).unwrap();
-            black_box(calibration.estimate())
-        })
-    });
+    let mut extended = config.clone();
+    extended.filter.model = sinscal::config::ModelName::Extended;
+    for (name, config) in [("swing_3_passes_in_process", &config), ("swing_3_passes_in_process_extended_model", &extended)] {
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                let mut calibration = Calibration::from_config(config).unwrap();
+                calibration.run_in_process(&raw).unwrap();
+                black_box(calibration.estimate())
+            })
+        });
+    }
     group.bench_function("simulate_paper_scheme", |b| b.iter(|| black_box(config.simulator().unwrap().count())));
     group.finish();
 }

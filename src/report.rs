@@ -11,7 +11,8 @@ use nalgebra::{SMatrix, SVector};
 use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::filter::ParameterCovariance;
+use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
+use crate::simulator::{GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 use crate::plan::{is_unobservable, unobservable_names};
 
 /// Percentiles of one latency series, ns.
@@ -88,12 +89,48 @@ impl ResultCovariance {
         }
     }
 
+    /// The covariance of the extended model's 37 parameter states (SI): the 24 as
+    /// [`Self::from_state`], then the ten geometry states in SI (m, s), named
+    /// [`GEOMETRY_STATE_NAMES`] after `Da_z`.
+    pub fn from_extended_state(covariance_state: &ExtendedParameterCovariance) -> Self {
+        const N: usize = 24 + GEOMETRY_STATE_COUNT;
+        let mut jacobian = SMatrix::<f64, N, EXTENDED_PARAMETER_COUNT>::zeros();
+        for state in 0..ERROR_STATE_COUNT {
+            let mut unit = [0.0; ERROR_STATE_COUNT];
+            unit[state] = 1.0;
+            jacobian.fixed_view_mut::<24, 1>(0, state).copy_from(&SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
+        }
+        for i in 0..GEOMETRY_STATE_COUNT {
+            jacobian[(24 + i, ERROR_STATE_COUNT + i)] = 1.0;
+        }
+        let matrix = jacobian * covariance_state * jacobian.transpose();
+        ResultCovariance {
+            parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).chain(GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string())).collect(),
+            matrix: matrix.row_iter().map(|row| row.iter().copied().collect()).collect(),
+        }
+    }
+
+    /// `e^T P^-1 e` over the first 24 (the paper's parameters), `None` when that block is
+    /// not positive definite; with the extended model's geometry error `geometry` (SI, state
+    /// order), over all 34.
+    pub fn nees_with_geometry(&self, error: &[f64; 24], geometry: &[f64; GEOMETRY_STATE_COUNT]) -> Option<f64> {
+        const N: usize = 24 + GEOMETRY_STATE_COUNT;
+        if self.matrix.len() != N || self.matrix.iter().any(|row| row.len() != N) {
+            return None;
+        }
+        let p = SMatrix::<f64, N, N>::from_fn(|i, j| self.matrix[i][j]);
+        let e = SVector::<f64, N>::from_fn(|i, _| if i < 24 { error[i] } else { geometry[i - 24] });
+        let cholesky = p.cholesky()?;
+        Some(e.dot(&cholesky.solve(&e)))
+    }
+
     /// `e^T P^-1 e` for the error `e` (result units, [`PARAMETER_NAMES`] order), by Cholesky;
     /// `None` when the covariance is not positive definite or not 24 x 24.
     pub fn nees(&self, error: &[f64; 24]) -> Option<f64> {
-        if self.matrix.len() != 24 || self.matrix.iter().any(|row| row.len() != 24) {
+        if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
             return None;
         }
+        // The paper's 24 block (the marginal covariance of the 24 in an extended result).
         let p = SMatrix::<f64, 24, 24>::from_fn(|i, j| self.matrix[i][j]);
         let cholesky = p.cholesky()?;
         let e = SVector::<f64, 24>::from(*error);
@@ -125,6 +162,7 @@ impl CalibrationResult {
     /// `None` before the first pass has ended.
     pub fn from_calibration(calibration: &Calibration) -> Option<Self> {
         let observability = calibration.observability()?;
+        let geometry_observability = calibration.geometry_observability().map(|ratios| GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
         Some(CalibrationResult {
             estimate: calibration.estimate(),
             sigma: calibration.sigma()?,
@@ -138,7 +176,7 @@ impl CalibrationResult {
             late_samples: None,
             gravity: None,
             covariance: calibration.covariance(),
-            observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
+            observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).chain(geometry_observability.into_iter().flatten()).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
         })
     }
@@ -200,7 +238,26 @@ impl CalibrationResult {
             }
             out.push('\n');
         }
+        if let (Some(estimate), Some(sigma)) = (self.estimate.geometry(), self.sigma.geometry()) {
+            self.geometry_rows(&mut out, &estimate, &sigma);
+        }
         out
+    }
+
+    /// The extended model's rows: lever arms and offset in mm, delay in us.
+    fn geometry_rows(&self, out: &mut String, estimate: &crate::simulator::ImuGeometry, sigma: &crate::simulator::ImuGeometry) {
+        let truth = self.truth.and_then(|t| t.geometry()).map(|g| g.to_state());
+        let (estimate, sigma) = (estimate.to_state(), sigma.to_state());
+        for (i, name) in GEOMETRY_STATE_NAMES.iter().enumerate() {
+            let (unit, scale) = if *name == "tau" { ("us", 1e6) } else { ("mm", 1e3) };
+            let preset = truth.map_or("-".to_string(), |t| format!("{:.6}", t[i] * scale));
+            let error = truth.map_or("-".to_string(), |t| format!("{:+.6}", (estimate[i] - t[i]) * scale));
+            let ratio = self.observability.get(*name).map_or("-".to_string(), |r| format!("{r:.1e}"));
+            let _ = writeln!(out, "{name:<8} {unit:<11} {preset:>12} {:>16.8} {error:>12} {:>12.3e} {ratio:>9}", estimate[i] * scale, sigma[i] * scale);
+        }
+        if truth.is_some() {
+            let _ = writeln!(out, "(geometry rows: the rel.err column is the error estimate - preset, in the row's unit)");
+        }
     }
 
     /// The largest |relative error| (%) over the 24, for simulated runs.

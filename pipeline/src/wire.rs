@@ -46,6 +46,11 @@ use crate::stamps::Stamps;
 /// `SensorErrors::to_state()` order, SPEC section 5).
 pub const PARAMETER_STATES: usize = 27;
 
+/// Number of geometry states a parameter update carries (the extended model's lever arms,
+/// accelerometer delay and rotation-centre offset, `ImuGeometry::to_state()` order; zero
+/// with the paper model).
+pub const GEOMETRY_STATES: usize = sinscal::simulator::GEOMETRY_STATE_COUNT;
+
 /// What an envelope carries.
 #[repr(u32)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -182,11 +187,13 @@ pub struct ParameterUpdate {
     pub state: [f64; PARAMETER_STATES],
     /// 1-sigma of each state from the filter's covariance, same order and units.
     pub sigma: [f64; PARAMETER_STATES],
+    /// The accumulated geometry (SI, `ImuGeometry::to_state()` order; zero with the paper model).
+    pub geometry: [f64; GEOMETRY_STATES],
 }
 
 impl Default for ParameterUpdate {
     fn default() -> Self {
-        Self { pass: 0, reserved: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES] }
+        Self { pass: 0, reserved: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES], geometry: [0.0; GEOMETRY_STATES] }
     }
 }
 

@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::config::{Config, ConfigOrigin, ModelName, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::earth::GravitySource;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
@@ -126,6 +126,27 @@ pub struct ConfigOverrides {
     /// records it as the command line's).
     #[arg(skip)]
     pub gravity_source: Option<GravitySource>,
+    /// The filter's error model (overrides the config's `[filter] model`).
+    #[arg(long, value_enum)]
+    pub model: Option<ModelArg>,
+}
+
+/// The filter's error models, as command-line values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ModelArg {
+    /// The paper's 33 states.
+    Paper,
+    /// The 33 plus inner lever arms, accelerometer delay and rotation-centre offset.
+    Extended,
+}
+
+impl From<ModelArg> for ModelName {
+    fn from(value: ModelArg) -> Self {
+        match value {
+            ModelArg::Paper => ModelName::Paper,
+            ModelArg::Extended => ModelName::Extended,
+        }
+    }
 }
 
 /// The alignment methods, as command-line values.
@@ -190,6 +211,9 @@ impl ConfigOverrides {
         if let Some(method) = self.alignment {
             config.navigation.alignment = method.into();
         }
+        if let Some(model) = self.model {
+            config.filter.model = model.into();
+        }
         if let Some(latitude) = self.latitude {
             if !(latitude.is_finite() && latitude.abs() <= MAX_LATITUDE_DEG) {
                 bail!("--latitude {latitude}: must be within +-{MAX_LATITUDE_DEG} deg");
@@ -236,6 +260,7 @@ impl ConfigOverrides {
         push("--arw", self.arw.map(|v| v.to_string()));
         push("--vrw", self.vrw.map(|v| v.to_string()));
         push("--gravity", self.gravity.map(|v| v.to_string()));
+        push("--model", self.model.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
         args
     }
 }

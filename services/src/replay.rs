@@ -21,7 +21,7 @@ use sinscal::recording::{
 };
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
-use crate::process::{AlignmentArg, ConfigOverrides};
+use crate::process::{AlignmentArg, ConfigOverrides, ModelArg};
 
 /// How to read a recording (CSV header tells rates or increments).
 #[derive(Args, Clone, Debug, Default)]
@@ -153,6 +153,8 @@ pub struct ReplayRequest {
     pub read: ReadOptions,
     /// The site's measured gravity, m/s^2 (`--gravity`).
     pub gravity: Option<f64>,
+    /// The filter's model (`--model`; default for a recording: extended).
+    pub model: Option<ModelArg>,
 }
 
 /// Resolve site, alignment window and noise for the recording `reader` streams, in one
@@ -241,6 +243,8 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         vrw: Some(vrw),
         gravity: gravity.map(|(gravity, _)| gravity),
         gravity_source: gravity.map(|(_, source)| source),
+        // A real recording always has the turntable effects the paper's model leaves out.
+        model: Some(request.model.unwrap_or(ModelArg::Extended)),
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
 }

@@ -23,6 +23,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use sinscal::calibration::Calibration;
 use sinscal::compensator::Compensator;
+use sinscal::simulator::ImuGeometry;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::navigator::{Navigator, NavigatorSettings};
@@ -316,7 +317,7 @@ where
                     if update.payload.pass != pass {
                         bail!("parameter update for pass {} arrived at the start of pass {pass}", update.payload.pass);
                     }
-                    compensator = Compensator::new(SensorErrors::from_state(&update.payload.state));
+                    compensator = Compensator::new(SensorErrors::from_state(&update.payload.state)).with_geometry(ImuGeometry::from_state(&update.payload.geometry));
                 }
                 expected_seq = 0;
                 send_control(tx, MessageKind::StartOfPass, *message.stamps())?;
@@ -454,7 +455,12 @@ where
                 progress.pass_done(pass);
                 if !calibration.is_done() {
                     send_sample(params, Stamps::new(0, pass + 1), |update| {
-                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
+                        *update = ParameterUpdate {
+                            pass: pass + 1,
+                            state: calibration.accumulated().to_state(),
+                            geometry: calibration.accumulated_geometry().to_state(),
+                            ..ParameterUpdate::default()
+                        };
                         Ok(())
                     })?;
                 }

@@ -135,31 +135,56 @@ impl Calibration {
         }
         self.accumulated = accumulated;
         self.accumulated_geometry = geometry;
-        self.history.push(self.accumulated.to_parameters());
+        self.history.push(self.estimate_with(estimate.geometry.is_some()));
         self.last_pass = Some(estimate);
         Ok(())
     }
 
     /// The accumulated estimate in report units.
     pub fn estimate(&self) -> ParameterSet {
-        self.accumulated.to_parameters()
+        self.estimate_with(self.last_pass.is_some_and(|p| p.geometry.is_some()))
+    }
+
+    fn estimate_with(&self, geometry: bool) -> ParameterSet {
+        let set = self.accumulated.to_parameters();
+        if geometry {
+            set.with_geometry(&self.accumulated_geometry)
+        } else {
+            set
+        }
     }
 
     /// 1-sigma of the estimate from the last pass's filter, report units.
     pub fn sigma(&self) -> Option<ParameterSet> {
-        let sigma = SensorErrors::from_state(&self.last_pass?.sigma_state).to_parameters();
-        Some(ParameterSet::from_array(&sigma.to_array().map(f64::abs)))
+        let last = self.last_pass?;
+        let sigma = SensorErrors::from_state(&last.sigma_state).to_parameters();
+        let sigma = ParameterSet::from_array(&sigma.to_array().map(f64::abs));
+        Some(match last.geometry {
+            Some(g) => sigma.with_geometry(&ImuGeometry::from_state(&g.sigma_state)),
+            None => sigma,
+        })
     }
 
     /// Covariance of the estimate from the last pass's filter, result units, in
     /// [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
-        Some(ResultCovariance::from_state(&self.last_pass?.covariance_state))
+        let last = self.last_pass?;
+        Some(match last.geometry {
+            Some(g) => ResultCovariance::from_extended_state(&g.covariance_state),
+            None => ResultCovariance::from_state(&last.covariance_state),
+        })
     }
 
     /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
     pub fn observability(&self) -> Option<[f64; 24]> {
         Some(observability_ratios(&self.last_pass?.sigma_state, &prior_parameter_sigma(&self.estimator.tuning)))
+    }
+
+    /// `sigma_posterior / sigma_prior` of the ten geometry states in the last pass (extended model).
+    pub fn geometry_observability(&self) -> Option<[f64; GEOMETRY_STATE_COUNT]> {
+        let (FilterModel::Extended(extension), Some(g)) = (self.estimator.model, self.last_pass?.geometry) else { return None };
+        let prior = self.estimator.tuning.extended_initial_covariance(&extension).diagonal();
+        Some(std::array::from_fn(|i| g.sigma_state[i] / prior[crate::filter::NAV_STATE_COUNT + crate::filter::EXTENSION + i].sqrt()))
     }
 
     /// The estimate after each pass.

@@ -205,6 +205,7 @@ impl SensorErrors {
             accel_scale_ppm: scaled(a.diagonal(), PPM),
             accel_misalignment_arcsec: AccelMisalignment { yx: a[(1, 0)] / ARCSEC, zx: a[(2, 0)] / ARCSEC, zy: a[(2, 1)] / ARCSEC },
             accel_quadratic_micro_s2_per_m: scaled(self.accel_quadratic_s2_per_m, MICRO_S2_PER_M),
+            ..ParameterSet::default()
         }
     }
 
@@ -259,6 +260,46 @@ pub struct ParameterSet {
     pub accel_scale_ppm: [f64; 3],
     pub accel_misalignment_arcsec: AccelMisalignment,
     pub accel_quadratic_micro_s2_per_m: [f64; 3],
+    /// Extended model only: positions of accelerometers x and y relative to accelerometer z, body axes, m.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub inner_lever_arm_m: Option<InnerLeverArms>,
+    /// Extended model only: accelerometer samples late relative to the gyros, s.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub accel_delay_s: Option<f64>,
+    /// Extended model only: the reference point relative to the rotation centre, body axes, m.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub rotation_centre_offset_m: Option<[f64; 3]>,
+}
+
+/// `{"x": [3], "y": [3]}`: the inner lever arms of accelerometers x and y, m.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InnerLeverArms {
+    pub x: [f64; 3],
+    pub y: [f64; 3],
+}
+
+impl ParameterSet {
+    /// The same set, carrying the extended model's `geometry` (SI) too.
+    pub fn with_geometry(self, geometry: &crate::simulator::ImuGeometry) -> Self {
+        ParameterSet {
+            inner_lever_arm_m: Some(InnerLeverArms { x: geometry.inner_lever_arm_x_m.into(), y: geometry.inner_lever_arm_y_m.into() }),
+            accel_delay_s: Some(geometry.accel_delay_s),
+            rotation_centre_offset_m: Some(geometry.rotation_centre_offset_m.into()),
+            ..self
+        }
+    }
+
+    /// The extended model's geometry, when the set carries one.
+    pub fn geometry(&self) -> Option<crate::simulator::ImuGeometry> {
+        let arms = self.inner_lever_arm_m?;
+        Some(crate::simulator::ImuGeometry {
+            inner_lever_arm_x_m: arms.x.into(),
+            inner_lever_arm_y_m: arms.y.into(),
+            accel_delay_s: self.accel_delay_s?,
+            rotation_centre_offset_m: self.rotation_centre_offset_m?.into(),
+        })
+    }
 }
 
 /// An accelerometer reading the error model cannot have produced: its quadratic
@@ -330,6 +371,7 @@ impl ParameterSet {
             accel_scale_ppm: [100.0, 150.0, 200.0],
             accel_misalignment_arcsec: AccelMisalignment { yx: -100.0, zx: 100.0, zy: -100.0 },
             accel_quadratic_micro_s2_per_m: [20.0, 15.0, 25.0],
+            ..ParameterSet::default()
         }
     }
 
@@ -386,6 +428,7 @@ impl ParameterSet {
             accel_scale_ppm: three(15),
             accel_misalignment_arcsec: AccelMisalignment { yx: v[18], zx: v[19], zy: v[20] },
             accel_quadratic_micro_s2_per_m: three(21),
+            ..ParameterSet::default()
         }
     }
 }

@@ -11,7 +11,7 @@
 //!    does not accumulate (the sum over samples telescopes);
 //! 2. the size effect: `f_i -= e_i^T (dW + W^2) rho_i` for i = x, y, with `W = [w x]` of
 //!    the sample's mean rate and `dW` from the rate at the interval's ends, each
-//!    extrapolated from the last two means (`w(t_k) ~ (3 w_k - w_{k-1}) / 2`), so that the
+//!    extrapolated from the last three means ([`rate_at_end`]), so that the
 //!    velocity this removes, `int dW rho dt = [(w(t_k) - w(t_{k-1})) x] rho`, telescopes too.
 
 use nalgebra::{Matrix3, Vector3};
@@ -21,21 +21,32 @@ use crate::errors::{NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
 use crate::simulator::ImuGeometry;
 
-/// What the geometry compensation remembers from the previous sample.
+/// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct Previous {
+struct History {
     /// Mean rate and specific force after the error-model inverse, before the time shift.
-    w: Vector3<f64>,
-    f: Vector3<f64>,
-    /// Time-aligned mean rate.
-    w_aligned: Vector3<f64>,
-    /// Rate extrapolated to the end of the interval.
+    w: [Vector3<f64>; 2],
+    f: [Vector3<f64>; 2],
+    /// Time-aligned mean rates.
+    w_aligned: [Vector3<f64>; 2],
+    /// Rate extrapolated to the end of the previous interval.
     w_end: Vector3<f64>,
 }
 
-/// The increment mean over the interval delayed by `delay_s`: `x - (d / dt) (x - x_prev)`.
-fn delayed(x: Vector3<f64>, x_previous: Vector3<f64>, delay_s: f64, dt: f64) -> Vector3<f64> {
-    x - (x - x_previous) * (delay_s / dt)
+/// The increment mean over the interval delayed by `delay_s` (`0 <= d < dt`), from the
+/// cubic through the integral's last four sample boundaries: with `r = d / dt`,
+/// `x_k (1 - 3r/2 + r^2/2) + x_{k-1} (2r - r^2) + x_{k-2} (r^2/2 - r/2)`. Its error in the
+/// mean is `d dt^2 x^(3) / 3` (the quadratic's would be `d dt x'' / 2`: at the turntable's
+/// ramps 50 times larger, enough to bias the gyro scale factors by 1e-2 %).
+fn delayed(x: Vector3<f64>, previous: &[Vector3<f64>; 2], delay_s: f64, dt: f64) -> Vector3<f64> {
+    let r = delay_s / dt;
+    x * (1.0 - 1.5 * r + 0.5 * r * r) + previous[0] * (2.0 * r - r * r) + previous[1] * (0.5 * r * r - 0.5 * r)
+}
+
+/// The rate at the end of the latest interval from the last three interval means (newest
+/// first), exact for a quadratic rate: `(11 w_k - 7 w_{k-1} + 2 w_{k-2}) / 6`.
+pub fn rate_at_end(w: &Vector3<f64>, previous: &[Vector3<f64>; 2]) -> Vector3<f64> {
+    (11.0 * w - 7.0 * previous[0] + 2.0 * previous[1]) / 6.0
 }
 
 /// Applies a parameter set to IMU samples.
@@ -53,7 +64,7 @@ pub struct Compensator {
     errors: SensorErrors,
     gyro_inverse: Matrix3<f64>,
     geometry: ImuGeometry,
-    previous: Option<Previous>,
+    previous: Option<History>,
 }
 
 impl Compensator {
@@ -107,19 +118,19 @@ impl Compensator {
     fn undo_geometry(&mut self, w: Vector3<f64>, f: Vector3<f64>, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
         let g = self.geometry;
         // The first sample (still, at the start of a scheme) has no history: repeat it.
-        let previous = self.previous.unwrap_or(Previous { w, f, w_aligned: w, w_end: w });
+        let h = self.previous.unwrap_or(History { w: [w; 2], f: [f; 2], w_aligned: [w; 2], w_end: w });
         let (w_aligned, f_aligned) = match g.accel_delay_s {
-            d if d > 0.0 => (delayed(w, previous.w, d, dt), f),
-            d => (w, delayed(f, previous.f, -d, dt)),
+            d if d > 0.0 => (delayed(w, &h.w, d, dt), f),
+            d => (w, delayed(f, &h.f, -d, dt)),
         };
-        let w_end = 1.5 * w_aligned - 0.5 * previous.w_aligned;
+        let w_end = rate_at_end(&w_aligned, &h.w_aligned);
         let w_skew = skew(&w_aligned);
-        let lever = skew(&((w_end - previous.w_end) / dt)) + w_skew * w_skew;
+        let lever = skew(&((w_end - h.w_end) / dt)) + w_skew * w_skew;
         let mut f_out = f_aligned;
         for (axis, rho) in [(0, g.inner_lever_arm_x_m), (1, g.inner_lever_arm_y_m)] {
             f_out[axis] -= (lever * rho)[axis];
         }
-        self.previous = Some(Previous { w, f, w_aligned, w_end });
+        self.previous = Some(History { w: [w, h.w[0]], f: [f, h.f[0]], w_aligned: [w_aligned, h.w_aligned[0]], w_end });
         (w_aligned, f_out)
     }
 }

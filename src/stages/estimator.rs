@@ -26,6 +26,7 @@
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::attitude::{quaternion_from_rotation_vector, skew};
+use crate::compensator::rate_at_end;
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
 use crate::filter::{
@@ -146,7 +147,7 @@ pub struct GeometryEstimate {
 /// The filter of either model.
 #[derive(Clone, Debug)]
 enum ModelFilter {
-    Paper(CalibrationFilter),
+    Paper(Box<CalibrationFilter>),
     Extended(Box<ExtendedFilter>),
 }
 
@@ -229,9 +230,9 @@ pub struct Estimator {
     settings: EstimatorSettings,
     filter: ModelFilter,
     previous: Option<(UnitQuaternion<f64>, Vector3<f64>)>,
-    /// Extended model: the previous sample's mean rate (for `dw/dt` and the rate at the
-    /// measurement instant).
-    previous_rate: Option<Vector3<f64>>,
+    /// Extended model: the last two samples' mean rates, newest first (for `dw/dt` and the
+    /// rate at the measurement instant).
+    previous_rate: Option<[Vector3<f64>; 2]>,
     /// The accumulated rotation-centre offset (body, m) whose velocity the measurement removes.
     centre_offset_m: Vector3<f64>,
     samples_in_block: u32,
@@ -248,7 +249,7 @@ impl Estimator {
     /// An estimator at the start of a pass (parameter states at zero).
     pub fn new(settings: EstimatorSettings) -> Self {
         let filter = match settings.model {
-            FilterModel::Paper => ModelFilter::Paper(CalibrationFilter::new(settings.earth, &settings.tuning)),
+            FilterModel::Paper => ModelFilter::Paper(Box::new(CalibrationFilter::new(settings.earth, &settings.tuning))),
             FilterModel::Extended(extension) => ModelFilter::Extended(Box::new(ExtendedFilter::extended(settings.earth, &settings.tuning, &extension))),
         };
         Estimator {
@@ -302,18 +303,19 @@ impl Estimator {
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
         let c_bn_mid = q_mid.to_rotation_matrix().into_inner();
         let w_in_n = self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_n);
-        // Extended model: the rate at the end of the interval, extrapolated from the last two
-        // means (the first sample repeats its own), and `dw/dt` between them.
+        // Extended model: the rate at the end of the interval, extrapolated from the last three
+        // means (the first sample repeats its own), and `dw/dt` between the last two.
         let rate_end = match &mut self.filter {
             ModelFilter::Paper(filter) => {
                 filter.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt);
                 None
             }
             ModelFilter::Extended(filter) => {
-                let previous_rate = self.previous_rate.replace(w_ib_b).unwrap_or(w_ib_b);
-                let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous_rate) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
+                let previous = self.previous_rate.unwrap_or([w_ib_b; 2]);
+                self.previous_rate = Some([w_ib_b, previous[0]]);
+                let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous[0]) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
                 filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt);
-                Some(1.5 * w_ib_b - 0.5 * previous_rate)
+                Some(rate_at_end(&w_ib_b, &previous))
             }
         };
         self.samples += 1;

@@ -11,13 +11,13 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 use sinscal::calibration::Calibration;
 use sinscal::compensator::Compensator;
-use sinscal::config::Config;
+use sinscal::config::{Config, ModelName};
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata, RecordingReader};
 use sinscal::report::{CalibrationResult, LatencySummary};
-use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ServiceCommand};
+use sinscal_services::process::{write_recording, AlignmentArg, ConfigOverrides, ModelArg, ServiceCommand};
 use sinscal_services::replay::{self, ReadArgs, ReplayRequest};
 use sinscal_services::stages::{baseline_hop, Pacing, Replayed, SampleSource, Silent, Simulated};
 use sinscal_services::supervise::{self, PipelineRun, Source};
@@ -140,6 +140,9 @@ struct CalibrateArgs {
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
     #[arg(long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
+    /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
+    #[arg(long, value_enum)]
+    model: Option<ModelArg>,
 }
 
 /// What the run's data are. One value per run, so the variants' sizes do not matter.
@@ -169,6 +172,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
                 passes: args.passes,
                 read: args.read.options()?,
                 gravity: args.site.gravity,
+                model: args.model,
             };
             let resolved = replay::resolve(path, &mut reader, &request)?;
             for line in &resolved.report {
@@ -178,7 +182,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
     };
     let overrides = match &data {
-        Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, ..ConfigOverrides::default() },
+        Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
@@ -190,6 +194,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
     }
     // A simulated run knows its truth; the estimator never sees it.
     let truth = match &data {
+        Data::Simulated if config.filter.model == ModelName::Extended => Some(config.errors.with_geometry(&config.geometry())),
         Data::Simulated => Some(config.errors),
         Data::Replayed { .. } => None,
     };
@@ -414,7 +419,7 @@ fn compensate(args: CompensateArgs) -> Result<()> {
     if let Some((name, unit, value)) = result.estimate.out_of_bounds() {
         bail!("{}: estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude", args.calibration.display());
     }
-    let compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
+    let mut compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
     let mut recording = replay::load(&args.input, &args.read)?;
     for (index, sample) in recording.samples.iter_mut().enumerate() {
         *sample = compensator.process_checked(sample).map_err(|root| {
