@@ -43,13 +43,13 @@ pub use sinscal::messages::{ImuSample, NavSample};
 use crate::stamps::Stamps;
 
 /// Number of sensor-error filter states a parameter update carries (the core's
-/// `SensorErrors::to_state()` order, SPEC section 5).
-pub const PARAMETER_STATES: usize = 27;
+/// `SensorErrors::to_state()` order, SPEC section 5; the one table is `sinscal::model::layout`).
+pub const PARAMETER_STATES: usize = sinscal::model::layout::ERROR_STATE_COUNT;
 
 /// Number of geometry states a parameter update carries (the extended model's lever arms,
 /// accelerometer delay and rotation-centre offset, `ImuGeometry::to_state()` order; zero
 /// with the paper model).
-pub const GEOMETRY_STATES: usize = sinscal::simulator::GEOMETRY_STATE_COUNT;
+pub const GEOMETRY_STATES: usize = sinscal::model::layout::GEOMETRY_STATE_COUNT;
 
 /// What an envelope carries.
 #[repr(u32)]

@@ -54,31 +54,8 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::attitude::skew;
 use crate::earth::Earth;
-use crate::errors::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
-
-/// Number of filter states.
-pub const STATE_COUNT: usize = 33;
-/// Navigation-error states (phi, dv).
-pub const NAV_STATE_COUNT: usize = 6;
-/// Parameter states of the extended model: the 27 plus the ten of [`EXTENSION`].
-pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + crate::simulator::GEOMETRY_STATE_COUNT;
-/// Filter states of the extended model.
-pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
-/// Column offsets of the extension inside the parameter block: lever arm of accelerometer x
-/// (3), of y (3), accelerometer delay (1), rotation-centre offset (3).
-pub const EXTENSION: usize = ERROR_STATE_COUNT;
-const LEVER_X: usize = EXTENSION;
-const LEVER_Y: usize = EXTENSION + 3;
-const DELAY: usize = EXTENSION + 6;
-const CENTRE: usize = EXTENSION + 7;
-/// Column offsets of the parameter groups inside the 27-entry parameter block.
-const BG: usize = 0;
-const BA: usize = 3;
-const DKG: usize = 6;
-const DKA: usize = 15;
-const DA: usize = 24;
-/// Row offset of dv within the navigation-error block.
-const DV: usize = 3;
+use crate::model::layout::{BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y};
+pub use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;

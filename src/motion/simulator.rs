@@ -66,9 +66,8 @@ pub struct ImuGeometry {
     pub rotation_centre_offset_m: Vector3<f64>,
 }
 
-/// Filter states of a geometry ([`ImuGeometry::to_state`]): lever arm x (3), lever arm y (3),
-/// accelerometer delay (1), rotation-centre offset (3).
-pub const GEOMETRY_STATE_COUNT: usize = 10;
+/// Filter states of a geometry ([`ImuGeometry::to_state`], the layout table's order).
+pub use crate::model::layout::GEOMETRY_STATE_COUNT;
 
 /// Names of the geometry states as the result table and covariance print them (after `Da_z`).
 pub const GEOMETRY_STATE_NAMES: [&str; GEOMETRY_STATE_COUNT] = ["Lx_x", "Lx_y", "Lx_z", "Ly_x", "Ly_y", "Ly_z", "tau", "l_x", "l_y", "l_z"];

@@ -1,0 +1,59 @@
+//! The one table of the filter's state layout (SPEC section 5): which state is where.
+//!
+//! The state vector is `x = [e; p]`: the 6 navigation errors `e = [phi (3); dv (3)]`, then the
+//! 27 sensor-error states `p = [Bg (3); Ba (3); dKg (9, row-major); dKa (9, row-major); Da (3)]`.
+//! The filter, the fold, the wire types (`sinscal_pipeline::wire::PARAMETER_STATES`) and the
+//! report all read these constants; no other file spells an offset.
+
+/// Navigation-error states (phi, dv).
+pub const NAV_STATE_COUNT: usize = 6;
+/// Row offset of phi within the navigation-error block.
+pub const PHI: usize = 0;
+/// Row offset of dv within the navigation-error block.
+pub const DV: usize = 3;
+
+/// The number of error-model entries the filter carries: Bg 3, Ba 3, dKg 9, dKa 9, Da 3.
+pub const ERROR_STATE_COUNT: usize = 27;
+/// Offset of the gyro bias Bg inside the 27-entry parameter block.
+pub const BG: usize = 0;
+/// Offset of the accelerometer bias Ba inside the parameter block.
+pub const BA: usize = 3;
+/// Offset of the gyro error matrix dKg (row-major) inside the parameter block.
+pub const DKG: usize = 6;
+/// Offset of the accelerometer error matrix dKa (row-major) inside the parameter block.
+pub const DKA: usize = 15;
+/// Offset of the accelerometer quadratic Da inside the parameter block.
+pub const DA: usize = 24;
+
+/// Number of filter states: navigation errors, then sensor errors.
+pub const STATE_COUNT: usize = NAV_STATE_COUNT + ERROR_STATE_COUNT;
+
+/// Upper-triangle entries of dKa (row-major index into the 9 entries) that are
+/// pinned at zero because the accelerometers define the body frame: xy, xz, yz.
+pub const PINNED_ACCEL_MATRIX_ENTRIES: [usize; 3] = [1, 2, 5];
+
+/// The extended model (issue 10) appends ten constant states after the 27: the inner lever
+/// arm of accelerometer x (3) and of y (3) relative to accelerometer z, m body axes; the
+/// accelerometer delay (1), s; the rotation-centre offset (3), m body axes
+/// (`ImuGeometry::to_state()` order).
+pub const EXTENSION: usize = ERROR_STATE_COUNT;
+/// Offset of the inner lever arm of accelerometer x inside the parameter block.
+pub const LEVER_X: usize = EXTENSION;
+/// Offset of the inner lever arm of accelerometer y.
+pub const LEVER_Y: usize = EXTENSION + 3;
+/// Offset of the accelerometer delay.
+pub const DELAY: usize = EXTENSION + 6;
+/// Offset of the rotation-centre offset.
+pub const CENTRE: usize = EXTENSION + 7;
+/// Geometry states of the extended model.
+pub const GEOMETRY_STATE_COUNT: usize = 10;
+/// Parameter states of the extended model.
+pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + GEOMETRY_STATE_COUNT;
+/// Filter states of the extended model.
+pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
+
+// The extension tiles its block too.
+const _: () = assert!(LEVER_Y == LEVER_X + 3 && DELAY == LEVER_Y + 3 && CENTRE == DELAY + 1 && EXTENDED_PARAMETER_COUNT == CENTRE + 3);
+
+// The groups tile the parameter block without gap or overlap.
+const _: () = assert!(BA == BG + 3 && DKG == BA + 3 && DKA == DKG + 9 && DA == DKA + 9 && ERROR_STATE_COUNT == DA + 3);
