@@ -65,7 +65,8 @@ fn swing_recordings_replay_to_the_simulated_estimates() {
     let expected = result(&simulated).estimate;
     for (recording, transport, extra) in [(&bin, "in-process", vec![]), (&csv, "in-process", vec!["--latitude", "34", "--height", "400"]), (&bin, "iceoryx2", vec![])] {
         let out = dir.join("replayed.json");
-        let mut args = vec!["calibrate", "--replay", s(recording), "--align-seconds", "600", "--transport", transport, "--json", s(&out)];
+        // The paper model, as the simulated run (a replay defaults to the extended one).
+        let mut args = vec!["calibrate", "--replay", s(recording), "--model", "paper", "--align-seconds", "600", "--transport", transport, "--json", s(&out)];
         args.extend(extra);
         ok(sinscal(&args));
         let replayed = result(&out);
@@ -88,7 +89,7 @@ fn a_recorded_live_run_replays_identically() {
     let dir = scratch("record");
     let (tap, live, replayed) = (dir.join("tap.bin"), dir.join("live.json"), dir.join("replayed.json"));
     ok(sinscal(["calibrate", "--config", "config/short.toml", "--record", s(&tap), "--json", s(&live)]));
-    ok(sinscal(["calibrate", "--config", "config/short.toml", "--replay", s(&tap), "--align-seconds", "120", "--transport", "in-process", "--json", s(&replayed)]));
+    ok(sinscal(["calibrate", "--config", "config/short.toml", "--replay", s(&tap), "--model", "paper", "--align-seconds", "120", "--transport", "in-process", "--json", s(&replayed)]));
     assert_eq!(result(&live).estimate, result(&replayed).estimate);
     let _ = std::fs::remove_dir_all(dir);
 }
@@ -313,7 +314,7 @@ fn the_site_gravity_reaches_every_service_and_the_result_says_where_it_came_from
     for (name, extra) in [("short.bin", vec![]), ("short.csv", vec!["--latitude", "34", "--height", "400"])] {
         let recording = dir.join(name);
         ok(sinscal(["simulate", "--config", "config/short.toml", "--gravity", &g, "--out", s(&recording)]));
-        let mut args = vec!["--replay", s(&recording), "--align-seconds", "120", "--transport", "in-process"];
+        let mut args = vec!["--replay", s(&recording), "--model", "paper", "--align-seconds", "120", "--transport", "in-process"];
         args.extend(extra);
         let (replayed, _) = calibrate(&args, "replayed.json");
         assert_eq!(replayed.gravity.unwrap().source, GravitySource::RecordingHeader, "{name}");

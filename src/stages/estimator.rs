@@ -101,7 +101,7 @@ const LIKELY_CAUSE: &str =
     "the sensor errors are far beyond what the filter allows ([filter.initial_sigma] in the config; e.g. a MEMS-grade gyro bias on an RLG preset), \
 or the data's units or axes are not what was declared (a recording: --accel-units, --gyro-units, --axes), \
 or effects the 33-state model leaves out (accelerometers centimetres off the turntable's axis, inner lever arms: \
-the paper's model cannot calibrate such an IMU)";
+the paper's model cannot calibrate such an IMU; [filter] model = \"extended\" or --model extended can)";
 
 /// The estimator stopped: the filter diverged.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
