@@ -138,6 +138,22 @@ impl Compensator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The delay interpolation is exact for a cubic integral (a quadratic rate), and the
+    /// rate extrapolation for a quadratic rate: both against the closed forms.
+    #[test]
+    fn delay_and_rate_extrapolation_are_exact_for_a_quadratic_rate() {
+        let rate = |t: f64| Vector3::new(0.1 + 0.3 * t - 0.7 * t * t, -0.2 * t * t, 0.05);
+        let integral = |t: f64| Vector3::new(0.1 * t + 0.15 * t * t - 0.7 / 3.0 * t.powi(3), -0.2 / 3.0 * t.powi(3), 0.05 * t);
+        let (dt, delay) = (0.01, 5e-4);
+        let t_k = 0.37;
+        let mean = |end: f64| (integral(end) - integral(end - dt)) / dt;
+        let shifted = delayed(mean(t_k), &[mean(t_k - dt), mean(t_k - 2.0 * dt)], delay, dt);
+        let exact = (integral(t_k - delay) - integral(t_k - dt - delay)) / dt;
+        assert!((shifted - exact).amax() < 1e-13, "{:e}", (shifted - exact).amax());
+        let end = rate_at_end(&mean(t_k), &[mean(t_k - dt), mean(t_k - 2.0 * dt)]);
+        assert!((end - rate(t_k)).amax() < 1e-12, "{:e}", (end - rate(t_k)).amax());
+    }
     use crate::errors::ParameterSet;
 
     /// Corrupting a sample with a parameter set (ten times the paper's preset) and
