@@ -55,9 +55,9 @@ impl<'a> LiveView<'a> {
     pub fn estimate(&self) -> ([f64; LIVE_PARAMETERS], [f64; LIVE_PARAMETERS]) {
         match self.estimator {
             Some(estimator) => {
-                let filter = estimator.filter();
-                let estimate = self.calibration.accumulated().fold(&SensorErrors::from_state(&filter.parameter_estimate()));
-                let sigma = SensorErrors::from_state(&filter.parameter_sigma()).to_parameters().to_array().map(f64::abs);
+                let (state, state_sigma) = estimator.running_parameters();
+                let estimate = self.calibration.accumulated().fold(&SensorErrors::from_state(&state));
+                let sigma = SensorErrors::from_state(&state_sigma).to_parameters().to_array().map(f64::abs);
                 (estimate.to_parameters().to_array(), sigma)
             }
             None => (self.calibration.estimate().to_array(), self.calibration.sigma().map_or([0.0; LIVE_PARAMETERS], |s| s.to_array())),

@@ -136,6 +136,8 @@ pub fn run(args: NavigateArgs) -> Result<()> {
         passes: None,
         read: args.read.options()?,
         gravity: args.gravity,
+        // No filter runs here.
+        model: None,
     };
     let resolved = replay::resolve(&args.recording, &mut reader, &request)?;
     for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {

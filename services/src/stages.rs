@@ -29,6 +29,7 @@ use sinscal::history::HistoryRow;
 use sinscal::messages::{ImuSample, NavSample};
 use sinscal::navigator::{Navigator, NavigatorSettings};
 use sinscal::recording::RecordingReader;
+use sinscal::simulator::ImuGeometry;
 use sinscal::simulator::ImuSimulator;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::stamps::Stamps;
@@ -355,7 +356,7 @@ where
                     if update.payload.pass != pass {
                         bail!("parameter update for pass {} arrived at the start of pass {pass}", update.payload.pass);
                     }
-                    compensator = Compensator::new(SensorErrors::from_state(&update.payload.state));
+                    compensator = Compensator::new(SensorErrors::from_state(&update.payload.state)).with_geometry(ImuGeometry::from_state(&update.payload.geometry));
                 }
                 expected_seq = 0;
                 send_control(tx, MessageKind::StartOfPass, *message.stamps())?;
@@ -519,7 +520,12 @@ where
                 progress.live(&LiveView::new(pass, expected_seq, data_seconds, &calibration, None, &latency, late_samples));
                 if !calibration.is_done() {
                     send_sample(params, Stamps::new(0, pass + 1), |update| {
-                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
+                        *update = ParameterUpdate {
+                            pass: pass + 1,
+                            state: calibration.accumulated().to_state(),
+                            geometry: calibration.accumulated_geometry().to_state(),
+                            ..ParameterUpdate::default()
+                        };
                         Ok(())
                     })?;
                 }

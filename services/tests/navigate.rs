@@ -163,7 +163,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
     let output = ok(child.wait_with_output().unwrap());
     let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
     assert_eq!(lines.len(), samples.len());
-    let compensator = Compensator::new(SensorErrors::from_parameters(&estimate));
+    let mut compensator = Compensator::new(SensorErrors::from_parameters(&estimate));
     for (sample, c) in samples.iter().zip(&lines) {
         let raw = ImuSample { seq: 0, time_s: 1.0, dt_s: 1.0, dtheta_rad: [sample[0], sample[1], sample[2]], dvel_m_per_s: [sample[3], sample[4], sample[5]] };
         let rust = compensator.process(&raw);

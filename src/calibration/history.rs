@@ -57,9 +57,9 @@ impl HistoryRow {
     /// The row of the estimator's last update in pass `pass` (from 0) after the
     /// navigation sample `nav`, the earlier passes having accumulated `accumulated`.
     pub fn from_estimator(pass: u32, accumulated: &SensorErrors, estimator: &Estimator, nav: &NavSample) -> Self {
-        let filter = estimator.filter();
-        let estimate = accumulated.fold(&SensorErrors::from_state(&filter.parameter_estimate())).to_parameters().to_array();
-        let sigma = SensorErrors::from_state(&filter.parameter_sigma()).to_parameters().to_array();
+        let (state, state_sigma) = estimator.running_parameters();
+        let estimate = accumulated.fold(&SensorErrors::from_state(&state)).to_parameters().to_array();
+        let sigma = SensorErrors::from_state(&state_sigma).to_parameters().to_array();
         let euler = euler_from_c_bn(&quaternion_from_array(&nav.q_bn).to_rotation_matrix().into_inner());
         let mut values = [0.0; ROW_VALUES];
         values[..SIGMA_AT].copy_from_slice(&estimate);

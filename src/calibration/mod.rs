@@ -26,11 +26,12 @@ use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
-use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
+use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, PassEstimate};
 use crate::messages::{ImuSample, NavSample};
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
+use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -51,6 +52,8 @@ pub struct Calibration {
     estimator: EstimatorSettings,
     passes: u32,
     accumulated: SensorErrors,
+    /// The extended model's accumulated geometry (zero with the paper model).
+    accumulated_geometry: ImuGeometry,
     history: Vec<ParameterSet>,
     last_pass: Option<PassEstimate>,
 }
@@ -58,7 +61,15 @@ pub struct Calibration {
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
     pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: u32) -> Self {
-        Calibration { navigator, estimator, passes, accumulated: SensorErrors::zero(), history: Vec::new(), last_pass: None }
+        Calibration {
+            navigator,
+            estimator,
+            passes,
+            accumulated: SensorErrors::zero(),
+            accumulated_geometry: ImuGeometry::default(),
+            history: Vec::new(),
+            last_pass: None,
+        }
     }
 
     /// The calibration a config describes.
@@ -83,7 +94,7 @@ impl Calibration {
 
     /// The compensator of the next pass.
     pub fn compensator(&self) -> Compensator {
-        Compensator::new(self.accumulated)
+        Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry)
     }
 
     /// A fresh navigator for the next pass.
@@ -93,7 +104,28 @@ impl Calibration {
 
     /// A fresh estimator for the next pass.
     pub fn estimator(&self) -> Estimator {
-        Estimator::new(self.estimator).for_pass(self.history.len() as u32)
+        Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_centre_offset(self.accumulated_geometry.rotation_centre_offset_m)
+    }
+
+    /// The accumulated geometry (the compensator's and the estimator's, SI; zero with the paper model).
+    pub fn accumulated_geometry(&self) -> &ImuGeometry {
+        &self.accumulated_geometry
+    }
+
+    /// A calibration resumed with this accumulated geometry (a pipeline stage that received it).
+    pub fn set_accumulated_geometry(&mut self, geometry: ImuGeometry) {
+        self.accumulated_geometry = geometry;
+    }
+
+    /// True when the filter carries the extended model.
+    pub fn is_extended(&self) -> bool {
+        matches!(self.estimator.model, FilterModel::Extended(_))
+    }
+
+    /// The accumulated geometry estimate, and its 1-sigma from the last pass (extended model only).
+    pub fn geometry(&self) -> Option<(ImuGeometry, ImuGeometry)> {
+        let last = self.last_pass?.geometry?;
+        Some((self.accumulated_geometry, ImuGeometry::from_state(&last.sigma_state)))
     }
 
     /// The accumulated parameter set (the compensator's, SI).
@@ -105,37 +137,71 @@ impl Calibration {
     /// kept) if the result, or its 1-sigma, is not finite.
     pub fn end_pass(&mut self, estimate: PassEstimate) -> Result<(), CalibrationError> {
         let accumulated = self.accumulated.fold(&estimate.residual);
+        let geometry = estimate.geometry.map_or(self.accumulated_geometry, |g| self.accumulated_geometry.fold(&g.residual));
         let sigma = SensorErrors::from_state(&estimate.sigma_state).to_parameters().to_array();
-        let values = accumulated.to_parameters().to_array().into_iter().zip(PARAMETER_NAMES).chain(sigma.into_iter().zip(PARAMETER_NAMES));
-        if let Some((value, (name, _))) = values.into_iter().find(|(v, _)| !v.is_finite()) {
+        let geometry_sigma = estimate.geometry.map_or([0.0; GEOMETRY_STATE_COUNT], |g| g.sigma_state);
+        let values = accumulated
+            .to_parameters()
+            .to_array()
+            .into_iter()
+            .zip(PARAMETER_NAMES.map(|(name, _)| name))
+            .chain(sigma.into_iter().zip(PARAMETER_NAMES.map(|(name, _)| name)));
+        let values = values.chain(geometry.to_state().into_iter().chain(geometry_sigma).zip(GEOMETRY_STATE_NAMES.into_iter().chain(GEOMETRY_STATE_NAMES)));
+        if let Some((value, name)) = values.into_iter().find(|(v, _)| !v.is_finite()) {
             return Err(CalibrationError::NotFinite { pass: self.history.len() as u32, parameter: name, value });
         }
         self.accumulated = accumulated;
-        self.history.push(self.accumulated.to_parameters());
+        self.accumulated_geometry = geometry;
+        self.history.push(self.estimate_with(estimate.geometry.is_some()));
         self.last_pass = Some(estimate);
         Ok(())
     }
 
     /// The accumulated estimate in report units.
     pub fn estimate(&self) -> ParameterSet {
-        self.accumulated.to_parameters()
+        self.estimate_with(self.last_pass.is_some_and(|p| p.geometry.is_some()))
+    }
+
+    fn estimate_with(&self, geometry: bool) -> ParameterSet {
+        let set = self.accumulated.to_parameters();
+        if geometry {
+            set.with_geometry(&self.accumulated_geometry)
+        } else {
+            set
+        }
     }
 
     /// 1-sigma of the estimate from the last pass's filter, report units.
     pub fn sigma(&self) -> Option<ParameterSet> {
-        let sigma = SensorErrors::from_state(&self.last_pass?.sigma_state).to_parameters();
-        Some(ParameterSet::from_array(&sigma.to_array().map(f64::abs)))
+        let last = self.last_pass?;
+        let sigma = SensorErrors::from_state(&last.sigma_state).to_parameters();
+        let sigma = ParameterSet::from_array(&sigma.to_array().map(f64::abs));
+        Some(match last.geometry {
+            Some(g) => sigma.with_geometry(&ImuGeometry::from_state(&g.sigma_state)),
+            None => sigma,
+        })
     }
 
     /// Covariance of the estimate from the last pass's filter, result units, in
     /// [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
-        Some(ResultCovariance::from_state(&self.last_pass?.covariance_state))
+        let last = self.last_pass?;
+        Some(match last.geometry {
+            Some(g) => ResultCovariance::from_extended_state(&g.covariance_state),
+            None => ResultCovariance::from_state(&last.covariance_state),
+        })
     }
 
     /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
     pub fn observability(&self) -> Option<[f64; 24]> {
         Some(observability_ratios(&self.last_pass?.sigma_state, &prior_parameter_sigma(&self.estimator.tuning)))
+    }
+
+    /// `sigma_posterior / sigma_prior` of the ten geometry states in the last pass (extended model).
+    pub fn geometry_observability(&self) -> Option<[f64; GEOMETRY_STATE_COUNT]> {
+        let (FilterModel::Extended(extension), Some(g)) = (self.estimator.model, self.last_pass?.geometry) else { return None };
+        let prior = self.estimator.tuning.extended_initial_covariance(&extension).diagonal();
+        Some(std::array::from_fn(|i| g.sigma_state[i] / prior[crate::filter::NAV_STATE_COUNT + crate::filter::EXTENSION + i].sqrt()))
     }
 
     /// The estimate after each pass.
@@ -162,7 +228,7 @@ impl Calibration {
         samples: impl IntoIterator<Item = Result<ImuSample, E>>,
         mut observe: impl FnMut(&Estimator, &NavSample) -> Result<(), E>,
     ) -> Result<PassEstimate, E> {
-        let compensator = self.compensator();
+        let mut compensator = self.compensator();
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
         let pass = self.history.len() as u32;

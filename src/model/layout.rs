@@ -32,5 +32,28 @@ pub const STATE_COUNT: usize = NAV_STATE_COUNT + ERROR_STATE_COUNT;
 /// pinned at zero because the accelerometers define the body frame: xy, xz, yz.
 pub const PINNED_ACCEL_MATRIX_ENTRIES: [usize; 3] = [1, 2, 5];
 
+/// The extended model (issue 10) appends ten constant states after the 27: the inner lever
+/// arm of accelerometer x (3) and of y (3) relative to accelerometer z, m body axes; the
+/// accelerometer delay (1), s; the rotation-centre offset (3), m body axes
+/// (`ImuGeometry::to_state()` order).
+pub const EXTENSION: usize = ERROR_STATE_COUNT;
+/// Offset of the inner lever arm of accelerometer x inside the parameter block.
+pub const LEVER_X: usize = EXTENSION;
+/// Offset of the inner lever arm of accelerometer y.
+pub const LEVER_Y: usize = EXTENSION + 3;
+/// Offset of the accelerometer delay.
+pub const DELAY: usize = EXTENSION + 6;
+/// Offset of the rotation-centre offset.
+pub const CENTRE: usize = EXTENSION + 7;
+/// Geometry states of the extended model.
+pub const GEOMETRY_STATE_COUNT: usize = 10;
+/// Parameter states of the extended model.
+pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + GEOMETRY_STATE_COUNT;
+/// Filter states of the extended model.
+pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
+
+// The extension tiles its block too.
+const _: () = assert!(LEVER_Y == LEVER_X + 3 && DELAY == LEVER_Y + 3 && CENTRE == DELAY + 1 && EXTENDED_PARAMETER_COUNT == CENTRE + 3);
+
 // The groups tile the parameter block without gap or overlap.
 const _: () = assert!(BA == BG + 3 && DKG == BA + 3 && DKA == DKG + 9 && DA == DKA + 9 && ERROR_STATE_COUNT == DA + 3);

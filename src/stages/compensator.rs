@@ -1,11 +1,53 @@
 //! The compensator stage: raw IMU samples in, compensated samples out, with the exact
 //! inverse of the sensor error model (SPEC section 2) on the mean rate and mean
 //! specific force of each interval.
+//!
+//! With a geometry ([`ImuGeometry`], the extended model), after that inverse:
+//! 1. the time offset: the stream that is ahead is delayed by `|tau|` (the gyros when the
+//!    accelerometers are late, `tau > 0`), so both cover the same intervals. With the
+//!    angle (or velocity) integral interpolated through the last three sample boundaries,
+//!    the increment over `(t_{k-1} - d, t_k - d]` is `x_k - (d / dt) (x_k - x_{k-1})`
+//!    (`x` the increments): causal, exact for a quadratic integral, and its local error
+//!    does not accumulate (the sum over samples telescopes);
+//! 2. the size effect: `f_i -= e_i^T (dW + W^2) rho_i` for i = x, y, with `W = [w x]` of
+//!    the sample's mean rate and `dW` from the rate at the interval's ends, each
+//!    extrapolated from the last three means ([`rate_at_end`]), so that the
+//!    velocity this removes, `int dW rho dt = [(w(t_k) - w(t_{k-1})) x] rho`, telescopes too.
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::attitude::skew;
 use crate::errors::{NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
+use crate::simulator::ImuGeometry;
+
+/// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct History {
+    /// Mean rate and specific force after the error-model inverse, before the time shift.
+    w: [Vector3<f64>; 2],
+    f: [Vector3<f64>; 2],
+    /// Time-aligned mean rates.
+    w_aligned: [Vector3<f64>; 2],
+    /// Rate extrapolated to the end of the previous interval.
+    w_end: Vector3<f64>,
+}
+
+/// The increment mean over the interval delayed by `delay_s` (`0 <= d < dt`), from the
+/// cubic through the integral's last four sample boundaries: with `r = d / dt`,
+/// `x_k (1 - 3r/2 + r^2/2) + x_{k-1} (2r - r^2) + x_{k-2} (r^2/2 - r/2)`. Its error in the
+/// mean is `d dt^2 x^(3) / 3` (the quadratic's would be `d dt x'' / 2`: at the turntable's
+/// ramps 50 times larger, enough to bias the gyro scale factors by 1e-2 %).
+fn delayed(x: Vector3<f64>, previous: &[Vector3<f64>; 2], delay_s: f64, dt: f64) -> Vector3<f64> {
+    let r = delay_s / dt;
+    x * (1.0 - 1.5 * r + 0.5 * r * r) + previous[0] * (2.0 * r - r * r) + previous[1] * (0.5 * r * r - 0.5 * r)
+}
+
+/// The rate at the end of the latest interval from the last three interval means (newest
+/// first), exact for a quadratic rate: `(11 w_k - 7 w_{k-1} + 2 w_{k-2}) / 6`.
+pub fn rate_at_end(w: &Vector3<f64>, previous: &[Vector3<f64>; 2]) -> Vector3<f64> {
+    (11.0 * w - 7.0 * previous[0] + 2.0 * previous[1]) / 6.0
+}
 
 /// Applies a parameter set to IMU samples.
 ///
@@ -13,7 +55,7 @@ use crate::messages::ImuSample;
 /// use sinscal::compensator::Compensator;
 /// use sinscal::errors::SensorErrors;
 /// use sinscal::messages::ImuSample;
-/// let compensator = Compensator::new(SensorErrors::zero());
+/// let mut compensator = Compensator::new(SensorErrors::zero());
 /// let raw = ImuSample { seq: 0, time_s: 0.01, dt_s: 0.01, dtheta_rad: [1e-6; 3], dvel_m_per_s: [0.0, 0.0, 0.098] };
 /// assert_eq!(compensator.process(&raw), raw);
 /// ```
@@ -21,12 +63,25 @@ use crate::messages::ImuSample;
 pub struct Compensator {
     errors: SensorErrors,
     gyro_inverse: Matrix3<f64>,
+    geometry: ImuGeometry,
+    previous: Option<History>,
 }
 
 impl Compensator {
     /// A compensator for the parameter set `errors`.
     pub fn new(errors: SensorErrors) -> Self {
-        Compensator { gyro_inverse: errors.gyro_inverse(), errors }
+        Compensator { gyro_inverse: errors.gyro_inverse(), errors, geometry: ImuGeometry::default(), previous: None }
+    }
+
+    /// The same compensator, also undoing the time offset and the size effect of `geometry`
+    /// (the rotation-centre offset is the estimator's: it changes no sample).
+    pub fn with_geometry(self, geometry: ImuGeometry) -> Self {
+        Compensator { geometry, previous: None, ..self }
+    }
+
+    /// The geometry applied.
+    pub fn geometry(&self) -> &ImuGeometry {
+        &self.geometry
     }
 
     /// The parameter set applied.
@@ -36,30 +91,69 @@ impl Compensator {
 
     /// Compensate one sample: `w = (I + dKg)^-1 (w~ - Bg)`, and `f` the exact root of
     /// `f~ = Ba + (I + dKa) f + Da .* f.^2`, each on the interval means.
-    pub fn process(&self, raw: &ImuSample) -> ImuSample {
-        self.compensate(raw, |f| Ok(self.errors.compensate_specific_force(f))).unwrap_or(*raw)
+    pub fn process(&mut self, raw: &ImuSample) -> ImuSample {
+        let errors = self.errors;
+        self.compensate(raw, |f| Ok(errors.compensate_specific_force(f))).unwrap_or(*raw)
     }
 
     /// [`Self::process`], refusing a specific force whose quadratic has no real root
     /// instead of clamping it (for recorded data, where it means the calibration does
     /// not fit).
-    pub fn process_checked(&self, raw: &ImuSample) -> Result<ImuSample, NoRealRoot> {
-        self.compensate(raw, |f| self.errors.try_compensate_specific_force(f))
+    pub fn process_checked(&mut self, raw: &ImuSample) -> Result<ImuSample, NoRealRoot> {
+        let errors = self.errors;
+        self.compensate(raw, |f| errors.try_compensate_specific_force(f))
     }
 
-    fn compensate(&self, raw: &ImuSample, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
+    fn compensate(&mut self, raw: &ImuSample, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
         let dt = raw.dt_s;
         let w_measured = Vector3::from(raw.dtheta_rad) / dt;
         let f_measured = Vector3::from(raw.dvel_m_per_s) / dt;
         let w = self.gyro_inverse * (w_measured - self.errors.gyro_bias_rad_per_s);
         let f = solve(&f_measured)?;
+        let (w, f) = if self.geometry.is_ideal() { (w, f) } else { self.undo_geometry(w, f, dt) };
         Ok(ImuSample { dtheta_rad: (w * dt).into(), dvel_m_per_s: (f * dt).into(), ..*raw })
+    }
+
+    /// Steps 1 and 2 of the module doc on the means `w`, `f` of one sample.
+    fn undo_geometry(&mut self, w: Vector3<f64>, f: Vector3<f64>, dt: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let g = self.geometry;
+        // The first sample (still, at the start of a scheme) has no history: repeat it.
+        let h = self.previous.unwrap_or(History { w: [w; 2], f: [f; 2], w_aligned: [w; 2], w_end: w });
+        let (w_aligned, f_aligned) = match g.accel_delay_s {
+            d if d > 0.0 => (delayed(w, &h.w, d, dt), f),
+            d => (w, delayed(f, &h.f, -d, dt)),
+        };
+        let w_end = rate_at_end(&w_aligned, &h.w_aligned);
+        let w_skew = skew(&w_aligned);
+        let lever = skew(&((w_end - h.w_end) / dt)) + w_skew * w_skew;
+        let mut f_out = f_aligned;
+        for (axis, rho) in [(0, g.inner_lever_arm_x_m), (1, g.inner_lever_arm_y_m)] {
+            f_out[axis] -= (lever * rho)[axis];
+        }
+        self.previous = Some(History { w: [w, h.w[0]], f: [f, h.f[0]], w_aligned: [w_aligned, h.w_aligned[0]], w_end });
+        (w_aligned, f_out)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The delay interpolation is exact for a cubic integral (a quadratic rate), and the
+    /// rate extrapolation for a quadratic rate: both against the closed forms.
+    #[test]
+    fn delay_and_rate_extrapolation_are_exact_for_a_quadratic_rate() {
+        let rate = |t: f64| Vector3::new(0.1 + 0.3 * t - 0.7 * t * t, -0.2 * t * t, 0.05);
+        let integral = |t: f64| Vector3::new(0.1 * t + 0.15 * t * t - 0.7 / 3.0 * t.powi(3), -0.2 / 3.0 * t.powi(3), 0.05 * t);
+        let (dt, delay) = (0.01, 5e-4);
+        let t_k = 0.37;
+        let mean = |end: f64| (integral(end) - integral(end - dt)) / dt;
+        let shifted = delayed(mean(t_k), &[mean(t_k - dt), mean(t_k - 2.0 * dt)], delay, dt);
+        let exact = (integral(t_k - delay) - integral(t_k - dt - delay)) / dt;
+        assert!((shifted - exact).amax() < 1e-13, "{:e}", (shifted - exact).amax());
+        let end = rate_at_end(&mean(t_k), &[mean(t_k - dt), mean(t_k - 2.0 * dt)]);
+        assert!((end - rate(t_k)).amax() < 1e-12, "{:e}", (end - rate(t_k)).amax());
+    }
     use crate::errors::ParameterSet;
 
     /// Corrupting a sample with a parameter set (ten times the paper's preset) and
@@ -68,7 +162,7 @@ mod tests {
     fn compensate_undoes_corrupt_on_samples() {
         let preset = ParameterSet::paper_preset().to_array().map(|v| 10.0 * v);
         let errors = SensorErrors::from_parameters(&ParameterSet::from_array(&preset));
-        let compensator = Compensator::new(errors);
+        let mut compensator = Compensator::new(errors);
         let dt = 0.01;
         for k in 0..50 {
             let phase = k as f64 * 0.37;
