@@ -14,9 +14,21 @@ use sinscal::errors::SensorErrors;
 use sinscal::recording::RecordingMetadata;
 use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationChecker, NavigationSummary, Truth};
 
+use sinscal::figures::{Figure, Line, Panel};
+
 use crate::calibration_file::{sha256_file, CalibrationFile};
 use crate::process::{load_config, AlignmentArg};
+use crate::progress::{PassBars, Verbosity};
 use crate::replay::{self, ReadArgs, ReplayRequest};
+use crate::stages::Progress;
+use crate::{plots, report};
+
+/// Samples between progress reports.
+const PROGRESS_EVERY: u64 = 4096;
+
+/// Points of each plotted curve at most (the errors change over minutes: a point every few
+/// seconds of an hour shows every feature).
+const PLOT_POINTS: usize = 2000;
 
 /// The config whose settings (none of its motion) a recording is navigated with when no
 /// `--config` is given: the site, gravity, alignment window and method come from the
@@ -67,6 +79,16 @@ pub struct NavigateArgs {
     /// Rows of the printed table every this many seconds of navigation.
     #[arg(long, default_value_t = 600.0)]
     pub table_interval_s: f64,
+    /// Write the plots (the paper's Fig. 5: position error, velocity error, attitude drift,
+    /// raw and compensated; SVG and PNG) into this directory.
+    #[arg(long)]
+    pub plots: Option<PathBuf>,
+    /// Write a self-contained HTML report (provenance, summary table, plots, warnings) here.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(short, long)]
+    pub quiet: bool,
 }
 
 /// One row of the table (both navigations at one time).
@@ -149,12 +171,41 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
     let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate));
     let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
-    for sample in reader.by_ref() {
+    let mut bars = PassBars::new(Verbosity::from_flags(args.quiet, false), 1, resolved.samples);
+    for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
         checker.push(&sample).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
+        if taken.is_multiple_of(PROGRESS_EVERY) {
+            bars.pass_progress(0, taken);
+        }
     }
+    bars.pass_done(0);
     let check = checker.finish().with_context(|| origin.clone())?;
     print_check(&check, &args, truth_config.as_deref());
+    if args.plots.is_some() || args.report.is_some() {
+        let figures = figures(&check);
+        let svgs = match &args.plots {
+            Some(dir) => {
+                let (svgs, written) = plots::write_all(dir, &figures)?;
+                bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
+                svgs
+            }
+            None => figures.iter().map(|f| Ok((f.title.clone(), plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+        };
+        if let Some(path) = &args.report {
+            let mut rows = provenance_rows(&args.calibration)?;
+            rows.push(("calibration".into(), args.calibration.display().to_string()));
+            rows.push(("recording".into(), origin.clone()));
+            rows.push(("recording SHA-256".into(), sha256_file(&args.recording)?));
+            rows.extend(resolved.report.iter().filter(|line| !line.starts_with("filter noise")).map(|line| ("recording note".to_string(), line.clone())));
+            rows.push(("attitude reference".into(), truth_config.as_ref().map_or("still stretches only (no truth)".into(), |c| format!("the true attitude of {c}"))));
+            rows.push(("vertical channel".into(), VERTICAL_CHANNEL.into()));
+            rows.push(("alignment".into(), format!("{:.1} s", check.align_seconds)));
+            let view = report::NavigationView { check: &check, provenance: &rows, not_applied: calibration.not_applied_note(), svgs: &svgs };
+            report::write_navigation(path, &view)?;
+            bars.say(&format!("sinscal: wrote the report to {}", path.display()));
+        }
+    }
     if let Some(path) = &args.json {
         let json = NavigateJson {
             recording: origin,
@@ -263,4 +314,64 @@ fn print_check(check: &NavigationCheck, args: &NavigateArgs, truth_config: Optio
         Some(ratio) => println!("position error ratio raw / compensated (maxima): {ratio:.3e}"),
         None => println!("position error ratio raw / compensated: the compensated error is zero"),
     }
+}
+
+/// The paper's Fig. 5: one figure each for the horizontal position error, the velocity
+/// error and the attitude drift over time, raw and compensated in a panel each (they differ
+/// by 100x to 1e6x: on one linear axis the compensated curve would be a flat line at zero).
+pub fn figures(check: &NavigationCheck) -> Vec<Figure> {
+    let start = check.navigation_start_s;
+    let stride = check.times_s.len().div_ceil(PLOT_POINTS).max(1);
+    let series = |values: &dyn Fn(usize) -> Option<f64>| -> Vec<(f64, f64)> {
+        let last = check.times_s.len().saturating_sub(1);
+        (0..check.times_s.len()).filter(|i| i % stride == 0 || *i == last).filter_map(|i| values(i).map(|v| ((check.times_s[i] - start) / 60.0, v))).collect()
+    };
+    let figure = |name: &str, title: &str, unit: &str, value: &dyn Fn(&ErrorSeries, usize) -> Option<f64>| Figure {
+        name: name.into(),
+        title: title.into(),
+        x_label: "time since the end of the alignment (min)".into(),
+        // The quantity is in the title: the y labels are short enough for a panel's height.
+        panels: [("raw", "raw", &check.raw, 1), ("compensated", "comp.", &check.compensated, 0)]
+            .into_iter()
+            .map(|(side, short, errors, color)| Panel {
+                y_label: format!("{short} ({unit})"),
+                lines: vec![Line { label: side.into(), color, dashed: false, points: series(&|i| value(errors, i)) }],
+                bands: Vec::new(),
+                y_range: None,
+            })
+            .collect(),
+        markers: Vec::new(),
+    };
+    vec![
+        figure("navigation_position_error", "Horizontal position error (m), raw (top) and compensated (bottom)", "m", &|e, i| Some(e.horizontal_position_m[i])),
+        figure("navigation_velocity_error", "Velocity error (m/s), raw (top) and compensated (bottom)", "m/s", &|e, i| Some(e.velocity_m_s[i])),
+        figure("navigation_attitude_drift", "Attitude drift (arcsec), raw (top) and compensated (bottom)", "arcsec", &|e, i| e.attitude_drift_arcsec[i]),
+    ]
+}
+
+/// The `provenance` of the calibration file, flattened to (field path, value) rows; none
+/// when it has none.
+fn provenance_rows(calibration: &Path) -> Result<Vec<(String, String)>> {
+    let text = std::fs::read_to_string(calibration).with_context(|| format!("cannot read the calibration {}", calibration.display()))?;
+    let root: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", calibration.display()))?;
+    let mut rows = Vec::new();
+    fn flatten(prefix: &str, value: &serde_json::Value, rows: &mut Vec<(String, String)>) {
+        match value {
+            serde_json::Value::Object(map) => {
+                for (key, item) in map {
+                    let name = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
+                    flatten(&name, item, rows);
+                }
+            }
+            serde_json::Value::Array(items) if items.iter().all(|v| !v.is_object() && !v.is_array()) => {
+                rows.push((prefix.to_string(), items.iter().map(|v| v.as_str().map_or(v.to_string(), str::to_string)).collect::<Vec<_>>().join(" ")))
+            }
+            serde_json::Value::String(text) => rows.push((prefix.to_string(), text.clone())),
+            other => rows.push((prefix.to_string(), other.to_string())),
+        }
+    }
+    if let Some(provenance) = root.get("provenance") {
+        flatten("provenance", provenance, &mut rows);
+    }
+    Ok(rows)
 }

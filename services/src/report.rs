@@ -1,6 +1,6 @@
 //! `calibrate --report FILE.html`: one self-contained file (inline CSS and SVG, no script,
 //! no network, no external reference): provenance, warnings, the result table with sigma,
-//! and the plots.
+//! and the plots. `navigate --report` writes the same kind of file for a navigation check.
 
 use std::fmt::Write;
 use std::path::Path;
@@ -9,6 +9,7 @@ use anyhow::{Context, Result};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, UNOBSERVABLE_RATIO};
 use sinscal::report::{relative_error_percent, CalibrationResult};
+use sinscal::validation::{NavigationCheck, NavigationSummary};
 
 /// The provenance rows of the report, (field, value) in the order shown: the result's
 /// `provenance` (the same fields as its JSON), then what the run measured, then `notes`
@@ -87,9 +88,7 @@ figure{margin:1.2em 0}figure svg{width:100%;height:auto}figcaption{font-size:0.9
 /// The report: `svgs` are (caption, SVG document) of the plots, inlined.
 pub fn html(result: &CalibrationResult, notes: &[String], svgs: &[(String, String)]) -> String {
     let mut out = String::new();
-    let _ =
-        write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>sinscal calibration report</title><style>{STYLE}</style></head><body>\n");
-    out.push_str("<h1>sinscal calibration report</h1>\n");
+    page_start(&mut out, "sinscal calibration report");
     let warnings = warnings(result);
     if warnings.is_empty() {
         out.push_str("<div class=\"ok\">Every parameter observable and converged (last pass moved each by less than 1 sigma).</div>\n");
@@ -97,12 +96,30 @@ pub fn html(result: &CalibrationResult, notes: &[String], svgs: &[(String, Strin
     for warning in &warnings {
         let _ = writeln!(out, "<div class=\"warn\"><b>Warning.</b> {}</div>", escape(warning));
     }
+    provenance_table(&mut out, &provenance_rows(result, notes));
+    result_table(&mut out, result);
+    plots_section(&mut out, svgs);
+    out.push_str("</body></html>\n");
+    out
+}
+
+/// The document's start, up to and with the `<h1>` heading.
+fn page_start(out: &mut String, title: &str) {
+    let title = escape(title);
+    let _ = write!(out, "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{title}</title><style>{STYLE}</style></head><body>\n<h1>{title}</h1>\n");
+}
+
+/// The provenance table, (field, value) rows.
+fn provenance_table(out: &mut String, rows: &[(String, String)]) {
     out.push_str("<h2>Provenance</h2>\n<table>\n");
-    for (field, value) in &provenance_rows(result, notes) {
+    for (field, value) in rows {
         let _ = writeln!(out, "<tr><th class=\"l\">{}</th><td class=\"l\">{}</td></tr>", escape(field), escape(value));
     }
     out.push_str("</table>\n");
-    result_table(&mut out, result);
+}
+
+/// The plots, inlined: (caption, SVG document) each.
+fn plots_section(out: &mut String, svgs: &[(String, String)]) {
     if !svgs.is_empty() {
         out.push_str("<h2>Plots</h2>\n");
     }
@@ -113,8 +130,6 @@ pub fn html(result: &CalibrationResult, notes: &[String], svgs: &[(String, Strin
         let body = svg.find("<svg").map_or(svg.as_str(), |at| &svg[at..]).replacen(" xmlns=\"http://www.w3.org/2000/svg\"", "", 1);
         let _ = writeln!(out, "<figure>{body}<figcaption>{}</figcaption></figure>", escape(caption));
     }
-    out.push_str("</body></html>\n");
-    out
 }
 
 fn result_table(out: &mut String, result: &CalibrationResult) {
@@ -158,4 +173,85 @@ fn result_table(out: &mut String, result: &CalibrationResult) {
 /// Writes the report to `path`.
 pub fn write(path: &Path, result: &CalibrationResult, notes: &[String], svgs: &[(String, String)]) -> Result<()> {
     std::fs::write(path, html(result, notes, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
+}
+
+/// What `navigate --report` shows.
+pub struct NavigationView<'a> {
+    pub check: &'a NavigationCheck,
+    /// (field, value): the calibration's provenance, the recording and its SHA-256, ...
+    pub provenance: &'a [(String, String)],
+    /// The extended parameters present in the calibration but not applied, for the user.
+    pub not_applied: Option<String>,
+    /// (caption, SVG document) of the plots.
+    pub svgs: &'a [(String, String)],
+}
+
+/// The warnings of a navigation check: the compensated error not smaller than the raw one
+/// (in any of the three), extended parameters not applied.
+pub fn navigation_warnings(view: &NavigationView) -> Vec<String> {
+    let (raw, compensated) = (&view.check.raw_summary, &view.check.compensated_summary);
+    let mut out = Vec::new();
+    let mut compare = |what: &str, r: Option<f64>, c: Option<f64>| {
+        if let (Some(r), Some(c)) = (r, c) {
+            if c.partial_cmp(&r) != Some(std::cmp::Ordering::Less) {
+                out.push(format!("The compensated {what} ({c:.4e}) is not smaller than the raw one ({r:.4e}): the calibration does not improve the navigation."));
+            }
+        }
+    };
+    compare("maximum horizontal position error, m", Some(raw.max_horizontal_position_error_m), Some(compensated.max_horizontal_position_error_m));
+    compare("maximum velocity error, m/s", Some(raw.max_velocity_error_m_s), Some(compensated.max_velocity_error_m_s));
+    compare("maximum attitude drift, arcsec", raw.max_attitude_drift_arcsec, compensated.max_attitude_drift_arcsec);
+    if let Some(note) = &view.not_applied {
+        out.push(format!("Extended parameters present but {note}"));
+    }
+    out
+}
+
+/// One figure of a [`NavigationSummary`].
+type SummaryField = fn(&NavigationSummary) -> Option<f64>;
+
+/// The navigation report.
+pub fn navigation_html(view: &NavigationView) -> String {
+    let mut out = String::new();
+    page_start(&mut out, "sinscal navigation check");
+    let warnings = navigation_warnings(view);
+    if warnings.is_empty() {
+        out.push_str("<div class=\"ok\">The compensated navigation is better than the raw one in position, velocity and attitude; every parameter applied.</div>\n");
+    }
+    for warning in &warnings {
+        let _ = writeln!(out, "<div class=\"warn\"><b>Warning.</b> {}</div>", escape(warning));
+    }
+    provenance_table(&mut out, view.provenance);
+    let (raw, compensated) = (&view.check.raw_summary, &view.check.compensated_summary);
+    let seconds = view.check.times_s.last().map_or(0.0, |t| t - view.check.navigation_start_s);
+    let _ = writeln!(out, "<h2>Summary</h2>\n<p>{seconds:.0} s of free-inertial navigation after the alignment.</p>\n<table>");
+    out.push_str("<tr><th class=\"l\">error</th><th class=\"l\">unit</th><th>raw</th><th>compensated</th><th>raw / compensated</th></tr>\n");
+    let ratio = |r: f64, c: f64| if c > 0.0 { format!("{:.3e}", r / c) } else { "-".into() };
+    let rows: [(&str, &str, SummaryField); 5] = [
+        ("max horizontal position error", "m", |s| Some(s.max_horizontal_position_error_m)),
+        ("final horizontal position error", "m", |s| Some(s.final_horizontal_position_error_m)),
+        ("max velocity error", "m/s", |s| Some(s.max_velocity_error_m_s)),
+        ("final velocity error", "m/s", |s| Some(s.final_velocity_error_m_s)),
+        ("max attitude drift", "arcsec", |s| s.max_attitude_drift_arcsec),
+    ];
+    for (name, unit, value) in rows {
+        let (r, c) = (value(raw), value(compensated));
+        let shown = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.4e}"));
+        let _ = writeln!(
+            out,
+            "<tr><td class=\"l\">{name}</td><td class=\"l\">{unit}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            shown(r),
+            shown(c),
+            r.zip(c).map_or("-".to_string(), |(r, c)| ratio(r, c))
+        );
+    }
+    out.push_str("</table>\n");
+    plots_section(&mut out, view.svgs);
+    out.push_str("</body></html>\n");
+    out
+}
+
+/// Writes the navigation report to `path`.
+pub fn write_navigation(path: &Path, view: &NavigationView) -> Result<()> {
+    std::fs::write(path, navigation_html(view)).with_context(|| format!("--report {}: cannot write", path.display()))
 }

@@ -285,3 +285,43 @@ fn the_provenance_names_the_recording_and_its_hash() {
     assert_eq!(provenance["version"], env!("CARGO_PKG_VERSION"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `navigate --plots --report` on the validation recording: the three figures of the
+/// paper's Fig. 5 (SVG and PNG), and one self-contained HTML file (no external reference)
+/// with the provenance, the recording's SHA-256, the summary and the plots inline; a
+/// calibration that does not help, with an extended parameter, gets both warnings.
+#[test]
+fn navigate_writes_the_plots_and_a_self_contained_report() {
+    let dir = scratch("views");
+    let recording = dir.join("validation.bin");
+    ok(sinscal(&["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
+    let result = dir.join("result.json");
+    ok(sinscal(&["calibrate", "--config", "config/short.toml", "--transport", "in-process", "-q", "--json", s(&result)]));
+    let (plots, report) = (dir.join("plots"), dir.join("report.html"));
+    ok(sinscal(&["navigate", "--calibration", s(&result), "--recording", s(&recording), "--plots", s(&plots), "--report", s(&report)]));
+    for name in ["navigation_position_error", "navigation_velocity_error", "navigation_attitude_drift"] {
+        for ext in ["svg", "png"] {
+            let file = plots.join(format!("{name}.{ext}"));
+            assert!(std::fs::metadata(&file).is_ok_and(|m| m.len() > 1000), "{} missing or empty", file.display());
+        }
+    }
+    let html = std::fs::read_to_string(&report).unwrap();
+    for external in ["http://", "https://", "src=", "<link", "<script"] {
+        assert!(!html.contains(external), "the report holds {external:?}");
+    }
+    let sha = sinscal_services::calibration_file::sha256_file(&recording).unwrap();
+    for needle in [sha.as_str(), s(&recording), "provenance.input.config", "config/short.toml", "raw / compensated", "class=\"ok\""] {
+        assert!(html.contains(needle), "no {needle:?} in the report");
+    }
+    assert_eq!(html.matches("<svg").count(), 3);
+    assert!(!html.contains("class=\"warn\""));
+    // No compensation at all (every parameter zero) and an extended parameter: both warnings.
+    let useless = dir.join("useless.json");
+    let mut estimate = serde_json::to_value(ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|_| 0.0))).unwrap();
+    estimate["accel_delay_s"] = serde_json::json!(0.001);
+    std::fs::write(&useless, serde_json::json!({ "estimate": estimate }).to_string()).unwrap();
+    ok(sinscal(&["navigate", "--calibration", s(&useless), "--recording", s(&recording), "-q", "--report", s(&report)]));
+    let html = std::fs::read_to_string(&report).unwrap();
+    assert!(html.contains("is not smaller than the raw one") && html.contains("accel_delay_s"), "warnings missing");
+    let _ = std::fs::remove_dir_all(dir);
+}
