@@ -46,6 +46,20 @@ pub const MIN_SWING_PERIOD_S: f64 = 0.5;
 pub const MIN_SAMPLES_PER_SWING_PERIOD: f64 = 20.0;
 /// Largest |height| accepted, m.
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Why a latitude is refused (the config, recordings and the command line say the same).
+pub const LATITUDE_RANGE_REASON: &str = "must be within +-89 deg";
+/// Why a height is refused.
+pub const HEIGHT_RANGE_REASON: &str = "must be within +-20000 m";
+
+/// The one range check of a site latitude, deg: finite and within [`MAX_LATITUDE_DEG`].
+pub fn latitude_in_range(latitude_deg: f64) -> bool {
+    latitude_deg.is_finite() && latitude_deg.abs() <= MAX_LATITUDE_DEG
+}
+
+/// The one range check of a site height, m: finite and within [`MAX_HEIGHT_M`].
+pub fn height_in_range(height_m: f64) -> bool {
+    height_m.is_finite() && height_m.abs() <= MAX_HEIGHT_M
+}
 /// Most samples one pass of a simulated scheme may have (scheme duration x sample rate):
 /// 1e9, about 11.6 days at 1 kHz and some 15 minutes of computing per pass. The samples are
 /// streamed, never held, so the limit bounds run time, not memory; it is checked when the
@@ -413,8 +427,8 @@ impl Config {
     fn validate(&self) -> Result<(), ConfigError> {
         let c = Checker { path: &self.path };
         let latitude = self.site.latitude_deg;
-        c.check("site.latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
-        c.check("site.height_m", self.site.height_m, self.site.height_m.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
+        c.check("site.latitude_deg", latitude, latitude_in_range(latitude), LATITUDE_RANGE_REASON)?;
+        c.check("site.height_m", self.site.height_m, height_in_range(self.site.height_m), HEIGHT_RANGE_REASON)?;
         if let Some(gravity) = self.site.gravity_m_s2 {
             self.check_gravity("site.gravity_m_s2", gravity)?;
         }

@@ -114,7 +114,7 @@ fn publish(args: &Args) -> Result<(), BoxError> {
     let report: LatencyReport = serde_json::from_slice(&output.stdout)?;
     let mode = if args.spin { "spin" } else { "WaitSet wake-up" };
     println!("one hop, {count} messages at {} Hz, receiver: {mode}", args.rate_hz);
-    print!("{}", report.to_table());
+    print!("{}", report.to_table(None));
     drop((tx, ctx));
     env.remove_all()?;
     Ok(())

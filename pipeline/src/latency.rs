@@ -46,6 +46,7 @@ use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
+pub use sinscal::report::LatencySummary;
 
 use crate::stamps::{monotonic_now_ns, StampSlot, Stamps, MAX_STAGES};
 
@@ -78,30 +79,18 @@ pub enum LatencyError {
     Io(#[from] std::io::Error),
 }
 
-/// Summary of one latency series, in ns: the SPEC section 8 form.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-pub struct LatencyStats {
-    /// Number of samples.
-    pub count: u64,
-    /// Median.
-    pub p50: u64,
-    /// 99th percentile.
-    pub p99: u64,
-    /// 99.9th percentile.
-    pub p999: u64,
-    /// Maximum.
-    pub max: u64,
-}
+/// Summary of one latency series, in ns: the SPEC section 8 form. The one summary type is the
+/// result schema's [`LatencySummary`]; this name stays for the pipeline's users.
+pub type LatencyStats = LatencySummary;
 
-impl LatencyStats {
-    fn of(h: &Histogram<u64>) -> Self {
-        Self { count: h.len(), p50: h.value_at_quantile(0.50), p99: h.value_at_quantile(0.99), p999: h.value_at_quantile(0.999), max: h.max() }
-    }
+/// The summary of one histogram.
+fn summary_of(h: &Histogram<u64>) -> LatencySummary {
+    LatencySummary { count: h.len(), p50: h.value_at_quantile(0.50), p99: h.value_at_quantile(0.99), p999: h.value_at_quantile(0.999), max: h.max() }
 }
 
 /// All series by key (`hop:a->b`, `stage:a`, `end_to_end`): serialises as the JSON object
 /// `latency_ns` of SPEC section 8.
-#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct LatencyReport(pub BTreeMap<String, LatencyStats>);
 
@@ -111,14 +100,20 @@ impl LatencyReport {
         self.0.get(key)
     }
 
-    /// A fixed-width text table in microseconds, for printing.
-    pub fn to_table(&self) -> String {
+    /// A fixed-width text table in microseconds, for printing; with a `baseline` hop, each
+    /// hop's p99 against the baseline's. The one latency table of the project.
+    pub fn to_table(&self, baseline: Option<&LatencySummary>) -> String {
         const US: f64 = 1e3;
         let width = self.0.keys().map(String::len).max().unwrap_or(0).max(6);
-        let mut out = format!("{:<width$} {:>10} {:>10} {:>10} {:>10} {:>10}\n", "series", "count", "p50 us", "p99 us", "p99.9 us", "max us");
+        let ratio_header = if baseline.is_some() { "  p99/baseline" } else { "" };
+        let mut out = format!("{:<width$} {:>10} {:>10} {:>10} {:>10} {:>10}{ratio_header}\n", "series", "count", "p50 us", "p99 us", "p99.9 us", "max us");
         for (key, s) in &self.0 {
+            let ratio = match baseline {
+                Some(b) if key.starts_with("hop:") && b.p99 > 0 => format!("  {:>12.2}", s.p99 as f64 / b.p99 as f64),
+                _ => String::new(),
+            };
             out.push_str(&format!(
-                "{key:<width$} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}\n",
+                "{key:<width$} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>10.1}{ratio}\n",
                 s.count,
                 s.p50 as f64 / US,
                 s.p99 as f64 / US,
@@ -271,7 +266,7 @@ impl LatencyRecorder {
 
     /// The summary of every series.
     pub fn report(&self) -> LatencyReport {
-        LatencyReport(self.series.iter().map(|s| (s.key.clone(), LatencyStats::of(&s.total))).collect())
+        LatencyReport(self.series.iter().map(|s| (s.key.clone(), summary_of(&s.total))).collect())
     }
 
     /// The whole-run histogram of series `key`.
@@ -393,7 +388,7 @@ mod tests {
         }
         assert!(v["stage:compensator"].is_object());
         assert!(v["hop:navigator->estimator"].is_object());
-        assert!(rec.report().to_table().contains("end_to_end"));
+        assert!(rec.report().to_table(None).contains("end_to_end"));
     }
 
     #[test]

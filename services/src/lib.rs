@@ -1,12 +1,16 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
-pub mod plan;
+pub mod args;
+pub mod commands;
 pub mod process;
 pub mod replay;
 pub mod stages;
 pub mod supervise;
 pub mod threads;
+
+// `sinscal plan` moved to `commands::plan`; its old path stays valid.
+pub use commands::plan;
 
 use std::collections::BTreeMap;
 
@@ -21,5 +25,5 @@ pub fn is_divergence(error: &anyhow::Error) -> bool {
 
 /// The recorder's series in the result schema's form.
 pub fn latency_summaries(recorder: &LatencyRecorder) -> BTreeMap<String, LatencySummary> {
-    recorder.report().0.into_iter().map(|(key, s)| (key, LatencySummary { count: s.count, p50: s.p50, p99: s.p99, p999: s.p999, max: s.max })).collect()
+    recorder.report().0
 }

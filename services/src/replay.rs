@@ -11,8 +11,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use clap::Args;
-use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
 use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::messages::ImuSample;
 use sinscal::recording::{
@@ -21,55 +21,9 @@ use sinscal::recording::{
 };
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
-use crate::process::{AlignmentArg, ConfigOverrides};
-
-/// How to read a recording (CSV header tells rates or increments).
-#[derive(Args, Clone, Debug, Default)]
-pub struct ReadArgs {
-    /// Map the recording's axes onto the IMU frame: `identity`, `frd`, `flu`, or e.g.
-    /// `x=+y,y=+x,z=-z` (each IMU axis as a signed recording axis).
-    #[arg(long)]
-    pub axes: Option<String>,
-    /// Gyro units of a CSV: rad/s, deg/s, deg/h (rates), rad, deg (increments), pulses:<arcsec per pulse>.
-    #[arg(long)]
-    pub gyro_units: Option<String>,
-    /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
-    #[arg(long)]
-    pub accel_units: Option<String>,
-    /// The sample rate, Hz, for a user who knows it (default: a least-squares clock fit over
-    /// all the time stamps); the time stamps must follow it within the jitter tolerance.
-    #[arg(long)]
-    pub rate_hz: Option<f64>,
-}
-
-impl ReadArgs {
-    /// The reader options these arguments give.
-    pub fn options(&self) -> Result<ReadOptions> {
-        let mut options = ReadOptions::default();
-        if let Some(axes) = &self.axes {
-            options.axes = axes.parse().with_context(|| "--axes")?;
-        }
-        if let Some(units) = &self.gyro_units {
-            options.gyro_units = Some(units.parse().with_context(|| "--gyro-units")?);
-        }
-        if let Some(units) = &self.accel_units {
-            options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
-        }
-        options.sample_rate_hz = self.rate_hz;
-        options.validate().map_err(|e| anyhow::anyhow!("--rate-hz: {e}"))?;
-        Ok(options)
-    }
-
-    /// The same as command-line arguments, for a child process.
-    pub fn to_args(&self) -> Vec<String> {
-        let rate = self.rate_hz.map(|r| r.to_string());
-        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--rate-hz", &rate)]
-            .into_iter()
-            .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
-            .flatten()
-            .collect()
-    }
-}
+// `ReadArgs` moved to `crate::args`; its old path stays valid.
+pub use crate::args::ReadArgs;
+use crate::args::{AlignmentArg, ConfigOverrides};
 
 /// Read a recording with these arguments.
 pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {
@@ -162,12 +116,11 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
     let metadata = reader.metadata().clone();
     let scan = scan(reader, request.align_seconds, &request.read)?;
     let mut report = vec![format!("{origin}: {} samples at {}, {:.1} s", scan.samples, scan.clock, scan.duration_s)];
-    for (flag, value, limit) in [("--latitude", request.latitude, MAX_LATITUDE_DEG), ("--height", request.height, MAX_HEIGHT_M)] {
-        if let Some(value) = value {
-            if !(value.is_finite() && value.abs() <= limit) {
-                bail!("{flag} {value}: must be within +-{limit}");
-            }
-        }
+    if let Some(latitude) = request.latitude.filter(|l| !latitude_in_range(*l)) {
+        bail!("--latitude {latitude}: {LATITUDE_RANGE_REASON}");
+    }
+    if let Some(height) = request.height.filter(|h| !height_in_range(*h)) {
+        bail!("--height {height}: {HEIGHT_RANGE_REASON}");
     }
     let latitude = request.latitude.or(metadata.latitude_deg).with_context(|| format!("{origin} does not say its latitude: give --latitude DEG"))?;
     let height = request.height.or(metadata.height_m).with_context(|| format!("{origin} does not say its height: give --height M"))?;

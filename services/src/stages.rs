@@ -18,6 +18,7 @@
 //! and writes its output straight into a slot loaned from its output link, which it then
 //! commits; for iceoryx2 both are shared memory (see `sinscal_pipeline::transport`).
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -27,6 +28,7 @@ use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::navigator::{Navigator, NavigatorSettings};
 use sinscal::recording::RecordingReader;
+use sinscal::report::CalibrationResult;
 use sinscal::simulator::ImuSimulator;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::stamps::Stamps;
@@ -275,7 +277,7 @@ pub fn run_recorder<R: Receiver<RawBatchMsg> + ?Sized>(rx: &mut R, idle_timeout:
 /// The baseline hop's latency from its recorder.
 pub fn baseline_hop(latency: &LatencyRecorder) -> sinscal::report::LatencySummary {
     let key = format!("hop:{}->{}", BASELINE_STAGES[0], BASELINE_STAGES[1]);
-    crate::latency_summaries(latency).remove(&key).unwrap_or_default()
+    latency.report().0.remove(&key).unwrap_or_default()
 }
 
 /// The baseline receiver: takes every message off its link, does no work, and records
@@ -389,6 +391,32 @@ pub struct EstimatorOutcome {
     pub late_samples: u64,
 }
 
+impl EstimatorOutcome {
+    /// The run's result (SPEC section 8) from what the estimator handed back: its samples,
+    /// latency series and late count (when `count_late`), the hlog written first when given.
+    /// The one place a result is put together, for every transport.
+    pub fn into_result(mut self, transport: &str, hlog: Option<&Path>, count_late: bool) -> Result<CalibrationResult> {
+        if let Some(path) = hlog {
+            write_hlog(path, &mut self.latency)?;
+        }
+        Ok(CalibrationResult {
+            samples: self.samples,
+            data_seconds: self.data_seconds,
+            transport: transport.into(),
+            latency_ns: self.latency.report().0,
+            late_samples: count_late.then_some(self.late_samples),
+            ..CalibrationResult::from_calibration(&self.calibration).context("no pass ran")?
+        })
+    }
+}
+
+/// Writes the latency histograms as an HdrHistogram interval log to `path`.
+pub fn write_hlog(path: &Path, latency: &mut LatencyRecorder) -> Result<()> {
+    let mut file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    latency.write_interval_log(&mut file)?;
+    Ok(())
+}
+
 /// How often the estimator reports progress (a supervisor takes silence for a hang).
 const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
 /// Samples between looks at the clock for the progress report.
@@ -454,7 +482,8 @@ where
                 progress.pass_done(pass);
                 if !calibration.is_done() {
                     send_sample(params, Stamps::new(0, pass + 1), |update| {
-                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
+                        let sigma = calibration.last_sigma_state().unwrap_or_default();
+                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), sigma, ..ParameterUpdate::default() };
                         Ok(())
                     })?;
                 }

@@ -114,6 +114,11 @@ impl Calibration {
         Ok(())
     }
 
+    /// 1-sigma of the 27 filter states after the last pass, SI (the parameter update's `sigma`).
+    pub fn last_sigma_state(&self) -> Option<[f64; crate::errors::ERROR_STATE_COUNT]> {
+        Some(self.last_pass?.sigma_state)
+    }
+
     /// The accumulated estimate in report units.
     pub fn estimate(&self) -> ParameterSet {
         self.accumulated.to_parameters()

@@ -92,7 +92,7 @@ impl Strapdown {
     pub fn update(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
         let w_ie_n = self.earth.w_ie_n;
         let w_en_n = self.earth.w_en_n(&self.v_n);
-        let zeta = (w_ie_n + w_en_n) * dt;
+        let zeta = self.earth.nav_frame_turn(&self.v_n, dt);
 
         // 1. Velocity, from the attitude at the start of the interval.
         let dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);

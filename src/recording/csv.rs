@@ -6,7 +6,7 @@ use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 use std::str::FromStr;
 
-use crate::config::MAX_LATITUDE_DEG;
+use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
 
@@ -556,9 +556,9 @@ impl CommentSite {
         self.gravity_m_s2 = gravity_comment(text, origin, line)?.or(self.gravity_m_s2);
         let Some(comment) = text.trim_start().strip_prefix('#') else { return Ok(()) };
         let Some((key, value)) = comment.split_once(':') else { return Ok(()) };
-        let (slot, limit, unit) = match key.trim() {
-            "latitude_deg" => (&mut self.latitude_deg, MAX_LATITUDE_DEG, "deg"),
-            "height_m" => (&mut self.height_m, MAX_HEIGHT_M, "m"),
+        let (slot, in_range, reason): (_, fn(f64) -> bool, _) = match key.trim() {
+            "latitude_deg" => (&mut self.latitude_deg, latitude_in_range, LATITUDE_RANGE_REASON),
+            "height_m" => (&mut self.height_m, height_in_range, HEIGHT_RANGE_REASON),
             _ => return Ok(()),
         };
         let value = value.trim();
@@ -566,14 +566,14 @@ impl CommentSite {
             return Ok(());
         }
         match value.parse::<f64>() {
-            Ok(v) if v.is_finite() && v.abs() <= limit => {
+            Ok(v) if in_range(v) => {
                 *slot = Some(v);
                 Ok(())
             }
             _ => Err(RecordingError::Header {
                 origin: origin.to_string(),
                 line,
-                reason: format!("comment `{}`: {} must be a number within +-{limit} {unit} (or `not given`)", quote(text.trim()), key.trim()),
+                reason: format!("comment `{}`: {} {reason} (or `not given`)", quote(text.trim()), key.trim()),
             }),
         }
     }

@@ -105,7 +105,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::MAX_LATITUDE_DEG;
+// The site limits are the config's (one place); `MAX_HEIGHT_M` keeps its old path here.
+pub use crate::config::MAX_HEIGHT_M;
+use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
 
@@ -131,8 +133,6 @@ pub const RATE_SNAP_TOLERANCE: f64 = 1e-9;
 pub const MAX_LINE_BYTES: usize = 64 * 1024;
 /// Largest sample rate accepted in the options or a binary header, Hz.
 pub const MAX_SAMPLE_RATE_HZ: f64 = 1e6;
-/// Largest |height| accepted, m (as the config).
-pub const MAX_HEIGHT_M: f64 = 20_000.0;
 /// Why a recorded gravity is refused.
 const GRAVITY_RANGE_REASON: &str = "must be a surface gravity in [9.7, 9.9] m/s^2";
 /// The `#` comment of a CSV that carries the site's gravity (`# gravity_m_s2: 9.7964`).
@@ -275,10 +275,10 @@ impl ReadOptions {
             number("sample_rate_hz", rate, rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ, "must be in (0, 1e6] Hz")?;
         }
         if let Some(latitude) = self.latitude_deg {
-            number("latitude_deg", latitude, latitude.abs() <= MAX_LATITUDE_DEG, "must be within +-89 deg")?;
+            number("latitude_deg", latitude, latitude_in_range(latitude), LATITUDE_RANGE_REASON)?;
         }
         if let Some(height) = self.height_m {
-            number("height_m", height, height.abs() <= MAX_HEIGHT_M, "must be within +-20000 m")?;
+            number("height_m", height, height_in_range(height), HEIGHT_RANGE_REASON)?;
         }
         if let Some(gravity) = self.gravity_m_s2 {
             number("gravity_m_s2", gravity, GRAVITY_RANGE_M_S2.contains(&gravity), GRAVITY_RANGE_REASON)?;

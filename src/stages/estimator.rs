@@ -225,7 +225,7 @@ impl Estimator {
         let dtheta = Vector3::from(nav.dtheta_rad);
         let w_ib_b = dtheta / dt;
         let f_b = Vector3::from(nav.dvel_m_per_s) / dt;
-        let zeta = (self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_previous)) * dt;
+        let zeta = self.settings.earth.nav_frame_turn(&v_previous, dt);
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
         self.filter.accumulate(&q_mid.to_rotation_matrix().into_inner(), &w_ib_b, &f_b, dt);
         self.samples += 1;

@@ -12,7 +12,7 @@ use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
 use sinscal::scheme::Scheme;
 
-use crate::process::ConfigOverrides;
+use crate::args::ConfigOverrides;
 
 /// Arguments of `sinscal plan`.
 #[derive(Args)]

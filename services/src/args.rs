@@ -1,0 +1,396 @@
+//! The command-line arguments shared by the `sinscal` commands and the service processes:
+//! the config overrides, how a recording is read, the transports, the per-service options.
+//! Every other module of this crate may import it; it imports none of them.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, ValueEnum};
+use sinscal::alignment::AlignmentMethod;
+use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::earth::GravitySource;
+use sinscal::recording::ReadOptions;
+
+/// Settings that override the config file, the same for every service of a pipeline.
+#[derive(Args, Clone, Debug, Default)]
+pub struct ConfigOverrides {
+    /// Number of passes (overrides the config).
+    #[arg(long)]
+    pub passes: Option<u32>,
+    /// Sample rate of the simulated IMU, Hz (overrides the config).
+    #[arg(long)]
+    pub sample_rate_hz: Option<f64>,
+    /// Alignment window, s (overrides the config).
+    #[arg(long)]
+    pub align_seconds: Option<f64>,
+    /// Alignment method (overrides the config).
+    #[arg(long, value_enum)]
+    pub alignment: Option<AlignmentArg>,
+    /// Latitude of the site, deg (overrides the config).
+    #[arg(long, allow_negative_numbers = true)]
+    pub latitude: Option<f64>,
+    /// Height of the site, m (overrides the config).
+    #[arg(long, allow_negative_numbers = true)]
+    pub height: Option<f64>,
+    /// Angle random walk the filter assumes, deg/sqrt(h) (overrides the config).
+    #[arg(long)]
+    pub arw: Option<f64>,
+    /// Velocity random walk the filter assumes, ug/sqrt(Hz) (overrides the config).
+    #[arg(long)]
+    pub vrw: Option<f64>,
+    /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
+    /// and WGS-84 normal gravity): alignment and mechanization run on it.
+    #[arg(long)]
+    pub gravity: Option<f64>,
+    /// Where `gravity` came from (not a command-line option: a service given `--gravity`
+    /// records it as the command line's).
+    #[arg(skip)]
+    pub gravity_source: Option<GravitySource>,
+}
+
+/// The alignment methods, as command-line values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum AlignmentArg {
+    Analytic,
+    Inertial,
+}
+
+impl From<AlignmentArg> for AlignmentMethod {
+    fn from(value: AlignmentArg) -> Self {
+        match value {
+            AlignmentArg::Analytic => AlignmentMethod::Analytic,
+            AlignmentArg::Inertial => AlignmentMethod::Inertial,
+        }
+    }
+}
+
+/// Loads a config file, or the compiled-in copy of a shipped one when `path` does not exist
+/// from here but names one (`config/swing.toml` run from another directory), saying so on
+/// stderr unless this process is a service started by the supervisor (which said it already).
+pub fn load_config(path: &std::path::Path) -> Result<Config> {
+    let (config, origin) = Config::load(path)?;
+    static SAID: std::sync::Once = std::sync::Once::new();
+    if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
+        SAID.call_once(|| {
+            eprintln!(
+                "sinscal: {} not found from {}; using the built-in copy of the shipped config",
+                path.display(),
+                std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())
+            )
+        });
+    }
+    Ok(config)
+}
+
+/// Set by the supervisor in the environment of the services it starts.
+pub const SUPERVISED_ENV: &str = "SINSCAL_SUPERVISED";
+
+impl ConfigOverrides {
+    /// Load `path` (see [`load_config`]) and apply the overrides, checking each.
+    pub fn load(&self, path: &std::path::Path) -> Result<Config> {
+        let mut config = load_config(path)?;
+        if let Some(passes) = self.passes {
+            if !(1..=50).contains(&passes) {
+                bail!("--passes {passes}: must be in [1, 50]");
+            }
+            config.calibration.passes = passes;
+        }
+        if let Some(rate) = self.sample_rate_hz {
+            if !(rate.is_finite() && (1.0..=100_000.0).contains(&rate)) {
+                bail!("--sample-rate-hz {rate}: must be in [1, 100000]");
+            }
+            config.sample_rate_hz = rate;
+        }
+        if let Some(seconds) = self.align_seconds {
+            if !(seconds.is_finite() && seconds > 0.0) {
+                bail!("--align-seconds {seconds}: must be > 0");
+            }
+            config.navigation.align_seconds = Some(seconds);
+        }
+        if let Some(method) = self.alignment {
+            config.navigation.alignment = method.into();
+        }
+        if let Some(latitude) = self.latitude {
+            if !latitude_in_range(latitude) {
+                bail!("--latitude {latitude}: {LATITUDE_RANGE_REASON}");
+            }
+            config.site.latitude_deg = latitude;
+        }
+        if let Some(height) = self.height {
+            if !height_in_range(height) {
+                bail!("--height {height}: {HEIGHT_RANGE_REASON}");
+            }
+            config.site.height_m = height;
+        }
+        for (flag, value, field) in [("--arw", self.arw, &mut config.filter.arw_deg_per_sqrt_h), ("--vrw", self.vrw, &mut config.filter.vrw_ug_per_sqrt_hz)] {
+            if let Some(value) = value {
+                if !(value.is_finite() && value >= 0.0) {
+                    bail!("{flag} {value}: must be a finite number >= 0");
+                }
+                *field = Some(value);
+            }
+        }
+        // Last: the gravity is checked against normal gravity at the site as overridden.
+        if let Some(gravity) = self.gravity {
+            let source = self.gravity_source.unwrap_or(GravitySource::CommandLine);
+            let given = if source == GravitySource::CommandLine { format!("--gravity {gravity}") } else { format!("gravity {gravity} m/s^2 of the {source}") };
+            config.set_gravity(gravity, source).context(given)?;
+        }
+        Ok(config)
+    }
+
+    /// The same overrides as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        let mut push = |flag: &str, value: Option<String>| {
+            if let Some(value) = value {
+                args.extend([flag.to_string(), value]);
+            }
+        };
+        push("--passes", self.passes.map(|v| v.to_string()));
+        push("--sample-rate-hz", self.sample_rate_hz.map(|v| v.to_string()));
+        push("--align-seconds", self.align_seconds.map(|v| v.to_string()));
+        push("--alignment", self.alignment.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
+        push("--latitude", self.latitude.map(|v| v.to_string()));
+        push("--height", self.height.map(|v| v.to_string()));
+        push("--arw", self.arw.map(|v| v.to_string()));
+        push("--vrw", self.vrw.map(|v| v.to_string()));
+        push("--gravity", self.gravity.map(|v| v.to_string()));
+        args
+    }
+}
+
+/// Options of every service: which pipeline, how to wait.
+#[derive(Args, Clone, Debug)]
+pub struct LinkArgs {
+    /// Pipeline name: every service of one pipeline must use the same one.
+    #[arg(long)]
+    pub pipeline: String,
+    /// Busy-poll for messages instead of sleeping on iceoryx2 events (latency runs).
+    #[arg(long)]
+    pub spin: bool,
+}
+
+/// The run configuration, for the services that read it.
+#[derive(Args, Clone, Debug)]
+pub struct ConfigArgs {
+    /// Run configuration (TOML).
+    #[arg(long, default_value = "config/swing.toml")]
+    pub config: PathBuf,
+    #[command(flatten)]
+    pub overrides: ConfigOverrides,
+}
+
+/// Options of both sources (simulator and replay).
+#[derive(Args, Clone, Debug)]
+pub struct SourceArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Publish only the first N samples.
+    #[arg(long)]
+    pub max_samples: Option<u64>,
+    /// Also publish every sample on the bare baseline link (for a `sinscal service baseline`).
+    #[arg(long)]
+    pub baseline: bool,
+    /// Also publish every sample on the record tap link, for a `sinscal-record`.
+    #[arg(long)]
+    pub record_tap: bool,
+}
+
+/// The simulated IMU of the config: publishes its samples on link `raw`, once per pass.
+#[derive(Args, Clone, Debug)]
+pub struct ImuSimArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// Pace the samples in real time at this rate, Hz (default: as fast as possible).
+    #[arg(long)]
+    pub pace_hz: Option<f64>,
+}
+
+/// A recording in place of the simulator: publishes it on link `raw`, once per pass.
+#[derive(Args, Clone, Debug)]
+pub struct ReplayArgs {
+    #[command(flatten)]
+    pub source: SourceArgs,
+    /// The recording to publish (CSV or binary).
+    #[arg(long)]
+    pub recording: PathBuf,
+    #[command(flatten)]
+    pub read: ReadArgs,
+    /// Pace the samples in real time at the recorded rate.
+    #[arg(long)]
+    pub realtime: bool,
+    /// With --realtime: play this many times faster than recorded (see [`SPEED_RANGE`]).
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    pub speed: Option<f64>,
+}
+
+/// The compensator: applies the estimator's parameters (link `params`) to the raw samples
+/// (`raw`) and publishes them on `compensated`. It reads no configuration.
+#[derive(Args, Clone, Debug)]
+pub struct CompensatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+}
+
+/// The navigator: aligns and navigates on the compensated samples (`compensated`), publishes
+/// on `nav`.
+#[derive(Args, Clone, Debug)]
+pub struct NavigatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+}
+
+/// The estimator: filters the navigation output (`nav`), sends the parameters back at each
+/// pass boundary (`params`) and writes the result.
+#[derive(Args, Clone, Debug)]
+pub struct EstimatorArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Write the result (JSON) here (default: stdout).
+    #[arg(long)]
+    pub result: Option<PathBuf>,
+    /// Write the latency histograms as an HdrHistogram interval log here.
+    #[arg(long)]
+    pub hlog: Option<PathBuf>,
+    /// Count samples whose end-to-end latency exceeds this, us.
+    #[arg(long)]
+    pub late_threshold_us: Option<f64>,
+    /// Keep `<pass> <samples done>` in this file for a supervisor's progress bar.
+    #[arg(long, hide = true)]
+    pub progress: Option<PathBuf>,
+}
+
+/// The bare receiver of a latency run's baseline hop (link `baseline`).
+#[derive(Args, Clone, Debug)]
+pub struct BaselineArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    /// Write the hop's latency (JSON) here (default: stdout).
+    #[arg(long)]
+    pub result: Option<PathBuf>,
+}
+
+/// The recorder: writes what a source started with `--record-tap` publishes (link `raw-tap`).
+#[derive(Args, Clone, Debug)]
+pub struct RecordArgs {
+    #[command(flatten)]
+    pub link: LinkArgs,
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    /// Write the recording here (.bin: binary; otherwise CSV increments).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Accepted `--speed` of a real-time replay: slower than 1/1000 of the recorded rate is not
+/// a live IMU any more, faster than 10000x is what "as fast as possible" is for.
+pub const SPEED_RANGE: std::ops::RangeInclusive<f64> = 1e-3..=1e4;
+/// Accepted `--pace-hz`.
+pub const PACE_RANGE_HZ: std::ops::RangeInclusive<f64> = 1e-2..=1e6;
+
+/// Checks a `--speed`.
+pub fn check_speed(speed: f64) -> Result<f64> {
+    if !SPEED_RANGE.contains(&speed) {
+        bail!("--speed {speed}: must be in [{}, {}] (times the recorded rate)", SPEED_RANGE.start(), SPEED_RANGE.end());
+    }
+    Ok(speed)
+}
+
+/// Checks a pacing rate, Hz (`what` names where it came from).
+pub fn check_pace_hz(rate_hz: f64, what: &str) -> Result<f64> {
+    if !PACE_RANGE_HZ.contains(&rate_hz) {
+        bail!("{what} {rate_hz} Hz: must be in [{}, {}] Hz", PACE_RANGE_HZ.start(), PACE_RANGE_HZ.end());
+    }
+    Ok(rate_hz)
+}
+
+/// How to read a recording (CSV header tells rates or increments).
+#[derive(Args, Clone, Debug, Default)]
+pub struct ReadArgs {
+    /// Map the recording's axes onto the IMU frame: `identity`, `frd`, `flu`, or e.g.
+    /// `x=+y,y=+x,z=-z` (each IMU axis as a signed recording axis).
+    #[arg(long)]
+    pub axes: Option<String>,
+    /// Gyro units of a CSV: rad/s, deg/s, deg/h (rates), rad, deg (increments), pulses:<arcsec per pulse>.
+    #[arg(long)]
+    pub gyro_units: Option<String>,
+    /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
+    #[arg(long)]
+    pub accel_units: Option<String>,
+    /// The sample rate, Hz, for a user who knows it (default: a least-squares clock fit over
+    /// all the time stamps); the time stamps must follow it within the jitter tolerance.
+    #[arg(long)]
+    pub rate_hz: Option<f64>,
+}
+
+impl ReadArgs {
+    /// The reader options these arguments give.
+    pub fn options(&self) -> Result<ReadOptions> {
+        let mut options = ReadOptions::default();
+        if let Some(axes) = &self.axes {
+            options.axes = axes.parse().with_context(|| "--axes")?;
+        }
+        if let Some(units) = &self.gyro_units {
+            options.gyro_units = Some(units.parse().with_context(|| "--gyro-units")?);
+        }
+        if let Some(units) = &self.accel_units {
+            options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
+        }
+        options.sample_rate_hz = self.rate_hz;
+        options.validate().map_err(|e| anyhow::anyhow!("--rate-hz: {e}"))?;
+        Ok(options)
+    }
+
+    /// The same as command-line arguments, for a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let rate = self.rate_hz.map(|r| r.to_string());
+        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--rate-hz", &rate)]
+            .into_iter()
+            .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
+            .flatten()
+            .collect()
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum Transport {
+    /// One process per stage, iceoryx2 shared memory between them.
+    Iceoryx2,
+    /// One thread per stage, crossbeam channels between them.
+    Threads,
+    /// All stages chained in one loop in this thread.
+    InProcess,
+}
+
+impl Transport {
+    /// The value naming it on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Transport::Iceoryx2 => "iceoryx2",
+            Transport::Threads => "threads",
+            Transport::InProcess => "in-process",
+        }
+    }
+}
+
+/// Where a recording was made, when it does not say (a CSV never does).
+#[derive(Args, Clone, Copy)]
+pub struct SiteArgs {
+    /// Site latitude, deg (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    pub latitude: Option<f64>,
+    /// Site height, m (default: the recording's header).
+    #[arg(long, allow_negative_numbers = true)]
+    pub height: Option<f64>,
+    /// The site's measured gravity, m/s^2 (default: the recording's header, else the
+    /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.
+    #[arg(long)]
+    pub gravity: Option<f64>,
+}

@@ -1,0 +1,50 @@
+//! `sinscal compensate`: a calibration result applied to a recording.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use crate::args::ReadArgs;
+use crate::process::write_recording;
+use crate::replay;
+use sinscal::compensator::Compensator;
+use sinscal::errors::SensorErrors;
+use sinscal::report::CalibrationResult;
+
+#[derive(Args)]
+pub struct CompensateArgs {
+    /// A calibration result (JSON, as `sinscal calibrate --json` writes).
+    #[arg(long)]
+    calibration: PathBuf,
+    /// The recording to compensate (CSV or binary).
+    input: PathBuf,
+    /// The compensated recording to write: .bin for binary, otherwise CSV (increments).
+    output: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
+}
+
+pub fn compensate(args: CompensateArgs) -> Result<()> {
+    let text = std::fs::read_to_string(&args.calibration).with_context(|| format!("cannot read {}", args.calibration.display()))?;
+    let result: CalibrationResult = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration result", args.calibration.display()))?;
+    if let Some((name, unit, value)) = result.estimate.out_of_bounds() {
+        bail!("{}: estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude", args.calibration.display());
+    }
+    let compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
+    let mut recording = replay::load(&args.input, &args.read)?;
+    for (index, sample) in recording.samples.iter_mut().enumerate() {
+        *sample = compensator.process_checked(sample).map_err(|root| {
+            anyhow::anyhow!(
+                "{}: sample {index} (time {} s): {root}: the calibration's Da does not fit this recording's specific force ({})",
+                args.input.display(),
+                sinscal::recording::number(sample.time_s),
+                args.calibration.display()
+            )
+        })?;
+    }
+    recording.metadata.source = format!("{} compensated with {}", recording.metadata.source, args.calibration.display());
+    write_recording(&args.output, &recording)?;
+    eprintln!("{} -> {}: {} samples compensated", args.input.display(), args.output.display(), recording.samples.len());
+    Ok(())
+}

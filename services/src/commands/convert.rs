@@ -1,0 +1,53 @@
+//! `sinscal convert`: a recording between CSV and binary (and axes or units on the way).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use crate::args::{ReadArgs, SiteArgs};
+use crate::process::write_recording;
+use crate::replay;
+use sinscal::recording::Recording;
+
+#[derive(Args)]
+pub struct ConvertArgs {
+    /// The recording to read (CSV or binary).
+    input: PathBuf,
+    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    output: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
+    #[command(flatten)]
+    site: SiteArgs,
+}
+
+pub fn convert(args: ConvertArgs) -> Result<()> {
+    let mut options = args.read.options()?;
+    options.latitude_deg = args.site.latitude;
+    options.height_m = args.site.height;
+    options.gravity_m_s2 = args.site.gravity;
+    let recording = sinscal::recording::read_recording(&args.input, &options)?;
+    check_units_of(&args.input, &recording, &options)?;
+    write_recording(&args.output, &recording)?;
+    eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
+    Ok(())
+}
+
+/// The units check of `calibrate --replay` on a recording being converted: in the still
+/// stretch found in the data, against the site's gravity when the recording or the options
+/// give the site, else against standard gravity with a tolerance covering every site.
+pub fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::recording::ReadOptions) -> Result<()> {
+    let m = &recording.metadata;
+    let normal = m.latitude_deg.map(|latitude| sinscal::earth::normal_gravity_m_s2(latitude * sinscal::units::DEG, m.height_m.unwrap_or(0.0)));
+    let gravity = m.gravity_m_s2.or(normal);
+    let window_s = match replay::still_window(path, recording, gravity, options)? {
+        Ok(window_s) => window_s,
+        Err(reason) => {
+            eprintln!("{}: units checked over the first seconds only: no still stretch before a rotation ({reason})", path.display());
+            return Ok(());
+        }
+    };
+    sinscal::recording::check_units(&recording.samples, window_s, gravity, options.gyro_units, options.accel_units).with_context(|| replay::units_context(path))?;
+    Ok(())
+}

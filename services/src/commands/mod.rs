@@ -1,0 +1,9 @@
+//! One module per `sinscal` subcommand; `bin/sinscal.rs` only parses and dispatches.
+
+pub mod calibrate;
+pub mod compensate;
+pub mod convert;
+pub mod latency;
+pub mod output;
+pub mod plan;
+pub mod simulate;

@@ -1,0 +1,67 @@
+//! What the commands share for their output: files checked before a run, the hlog, the tables.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+
+use sinscal::plan::UNOBSERVABLE_RATIO;
+use sinscal::report::{CalibrationResult, LatencySummary};
+use sinscal_pipeline::latency::LatencyReport;
+
+/// Fails at once, naming the option and the path, when `path` could not be written at the
+/// end of the run: opens it for writing (no truncation), and removes it again if that
+/// created it, so a run that fails later leaves no file behind.
+pub fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let existed = path.exists();
+    std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).with_context(|| format!("{option} {}: cannot write there", path.display()))?;
+    if !existed {
+        std::fs::remove_file(path).with_context(|| format!("{option} {}: cannot remove the test file", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The latency table, in us, with each hop's p99 against the baseline hop's (the one table
+/// printer, [`LatencyReport::to_table`]).
+pub fn print_latency(series: &BTreeMap<String, LatencySummary>, baseline: Option<&LatencySummary>) {
+    print!("\nlatency\n{}", LatencyReport(series.clone()).to_table(baseline));
+}
+
+/// Correlations listed under the table.
+pub const STRONG_CORRELATION: f64 = 0.9;
+
+pub fn print_result(result: &CalibrationResult) {
+    println!("{}", result.table());
+    if let Some(worst) = result.worst_relative_error_percent() {
+        println!("worst relative error: {worst:.3e} %");
+    }
+    if let (Some(nees), Some(worst_sigma)) = (result.nees(), result.worst_normalized_error()) {
+        println!("e^T P^-1 e over 24 (full covariance; chi-square(24) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
+    }
+    let correlations = result.strong_correlations(STRONG_CORRELATION);
+    if !correlations.is_empty() {
+        let listed: Vec<String> = correlations.iter().map(|(a, b, rho)| format!("{a}/{b} {rho:+.2}")).collect();
+        println!("correlations beyond {STRONG_CORRELATION}: {}", listed.join(", "));
+    }
+    if !result.unobservable.is_empty() {
+        println!("NOT CALIBRATED (sigma above {UNOBSERVABLE_RATIO} of its prior: the data do not determine it): {}", result.unobservable.join(", "));
+    }
+    if !result.latency_ns.is_empty() {
+        print_latency(&result.latency_ns, None);
+    }
+    if let Some(late) = result.late_samples {
+        println!("samples later than one sample period end to end: {late}");
+    }
+    if let Some(gravity) = &result.gravity {
+        println!("\n{}", gravity.describe());
+    }
+    println!(
+        "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
+        result.samples,
+        result.passes.len(),
+        result.data_seconds,
+        result.wall_seconds,
+        result.transport
+    );
+}
