@@ -279,4 +279,58 @@ mod tests {
         assert_eq!(trips, Some((NIS_DIVERGED_WINDOWS * NIS_WINDOW_MEASUREMENTS - 1) as usize));
         assert!(window.worst_mean > 1e9);
     }
+
+    fn settings() -> EstimatorSettings {
+        let config = crate::config::Config::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/short.toml")).unwrap();
+        config.estimator_settings()
+    }
+
+    /// Samples taken while the navigator still aligns carry no information: the pass ends
+    /// with no residual and the prior sigma.
+    #[test]
+    fn aligning_samples_leave_the_prior() {
+        let settings = settings();
+        let mut estimator = Estimator::new(settings);
+        for seq in 0..500 {
+            estimator.process(&NavSample { seq, time_s: (seq + 1) as f64 * 0.01, dt_s: 0.01, ..NavSample::default() }).unwrap();
+        }
+        let estimate = estimator.finish();
+        assert_eq!((estimate.samples, estimate.measurements), (0, 0));
+        assert_eq!(estimate.residual.to_state(), [0.0; ERROR_STATE_COUNT]);
+        let prior = settings.tuning.initial_covariance();
+        let prior_sigma: [f64; ERROR_STATE_COUNT] = std::array::from_fn(|i| prior[(NAV_STATE_COUNT + i, NAV_STATE_COUNT + i)].sqrt());
+        assert_eq!(estimate.sigma_state, prior_sigma);
+    }
+
+    /// A velocity error far beyond what the filter predicts is a divergence naming the
+    /// pass and the time, not a silently absorbed measurement.
+    #[test]
+    fn a_velocity_jump_is_reported_as_a_divergence() {
+        let settings = settings();
+        let mut estimator = Estimator::new(settings).for_pass(2);
+        let earth = settings.earth;
+        let dt = 0.01;
+        let mut error = None;
+        for seq in 0..20_000u64 {
+            let v_e = if seq > 1000 { 50.0 } else { 0.0 };
+            let nav = NavSample {
+                seq,
+                time_s: (seq + 1) as f64 * dt,
+                dt_s: dt,
+                navigating: 1,
+                q_bn: [1.0, 0.0, 0.0, 0.0],
+                v_n_m_per_s: [v_e, 0.0, 0.0],
+                dtheta_rad: (earth.w_ie_n * dt).into(),
+                dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * dt],
+                ..NavSample::default()
+            };
+            if let Err(e) = estimator.process(&nav) {
+                error = Some(e);
+                break;
+            }
+        }
+        let error = error.expect("the jump is a divergence");
+        assert_eq!(error.pass, 2);
+        assert!(error.time_s > 10.0, "{error}");
+    }
 }

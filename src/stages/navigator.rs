@@ -109,3 +109,80 @@ pub fn quaternion_to_array(q: &UnitQuaternion<f64>) -> [f64; 4] {
 pub fn quaternion_from_array(q: &[f64; 4]) -> UnitQuaternion<f64> {
     UnitQuaternion::new_normalize(nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DT_S: f64 = 0.01;
+
+    /// A still IMU whose body axes are the ENU axes: it measures the Earth rate and gravity.
+    fn still(earth: &Earth, seq: u64) -> ImuSample {
+        ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: (earth.w_ie_n * DT_S).into(), dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * DT_S] }
+    }
+
+    fn settings() -> NavigatorSettings {
+        NavigatorSettings { earth: Earth::at(0.6, 100.0), alignment: AlignmentMethod::Analytic, align_seconds: 1.0 }
+    }
+
+    /// Every output names its input (sequence, time, interval) and carries the increments
+    /// the estimator needs unchanged, aligning or not.
+    #[test]
+    fn outputs_carry_their_samples_increments() {
+        let settings = settings();
+        let mut navigator = Navigator::new(settings);
+        for seq in 0..150 {
+            let mut sample = still(&settings.earth, seq);
+            sample.dtheta_rad[0] = 1e-7 * seq as f64;
+            let out = navigator.process(&sample).unwrap();
+            assert_eq!((out.seq, out.time_s, out.dt_s), (sample.seq, sample.time_s, sample.dt_s));
+            assert_eq!((out.dtheta_rad, out.dvel_m_per_s), (sample.dtheta_rad, sample.dvel_m_per_s));
+            assert_eq!(out.navigating, u32::from(seq >= 99), "sample {seq}");
+        }
+    }
+
+    /// On a still IMU with its axes on ENU, alignment finds the identity attitude and
+    /// navigation stays at rest.
+    #[test]
+    fn a_still_imu_aligns_to_its_attitude_and_stays_at_rest() {
+        let settings = settings();
+        let mut navigator = Navigator::new(settings);
+        let last = (0..1000).map(|seq| navigator.process(&still(&settings.earth, seq)).unwrap()).last().unwrap();
+        let q_bn = quaternion_from_array(&last.q_bn);
+        assert!(q_bn.angle() < 1e-9, "attitude off by {} rad", q_bn.angle());
+        assert!(last.v_n_m_per_s.iter().all(|v| v.abs() < 1e-9), "{:?}", last.v_n_m_per_s);
+    }
+
+    /// A gyro bias left in the samples tilts the frame and the velocity error grows: the
+    /// navigator integrates what it is given (the estimator sees that growth).
+    #[test]
+    fn an_uncompensated_gyro_bias_makes_the_velocity_drift() {
+        let settings = settings();
+        let mut navigator = Navigator::new(settings);
+        let bias_rad_per_s = 1e-5;
+        let mut last = NavSample::default();
+        for seq in 0..6000 {
+            let mut sample = still(&settings.earth, seq);
+            if seq >= 100 {
+                sample.dtheta_rad[0] += bias_rad_per_s * DT_S;
+            }
+            last = navigator.process(&sample).unwrap();
+        }
+        // A tilt about east of b t gives a north velocity error of about -g b t^2 / 2.
+        let t = 59.0;
+        let expected = -0.5 * settings.earth.gravity_m_per_s2 * bias_rad_per_s * t * t;
+        assert!((last.v_n_m_per_s[1] / expected - 1.0).abs() < 0.05, "v_N {} vs {expected}", last.v_n_m_per_s[1]);
+    }
+
+    /// A navigator made anew for each pass gives that pass the same bits (the protocol
+    /// re-creates it at every start of pass).
+    #[test]
+    fn a_new_navigator_repeats_a_pass_bit_for_bit() {
+        let settings = settings();
+        let run = || {
+            let mut navigator = Navigator::new(settings);
+            (0..500).map(|seq| navigator.process(&still(&settings.earth, seq)).unwrap()).collect::<Vec<_>>()
+        };
+        assert_eq!(run(), run());
+    }
+}
