@@ -1,0 +1,129 @@
+//! The stage loops on their own, over the in-process queues of `transport::local`: one pass
+//! through the four loops gives the engine's bits, the parameter update carries the filter's
+//! sigma, and every protocol breach (order, an upstream error, an update for another pass)
+//! is an error naming the link.
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use sinscal::calibration::Calibration;
+use sinscal::config::Config;
+use sinscal::messages::ImuSample;
+use sinscal_pipeline::stamps::Stamps;
+use sinscal_pipeline::topology::Link;
+use sinscal_pipeline::transport::local::{self, LocalReceiver, LocalSender};
+use sinscal_pipeline::transport::{Message, Receiver, Sender};
+use sinscal_pipeline::wire::{CompensatedBatchMsg, MessageKind, NavBatchMsg, ParameterMsg, RawBatchMsg};
+use sinscal_services::args::ConfigOverrides;
+use sinscal_services::stages::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Silent, Simulated};
+
+/// Local queues never wait; a loop that finds its queue empty gives up after this.
+const IDLE: Duration = Duration::from_millis(1);
+
+fn short_config(passes: u32) -> Config {
+    let path: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short.toml");
+    ConfigOverrides { passes: Some(passes), ..ConfigOverrides::default() }.load(&path).unwrap()
+}
+
+fn queue<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
+    local::queue(link.name(), link.sender_options(), link.receiver_options())
+}
+
+/// One pass of the simulated source through compensator, navigator and estimator, each loop
+/// run to its end of stream in turn; the parameter link is returned for inspection.
+fn one_pass(config: &Config) -> (anyhow::Result<EstimatorOutcome>, LocalReceiver<ParameterMsg>) {
+    let (mut raw_tx, mut raw_rx) = queue::<RawBatchMsg>(Link::Raw);
+    let (mut compensated_tx, mut compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
+    let (mut nav_tx, mut nav_rx) = queue::<NavBatchMsg>(Link::Nav);
+    let (mut params_tx, mut params_rx) = queue::<ParameterMsg>(Link::Params);
+    run_source(&mut Simulated::new(config.simulator().unwrap(), None), 1, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).unwrap();
+    run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, IDLE).unwrap();
+    run_navigator(config.navigator_settings().unwrap(), &mut compensated_rx, &mut nav_tx, IDLE).unwrap();
+    let outcome = run_estimator(Calibration::from_config(config).unwrap(), &mut nav_rx, &mut params_tx, IDLE, None, &mut Silent);
+    (outcome, params_rx)
+}
+
+/// The engine's own single-threaded pass over the same samples.
+fn reference(config: &Config) -> Calibration {
+    let raw: Vec<ImuSample> = config.simulator().unwrap().collect();
+    let mut calibration = Calibration::from_config(config).unwrap();
+    calibration.run_in_process(&raw).unwrap();
+    calibration
+}
+
+#[test]
+fn one_pass_through_the_loops_gives_the_engines_bits() {
+    let config = short_config(1);
+    let (outcome, _) = one_pass(&config);
+    let outcome = outcome.unwrap();
+    let expected = reference(&config);
+    assert_eq!(outcome.calibration.estimate().to_array(), expected.estimate().to_array());
+    assert_eq!(outcome.calibration.sigma().unwrap().to_array(), expected.sigma().unwrap().to_array());
+    assert_eq!(outcome.samples, config.simulator().unwrap().sample_count());
+}
+
+#[test]
+fn the_parameter_update_carries_the_accumulated_state_and_the_filters_sigma() {
+    // Two passes configured, one published: the estimator sends the update for pass 1,
+    // then refuses the early end of the stream.
+    let config = short_config(2);
+    let (outcome, mut params_rx) = one_pass(&config);
+    let error = outcome.err().expect("the stream ended early").to_string();
+    assert!(error.contains("the stream ended after 1 of 2 passes"), "{error}");
+    let update = params_rx.try_recv().unwrap().expect("an update for pass 1");
+    assert_eq!(update.payload.pass, 1);
+    let expected = reference(&short_config(1));
+    assert_eq!(update.payload.state, expected.accumulated().to_state());
+    let sigma = expected.last_sigma_state().unwrap();
+    assert_eq!(update.payload.sigma, sigma);
+    assert!(sigma.iter().any(|s| *s > 0.0));
+}
+
+/// A raw link with the messages `write` puts on it, and a compensator run over it.
+fn compensate(write: impl FnOnce(&mut LocalSender<RawBatchMsg>, &mut LocalSender<ParameterMsg>)) -> String {
+    let (mut raw_tx, mut raw_rx) = queue::<RawBatchMsg>(Link::Raw);
+    let (mut params_tx, mut params_rx) = queue::<ParameterMsg>(Link::Params);
+    let (mut compensated_tx, _compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
+    write(&mut raw_tx, &mut params_tx);
+    format!("{:#}", run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, IDLE).expect_err("a protocol breach"))
+}
+
+fn control(raw: &mut LocalSender<RawBatchMsg>, kind: MessageKind, stamps: Stamps) {
+    let mut out = raw.loan().unwrap();
+    out.set_header(kind, stamps);
+    out.payload.clear();
+    raw.commit(out).unwrap();
+}
+
+#[test]
+fn a_batch_out_of_order_is_refused_naming_the_link() {
+    let message = compensate(|raw, _| {
+        control(raw, MessageKind::StartOfPass, Stamps::new(0, 0));
+        let mut out = raw.loan().unwrap();
+        out.set_header(MessageKind::Sample, Stamps::new(5, 0));
+        out.payload.clear();
+        out.payload.push(ImuSample { seq: 5, time_s: 0.06, dt_s: 0.01, ..ImuSample::default() });
+        raw.commit(out).unwrap();
+    });
+    assert!(message.contains("\"raw\"") && message.contains("sample 5 arrived where 0 was due"), "{message}");
+}
+
+#[test]
+fn an_upstream_error_stops_the_stage() {
+    let message = compensate(|raw, _| control(raw, MessageKind::Error, Stamps::new(0, 0)));
+    assert!(message.contains("upstream of link \"raw\" failed"), "{message}");
+}
+
+#[test]
+fn a_parameter_update_for_another_pass_is_refused() {
+    let message = compensate(|raw, params| {
+        control(raw, MessageKind::StartOfPass, Stamps::new(0, 0));
+        control(raw, MessageKind::EndOfPass, Stamps::new(0, 0));
+        control(raw, MessageKind::StartOfPass, Stamps::new(0, 1));
+        let mut update = params.loan().unwrap();
+        update.set_header(MessageKind::Sample, Stamps::new(0, 2));
+        update.payload.pass = 2;
+        params.commit(update).unwrap();
+    });
+    assert!(message.contains("parameter update for pass 2 arrived at the start of pass 1"), "{message}");
+}
