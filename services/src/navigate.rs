@@ -14,8 +14,8 @@ use sinscal::errors::SensorErrors;
 use sinscal::recording::RecordingMetadata;
 use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationChecker, NavigationSummary, Truth};
 
+use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
-use crate::process::{load_config, AlignmentArg};
 use crate::replay::{self, ReadArgs, ReplayRequest};
 
 /// The config whose settings (none of its motion) a recording is navigated with when no

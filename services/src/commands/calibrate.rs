@@ -1,0 +1,368 @@
+//! `sinscal calibrate`: the configured scheme simulated, or a recording, over any transport.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+
+use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
+use crate::history::{HistoryWriter, WithHistory};
+use crate::progress::{PassBars, Verbosity};
+use crate::provenance::{provenance, Given};
+use crate::replay::{self, ReplayRequest};
+use crate::rt::RtCli;
+use crate::stages::{observe_update, Progress, Replayed, SampleSource, Simulated};
+use crate::supervise::{self, PipelineRun, Source};
+use crate::threads::ThreadsOptions;
+use sinscal::calibration::Calibration;
+use sinscal::config::{Config, ModelName};
+use sinscal::recording::RecordingReader;
+use sinscal::report::CalibrationResult;
+
+use crate::commands::output::*;
+
+#[derive(Args)]
+pub struct CalibrateArgs {
+    /// Run configuration (TOML): the simulated case, or the filter tuning for a replay.
+    #[arg(long, default_value = "config/swing.toml")]
+    config: PathBuf,
+    /// How the stages exchange samples.
+    #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
+    transport: Transport,
+    /// Number of passes (overrides the config).
+    #[arg(long)]
+    passes: Option<u32>,
+    /// Write the result (SPEC section 8 schema) to this JSON file.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// iceoryx2: pipeline name (default: unique to this run).
+    #[arg(long)]
+    pipeline: Option<String>,
+    /// iceoryx2: busy-poll instead of sleeping on events.
+    #[arg(long)]
+    spin: bool,
+    #[command(flatten)]
+    rt: RtCli,
+    /// Write the latency histograms as an HdrHistogram interval log.
+    #[arg(long)]
+    hlog: Option<PathBuf>,
+    /// iceoryx2: also record the raw samples to this file (sinscal-record).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Calibrate this recording (CSV or binary) instead of a simulation.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    #[command(flatten)]
+    read: ReadArgs,
+    #[command(flatten)]
+    site: SiteArgs,
+    /// Replay: alignment window, s (default: the still stretch found in the data).
+    #[arg(long)]
+    align_seconds: Option<f64>,
+    /// Replay: alignment method (default: inertial, which works on still and swinging bases).
+    #[arg(long, value_enum)]
+    alignment: Option<AlignmentArg>,
+    /// Replay: angle random walk for the filter, deg/sqrt(h) (default: estimated from the data).
+    #[arg(long)]
+    arw: Option<f64>,
+    /// Replay: velocity random walk for the filter, ug/sqrt(Hz) (default: estimated from the data).
+    #[arg(long)]
+    vrw: Option<f64>,
+    /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
+    #[arg(long)]
+    realtime: bool,
+    /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
+    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    speed: Option<f64>,
+    /// With --realtime: calibrate online: the first pass paced as the samples arrive, kept in
+    /// a buffer on disk, the later passes from it as fast as the pipeline goes.
+    #[arg(long, requires = "realtime")]
+    online: bool,
+    /// Write every parameter estimate and its 1-sigma at every velocity update, every pass, here (CSV).
+    #[arg(long)]
+    history: Option<PathBuf>,
+    /// Write the plots (SVG and PNG) into this directory.
+    #[arg(long)]
+    plots: Option<PathBuf>,
+    /// Write a self-contained HTML report (provenance, warnings, table, plots) here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
+    #[arg(long, value_enum)]
+    model: Option<ModelArg>,
+    #[command(flatten)]
+    verbosity: VerbosityArgs,
+}
+
+/// How much a long job says on stderr.
+#[derive(Args, Clone, Copy)]
+struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    quiet: bool,
+    /// More: every service's messages, and the files written.
+    #[arg(short, long)]
+    verbose: bool,
+}
+
+impl VerbosityArgs {
+    fn level(self) -> Verbosity {
+        Verbosity::from_flags(self.quiet, self.verbose)
+    }
+}
+
+/// History rows per pass kept in the temporary history of a run that only plots or
+/// reports (no `--history`): more than a plot shows, a few MB at most.
+const PLOT_HISTORY_ROWS_PER_PASS: u64 = 20_000;
+
+/// A file removed when dropped (the temporary history of a plots-only run).
+struct TemporaryFile(PathBuf);
+
+impl Drop for TemporaryFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// What the run's data are. One value per run, so the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
+pub enum Data {
+    Simulated,
+    Replayed { reader: RecordingReader, resolved: replay::ResolvedReplay },
+}
+
+pub fn calibrate(args: CalibrateArgs) -> Result<()> {
+    let started = Instant::now();
+    check_calibrate_options(&args)?;
+    let speed = args.speed.unwrap_or(1.0);
+    let verbosity = args.verbosity.level();
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--hlog", args.hlog.as_deref())?;
+    check_writable("--history", args.history.as_deref())?;
+    check_writable("--report", args.report.as_deref())?;
+    let data = match &args.replay {
+        None => Data::Simulated,
+        Some(path) => {
+            let mut reader = replay::open(path, &args.read)?;
+            let request = ReplayRequest {
+                latitude: args.site.latitude,
+                height: args.site.height,
+                align_seconds: args.align_seconds,
+                arw: args.arw,
+                vrw: args.vrw,
+                alignment: args.alignment,
+                passes: args.passes,
+                read: args.read.options()?,
+                gravity: args.site.gravity,
+                model: args.model,
+            };
+            let resolved = replay::resolve(path, &mut reader, &request)?;
+            if verbosity > Verbosity::Quiet {
+                for line in &resolved.report {
+                    eprintln!("{line}");
+                }
+            }
+            Data::Replayed { reader, resolved }
+        }
+    };
+    let overrides = match &data {
+        Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
+        Data::Replayed { resolved, .. } => resolved.overrides.clone(),
+    };
+    let config = overrides.load(&args.config)?;
+    if args.record.is_some() && args.transport != Transport::Iceoryx2 {
+        bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
+    }
+    if args.realtime && (args.replay.is_none() || args.transport != Transport::Iceoryx2) {
+        bail!("--realtime paces a replay over iceoryx2: give --replay FILE and --transport iceoryx2");
+    }
+    // A simulated run knows its truth; the estimator never sees it.
+    let truth = match &data {
+        Data::Simulated if config.filter.model == ModelName::Extended => Some(config.errors.with_geometry(&config.geometry())),
+        Data::Simulated => Some(config.errors),
+        Data::Replayed { .. } => None,
+    };
+    let replay_report = match &data {
+        Data::Simulated => Vec::new(),
+        Data::Replayed { resolved, .. } => resolved.report.clone(),
+    };
+    let samples_per_pass = match &data {
+        Data::Simulated => config.simulator()?.sample_count(),
+        Data::Replayed { resolved, .. } => resolved.samples,
+    };
+    // The plots and the report read the history back; without --history it goes to a
+    // temporary file, every N-th row only.
+    let (history, _temporary) = match (&args.history, args.plots.is_some() || args.report.is_some()) {
+        (Some(path), _) => (Some((path.clone(), 1)), None),
+        (None, true) => {
+            let path = std::env::temp_dir().join(format!("sinscal-history-{}.csv", std::process::id()));
+            let rows = samples_per_pass / u64::from(config.filter.measurement_interval_samples.max(1));
+            (Some((path.clone(), (rows / PLOT_HISTORY_ROWS_PER_PASS).max(1))), Some(TemporaryFile(path)))
+        }
+        (None, false) => (None, None),
+    };
+    let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass);
+    let mut result = match args.transport {
+        Transport::Iceoryx2 => {
+            let source = match &data {
+                Data::Simulated => Source::Simulator,
+                Data::Replayed { resolved, .. } => {
+                    Source::Replay { recording: resolved.recording.clone(), read: args.read.clone(), realtime: args.realtime, speed, online: args.online }
+                }
+            };
+            let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
+            let outcome = supervise::run(&PipelineRun {
+                source,
+                record: args.record.clone(),
+                config: args.config.clone(),
+                overrides,
+                passes: config.calibration.passes,
+                pipeline: args.pipeline.clone(),
+                spin: args.spin,
+                max_samples: None,
+                pace_hz: None,
+                baseline: false,
+                late_threshold_us,
+                hlog: args.hlog.clone(),
+                progress: Some(verbosity),
+                samples_per_pass,
+                history: history.clone(),
+                rt: args.rt.request()?,
+            })?;
+            outcome.result
+        }
+        Transport::Threads | Transport::InProcess => {
+            // Streamed for every pass (the simulator re-created, the file read again).
+            let mut source: Box<dyn SampleSource> = match data {
+                Data::Simulated => Box::new(Simulated::new(config.simulator()?, None)),
+                Data::Replayed { reader, .. } => Box::new(Replayed::new(reader, None)),
+            };
+            let writer = history.as_ref().map(|(path, every)| HistoryWriter::create(path, *every)).transpose()?;
+            let mut observer = WithHistory { inner: &mut bars, history: writer };
+            let result = calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref(), &mut observer)?;
+            observer.finish()?;
+            bars.finish();
+            result
+        }
+    };
+    result.truth = truth;
+    result.wall_seconds = started.elapsed().as_secs_f64();
+    result.transport = args.transport.name().to_string();
+    // This process knows where the gravity came from (a service only sees `--gravity`).
+    result.gravity = Some(config.gravity());
+    let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
+    result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
+    print_result(&result);
+    if let Some(path) = &args.json {
+        let text = result.to_json()?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
+        bars.say(&format!("sinscal: wrote the history to {}", path.display()));
+    }
+    if let Some((history_path, _)) = &history {
+        if args.plots.is_some() || args.report.is_some() {
+            let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
+            let svgs = match &args.plots {
+                Some(dir) => {
+                    let (svgs, written) = crate::plots::write_all(dir, &figures)?;
+                    bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
+                    svgs
+                }
+                None => figures.iter().map(|f| Ok((f.title.clone(), crate::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+            };
+            if let Some(path) = &args.report {
+                crate::report::write(path, &result, &replay_report, &svgs)?;
+                bars.say(&format!("sinscal: wrote the report to {}", path.display()));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Every figure of a calibration: the motion and the IMU outputs (one more pass over the
+/// data: the simulator again, or the recording read again), the parameters' histories and
+/// the velocities, all from bounded memory.
+pub fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Option<&sinscal::errors::ParameterSet>) -> Result<Vec<sinscal::figures::Figure>> {
+    use sinscal::figures;
+    let summary = crate::history::summarize(history)?;
+    let imu = match &args.replay {
+        None => figures::imu_envelope(config.simulator()?, sinscal::history::SUMMARY_BUCKETS),
+        Some(path) => {
+            let reader = replay::open(path, &args.read)?;
+            let mut failed = None;
+            let samples = reader.map_while(|sample| sample.map_err(|e| failed = Some(e)).ok());
+            let envelope = figures::imu_envelope(samples, sinscal::history::SUMMARY_BUCKETS);
+            if let Some(error) = failed {
+                return Err(anyhow::Error::from(error).context(format!("reading {} again for the IMU plots", path.display())));
+            }
+            envelope
+        }
+    };
+    let mut all = figures::motion_figures(&summary);
+    all.extend(figures::imu_figures(&imu));
+    all.extend(figures::parameter_figures(&summary, truth));
+    all.push(figures::velocity_error_figure(&summary));
+    all.push(figures::velocity_residual_figure(&summary));
+    Ok(all)
+}
+
+/// Options that apply to one transport only are refused with another, not ignored.
+pub fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
+    let iceoryx2_only = [("--pipeline", args.pipeline.is_some()), ("--spin", args.spin), ("--rt", args.rt.rt)];
+    for (flag, given) in iceoryx2_only {
+        if given && args.transport != Transport::Iceoryx2 {
+            bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
+        }
+    }
+    if args.hlog.is_some() && args.transport == Transport::InProcess {
+        bail!("--hlog: --transport in-process has no hops to log: use iceoryx2 or threads");
+    }
+    if let Some(speed) = args.speed {
+        check_speed(speed)?;
+    }
+    Ok(())
+}
+
+/// Calibrate the samples of `source` in this process, in one loop or one thread per stage.
+pub fn calibrate_here(
+    config: &Config,
+    source: &mut dyn SampleSource,
+    transport: Transport,
+    hlog: Option<&Path>,
+    progress: &mut dyn Progress,
+) -> Result<CalibrationResult> {
+    let mut calibration = Calibration::from_config(config)?;
+    if transport == Transport::Threads {
+        let (outcome, _) = crate::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), progress)?;
+        return outcome.into_result(transport.name(), hlog, false);
+    }
+    let (mut samples, mut data_seconds) = (0, 0.0);
+    while !calibration.is_done() {
+        let pass = calibration.passes_done() as u32;
+        (samples, data_seconds) = (0, 0.0);
+        let stream = source.pass(pass)?.inspect(|sample| {
+            if let Ok(sample) = sample {
+                samples += 1;
+                data_seconds += sample.dt_s;
+            }
+        });
+        let (accumulated, mut measured, mut taken) = (*calibration.accumulated(), 0, 0u64);
+        let estimate = calibration
+            .run_pass_observed(stream, |estimator, nav| {
+                taken += 1;
+                if taken.is_multiple_of(IN_PROCESS_PROGRESS_EVERY) {
+                    progress.pass_progress(pass, taken);
+                }
+                observe_update(progress, pass, &accumulated, estimator, nav, &mut measured)
+            })
+            .with_context(|| format!("calibration pass {} failed", pass + 1))?;
+        calibration.end_pass(estimate)?;
+        progress.pass_done(pass);
+    }
+    Ok(CalibrationResult { samples, data_seconds, ..CalibrationResult::from_calibration(&calibration).context("no pass ran")? })
+}
+
+/// Samples between progress reports of the in-process loop.
+const IN_PROCESS_PROGRESS_EVERY: u64 = 4096;
