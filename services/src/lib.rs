@@ -1,14 +1,15 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod args;
 pub mod calibration_file;
+pub mod commands;
 pub mod export;
 pub mod history;
 pub mod live;
 pub mod monitor;
 pub mod navigate;
 pub mod online;
-pub mod plan;
 pub mod plots;
 pub mod process;
 pub mod progress;
@@ -19,6 +20,9 @@ pub mod rt;
 pub mod stages;
 pub mod supervise;
 pub mod threads;
+
+// `sinscal plan` moved to `commands::plan`; its old path stays valid.
+pub use commands::plan;
 
 use std::collections::BTreeMap;
 
@@ -33,5 +37,5 @@ pub fn is_divergence(error: &anyhow::Error) -> bool {
 
 /// The recorder's series in the result schema's form.
 pub fn latency_summaries(recorder: &LatencyRecorder) -> BTreeMap<String, LatencySummary> {
-    recorder.report().0.into_iter().map(|(key, s)| (key, LatencySummary { count: s.count, p50: s.p50, p99: s.p99, p999: s.p999, max: s.max })).collect()
+    recorder.report().0
 }

@@ -16,8 +16,8 @@ use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, Navig
 
 use sinscal::figures::{Figure, Line, Panel};
 
+use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
-use crate::process::{load_config, AlignmentArg};
 use crate::progress::{PassBars, Verbosity};
 use crate::replay::{self, ReadArgs, ReplayRequest};
 use crate::stages::Progress;
