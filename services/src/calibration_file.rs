@@ -9,7 +9,8 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
-use sinscal::errors::ParameterSet;
+use sinscal::errors::{InnerLeverArms, ParameterSet};
+use sinscal::simulator::ImuGeometry;
 
 /// The fields of `estimate` that make up the 24 parameters, and the shape each has.
 const PARAMETER_FIELDS: [(&str, &str); 7] = [
@@ -30,10 +31,16 @@ const EXTENDED_FIELDS: [(&str, &str); 3] = [("inner_lever_arm_m", "{x: [3], y: [
 pub struct CalibrationFile {
     /// The 24 parameters of `estimate`.
     pub estimate: ParameterSet,
-    /// The extended parameters present in the file (names), which the compensator does not
-    /// apply: see [`CalibrationFile::not_applied_note`].
+    /// The extended parameters present in the file (names): see [`CalibrationFile::not_applied_note`].
     pub extended: Vec<&'static str>,
+    /// The accelerometers' inner lever arms and time offset of the file (zero where absent),
+    /// which a streaming compensator undoes (`Compensator::with_geometry`); the
+    /// rotation-centre offset is the turntable's, not the IMU's, and is left at zero.
+    pub geometry: ImuGeometry,
 }
+
+/// The extended field that describes the turntable, not the IMU: no command applies it to samples.
+const TURNTABLE_FIELD: &str = "rotation_centre_offset_m";
 
 impl CalibrationFile {
     /// Read and check `path`.
@@ -75,17 +82,31 @@ impl CalibrationFile {
             }
             extended.push(name);
         }
-        Ok(CalibrationFile { estimate, extended })
+        let arms: Option<InnerLeverArms> =
+            object.get("inner_lever_arm_m").map(|v| serde_json::from_value(v.clone())).transpose().context("`estimate.inner_lever_arm_m`")?;
+        let geometry = ImuGeometry {
+            inner_lever_arm_x_m: arms.map_or([0.0; 3], |a| a.x).into(),
+            inner_lever_arm_y_m: arms.map_or([0.0; 3], |a| a.y).into(),
+            accel_delay_s: object.get("accel_delay_s").and_then(Value::as_f64).unwrap_or(0.0),
+            ..ImuGeometry::default()
+        };
+        Ok(CalibrationFile { estimate, extended, geometry })
     }
 
-    /// What is not applied, for the user; `None` when everything is.
-    pub fn not_applied_note(&self) -> Option<String> {
-        (!self.extended.is_empty()).then(|| {
-            format!(
-                "not applied: {} (the compensator applies the 24 parameters of the paper's model; the extended ones describe the turntable \
-                 and the accelerometer placement, which a separate correction must handle)",
-                self.extended.join(", ")
-            )
+    /// What is not applied, for the user; `None` when everything is. `with_geometry`: the
+    /// command undoes the lever arms and the time offset (a streaming compensator, as
+    /// `navigate` and `compensate` run); a per-sample formula (the C export) cannot.
+    pub fn not_applied_note(&self, with_geometry: bool) -> Option<String> {
+        let left: Vec<&str> = self.extended.iter().copied().filter(|name| !with_geometry || *name == TURNTABLE_FIELD).collect();
+        (!left.is_empty()).then(|| {
+            let why = match with_geometry {
+                true => "it describes the turntable (the point it rotates about), not the IMU: it changes no sample",
+                false => {
+                    "the per-sample formula applies the 24 parameters of the paper's model; undoing the lever arms and the time offset needs the \
+                          neighbouring samples (sinscal compensate and navigate do it)"
+                }
+            };
+            format!("not applied: {} ({why})", left.join(", "))
         })
     }
 }
@@ -132,6 +153,8 @@ mod tests {
         let file = CalibrationFile::parse(&root.to_string()).unwrap();
         assert_eq!(file.estimate, ParameterSet::paper_preset());
         assert_eq!(file.extended, ["inner_lever_arm_m", "accel_delay_s"]);
+        assert_eq!((file.geometry.inner_lever_arm_x_m.x, file.geometry.accel_delay_s), (0.03, 5e-4));
+        assert!(file.not_applied_note(false).is_some() && file.not_applied_note(true).is_none());
         root["estimate"]["accel_scale_ppm"] = serde_json::json!([1.0, "two", 3.0]);
         let error = format!("{:#}", CalibrationFile::parse(&root.to_string()).unwrap_err());
         assert!(error.contains("estimate.accel_scale_ppm"), "{error}");

@@ -33,7 +33,7 @@ pub struct ExportArgs {
 /// Run `sinscal export`.
 pub fn run(args: ExportArgs) -> Result<()> {
     let calibration = CalibrationFile::read(&args.calibration)?;
-    if let Some(note) = calibration.not_applied_note() {
+    if let Some(note) = calibration.not_applied_note(false) {
         eprintln!("{}: {note}", args.calibration.display());
     }
     let header = c_header(&SensorErrors::from_parameters(&calibration.estimate), &args.calibration.display().to_string());

@@ -142,7 +142,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
         bail!("--table-interval-s {}: must be at least 1 s", args.table_interval_s);
     }
     let calibration = CalibrationFile::read(&args.calibration)?;
-    if let Some(note) = calibration.not_applied_note() {
+    if let Some(note) = calibration.not_applied_note(true) {
         eprintln!("{}: {note}", args.calibration.display());
     }
     let origin = args.recording.display().to_string();
@@ -169,7 +169,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let settings = config.navigator_settings()?;
     let truth = truth_for(args.config.as_deref(), reader.metadata(), resolved.samples)?;
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
-    let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate));
+    let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
     let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
     let mut bars = PassBars::new(Verbosity::from_flags(args.quiet, false), 1, resolved.samples);
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
@@ -201,7 +201,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
             rows.push(("attitude reference".into(), truth_config.as_ref().map_or("still stretches only (no truth)".into(), |c| format!("the true attitude of {c}"))));
             rows.push(("vertical channel".into(), VERTICAL_CHANNEL.into()));
             rows.push(("alignment".into(), format!("{:.1} s", check.align_seconds)));
-            let view = report::NavigationView { check: &check, provenance: &rows, not_applied: calibration.not_applied_note(), svgs: &svgs };
+            let view = report::NavigationView { check: &check, provenance: &rows, not_applied: calibration.not_applied_note(true), svgs: &svgs };
             report::write_navigation(path, &view)?;
             bars.say(&format!("sinscal: wrote the report to {}", path.display()));
         }
@@ -216,7 +216,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
             vertical_channel: VERTICAL_CHANNEL,
             align_seconds: check.align_seconds,
             navigation_seconds: check.times_s.last().map_or(0.0, |t| t - check.navigation_start_s),
-            not_applied: calibration.extended.clone(),
+            not_applied: calibration.extended.iter().copied().filter(|name| *name == "rotation_centre_offset_m").collect(),
             raw: check.raw_summary,
             compensated: check.compensated_summary,
             position_error_ratio: check.compensated_summary.position_error_ratio,

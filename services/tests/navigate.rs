@@ -318,10 +318,10 @@ fn navigate_writes_the_plots_and_a_self_contained_report() {
     // No compensation at all (every parameter zero) and an extended parameter: both warnings.
     let useless = dir.join("useless.json");
     let mut estimate = serde_json::to_value(ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|_| 0.0))).unwrap();
-    estimate["accel_delay_s"] = serde_json::json!(0.001);
+    estimate["rotation_centre_offset_m"] = serde_json::json!([0.01, 0.0, 0.0]);
     std::fs::write(&useless, serde_json::json!({ "estimate": estimate }).to_string()).unwrap();
     ok(sinscal(&["navigate", "--calibration", s(&useless), "--recording", s(&recording), "-q", "--report", s(&report)]));
     let html = std::fs::read_to_string(&report).unwrap();
-    assert!(html.contains("is not smaller than the raw one") && html.contains("accel_delay_s"), "warnings missing");
+    assert!(html.contains("is not smaller than the raw one") && html.contains("rotation_centre_offset_m"), "warnings missing");
     let _ = std::fs::remove_dir_all(dir);
 }

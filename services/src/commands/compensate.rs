@@ -2,15 +2,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 use crate::args::ReadArgs;
+use crate::calibration_file::CalibrationFile;
 use crate::process::write_recording;
 use crate::replay;
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
-use sinscal::report::CalibrationResult;
 
 #[derive(Args)]
 pub struct CompensateArgs {
@@ -26,12 +26,12 @@ pub struct CompensateArgs {
 }
 
 pub fn compensate(args: CompensateArgs) -> Result<()> {
-    let text = std::fs::read_to_string(&args.calibration).with_context(|| format!("cannot read {}", args.calibration.display()))?;
-    let result: CalibrationResult = serde_json::from_str(&text).with_context(|| format!("{}: not a calibration result", args.calibration.display()))?;
-    if let Some((name, unit, value)) = result.estimate.out_of_bounds() {
-        bail!("{}: estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude", args.calibration.display());
+    // The tolerant reader: a result with the extended model's fields (or a newer version's) reads.
+    let calibration = CalibrationFile::read(&args.calibration)?;
+    if let Some(note) = calibration.not_applied_note(true) {
+        eprintln!("{}: {note}", args.calibration.display());
     }
-    let mut compensator = Compensator::new(SensorErrors::from_parameters(&result.estimate));
+    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
     let mut recording = replay::load(&args.input, &args.read)?;
     for (index, sample) in recording.samples.iter_mut().enumerate() {
         *sample = compensator.process_checked(sample).map_err(|root| {
