@@ -155,6 +155,59 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The worst and the rms difference of the velocity increments of `recording` from `reference`, m/s.
+fn dvel_difference(recording: &[sinscal::messages::ImuSample], reference: impl IntoIterator<Item = sinscal::messages::ImuSample>) -> (f64, f64) {
+    let (mut worst, mut sum_squares, mut count): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    for (got, want) in recording.iter().zip(reference) {
+        for axis in 0..3 {
+            let difference = (got.dvel_m_per_s[axis] - want.dvel_m_per_s[axis]).abs();
+            (worst, sum_squares, count) = (worst.max(difference), sum_squares + difference * difference, count + 1.0);
+        }
+    }
+    (worst, (sum_squares / count).sqrt())
+}
+
+/// A result of the extended model (inner lever arms, accelerometer delay) applied by
+/// `compensate` undoes the size effect and the time offset of a recording made with them:
+/// what is left is a small fraction of what the 24 parameters alone leave. The compensator
+/// aligns the streams causally (with the accelerometers late it delays the gyros' stream to
+/// theirs), so the reference is a perfect IMU whose accelerometers are as late, compared on the
+/// velocity increments, where the size effect is.
+/// Measured (`cargo test --release -p sinscal-services --test replay compensate_undoes -- --nocapture`):
+/// rms 2.8e-6 m/s left by the 24 parameters alone, 9.5e-9 with the geometry; worst 3.2e-5 and 2.9e-6.
+#[test]
+fn compensate_undoes_the_lever_arms_and_the_time_offset() {
+    let dir = scratch("compensate-geometry");
+    let text = std::fs::read_to_string(workspace().join("config/short.toml")).unwrap();
+    let scheme = workspace().join("config/schemes/short.toml");
+    let text = text.replace("scheme = \"schemes/short.toml\"", &format!("scheme = {:?}", scheme.display().to_string()))
+        + "\n[geometry]\ninner_lever_arm_m = { x = [0.03, 0.01, -0.01], y = [-0.01, 0.03, 0.01] }\naccel_delay_s = 0.0005\n";
+    let config_path = dir.join("turntable.toml");
+    std::fs::write(&config_path, text).unwrap();
+    let (raw, only_24, both) = (dir.join("raw.bin"), dir.join("only_24.bin"), dir.join("both.bin"));
+    ok(sinscal(["simulate", "--config", s(&config_path), "--out", s(&raw)]));
+    let config = Config::from_file(&config_path).unwrap();
+    let (paper_json, extended_json) = (dir.join("paper.json"), dir.join("extended.json"));
+    std::fs::write(&paper_json, serde_json::to_string(&calibration_of(config.errors)).unwrap()).unwrap();
+    let extended = calibration_of(config.errors.with_geometry(&config.geometry()));
+    std::fs::write(&extended_json, serde_json::to_string(&extended).unwrap()).unwrap();
+    ok(sinscal(["compensate", "--calibration", s(&paper_json), s(&raw), s(&only_24)]));
+    ok(sinscal(["compensate", "--calibration", s(&extended_json), s(&raw), s(&both)]));
+    let mut perfect = config.clone();
+    perfect.errors = ParameterSet::default();
+    perfect.geometry.inner_lever_arm_m = Default::default();
+    let (worst_24, rms_24) = dvel_difference(&sinscal::recording::read_binary(&only_24).unwrap().samples, perfect.simulator().unwrap());
+    let (worst_both, rms_both) = dvel_difference(&sinscal::recording::read_binary(&both).unwrap().samples, perfect.simulator().unwrap());
+    let said = format!(
+        "velocity-increment difference from the reference (worst, rms), m/s: 24 parameters {worst_24:e}, {rms_24:e}; with the geometry {worst_both:e}, {rms_both:e}"
+    );
+    eprintln!("{said}");
+    // The worst samples are where the turntable's angular acceleration jumps (ramp ends), which
+    // a causal estimate of dw/dt from the gyro data sees one sample late.
+    assert!(rms_24 > 1e-8 && rms_both < 0.05 * rms_24 && worst_both < 0.2 * worst_24, "{said}");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// On noisy pulse data the ARW is not guessed; given, the sigma stays honest with the VRW
 /// estimated from the data.
 #[test]
