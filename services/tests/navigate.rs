@@ -3,43 +3,18 @@
 //! compensator, and a real result valid against `docs/result.schema.json`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 use serde_json::Value;
 use sinscal::compensator::Compensator;
 use sinscal::errors::{ParameterSet, SensorErrors};
 use sinscal::messages::ImuSample;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn sinscal(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sinscal")).current_dir(workspace()).args(args).output().unwrap()
-}
-
-fn ok(output: Output) -> Output {
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
-    output
-}
-
-fn fails_with(output: Output, needles: &[&str]) {
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "exited 0; stderr: {stderr}");
-    assert!(!stderr.contains("panicked"), "panicked: {stderr}");
-    for needle in needles {
-        assert!(stderr.contains(needle), "no {needle:?} in: {stderr}");
-    }
-}
+mod common;
+use common::{fails_with, ok, s, sinscal, workspace};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sinscal-navigate-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn s(path: &Path) -> &str {
-    path.to_str().unwrap()
+    common::scratch("navigate", name)
 }
 
 fn json(path: &Path) -> Value {
@@ -49,7 +24,7 @@ fn json(path: &Path) -> Value {
 /// The figures of `sinscal navigate` with `calibration` (JSON).
 fn navigate_json(dir: &Path, recording: &Path, calibration: &Path) -> Value {
     let out = dir.join("navigate.json");
-    ok(sinscal(&["navigate", "--calibration", s(calibration), "--recording", s(recording), "--json", s(&out)]));
+    ok(sinscal(["navigate", "--calibration", s(calibration), "--recording", s(recording), "--json", s(&out)]));
     json(&out)
 }
 
@@ -74,17 +49,17 @@ fn navigate(dir: &Path, recording: &Path, calibration: &Path) -> (f64, f64) {
 fn navigating_with_the_calibration_shrinks_the_position_error() {
     let dir = scratch("fig5");
     let recording = dir.join("validation.bin");
-    ok(sinscal(&["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
+    ok(sinscal(["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
     for (config, factor) in [("config/realistic.toml", 10.0), ("config/swing.toml", 1000.0)] {
         let result = dir.join("result.json");
-        ok(sinscal(&["calibrate", "--config", config, "--transport", "in-process", "--json", s(&result)]));
+        ok(sinscal(["calibrate", "--config", config, "--transport", "in-process", "--json", s(&result)]));
         let (raw, compensated) = navigate(&dir, &recording, &result);
         assert!(raw > 1000.0, "{config}: raw error {raw} m: the validation case does not excite the errors");
         assert!(raw >= factor * compensated, "{config}: raw {raw} m, compensated {compensated} m: less than {factor}x");
     }
     // Without truth (a header naming no config): the same positions, the drift over still stretches only.
     let csv = dir.join("validation.csv");
-    ok(sinscal(&["convert", s(&recording), s(&csv)]));
+    ok(sinscal(["convert", s(&recording), s(&csv)]));
     let text = std::fs::read_to_string(&csv).unwrap().replacen("# source: sinscal simulate --config config/validation.toml", "# source: a lab", 1);
     std::fs::write(&csv, text).unwrap();
     let result = dir.join("result.json");
@@ -104,7 +79,7 @@ fn bad_navigate_inputs_are_refused() {
     let good = dir.join("good.json");
     std::fs::write(&good, serde_json::json!({ "estimate": ParameterSet::paper_preset() }).to_string()).unwrap();
     let missing = dir.join("missing.bin");
-    fails_with(sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&missing)]), &["missing.bin"]);
+    fails_with(sinscal(["navigate", "--calibration", s(&good), "--recording", s(&missing)]), &["missing.bin"]);
     let wrong = dir.join("wrong.json");
     let mut estimate = serde_json::to_value(ParameterSet::paper_preset()).unwrap();
     estimate["gyro_scale_ppm"] = serde_json::json!([1.0, 2.0]);
@@ -115,11 +90,11 @@ fn bad_navigate_inputs_are_refused() {
         text += &format!("{},0,6.05e-7,4.08e-7,0,0,0.0979526\n", k as f64 * 0.01);
     }
     std::fs::write(&short, text).unwrap();
-    fails_with(sinscal(&["navigate", "--calibration", s(&wrong), "--recording", s(&short)]), &["wrong.json", "estimate.gyro_scale_ppm"]);
-    fails_with(sinscal(&["navigate", "--calibration", s(&dir.join("none.json")), "--recording", s(&short)]), &["none.json"]);
-    fails_with(sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400"]), &["short.csv"]);
+    fails_with(sinscal(["navigate", "--calibration", s(&wrong), "--recording", s(&short)]), &["wrong.json", "estimate.gyro_scale_ppm"]);
+    fails_with(sinscal(["navigate", "--calibration", s(&dir.join("none.json")), "--recording", s(&short)]), &["none.json"]);
+    fails_with(sinscal(["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400"]), &["short.csv"]);
     let with_window =
-        |seconds: &str| sinscal(&["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
+        |seconds: &str| sinscal(["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
     fails_with(with_window("100"), &["--align-seconds 100: beyond the data (60.50 s)"]);
     fails_with(with_window("60"), &["short.csv", "too short to align and navigate: 60.50 s of data"]);
     let _ = std::fs::remove_dir_all(dir);
@@ -139,7 +114,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
     let estimate = ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|v| 10.0 * v));
     std::fs::write(&calibration, serde_json::json!({ "estimate": estimate, "provenance": {"tool": "test"} }).to_string()).unwrap();
     let header = dir.join("sinscal_calibration.h");
-    ok(sinscal(&["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
+    ok(sinscal(["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
     let program = dir.join("apply.c");
     std::fs::write(
         &program,
@@ -251,7 +226,7 @@ fn validate(schema: &Value, root: &Value, value: &Value, path: &str) -> Result<(
 fn a_real_result_is_valid_against_the_schema() {
     let dir = scratch("schema");
     let result = dir.join("result.json");
-    ok(sinscal(&["calibrate", "--config", "config/short.toml", "--transport", "in-process", "--json", s(&result)]));
+    ok(sinscal(["calibrate", "--config", "config/short.toml", "--transport", "in-process", "--json", s(&result)]));
     let schema: Value = serde_json::from_str(&std::fs::read_to_string(workspace().join("docs/result.schema.json")).unwrap()).unwrap();
     assert_eq!(schema["$schema"], "https://json-schema.org/draft/2020-12/schema");
     let mut value = json(&result);
@@ -272,8 +247,8 @@ fn a_real_result_is_valid_against_the_schema() {
 fn the_provenance_names_the_recording_and_its_hash() {
     let dir = scratch("provenance");
     let (recording, result) = (dir.join("short.bin"), dir.join("result.json"));
-    ok(sinscal(&["simulate", "--config", "config/short.toml", "--out", s(&recording)]));
-    ok(sinscal(&["calibrate", "--replay", s(&recording), "--align-seconds", "120", "--arw", "0.001", "--transport", "in-process", "--json", s(&result)]));
+    ok(sinscal(["simulate", "--config", "config/short.toml", "--out", s(&recording)]));
+    ok(sinscal(["calibrate", "--replay", s(&recording), "--align-seconds", "120", "--arw", "0.001", "--transport", "in-process", "--json", s(&result)]));
     let provenance = &json(&result)["provenance"];
     assert_eq!(provenance["input"]["kind"], "recording");
     assert_eq!(provenance["input"]["path"], s(&recording));
@@ -294,11 +269,11 @@ fn the_provenance_names_the_recording_and_its_hash() {
 fn navigate_writes_the_plots_and_a_self_contained_report() {
     let dir = scratch("views");
     let recording = dir.join("validation.bin");
-    ok(sinscal(&["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
+    ok(sinscal(["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
     let result = dir.join("result.json");
-    ok(sinscal(&["calibrate", "--config", "config/short.toml", "--transport", "in-process", "-q", "--json", s(&result)]));
+    ok(sinscal(["calibrate", "--config", "config/short.toml", "--transport", "in-process", "-q", "--json", s(&result)]));
     let (plots, report) = (dir.join("plots"), dir.join("report.html"));
-    ok(sinscal(&["navigate", "--calibration", s(&result), "--recording", s(&recording), "--plots", s(&plots), "--report", s(&report)]));
+    ok(sinscal(["navigate", "--calibration", s(&result), "--recording", s(&recording), "--plots", s(&plots), "--report", s(&report)]));
     for name in ["navigation_position_error", "navigation_velocity_error", "navigation_attitude_drift"] {
         for ext in ["svg", "png"] {
             let file = plots.join(format!("{name}.{ext}"));
@@ -320,7 +295,7 @@ fn navigate_writes_the_plots_and_a_self_contained_report() {
     let mut estimate = serde_json::to_value(ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|_| 0.0))).unwrap();
     estimate["rotation_centre_offset_m"] = serde_json::json!([0.01, 0.0, 0.0]);
     std::fs::write(&useless, serde_json::json!({ "estimate": estimate }).to_string()).unwrap();
-    ok(sinscal(&["navigate", "--calibration", s(&useless), "--recording", s(&recording), "-q", "--report", s(&report)]));
+    ok(sinscal(["navigate", "--calibration", s(&useless), "--recording", s(&recording), "-q", "--report", s(&report)]));
     let html = std::fs::read_to_string(&report).unwrap();
     assert!(html.contains("is not smaller than the raw one") && html.contains("rotation_centre_offset_m"), "warnings missing");
     let _ = std::fs::remove_dir_all(dir);

@@ -3,7 +3,6 @@
 //! estimates; bad input fails with a clear message and a non-zero exit.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use sinscal::config::Config;
 use sinscal::earth::GravitySource;
@@ -12,44 +11,15 @@ use sinscal::recording::{write_csv, CsvForm, Recording};
 use sinscal::report::CalibrationResult;
 use sinscal::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn sinscal<I, S>(args: I) -> Output
-where
-    I: IntoIterator<Item = S>,
-    S: AsRef<std::ffi::OsStr>,
-{
-    Command::new(env!("CARGO_BIN_EXE_sinscal")).current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error").args(args).output().unwrap()
-}
-
-fn ok(output: Output) -> Output {
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
-    output
-}
-
-fn fails_with(output: Output, needles: &[&str]) {
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success(), "exited 0; stderr: {stderr}");
-    assert!(!stderr.contains("panicked"), "panicked: {stderr}");
-    for needle in needles {
-        assert!(stderr.contains(needle), "no {needle:?} in: {stderr}");
-    }
-}
+mod common;
+use common::{fails_with, ok, s, sinscal, workspace};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sinscal-replay-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("replay", name)
 }
 
 fn result(path: &Path) -> CalibrationResult {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
-}
-
-fn s(path: &Path) -> &str {
-    path.to_str().unwrap()
 }
 
 /// The paper's swing case, simulated, recorded in both forms and replayed (in-process and
