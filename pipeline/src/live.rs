@@ -9,7 +9,8 @@
 //! the publisher keeps the last sample as history for a viewer that attaches later, and the
 //! publisher does not wait for any subscriber. A viewer's node is named [`OBSERVER_NODE`]:
 //! the supervisor does not count it as a node of the pipeline, so a monitor may attach
-//! before, during or after a run, and vanish at any time.
+//! before, during or after a run, and vanish at any time. Every payload also has a serde
+//! form (JSON, field names as here), which `sinscal-bridge` republishes off the machine.
 
 use core::fmt::Debug;
 
@@ -17,6 +18,7 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{ipc, Node, ServiceName, ZeroCopySend};
 use iceoryx2::service::port_factory::PortFactory;
+use serde::{Deserialize, Serialize};
 
 use crate::error::TransportError;
 use crate::names::PipelineName;
@@ -39,7 +41,7 @@ pub const MAX_VIEWERS: usize = 8;
 
 /// What every live sample starts with.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("sinscal::LiveHeader")]
 pub struct LiveHeader {
     /// Counts the publisher's samples, from 0.
@@ -59,7 +61,7 @@ pub struct LiveHeader {
 /// The running estimate: the accumulated parameter set with the current pass's residual
 /// folded in, and the current filter's 1-sigma (between passes: the last pass's).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("sinscal::LiveEstimate")]
 pub struct LiveEstimate {
     /// Sequence, time and pass.
@@ -80,7 +82,7 @@ impl Default for LiveEstimate {
 
 /// Percentiles of one latency series over the last interval, ns.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("sinscal::SeriesPercentiles")]
 pub struct SeriesPercentiles {
     /// Samples in the interval.
@@ -97,7 +99,7 @@ pub struct SeriesPercentiles {
 
 /// The pipeline's health over the last interval.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, Serialize, Deserialize)]
 #[type_name("sinscal::Health")]
 pub struct Health {
     /// Sequence, time and pass.

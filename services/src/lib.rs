@@ -2,6 +2,7 @@
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
 pub mod args;
+pub mod bridge;
 pub mod calibration_file;
 pub mod commands;
 pub mod export;

@@ -3,12 +3,16 @@
 //! stage's latency, in a terminal UI (ratatui on crossterm), or as one text line per update
 //! (`--plain`, or when stdout is not a terminal). It only subscribes to lossy services, so it
 //! starts, stops or dies without the pipeline noticing.
+//!
+//! `sinscal monitor --zenoh ENDPOINT --pipeline NAME` shows the same from another host: it
+//! connects to a `sinscal-bridge` (or a Zenoh router it publishes to) and subscribes to
+//! `sinscal/NAME/*` (see [`crate::bridge`]); with `--plain` it exits on the run's result.
 
 use std::collections::VecDeque;
 use std::io::IsTerminal;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result};
+use anyhow::{anyhow, Context, Result};
 use clap::Args;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Layout};
@@ -21,6 +25,9 @@ use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
 use sinscal_pipeline::live::{Health, LiveEstimate, LiveSubscriber, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES, LIVE_PARAMETERS, OBSERVER_NODE};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::transport::ipc::IpcContext;
+use zenoh::Wait;
+
+use crate::bridge::{self, BridgeResult};
 
 /// How often the monitor looks for new samples and keys.
 const REFRESH: Duration = Duration::from_millis(100);
@@ -34,6 +41,10 @@ pub struct MonitorArgs {
     /// The pipeline to watch (its `--pipeline` name).
     #[arg(long)]
     pipeline: String,
+    /// Watch from another host: connect to this Zenoh endpoint (a `sinscal-bridge
+    /// --zenoh-listen` endpoint or a Zenoh router), e.g. tcp/10.0.0.1:7447.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh: Option<String>,
     /// One text line per update instead of the terminal UI (also when stdout is not a terminal);
     /// exits when the pipeline ends.
     #[arg(long)]
@@ -48,6 +59,8 @@ struct View {
     trend: Vec<VecDeque<f64>>,
     seen_publisher: bool,
     ended: bool,
+    /// The run's result, when it came over Zenoh.
+    result: Option<BridgeResult>,
 }
 
 impl View {
@@ -81,6 +94,7 @@ impl View {
 
     fn status(&self) -> String {
         match (&self.health, self.ended) {
+            (_, true) if self.result.as_ref().is_some_and(|r| r.completed) => "calibration done (result received)".into(),
             (_, true) => "pipeline ended".into(),
             (None, _) => "waiting for the pipeline's estimator".into(),
             (Some(h), _) if h.header.passes_done >= h.header.passes && h.header.passes > 0 => "calibration done".into(),
@@ -89,7 +103,13 @@ impl View {
     }
 }
 
-/// The live services of one pipeline, opened once they exist.
+/// Where the monitor's samples come from.
+trait Feed {
+    /// Adds whatever arrived since the last call to `view`.
+    fn poll(&mut self, view: &mut View) -> Result<()>;
+}
+
+/// The live services of one pipeline on this machine, opened once they exist.
 struct Subscriptions {
     ctx: IpcContext,
     pipeline: PipelineName,
@@ -97,7 +117,7 @@ struct Subscriptions {
     health: Option<LiveSubscriber<Health>>,
 }
 
-impl Subscriptions {
+impl Feed for Subscriptions {
     fn poll(&mut self, view: &mut View) -> Result<()> {
         if self.estimate.is_none() {
             self.estimate = LiveSubscriber::open(self.ctx.node(), &self.pipeline, ESTIMATE_LINK)?;
@@ -122,21 +142,71 @@ impl Subscriptions {
     }
 }
 
+/// The live views of one pipeline relayed by a `sinscal-bridge` over Zenoh.
+struct ZenohFeed {
+    subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    // Held for the subscriber's lifetime.
+    _session: zenoh::Session,
+}
+
+impl ZenohFeed {
+    fn connect(endpoint: &str, pipeline: &PipelineName) -> Result<Self> {
+        let session = bridge::open_session(bridge::Role::Monitor, &[], &[endpoint.to_owned()])
+            .with_context(|| format!("--zenoh {endpoint}: is a sinscal-bridge listening there?"))?;
+        let topics = bridge::key(pipeline, "*");
+        let subscriber = session.declare_subscriber(&topics).wait().map_err(|e| anyhow!("{e}")).with_context(|| format!("subscribing to {topics}"))?;
+        Ok(ZenohFeed { subscriber, _session: session })
+    }
+}
+
+/// `payload` (JSON) as a `T`, the error naming the key.
+fn decode<T: serde::de::DeserializeOwned>(key: &str, payload: &[u8]) -> Result<T> {
+    serde_json::from_slice(payload).with_context(|| format!("the payload on {key} is not what sinscal-bridge publishes there"))
+}
+
+impl Feed for ZenohFeed {
+    fn poll(&mut self, view: &mut View) -> Result<()> {
+        while let Ok(Some(sample)) = self.subscriber.try_recv() {
+            let key = sample.key_expr().as_str();
+            let payload = sample.payload().to_bytes();
+            match key.rsplit('/').next() {
+                Some("estimate") => view.add_estimate(decode(key, &payload)?),
+                Some("health") => view.health = Some(decode(key, &payload)?),
+                Some("result") => {
+                    let result: BridgeResult = decode(key, &payload)?;
+                    if let Some(estimate) = result.estimate.filter(|_| result.completed) {
+                        view.add_estimate(estimate);
+                    }
+                    view.result = Some(result);
+                    view.ended = true;
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Runs the monitor until the user quits (or, plain, until the pipeline ends).
 pub fn run(args: MonitorArgs) -> Result<()> {
     let pipeline = PipelineName::new(&args.pipeline).context("--pipeline")?;
-    let options = IoxOptions::new().log_level(iceoryx2::prelude::LogLevel::Fatal).signal_handling(SignalHandling::Untouched);
-    let env = IoxEnv::new(&pipeline, &options)?;
-    let ctx = IpcContext::new(&env, OBSERVER_NODE)?;
-    let mut subscriptions = Subscriptions { ctx, pipeline: pipeline.clone(), estimate: None, health: None };
+    let mut feed: Box<dyn Feed> = match &args.zenoh {
+        Some(endpoint) => Box::new(ZenohFeed::connect(endpoint, &pipeline)?),
+        None => {
+            let options = IoxOptions::new().log_level(iceoryx2::prelude::LogLevel::Fatal).signal_handling(SignalHandling::Untouched);
+            let env = IoxEnv::new(&pipeline, &options)?;
+            let ctx = IpcContext::new(&env, OBSERVER_NODE)?;
+            Box::new(Subscriptions { ctx, pipeline: pipeline.clone(), estimate: None, health: None })
+        }
+    };
     let mut view = View::default();
     if args.plain || !std::io::stdout().is_terminal() {
-        return run_plain(&mut subscriptions, &mut view);
+        return run_plain(feed.as_mut(), &mut view);
     }
     let mut terminal = ratatui::init();
     let outcome = (|| -> Result<()> {
         loop {
-            subscriptions.poll(&mut view)?;
+            feed.poll(&mut view)?;
             terminal.draw(|frame| draw(frame, &pipeline, &view))?;
             if event::poll(REFRESH)? {
                 if let Event::Key(key) = event::read()? {
@@ -152,11 +222,11 @@ pub fn run(args: MonitorArgs) -> Result<()> {
     outcome
 }
 
-fn run_plain(subscriptions: &mut Subscriptions, view: &mut View) -> Result<()> {
+fn run_plain(feed: &mut dyn Feed, view: &mut View) -> Result<()> {
     let mut last_seq = None;
     let started = Instant::now();
     loop {
-        subscriptions.poll(view)?;
+        feed.poll(view)?;
         if let (Some(estimate), Some(health)) = (&view.estimate, &view.health) {
             if last_seq != Some(estimate.header.seq) {
                 last_seq = Some(estimate.header.seq);
@@ -164,6 +234,11 @@ fn run_plain(subscriptions: &mut Subscriptions, view: &mut View) -> Result<()> {
             }
         }
         if view.ended {
+            match &view.result {
+                Some(BridgeResult { completed: true, estimate: Some(estimate), .. }) => println!("result {}", parameters_text(estimate)),
+                Some(_) => println!("result none: the pipeline ended before its last pass"),
+                None => {}
+            }
             println!("pipeline ended after {:.1} s", started.elapsed().as_secs_f64());
             return Ok(());
         }
@@ -178,11 +253,6 @@ fn us(ns: u64) -> f64 {
 /// One update as text: progress, lateness, end-to-end latency, then every parameter.
 fn plain_line(estimate: &LiveEstimate, health: &Health) -> String {
     let end_to_end = &health.series[HEALTH_SERIES.len() - 1];
-    let parameters: Vec<String> = PARAMETER_NAMES
-        .iter()
-        .zip(estimate.estimate.iter().zip(estimate.sigma))
-        .map(|((name, _), (value, sigma))| format!("{name} {value:.6e} +- {sigma:.2e}"))
-        .collect();
     format!(
         "pass {}/{} samples {}/{} late {} e2e_p99_us {:.1} | {}",
         health.header.pass + 1,
@@ -191,8 +261,18 @@ fn plain_line(estimate: &LiveEstimate, health: &Health) -> String {
         health.samples_per_pass,
         health.late_samples,
         us(end_to_end.p99_ns),
-        parameters.join(", ")
+        parameters_text(estimate)
     )
+}
+
+/// Every parameter of `estimate` as `NAME VALUE +- SIGMA`, comma separated.
+fn parameters_text(estimate: &LiveEstimate) -> String {
+    let parameters: Vec<String> = PARAMETER_NAMES
+        .iter()
+        .zip(estimate.estimate.iter().zip(estimate.sigma))
+        .map(|((name, _), (value, sigma))| format!("{name} {value:.9e} +- {sigma:.2e}"))
+        .collect();
+    parameters.join(", ")
 }
 
 fn draw(frame: &mut Frame, pipeline: &PipelineName, view: &View) {

@@ -40,6 +40,10 @@ pub struct LatencyArgs {
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
+    /// iceoryx2: name the pipeline (default: one of this process), e.g. to watch it with
+    /// `sinscal monitor` or bridge it with `sinscal-bridge`.
+    #[arg(long)]
+    pipeline: Option<String>,
     #[command(flatten)]
     rt: RtCli,
 }
@@ -85,7 +89,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
                 config: args.config.clone(),
                 overrides,
                 passes: 1,
-                pipeline: None,
+                pipeline: args.pipeline.clone(),
                 spin: args.spin,
                 max_samples: Some(samples),
                 pace_hz: Some(args.rate_hz),

@@ -1,0 +1,26 @@
+//! `sinscal-bridge`: republishes a running pipeline's live estimate, health and result on
+//! Zenoh for `sinscal monitor --zenoh` on another host (see `sinscal_services::bridge`).
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+use sinscal_services::bridge::{run, BridgeArgs};
+
+/// Republishes a sinscal pipeline's live views on Zenoh (sinscal/<pipeline>/estimate|health|result, JSON).
+#[derive(Parser)]
+#[command(name = "sinscal-bridge", version)]
+struct Cli {
+    #[command(flatten)]
+    args: BridgeArgs,
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse().args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("sinscal-bridge: error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
