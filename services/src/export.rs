@@ -7,6 +7,12 @@
 //! w = (I + dKg)^-1 (w~ - Bg)
 //! f_i = 2 r_i / (b_i + sqrt(b_i^2 + 4 Da_i r_i)),  r_i = f~_i - Ba_i - sum_{j<i} Ma_ij f_j,  b_i = 1 + Ka_i
 //! ```
+//!
+//! An extended-model result's inner lever arms and time offset need the neighbouring samples:
+//! the header also holds a `struct sinscal_stream` and `sinscal_compensate_stream()`, the same
+//! steps as `Compensator::with_geometry` (the delay interpolated through the last three sample
+//! boundaries, then `f_i -= e_i^T (dW + W^2) rho_i` for i = x, y). The rotation-centre offset
+//! describes the turntable, not the IMU, and is not exported.
 
 use std::fmt::Write;
 use std::path::PathBuf;
@@ -16,6 +22,7 @@ use clap::Args;
 use nalgebra::{Matrix3, Vector3};
 
 use sinscal::errors::SensorErrors;
+use sinscal::simulator::ImuGeometry;
 
 use crate::calibration_file::CalibrationFile;
 
@@ -33,10 +40,11 @@ pub struct ExportArgs {
 /// Run `sinscal export`.
 pub fn run(args: ExportArgs) -> Result<()> {
     let calibration = CalibrationFile::read(&args.calibration)?;
-    if let Some(note) = calibration.not_applied_note(false) {
+    if let Some(note) = calibration.not_applied_note(true) {
         eprintln!("{}: {note}", args.calibration.display());
     }
-    let header = c_header(&SensorErrors::from_parameters(&calibration.estimate), &args.calibration.display().to_string());
+    let errors = SensorErrors::from_parameters(&calibration.estimate);
+    let header = c_header(&errors, &calibration.geometry, &args.calibration.display().to_string());
     std::fs::write(&args.c_header, header).with_context(|| format!("--c-header {}: cannot write there", args.c_header.display()))?;
     eprintln!("{}: the compensation of {} as a C header", args.c_header.display(), args.calibration.display());
     Ok(())
@@ -56,8 +64,9 @@ fn c_matrix(name: &str, what: &str, m: &Matrix3<f64>) -> String {
     format!("/* {what} (row-major, dimensionless) */\nstatic const double {name}[3][3] = {{\n{}\n}};\n", rows.join(",\n"))
 }
 
-/// The C header of `errors`, naming `source` in its comment.
-pub fn c_header(errors: &SensorErrors, source: &str) -> String {
+/// The C header of `errors` and of the inner lever arms and time offset of `geometry`,
+/// naming `source` in its comment.
+pub fn c_header(errors: &SensorErrors, geometry: &ImuGeometry, source: &str) -> String {
     let mut out = String::new();
     let _ = write!(
         out,
@@ -108,8 +117,115 @@ static inline int sinscal_compensate(const double w_meas[3], const double f_meas
     }
     return 0;
 }
+";
+    out += "\n";
+    out += &c_vector("SINSCAL_INNER_LEVER_ARM_X_M", "m", "Inner lever arm of accelerometer x relative to accelerometer z, body axes", &geometry.inner_lever_arm_x_m);
+    out += &c_vector("SINSCAL_INNER_LEVER_ARM_Y_M", "m", "Inner lever arm of accelerometer y relative to accelerometer z, body axes", &geometry.inner_lever_arm_y_m);
+    let _ = writeln!(
+        out,
+        "/* Accelerometer samples late relative to the gyros' (negative: ahead), s */\nstatic const double SINSCAL_ACCEL_DELAY_S = {};",
+        c_number(geometry.accel_delay_s)
+    );
+    out += C_STREAM;
+    out
+}
+
+/// The streaming compensation of the extended model in C: the same operations in the same
+/// order as `Compensator::with_geometry`, so both agree to rounding.
+const C_STREAM: &str = "
+/* The streaming compensation of an extended-model result: sinscal_compensate(), then the time
+ * offset and the size effect, which need the last two samples (keep one sinscal_stream per
+ * IMU, zeroed with sinscal_stream_init() before the first sample):
+ *   1. the stream that is ahead is delayed by |tau| (r = |tau| / dt, x the interval means):
+ *      x_k (1 - 3r/2 + r^2/2) + x_{k-1} (2r - r^2) + x_{k-2} (r^2/2 - r/2)
+ *   2. f_i -= e_i^T (dW + W^2) rho_i for i = x, y, W = [w x] of the time-aligned mean rate and
+ *      dW = [(w_end,k - w_end,k-1) / dt x], w_end,k = (11 w_k - 7 w_{k-1} + 2 w_{k-2}) / 6.
+ * Same return as sinscal_compensate(). */
+struct sinscal_stream {
+    int primed;
+    double w[2][3], f[2][3], w_aligned[2][3], w_end[3];
+};
+
+static inline void sinscal_stream_init(struct sinscal_stream *s) {
+    s->primed = 0;
+}
+
+static inline void sinscal_delayed(const double x[3], const double previous[2][3], double delay_s, double dt, double out[3]) {
+    double r = delay_s / dt;
+    double a = 1.0 - 1.5 * r + 0.5 * r * r, b = 2.0 * r - r * r, c = 0.5 * r * r - 0.5 * r;
+    int i;
+    for (i = 0; i < 3; i++) {
+        out[i] = x[i] * a + previous[0][i] * b + previous[1][i] * c;
+    }
+}
+
+static inline void sinscal_skew(const double v[3], double m[3][3]) {
+    m[0][0] = 0.0; m[0][1] = -v[2]; m[0][2] = v[1];
+    m[1][0] = v[2]; m[1][1] = 0.0; m[1][2] = -v[0];
+    m[2][0] = -v[1]; m[2][1] = v[0]; m[2][2] = 0.0;
+}
+
+static inline int sinscal_compensate_stream(struct sinscal_stream *s, double dt, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+    double w_in[3], f_in[3], w_end[3], w_dot[3], ws[3][3], dws[3][3], lever[3][3];
+    const double *rho[2];
+    int i, j, k, axis, status = sinscal_compensate(w_meas, f_meas, w_in, f_in);
+    if (status != 0) {
+        return status;
+    }
+    if (!s->primed) {
+        /* The first sample (still, at the start of a scheme) has no history: repeat it. */
+        for (k = 0; k < 2; k++) {
+            for (i = 0; i < 3; i++) {
+                s->w[k][i] = w_in[i];
+                s->f[k][i] = f_in[i];
+                s->w_aligned[k][i] = w_in[i];
+            }
+        }
+        for (i = 0; i < 3; i++) {
+            s->w_end[i] = w_in[i];
+        }
+        s->primed = 1;
+    }
+    for (i = 0; i < 3; i++) {
+        w[i] = w_in[i];
+        f[i] = f_in[i];
+    }
+    if (SINSCAL_ACCEL_DELAY_S > 0.0) {
+        sinscal_delayed(w_in, s->w, SINSCAL_ACCEL_DELAY_S, dt, w);
+    } else {
+        sinscal_delayed(f_in, s->f, -SINSCAL_ACCEL_DELAY_S, dt, f);
+    }
+    for (i = 0; i < 3; i++) {
+        w_end[i] = (11.0 * w[i] - 7.0 * s->w_aligned[0][i] + 2.0 * s->w_aligned[1][i]) / 6.0;
+        w_dot[i] = (w_end[i] - s->w_end[i]) / dt;
+    }
+    sinscal_skew(w, ws);
+    sinscal_skew(w_dot, dws);
+    for (i = 0; i < 3; i++) {
+        for (j = 0; j < 3; j++) {
+            double square = 0.0;
+            for (k = 0; k < 3; k++) {
+                square += ws[i][k] * ws[k][j];
+            }
+            lever[i][j] = dws[i][j] + square;
+        }
+    }
+    rho[0] = SINSCAL_INNER_LEVER_ARM_X_M;
+    rho[1] = SINSCAL_INNER_LEVER_ARM_Y_M;
+    for (axis = 0; axis < 2; axis++) {
+        f[axis] -= lever[axis][0] * rho[axis][0] + lever[axis][1] * rho[axis][1] + lever[axis][2] * rho[axis][2];
+    }
+    for (i = 0; i < 3; i++) {
+        s->w[1][i] = s->w[0][i];
+        s->w[0][i] = w_in[i];
+        s->f[1][i] = s->f[0][i];
+        s->f[0][i] = f_in[i];
+        s->w_aligned[1][i] = s->w_aligned[0][i];
+        s->w_aligned[0][i] = w[i];
+        s->w_end[i] = w_end[i];
+    }
+    return 0;
+}
 
 #endif /* SINSCAL_CALIBRATION_H */
 ";
-    out
-}

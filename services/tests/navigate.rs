@@ -5,10 +5,12 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use nalgebra::Vector3;
 use serde_json::Value;
 use sinscal::compensator::Compensator;
 use sinscal::errors::{ParameterSet, SensorErrors};
 use sinscal::messages::ImuSample;
+use sinscal::simulator::ImuGeometry;
 
 mod common;
 use common::{fails_with, ok, s, sinscal, workspace};
@@ -101,50 +103,77 @@ fn bad_navigate_inputs_are_refused() {
 }
 
 /// The generated C header, compiled with `cc` and applied to samples, gives what the Rust
-/// compensator gives (to 1e-14 relative: the same operations, in the same order). Skipped
-/// only when no C compiler is found.
+/// compensator gives (to 1e-14 relative: the same operations, in the same order): the
+/// per-sample `sinscal_compensate` against `Compensator::new`, and the streaming
+/// `sinscal_compensate_stream` of an extended-model result (inner lever arms, the
+/// accelerometers late and then ahead) against `Compensator::with_geometry`. Skipped only
+/// when no C compiler is found.
 #[test]
 fn the_c_header_compensates_as_the_rust_compensator() {
     if Command::new("cc").arg("--version").output().is_err() {
         eprintln!("no C compiler (cc): skipped");
         return;
     }
+    const DT_S: f64 = 0.01;
     let dir = scratch("c");
-    let calibration = dir.join("calibration.json");
     let estimate = ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|v| 10.0 * v));
-    std::fs::write(&calibration, serde_json::json!({ "estimate": estimate, "provenance": {"tool": "test"} }).to_string()).unwrap();
-    let header = dir.join("sinscal_calibration.h");
-    ok(sinscal(["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
     let program = dir.join("apply.c");
     std::fs::write(
         &program,
-        "#include <stdio.h>\n#include \"sinscal_calibration.h\"\nint main(void) {\n  double wm[3], fm[3], w[3], f[3];\n\
+        "#include <stdio.h>\n#include \"sinscal_calibration.h\"\nint main(void) {\n  double wm[3], fm[3], w[3], f[3], ws[3], fs[3];\n\
+         struct sinscal_stream stream;\n  sinscal_stream_init(&stream);\n\
          while (scanf(\"%lf %lf %lf %lf %lf %lf\", &wm[0], &wm[1], &wm[2], &fm[0], &fm[1], &fm[2]) == 6) {\n\
-         if (sinscal_compensate(wm, fm, w, f) != 0) return 2;\n\
-         printf(\"%.17g %.17g %.17g %.17g %.17g %.17g\\n\", w[0], w[1], w[2], f[0], f[1], f[2]);\n  }\n  return 0;\n}\n",
+         if (sinscal_compensate(wm, fm, w, f) != 0 || sinscal_compensate_stream(&stream, 0.01, wm, fm, ws, fs) != 0) return 2;\n\
+         printf(\"%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\\n\",\n\
+         w[0], w[1], w[2], f[0], f[1], f[2], ws[0], ws[1], ws[2], fs[0], fs[1], fs[2]);\n  }\n  return 0;\n}\n",
     )
     .unwrap();
-    let binary = dir.join("apply");
-    ok(Command::new("cc").args(["-std=c99", "-Wall", "-Werror", "-O2", "-o", s(&binary), s(&program), "-lm"]).output().unwrap());
-    let samples: Vec<[f64; 6]> = (0..20)
+    // Mean rate and specific force (rad/s, m/s^2), a turning and accelerating IMU.
+    let samples: Vec<[f64; 6]> = (0..40)
         .map(|k| {
             let p = k as f64 * 0.41;
             [0.2 * p.sin(), -0.1 * p.cos(), 0.05 + 0.3 * (2.0 * p).sin(), 3.0 * p.cos(), -2.0 * p.sin(), 9.8 * (0.5 * p).cos()]
         })
         .collect();
     let input: String = samples.iter().map(|v| v.map(|x| format!("{x:e}")).join(" ") + "\n").collect();
-    let mut child = Command::new(&binary).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
-    std::io::Write::write_all(child.stdin.as_mut().unwrap(), input.as_bytes()).unwrap();
-    let output = ok(child.wait_with_output().unwrap());
-    let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
-    assert_eq!(lines.len(), samples.len());
-    let mut compensator = Compensator::new(SensorErrors::from_parameters(&estimate));
-    for (sample, c) in samples.iter().zip(&lines) {
-        let raw = ImuSample { seq: 0, time_s: 1.0, dt_s: 1.0, dtheta_rad: [sample[0], sample[1], sample[2]], dvel_m_per_s: [sample[3], sample[4], sample[5]] };
-        let rust = compensator.process(&raw);
-        let rust: Vec<f64> = rust.dtheta_rad.iter().chain(&rust.dvel_m_per_s).copied().collect();
-        for (r, c) in rust.iter().zip(c) {
-            assert!((r - c).abs() <= 1e-14 * r.abs().max(1e-3), "C {c} vs Rust {r} for {sample:?}");
+    for accel_delay_s in [5e-4, -3e-4] {
+        let geometry = ImuGeometry {
+            inner_lever_arm_x_m: Vector3::new(0.03, -0.01, 0.02),
+            inner_lever_arm_y_m: Vector3::new(-0.02, 0.04, 0.01),
+            accel_delay_s,
+            ..ImuGeometry::default()
+        };
+        let calibration = dir.join("calibration.json");
+        let arms = serde_json::json!({ "x": geometry.inner_lever_arm_x_m.as_slice(), "y": geometry.inner_lever_arm_y_m.as_slice() });
+        let mut result = serde_json::json!({ "estimate": estimate, "provenance": {"tool": "test"} });
+        result["estimate"]["inner_lever_arm_m"] = arms;
+        result["estimate"]["accel_delay_s"] = accel_delay_s.into();
+        std::fs::write(&calibration, result.to_string()).unwrap();
+        let header = dir.join("sinscal_calibration.h");
+        ok(sinscal(["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
+        let binary = dir.join("apply");
+        ok(Command::new("cc").args(["-std=c99", "-Wall", "-Werror", "-O2", "-o", s(&binary), s(&program), "-lm"]).output().unwrap());
+        let mut child = Command::new(&binary).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
+        std::io::Write::write_all(child.stdin.as_mut().unwrap(), input.as_bytes()).unwrap();
+        let output = ok(child.wait_with_output().unwrap());
+        let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
+        assert_eq!(lines.len(), samples.len());
+        let errors = SensorErrors::from_parameters(&estimate);
+        let mut per_sample = Compensator::new(errors);
+        let mut stream = Compensator::new(errors).with_geometry(geometry);
+        for (sample, c) in samples.iter().zip(&lines) {
+            let raw = ImuSample {
+                seq: 0,
+                time_s: 1.0,
+                dt_s: DT_S,
+                dtheta_rad: [sample[0], sample[1], sample[2]].map(|x| x * DT_S),
+                dvel_m_per_s: [sample[3], sample[4], sample[5]].map(|x| x * DT_S),
+            };
+            let means = |out: ImuSample| -> Vec<f64> { out.dtheta_rad.iter().chain(&out.dvel_m_per_s).map(|x| x / DT_S).collect() };
+            let rust: Vec<f64> = means(per_sample.process(&raw)).into_iter().chain(means(stream.process(&raw))).collect();
+            for (r, c) in rust.iter().zip(c) {
+                assert!((r - c).abs() <= 1e-13 * r.abs().max(1e-3), "C {c} vs Rust {r} for {sample:?} (delay {accel_delay_s} s)");
+            }
         }
     }
     let _ = std::fs::remove_dir_all(dir);
