@@ -2,9 +2,24 @@
 //!
 //! A pass runs the same raw data through compensator -> navigator -> estimator; at its
 //! end the estimated residual is folded into the accumulated parameter set, which the
-//! next pass's compensator applies, with navigation re-aligned and the filter's
-//! parameter states restarted at zero. Within a pass the data flow is feed-forward, so
-//! any host (this in-process loop, threads, processes) gives the same bits.
+//! next pass's compensator applies, with navigation re-aligned. Within a pass the data
+//! flow is feed-forward, so any host (this in-process loop, threads, processes) gives the
+//! same bits.
+//!
+//! **The prior stays anchored** (an iterated filter): the total error `p` has the prior
+//! `N(0, P_0)` in every pass. The fold is affine in the residual `r`,
+//! `p = fold(A, r) = A + J r`, so pass `k` (compensated with the accumulated `A`) starts
+//! its parameter states at the residual that means zero total error, `r_0 = -J^-1 A`,
+//! with covariance `J^-1 P_0 J^-T`; its posterior `P_r` maps back as `J P_r J^T`. Restarting
+//! each pass at `N(0, P_0)` on the residual instead lets the prior count once per pass, so
+//! weakly observable parameters drift towards the no-prior solution while their sigma
+//! still holds the prior (issue 11: NEES 6,567 on a z-only scheme after 3 passes).
+//!
+//! **Passes until converged** ([`Passes::Auto`]): after each pass, every parameter's
+//! change of the accumulated estimate is compared with its 1-sigma; below
+//! [`CONVERGED_FRACTION_OF_SIGMA`] for all 24 the calibration is done; a run that has
+//! not converged after [`AUTO_MAX_PASSES`] passes stops with
+//! [`CalibrationError::NotConverged`] naming what still moves.
 //!
 //! ```no_run
 //! use sinscal::calibration::Calibration;
@@ -18,9 +33,12 @@
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError};
-use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
+use nalgebra::SVector;
+
+use crate::config::{Config, ConfigError, Passes};
+use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
+use crate::filter::ParameterCovariance;
 use crate::messages::ImuSample;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
@@ -36,6 +54,65 @@ pub enum CalibrationError {
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
     #[error("the filter diverged in pass {pass_number}: the accumulated estimate of {parameter} is {value} after the fold", pass_number = pass + 1)]
     NotFinite { pass: u32, parameter: &'static str, value: f64 },
+    /// `--passes auto` reached [`AUTO_MAX_PASSES`] with parameters still moving.
+    #[error("the calibration did not converge in {passes} passes (--passes auto): {moving} still moved by more than {percent} % of its 1-sigma in the last pass; \
+likely cause: sensor errors far beyond [filter.initial_sigma] or the small-angle error model (a MEMS-grade IMU: shorter dwells or a coarse pre-calibration), \
+or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", moving = describe_moving(moving), percent = CONVERGED_FRACTION_OF_SIGMA * 100.0)]
+    NotConverged { passes: u32, moving: Vec<(&'static str, f64)> },
+}
+
+/// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
+const DKA_STATE_OFFSET: usize = 15;
+
+/// Most passes [`Passes::Auto`] runs before it reports that the calibration did not converge.
+pub const AUTO_MAX_PASSES: u32 = 12;
+/// [`Passes::Auto`] stops after the pass in which every parameter's estimate moved by less
+/// than this fraction of its 1-sigma: another pass would change nothing the sigma can see.
+pub const CONVERGED_FRACTION_OF_SIGMA: f64 = 0.01;
+/// Parameters a non-convergence message names, the largest changes first.
+const MOVING_NAMED: usize = 6;
+
+fn describe_moving(moving: &[(&'static str, f64)]) -> String {
+    let named: Vec<String> = moving.iter().take(MOVING_NAMED).map(|(name, sigmas)| format!("{name} ({sigmas:.3} sigma)")).collect();
+    let more = moving.len().saturating_sub(MOVING_NAMED);
+    let rest = if more > 0 { format!(" and {more} more") } else { String::new() };
+    format!("{}{rest}", named.join(", "))
+}
+
+/// The change of every parameter's estimate in one pass over its 1-sigma after that pass,
+/// [`PARAMETER_NAMES`] order.
+pub fn change_in_sigmas(before: &ParameterSet, after: &ParameterSet, sigma: &ParameterSet) -> [f64; 24] {
+    let (before, after, sigma) = (before.to_array(), after.to_array(), sigma.to_array());
+    std::array::from_fn(|i| (after[i] - before[i]).abs() / sigma[i])
+}
+
+/// The parameters whose change in sigmas is not below [`CONVERGED_FRACTION_OF_SIGMA`],
+/// the largest first (a NaN counts as moving).
+pub fn moving_parameters(change_sigmas: &[f64; 24]) -> Vec<(&'static str, f64)> {
+    let mut moving: Vec<(&'static str, f64)> =
+        PARAMETER_NAMES.iter().zip(change_sigmas).filter(|(_, c)| c.is_nan() || **c >= CONVERGED_FRACTION_OF_SIGMA).map(|((name, _), c)| (*name, *c)).collect();
+    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
+    moving
+}
+
+/// The fold's Jacobian at the accumulated set `accumulated`: `fold(A, r) = A + J r` holds
+/// exactly (every term of the fold is linear in the residual), so column `j` is
+/// `fold(A, e_j) - A`. The pinned states are kept apart with unit columns and rows, which
+/// makes `J` invertible and leaves their zero prior untouched.
+pub fn fold_jacobian(accumulated: &SensorErrors) -> ParameterCovariance {
+    let base = SVector::<f64, ERROR_STATE_COUNT>::from(accumulated.fold(&SensorErrors::zero()).to_state());
+    let mut jacobian = ParameterCovariance::zeros();
+    for state in 0..ERROR_STATE_COUNT {
+        let mut unit = [0.0; ERROR_STATE_COUNT];
+        unit[state] = 1.0;
+        jacobian.set_column(state, &(SVector::<f64, ERROR_STATE_COUNT>::from(accumulated.fold(&SensorErrors::from_state(&unit)).to_state()) - base));
+    }
+    for pinned in PINNED_ACCEL_MATRIX_ENTRIES.map(|entry| DKA_STATE_OFFSET + entry) {
+        jacobian.row_mut(pinned).fill(0.0);
+        jacobian.column_mut(pinned).fill(0.0);
+        jacobian[(pinned, pinned)] = 1.0;
+    }
+    jacobian
 }
 
 /// The state of a calibration across passes.
@@ -43,16 +120,30 @@ pub enum CalibrationError {
 pub struct Calibration {
     navigator: NavigatorSettings,
     estimator: EstimatorSettings,
-    passes: u32,
+    passes: Passes,
     accumulated: SensorErrors,
     history: Vec<ParameterSet>,
-    last_pass: Option<PassEstimate>,
+    /// Per pass, each parameter's change in that pass over its 1-sigma after it.
+    changes: Vec<[f64; 24]>,
+    /// Covariance of the accumulated estimate (the total error), SI states.
+    covariance: Option<ParameterCovariance>,
+    /// `--passes auto` found the estimate converged.
+    converged: bool,
 }
 
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
-    pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: u32) -> Self {
-        Calibration { navigator, estimator, passes, accumulated: SensorErrors::zero(), history: Vec::new(), last_pass: None }
+    pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: Passes) -> Self {
+        Calibration {
+            navigator,
+            estimator,
+            passes,
+            accumulated: SensorErrors::zero(),
+            history: Vec::new(),
+            changes: Vec::new(),
+            covariance: None,
+            converged: false,
+        }
     }
 
     /// The calibration a config describes.
@@ -61,7 +152,7 @@ impl Calibration {
     }
 
     /// Passes configured.
-    pub fn passes(&self) -> u32 {
+    pub fn passes(&self) -> Passes {
         self.passes
     }
 
@@ -70,9 +161,12 @@ impl Calibration {
         self.history.len()
     }
 
-    /// True once every configured pass has run.
+    /// True once every configured pass has run, or (auto) the estimate has converged.
     pub fn is_done(&self) -> bool {
-        self.history.len() as u32 >= self.passes
+        match self.passes {
+            Passes::Fixed(passes) => self.history.len() as u32 >= passes,
+            Passes::Auto => self.converged,
+        }
     }
 
     /// The compensator of the next pass.
@@ -85,9 +179,17 @@ impl Calibration {
         Navigator::new(self.navigator)
     }
 
-    /// A fresh estimator for the next pass.
+    /// A fresh estimator for the next pass, its parameter states starting from the
+    /// original prior carried through the fold (`r_0 = -J^-1 A`, `J^-1 P_0 J^-T`).
     pub fn estimator(&self) -> Estimator {
-        Estimator::new(self.estimator).for_pass(self.history.len() as u32)
+        let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32);
+        if self.history.is_empty() {
+            return estimator; // A = 0, J = I: the prior as it is
+        }
+        let Some(inverse) = fold_jacobian(&self.accumulated).try_inverse() else { return estimator };
+        let prior = inverse * estimator.filter().parameter_covariance() * inverse.transpose();
+        let mean = -(inverse * SVector::<f64, ERROR_STATE_COUNT>::from(self.accumulated.to_state()));
+        estimator.with_parameter_prior(&mean.into(), &(0.5 * (prior + prior.transpose())))
     }
 
     /// The accumulated parameter set (the compensator's, SI).
@@ -97,17 +199,42 @@ impl Calibration {
 
     /// Fold a finished pass into the accumulated parameter set; an error (and nothing
     /// kept) if the result, or its 1-sigma, is not finite.
+    ///
+    /// With [`Passes::Auto`], the pass that leaves every parameter's change below
+    /// [`CONVERGED_FRACTION_OF_SIGMA`] of its sigma ends the calibration; the
+    /// [`AUTO_MAX_PASSES`]-th that does not is a [`CalibrationError::NotConverged`].
     pub fn end_pass(&mut self, estimate: PassEstimate) -> Result<(), CalibrationError> {
+        let pass = self.history.len() as u32;
+        let jacobian = fold_jacobian(&self.accumulated);
         let accumulated = self.accumulated.fold(&estimate.residual);
-        let sigma = SensorErrors::from_state(&estimate.sigma_state).to_parameters().to_array();
+        let covariance = jacobian * estimate.covariance_state * jacobian.transpose();
+        let covariance = 0.5 * (covariance + covariance.transpose());
+        let sigma_state: [f64; ERROR_STATE_COUNT] = covariance.diagonal().map(|v| v.max(0.0).sqrt()).into();
+        let sigma = SensorErrors::from_state(&sigma_state).to_parameters().to_array();
         let values = accumulated.to_parameters().to_array().into_iter().zip(PARAMETER_NAMES).chain(sigma.into_iter().zip(PARAMETER_NAMES));
         if let Some((value, (name, _))) = values.into_iter().find(|(v, _)| !v.is_finite()) {
-            return Err(CalibrationError::NotFinite { pass: self.history.len() as u32, parameter: name, value });
+            return Err(CalibrationError::NotFinite { pass, parameter: name, value });
         }
+        let before = self.accumulated.to_parameters();
         self.accumulated = accumulated;
         self.history.push(self.accumulated.to_parameters());
-        self.last_pass = Some(estimate);
+        self.covariance = Some(covariance);
+        let change = change_in_sigmas(&before, &self.accumulated.to_parameters(), &ParameterSet::from_array(&sigma));
+        self.changes.push(change);
+        if self.passes == Passes::Auto {
+            let moving = moving_parameters(&change);
+            self.converged = moving.is_empty();
+            if !self.converged && pass + 1 >= AUTO_MAX_PASSES {
+                return Err(CalibrationError::NotConverged { passes: pass + 1, moving });
+            }
+        }
         Ok(())
+    }
+
+    /// Per pass, each parameter's change in that pass over its 1-sigma after it
+    /// ([`PARAMETER_NAMES`] order).
+    pub fn changes_in_sigmas(&self) -> &[[f64; 24]] {
+        &self.changes
     }
 
     /// The accumulated estimate in report units.
@@ -115,21 +242,26 @@ impl Calibration {
         self.accumulated.to_parameters()
     }
 
+    /// 1-sigma of the 27 states of the accumulated estimate, SI.
+    fn sigma_state(&self) -> Option<[f64; ERROR_STATE_COUNT]> {
+        Some(self.covariance?.diagonal().map(|v| v.max(0.0).sqrt()).into())
+    }
+
     /// 1-sigma of the estimate from the last pass's filter, report units.
     pub fn sigma(&self) -> Option<ParameterSet> {
-        let sigma = SensorErrors::from_state(&self.last_pass?.sigma_state).to_parameters();
+        let sigma = SensorErrors::from_state(&self.sigma_state()?).to_parameters();
         Some(ParameterSet::from_array(&sigma.to_array().map(f64::abs)))
     }
 
-    /// Covariance of the estimate from the last pass's filter, result units, in
-    /// [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
+    /// Covariance of the estimate from the last pass's filter (mapped through the fold),
+    /// result units, in [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
-        Some(ResultCovariance::from_state(&self.last_pass?.covariance_state))
+        Some(ResultCovariance::from_state(self.covariance.as_ref()?))
     }
 
     /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
     pub fn observability(&self) -> Option<[f64; 24]> {
-        Some(observability_ratios(&self.last_pass?.sigma_state, &prior_parameter_sigma(&self.estimator.tuning)))
+        Some(observability_ratios(&self.sigma_state()?, &prior_parameter_sigma(&self.estimator.tuning)))
     }
 
     /// The estimate after each pass.

@@ -10,7 +10,7 @@
 //!     [site]
 //!     latitude_deg = 34.0
 //! "#, std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/inline.toml"))).unwrap();
-//! assert_eq!(config.calibration.passes, 3);
+//! assert_eq!(config.calibration.passes, sinscal::config::Passes::Auto);
 //! assert!(Config::from_toml_str("colour = 1", std::path::Path::new("x.toml")).unwrap_err().to_string().contains("colour"));
 //! ```
 
@@ -242,12 +242,74 @@ impl Default for FilterConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CalibrationConfig {
-    pub passes: u32,
+    pub passes: Passes,
 }
 
 impl Default for CalibrationConfig {
     fn default() -> Self {
-        CalibrationConfig { passes: 3 }
+        CalibrationConfig { passes: Passes::Auto }
+    }
+}
+
+/// Most passes `Passes::Fixed` accepts.
+pub const MAX_FIXED_PASSES: u32 = 50;
+
+/// How many passes a calibration runs: `passes = 3` or `passes = "auto"` in a config,
+/// `--passes 3` or `--passes auto` on the command line.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
+#[serde(try_from = "PassesToml")]
+pub enum Passes {
+    /// Until every parameter's change between two passes is below a fraction of its
+    /// sigma, within a cap (see [`crate::calibration`]).
+    Auto,
+    /// Exactly this many.
+    Fixed(u32),
+}
+
+/// `passes` as TOML writes it: a number or the word `auto`.
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum PassesToml {
+    Count(i64),
+    Word(String),
+}
+
+impl TryFrom<PassesToml> for Passes {
+    type Error = String;
+    fn try_from(value: PassesToml) -> Result<Self, String> {
+        match value {
+            PassesToml::Count(n) => u32::try_from(n).map(Passes::Fixed).map_err(|_| format!("{n}: must be in [1, {MAX_FIXED_PASSES}] or \"auto\"")),
+            PassesToml::Word(word) => word.parse(),
+        }
+    }
+}
+
+impl std::str::FromStr for Passes {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "auto" => Ok(Passes::Auto),
+            number => number.parse().map(Passes::Fixed).map_err(|_| format!("{number:?}: expected a number of passes or \"auto\"")),
+        }
+    }
+}
+
+impl std::fmt::Display for Passes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Passes::Auto => write!(f, "auto"),
+            Passes::Fixed(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+impl Passes {
+    /// True when `n` passes is a valid fixed count (auto is always valid).
+    pub fn is_valid(self) -> bool {
+        match self {
+            Passes::Auto => true,
+            Passes::Fixed(n) => (1..=MAX_FIXED_PASSES).contains(&n),
+        }
     }
 }
 
@@ -515,7 +577,10 @@ impl Config {
             c.positive(&format!("filter.initial_sigma.{field}"), value)?;
         }
         let passes = self.calibration.passes;
-        c.check("calibration.passes", passes as f64, (1..=50).contains(&passes), "must be in [1, 50]")?;
+        if !passes.is_valid() {
+            let (field, value) = ("calibration.passes".to_string(), passes.to_string());
+            return Err(ConfigError::Range { path: c.path.to_path_buf(), field, value, reason: format!("must be in [1, {MAX_FIXED_PASSES}] or \"auto\"") });
+        }
         Ok(())
     }
 

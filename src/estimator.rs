@@ -182,6 +182,18 @@ impl Estimator {
         Estimator { pass, ..self }
     }
 
+    /// The same estimator with its parameter states starting from `mean` with covariance
+    /// `covariance` (SI, the 27 states) instead of zero and the tuning's diagonal: the
+    /// original prior carried into the coordinates of a later pass (see
+    /// [`crate::calibration`]). The divergence checks measure against this prior.
+    pub fn with_parameter_prior(mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance) -> Self {
+        let filter = &mut self.filter;
+        filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from_slice(mean);
+        filter.p.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).copy_from(covariance);
+        self.initial_sigma = filter.sigma();
+        self
+    }
+
     /// The divergence checks after an update with normalised innovation squared `nis`.
     fn check(&mut self, nis: f64) -> Result<(), Divergence> {
         let filter = &self.filter;

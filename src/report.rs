@@ -60,6 +60,17 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Per pass, the parameter whose estimate moved the most in that pass, and by how
+    /// many of its 1-sigma (`--passes auto` stops when this is below 1 %).
+    #[serde(default)]
+    pub convergence: Vec<PassChange>,
+}
+
+/// The largest change of one pass.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassChange {
+    pub parameter: String,
+    pub change_sigma: f64,
 }
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
@@ -140,6 +151,14 @@ impl CalibrationResult {
             covariance: calibration.covariance(),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
+            convergence: calibration
+                .changes_in_sigmas()
+                .iter()
+                .map(|change| {
+                    let (index, change_sigma) = change.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::NAN));
+                    PassChange { parameter: PARAMETER_NAMES[index].0.to_string(), change_sigma }
+                })
+                .collect(),
         })
     }
 
@@ -252,6 +271,7 @@ mod tests {
             covariance: None,
             observability: BTreeMap::new(),
             unobservable: Vec::new(),
+            convergence: Vec::new(),
         }
     }
 

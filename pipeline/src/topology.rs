@@ -68,11 +68,15 @@ pub enum Link {
     Nav,
     /// Parameter updates at pass boundaries, estimator -> compensator.
     Params,
+    /// The estimator's verdict at each pass end, estimator -> imu: another pass (a sample
+    /// naming it) or the end (end of stream), so the source runs as many passes as the
+    /// calibration needs (`--passes auto`).
+    Passes,
 }
 
 impl Link {
     /// All links.
-    pub const ALL: [Link; 4] = [Link::Raw, Link::Compensated, Link::Nav, Link::Params];
+    pub const ALL: [Link; 5] = [Link::Raw, Link::Compensated, Link::Nav, Link::Params, Link::Passes];
 
     /// The link name (last component of its service name).
     pub const fn name(self) -> &'static str {
@@ -81,6 +85,7 @@ impl Link {
             Link::Compensated => "compensated",
             Link::Nav => "nav",
             Link::Params => "params",
+            Link::Passes => "passes",
         }
     }
 
@@ -90,7 +95,7 @@ impl Link {
             Link::Raw => Stage::Imu,
             Link::Compensated => Stage::Compensator,
             Link::Nav => Stage::Navigator,
-            Link::Params => Stage::Estimator,
+            Link::Params | Link::Passes => Stage::Estimator,
         }
     }
 
@@ -101,12 +106,13 @@ impl Link {
             Link::Compensated => Stage::Navigator,
             Link::Nav => Stage::Estimator,
             Link::Params => Stage::Compensator,
+            Link::Passes => Stage::Imu,
         }
     }
 
     /// True for the feed-forward links, whose messages carry the latency stamps.
     pub const fn is_forward(self) -> bool {
-        !matches!(self, Link::Params)
+        !matches!(self, Link::Params | Link::Passes)
     }
 
     /// Sender options: peer named, stamping the sender's leave slot on forward links.

@@ -1,6 +1,7 @@
 //! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
+pub mod montecarlo;
 pub mod plan;
 pub mod process;
 pub mod replay;

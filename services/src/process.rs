@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ConfigOrigin, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
+use sinscal::config::{Config, ConfigOrigin, Passes, MAX_FIXED_PASSES, MAX_HEIGHT_M, MAX_LATITUDE_DEG};
 use sinscal::earth::GravitySource;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
@@ -94,9 +94,9 @@ impl Service {
 /// Settings that override the config file, the same for every service of a pipeline.
 #[derive(Args, Clone, Debug, Default)]
 pub struct ConfigOverrides {
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto`: until converged (overrides the config).
     #[arg(long)]
-    pub passes: Option<u32>,
+    pub passes: Option<Passes>,
     /// Sample rate of the simulated IMU, Hz (overrides the config).
     #[arg(long)]
     pub sample_rate_hz: Option<f64>,
@@ -170,8 +170,8 @@ impl ConfigOverrides {
     pub fn load(&self, path: &std::path::Path) -> Result<Config> {
         let mut config = load_config(path)?;
         if let Some(passes) = self.passes {
-            if !(1..=50).contains(&passes) {
-                bail!("--passes {passes}: must be in [1, 50]");
+            if !passes.is_valid() {
+                bail!("--passes {passes}: must be in [1, {MAX_FIXED_PASSES}] or auto");
             }
             config.calibration.passes = passes;
         }
@@ -652,7 +652,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 _ => (Box::new(Simulated::new(config.simulator()?, source.max_samples)), config.sample_rate_hz),
             };
             let pacing = pacing(pace_hz, realtime, rate_hz)?;
-            let passes = config.calibration.passes;
+            // Receivers first, then senders: a sender waits for its receivers to connect.
+            let mut verdicts = Tracked::new(&progress, ctx.receiver(Link::Passes.name(), receiver(Link::Passes))?);
             let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
             let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
                 Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
@@ -662,7 +663,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
             taps.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
             taps.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            run_source(samples.as_mut(), passes, pacing, &mut tx, &mut taps)?;
+            let passes = run_source(samples.as_mut(), &mut verdicts, pacing, &mut tx, &mut taps)?;
             Ok(format!("published {} messages ({passes} pass(es)) on link \"raw\"", tx.count))
         }
         ServiceCommand::Record(a) => {
@@ -703,13 +704,14 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let config = config()?;
             let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
             let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
+            let mut verdicts = Tracked::new(&progress, ctx.sender(Link::Passes.name(), Link::Passes.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
             let mut bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
                 None => Box::new(crate::stages::Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut());
+            let outcome = run_estimator(calibration, &mut rx, &mut params, &mut verdicts, DEFAULT_IDLE_TIMEOUT, late_threshold, bar.as_mut());
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
             if let (Err(error), Some(path)) = (&outcome, &a.progress) {

@@ -148,7 +148,7 @@ pub struct ReplayRequest {
     pub arw: Option<f64>,
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
-    pub passes: Option<u32>,
+    pub passes: Option<sinscal::config::Passes>,
     /// How the recording was read (units for the units check, the jitter tolerance).
     pub read: ReadOptions,
     /// The site's measured gravity, m/s^2 (`--gravity`).

@@ -3,8 +3,11 @@
 //!
 //! Protocol on every feed-forward link, per pass `p`: `StartOfPass(p)`, the samples
 //! (sequence numbers from 0), `EndOfPass(p)`; after the last pass, `EndOfStream`. The
-//! only back edge, estimator -> compensator, carries the accumulated parameter set at
-//! each pass boundary; the compensator waits for it before it compensates pass `p > 0`.
+//! back edge estimator -> compensator carries the accumulated parameter set at each pass
+//! boundary; the compensator waits for it before it compensates pass `p > 0`. The back
+//! edge estimator -> source carries the verdict at each pass end (another pass, or the
+//! end of the stream): the source waits for it, so a calibration runs as many passes as
+//! it needs (`--passes auto`).
 //! That wait is what makes the result independent of timing, and so bit-identical to
 //! the in-process loop.
 //!
@@ -207,23 +210,25 @@ impl SampleSource for Replayed {
     }
 }
 
-/// The source: publishes its samples once per pass, `passes` times, then ends the stream.
+/// The source: publishes its samples once per pass, and after each pass waits on
+/// `verdicts` for the estimator's word: another pass, or the end of the stream.
 /// Each message also goes to every tap: the baseline hop (a bare hop with the same
 /// payload and wake-up method, measured in the same run to show what the pipeline adds)
 /// or the recorder. Taps have links of their own, each with one receiver, so that a
 /// late-connecting tap can never make the pipeline's link lose a sample.
-pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
+pub fn run_source<S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?Sized>(
     source: &mut dyn SampleSource,
-    passes: u32,
+    verdicts: &mut V,
     pacing: Pacing,
     tx: &mut S,
     taps: &mut [&mut dyn CopySender<RawBatchMsg>],
-) -> Result<()> {
+) -> Result<u32> {
     let batch_size = match pacing {
         Pacing::AsFastAsPossible => MAX_BATCH,
         Pacing::RealTime { .. } => 1,
     };
-    for pass in 0..passes {
+    let mut pass = 0;
+    loop {
         publish_control(tx, taps, MessageKind::StartOfPass, Stamps::new(0, pass))?;
         let pass_start = Instant::now();
         let mut samples = source.pass(pass)?;
@@ -245,7 +250,15 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
             publish(tx, taps, out, MessageKind::Sample, Stamps::new(first_seq, pass))?;
         }
         publish_control(tx, taps, MessageKind::EndOfPass, Stamps::new(published, pass))?;
+        // The estimator first works through what the links hold.
+        let verdict = receive(verdicts, DEFAULT_IDLE_TIMEOUT).context("waiting for the estimator's verdict on the pass")?;
+        match kind_of(&verdict, verdicts.link())? {
+            MessageKind::EndOfStream => break,
+            _ if verdict.payload.pass == pass + 1 => pass += 1,
+            _ => bail!("the estimator asked for pass {} after pass {pass}", verdict.payload.pass),
+        }
     }
+    let passes = pass + 1;
     publish_control(tx, taps, MessageKind::EndOfStream, Stamps::new(0, passes))?;
     // Over iceoryx2 a sender that exits at once can lose what its receiver has not yet
     // taken: wait until each receiver has read the end of stream.
@@ -253,8 +266,9 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
     for tap in taps.iter_mut() {
         tap.finish()?;
     }
-    Ok(())
+    Ok(passes)
 }
+
 
 /// Stage names of the baseline hop's latency recorder.
 pub const BASELINE_STAGES: [&str; 2] = ["imu", "baseline"];
@@ -389,6 +403,15 @@ pub struct EstimatorOutcome {
     pub late_samples: u64,
 }
 
+/// Sends `update` on a parameter link (the estimator sends the same update to the
+/// compensator and, as its verdict "another pass", to the source).
+fn send_update<S: Sender<ParameterMsg> + ?Sized>(tx: &mut S, update: &ParameterUpdate) -> Result<()> {
+    send_sample(tx, Stamps::new(0, update.pass), |payload| {
+        *payload = *update;
+        Ok(())
+    })
+}
+
 /// How often the estimator reports progress (a supervisor takes silence for a hang).
 const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
 /// Samples between looks at the clock for the progress report.
@@ -397,10 +420,11 @@ const PROGRESS_CHECK_EVERY: u64 = 128;
 /// The estimator: filters each pass, folds it, and sends the accumulated parameter set
 /// back for the next pass. Every sample's stamps go into the latency recorder; a sample
 /// whose end-to-end latency exceeds `late_threshold` (when given) counts as late.
-pub fn run_estimator<R, S>(
+pub fn run_estimator<R, S, V>(
     mut calibration: Calibration,
     rx: &mut R,
     params: &mut S,
+    verdicts: &mut V,
     idle_timeout: Duration,
     late_threshold: Option<Duration>,
     progress: &mut dyn Progress,
@@ -408,6 +432,7 @@ pub fn run_estimator<R, S>(
 where
     R: Receiver<NavBatchMsg> + ?Sized,
     S: Sender<ParameterMsg> + ?Sized,
+    V: Sender<ParameterMsg> + ?Sized,
 {
     let mut latency = LatencyRecorder::new(&STAGES)?;
     let done_slot = Stage::Estimator.leave_slot();
@@ -452,16 +477,18 @@ where
                 let finished = std::mem::replace(&mut estimator, calibration.estimator());
                 calibration.end_pass(finished.finish())?;
                 progress.pass_done(pass);
-                if !calibration.is_done() {
-                    send_sample(params, Stamps::new(0, pass + 1), |update| {
-                        *update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
-                        Ok(())
-                    })?;
+                if calibration.is_done() {
+                    send_control(verdicts, MessageKind::EndOfStream, Stamps::new(0, pass + 1))?;
+                    verdicts.finish()?;
+                } else {
+                    let update = ParameterUpdate { pass: pass + 1, state: calibration.accumulated().to_state(), ..ParameterUpdate::default() };
+                    send_update(params, &update)?;
+                    send_update(verdicts, &update)?;
                 }
             }
             MessageKind::EndOfStream => {
                 if !calibration.is_done() {
-                    bail!("the stream ended after {} of {} passes", calibration.passes_done(), calibration.passes());
+                    bail!("the stream ended after {} passes, before the calibration was done ({} passes)", calibration.passes_done(), calibration.passes());
                 }
                 return Ok(EstimatorOutcome { calibration, samples, data_seconds, latency, late_samples });
             }

@@ -19,6 +19,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
+use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
@@ -102,8 +103,8 @@ pub struct PipelineRun {
     pub config: PathBuf,
     /// Overrides of the config, passed to every service.
     pub overrides: ConfigOverrides,
-    /// Passes the source publishes (the config's, or the override).
-    pub passes: u32,
+    /// Passes the calibration runs (the config's, or the override), for the progress bar.
+    pub passes: Passes,
     /// Pipeline name; `None`: unique to this run.
     pub pipeline: Option<String>,
     pub spin: bool,
@@ -378,7 +379,12 @@ fn progress_bar(run: &PipelineRun) -> ProgressBar {
     if !run.show_progress {
         return ProgressBar::hidden();
     }
-    let bar = ProgressBar::new(run.samples_per_pass * run.passes as u64);
+    // With `--passes auto` the bar grows by a pass whenever one starts.
+    let planned = match run.passes {
+        Passes::Fixed(passes) => passes,
+        Passes::Auto => 1,
+    };
+    let bar = ProgressBar::new(run.samples_per_pass * u64::from(planned));
     let style = ProgressStyle::with_template("{spinner} pass {msg} [{bar:40}] {pos}/{len} samples, {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar
@@ -457,6 +463,9 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bar: &ProgressBar, sample
             let mut words = now.split_whitespace().map(|w| w.parse::<u64>().ok());
             if let (Some(Some(pass)), Some(Some(done))) = (words.next(), words.next()) {
                 bar.set_message(format!("{}", pass + 1));
+                if bar.length().is_some_and(|length| length < (pass + 1) * samples_per_pass) {
+                    bar.set_length((pass + 1) * samples_per_pass);
+                }
                 bar.set_position(pass * samples_per_pass + done.min(samples_per_pass));
             }
             last = now;

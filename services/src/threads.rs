@@ -48,11 +48,11 @@ pub fn run(
     options: ThreadsOptions,
     progress: &mut dyn Progress,
 ) -> Result<(EstimatorOutcome, Option<LatencyRecorder>)> {
-    let passes = calibration.passes();
     let (mut raw_tx, mut raw_rx) = link(Link::Raw, LINK_CAPACITY);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
     let (mut nav_tx, nav_rx) = link(Link::Nav, LINK_CAPACITY);
     let (params_tx, mut params_rx) = link(Link::Params, 2);
+    let (verdicts_tx, mut verdicts_rx) = link(Link::Passes, 2);
     let (mut baseline_tx, mut baseline_rx) = channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
         let baseline = options
@@ -65,7 +65,7 @@ pub fn run(
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }
-            run_source(source, passes, options.pacing, &mut raw_tx, &mut taps)
+            run_source(source, &mut verdicts_rx, options.pacing, &mut raw_tx, &mut taps).map(|_passes| ())
         })?;
         let compensator = thread::Builder::new()
             .name("compensator".into())
@@ -76,8 +76,8 @@ pub fn run(
         // The estimator's ends of its links close when it returns, so that on a failure the
         // upstream stages stop at once (their peer is gone) instead of waiting on full links.
         let outcome = {
-            let (mut nav_rx, mut params_tx) = (nav_rx, params_tx);
-            run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress)
+            let (mut nav_rx, mut params_tx, mut verdicts_tx) = (nav_rx, params_tx, verdicts_tx);
+            run_estimator(calibration, &mut nav_rx, &mut params_tx, &mut verdicts_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress)
         };
         // Report the first stage that failed, upstream first: its failure explains the rest;
         // but a divergence is the estimator's own finding, and the upstream failures it

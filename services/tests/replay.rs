@@ -109,6 +109,7 @@ fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
         covariance: None,
         observability: Default::default(),
         unobservable: vec![],
+        convergence: vec![],
         gravity: None,
     }
 }

@@ -9,9 +9,9 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
-use sinscal::calibration::Calibration;
+use sinscal::calibration::{Calibration, CONVERGED_FRACTION_OF_SIGMA};
 use sinscal::compensator::Compensator;
-use sinscal::config::Config;
+use sinscal::config::{Config, Passes};
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::plan::UNOBSERVABLE_RATIO;
@@ -66,6 +66,9 @@ enum Command {
     /// Covariance analysis of a scheme: the predicted sigma and observability of every
     /// parameter, before the scheme is run (no data simulated).
     Plan(sinscal_services::plan::PlanArgs),
+    /// Many noise seeds in this process on all cores: is the reported sigma honest after
+    /// each pass (NEES with the full covariance, error / sigma per parameter)?
+    Montecarlo(sinscal_services::montecarlo::MonteCarloArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -97,9 +100,10 @@ struct CalibrateArgs {
     /// How the stages exchange samples.
     #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
     transport: Transport,
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12) (overrides the config).
     #[arg(long)]
-    passes: Option<u32>,
+    passes: Option<Passes>,
     /// Write the result (SPEC section 8 schema) to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -483,7 +487,7 @@ fn latency(args: LatencyArgs) -> Result<()> {
         bail!("--seconds {}: must be in [1, 3600]", args.seconds);
     }
     let overrides =
-        ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
+        ConfigOverrides { passes: Some(Passes::Fixed(1)), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
     let config = overrides.load(&args.config)?;
     let samples = (args.rate_hz * args.seconds).round() as u64;
     if samples > config.simulator()?.sample_count() {
@@ -497,7 +501,7 @@ fn latency(args: LatencyArgs) -> Result<()> {
                 record: None,
                 config: args.config.clone(),
                 overrides,
-                passes: 1,
+                passes: Passes::Fixed(1),
                 pipeline: None,
                 spin: args.spin,
                 max_samples: Some(samples),
@@ -572,6 +576,10 @@ fn print_result(result: &CalibrationResult) {
     if let (Some(nees), Some(worst_sigma)) = (result.nees(), result.worst_normalized_error()) {
         println!("e^T P^-1 e over 24 (full covariance; chi-square(24) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
     }
+    if !result.convergence.is_empty() {
+        let passes: Vec<String> = result.convergence.iter().map(|c| format!("{:.3e} ({})", c.change_sigma, c.parameter)).collect();
+        println!("largest change per pass, in 1-sigma (converged below {CONVERGED_FRACTION_OF_SIGMA}): {}", passes.join(", "));
+    }
     let correlations = result.strong_correlations(STRONG_CORRELATION);
     if !correlations.is_empty() {
         let listed: Vec<String> = correlations.iter().map(|(a, b, rho)| format!("{a}/{b} {rho:+.2}")).collect();
@@ -608,6 +616,7 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
+        Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

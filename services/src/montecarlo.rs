@@ -1,0 +1,312 @@
+//! `sinscal montecarlo`: is the reported sigma honest? The same calibration over many noise
+//! seeds, in this process on all cores, judged after every pass against the truth the
+//! simulator used (which the estimator never sees).
+//!
+//! Per pass and parameter: the mean error, its standard deviation, the mean reported
+//! 1-sigma and the standard deviation of `z = error / sigma` (1 when the sigma is honest).
+//! For the whole estimate, the normalised estimation error squared with the full
+//! covariance, `NEES = e^T P^-1 e` over the 24: chi-square with 24 degrees of freedom for an
+//! honest filter, so the mean over `N` runs is `chi2(24 N) / N`; its two-sided 95 % band
+//! (Wilson-Hilferty) and the fraction of runs outside the single-run band are reported.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use sinscal::calibration::Calibration;
+use sinscal::config::{Config, Passes};
+use sinscal::errors::PARAMETER_NAMES;
+use sinscal::scheme::Scheme;
+
+use crate::process::ConfigOverrides;
+
+/// Degrees of freedom of the NEES: the 24 parameters.
+const NEES_DOF: f64 = 24.0;
+/// Two-sided 95 %: the standard normal quantile of 0.975.
+const Z_975: f64 = 1.959_963_984_540_054;
+
+/// Arguments of `sinscal montecarlo`.
+#[derive(Args)]
+pub struct MonteCarloArgs {
+    /// Run configuration (TOML): the simulated case; its seed is replaced per run.
+    #[arg(long, default_value = "config/realistic.toml")]
+    config: PathBuf,
+    /// Replace the config's scheme with this one.
+    #[arg(long)]
+    scheme: Option<PathBuf>,
+    /// Number of runs (noise seeds).
+    #[arg(long)]
+    runs: usize,
+    /// Parallel runs (default: every core).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Seed of the first run; run `i` uses `seed_start + i`.
+    #[arg(long, default_value_t = 1)]
+    seed_start: u64,
+    /// Passes per run, or `auto` (overrides the config).
+    #[arg(long)]
+    passes: Option<Passes>,
+    /// Write the statistics as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the per-pass, per-parameter statistics as CSV.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+}
+
+/// One run's state after one pass: the error and 1-sigma of every parameter (result
+/// units) and its NEES.
+#[derive(Clone, Debug)]
+struct PassSample {
+    error: [f64; 24],
+    sigma: [f64; 24],
+    nees: f64,
+}
+
+/// Statistics of one parameter over the runs.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ParameterStats {
+    pub mean_error: f64,
+    pub std_error: f64,
+    pub mean_sigma: f64,
+    pub std_z: f64,
+}
+
+/// Statistics over the runs after one pass.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct PassStats {
+    /// Pass, from 1.
+    pub pass: usize,
+    /// Runs that reached this pass.
+    pub runs: usize,
+    pub nees_mean: f64,
+    /// The 95 % band of the mean NEES of `runs` honest runs.
+    pub nees_band: [f64; 2],
+    /// Fraction of runs whose NEES is outside the single-run 95 % band.
+    pub outside_fraction: f64,
+    pub parameters: BTreeMap<String, ParameterStats>,
+}
+
+/// The JSON of `sinscal montecarlo`: the last pass at the top level, every pass in `passes`.
+#[derive(Serialize)]
+struct MonteCarloJson {
+    config: String,
+    seeds: [u64; 2],
+    runs: usize,
+    nees_mean: f64,
+    nees_band: [f64; 2],
+    outside_fraction: f64,
+    parameters: BTreeMap<String, ParameterStats>,
+    passes: Vec<PassStats>,
+    /// Runs that failed, with the reason.
+    failed: Vec<String>,
+}
+
+/// The `p` quantile of chi-square with `k` degrees of freedom (Wilson-Hilferty; within
+/// 0.1 % for k >= 24), given the standard normal quantile `z` of `p`.
+pub fn chi_square_quantile(k: f64, z: f64) -> f64 {
+    let c = 2.0 / (9.0 * k);
+    k * (1.0 - c + z * c.sqrt()).powi(3)
+}
+
+/// The 95 % band of the mean of `runs` independent chi-square(24) values.
+pub fn nees_mean_band(runs: usize) -> [f64; 2] {
+    let k = NEES_DOF * runs as f64;
+    [chi_square_quantile(k, -Z_975) / runs as f64, chi_square_quantile(k, Z_975) / runs as f64]
+}
+
+fn mean_and_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = values.clone().count() as f64;
+    let mean = values.clone().sum::<f64>() / n;
+    let variance = values.map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0).max(1.0);
+    (mean, variance.sqrt())
+}
+
+/// Statistics of pass `pass` (from 1) over `samples`, one per run that reached it.
+fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
+    let single = nees_mean_band(1);
+    let (nees_mean, _) = mean_and_std(samples.iter().map(|s| s.nees));
+    let outside = samples.iter().filter(|s| !(single[0]..=single[1]).contains(&s.nees)).count();
+    let parameters = PARAMETER_NAMES
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            let (mean_error, std_error) = mean_and_std(samples.iter().map(|s| s.error[i]));
+            let (mean_sigma, _) = mean_and_std(samples.iter().map(|s| s.sigma[i]));
+            let (_, std_z) = mean_and_std(samples.iter().map(|s| s.error[i] / s.sigma[i]));
+            (name.to_string(), ParameterStats { mean_error, std_error, mean_sigma, std_z })
+        })
+        .collect();
+    PassStats {
+        pass,
+        runs: samples.len(),
+        nees_mean,
+        nees_band: nees_mean_band(samples.len()),
+        outside_fraction: outside as f64 / samples.len() as f64,
+        parameters,
+    }
+}
+
+/// One calibration of `config` in this thread, the simulator re-created for every pass;
+/// the state after every pass.
+fn run_one(config: &Config) -> Result<Vec<PassSample>> {
+    let truth = config.errors.to_array();
+    let simulator = config.simulator()?;
+    let mut calibration = Calibration::from_config(config)?;
+    let mut passes = Vec::new();
+    while !calibration.is_done() {
+        let estimate = calibration.run_pass_streaming(simulator.clone().map(Ok::<_, anyhow::Error>))?;
+        calibration.end_pass(estimate)?;
+        let estimate = calibration.estimate().to_array();
+        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
+        let sigma = calibration.sigma().context("no sigma after a pass")?.to_array();
+        let nees = calibration.covariance().and_then(|c| c.nees(&error)).unwrap_or(f64::NAN);
+        passes.push(PassSample { error, sigma, nees });
+    }
+    Ok(passes)
+}
+
+/// The table of one pass's statistics.
+fn table(stats: &PassStats) -> String {
+    let mut out = format!(
+        "after pass {}: {} runs, NEES mean {:.2} (95 % band of the mean [{:.2}, {:.2}]), {:.0} % of runs outside the single-run band [{:.2}, {:.2}]\n",
+        stats.pass,
+        stats.runs,
+        stats.nees_mean,
+        stats.nees_band[0],
+        stats.nees_band[1],
+        100.0 * stats.outside_fraction,
+        nees_mean_band(1)[0],
+        nees_mean_band(1)[1]
+    );
+    out += &format!("{:<8} {:<11} {:>12} {:>12} {:>12} {:>8}\n", "param", "unit", "mean error", "std error", "mean sigma", "std z");
+    for (name, unit) in PARAMETER_NAMES {
+        let p = &stats.parameters[name];
+        out += &format!("{name:<8} {unit:<11} {:>12.3e} {:>12.3e} {:>12.3e} {:>8.2}\n", p.mean_error, p.std_error, p.mean_sigma, p.std_z);
+    }
+    out
+}
+
+fn csv(passes: &[PassStats]) -> String {
+    let mut out = String::from("pass,runs,parameter,mean_error,std_error,mean_sigma,std_z,nees_mean,nees_band_lo,nees_band_hi,outside_fraction\n");
+    for stats in passes {
+        for (name, _) in PARAMETER_NAMES {
+            let p = &stats.parameters[name];
+            out += &format!(
+                "{},{},{name},{:e},{:e},{:e},{},{},{},{},{}\n",
+                stats.pass, stats.runs, p.mean_error, p.std_error, p.mean_sigma, p.std_z, stats.nees_mean, stats.nees_band[0], stats.nees_band[1], stats.outside_fraction
+            );
+        }
+    }
+    out
+}
+
+/// Run `sinscal montecarlo`.
+pub fn run(args: MonteCarloArgs) -> Result<()> {
+    if args.runs < 2 {
+        bail!("--runs {}: at least 2 runs are needed for a spread", args.runs);
+    }
+    if args.jobs == Some(0) {
+        bail!("--jobs 0: at least one");
+    }
+    let Some(last_seed) = args.seed_start.checked_add(args.runs as u64 - 1) else { bail!("--seed-start {}: the seeds overflow", args.seed_start) };
+    let mut config = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?;
+    if let Some(scheme) = &args.scheme {
+        config.scheme_data = Some(Scheme::from_file(scheme)?);
+        config.scheme = scheme.clone();
+    }
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.unwrap_or(0)).build().context("cannot start the worker threads")?;
+    let bar = ProgressBar::new(args.runs as u64);
+    bar.set_style(ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    let outcomes: Vec<(u64, Result<Vec<PassSample>>)> = pool.install(|| {
+        (args.seed_start..=last_seed)
+            .into_par_iter()
+            .map(|seed| {
+                let mut run = config.clone();
+                run.seed = seed;
+                let outcome = run_one(&run);
+                bar.inc(1);
+                (seed, outcome)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut failed = Vec::new();
+    let mut runs = Vec::new();
+    for (seed, outcome) in outcomes {
+        match outcome {
+            Ok(passes) => runs.push(passes),
+            Err(error) => failed.push(format!("seed {seed}: {error:#}")),
+        }
+    }
+    for failure in &failed {
+        eprintln!("sinscal: run failed: {failure}");
+    }
+    let most_passes = runs.iter().map(Vec::len).max().unwrap_or(0);
+    let passes: Vec<PassStats> = (0..most_passes)
+        .map(|pass| (pass, runs.iter().filter_map(|r| r.get(pass)).collect::<Vec<_>>()))
+        .filter(|(_, samples)| samples.len() >= 2)
+        .map(|(pass, samples)| pass_stats(pass + 1, &samples))
+        .collect();
+    // The final state of every run, whatever its number of passes.
+    let finals: Vec<&PassSample> = runs.iter().filter_map(|r| r.last()).collect();
+    if finals.len() < 2 {
+        bail!("{} of {} runs failed: no statistics", failed.len(), args.runs);
+    }
+    let last = pass_stats(most_passes, &finals);
+    for stats in &passes {
+        println!("{}", table(stats));
+    }
+    println!(
+        "final ({} runs, seeds {}..={last_seed}, config {}): NEES mean {:.2}, 95 % band [{:.2}, {:.2}]: {}",
+        last.runs,
+        args.seed_start,
+        args.config.display(),
+        last.nees_mean,
+        last.nees_band[0],
+        last.nees_band[1],
+        if (last.nees_band[0]..=last.nees_band[1]).contains(&last.nees_mean) { "consistent" } else { "NOT consistent: the sigma is not honest" }
+    );
+    if let Some(path) = &args.csv {
+        std::fs::write(path, csv(&passes)).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(path) = &args.json {
+        let json = MonteCarloJson {
+            config: args.config.display().to_string(),
+            seeds: [args.seed_start, last_seed],
+            runs: last.runs,
+            nees_mean: last.nees_mean,
+            nees_band: last.nees_band,
+            outside_fraction: last.outside_fraction,
+            parameters: last.parameters,
+            passes,
+            failed: failed.clone(),
+        };
+        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if !failed.is_empty() {
+        bail!("{} of {} runs failed (the first: {})", failed.len(), args.runs, failed[0]);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Wilson-Hilferty against the tabulated chi-square(24) quantiles, 2.5 % 12.401 and
+    /// 97.5 % 39.364; the band of a mean of 20 is about 24 +- 1.96 sqrt(48 / 20).
+    #[test]
+    fn chi_square_band() {
+        let [lo, hi] = nees_mean_band(1);
+        assert!((lo - 12.401).abs() < 0.02 && (hi - 39.364).abs() < 0.02, "{lo} {hi}");
+        let [lo, hi] = nees_mean_band(20);
+        let half_width = Z_975 * (2.0 * NEES_DOF / 20.0).sqrt();
+        assert!((lo - (NEES_DOF - half_width)).abs() < 0.1 && (hi - (NEES_DOF + half_width)).abs() < 0.1, "{lo} {hi}");
+    }
+}
