@@ -31,6 +31,8 @@
 //! println!("{:?}", calibration.estimate());
 //! ```
 
+pub mod plan;
+
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use nalgebra::SVector;
