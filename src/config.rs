@@ -394,10 +394,14 @@ const BUILTIN_FILES: &[(&str, &str)] = &[
     ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),
     ("config/turntable_static.toml", include_str!("../config/turntable_static.toml")),
     ("config/turntable_swing.toml", include_str!("../config/turntable_swing.toml")),
+    ("config/grades/navigation.toml", include_str!("../config/grades/navigation.toml")),
+    ("config/grades/tactical.toml", include_str!("../config/grades/tactical.toml")),
+    ("config/grades/mems.toml", include_str!("../config/grades/mems.toml")),
     ("config/schemes/paper.toml", include_str!("../config/schemes/paper.toml")),
     ("config/schemes/paper_xyz.toml", include_str!("../config/schemes/paper_xyz.toml")),
     ("config/schemes/short.toml", include_str!("../config/schemes/short.toml")),
     ("config/schemes/two_minutes.toml", include_str!("../config/schemes/two_minutes.toml")),
+    ("config/schemes/z_only.toml", include_str!("../config/schemes/z_only.toml")),
 ];
 
 /// Where a loaded config came from.
@@ -417,7 +421,19 @@ fn builtin_text(path: &Path) -> Option<(&'static str, &'static str)> {
         return None;
     }
     let text = path.to_string_lossy().replace('\\', "/");
-    let relative = text.trim_start_matches("./");
+    // `config/grades/../schemes/paper.toml` (a grade's scheme) is `config/schemes/paper.toml`.
+    let mut parts: Vec<&str> = Vec::new();
+    for part in text.split('/') {
+        match part {
+            "." | "" => {}
+            ".." if parts.last().is_some_and(|last| *last != "..") => {
+                parts.pop();
+            }
+            _ => parts.push(part),
+        }
+    }
+    let joined = parts.join("/");
+    let relative = joined.as_str();
     let candidates = [relative.to_string(), format!("config/{relative}"), format!("config/{relative}.toml")];
     BUILTIN_FILES.iter().find(|(name, _)| candidates.iter().any(|c| c == name)).copied()
 }

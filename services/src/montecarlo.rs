@@ -220,6 +220,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         config.scheme_data = Some(Scheme::from_file(scheme)?);
         config.scheme = scheme.clone();
     }
+    Calibration::check_small_angle(&config)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.unwrap_or(0)).build().context("cannot start the worker threads")?;
     let bar = ProgressBar::new(args.runs as u64);
     bar.set_style(ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})").unwrap_or_else(|_| ProgressStyle::default_bar()));

@@ -469,8 +469,7 @@ fn services_started_by_hand_say_what_they_wait_for_and_wrote() {
     assert_eq!(read_result(&result).passes.len(), 2);
 }
 
-/// A diverging run (a MEMS-grade gyro bias of 100 deg/h, the most a config accepts, on the
-/// RLG tuning of the short scheme) fails on every transport with the estimator's message, naming the pass
+/// A diverging run (a MEMS-grade gyro bias of 100 deg/h on the RLG tuning of the short scheme) fails on every transport with the estimator's message, naming the pass
 /// and the data time, and writes no JSON; iceoryx2 leaves nothing behind.
 #[test]
 fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {

@@ -40,7 +40,9 @@ use nalgebra::SVector;
 use crate::config::{Config, ConfigError, Passes};
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, PassEstimate};
+use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::filter::ParameterCovariance;
+use crate::units::{DEG, DEG_PER_H};
 use crate::messages::ImuSample;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
@@ -56,12 +58,27 @@ pub enum CalibrationError {
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
     #[error("the filter diverged in pass {pass_number}: the accumulated estimate of {parameter} is {value} after the fold", pass_number = pass + 1)]
     NotFinite { pass: u32, parameter: &'static str, value: f64 },
+    /// The gyro-bias prior is too large for the small-angle error model: refused before any
+    /// pass, since pass 1 would diverge.
+    #[error("[filter.initial_sigma] gyro_bias_deg_per_h = {sigma_deg_per_h}: a gyro bias of that size turns the first alignment's heading by up to \
+atan(bias / (Earth rate cos latitude)) = {heading_deg:.0} deg (limit {MAX_ALIGNMENT_HEADING_ERROR_DEG} deg), far past the small-angle error model of the 33-state filter, \
+so pass 1 would diverge (measured: 2 deg/h converges in 6 passes, 4.5 deg/h diverges in pass 1); what would work: a coarse gyro-bias pre-calibration \
+from the dwells' net rotations at several positions (or an external heading reference for the alignment), then this calibration with \
+gyro_bias_deg_per_h at most {max_deg_per_h:.1} deg/h at this latitude")]
+    BeyondSmallAngle { sigma_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
     /// `--passes auto` reached [`AUTO_MAX_PASSES`] with parameters still moving.
     #[error("the calibration did not converge in {passes} passes (--passes auto): {moving} still moved by more than {percent} % of its 1-sigma in the last pass; \
 likely cause: sensor errors far beyond [filter.initial_sigma] or the small-angle error model (a MEMS-grade IMU: shorter dwells or a coarse pre-calibration), \
 or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", moving = describe_moving(moving), percent = CONVERGED_FRACTION_OF_SIGMA * 100.0)]
     NotConverged { passes: u32, moving: Vec<(&'static str, f64)> },
 }
+
+/// Largest heading error, deg, a one-sigma gyro bias of the prior may give the first
+/// alignment (gyrocompassing reads the heading from the Earth rate, so a bias `b` turns it by
+/// `atan(b / (W cos L))`): beyond it the filter's small-angle model does not hold in pass 1.
+/// Measured on the paper's swing scheme with the tactical grade's other errors: biases of
+/// 2 deg/h (9 deg) converge, 4.5 deg/h (20 deg) diverge.
+pub const MAX_ALIGNMENT_HEADING_ERROR_DEG: f64 = 15.0;
 
 /// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
 const DKA_STATE_OFFSET: usize = 15;
@@ -151,6 +168,19 @@ impl Calibration {
     /// The calibration a config describes.
     pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
         Ok(Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes))
+    }
+
+    /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
+    /// error at the config's latitude, saying why and what would work.
+    pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
+        let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
+        let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
+        let heading_deg = (sigma_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG;
+        if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
+            let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
+            return Err(CalibrationError::BeyondSmallAngle { sigma_deg_per_h, heading_deg, max_deg_per_h });
+        }
+        Ok(())
     }
 
     /// Passes configured.

@@ -275,15 +275,16 @@ pub struct NoRealRoot {
 /// 1e-6 s^2/m): it keeps `I + dKg` and `I + dKa` diagonally dominant, so invertible.
 pub const MAX_PARAMETER_MAGNITUDE: f64 = 1e5;
 
-/// The largest magnitude of a preset error the model describes, per report unit: 100 deg/h
-/// of gyro bias, 1 % of scale factor, 1 deg of misalignment, 10 mg of accelerometer bias,
+/// The largest magnitude of a preset error the model describes, per report unit: 1000 deg/h
+/// of gyro bias (a MEMS gyro's; whether the calibration can start from such a bias is
+/// the prior's question, `Calibration::check_small_angle`), 1 % of scale factor, 1 deg of misalignment, 10 mg of accelerometer bias,
 /// and a quadratic of 1e-3 s^2/m (10 mg at 1 g). The filter's model is linear in the
 /// errors (SPEC section 5 drops their products); at these sizes a product is about 1e-4,
 /// the accuracy the calibration aims at, and beyond them the estimates would not mean
 /// what they say (a 99999 ppm scale factor is a different sensor, not an error).
 pub fn model_limit(unit: &str) -> f64 {
     match unit {
-        "deg/h" => 100.0,
+        "deg/h" => 1000.0,
         "ppm" => 1e4,
         "arcsec" => 3600.0,
         "ug" => 1e4,

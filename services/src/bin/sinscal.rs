@@ -186,6 +186,7 @@ fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
+    Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }
