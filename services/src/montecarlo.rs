@@ -142,14 +142,7 @@ fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
             (name.to_string(), ParameterStats { mean_error, std_error, mean_sigma, std_z })
         })
         .collect();
-    PassStats {
-        pass,
-        runs: samples.len(),
-        nees_mean,
-        nees_band: nees_mean_band(samples.len()),
-        outside_fraction: outside as f64 / samples.len() as f64,
-        parameters,
-    }
+    PassStats { pass, runs: samples.len(), nees_mean, nees_band: nees_mean_band(samples.len()), outside_fraction: outside as f64 / samples.len() as f64, parameters }
 }
 
 /// One calibration of `config` in this thread, the simulator re-created for every pass;
