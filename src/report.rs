@@ -61,6 +61,10 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Per pass, the parameter whose estimate moved the most in that pass, and by how
+    /// many of its 1-sigma (`--passes auto` stops when this is below 1 %).
+    #[serde(default)]
+    pub convergence: Vec<PassChange>,
     /// Online runs (`calibrate --online`): how soon the result followed the live data.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub online: Option<OnlineTiming>,
@@ -94,7 +98,7 @@ pub struct Provenance {
     pub noise: ProvenanceNoise,
     /// The error model estimated, e.g. `paper-24 (33-state filter)`.
     pub model: String,
-    pub passes: u32,
+    pub passes: crate::config::Passes,
 }
 
 /// The data a result was computed from.
@@ -136,6 +140,13 @@ pub struct ProvenanceNoise {
     pub vrw_ug_per_sqrt_hz: f64,
     /// e.g. `config [noise] (the simulated IMU's)`, `estimated from the still stretch`, `command line`, `floor`.
     pub source: String,
+}
+
+/// The largest change of one pass.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassChange {
+    pub parameter: String,
+    pub change_sigma: f64,
 }
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
@@ -255,6 +266,14 @@ impl CalibrationResult {
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
             provenance: None,
             online: None,
+            convergence: calibration
+                .changes_in_sigmas()
+                .iter()
+                .map(|change| {
+                    let (index, change_sigma) = change.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::NAN));
+                    PassChange { parameter: PARAMETER_NAMES[index].0.to_string(), change_sigma }
+                })
+                .collect(),
         })
     }
 
@@ -388,6 +407,7 @@ mod tests {
             unobservable: Vec::new(),
             provenance: None,
             online: None,
+            convergence: Vec::new(),
         }
     }
 

@@ -7,16 +7,17 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES};
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 
 /// Settings that override the config file, the same for every service of a pipeline.
 #[derive(Args, Clone, Debug, Default)]
 pub struct ConfigOverrides {
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto`: until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12 (overrides the config).
     #[arg(long)]
-    pub passes: Option<u32>,
+    pub passes: Option<Passes>,
     /// Sample rate of the simulated IMU, Hz (overrides the config).
     #[arg(long)]
     pub sample_rate_hz: Option<f64>,
@@ -118,8 +119,8 @@ impl ConfigOverrides {
     pub fn load(&self, path: &std::path::Path) -> Result<Config> {
         let mut config = load_config(path)?;
         if let Some(passes) = self.passes {
-            if !(1..=50).contains(&passes) {
-                bail!("--passes {passes}: must be in [1, 50]");
+            if !passes.is_valid() {
+                bail!("--passes {passes}: must be in [1, {MAX_FIXED_PASSES}] or auto");
             }
             config.calibration.passes = passes;
         }

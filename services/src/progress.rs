@@ -8,6 +8,8 @@ use std::time::Instant;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 
+use sinscal::config::Passes;
+
 use crate::stages::Progress;
 
 /// How much a command says on stderr.
@@ -66,7 +68,7 @@ pub struct PassBars {
     mode: Mode,
     verbosity: Verbosity,
     multi: MultiProgress,
-    passes: u32,
+    passes: Passes,
     samples_per_pass: u64,
     /// The pass shown now, its bar, when it started and the next percentage to print a line at.
     current: Option<(u32, ProgressBar, Instant, u64)>,
@@ -80,7 +82,7 @@ pub struct PassBars {
 
 impl PassBars {
     /// Bars on a terminal, lines otherwise, nothing when quiet.
-    pub fn new(verbosity: Verbosity, passes: u32, samples_per_pass: u64) -> Self {
+    pub fn new(verbosity: Verbosity, passes: Passes, samples_per_pass: u64) -> Self {
         let mode = match verbosity {
             Verbosity::Quiet => Mode::Off,
             _ if std::io::stderr().is_terminal() => Mode::Bars,
@@ -103,9 +105,9 @@ impl PassBars {
         Printer { multi: (self.mode == Mode::Bars).then(|| self.multi.clone()) }
     }
 
-    /// Passes of the job.
+    /// Most passes of the job (`--passes auto`: its cap).
     pub fn passes(&self) -> u32 {
-        self.passes
+        self.passes.most()
     }
 
     /// The verbosity this was made with.
@@ -121,7 +123,10 @@ impl PassBars {
     }
 
     fn label(&self, pass: u32) -> String {
-        format!("pass {}/{}", pass + 1, self.passes)
+        match self.passes {
+            Passes::Fixed(passes) => format!("pass {}/{passes}", pass + 1),
+            Passes::Auto => format!("pass {} (auto)", pass + 1),
+        }
     }
 
     /// Makes `pass` the current one, ending the one before.

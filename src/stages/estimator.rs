@@ -283,6 +283,20 @@ impl Estimator {
         Estimator { centre_offset_m: offset_m, ..self }
     }
 
+    /// The same estimator with its 27 paper parameter states starting from `mean` with
+    /// covariance `covariance` (SI) instead of zero and the tuning's diagonal: the original
+    /// prior carried into the coordinates of a later pass (see [`crate::calibration`]). The
+    /// extended model's geometry states keep their own prior. The divergence checks measure
+    /// against this prior.
+    pub fn with_parameter_prior(mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance) -> Self {
+        with_filter!(&mut self.filter, filter => {
+            filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from_slice(mean);
+            filter.p.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).copy_from(covariance);
+            self.initial_sigma = filter.sigma().iter().copied().collect();
+        });
+        self
+    }
+
     /// The divergence checks after an update with normalised innovation squared `nis`.
     fn check(&mut self, nis: f64) -> Result<(), Divergence> {
         with_filter!(&self.filter, f => check_filter(f, &self.initial_sigma))?;

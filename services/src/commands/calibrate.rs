@@ -16,7 +16,7 @@ use crate::stages::{observe_update, Progress, Replayed, SampleSource, Simulated}
 use crate::supervise::{self, PipelineRun, Source};
 use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName};
+use sinscal::config::{Config, ModelName, Passes};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
 
@@ -30,9 +30,10 @@ pub struct CalibrateArgs {
     /// How the stages exchange samples.
     #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
     transport: Transport,
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12) (overrides the config).
     #[arg(long)]
-    passes: Option<u32>,
+    passes: Option<Passes>,
     /// Write the result (SPEC section 8 schema) to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -171,6 +172,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
+    Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
+use sinscal::calibration::CONVERGED_FRACTION_OF_SIGMA;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_pipeline::latency::LatencyReport;
@@ -38,6 +39,10 @@ pub fn print_result(result: &CalibrationResult) {
     }
     if let (Some(nees), Some(worst_sigma)) = (result.nees(), result.worst_normalized_error()) {
         println!("e^T P^-1 e over 24 (full covariance; chi-square(24) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
+    }
+    if !result.convergence.is_empty() {
+        let passes: Vec<String> = result.convergence.iter().map(|c| format!("{:.3e} ({})", c.change_sigma, c.parameter)).collect();
+        println!("largest change per pass, in 1-sigma (converged below {CONVERGED_FRACTION_OF_SIGMA}): {}", passes.join(", "));
     }
     let correlations = result.strong_correlations(STRONG_CORRELATION);
     if !correlations.is_empty() {
