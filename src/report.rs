@@ -223,6 +223,24 @@ impl ResultCovariance {
         Some(e.dot(&cholesky.solve(&e)))
     }
 
+    /// `e^T P^-1 e` over the parameters `observable` marks, with the marginal covariance of
+    /// those (their block of `P`), and its degrees of freedom (how many). An honest filter
+    /// makes it chi-square with that many degrees of freedom. The parameters a scheme leaves
+    /// unobservable are left out: their posterior is their prior, so their error measures how
+    /// far the IMU's true error is from the prior's mean, not whether the filter is honest
+    /// (and a nearly singular direction of `P` would weigh that error without bound).
+    /// `None` when that block is not positive definite.
+    pub fn nees_observable(&self, error: &[f64; 24], observable: &[bool; 24]) -> Option<(f64, usize)> {
+        if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
+            return None;
+        }
+        let kept: Vec<usize> = (0..24).filter(|i| observable[*i]).collect();
+        let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |i, j| self.matrix[kept[i]][kept[j]]);
+        let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|i| error[*i]));
+        let cholesky = p.cholesky()?;
+        Some((e.dot(&cholesky.solve(&e)), kept.len()))
+    }
+
     /// The correlation of parameters `i` and `j`.
     pub fn correlation(&self, i: usize, j: usize) -> f64 {
         self.matrix[i][j] / (self.matrix[i][i] * self.matrix[j][j]).sqrt()
@@ -285,6 +303,15 @@ impl CalibrationResult {
         self.covariance.as_ref()?.nees(&error)
     }
 
+    /// `e^T P^-1 e` over the parameters not listed `unobservable`, and how many those are
+    /// (see [`ResultCovariance::nees_observable`]); simulated runs only.
+    pub fn nees_observable(&self) -> Option<(f64, usize)> {
+        let (estimate, truth) = (self.estimate.to_array(), self.truth?.to_array());
+        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
+        let observable: [bool; 24] = std::array::from_fn(|i| !self.unobservable.iter().any(|name| name == PARAMETER_NAMES[i].0));
+        self.covariance.as_ref()?.nees_observable(&error, &observable)
+    }
+
     /// The result as pretty JSON, refusing one with a non-finite number (which would
     /// become `null`).
     pub fn to_json(&self) -> Result<String, NonFiniteResult> {
@@ -321,15 +348,18 @@ impl CalibrationResult {
                 None => ("-".into(), "-".into()),
             };
             let ratio = self.observability.get(*name).copied();
-            let estimate = match ratio {
-                Some(r) if is_unobservable(r) => "NOT CALIBRATED".to_string(),
-                _ => format!("{:.8}", estimate[index]),
+            // Not calibrated: no number that reads as a calibrated value or its error.
+            let calibrated = !ratio.is_some_and(is_unobservable);
+            let (estimate, relative) = match calibrated {
+                true => (format!("{:.8}", estimate[index]), relative),
+                false => ("NOT CALIBRATED".to_string(), "-".to_string()),
             };
             let ratio = ratio.map_or("-".to_string(), |r| format!("{r:.1e}"));
             let _ = write!(out, "{name:<8} {unit:<11} {preset:>12} {estimate:>16} {relative:>12} {:>12.3e} {ratio:>9}", sigma[index]);
             if let Some(t) = truth {
                 for pass in &passes {
-                    let _ = write!(out, " {:>+11.2e}", relative_error_percent(pass[index], t[index]));
+                    let cell = if calibrated { format!("{:+.2e}", relative_error_percent(pass[index], t[index])) } else { "-".to_string() };
+                    let _ = write!(out, " {cell:>11}");
                 }
             }
             out.push('\n');

@@ -452,3 +452,20 @@ pub struct SiteArgs {
     #[arg(long)]
     pub gravity: Option<f64>,
 }
+
+/// How much a long job says on stderr (`-q`, `-v`).
+#[derive(Args, Clone, Copy)]
+pub struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// More: every service's messages (calibrate), every run (montecarlo), the files written.
+    #[arg(short, long)]
+    pub verbose: bool,
+}
+
+impl VerbosityArgs {
+    pub fn level(self) -> crate::progress::Verbosity {
+        crate::progress::Verbosity::from_flags(self.quiet, self.verbose)
+    }
+}

@@ -5,28 +5,31 @@
 //! Per pass and parameter: the mean error, its standard deviation, the mean reported
 //! 1-sigma and the standard deviation of `z = error / sigma` (1 when the sigma is honest).
 //! For the whole estimate, the normalised estimation error squared with the full
-//! covariance, `NEES = e^T P^-1 e` over the 24: chi-square with 24 degrees of freedom for an
-//! honest filter, so the mean over `N` runs is `chi2(24 N) / N`; its two-sided 95 % band
-//! (Wilson-Hilferty) and the fraction of runs outside the single-run band are reported.
+//! covariance, `NEES = e^T P^-1 e` over the `k` parameters the run reports observable (all
+//! 24 on the paper's scheme; see `ResultCovariance::nees_observable` for why the others are
+//! left out): chi-square with `k` degrees of freedom for an honest filter, so the mean over
+//! `N` runs is `chi2(k N) / N`; its two-sided 95 % band (Wilson-Hilferty) and the fraction
+//! of runs outside the single-run band are reported.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::Serialize;
 
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Passes};
 use sinscal::errors::PARAMETER_NAMES;
+use sinscal::plan::is_unobservable;
 use sinscal::scheme::Scheme;
 
-use crate::process::ConfigOverrides;
+use crate::args::{ConfigOverrides, VerbosityArgs};
+use crate::progress::CountBar;
 
-/// Degrees of freedom of the NEES: the 24 parameters.
-const NEES_DOF: f64 = 24.0;
+/// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
+const PARAMETERS: usize = 24;
 /// Two-sided 95 %: the standard normal quantile of 0.975.
 const Z_975: f64 = 1.959_963_984_540_054;
 
@@ -57,15 +60,18 @@ pub struct MonteCarloArgs {
     /// Write the per-pass, per-parameter statistics as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    #[command(flatten)]
+    verbosity: VerbosityArgs,
 }
 
 /// One run's state after one pass: the error and 1-sigma of every parameter (result
-/// units) and its NEES.
+/// units), its NEES over the observable parameters and how many those are.
 #[derive(Clone, Debug)]
-struct PassSample {
-    error: [f64; 24],
-    sigma: [f64; 24],
-    nees: f64,
+pub struct PassSample {
+    pub error: [f64; 24],
+    pub sigma: [f64; 24],
+    pub nees: f64,
+    pub dof: usize,
 }
 
 /// Statistics of one parameter over the runs.
@@ -84,6 +90,8 @@ pub struct PassStats {
     pub pass: usize,
     /// Runs that reached this pass.
     pub runs: usize,
+    /// Degrees of freedom of the NEES: the parameters observable in every run.
+    pub nees_dof: usize,
     pub nees_mean: f64,
     /// The 95 % band of the mean NEES of `runs` honest runs.
     pub nees_band: [f64; 2],
@@ -98,6 +106,7 @@ struct MonteCarloJson {
     config: String,
     seeds: [u64; 2],
     runs: usize,
+    nees_dof: usize,
     nees_mean: f64,
     nees_band: [f64; 2],
     outside_fraction: f64,
@@ -114,9 +123,9 @@ pub fn chi_square_quantile(k: f64, z: f64) -> f64 {
     k * (1.0 - c + z * c.sqrt()).powi(3)
 }
 
-/// The 95 % band of the mean of `runs` independent chi-square(24) values.
-pub fn nees_mean_band(runs: usize) -> [f64; 2] {
-    let k = NEES_DOF * runs as f64;
+/// The 95 % band of the mean of `runs` independent chi-square(`dof`) values.
+pub fn nees_mean_band(runs: usize, dof: usize) -> [f64; 2] {
+    let k = (dof * runs) as f64;
     [chi_square_quantile(k, -Z_975) / runs as f64, chi_square_quantile(k, Z_975) / runs as f64]
 }
 
@@ -128,8 +137,11 @@ fn mean_and_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
 }
 
 /// Statistics of pass `pass` (from 1) over `samples`, one per run that reached it.
-fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
-    let single = nees_mean_band(1);
+pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
+    // Runs whose observable set differs from the first's would mix distributions: the band
+    // takes the smallest, and the table says which.
+    let dof = samples.iter().map(|s| s.dof).min().unwrap_or(PARAMETERS);
+    let single = nees_mean_band(1, dof);
     let (nees_mean, _) = mean_and_std(samples.iter().map(|s| s.nees));
     let outside = samples.iter().filter(|s| !(single[0]..=single[1]).contains(&s.nees)).count();
     let parameters = PARAMETER_NAMES
@@ -142,12 +154,20 @@ fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
             (name.to_string(), ParameterStats { mean_error, std_error, mean_sigma, std_z })
         })
         .collect();
-    PassStats { pass, runs: samples.len(), nees_mean, nees_band: nees_mean_band(samples.len()), outside_fraction: outside as f64 / samples.len() as f64, parameters }
+    PassStats {
+        pass,
+        runs: samples.len(),
+        nees_dof: dof,
+        nees_mean,
+        nees_band: nees_mean_band(samples.len(), dof),
+        outside_fraction: outside as f64 / samples.len() as f64,
+        parameters,
+    }
 }
 
 /// One calibration of `config` in this thread, the simulator re-created for every pass;
 /// the state after every pass.
-fn run_one(config: &Config) -> Result<Vec<PassSample>> {
+pub fn run_one(config: &Config) -> Result<Vec<PassSample>> {
     let truth = config.errors.to_array();
     let simulator = config.simulator()?;
     let mut calibration = Calibration::from_config(config)?;
@@ -158,24 +178,58 @@ fn run_one(config: &Config) -> Result<Vec<PassSample>> {
         let estimate = calibration.estimate().to_array();
         let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
         let sigma = calibration.sigma().context("no sigma after a pass")?.to_array();
-        let nees = calibration.covariance().and_then(|c| c.nees(&error)).unwrap_or(f64::NAN);
-        passes.push(PassSample { error, sigma, nees });
+        let ratios = calibration.observability().context("no observability after a pass")?;
+        let observable: [bool; 24] = std::array::from_fn(|i| !is_unobservable(ratios[i]));
+        let (nees, dof) = calibration.covariance().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
+        passes.push(PassSample { error, sigma, nees, dof });
     }
     Ok(passes)
+}
+
+/// The calibration of `config` once per seed of `seeds`, on `jobs` threads (default: every
+/// core), each run's outcome with its seed, in seed order; `bar` counts the runs.
+pub fn run_seeds(config: &Config, seeds: std::ops::RangeInclusive<u64>, jobs: Option<usize>, bar: &CountBar) -> Result<Vec<(u64, Result<Vec<PassSample>>)>> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.unwrap_or(0)).build().context("cannot start the worker threads")?;
+    Ok(pool.install(|| {
+        seeds
+            .into_par_iter()
+            .map(|seed| {
+                let mut run = config.clone();
+                run.seed = seed;
+                let outcome = run_one(&run);
+                bar.item_done(&match &outcome {
+                    Ok(passes) => format!("sinscal: seed {seed}: {} pass(es), NEES {:.2}", passes.len(), passes.last().map_or(f64::NAN, |p| p.nees)),
+                    Err(error) => format!("sinscal: seed {seed}: failed: {error:#}"),
+                });
+                (seed, outcome)
+            })
+            .collect()
+    }))
+}
+
+/// The statistics after each pass over the runs that reached it (at least two).
+pub fn per_pass(runs: &[Vec<PassSample>]) -> Vec<PassStats> {
+    let most_passes = runs.iter().map(Vec::len).max().unwrap_or(0);
+    (0..most_passes)
+        .map(|pass| (pass, runs.iter().filter_map(|r| r.get(pass)).collect::<Vec<_>>()))
+        .filter(|(_, samples)| samples.len() >= 2)
+        .map(|(pass, samples)| pass_stats(pass + 1, &samples))
+        .collect()
 }
 
 /// The table of one pass's statistics.
 fn table(stats: &PassStats) -> String {
     let mut out = format!(
-        "after pass {}: {} runs, NEES mean {:.2} (95 % band of the mean [{:.2}, {:.2}]), {:.0} % of runs outside the single-run band [{:.2}, {:.2}]\n",
+        "after pass {}: {} runs, NEES over {} parameters: mean {:.2} (95 % band of the mean [{:.2}, {:.2}]), {:.0} % of runs outside the single-run band [{:.2}, {:.2}]\n",
         stats.pass,
         stats.runs,
+        stats.nees_dof,
         stats.nees_mean,
         stats.nees_band[0],
         stats.nees_band[1],
         100.0 * stats.outside_fraction,
-        nees_mean_band(1)[0],
-        nees_mean_band(1)[1]
+        nees_mean_band(1, stats.nees_dof)[0],
+        nees_mean_band(1, stats.nees_dof)[1]
     );
     out += &format!("{:<8} {:<11} {:>12} {:>12} {:>12} {:>8}\n", "param", "unit", "mean error", "std error", "mean sigma", "std z");
     for (name, unit) in PARAMETER_NAMES {
@@ -186,13 +240,23 @@ fn table(stats: &PassStats) -> String {
 }
 
 fn csv(passes: &[PassStats]) -> String {
-    let mut out = String::from("pass,runs,parameter,mean_error,std_error,mean_sigma,std_z,nees_mean,nees_band_lo,nees_band_hi,outside_fraction\n");
+    let mut out = String::from("pass,runs,parameter,mean_error,std_error,mean_sigma,std_z,nees_dof,nees_mean,nees_band_lo,nees_band_hi,outside_fraction\n");
     for stats in passes {
         for (name, _) in PARAMETER_NAMES {
             let p = &stats.parameters[name];
             out += &format!(
-                "{},{},{name},{:e},{:e},{:e},{},{},{},{},{}\n",
-                stats.pass, stats.runs, p.mean_error, p.std_error, p.mean_sigma, p.std_z, stats.nees_mean, stats.nees_band[0], stats.nees_band[1], stats.outside_fraction
+                "{},{},{name},{:e},{:e},{:e},{},{},{},{},{},{}\n",
+                stats.pass,
+                stats.runs,
+                p.mean_error,
+                p.std_error,
+                p.mean_sigma,
+                p.std_z,
+                stats.nees_dof,
+                stats.nees_mean,
+                stats.nees_band[0],
+                stats.nees_band[1],
+                stats.outside_fraction
             );
         }
     }
@@ -214,22 +278,9 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         config.scheme = scheme.clone();
     }
     Calibration::check_small_angle(&config)?;
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.unwrap_or(0)).build().context("cannot start the worker threads")?;
-    let bar = ProgressBar::new(args.runs as u64);
-    bar.set_style(ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})").unwrap_or_else(|_| ProgressStyle::default_bar()));
-    let outcomes: Vec<(u64, Result<Vec<PassSample>>)> = pool.install(|| {
-        (args.seed_start..=last_seed)
-            .into_par_iter()
-            .map(|seed| {
-                let mut run = config.clone();
-                run.seed = seed;
-                let outcome = run_one(&run);
-                bar.inc(1);
-                (seed, outcome)
-            })
-            .collect()
-    });
-    bar.finish_and_clear();
+    let bar = CountBar::new(args.verbosity.level(), args.runs as u64, "runs");
+    let outcomes = run_seeds(&config, args.seed_start..=last_seed, args.jobs, &bar)?;
+    bar.finish();
     let mut failed = Vec::new();
     let mut runs = Vec::new();
     for (seed, outcome) in outcomes {
@@ -241,12 +292,8 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     for failure in &failed {
         eprintln!("sinscal: run failed: {failure}");
     }
+    let passes = per_pass(&runs);
     let most_passes = runs.iter().map(Vec::len).max().unwrap_or(0);
-    let passes: Vec<PassStats> = (0..most_passes)
-        .map(|pass| (pass, runs.iter().filter_map(|r| r.get(pass)).collect::<Vec<_>>()))
-        .filter(|(_, samples)| samples.len() >= 2)
-        .map(|(pass, samples)| pass_stats(pass + 1, &samples))
-        .collect();
     // The final state of every run, whatever its number of passes.
     let finals: Vec<&PassSample> = runs.iter().filter_map(|r| r.last()).collect();
     if finals.len() < 2 {
@@ -274,6 +321,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
             config: args.config.display().to_string(),
             seeds: [args.seed_start, last_seed],
             runs: last.runs,
+            nees_dof: last.nees_dof,
             nees_mean: last.nees_mean,
             nees_band: last.nees_band,
             outside_fraction: last.outside_fraction,
@@ -297,10 +345,11 @@ mod tests {
     /// 97.5 % 39.364; the band of a mean of 20 is about 24 +- 1.96 sqrt(48 / 20).
     #[test]
     fn chi_square_band() {
-        let [lo, hi] = nees_mean_band(1);
+        let [lo, hi] = nees_mean_band(1, PARAMETERS);
         assert!((lo - 12.401).abs() < 0.02 && (hi - 39.364).abs() < 0.02, "{lo} {hi}");
-        let [lo, hi] = nees_mean_band(20);
-        let half_width = Z_975 * (2.0 * NEES_DOF / 20.0).sqrt();
-        assert!((lo - (NEES_DOF - half_width)).abs() < 0.1 && (hi - (NEES_DOF + half_width)).abs() < 0.1, "{lo} {hi}");
+        let [lo, hi] = nees_mean_band(20, PARAMETERS);
+        let dof = PARAMETERS as f64;
+        let half_width = Z_975 * (2.0 * dof / 20.0).sqrt();
+        assert!((lo - (dof - half_width)).abs() < 0.1 && (hi - (dof + half_width)).abs() < 0.1, "{lo} {hi}");
     }
 }

@@ -202,3 +202,61 @@ impl Progress for PassBars {
         }
     }
 }
+
+/// Progress of a job of `total` independent items (Monte Carlo runs), from any thread: one
+/// bar on a terminal, plain lines every [`LINE_EVERY_PERCENT`] % otherwise, nothing with
+/// `-q`; with `-v` also the line each item gives when it is done.
+pub struct CountBar {
+    mode: Mode,
+    verbosity: Verbosity,
+    bar: ProgressBar,
+    total: u64,
+    started: Instant,
+    /// Items done, and the next percentage to print a line at.
+    done: std::sync::Mutex<(u64, u64)>,
+}
+
+impl CountBar {
+    /// Bars on a terminal, lines otherwise, nothing when quiet; `what` names the items.
+    pub fn new(verbosity: Verbosity, total: u64, what: &str) -> Self {
+        let mode = match verbosity {
+            Verbosity::Quiet => Mode::Off,
+            _ if std::io::stderr().is_terminal() => Mode::Bars,
+            _ => Mode::Lines,
+        };
+        let bar = match mode {
+            Mode::Bars => {
+                let template = format!("[{{bar:36}}] {{pos}}/{{len}} {what}, {{elapsed}} elapsed, {{eta}} left");
+                let style = ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> ");
+                ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr()).with_style(style)
+            }
+            _ => ProgressBar::hidden(),
+        };
+        CountBar { mode, verbosity, bar, total: total.max(1), started: Instant::now(), done: std::sync::Mutex::new((0, LINE_EVERY_PERCENT)) }
+    }
+
+    /// One item done; `line` is printed with `-v`.
+    pub fn item_done(&self, line: &str) {
+        if self.verbosity == Verbosity::Verbose {
+            self.bar.suspend(|| Printer { multi: None }.line(line));
+        }
+        self.bar.inc(1);
+        let Ok(mut done) = self.done.lock() else { return };
+        done.0 += 1;
+        let percent = done.0 * 100 / self.total;
+        if self.mode == Mode::Lines && percent >= done.1 && done.0 < self.total {
+            let elapsed_s = self.started.elapsed().as_secs_f64();
+            let left_s = elapsed_s / done.0 as f64 * (self.total - done.0) as f64;
+            Printer { multi: None }.line(&format!("sinscal: {percent:>3} % ({} of {}, {elapsed_s:.0} s, about {left_s:.0} s left)", done.0, self.total));
+            done.1 = (percent / LINE_EVERY_PERCENT + 1) * LINE_EVERY_PERCENT;
+        }
+    }
+
+    /// The bar cleared (a line saying the time taken off a terminal).
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+        if self.mode == Mode::Lines {
+            Printer { multi: None }.line(&format!("sinscal: done in {:.1} s", self.started.elapsed().as_secs_f64()));
+        }
+    }
+}

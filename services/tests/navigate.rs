@@ -52,7 +52,9 @@ fn navigating_with_the_calibration_shrinks_the_position_error() {
     let dir = scratch("fig5");
     let recording = dir.join("validation.bin");
     ok(sinscal(["simulate", "--config", "config/validation.toml", "--out", s(&recording)]));
-    for (config, factor) in [("config/realistic.toml", 10.0), ("config/swing.toml", 1000.0)] {
+    // The realistic result last: the drift comparison below needs its 3 arcsec, not the
+    // noise-free swing result's 1e-4 arcsec (the floor, where either reference can be larger).
+    for (config, factor) in [("config/swing.toml", 1000.0), ("config/realistic.toml", 10.0)] {
         let result = dir.join("result.json");
         ok(sinscal(["calibrate", "--config", config, "--transport", "in-process", "--json", s(&result)]));
         let (raw, compensated) = navigate(&dir, &recording, &result);

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
+use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -94,23 +94,6 @@ pub struct CalibrateArgs {
     model: Option<ModelArg>,
     #[command(flatten)]
     verbosity: VerbosityArgs,
-}
-
-/// How much a long job says on stderr.
-#[derive(Args, Clone, Copy)]
-struct VerbosityArgs {
-    /// Nothing on stderr but errors (the result still goes to stdout).
-    #[arg(short, long, conflicts_with = "verbose")]
-    quiet: bool,
-    /// More: every service's messages, and the files written.
-    #[arg(short, long)]
-    verbose: bool,
-}
-
-impl VerbosityArgs {
-    fn level(self) -> Verbosity {
-        Verbosity::from_flags(self.quiet, self.verbose)
-    }
 }
 
 /// History rows per pass kept in the temporary history of a run that only plots or

@@ -37,8 +37,9 @@ pub fn print_result(result: &CalibrationResult) {
     if let Some(worst) = result.worst_relative_error_percent() {
         println!("worst relative error: {worst:.3e} %");
     }
-    if let (Some(nees), Some(worst_sigma)) = (result.nees(), result.worst_normalized_error()) {
-        println!("e^T P^-1 e over 24 (full covariance; chi-square(24) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
+    if let (Some((nees, dof)), Some(worst_sigma)) = (result.nees_observable(), result.worst_normalized_error()) {
+        let over = if dof == 24 { "24".to_string() } else { format!("the {dof} observable") };
+        println!("e^T P^-1 e over {over} (full covariance; chi-square({dof}) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
     }
     if !result.convergence.is_empty() {
         let passes: Vec<String> = result.convergence.iter().map(|c| format!("{:.3e} ({})", c.change_sigma, c.parameter)).collect();
