@@ -61,6 +61,10 @@ pub struct CalibrationResult {
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
+    /// Per pass, the parameter whose estimate moved the most in that pass, and by how
+    /// many of its 1-sigma (`--passes auto` stops when this is below 1 %).
+    #[serde(default)]
+    pub convergence: Vec<PassChange>,
     /// Online runs (`calibrate --online`): how soon the result followed the live data.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub online: Option<OnlineTiming>,
@@ -94,7 +98,7 @@ pub struct Provenance {
     pub noise: ProvenanceNoise,
     /// The error model estimated, e.g. `paper-24 (33-state filter)`.
     pub model: String,
-    pub passes: u32,
+    pub passes: crate::config::Passes,
 }
 
 /// The data a result was computed from.
@@ -136,6 +140,13 @@ pub struct ProvenanceNoise {
     pub vrw_ug_per_sqrt_hz: f64,
     /// e.g. `config [noise] (the simulated IMU's)`, `estimated from the still stretch`, `command line`, `floor`.
     pub source: String,
+}
+
+/// The largest change of one pass.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PassChange {
+    pub parameter: String,
+    pub change_sigma: f64,
 }
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
@@ -212,6 +223,24 @@ impl ResultCovariance {
         Some(e.dot(&cholesky.solve(&e)))
     }
 
+    /// `e^T P^-1 e` over the parameters `observable` marks, with the marginal covariance of
+    /// those (their block of `P`), and its degrees of freedom (how many). An honest filter
+    /// makes it chi-square with that many degrees of freedom. The parameters a scheme leaves
+    /// unobservable are left out: their posterior is their prior, so their error measures how
+    /// far the IMU's true error is from the prior's mean, not whether the filter is honest
+    /// (and a nearly singular direction of `P` would weigh that error without bound).
+    /// `None` when that block is not positive definite.
+    pub fn nees_observable(&self, error: &[f64; 24], observable: &[bool; 24]) -> Option<(f64, usize)> {
+        if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
+            return None;
+        }
+        let kept: Vec<usize> = (0..24).filter(|i| observable[*i]).collect();
+        let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |i, j| self.matrix[kept[i]][kept[j]]);
+        let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|i| error[*i]));
+        let cholesky = p.cholesky()?;
+        Some((e.dot(&cholesky.solve(&e)), kept.len()))
+    }
+
     /// The correlation of parameters `i` and `j`.
     pub fn correlation(&self, i: usize, j: usize) -> f64 {
         self.matrix[i][j] / (self.matrix[i][i] * self.matrix[j][j]).sqrt()
@@ -255,6 +284,14 @@ impl CalibrationResult {
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
             provenance: None,
             online: None,
+            convergence: calibration
+                .changes_in_sigmas()
+                .iter()
+                .map(|change| {
+                    let (index, change_sigma) = change.iter().copied().enumerate().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((0, f64::NAN));
+                    PassChange { parameter: PARAMETER_NAMES[index].0.to_string(), change_sigma }
+                })
+                .collect(),
         })
     }
 
@@ -264,6 +301,15 @@ impl CalibrationResult {
         let (estimate, truth) = (self.estimate.to_array(), self.truth?.to_array());
         let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
         self.covariance.as_ref()?.nees(&error)
+    }
+
+    /// `e^T P^-1 e` over the parameters not listed `unobservable`, and how many those are
+    /// (see [`ResultCovariance::nees_observable`]); simulated runs only.
+    pub fn nees_observable(&self) -> Option<(f64, usize)> {
+        let (estimate, truth) = (self.estimate.to_array(), self.truth?.to_array());
+        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
+        let observable: [bool; 24] = std::array::from_fn(|i| !self.unobservable.iter().any(|name| name == PARAMETER_NAMES[i].0));
+        self.covariance.as_ref()?.nees_observable(&error, &observable)
     }
 
     /// The result as pretty JSON, refusing one with a non-finite number (which would
@@ -302,15 +348,18 @@ impl CalibrationResult {
                 None => ("-".into(), "-".into()),
             };
             let ratio = self.observability.get(*name).copied();
-            let estimate = match ratio {
-                Some(r) if is_unobservable(r) => "NOT CALIBRATED".to_string(),
-                _ => format!("{:.8}", estimate[index]),
+            // Not calibrated: no number that reads as a calibrated value or its error.
+            let calibrated = !ratio.is_some_and(is_unobservable);
+            let (estimate, relative) = match calibrated {
+                true => (format!("{:.8}", estimate[index]), relative),
+                false => ("NOT CALIBRATED".to_string(), "-".to_string()),
             };
             let ratio = ratio.map_or("-".to_string(), |r| format!("{r:.1e}"));
             let _ = write!(out, "{name:<8} {unit:<11} {preset:>12} {estimate:>16} {relative:>12} {:>12.3e} {ratio:>9}", sigma[index]);
             if let Some(t) = truth {
                 for pass in &passes {
-                    let _ = write!(out, " {:>+11.2e}", relative_error_percent(pass[index], t[index]));
+                    let cell = if calibrated { format!("{:+.2e}", relative_error_percent(pass[index], t[index])) } else { "-".to_string() };
+                    let _ = write!(out, " {cell:>11}");
                 }
             }
             out.push('\n');
@@ -388,6 +437,7 @@ mod tests {
             unobservable: Vec::new(),
             provenance: None,
             online: None,
+            convergence: Vec::new(),
         }
     }
 

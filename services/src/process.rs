@@ -378,7 +378,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 samples = Box::new(crate::online::Buffered::new(samples, path.to_path_buf(), metadata, count));
                 pacing = Pacing::Online { rate_hz };
             }
-            let passes = config.calibration.passes;
+            // Receivers first, then senders: a sender waits for its receivers to connect.
+            let mut verdicts = Tracked::new(&progress, ctx.receiver(Link::Passes.name(), receiver(Link::Passes))?);
             let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
             let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
                 Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
@@ -388,7 +389,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
             taps.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
             taps.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            run_source(samples.as_mut(), passes, pacing, &mut tx, &mut taps)?;
+            let passes = run_source(samples.as_mut(), &mut verdicts, pacing, &mut tx, &mut taps)?;
             Ok(format!("published {} messages ({passes} pass(es)) on link \"raw\"", tx.count))
         }
         ServiceCommand::Record(a) => {
@@ -429,6 +430,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let config = config()?;
             let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
             let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
+            let mut verdicts = Tracked::new(&progress, ctx.sender(Link::Passes.name(), Link::Passes.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
             let bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
@@ -438,7 +440,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
+            let outcome = run_estimator(calibration, &mut rx, &mut params, &mut verdicts, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.

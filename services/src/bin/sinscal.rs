@@ -42,6 +42,9 @@ enum Command {
     /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
     /// stage's latency, late samples and progress (it never disturbs the pipeline).
     Monitor(sinscal_services::monitor::MonitorArgs),
+    /// Many noise seeds in this process on all cores: is the reported sigma honest after
+    /// each pass (NEES with the full covariance, error / sigma per parameter)?
+    Montecarlo(sinscal_services::montecarlo::MonteCarloArgs),
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -62,6 +65,7 @@ fn main() -> ExitCode {
         Command::Navigate(args) => sinscal_services::navigate::run(args),
         Command::Export(args) => sinscal_services::export::run(args),
         Command::Monitor(args) => sinscal_services::monitor::run(args),
+        Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
+use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -16,7 +16,7 @@ use crate::stages::{observe_update, Progress, Replayed, SampleSource, Simulated}
 use crate::supervise::{self, PipelineRun, Source};
 use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName};
+use sinscal::config::{Config, ModelName, Passes};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
 
@@ -30,9 +30,10 @@ pub struct CalibrateArgs {
     /// How the stages exchange samples.
     #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
     transport: Transport,
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12) (overrides the config).
     #[arg(long)]
-    passes: Option<u32>,
+    passes: Option<Passes>,
     /// Write the result (SPEC section 8 schema) to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -95,23 +96,6 @@ pub struct CalibrateArgs {
     verbosity: VerbosityArgs,
 }
 
-/// How much a long job says on stderr.
-#[derive(Args, Clone, Copy)]
-struct VerbosityArgs {
-    /// Nothing on stderr but errors (the result still goes to stdout).
-    #[arg(short, long, conflicts_with = "verbose")]
-    quiet: bool,
-    /// More: every service's messages, and the files written.
-    #[arg(short, long)]
-    verbose: bool,
-}
-
-impl VerbosityArgs {
-    fn level(self) -> Verbosity {
-        Verbosity::from_flags(self.quiet, self.verbose)
-    }
-}
-
 /// History rows per pass kept in the temporary history of a run that only plots or
 /// reports (no `--history`): more than a plot shows, a few MB at most.
 const PLOT_HISTORY_ROWS_PER_PASS: u64 = 20_000;
@@ -171,6 +155,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let config = overrides.load(&args.config)?;
+    Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }
