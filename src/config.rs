@@ -23,7 +23,7 @@ use crate::attitude::Euler;
 use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use crate::errors::{ParameterSet, SensorErrors};
 use crate::estimator::{EstimatorSettings, FilterModel};
-use crate::filter::{ExtensionTuning, FilterTuning};
+use crate::filter::{BiasInstability, ExtensionTuning, FilterTuning};
 use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
 use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
@@ -34,6 +34,9 @@ use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_
 const MM: f64 = 1e-3;
 /// One microsecond, s.
 const MICROSECOND: f64 = 1e-6;
+
+/// The shortest filter bias correlation time, in measurement intervals.
+pub const MIN_CORRELATION_MEASUREMENT_INTERVALS: f64 = 10.0;
 
 /// Filter process noise used when neither the config nor the IMU model gives any:
 /// a floor that keeps the covariance well conditioned on noise-free data.
@@ -275,6 +278,13 @@ pub struct FilterConfig {
     pub initial_sigma: InitialSigmaConfig,
     /// `"paper"` (the 33 states) or `"extended"`.
     pub model: ModelName,
+    /// Bias instability the filter models with Gauss-Markov states (stationary 1-sigma),
+    /// deg/h; absent: constant biases only. Needs `bias_correlation_time_s`.
+    pub gyro_bias_instability_deg_per_h: Option<f64>,
+    /// Accelerometer bias instability (stationary 1-sigma), ug.
+    pub accel_bias_instability_ug: Option<f64>,
+    /// Correlation time of the bias instability, s.
+    pub bias_correlation_time_s: Option<f64>,
 }
 
 impl Default for FilterConfig {
@@ -288,6 +298,9 @@ impl Default for FilterConfig {
             vrw_ug_per_sqrt_hz: None,
             initial_sigma: InitialSigmaConfig::default(),
             model: ModelName::Paper,
+            gyro_bias_instability_deg_per_h: None,
+            accel_bias_instability_ug: None,
+            bias_correlation_time_s: None,
         }
     }
 }
@@ -573,9 +586,65 @@ impl Config {
         for (field, value) in sigma_fields {
             c.positive(&format!("filter.initial_sigma.{field}"), value)?;
         }
+        self.check_bias_instability()?;
         let passes = self.calibration.passes;
         c.check("calibration.passes", passes as f64, (1..=50).contains(&passes), "must be in [1, 50]")?;
         Ok(())
+    }
+
+    /// The filter's bias instability (`[filter] gyro_bias_instability_deg_per_h`,
+    /// `accel_bias_instability_ug`, `bias_correlation_time_s`): either none of the three, or
+    /// a correlation time with at least one non-zero 1-sigma. The correlation time must be
+    /// at least [`MIN_CORRELATION_MEASUREMENT_INTERVALS`] measurement intervals (the
+    /// filter's discretisation is first order in interval / correlation time).
+    pub fn check_bias_instability(&self) -> Result<(), ConfigError> {
+        let c = Checker { path: &self.path };
+        let f = &self.filter;
+        let sigmas = [("filter.gyro_bias_instability_deg_per_h", f.gyro_bias_instability_deg_per_h), ("filter.accel_bias_instability_ug", f.accel_bias_instability_ug)];
+        for (field, value) in sigmas {
+            if let Some(value) = value {
+                c.non_negative(field, value)?;
+            }
+        }
+        let absent = |field: &str, reason: &str| ConfigError::Range { path: self.path.clone(), field: field.into(), value: "absent".into(), reason: reason.into() };
+        let any_sigma = sigmas.iter().any(|(_, v)| v.is_some());
+        match f.bias_correlation_time_s {
+            None if any_sigma => Err(absent(
+                "filter.bias_correlation_time_s",
+                "required with filter.gyro_bias_instability_deg_per_h or filter.accel_bias_instability_ug (command line: --bias-correlation-s)",
+            )),
+            None => Ok(()),
+            Some(_) if !any_sigma => Err(absent(
+                "filter.gyro_bias_instability_deg_per_h",
+                "filter.bias_correlation_time_s is set but neither bias instability is (command line: --gyro-bias-instability, --accel-bias-instability)",
+            )),
+            Some(tau) => {
+                let shortest = MIN_CORRELATION_MEASUREMENT_INTERVALS * f64::from(f.measurement_interval_samples) / self.sample_rate_hz;
+                c.check(
+                    "filter.bias_correlation_time_s",
+                    tau,
+                    tau >= shortest,
+                    &format!("must be at least {MIN_CORRELATION_MEASUREMENT_INTERVALS} measurement intervals ({shortest} s): the filter's Gauss-Markov discretisation is first order in interval / correlation time"),
+                )?;
+                let zero = sigmas.iter().all(|(_, v)| v.unwrap_or(0.0) == 0.0);
+                c.check(
+                    "filter.gyro_bias_instability_deg_per_h",
+                    f.gyro_bias_instability_deg_per_h.unwrap_or(0.0),
+                    !zero,
+                    "and filter.accel_bias_instability_ug are both zero: give at least one",
+                )
+            }
+        }
+    }
+
+    /// The filter's bias instability, SI; `None` when not configured.
+    pub fn bias_instability(&self) -> Option<BiasInstability> {
+        let f = &self.filter;
+        Some(BiasInstability {
+            gyro_sigma_rad_per_s: f.gyro_bias_instability_deg_per_h.unwrap_or(0.0) * DEG_PER_H,
+            accel_sigma_m_per_s2: f.accel_bias_instability_ug.unwrap_or(0.0) * MICRO_G,
+            correlation_time_s: f.bias_correlation_time_s?,
+        })
     }
 
     /// WGS-84 normal gravity at the site, m/s^2.
@@ -709,6 +778,7 @@ impl Config {
                     rotation_centre_offset_sigma_m: s.rotation_centre_offset_mm * MM,
                 }),
             },
+            bias_instability: self.bias_instability(),
         }
     }
 

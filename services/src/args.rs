@@ -49,6 +49,24 @@ pub struct ConfigOverrides {
     /// The filter's error model (overrides the config's `[filter] model`).
     #[arg(long, value_enum)]
     pub model: Option<ModelArg>,
+    #[command(flatten)]
+    pub bias_instability: BiasInstabilityArgs,
+}
+
+/// The bias instability the filter models with Gauss-Markov states (overrides `[filter]`).
+#[derive(Args, Clone, Copy, Debug, Default, PartialEq)]
+pub struct BiasInstabilityArgs {
+    /// Gyro bias instability the filter models (stationary 1-sigma of a first-order
+    /// Gauss-Markov bias), deg/h (overrides `[filter] gyro_bias_instability_deg_per_h`;
+    /// needs a correlation time).
+    #[arg(long, value_name = "DEG_PER_H")]
+    pub gyro_bias_instability: Option<f64>,
+    /// Accelerometer bias instability the filter models, ug (overrides `[filter] accel_bias_instability_ug`).
+    #[arg(long, value_name = "UG")]
+    pub accel_bias_instability: Option<f64>,
+    /// Correlation time of the modelled bias instability, s (overrides `[filter] bias_correlation_time_s`).
+    #[arg(long, value_name = "S")]
+    pub bias_correlation_s: Option<f64>,
 }
 
 /// The filter's error models, as command-line values.
@@ -153,7 +171,15 @@ impl ConfigOverrides {
             }
             config.site.height_m = height;
         }
-        for (flag, value, field) in [("--arw", self.arw, &mut config.filter.arw_deg_per_sqrt_h), ("--vrw", self.vrw, &mut config.filter.vrw_ug_per_sqrt_hz)] {
+        let filter = &mut config.filter;
+        let noise_flags = [
+            ("--arw", self.arw, &mut filter.arw_deg_per_sqrt_h),
+            ("--vrw", self.vrw, &mut filter.vrw_ug_per_sqrt_hz),
+            ("--gyro-bias-instability", self.bias_instability.gyro_bias_instability, &mut filter.gyro_bias_instability_deg_per_h),
+            ("--accel-bias-instability", self.bias_instability.accel_bias_instability, &mut filter.accel_bias_instability_ug),
+            ("--bias-correlation-s", self.bias_instability.bias_correlation_s, &mut filter.bias_correlation_time_s),
+        ];
+        for (flag, value, field) in noise_flags {
             if let Some(value) = value {
                 if !(value.is_finite() && value >= 0.0) {
                     bail!("{flag} {value}: must be a finite number >= 0");
@@ -161,6 +187,7 @@ impl ConfigOverrides {
                 *field = Some(value);
             }
         }
+        config.check_bias_instability().context("the filter's bias instability (--gyro-bias-instability, --accel-bias-instability, --bias-correlation-s or [filter])")?;
         // Last: the gravity is checked against normal gravity at the site as overridden.
         if let Some(gravity) = self.gravity {
             let source = self.gravity_source.unwrap_or(GravitySource::CommandLine);
@@ -188,6 +215,10 @@ impl ConfigOverrides {
         push("--vrw", self.vrw.map(|v| v.to_string()));
         push("--gravity", self.gravity.map(|v| v.to_string()));
         push("--model", self.model.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
+        let b = &self.bias_instability;
+        push("--gyro-bias-instability", b.gyro_bias_instability.map(|v| v.to_string()));
+        push("--accel-bias-instability", b.accel_bias_instability.map(|v| v.to_string()));
+        push("--bias-correlation-s", b.bias_correlation_s.map(|v| v.to_string()));
         args
     }
 }

@@ -198,6 +198,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         gravity_source: gravity.map(|(_, source)| source),
         // A real recording always has the turntable effects the paper's model leaves out.
         model: Some(request.model.unwrap_or(ModelArg::Extended)),
+        ..ConfigOverrides::default()
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
 }

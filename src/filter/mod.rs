@@ -49,12 +49,29 @@
 //!
 //! The paper model is the same code at `P = 27` (the extension terms are compiled out), so
 //! its estimates are bit-identical to the 33-state filter's.
+//!
+//! Bias instability ([`BiasInstability`], either model): six first-order Gauss-Markov states
+//! `b = [b_g (3); b_a (3)]` appended last ([`crate::model::layout::MARKOV_STATE_COUNT`]),
+//! the slowly wandering part of the biases on top of the constant `Bg`, `Ba`:
+//!
+//! ```text
+//! b' = -b / T_c + w,   E[w w^T] = q I,  q = 2 sigma^2 / T_c   (stationary variance sigma^2)
+//! dw_ib^b += b_g,  df^b += b_a     (the same couplings as Bg and Ba: -C_b^n on phi, C_b^n on dv)
+//! ```
+//!
+//! Over a block of length `T`, `a = exp(-T / T_c)`: `b <- a b`, `P_bb <- a^2 P_bb + sigma^2 (1 - a^2) I`
+//! (the exact discrete form of `q`), the cross-covariances with `b` scale by `a`, and the
+//! coupling into the navigation errors is `sum_k (I + A (T - tau_k)) B_k dt_k (1 - tau_k / T_c)`
+//! (first order in `T / T_c`, 1e-4 at 0.1 s and 1000 s; the drive `w` entering `phi`, `dv` within
+//! one block is third order and left out). `P_0` on `b` is `sigma^2 I`: the bias has wandered
+//! long before the data starts. Without bias instability these states are compiled out and the
+//! filters are bit-identical to the ones without.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use crate::attitude::skew;
 use crate::earth::Earth;
-use crate::model::layout::{BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y};
+use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
 pub use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
@@ -67,6 +84,31 @@ pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 pub type ExtendedFilter = CalibrationFilter<EXTENDED_STATE_COUNT, EXTENDED_PARAMETER_COUNT>;
 /// The covariance of the extended model's 37 parameter states, SI.
 pub type ExtendedParameterCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>;
+
+/// The bias instability the filter models with Gauss-Markov states (see the module doc), SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BiasInstability {
+    /// Stationary 1-sigma of the gyro bias's wandering part, rad/s.
+    pub gyro_sigma_rad_per_s: f64,
+    /// Stationary 1-sigma of the accelerometer bias's wandering part, m/s^2.
+    pub accel_sigma_m_per_s2: f64,
+    /// Correlation time `T_c`, s.
+    pub correlation_time_s: f64,
+}
+
+impl BiasInstability {
+    /// The stationary 1-sigma of the six Markov states (gyro, then accelerometer).
+    fn sigma(&self) -> [f64; MARKOV_STATE_COUNT] {
+        std::array::from_fn(|i| if i < 3 { self.gyro_sigma_rad_per_s } else { self.accel_sigma_m_per_s2 })
+    }
+}
+
+/// The paper model with Gauss-Markov bias states: 6 + 27 + 6.
+pub type PaperMarkovFilter =
+    CalibrationFilter<{ NAV_STATE_COUNT + crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT }, { crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT }>;
+/// The extended model with Gauss-Markov bias states: 6 + 37 + 6.
+pub type ExtendedMarkovFilter =
+    CalibrationFilter<{ NAV_STATE_COUNT + crate::model::layout::EXTENDED_MARKOV_PARAMETER_COUNT }, { crate::model::layout::EXTENDED_MARKOV_PARAMETER_COUNT }>;
 
 /// Initial 1-sigma of the extended model's extra states, SI.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -128,6 +170,19 @@ impl FilterTuning {
         self.initial_covariance_of(Some(extension))
     }
 
+    /// `P_0` of the model with `N` states: the extension's states when `extension` is given,
+    /// the Markov states (stationary variance) when `markov` is.
+    pub fn model_initial_covariance<const N: usize>(&self, extension: Option<&ExtensionTuning>, markov: Option<&BiasInstability>) -> SMatrix<f64, N, N> {
+        let mut p0 = self.initial_covariance_of::<N>(extension);
+        if let Some(m) = markov {
+            let first = N - MARKOV_STATE_COUNT;
+            for (i, sigma) in m.sigma().into_iter().enumerate() {
+                p0[(first + i, first + i)] = sigma * sigma;
+            }
+        }
+        p0
+    }
+
     fn initial_covariance_of<const N: usize>(&self, extension: Option<&ExtensionTuning>) -> SMatrix<f64, N, N> {
         let mut sigma = SVector::<f64, N>::zeros();
         for i in 0..3 {
@@ -184,7 +239,16 @@ pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b:
             }
         }
     }
-    if let (true, Some(m)) = (P >= EXTENDED_PARAMETER_COUNT, motion) {
+    if has_markov(P) {
+        // The wandering biases enter as the constant ones do.
+        for r in 0..3 {
+            for i in 0..3 {
+                b[(r, markov_gyro(P) + i)] = -c_bn[(r, i)];
+                b[(DV + r, markov_accel(P) + i)] = c_bn[(r, i)];
+            }
+        }
+    }
+    if let (true, Some(m)) = (has_geometry(P), motion) {
         let w = skew(w_ib_b);
         let lever = skew(&m.w_dot_rad_per_s2) + w * w;
         let delay = c_bn * m.w_nb_rad_per_s.cross(f_b);
@@ -204,6 +268,9 @@ pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b:
 /// order), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
 pub fn parameter_state_name(state: usize) -> String {
     const AXES: [&str; 3] = ["x", "y", "z"];
+    if state >= EXTENDED_PARAMETER_COUNT {
+        return format!("b{}_{}", if state < EXTENDED_PARAMETER_COUNT + 3 { "g" } else { "a" }, AXES[(state - EXTENDED_PARAMETER_COUNT) % 3]);
+    }
     if state >= EXTENSION {
         return crate::simulator::GEOMETRY_STATE_NAMES.get(state - EXTENSION).map_or_else(|| format!("state {state}"), |name| name.to_string());
     }
@@ -302,6 +369,8 @@ pub struct CalibrationFilter<const N: usize = STATE_COUNT, const P: usize = ERRO
     q_phi: f64,
     q_dv: f64,
     r: Matrix3<f64>,
+    /// The Markov states' model (only with `P` carrying them).
+    markov: Option<BiasInstability>,
     block: Block<P>,
 }
 
@@ -320,6 +389,15 @@ impl ExtendedFilter {
 }
 
 impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
+    /// The filter of any model at rest: the extension's states when `extension` is given, the
+    /// Markov states when `markov` is; `N` and `P` must be the matching counts
+    /// ([`CalibrationFilter`], [`ExtendedFilter`], [`PaperMarkovFilter`], [`ExtendedMarkovFilter`]).
+    pub fn for_model(earth: Earth, tuning: &FilterTuning, extension: Option<&ExtensionTuning>, markov: Option<&BiasInstability>) -> Self {
+        debug_assert_eq!((has_geometry(P), has_markov(P)), (extension.is_some(), markov.is_some()));
+        let filter = Self::with_covariance(earth, tuning, tuning.model_initial_covariance::<N>(extension, markov));
+        CalibrationFilter { markov: markov.copied().filter(|_| has_markov(P)), ..filter }
+    }
+
     fn with_covariance(earth: Earth, tuning: &FilterTuning, p0: SMatrix<f64, N, N>) -> Self {
         debug_assert_eq!(N, NAV_STATE_COUNT + P);
         let measurement_variance = tuning.measurement_sigma_m_per_s.powi(2);
@@ -330,6 +408,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
             q_phi: tuning.arw_rad_per_sqrt_s.powi(2),
             q_dv: tuning.vrw_m_per_s_per_sqrt_s.powi(2),
             r: Matrix3::from_diagonal_element(measurement_variance),
+            markov: None,
             block: Block::new(),
         }
     }
@@ -387,7 +466,15 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let a_t = a * t;
         let phi_ee = Matrix6::identity() + a_t + 0.5 * a_t * a_t;
         // sum_k (I + A (T - tau_k)) B_k dt_k = S0 + A (T S0 - S_tau).
-        let phi_ep: SMatrix<f64, NAV_STATE_COUNT, P> = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
+        let mut phi_ep: SMatrix<f64, NAV_STATE_COUNT, P> = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
+        // The Markov states decay over the block: their coupling weighs sample k by 1 - tau_k / T_c.
+        let markov = self.markov.filter(|_| has_markov(P));
+        if let Some(m) = &markov {
+            let first = P - MARKOV_STATE_COUNT;
+            let decayed = block.b_dt_tau.fixed_columns::<MARKOV_STATE_COUNT>(first) / m.correlation_time_s;
+            let mut columns = phi_ep.fixed_columns_mut::<MARKOV_STATE_COUNT>(first);
+            columns -= decayed;
+        }
 
         let (x_e, x_p) = (self.x.fixed_rows::<NAV_STATE_COUNT>(0).into_owned(), self.x.fixed_rows::<P>(NAV_STATE_COUNT).into_owned());
         self.x.fixed_rows_mut::<NAV_STATE_COUNT>(0).copy_from(&(phi_ee * x_e + phi_ep * x_p));
@@ -405,6 +492,28 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         self.p.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&p_ee_new);
         self.p.fixed_view_mut::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).copy_from(&m);
         self.p.fixed_view_mut::<P, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m.transpose());
+        if let Some(m) = markov {
+            self.decay_markov_states(&m, t);
+        }
+    }
+
+    /// `b <- a b` and `P <- D P D + Q` with `D = diag(1, .., a I)`, `a = exp(-T / T_c)`,
+    /// `Q = sigma^2 (1 - a^2)` on the Markov states: the parameter block is no longer
+    /// constant there. Exactly symmetric: rows and columns are scaled alike.
+    fn decay_markov_states(&mut self, m: &BiasInstability, t: f64) {
+        let a = (-t / m.correlation_time_s).exp();
+        let first = N - MARKOV_STATE_COUNT;
+        for (i, sigma) in m.sigma().into_iter().enumerate() {
+            let state = first + i;
+            self.x[state] *= a;
+            for j in 0..N {
+                self.p[(state, j)] *= a;
+            }
+            for j in 0..N {
+                self.p[(j, state)] *= a;
+            }
+            self.p[(state, state)] += sigma * sigma * (1.0 - a * a);
+        }
     }
 
     /// Measurement update with the navigator's velocity `z = v_n` (the velocity error,
@@ -423,7 +532,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     /// accumulated offset's velocity taken out). `None`: the paper's `H`.
     pub fn update_off_centre(&mut self, z: &Vector3<f64>, h_centre: Option<&Matrix3<f64>>) -> Result<f64, FilterError> {
         let centre = NAV_STATE_COUNT + CENTRE;
-        let h_centre = h_centre.filter(|_| P >= EXTENDED_PARAMETER_COUNT);
+        let h_centre = h_centre.filter(|_| has_geometry(P));
         let mut h_p: SMatrix<f64, 3, N> = self.p.fixed_rows::<3>(DV).into_owned();
         let mut predicted = self.x.fixed_rows::<3>(DV).into_owned();
         if let Some(h_l) = h_centre {

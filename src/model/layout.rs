@@ -2,6 +2,8 @@
 //!
 //! The state vector is `x = [e; p]`: the 6 navigation errors `e = [phi (3); dv (3)]`, then the
 //! 27 sensor-error states `p = [Bg (3); Ba (3); dKg (9, row-major); dKa (9, row-major); Da (3)]`.
+//! The extended model appends ten geometry states, and either model the six Gauss-Markov
+//! bias states last when bias instability is configured.
 //! The filter, the fold, the wire types (`sinscal_pipeline::wire::PARAMETER_STATES`) and the
 //! report all read these constants; no other file spells an offset.
 
@@ -51,6 +53,41 @@ pub const GEOMETRY_STATE_COUNT: usize = 10;
 pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + GEOMETRY_STATE_COUNT;
 /// Filter states of the extended model.
 pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
+
+/// Gauss-Markov bias states (issue 10), appended last when bias instability is configured:
+/// 3 gyro (rad/s), then 3 accelerometer (m/s^2), each `x' = -x / tau + w`. Models:
+/// the paper's 27 (+6 = 33 parameter states) or the extended 37 (+6 = 43).
+pub const MARKOV_STATE_COUNT: usize = 6;
+/// Offset of the gyro Markov states inside a parameter block of `p` states carrying them.
+pub const fn markov_gyro(p: usize) -> usize {
+    p - MARKOV_STATE_COUNT
+}
+/// Offset of the accelerometer Markov states inside a parameter block of `p` states.
+pub const fn markov_accel(p: usize) -> usize {
+    p - MARKOV_STATE_COUNT + 3
+}
+/// True when a parameter block of `p` states ends with the Markov states.
+pub const fn has_markov(p: usize) -> bool {
+    p == ERROR_STATE_COUNT + MARKOV_STATE_COUNT || p == EXTENDED_PARAMETER_COUNT + MARKOV_STATE_COUNT
+}
+/// True when a parameter block of `p` states carries the extended model's geometry.
+pub const fn has_geometry(p: usize) -> bool {
+    p == EXTENDED_PARAMETER_COUNT || p == EXTENDED_PARAMETER_COUNT + MARKOV_STATE_COUNT
+}
+/// Where parameter state `state` of a block of `p` states sits in the longest layout
+/// (27, geometry 10, Markov 6), for names: the paper model's Markov states come after 27
+/// in the filter but are named as the extended model's.
+pub const fn canonical_state(p: usize, state: usize) -> usize {
+    if has_markov(p) && state >= markov_gyro(p) {
+        EXTENDED_PARAMETER_COUNT + state - markov_gyro(p)
+    } else {
+        state
+    }
+}
+/// Parameter states of the paper model with Markov bias states.
+pub const PAPER_MARKOV_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + MARKOV_STATE_COUNT;
+/// Parameter states of the extended model with Markov bias states.
+pub const EXTENDED_MARKOV_PARAMETER_COUNT: usize = EXTENDED_PARAMETER_COUNT + MARKOV_STATE_COUNT;
 
 // The extension tiles its block too.
 const _: () = assert!(LEVER_Y == LEVER_X + 3 && DELAY == LEVER_Y + 3 && CENTRE == DELAY + 1 && EXTENDED_PARAMETER_COUNT == CENTRE + 3);

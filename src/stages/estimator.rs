@@ -30,8 +30,8 @@ use crate::compensator::rate_at_end;
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
 use crate::filter::{
-    parameter_state_name, BodyMotion, CalibrationFilter, ExtendedFilter, ExtendedParameterCovariance, ExtensionTuning, FilterError, FilterTuning, ParameterCovariance,
-    EXTENSION, NAV_STATE_COUNT,
+    parameter_state_name, BiasInstability, BodyMotion, CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, ExtendedParameterCovariance, ExtensionTuning,
+    FilterError, FilterTuning, PaperMarkovFilter, ParameterCovariance, EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT,
 };
 use crate::messages::NavSample;
 use crate::model::layout;
@@ -61,6 +61,8 @@ pub struct EstimatorSettings {
     pub rotation_threshold_rad_per_s: f64,
     /// The paper's model or the extended one.
     pub model: FilterModel,
+    /// Gauss-Markov bias states on top of either model; `None`: constant biases only.
+    pub bias_instability: Option<BiasInstability>,
 }
 
 /// Velocity updates per window of the time-averaged NIS test (10 s at the default
@@ -91,7 +93,7 @@ pub enum Divergence {
     #[error("the velocity innovations averaged {mean_nis:.3e} times their variance over the last {NIS_WINDOW_MEASUREMENTS} updates, {NIS_DIVERGED_WINDOWS} such windows in a row (normalised innovation squared; consistent: 3, limit {NIS_DIVERGENCE_LIMIT})")]
     Innovations { mean_nis: f64 },
     #[error("parameter {} estimated at {estimate:.3e} (SI), {sigmas:.1e} times its initial 1-sigma (limit {EXPLODED_ESTIMATE_SIGMAS:e})", parameter_state_name(*state))]
-    /// `state` in the 27-entry parameter order.
+    /// `state` in the parameter order of [`layout::canonical_state`] (the 27, the geometry, the Markov states).
     ExplodedEstimate { state: usize, estimate: f64, sigmas: f64 },
     #[error("the 1-sigma of parameter {} grew to {factor:.3} times its initial value (limit {GROWN_SIGMA_FACTOR}): the covariance broke down", parameter_state_name(*state))]
     GrownSigma { state: usize, factor: f64 },
@@ -150,6 +152,25 @@ pub struct GeometryEstimate {
 enum ModelFilter {
     Paper(Box<CalibrationFilter>),
     Extended(Box<ExtendedFilter>),
+    PaperMarkov(Box<PaperMarkovFilter>),
+    ExtendedMarkov(Box<ExtendedMarkovFilter>),
+}
+
+impl ModelFilter {
+    fn new(settings: &EstimatorSettings) -> Self {
+        let (earth, tuning, markov) = (settings.earth, &settings.tuning, settings.bias_instability.as_ref());
+        match (settings.model, markov) {
+            (FilterModel::Paper, None) => ModelFilter::Paper(Box::new(CalibrationFilter::new(earth, tuning))),
+            (FilterModel::Extended(extension), None) => ModelFilter::Extended(Box::new(ExtendedFilter::extended(earth, tuning, &extension))),
+            (FilterModel::Paper, Some(_)) => ModelFilter::PaperMarkov(Box::new(CalibrationFilter::for_model(earth, tuning, None, markov))),
+            (FilterModel::Extended(extension), Some(_)) => ModelFilter::ExtendedMarkov(Box::new(CalibrationFilter::for_model(earth, tuning, Some(&extension), markov))),
+        }
+    }
+
+    /// True when the filter carries the extended model's geometry.
+    fn has_geometry(&self) -> bool {
+        matches!(self, ModelFilter::Extended(_) | ModelFilter::ExtendedMarkov(_))
+    }
 }
 
 /// Runs `$body` with `$f` bound to the filter of either model.
@@ -158,6 +179,8 @@ macro_rules! with_filter {
         match $filter {
             ModelFilter::Paper($f) => $body,
             ModelFilter::Extended($f) => $body,
+            ModelFilter::PaperMarkov($f) => $body,
+            ModelFilter::ExtendedMarkov($f) => $body,
         }
     };
 }
@@ -175,11 +198,11 @@ fn check_filter<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>
         }
         let sigmas = filter.x[state].abs() / initial;
         if sigmas > EXPLODED_ESTIMATE_SIGMAS {
-            return Err(Divergence::ExplodedEstimate { state: state - NAV_STATE_COUNT, estimate: filter.x[state], sigmas });
+            return Err(Divergence::ExplodedEstimate { state: layout::canonical_state(P, state - NAV_STATE_COUNT), estimate: filter.x[state], sigmas });
         }
         let factor = sigma[state] / initial;
         if factor > GROWN_SIGMA_FACTOR {
-            return Err(Divergence::GrownSigma { state: state - NAV_STATE_COUNT, factor });
+            return Err(Divergence::GrownSigma { state: layout::canonical_state(P, state - NAV_STATE_COUNT), factor });
         }
     }
     Ok(())
@@ -194,6 +217,20 @@ fn paper_part<const P: usize>(v: &[f64; P]) -> [f64; ERROR_STATE_COUNT] {
 fn paper_estimate<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>) -> (SensorErrors, [f64; ERROR_STATE_COUNT], ParameterCovariance) {
     let covariance = filter.parameter_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).into_owned();
     (SensorErrors::from_state(&paper_part(&filter.parameter_estimate())), paper_part(&filter.parameter_sigma()), covariance)
+}
+
+/// The geometry part of a pass's result; `None` from a filter without the geometry states.
+fn geometry_estimate<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>) -> Option<GeometryEstimate> {
+    if !layout::has_geometry(P) {
+        return None;
+    }
+    let (estimate, sigma) = (filter.parameter_estimate(), filter.parameter_sigma());
+    let extension = |v: &[f64; P]| -> [f64; GEOMETRY_STATE_COUNT] { std::array::from_fn(|i| v[EXTENSION + i]) };
+    Some(GeometryEstimate {
+        residual: ImuGeometry::from_state(&extension(&estimate)),
+        sigma_state: extension(&sigma),
+        covariance_state: filter.parameter_covariance().fixed_view::<EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>(0, 0).into_owned(),
+    })
 }
 
 /// The time-averaged NIS over consecutive windows of [`NIS_WINDOW_MEASUREMENTS`].
@@ -251,10 +288,7 @@ pub struct Estimator {
 impl Estimator {
     /// An estimator at the start of a pass (parameter states at zero).
     pub fn new(settings: EstimatorSettings) -> Self {
-        let filter = match settings.model {
-            FilterModel::Paper => ModelFilter::Paper(Box::new(CalibrationFilter::new(settings.earth, &settings.tuning))),
-            FilterModel::Extended(extension) => ModelFilter::Extended(Box::new(ExtendedFilter::extended(settings.earth, &settings.tuning, &extension))),
-        };
+        let filter = ModelFilter::new(&settings);
         Estimator {
             initial_sigma: with_filter!(&filter, f => f.sigma().iter().copied().collect()),
             filter,
@@ -325,18 +359,15 @@ impl Estimator {
         let w_in_n = self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_n);
         // Extended model: the rate at the end of the interval, extrapolated from the last three
         // means (the first sample repeats its own), and `dw/dt` between the last two.
-        let rate_end = match &mut self.filter {
-            ModelFilter::Paper(filter) => {
-                filter.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt);
-                None
-            }
-            ModelFilter::Extended(filter) => {
-                let previous = self.previous_rate.unwrap_or([w_ib_b; 2]);
-                self.previous_rate = Some([w_ib_b, previous[0]]);
-                let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous[0]) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
-                filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt);
-                Some(rate_at_end(&w_ib_b, &previous))
-            }
+        let rate_end = if self.filter.has_geometry() {
+            let previous = self.previous_rate.unwrap_or([w_ib_b; 2]);
+            self.previous_rate = Some([w_ib_b, previous[0]]);
+            let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous[0]) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
+            with_filter!(&mut self.filter, f => f.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt));
+            Some(rate_at_end(&w_ib_b, &previous))
+        } else {
+            with_filter!(&mut self.filter, f => f.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt));
+            None
         };
         self.samples += 1;
         self.samples_in_block += 1;
@@ -344,18 +375,20 @@ impl Estimator {
         if self.samples_in_block >= self.settings.measurement_interval_samples {
             with_filter!(&mut self.filter, f => f.propagate(&v_n));
             if self.settings.measure_while_rotating || !self.block_is_rotating {
-                let updated = match (&mut self.filter, rate_end) {
-                    (ModelFilter::Extended(filter), Some(rate_end)) => {
+                let updated = match rate_end {
+                    Some(rate_end) => {
                         // The reference point moves at C_b^n (w_nb^b x l) about the rotation centre.
                         let c_bn = q_bn.to_rotation_matrix().into_inner();
                         let h_centre: Matrix3<f64> = c_bn * skew(&(rate_end - c_bn.transpose() * w_in_n));
                         let z = v_n - h_centre * self.centre_offset_m;
-                        self.last_innovation = z
-                            - filter.x.fixed_rows::<3>(layout::DV).into_owned()
-                            - h_centre * filter.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
-                        filter.update_off_centre(&(v_n - h_centre * self.centre_offset_m), Some(&h_centre))
+                        with_filter!(&mut self.filter, filter => {
+                            self.last_innovation = z
+                                - filter.x.fixed_rows::<3>(layout::DV).into_owned()
+                                - h_centre * filter.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
+                            filter.update_off_centre(&z, Some(&h_centre))
+                        })
                     }
-                    (filter, _) => with_filter!(filter, f => {
+                    None => with_filter!(&mut self.filter, f => {
                         // The velocity-error states (`H = [0 I 0]`).
                         self.last_innovation = v_n - f.x.fixed_rows::<3>(layout::DV).into_owned();
                         f.update(&v_n)
@@ -377,18 +410,7 @@ impl Estimator {
             with_filter!(&mut self.filter, f => f.propagate(&v_n));
         }
         let (residual, sigma_state, covariance_state) = with_filter!(&self.filter, f => paper_estimate(f));
-        let geometry = match &self.filter {
-            ModelFilter::Paper(_) => None,
-            ModelFilter::Extended(filter) => {
-                let (estimate, sigma) = (filter.parameter_estimate(), filter.parameter_sigma());
-                let extension = |v: &[f64; EXTENSION + GEOMETRY_STATE_COUNT]| -> [f64; GEOMETRY_STATE_COUNT] { std::array::from_fn(|i| v[EXTENSION + i]) };
-                Some(GeometryEstimate {
-                    residual: ImuGeometry::from_state(&extension(&estimate)),
-                    sigma_state: extension(&sigma),
-                    covariance_state: filter.parameter_covariance(),
-                })
-            }
-        };
+        let geometry = with_filter!(&self.filter, f => geometry_estimate(f));
         PassEstimate { residual, sigma_state, covariance_state, samples: self.samples, measurements: self.measurements, worst_mean_nis: self.nis.worst_mean, geometry }
     }
 }

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
+use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -92,6 +92,8 @@ pub struct CalibrateArgs {
     #[arg(long, value_enum)]
     model: Option<ModelArg>,
     #[command(flatten)]
+    bias_instability: BiasInstabilityArgs,
+    #[command(flatten)]
     verbosity: VerbosityArgs,
 }
 
@@ -170,6 +172,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
+    let overrides = ConfigOverrides { bias_instability: args.bias_instability, ..overrides };
     let config = overrides.load(&args.config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
