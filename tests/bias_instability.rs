@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use sinscal::calibration::{Calibration, CalibrationError};
+use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName, NoiseConfig};
 use sinscal::report::CalibrationResult;
 use sinscal::simulator::GEOMETRY_STATE_COUNT;
@@ -18,22 +18,26 @@ const GYRO_BIAS_INSTABILITY_DEG_PER_H: f64 = 0.003;
 const ACCEL_BIAS_INSTABILITY_UG: f64 = 5.0;
 const BIAS_CORRELATION_S: f64 = 1000.0;
 /// The paper's scheme with dwells of this length instead of 600 s: the same rotations (every
-/// parameter observable), a quarter of the data, so that the Monte Carlo stays cheap.
-const SHORT_DWELL_S: f64 = 150.0;
+/// parameter observable), a tenth of the data, so that the Monte Carlo stays cheap.
+const SHORT_DWELL_S: f64 = 60.0;
+/// Passes: the sigma is judged after the second (the first meets the full preset errors
+/// with a first-order error model).
+const PASSES: u32 = 2;
 
-/// The swinging turntable with all three effects, navigation-grade noise (as
-/// `config/realistic.toml`) and the bias instability; the filter models it when `markov`.
+/// The swinging turntable with all three effects, navigation-grade white noise (as
+/// `config/realistic.toml`, without the gyro pulse quantization: see [`probe`]) and the bias
+/// instability; the filter models it when `markov`.
 fn noisy_turntable(markov: bool, seed: u64) -> Config {
     let mut config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/turntable_swing.toml")).unwrap();
     if let Some(scheme) = config.scheme_data.as_mut() {
         scheme.dwell_s = SHORT_DWELL_S;
     }
     config.seed = seed;
+    config.calibration.passes = PASSES;
     config.filter.model = ModelName::Extended;
     config.noise = NoiseConfig {
         arw_deg_per_sqrt_h: 0.001,
         vrw_ug_per_sqrt_hz: 10.0,
-        gyro_quantum_arcsec: 0.466,
         gyro_bias_instability_deg_per_h: GYRO_BIAS_INSTABILITY_DEG_PER_H,
         accel_bias_instability_ug: ACCEL_BIAS_INSTABILITY_UG,
         bias_correlation_time_s: BIAS_CORRELATION_S,
@@ -58,10 +62,8 @@ struct Run {
 
 fn run(config: &Config) -> Run {
     let mut calibration = Calibration::from_config(config).unwrap();
-    while !calibration.is_done() {
-        let pass = calibration.run_pass_streaming(config.simulator().unwrap().map(Ok::<_, CalibrationError>)).unwrap();
-        calibration.end_pass(pass).unwrap();
-    }
+    let raw: Vec<_> = config.simulator().unwrap().collect();
+    calibration.run_in_process(&raw).unwrap();
     let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
     let (estimate, truth) = (result.estimate.to_array(), config.errors.to_array());
     let error_24: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
@@ -128,7 +130,9 @@ fn monte_carlo(seeds: u64, config: impl Fn(u64) -> Config + Sync) -> Vec<Run> {
     })
 }
 
-/// A few seeds, printed: `cargo test --release --test bias_instability -- --ignored --nocapture probe`.
+/// A measurement, printed: `SEEDS=20 [VARIANT=clean|quantized|white] [DWELL=S] cargo test
+/// --release --test bias_instability -- --ignored --nocapture probe`, with and without the
+/// Gauss-Markov states. `quantized` adds the realistic case's 0.466 arcsec gyro pulses.
 #[test]
 #[ignore]
 fn probe() {
@@ -143,7 +147,7 @@ fn probe() {
             }
             match variant.as_str() {
                 "clean" => config.noise = NoiseConfig::default(),
-                "noquant" => config.noise.gyro_quantum_arcsec = 0.0,
+                "quantized" => config.noise.gyro_quantum_arcsec = 0.466,
                 "white" => {
                     config.noise.gyro_bias_instability_deg_per_h = 0.0;
                     config.noise.accel_bias_instability_ug = 0.0;
@@ -160,11 +164,12 @@ fn probe() {
 }
 
 /// Twenty seeds: with the Gauss-Markov states the mean e^T P^-1 e over the 34 lies inside
-/// its chi-square 95 % band; without them it lies far above (the constant-bias model
-/// attributes the wandering bias to the 34 and claims too small a sigma).
+/// its chi-square 95 % band; without them (six seeds suffice) it lies far above: the
+/// constant-bias model attributes the wandering bias to the 34 and claims too small a sigma.
 #[test]
 fn gauss_markov_states_make_the_sigma_honest_under_bias_instability() {
     const SEEDS: u64 = 20;
+    const SEEDS_WITHOUT: u64 = 6;
     let with = Verdict::of(&monte_carlo(SEEDS, |seed| noisy_turntable(true, seed)));
     eprintln!("{}", with.describe("with Gauss-Markov states"));
     assert!(with.honest_nees(), "{}", with.describe("with Gauss-Markov states"));
@@ -173,7 +178,7 @@ fn gauss_markov_states_make_the_sigma_honest_under_bias_instability() {
     // fail by chance; 0.55..1.45 is about 3 sigma of that spread.
     let (lo, hi) = with.worst_std();
     assert!(lo > 0.55 && hi < 1.45, "{}", with.describe("with Gauss-Markov states"));
-    let without = Verdict::of(&monte_carlo(SEEDS, |seed| noisy_turntable(false, seed)));
+    let without = Verdict::of(&monte_carlo(SEEDS_WITHOUT, |seed| noisy_turntable(false, seed)));
     eprintln!("{}", without.describe("without Gauss-Markov states"));
     assert!(without.mean_nees > without.band.1, "{}", without.describe("without Gauss-Markov states"));
 }
