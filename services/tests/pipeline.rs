@@ -108,6 +108,25 @@ fn threads_result_equals_in_process_bit_for_bit() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The extended model with Gauss-Markov bias states gives the same bits over threads as
+/// in-process: estimate, sigma and covariance (the geometry included).
+#[test]
+fn extended_model_with_bias_states_is_bit_identical_over_threads() {
+    let dir = scratch("extended-threads");
+    let run = |transport: &str, json: &Path| {
+        let mut command = sinscal();
+        command.args(["calibrate", "--config", "config/short.toml", "--transport", transport, "--model", "extended", "-q", "--json"]).arg(json);
+        command.args(["--gyro-bias-instability", "0.003", "--accel-bias-instability", "5", "--bias-correlation-s", "1000"]);
+        let out = command.output().unwrap();
+        assert!(out.status.success(), "{transport}: {}", String::from_utf8_lossy(&out.stderr));
+        read_result(json)
+    };
+    let threads = run("threads", &dir.join("threads.json"));
+    let local = run("in-process", &dir.join("local.json"));
+    assert_eq!((threads.estimate, threads.sigma, threads.covariance), (local.estimate, local.sigma, local.covariance));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 #[test]
 fn a_killed_estimator_is_named_and_cleaned_up() {
     let name = format!("kill-{}", std::process::id());

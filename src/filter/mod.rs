@@ -61,9 +61,9 @@
 //!
 //! Over a block of length `T`, `a = exp(-T / T_c)`: `b <- a b`, `P_bb <- a^2 P_bb + sigma^2 (1 - a^2) I`
 //! (the exact discrete form of `q`), the cross-covariances with `b` scale by `a`, and the
-//! coupling into the navigation errors is `sum_k (I + A (T - tau_k)) B_k dt_k (1 - tau_k / T_c)`
-//! (first order in `T / T_c`, 1e-4 at 0.1 s and 1000 s; the drive `w` entering `phi`, `dv` within
-//! one block is third order and left out). `P_0` on `b` is `sigma^2 I`: the bias has wandered
+//! coupling into the navigation errors is `sum_k [(I + A (T - tau_k)) B_k - B_k tau_k / T_c] dt_k`
+//! (the decay to first order in `T / T_c`, 1e-4 at 0.1 s and 1000 s, and without its product
+//! with `A T`; the drive `w` entering `phi`, `dv` within one block is third order and left out). `P_0` on `b` is `sigma^2 I`: the bias has wandered
 //! long before the data starts. Without bias instability these states are compiled out and the
 //! filters are bit-identical to the ones without.
 
@@ -729,6 +729,87 @@ mod tests {
         assert!(matches!(filter.update(&Vector3::new(f64::INFINITY, 0.0, 0.0)), Err(FilterError::NotFinite { .. })));
     }
 
+    /// The Markov states against the dense form `x <- Phi x`, `P <- Phi P Phi^T + Q_d` with
+    /// `Phi_bb = a I`, `Q_bb = sigma^2 (1 - a^2) I`, `a = exp(-T / T_c)`, and their coupling
+    /// `sum_k [(I + A (T - tau_k)) B_k - B_k tau_k / T_c] dt_k`; and a prior at the stationary
+    /// variance stays there.
+    #[test]
+    fn markov_states_propagate_as_first_order_gauss_markov() {
+        const P: usize = crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT;
+        const N: usize = NAV_STATE_COUNT + P;
+        let markov = BiasInstability { gyro_sigma_rad_per_s: 2e-8, accel_sigma_m_per_s2: 5e-5, correlation_time_s: 3.0 };
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, Some(&markov));
+        let stationary = filter.p;
+        let scale = filter.p.diagonal().map(|v| v.sqrt().max(1e-7));
+        let l = SMatrix::<f64, N, N>::from_fn(|i, j| if j <= i { scale[i] * rng.gen_range(-1.0..1.0) } else { 0.0 }) + SMatrix::<f64, N, N>::from_diagonal(&scale);
+        filter.p = l * l.transpose();
+        filter.x = SVector::<f64, N>::from_fn(|i, _| scale[i] * rng.gen_range(-1.0..1.0));
+        let (x0, p0) = (filter.x, filter.p);
+        let (dt, steps) = (0.01, 10);
+        let mut samples = Vec::new();
+        for _ in 0..steps {
+            let axis = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+            let c_bn = UnitQuaternion::from_scaled_axis(axis).to_rotation_matrix().into_inner();
+            let w = Vector3::new(rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2));
+            let f = c_bn.transpose() * Vector3::new(0.0, 0.0, 9.8);
+            filter.accumulate(&c_bn, &w, &f, dt);
+            samples.push((c_bn, w, f));
+        }
+        let v_n = Vector3::zeros();
+        filter.propagate(&v_n);
+
+        let t = dt * steps as f64;
+        let a = filter.nav_dynamics(&v_n, &(samples.iter().map(|(c, _, f)| c * f).sum::<Vector3<f64>>() / steps as f64));
+        let mut phi = SMatrix::<f64, N, N>::identity();
+        let a_t = a * t;
+        phi.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&(Matrix6::identity() + a_t + 0.5 * a_t * a_t));
+        let mut phi_ep = SMatrix::<f64, NAV_STATE_COUNT, P>::zeros();
+        for (k, (c_bn, w, f)) in samples.iter().enumerate() {
+            let tau = (k as f64 + 0.5) * dt;
+            let b = coupling::<P>(c_bn, w, f, None);
+            for r in 0..3 {
+                for i in 0..3 {
+                    assert_eq!((b[(r, markov_gyro(P) + i)], b[(DV + r, markov_accel(P) + i)]), (b[(r, BG + i)], b[(DV + r, BA + i)]));
+                }
+            }
+            let mut decayed = SMatrix::<f64, NAV_STATE_COUNT, P>::zeros();
+            decayed
+                .fixed_columns_mut::<MARKOV_STATE_COUNT>(P - MARKOV_STATE_COUNT)
+                .copy_from(&(b.fixed_columns::<MARKOV_STATE_COUNT>(P - MARKOV_STATE_COUNT) * (tau / markov.correlation_time_s)));
+            phi_ep += ((Matrix6::identity() + a * (t - tau)) * b - decayed) * dt;
+        }
+        phi.fixed_view_mut::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).copy_from(&phi_ep);
+        let decay = (-t / markov.correlation_time_s).exp();
+        let mut q_d = SMatrix::<f64, N, N>::zeros();
+        for i in 0..3 {
+            q_d[(i, i)] = tuning().arw_rad_per_sqrt_s.powi(2) * t;
+            q_d[(DV + i, DV + i)] = tuning().vrw_m_per_s_per_sqrt_s.powi(2) * t;
+        }
+        for (i, sigma) in markov.sigma().into_iter().enumerate() {
+            let state = N - MARKOV_STATE_COUNT + i;
+            phi[(state, state)] = decay;
+            q_d[(state, state)] = sigma * sigma * (1.0 - decay * decay);
+        }
+        let (p_dense, x_dense) = (phi * p0 * phi.transpose() + q_d, phi * x0);
+        assert!(relative_difference(&filter.p, &p_dense) < 1e-12, "P: {:e}", relative_difference(&filter.p, &p_dense));
+        assert!(relative_difference(&filter.x, &x_dense) < 1e-12, "x: {:e}", relative_difference(&filter.x, &x_dense));
+        assert_eq!(filter.p, filter.p.transpose());
+
+        // With no measurement the Markov block of the stationary prior stays at sigma^2.
+        let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, Some(&markov));
+        for _ in 0..50 {
+            for (c_bn, w, f) in &samples {
+                filter.accumulate(c_bn, w, f, dt);
+            }
+            filter.propagate(&v_n);
+        }
+        for state in N - MARKOV_STATE_COUNT..N {
+            let ratio = filter.p[(state, state)] / stationary[(state, state)];
+            assert!((ratio - 1.0).abs() < 1e-12, "state {state}: variance {ratio} times the stationary one");
+        }
+    }
+
     #[test]
     fn parameter_state_names_follow_the_state_order() {
         let names: Vec<String> = (0..ERROR_STATE_COUNT).map(parameter_state_name).collect();
@@ -736,5 +817,8 @@ mod tests {
         assert_eq!(&names[DKG..DKG + 2], ["dKg_xx", "dKg_xy"]);
         assert_eq!(names[DKA + 7], "dKa_zy");
         assert_eq!(names[ERROR_STATE_COUNT - 1], "Da_z");
+        let markov = crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT;
+        let names: Vec<String> = (markov - MARKOV_STATE_COUNT..markov).map(|s| parameter_state_name(crate::model::layout::canonical_state(markov, s))).collect();
+        assert_eq!(names, ["bg_x", "bg_y", "bg_z", "ba_x", "ba_y", "ba_z"]);
     }
 }
