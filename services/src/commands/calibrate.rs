@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
+use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -93,6 +93,8 @@ pub struct CalibrateArgs {
     #[arg(long, value_enum)]
     model: Option<ModelArg>,
     #[command(flatten)]
+    bias_instability: BiasInstabilityArgs,
+    #[command(flatten)]
     verbosity: VerbosityArgs,
 }
 
@@ -154,6 +156,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
+    let overrides = ConfigOverrides { bias_instability: args.bias_instability, ..overrides };
     let config = overrides.load(&args.config)?;
     Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
