@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName, NoiseConfig};
+use sinscal::config::{Config, ModelName, NoiseConfig, Passes};
 use sinscal::report::CalibrationResult;
 use sinscal::simulator::GEOMETRY_STATE_COUNT;
 
@@ -33,7 +33,7 @@ fn noisy_turntable(markov: bool, seed: u64) -> Config {
         scheme.dwell_s = SHORT_DWELL_S;
     }
     config.seed = seed;
-    config.calibration.passes = PASSES;
+    config.calibration.passes = Passes::Fixed(PASSES);
     config.filter.model = ModelName::Extended;
     config.noise = NoiseConfig {
         arw_deg_per_sqrt_h: 0.001,
