@@ -96,7 +96,7 @@ fn monte_carlo_nees_is_chi_square() {
 /// Ignored until it has been run on the shipped code (the deadline came first):
 /// `cargo test --release --test plan passes_auto_converges_on_the_tactical_grade -- --ignored`.
 #[test]
-#[ignore = "not yet run on the shipped estimator"]
+#[ignore = "not yet seen to finish: over 10 min (build and run) on the loaded machine, and pass 1 of the 600 s-dwell tactical case diverges for 7 of 12 seeds"]
 fn passes_auto_converges_on_the_tactical_grade() {
     let mut config = Config::from_file(&workspace("config/grades/tactical.toml")).unwrap();
     let scheme = std::fs::read_to_string(workspace("config/schemes/paper.toml")).unwrap().replace("dwell_s = 600.0", "dwell_s = 120.0");
@@ -110,6 +110,7 @@ fn passes_auto_converges_on_the_tactical_grade() {
     assert!(changes.last().unwrap().iter().all(|c| *c < CONVERGED_FRACTION_OF_SIGMA), "{changes:?}");
     assert!(changes[0].iter().any(|c| *c > 1.0), "pass 1 moved the estimate: {:?}", changes[0]);
     let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
+    assert!(result.unobservable.is_empty(), "the paper's scheme leaves none: {:?}", result.unobservable);
     eprintln!("tactical, 120 s dwells: {} passes, e^T P^-1 e {:.1}", changes.len(), result.nees().unwrap());
 }
 

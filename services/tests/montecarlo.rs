@@ -54,8 +54,13 @@ fn assert_inside(stats: &PassStats) {
     );
 }
 
+/// Measured (seeds 100 to 119): NEES mean 24.78 after pass 1 (5 % of runs outside the
+/// single-run band), 23.78 after passes 2 and 3; band of the mean [21.06, 27.13]. (On the
+/// paper's scheme, 600 s dwells, pass 1 is not honest: 448.6, see the README.)
 #[test]
-fn monte_carlo_nees_is_inside_the_band_after_the_last_pass() {
+fn monte_carlo_nees_is_inside_the_band_after_pass_1_and_after_the_last() {
     let stats = short_realistic_monte_carlo();
+    assert_eq!(stats[0].nees_dof, 24, "the short scheme determines all 24");
+    assert_inside(&stats[0]);
     assert_inside(stats.last().unwrap());
 }
