@@ -130,7 +130,7 @@ fn monte_carlo(seeds: u64, config: impl Fn(u64) -> Config + Sync) -> Vec<Run> {
     })
 }
 
-/// A measurement, printed: `SEEDS=20 [VARIANT=clean|quantized|white] [DWELL=S] cargo test
+/// A measurement, printed: `SEEDS=20 [VARIANT=clean|quantized|white] [DWELL=S] [PASSES=P] cargo test
 /// --release --test bias_instability -- --ignored --nocapture probe`, with and without the
 /// Gauss-Markov states. `quantized` adds the realistic case's 0.466 arcsec gyro pulses.
 #[test]
@@ -139,9 +139,13 @@ fn probe() {
     let seeds: u64 = std::env::var("SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(4);
     let variant = std::env::var("VARIANT").unwrap_or_default();
     let dwell: Option<f64> = std::env::var("DWELL").ok().and_then(|s| s.parse().ok());
+    let passes: Option<u32> = std::env::var("PASSES").ok().and_then(|s| s.parse().ok());
     for markov in [true, false] {
         let runs = monte_carlo(seeds, |seed| {
             let mut config = noisy_turntable(markov, seed);
+            if let Some(passes) = passes {
+                config.calibration.passes = passes;
+            }
             if let (Some(d), Some(scheme)) = (dwell, config.scheme_data.as_mut()) {
                 scheme.dwell_s = d;
             }
@@ -156,9 +160,6 @@ fn probe() {
             }
             config
         });
-        for r in &runs {
-            eprintln!("nees {:.1} lever-z err {:.3e} {:.3e} l_z {:.3e} sigma {:.3e}", r.nees, r.error[26], r.error[29], r.error[33], r.sigma[33]);
-        }
         eprintln!("{}", Verdict::of(&runs).describe(&format!("markov {markov}")));
     }
 }

@@ -5,13 +5,33 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use sinscal::config::Config;
+use sinscal::config::{Config, ModelName};
 use sinscal::report::{Provenance, ProvenanceAlignment, ProvenanceInput, ProvenanceNoise, ProvenanceSite};
 
 use crate::calibration_file::sha256_file;
 
-/// The model the filter estimates.
+/// The paper's model the filter estimates.
 pub const MODEL: &str = "paper-24: the 24 parameters of the sensor error model (Bg, Kg, Mg, Ba, Ka, Ma, Da), 33-state Kalman filter";
+
+/// The model `config` has the filter estimate: the paper's, or the extended one, and the
+/// Gauss-Markov bias states with their assumed instability when configured.
+pub fn model_description(config: &Config) -> String {
+    let model = match config.filter.model {
+        ModelName::Paper => MODEL.to_string(),
+        ModelName::Extended => {
+            "extended-34: the paper's 24 and inner lever arms Lx, Ly, accelerometer delay tau, rotation-centre offset l, 43-state Kalman filter".into()
+        }
+    };
+    let f = &config.filter;
+    match f.bias_correlation_time_s {
+        Some(tau) => format!(
+            "{model}; plus 6 Gauss-Markov bias states (gyro {} deg/h, accelerometer {} ug, correlation {tau} s)",
+            f.gyro_bias_instability_deg_per_h.unwrap_or(0.0),
+            f.accel_bias_instability_ug.unwrap_or(0.0)
+        ),
+        None => model,
+    }
+}
 
 /// What the command line gave for a replay (a simulated run gives nothing of it).
 #[derive(Clone, Copy, Debug, Default)]
@@ -68,7 +88,7 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
             vrw_ug_per_sqrt_hz: vrw,
             source: if arw_source == vrw_source { arw_source } else { format!("ARW: {arw_source}; VRW: {vrw_source}") },
         },
-        model: MODEL.into(),
+        model: model_description(config),
         passes: config.calibration.passes,
     })
 }
