@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName, NoiseConfig};
+use sinscal::config::{Config, ModelName, NoiseConfig, Passes};
 use sinscal::report::CalibrationResult;
 use sinscal::simulator::GEOMETRY_STATE_COUNT;
 
@@ -33,7 +33,7 @@ fn noisy_turntable(markov: bool, seed: u64) -> Config {
         scheme.dwell_s = SHORT_DWELL_S;
     }
     config.seed = seed;
-    config.calibration.passes = PASSES;
+    config.calibration.passes = Passes::Fixed(PASSES);
     config.filter.model = ModelName::Extended;
     config.noise = NoiseConfig {
         arw_deg_per_sqrt_h: 0.001,
@@ -144,7 +144,7 @@ fn probe() {
         let runs = monte_carlo(seeds, |seed| {
             let mut config = noisy_turntable(markov, seed);
             if let Some(passes) = passes {
-                config.calibration.passes = passes;
+                config.calibration.passes = Passes::Fixed(passes);
             }
             if let (Some(d), Some(scheme)) = (dwell, config.scheme_data.as_mut()) {
                 scheme.dwell_s = d;

@@ -7,16 +7,17 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES};
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 
 /// Settings that override the config file, the same for every service of a pipeline.
 #[derive(Args, Clone, Debug, Default)]
 pub struct ConfigOverrides {
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto`: until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12 (overrides the config).
     #[arg(long)]
-    pub passes: Option<u32>,
+    pub passes: Option<Passes>,
     /// Sample rate of the simulated IMU, Hz (overrides the config).
     #[arg(long)]
     pub sample_rate_hz: Option<f64>,
@@ -136,8 +137,8 @@ impl ConfigOverrides {
     pub fn load(&self, path: &std::path::Path) -> Result<Config> {
         let mut config = load_config(path)?;
         if let Some(passes) = self.passes {
-            if !(1..=50).contains(&passes) {
-                bail!("--passes {passes}: must be in [1, 50]");
+            if !passes.is_valid() {
+                bail!("--passes {passes}: must be in [1, {MAX_FIXED_PASSES}] or auto");
             }
             config.calibration.passes = passes;
         }
@@ -481,4 +482,21 @@ pub struct SiteArgs {
     /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.
     #[arg(long)]
     pub gravity: Option<f64>,
+}
+
+/// How much a long job says on stderr (`-q`, `-v`).
+#[derive(Args, Clone, Copy)]
+pub struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// More: every service's messages (calibrate), every run (montecarlo), the files written.
+    #[arg(short, long)]
+    pub verbose: bool,
+}
+
+impl VerbosityArgs {
+    pub fn level(self) -> crate::progress::Verbosity {
+        crate::progress::Verbosity::from_flags(self.quiet, self.verbose)
+    }
 }

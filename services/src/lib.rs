@@ -2,12 +2,14 @@
 //! threads host, the iceoryx2 service processes, and the supervisor that runs them.
 
 pub mod args;
+pub mod bridge;
 pub mod calibration_file;
 pub mod commands;
 pub mod export;
 pub mod history;
 pub mod live;
 pub mod monitor;
+pub mod montecarlo;
 pub mod navigate;
 pub mod online;
 pub mod plots;

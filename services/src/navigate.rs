@@ -171,7 +171,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
     let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
     let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
-    let mut bars = PassBars::new(Verbosity::from_flags(args.quiet, false), 1, resolved.samples);
+    let mut bars = PassBars::new(Verbosity::from_flags(args.quiet, false), sinscal::config::Passes::Fixed(1), resolved.samples);
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
         checker.push(&sample).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::Config;
+use sinscal::config::{Config, Passes};
 use sinscal::messages::ImuSample;
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::Link;
@@ -22,7 +22,7 @@ const IDLE: Duration = Duration::from_millis(1);
 
 fn short_config(passes: u32) -> Config {
     let path: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short.toml");
-    ConfigOverrides { passes: Some(passes), ..ConfigOverrides::default() }.load(&path).unwrap()
+    ConfigOverrides { passes: Some(Passes::Fixed(passes)), ..ConfigOverrides::default() }.load(&path).unwrap()
 }
 
 fn queue<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
@@ -30,16 +30,21 @@ fn queue<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
 }
 
 /// One pass of the simulated source through compensator, navigator and estimator, each loop
-/// run to its end of stream in turn; the parameter link is returned for inspection.
+/// run to its end of stream in turn; the parameter link is returned for inspection. The
+/// source finds the verdict "end of stream" waiting after its pass, so it publishes one.
 fn one_pass(config: &Config) -> (anyhow::Result<EstimatorOutcome>, LocalReceiver<ParameterMsg>) {
     let (mut raw_tx, mut raw_rx) = queue::<RawBatchMsg>(Link::Raw);
     let (mut compensated_tx, mut compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
     let (mut nav_tx, mut nav_rx) = queue::<NavBatchMsg>(Link::Nav);
     let (mut params_tx, mut params_rx) = queue::<ParameterMsg>(Link::Params);
-    run_source(&mut Simulated::new(config.simulator().unwrap(), None), 1, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).unwrap();
+    let (mut verdicts_tx, mut verdicts_rx) = queue::<ParameterMsg>(Link::Passes);
+    let mut end = verdicts_tx.loan().unwrap();
+    end.set_header(MessageKind::EndOfStream, Stamps::new(0, 1));
+    verdicts_tx.commit(end).unwrap();
+    run_source(&mut Simulated::new(config.simulator().unwrap(), None), &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).unwrap();
     run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, IDLE).unwrap();
     run_navigator(config.navigator_settings().unwrap(), &mut compensated_rx, &mut nav_tx, IDLE).unwrap();
-    let outcome = run_estimator(Calibration::from_config(config).unwrap(), &mut nav_rx, &mut params_tx, IDLE, None, &mut Silent);
+    let outcome = run_estimator(Calibration::from_config(config).unwrap(), &mut nav_rx, &mut params_tx, &mut verdicts_tx, IDLE, None, &mut Silent);
     (outcome, params_rx)
 }
 
@@ -69,7 +74,7 @@ fn the_parameter_update_carries_the_accumulated_state_and_the_filters_sigma() {
     let config = short_config(2);
     let (outcome, mut params_rx) = one_pass(&config);
     let error = outcome.err().expect("the stream ended early").to_string();
-    assert!(error.contains("the stream ended after 1 of 2 passes"), "{error}");
+    assert!(error.contains("the stream ended after 1 passes, before the calibration was done (2 passes)"), "{error}");
     let update = params_rx.try_recv().unwrap().expect("an update for pass 1");
     assert_eq!(update.payload.pass, 1);
     let expected = reference(&short_config(1));
