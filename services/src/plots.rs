@@ -241,3 +241,105 @@ fn draw_legend<DB: DrawingBackend>(header: &DrawingArea<DB, Shift>, panel: Optio
     }
     Ok(())
 }
+
+/// Height of an Allan deviation figure, px.
+const ALLAN_HEIGHT_PX: u32 = 700;
+
+/// Writes `DIR/allan_gyros.{svg,png}` and `DIR/allan_accels.{svg,png}`: each axis's
+/// overlapping Allan deviation on log-log axes, in deg/h and ug, its floor (the bias
+/// instability's point) marked; returns the files written.
+pub fn write_allan(dir: &Path, sensors: &[sinscal::calibration::allan::SensorNoise]) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("--plot {}: cannot create the directory", dir.display()))?;
+    register_font();
+    let mut written = Vec::new();
+    for (name, title, unit, group) in [
+        ("allan_gyros", "Gyros: overlapping Allan deviation", "deg/h", &sensors[..3]),
+        ("allan_accels", "Accelerometers: overlapping Allan deviation", "ug", &sensors[3..]),
+    ] {
+        let scale = crate::commands::noise::units(group[0].sensor).rate.0;
+        let svg_path = dir.join(format!("{name}.svg"));
+        {
+            let root = SVGBackend::new(&svg_path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
+            draw_allan(&root, title, unit, scale, group).with_context(|| format!("cannot draw {}", svg_path.display()))?;
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", svg_path.display()))?;
+        }
+        let png_path = dir.join(format!("{name}.png"));
+        {
+            let root = BitMapBackend::new(&png_path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
+            draw_allan(&root, title, unit, scale, group).with_context(|| format!("cannot draw {}", png_path.display()))?;
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))?;
+        }
+        written.extend([svg_path, png_path]);
+    }
+    Ok(written)
+}
+
+/// A log axis's tick: plain digits (3 significant) within 1e-3..1e5, else an exponent.
+fn log_tick(v: &f64) -> String {
+    let magnitude = v.abs();
+    if (1e-3..1e5).contains(&magnitude) {
+        let decimals = (2.0 - magnitude.log10().floor()).max(0.0) as usize;
+        let text = format!("{v:.decimals$}");
+        if text.contains('.') {
+            text.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            text
+        }
+    } else {
+        format!("{v:.0e}")
+    }
+}
+
+fn draw_allan<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, unit: &str, scale: f64, group: &[sinscal::calibration::allan::SensorNoise]) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let fail = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("{e}");
+    root.fill(&WHITE).map_err(fail)?;
+    let points = group.iter().flat_map(|s| s.curve.iter()).filter(|p| p.adev > 0.0);
+    let (mut x, mut y) = ((f64::INFINITY, f64::NEG_INFINITY), (f64::INFINITY, f64::NEG_INFINITY));
+    for p in points {
+        x = (x.0.min(p.tau_s), x.1.max(p.tau_s));
+        y = (y.0.min(p.adev * scale), y.1.max(p.adev * scale));
+    }
+    if !(x.0 < x.1 && y.0 < y.1) {
+        anyhow::bail!("an empty or flat Allan deviation curve");
+    }
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, (FONT_FAMILY, TITLE_PT))
+        .margin(20)
+        .x_label_area_size(60)
+        .y_label_area_size(110)
+        .build_cartesian_2d((x.0 / 1.2..x.1 * 1.2).log_scale(), (y.0 / 1.5..y.1 * 1.5).log_scale())
+        .map_err(fail)?;
+    chart
+        .configure_mesh()
+        .x_desc("averaging time tau, s")
+        .y_desc(format!("Allan deviation, {unit}"))
+        .label_style((FONT_FAMILY, TICK_PT))
+        .axis_desc_style((FONT_FAMILY, LABEL_PT))
+        .x_label_formatter(&log_tick)
+        .y_label_formatter(&log_tick)
+        .y_labels(8)
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(210, 210, 210))
+        .draw()
+        .map_err(fail)?;
+    for (index, s) in group.iter().enumerate() {
+        let style = color(index).stroke_width(2);
+        let line = s.curve.iter().filter(|p| p.adev > 0.0).map(|p| (p.tau_s, p.adev * scale));
+        let floor = (s.terms.floor_tau_s, s.terms.bias_instability * sinscal::calibration::allan::FLICKER_FLOOR_FACTOR * scale);
+        let label = format!("{} (floor {:.3} {unit} at {:.0} s)", s.sensor, floor.1, floor.0);
+        chart.draw_series(LineSeries::new(line, style)).map_err(fail)?.label(label).legend(move |(x, y)| PathElement::new([(x, y), (x + 30, y)], style));
+        chart.draw_series(std::iter::once(Circle::new(floor, 7, color(index).stroke_width(2)))).map_err(fail)?;
+    }
+    chart
+        .configure_series_labels()
+        .label_font((FONT_FAMILY, TICK_PT))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(180, 180, 180))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(fail)?;
+    Ok(())
+}

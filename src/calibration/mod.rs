@@ -16,6 +16,7 @@
 //! println!("{:?}", calibration.estimate());
 //! ```
 
+pub mod allan;
 pub mod figures;
 pub mod history;
 pub mod noise;

@@ -37,6 +37,9 @@ enum Command {
     /// Prove a calibration: free-inertial navigation of a validation recording from its own
     /// alignment, raw and compensated, with the position, velocity and attitude errors.
     Navigate(sinscal_services::navigate::NavigateArgs),
+    /// The sensors' noise from a long still recording: the overlapping Allan deviation of
+    /// each, ARW, VRW, bias instability, correlation time, rate random walk.
+    Noise(sinscal_services::commands::noise::NoiseArgs),
     /// Export a calibration result for flight code (a C header).
     Export(sinscal_services::export::ExportArgs),
     /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
@@ -60,6 +63,7 @@ fn main() -> ExitCode {
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::plan::run(args),
         Command::Navigate(args) => sinscal_services::navigate::run(args),
+        Command::Noise(args) => sinscal_services::commands::noise::run(args),
         Command::Export(args) => sinscal_services::export::run(args),
         Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Service { service } => return sinscal_services::process::main_for(service),

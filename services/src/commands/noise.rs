@@ -1,0 +1,160 @@
+//! `sinscal noise FILE`: the overlapping Allan deviation of each sensor of a long still
+//! recording and the noise terms read from it ([`sinscal::calibration::allan`]), for the
+//! filter's tuning: a table, `--json OUT`, `--plot DIR` (log-log figures).
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use serde_json::{json, Value};
+
+use crate::args::ReadArgs;
+use crate::commands::output::check_writable;
+use sinscal::calibration::allan::{analyse, SensorNoise};
+use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
+
+#[derive(Args)]
+pub struct NoiseArgs {
+    /// A still recording (CSV or binary), an hour or more for the bias instability.
+    file: PathBuf,
+    #[command(flatten)]
+    read: ReadArgs,
+    /// Write the figures and every curve (JSON) here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the Allan deviation figures (SVG and PNG, log-log) into this directory.
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+/// A sensor kind's report units: the scale from SI and the unit's name.
+pub struct Units {
+    /// Allan deviation and bias terms (rad/s or m/s^2 -> deg/h or ug).
+    pub rate: (f64, &'static str, &'static str),
+    /// White noise density: config-key unit, name, JSON key.
+    pub white: (f64, &'static str, &'static str),
+    /// Rate random walk (per sqrt(h)).
+    pub walk: (f64, &'static str, &'static str),
+    /// Quantization.
+    pub quantum: (f64, &'static str, &'static str),
+}
+
+const SQRT_HOUR: f64 = 60.0;
+
+/// Gyros: deg/h, deg/sqrt(h) (ARW), deg/h/sqrt(h), arcsec.
+pub const GYRO_UNITS: Units = Units {
+    rate: (1.0 / DEG_PER_H, "deg/h", "deg_per_h"),
+    white: (1.0 / DEG_PER_SQRT_H, "deg/sqrt(h)", "arw_deg_per_sqrt_h"),
+    walk: (SQRT_HOUR / DEG_PER_H, "deg/h/sqrt(h)", "rate_random_walk_deg_per_h_per_sqrt_h"),
+    quantum: (1.0 / ARCSEC, "arcsec", "quantization_arcsec"),
+};
+/// Accelerometers: ug, ug/sqrt(Hz) (VRW: the config's unit; x 9.80665e-6 x 60 for m/s/sqrt(h)), ug/sqrt(h), m/s.
+pub const ACCEL_UNITS: Units = Units {
+    rate: (1.0 / MICRO_G, "ug", "ug"),
+    white: (1.0 / MICRO_G_PER_SQRT_HZ, "ug/sqrt(Hz)", "vrw_ug_per_sqrt_hz"),
+    walk: (SQRT_HOUR / MICRO_G, "ug/sqrt(h)", "rate_random_walk_ug_per_sqrt_h"),
+    quantum: (1.0, "m/s", "quantization_m_per_s"),
+};
+
+/// The report units of `sensor`.
+pub fn units(sensor: &str) -> &'static Units {
+    if sensor.starts_with("gyro") {
+        &GYRO_UNITS
+    } else {
+        &ACCEL_UNITS
+    }
+}
+
+fn optional(value: Option<f64>, scale: f64) -> Value {
+    value.map_or(Value::Null, |v| json!(v * scale))
+}
+
+/// One sensor in the JSON: its terms in report units (the units in the key names) and its curve.
+fn sensor_json(s: &SensorNoise) -> Value {
+    let u = units(s.sensor);
+    let t = &s.terms;
+    let mut out = json!({
+        u.white.2: t.white * u.white.0,
+        format!("bias_instability_{}", u.rate.2): t.bias_instability * u.rate.0,
+        "floor_tau_s": t.floor_tau_s,
+        "floor_reached": t.floor_reached,
+        "correlation_time_s": t.correlation_time_s,
+        format!("gauss_markov_sigma_{}", u.rate.2): optional(t.gauss_markov_sigma, u.rate.0),
+        u.walk.2: optional(t.rate_random_walk, u.walk.0),
+        u.quantum.2: optional(t.quantization, u.quantum.0),
+        "curve": s.curve.iter().map(|p| json!({"tau_s": p.tau_s, format!("adev_{}", u.rate.2): p.adev * u.rate.0, "clusters": p.clusters})).collect::<Vec<_>>(),
+    });
+    if s.sensor.starts_with("accel") {
+        // VRW in the navigation unit too: (m/s)/sqrt(s) x 60 = (m/s)/sqrt(h).
+        out["vrw_m_per_s_per_sqrt_h"] = json!(t.white * SQRT_HOUR);
+    }
+    out
+}
+
+/// RMS over three axes.
+fn rms(values: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = values.collect();
+    (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
+}
+
+fn text(value: Option<f64>, scale: f64) -> String {
+    value.map_or("-".into(), |v| format!("{:.4}", v * scale))
+}
+
+pub fn run(args: NoiseArgs) -> Result<()> {
+    check_writable("--json", args.json.as_deref())?;
+    let options = args.read.options()?;
+    let recording = sinscal::recording::read_recording(&args.file, &options)?;
+    let sensors = analyse(&recording.samples).with_context(|| format!("{}", args.file.display()))?;
+    println!(
+        "{}: {} samples, {:.0} s at {} Hz; overlapping Allan deviation, {} to {:.0} s",
+        args.file.display(),
+        recording.samples.len(),
+        recording.duration_s(),
+        recording.metadata.sample_rate_hz,
+        sensors[0].curve[0].tau_s,
+        sensors[0].curve.last().map_or(0.0, |p| p.tau_s)
+    );
+    println!(
+        "{:<8} {:>22} {:>18} {:>9} {:>12} {:>16} {:>22}",
+        "sensor", "white (ARW / VRW)", "bias instability", "at tau s", "corr. time s", "Gauss-Markov", "rate random walk"
+    );
+    for s in &sensors {
+        let (u, t) = (units(s.sensor), &s.terms);
+        let floor = if t.floor_reached { format!("{:.0}", t.floor_tau_s) } else { format!(">{:.0}", t.floor_tau_s) };
+        println!(
+            "{:<8} {:>22} {:>18} {:>9} {:>12} {:>16} {:>22}",
+            s.sensor,
+            format!("{:.5} {}", t.white * u.white.0, u.white.1),
+            format!("{:.4} {}", t.bias_instability * u.rate.0, u.rate.1),
+            floor,
+            text(t.correlation_time_s, 1.0),
+            format!("{} {}", text(t.gauss_markov_sigma, u.rate.0), u.rate.1),
+            format!("{} {}", text(t.rate_random_walk, u.walk.0), u.walk.1),
+        );
+    }
+    let arw = rms(sensors[..3].iter().map(|s| s.terms.white * GYRO_UNITS.white.0));
+    let vrw = rms(sensors[3..].iter().map(|s| s.terms.white * ACCEL_UNITS.white.0));
+    println!("bias instability: the flicker floor (min ADEV / 0.664) at the first minimum of the curve ('>' : still falling at the record's end)");
+    println!("for the filter (RMS over the axes), config [filter]: arw_deg_per_sqrt_h = {arw:.5}, vrw_ug_per_sqrt_hz = {vrw:.3}");
+    if let Some(dir) = &args.plot {
+        let written = crate::plots::write_allan(dir, &sensors)?;
+        eprintln!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
+    }
+    if let Some(path) = &args.json {
+        let mut by_sensor = serde_json::Map::new();
+        for s in &sensors {
+            by_sensor.insert(s.sensor.to_string(), sensor_json(s));
+        }
+        let out = json!({
+            "recording": args.file.display().to_string(),
+            "samples": recording.samples.len(),
+            "sample_rate_hz": recording.metadata.sample_rate_hz,
+            "duration_s": recording.duration_s(),
+            "filter": {"arw_deg_per_sqrt_h": arw, "vrw_ug_per_sqrt_hz": vrw},
+            "sensors": by_sensor,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&out)?).with_context(|| format!("--json {}: cannot write", path.display()))?;
+    }
+    Ok(())
+}
