@@ -9,6 +9,7 @@ pub mod export;
 pub mod history;
 pub mod live;
 pub mod monitor;
+pub mod montecarlo;
 pub mod navigate;
 pub mod online;
 pub mod plots;

@@ -134,7 +134,9 @@ impl LiveProgress {
         let (estimate, sigma) = view.estimate();
         let now_ns = monotonic_now_ns();
         let calibration = view.calibration;
-        let (passes, passes_done) = (calibration.passes(), calibration.passes_done() as u32);
+        // `--passes auto`: the cap until it has converged, then the passes it took.
+        let passes_done = calibration.passes_done() as u32;
+        let passes = if calibration.is_done() { passes_done } else { calibration.passes().most() };
         let header = LiveHeader { seq: self.seq, published_ns: now_ns, pass: view.pass, passes, passes_done, reserved: 0 };
         let live = LiveEstimate { header, data_time_s: view.data_time_s, estimate, sigma };
         self.estimate.publish(&live)?;

@@ -102,7 +102,7 @@ pub struct ReplayRequest {
     pub arw: Option<f64>,
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
-    pub passes: Option<u32>,
+    pub passes: Option<sinscal::config::Passes>,
     /// How the recording was read (units for the units check, the jitter tolerance).
     pub read: ReadOptions,
     /// The site's measured gravity, m/s^2 (`--gravity`).
@@ -198,6 +198,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         gravity_source: gravity.map(|(_, source)| source),
         // A real recording always has the turntable effects the paper's model leaves out.
         model: Some(request.model.unwrap_or(ModelArg::Extended)),
+        ..ConfigOverrides::default()
     };
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
 }

@@ -18,6 +18,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
+use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
@@ -104,8 +105,8 @@ pub struct PipelineRun {
     pub config: PathBuf,
     /// Overrides of the config, passed to every service.
     pub overrides: ConfigOverrides,
-    /// Passes the source publishes (the config's, or the override).
-    pub passes: u32,
+    /// Passes the calibration runs (the config's, or the override), for the progress bar.
+    pub passes: Passes,
     /// Pipeline name; `None`: unique to this run.
     pub pipeline: Option<String>,
     pub spin: bool,

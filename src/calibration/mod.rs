@@ -2,9 +2,24 @@
 //!
 //! A pass runs the same raw data through compensator -> navigator -> estimator; at its
 //! end the estimated residual is folded into the accumulated parameter set, which the
-//! next pass's compensator applies, with navigation re-aligned and the filter's
-//! parameter states restarted at zero. Within a pass the data flow is feed-forward, so
-//! any host (this in-process loop, threads, processes) gives the same bits.
+//! next pass's compensator applies, with navigation re-aligned. Within a pass the data
+//! flow is feed-forward, so any host (this in-process loop, threads, processes) gives the
+//! same bits.
+//!
+//! **The prior stays anchored** (an iterated filter): the total error `p` has the prior
+//! `N(0, P_0)` in every pass. The fold is affine in the residual `r`,
+//! `p = fold(A, r) = A + J r`, so pass `k` (compensated with the accumulated `A`) starts
+//! its parameter states at the residual that means zero total error, `r_0 = -J^-1 A`,
+//! with covariance `J^-1 P_0 J^-T`; its posterior `P_r` maps back as `J P_r J^T`. Restarting
+//! each pass at `N(0, P_0)` on the residual instead lets the prior count once per pass, so
+//! weakly observable parameters drift towards the no-prior solution while their sigma
+//! still holds the prior (issue 11: NEES 6,567 on a z-only scheme after 3 passes).
+//!
+//! **Passes until converged** ([`Passes::Auto`]): after each pass, every parameter's
+//! change of the accumulated estimate is compared with its 1-sigma; below
+//! [`CONVERGED_FRACTION_OF_SIGMA`] for all 24 the calibration is done; a run that has
+//! not converged after [`AUTO_MAX_PASSES`] passes stops with
+//! [`CalibrationError::NotConverged`] naming what still moves.
 //!
 //! ```no_run
 //! use sinscal::calibration::Calibration;
@@ -23,16 +38,21 @@ pub mod noise;
 pub mod plan;
 pub mod window;
 
+use nalgebra::SVector;
+
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError};
-use crate::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
-use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, PassEstimate};
+use crate::config::{Config, ConfigError, Passes};
+use crate::earth::EARTH_RATE_RAD_PER_S;
+use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
+use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
+use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, NAV_STATE_COUNT};
 use crate::messages::{ImuSample, NavSample};
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
 use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
+use crate::units::{DEG, DEG_PER_H};
 
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -44,6 +64,85 @@ pub enum CalibrationError {
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
     #[error("the filter diverged in pass {pass_number}: the accumulated estimate of {parameter} is {value} after the fold", pass_number = pass + 1)]
     NotFinite { pass: u32, parameter: &'static str, value: f64 },
+    /// The gyro-bias prior is too large for the small-angle error model: refused before any
+    /// pass, since pass 1 would diverge.
+    #[error("[filter.initial_sigma] gyro_bias_deg_per_h = {sigma_deg_per_h}: a gyro bias of that size turns the first alignment's heading by up to \
+atan(bias / (Earth rate cos latitude)) = {heading_deg:.0} deg (limit {MAX_ALIGNMENT_HEADING_ERROR_DEG} deg), far past the small-angle error model of the 33-state filter, \
+so pass 1 would diverge (measured: 2 deg/h converges in 6 passes, 4.5 deg/h diverges in pass 1); what would work: a coarse gyro-bias pre-calibration \
+from the dwells' net rotations at several positions (or an external heading reference for the alignment), then this calibration with \
+gyro_bias_deg_per_h at most {max_deg_per_h:.1} deg/h at this latitude")]
+    BeyondSmallAngle { sigma_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
+    /// `--passes auto` reached [`AUTO_MAX_PASSES`] with parameters still moving.
+    #[error("the calibration did not converge in {passes} passes (--passes auto): {moving} still moved by more than {percent} % of its 1-sigma in the last pass; \
+likely cause: sensor errors far beyond [filter.initial_sigma] or the small-angle error model (a MEMS-grade IMU: shorter dwells or a coarse pre-calibration), \
+or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", moving = describe_moving(moving), percent = CONVERGED_FRACTION_OF_SIGMA * 100.0)]
+    NotConverged { passes: u32, moving: Vec<(&'static str, f64)> },
+}
+
+/// Largest heading error, deg, a one-sigma gyro bias of the prior may give the first
+/// alignment (gyrocompassing reads the heading from the Earth rate, so a bias `b` turns it by
+/// `atan(b / (W cos L))`): beyond it the filter's small-angle model does not hold in pass 1.
+/// Measured on the paper's swing scheme with the tactical grade's other errors: biases of
+/// 2 deg/h (9 deg) converge, 4.5 deg/h (20 deg) diverge.
+pub const MAX_ALIGNMENT_HEADING_ERROR_DEG: f64 = 15.0;
+
+/// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
+const DKA_STATE_OFFSET: usize = 15;
+
+/// Most passes [`Passes::Auto`] runs before it reports that the calibration did not converge.
+pub const AUTO_MAX_PASSES: u32 = 12;
+/// [`Passes::Auto`] stops after the pass in which every parameter's estimate moved by less
+/// than this fraction of its 1-sigma: another pass would change nothing the sigma can see.
+pub const CONVERGED_FRACTION_OF_SIGMA: f64 = 0.01;
+/// Parameters a non-convergence message names, the largest changes first.
+const MOVING_NAMED: usize = 6;
+
+fn describe_moving(moving: &[(&'static str, f64)]) -> String {
+    let named: Vec<String> = moving.iter().take(MOVING_NAMED).map(|(name, sigmas)| format!("{name} ({sigmas:.3} sigma)")).collect();
+    let more = moving.len().saturating_sub(MOVING_NAMED);
+    let rest = if more > 0 { format!(" and {more} more") } else { String::new() };
+    format!("{}{rest}", named.join(", "))
+}
+
+/// The change of every parameter's estimate in one pass over its 1-sigma after that pass,
+/// [`PARAMETER_NAMES`] order.
+pub fn change_in_sigmas(before: &ParameterSet, after: &ParameterSet, sigma: &ParameterSet) -> [f64; 24] {
+    let (before, after, sigma) = (before.to_array(), after.to_array(), sigma.to_array());
+    std::array::from_fn(|i| (after[i] - before[i]).abs() / sigma[i])
+}
+
+/// The parameters whose change in sigmas is not below [`CONVERGED_FRACTION_OF_SIGMA`],
+/// the largest first (a NaN counts as moving).
+pub fn moving_parameters(change_sigmas: &[f64; 24]) -> Vec<(&'static str, f64)> {
+    let mut moving: Vec<(&'static str, f64)> =
+        PARAMETER_NAMES.iter().zip(change_sigmas).filter(|(_, c)| c.is_nan() || **c >= CONVERGED_FRACTION_OF_SIGMA).map(|((name, _), c)| (*name, *c)).collect();
+    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
+    moving
+}
+
+/// The fold's Jacobian at the accumulated set `accumulated`: `fold(A, r) = A + J r` holds
+/// exactly (every term of the fold is linear in the residual), so column `j` is
+/// `fold(A, e_j) - A`. The pinned states are kept apart with unit columns and rows, which
+/// makes `J` invertible and leaves their zero prior untouched.
+pub fn fold_jacobian(accumulated: &SensorErrors) -> ParameterCovariance {
+    let base = SVector::<f64, ERROR_STATE_COUNT>::from(accumulated.fold(&SensorErrors::zero()).to_state());
+    let mut jacobian = ParameterCovariance::zeros();
+    for state in 0..ERROR_STATE_COUNT {
+        let mut unit = [0.0; ERROR_STATE_COUNT];
+        unit[state] = 1.0;
+        jacobian.set_column(state, &(SVector::<f64, ERROR_STATE_COUNT>::from(accumulated.fold(&SensorErrors::from_state(&unit)).to_state()) - base));
+    }
+    for pinned in PINNED_ACCEL_MATRIX_ENTRIES.map(|entry| DKA_STATE_OFFSET + entry) {
+        jacobian.row_mut(pinned).fill(0.0);
+        jacobian.column_mut(pinned).fill(0.0);
+        jacobian[(pinned, pinned)] = 1.0;
+    }
+    jacobian
+}
+
+/// `(m + m^T) / 2`: a covariance after a congruence, symmetric again to the last bit.
+fn symmetric<const N: usize>(m: nalgebra::SMatrix<f64, N, N>) -> nalgebra::SMatrix<f64, N, N> {
+    0.5 * (m + m.transpose())
 }
 
 /// The state of a calibration across passes.
@@ -51,17 +150,23 @@ pub enum CalibrationError {
 pub struct Calibration {
     navigator: NavigatorSettings,
     estimator: EstimatorSettings,
-    passes: u32,
+    passes: Passes,
     accumulated: SensorErrors,
     /// The extended model's accumulated geometry (zero with the paper model).
     accumulated_geometry: ImuGeometry,
     history: Vec<ParameterSet>,
+    /// The last pass's estimate with its covariance mapped through the fold: the
+    /// covariance of the accumulated estimate (the total error), SI states.
     last_pass: Option<PassEstimate>,
+    /// Per pass, each parameter's change in that pass over its 1-sigma after it.
+    changes: Vec<[f64; 24]>,
+    /// `--passes auto` found the estimate converged.
+    converged: bool,
 }
 
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
-    pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: u32) -> Self {
+    pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: Passes) -> Self {
         Calibration {
             navigator,
             estimator,
@@ -70,6 +175,8 @@ impl Calibration {
             accumulated_geometry: ImuGeometry::default(),
             history: Vec::new(),
             last_pass: None,
+            changes: Vec::new(),
+            converged: false,
         }
     }
 
@@ -78,8 +185,21 @@ impl Calibration {
         Ok(Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes))
     }
 
+    /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
+    /// error at the config's latitude, saying why and what would work.
+    pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
+        let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
+        let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
+        let heading_deg = (sigma_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG;
+        if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
+            let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
+            return Err(CalibrationError::BeyondSmallAngle { sigma_deg_per_h, heading_deg, max_deg_per_h });
+        }
+        Ok(())
+    }
+
     /// Passes configured.
-    pub fn passes(&self) -> u32 {
+    pub fn passes(&self) -> Passes {
         self.passes
     }
 
@@ -88,9 +208,12 @@ impl Calibration {
         self.history.len()
     }
 
-    /// True once every configured pass has run.
+    /// True once every configured pass has run, or (auto) the estimate has converged.
     pub fn is_done(&self) -> bool {
-        self.history.len() as u32 >= self.passes
+        match self.passes {
+            Passes::Fixed(passes) => self.history.len() as u32 >= passes,
+            Passes::Auto => self.converged,
+        }
     }
 
     /// The compensator of the next pass.
@@ -103,9 +226,18 @@ impl Calibration {
         Navigator::new(self.navigator)
     }
 
-    /// A fresh estimator for the next pass.
+    /// A fresh estimator for the next pass, its parameter states starting from the
+    /// original prior carried through the fold (`r_0 = -J^-1 A`, `J^-1 P_0 J^-T`).
     pub fn estimator(&self) -> Estimator {
-        Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_centre_offset(self.accumulated_geometry.rotation_centre_offset_m)
+        let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_centre_offset(self.accumulated_geometry.rotation_centre_offset_m);
+        if self.history.is_empty() {
+            return estimator; // A = 0, J = I: the prior as it is
+        }
+        let Some(inverse) = fold_jacobian(&self.accumulated).try_inverse() else { return estimator };
+        let prior = self.estimator.tuning.initial_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).into_owned();
+        let prior = inverse * prior * inverse.transpose();
+        let mean = -(inverse * SVector::<f64, ERROR_STATE_COUNT>::from(self.accumulated.to_state()));
+        estimator.with_parameter_prior(&mean.into(), &(0.5 * (prior + prior.transpose())))
     }
 
     /// The accumulated geometry (the compensator's and the estimator's, SI; zero with the paper model).
@@ -136,10 +268,18 @@ impl Calibration {
 
     /// Fold a finished pass into the accumulated parameter set; an error (and nothing
     /// kept) if the result, or its 1-sigma, is not finite.
+    ///
+    /// With [`Passes::Auto`], the pass that leaves every parameter's change below
+    /// [`CONVERGED_FRACTION_OF_SIGMA`] of its sigma ends the calibration; the
+    /// [`AUTO_MAX_PASSES`]-th that does not is a [`CalibrationError::NotConverged`].
     pub fn end_pass(&mut self, estimate: PassEstimate) -> Result<(), CalibrationError> {
+        let pass = self.history.len() as u32;
+        let jacobian = fold_jacobian(&self.accumulated);
         let accumulated = self.accumulated.fold(&estimate.residual);
         let geometry = estimate.geometry.map_or(self.accumulated_geometry, |g| self.accumulated_geometry.fold(&g.residual));
-        let sigma = SensorErrors::from_state(&estimate.sigma_state).to_parameters().to_array();
+        let covariance = symmetric(jacobian * estimate.covariance_state * jacobian.transpose());
+        let sigma_state: [f64; ERROR_STATE_COUNT] = covariance.diagonal().map(|v| v.max(0.0).sqrt()).into();
+        let sigma = SensorErrors::from_state(&sigma_state).to_parameters().to_array();
         let geometry_sigma = estimate.geometry.map_or([0.0; GEOMETRY_STATE_COUNT], |g| g.sigma_state);
         let values = accumulated
             .to_parameters()
@@ -149,16 +289,43 @@ impl Calibration {
             .chain(sigma.into_iter().zip(PARAMETER_NAMES.map(|(name, _)| name)));
         let values = values.chain(geometry.to_state().into_iter().chain(geometry_sigma).zip(GEOMETRY_STATE_NAMES.into_iter().chain(GEOMETRY_STATE_NAMES)));
         if let Some((value, name)) = values.into_iter().find(|(v, _)| !v.is_finite()) {
-            return Err(CalibrationError::NotFinite { pass: self.history.len() as u32, parameter: name, value });
+            return Err(CalibrationError::NotFinite { pass, parameter: name, value });
         }
+        let before = self.accumulated.to_parameters();
         self.accumulated = accumulated;
         self.accumulated_geometry = geometry;
         self.history.push(self.estimate_with(estimate.geometry.is_some()));
-        self.last_pass = Some(estimate);
+        // The extended covariance through the fold: the geometry adds (its Jacobian is I).
+        let mut extended_jacobian = ExtendedParameterCovariance::identity();
+        extended_jacobian.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).copy_from(&jacobian);
+        self.last_pass = Some(PassEstimate {
+            sigma_state,
+            covariance_state: covariance,
+            geometry: estimate
+                .geometry
+                .map(|g| GeometryEstimate { covariance_state: symmetric(extended_jacobian * g.covariance_state * extended_jacobian.transpose()), ..g }),
+            ..estimate
+        });
+        let change = change_in_sigmas(&before, &self.accumulated.to_parameters(), &ParameterSet::from_array(&sigma));
+        self.changes.push(change);
+        if self.passes == Passes::Auto {
+            let moving = moving_parameters(&change);
+            self.converged = moving.is_empty();
+            if !self.converged && pass + 1 >= AUTO_MAX_PASSES {
+                return Err(CalibrationError::NotConverged { passes: pass + 1, moving });
+            }
+        }
         Ok(())
     }
 
-    /// 1-sigma of the 27 filter states after the last pass, SI (the parameter update's `sigma`).
+    /// Per pass, each parameter's change in that pass over its 1-sigma after it
+    /// ([`PARAMETER_NAMES`] order).
+    pub fn changes_in_sigmas(&self) -> &[[f64; 24]] {
+        &self.changes
+    }
+
+    /// 1-sigma of the 27 states of the accumulated estimate after the last pass (mapped
+    /// through the fold), SI (the parameter update's `sigma`).
     pub fn last_sigma_state(&self) -> Option<[f64; crate::errors::ERROR_STATE_COUNT]> {
         Some(self.last_pass?.sigma_state)
     }
@@ -188,8 +355,8 @@ impl Calibration {
         })
     }
 
-    /// Covariance of the estimate from the last pass's filter, result units, in
-    /// [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
+    /// Covariance of the estimate from the last pass's filter (mapped through the fold),
+    /// result units, in [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
         let last = self.last_pass?;
         Some(match last.geometry {

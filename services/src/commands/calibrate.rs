@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport};
+use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -16,7 +16,7 @@ use crate::stages::{observe_update, Progress, Replayed, SampleSource, Simulated}
 use crate::supervise::{self, PipelineRun, Source};
 use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName};
+use sinscal::config::{Config, ModelName, Passes};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
 
@@ -30,9 +30,10 @@ pub struct CalibrateArgs {
     /// How the stages exchange samples.
     #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
     transport: Transport,
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12) (overrides the config).
     #[arg(long)]
-    passes: Option<u32>,
+    passes: Option<Passes>,
     /// Write the result (SPEC section 8 schema) to this JSON file.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -92,24 +93,9 @@ pub struct CalibrateArgs {
     #[arg(long, value_enum)]
     model: Option<ModelArg>,
     #[command(flatten)]
+    bias_instability: BiasInstabilityArgs,
+    #[command(flatten)]
     verbosity: VerbosityArgs,
-}
-
-/// How much a long job says on stderr.
-#[derive(Args, Clone, Copy)]
-struct VerbosityArgs {
-    /// Nothing on stderr but errors (the result still goes to stdout).
-    #[arg(short, long, conflicts_with = "verbose")]
-    quiet: bool,
-    /// More: every service's messages, and the files written.
-    #[arg(short, long)]
-    verbose: bool,
-}
-
-impl VerbosityArgs {
-    fn level(self) -> Verbosity {
-        Verbosity::from_flags(self.quiet, self.verbose)
-    }
 }
 
 /// History rows per pass kept in the temporary history of a run that only plots or
@@ -170,7 +156,9 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
+    let overrides = ConfigOverrides { bias_instability: args.bias_instability, ..overrides };
     let config = overrides.load(&args.config)?;
+    Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }

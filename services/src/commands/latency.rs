@@ -13,6 +13,7 @@ use crate::stages::{baseline_hop, write_hlog, Pacing, Silent, Simulated};
 use crate::supervise::{self, PipelineRun, Source};
 use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
+use sinscal::config::Passes;
 use sinscal::report::LatencySummary;
 
 use crate::commands::output::*;
@@ -73,8 +74,12 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds >= 1.0 && args.seconds <= 3600.0) {
         bail!("--seconds {}: must be in [1, 3600]", args.seconds);
     }
-    let overrides =
-        ConfigOverrides { passes: Some(1), sample_rate_hz: Some(args.rate_hz), align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION), ..ConfigOverrides::default() };
+    let overrides = ConfigOverrides {
+        passes: Some(Passes::Fixed(1)),
+        sample_rate_hz: Some(args.rate_hz),
+        align_seconds: Some(args.seconds * LATENCY_ALIGN_FRACTION),
+        ..ConfigOverrides::default()
+    };
     let config = overrides.load(&args.config)?;
     let samples = (args.rate_hz * args.seconds).round() as u64;
     if samples > config.simulator()?.sample_count() {
@@ -88,7 +93,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
                 record: None,
                 config: args.config.clone(),
                 overrides,
-                passes: 1,
+                passes: Passes::Fixed(1),
                 pipeline: args.pipeline.clone(),
                 spin: args.spin,
                 max_samples: Some(samples),
