@@ -97,6 +97,16 @@ fn rms(values: impl Iterator<Item = f64>) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt()
 }
 
+/// The filter's Gauss-Markov keys when every sensor shows one: the RMS sigma of the gyros
+/// (deg/h) and of the accelerometers (ug), and the median correlation time (the filter has one).
+fn gauss_markov(sensors: &[SensorNoise]) -> Option<(f64, f64, f64)> {
+    let sigmas: Option<Vec<f64>> = sensors.iter().map(|s| s.terms.gauss_markov_sigma.map(|v| v * units(s.sensor).rate.0)).collect();
+    let mut times: Vec<f64> = sensors.iter().map(|s| s.terms.correlation_time_s).collect::<Option<_>>()?;
+    let sigmas = sigmas?;
+    times.sort_by(f64::total_cmp);
+    Some((rms(sigmas[..3].iter().copied()), rms(sigmas[3..].iter().copied()), (times[2] + times[3]) / 2.0))
+}
+
 fn text(value: Option<f64>, scale: f64) -> String {
     value.map_or("-".into(), |v| format!("{:.4}", v * scale))
 }
@@ -135,8 +145,19 @@ pub fn run(args: NoiseArgs) -> Result<()> {
     }
     let arw = rms(sensors[..3].iter().map(|s| s.terms.white * GYRO_UNITS.white.0));
     let vrw = rms(sensors[3..].iter().map(|s| s.terms.white * ACCEL_UNITS.white.0));
+    let mut filter = json!({"arw_deg_per_sqrt_h": arw, "vrw_ug_per_sqrt_hz": vrw});
     println!("bias instability: the flicker floor (min ADEV / 0.664) at the first minimum of the curve ('>' : still falling at the record's end)");
-    println!("for the filter (RMS over the axes), config [filter]: arw_deg_per_sqrt_h = {arw:.5}, vrw_ug_per_sqrt_hz = {vrw:.3}");
+    let mut keys = format!("arw_deg_per_sqrt_h = {arw:.5}, vrw_ug_per_sqrt_hz = {vrw:.3}");
+    match gauss_markov(&sensors) {
+        Some((gyro, accel, correlation)) => {
+            keys += &format!(", gyro_bias_instability_deg_per_h = {gyro:.4}, accel_bias_instability_ug = {accel:.3}, bias_correlation_time_s = {correlation:.1}");
+            filter["gyro_bias_instability_deg_per_h"] = json!(gyro);
+            filter["accel_bias_instability_ug"] = json!(accel);
+            filter["bias_correlation_time_s"] = json!(correlation);
+        }
+        None => keys += " (no Gauss-Markov bias seen on every sensor: leave the filter's bias-instability keys out)",
+    }
+    println!("for the filter (RMS over the axes), config [filter]: {keys}");
     if let Some(dir) = &args.plot {
         let written = crate::plots::write_allan(dir, &sensors)?;
         eprintln!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
@@ -151,7 +172,7 @@ pub fn run(args: NoiseArgs) -> Result<()> {
             "samples": recording.samples.len(),
             "sample_rate_hz": recording.metadata.sample_rate_hz,
             "duration_s": recording.duration_s(),
-            "filter": {"arw_deg_per_sqrt_h": arw, "vrw_ug_per_sqrt_hz": vrw},
+            "filter": filter,
             "sensors": by_sensor,
         });
         std::fs::write(path, serde_json::to_string_pretty(&out)?).with_context(|| format!("--json {}: cannot write", path.display()))?;
