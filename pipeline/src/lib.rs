@@ -16,15 +16,19 @@
 //!   report and HdrHistogram interval logs;
 //! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
 //! - [`supervisor`]: starting, watching and stopping the stage processes;
-//! - [`topology`]: the four stages and their links by name.
+//! - [`topology`]: the four stages and their links by name;
+//! - [`protocol`]: the stage loops as state machines, the envelope rules, typed errors;
+//! - [`host`]: where the stages run, one file each (in-process, threads, processes, supervised).
 
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod host;
 pub mod iox;
 pub mod latency;
 pub mod live;
 pub mod names;
+pub mod protocol;
 pub mod stamps;
 pub mod supervisor;
 pub mod topology;

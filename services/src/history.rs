@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use sinscal::history::{read_rows, HistoryRow, HistorySummary};
 
-use crate::stages::Progress;
+use sinscal_pipeline::protocol::Progress;
 
 /// Writes a history CSV, one line per row (every `every`-th row when decimated, for a
 /// file only the plots read).
@@ -73,9 +73,9 @@ impl Progress for WithHistory<'_> {
     fn wants_history(&self) -> bool {
         self.history.is_some()
     }
-    fn history(&mut self, row: &HistoryRow) -> Result<()> {
+    fn history(&mut self, row: &HistoryRow) -> Result<(), sinscal_pipeline::protocol::BoxError> {
         match &mut self.history {
-            Some(writer) => writer.write(row),
+            Some(writer) => Ok(writer.write(row)?),
             None => Ok(()),
         }
     }

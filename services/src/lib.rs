@@ -1,5 +1,6 @@
-//! The hosts of the sinscal pipeline: the stage loops (shared by every transport), the
-//! threads host, the iceoryx2 service processes, and the supervisor that runs them.
+//! The binaries' side of the sinscal pipeline: the command line, the service processes'
+//! options and outputs, the supervisor's progress bars; the protocol and its hosts are in
+//! `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
 
 pub mod args;
 pub mod calibration_file;
@@ -17,9 +18,11 @@ pub mod provenance;
 pub mod replay;
 pub mod report;
 pub mod rt;
-pub mod stages;
 pub mod supervise;
-pub mod threads;
+
+// The stage loops and the threads host moved to the pipeline crate; their old paths stay valid.
+pub use sinscal_pipeline::host::threads;
+pub use sinscal_pipeline::protocol as stages;
 
 // `sinscal plan` moved to `commands::plan`; its old path stays valid.
 pub use commands::plan;
@@ -32,7 +35,11 @@ use sinscal_pipeline::latency::LatencyRecorder;
 /// True when `error` is the estimator's own finding that the filter diverged (not a
 /// consequence of another stage failing): the root cause to report on every transport.
 pub fn is_divergence(error: &anyhow::Error) -> bool {
-    error.chain().any(|cause| cause.is::<sinscal::estimator::EstimatorError>() || cause.is::<sinscal::calibration::CalibrationError>())
+    error.chain().any(|cause| {
+        cause.is::<sinscal::estimator::EstimatorError>()
+            || cause.is::<sinscal::calibration::CalibrationError>()
+            || cause.downcast_ref::<sinscal_pipeline::protocol::ProtocolError>().is_some_and(sinscal_pipeline::protocol::ProtocolError::is_divergence)
+    })
 }
 
 /// The recorder's series in the result schema's form.

@@ -7,63 +7,19 @@ use std::time::{Duration, Instant};
 
 use anyhow::Result;
 use hdrhistogram::Histogram;
-use sinscal::calibration::Calibration;
-use sinscal::errors::SensorErrors;
-use sinscal::estimator::Estimator;
 use sinscal_pipeline::latency::LatencyRecorder;
-use sinscal_pipeline::live::{Health, LiveEstimate, LiveHeader, LivePublisher, SeriesPercentiles, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES, LIVE_PARAMETERS};
+use sinscal_pipeline::live::{Health, LiveEstimate, LiveHeader, LivePublisher, SeriesPercentiles, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::stamps::monotonic_now_ns;
 use sinscal_pipeline::transport::ipc::IpcContext;
 
-use crate::stages::Progress;
+use sinscal_pipeline::protocol::Progress;
 
 /// Wall time between two live samples (pass ends are published at once).
 pub const LIVE_INTERVAL: Duration = Duration::from_secs(1);
 
-/// What the estimator loop shows the live views.
-pub struct LiveView<'a> {
-    /// The pass running (or just finished, when `estimator` is `None`), from 0.
-    pub pass: u32,
-    /// Samples of the pass filtered.
-    pub done: u64,
-    /// Data time of the last sample filtered, s.
-    pub data_time_s: f64,
-    pub calibration: &'a Calibration,
-    /// The running pass's estimator; `None` between passes (the calibration holds the fold).
-    pub estimator: Option<&'a Estimator>,
-    pub latency: &'a LatencyRecorder,
-    pub late_samples: u64,
-}
-
-impl<'a> LiveView<'a> {
-    /// The view of pass `pass` after `done` samples (see the fields).
-    pub fn new(
-        pass: u32,
-        done: u64,
-        data_time_s: f64,
-        calibration: &'a Calibration,
-        estimator: Option<&'a Estimator>,
-        latency: &'a LatencyRecorder,
-        late_samples: u64,
-    ) -> Self {
-        LiveView { pass, done, data_time_s, calibration, estimator, latency, late_samples }
-    }
-
-    /// The running estimate and its 1-sigma in report units: the accumulated set with the
-    /// running pass's residual folded in (as the pass end will), and that filter's sigma.
-    pub fn estimate(&self) -> ([f64; LIVE_PARAMETERS], [f64; LIVE_PARAMETERS]) {
-        match self.estimator {
-            Some(estimator) => {
-                let (state, state_sigma) = estimator.running_parameters();
-                let estimate = self.calibration.accumulated().fold(&SensorErrors::from_state(&state));
-                let sigma = SensorErrors::from_state(&state_sigma).to_parameters().to_array().map(f64::abs);
-                (estimate.to_parameters().to_array(), sigma)
-            }
-            None => (self.calibration.estimate().to_array(), self.calibration.sigma().map_or([0.0; LIVE_PARAMETERS], |s| s.to_array())),
-        }
-    }
-}
+// The estimator stage's view moved with it to the pipeline crate; its old path stays valid.
+pub use sinscal_pipeline::protocol::LiveView;
 
 /// Publishes the live views of the estimator; forwards progress to `inner`.
 pub struct LiveProgress {

@@ -20,8 +20,8 @@ use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
 use crate::progress::{PassBars, Verbosity};
 use crate::replay::{self, ReadArgs, ReplayRequest};
-use crate::stages::Progress;
 use crate::{plots, report};
+use sinscal_pipeline::protocol::Progress;
 
 /// Samples between progress reports.
 const PROGRESS_EVERY: u64 = 4096;

@@ -13,7 +13,7 @@ use sinscal::messages::ImuSample;
 use sinscal::recording::{BinaryWriter, ReadOptions, RecordingMetadata, RecordingReader, BLOCK_SAMPLES};
 use sinscal::report::OnlineTiming;
 
-use crate::stages::{PassEnd, SampleSource};
+use sinscal_pipeline::protocol::{BoxError, PassEnd, SampleSource};
 
 /// Bytes a sample takes in the binary format (`time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]`).
 const BUFFER_SAMPLE_BYTES: u64 = 64;
@@ -62,55 +62,59 @@ pub struct Buffered {
     path: PathBuf,
     metadata: RecordingMetadata,
     samples: u64,
+    /// The first pass's buffer while it is written.
+    writer: Option<BinaryWriter<BufWriter<File>>>,
+    /// The buffer read back, for the later passes.
     reader: Option<RecordingReader>,
+    pass: u32,
 }
 
 impl Buffered {
     /// `live` delivers `samples` samples (the scheme's length) in its first pass; they are
     /// written to `path`, with `metadata` (rate, site) in its header.
     pub fn new(live: Box<dyn SampleSource>, path: PathBuf, metadata: RecordingMetadata, samples: u64) -> Self {
-        Buffered { live, path, metadata, samples, reader: None }
+        Buffered { live, path, metadata, samples, writer: None, reader: None, pass: 0 }
+    }
+
+    /// The next live sample, written to the buffer on its way; the buffer is finished (last
+    /// block, end marker) when the live pass ends.
+    fn next_live(&mut self) -> Option<Result<ImuSample, BoxError>> {
+        match self.live.next_sample() {
+            Some(Ok(sample)) => {
+                let kept = self.writer.as_mut().map_or(Ok(()), |w| w.push(&sample));
+                Some(kept.map(|_| sample).context("writing the online buffer").map_err(BoxError::from))
+            }
+            Some(Err(error)) => Some(Err(error)),
+            None => match self.writer.take()?.finish() {
+                Ok(_) => None,
+                Err(error) => Some(Err(anyhow::Error::from(error).context("finishing the online buffer").into())),
+            },
+        }
     }
 }
 
 impl SampleSource for Buffered {
-    fn pass(&mut self, pass: u32) -> Result<Box<dyn Iterator<Item = Result<ImuSample>> + '_>> {
+    fn start_pass(&mut self, pass: u32) -> Result<(), BoxError> {
+        self.pass = pass;
         if pass == 0 {
             let origin = self.path.display().to_string();
             let file = File::create(&self.path).with_context(|| format!("cannot create the online buffer {origin}"))?;
-            let writer = BinaryWriter::new(BufWriter::with_capacity(1 << 16, file), &origin, &self.metadata, self.samples)?;
-            return Ok(Box::new(Tee { live: self.live.pass(0)?, writer: Some(writer) }));
+            self.writer = Some(BinaryWriter::new(BufWriter::with_capacity(1 << 16, file), &origin, &self.metadata, self.samples)?);
+            return self.live.start_pass(0);
         }
         if self.reader.is_none() {
             self.reader = Some(RecordingReader::open(&self.path, &ReadOptions::default()).context("reading the online buffer")?);
         }
         let Some(reader) = self.reader.as_mut() else { unreachable!("opened above") };
         reader.rewind()?;
-        Ok(Box::new(reader.by_ref().map(|sample| sample.map_err(anyhow::Error::from))))
+        Ok(())
     }
-}
 
-/// The live samples, each written to the buffer on its way; the buffer is finished (last
-/// block, end marker) when the live pass ends.
-struct Tee<'a> {
-    live: Box<dyn Iterator<Item = Result<ImuSample>> + 'a>,
-    writer: Option<BinaryWriter<BufWriter<File>>>,
-}
-
-impl Iterator for Tee<'_> {
-    type Item = Result<ImuSample>;
-
-    fn next(&mut self) -> Option<Self::Item> {
-        match self.live.next() {
-            Some(Ok(sample)) => {
-                let kept = self.writer.as_mut().map_or(Ok(()), |w| w.push(&sample));
-                Some(kept.map(|_| sample).context("writing the online buffer"))
-            }
-            Some(Err(error)) => Some(Err(error)),
-            None => match self.writer.take()?.finish() {
-                Ok(_) => None,
-                Err(error) => Some(Err(anyhow::Error::from(error).context("finishing the online buffer"))),
-            },
+    fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>> {
+        match (self.pass, self.reader.as_mut()) {
+            (0, _) => self.next_live(),
+            (_, Some(reader)) => reader.next().map(|sample| sample.map_err(BoxError::from)),
+            (_, None) => None,
         }
     }
 }

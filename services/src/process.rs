@@ -25,9 +25,9 @@ use sinscal_pipeline::supervisor::{Activity, ProgressFile, PEER_FAILED_EXIT_CODE
 use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sender};
 use sinscal_pipeline::wire::RawBatchMsg;
 
-use crate::stages::{
-    baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, Pacing, Progress, Replayed, SampleSource, Simulated,
-    BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
+use sinscal_pipeline::protocol::{
+    baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent,
+    Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
 };
 
 /// The services, each one process.
@@ -432,13 +432,13 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let calibration = Calibration::from_config(&config)?;
             let bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
-                None => Box::new(crate::stages::Silent),
+                None => Box::new(Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
             let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
+            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer).map_err(anyhow::Error::from);
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
@@ -467,7 +467,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
 
 /// The transport error at the root of `error`, if any.
 fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
-    error.chain().find_map(|e| e.downcast_ref::<TransportError>())
+    error.chain().find_map(|e| e.downcast_ref::<TransportError>().or_else(|| e.downcast_ref::<ProtocolError>().and_then(ProtocolError::transport)))
 }
 
 /// `main` of a service: run it, report a failure by the service's name. A service stopped

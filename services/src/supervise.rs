@@ -26,7 +26,7 @@ use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use crate::progress::{PassBars, Printer, Verbosity};
 use crate::replay::ReadArgs;
-use crate::stages::Progress;
+use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
 /// of a paced source) counts as hung. Shorter than the transport's 30 s stall timeout, so a

@@ -1,7 +1,8 @@
 //! The stage loops on their own, over the in-process queues of `transport::local`: one pass
 //! through the four loops gives the engine's bits, the parameter update carries the filter's
 //! sigma, and every protocol breach (order, an upstream error, an update for another pass)
-//! is an error naming the link.
+//! is an error naming the link; the in-process host (the same stages polled round-robin in
+//! one thread) gives the engine's bits and the threads host's over several passes.
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -9,13 +10,14 @@ use std::time::Duration;
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
 use sinscal::messages::ImuSample;
+use sinscal_pipeline::host::{in_process, threads};
+use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, ProtocolError, Silent, Simulated};
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::local::{self, LocalReceiver, LocalSender};
 use sinscal_pipeline::transport::{Message, Receiver, Sender};
 use sinscal_pipeline::wire::{CompensatedBatchMsg, MessageKind, NavBatchMsg, ParameterMsg, RawBatchMsg};
 use sinscal_services::args::ConfigOverrides;
-use sinscal_services::stages::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Silent, Simulated};
 
 /// Local queues never wait; a loop that finds its queue empty gives up after this.
 const IDLE: Duration = Duration::from_millis(1);
@@ -31,7 +33,7 @@ fn queue<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
 
 /// One pass of the simulated source through compensator, navigator and estimator, each loop
 /// run to its end of stream in turn; the parameter link is returned for inspection.
-fn one_pass(config: &Config) -> (anyhow::Result<EstimatorOutcome>, LocalReceiver<ParameterMsg>) {
+fn one_pass(config: &Config) -> (Result<EstimatorOutcome, ProtocolError>, LocalReceiver<ParameterMsg>) {
     let (mut raw_tx, mut raw_rx) = queue::<RawBatchMsg>(Link::Raw);
     let (mut compensated_tx, mut compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
     let (mut nav_tx, mut nav_rx) = queue::<NavBatchMsg>(Link::Nav);
@@ -60,6 +62,29 @@ fn one_pass_through_the_loops_gives_the_engines_bits() {
     assert_eq!(outcome.calibration.estimate().to_array(), expected.estimate().to_array());
     assert_eq!(outcome.calibration.sigma().unwrap().to_array(), expected.sigma().unwrap().to_array());
     assert_eq!(outcome.samples, config.simulator().unwrap().sample_count());
+}
+
+#[test]
+fn the_in_process_host_gives_the_engines_bits_and_the_threads_hosts() {
+    let config = short_config(2);
+    let run_in_process = || {
+        let mut source = Simulated::new(config.simulator().unwrap(), None);
+        in_process::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), &mut Silent).unwrap()
+    };
+    let outcome = run_in_process();
+    let expected = reference(&config);
+    assert_eq!(outcome.calibration.passes_done(), 2);
+    assert_eq!(outcome.calibration.estimate().to_array(), expected.estimate().to_array());
+    assert_eq!(outcome.calibration.sigma().unwrap().to_array(), expected.sigma().unwrap().to_array());
+    assert_eq!(outcome.calibration.history(), expected.history());
+    // Every sample of both passes went through the stamped links.
+    assert_eq!(outcome.latency.report().0["end_to_end"].count, 2 * config.simulator().unwrap().sample_count());
+    let mut source = Simulated::new(config.simulator().unwrap(), None);
+    let (threaded, _) =
+        threads::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), Default::default(), &mut Silent).unwrap();
+    assert_eq!(threaded.calibration.estimate().to_array(), outcome.calibration.estimate().to_array());
+    assert_eq!(threaded.calibration.covariance(), outcome.calibration.covariance());
+    assert_eq!((threaded.samples, threaded.data_seconds), (outcome.samples, outcome.data_seconds));
 }
 
 #[test]

@@ -12,13 +12,14 @@ use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
 use crate::replay::{self, ReplayRequest};
 use crate::rt::RtCli;
-use crate::stages::{observe_update, Progress, Replayed, SampleSource, Simulated};
 use crate::supervise::{self, PipelineRun, Source};
-use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
+use sinscal_pipeline::host::threads::ThreadsOptions;
+use sinscal_pipeline::host::{in_process, threads};
+use sinscal_pipeline::protocol::{Progress, Replayed, SampleSource, Simulated};
 
 use crate::commands::output::*;
 
@@ -316,16 +317,14 @@ pub fn check_calibrate_options(args: &CalibrateArgs) -> Result<()> {
             bail!("{flag} applies to --transport iceoryx2 only, not {}", args.transport.name());
         }
     }
-    if args.hlog.is_some() && args.transport == Transport::InProcess {
-        bail!("--hlog: --transport in-process has no hops to log: use iceoryx2 or threads");
-    }
     if let Some(speed) = args.speed {
         check_speed(speed)?;
     }
     Ok(())
 }
 
-/// Calibrate the samples of `source` in this process, in one loop or one thread per stage.
+/// Calibrate the samples of `source` in this process: the protocol's four stages in this
+/// thread (round-robin over in-process queues) or in a thread each.
 pub fn calibrate_here(
     config: &Config,
     source: &mut dyn SampleSource,
@@ -333,36 +332,11 @@ pub fn calibrate_here(
     hlog: Option<&Path>,
     progress: &mut dyn Progress,
 ) -> Result<CalibrationResult> {
-    let mut calibration = Calibration::from_config(config)?;
-    if transport == Transport::Threads {
-        let (outcome, _) = crate::threads::run(source, config.navigator_settings()?, calibration, ThreadsOptions::default(), progress)?;
-        return outcome.into_result(transport.name(), hlog, false);
-    }
-    let (mut samples, mut data_seconds) = (0, 0.0);
-    while !calibration.is_done() {
-        let pass = calibration.passes_done() as u32;
-        (samples, data_seconds) = (0, 0.0);
-        let stream = source.pass(pass)?.inspect(|sample| {
-            if let Ok(sample) = sample {
-                samples += 1;
-                data_seconds += sample.dt_s;
-            }
-        });
-        let (accumulated, mut measured, mut taken) = (*calibration.accumulated(), 0, 0u64);
-        let estimate = calibration
-            .run_pass_observed(stream, |estimator, nav| {
-                taken += 1;
-                if taken.is_multiple_of(IN_PROCESS_PROGRESS_EVERY) {
-                    progress.pass_progress(pass, taken);
-                }
-                observe_update(progress, pass, &accumulated, estimator, nav, &mut measured)
-            })
-            .with_context(|| format!("calibration pass {} failed", pass + 1))?;
-        calibration.end_pass(estimate)?;
-        progress.pass_done(pass);
-    }
-    Ok(CalibrationResult { samples, data_seconds, ..CalibrationResult::from_calibration(&calibration).context("no pass ran")? })
+    let calibration = Calibration::from_config(config)?;
+    let navigator = config.navigator_settings()?;
+    let outcome = match transport {
+        Transport::Threads => threads::run(source, navigator, calibration, ThreadsOptions::default(), progress)?.0,
+        _ => in_process::run(source, navigator, calibration, progress)?,
+    };
+    Ok(outcome.into_result(transport.name(), hlog, false)?)
 }
-
-/// Samples between progress reports of the in-process loop.
-const IN_PROCESS_PROGRESS_EVERY: u64 = 4096;

@@ -9,11 +9,11 @@ use clap::Args;
 
 use crate::args::{ConfigOverrides, Transport};
 use crate::rt::RtCli;
-use crate::stages::{baseline_hop, write_hlog, Pacing, Silent, Simulated};
 use crate::supervise::{self, PipelineRun, Source};
-use crate::threads::ThreadsOptions;
 use sinscal::calibration::Calibration;
 use sinscal::report::LatencySummary;
+use sinscal_pipeline::host::threads::{self, ThreadsOptions};
+use sinscal_pipeline::protocol::{baseline_hop, write_hlog, Pacing, Silent, Simulated};
 
 use crate::commands::output::*;
 
@@ -105,7 +105,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
             let mut source = Simulated::new(config.simulator()?, Some(samples));
             let options =
                 ThreadsOptions { pacing: Pacing::RealTime { rate_hz: args.rate_hz }, baseline: true, late_threshold: Some(Duration::from_secs_f64(period_us * 1e-6)) };
-            let (mut outcome, baseline) = crate::threads::run(&mut source, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
+            let (mut outcome, baseline) = threads::run(&mut source, config.navigator_settings()?, Calibration::from_config(&config)?, options, &mut Silent)?;
             if let Some(path) = &args.hlog {
                 write_hlog(path, &mut outcome.latency)?;
             }

@@ -1,21 +1,21 @@
-//! The threads host: the four stage loops in four threads of this process, joined by
-//! crossbeam bounded channels behind the same transport interface as iceoryx2.
+//! The threads host: the four stages in four threads of this process, joined by crossbeam
+//! bounded channels behind the same transport interface as iceoryx2.
 
 use std::thread;
 use std::time::Duration;
 
-use anyhow::{anyhow, Context, Result};
 use sinscal::calibration::Calibration;
 use sinscal::navigator::NavigatorSettings;
-use sinscal_pipeline::latency::LatencyRecorder;
-use sinscal_pipeline::topology::Link;
-use sinscal_pipeline::transport::threads::{channel, ChannelReceiver, ChannelSender};
-use sinscal_pipeline::transport::{CopySender, Message};
-use sinscal_pipeline::wire::RawBatchMsg;
 
-use crate::stages::{
-    run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, SampleSource, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
+use crate::latency::LatencyRecorder;
+use crate::protocol::{
+    run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, ProtocolError, SampleSource, BASELINE_STAGES,
+    DEFAULT_IDLE_TIMEOUT,
 };
+use crate::topology::{Link, Stage};
+use crate::transport::threads::{channel, ChannelReceiver, ChannelSender};
+use crate::transport::{CopySender, Message};
+use crate::wire::RawBatchMsg;
 
 /// Messages a feed-forward link holds before its sender blocks.
 pub const LINK_CAPACITY: usize = 1024;
@@ -27,6 +27,7 @@ fn link<T: Message>(link: Link, capacity: usize) -> (ChannelSender<T>, ChannelRe
 /// How a threads run is driven.
 #[derive(Clone, Copy, Debug)]
 pub struct ThreadsOptions {
+    /// How the source paces its samples.
     pub pacing: Pacing,
     /// Run a bare baseline hop (a fifth thread) beside the pipeline.
     pub baseline: bool,
@@ -40,14 +41,28 @@ impl Default for ThreadsOptions {
     }
 }
 
-/// Run a whole calibration with one thread per stage; with the baseline's recorder if asked.
+/// Spawns `work` on a thread named after `stage`.
+fn spawn<'scope, T: Send + 'scope>(
+    scope: &'scope thread::Scope<'scope, '_>,
+    stage: &'static str,
+    work: impl FnOnce() -> Result<T, ProtocolError> + Send + 'scope,
+) -> Result<thread::ScopedJoinHandle<'scope, Result<T, ProtocolError>>, ProtocolError> {
+    thread::Builder::new().name(stage.into()).spawn_scoped(scope, work).map_err(|source| ProtocolError::Spawn { stage, source })
+}
+
+/// Joins the thread of `stage`, its failure named after it.
+fn join<T>(stage: &'static str, handle: thread::ScopedJoinHandle<'_, Result<T, ProtocolError>>) -> Result<T, ProtocolError> {
+    handle.join().map_err(|_| ProtocolError::Panicked { stage })?.map_err(|error| error.in_stage(stage))
+}
+
+/// Runs a whole calibration with one thread per stage; with the baseline's recorder if asked.
 pub fn run(
     source: &mut dyn SampleSource,
     navigator: NavigatorSettings,
     calibration: Calibration,
     options: ThreadsOptions,
     progress: &mut dyn Progress,
-) -> Result<(EstimatorOutcome, Option<LatencyRecorder>)> {
+) -> Result<(EstimatorOutcome, Option<LatencyRecorder>), ProtocolError> {
     let passes = calibration.passes();
     let (mut raw_tx, mut raw_rx) = link(Link::Raw, LINK_CAPACITY);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
@@ -55,24 +70,17 @@ pub fn run(
     let (params_tx, mut params_rx) = link(Link::Params, 2);
     let (mut baseline_tx, mut baseline_rx) = channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
-        let baseline = options
-            .baseline
-            .then(|| thread::Builder::new().name("baseline".into()).spawn_scoped(scope, move || run_baseline(&mut baseline_rx, DEFAULT_IDLE_TIMEOUT)))
-            .transpose()?;
+        let baseline = options.baseline.then(|| spawn(scope, BASELINE_STAGES[1], move || run_baseline(&mut baseline_rx, DEFAULT_IDLE_TIMEOUT))).transpose()?;
         let with_baseline = baseline.is_some();
-        let source = thread::Builder::new().name("imu".into()).spawn_scoped(scope, move || {
+        let source = spawn(scope, Stage::Imu.name(), move || {
             let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }
             run_source(source, passes, options.pacing, &mut raw_tx, &mut taps)
         })?;
-        let compensator = thread::Builder::new()
-            .name("compensator".into())
-            .spawn_scoped(scope, move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, DEFAULT_IDLE_TIMEOUT))?;
-        let navigator = thread::Builder::new()
-            .name("navigator".into())
-            .spawn_scoped(scope, move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
+        let compensator = spawn(scope, Stage::Compensator.name(), move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, DEFAULT_IDLE_TIMEOUT))?;
+        let navigator = spawn(scope, Stage::Navigator.name(), move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
         // The estimator's ends of its links close when it returns, so that on a failure the
         // upstream stages stop at once (their peer is gone) instead of waiting on full links.
         let outcome = {
@@ -82,15 +90,12 @@ pub fn run(
         // Report the first stage that failed, upstream first: its failure explains the rest;
         // but a divergence is the estimator's own finding, and the upstream failures it
         // causes (their peer gone) are its consequence (the scope still joins them).
-        if !outcome.as_ref().is_err_and(crate::is_divergence) {
-            for (name, handle) in [("imu", source), ("compensator", compensator), ("navigator", navigator)] {
-                handle.join().map_err(|_| anyhow!("stage {name} panicked"))?.with_context(|| format!("stage {name} failed"))?;
+        if !outcome.as_ref().is_err_and(ProtocolError::is_divergence) {
+            for (stage, handle) in [(Stage::Imu, source), (Stage::Compensator, compensator), (Stage::Navigator, navigator)] {
+                join(stage.name(), handle)?;
             }
         }
-        let baseline = match baseline {
-            Some(handle) => Some(handle.join().map_err(|_| anyhow!("the baseline thread panicked"))?.context("baseline hop failed")?),
-            None => None,
-        };
-        Ok((outcome.context("stage estimator failed")?, baseline))
+        let baseline = baseline.map(|handle| join(BASELINE_STAGES[1], handle)).transpose()?;
+        Ok((outcome.map_err(|error| error.in_stage(Stage::Estimator.name()))?, baseline))
     })
 }

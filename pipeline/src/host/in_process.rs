@@ -1,0 +1,64 @@
+//! The in-process host: the four stages in this thread, over the plain queues of
+//! [`crate::transport::local`], polled round-robin.
+//!
+//! The same protocol as the other hosts, not a second implementation: each stage is the
+//! state machine the threads and the processes run ([`crate::protocol::Step`]); here one
+//! poll of each in turn handles one message, so every queue holds a message or two and
+//! memory does not grow with the data. A round in which no stage could go on before the end
+//! of the stream is an error naming what each one waits for (it cannot happen in a correct
+//! protocol: some message is always due).
+
+use std::time::Duration;
+
+use sinscal::calibration::Calibration;
+use sinscal::navigator::NavigatorSettings;
+
+use crate::protocol::{CompensatorStage, EstimatorOutcome, EstimatorStage, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, SourceStage, Step};
+use crate::topology::Link;
+use crate::transport::local::{queue, LocalReceiver, LocalSender};
+use crate::transport::Message;
+
+fn link<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
+    queue(link.name(), link.sender_options(), link.receiver_options())
+}
+
+/// Runs a whole calibration of `source`'s samples in this thread, as fast as possible.
+pub fn run(
+    source: &mut dyn SampleSource,
+    navigator: NavigatorSettings,
+    calibration: Calibration,
+    progress: &mut dyn Progress,
+) -> Result<EstimatorOutcome, ProtocolError> {
+    let passes = calibration.passes();
+    let (mut raw_tx, mut raw_rx) = link(Link::Raw);
+    let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated);
+    let (mut nav_tx, mut nav_rx) = link(Link::Nav);
+    let (mut params_tx, mut params_rx) = link(Link::Params);
+    let mut source = SourceStage::new(source, passes, Pacing::AsFastAsPossible, &mut raw_tx, &mut []);
+    let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx);
+    let mut navigator = NavigatorStage::new(navigator, &mut compensated_rx, &mut nav_tx);
+    let mut estimator = EstimatorStage::new(calibration, &mut nav_rx, &mut params_tx, None, progress)?;
+    round_robin(&mut [&mut source, &mut compensator, &mut navigator, &mut estimator])?;
+    estimator.outcome()
+}
+
+/// Polls every stage in turn, without waiting, until all are done.
+pub fn round_robin(stages: &mut [&mut dyn Step]) -> Result<(), ProtocolError> {
+    loop {
+        let (mut busy, mut done) = (false, 0);
+        for stage in stages.iter_mut() {
+            match stage.poll(Duration::ZERO).map_err(|error| error.in_stage(stage.name()))? {
+                Poll::Busy => busy = true,
+                Poll::Done => done += 1,
+                Poll::Idle => {}
+            }
+        }
+        if done == stages.len() {
+            return Ok(());
+        }
+        if !busy {
+            let waiting: Vec<String> = stages.iter().map(|s| format!("{} waits on {:?}", s.name(), s.waiting_on())).collect();
+            return Err(ProtocolError::Stuck { waiting: waiting.join(", ") });
+        }
+    }
+}

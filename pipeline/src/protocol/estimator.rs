@@ -1,0 +1,261 @@
+//! The estimator stage: filters each pass, folds it, and sends the accumulated parameter
+//! set back for the next pass; at the end of the stream it hands back the calibration.
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use sinscal::calibration::Calibration;
+use sinscal::estimator::Estimator;
+use sinscal::report::CalibrationResult;
+
+use crate::latency::LatencyRecorder;
+use crate::protocol::envelope::{check_sample_order, kind_of, send_sample};
+use crate::protocol::observer::{observe_update, LiveView, Progress};
+use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
+use crate::stamps::{monotonic_now_ns, StampSlot, Stamps};
+use crate::topology::{Stage, STAGES};
+use crate::transport::{Receiver, Sender};
+use crate::wire::{MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate};
+
+/// What the estimator hands back at the end of the stream.
+pub struct EstimatorOutcome {
+    /// The calibration, every pass folded.
+    pub calibration: Calibration,
+    /// Samples per pass.
+    pub samples: u64,
+    /// Length of one pass's data, s.
+    pub data_seconds: f64,
+    /// Every sample's stamps.
+    pub latency: LatencyRecorder,
+    /// Samples whose end-to-end latency exceeded the late threshold.
+    pub late_samples: u64,
+    /// Of those, how many in each pass.
+    pub late_by_pass: Vec<u64>,
+    /// When each pass ended (`CLOCK_MONOTONIC`): its last sample published, and filtered.
+    pub pass_ends: Vec<PassEnd>,
+}
+
+/// When a pass ended, `CLOCK_MONOTONIC` ns (comparable across the pipeline's processes).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PassEnd {
+    /// The source published the pass's last sample (0: not stamped).
+    pub last_sample_published_ns: u64,
+    /// The estimator had filtered it and folded the pass.
+    pub folded_ns: u64,
+}
+
+impl EstimatorOutcome {
+    /// The run's result (SPEC section 8) from what the estimator handed back: its samples,
+    /// latency series and late count (when `count_late`), the hlog written first when given.
+    /// The one place a result is put together, for every host.
+    pub fn into_result(mut self, transport: &str, hlog: Option<&Path>, count_late: bool) -> Result<CalibrationResult, ProtocolError> {
+        if let Some(path) = hlog {
+            write_hlog(path, &mut self.latency)?;
+        }
+        Ok(CalibrationResult {
+            samples: self.samples,
+            data_seconds: self.data_seconds,
+            transport: transport.into(),
+            latency_ns: self.latency.report().0,
+            late_samples: count_late.then_some(self.late_samples),
+            ..CalibrationResult::from_calibration(&self.calibration).ok_or(ProtocolError::NoPass)?
+        })
+    }
+}
+
+/// Writes the latency histograms as an HdrHistogram interval log to `path`.
+pub fn write_hlog(path: &Path, latency: &mut LatencyRecorder) -> Result<(), ProtocolError> {
+    let mut file = std::fs::File::create(path).map_err(|source| ProtocolError::Write { path: path.to_owned(), source })?;
+    latency.write_interval_log(&mut file)?;
+    Ok(())
+}
+
+/// How often the estimator reports progress (a supervisor takes silence for a hang).
+const PROGRESS_INTERVAL: Duration = Duration::from_millis(500);
+/// Samples between looks at the clock for the progress report.
+const PROGRESS_CHECK_EVERY: u64 = 128;
+
+/// The estimator stage over its links: navigation in, parameter updates out. Every sample's
+/// stamps go into the latency recorder; a sample whose end-to-end latency exceeds
+/// `late_threshold` (when given) counts as late.
+pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized> {
+    rx: &'a mut R,
+    params: &'a mut S,
+    progress: &'a mut dyn Progress,
+    calibration: Calibration,
+    estimator: Estimator,
+    latency: LatencyRecorder,
+    done_slot: Option<StampSlot>,
+    published_slot: Option<StampSlot>,
+    late_threshold_ns: Option<u64>,
+    late_samples: u64,
+    late_by_pass: Vec<u64>,
+    pass_ends: Vec<PassEnd>,
+    last_published_ns: u64,
+    last_report: Instant,
+    expected_seq: u64,
+    measured: u64,
+    samples: u64,
+    data_seconds: f64,
+    done: bool,
+}
+
+impl<'a, R, S> EstimatorStage<'a, R, S>
+where
+    R: Receiver<NavBatchMsg> + ?Sized,
+    S: Sender<ParameterMsg> + ?Sized,
+{
+    /// The stage before its first message, running `calibration`.
+    pub fn new(
+        calibration: Calibration,
+        rx: &'a mut R,
+        params: &'a mut S,
+        late_threshold: Option<Duration>,
+        progress: &'a mut dyn Progress,
+    ) -> Result<Self, ProtocolError> {
+        Ok(EstimatorStage {
+            rx,
+            params,
+            progress,
+            estimator: calibration.estimator(),
+            calibration,
+            latency: LatencyRecorder::new(&STAGES)?,
+            done_slot: Stage::Estimator.leave_slot(),
+            published_slot: Stage::Imu.leave_slot(),
+            late_threshold_ns: late_threshold.map(|t| t.as_nanos() as u64),
+            late_samples: 0,
+            late_by_pass: Vec::new(),
+            pass_ends: Vec::new(),
+            last_published_ns: 0,
+            last_report: Instant::now(),
+            expected_seq: 0,
+            measured: 0,
+            samples: 0,
+            data_seconds: 0.0,
+            done: false,
+        })
+    }
+
+    /// What the stage hands back, once it is done.
+    pub fn outcome(self) -> Result<EstimatorOutcome, ProtocolError> {
+        if !self.done {
+            return Err(ProtocolError::EndedEarly { done: self.calibration.passes_done(), passes: self.calibration.passes() });
+        }
+        let EstimatorStage { calibration, samples, data_seconds, latency, late_samples, late_by_pass, pass_ends, .. } = self;
+        Ok(EstimatorOutcome { calibration, samples, data_seconds, latency, late_samples, late_by_pass, pass_ends })
+    }
+
+    /// Filters the navigation samples of one message.
+    fn filter(&mut self, pass: u32, mut stamps: Stamps, batch: &[sinscal::messages::NavSample]) -> Result<(), ProtocolError> {
+        self.last_published_ns = self.published_slot.and_then(|slot| stamps.get(slot)).unwrap_or(0);
+        for nav in batch {
+            check_sample_order(self.rx.link(), self.expected_seq, nav.seq, pass)?;
+            self.expected_seq += 1;
+            self.estimator.process(nav)?;
+            observe_update(self.progress, pass, self.calibration.accumulated(), &self.estimator, nav, &mut self.measured)?;
+            self.data_seconds = nav.time_s;
+            if let Some(slot) = self.done_slot {
+                stamps.stamp(slot);
+            }
+            self.latency.record(&stamps);
+            if let (Some(threshold), Some(from), Some(to)) = (self.late_threshold_ns, self.published_slot, self.done_slot) {
+                let late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                self.late_samples += late;
+                let in_pass = self.late_by_pass.last_mut().ok_or_else(|| ProtocolError::Unexpected {
+                    link: self.rx.link().to_owned(),
+                    what: format!("a sample of pass {pass} before the start of its pass"),
+                })?;
+                *in_pass += late;
+            }
+            if self.expected_seq.is_multiple_of(PROGRESS_CHECK_EVERY) && self.last_report.elapsed() >= PROGRESS_INTERVAL {
+                self.progress.pass_progress(pass, self.expected_seq);
+                let view = LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, Some(&self.estimator), &self.latency, self.late_samples);
+                self.progress.live(&view);
+                self.last_report = Instant::now();
+            }
+        }
+        Ok(())
+    }
+
+    /// Folds pass `pass` and sends the update for the next one, if there is one.
+    fn end_pass(&mut self, pass: u32) -> Result<(), ProtocolError> {
+        self.samples = self.expected_seq;
+        let finished = std::mem::replace(&mut self.estimator, self.calibration.estimator());
+        self.calibration.end_pass(finished.finish())?;
+        self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });
+        self.progress.pass_done(pass);
+        self.progress.live(&LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
+        if !self.calibration.is_done() {
+            let calibration = &self.calibration;
+            send_sample(self.params, Stamps::new(0, pass + 1), |update| {
+                *update = ParameterUpdate {
+                    pass: pass + 1,
+                    state: calibration.accumulated().to_state(),
+                    sigma: calibration.last_sigma_state().unwrap_or_default(),
+                    geometry: calibration.accumulated_geometry().to_state(),
+                    ..ParameterUpdate::default()
+                };
+                Ok(())
+            })?;
+        }
+        Ok(())
+    }
+}
+
+impl<R, S> Step for EstimatorStage<'_, R, S>
+where
+    R: Receiver<NavBatchMsg> + ?Sized,
+    S: Sender<ParameterMsg> + ?Sized,
+{
+    fn name(&self) -> &'static str {
+        Stage::Estimator.name()
+    }
+
+    fn waiting_on(&self) -> &str {
+        self.rx.link()
+    }
+
+    fn poll(&mut self, wait: Duration) -> Result<Poll, ProtocolError> {
+        if self.done {
+            return Ok(Poll::Done);
+        }
+        let Some(message) = self.rx.recv(wait)? else { return Ok(Poll::Idle) };
+        let pass = message.stamps.pass;
+        match kind_of(&message, self.rx.link())? {
+            MessageKind::StartOfPass => {
+                self.estimator = self.calibration.estimator();
+                self.expected_seq = 0;
+                self.measured = 0;
+                self.late_by_pass.push(0);
+            }
+            MessageKind::Sample => self.filter(pass, *message.stamps(), message.payload.as_slice())?,
+            MessageKind::EndOfPass => self.end_pass(pass)?,
+            MessageKind::EndOfStream => {
+                if !self.calibration.is_done() {
+                    return Err(ProtocolError::EndedEarly { done: self.calibration.passes_done(), passes: self.calibration.passes() });
+                }
+                self.done = true;
+            }
+            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+        }
+        Ok(Poll::Busy)
+    }
+}
+
+/// The estimator stage run to its end of stream (a host with a thread for it).
+pub fn run_estimator<R, S>(
+    calibration: Calibration,
+    rx: &mut R,
+    params: &mut S,
+    idle_timeout: Duration,
+    late_threshold: Option<Duration>,
+    progress: &mut dyn Progress,
+) -> Result<EstimatorOutcome, ProtocolError>
+where
+    R: Receiver<NavBatchMsg> + ?Sized,
+    S: Sender<ParameterMsg> + ?Sized,
+{
+    let mut stage = EstimatorStage::new(calibration, rx, params, late_threshold, progress)?;
+    run_to_end(&mut stage, idle_timeout)?;
+    stage.outcome()
+}

@@ -1,0 +1,246 @@
+//! The source stage: publishes its samples once per pass, then ends the stream; and where
+//! the samples come from ([`SampleSource`]) and how they are paced ([`Pacing`]).
+
+use std::time::{Duration, Instant};
+
+use sinscal::messages::ImuSample;
+use sinscal::recording::RecordingReader;
+use sinscal::simulator::ImuSimulator;
+
+use crate::protocol::envelope::{publish, publish_control};
+use crate::protocol::{run_to_end, BoxError, Poll, ProtocolError, Step};
+use crate::stamps::Stamps;
+use crate::topology::Stage;
+use crate::transport::{CopySender, Sender};
+use crate::wire::{MessageKind, RawBatchMsg, MAX_BATCH};
+
+/// How the source paces its samples.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Pacing {
+    /// As fast as the pipeline takes them (batch mode; the links block, never drop).
+    AsFastAsPossible,
+    /// Sample k of a pass leaves at `k / rate_hz` after the pass started, as a live IMU
+    /// would deliver it.
+    RealTime {
+        /// Samples per second.
+        rate_hz: f64,
+    },
+    /// Online calibration: the first pass in real time (the live IMU, kept in a buffer as it
+    /// arrives), the later passes as fast as the pipeline takes them (read from the buffer).
+    Online {
+        /// Samples per second of the first pass.
+        rate_hz: f64,
+    },
+}
+
+impl Pacing {
+    /// The pacing of pass `pass`.
+    pub fn for_pass(self, pass: u32) -> Pacing {
+        match self {
+            Pacing::Online { rate_hz } if pass == 0 => Pacing::RealTime { rate_hz },
+            Pacing::Online { .. } => Pacing::AsFastAsPossible,
+            other => other,
+        }
+    }
+
+    /// Samples per message in a pass of this pacing: a full batch as fast as possible, one
+    /// sample paced (it leaves the moment it is due).
+    pub fn batch_size(self) -> usize {
+        if self == Pacing::AsFastAsPossible {
+            MAX_BATCH
+        } else {
+            1
+        }
+    }
+
+    fn wait_for(self, pass_start: Instant, index: u64) {
+        if let Pacing::RealTime { rate_hz } = self {
+            let due = pass_start + Duration::from_secs_f64(index as f64 / rate_hz);
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            }
+        }
+    }
+}
+
+/// Where a source's samples come from: the same samples in every pass, streamed one at a
+/// time and never held, so a pass over any length of data runs in constant memory.
+pub trait SampleSource: Send {
+    /// Starts pass `pass` from its first sample.
+    fn start_pass(&mut self, pass: u32) -> Result<(), BoxError>;
+    /// The next sample of the pass; `None` at its end; an error ends the pass (and the run).
+    fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>>;
+}
+
+/// The simulator of a config: re-created for every pass from its state before the first
+/// sample, so each pass gets the same samples (the noise stream restarts from the seed).
+pub struct Simulated {
+    simulator: ImuSimulator,
+    limit: u64,
+    pass: Option<(ImuSimulator, u64)>,
+}
+
+impl Simulated {
+    /// Every pass publishes the first `limit` samples (all of them for `None`).
+    pub fn new(simulator: ImuSimulator, limit: Option<u64>) -> Self {
+        Simulated { simulator, limit: limit.unwrap_or(u64::MAX), pass: None }
+    }
+}
+
+impl SampleSource for Simulated {
+    fn start_pass(&mut self, _pass: u32) -> Result<(), BoxError> {
+        self.pass = Some((self.simulator.clone(), 0));
+        Ok(())
+    }
+
+    fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>> {
+        let (simulator, taken) = self.pass.as_mut()?;
+        if *taken >= self.limit {
+            return None;
+        }
+        *taken += 1;
+        simulator.next().map(Ok)
+    }
+}
+
+/// A recording on disk, read again from its start for every pass (block by block for a
+/// binary, row by row for a CSV).
+pub struct Replayed {
+    reader: RecordingReader,
+    limit: u64,
+    taken: u64,
+}
+
+impl Replayed {
+    /// Every pass publishes the first `limit` samples (all of them for `None`).
+    pub fn new(reader: RecordingReader, limit: Option<u64>) -> Self {
+        Replayed { reader, limit: limit.unwrap_or(u64::MAX), taken: 0 }
+    }
+}
+
+impl SampleSource for Replayed {
+    fn start_pass(&mut self, _pass: u32) -> Result<(), BoxError> {
+        self.taken = 0;
+        Ok(self.reader.rewind()?)
+    }
+
+    fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>> {
+        if self.taken >= self.limit {
+            return None;
+        }
+        self.taken += 1;
+        self.reader.next().map(|sample| sample.map_err(BoxError::from))
+    }
+}
+
+/// Where the source stands.
+#[derive(Clone, Copy, Debug)]
+enum State {
+    /// Pass `pass` is to start.
+    Start {
+        pass: u32,
+    },
+    /// Publishing pass `pass`: `published` samples so far.
+    Samples {
+        pass: u32,
+        pacing: Pacing,
+        started: Instant,
+        published: u64,
+    },
+    /// Pass `pass` has ended.
+    PassEnded {
+        pass: u32,
+    },
+    Done,
+}
+
+/// The source stage: publishes its samples once per pass, `passes` times, then ends the
+/// stream. Each message also goes to every tap: the baseline hop (a bare hop with the same
+/// payload and wake-up method, measured in the same run to show what the pipeline adds)
+/// or the recorder. Taps have links of their own, each with one receiver, so that a
+/// late-connecting tap can never make the pipeline's link lose a sample.
+pub struct SourceStage<'a, 't, S: Sender<RawBatchMsg> + ?Sized> {
+    source: &'a mut dyn SampleSource,
+    passes: u32,
+    pacing: Pacing,
+    tx: &'a mut S,
+    taps: &'a mut [&'t mut dyn CopySender<RawBatchMsg>],
+    state: State,
+}
+
+impl<'a, 't, S: Sender<RawBatchMsg> + ?Sized> SourceStage<'a, 't, S> {
+    /// The source of `passes` passes of `source`'s samples onto `tx`, paced by `pacing`.
+    pub fn new(source: &'a mut dyn SampleSource, passes: u32, pacing: Pacing, tx: &'a mut S, taps: &'a mut [&'t mut dyn CopySender<RawBatchMsg>]) -> Self {
+        SourceStage { source, passes, pacing, tx, taps, state: State::Start { pass: 0 } }
+    }
+
+    /// Publishes the next message of pass `pass`: a batch of samples, or its end.
+    fn publish_samples(&mut self, pass: u32, pacing: Pacing, started: Instant, published: u64) -> Result<State, ProtocolError> {
+        // The samples are read straight into the link's loan; each tap gets a copy.
+        let mut out = self.tx.loan()?;
+        out.payload.clear();
+        while out.payload.as_slice().len() < pacing.batch_size() {
+            match self.source.next_sample() {
+                Some(sample) => out.payload.push(sample.map_err(ProtocolError::Source)?),
+                None => break,
+            };
+        }
+        let Some(first) = out.payload.as_slice().first() else {
+            // The pass is over (the loan goes back unsent).
+            drop(out);
+            publish_control(self.tx, self.taps, MessageKind::EndOfPass, Stamps::new(published, pass))?;
+            return Ok(State::PassEnded { pass });
+        };
+        let first_seq = first.seq;
+        pacing.wait_for(started, published);
+        let published = published + out.payload.as_slice().len() as u64;
+        publish(self.tx, self.taps, out, MessageKind::Sample, Stamps::new(first_seq, pass))?;
+        Ok(State::Samples { pass, pacing, started, published })
+    }
+}
+
+impl<S: Sender<RawBatchMsg> + ?Sized> Step for SourceStage<'_, '_, S> {
+    fn name(&self) -> &'static str {
+        Stage::Imu.name()
+    }
+
+    fn waiting_on(&self) -> &str {
+        self.tx.link()
+    }
+
+    fn poll(&mut self, _wait: Duration) -> Result<Poll, ProtocolError> {
+        self.state = match self.state {
+            State::Start { pass } => {
+                publish_control(self.tx, self.taps, MessageKind::StartOfPass, Stamps::new(0, pass))?;
+                self.source.start_pass(pass).map_err(ProtocolError::Source)?;
+                State::Samples { pass, pacing: self.pacing.for_pass(pass), started: Instant::now(), published: 0 }
+            }
+            State::Samples { pass, pacing, started, published } => self.publish_samples(pass, pacing, started, published)?,
+            State::PassEnded { pass } if pass + 1 < self.passes => State::Start { pass: pass + 1 },
+            State::PassEnded { .. } => {
+                publish_control(self.tx, self.taps, MessageKind::EndOfStream, Stamps::new(0, self.passes))?;
+                // Over iceoryx2 a sender that exits at once can lose what its receiver has
+                // not yet taken: wait until each receiver has read the end of stream.
+                self.tx.finish()?;
+                for tap in self.taps.iter_mut() {
+                    tap.finish()?;
+                }
+                State::Done
+            }
+            State::Done => return Ok(Poll::Done),
+        };
+        Ok(Poll::Busy)
+    }
+}
+
+/// The source stage run to its end of stream (a host with a thread for it).
+pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
+    source: &mut dyn SampleSource,
+    passes: u32,
+    pacing: Pacing,
+    tx: &mut S,
+    taps: &mut [&mut dyn CopySender<RawBatchMsg>],
+) -> Result<(), ProtocolError> {
+    run_to_end(&mut SourceStage::new(source, passes, pacing, tx, taps), Duration::MAX)
+}
