@@ -15,7 +15,6 @@
 //! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
 //!   report and HdrHistogram interval logs;
 //! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
-//! - [`supervisor`]: starting, watching and stopping the stage processes;
 //! - [`topology`]: the four stages and their links by name;
 //! - [`protocol`]: the stage loops as state machines, the envelope rules, typed errors;
 //! - [`host`]: where the stages run, one file each (in-process, threads, processes, supervised).
@@ -30,9 +29,10 @@ pub mod live;
 pub mod names;
 pub mod protocol;
 pub mod stamps;
-pub mod supervisor;
 pub mod topology;
 pub mod transport;
 pub mod wire;
 
 pub use error::TransportError;
+/// The supervisor moved to [`host::supervised`]; its old path stays valid.
+pub use host::supervised as supervisor;

@@ -12,7 +12,7 @@ use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::topology::{Link, Stage};
+use sinscal_pipeline::topology::Stage;
 use sinscal_pipeline::transport::ipc::IpcContext;
 use sinscal_pipeline::transport::WaitMode;
 
@@ -21,14 +21,9 @@ use std::time::Duration;
 use std::sync::Arc;
 
 use sinscal_pipeline::error::TransportError;
-use sinscal_pipeline::supervisor::{Activity, ProgressFile, PEER_FAILED_EXIT_CODE};
-use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sender};
-use sinscal_pipeline::wire::RawBatchMsg;
-
-use sinscal_pipeline::protocol::{
-    baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent,
-    Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
-};
+use sinscal_pipeline::host::processes::{StageProcess, Taps};
+use sinscal_pipeline::protocol::{baseline_hop, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use sinscal_pipeline::supervisor::{ProgressFile, PEER_FAILED_EXIT_CODE};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -157,10 +152,8 @@ impl Progress for FileProgress {
     }
 }
 
-/// Node name of the recording tap.
-pub const RECORD_NODE: &str = "record";
-/// The link the source publishes its copy for the recorder on.
-pub const RECORD_LINK: &str = "raw-tap";
+// The link names of the taps moved with the processes host; their old paths stay valid.
+pub use sinscal_pipeline::host::processes::{BASELINE_LINK, RECORD_LINK, RECORD_NODE};
 
 /// The online buffer a replay was given, if any.
 fn online_buffer(command: &ServiceCommand) -> Option<&std::path::Path> {
@@ -182,78 +175,6 @@ fn pacing(pace_hz: Option<f64>, realtime: Option<f64>, recorded_rate_hz: f64) ->
 
 /// Environment variable naming the [`ProgressFile`] the supervisor made for this service.
 pub const PROGRESS_ENV: &str = "SINSCAL_PROGRESS_FILE";
-
-/// A link end that counts its messages and, when the supervisor gave this process a
-/// progress file, shows each one there together with what the stage is doing (waiting to
-/// receive, waiting to send, working), so the supervisor can tell which stage stopped.
-pub struct Tracked<T> {
-    inner: T,
-    progress: Option<Arc<ProgressFile>>,
-    count: u64,
-}
-
-impl<T> Tracked<T> {
-    fn new(progress: &Option<Arc<ProgressFile>>, inner: T) -> Self {
-        Tracked { inner, progress: progress.clone(), count: 0 }
-    }
-
-    fn set(&self, activity: Activity) {
-        if let Some(p) = &self.progress {
-            p.set_activity(activity);
-        }
-    }
-
-    fn counted(&mut self) {
-        self.count += 1;
-        if let Some(p) = &self.progress {
-            p.add(1);
-        }
-    }
-}
-
-impl<M: Message, T: Sender<M>> Sender<M> for Tracked<T> {
-    type Loan = T::Loan;
-
-    fn loan(&mut self) -> Result<Self::Loan, TransportError> {
-        // A loan waits for a free slot when the link is full: that is waiting to send.
-        self.set(Activity::Sending);
-        let loan = self.inner.loan()?;
-        self.set(Activity::Working);
-        Ok(loan)
-    }
-    fn commit(&mut self, loan: Self::Loan) -> Result<(), TransportError> {
-        self.set(Activity::Sending);
-        self.inner.commit(loan)?;
-        self.set(Activity::Working);
-        self.counted();
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), TransportError> {
-        self.set(Activity::Sending);
-        self.inner.finish()
-    }
-    fn link(&self) -> &str {
-        self.inner.link()
-    }
-}
-
-impl<M: Message, T: Receiver<M>> Receiver<M> for Tracked<T> {
-    type Guard = T::Guard;
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<Received<Self::Guard>>, TransportError> {
-        self.set(Activity::Receiving);
-        // Still waiting when nothing came: the stage will wait again at once.
-        let message = self.inner.recv(timeout)?;
-        if message.is_some() {
-            self.set(Activity::Working);
-            self.counted();
-        }
-        Ok(message)
-    }
-    fn link(&self) -> &str {
-        self.inner.link()
-    }
-}
 
 /// The progress file the supervisor made for this process, if any.
 fn progress_file() -> Result<Option<Arc<ProgressFile>>> {
@@ -289,9 +210,6 @@ pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::R
 
 /// How the estimator's progress file starts when the filter diverged; the message follows.
 pub const DIVERGED_PREFIX: &str = "diverged: ";
-
-/// Link name of the baseline hop.
-pub const BASELINE_LINK: &str = "baseline";
 
 /// What the baseline service writes: the latency of its bare hop.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -350,7 +268,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         say_line(&format!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service)));
     }
     let wait = if link_args.spin { WaitMode::Spin } else { WaitMode::Event };
-    let receiver = |link: Link| link.receiver_options().wait(wait);
+    let stage = StageProcess::new(&ctx, wait, progress, DEFAULT_IDLE_TIMEOUT);
     let config = || loaded.clone().context("no configuration");
     match command {
         ServiceCommand::ImuSim(_) | ServiceCommand::Replay(_) => {
@@ -379,22 +297,12 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 pacing = Pacing::Online { rate_hz };
             }
             let passes = config.calibration.passes;
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
-            let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
-                Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
-            };
-            let mut baseline = tap(source.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
-            let mut record = tap(source.record_tap, RECORD_LINK, RECORD_NODE)?;
-            let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
-            taps.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            taps.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            run_source(samples.as_mut(), passes, pacing, &mut tx, &mut taps)?;
-            Ok(format!("published {} messages ({passes} pass(es)) on link \"raw\"", tx.count))
+            let published = stage.source(samples.as_mut(), passes, pacing, Taps { baseline: source.baseline, record: source.record_tap })?;
+            Ok(format!("published {published} messages ({passes} pass(es)) on link \"raw\""))
         }
         ServiceCommand::Record(a) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?);
-            let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
+            let samples = stage.recorder()?;
             let recording = sinscal::recording::Recording {
                 metadata: sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {pipeline}")),
                 samples,
@@ -403,32 +311,21 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             Ok(format!("wrote {} samples to {}", recording.samples.len(), a.out.display()))
         }
         ServiceCommand::Baseline(a) => {
-            let options = Link::Raw.receiver_options().wait(wait);
-            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(BASELINE_LINK, options)?);
-            let latency = run_baseline(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
-            let hop = baseline_hop(&latency);
+            let hop = baseline_hop(&stage.baseline()?);
             let text = serde_json::to_string_pretty(&BaselineResult { hop })?;
             write_or_print(a.result.as_deref(), &text, "the baseline hop's latency")
         }
         ServiceCommand::Compensator(_) => {
-            // Receivers first, then senders: a sender waits for its receivers to connect.
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Raw.name(), receiver(Link::Raw))?);
-            let mut params = Tracked::new(&progress, ctx.receiver(Link::Params.name(), receiver(Link::Params))?);
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Compensated.name(), Link::Compensated.sender_options())?);
-            run_compensator(&mut rx, &mut params, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
-            Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", tx.count, params.count))
+            let done = stage.compensator()?;
+            Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", done.sent, done.updates))
         }
         ServiceCommand::Navigator(_) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Compensated.name(), receiver(Link::Compensated))?);
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Nav.name(), Link::Nav.sender_options())?);
-            run_navigator(config.navigator_settings()?, &mut rx, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
-            Ok(format!("navigated {} messages from link \"compensated\" onto \"nav\"", tx.count))
+            let done = stage.navigator(config.navigator_settings()?)?;
+            Ok(format!("navigated {} messages from link \"compensated\" onto \"nav\"", done.sent))
         }
         ServiceCommand::Estimator(a) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
-            let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
             let bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
@@ -438,7 +335,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let outcome = run_estimator(calibration, &mut rx, &mut params, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer).map_err(anyhow::Error::from);
+            let outcome = stage.estimator(calibration, late_threshold, &mut observer).map_err(anyhow::Error::from);
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.

@@ -403,8 +403,7 @@ fn a_slow_realtime_replay_is_not_a_hang() {
 
 #[test]
 fn options_that_do_not_apply_are_refused() {
-    let cases: [&[&str]; 6] = [
-        &["calibrate", "--transport", "in-process", "--hlog", "x.hlog"],
+    let cases: [&[&str]; 5] = [
         &["calibrate", "--transport", "in-process", "--spin"],
         &["calibrate", "--transport", "in-process", "--pipeline", "p"],
         &["calibrate", "--transport", "threads", "--pipeline", "p"],
@@ -506,7 +505,6 @@ fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
 #[test]
 fn an_unwritable_output_path_is_refused_before_the_run() {
     let dir = scratch("unwritable");
-    // (--hlog needs a transport with hops.)
     for (option, transport) in [("--json", "in-process"), ("--hlog", "threads")] {
         let path = dir.join("no-such-directory").join("out");
         let out = sinscal().args(["calibrate", "--config", "config/swing.toml", "--transport", transport, option]).arg(&path).output().unwrap();

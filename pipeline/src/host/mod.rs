@@ -9,4 +9,6 @@
 //! - [`supervised`]: starting, watching and stopping those processes (`--transport iceoryx2`).
 
 pub mod in_process;
+pub mod processes;
+pub mod supervised;
 pub mod threads;
