@@ -1,4 +1,4 @@
-//! Transport layer of the sinscal multi-process pipeline.
+//! The sinscal pipeline: the transport, the calibration protocol, and its hosts.
 //!
 //! The calibration pipeline runs as four stages, imu source -> compensator -> navigator ->
 //! estimator, with a parameter-update back edge estimator -> compensator used at pass

@@ -11,44 +11,135 @@ use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, 
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 
-/// Settings that override the config file, the same for every service of a pipeline.
-#[derive(Args, Clone, Debug, Default)]
+/// Settings that override the config file. A command holds all of them; each service takes
+/// only the groups its stage reads ([`OverrideGroup`]), as its own options.
+#[derive(Clone, Debug, Default)]
 pub struct ConfigOverrides {
+    /// Number of passes.
+    pub passes: Option<u32>,
+    /// Sample rate of the simulated IMU, Hz.
+    pub sample_rate_hz: Option<f64>,
+    /// Alignment window, s.
+    pub align_seconds: Option<f64>,
+    /// Alignment method.
+    pub alignment: Option<AlignmentArg>,
+    /// Latitude of the site, deg.
+    pub latitude: Option<f64>,
+    /// Height of the site, m.
+    pub height: Option<f64>,
+    /// Angle random walk the filter assumes, deg/sqrt(h).
+    pub arw: Option<f64>,
+    /// Velocity random walk the filter assumes, ug/sqrt(Hz).
+    pub vrw: Option<f64>,
+    /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
+    /// and WGS-84 normal gravity): alignment and mechanization run on it.
+    pub gravity: Option<f64>,
+    /// Where `gravity` came from (a service given `--gravity` records it as the command
+    /// line's).
+    pub gravity_source: Option<GravitySource>,
+    /// The filter's error model.
+    pub model: Option<ModelArg>,
+}
+
+/// The groups of config overrides, by the stage that reads them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OverrideGroup {
+    /// `--passes`: the source (how many it publishes) and the estimator.
+    Passes,
+    /// `--sample-rate-hz`: the simulator and the recorder.
+    Rate,
+    /// `--latitude`, `--height`, `--gravity`: the simulator, navigator, estimator, recorder.
+    Site,
+    /// `--align-seconds`, `--alignment`: the navigator and the estimator.
+    Navigation,
+    /// `--arw`, `--vrw`, `--model`: the estimator.
+    Filter,
+}
+
+/// `--passes`, as a service's option.
+#[derive(Args, Clone, Debug, Default)]
+pub struct PassesArg {
     /// Number of passes (overrides the config).
     #[arg(long)]
     pub passes: Option<u32>,
+}
+
+/// `--sample-rate-hz`, as a service's option.
+#[derive(Args, Clone, Debug, Default)]
+pub struct RateArg {
     /// Sample rate of the simulated IMU, Hz (overrides the config).
     #[arg(long)]
     pub sample_rate_hz: Option<f64>,
-    /// Alignment window, s (overrides the config).
-    #[arg(long)]
-    pub align_seconds: Option<f64>,
-    /// Alignment method (overrides the config).
-    #[arg(long, value_enum)]
-    pub alignment: Option<AlignmentArg>,
+}
+
+/// The site overrides, as a service's options.
+#[derive(Args, Clone, Debug, Default)]
+pub struct SiteOverrideArgs {
     /// Latitude of the site, deg (overrides the config).
     #[arg(long, allow_negative_numbers = true)]
     pub latitude: Option<f64>,
     /// Height of the site, m (overrides the config).
     #[arg(long, allow_negative_numbers = true)]
     pub height: Option<f64>,
+    /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
+    /// and WGS-84 normal gravity): alignment and mechanization run on it.
+    #[arg(long)]
+    pub gravity: Option<f64>,
+}
+
+/// The alignment overrides, as a service's options.
+#[derive(Args, Clone, Debug, Default)]
+pub struct NavigationOverrideArgs {
+    /// Alignment window, s (overrides the config).
+    #[arg(long)]
+    pub align_seconds: Option<f64>,
+    /// Alignment method (overrides the config).
+    #[arg(long, value_enum)]
+    pub alignment: Option<AlignmentArg>,
+}
+
+/// The filter overrides, as a service's options.
+#[derive(Args, Clone, Debug, Default)]
+pub struct FilterOverrideArgs {
     /// Angle random walk the filter assumes, deg/sqrt(h) (overrides the config).
     #[arg(long)]
     pub arw: Option<f64>,
     /// Velocity random walk the filter assumes, ug/sqrt(Hz) (overrides the config).
     #[arg(long)]
     pub vrw: Option<f64>,
-    /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
-    /// and WGS-84 normal gravity): alignment and mechanization run on it.
-    #[arg(long)]
-    pub gravity: Option<f64>,
-    /// Where `gravity` came from (not a command-line option: a service given `--gravity`
-    /// records it as the command line's).
-    #[arg(skip)]
-    pub gravity_source: Option<GravitySource>,
     /// The filter's error model (overrides the config's `[filter] model`).
     #[arg(long, value_enum)]
     pub model: Option<ModelArg>,
+}
+
+impl PassesArg {
+    fn apply(&self, o: &mut ConfigOverrides) {
+        o.passes = self.passes;
+    }
+}
+
+impl RateArg {
+    fn apply(&self, o: &mut ConfigOverrides) {
+        o.sample_rate_hz = self.sample_rate_hz;
+    }
+}
+
+impl SiteOverrideArgs {
+    fn apply(&self, o: &mut ConfigOverrides) {
+        (o.latitude, o.height, o.gravity) = (self.latitude, self.height, self.gravity);
+    }
+}
+
+impl NavigationOverrideArgs {
+    fn apply(&self, o: &mut ConfigOverrides) {
+        (o.align_seconds, o.alignment) = (self.align_seconds, self.alignment);
+    }
+}
+
+impl FilterOverrideArgs {
+    fn apply(&self, o: &mut ConfigOverrides) {
+        (o.arw, o.vrw, o.model) = (self.arw, self.vrw, self.model);
+    }
 }
 
 /// The filter's error models, as command-line values.
@@ -170,24 +261,25 @@ impl ConfigOverrides {
         Ok(config)
     }
 
-    /// The same overrides as command-line arguments, for a child process.
-    pub fn to_args(&self) -> Vec<String> {
+    /// The overrides of `groups` as command-line arguments, for a service process.
+    pub fn to_args(&self, groups: &[OverrideGroup]) -> Vec<String> {
         let mut args = Vec::new();
-        let mut push = |flag: &str, value: Option<String>| {
-            if let Some(value) = value {
+        let mut push = |group: OverrideGroup, flag: &str, value: Option<String>| {
+            if let (Some(value), true) = (value, groups.contains(&group)) {
                 args.extend([flag.to_string(), value]);
             }
         };
-        push("--passes", self.passes.map(|v| v.to_string()));
-        push("--sample-rate-hz", self.sample_rate_hz.map(|v| v.to_string()));
-        push("--align-seconds", self.align_seconds.map(|v| v.to_string()));
-        push("--alignment", self.alignment.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
-        push("--latitude", self.latitude.map(|v| v.to_string()));
-        push("--height", self.height.map(|v| v.to_string()));
-        push("--arw", self.arw.map(|v| v.to_string()));
-        push("--vrw", self.vrw.map(|v| v.to_string()));
-        push("--gravity", self.gravity.map(|v| v.to_string()));
-        push("--model", self.model.and_then(|v| v.to_possible_value()).map(|p| p.get_name().to_string()));
+        let name = |value: Option<clap::builder::PossibleValue>| value.map(|p| p.get_name().to_string());
+        push(OverrideGroup::Passes, "--passes", self.passes.map(|v| v.to_string()));
+        push(OverrideGroup::Rate, "--sample-rate-hz", self.sample_rate_hz.map(|v| v.to_string()));
+        push(OverrideGroup::Navigation, "--align-seconds", self.align_seconds.map(|v| v.to_string()));
+        push(OverrideGroup::Navigation, "--alignment", name(self.alignment.and_then(|v| v.to_possible_value())));
+        push(OverrideGroup::Site, "--latitude", self.latitude.map(|v| v.to_string()));
+        push(OverrideGroup::Site, "--height", self.height.map(|v| v.to_string()));
+        push(OverrideGroup::Filter, "--arw", self.arw.map(|v| v.to_string()));
+        push(OverrideGroup::Filter, "--vrw", self.vrw.map(|v| v.to_string()));
+        push(OverrideGroup::Site, "--gravity", self.gravity.map(|v| v.to_string()));
+        push(OverrideGroup::Filter, "--model", name(self.model.and_then(|v| v.to_possible_value())));
         args
     }
 }
@@ -205,14 +297,13 @@ pub struct LinkArgs {
     pub rt: crate::rt::RtArgs,
 }
 
-/// The run configuration, for the services that read it.
+/// The run configuration, for the services that read it (each with the overrides of its
+/// own stage beside it).
 #[derive(Args, Clone, Debug)]
 pub struct ConfigArgs {
     /// Run configuration (TOML).
     #[arg(long, default_value = "config/swing.toml")]
     pub config: PathBuf,
-    #[command(flatten)]
-    pub overrides: ConfigOverrides,
 }
 
 /// Options of both sources (simulator and replay).
@@ -222,6 +313,8 @@ pub struct SourceArgs {
     pub link: LinkArgs,
     #[command(flatten)]
     pub config: ConfigArgs,
+    #[command(flatten)]
+    pub passes: PassesArg,
     /// Publish only the first N samples.
     #[arg(long)]
     pub max_samples: Option<u64>,
@@ -238,6 +331,10 @@ pub struct SourceArgs {
 pub struct ImuSimArgs {
     #[command(flatten)]
     pub source: SourceArgs,
+    #[command(flatten)]
+    pub rate: RateArg,
+    #[command(flatten)]
+    pub site: SiteOverrideArgs,
     /// Pace the samples in real time at this rate, Hz (default: as fast as possible).
     #[arg(long)]
     pub pace_hz: Option<f64>,
@@ -287,6 +384,10 @@ pub struct NavigatorArgs {
     pub link: LinkArgs,
     #[command(flatten)]
     pub config: ConfigArgs,
+    #[command(flatten)]
+    pub site: SiteOverrideArgs,
+    #[command(flatten)]
+    pub navigation: NavigationOverrideArgs,
 }
 
 /// The estimator: filters the navigation output (`nav`), sends the parameters back at each
@@ -297,6 +398,14 @@ pub struct EstimatorArgs {
     pub link: LinkArgs,
     #[command(flatten)]
     pub config: ConfigArgs,
+    #[command(flatten)]
+    pub passes: PassesArg,
+    #[command(flatten)]
+    pub site: SiteOverrideArgs,
+    #[command(flatten)]
+    pub navigation: NavigationOverrideArgs,
+    #[command(flatten)]
+    pub filter: FilterOverrideArgs,
     /// Write the result (JSON) here (default: stdout).
     #[arg(long)]
     pub result: Option<PathBuf>,
@@ -341,9 +450,30 @@ pub struct RecordArgs {
     pub link: LinkArgs,
     #[command(flatten)]
     pub config: ConfigArgs,
+    #[command(flatten)]
+    pub rate: RateArg,
+    #[command(flatten)]
+    pub site: SiteOverrideArgs,
     /// Write the recording here (.bin: binary; otherwise CSV increments).
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// The config overrides a service was given, in one set.
+pub fn overrides_of(
+    passes: Option<&PassesArg>,
+    rate: Option<&RateArg>,
+    site: Option<&SiteOverrideArgs>,
+    navigation: Option<&NavigationOverrideArgs>,
+    filter: Option<&FilterOverrideArgs>,
+) -> ConfigOverrides {
+    let mut o = ConfigOverrides::default();
+    passes.inspect(|g| g.apply(&mut o));
+    rate.inspect(|g| g.apply(&mut o));
+    site.inspect(|g| g.apply(&mut o));
+    navigation.inspect(|g| g.apply(&mut o));
+    filter.inspect(|g| g.apply(&mut o));
+    o
 }
 
 /// Accepted `--speed` of a real-time replay: slower than 1/1000 of the recorded rate is not

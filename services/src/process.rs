@@ -68,6 +68,20 @@ impl Service {
         }
     }
 
+    /// The config overrides its stage reads: the options it takes besides its own (the
+    /// supervisor passes it these and no others).
+    pub fn override_groups(self) -> &'static [OverrideGroup] {
+        use OverrideGroup::*;
+        match self {
+            Service::ImuSim => &[Passes, Rate, Site],
+            Service::Replay => &[Passes],
+            Service::Navigator => &[Site, Navigation],
+            Service::Estimator => &[Passes, Site, Navigation, Filter],
+            Service::Record => &[Rate, Site],
+            Service::Compensator | Service::Baseline => &[],
+        }
+    }
+
     /// The subcommand value naming it.
     pub fn arg(self) -> &'static str {
         match self {
@@ -252,13 +266,14 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         eprintln!("{}: --rt: {refused}", service.process_name());
     }
     let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
-    let load = |c: &ConfigArgs| c.overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
+    let load = |c: &ConfigArgs, overrides: ConfigOverrides| overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
     // Configuration errors first, before anything waits on a link.
     let loaded = match command {
-        ServiceCommand::ImuSim(ImuSimArgs { source, .. }) | ServiceCommand::Replay(ReplayArgs { source, .. }) => Some(load(&source.config)?),
-        ServiceCommand::Navigator(a) => Some(load(&a.config)?),
-        ServiceCommand::Estimator(a) => Some(load(&a.config)?),
-        ServiceCommand::Record(a) => Some(load(&a.config)?),
+        ServiceCommand::ImuSim(a) => Some(load(&a.source.config, overrides_of(Some(&a.source.passes), Some(&a.rate), Some(&a.site), None, None))?),
+        ServiceCommand::Replay(a) => Some(load(&a.source.config, overrides_of(Some(&a.source.passes), None, None, None, None))?),
+        ServiceCommand::Navigator(a) => Some(load(&a.config, overrides_of(None, None, Some(&a.site), Some(&a.navigation), None))?),
+        ServiceCommand::Estimator(a) => Some(load(&a.config, overrides_of(Some(&a.passes), None, Some(&a.site), Some(&a.navigation), Some(&a.filter)))?),
+        ServiceCommand::Record(a) => Some(load(&a.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
         ServiceCommand::Compensator(_) | ServiceCommand::Baseline(_) => None,
     };
     let progress = progress_file()?;
@@ -409,4 +424,35 @@ pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'st
     let command = A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about);
     let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     main_for(wrap(args))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The override flags each group stands for.
+    const GROUP_FLAGS: [(OverrideGroup, &[&str]); 5] = [
+        (OverrideGroup::Passes, &["passes"]),
+        (OverrideGroup::Rate, &["sample-rate-hz"]),
+        (OverrideGroup::Site, &["latitude", "height", "gravity"]),
+        (OverrideGroup::Navigation, &["align-seconds", "alignment"]),
+        (OverrideGroup::Filter, &["arw", "vrw", "model"]),
+    ];
+
+    /// What the supervisor passes a service is what its command line takes: each service
+    /// accepts exactly the override flags of its groups.
+    #[test]
+    fn each_service_takes_the_overrides_of_its_groups_and_no_others() {
+        let command = ServiceCommand::augment_subcommands(clap::Command::new("service"));
+        for service in [Service::ImuSim, Service::Compensator, Service::Navigator, Service::Estimator, Service::Baseline, Service::Replay, Service::Record] {
+            let sub = command.find_subcommand(service.arg()).unwrap_or_else(|| panic!("no subcommand {}", service.arg()));
+            let longs: Vec<&str> = sub.get_arguments().filter_map(|a| a.get_long()).collect();
+            for (group, flags) in GROUP_FLAGS {
+                let wanted = service.override_groups().contains(&group);
+                for flag in flags {
+                    assert_eq!(longs.contains(flag), wanted, "{}: --{flag}", service.arg());
+                }
+            }
+        }
+    }
 }

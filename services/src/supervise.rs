@@ -297,7 +297,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         }
     }
     let with_config = |command: &mut Command| {
-        command.arg("--config").arg(&run.config).args(run.overrides.to_args());
+        command.arg("--config").arg(&run.config).args(run.overrides.to_args(service.override_groups()));
     };
     match service {
         Service::ImuSim | Service::Replay => {

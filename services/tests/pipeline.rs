@@ -423,6 +423,13 @@ fn options_that_do_not_apply_are_refused() {
         (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"),
         (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"),
         (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples"),
+        // The config overrides too: each service takes those its stage reads.
+        (env!("CARGO_BIN_EXE_sinscal-compensator"), "--latitude"),
+        (env!("CARGO_BIN_EXE_sinscal-navigator"), "--passes"),
+        (env!("CARGO_BIN_EXE_sinscal-navigator"), "--arw"),
+        (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--model"),
+        (env!("CARGO_BIN_EXE_sinscal-replay"), "--latitude"),
+        (env!("CARGO_BIN_EXE_sinscal-record"), "--passes"),
     ] {
         let out = Command::new(binary).args(["--pipeline", "p", foreign, "x"]).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
