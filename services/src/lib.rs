@@ -3,6 +3,7 @@
 //! `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
 
 pub mod args;
+pub mod bridge;
 pub mod calibration_file;
 pub mod commands;
 pub mod export;
