@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES};
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 
@@ -15,8 +15,8 @@ use sinscal::recording::ReadOptions;
 /// only the groups its stage reads ([`OverrideGroup`]), as its own options.
 #[derive(Clone, Debug, Default)]
 pub struct ConfigOverrides {
-    /// Number of passes.
-    pub passes: Option<u32>,
+    /// Number of passes, or `auto`.
+    pub passes: Option<Passes>,
     /// Sample rate of the simulated IMU, Hz.
     pub sample_rate_hz: Option<f64>,
     /// Alignment window, s.
@@ -39,12 +39,14 @@ pub struct ConfigOverrides {
     pub gravity_source: Option<GravitySource>,
     /// The filter's error model.
     pub model: Option<ModelArg>,
+    /// The bias instability the filter models.
+    pub bias_instability: BiasInstabilityArgs,
 }
 
 /// The groups of config overrides, by the stage that reads them.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum OverrideGroup {
-    /// `--passes`: the source (how many it publishes) and the estimator.
+    /// `--passes`: the estimator (it tells the source when the stream ends).
     Passes,
     /// `--sample-rate-hz`: the simulator and the recorder.
     Rate,
@@ -52,16 +54,17 @@ pub enum OverrideGroup {
     Site,
     /// `--align-seconds`, `--alignment`: the navigator and the estimator.
     Navigation,
-    /// `--arw`, `--vrw`, `--model`: the estimator.
+    /// `--arw`, `--vrw`, `--model`, the bias instability: the estimator.
     Filter,
 }
 
 /// `--passes`, as a service's option.
 #[derive(Args, Clone, Debug, Default)]
 pub struct PassesArg {
-    /// Number of passes (overrides the config).
+    /// Number of passes, or `auto`: until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12 (overrides the config).
     #[arg(long)]
-    pub passes: Option<u32>,
+    pub passes: Option<Passes>,
 }
 
 /// `--sample-rate-hz`, as a service's option.
@@ -110,6 +113,24 @@ pub struct FilterOverrideArgs {
     /// The filter's error model (overrides the config's `[filter] model`).
     #[arg(long, value_enum)]
     pub model: Option<ModelArg>,
+    #[command(flatten)]
+    pub bias_instability: BiasInstabilityArgs,
+}
+
+/// The bias instability the filter models with Gauss-Markov states (overrides `[filter]`).
+#[derive(Args, Clone, Copy, Debug, Default, PartialEq)]
+pub struct BiasInstabilityArgs {
+    /// Gyro bias instability the filter models (stationary 1-sigma of a first-order
+    /// Gauss-Markov bias), deg/h (overrides `[filter] gyro_bias_instability_deg_per_h`;
+    /// needs a correlation time).
+    #[arg(long, value_name = "DEG_PER_H")]
+    pub gyro_bias_instability: Option<f64>,
+    /// Accelerometer bias instability the filter models, ug (overrides `[filter] accel_bias_instability_ug`).
+    #[arg(long, value_name = "UG")]
+    pub accel_bias_instability: Option<f64>,
+    /// Correlation time of the modelled bias instability, s (overrides `[filter] bias_correlation_time_s`).
+    #[arg(long, value_name = "S")]
+    pub bias_correlation_s: Option<f64>,
 }
 
 impl PassesArg {
@@ -138,7 +159,7 @@ impl NavigationOverrideArgs {
 
 impl FilterOverrideArgs {
     fn apply(&self, o: &mut ConfigOverrides) {
-        (o.arw, o.vrw, o.model) = (self.arw, self.vrw, self.model);
+        (o.arw, o.vrw, o.model, o.bias_instability) = (self.arw, self.vrw, self.model, self.bias_instability);
     }
 }
 
@@ -209,8 +230,8 @@ impl ConfigOverrides {
     pub fn load(&self, path: &std::path::Path) -> Result<Config> {
         let mut config = load_config(path)?;
         if let Some(passes) = self.passes {
-            if !(1..=50).contains(&passes) {
-                bail!("--passes {passes}: must be in [1, 50]");
+            if !passes.is_valid() {
+                bail!("--passes {passes}: must be in [1, {MAX_FIXED_PASSES}] or auto");
             }
             config.calibration.passes = passes;
         }
@@ -244,7 +265,15 @@ impl ConfigOverrides {
             }
             config.site.height_m = height;
         }
-        for (flag, value, field) in [("--arw", self.arw, &mut config.filter.arw_deg_per_sqrt_h), ("--vrw", self.vrw, &mut config.filter.vrw_ug_per_sqrt_hz)] {
+        let filter = &mut config.filter;
+        let noise_flags = [
+            ("--arw", self.arw, &mut filter.arw_deg_per_sqrt_h),
+            ("--vrw", self.vrw, &mut filter.vrw_ug_per_sqrt_hz),
+            ("--gyro-bias-instability", self.bias_instability.gyro_bias_instability, &mut filter.gyro_bias_instability_deg_per_h),
+            ("--accel-bias-instability", self.bias_instability.accel_bias_instability, &mut filter.accel_bias_instability_ug),
+            ("--bias-correlation-s", self.bias_instability.bias_correlation_s, &mut filter.bias_correlation_time_s),
+        ];
+        for (flag, value, field) in noise_flags {
             if let Some(value) = value {
                 if !(value.is_finite() && value >= 0.0) {
                     bail!("{flag} {value}: must be a finite number >= 0");
@@ -252,6 +281,7 @@ impl ConfigOverrides {
                 *field = Some(value);
             }
         }
+        config.check_bias_instability().context("the filter's bias instability (--gyro-bias-instability, --accel-bias-instability, --bias-correlation-s or [filter])")?;
         // Last: the gravity is checked against normal gravity at the site as overridden.
         if let Some(gravity) = self.gravity {
             let source = self.gravity_source.unwrap_or(GravitySource::CommandLine);
@@ -280,6 +310,10 @@ impl ConfigOverrides {
         push(OverrideGroup::Filter, "--vrw", self.vrw.map(|v| v.to_string()));
         push(OverrideGroup::Site, "--gravity", self.gravity.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--model", name(self.model.and_then(|v| v.to_possible_value())));
+        let b = &self.bias_instability;
+        push(OverrideGroup::Filter, "--gyro-bias-instability", b.gyro_bias_instability.map(|v| v.to_string()));
+        push(OverrideGroup::Filter, "--accel-bias-instability", b.accel_bias_instability.map(|v| v.to_string()));
+        push(OverrideGroup::Filter, "--bias-correlation-s", b.bias_correlation_s.map(|v| v.to_string()));
         args
     }
 }
@@ -313,8 +347,6 @@ pub struct SourceArgs {
     pub link: LinkArgs,
     #[command(flatten)]
     pub config: ConfigArgs,
-    #[command(flatten)]
-    pub passes: PassesArg,
     /// Publish only the first N samples.
     #[arg(long)]
     pub max_samples: Option<u64>,
@@ -580,4 +612,21 @@ pub struct SiteArgs {
     /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.
     #[arg(long)]
     pub gravity: Option<f64>,
+}
+
+/// How much a long job says on stderr (`-q`, `-v`).
+#[derive(Args, Clone, Copy)]
+pub struct VerbosityArgs {
+    /// Nothing on stderr but errors (the result still goes to stdout).
+    #[arg(short, long, conflicts_with = "verbose")]
+    pub quiet: bool,
+    /// More: every service's messages (calibrate), every run (montecarlo), the files written.
+    #[arg(short, long)]
+    pub verbose: bool,
+}
+
+impl VerbosityArgs {
+    pub fn level(self) -> crate::progress::Verbosity {
+        crate::progress::Verbosity::from_flags(self.quiet, self.verbose)
+    }
 }

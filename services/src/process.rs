@@ -73,8 +73,8 @@ impl Service {
     pub fn override_groups(self) -> &'static [OverrideGroup] {
         use OverrideGroup::*;
         match self {
-            Service::ImuSim => &[Passes, Rate, Site],
-            Service::Replay => &[Passes],
+            Service::ImuSim => &[Rate, Site],
+            Service::Replay => &[],
             Service::Navigator => &[Site, Navigation],
             Service::Estimator => &[Passes, Site, Navigation, Filter],
             Service::Record => &[Rate, Site],
@@ -269,8 +269,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     let load = |c: &ConfigArgs, overrides: ConfigOverrides| overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
     // Configuration errors first, before anything waits on a link.
     let loaded = match command {
-        ServiceCommand::ImuSim(a) => Some(load(&a.source.config, overrides_of(Some(&a.source.passes), Some(&a.rate), Some(&a.site), None, None))?),
-        ServiceCommand::Replay(a) => Some(load(&a.source.config, overrides_of(Some(&a.source.passes), None, None, None, None))?),
+        ServiceCommand::ImuSim(a) => Some(load(&a.source.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
+        ServiceCommand::Replay(a) => Some(load(&a.source.config, ConfigOverrides::default())?),
         ServiceCommand::Navigator(a) => Some(load(&a.config, overrides_of(None, None, Some(&a.site), Some(&a.navigation), None))?),
         ServiceCommand::Estimator(a) => Some(load(&a.config, overrides_of(Some(&a.passes), None, Some(&a.site), Some(&a.navigation), Some(&a.filter)))?),
         ServiceCommand::Record(a) => Some(load(&a.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
@@ -311,8 +311,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 samples = Box::new(crate::online::Buffered::new(samples, path.to_path_buf(), metadata, count));
                 pacing = Pacing::Online { rate_hz };
             }
-            let passes = config.calibration.passes;
-            let published = stage.source(samples.as_mut(), passes, pacing, Taps { baseline: source.baseline, record: source.record_tap })?;
+            let (published, passes) = stage.source(samples.as_mut(), pacing, Taps { baseline: source.baseline, record: source.record_tap })?;
             Ok(format!("published {published} messages ({passes} pass(es)) on link \"raw\""))
         }
         ServiceCommand::Record(a) => {

@@ -17,6 +17,7 @@ use crate::protocol::{CompensatorStage, EstimatorOutcome, EstimatorStage, Naviga
 use crate::topology::Link;
 use crate::transport::local::{queue, LocalReceiver, LocalSender};
 use crate::transport::Message;
+use crate::wire::MAX_BATCH;
 
 fn link<T: Message>(link: Link) -> (LocalSender<T>, LocalReceiver<T>) {
     queue(link.name(), link.sender_options(), link.receiver_options())
@@ -29,15 +30,26 @@ pub fn run(
     calibration: Calibration,
     progress: &mut dyn Progress,
 ) -> Result<EstimatorOutcome, ProtocolError> {
-    let passes = calibration.passes();
+    run_batched(source, navigator, calibration, progress, MAX_BATCH)
+}
+
+/// [`run`] with at most `batch` samples per message (benches: the cost of a message).
+pub fn run_batched(
+    source: &mut dyn SampleSource,
+    navigator: NavigatorSettings,
+    calibration: Calibration,
+    progress: &mut dyn Progress,
+    batch: usize,
+) -> Result<EstimatorOutcome, ProtocolError> {
     let (mut raw_tx, mut raw_rx) = link(Link::Raw);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated);
     let (mut nav_tx, mut nav_rx) = link(Link::Nav);
     let (mut params_tx, mut params_rx) = link(Link::Params);
-    let mut source = SourceStage::new(source, passes, Pacing::AsFastAsPossible, &mut raw_tx, &mut []);
+    let (mut verdicts_tx, mut verdicts_rx) = link(Link::Passes);
+    let mut source = SourceStage::new(source, &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).batch(batch);
     let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx);
     let mut navigator = NavigatorStage::new(navigator, &mut compensated_rx, &mut nav_tx);
-    let mut estimator = EstimatorStage::new(calibration, &mut nav_rx, &mut params_tx, None, progress)?;
+    let mut estimator = EstimatorStage::new(calibration, &mut nav_rx, &mut params_tx, &mut verdicts_tx, None, progress)?;
     round_robin(&mut [&mut source, &mut compensator, &mut navigator, &mut estimator])?;
     estimator.outcome()
 }

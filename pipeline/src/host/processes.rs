@@ -153,9 +153,11 @@ impl<'c> StageProcess<'c> {
         Ok(Tracked::new(&self.progress, self.ctx.sender(name, options)?))
     }
 
-    /// The source: `passes` passes of `samples` on link `raw` (and a copy on each tap asked
-    /// for); returns the messages published on `raw`.
-    pub fn source(&self, samples: &mut dyn SampleSource, passes: u32, pacing: Pacing, taps: Taps) -> Result<u64, ProtocolError> {
+    /// The source: the passes of `samples` the estimator asks for (link `passes`) on link
+    /// `raw` (and a copy on each tap asked for); returns the messages published on `raw`
+    /// and the passes.
+    pub fn source(&self, samples: &mut dyn SampleSource, pacing: Pacing, taps: Taps) -> Result<(u64, u32), ProtocolError> {
+        let mut verdicts = self.receiver(Link::Passes.name(), Link::Passes.receiver_options())?;
         let mut tx = self.sender(Link::Raw.name(), Link::Raw.sender_options())?;
         let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<IpcSender<RawBatchMsg>>, ProtocolError> {
             Ok(if wanted { Some(self.ctx.sender(link, Link::Raw.sender_options().peer(peer))?) } else { None })
@@ -165,8 +167,8 @@ impl<'c> StageProcess<'c> {
         let mut copies: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
         copies.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
         copies.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-        run_source(samples, passes, pacing, &mut tx, &mut copies)?;
-        Ok(tx.count())
+        let passes = run_source(samples, &mut verdicts, pacing, &mut tx, &mut copies)?;
+        Ok((tx.count(), passes))
     }
 
     /// The compensator: `raw` and `params` in, `compensated` out.
@@ -186,11 +188,12 @@ impl<'c> StageProcess<'c> {
         Ok(Forwarded { sent: tx.count(), updates: 0 })
     }
 
-    /// The estimator: `nav` in, `params` out.
+    /// The estimator: `nav` in, `params` and `passes` (the verdicts) out.
     pub fn estimator(&self, calibration: Calibration, late_threshold: Option<Duration>, progress: &mut dyn Progress) -> Result<EstimatorOutcome, ProtocolError> {
         let mut rx = self.receiver(Link::Nav.name(), Link::Nav.receiver_options())?;
         let mut params = self.sender(Link::Params.name(), Link::Params.sender_options())?;
-        run_estimator(calibration, &mut rx, &mut params, self.idle_timeout, late_threshold, progress)
+        let mut verdicts = self.sender(Link::Passes.name(), Link::Passes.sender_options())?;
+        run_estimator(calibration, &mut rx, &mut params, &mut verdicts, self.idle_timeout, late_threshold, progress)
     }
 
     /// The recorder: the first pass of the source's record tap.

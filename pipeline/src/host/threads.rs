@@ -63,11 +63,11 @@ pub fn run(
     options: ThreadsOptions,
     progress: &mut dyn Progress,
 ) -> Result<(EstimatorOutcome, Option<LatencyRecorder>), ProtocolError> {
-    let passes = calibration.passes();
     let (mut raw_tx, mut raw_rx) = link(Link::Raw, LINK_CAPACITY);
     let (mut compensated_tx, mut compensated_rx) = link(Link::Compensated, LINK_CAPACITY);
     let (mut nav_tx, nav_rx) = link(Link::Nav, LINK_CAPACITY);
     let (params_tx, mut params_rx) = link(Link::Params, 2);
+    let (verdicts_tx, mut verdicts_rx) = link(Link::Passes, 2);
     let (mut baseline_tx, mut baseline_rx) = channel::<RawBatchMsg>(BASELINE_STAGES[1], LINK_CAPACITY, Link::Raw.sender_options(), Link::Raw.receiver_options());
     thread::scope(|scope| {
         let baseline = options.baseline.then(|| spawn(scope, BASELINE_STAGES[1], move || run_baseline(&mut baseline_rx, DEFAULT_IDLE_TIMEOUT))).transpose()?;
@@ -77,21 +77,22 @@ pub fn run(
             if with_baseline {
                 taps.push(&mut baseline_tx);
             }
-            run_source(source, passes, options.pacing, &mut raw_tx, &mut taps)
+            run_source(source, &mut verdicts_rx, options.pacing, &mut raw_tx, &mut taps)
         })?;
         let compensator = spawn(scope, Stage::Compensator.name(), move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, DEFAULT_IDLE_TIMEOUT))?;
         let navigator = spawn(scope, Stage::Navigator.name(), move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
         // The estimator's ends of its links close when it returns, so that on a failure the
         // upstream stages stop at once (their peer is gone) instead of waiting on full links.
         let outcome = {
-            let (mut nav_rx, mut params_tx) = (nav_rx, params_tx);
-            run_estimator(calibration, &mut nav_rx, &mut params_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress)
+            let (mut nav_rx, mut params_tx, mut verdicts_tx) = (nav_rx, params_tx, verdicts_tx);
+            run_estimator(calibration, &mut nav_rx, &mut params_tx, &mut verdicts_tx, DEFAULT_IDLE_TIMEOUT, options.late_threshold, progress)
         };
         // Report the first stage that failed, upstream first: its failure explains the rest;
         // but a divergence is the estimator's own finding, and the upstream failures it
         // causes (their peer gone) are its consequence (the scope still joins them).
         if !outcome.as_ref().is_err_and(ProtocolError::is_divergence) {
-            for (stage, handle) in [(Stage::Imu, source), (Stage::Compensator, compensator), (Stage::Navigator, navigator)] {
+            join(Stage::Imu.name(), source)?;
+            for (stage, handle) in [(Stage::Compensator, compensator), (Stage::Navigator, navigator)] {
                 join(stage.name(), handle)?;
             }
         }

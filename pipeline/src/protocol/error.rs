@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use sinscal::alignment::AlignmentError;
 use sinscal::calibration::CalibrationError;
+use sinscal::config::Passes;
 use sinscal::estimator::EstimatorError;
 
 use crate::error::TransportError;
@@ -86,6 +87,17 @@ pub enum ProtocolError {
         pass: u32,
     },
 
+    /// The source got a verdict for another pass than the next.
+    #[error("waiting for the estimator's verdict on link {link:?}: the estimator asked for pass {asked} after pass {pass}")]
+    WrongVerdict {
+        /// The verdict link.
+        link: String,
+        /// The pass asked for.
+        asked: u32,
+        /// The pass just published.
+        pass: u32,
+    },
+
     /// Navigation failed on a sample (alignment could not produce an attitude).
     #[error("pass {pass}, sample {seq}: {error}")]
     Navigation {
@@ -106,12 +118,12 @@ pub enum ProtocolError {
     Calibration(#[from] CalibrationError),
 
     /// The stream ended before the calibration had run its passes.
-    #[error("the stream ended after {done} of {passes} passes")]
+    #[error("the stream ended after {done} passes, before the calibration was done ({passes} passes)")]
     EndedEarly {
         /// Passes finished.
         done: usize,
         /// Passes configured.
-        passes: u32,
+        passes: Passes,
     },
 
     /// The estimator's result was asked for before any pass ran.

@@ -9,7 +9,7 @@ use sinscal::estimator::Estimator;
 use sinscal::report::CalibrationResult;
 
 use crate::latency::LatencyRecorder;
-use crate::protocol::envelope::{check_sample_order, kind_of, send_sample};
+use crate::protocol::envelope::{check_sample_order, kind_of, send_control, send_sample};
 use crate::protocol::observer::{observe_update, LiveView, Progress};
 use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
 use crate::stamps::{monotonic_now_ns, StampSlot, Stamps};
@@ -78,9 +78,10 @@ const PROGRESS_CHECK_EVERY: u64 = 128;
 /// The estimator stage over its links: navigation in, parameter updates out. Every sample's
 /// stamps go into the latency recorder; a sample whose end-to-end latency exceeds
 /// `late_threshold` (when given) counts as late.
-pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized> {
+pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized, V: ?Sized> {
     rx: &'a mut R,
     params: &'a mut S,
+    verdicts: &'a mut V,
     progress: &'a mut dyn Progress,
     calibration: Calibration,
     estimator: Estimator,
@@ -100,22 +101,26 @@ pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized> {
     done: bool,
 }
 
-impl<'a, R, S> EstimatorStage<'a, R, S>
+impl<'a, R, S, V> EstimatorStage<'a, R, S, V>
 where
     R: Receiver<NavBatchMsg> + ?Sized,
     S: Sender<ParameterMsg> + ?Sized,
+    V: Sender<ParameterMsg> + ?Sized,
 {
-    /// The stage before its first message, running `calibration`.
+    /// The stage before its first message, running `calibration`: navigation from `rx`,
+    /// the parameter updates to `params`, the verdict on each pass to `verdicts`.
     pub fn new(
         calibration: Calibration,
         rx: &'a mut R,
         params: &'a mut S,
+        verdicts: &'a mut V,
         late_threshold: Option<Duration>,
         progress: &'a mut dyn Progress,
     ) -> Result<Self, ProtocolError> {
         Ok(EstimatorStage {
             rx,
             params,
+            verdicts,
             progress,
             estimator: calibration.estimator(),
             calibration,
@@ -185,27 +190,39 @@ where
         self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });
         self.progress.pass_done(pass);
         self.progress.live(&LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
-        if !self.calibration.is_done() {
+        if self.calibration.is_done() {
+            send_control(self.verdicts, MessageKind::EndOfStream, Stamps::new(0, pass + 1))?;
+            self.verdicts.finish()?;
+        } else {
             let calibration = &self.calibration;
-            send_sample(self.params, Stamps::new(0, pass + 1), |update| {
-                *update = ParameterUpdate {
-                    pass: pass + 1,
-                    state: calibration.accumulated().to_state(),
-                    sigma: calibration.last_sigma_state().unwrap_or_default(),
-                    geometry: calibration.accumulated_geometry().to_state(),
-                    ..ParameterUpdate::default()
-                };
-                Ok(())
-            })?;
+            let update = ParameterUpdate {
+                pass: pass + 1,
+                state: calibration.accumulated().to_state(),
+                sigma: calibration.last_sigma_state().unwrap_or_default(),
+                geometry: calibration.accumulated_geometry().to_state(),
+                ..ParameterUpdate::default()
+            };
+            // The same update to the compensator and, as the verdict "another pass", to the source.
+            send_update(self.params, &update)?;
+            send_update(self.verdicts, &update)?;
         }
         Ok(())
     }
 }
 
-impl<R, S> Step for EstimatorStage<'_, R, S>
+/// Sends `update` on a parameter link.
+fn send_update<S: Sender<ParameterMsg> + ?Sized>(tx: &mut S, update: &ParameterUpdate) -> Result<(), ProtocolError> {
+    send_sample(tx, Stamps::new(0, update.pass), |payload| {
+        *payload = *update;
+        Ok(())
+    })
+}
+
+impl<R, S, V> Step for EstimatorStage<'_, R, S, V>
 where
     R: Receiver<NavBatchMsg> + ?Sized,
     S: Sender<ParameterMsg> + ?Sized,
+    V: Sender<ParameterMsg> + ?Sized,
 {
     fn name(&self) -> &'static str {
         Stage::Estimator.name()
@@ -243,10 +260,11 @@ where
 }
 
 /// The estimator stage run to its end of stream (a host with a thread for it).
-pub fn run_estimator<R, S>(
+pub fn run_estimator<R, S, V>(
     calibration: Calibration,
     rx: &mut R,
     params: &mut S,
+    verdicts: &mut V,
     idle_timeout: Duration,
     late_threshold: Option<Duration>,
     progress: &mut dyn Progress,
@@ -254,8 +272,9 @@ pub fn run_estimator<R, S>(
 where
     R: Receiver<NavBatchMsg> + ?Sized,
     S: Sender<ParameterMsg> + ?Sized,
+    V: Sender<ParameterMsg> + ?Sized,
 {
-    let mut stage = EstimatorStage::new(calibration, rx, params, late_threshold, progress)?;
+    let mut stage = EstimatorStage::new(calibration, rx, params, verdicts, late_threshold, progress)?;
     run_to_end(&mut stage, idle_timeout)?;
     stage.outcome()
 }

@@ -4,10 +4,12 @@
 //!
 //! Protocol on every feed-forward link, per pass `p`: `StartOfPass(p)`, the samples
 //! (sequence numbers from 0), `EndOfPass(p)`; after the last pass, `EndOfStream`. The
-//! only back edge, estimator -> compensator, carries the accumulated parameter set at
-//! each pass boundary; the compensator waits for it before it compensates pass `p > 0`.
-//! That wait is what makes the result independent of timing, and so bit-identical on
-//! every host.
+//! back edge estimator -> compensator carries the accumulated parameter set at each pass
+//! boundary; the compensator waits for it before it compensates pass `p > 0`. The back
+//! edge estimator -> source carries the verdict at each pass end (another pass, or the
+//! end of the stream): the source waits for it, so a calibration runs as many passes as
+//! it needs (`--passes auto`). Those waits are what make the result independent of timing,
+//! and so bit-identical on every host.
 //!
 //! Samples travel in fixed-size batches ([`crate::wire::Batch`]): as fast as possible the
 //! source fills them ([`crate::wire::MAX_BATCH`] samples), which divides every hop's

@@ -7,12 +7,12 @@ use sinscal::messages::ImuSample;
 use sinscal::recording::RecordingReader;
 use sinscal::simulator::ImuSimulator;
 
-use crate::protocol::envelope::{publish, publish_control};
-use crate::protocol::{run_to_end, BoxError, Poll, ProtocolError, Step};
+use crate::protocol::envelope::{kind_of, publish, publish_control};
+use crate::protocol::{run_to_end, BoxError, Poll, ProtocolError, Step, DEFAULT_IDLE_TIMEOUT};
 use crate::stamps::Stamps;
 use crate::topology::Stage;
-use crate::transport::{CopySender, Sender};
-use crate::wire::{MessageKind, RawBatchMsg, MAX_BATCH};
+use crate::transport::{CopySender, Receiver, Sender};
+use crate::wire::{MessageKind, ParameterMsg, RawBatchMsg, MAX_BATCH};
 
 /// How the source paces its samples.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -138,41 +138,51 @@ impl SampleSource for Replayed {
 #[derive(Clone, Copy, Debug)]
 enum State {
     /// Pass `pass` is to start.
-    Start {
-        pass: u32,
-    },
+    Start { pass: u32 },
     /// Publishing pass `pass`: `published` samples so far.
-    Samples {
-        pass: u32,
-        pacing: Pacing,
-        started: Instant,
-        published: u64,
-    },
-    /// Pass `pass` has ended.
-    PassEnded {
-        pass: u32,
-    },
-    Done,
+    Samples { pass: u32, pacing: Pacing, started: Instant, published: u64 },
+    /// Pass `pass` has ended: the estimator's verdict is due (another pass, or the end).
+    PassEnded { pass: u32 },
+    /// The stream ended after `passes` passes.
+    Done { passes: u32 },
 }
 
-/// The source stage: publishes its samples once per pass, `passes` times, then ends the
-/// stream. Each message also goes to every tap: the baseline hop (a bare hop with the same
-/// payload and wake-up method, measured in the same run to show what the pipeline adds)
+/// The source stage: publishes its samples once per pass, and after each pass waits on
+/// `verdicts` for the estimator's word: another pass (an update naming it), or the end of
+/// the stream. Each message also goes to every tap: the baseline hop (a bare hop with the
+/// same payload and wake-up method, measured in the same run to show what the pipeline adds)
 /// or the recorder. Taps have links of their own, each with one receiver, so that a
 /// late-connecting tap can never make the pipeline's link lose a sample.
-pub struct SourceStage<'a, 't, S: Sender<RawBatchMsg> + ?Sized> {
+pub struct SourceStage<'a, 't, S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?Sized> {
     source: &'a mut dyn SampleSource,
-    passes: u32,
+    verdicts: &'a mut V,
     pacing: Pacing,
+    batch: usize,
     tx: &'a mut S,
     taps: &'a mut [&'t mut dyn CopySender<RawBatchMsg>],
     state: State,
 }
 
-impl<'a, 't, S: Sender<RawBatchMsg> + ?Sized> SourceStage<'a, 't, S> {
-    /// The source of `passes` passes of `source`'s samples onto `tx`, paced by `pacing`.
-    pub fn new(source: &'a mut dyn SampleSource, passes: u32, pacing: Pacing, tx: &'a mut S, taps: &'a mut [&'t mut dyn CopySender<RawBatchMsg>]) -> Self {
-        SourceStage { source, passes, pacing, tx, taps, state: State::Start { pass: 0 } }
+impl<'a, 't, S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?Sized> SourceStage<'a, 't, S, V> {
+    /// The source of `source`'s samples onto `tx`, paced by `pacing`, for as many passes
+    /// as `verdicts` asks.
+    pub fn new(source: &'a mut dyn SampleSource, verdicts: &'a mut V, pacing: Pacing, tx: &'a mut S, taps: &'a mut [&'t mut dyn CopySender<RawBatchMsg>]) -> Self {
+        SourceStage { source, verdicts, pacing, batch: MAX_BATCH, tx, taps, state: State::Start { pass: 0 } }
+    }
+
+    /// At most `samples` samples per message (1 to [`MAX_BATCH`]) where the pacing allows
+    /// batches: to measure what a message costs.
+    pub fn batch(mut self, samples: usize) -> Self {
+        self.batch = samples.clamp(1, MAX_BATCH);
+        self
+    }
+
+    /// The passes published, once the stream has ended.
+    pub fn passes(&self) -> Option<u32> {
+        match self.state {
+            State::Done { passes } => Some(passes),
+            _ => None,
+        }
     }
 
     /// Publishes the next message of pass `pass`: a batch of samples, or its end.
@@ -180,7 +190,7 @@ impl<'a, 't, S: Sender<RawBatchMsg> + ?Sized> SourceStage<'a, 't, S> {
         // The samples are read straight into the link's loan; each tap gets a copy.
         let mut out = self.tx.loan()?;
         out.payload.clear();
-        while out.payload.as_slice().len() < pacing.batch_size() {
+        while out.payload.as_slice().len() < pacing.batch_size().min(self.batch) {
             match self.source.next_sample() {
                 Some(sample) => out.payload.push(sample.map_err(ProtocolError::Source)?),
                 None => break,
@@ -198,18 +208,42 @@ impl<'a, 't, S: Sender<RawBatchMsg> + ?Sized> SourceStage<'a, 't, S> {
         publish(self.tx, self.taps, out, MessageKind::Sample, Stamps::new(first_seq, pass))?;
         Ok(State::Samples { pass, pacing, started, published })
     }
+
+    /// Takes the estimator's verdict on pass `pass`, if it is there (the estimator first
+    /// works through what the links hold).
+    fn take_verdict(&mut self, pass: u32, wait: Duration) -> Result<Option<State>, ProtocolError> {
+        let Some(verdict) = self.verdicts.recv(wait)? else { return Ok(None) };
+        match kind_of(&verdict, self.verdicts.link())? {
+            MessageKind::EndOfStream => {
+                let passes = pass + 1;
+                publish_control(self.tx, self.taps, MessageKind::EndOfStream, Stamps::new(0, passes))?;
+                // Over iceoryx2 a sender that exits at once can lose what its receiver has
+                // not yet taken: wait until each receiver has read the end of stream.
+                self.tx.finish()?;
+                for tap in self.taps.iter_mut() {
+                    tap.finish()?;
+                }
+                Ok(Some(State::Done { passes }))
+            }
+            _ if verdict.payload.pass == pass + 1 => Ok(Some(State::Start { pass: pass + 1 })),
+            _ => Err(ProtocolError::WrongVerdict { link: self.verdicts.link().to_owned(), asked: verdict.payload.pass, pass }),
+        }
+    }
 }
 
-impl<S: Sender<RawBatchMsg> + ?Sized> Step for SourceStage<'_, '_, S> {
+impl<S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?Sized> Step for SourceStage<'_, '_, S, V> {
     fn name(&self) -> &'static str {
         Stage::Imu.name()
     }
 
     fn waiting_on(&self) -> &str {
-        self.tx.link()
+        match self.state {
+            State::PassEnded { .. } => self.verdicts.link(),
+            _ => self.tx.link(),
+        }
     }
 
-    fn poll(&mut self, _wait: Duration) -> Result<Poll, ProtocolError> {
+    fn poll(&mut self, wait: Duration) -> Result<Poll, ProtocolError> {
         self.state = match self.state {
             State::Start { pass } => {
                 publish_control(self.tx, self.taps, MessageKind::StartOfPass, Stamps::new(0, pass))?;
@@ -217,30 +251,26 @@ impl<S: Sender<RawBatchMsg> + ?Sized> Step for SourceStage<'_, '_, S> {
                 State::Samples { pass, pacing: self.pacing.for_pass(pass), started: Instant::now(), published: 0 }
             }
             State::Samples { pass, pacing, started, published } => self.publish_samples(pass, pacing, started, published)?,
-            State::PassEnded { pass } if pass + 1 < self.passes => State::Start { pass: pass + 1 },
-            State::PassEnded { .. } => {
-                publish_control(self.tx, self.taps, MessageKind::EndOfStream, Stamps::new(0, self.passes))?;
-                // Over iceoryx2 a sender that exits at once can lose what its receiver has
-                // not yet taken: wait until each receiver has read the end of stream.
-                self.tx.finish()?;
-                for tap in self.taps.iter_mut() {
-                    tap.finish()?;
-                }
-                State::Done
-            }
-            State::Done => return Ok(Poll::Done),
+            State::PassEnded { pass } => match self.take_verdict(pass, wait)? {
+                Some(next) => next,
+                None => return Ok(Poll::Idle),
+            },
+            State::Done { .. } => return Ok(Poll::Done),
         };
         Ok(Poll::Busy)
     }
 }
 
-/// The source stage run to its end of stream (a host with a thread for it).
-pub fn run_source<S: Sender<RawBatchMsg> + ?Sized>(
+/// The source stage run to its end of stream (a host with a thread for it); returns the
+/// passes it published.
+pub fn run_source<S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?Sized>(
     source: &mut dyn SampleSource,
-    passes: u32,
+    verdicts: &mut V,
     pacing: Pacing,
     tx: &mut S,
     taps: &mut [&mut dyn CopySender<RawBatchMsg>],
-) -> Result<(), ProtocolError> {
-    run_to_end(&mut SourceStage::new(source, passes, pacing, tx, taps), Duration::MAX)
+) -> Result<u32, ProtocolError> {
+    let mut stage = SourceStage::new(source, verdicts, pacing, tx, taps);
+    run_to_end(&mut stage, DEFAULT_IDLE_TIMEOUT)?;
+    stage.passes().ok_or(ProtocolError::NoPass)
 }
