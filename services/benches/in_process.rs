@@ -45,7 +45,7 @@ fn main() {
         )
         .expect("run");
         let wall = started.elapsed().as_secs_f64();
-        let end_to_end = outcome.latency.report().0["end_to_end"].clone();
+        let end_to_end = outcome.latency.report().0["end_to_end"];
         (wall, end_to_end)
     };
     println!("{:<44} {:>10} {:>12} {:>26}", "one pass of config/swing.toml", "median", "samples/s", "end to end p50/p99/max us");
@@ -54,7 +54,7 @@ fn main() {
     for batch in [32, 1] {
         let runs: Vec<_> = (0..RUNS).map(|_| host(batch)).collect();
         let wall = median(runs.iter().map(|r| r.0).collect());
-        let e = runs.iter().find(|r| r.0 == wall).map(|r| r.1.clone()).expect("the median run");
+        let e = runs.iter().find(|r| r.0 == wall).map(|r| r.1).expect("the median run");
         let latency = format!("{:.1} / {:.1} / {:.0}", e.p50 as f64 * 1e-3, e.p99 as f64 * 1e-3, e.max as f64 * 1e-3);
         println!("{:<44} {wall:>8.2} s {:>12.0} {latency:>26}", format!("in-process host, {batch} sample(s) a message"), samples / wall);
     }
