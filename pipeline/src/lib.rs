@@ -1,4 +1,4 @@
-//! Transport layer of the sinscal multi-process pipeline.
+//! The sinscal pipeline: the transport, the calibration protocol, and its hosts.
 //!
 //! The calibration pipeline runs as four stages, imu source -> compensator -> navigator ->
 //! estimator, with a parameter-update back edge estimator -> compensator used at pass
@@ -15,20 +15,24 @@
 //! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
 //!   report and HdrHistogram interval logs;
 //! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
-//! - [`supervisor`]: starting, watching and stopping the stage processes;
-//! - [`topology`]: the four stages and their links by name.
+//! - [`topology`]: the four stages and their links by name;
+//! - [`protocol`]: the stage loops as state machines, the envelope rules, typed errors;
+//! - [`host`]: where the stages run, one file each (in-process, threads, processes, supervised).
 
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod host;
 pub mod iox;
 pub mod latency;
 pub mod live;
 pub mod names;
+pub mod protocol;
 pub mod stamps;
-pub mod supervisor;
 pub mod topology;
 pub mod transport;
 pub mod wire;
 
 pub use error::TransportError;
+/// The supervisor moved to [`host::supervised`]; its old path stays valid.
+pub use host::supervised as supervisor;

@@ -12,7 +12,7 @@ use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::topology::{Link, Stage};
+use sinscal_pipeline::topology::Stage;
 use sinscal_pipeline::transport::ipc::IpcContext;
 use sinscal_pipeline::transport::WaitMode;
 
@@ -21,14 +21,9 @@ use std::time::Duration;
 use std::sync::Arc;
 
 use sinscal_pipeline::error::TransportError;
-use sinscal_pipeline::supervisor::{Activity, ProgressFile, PEER_FAILED_EXIT_CODE};
-use sinscal_pipeline::transport::{CopySender, Message, Received, Receiver, Sender};
-use sinscal_pipeline::wire::RawBatchMsg;
-
-use crate::stages::{
-    baseline_hop, run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, Pacing, Progress, Replayed, SampleSource, Simulated,
-    BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
-};
+use sinscal_pipeline::host::processes::{StageProcess, Taps};
+use sinscal_pipeline::protocol::{baseline_hop, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use sinscal_pipeline::supervisor::{ProgressFile, PEER_FAILED_EXIT_CODE};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -70,6 +65,20 @@ impl Service {
             Service::Baseline => BASELINE_STAGES[1],
             Service::Replay => Stage::Imu.name(),
             Service::Record => RECORD_NODE,
+        }
+    }
+
+    /// The config overrides its stage reads: the options it takes besides its own (the
+    /// supervisor passes it these and no others).
+    pub fn override_groups(self) -> &'static [OverrideGroup] {
+        use OverrideGroup::*;
+        match self {
+            Service::ImuSim => &[Rate, Site],
+            Service::Replay => &[],
+            Service::Navigator => &[Site, Navigation],
+            Service::Estimator => &[Passes, Site, Navigation, Filter],
+            Service::Record => &[Rate, Site],
+            Service::Compensator | Service::Baseline => &[],
         }
     }
 
@@ -157,10 +166,8 @@ impl Progress for FileProgress {
     }
 }
 
-/// Node name of the recording tap.
-pub const RECORD_NODE: &str = "record";
-/// The link the source publishes its copy for the recorder on.
-pub const RECORD_LINK: &str = "raw-tap";
+// The link names of the taps moved with the processes host; their old paths stay valid.
+pub use sinscal_pipeline::host::processes::{BASELINE_LINK, RECORD_LINK, RECORD_NODE};
 
 /// The online buffer a replay was given, if any.
 fn online_buffer(command: &ServiceCommand) -> Option<&std::path::Path> {
@@ -182,78 +189,6 @@ fn pacing(pace_hz: Option<f64>, realtime: Option<f64>, recorded_rate_hz: f64) ->
 
 /// Environment variable naming the [`ProgressFile`] the supervisor made for this service.
 pub const PROGRESS_ENV: &str = "SINSCAL_PROGRESS_FILE";
-
-/// A link end that counts its messages and, when the supervisor gave this process a
-/// progress file, shows each one there together with what the stage is doing (waiting to
-/// receive, waiting to send, working), so the supervisor can tell which stage stopped.
-pub struct Tracked<T> {
-    inner: T,
-    progress: Option<Arc<ProgressFile>>,
-    count: u64,
-}
-
-impl<T> Tracked<T> {
-    fn new(progress: &Option<Arc<ProgressFile>>, inner: T) -> Self {
-        Tracked { inner, progress: progress.clone(), count: 0 }
-    }
-
-    fn set(&self, activity: Activity) {
-        if let Some(p) = &self.progress {
-            p.set_activity(activity);
-        }
-    }
-
-    fn counted(&mut self) {
-        self.count += 1;
-        if let Some(p) = &self.progress {
-            p.add(1);
-        }
-    }
-}
-
-impl<M: Message, T: Sender<M>> Sender<M> for Tracked<T> {
-    type Loan = T::Loan;
-
-    fn loan(&mut self) -> Result<Self::Loan, TransportError> {
-        // A loan waits for a free slot when the link is full: that is waiting to send.
-        self.set(Activity::Sending);
-        let loan = self.inner.loan()?;
-        self.set(Activity::Working);
-        Ok(loan)
-    }
-    fn commit(&mut self, loan: Self::Loan) -> Result<(), TransportError> {
-        self.set(Activity::Sending);
-        self.inner.commit(loan)?;
-        self.set(Activity::Working);
-        self.counted();
-        Ok(())
-    }
-    fn finish(&mut self) -> Result<(), TransportError> {
-        self.set(Activity::Sending);
-        self.inner.finish()
-    }
-    fn link(&self) -> &str {
-        self.inner.link()
-    }
-}
-
-impl<M: Message, T: Receiver<M>> Receiver<M> for Tracked<T> {
-    type Guard = T::Guard;
-
-    fn recv(&mut self, timeout: Duration) -> Result<Option<Received<Self::Guard>>, TransportError> {
-        self.set(Activity::Receiving);
-        // Still waiting when nothing came: the stage will wait again at once.
-        let message = self.inner.recv(timeout)?;
-        if message.is_some() {
-            self.set(Activity::Working);
-            self.counted();
-        }
-        Ok(message)
-    }
-    fn link(&self) -> &str {
-        self.inner.link()
-    }
-}
 
 /// The progress file the supervisor made for this process, if any.
 fn progress_file() -> Result<Option<Arc<ProgressFile>>> {
@@ -289,9 +224,6 @@ pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::R
 
 /// How the estimator's progress file starts when the filter diverged; the message follows.
 pub const DIVERGED_PREFIX: &str = "diverged: ";
-
-/// Link name of the baseline hop.
-pub const BASELINE_LINK: &str = "baseline";
 
 /// What the baseline service writes: the latency of its bare hop.
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -334,13 +266,14 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         eprintln!("{}: --rt: {refused}", service.process_name());
     }
     let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
-    let load = |c: &ConfigArgs| c.overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
+    let load = |c: &ConfigArgs, overrides: ConfigOverrides| overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
     // Configuration errors first, before anything waits on a link.
     let loaded = match command {
-        ServiceCommand::ImuSim(ImuSimArgs { source, .. }) | ServiceCommand::Replay(ReplayArgs { source, .. }) => Some(load(&source.config)?),
-        ServiceCommand::Navigator(a) => Some(load(&a.config)?),
-        ServiceCommand::Estimator(a) => Some(load(&a.config)?),
-        ServiceCommand::Record(a) => Some(load(&a.config)?),
+        ServiceCommand::ImuSim(a) => Some(load(&a.source.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
+        ServiceCommand::Replay(a) => Some(load(&a.source.config, ConfigOverrides::default())?),
+        ServiceCommand::Navigator(a) => Some(load(&a.config, overrides_of(None, None, Some(&a.site), Some(&a.navigation), None))?),
+        ServiceCommand::Estimator(a) => Some(load(&a.config, overrides_of(Some(&a.passes), None, Some(&a.site), Some(&a.navigation), Some(&a.filter)))?),
+        ServiceCommand::Record(a) => Some(load(&a.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
         ServiceCommand::Compensator(_) | ServiceCommand::Baseline(_) => None,
     };
     let progress = progress_file()?;
@@ -350,7 +283,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         say_line(&format!("{}: pipeline {pipeline}: {}", service.process_name(), waiting_for(service)));
     }
     let wait = if link_args.spin { WaitMode::Spin } else { WaitMode::Event };
-    let receiver = |link: Link| link.receiver_options().wait(wait);
+    let stage = StageProcess::new(&ctx, wait, progress, DEFAULT_IDLE_TIMEOUT);
     let config = || loaded.clone().context("no configuration");
     match command {
         ServiceCommand::ImuSim(_) | ServiceCommand::Replay(_) => {
@@ -378,24 +311,12 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 samples = Box::new(crate::online::Buffered::new(samples, path.to_path_buf(), metadata, count));
                 pacing = Pacing::Online { rate_hz };
             }
-            // Receivers first, then senders: a sender waits for its receivers to connect.
-            let mut verdicts = Tracked::new(&progress, ctx.receiver(Link::Passes.name(), receiver(Link::Passes))?);
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Raw.name(), Link::Raw.sender_options())?);
-            let tap = |wanted: bool, link: &str, peer: &str| -> Result<Option<_>> {
-                Ok(if wanted { Some(ctx.sender::<RawBatchMsg>(link, Link::Raw.sender_options().peer(peer))?) } else { None })
-            };
-            let mut baseline = tap(source.baseline, BASELINE_LINK, BASELINE_STAGES[1])?;
-            let mut record = tap(source.record_tap, RECORD_LINK, RECORD_NODE)?;
-            let mut taps: Vec<&mut dyn CopySender<RawBatchMsg>> = Vec::new();
-            taps.extend(baseline.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            taps.extend(record.as_mut().map(|t| t as &mut dyn CopySender<RawBatchMsg>));
-            let passes = run_source(samples.as_mut(), &mut verdicts, pacing, &mut tx, &mut taps)?;
-            Ok(format!("published {} messages ({passes} pass(es)) on link \"raw\"", tx.count))
+            let (published, passes) = stage.source(samples.as_mut(), pacing, Taps { baseline: source.baseline, record: source.record_tap })?;
+            Ok(format!("published {published} messages ({passes} pass(es)) on link \"raw\""))
         }
         ServiceCommand::Record(a) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(RECORD_LINK, Link::Raw.receiver_options().wait(wait))?);
-            let samples = run_recorder(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
+            let samples = stage.recorder()?;
             let recording = sinscal::recording::Recording {
                 metadata: sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {pipeline}")),
                 samples,
@@ -404,43 +325,31 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             Ok(format!("wrote {} samples to {}", recording.samples.len(), a.out.display()))
         }
         ServiceCommand::Baseline(a) => {
-            let options = Link::Raw.receiver_options().wait(wait);
-            let mut rx = Tracked::new(&progress, ctx.receiver::<RawBatchMsg>(BASELINE_LINK, options)?);
-            let latency = run_baseline(&mut rx, DEFAULT_IDLE_TIMEOUT)?;
-            let hop = baseline_hop(&latency);
+            let hop = baseline_hop(&stage.baseline()?);
             let text = serde_json::to_string_pretty(&BaselineResult { hop })?;
             write_or_print(a.result.as_deref(), &text, "the baseline hop's latency")
         }
         ServiceCommand::Compensator(_) => {
-            // Receivers first, then senders: a sender waits for its receivers to connect.
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Raw.name(), receiver(Link::Raw))?);
-            let mut params = Tracked::new(&progress, ctx.receiver(Link::Params.name(), receiver(Link::Params))?);
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Compensated.name(), Link::Compensated.sender_options())?);
-            run_compensator(&mut rx, &mut params, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
-            Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", tx.count, params.count))
+            let done = stage.compensator()?;
+            Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", done.sent, done.updates))
         }
         ServiceCommand::Navigator(_) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Compensated.name(), receiver(Link::Compensated))?);
-            let mut tx = Tracked::new(&progress, ctx.sender(Link::Nav.name(), Link::Nav.sender_options())?);
-            run_navigator(config.navigator_settings()?, &mut rx, &mut tx, DEFAULT_IDLE_TIMEOUT)?;
-            Ok(format!("navigated {} messages from link \"compensated\" onto \"nav\"", tx.count))
+            let done = stage.navigator(config.navigator_settings()?)?;
+            Ok(format!("navigated {} messages from link \"compensated\" onto \"nav\"", done.sent))
         }
         ServiceCommand::Estimator(a) => {
             let config = config()?;
-            let mut rx = Tracked::new(&progress, ctx.receiver(Link::Nav.name(), receiver(Link::Nav))?);
-            let mut params = Tracked::new(&progress, ctx.sender(Link::Params.name(), Link::Params.sender_options())?);
-            let mut verdicts = Tracked::new(&progress, ctx.sender(Link::Passes.name(), Link::Passes.sender_options())?);
             let calibration = Calibration::from_config(&config)?;
             let bar: Box<dyn Progress> = match &a.progress {
                 Some(path) => Box::new(FileProgress { path: path.clone() }),
-                None => Box::new(crate::stages::Silent),
+                None => Box::new(Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
             let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let outcome = run_estimator(calibration, &mut rx, &mut params, &mut verdicts, DEFAULT_IDLE_TIMEOUT, late_threshold, &mut observer);
+            let outcome = stage.estimator(calibration, late_threshold, &mut observer).map_err(anyhow::Error::from);
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.
@@ -469,7 +378,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
 
 /// The transport error at the root of `error`, if any.
 fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
-    error.chain().find_map(|e| e.downcast_ref::<TransportError>())
+    error.chain().find_map(|e| e.downcast_ref::<TransportError>().or_else(|| e.downcast_ref::<ProtocolError>().and_then(ProtocolError::transport)))
 }
 
 /// `main` of a service: run it, report a failure by the service's name. A service stopped
@@ -514,4 +423,35 @@ pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'st
     let command = A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about);
     let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     main_for(wrap(args))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The override flags each group stands for.
+    const GROUP_FLAGS: [(OverrideGroup, &[&str]); 5] = [
+        (OverrideGroup::Passes, &["passes"]),
+        (OverrideGroup::Rate, &["sample-rate-hz"]),
+        (OverrideGroup::Site, &["latitude", "height", "gravity"]),
+        (OverrideGroup::Navigation, &["align-seconds", "alignment"]),
+        (OverrideGroup::Filter, &["arw", "vrw", "model"]),
+    ];
+
+    /// What the supervisor passes a service is what its command line takes: each service
+    /// accepts exactly the override flags of its groups.
+    #[test]
+    fn each_service_takes_the_overrides_of_its_groups_and_no_others() {
+        let command = ServiceCommand::augment_subcommands(clap::Command::new("service"));
+        for service in [Service::ImuSim, Service::Compensator, Service::Navigator, Service::Estimator, Service::Baseline, Service::Replay, Service::Record] {
+            let sub = command.find_subcommand(service.arg()).unwrap_or_else(|| panic!("no subcommand {}", service.arg()));
+            let longs: Vec<&str> = sub.get_arguments().filter_map(|a| a.get_long()).collect();
+            for (group, flags) in GROUP_FLAGS {
+                let wanted = service.override_groups().contains(&group);
+                for flag in flags {
+                    assert_eq!(longs.contains(flag), wanted, "{}: --{flag}", service.arg());
+                }
+            }
+        }
+    }
 }

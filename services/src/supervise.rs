@@ -27,7 +27,7 @@ use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use crate::progress::{PassBars, Printer, Verbosity};
 use crate::replay::ReadArgs;
-use crate::stages::Progress;
+use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
 /// of a paced source) counts as hung. Shorter than the transport's 30 s stall timeout, so a
@@ -298,7 +298,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         }
     }
     let with_config = |command: &mut Command| {
-        command.arg("--config").arg(&run.config).args(run.overrides.to_args());
+        command.arg("--config").arg(&run.config).args(run.overrides.to_args(service.override_groups()));
     };
     match service {
         Service::ImuSim | Service::Replay => {

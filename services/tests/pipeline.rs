@@ -422,8 +422,7 @@ fn a_slow_realtime_replay_is_not_a_hang() {
 
 #[test]
 fn options_that_do_not_apply_are_refused() {
-    let cases: [&[&str]; 6] = [
-        &["calibrate", "--transport", "in-process", "--hlog", "x.hlog"],
+    let cases: [&[&str]; 5] = [
         &["calibrate", "--transport", "in-process", "--spin"],
         &["calibrate", "--transport", "in-process", "--pipeline", "p"],
         &["calibrate", "--transport", "threads", "--pipeline", "p"],
@@ -443,6 +442,13 @@ fn options_that_do_not_apply_are_refused() {
         (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"),
         (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"),
         (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples"),
+        // The config overrides too: each service takes those its stage reads.
+        (env!("CARGO_BIN_EXE_sinscal-compensator"), "--latitude"),
+        (env!("CARGO_BIN_EXE_sinscal-navigator"), "--passes"),
+        (env!("CARGO_BIN_EXE_sinscal-navigator"), "--arw"),
+        (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--model"),
+        (env!("CARGO_BIN_EXE_sinscal-replay"), "--latitude"),
+        (env!("CARGO_BIN_EXE_sinscal-record"), "--passes"),
     ] {
         let out = Command::new(binary).args(["--pipeline", "p", foreign, "x"]).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
@@ -524,7 +530,6 @@ fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
 #[test]
 fn an_unwritable_output_path_is_refused_before_the_run() {
     let dir = scratch("unwritable");
-    // (--hlog needs a transport with hops.)
     for (option, transport) in [("--json", "in-process"), ("--hlog", "threads")] {
         let path = dir.join("no-such-directory").join("out");
         let out = sinscal().args(["calibrate", "--config", "config/swing.toml", "--transport", transport, option]).arg(&path).output().unwrap();
