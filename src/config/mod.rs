@@ -30,6 +30,13 @@ use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
 
+mod builtin;
+mod passes;
+
+use builtin::builtin_text;
+pub use builtin::ConfigOrigin;
+pub use passes::{Passes, MAX_FIXED_PASSES};
+
 /// One millimetre, m.
 const MM: f64 = 1e-3;
 /// One microsecond, s.
@@ -318,86 +325,6 @@ impl Default for CalibrationConfig {
     }
 }
 
-/// Most passes `Passes::Fixed` accepts.
-pub const MAX_FIXED_PASSES: u32 = 50;
-
-/// How many passes a calibration runs: `passes = 3` or `passes = "auto"` in a config,
-/// `--passes 3` or `--passes auto` on the command line.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize)]
-#[serde(try_from = "PassesToml")]
-pub enum Passes {
-    /// Until every parameter's change between two passes is below a fraction of its
-    /// sigma, within a cap (see [`crate::calibration`]).
-    Auto,
-    /// Exactly this many.
-    Fixed(u32),
-}
-
-/// `passes` as TOML writes it: a number or the word `auto`.
-#[derive(Deserialize)]
-#[serde(untagged)]
-enum PassesToml {
-    Count(i64),
-    Word(String),
-}
-
-impl TryFrom<PassesToml> for Passes {
-    type Error = String;
-    fn try_from(value: PassesToml) -> Result<Self, String> {
-        match value {
-            PassesToml::Count(n) => u32::try_from(n).map(Passes::Fixed).map_err(|_| format!("{n}: must be in [1, {MAX_FIXED_PASSES}] or \"auto\"")),
-            PassesToml::Word(word) => word.parse(),
-        }
-    }
-}
-
-impl std::str::FromStr for Passes {
-    type Err = String;
-    fn from_str(text: &str) -> Result<Self, String> {
-        match text.trim() {
-            "auto" => Ok(Passes::Auto),
-            number => number.parse().map(Passes::Fixed).map_err(|_| format!("{number:?}: expected a number of passes or \"auto\"")),
-        }
-    }
-}
-
-/// Written as TOML and JSON read it: the number, or `"auto"`.
-impl serde::Serialize for Passes {
-    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
-        match self {
-            Passes::Auto => serializer.serialize_str("auto"),
-            Passes::Fixed(n) => serializer.serialize_u32(*n),
-        }
-    }
-}
-
-impl std::fmt::Display for Passes {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            Passes::Auto => write!(f, "auto"),
-            Passes::Fixed(n) => write!(f, "{n}"),
-        }
-    }
-}
-
-impl Passes {
-    /// The most passes a calibration runs: the count, or [`crate::calibration::AUTO_MAX_PASSES`].
-    pub fn most(self) -> u32 {
-        match self {
-            Passes::Auto => crate::calibration::AUTO_MAX_PASSES,
-            Passes::Fixed(n) => n,
-        }
-    }
-
-    /// True when `n` passes is a valid fixed count (auto is always valid).
-    pub fn is_valid(self) -> bool {
-        match self {
-            Passes::Auto => true,
-            Passes::Fixed(n) => (1..=MAX_FIXED_PASSES).contains(&n),
-        }
-    }
-}
-
 fn default_sample_rate() -> f64 {
     100.0
 }
@@ -465,64 +392,6 @@ impl Checker<'_> {
     fn positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
         self.check(field, value, value > 0.0, "must be a finite number > 0")
     }
-}
-
-/// The configs and schemes shipped in the repository's `config/`, compiled in, keyed by
-/// their path from the repository root. They make the shipped cases run from any working
-/// directory (see [`Config::load`]).
-const BUILTIN_FILES: &[(&str, &str)] = &[
-    ("config/static.toml", include_str!("../config/static.toml")),
-    ("config/swing.toml", include_str!("../config/swing.toml")),
-    ("config/swing_anomaly.toml", include_str!("../config/swing_anomaly.toml")),
-    ("config/realistic.toml", include_str!("../config/realistic.toml")),
-    ("config/short.toml", include_str!("../config/short.toml")),
-    ("config/two_minutes.toml", include_str!("../config/two_minutes.toml")),
-    ("config/turntable_static.toml", include_str!("../config/turntable_static.toml")),
-    ("config/turntable_swing.toml", include_str!("../config/turntable_swing.toml")),
-    ("config/validation.toml", include_str!("../config/validation.toml")),
-    ("config/grades/navigation.toml", include_str!("../config/grades/navigation.toml")),
-    ("config/grades/tactical.toml", include_str!("../config/grades/tactical.toml")),
-    ("config/grades/mems.toml", include_str!("../config/grades/mems.toml")),
-    ("config/schemes/paper.toml", include_str!("../config/schemes/paper.toml")),
-    ("config/schemes/paper_xyz.toml", include_str!("../config/schemes/paper_xyz.toml")),
-    ("config/schemes/short.toml", include_str!("../config/schemes/short.toml")),
-    ("config/schemes/two_minutes.toml", include_str!("../config/schemes/two_minutes.toml")),
-    ("config/schemes/validation.toml", include_str!("../config/schemes/validation.toml")),
-    ("config/schemes/z_only.toml", include_str!("../config/schemes/z_only.toml")),
-];
-
-/// Where a loaded config came from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum ConfigOrigin {
-    /// The file at the path given.
-    File,
-    /// A shipped config compiled into the program, because the path given does not exist
-    /// from this working directory but names one of the shipped configs.
-    Builtin,
-}
-
-/// The compiled-in text of a shipped file, for a relative `path` such as
-/// `config/swing.toml`, `./config/swing.toml` or `swing.toml` / `swing` (a shipped config by name).
-fn builtin_text(path: &Path) -> Option<(&'static str, &'static str)> {
-    if path.is_absolute() {
-        return None;
-    }
-    let text = path.to_string_lossy().replace('\\', "/");
-    // `config/grades/../schemes/paper.toml` (a grade's scheme) is `config/schemes/paper.toml`.
-    let mut parts: Vec<&str> = Vec::new();
-    for part in text.split('/') {
-        match part {
-            "." | "" => {}
-            ".." if parts.last().is_some_and(|last| *last != "..") => {
-                parts.pop();
-            }
-            _ => parts.push(part),
-        }
-    }
-    let joined = parts.join("/");
-    let relative = joined.as_str();
-    let candidates = [relative.to_string(), format!("config/{relative}"), format!("config/{relative}.toml")];
-    BUILTIN_FILES.iter().find(|(name, _)| candidates.iter().any(|c| c == name)).copied()
 }
 
 impl Config {
