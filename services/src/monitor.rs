@@ -293,10 +293,15 @@ fn draw(frame: &mut Frame, pipeline: &PipelineName, view: &View) {
 
     let bold = Style::default().add_modifier(Modifier::BOLD);
     let rows = PARAMETER_NAMES.iter().enumerate().map(|(index, (name, unit))| {
+        // Before the first estimate arrives the cells say "-", not NaN.
         let (value, sigma) = view.estimate.map_or((f64::NAN, f64::NAN), |e| (e.estimate[index], e.sigma[index]));
         let (spark, change) = view.trend(index, sigma);
         let change = change.map_or(String::new(), |c| format!("{c:+.2}"));
-        Row::new([name.to_string(), unit.to_string(), format!("{value:.6}"), format!("{sigma:.2e}"), change, spark])
+        let (value, sigma) = match view.estimate {
+            Some(_) => (format!("{value:.6}"), format!("{sigma:.2e}")),
+            None => ("-".to_string(), "-".to_string()),
+        };
+        Row::new([name.to_string(), unit.to_string(), value, sigma, change, spark])
     });
     let widths = [Constraint::Length(6), Constraint::Length(12), Constraint::Length(13), Constraint::Length(9), Constraint::Length(7), Constraint::Min(10)];
     let table = Table::new(rows, widths)
