@@ -7,18 +7,8 @@ mod common;
 use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 
-use common::{fails_with, ok, scratch, workspace};
+use common::{command, fails_with, ok, scratch, sinscal_command as sinscal};
 use sinscal::report::CalibrationResult;
-
-fn command(binary: &str) -> Command {
-    let mut command = Command::new(binary);
-    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
-    command
-}
-
-fn sinscal() -> Command {
-    command(env!("CARGO_BIN_EXE_sinscal"))
-}
 
 fn bridge() -> Command {
     command(env!("CARGO_BIN_EXE_sinscal-bridge"))

@@ -2,29 +2,15 @@
 //! the on-disk buffer, gives the offline run's result bit for bit.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 use sinscal::report::CalibrationResult;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn sinscal() -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_sinscal"));
-    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
-    command
-}
-
-fn ok(output: Output) -> Output {
-    assert!(output.status.success(), "stderr: {}", String::from_utf8_lossy(&output.stderr));
-    output
-}
+mod common;
+use common::{ok, sinscal_command as sinscal};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sinscal-online-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("online", name)
 }
 
 fn result(path: &Path) -> CalibrationResult {

@@ -8,20 +8,11 @@ use std::time::{Duration, Instant};
 
 use sinscal::report::CalibrationResult;
 
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
-}
-
-fn sinscal() -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_sinscal"));
-    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
-    command
-}
+mod common;
+use common::{sinscal_command as sinscal, workspace};
 
 fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("sinscal-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    common::scratch("pipeline", name)
 }
 
 fn calibrate(config: &str, transport: &str, pipeline: Option<&str>, json: &Path) -> Output {

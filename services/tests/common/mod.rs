@@ -10,13 +10,25 @@ pub fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
 }
 
+/// A command for `binary`, run from the repository root with iceoryx2's log at errors only.
+pub fn command(binary: &str) -> Command {
+    let mut command = Command::new(binary);
+    command.current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error");
+    command
+}
+
+/// `sinscal` as a [`Command`], for tests that add pipes, environment or wait on it.
+pub fn sinscal_command() -> Command {
+    command(env!("CARGO_BIN_EXE_sinscal"))
+}
+
 /// Run `sinscal ARGS` from the repository root.
 pub fn sinscal<I, S>(args: I) -> Output
 where
     I: IntoIterator<Item = S>,
     S: AsRef<std::ffi::OsStr>,
 {
-    Command::new(env!("CARGO_BIN_EXE_sinscal")).current_dir(workspace()).env("IOX2_LOG_LEVEL", "Error").args(args).output().unwrap()
+    sinscal_command().args(args).output().unwrap()
 }
 
 /// The output of a run that must succeed.
