@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use sinscal::calibration::{Calibration, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
-use sinscal::config::{Config, Passes};
+use sinscal::config::{Config, Feedback, Passes};
 use sinscal::plan::SchemePlan;
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
@@ -91,16 +91,14 @@ fn monte_carlo_nees_is_chi_square() {
 }
 
 /// `--passes auto` on the tactical grade (`config/grades/tactical.toml`: gyro biases to
-/// 2 deg/h, scale factors to 2000 ppm) converges: every parameter's last change below 1 %
-/// of its sigma, within the cap. On the paper's scheme with 120 s dwells, to fit in CI.
-/// Ignored until it has been run on the shipped code (the deadline came first):
-/// `cargo test --release --test plan passes_auto_converges_on_the_tactical_grade -- --ignored`.
+/// 2 deg/h, scale factors to 2000 ppm, the paper's 600 s dwells) converges with the
+/// closed-loop feedback of the first pass (`feedback = "navigation"`): every parameter's
+/// last change below 1 % of its sigma, within the cap. Open loop, pass 1 diverged for 7 of
+/// 12 seeds (NIS 301 > 300 at 9840 s). Measured (seed 7): 5 passes, e^T P^-1 e 32.6, 12 s in release.
 #[test]
-#[ignore = "not yet seen to finish: over 10 min (build and run) on the loaded machine, and pass 1 of the 600 s-dwell tactical case diverges for 7 of 12 seeds"]
 fn passes_auto_converges_on_the_tactical_grade() {
     let mut config = Config::from_file(&workspace("config/grades/tactical.toml")).unwrap();
-    let scheme = std::fs::read_to_string(workspace("config/schemes/paper.toml")).unwrap().replace("dwell_s = 600.0", "dwell_s = 120.0");
-    config.scheme_data = Some(Scheme::from_toml_str(&scheme, "paper.toml with 120 s dwells").unwrap());
+    config.calibration.feedback = Feedback::Navigation;
     assert_eq!(config.calibration.passes, Passes::Auto);
     let raw: Vec<_> = config.simulator().unwrap().collect();
     let mut calibration = Calibration::from_config(&config).unwrap();
@@ -111,7 +109,7 @@ fn passes_auto_converges_on_the_tactical_grade() {
     assert!(changes[0].iter().any(|c| *c > 1.0), "pass 1 moved the estimate: {:?}", changes[0]);
     let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
     assert!(result.unobservable.is_empty(), "the paper's scheme leaves none: {:?}", result.unobservable);
-    eprintln!("tactical, 120 s dwells: {} passes, e^T P^-1 e {:.1}", changes.len(), result.nees().unwrap());
+    eprintln!("tactical, 600 s dwells, feedback navigation: {} passes, e^T P^-1 e {:.1}", changes.len(), result.nees().unwrap());
 }
 
 /// A gyro-bias prior whose alignment heading error is past the small-angle model (the MEMS

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Passes};
+use sinscal::config::{Config, Feedback, Passes};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::is_unobservable;
 use sinscal::scheme::Scheme;
@@ -54,6 +54,10 @@ pub struct MonteCarloArgs {
     /// Passes per run, or `auto` (overrides the config).
     #[arg(long)]
     passes: Option<Passes>,
+    /// Closed-loop feedback in the first pass at the dwell boundaries: none, parameters or
+    /// navigation (overrides `[calibration] feedback`).
+    #[arg(long)]
+    feedback: Option<Feedback>,
     /// Write the statistics as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -276,6 +280,9 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     if let Some(scheme) = &args.scheme {
         config.scheme_data = Some(Scheme::from_file(scheme)?);
         config.scheme = scheme.clone();
+    }
+    if let Some(feedback) = args.feedback {
+        config.calibration.feedback = feedback;
     }
     Calibration::check_small_angle(&config)?;
     let bar = CountBar::new(args.verbosity.level(), args.runs as u64, "runs");

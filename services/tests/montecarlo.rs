@@ -4,10 +4,12 @@
 
 use std::path::Path;
 
-use sinscal::config::{Config, Passes};
+use sinscal::config::{Config, Feedback, Passes};
 use sinscal::scheme::Scheme;
 use sinscal_services::montecarlo::{per_pass, run_seeds, PassStats};
 use sinscal_services::progress::{CountBar, Verbosity};
+
+mod common;
 
 /// Seeds of the Monte Carlo (the issue asks for at least 20).
 const SEEDS: u64 = 20;
@@ -23,9 +25,16 @@ fn short_realistic_monte_carlo() -> Vec<PassStats> {
     let mut config = Config::from_file(&workspace("config/realistic.toml")).unwrap();
     config.scheme_data = Some(Scheme::from_file(&workspace("config/schemes/short.toml")).unwrap());
     config.calibration.passes = Passes::Fixed(PASSES);
-    let bar = CountBar::new(Verbosity::Quiet, SEEDS, "runs");
+    let stats = monte_carlo(&config, SEEDS);
+    assert_eq!(stats.len(), PASSES as usize);
+    stats
+}
+
+/// The statistics after each pass of `seeds` runs of `config` (seeds from 100).
+fn monte_carlo(config: &Config, seeds: u64) -> Vec<PassStats> {
+    let bar = CountBar::new(Verbosity::Quiet, seeds, "runs");
     let runs: Vec<_> =
-        run_seeds(&config, 100..=100 + SEEDS - 1, None, &bar).unwrap().into_iter().map(|(seed, run)| run.unwrap_or_else(|e| panic!("seed {seed}: {e:#}"))).collect();
+        run_seeds(config, 100..=100 + seeds - 1, None, &bar).unwrap().into_iter().map(|(seed, run)| run.unwrap_or_else(|e| panic!("seed {seed}: {e:#}"))).collect();
     let stats = per_pass(&runs);
     for pass in &stats {
         eprintln!(
@@ -38,8 +47,7 @@ fn short_realistic_monte_carlo() -> Vec<PassStats> {
             100.0 * pass.outside_fraction
         );
     }
-    assert_eq!(stats.len(), PASSES as usize);
-    assert!(stats.iter().all(|pass| pass.runs == SEEDS as usize));
+    assert!(stats.iter().all(|pass| pass.runs == seeds as usize));
     stats
 }
 
@@ -63,4 +71,51 @@ fn monte_carlo_nees_is_inside_the_band_after_pass_1_and_after_the_last() {
     assert_eq!(stats[0].nees_dof, 24, "the short scheme determines all 24");
     assert_inside(&stats[0]);
     assert_inside(stats.last().unwrap());
+}
+
+/// Open-loop seeds of the paper-scheme check: enough to show pass 1's NEES far outside.
+const OPEN_LOOP_SEEDS: u64 = 3;
+
+/// A single pass that tells the truth (issue 11, item 4): on the paper's scheme (600 s
+/// dwells; the short schemes do not show the problem, 600 s dwells on the short scheme
+/// included: 27.1 open loop over 20 seeds) pass 1 open loop is far outside the band (12
+/// seeds: NEES 448.6, Ka 7-15 sigma off), and with the closed-loop feedback of the
+/// parameters and the navigation errors at every dwell boundary it is inside (20 seeds
+/// 100 to 119, see the README for the figures). About 40 s in release on two cores: only
+/// the full scheme shows the linearisation error.
+#[test]
+fn closed_loop_feedback_makes_pass_1_honest_on_the_paper_scheme() {
+    let mut config = Config::from_file(&workspace("config/realistic.toml")).unwrap();
+    config.calibration.passes = Passes::Fixed(1);
+    let open_loop = &monte_carlo(&config, OPEN_LOOP_SEEDS)[0];
+    assert!(open_loop.nees_mean > 10.0 * open_loop.nees_band[1], "open loop, pass 1: NEES mean {:.1}: the problem is gone?", open_loop.nees_mean);
+    config.calibration.feedback = Feedback::Navigation;
+    let closed_loop = &monte_carlo(&config, SEEDS)[0];
+    assert_eq!(closed_loop.nees_dof, 24);
+    assert_inside(closed_loop);
+}
+
+/// The pipeline has no mid-pass back-channel: `calibrate` refuses a feedback config on every
+/// transport, naming the file, the key and where the feedback does run.
+#[test]
+fn calibrate_refuses_feedback_it_cannot_carry() {
+    let dir = common::scratch("montecarlo", "feedback");
+    let text = std::fs::read_to_string(workspace("config/short.toml")).unwrap();
+    let config = dir.join("feedback.toml");
+    let scheme = workspace("config/schemes/short.toml");
+    let text = text.replace("[calibration]", "[calibration]\nfeedback = \"navigation\"");
+    let text = with_scheme(&text, &scheme);
+    std::fs::write(&config, text).unwrap();
+    for transport in ["in-process", "threads", "iceoryx2"] {
+        let output = common::sinscal(["calibrate", "--config", common::s(&config), "--transport", transport, "-q"]);
+        common::fails_with(output, &["feedback.toml", "[calibration] feedback = \"navigation\"", "sinscal montecarlo"]);
+    }
+}
+
+/// `text` with its `scheme = ...` line pointing at `scheme` (the copy lives elsewhere).
+fn with_scheme(text: &str, scheme: &Path) -> String {
+    text.lines()
+        .map(|line| if line.starts_with("scheme = ") { format!("scheme = {:?}", scheme.display().to_string()) } else { line.to_string() })
+        .collect::<Vec<_>>()
+        .join("\n")
 }

@@ -42,7 +42,7 @@ use nalgebra::SVector;
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError, Passes};
+use crate::config::{Config, ConfigError, Feedback, Passes};
 use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
@@ -162,7 +162,14 @@ pub struct Calibration {
     changes: Vec<[f64; 24]>,
     /// `--passes auto` found the estimate converged.
     converged: bool,
+    /// What the first pass feeds back, and when (data times, s: the dwell ends).
+    feedback: Feedback,
+    feedback_times_s: Vec<f64>,
 }
+
+/// A data time this close to a feedback instant counts as reached, s (sample times are
+/// sums of intervals, the scheme's instants exact).
+const FEEDBACK_TIME_TOLERANCE_S: f64 = 1e-9;
 
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
@@ -177,12 +184,29 @@ impl Calibration {
             last_pass: None,
             changes: Vec::new(),
             converged: false,
+            feedback: Feedback::None,
+            feedback_times_s: Vec::new(),
         }
+    }
+
+    /// The same calibration, feeding back `feedback` in its first pass at the data times
+    /// `times_s` (each applied at the first block boundary at or after it).
+    pub fn with_feedback(self, feedback: Feedback, times_s: Vec<f64>) -> Self {
+        Calibration { feedback, feedback_times_s: times_s, ..self }
+    }
+
+    /// What the first pass feeds back.
+    pub fn feedback(&self) -> Feedback {
+        self.feedback
     }
 
     /// The calibration a config describes.
     pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
-        Ok(Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes))
+        let calibration = Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes);
+        Ok(match config.calibration.feedback {
+            Feedback::None => calibration,
+            feedback => calibration.with_feedback(feedback, config.timeline()?.dwell_boundaries_s()),
+        })
     }
 
     /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
@@ -405,12 +429,75 @@ impl Calibration {
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
         let pass = self.history.len() as u32;
+        let mut due_s: &[f64] = if self.closes_loop() { &self.feedback_times_s } else { &[] };
         for sample in samples {
-            let nav = navigator.process(&compensator.process(&sample?)).map_err(|error| CalibrationError::Alignment { pass, error })?;
+            let sample = sample?;
+            while let Some((&time_s, later)) = due_s.split_first() {
+                if sample.time_s - sample.dt_s < time_s - FEEDBACK_TIME_TOLERANCE_S {
+                    break;
+                }
+                if estimator.is_navigating() && !estimator.at_block_boundary() {
+                    break; // at the end of this block
+                }
+                if estimator.is_navigating() {
+                    self.close_loop(&mut compensator, &mut navigator, &mut estimator);
+                }
+                due_s = later; // (an instant still in the alignment has nothing to feed back)
+            }
+            let nav = navigator.process(&compensator.process(&sample)).map_err(|error| CalibrationError::Alignment { pass, error })?;
             estimator.process(&nav).map_err(CalibrationError::from)?;
             observe(&estimator, &nav)?;
         }
-        Ok(estimator.finish())
+        Ok(self.relative_to_pass_start(compensator.errors(), estimator.finish()))
+    }
+
+    /// True when this pass feeds back: the first, with a feedback configured. Later passes
+    /// linearise about the previous pass's estimate while their prior stays anchored at the
+    /// original one, so their running estimate starts at "no error" for whatever the data
+    /// so far has not seen: folding it in would undo the previous passes' compensation.
+    pub fn closes_loop(&self) -> bool {
+        self.history.is_empty() && self.feedback != Feedback::None && !self.feedback_times_s.is_empty()
+    }
+
+    /// One closed-loop step inside a pass, at a block boundary: the compensator's set `A`
+    /// becomes `A' = fold(A, r^)` (`r^` the running estimate), the estimator's parameter
+    /// states move to the new coordinates `r' = J(A')^-1 J(A) (r - r^)` (exact: the fold is
+    /// affine in the residual), and with [`Feedback::Navigation`] the navigator removes the
+    /// estimated attitude and velocity errors.
+    pub fn close_loop(&self, compensator: &mut Compensator, navigator: &mut Navigator, estimator: &mut Estimator) {
+        let applied = *compensator.errors();
+        let next = applied.fold(&SensorErrors::from_state(&estimator.running_parameters().0));
+        let Some(inverse) = fold_jacobian(&next).try_inverse() else { return };
+        let transform = inverse * fold_jacobian(&applied);
+        if let Some((phi, dv)) = estimator.feed_back(&transform, self.feedback == Feedback::Navigation) {
+            navigator.correct(&phi, &dv);
+        }
+        compensator.set_errors(next);
+    }
+
+    /// A pass's estimate, made against the set `applied` the compensator ended the pass
+    /// with, as a residual of the set the pass started with (what [`Self::end_pass`] folds):
+    /// `r_0 = J(A_0)^-1 (fold(A_f, r_f) - A_0)`, covariance through `J(A_0)^-1 J(A_f)`.
+    /// Unchanged when the pass did not feed back.
+    pub fn relative_to_pass_start(&self, applied: &SensorErrors, estimate: PassEstimate) -> PassEstimate {
+        if applied == &self.accumulated {
+            return estimate;
+        }
+        let Some(inverse) = fold_jacobian(&self.accumulated).try_inverse() else { return estimate };
+        let state = |e: &SensorErrors| SVector::<f64, ERROR_STATE_COUNT>::from(e.to_state());
+        let residual = inverse * (state(&applied.fold(&estimate.residual)) - state(&self.accumulated));
+        let map = inverse * fold_jacobian(applied);
+        let covariance_state = symmetric(map * estimate.covariance_state * map.transpose());
+        let mut extended_map = ExtendedParameterCovariance::identity();
+        extended_map.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).copy_from(&map);
+        let geometry = estimate.geometry.map(|g| GeometryEstimate { covariance_state: symmetric(extended_map * g.covariance_state * extended_map.transpose()), ..g });
+        PassEstimate {
+            residual: SensorErrors::from_state(&residual.into()),
+            sigma_state: covariance_state.diagonal().map(|v| v.max(0.0).sqrt()).into(),
+            covariance_state,
+            geometry,
+            ..estimate
+        }
     }
 
     /// All remaining passes in this thread.

@@ -317,11 +317,48 @@ impl Default for FilterConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct CalibrationConfig {
     pub passes: Passes,
+    /// Closed-loop feedback inside the first pass, at the scheme's dwell ends.
+    pub feedback: Feedback,
 }
 
 impl Default for CalibrationConfig {
     fn default() -> Self {
-        CalibrationConfig { passes: Passes::Auto }
+        CalibrationConfig { passes: Passes::Auto, feedback: Feedback::None }
+    }
+}
+
+/// What the first pass feeds back at each dwell end (`[calibration] feedback`, see
+/// [`crate::calibration`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Feedback {
+    /// Open loop: the pass compensates with the previous pass's estimate throughout.
+    #[default]
+    None,
+    /// The parameter estimate so far, into the compensator.
+    Parameters,
+    /// The parameters, and the navigation errors (attitude, velocity) into the navigator.
+    Navigation,
+}
+
+impl Feedback {
+    /// The word the config and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Feedback::None => "none",
+            Feedback::Parameters => "parameters",
+            Feedback::Navigation => "navigation",
+        }
+    }
+}
+
+impl std::str::FromStr for Feedback {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        [Feedback::None, Feedback::Parameters, Feedback::Navigation]
+            .into_iter()
+            .find(|f| f.name() == text.trim())
+            .ok_or_else(|| format!("{text:?}: expected \"none\", \"parameters\" or \"navigation\""))
     }
 }
 

@@ -169,6 +169,12 @@ impl Timeline {
         self.pieces.iter().take_while(|p| p.motion == PieceMotion::Still).last().map_or(0.0, |p| p.end_s)
     }
 
+    /// Every instant at which the turntable starts or stops turning (each dwell's end and
+    /// each rotation's end), s, in order: the closed-loop feedback instants of a first pass.
+    pub fn dwell_boundaries_s(&self) -> Vec<f64> {
+        self.pieces.windows(2).filter(|w| (w[0].motion == PieceMotion::Still) != (w[1].motion == PieceMotion::Still)).map(|w| w[0].end_s).collect()
+    }
+
     /// Turntable attitude `C_b^p` at the end of the scheme.
     pub fn final_c_bp(&self) -> Matrix3<f64> {
         self.pieces.last().map_or_else(Matrix3::identity, |p| p.c_bp_start * axis_rotation(p.axis, p.total_angle()))

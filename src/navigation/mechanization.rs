@@ -94,6 +94,14 @@ impl Strapdown {
         self.earth = earth;
     }
 
+    /// Remove estimated navigation errors (closed-loop feedback): with the filter's
+    /// convention `C_b^n(computed) = (I - [phi x]) C_b^n(true)` and `dv = v(computed) - v(true)`,
+    /// `q_b^n <- q(phi) q_b^n` and `v^n <- v^n - dv`.
+    pub fn correct(&mut self, phi: &Vector3<f64>, dv: &Vector3<f64>) {
+        self.q_bn = UnitQuaternion::new_normalize((quaternion_from_rotation_vector(phi) * self.q_bn).into_inner());
+        self.v_n -= dv;
+    }
+
     /// Hold the vertical channel: zero the Up velocity (the height is fixed at the surveyed
     /// value, as a still test or a baro-held vertical channel does; undamped, it diverges).
     pub fn hold_vertical_channel(&mut self) {

@@ -84,6 +84,13 @@ impl Compensator {
         &self.geometry
     }
 
+    /// Apply `errors` from the next sample on (closed-loop feedback within a pass); the
+    /// geometry and its sample history stay.
+    pub fn set_errors(&mut self, errors: SensorErrors) {
+        self.gyro_inverse = errors.gyro_inverse();
+        self.errors = errors;
+    }
+
     /// The parameter set applied.
     pub fn errors(&self) -> &SensorErrors {
         &self.errors

@@ -331,6 +331,48 @@ impl Estimator {
         self
     }
 
+    /// True between propagation blocks (no sample accumulated since the last propagation):
+    /// the only instants at which [`Self::feed_back`] is exact.
+    pub fn at_block_boundary(&self) -> bool {
+        self.samples_in_block == 0
+    }
+
+    /// True once the estimator has taken a navigating sample (the alignment is over).
+    pub fn is_navigating(&self) -> bool {
+        self.previous.is_some()
+    }
+
+    /// Close the loop (see [`crate::calibration`]): the compensator now applies the
+    /// current estimate `r^` of the 27 parameter states, whose new coordinates are
+    /// `r' = T (r - r^)` (`T` = `transform`, the change of fold). The states become zero
+    /// and the covariance `P <- T_full P T_full^T` with `T_full` = `T` on the 27 and the
+    /// identity elsewhere (the navigation-error, geometry and Gauss-Markov states keep their
+    /// coordinates). With `navigation`, the navigation errors `phi`, `dv` are handed back
+    /// for the navigator to remove ([`crate::navigator::Navigator::correct`]), their states
+    /// zeroed (a shift of the mean: the covariance stays), and the last navigation sample
+    /// this estimator remembers is corrected the same way. Call only
+    /// [`Self::at_block_boundary`].
+    pub fn feed_back(&mut self, transform: &ParameterCovariance, navigation: bool) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let navigation_errors = with_filter!(&mut self.filter, filter => {
+            filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).fill(0.0);
+            let rows = transform * filter.p.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT);
+            filter.p.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from(&rows);
+            let columns = filter.p.fixed_columns::<ERROR_STATE_COUNT>(NAV_STATE_COUNT) * transform.transpose();
+            filter.p.fixed_columns_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from(&columns);
+            filter.p = 0.5 * (filter.p + filter.p.transpose());
+            navigation.then(|| {
+                let errors = (filter.x.fixed_rows::<3>(layout::PHI).into_owned(), filter.x.fixed_rows::<3>(layout::DV).into_owned());
+                filter.x.fixed_rows_mut::<NAV_STATE_COUNT>(0).fill(0.0);
+                errors
+            })
+        });
+        if let (Some((phi, dv)), Some((q, v))) = (navigation_errors, self.previous.as_mut()) {
+            *q = quaternion_from_rotation_vector(&phi) * *q;
+            *v -= dv;
+        }
+        navigation_errors
+    }
+
     /// The divergence checks after an update with normalised innovation squared `nis`.
     fn check(&mut self, nis: f64) -> Result<(), Divergence> {
         with_filter!(&self.filter, f => check_filter(f, &self.initial_sigma))?;

@@ -99,6 +99,16 @@ impl Navigator {
     }
 }
 
+impl Navigator {
+    /// Remove the navigation errors `phi` (rad) and `dv` (m/s) an estimator fed back
+    /// ([`Strapdown::correct`]); nothing while still aligning.
+    pub fn correct(&mut self, phi: &Vector3<f64>, dv: &Vector3<f64>) {
+        if let Phase::Navigating(strapdown) = &mut self.phase {
+            strapdown.correct(phi, dv);
+        }
+    }
+}
+
 /// `(w, x, y, z)` of a unit quaternion.
 pub fn quaternion_to_array(q: &UnitQuaternion<f64>) -> [f64; 4] {
     let q = q.quaternion();
