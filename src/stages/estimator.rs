@@ -384,6 +384,11 @@ impl Estimator {
         with_filter!(&self.filter, f => (paper_part(&f.parameter_estimate()), paper_part(&f.parameter_sigma())))
     }
 
+    /// The running covariance of the 27 paper parameter states (SI), either model.
+    pub fn running_covariance(&self) -> ParameterCovariance {
+        with_filter!(&self.filter, f => f.parameter_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).into_owned())
+    }
+
     /// Velocity measurements applied so far in this pass (a history records a row each time it grows).
     pub fn measurements(&self) -> u64 {
         self.measurements
