@@ -81,9 +81,9 @@ const OPEN_LOOP_SEEDS: u64 = 3;
 /// included: 27.1 open loop over 20 seeds) pass 1 open loop is far outside the band (12
 /// seeds: NEES 448.6, Ka 7-15 sigma off), and with the closed-loop feedback of the
 /// parameters and the navigation errors at every dwell boundary it is inside (20 seeds
-/// 100 to 119: 23.86, band [21.06, 27.13]). 80 s in release beside the short-scheme test
-/// (loaded machine, two cores; 23 runs of 1.16 M samples): only
-/// the full scheme shows the linearisation error.
+/// 100 to 119: 23.86, band [21.06, 27.13]). 117 s in release alone (loaded machine, load 8
+/// on two cores; 23 runs of 1.16 M samples): only the full scheme shows the linearisation
+/// error, and the issue asks for at least 20 seeds.
 #[test]
 fn closed_loop_feedback_makes_pass_1_honest_on_the_paper_scheme() {
     let mut config = Config::from_file(&workspace("config/realistic.toml")).unwrap();

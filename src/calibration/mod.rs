@@ -190,7 +190,8 @@ impl Calibration {
     }
 
     /// The same calibration, feeding back `feedback` in its first pass at the data times
-    /// `times_s` (each applied at the first block boundary at or after it).
+    /// `times_s` (each before the first sample that starts at or after it; the estimator
+    /// ends its propagation block there).
     pub fn with_feedback(self, feedback: Feedback, times_s: Vec<f64>) -> Self {
         Calibration { feedback, feedback_times_s: times_s, ..self }
     }
@@ -436,10 +437,8 @@ impl Calibration {
                 if sample.time_s - sample.dt_s < time_s - FEEDBACK_TIME_TOLERANCE_S {
                     break;
                 }
-                if estimator.is_navigating() && !estimator.at_block_boundary() {
-                    break; // at the end of this block
-                }
                 if estimator.is_navigating() {
+                    estimator.end_block();
                     self.close_loop(&mut compensator, &mut navigator, &mut estimator);
                 }
                 due_s = later; // (an instant still in the alignment has nothing to feed back)
@@ -459,7 +458,7 @@ impl Calibration {
         self.history.is_empty() && self.feedback != Feedback::None && !self.feedback_times_s.is_empty()
     }
 
-    /// One closed-loop step inside a pass, at a block boundary: the compensator's set `A`
+    /// One closed-loop step inside a pass, at a block boundary ([`Estimator::end_block`]): the compensator's set `A`
     /// becomes `A' = fold(A, r^)` (`r^` the running estimate), the estimator's parameter
     /// states move to the new coordinates `r' = J(A')^-1 J(A) (r - r^)` (exact: the fold is
     /// affine in the residual), and with [`Feedback::Navigation`] the navigator removes the

@@ -337,6 +337,16 @@ impl Estimator {
         self.samples_in_block == 0
     }
 
+    /// End the current propagation block now (a shorter one, without a measurement), so that
+    /// a feedback can happen at a sample index every stage knows from the data times alone.
+    pub fn end_block(&mut self) {
+        if let (Some((_, v_n)), true) = (self.previous, self.samples_in_block > 0) {
+            with_filter!(&mut self.filter, f => f.propagate(&v_n));
+            self.samples_in_block = 0;
+            self.block_is_rotating = false;
+        }
+    }
+
     /// True once the estimator has taken a navigating sample (the alignment is over).
     pub fn is_navigating(&self) -> bool {
         self.previous.is_some()
