@@ -447,6 +447,9 @@ pub struct EstimatorArgs {
     /// Count samples whose end-to-end latency exceeds this, us.
     #[arg(long)]
     pub late_threshold_us: Option<f64>,
+    /// With --late-threshold-us: write every late sample's stamps here (tab-separated, `CLOCK_MONOTONIC` ns).
+    #[arg(long, requires = "late_threshold_us")]
+    pub late_trace: Option<PathBuf>,
     /// Keep `<pass> <samples done>` in this file for a supervisor's progress bar.
     #[arg(long, hide = true)]
     pub progress: Option<PathBuf>,

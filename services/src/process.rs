@@ -349,7 +349,9 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let outcome = stage.estimator(calibration, late_threshold, &mut observer).map_err(anyhow::Error::from);
+            let mut traced = crate::rt::LateTrace::new(&mut observer, a.late_trace.clone());
+            let outcome = stage.estimator(calibration, late_threshold, &mut traced).map_err(anyhow::Error::from);
+            let outcome = outcome.and_then(|outcome| traced.finish().map(|()| outcome));
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
             // Tell the supervisor why, before this service's ports close and its neighbours
             // fail in turn; a write failure leaves the exit status to say it.

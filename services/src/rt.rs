@@ -4,8 +4,14 @@
 //! Whatever the system refuses (EPERM without CAP_SYS_NICE / RLIMIT_RTPRIO, or
 //! CAP_IPC_LOCK / RLIMIT_MEMLOCK) is said once on stderr and the service goes on without it.
 
-use anyhow::{bail, Result};
+use std::path::PathBuf;
+
+use anyhow::{bail, Context, Result};
 use clap::Args;
+use sinscal::history::HistoryRow;
+use sinscal_pipeline::protocol::{BoxError, LiveView, Progress};
+use sinscal_pipeline::stamps::{StampSlot, Stamps};
+use sinscal_pipeline::topology::STAGES;
 
 use crate::process::Service;
 
@@ -112,5 +118,117 @@ impl RtCli {
     pub fn request(&self) -> Result<Option<Vec<usize>>> {
         check_cpu_affinity(&self.cpu_affinity)?;
         Ok(self.rt.then(|| self.cpu_affinity.clone()))
+    }
+}
+
+/// Most late samples a trace keeps (the rest are counted, not kept): a bound on the memory a
+/// badly late run can take, far above what a trace of seconds to minutes needs.
+pub const LATE_TRACE_MAX: usize = 1_000_000;
+
+/// Keeps the stamps of every late sample in memory (no I/O on the estimator's path) and
+/// writes them at the end as one tab-separated line each: `seq pass` and the
+/// `CLOCK_MONOTONIC` ns of every stamp slot, named `<stage>_in` / `<stage>_out`
+/// (`benches/rt_trace.py` lines them up against a scheduler trace). Forwards everything
+/// else to `inner`.
+pub struct LateTrace<'a> {
+    inner: &'a mut dyn Progress,
+    path: Option<PathBuf>,
+    late: Vec<Stamps>,
+    dropped: u64,
+}
+
+impl<'a> LateTrace<'a> {
+    /// `inner`, with the late samples written to `path` at [`Self::finish`] (none: `inner` alone).
+    pub fn new(inner: &'a mut dyn Progress, path: Option<PathBuf>) -> Self {
+        LateTrace { inner, path, late: Vec::new(), dropped: 0 }
+    }
+
+    /// Writes the trace, if one was asked for.
+    pub fn finish(self) -> Result<()> {
+        let Some(path) = self.path else { return Ok(()) };
+        let mut text = String::from("seq\tpass");
+        for (k, stage) in STAGES.iter().enumerate() {
+            for (slot, side) in [(StampSlot::enter(k), "in"), (StampSlot::leave(k), "out")] {
+                if slot.is_some() {
+                    text.push_str(&format!("\t{stage}_{side}"));
+                }
+            }
+        }
+        text.push('\n');
+        for stamps in &self.late {
+            text.push_str(&format!("{}\t{}", stamps.seq, stamps.pass));
+            for k in 0..STAGES.len() {
+                for slot in [StampSlot::enter(k), StampSlot::leave(k)].into_iter().flatten() {
+                    text.push_str(&format!("\t{}", stamps.get(slot).unwrap_or(0)));
+                }
+            }
+            text.push('\n');
+        }
+        if self.dropped > 0 {
+            text.push_str(&format!("# {} more late samples not kept (at most {LATE_TRACE_MAX})\n", self.dropped));
+        }
+        std::fs::write(&path, text).with_context(|| format!("cannot write the late-sample trace {}", path.display()))
+    }
+}
+
+impl Progress for LateTrace<'_> {
+    fn pass_progress(&mut self, pass: u32, done: u64) {
+        self.inner.pass_progress(pass, done);
+    }
+    fn pass_done(&mut self, pass: u32) {
+        self.inner.pass_done(pass);
+    }
+    fn wants_history(&self) -> bool {
+        self.inner.wants_history()
+    }
+    fn history(&mut self, row: &HistoryRow) -> Result<(), BoxError> {
+        self.inner.history(row)
+    }
+    fn live(&mut self, view: &LiveView<'_>) {
+        self.inner.live(view);
+    }
+    fn late(&mut self, stamps: &Stamps) {
+        if self.path.is_some() {
+            if self.late.len() < LATE_TRACE_MAX {
+                self.late.push(*stamps);
+            } else {
+                self.dropped += 1;
+            }
+        }
+        self.inner.late(stamps);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sinscal_pipeline::protocol::Silent;
+
+    /// Each late sample comes out as one line: seq, pass and its stamps in slot order under
+    /// the header's names; a run without a path writes nothing.
+    #[test]
+    fn the_late_trace_writes_each_late_sample_with_its_stamps() {
+        let path = std::env::temp_dir().join(format!("sinscal-late-trace-{}.tsv", std::process::id()));
+        let mut inner = Silent;
+        let mut trace = LateTrace::new(&mut inner, Some(path.clone()));
+        let mut stamps = Stamps::new(41, 2);
+        // slots 0..=6: the source's out, then each stage's in and out
+        for (k, t_ns) in stamps.t_ns.iter_mut().take(7).enumerate() {
+            *t_ns = 1_000 + 10 * k as u64;
+        }
+        trace.late(&stamps);
+        trace.finish().unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines[0], "seq\tpass\timu_out\tcompensator_in\tcompensator_out\tnavigator_in\tnavigator_out\testimator_in\testimator_out");
+        assert_eq!(lines[1], "41\t2\t1000\t1010\t1020\t1030\t1040\t1050\t1060");
+        assert_eq!(lines.len(), 2);
+
+        let mut inner = Silent;
+        let mut off = LateTrace::new(&mut inner, None);
+        off.late(&stamps);
+        assert!(off.late.is_empty());
+        off.finish().unwrap();
     }
 }

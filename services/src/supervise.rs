@@ -120,6 +120,8 @@ pub struct PipelineRun {
     pub late_threshold_us: Option<f64>,
     /// Write the HdrHistogram interval log here.
     pub hlog: Option<PathBuf>,
+    /// Write every late sample's stamps here (`sinscal latency --trace`).
+    pub late_trace: Option<PathBuf>,
     /// Progress bars (or lines) at this verbosity; `None`: none, and the services' lines go
     /// straight to stderr.
     pub progress: Option<Verbosity>,
@@ -335,6 +337,9 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
             }
             if let Some(us) = run.late_threshold_us {
                 command.args(["--late-threshold-us", &us.to_string()]);
+                if let Some(path) = &run.late_trace {
+                    command.arg("--late-trace").arg(path);
+                }
             }
             if let Some((path, every)) = &run.history {
                 command.arg("--history").arg(path).args(["--history-every", &every.to_string()]);

@@ -165,6 +165,9 @@ where
             self.latency.record(&stamps);
             if let (Some(threshold), Some(from), Some(to)) = (self.late_threshold_ns, self.published_slot, self.done_slot) {
                 let late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
+                if late == 1 {
+                    self.progress.late(&stamps);
+                }
                 self.late_samples += late;
                 let in_pass = self.late_by_pass.last_mut().ok_or_else(|| ProtocolError::Unexpected {
                     link: self.rx.link().to_owned(),

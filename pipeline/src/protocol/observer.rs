@@ -10,6 +10,7 @@ use sinscal::messages::NavSample;
 use crate::latency::LatencyRecorder;
 use crate::live::LIVE_PARAMETERS;
 use crate::protocol::{BoxError, ProtocolError};
+use crate::stamps::Stamps;
 
 /// Something the estimator reports while it runs.
 pub trait Progress {
@@ -29,6 +30,9 @@ pub trait Progress {
     /// The running state, with each progress report and at each pass end, for live views;
     /// nothing by default.
     fn live(&mut self, _view: &LiveView<'_>) {}
+    /// A sample later than the late threshold, with all its stamps (for a trace that ties
+    /// each late sample to its cause, `sinscal latency --trace`); nothing by default.
+    fn late(&mut self, _stamps: &Stamps) {}
 }
 
 /// No progress reporting.

@@ -214,6 +214,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
                 baseline: false,
                 late_threshold_us,
                 hlog: args.hlog.clone(),
+                late_trace: None,
                 progress: Some(verbosity),
                 samples_per_pass,
                 history: history.clone(),

@@ -38,6 +38,10 @@ pub struct LatencyArgs {
     /// Write the HdrHistogram interval log here.
     #[arg(long)]
     hlog: Option<PathBuf>,
+    /// iceoryx2: write each late sample's stamps here (one tab-separated line each:
+    /// `seq pass` and every stage's in/out `CLOCK_MONOTONIC` ns), for `benches/rt_trace.sh`.
+    #[arg(long)]
+    trace: Option<PathBuf>,
     /// iceoryx2: busy-poll instead of sleeping on events.
     #[arg(long)]
     spin: bool,
@@ -68,6 +72,7 @@ pub struct LatencyResult {
 pub fn latency(args: LatencyArgs) -> Result<()> {
     check_writable("--json", args.json.as_deref())?;
     check_writable("--hlog", args.hlog.as_deref())?;
+    check_writable("--trace", args.trace.as_deref())?;
     if !(args.rate_hz.is_finite() && (1.0..=20_000.0).contains(&args.rate_hz)) {
         bail!("--rate-hz {}: must be in [1, 20000]", args.rate_hz);
     }
@@ -101,6 +106,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
                 baseline: true,
                 late_threshold_us: Some(period_us),
                 hlog: args.hlog.clone(),
+                late_trace: args.trace.clone(),
                 progress: None,
                 samples_per_pass: samples,
                 history: None,
@@ -109,6 +115,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
             let baseline = outcome.baseline.context("the baseline hop reported nothing")?;
             (outcome.result.latency_ns, outcome.result.late_samples.unwrap_or(0), baseline.hop)
         }
+        Transport::Threads if args.trace.is_some() => bail!("--trace applies to --transport iceoryx2 only (one process per stage)"),
         Transport::Threads if args.rt.rt => bail!("--rt applies to --transport iceoryx2 only (one process per stage)"),
         Transport::Threads => {
             let mut source = Simulated::new(config.simulator()?, Some(samples));
