@@ -155,8 +155,12 @@ pub struct LatencyRecorder {
     epoch: (u64, SystemTime),
 }
 
-fn new_histogram() -> Result<Histogram<u64>, LatencyError> {
-    Histogram::new_with_bounds(1, MAX_TRACKABLE_NS, SIGNIFICANT_DIGITS).map_err(|e| LatencyError::Histogram(e.to_string()))
+/// Significant digits of a [`LatencyRecorder::compact`] recorder: 1 % resolution, about
+/// 30 KB a histogram instead of 262 KB, cheap to read and reset every second.
+pub const COMPACT_SIGNIFICANT_DIGITS: u8 = 2;
+
+fn new_histogram(digits: u8) -> Result<Histogram<u64>, LatencyError> {
+    Histogram::new_with_bounds(1, MAX_TRACKABLE_NS, digits).map_err(|e| LatencyError::Histogram(e.to_string()))
 }
 
 fn slot(index: Option<StampSlot>, stages: usize) -> Result<StampSlot, LatencyError> {
@@ -166,6 +170,23 @@ fn slot(index: Option<StampSlot>, stages: usize) -> Result<StampSlot, LatencyErr
 impl LatencyRecorder {
     /// A recorder for the pipeline `stages` (source first, 2 to [`MAX_STAGES`] names).
     pub fn new(stages: &[&str]) -> Result<Self, LatencyError> {
+        Self::with_digits(stages, SIGNIFICANT_DIGITS)
+    }
+
+    /// A recorder of [`COMPACT_SIGNIFICANT_DIGITS`], for windows read and [`Self::reset`]
+    /// often (the live health).
+    pub fn compact(stages: &[&str]) -> Result<Self, LatencyError> {
+        Self::with_digits(stages, COMPACT_SIGNIFICANT_DIGITS)
+    }
+
+    /// Empties every series (not the interval log).
+    pub fn reset(&mut self) {
+        for s in &mut self.series {
+            s.total.reset();
+        }
+    }
+
+    fn with_digits(stages: &[&str], digits: u8) -> Result<Self, LatencyError> {
         let n = stages.len();
         if !(2..=MAX_STAGES).contains(&n) {
             return Err(LatencyError::StageCount(n));
@@ -183,7 +204,7 @@ impl LatencyRecorder {
         spans.push((END_TO_END_KEY.to_owned(), slot(StampSlot::leave(0), n)?, slot(StampSlot::leave(n - 1), n)?));
         let series = spans
             .into_iter()
-            .map(|(key, from, to)| Ok(Series { key, from, to, total: new_histogram()?, interval: new_histogram()? }))
+            .map(|(key, from, to)| Ok(Series { key, from, to, total: new_histogram(digits)?, interval: new_histogram(digits)? }))
             .collect::<Result<_, LatencyError>>()?;
         Ok(Self {
             stages: stages.iter().map(|s| (*s).to_owned()).collect(),
@@ -309,6 +330,24 @@ impl LatencyRecorder {
 
 #[cfg(test)]
 mod tests {
+
+    /// A compact recorder keeps the series of a full one at 1 % resolution, and a reset
+    /// empties it for the next window.
+    #[test]
+    fn a_compact_recorder_resets_to_a_new_window() {
+        let mut window = LatencyRecorder::compact(&STAGES).unwrap();
+        let mut stamps = Stamps::new(0, 0);
+        for (k, t) in stamps.t_ns.iter_mut().take(7).enumerate() {
+            *t = 1_000_000 + 12_345 * k as u64;
+        }
+        window.record(&stamps);
+        let e2e = window.histogram(END_TO_END_KEY).unwrap();
+        assert_eq!(e2e.len(), 1);
+        assert!((e2e.max() as f64 - 6.0 * 12_345.0).abs() <= 0.01 * 6.0 * 12_345.0);
+        window.reset();
+        assert!(window.histogram(END_TO_END_KEY).unwrap().is_empty());
+    }
+
     use super::*;
     use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
 

@@ -70,6 +70,9 @@ impl Progress for WithHistory<'_> {
     fn live(&mut self, view: &crate::live::LiveView<'_>) {
         self.inner.live(view);
     }
+    fn stamped(&mut self, stamps: &sinscal_pipeline::stamps::Stamps, late: bool) {
+        self.inner.stamped(stamps, late);
+    }
     fn wants_history(&self) -> bool {
         self.history.is_some()
     }

@@ -153,16 +153,53 @@ fn set_process_name(name: &str) {
 
 /// Progress in a small file the supervisor reads: `<pass> <samples done>`. A failed
 /// write is not an error: progress is advisory (the hang check then fires).
+/// Keeps `<pass> <samples done>` in a file for the supervisor's progress bar, written by a
+/// thread of normal priority: a file write takes 0.1 to 3 ms (measured), which on the
+/// estimator's own thread delayed the samples behind it (`benches/rt_trace.sh`).
 struct FileProgress {
-    path: PathBuf,
+    tx: Option<std::sync::mpsc::Sender<String>>,
+    writer: Option<std::thread::JoinHandle<()>>,
+}
+
+impl FileProgress {
+    fn new(path: PathBuf) -> Self {
+        let (tx, rx) = std::sync::mpsc::channel::<String>();
+        let writer = std::thread::spawn(move || {
+            crate::rt::normal_scheduling();
+            while let Ok(mut text) = rx.recv() {
+                // only the newest line matters
+                while let Ok(newer) = rx.try_recv() {
+                    text = newer;
+                }
+                let _ = std::fs::write(&path, text);
+            }
+        });
+        FileProgress { tx: Some(tx), writer: Some(writer) }
+    }
+
+    fn write(&self, text: String) {
+        if let Some(tx) = &self.tx {
+            let _ = tx.send(text);
+        }
+    }
+}
+
+impl Drop for FileProgress {
+    /// The last line is written before the service goes on (the supervisor reads it).
+    fn drop(&mut self) {
+        self.tx = None;
+        if let Some(writer) = self.writer.take() {
+            let _ = writer.join();
+        }
+    }
 }
 
 impl Progress for FileProgress {
     fn pass_progress(&mut self, pass: u32, done: u64) {
-        let _ = std::fs::write(&self.path, format!("{pass} {done}\n"));
+        self.write(format!("{pass} {done}\n"));
     }
     fn pass_done(&mut self, pass: u32) {
-        let _ = std::fs::write(&self.path, format!("{} 0\n", pass + 1));
+        self.write(format!("{} 0\n", pass + 1));
     }
 }
 
@@ -342,7 +379,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let config = config()?;
             let calibration = Calibration::from_config(&config)?;
             let bar: Box<dyn Progress> = match &a.progress {
-                Some(path) => Box::new(FileProgress { path: path.clone() }),
+                Some(path) => Box::new(FileProgress::new(path.clone())),
                 None => Box::new(Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
@@ -357,6 +394,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             // fail in turn; a write failure leaves the exit status to say it.
             if let (Err(error), Some(path)) = (&outcome, &a.progress) {
                 if crate::is_divergence(error) {
+                    // the progress writer's last line first, so this one stays
+                    drop(live);
                     let _ = std::fs::write(path, format!("{DIVERGED_PREFIX}{error:#}"));
                 }
             }

@@ -100,6 +100,15 @@ pub fn apply(args: &RtArgs) -> Vec<String> {
     refused
 }
 
+/// Puts the calling thread under normal scheduling (a helper thread of a SCHED_FIFO service
+/// inherits its priority; work off the sample path must not preempt the stages).
+pub fn normal_scheduling() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a plain system call on the calling thread (pid 0) with a valid sched_param;
+    // lowering a thread's own policy needs no privilege.
+    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+}
+
 /// The `--rt` options of `sinscal calibrate` and `sinscal latency`.
 #[derive(Args, Clone, Debug, Default)]
 pub struct RtCli {
@@ -187,15 +196,15 @@ impl Progress for LateTrace<'_> {
     fn live(&mut self, view: &LiveView<'_>) {
         self.inner.live(view);
     }
-    fn late(&mut self, stamps: &Stamps) {
-        if self.path.is_some() {
+    fn stamped(&mut self, stamps: &Stamps, late: bool) {
+        if late && self.path.is_some() {
             if self.late.len() < LATE_TRACE_MAX {
                 self.late.push(*stamps);
             } else {
                 self.dropped += 1;
             }
         }
-        self.inner.late(stamps);
+        self.inner.stamped(stamps, late);
     }
 }
 
@@ -216,7 +225,8 @@ mod tests {
         for (k, t_ns) in stamps.t_ns.iter_mut().take(7).enumerate() {
             *t_ns = 1_000 + 10 * k as u64;
         }
-        trace.late(&stamps);
+        trace.stamped(&stamps, true);
+        trace.stamped(&Stamps::new(42, 2), false);
         trace.finish().unwrap();
         let text = std::fs::read_to_string(&path).unwrap();
         std::fs::remove_file(&path).unwrap();
@@ -227,7 +237,7 @@ mod tests {
 
         let mut inner = Silent;
         let mut off = LateTrace::new(&mut inner, None);
-        off.late(&stamps);
+        off.stamped(&stamps, true);
         assert!(off.late.is_empty());
         off.finish().unwrap();
     }

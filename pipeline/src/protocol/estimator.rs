@@ -163,11 +163,9 @@ where
                 stamps.stamp(slot);
             }
             self.latency.record(&stamps);
+            let mut late = 0;
             if let (Some(threshold), Some(from), Some(to)) = (self.late_threshold_ns, self.published_slot, self.done_slot) {
-                let late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
-                if late == 1 {
-                    self.progress.late(&stamps);
-                }
+                late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
                 self.late_samples += late;
                 let in_pass = self.late_by_pass.last_mut().ok_or_else(|| ProtocolError::Unexpected {
                     link: self.rx.link().to_owned(),
@@ -175,6 +173,7 @@ where
                 })?;
                 *in_pass += late;
             }
+            self.progress.stamped(&stamps, late == 1);
             if self.expected_seq.is_multiple_of(PROGRESS_CHECK_EVERY) && self.last_report.elapsed() >= PROGRESS_INTERVAL {
                 self.progress.pass_progress(pass, self.expected_seq);
                 let view = LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, Some(&self.estimator), &self.latency, self.late_samples);

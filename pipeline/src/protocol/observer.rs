@@ -30,9 +30,10 @@ pub trait Progress {
     /// The running state, with each progress report and at each pass end, for live views;
     /// nothing by default.
     fn live(&mut self, _view: &LiveView<'_>) {}
-    /// A sample later than the late threshold, with all its stamps (for a trace that ties
-    /// each late sample to its cause, `sinscal latency --trace`); nothing by default.
-    fn late(&mut self, _stamps: &Stamps) {}
+    /// Every sample once the estimator is done with it, with all its stamps, and whether it
+    /// was later than the late threshold (for the live health's window and the trace of late
+    /// samples, `sinscal latency --trace`); nothing by default.
+    fn stamped(&mut self, _stamps: &Stamps, _late: bool) {}
 }
 
 /// No progress reporting.
