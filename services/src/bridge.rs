@@ -14,7 +14,7 @@
 //! loses samples (the next estimate replaces them) and never holds the bridge, and the bridge
 //! cannot hold the pipeline whatever Zenoh does.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
 use clap::Args;
@@ -108,6 +108,10 @@ pub struct BridgeArgs {
     /// Exit when the pipeline's run ends (default: wait for the next run of the same name).
     #[arg(long)]
     pub once: bool,
+    /// Also put the latest estimate and health again at this rate, Hz (a load for
+    /// `benches/zenoh_stall.sh`: fills a stalled remote's buffers in seconds).
+    #[arg(long, hide = true)]
+    pub republish_hz: Option<f64>,
 }
 
 /// One Zenoh publisher per topic, all with congestion control Drop.
@@ -131,11 +135,26 @@ impl<'a> Outlets<'a> {
     }
 }
 
-/// Publishes `value` as JSON; a failure is said, never fatal (the views are advisory).
-fn put<T: Serialize>(publisher: &zenoh::pubsub::Publisher<'_>, value: &T) {
-    let outcome = serde_json::to_vec(value).map_err(anyhow::Error::from).and_then(|json| publisher.put(json).wait().map_err(|e| anyhow!("{e}")));
-    if let Err(error) = outcome {
-        eprintln!("sinscal-bridge: {} not sent: {error:#}", publisher.key_expr());
+/// How the bridge's puts went: with congestion control Drop none of them may wait for a
+/// slow remote, so the longest one stays short however long a subscriber stalls.
+#[derive(Default)]
+struct PutStats {
+    puts: u64,
+    failed: u64,
+    longest: Duration,
+}
+
+impl PutStats {
+    /// Publishes `value` as JSON; a failure is said, never fatal (the views are advisory).
+    fn put<T: Serialize>(&mut self, publisher: &zenoh::pubsub::Publisher<'_>, value: &T) {
+        let started = Instant::now();
+        let outcome = serde_json::to_vec(value).map_err(anyhow::Error::from).and_then(|json| publisher.put(json).wait().map_err(|e| anyhow!("{e}")));
+        self.longest = self.longest.max(started.elapsed());
+        self.puts += 1;
+        if let Err(error) = outcome {
+            self.failed += 1;
+            eprintln!("sinscal-bridge: {} not sent: {error:#}", publisher.key_expr());
+        }
     }
 }
 
@@ -167,6 +186,9 @@ pub fn run(args: BridgeArgs) -> Result<()> {
     let ctx = IpcContext::new(&env, OBSERVER_NODE)?;
     eprintln!("sinscal-bridge: pipeline {pipeline} -> Zenoh {}/** (listen {:?}, connect {:?})", key(&pipeline, "").trim_end_matches('/'), args.listen, args.connect);
     let mut run = Run::new();
+    let mut stats = PutStats::default();
+    let republish = args.republish_hz.filter(|hz| hz.is_finite() && *hz > 0.0).map(|hz| Duration::from_secs_f64(1.0 / hz));
+    let mut last_health = None;
     loop {
         if run.estimate.is_none() {
             run.estimate = LiveSubscriber::open(ctx.node(), &pipeline, ESTIMATE_LINK)?;
@@ -174,17 +196,22 @@ pub fn run(args: BridgeArgs) -> Result<()> {
         if run.health.is_none() {
             run.health = LiveSubscriber::open(ctx.node(), &pipeline, HEALTH_LINK)?;
         }
-        if let Some(health) = run.health.as_ref().map(LiveSubscriber::latest).transpose()?.flatten() {
-            put(&outlets.health, &health);
+        let fresh = run.health.as_ref().map(LiveSubscriber::latest).transpose()?.flatten();
+        if let Some(health) = fresh.or(republish.and(last_health)) {
+            stats.put(&outlets.health, &health);
+            last_health = Some(health);
+        }
+        if let (Some(estimate), Some(_)) = (run.last.as_ref(), republish) {
+            stats.put(&outlets.estimate, estimate);
         }
         let mut ended = false;
         if let Some(subscriber) = &run.estimate {
             if let Some(estimate) = subscriber.latest()? {
-                put(&outlets.estimate, &estimate);
+                stats.put(&outlets.estimate, &estimate);
                 let header = estimate.header;
                 run.last = Some(estimate);
                 if !run.result_sent && header.passes > 0 && header.passes_done >= header.passes {
-                    put(&outlets.result, &BridgeResult { pipeline: pipeline.to_string(), completed: true, estimate: run.last });
+                    stats.put(&outlets.result, &BridgeResult { pipeline: pipeline.to_string(), completed: true, estimate: run.last });
                     run.result_sent = true;
                 }
             }
@@ -194,9 +221,9 @@ pub fn run(args: BridgeArgs) -> Result<()> {
         }
         if ended {
             if !run.result_sent {
-                put(&outlets.result, &BridgeResult { pipeline: pipeline.to_string(), completed: false, estimate: run.last });
+                stats.put(&outlets.result, &BridgeResult { pipeline: pipeline.to_string(), completed: false, estimate: run.last });
             }
-            eprintln!("sinscal-bridge: pipeline {pipeline} ended");
+            eprintln!("sinscal-bridge: pipeline {pipeline} ended; {} puts ({} failed), the longest took {} us", stats.puts, stats.failed, stats.longest.as_micros());
             if args.once {
                 // Let the session flush the result before it closes.
                 std::thread::sleep(Duration::from_millis(200));
@@ -204,6 +231,6 @@ pub fn run(args: BridgeArgs) -> Result<()> {
             }
             run = Run::new();
         }
-        std::thread::sleep(POLL);
+        std::thread::sleep(republish.map_or(POLL, |every| every.min(POLL)));
     }
 }
