@@ -32,4 +32,4 @@ pub use maths::{attitude, earth, units};
 pub use model::errors;
 pub use motion::{scheme, simulator, trajectory};
 pub use navigation::{alignment, mechanization, validation};
-pub use stages::{compensator, estimator, messages, navigator};
+pub use stages::{compensator, estimator, messages, navigator, rate};

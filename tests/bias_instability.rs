@@ -130,9 +130,13 @@ fn monte_carlo(seeds: u64, config: impl Fn(u64) -> Config + Sync) -> Vec<Run> {
     })
 }
 
+/// The RLG's gyro pulse weight of `config/realistic.toml`, arcsec.
+const GYRO_QUANTUM_ARCSEC: f64 = 0.466;
+
 /// A measurement, printed: `SEEDS=20 [VARIANT=clean|quantized|white] [DWELL=S] [PASSES=P] cargo test
 /// --release --test bias_instability -- --ignored --nocapture probe`, with and without the
-/// Gauss-Markov states. `quantized` adds the realistic case's 0.466 arcsec gyro pulses.
+/// Gauss-Markov states. `quantized` adds the realistic case's 0.466 arcsec gyro pulses (and tells the filter
+/// their weight), `quantized-unaware` the pulses alone.
 #[test]
 #[ignore]
 fn probe() {
@@ -151,7 +155,11 @@ fn probe() {
             }
             match variant.as_str() {
                 "clean" => config.noise = NoiseConfig::default(),
-                "quantized" => config.noise.gyro_quantum_arcsec = 0.466,
+                "quantized" => {
+                    config.noise.gyro_quantum_arcsec = GYRO_QUANTUM_ARCSEC;
+                    config.filter.gyro_quantum_arcsec = GYRO_QUANTUM_ARCSEC;
+                }
+                "quantized-unaware" => config.noise.gyro_quantum_arcsec = GYRO_QUANTUM_ARCSEC,
                 "white" => {
                     config.noise.gyro_bias_instability_deg_per_h = 0.0;
                     config.noise.accel_bias_instability_ug = 0.0;
@@ -182,4 +190,26 @@ fn gauss_markov_states_make_the_sigma_honest_under_bias_instability() {
     let without = Verdict::of(&monte_carlo(SEEDS_WITHOUT, |seed| noisy_turntable(false, seed)));
     eprintln!("{}", without.describe("without Gauss-Markov states"));
     assert!(without.mean_nees > without.band.1, "{}", without.describe("without Gauss-Markov states"));
+}
+
+/// The same case with the RLG's 0.466 arcsec gyro pulses (and the filter told their weight):
+/// twenty seeds inside the band, and no parameter biased: the mean of e/sigma over the seeds
+/// is within 1 for all 34 (its sample spread is 1/sqrt(20) = 0.22). With the off-centre
+/// velocity's rate extrapolated from the last three quantized means (before `crate::rate`)
+/// this was 356.5, with Lx_z, Ly_z, l_z at +14.6, +14.3, -16.2 sigma.
+#[test]
+fn the_sigma_stays_honest_with_gyro_pulse_quantization() {
+    const SEEDS: u64 = 20;
+    let verdict = Verdict::of(&monte_carlo(SEEDS, |seed| {
+        let mut config = noisy_turntable(true, seed);
+        config.noise.gyro_quantum_arcsec = GYRO_QUANTUM_ARCSEC;
+        config.filter.gyro_quantum_arcsec = GYRO_QUANTUM_ARCSEC;
+        config
+    }));
+    let describe = verdict.describe("quantized, with Gauss-Markov states");
+    eprintln!("{describe}");
+    assert!(verdict.honest_nees(), "{describe}");
+    let (lo, hi) = verdict.worst_std();
+    assert!(lo > 0.55 && hi < 1.45, "{describe}");
+    assert!(verdict.normalized_mean.iter().all(|m| m.abs() < 1.0), "{describe}");
 }

@@ -229,7 +229,7 @@ impl Calibration {
     /// A fresh estimator for the next pass, its parameter states starting from the
     /// original prior carried through the fold (`r_0 = -J^-1 A`, `J^-1 P_0 J^-T`).
     pub fn estimator(&self) -> Estimator {
-        let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_centre_offset(self.accumulated_geometry.rotation_centre_offset_m);
+        let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_applied_geometry(self.accumulated_geometry);
         if self.history.is_empty() {
             return estimator; // A = 0, J = I: the prior as it is
         }

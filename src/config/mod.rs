@@ -292,6 +292,9 @@ pub struct FilterConfig {
     pub accel_bias_instability_ug: Option<f64>,
     /// Correlation time of the bias instability, s.
     pub bias_correlation_time_s: Option<f64>,
+    /// The gyros' pulse weight (angle quantum), arcsec; 0: not quantized. Sets the window
+    /// of the extended model's rate estimate ([`crate::rate::half_window_for_quantum`]).
+    pub gyro_quantum_arcsec: f64,
 }
 
 impl Default for FilterConfig {
@@ -308,6 +311,7 @@ impl Default for FilterConfig {
             gyro_bias_instability_deg_per_h: None,
             accel_bias_instability_ug: None,
             bias_correlation_time_s: None,
+            gyro_quantum_arcsec: 0.0,
         }
     }
 }
@@ -525,6 +529,7 @@ impl Config {
         c.check("filter.measurement_interval_samples", f.measurement_interval_samples as f64, f.measurement_interval_samples >= 1, "must be >= 1")?;
         c.positive("filter.measurement_sigma_m_per_s", f.measurement_sigma_m_per_s)?;
         c.non_negative("filter.rotation_threshold_deg_per_s", f.rotation_threshold_deg_per_s)?;
+        c.non_negative("filter.gyro_quantum_arcsec", f.gyro_quantum_arcsec)?;
         if let Some(v) = f.arw_deg_per_sqrt_h {
             c.non_negative("filter.arw_deg_per_sqrt_h", v)?;
         }
@@ -747,6 +752,7 @@ impl Config {
                 }),
             },
             bias_instability: self.bias_instability(),
+            rate_half_window_samples: crate::rate::half_window_for_quantum(f.gyro_quantum_arcsec * ARCSEC, 1.0 / self.sample_rate_hz, f.measurement_sigma_m_per_s),
         }
     }
 

@@ -23,6 +23,8 @@
 //!   value, and one outlier, however large, spoils only one window: only innovations far
 //!   beyond their covariance for a sustained stretch trip it.
 
+use std::collections::VecDeque;
+
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
 use crate::attitude::{quaternion_from_rotation_vector, skew};
@@ -36,6 +38,7 @@ use crate::filter::{
 use crate::messages::NavSample;
 use crate::model::layout;
 use crate::navigator::quaternion_from_array;
+use crate::rate::CentredRate;
 use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT};
 
 /// Which error model the filter carries.
@@ -63,6 +66,9 @@ pub struct EstimatorSettings {
     pub model: FilterModel,
     /// Gauss-Markov bias states on top of either model; `None`: constant biases only.
     pub bias_instability: Option<BiasInstability>,
+    /// Extended model: half window of the centred rate estimate ([`crate::rate`]), samples;
+    /// the estimator runs this many samples behind its input.
+    pub rate_half_window_samples: usize,
 }
 
 /// Velocity updates per window of the time-averaged NIS test (10 s at the default
@@ -268,11 +274,23 @@ pub struct Estimator {
     settings: EstimatorSettings,
     filter: ModelFilter,
     previous: Option<(UnitQuaternion<f64>, Vector3<f64>)>,
-    /// Extended model: the last two samples' mean rates, newest first (for `dw/dt` and the
-    /// rate at the measurement instant).
+    /// Extended model: the last two samples' mean rates, newest first (the compensator's
+    /// extrapolated rate at the end of each interval, [`rate_at_end`]).
     previous_rate: Option<[Vector3<f64>; 2]>,
-    /// The accumulated rotation-centre offset (body, m) whose velocity the measurement removes.
-    centre_offset_m: Vector3<f64>,
+    /// The centred rate estimate and the interval means it reads (the last `2h`).
+    rate: CentredRate,
+    means: VecDeque<Vector3<f64>>,
+    /// Samples waiting for the `h` samples after them.
+    pending: VecDeque<NavSample>,
+    /// The centred rate at the previous boundary, and the compensator's rate minus it there.
+    previous_boundary: Option<(Vector3<f64>, Vector3<f64>)>,
+    /// `sum_k C_b^n(mid) e_i e_i^T ([d_k x] rho_i)`, `d_k` the change over sample k of the
+    /// compensator's rate minus the centred one: the velocity (ENU, m/s) by which the
+    /// compensator's size-effect correction differs from the one the filter models.
+    size_effect_gap_n: Vector3<f64>,
+    /// The accumulated geometry the compensator applies (body, m): its inner lever arms and
+    /// the rotation-centre offset whose velocity the measurement removes.
+    applied: ImuGeometry,
     samples_in_block: u32,
     block_is_rotating: bool,
     samples: u64,
@@ -295,7 +313,12 @@ impl Estimator {
             settings,
             previous: None,
             previous_rate: None,
-            centre_offset_m: Vector3::zeros(),
+            rate: CentredRate::new(settings.rate_half_window_samples),
+            means: VecDeque::new(),
+            pending: VecDeque::new(),
+            previous_boundary: None,
+            size_effect_gap_n: Vector3::zeros(),
+            applied: ImuGeometry::default(),
             samples_in_block: 0,
             block_is_rotating: false,
             samples: 0,
@@ -311,10 +334,11 @@ impl Estimator {
         Estimator { pass, ..self }
     }
 
-    /// The same estimator, taking the velocity of the rotation-centre offset `offset_m`
-    /// (body, m: the accumulated estimate) out of every measurement (extended model).
-    pub fn with_centre_offset(self, offset_m: Vector3<f64>) -> Self {
-        Estimator { centre_offset_m: offset_m, ..self }
+    /// The same estimator for data compensated with `geometry` (the accumulated estimate,
+    /// extended model): the velocity of its rotation-centre offset is taken out of every
+    /// measurement, and its inner lever arms set the compensator's size-effect term.
+    pub fn with_applied_geometry(self, geometry: ImuGeometry) -> Self {
+        Estimator { applied: geometry, ..self }
     }
 
     /// The same estimator with its 27 paper parameter states starting from `mean` with
@@ -354,10 +378,41 @@ impl Estimator {
     }
 
     /// Process one navigation sample; an error when the filter has diverged.
+    ///
+    /// Extended model: the sample is processed once the `h` after it have arrived (the rate
+    /// at its end is centred, [`crate::rate`]); before the first sample the rate is taken as
+    /// constant, and [`Self::finish`] takes it as constant after the last.
     pub fn process(&mut self, nav: &NavSample) -> Result<(), EstimatorError> {
         if nav.navigating == 0 {
             return Ok(());
         }
+        if !self.filter.has_geometry() {
+            return self.process_sample(nav, None, true);
+        }
+        let mean = Vector3::from(nav.dtheta_rad) / nav.dt_s;
+        if self.means.is_empty() {
+            self.means.extend(std::iter::repeat(mean).take(self.rate.len() / 2 - 1));
+        }
+        self.means.push_back(mean);
+        self.pending.push_back(*nav);
+        if self.means.len() < self.rate.len() {
+            return Ok(());
+        }
+        self.process_oldest(true)
+    }
+
+    /// Process the oldest pending sample with the rate at its end from the full window.
+    fn process_oldest(&mut self, measure: bool) -> Result<(), EstimatorError> {
+        let rate_end = self.rate.at_middle(self.means.iter());
+        self.means.pop_front();
+        match self.pending.pop_front() {
+            Some(nav) => self.process_sample(&nav, Some(rate_end), measure),
+            None => Ok(()),
+        }
+    }
+
+    /// One sample; `rate_end` (extended model) the centred rate at its end.
+    fn process_sample(&mut self, nav: &NavSample, rate_end: Option<Vector3<f64>>, measure: bool) -> Result<(), EstimatorError> {
         let q_bn = quaternion_from_array(&nav.q_bn);
         let v_n = Vector3::from(nav.v_n_m_per_s);
         let Some((q_previous, v_previous)) = self.previous.replace((q_bn, v_n)) else {
@@ -371,30 +426,35 @@ impl Estimator {
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
         let c_bn_mid = q_mid.to_rotation_matrix().into_inner();
         let w_in_n = self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_n);
-        // Extended model: the rate at the end of the interval, extrapolated from the last three
-        // means (the first sample repeats its own), and `dw/dt` between the last two.
-        let rate_end = if self.filter.has_geometry() {
+        // Extended model: `dw/dt` between the centred rates at the interval's ends; the
+        // compensator's size effect used its own extrapolated rates, and the difference of the
+        // velocity it removed is carried to the measurement (module doc of `crate::rate`).
+        if let Some(rate_end) = rate_end {
             let previous = self.previous_rate.unwrap_or([w_ib_b; 2]);
             self.previous_rate = Some([w_ib_b, previous[0]]);
-            let motion = BodyMotion { w_dot_rad_per_s2: (w_ib_b - previous[0]) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
+            let gap = rate_at_end(&w_ib_b, &previous) - rate_end;
+            let (rate_start, gap_start) = self.previous_boundary.replace((rate_end, gap)).unwrap_or((rate_end, gap));
+            let change = gap - gap_start;
+            let g = &self.applied;
+            let body = Vector3::new(change.cross(&g.inner_lever_arm_x_m)[0], change.cross(&g.inner_lever_arm_y_m)[1], 0.0);
+            self.size_effect_gap_n += c_bn_mid * body;
+            let motion = BodyMotion { w_dot_rad_per_s2: (rate_end - rate_start) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
             with_filter!(&mut self.filter, f => f.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt));
-            Some(rate_at_end(&w_ib_b, &previous))
         } else {
             with_filter!(&mut self.filter, f => f.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt));
-            None
-        };
+        }
         self.samples += 1;
         self.samples_in_block += 1;
         self.block_is_rotating |= w_ib_b.norm() > self.settings.rotation_threshold_rad_per_s;
         if self.samples_in_block >= self.settings.measurement_interval_samples {
             with_filter!(&mut self.filter, f => f.propagate(&v_n));
-            if self.settings.measure_while_rotating || !self.block_is_rotating {
+            if measure && (self.settings.measure_while_rotating || !self.block_is_rotating) {
                 let updated = match rate_end {
                     Some(rate_end) => {
                         // The reference point moves at C_b^n (w_nb^b x l) about the rotation centre.
                         let c_bn = q_bn.to_rotation_matrix().into_inner();
                         let h_centre: Matrix3<f64> = c_bn * skew(&(rate_end - c_bn.transpose() * w_in_n));
-                        let z = v_n - h_centre * self.centre_offset_m;
+                        let z = v_n + self.size_effect_gap_n - h_centre * self.applied.rotation_centre_offset_m;
                         with_filter!(&mut self.filter, filter => {
                             self.last_innovation = z
                                 - filter.x.fixed_rows::<3>(layout::DV).into_owned()
@@ -419,7 +479,15 @@ impl Estimator {
     }
 
     /// End the pass: the residual estimate and its 1-sigma.
+    ///
+    /// Extended model: the last `h` samples, still waiting for the samples after them, are
+    /// propagated (the rate after the end taken as constant) but not measured.
     pub fn finish(mut self) -> PassEstimate {
+        while let Some(last) = self.means.back().copied().filter(|_| !self.pending.is_empty()) {
+            self.means.push_back(last);
+            // Without a measurement the filter cannot diverge.
+            let _ = self.process_oldest(false);
+        }
         if let Some((_, v_n)) = self.previous {
             with_filter!(&mut self.filter, f => f.propagate(&v_n));
         }

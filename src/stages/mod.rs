@@ -5,3 +5,4 @@ pub mod compensator;
 pub mod estimator;
 pub mod messages;
 pub mod navigator;
+pub mod rate;
