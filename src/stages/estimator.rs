@@ -391,7 +391,7 @@ impl Estimator {
         }
         let mean = Vector3::from(nav.dtheta_rad) / nav.dt_s;
         if self.means.is_empty() {
-            self.means.extend(std::iter::repeat(mean).take(self.rate.len() / 2 - 1));
+            self.means.extend(std::iter::repeat_n(mean, self.rate.len() / 2 - 1));
         }
         self.means.push_back(mean);
         self.pending.push_back(*nav);
