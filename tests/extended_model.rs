@@ -60,8 +60,8 @@ fn extended_model_calibrates_all_effects_on_a_swinging_base() {
 
 /// Little loss on clean data: the extended model on the paper's own cases (no turntable
 /// effect) stays near the paper model's floor (2.4e-5 % static, 8.5e-5 % swing): measured
-/// 9.5e-5 % static and 2.7e-4 % swing (the ten extra states absorb part of the
-/// mechanization's floor), so the swing limit is 3e-4 %, not the 1e-4 % aimed at.
+/// 8.9e-5 % static and 2.6e-4 % swing (the delay state absorbs part of the mechanization's
+/// floor: with it held, 7.3e-5 %; README), so the swing limit is 3e-4 %, not the 1e-4 % aimed at.
 #[test]
 fn extended_model_loses_little_on_clean_data() {
     for (name, limit_percent) in [("static.toml", 1e-4), ("swing.toml", 3e-4)] {

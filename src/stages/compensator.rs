@@ -13,6 +13,8 @@
 //!    the sample's mean rate and `dW` from the rate at the interval's ends, each
 //!    extrapolated from the last three means ([`rate_at_end`]), so that the
 //!    velocity this removes, `int dW rho dt = [(w(t_k) - w(t_{k-1})) x] rho`, telescopes too.
+//!    Being causal, this rate is not the estimator's (centred, [`crate::rate`]); the estimator
+//!    adds back the velocity by which the two differ, so its model matches these data.
 
 use nalgebra::{Matrix3, Vector3};
 

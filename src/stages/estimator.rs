@@ -8,6 +8,8 @@
 //! the same accuracy, 8.4e-5 % against 8.5e-5 %: the difference is second order at
 //! 10 deg/s and 100 Hz), add the sample to the filter's block, and every
 //! `measurement_interval_samples` propagate the filter and update it with the velocity.
+//! The extended model needs the body rate at sample boundaries (`dw/dt`, and `w_nb^b` in the
+//! off-centre velocity): centred estimates ([`crate::rate`]), so it runs `h` samples behind.
 //!
 //! A run that diverges stops with an [`EstimatorError`] naming the pass, the data time and
 //! the likely cause, never a result. After every update the estimator checks:
