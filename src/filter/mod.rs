@@ -69,6 +69,8 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
+use kernels::{joseph_in_place, mul, mul_transpose};
+
 use crate::attitude::skew;
 use crate::earth::Earth;
 use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
@@ -227,15 +229,29 @@ pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3
 /// (i = x, y) and `C_b^n (w_nb^b x f^b)` on `tau`.
 pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>) -> SMatrix<f64, NAV_STATE_COUNT, P> {
     let mut b = SMatrix::<f64, NAV_STATE_COUNT, P>::zeros();
+    for_each_coupling::<P>(c_bn, w_ib_b, f_b, motion, |row, column, value| b[(row, column)] = value);
+    b
+}
+
+/// Calls `entry(row, column, value)` once for every entry of [`coupling`] that is not zero by
+/// its structure (the rest of `B` is zero whatever the motion): 81 entries of the paper's 162,
+/// 102 of the extended model's 222.
+fn for_each_coupling<const P: usize>(
+    c_bn: &Matrix3<f64>,
+    w_ib_b: &Vector3<f64>,
+    f_b: &Vector3<f64>,
+    motion: Option<&BodyMotion>,
+    mut entry: impl FnMut(usize, usize, f64),
+) {
     for r in 0..3 {
         for i in 0..3 {
             let c = c_bn[(r, i)];
-            b[(r, BG + i)] = -c;
-            b[(DV + r, BA + i)] = c;
-            b[(DV + r, DA + i)] = c * f_b[i] * f_b[i];
+            entry(r, BG + i, -c);
+            entry(DV + r, BA + i, c);
+            entry(DV + r, DA + i, c * f_b[i] * f_b[i]);
             for j in 0..3 {
-                b[(r, DKG + 3 * i + j)] = -c * w_ib_b[j];
-                b[(DV + r, DKA + 3 * i + j)] = c * f_b[j];
+                entry(r, DKG + 3 * i + j, -c * w_ib_b[j]);
+                entry(DV + r, DKA + 3 * i + j, c * f_b[j]);
             }
         }
     }
@@ -243,8 +259,8 @@ pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b:
         // The wandering biases enter as the constant ones do.
         for r in 0..3 {
             for i in 0..3 {
-                b[(r, markov_gyro(P) + i)] = -c_bn[(r, i)];
-                b[(DV + r, markov_accel(P) + i)] = c_bn[(r, i)];
+                entry(r, markov_gyro(P) + i, -c_bn[(r, i)]);
+                entry(DV + r, markov_accel(P) + i, c_bn[(r, i)]);
             }
         }
     }
@@ -255,13 +271,12 @@ pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b:
         for r in 0..3 {
             for (axis, column) in [(0, LEVER_X), (1, LEVER_Y)] {
                 for j in 0..3 {
-                    b[(DV + r, column + j)] = c_bn[(r, axis)] * lever[(axis, j)];
+                    entry(DV + r, column + j, c_bn[(r, axis)] * lever[(axis, j)]);
                 }
             }
-            b[(DV + r, DELAY)] = delay[r];
+            entry(DV + r, DELAY, delay[r]);
         }
     }
-    b
 }
 
 /// The name of parameter state `state` (0..27, the [`crate::errors::SensorErrors::to_state`]
@@ -426,9 +441,13 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     pub fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, dt: f64) {
         let block = &mut self.block;
         let tau = block.duration_s + 0.5 * dt;
-        let b = coupling::<P>(c_bn_mid, w_ib_b, f_b, motion);
-        block.b_dt += b * dt;
-        block.b_dt_tau += b * (dt * tau);
+        // Only the structurally non-zero entries of `B_k`: the others add zeros.
+        let dt_tau = dt * tau;
+        let (b_dt, b_dt_tau) = (&mut block.b_dt, &mut block.b_dt_tau);
+        for_each_coupling::<P>(c_bn_mid, w_ib_b, f_b, motion, |row, column, value| {
+            b_dt[(row, column)] += value * dt;
+            b_dt_tau[(row, column)] += value * dt_tau;
+        });
         block.f_n_dt += c_bn_mid * f_b * dt;
         block.duration_s += dt;
     }
@@ -466,7 +485,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let a_t = a * t;
         let phi_ee = Matrix6::identity() + a_t + 0.5 * a_t * a_t;
         // sum_k (I + A (T - tau_k)) B_k dt_k = S0 + A (T S0 - S_tau).
-        let mut phi_ep: SMatrix<f64, NAV_STATE_COUNT, P> = block.b_dt + a * (block.b_dt * t - block.b_dt_tau);
+        let mut phi_ep: SMatrix<f64, NAV_STATE_COUNT, P> = block.b_dt + mul(&a, &(block.b_dt * t - block.b_dt_tau));
         // The Markov states decay over the block: their coupling weighs sample k by 1 - tau_k / T_c.
         let markov = self.markov.filter(|_| has_markov(P));
         if let Some(m) = &markov {
@@ -482,9 +501,9 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let p_ee = self.p.fixed_view::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).into_owned();
         let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).into_owned();
         let p_pp = self.p.fixed_view::<P, P>(NAV_STATE_COUNT, NAV_STATE_COUNT);
-        let m: SMatrix<f64, NAV_STATE_COUNT, P> = phi_ee * p_ep + phi_ep * p_pp;
-        let n: Matrix6<f64> = phi_ee * p_ee + phi_ep * p_ep.transpose();
-        let mut p_ee_new = n * phi_ee.transpose() + m * phi_ep.transpose();
+        let m: SMatrix<f64, NAV_STATE_COUNT, P> = mul(&phi_ee, &p_ep) + mul(&phi_ep, &p_pp);
+        let n: Matrix6<f64> = mul(&phi_ee, &p_ee) + mul_transpose(&phi_ep, &p_ep);
+        let mut p_ee_new = mul_transpose(&n, &phi_ee) + mul_transpose(&m, &phi_ep);
         let q = Vector6::new(self.q_phi, self.q_phi, self.q_phi, self.q_dv, self.q_dv, self.q_dv) * t;
         p_ee_new += Matrix6::from_diagonal(&q);
         // Symmetrise the small block; the rest is copied, so P stays exactly symmetric.
@@ -557,15 +576,14 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let s_inv = s.try_inverse().ok_or(not_positive_definite)?;
         let k_gain: SMatrix<f64, N, 3> = h_p.transpose() * s_inv;
         self.x += k_gain * innovation;
-        // (I - K H) P = P - K (H P); then times (I - K H)^T = L - (L H^T) K^T.
-        let l = self.p - k_gain * h_p;
-        let mut l_h_t: SMatrix<f64, N, 3> = l.fixed_columns::<3>(DV).into_owned();
+        // (I - K H) P = P - K (H P) =: L; then times (I - K H)^T = L - (L H^T) K^T. L H^T needs
+        // only L's columns under H (dv, and the centre offset's).
+        let l_columns = |p: &SMatrix<f64, N, N>, first: usize| -> SMatrix<f64, N, 3> { p.fixed_columns::<3>(first) - k_gain * h_p.fixed_columns::<3>(first) };
+        let mut l_h_t = l_columns(&self.p, DV);
         if let Some(h_l) = h_centre {
-            l_h_t += l.fixed_columns::<3>(centre) * h_l.transpose();
+            l_h_t += l_columns(&self.p, centre) * h_l.transpose();
         }
-        let p = l - l_h_t * k_gain.transpose() + k_gain * self.r * k_gain.transpose();
-        debug_assert_symmetric(&p);
-        self.p = 0.5 * (p + p.transpose());
+        joseph_in_place(&mut self.p, &k_gain, &h_p, &l_h_t, &(k_gain * self.r));
         debug_assert!(self.p.diagonal().iter().all(|v| *v >= 0.0), "P lost its positive diagonal");
         Ok(nis)
     }
@@ -591,5 +609,6 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     }
 }
 
+mod kernels;
 #[cfg(test)]
 mod tests;

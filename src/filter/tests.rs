@@ -229,3 +229,28 @@ fn parameter_state_names_follow_the_state_order() {
     let names: Vec<String> = (markov - MARKOV_STATE_COUNT..markov).map(|s| parameter_state_name(crate::model::layout::canonical_state(markov, s))).collect();
     assert_eq!(names, ["bg_x", "bg_y", "bg_z", "ba_x", "ba_y", "ba_z"]);
 }
+
+/// Accumulating only the structurally non-zero entries of `B_k` gives the bits of the dense
+/// running sums `sum B_k dt_k`, `sum B_k dt_k tau_k`, in the extended model with its motion.
+#[test]
+fn sparse_accumulation_is_the_dense_sum_bit_for_bit() {
+    const P: usize = EXTENDED_PARAMETER_COUNT;
+    let mut rng = ChaCha8Rng::seed_from_u64(19);
+    let extension = ExtensionTuning { inner_lever_arm_sigma_m: 0.05, accel_delay_sigma_s: 1e-3, rotation_centre_offset_sigma_m: 0.1 };
+    let mut filter = ExtendedFilter::extended(Earth::at(0.6, 400.0), &tuning(), &extension);
+    let (mut b_dt, mut b_dt_tau) = (SMatrix::<f64, NAV_STATE_COUNT, P>::zeros(), SMatrix::<f64, NAV_STATE_COUNT, P>::zeros());
+    let (dt, mut duration) = (0.01, 0.0);
+    for _ in 0..10 {
+        let axis = Vector3::new(rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0), rng.gen_range(-1.0..1.0));
+        let c_bn = UnitQuaternion::from_scaled_axis(axis).to_rotation_matrix().into_inner();
+        let w = Vector3::new(rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2));
+        let f = c_bn.transpose() * Vector3::new(0.0, 0.0, 9.8);
+        let motion = BodyMotion { w_dot_rad_per_s2: w * 3.0, w_nb_rad_per_s: w * 0.9 };
+        filter.accumulate_moving(&c_bn, &w, &f, Some(&motion), dt);
+        let b = coupling::<P>(&c_bn, &w, &f, Some(&motion));
+        b_dt += b * dt;
+        b_dt_tau += b * (dt * (duration + 0.5 * dt));
+        duration += dt;
+    }
+    assert_eq!((filter.block.b_dt, filter.block.b_dt_tau), (b_dt, b_dt_tau));
+}
