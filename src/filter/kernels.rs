@@ -9,7 +9,28 @@
 
 use nalgebra::{Const, Matrix, RawStorage, SMatrix};
 
+/// Runs `f` compiled for AVX2 where the CPU has it (4 lanes instead of SSE2's 2), and as
+/// compiled for the baseline x86-64 otherwise. The kernels below are `#[inline(always)]` so
+/// that they are compiled into `f` for each. Same operations in the same order either way, so
+/// the same bits: FMA is not enabled (and Rust never contracts `a * b + c` into one).
+#[inline(always)]
+pub(super) fn with_avx2<R>(f: impl FnOnce() -> R) -> R {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2")]
+        fn run<R>(f: impl FnOnce() -> R) -> R {
+            f()
+        }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { run(f) };
+        }
+    }
+    f()
+}
+
 /// `a * b` (nalgebra's `a * b`, same bits).
+#[inline(always)]
 pub(super) fn mul<const R: usize, const K: usize, const C: usize, SA, SB>(
     a: &Matrix<f64, Const<R>, Const<K>, SA>,
     b: &Matrix<f64, Const<K>, Const<C>, SB>,
@@ -22,6 +43,7 @@ where
 }
 
 /// `a * b^T` (nalgebra's `a * b.transpose()`, same bits) without forming `b^T`.
+#[inline(always)]
 pub(super) fn mul_transpose<const R: usize, const K: usize, const C: usize, SA, SB>(
     a: &Matrix<f64, Const<R>, Const<K>, SA>,
     b: &Matrix<f64, Const<C>, Const<K>, SB>,
@@ -56,6 +78,7 @@ trait FromColumns<const R: usize, const C: usize> {
 }
 
 impl<const R: usize, const C: usize> FromColumns<R, C> for SMatrix<f64, R, C> {
+    #[inline(always)]
     fn from_fn_columns(mut column: impl FnMut(usize) -> [f64; R]) -> Self {
         let mut m = SMatrix::<f64, R, C>::zeros();
         for (j, out) in m.as_mut_slice().chunks_exact_mut(R).enumerate() {
@@ -70,6 +93,7 @@ impl<const R: usize, const C: usize> FromColumns<R, C> for SMatrix<f64, R, C> {
 /// entry is `((P_ij - sum_k K_ik (HP)_kj) - sum_k (LH^T)_ik K_jk) + sum_k (KR)_ik K_jk`, the
 /// operations (and so the bits) of the dense `0.5 * (Q + Q^T)` with
 /// `Q = P - K * HP - LH^T * K^T + KR * K^T`.
+#[inline(always)]
 pub(super) fn joseph_in_place<const N: usize>(
     p: &mut SMatrix<f64, N, N>,
     k: &SMatrix<f64, N, 3>,

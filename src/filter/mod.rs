@@ -69,7 +69,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
-use kernels::{joseph_in_place, mul, mul_transpose};
+use kernels::{joseph_in_place, mul, mul_transpose, with_avx2};
 
 use crate::attitude::skew;
 use crate::earth::Earth;
@@ -501,9 +501,11 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let p_ee = self.p.fixed_view::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).into_owned();
         let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).into_owned();
         let p_pp = self.p.fixed_view::<P, P>(NAV_STATE_COUNT, NAV_STATE_COUNT);
-        let m: SMatrix<f64, NAV_STATE_COUNT, P> = mul(&phi_ee, &p_ep) + mul(&phi_ep, &p_pp);
-        let n: Matrix6<f64> = mul(&phi_ee, &p_ee) + mul_transpose(&phi_ep, &p_ep);
-        let mut p_ee_new = mul_transpose(&n, &phi_ee) + mul_transpose(&m, &phi_ep);
+        let (m, mut p_ee_new) = with_avx2(|| {
+            let m: SMatrix<f64, NAV_STATE_COUNT, P> = mul(&phi_ee, &p_ep) + mul(&phi_ep, &p_pp);
+            let n: Matrix6<f64> = mul(&phi_ee, &p_ee) + mul_transpose(&phi_ep, &p_ep);
+            (m, mul_transpose(&n, &phi_ee) + mul_transpose(&m, &phi_ep))
+        });
         let q = Vector6::new(self.q_phi, self.q_phi, self.q_phi, self.q_dv, self.q_dv, self.q_dv) * t;
         p_ee_new += Matrix6::from_diagonal(&q);
         // Symmetrise the small block; the rest is copied, so P stays exactly symmetric.
@@ -578,12 +580,13 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         self.x += k_gain * innovation;
         // (I - K H) P = P - K (H P) =: L; then times (I - K H)^T = L - (L H^T) K^T. L H^T needs
         // only L's columns under H (dv, and the centre offset's).
-        let l_columns = |p: &SMatrix<f64, N, N>, first: usize| -> SMatrix<f64, N, 3> { p.fixed_columns::<3>(first) - k_gain * h_p.fixed_columns::<3>(first) };
-        let mut l_h_t = l_columns(&self.p, DV);
+        let l_columns = |first: usize| -> SMatrix<f64, N, 3> { self.p.fixed_columns::<3>(first) - mul(&k_gain, &h_p.fixed_columns::<3>(first)) };
+        let mut l_h_t = l_columns(DV);
         if let Some(h_l) = h_centre {
-            l_h_t += l_columns(&self.p, centre) * h_l.transpose();
+            l_h_t += mul_transpose(&l_columns(centre), h_l);
         }
-        joseph_in_place(&mut self.p, &k_gain, &h_p, &l_h_t, &(k_gain * self.r));
+        let k_r = mul(&k_gain, &self.r);
+        with_avx2(|| joseph_in_place(&mut self.p, &k_gain, &h_p, &l_h_t, &k_r));
         debug_assert!(self.p.diagonal().iter().all(|v| *v >= 0.0), "P lost its positive diagonal");
         Ok(nis)
     }

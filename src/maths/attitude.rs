@@ -33,7 +33,11 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 
 /// Rotation matrix by `angle_rad` about coordinate axis `axis` (0 = x, 1 = y, 2 = z).
 pub fn axis_rotation(axis: usize, angle_rad: f64) -> Matrix3<f64> {
-    let (s, c) = angle_rad.sin_cos();
+    rotation_of(axis, angle_rad.sin_cos())
+}
+
+/// [`axis_rotation`] from the angle's `(sin, cos)`.
+fn rotation_of(axis: usize, (s, c): (f64, f64)) -> Matrix3<f64> {
     match axis {
         0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
         1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
@@ -43,7 +47,32 @@ pub fn axis_rotation(axis: usize, angle_rad: f64) -> Matrix3<f64> {
 
 /// `C_b^n = Rz(psi) Rx(theta) Ry(gamma)`.
 pub fn c_bn_from_euler(euler: &Euler) -> Matrix3<f64> {
-    axis_rotation(2, euler.heading_rad) * axis_rotation(0, euler.pitch_rad) * axis_rotation(1, euler.roll_rad)
+    c_bn_of(&EulerTrig::of(euler))
+}
+
+/// `(sin, cos)` of each Euler angle, each computed once for [`c_bn_from_euler`] and
+/// [`body_rate_from_euler_rates`] together ([`c_bn_and_body_rate_from_euler`]).
+struct EulerTrig {
+    heading: (f64, f64),
+    pitch: (f64, f64),
+    roll: (f64, f64),
+}
+
+impl EulerTrig {
+    fn of(euler: &Euler) -> Self {
+        EulerTrig { heading: euler.heading_rad.sin_cos(), pitch: euler.pitch_rad.sin_cos(), roll: euler.roll_rad.sin_cos() }
+    }
+}
+
+fn c_bn_of(trig: &EulerTrig) -> Matrix3<f64> {
+    rotation_of(2, trig.heading) * rotation_of(0, trig.pitch) * rotation_of(1, trig.roll)
+}
+
+/// [`c_bn_from_euler`] and [`body_rate_from_euler_rates`] at once (the same bits as each),
+/// with each angle's sine and cosine computed once.
+pub fn c_bn_and_body_rate_from_euler(euler: &Euler, rates: &Euler) -> (Matrix3<f64>, Vector3<f64>) {
+    let trig = EulerTrig::of(euler);
+    (c_bn_of(&trig), body_rate_of(&trig, rates))
 }
 
 /// Inverse of [`c_bn_from_euler`] for pitch inside (-90, 90) deg.
@@ -57,8 +86,12 @@ pub fn euler_from_c_bn(c_bn: &Matrix3<f64>) -> Euler {
 /// Euler angles change at the given rates:
 /// `w_nb^b = Ry^T Rx^T (0, 0, psi') + Ry^T (theta', 0, 0) + (0, gamma', 0)`.
 pub fn body_rate_from_euler_rates(euler: &Euler, rates: &Euler) -> Vector3<f64> {
-    let (sin_theta, cos_theta) = euler.pitch_rad.sin_cos();
-    let (sin_gamma, cos_gamma) = euler.roll_rad.sin_cos();
+    body_rate_of(&EulerTrig::of(euler), rates)
+}
+
+fn body_rate_of(trig: &EulerTrig, rates: &Euler) -> Vector3<f64> {
+    let (sin_theta, cos_theta) = trig.pitch;
+    let (sin_gamma, cos_gamma) = trig.roll;
     Vector3::new(
         -cos_theta * sin_gamma * rates.heading_rad + cos_gamma * rates.pitch_rad,
         sin_theta * rates.heading_rad + rates.roll_rad,

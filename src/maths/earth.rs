@@ -121,6 +121,8 @@ pub struct Earth {
     pub normal_radius_m: f64,
     /// Earth rate in the ENU frame, `w_ie^n = (0, W cos L, W sin L)`, rad/s.
     pub w_ie_n: Vector3<f64>,
+    /// `tan L`, computed once: the transport rate needs it at every sample.
+    tan_latitude: f64,
 }
 
 impl Earth {
@@ -141,6 +143,7 @@ impl Earth {
             meridian_radius_m,
             normal_radius_m,
             w_ie_n: Vector3::new(0.0, EARTH_RATE_RAD_PER_S * latitude_rad.cos(), EARTH_RATE_RAD_PER_S * sin_l),
+            tan_latitude: latitude_rad.tan(),
         }
     }
 
@@ -172,7 +175,7 @@ impl Earth {
     pub fn w_en_n(&self, v_n: &Vector3<f64>) -> Vector3<f64> {
         let r_m = self.meridian_radius_m + self.height_m;
         let r_n = self.normal_radius_m + self.height_m;
-        Vector3::new(-v_n.y / r_m, v_n.x / r_n, v_n.x * self.latitude_rad.tan() / r_n)
+        Vector3::new(-v_n.y / r_m, v_n.x / r_n, v_n.x * self.tan_latitude / r_n)
     }
 
     /// The turn of the navigation frame over `dt` at ground velocity `v_n`:
@@ -187,7 +190,7 @@ impl Earth {
     pub fn d_w_en_d_v(&self) -> nalgebra::Matrix3<f64> {
         let r_m = self.meridian_radius_m + self.height_m;
         let r_n = self.normal_radius_m + self.height_m;
-        nalgebra::Matrix3::new(0.0, -1.0 / r_m, 0.0, 1.0 / r_n, 0.0, 0.0, self.latitude_rad.tan() / r_n, 0.0, 0.0)
+        nalgebra::Matrix3::new(0.0, -1.0 / r_m, 0.0, 1.0 / r_n, 0.0, 0.0, self.tan_latitude / r_n, 0.0, 0.0)
     }
 }
 

@@ -9,9 +9,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::attitude::{axis_rotation, body_rate_from_euler_rates, c_bn_from_euler, Euler};
+use crate::attitude::{axis_rotation, c_bn_and_body_rate_from_euler, Euler};
 use crate::earth::Earth;
-use crate::scheme::{Piece, Timeline};
+use crate::scheme::{Piece, PieceMotion, Timeline};
 
 /// One Euler angle's oscillation `A sin(2 pi t / T + phase)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -77,7 +77,7 @@ impl Trajectory {
             roll_rad: self.base_attitude.roll_rad + roll,
         };
         let rates = Euler { heading_rad: heading_rate, pitch_rad: pitch_rate, roll_rad: roll_rate };
-        (c_bn_from_euler(&euler), body_rate_from_euler_rates(&euler, &rates))
+        c_bn_and_body_rate_from_euler(&euler, &rates)
     }
 
     /// The true state at `t_s`, given the timeline piece that contains it.
@@ -87,7 +87,8 @@ impl Trajectory {
     /// so `w_en^n = 0`), and `f^b = C_n^b (-g^n)` (`(0, 0, g)` without deflection).
     pub fn state_in(&self, piece: &Piece, t_s: f64) -> TrueState {
         let (table_rate, table_angle) = piece.rate_and_angle(t_s);
-        let c_bp = piece.c_bp_start * axis_rotation(piece.axis, table_angle);
+        // Still: the turntable is at its start attitude (no rotation by a zero angle to compute).
+        let c_bp = if piece.motion == PieceMotion::Still { piece.c_bp_start } else { piece.c_bp_start * axis_rotation(piece.axis, table_angle) };
         let mut w_pb_b = Vector3::zeros();
         w_pb_b[piece.axis] = table_rate;
         let (c_pn, w_np_p) = self.base(t_s);
