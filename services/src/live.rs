@@ -2,15 +2,14 @@
 //! estimate with its sigma and the pipeline's health on the lossy services of
 //! [`sinscal_pipeline::live`], for `sinscal monitor`. Publishing never waits for a viewer.
 
-use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use anyhow::Result;
-use hdrhistogram::Histogram;
 use sinscal_pipeline::latency::LatencyRecorder;
 use sinscal_pipeline::live::{Health, LiveEstimate, LiveHeader, LivePublisher, SeriesPercentiles, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::stamps::monotonic_now_ns;
+use sinscal_pipeline::stamps::{monotonic_now_ns, Stamps};
+use sinscal_pipeline::topology::STAGES;
 use sinscal_pipeline::transport::ipc::IpcContext;
 
 use sinscal_pipeline::protocol::Progress;
@@ -30,8 +29,11 @@ pub struct LiveProgress {
     late_threshold_ns: u64,
     last: Option<Instant>,
     seq: u64,
-    /// Each series as it was at the last health sample, to give the interval's percentiles.
-    previous: BTreeMap<&'static str, Histogram<u64>>,
+    /// The latency series since the last health sample, fed by every sample's stamps: a
+    /// compact recorder read and reset each second (taking a window out of the whole-run
+    /// histograms, 262 KB each, cost the estimator about 1 ms a second at the cost of late
+    /// samples: `benches/rt_trace.sh`).
+    window: LatencyRecorder,
 }
 
 impl LiveProgress {
@@ -46,8 +48,9 @@ impl LiveProgress {
         late_threshold: Option<Duration>,
     ) -> Box<dyn Progress> {
         let publishers = LivePublisher::new(ctx.node(), pipeline, ESTIMATE_LINK).and_then(|e| Ok((e, LivePublisher::new(ctx.node(), pipeline, HEALTH_LINK)?)));
-        let (estimate, health) = match publishers {
-            Ok(publishers) => publishers,
+        let views = publishers.map_err(anyhow::Error::from).and_then(|p| Ok((p, LatencyRecorder::compact(&STAGES)?)));
+        let ((estimate, health), window) = match views {
+            Ok(views) => views,
             Err(error) => {
                 eprintln!("sinscal-estimator: live views off (sinscal monitor will see nothing): {error}");
                 return inner;
@@ -61,28 +64,21 @@ impl LiveProgress {
             late_threshold_ns: late_threshold.map_or(0, |t| t.as_nanos() as u64),
             last: None,
             seq: 0,
-            previous: BTreeMap::new(),
+            window,
         })
     }
 
-    /// Percentiles of `key` since the last call.
-    fn interval(&mut self, key: &'static str, latency: &LatencyRecorder) -> SeriesPercentiles {
-        let Some(now) = latency.histogram(key) else { return SeriesPercentiles::default() };
-        let mut window = now.clone();
-        if let Some(before) = self.previous.get(key) {
-            // The recorder only adds counts, so `before` is always within `now`.
-            let _ = window.subtract(before);
-        }
-        self.previous.insert(key, now.clone());
-        if window.is_empty() {
-            return SeriesPercentiles::default();
-        }
-        SeriesPercentiles {
-            count: window.len(),
-            p50_ns: window.value_at_quantile(0.5),
-            p99_ns: window.value_at_quantile(0.99),
-            p999_ns: window.value_at_quantile(0.999),
-            max_ns: window.max(),
+    /// Percentiles of `key` in the window (the samples since the last health sample).
+    fn interval(&self, key: &'static str) -> SeriesPercentiles {
+        match self.window.histogram(key) {
+            Some(window) if !window.is_empty() => SeriesPercentiles {
+                count: window.len(),
+                p50_ns: window.value_at_quantile(0.5),
+                p99_ns: window.value_at_quantile(0.99),
+                p999_ns: window.value_at_quantile(0.999),
+                max_ns: window.max(),
+            },
+            _ => SeriesPercentiles::default(),
         }
     }
 
@@ -98,8 +94,9 @@ impl LiveProgress {
         self.estimate.publish(&live)?;
         let mut series = [SeriesPercentiles::default(); HEALTH_SERIES.len()];
         for (slot, key) in series.iter_mut().zip(HEALTH_SERIES) {
-            *slot = self.interval(key, view.latency);
+            *slot = self.interval(key);
         }
+        self.window.reset();
         let health = Health {
             header,
             samples_done: view.done,
@@ -121,6 +118,11 @@ impl Progress for LiveProgress {
 
     fn pass_done(&mut self, pass: u32) {
         self.inner.pass_done(pass);
+    }
+
+    fn stamped(&mut self, stamps: &Stamps, late: bool) {
+        self.window.record(stamps);
+        self.inner.stamped(stamps, late);
     }
 
     fn live(&mut self, view: &LiveView<'_>) {

@@ -10,6 +10,7 @@ use sinscal::messages::NavSample;
 use crate::latency::LatencyRecorder;
 use crate::live::LIVE_PARAMETERS;
 use crate::protocol::{BoxError, ProtocolError};
+use crate::stamps::Stamps;
 
 /// Something the estimator reports while it runs.
 pub trait Progress {
@@ -29,6 +30,10 @@ pub trait Progress {
     /// The running state, with each progress report and at each pass end, for live views;
     /// nothing by default.
     fn live(&mut self, _view: &LiveView<'_>) {}
+    /// Every sample once the estimator is done with it, with all its stamps, and whether it
+    /// was later than the late threshold (for the live health's window and the trace of late
+    /// samples, `sinscal latency --trace`); nothing by default.
+    fn stamped(&mut self, _stamps: &Stamps, _late: bool) {}
 }
 
 /// No progress reporting.
