@@ -580,7 +580,13 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         self.x += k_gain * innovation;
         // (I - K H) P = P - K (H P) =: L; then times (I - K H)^T = L - (L H^T) K^T. L H^T needs
         // only L's columns under H (dv, and the centre offset's).
-        let l_columns = |first: usize| -> SMatrix<f64, N, 3> { self.p.fixed_columns::<3>(first) - mul(&k_gain, &h_p.fixed_columns::<3>(first)) };
+        // `P_{., first + m} - (K HP)_{., first + m}`, the sum over k in order (as `mul`).
+        let l_columns = |first: usize| -> SMatrix<f64, N, 3> {
+            SMatrix::from_fn(|i, m| {
+                let j = first + m;
+                self.p[(i, j)] - (k_gain[(i, 0)] * h_p[(0, j)] + k_gain[(i, 1)] * h_p[(1, j)] + k_gain[(i, 2)] * h_p[(2, j)])
+            })
+        };
         let mut l_h_t = l_columns(DV);
         if let Some(h_l) = h_centre {
             l_h_t += mul_transpose(&l_columns(centre), h_l);
