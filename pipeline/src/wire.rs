@@ -65,10 +65,26 @@ pub enum MessageKind {
     EndOfStream = 3,
     /// The upstream stage failed; `error_code` says why; no payload.
     Error = 4,
+    /// A closed-loop feedback is due before the next sample (compensator -> navigator ->
+    /// estimator, in the first pass at each dwell end); no payload.
+    Boundary = 5,
+    /// The estimator's answer to a [`MessageKind::Boundary`]: on the parameter link a
+    /// [`ParameterUpdate`] (its `feedback` flags say what changed); on the compensated link
+    /// the navigation correction as one sample, `dtheta_rad` = `phi` (rad) and
+    /// `dvel_m_per_s` = `dv` (m/s).
+    Correction = 6,
 }
 
 impl MessageKind {
-    const ALL: [MessageKind; 5] = [MessageKind::Sample, MessageKind::StartOfPass, MessageKind::EndOfPass, MessageKind::EndOfStream, MessageKind::Error];
+    const ALL: [MessageKind; 7] = [
+        MessageKind::Sample,
+        MessageKind::StartOfPass,
+        MessageKind::EndOfPass,
+        MessageKind::EndOfStream,
+        MessageKind::Error,
+        MessageKind::Boundary,
+        MessageKind::Correction,
+    ];
 
     /// The kind with this wire value.
     pub fn from_wire(value: u32) -> Result<Self, UnknownKind> {
@@ -174,26 +190,36 @@ unsafe impl WirePayload for Batch<NavSample> {
 }
 
 /// Parameter corrections from the estimator, folded into the compensator's parameter set at
-/// the start of pass `pass`.
+/// the start of pass `pass`; as a [`MessageKind::Correction`], the closed loop's new set and
+/// navigation correction inside pass `pass`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
 #[type_name("sinscal::ParameterUpdate")]
 pub struct ParameterUpdate {
     /// The pass these corrections apply to.
     pub pass: u32,
-    /// Explicit padding so the layout has no hidden bytes.
-    pub reserved: u32,
+    /// What a [`MessageKind::Correction`] changes: [`FEEDBACK_PARAMETERS`] (`state` is the
+    /// set to apply from the next sample on), [`FEEDBACK_NAVIGATION`] (`navigation` holds
+    /// the errors to remove); 0 elsewhere (and for a feedback instant still in the alignment).
+    pub feedback: u32,
     /// The 27 sensor-error states (SI units), as `SensorErrors::to_state()` orders them.
     pub state: [f64; PARAMETER_STATES],
     /// 1-sigma of each state from the filter's covariance, same order and units.
     pub sigma: [f64; PARAMETER_STATES],
     /// The accumulated geometry (SI, `ImuGeometry::to_state()` order; zero with the paper model).
     pub geometry: [f64; GEOMETRY_STATES],
+    /// A correction's attitude error `phi` (rad, 0..3) and velocity error `dv` (m/s, 3..6).
+    pub navigation: [f64; 6],
 }
+
+/// [`ParameterUpdate::feedback`]: the parameter set changes.
+pub const FEEDBACK_PARAMETERS: u32 = 1;
+/// [`ParameterUpdate::feedback`]: the navigator removes `navigation`.
+pub const FEEDBACK_NAVIGATION: u32 = 2;
 
 impl Default for ParameterUpdate {
     fn default() -> Self {
-        Self { pass: 0, reserved: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES], geometry: [0.0; GEOMETRY_STATES] }
+        Self { pass: 0, feedback: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES], geometry: [0.0; GEOMETRY_STATES], navigation: [0.0; 6] }
     }
 }
 

@@ -7,7 +7,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES};
+use sinscal::config::{
+    height_in_range, latitude_in_range, Config, ConfigOrigin, Feedback, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES,
+};
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 
@@ -41,6 +43,8 @@ pub struct ConfigOverrides {
     pub model: Option<ModelArg>,
     /// The bias instability the filter models.
     pub bias_instability: BiasInstabilityArgs,
+    /// The first pass's closed-loop feedback.
+    pub feedback: Option<Feedback>,
 }
 
 /// The groups of config overrides, by the stage that reads them.
@@ -56,6 +60,8 @@ pub enum OverrideGroup {
     Navigation,
     /// `--arw`, `--vrw`, `--model`, the bias instability: the estimator.
     Filter,
+    /// `--feedback`: the compensator and the estimator (they close the loop together).
+    Feedback,
 }
 
 /// `--passes`, as a service's option.
@@ -65,6 +71,22 @@ pub struct PassesArg {
     /// sigma between passes, at most 12 (overrides the config).
     #[arg(long)]
     pub passes: Option<Passes>,
+}
+
+/// `--feedback`, as a service's option.
+#[derive(Args, Clone, Debug, Default)]
+pub struct FeedbackArg {
+    /// Closed-loop feedback in the first pass at the dwell boundaries: none, parameters or
+    /// navigation (overrides `[calibration] feedback`).
+    #[arg(long)]
+    pub feedback: Option<Feedback>,
+}
+
+impl FeedbackArg {
+    /// The overrides of this option alone.
+    pub fn overrides(&self) -> ConfigOverrides {
+        ConfigOverrides { feedback: self.feedback, ..ConfigOverrides::default() }
+    }
 }
 
 /// `--sample-rate-hz`, as a service's option.
@@ -253,6 +275,9 @@ impl ConfigOverrides {
         if let Some(model) = self.model {
             config.filter.model = model.into();
         }
+        if let Some(feedback) = self.feedback {
+            config.calibration.feedback = feedback;
+        }
         if let Some(latitude) = self.latitude {
             if !latitude_in_range(latitude) {
                 bail!("--latitude {latitude}: {LATITUDE_RANGE_REASON}");
@@ -310,6 +335,7 @@ impl ConfigOverrides {
         push(OverrideGroup::Filter, "--vrw", self.vrw.map(|v| v.to_string()));
         push(OverrideGroup::Site, "--gravity", self.gravity.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--model", name(self.model.and_then(|v| v.to_possible_value())));
+        push(OverrideGroup::Feedback, "--feedback", self.feedback.map(|v| v.name().to_string()));
         let b = &self.bias_instability;
         push(OverrideGroup::Filter, "--gyro-bias-instability", b.gyro_bias_instability.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--accel-bias-instability", b.accel_bias_instability.map(|v| v.to_string()));
@@ -401,11 +427,17 @@ pub struct ReplayArgs {
 }
 
 /// The compensator: applies the estimator's parameters (link `params`) to the raw samples
-/// (`raw`) and publishes them on `compensated`. It reads no configuration.
+/// (`raw`) and publishes them on `compensated`. Its configuration says only where the
+/// first pass closes the loop (`[calibration] feedback`, the scheme's dwell ends).
 #[derive(Args, Clone, Debug)]
 pub struct CompensatorArgs {
     #[command(flatten)]
     pub link: LinkArgs,
+    /// Its `[calibration] feedback` and scheme say where the first pass closes the loop.
+    #[command(flatten)]
+    pub config: ConfigArgs,
+    #[command(flatten)]
+    pub feedback: FeedbackArg,
 }
 
 /// The navigator: aligns and navigates on the compensated samples (`compensated`), publishes
@@ -438,6 +470,8 @@ pub struct EstimatorArgs {
     pub navigation: NavigationOverrideArgs,
     #[command(flatten)]
     pub filter: FilterOverrideArgs,
+    #[command(flatten)]
+    pub feedback: FeedbackArg,
     /// Write the result (JSON) here (default: stdout).
     #[arg(long)]
     pub result: Option<PathBuf>,

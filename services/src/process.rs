@@ -76,9 +76,10 @@ impl Service {
             Service::ImuSim => &[Rate, Site],
             Service::Replay => &[],
             Service::Navigator => &[Site, Navigation],
-            Service::Estimator => &[Passes, Site, Navigation, Filter],
+            Service::Estimator => &[Passes, Site, Navigation, Filter, Feedback],
             Service::Record => &[Rate, Site],
-            Service::Compensator | Service::Baseline => &[],
+            Service::Compensator => &[Feedback],
+            Service::Baseline => &[],
         }
     }
 
@@ -309,9 +310,13 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         ServiceCommand::ImuSim(a) => Some(load(&a.source.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
         ServiceCommand::Replay(a) => Some(load(&a.source.config, ConfigOverrides::default())?),
         ServiceCommand::Navigator(a) => Some(load(&a.config, overrides_of(None, None, Some(&a.site), Some(&a.navigation), None))?),
-        ServiceCommand::Estimator(a) => Some(load(&a.config, overrides_of(Some(&a.passes), None, Some(&a.site), Some(&a.navigation), Some(&a.filter)))?),
+        ServiceCommand::Estimator(a) => Some(load(
+            &a.config,
+            ConfigOverrides { feedback: a.feedback.feedback, ..overrides_of(Some(&a.passes), None, Some(&a.site), Some(&a.navigation), Some(&a.filter)) },
+        )?),
         ServiceCommand::Record(a) => Some(load(&a.config, overrides_of(None, Some(&a.rate), Some(&a.site), None, None))?),
-        ServiceCommand::Compensator(_) | ServiceCommand::Baseline(_) => None,
+        ServiceCommand::Compensator(a) => Some(load(&a.config, a.feedback.overrides())?),
+        ServiceCommand::Baseline(_) => None,
     };
     let progress = progress_file()?;
     let env = IoxEnv::new(&pipeline, &IoxOptions::new())?;
@@ -367,7 +372,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             write_or_print(a.result.as_deref(), &text, "the baseline hop's latency")
         }
         ServiceCommand::Compensator(_) => {
-            let done = stage.compensator()?;
+            let config = config()?;
+            let done = stage.compensator(Calibration::from_config(&config)?.feedback_due_s().to_vec())?;
             Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", done.sent, done.updates))
         }
         ServiceCommand::Navigator(_) => {
@@ -471,12 +477,13 @@ mod tests {
     use super::*;
 
     /// The override flags each group stands for.
-    const GROUP_FLAGS: [(OverrideGroup, &[&str]); 5] = [
+    const GROUP_FLAGS: [(OverrideGroup, &[&str]); 6] = [
         (OverrideGroup::Passes, &["passes"]),
         (OverrideGroup::Rate, &["sample-rate-hz"]),
         (OverrideGroup::Site, &["latitude", "height", "gravity"]),
         (OverrideGroup::Navigation, &["align-seconds", "alignment"]),
         (OverrideGroup::Filter, &["arw", "vrw", "model"]),
+        (OverrideGroup::Feedback, &["feedback"]),
     ];
 
     /// What the supervisor passes a service is what its command line takes: each service

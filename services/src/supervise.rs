@@ -357,8 +357,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
                 command.arg("--out").arg(out);
             }
         }
-        Service::Navigator => with_config(&mut command),
-        Service::Compensator => {}
+        Service::Navigator | Service::Compensator => with_config(&mut command),
     }
     command
 }

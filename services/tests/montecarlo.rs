@@ -4,7 +4,9 @@
 
 use std::path::Path;
 
+use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes};
+use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
 use sinscal_services::montecarlo::{per_pass, run_seeds, PassStats};
 use sinscal_services::progress::{CountBar, Verbosity};
@@ -96,21 +98,45 @@ fn closed_loop_feedback_makes_pass_1_honest_on_the_paper_scheme() {
     assert_inside(closed_loop);
 }
 
-/// The pipeline has no mid-pass back-channel: `calibrate` refuses a feedback config on every
-/// transport, naming the file, the key and where the feedback does run.
+/// The closed loop carried by the pipeline's protocol: `calibrate` with feedback =
+/// navigation gives the same bits over in-process, threads (`[calibration] feedback` in the
+/// config) and iceoryx2 (`--feedback navigation`, which the supervisor hands the compensator
+/// and the estimator) as the library engine (the Monte Carlo's path), and not those of the
+/// open loop.
 #[test]
-fn calibrate_refuses_feedback_it_cannot_carry() {
+fn calibrate_carries_the_feedback_with_the_engines_bits_on_every_transport() {
     let dir = common::scratch("montecarlo", "feedback");
-    let text = std::fs::read_to_string(workspace("config/short.toml")).unwrap();
+    let short = workspace("config/short.toml");
+    let text = std::fs::read_to_string(&short).unwrap();
     let config = dir.join("feedback.toml");
-    let scheme = workspace("config/schemes/short.toml");
     let text = text.replace("[calibration]", "[calibration]\nfeedback = \"navigation\"");
-    let text = with_scheme(&text, &scheme);
-    std::fs::write(&config, text).unwrap();
-    for transport in ["in-process", "threads", "iceoryx2"] {
-        let output = common::sinscal(["calibrate", "--config", common::s(&config), "--transport", transport, "-q"]);
-        common::fails_with(output, &["feedback.toml", "[calibration] feedback = \"navigation\"", "sinscal montecarlo"]);
+    std::fs::write(&config, with_scheme(&text, &workspace("config/schemes/short.toml"))).unwrap();
+    let loaded = Config::from_file(&config).unwrap();
+    assert_eq!(loaded.calibration.feedback, Feedback::Navigation);
+    let raw: Vec<_> = loaded.simulator().unwrap().collect();
+    let mut engine = Calibration::from_config(&loaded).unwrap();
+    engine.run_in_process(&raw).unwrap();
+    let expected = CalibrationResult::from_calibration(&engine).unwrap();
+    let pipeline = format!("feedback-{}", std::process::id());
+    let run = |config: &Path, transport: &str, extra: &[&str]| -> CalibrationResult {
+        let json = dir.join(format!("{transport}.json"));
+        let mut args = vec!["calibrate", "--config", common::s(config), "--transport", transport, "-q", "--json", common::s(&json)];
+        args.extend(extra);
+        common::ok(common::sinscal(args));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let runs = [
+        ("in-process", run(&config, "in-process", &[])),
+        ("threads", run(&config, "threads", &[])),
+        ("iceoryx2", run(&short, "iceoryx2", &["--feedback", "navigation", "--pipeline", &pipeline])),
+    ];
+    for (transport, result) in runs {
+        assert_eq!((&result.estimate, &result.sigma, &result.covariance), (&expected.estimate, &expected.sigma, &expected.covariance), "{transport}");
+        assert_eq!(result.passes, expected.passes, "{transport}");
     }
+    let open_loop = run(&short, "in-process", &["--feedback", "none"]);
+    assert_ne!(open_loop.estimate, expected.estimate);
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 /// `text` with its `scheme = ...` line pointing at `scheme` (the copy lives elsewhere).

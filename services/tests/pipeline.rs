@@ -429,7 +429,7 @@ fn options_that_do_not_apply_are_refused() {
     }
     // Each service binary takes only its own options.
     for (binary, foreign) in [
-        (env!("CARGO_BIN_EXE_sinscal-compensator"), "--config"),
+        (env!("CARGO_BIN_EXE_sinscal-compensator"), "--result"),
         (env!("CARGO_BIN_EXE_sinscal-navigator"), "--result"),
         (env!("CARGO_BIN_EXE_sinscal-imu-sim"), "--recording"),
         (env!("CARGO_BIN_EXE_sinscal-estimator"), "--max-samples"),
@@ -469,7 +469,7 @@ fn services_started_by_hand_say_what_they_wait_for_and_wrote() {
     let services = [
         ("estimator", start(env!("CARGO_BIN_EXE_sinscal-estimator"), &["--config", "config/short.toml", "--result", result_arg])),
         ("navigator", start(env!("CARGO_BIN_EXE_sinscal-navigator"), &["--config", "config/short.toml"])),
-        ("compensator", start(env!("CARGO_BIN_EXE_sinscal-compensator"), &[])),
+        ("compensator", start(env!("CARGO_BIN_EXE_sinscal-compensator"), &["--config", "config/short.toml"])),
         ("imu-sim", start(env!("CARGO_BIN_EXE_sinscal-imu-sim"), &["--config", "config/short.toml"])),
     ];
     for (service, child) in services {

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Passes};
+use sinscal::config::{Config, Feedback, Passes};
 use sinscal::messages::ImuSample;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, ProtocolError, Silent, Simulated};
@@ -44,7 +44,7 @@ fn one_pass(config: &Config) -> (Result<EstimatorOutcome, ProtocolError>, LocalR
     end.set_header(MessageKind::EndOfStream, Stamps::new(0, 1));
     verdicts_tx.commit(end).unwrap();
     run_source(&mut Simulated::new(config.simulator().unwrap(), None), &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).unwrap();
-    run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, IDLE).unwrap();
+    run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, Vec::new(), IDLE).unwrap();
     run_navigator(config.navigator_settings().unwrap(), &mut compensated_rx, &mut nav_tx, IDLE).unwrap();
     let outcome = run_estimator(Calibration::from_config(config).unwrap(), &mut nav_rx, &mut params_tx, &mut verdicts_tx, IDLE, None, &mut Silent);
     (outcome, params_rx)
@@ -92,6 +92,31 @@ fn the_in_process_host_gives_the_engines_bits_and_the_threads_hosts() {
     assert_eq!((threaded.samples, threaded.data_seconds), (outcome.samples, outcome.data_seconds));
 }
 
+/// The closed loop of the first pass (feedback = navigation, at every dwell end of the short
+/// scheme) over the in-process and threads hosts gives the engine's bits, both passes; and
+/// it does close the loop (the open-loop estimate differs).
+#[test]
+fn closed_loop_feedback_gives_the_engines_bits_on_both_hosts() {
+    let mut config = short_config(2);
+    let open_loop = reference(&config);
+    config.calibration.feedback = Feedback::Navigation;
+    let expected = reference(&config);
+    assert!(Calibration::from_config(&config).unwrap().closes_loop());
+    assert_ne!(expected.estimate().to_array(), open_loop.estimate().to_array());
+    let mut source = Simulated::new(config.simulator().unwrap(), None);
+    let local = in_process::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), &mut Silent).unwrap();
+    let mut source = Simulated::new(config.simulator().unwrap(), None);
+    let (threaded, _) =
+        threads::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), Default::default(), &mut Silent).unwrap();
+    for outcome in [&local, &threaded] {
+        assert_eq!(outcome.calibration.history(), expected.history());
+        assert_eq!(outcome.calibration.estimate().to_array(), expected.estimate().to_array());
+        assert_eq!(outcome.calibration.covariance(), expected.covariance());
+    }
+    // Every sample went through, split batches or not.
+    assert_eq!(local.latency.report().0["end_to_end"].count, 2 * config.simulator().unwrap().sample_count());
+}
+
 #[test]
 fn the_parameter_update_carries_the_accumulated_state_and_the_filters_sigma() {
     // Two passes configured, one published: the estimator sends the update for pass 1,
@@ -115,7 +140,7 @@ fn compensate(write: impl FnOnce(&mut LocalSender<RawBatchMsg>, &mut LocalSender
     let (mut params_tx, mut params_rx) = queue::<ParameterMsg>(Link::Params);
     let (mut compensated_tx, _compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
     write(&mut raw_tx, &mut params_tx);
-    format!("{:#}", run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, IDLE).expect_err("a protocol breach"))
+    format!("{:#}", run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, Vec::new(), IDLE).expect_err("a protocol breach"))
 }
 
 fn control(raw: &mut LocalSender<RawBatchMsg>, kind: MessageKind, stamps: Stamps) {

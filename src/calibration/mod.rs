@@ -38,7 +38,7 @@ pub mod noise;
 pub mod plan;
 pub mod window;
 
-use nalgebra::SVector;
+use nalgebra::{SVector, Vector3};
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
@@ -170,6 +170,22 @@ pub struct Calibration {
 /// A data time this close to a feedback instant counts as reached, s (sample times are
 /// sums of intervals, the scheme's instants exact).
 const FEEDBACK_TIME_TOLERANCE_S: f64 = 1e-9;
+
+/// True when `sample` starts at or after the feedback instant `time_s`: the feedback due
+/// then happens before it (every stage decides this from the data times alone).
+pub fn feedback_reached(sample: &ImuSample, time_s: f64) -> bool {
+    (sample.time_s - sample.dt_s).partial_cmp(&(time_s - FEEDBACK_TIME_TOLERANCE_S)) != Some(std::cmp::Ordering::Less)
+}
+
+/// One closed-loop step ([`Calibration::feedback_step`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FeedbackStep {
+    /// The parameter set the compensator applies from now on.
+    pub errors: SensorErrors,
+    /// The attitude error `phi` (rad) and velocity error `dv` (m/s) the navigator removes
+    /// ([`Feedback::Navigation`] only).
+    pub navigation: Option<(Vector3<f64>, Vector3<f64>)>,
+}
 
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
@@ -430,11 +446,11 @@ impl Calibration {
         let mut navigator = self.navigator();
         let mut estimator = self.estimator();
         let pass = self.history.len() as u32;
-        let mut due_s: &[f64] = if self.closes_loop() { &self.feedback_times_s } else { &[] };
+        let mut due_s = self.feedback_due_s();
         for sample in samples {
             let sample = sample?;
             while let Some((&time_s, later)) = due_s.split_first() {
-                if sample.time_s - sample.dt_s < time_s - FEEDBACK_TIME_TOLERANCE_S {
+                if !feedback_reached(&sample, time_s) {
                     break;
                 }
                 if estimator.is_navigating() {
@@ -464,14 +480,31 @@ impl Calibration {
     /// affine in the residual), and with [`Feedback::Navigation`] the navigator removes the
     /// estimated attitude and velocity errors.
     pub fn close_loop(&self, compensator: &mut Compensator, navigator: &mut Navigator, estimator: &mut Estimator) {
-        let applied = *compensator.errors();
-        let next = applied.fold(&SensorErrors::from_state(&estimator.running_parameters().0));
-        let Some(inverse) = fold_jacobian(&next).try_inverse() else { return };
-        let transform = inverse * fold_jacobian(&applied);
-        if let Some((phi, dv)) = estimator.feed_back(&transform, self.feedback == Feedback::Navigation) {
+        let Some(step) = self.feedback_step(compensator.errors(), estimator) else { return };
+        if let Some((phi, dv)) = step.navigation {
             navigator.correct(&phi, &dv);
         }
-        compensator.set_errors(next);
+        compensator.set_errors(step.errors);
+    }
+
+    /// The estimator's half of [`Self::close_loop`] against the applied set `applied`: what
+    /// the compensator applies next and what the navigator removes (`None`: the fold has
+    /// no inverse, nothing changes). A pipeline carries its result to the other stages.
+    pub fn feedback_step(&self, applied: &SensorErrors, estimator: &mut Estimator) -> Option<FeedbackStep> {
+        let next = applied.fold(&SensorErrors::from_state(&estimator.running_parameters().0));
+        let inverse = fold_jacobian(&next).try_inverse()?;
+        let transform = inverse * fold_jacobian(applied);
+        let navigation = estimator.feed_back(&transform, self.feedback == Feedback::Navigation);
+        Some(FeedbackStep { errors: next, navigation })
+    }
+
+    /// The data times at which this pass feeds back ([`Self::closes_loop`]; else none).
+    pub fn feedback_due_s(&self) -> &[f64] {
+        if self.closes_loop() {
+            &self.feedback_times_s
+        } else {
+            &[]
+        }
     }
 
     /// A pass's estimate, made against the set `applied` the compensator ended the pass

@@ -47,7 +47,7 @@ pub fn run_batched(
     let (mut params_tx, mut params_rx) = link(Link::Params);
     let (mut verdicts_tx, mut verdicts_rx) = link(Link::Passes);
     let mut source = SourceStage::new(source, &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).batch(batch);
-    let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx);
+    let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx).with_feedback(calibration.feedback_due_s().to_vec());
     let mut navigator = NavigatorStage::new(navigator, &mut compensated_rx, &mut nav_tx);
     let mut estimator = EstimatorStage::new(calibration, &mut nav_rx, &mut params_tx, &mut verdicts_tx, None, progress)?;
     round_robin(&mut [&mut source, &mut compensator, &mut navigator, &mut estimator])?;

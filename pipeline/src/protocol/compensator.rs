@@ -1,17 +1,24 @@
-//! The compensator stage: applies the accumulated parameter set, replaced at each pass start.
+//! The compensator stage: applies the accumulated parameter set, replaced at each pass start
+//! and, with a closed-loop feedback, at each of the first pass's feedback instants: before the
+//! first sample at or after one it sends what it compensated so far and a
+//! [`MessageKind::Boundary`], waits for the estimator's [`MessageKind::Correction`] (the
+//! estimator has filtered every sample before the boundary by then), applies its parameter
+//! set and hands its navigation correction to the navigator in-band, ahead of that sample.
 
 use std::time::Duration;
 
+use sinscal::calibration::feedback_reached;
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
+use sinscal::messages::ImuSample;
 use sinscal::simulator::ImuGeometry;
 
-use crate::protocol::envelope::{check_batch_order, kind_of, send_control, send_sample};
+use crate::protocol::envelope::{check_batch_order, kind_of, send_control, send_payload, send_sample};
 use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
 use crate::stamps::Stamps;
 use crate::topology::Stage;
 use crate::transport::{Receiver, Sender};
-use crate::wire::{CompensatedBatchMsg, MessageKind, ParameterMsg, RawBatchMsg};
+use crate::wire::{Batch, CompensatedBatchMsg, MessageKind, ParameterMsg, RawBatchMsg, FEEDBACK_NAVIGATION, FEEDBACK_PARAMETERS};
 
 /// Where the compensator stands.
 #[derive(Clone, Copy, Debug)]
@@ -20,6 +27,11 @@ enum State {
     Running,
     /// Pass `stamps.pass` started; its parameter update is due before anything else.
     AwaitingUpdate {
+        stamps: Stamps,
+    },
+    /// A feedback is due before sample `next` of the raw batch `pending` (stamped `stamps`):
+    /// the estimator's correction is due before anything else.
+    AwaitingCorrection {
         stamps: Stamps,
     },
     Done,
@@ -33,6 +45,12 @@ pub struct CompensatorStage<'a, R: ?Sized, P: ?Sized, S: ?Sized> {
     compensator: Compensator,
     expected_seq: u64,
     state: State,
+    /// The first pass's feedback instants (data times, s), and the next one due this pass.
+    feedback_s: Vec<f64>,
+    due: usize,
+    /// The raw batch being worked through around a feedback, from sample `next` on.
+    pending: Batch<ImuSample>,
+    next: usize,
 }
 
 impl<'a, R, P, S> CompensatorStage<'a, R, P, S>
@@ -43,7 +61,84 @@ where
 {
     /// The stage before its first message (a perfect IMU's parameters until an update).
     pub fn new(rx: &'a mut R, params: &'a mut P, tx: &'a mut S) -> Self {
-        CompensatorStage { rx, params, tx, compensator: Compensator::new(SensorErrors::zero()), expected_seq: 0, state: State::Running }
+        CompensatorStage {
+            rx,
+            params,
+            tx,
+            compensator: Compensator::new(SensorErrors::zero()),
+            expected_seq: 0,
+            state: State::Running,
+            feedback_s: Vec::new(),
+            due: 0,
+            pending: Batch::default(),
+            next: 0,
+        }
+    }
+
+    /// The same stage, closing the loop in the first pass at the data times `feedback_s`
+    /// ([`sinscal::calibration::Calibration::feedback_due_s`] of the estimator's calibration).
+    pub fn with_feedback(self, feedback_s: Vec<f64>) -> Self {
+        CompensatorStage { feedback_s, ..self }
+    }
+
+    /// True while a feedback instant is still ahead in this pass.
+    fn feedback_ahead(&self) -> bool {
+        self.due < self.feedback_s.len()
+    }
+
+    /// Compensates `pending` from sample `next` up to the next feedback due (sending them as
+    /// one message), then, if one is due, sends the boundary and waits for the correction.
+    fn work_pending(&mut self, stamps: Stamps) -> Result<Poll, ProtocolError> {
+        let samples = self.pending.as_slice();
+        let start = self.next;
+        let due_s = self.feedback_s.get(self.due).copied();
+        let end = start + samples[start..].iter().take_while(|sample| due_s.is_none_or(|time_s| !feedback_reached(sample, time_s))).count();
+        if end > start {
+            let compensator = &mut self.compensator;
+            send_sample(self.tx, Stamps { seq: samples[start].seq, ..stamps }, |compensated| {
+                compensated.clear();
+                for sample in &samples[start..end] {
+                    compensated.push(compensator.process(sample));
+                }
+                Ok(())
+            })?;
+        }
+        self.next = end;
+        self.state = if end < samples.len() {
+            send_control(self.tx, MessageKind::Boundary, Stamps { seq: samples[end].seq, ..stamps })?;
+            State::AwaitingCorrection { stamps }
+        } else {
+            State::Running
+        };
+        Ok(Poll::Busy)
+    }
+
+    /// Takes the estimator's correction at the feedback due, if it is there, and goes on
+    /// with the pending batch.
+    fn take_correction(&mut self, stamps: Stamps, wait: Duration) -> Result<Poll, ProtocolError> {
+        let Some(message) = self.params.recv(wait)? else { return Ok(Poll::Idle) };
+        let kind = kind_of(&message, self.params.link())?;
+        let correction = message.payload;
+        drop(message);
+        if kind != MessageKind::Correction || correction.pass != stamps.pass {
+            return Err(ProtocolError::Unexpected {
+                link: self.params.link().to_owned(),
+                what: format!("a {kind:?} of pass {} where the correction of pass {} was due", correction.pass, stamps.pass),
+            });
+        }
+        if correction.feedback & FEEDBACK_PARAMETERS != 0 {
+            self.compensator.set_errors(SensorErrors::from_state(&correction.state));
+        }
+        if correction.feedback & FEEDBACK_NAVIGATION != 0 {
+            send_payload(self.tx, MessageKind::Correction, stamps, |batch| {
+                batch.clear();
+                let [p0, p1, p2, v0, v1, v2] = correction.navigation;
+                batch.push(ImuSample { dtheta_rad: [p0, p1, p2], dvel_m_per_s: [v0, v1, v2], ..ImuSample::default() });
+                Ok(())
+            })?;
+        }
+        self.due += 1;
+        self.work_pending(stamps)
     }
 
     /// Takes the update of the pass starting with `stamps`, if it is there.
@@ -72,7 +167,7 @@ where
 
     fn waiting_on(&self) -> &str {
         match self.state {
-            State::AwaitingUpdate { .. } => self.params.link(),
+            State::AwaitingUpdate { .. } | State::AwaitingCorrection { .. } => self.params.link(),
             _ => self.rx.link(),
         }
     }
@@ -81,6 +176,7 @@ where
         match self.state {
             State::Done => return Ok(Poll::Done),
             State::AwaitingUpdate { stamps } => return self.take_update(stamps, wait),
+            State::AwaitingCorrection { stamps } => return self.take_correction(stamps, wait),
             State::Running => {}
         }
         let Some(message) = self.rx.recv(wait)? else { return Ok(Poll::Idle) };
@@ -89,6 +185,8 @@ where
         match kind_of(&message, self.rx.link())? {
             MessageKind::StartOfPass => {
                 self.expected_seq = 0;
+                // Only the first pass closes the loop (`Calibration::closes_loop`).
+                self.due = if pass == 0 { 0 } else { self.feedback_s.len() };
                 if pass > 0 {
                     self.state = State::AwaitingUpdate { stamps };
                     // Usually there already: take it in this poll.
@@ -98,6 +196,12 @@ where
             }
             MessageKind::Sample => {
                 self.expected_seq = check_batch_order(self.rx.link(), self.expected_seq, &message.payload, |s| s.seq, pass)?;
+                if self.feedback_ahead() {
+                    self.pending = message.payload;
+                    self.next = 0;
+                    drop(message);
+                    return self.work_pending(stamps);
+                }
                 let compensator = &mut self.compensator;
                 send_sample(self.tx, stamps, |compensated| {
                     compensated.clear();
@@ -114,17 +218,21 @@ where
                 self.state = State::Done;
             }
             MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+            kind @ (MessageKind::Boundary | MessageKind::Correction) => {
+                return Err(ProtocolError::Unexpected { link: self.rx.link().to_owned(), what: format!("a {kind:?} on the raw link") })
+            }
         }
         Ok(Poll::Busy)
     }
 }
 
 /// The compensator stage run to its end of stream (a host with a thread for it).
-pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, idle_timeout: Duration) -> Result<(), ProtocolError>
+/// `feedback_s`: the first pass's feedback instants ([`CompensatorStage::with_feedback`]).
+pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, feedback_s: Vec<f64>, idle_timeout: Duration) -> Result<(), ProtocolError>
 where
     R: Receiver<RawBatchMsg> + ?Sized,
     P: Receiver<ParameterMsg> + ?Sized,
     S: Sender<CompensatedBatchMsg> + ?Sized,
 {
-    run_to_end(&mut CompensatorStage::new(rx, params, tx), idle_timeout)
+    run_to_end(&mut CompensatorStage::new(rx, params, tx).with_feedback(feedback_s), idle_timeout)
 }

@@ -48,8 +48,18 @@ pub fn send_sample<T: WirePayload, S: Sender<Envelope<T>> + ?Sized>(
     stamps: Stamps,
     write: impl FnOnce(&mut T) -> Result<(), ProtocolError>,
 ) -> Result<(), ProtocolError> {
+    send_payload(tx, MessageKind::Sample, stamps, write)
+}
+
+/// Sends a message of `kind` with a payload (a sample, a correction), written in place by `write`.
+pub fn send_payload<T: WirePayload, S: Sender<Envelope<T>> + ?Sized>(
+    tx: &mut S,
+    kind: MessageKind,
+    stamps: Stamps,
+    write: impl FnOnce(&mut T) -> Result<(), ProtocolError>,
+) -> Result<(), ProtocolError> {
     let mut out = tx.loan()?;
-    out.set_header(MessageKind::Sample, stamps);
+    out.set_header(kind, stamps);
     write(&mut out.payload)?;
     tx.commit(out)?;
     Ok(())

@@ -1,21 +1,25 @@
 //! The estimator stage: filters each pass, folds it, and sends the accumulated parameter
-//! set back for the next pass; at the end of the stream it hands back the calibration.
+//! set back for the next pass; at the end of the stream it hands back the calibration. At a
+//! feedback boundary (first pass, closed loop) it ends its propagation block, closes the loop
+//! as the library engine does ([`Calibration::feedback_step`]) and sends the compensator the
+//! new parameter set and the navigation correction ([`MessageKind::Correction`]).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
 use sinscal::calibration::Calibration;
+use sinscal::errors::SensorErrors;
 use sinscal::estimator::Estimator;
 use sinscal::report::CalibrationResult;
 
 use crate::latency::LatencyRecorder;
-use crate::protocol::envelope::{check_sample_order, kind_of, send_control, send_sample};
+use crate::protocol::envelope::{check_sample_order, kind_of, send_control, send_payload};
 use crate::protocol::observer::{observe_update, LiveView, Progress};
 use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
 use crate::stamps::{monotonic_now_ns, StampSlot, Stamps};
 use crate::topology::{Stage, STAGES};
 use crate::transport::{Receiver, Sender};
-use crate::wire::{MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate};
+use crate::wire::{MessageKind, NavBatchMsg, ParameterMsg, ParameterUpdate, FEEDBACK_NAVIGATION, FEEDBACK_PARAMETERS};
 
 /// What the estimator hands back at the end of the stream.
 pub struct EstimatorOutcome {
@@ -85,6 +89,8 @@ pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized, V: ?Sized> {
     progress: &'a mut dyn Progress,
     calibration: Calibration,
     estimator: Estimator,
+    /// The parameter set the compensator applies now (the pass's, until a feedback).
+    applied: SensorErrors,
     latency: LatencyRecorder,
     done_slot: Option<StampSlot>,
     published_slot: Option<StampSlot>,
@@ -123,6 +129,7 @@ where
             verdicts,
             progress,
             estimator: calibration.estimator(),
+            applied: *calibration.accumulated(),
             calibration,
             latency: LatencyRecorder::new(&STAGES)?,
             done_slot: Stage::Estimator.leave_slot(),
@@ -188,7 +195,8 @@ where
     fn end_pass(&mut self, pass: u32) -> Result<(), ProtocolError> {
         self.samples = self.expected_seq;
         let finished = std::mem::replace(&mut self.estimator, self.calibration.estimator());
-        self.calibration.end_pass(finished.finish())?;
+        let estimate = self.calibration.relative_to_pass_start(&self.applied, finished.finish());
+        self.calibration.end_pass(estimate)?;
         self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });
         self.progress.pass_done(pass);
         self.progress.live(&LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
@@ -205,16 +213,40 @@ where
                 ..ParameterUpdate::default()
             };
             // The same update to the compensator and, as the verdict "another pass", to the source.
-            send_update(self.params, &update)?;
-            send_update(self.verdicts, &update)?;
+            send_update(self.params, MessageKind::Sample, &update)?;
+            send_update(self.verdicts, MessageKind::Sample, &update)?;
         }
         Ok(())
     }
 }
 
-/// Sends `update` on a parameter link.
-fn send_update<S: Sender<ParameterMsg> + ?Sized>(tx: &mut S, update: &ParameterUpdate) -> Result<(), ProtocolError> {
-    send_sample(tx, Stamps::new(0, update.pass), |payload| {
+impl<R: ?Sized, S, V: ?Sized> EstimatorStage<'_, R, S, V>
+where
+    S: Sender<ParameterMsg> + ?Sized,
+{
+    /// Closes the loop at a feedback boundary of pass `pass` (nothing to feed back while
+    /// the alignment runs) and sends the compensator what changed.
+    fn close_loop(&mut self, pass: u32) -> Result<(), ProtocolError> {
+        let mut correction = ParameterUpdate { pass, ..ParameterUpdate::default() };
+        if self.estimator.is_navigating() {
+            self.estimator.end_block();
+            if let Some(step) = self.calibration.feedback_step(&self.applied, &mut self.estimator) {
+                self.applied = step.errors;
+                correction.feedback = FEEDBACK_PARAMETERS;
+                correction.state = step.errors.to_state();
+                if let Some((phi, dv)) = step.navigation {
+                    correction.feedback |= FEEDBACK_NAVIGATION;
+                    correction.navigation = [phi.x, phi.y, phi.z, dv.x, dv.y, dv.z];
+                }
+            }
+        }
+        send_update(self.params, MessageKind::Correction, &correction)
+    }
+}
+
+/// Sends `update` on a parameter link, as a message of `kind`.
+fn send_update<S: Sender<ParameterMsg> + ?Sized>(tx: &mut S, kind: MessageKind, update: &ParameterUpdate) -> Result<(), ProtocolError> {
+    send_payload(tx, kind, Stamps::new(0, update.pass), |payload| {
         *payload = *update;
         Ok(())
     })
@@ -243,12 +275,15 @@ where
         match kind_of(&message, self.rx.link())? {
             MessageKind::StartOfPass => {
                 self.estimator = self.calibration.estimator();
+                self.applied = *self.calibration.accumulated();
                 self.expected_seq = 0;
                 self.measured = 0;
                 self.late_by_pass.push(0);
             }
             MessageKind::Sample => self.filter(pass, *message.stamps(), message.payload.as_slice())?,
             MessageKind::EndOfPass => self.end_pass(pass)?,
+            MessageKind::Boundary => self.close_loop(pass)?,
+            MessageKind::Correction => return Err(ProtocolError::Unexpected { link: self.rx.link().to_owned(), what: "a correction on the navigation link".into() }),
             MessageKind::EndOfStream => {
                 if !self.calibration.is_done() {
                     return Err(ProtocolError::EndedEarly { done: self.calibration.passes_done(), passes: self.calibration.passes() });

@@ -8,8 +8,11 @@
 //! boundary; the compensator waits for it before it compensates pass `p > 0`. The back
 //! edge estimator -> source carries the verdict at each pass end (another pass, or the
 //! end of the stream): the source waits for it, so a calibration runs as many passes as
-//! it needs (`--passes auto`). Those waits are what make the result independent of timing,
-//! and so bit-identical on every host.
+//! it needs (`--passes auto`). With a closed-loop feedback the first pass also stops at each
+//! feedback instant (the compensator finds them in the data times): the compensator sends a
+//! `Boundary` down and waits for the estimator's `Correction` on the parameter link, and
+//! forwards its navigation part to the navigator ahead of the next sample. Those waits are
+//! what make the result independent of timing, and so bit-identical on every host.
 //!
 //! Samples travel in fixed-size batches ([`crate::wire::Batch`]): as fast as possible the
 //! source fills them ([`crate::wire::MAX_BATCH`] samples), which divides every hop's

@@ -1,7 +1,10 @@
-//! The navigator stage: re-aligns at each pass start, then navigates.
+//! The navigator stage: re-aligns at each pass start, then navigates; it passes a feedback
+//! boundary on to the estimator and removes the navigation errors of the correction that
+//! follows it (in-band from the compensator, ahead of the next sample).
 
 use std::time::Duration;
 
+use nalgebra::Vector3;
 use sinscal::navigator::{Navigator, NavigatorSettings};
 
 use crate::protocol::envelope::{kind_of, send_control, send_sample};
@@ -67,6 +70,12 @@ where
                 })?
             }
             MessageKind::EndOfPass => send_control(self.tx, MessageKind::EndOfPass, stamps)?,
+            MessageKind::Boundary => send_control(self.tx, MessageKind::Boundary, stamps)?,
+            MessageKind::Correction => {
+                for correction in message.payload.as_slice() {
+                    self.navigator.correct(&Vector3::from(correction.dtheta_rad), &Vector3::from(correction.dvel_m_per_s));
+                }
+            }
             MessageKind::EndOfStream => {
                 send_control(self.tx, MessageKind::EndOfStream, stamps)?;
                 self.tx.finish()?;

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
+use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, FeedbackArg, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
 use crate::history::{HistoryWriter, WithHistory};
 use crate::progress::{PassBars, Verbosity};
 use crate::provenance::{provenance, Given};
@@ -14,7 +14,7 @@ use crate::replay::{self, ReplayRequest};
 use crate::rt::RtCli;
 use crate::supervise::{self, PipelineRun, Source};
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, ModelName, Passes};
+use sinscal::config::{Config, ModelName, Passes};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::host::threads::ThreadsOptions;
@@ -96,6 +96,8 @@ pub struct CalibrateArgs {
     #[command(flatten)]
     bias_instability: BiasInstabilityArgs,
     #[command(flatten)]
+    feedback: FeedbackArg,
+    #[command(flatten)]
     verbosity: VerbosityArgs,
 }
 
@@ -157,18 +159,9 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
-    let overrides = ConfigOverrides { bias_instability: args.bias_instability, ..overrides };
+    let overrides = ConfigOverrides { bias_instability: args.bias_instability, feedback: args.feedback.feedback, ..overrides };
     let config = overrides.load(&args.config)?;
     Calibration::check_small_angle(&config)?;
-    if config.calibration.feedback != Feedback::None {
-        bail!(
-            "{}: [calibration] feedback = \"{}\": the closed-loop feedback inside a pass runs in the library engine only (`sinscal montecarlo`, \
-`Calibration::run_pass_streaming`); the pipeline's stages have no mid-pass back-channel yet (estimator -> compensator, estimator -> navigator), \
-so `calibrate` on any transport needs feedback = \"none\"",
-            args.config.display(),
-            config.calibration.feedback.name()
-        );
-    }
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }
