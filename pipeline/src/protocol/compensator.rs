@@ -81,9 +81,9 @@ where
         CompensatorStage { feedback_s, ..self }
     }
 
-    /// True while a feedback instant is still ahead in this pass.
-    fn feedback_ahead(&self) -> bool {
-        self.due < self.feedback_s.len()
+    /// True when the next feedback instant of this pass falls before one of `samples`.
+    fn feedback_due_in(&self, samples: &[ImuSample]) -> bool {
+        self.feedback_s.get(self.due).is_some_and(|&time_s| samples.iter().any(|sample| feedback_reached(sample, time_s)))
     }
 
     /// Compensates `pending` from sample `next` up to the next feedback due (sending them as
@@ -94,14 +94,7 @@ where
         let due_s = self.feedback_s.get(self.due).copied();
         let end = start + samples[start..].iter().take_while(|sample| due_s.is_none_or(|time_s| !feedback_reached(sample, time_s))).count();
         if end > start {
-            let compensator = &mut self.compensator;
-            send_sample(self.tx, Stamps { seq: samples[start].seq, ..stamps }, |compensated| {
-                compensated.clear();
-                for sample in &samples[start..end] {
-                    compensated.push(compensator.process(sample));
-                }
-                Ok(())
-            })?;
+            send_compensated(self.tx, &mut self.compensator, Stamps { seq: samples[start].seq, ..stamps }, &samples[start..end])?;
         }
         self.next = end;
         self.state = if end < samples.len() {
@@ -196,20 +189,14 @@ where
             }
             MessageKind::Sample => {
                 self.expected_seq = check_batch_order(self.rx.link(), self.expected_seq, &message.payload, |s| s.seq, pass)?;
-                if self.feedback_ahead() {
+                // Only a batch that a feedback instant falls in is copied and split.
+                if self.feedback_due_in(message.payload.as_slice()) {
                     self.pending = message.payload;
                     self.next = 0;
                     drop(message);
                     return self.work_pending(stamps);
                 }
-                let compensator = &mut self.compensator;
-                send_sample(self.tx, stamps, |compensated| {
-                    compensated.clear();
-                    for sample in message.payload.as_slice() {
-                        compensated.push(compensator.process(sample));
-                    }
-                    Ok(())
-                })?;
+                send_compensated(self.tx, &mut self.compensator, stamps, message.payload.as_slice())?;
             }
             MessageKind::EndOfPass => send_control(self.tx, MessageKind::EndOfPass, stamps)?,
             MessageKind::EndOfStream => {
@@ -224,6 +211,22 @@ where
         }
         Ok(Poll::Busy)
     }
+}
+
+/// Compensates `samples` into one message on `tx`, stamped `stamps`.
+fn send_compensated<S: Sender<CompensatedBatchMsg> + ?Sized>(
+    tx: &mut S,
+    compensator: &mut Compensator,
+    stamps: Stamps,
+    samples: &[ImuSample],
+) -> Result<(), ProtocolError> {
+    send_sample(tx, stamps, |compensated| {
+        compensated.clear();
+        for sample in samples {
+            compensated.push(compensator.process(sample));
+        }
+        Ok(())
+    })
 }
 
 /// The compensator stage run to its end of stream (a host with a thread for it).
