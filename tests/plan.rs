@@ -113,13 +113,21 @@ fn passes_auto_converges_on_the_tactical_grade() {
 }
 
 /// A gyro-bias prior whose alignment heading error is past the small-angle model (the MEMS
-/// grade, 300 deg/h) is refused before any pass, saying why and what would work.
+/// grade, 300 deg/h) is refused before any pass without the gyro-bias pre-calibration, saying
+/// why and what would work; with it ("auto") the pre-calibration's predicted residual counts,
+/// and a residual still past the limit (a noisy gyro) is refused too.
 #[test]
 fn a_mems_gyro_bias_prior_is_refused_with_the_reason() {
-    let mems = Config::from_file(&workspace("config/grades/mems.toml")).unwrap();
+    let mut mems = Config::from_file(&workspace("config/grades/mems.toml")).unwrap();
+    Calibration::check_small_angle(&mems).unwrap();
+    mems.calibration.gyro_bias_precalibration = sinscal::config::Precalibration::Off;
     let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
     assert!(message.contains("heading") && message.contains("small-angle") && message.contains("what would work"), "{message}");
-    for grade in ["navigation", "tactical"] {
+    mems.calibration.gyro_bias_precalibration = sinscal::config::Precalibration::Auto;
+    mems.noise.arw_deg_per_sqrt_h = 10.0;
+    let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
+    assert!(message.contains("pre-calibration") && message.contains("residual") && message.contains("what would work"), "{message}");
+    for grade in ["navigation", "tactical", "tactical_10dph"] {
         Calibration::check_small_angle(&Config::from_file(&workspace(&format!("config/grades/{grade}.toml"))).unwrap()).unwrap();
     }
 }

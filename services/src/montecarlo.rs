@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes};
+use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::is_unobservable;
 use sinscal::scheme::Scheme;
@@ -58,6 +58,11 @@ pub struct MonteCarloArgs {
     /// navigation (overrides `[calibration] feedback`).
     #[arg(long)]
     feedback: Option<Feedback>,
+    /// The coarse gyro-bias pre-calibration from the dwells before the first pass: auto (when
+    /// the gyro-bias prior passes the small-angle limit), on or off (overrides
+    /// `[calibration] gyro_bias_precalibration`).
+    #[arg(long)]
+    gyro_bias_precalibration: Option<Precalibration>,
     /// Write the statistics as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -176,6 +181,7 @@ pub fn run_one(config: &Config) -> Result<Vec<PassSample>> {
     let simulator = config.simulator()?;
     let mut calibration = Calibration::from_config(config)?;
     let mut passes = Vec::new();
+    calibration.precalibrate_streaming(simulator.clone().map(Ok::<_, anyhow::Error>))?;
     while !calibration.is_done() {
         let estimate = calibration.run_pass_streaming(simulator.clone().map(Ok::<_, anyhow::Error>))?;
         calibration.end_pass(estimate)?;
@@ -283,6 +289,9 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     }
     if let Some(feedback) = args.feedback {
         config.calibration.feedback = feedback;
+    }
+    if let Some(precalibration) = args.gyro_bias_precalibration {
+        config.calibration.gyro_bias_precalibration = precalibration;
     }
     Calibration::check_small_angle(&config)?;
     let bar = CountBar::new(args.verbosity.level(), args.runs as u64, "runs");

@@ -36,13 +36,14 @@ pub mod figures;
 pub mod history;
 pub mod noise;
 pub mod plan;
+pub mod precalibration;
 pub mod window;
 
 use nalgebra::{SVector, Vector3};
 
 use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError, Feedback, Passes};
+use crate::config::{Config, ConfigError, Feedback, Passes, Precalibration};
 use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
@@ -53,6 +54,7 @@ use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
 use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 use crate::units::{DEG, DEG_PER_H};
+use precalibration::{GyroBiasPrecalibration, PrecalibrationError, PrecalibrationEstimate, PrecalibrationPlan};
 
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -72,6 +74,14 @@ so pass 1 would diverge (measured: 2 deg/h converges in 6 passes, 4.5 deg/h dive
 from the dwells' net rotations at several positions (or an external heading reference for the alignment), then this calibration with \
 gyro_bias_deg_per_h at most {max_deg_per_h:.1} deg/h at this latitude")]
     BeyondSmallAngle { sigma_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
+    /// Even after the gyro-bias pre-calibration the predicted residual bias is too large.
+    #[error("[filter.initial_sigma] gyro_bias_deg_per_h = {sigma_deg_per_h}: the gyro-bias pre-calibration from the scheme's dwells would leave a residual bias of {residual_deg_per_h:.2} deg/h (1-sigma, \
+from the angle random walk over the dwells and the scale-factor and misalignment prior times the Earth rate), which still turns the first alignment's heading by {heading_deg:.0} deg \
+(limit {MAX_ALIGNMENT_HEADING_ERROR_DEG} deg, at most {max_deg_per_h:.1} deg/h at this latitude); what would work: longer or more dwells (the residual falls as 1/sqrt(dwell time)), \
+a tighter scale-factor and misalignment prior, or an external heading reference for the alignment")]
+    BeyondPrecalibration { sigma_deg_per_h: f64, residual_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
+    #[error(transparent)]
+    Precalibration(#[from] PrecalibrationError),
     /// `--passes auto` reached [`AUTO_MAX_PASSES`] with parameters still moving.
     #[error("the calibration did not converge in {passes} passes (--passes auto): {moving} still moved by more than {percent} % of its 1-sigma in the last pass; \
 likely cause: sensor errors far beyond [filter.initial_sigma] or the small-angle error model (a MEMS-grade IMU: shorter dwells or a coarse pre-calibration), \
@@ -85,6 +95,13 @@ or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", movin
 /// Measured on the paper's swing scheme with the tactical grade's other errors: biases of
 /// 2 deg/h (9 deg) converge, 4.5 deg/h (20 deg) diverge.
 pub const MAX_ALIGNMENT_HEADING_ERROR_DEG: f64 = 15.0;
+
+/// `atan(b / (W cos L))`, deg: the heading error a gyro bias `b` (deg/h) gives a
+/// gyrocompassing alignment at the config's latitude.
+fn alignment_heading_error_deg(config: &Config, bias_deg_per_h: f64) -> f64 {
+    let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
+    (bias_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG
+}
 
 /// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
 const DKA_STATE_OFFSET: usize = 15;
@@ -165,6 +182,10 @@ pub struct Calibration {
     /// What the first pass feeds back, and when (data times, s: the dwell ends).
     feedback: Feedback,
     feedback_times_s: Vec<f64>,
+    /// The gyro-bias pre-calibration to run before the first pass (`None`: none).
+    precalibration_plan: Option<PrecalibrationPlan>,
+    /// Its result, once run (folded into `accumulated`, not a filter pass: not in `history`).
+    precalibration: Option<PrecalibrationEstimate>,
 }
 
 /// A data time this close to a feedback instant counts as reached, s (sample times are
@@ -202,7 +223,69 @@ impl Calibration {
             converged: false,
             feedback: Feedback::None,
             feedback_times_s: Vec::new(),
+            precalibration_plan: None,
+            precalibration: None,
         }
+    }
+
+    /// The same calibration, running the gyro-bias pre-calibration `plan` before its first pass.
+    pub fn with_precalibration(self, plan: PrecalibrationPlan) -> Self {
+        Calibration { precalibration_plan: Some(plan), ..self }
+    }
+
+    /// True while the gyro-bias pre-calibration ("pass 0") is still to run.
+    pub fn needs_precalibration(&self) -> bool {
+        self.precalibration_plan.is_some() && self.precalibration.is_none() && self.history.is_empty()
+    }
+
+    /// The per-sample pre-calibration of pass 0 (fed the navigation samples), if it is to run.
+    pub fn precalibrator(&self) -> Option<GyroBiasPrecalibration> {
+        self.precalibration_plan.clone().filter(|_| self.needs_precalibration()).map(GyroBiasPrecalibration::new)
+    }
+
+    /// The pre-calibration's result, once run.
+    pub fn precalibration(&self) -> Option<&PrecalibrationEstimate> {
+        self.precalibration.as_ref()
+    }
+
+    /// Seeds the first pass's compensator with the pre-calibration's gyro biases (the filter's
+    /// prior stays the original one, anchored: [`Self::estimator`] maps it through the fold).
+    pub fn end_precalibration(&mut self, estimate: PrecalibrationEstimate) {
+        self.accumulated.gyro_bias_rad_per_s = estimate.gyro_bias_rad_per_s;
+        self.precalibration = Some(estimate);
+    }
+
+    /// Pass 0 over a stream of samples in this thread: compensator and navigator as in a pass
+    /// (the same samples a pipeline's estimator stage sees), the dwells into the pre-calibration.
+    pub fn precalibrate_streaming<E: From<CalibrationError>>(&mut self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<(), E> {
+        let Some(mut precalibrator) = self.precalibrator() else { return Ok(()) };
+        let mut compensator = self.compensator();
+        let mut navigator = self.navigator();
+        for sample in samples {
+            let nav = navigator.process(&compensator.process(&sample?)).map_err(|error| CalibrationError::Alignment { pass: 0, error })?;
+            precalibrator.process(&nav);
+        }
+        self.end_precalibration(precalibrator.finish().map_err(CalibrationError::from)?);
+        Ok(())
+    }
+
+    /// Whether a config runs the gyro-bias pre-calibration: "auto" when its gyro-bias prior
+    /// turns the first alignment's heading past [`MAX_ALIGNMENT_HEADING_ERROR_DEG`].
+    pub fn precalibrates(config: &Config) -> bool {
+        match config.calibration.gyro_bias_precalibration {
+            Precalibration::On => true,
+            Precalibration::Off => false,
+            Precalibration::Auto => {
+                let heading_deg = alignment_heading_error_deg(config, config.filter.initial_sigma.gyro_bias_deg_per_h);
+                heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG
+            }
+        }
+    }
+
+    /// The pre-calibration plan of a config (its scheme's dwells, site, noise and prior).
+    pub fn precalibration_plan(config: &Config) -> Result<PrecalibrationPlan, ConfigError> {
+        let tuning = config.estimator_settings().tuning;
+        Ok(PrecalibrationPlan::new(&config.timeline()?, config.earth(), tuning.arw_rad_per_sqrt_s, tuning.gyro_scale_sigma.max(tuning.gyro_misalignment_sigma_rad)))
     }
 
     /// The same calibration, feeding back `feedback` in its first pass at the data times
@@ -219,7 +302,10 @@ impl Calibration {
 
     /// The calibration a config describes.
     pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
-        let calibration = Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes);
+        let mut calibration = Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes);
+        if Self::precalibrates(config) {
+            calibration = calibration.with_precalibration(Self::precalibration_plan(config)?);
+        }
         Ok(match config.calibration.feedback {
             Feedback::None => calibration,
             feedback => calibration.with_feedback(feedback, config.timeline()?.dwell_boundaries_s()),
@@ -227,13 +313,24 @@ impl Calibration {
     }
 
     /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
-    /// error at the config's latitude, saying why and what would work.
+    /// error at the config's latitude, saying why and what would work. With the gyro-bias
+    /// pre-calibration ([`Self::precalibrates`]) the residual bias it predicts for the scheme
+    /// counts instead of the prior.
     pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
         let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
+        let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
         let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
-        let heading_deg = (sigma_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG;
+        if Self::precalibrates(config) {
+            let plan = Self::precalibration_plan(config).map_err(|_| PrecalibrationError::Unobservable)?;
+            let residual_deg_per_h = plan.predicted_bias_sigma_rad_per_s().ok_or(PrecalibrationError::Unobservable)? / DEG_PER_H;
+            let heading_deg = alignment_heading_error_deg(config, residual_deg_per_h);
+            if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
+                return Err(CalibrationError::BeyondPrecalibration { sigma_deg_per_h, residual_deg_per_h, heading_deg, max_deg_per_h });
+            }
+            return Ok(());
+        }
+        let heading_deg = alignment_heading_error_deg(config, sigma_deg_per_h);
         if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
-            let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
             return Err(CalibrationError::BeyondSmallAngle { sigma_deg_per_h, heading_deg, max_deg_per_h });
         }
         Ok(())
@@ -271,7 +368,7 @@ impl Calibration {
     /// original prior carried through the fold (`r_0 = -J^-1 A`, `J^-1 P_0 J^-T`).
     pub fn estimator(&self) -> Estimator {
         let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_applied_geometry(self.accumulated_geometry);
-        if self.history.is_empty() {
+        if self.history.is_empty() && self.precalibration.is_none() {
             return estimator; // A = 0, J = I: the prior as it is
         }
         let Some(inverse) = fold_jacobian(&self.accumulated).try_inverse() else { return estimator };
@@ -532,8 +629,9 @@ impl Calibration {
         }
     }
 
-    /// All remaining passes in this thread.
+    /// All remaining passes in this thread (the pre-calibration first, if it is to run).
     pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), CalibrationError> {
+        self.precalibrate_streaming(raw.iter().map(|sample| Ok::<_, CalibrationError>(*sample)))?;
         while !self.is_done() {
             let estimate = self.run_pass_in_process(raw)?;
             self.end_pass(estimate)?;

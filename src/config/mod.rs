@@ -323,11 +323,48 @@ pub struct CalibrationConfig {
     pub passes: Passes,
     /// Closed-loop feedback inside the first pass, at the scheme's dwell ends.
     pub feedback: Feedback,
+    /// The coarse gyro-bias pre-calibration from the dwells before the first pass
+    /// ([`crate::calibration::precalibration`]).
+    pub gyro_bias_precalibration: Precalibration,
 }
 
 impl Default for CalibrationConfig {
     fn default() -> Self {
-        CalibrationConfig { passes: Passes::Auto, feedback: Feedback::None }
+        CalibrationConfig { passes: Passes::Auto, feedback: Feedback::None, gyro_bias_precalibration: Precalibration::Auto }
+    }
+}
+
+/// When the gyro-bias pre-calibration runs (`[calibration] gyro_bias_precalibration`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precalibration {
+    /// When the gyro-bias prior passes the small-angle limit of the first alignment.
+    #[default]
+    Auto,
+    /// Always.
+    On,
+    /// Never.
+    Off,
+}
+
+impl Precalibration {
+    /// The word the config and the command line use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Precalibration::Auto => "auto",
+            Precalibration::On => "on",
+            Precalibration::Off => "off",
+        }
+    }
+}
+
+impl std::str::FromStr for Precalibration {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Self, String> {
+        [Precalibration::Auto, Precalibration::On, Precalibration::Off]
+            .into_iter()
+            .find(|p| p.name() == text.trim())
+            .ok_or_else(|| format!("{text:?}: expected \"auto\", \"on\" or \"off\""))
     }
 }
 

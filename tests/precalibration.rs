@@ -1,0 +1,87 @@
+//! The coarse gyro-bias pre-calibration ("pass 0") on the 10 deg/h tactical grade: alone it
+//! recovers the gyro biases within its stated sigma (noise-free and noisy), the calibration
+//! after it converges with `--passes auto`, and data that does not follow its scheme is refused.
+
+use std::path::{Path, PathBuf};
+
+use sinscal::calibration::precalibration::{PrecalibrationError, PrecalibrationEstimate};
+use sinscal::calibration::{Calibration, CalibrationError};
+use sinscal::config::Config;
+use sinscal::units::DEG_PER_H;
+
+fn workspace(path: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
+}
+
+fn tactical_10dph() -> Config {
+    Config::from_file(&workspace("config/grades/tactical_10dph.toml")).unwrap()
+}
+
+/// Pass 0 alone over the config's simulated data.
+fn precalibrate(config: &Config) -> Result<PrecalibrationEstimate, CalibrationError> {
+    let mut calibration = Calibration::from_config(config).unwrap();
+    assert!(calibration.needs_precalibration());
+    calibration.precalibrate_streaming(config.simulator().unwrap().map(Ok::<_, CalibrationError>))?;
+    Ok(*calibration.precalibration().unwrap())
+}
+
+/// Each axis's error over its stated sigma.
+fn bias_errors_in_sigmas(config: &Config, estimate: &PrecalibrationEstimate) -> [f64; 3] {
+    let truth = config.sensor_errors().gyro_bias_rad_per_s;
+    std::array::from_fn(|i| (estimate.gyro_bias_rad_per_s[i] - truth[i]) / estimate.gyro_bias_sigma_rad_per_s[i])
+}
+
+#[test]
+fn the_precalibration_recovers_the_gyro_biases_within_its_sigma() {
+    let mut clean = tactical_10dph();
+    clean.noise.arw_deg_per_sqrt_h = 0.0;
+    clean.noise.vrw_ug_per_sqrt_hz = 0.0;
+    let noisy = tactical_10dph();
+    for (name, config) in [("noise-free", &clean), ("noisy", &noisy)] {
+        let estimate = precalibrate(config).unwrap();
+        let z = bias_errors_in_sigmas(config, &estimate);
+        let error_deg_per_h = (estimate.gyro_bias_rad_per_s - config.sensor_errors().gyro_bias_rad_per_s) / DEG_PER_H;
+        println!(
+            "{name}: error {:?} deg/h, sigma {:?} deg/h, z {z:?}, chi2/dof {:.2}",
+            error_deg_per_h.as_slice(),
+            (estimate.gyro_bias_sigma_rad_per_s / DEG_PER_H).as_slice(),
+            estimate.chi2_per_dof
+        );
+        assert!(z.iter().all(|z| z.abs() < 3.0), "{name}: {z:?}");
+        // Far inside the small-angle limit of the first alignment (3.3 deg/h at 34 deg).
+        assert!(error_deg_per_h.amax() < 0.5, "{name}: {error_deg_per_h}");
+    }
+}
+
+#[test]
+fn passes_auto_converges_on_the_10_deg_per_h_tactical_grade() {
+    for seed in [7, 8] {
+        let mut config = tactical_10dph();
+        config.seed = seed;
+        Calibration::check_small_angle(&config).unwrap();
+        let raw: Vec<_> = config.simulator().unwrap().collect();
+        let mut calibration = Calibration::from_config(&config).unwrap();
+        calibration.run_in_process(&raw).unwrap();
+        let truth = config.errors.to_array();
+        let (estimate, sigma) = (calibration.estimate().to_array(), calibration.sigma().unwrap().to_array());
+        let worst = (0..3).map(|i| ((estimate[i] - truth[i]) / sigma[i]).abs()).fold(0.0, f64::max);
+        println!("seed {seed}: {} passes after pass 0, worst gyro-bias error {worst:.2} sigma", calibration.passes_done());
+        assert!(calibration.is_done() && calibration.precalibration().is_some());
+        assert!(worst < 4.0, "seed {seed}: {worst}");
+    }
+}
+
+#[test]
+fn data_that_does_not_follow_the_scheme_is_refused() {
+    // The 10 deg/h data, calibrated against the literal x, y, z order of the paper's scheme.
+    let config = tactical_10dph();
+    let text = std::fs::read_to_string(workspace("config/grades/tactical_10dph.toml")).unwrap().replace("../schemes/paper.toml", "../schemes/paper_xyz.toml");
+    let other = Config::from_toml_str(&text, &workspace("config/grades/tactical_10dph.toml")).unwrap();
+    let raw: Vec<_> = config.simulator().unwrap().collect();
+    let mut calibration = Calibration::from_config(&other).unwrap();
+    let error = calibration.precalibrate_streaming(raw.iter().map(|s| Ok::<_, CalibrationError>(*s))).unwrap_err();
+    let message = error.to_string();
+    println!("{message}");
+    assert!(matches!(error, CalibrationError::Precalibration(PrecalibrationError::SchemeMismatch { .. })), "{message}");
+    assert!(message.contains("does not follow the scheme"), "{message}");
+}
