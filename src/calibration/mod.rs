@@ -70,8 +70,8 @@ pub enum CalibrationError {
     /// pass, since pass 1 would diverge.
     #[error("[filter.initial_sigma] gyro_bias_deg_per_h = {sigma_deg_per_h}: a gyro bias of that size turns the first alignment's heading by up to \
 atan(bias / (Earth rate cos latitude)) = {heading_deg:.0} deg (limit {MAX_ALIGNMENT_HEADING_ERROR_DEG} deg), far past the small-angle error model of the 33-state filter, \
-so pass 1 would diverge (measured: 2 deg/h converges in 6 passes, 4.5 deg/h diverges in pass 1); what would work: a coarse gyro-bias pre-calibration \
-from the dwells' net rotations at several positions (or an external heading reference for the alignment), then this calibration with \
+so pass 1 would diverge (measured: 2 deg/h converges in 6 passes, 4.5 deg/h diverges in pass 1); what would work: the coarse gyro-bias pre-calibration \
+from the dwells ([calibration] gyro_bias_precalibration = \"auto\" or \"on\"; it is off here), an external heading reference for the alignment, or \
 gyro_bias_deg_per_h at most {max_deg_per_h:.1} deg/h at this latitude")]
     BeyondSmallAngle { sigma_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
     /// Even after the gyro-bias pre-calibration the predicted residual bias is too large.
