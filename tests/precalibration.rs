@@ -85,3 +85,16 @@ fn data_that_does_not_follow_the_scheme_is_refused() {
     assert!(matches!(error, CalibrationError::Precalibration(PrecalibrationError::SchemeMismatch { .. })), "{message}");
     assert!(message.contains("does not follow the scheme"), "{message}");
 }
+
+/// "auto" leaves every config with a prior inside the small-angle limit as it was (the paper's
+/// Table 1 cases keep their bits), and runs on the grades past it.
+#[test]
+fn auto_runs_only_past_the_small_angle_limit() {
+    for name in ["swing", "static", "realistic", "short", "grades/navigation", "grades/tactical"] {
+        let config = Config::from_file(&workspace(&format!("config/{name}.toml"))).unwrap();
+        assert!(!Calibration::precalibrates(&config) && !Calibration::from_config(&config).unwrap().needs_precalibration(), "{name}");
+    }
+    for name in ["grades/tactical_10dph", "grades/mems"] {
+        assert!(Calibration::precalibrates(&Config::from_file(&workspace(&format!("config/{name}.toml"))).unwrap()), "{name}");
+    }
+}
