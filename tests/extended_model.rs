@@ -58,13 +58,14 @@ fn extended_model_calibrates_all_effects_on_a_swinging_base() {
     assert_all_effects_calibrated("turntable_swing.toml");
 }
 
-/// Little loss on clean data: the extended model on the paper's own cases (no turntable
-/// effect) stays near the paper model's floor (2.4e-5 % static, 8.5e-5 % swing): measured
-/// 8.9e-5 % static and 2.6e-4 % swing (the delay state absorbs part of the mechanization's
-/// floor: with it held, 7.3e-5 %; README), so the swing limit is 3e-4 %, not the 1e-4 % aimed at.
+/// No loss on clean data: the extended model on the paper's own cases (no turntable effect)
+/// stays within the 1e-4 % floor, as the paper model does: measured 6.6e-5 % static and
+/// 7.5e-5 % swing (paper model 6.5e-5 % and 7.5e-5 %). Before the mechanization's
+/// rate-curvature correction the swing was at 2.6e-4 %: the accelerometer-delay state took up
+/// the sculling term's error on the swing (`src/navigation/mechanization.rs`, README).
 #[test]
 fn extended_model_loses_little_on_clean_data() {
-    for (name, limit_percent) in [("static.toml", 1e-4), ("swing.toml", 3e-4)] {
+    for (name, limit_percent) in [("static.toml", 1e-4), ("swing.toml", 1e-4)] {
         let (result, calibration) = calibrate(&extended(name));
         let worst = result.worst_relative_error_percent().unwrap();
         let (geometry, _) = calibration.geometry().unwrap();

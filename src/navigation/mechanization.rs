@@ -11,13 +11,37 @@
 //! dvel_sf^b = dvel + 1/2 dtheta x dvel                                  (rotation)
 //!           + 1/12 (dtheta_{k-1} x dvel_k + dvel_{k-1} x dtheta_k)       (sculling)
 //!           + 1/6 dtheta x (dtheta x dvel)                              (second order)
+//!           + 1/24 dtheta x (dtheta x (dtheta x dvel))                  (third order)
 //! v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dvel_sf^b + (g^n - (2 w_ie^n + w_en^n) x v) dt
 //! ```
 //!
-//! with `zeta = w_in^n dt` the turn of the navigation frame. The second-order term
-//! completes the series `(I + A/2 + A^2/12) dvel`, `A = [dtheta x]`, that a constant
-//! rate gives exactly; leaving it out drifts the velocity by about 1.6e-3 m/s over the
-//! paper scheme. Attitude, with the two-sample coning correction:
+//! with `zeta = w_in^n dt` the turn of the navigation frame. A constant rate gives exactly
+//! `dvel_sf^b = A (I - e^-A)^-1 dvel = (I + A/2 + A^2/12 - A^4/720 ..) dvel`, `A = [dtheta x]`
+//! (the Bernoulli series: no odd term past the first). There the two-sample sculling term is
+//! `A (I - e^A) dvel / 12 = -(A^2/12 + A^3/24 + ..) dvel` (`dvel_{k-1} = e^A dvel_k`), so the
+//! second-order term `A^2/6` completes the `A^2/12` (without it the velocity drifts by about
+//! 1.6e-3 m/s over the paper scheme) and the third-order term `A^3/24` cancels the sculling
+//! term's. Without the third-order term a turn leaves `|w|^2 dt^3 / 24` times the velocity a
+//! time offset of the accelerometers would (`dv' = tau (w_nb^n x f^n)`): 1.2 ns at 10 deg/s
+//! and 100 Hz, 1.9e-8 m/s after a quarter turn about a level axis, which the extended model's
+//! accelerometer-delay state took up.
+//!
+//! The two-sample sculling term is exact for a rate linear over the two samples; a curved
+//! rate (`w = w_0 + w_1 s + w_2 s^2 / 2` from the start of the interval, `f` the force there)
+//! leaves `w_2 x f dt^4 / 24` in `dvel_sf^b`, first order in the rate. On a swing of
+//! frequency `Omega` (`w_2 = -Omega^2 w`) that is the velocity a time offset of
+//! `-(Omega dt)^2 dt / 24` would give (-2.6e-8 s on the paper's 8 s swing at 100 Hz, the
+//! navigated velocity's component in phase with the swing angle on error-free data), which
+//! the extended model's accelerometer-delay state took up: issue 10's clean swing floor.
+//! The second difference of the angle increments, `d2 = dtheta_k - 2 dtheta_{k-1} + dtheta_{k-2}
+//! = w_2 dt^3 + O(dt^4)`, removes it in [`Strapdown::update`]:
+//!
+//! ```text
+//! dvel_sf^b -= 1/24 d2 x dvel                                          (rate curvature)
+//! ```
+//!
+//! (the first update after the alignment has no `dtheta_{k-2}` and takes `d2 = 0`). Attitude,
+//! with the two-sample coning correction:
 //!
 //! ```text
 //! phi = dtheta_k + 1/12 dtheta_{k-1} x dtheta_k
@@ -34,8 +58,16 @@ use crate::earth::Earth;
 pub fn body_velocity_increment(dtheta: &Vector3<f64>, dvel: &Vector3<f64>, previous_dtheta: &Vector3<f64>, previous_dvel: &Vector3<f64>) -> Vector3<f64> {
     let rotation = 0.5 * dtheta.cross(dvel);
     let sculling = (previous_dtheta.cross(dvel) + previous_dvel.cross(dtheta)) / 12.0;
-    let second_order = dtheta.cross(&dtheta.cross(dvel)) / 6.0;
-    dvel + rotation + sculling + second_order
+    let second_order = dtheta.cross(&dtheta.cross(dvel));
+    let third_order = dtheta.cross(&second_order) / 24.0;
+    dvel + rotation + sculling + second_order / 6.0 + third_order
+}
+
+/// The rate-curvature correction of `dvel_sf^b` (module doc): `-1/24 d2 x dvel`,
+/// `d2 = dtheta_k - 2 dtheta_{k-1} + dtheta_{k-2}` (newest first in `dthetas`).
+pub fn rate_curvature_correction(dthetas: [&Vector3<f64>; 3], dvel: &Vector3<f64>) -> Vector3<f64> {
+    let second_difference = dthetas[0] - 2.0 * dthetas[1] + dthetas[2];
+    -second_difference.cross(dvel) / 24.0
 }
 
 /// Coning-corrected rotation vector of the body over the interval, `phi` above.
@@ -51,6 +83,10 @@ pub struct Strapdown {
     v_n: Vector3<f64>,
     previous_dtheta: Vector3<f64>,
     previous_dvel: Vector3<f64>,
+    /// `previous_dtheta` is a real sample's (not the zero a bare start has).
+    has_previous: bool,
+    /// `dtheta_{k-2}` for the rate-curvature correction; `None` until there is one.
+    before_previous_dtheta: Option<Vector3<f64>>,
 }
 
 impl Strapdown {
@@ -58,13 +94,14 @@ impl Strapdown {
     /// previous increments and so no coning or sculling term; pass the last alignment
     /// increments with [`Self::with_previous_increments`] to keep the series continuous.
     pub fn new(earth: Earth, q_bn: UnitQuaternion<f64>, v_n: Vector3<f64>) -> Self {
-        Strapdown { earth, q_bn, v_n, previous_dtheta: Vector3::zeros(), previous_dvel: Vector3::zeros() }
+        Strapdown { earth, q_bn, v_n, previous_dtheta: Vector3::zeros(), previous_dvel: Vector3::zeros(), has_previous: false, before_previous_dtheta: None }
     }
 
     /// Seed the coning and sculling terms with the increments just before the start.
     pub fn with_previous_increments(mut self, dtheta: Vector3<f64>, dvel: Vector3<f64>) -> Self {
         self.previous_dtheta = dtheta;
         self.previous_dvel = dvel;
+        self.has_previous = true;
         self
     }
 
@@ -115,7 +152,10 @@ impl Strapdown {
         let zeta = self.earth.nav_frame_turn(&self.v_n, dt);
 
         // 1. Velocity, from the attitude at the start of the interval.
-        let dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);
+        let mut dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);
+        if let Some(before_previous) = &self.before_previous_dtheta {
+            dvel_sf_b += rate_curvature_correction([dtheta, &self.previous_dtheta, before_previous], dvel);
+        }
         let dvel_sf_n = (Matrix3::identity() - 0.5 * skew(&zeta)) * (self.q_bn * dvel_sf_b);
         let coriolis_and_gravity = self.earth.g_n() - (2.0 * w_ie_n + w_en_n).cross(&self.v_n);
         self.v_n += dvel_sf_n + coriolis_and_gravity * dt;
@@ -127,6 +167,8 @@ impl Strapdown {
         let q_nn = quaternion_from_rotation_vector(&(-zeta));
         self.q_bn = UnitQuaternion::new_normalize((q_nn * self.q_bn * quaternion_from_rotation_vector(&phi)).into_inner());
 
+        self.before_previous_dtheta = self.has_previous.then_some(self.previous_dtheta);
+        self.has_previous = true;
         self.previous_dtheta = *dtheta;
         self.previous_dvel = *dvel;
     }
@@ -178,5 +220,39 @@ mod tests {
         for (axis, tolerance) in [(0, 1e-4), (1, 1e-2), (2, 1e-2)] {
             assert!((v[axis] - expected[axis]).abs() < tolerance * expected[axis].abs(), "v = {v:?}, expected {expected:?}");
         }
+    }
+
+    /// On a swing about a level axis (`theta = A sin(Omega t)`, the paper's 2 deg and 8 s;
+    /// exact increments) the two-sample sculling term leaves `w_2 x f dt^4 / 24` a sample,
+    /// a velocity in phase with the swing angle (8.8e-9 m/s); the rate-curvature correction
+    /// removes it to the next order (8.8e-11 m/s).
+    #[test]
+    fn the_rate_curvature_correction_removes_the_sculling_error_on_a_swing() {
+        let (amplitude, omega, g) = (2f64.to_radians(), std::f64::consts::TAU / 8.0, 9.8);
+        let angle = |t: f64| amplitude * (omega * t).sin();
+        let force = |t: f64| Vector3::new(-g * angle(t).sin(), 0.0, g * angle(t).cos());
+        let simpson = |i: usize, n: usize| {
+            if i == 0 || i == n {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            }
+        };
+        let dvel = |k: i64| (0..=64).map(|i| force((k as f64 + i as f64 / 64.0) * DT_S) * simpson(i, 64) * DT_S / 192.0).sum::<Vector3<f64>>();
+        let dtheta = |k: i64| Vector3::new(0.0, angle((k + 1) as f64 * DT_S) - angle(k as f64 * DT_S), 0.0);
+        let (mut without, mut with) = ((Vector3::zeros(), 0.0f64), (Vector3::zeros(), 0.0f64));
+        for k in 2..1602i64 {
+            // The exact increment in the body frame at the start of the interval, and that frame.
+            let (exact, c_bn) = (force(k as f64 * DT_S) * DT_S, axis_rotation(1, angle(k as f64 * DT_S)));
+            let two_sample = body_velocity_increment(&dtheta(k), &dvel(k), &dtheta(k - 1), &dvel(k - 1));
+            let corrected = two_sample + rate_curvature_correction([&dtheta(k), &dtheta(k - 1), &dtheta(k - 2)], &dvel(k));
+            for ((velocity, worst), increment) in [(&mut without, two_sample), (&mut with, corrected)] {
+                *velocity += c_bn * (increment - exact);
+                *worst = worst.max(velocity.amax());
+            }
+        }
+        assert!(without.1 > 5e-9 && with.1 < without.1 / 20.0, "without {:e} m/s, with {:e} m/s", without.1, with.1);
     }
 }
