@@ -231,17 +231,43 @@ impl LatencyRecorder {
 
     /// Records every series `stamps` has both stamps for.
     pub fn record(&mut self, stamps: &Stamps) {
+        self.roll_interval_to(stamps);
+        self.record_where(stamps, 1, |_| true);
+    }
+
+    /// Records a batch of `count` messages whose stamps are all `stamps` but for slot `own`
+    /// (which the caller stamps message by message): each series that does not use `own`
+    /// once, `count` times over, the histograms of `count` calls of [`Self::record`]. Each
+    /// message's series through `own` then come from [`Self::record_through`]. With
+    /// intervals, the batch's series fall in the interval of its first message.
+    pub fn record_batch_upstream(&mut self, stamps: &Stamps, own: StampSlot, count: u64) {
+        self.record_where(stamps, count, |s| s.from != own && s.to != own);
+    }
+
+    /// Records the series of `stamps` that use slot `own` (see [`Self::record_batch_upstream`]).
+    pub fn record_through(&mut self, stamps: &Stamps, own: StampSlot) {
+        self.roll_interval_to(stamps);
+        self.record_where(stamps, 1, |s| s.from == own || s.to == own);
+    }
+
+    /// With intervals, closes the interval the last stamp of `stamps` is past.
+    fn roll_interval_to(&mut self, stamps: &Stamps) {
         if let Some(len) = self.interval_len_ns {
             if let Some(t) = stamps.t_ns.iter().copied().max().filter(|t| *t > 0) {
                 self.roll_interval(t, len);
             }
         }
-        for s in &mut self.series {
+    }
+
+    /// Records `count` times each series `stamps` has both stamps for and `which` selects.
+    fn record_where(&mut self, stamps: &Stamps, count: u64, which: impl Fn(&Series) -> bool) {
+        let intervals = self.interval_len_ns.is_some();
+        for s in self.series.iter_mut().filter(|s| which(s)) {
             if let Some(ns) = stamps.elapsed_ns(s.from, s.to) {
                 let ns = ns.max(1);
-                s.total.saturating_record(ns);
-                if self.interval_len_ns.is_some() {
-                    s.interval.saturating_record(ns);
+                s.total.saturating_record_n(ns, count);
+                if intervals {
+                    s.interval.saturating_record_n(ns, count);
                 }
             }
         }
@@ -330,6 +356,29 @@ impl LatencyRecorder {
 
 #[cfg(test)]
 mod tests {
+
+    /// A batch recorded upstream once and through the last stage's slot per message gives the
+    /// histograms of recording every message whole.
+    #[test]
+    fn a_batch_recorded_once_upstream_is_every_message_recorded() {
+        let stages = ["imu", "compensator", "navigator", "estimator"];
+        let (mut whole, mut batched) = (LatencyRecorder::new(&stages).unwrap(), LatencyRecorder::new(&stages).unwrap());
+        let own = StampSlot::leave(3).unwrap();
+        let mut stamps = Stamps::new(0, 0);
+        for (k, t) in stamps.t_ns.iter_mut().take(6).enumerate() {
+            *t = 1_000 + 70 * k as u64;
+        }
+        batched.record_batch_upstream(&stamps, own, 32);
+        for i in 0..32u64 {
+            stamps.stamp_at(own, 2_000 + 13 * i * i);
+            whole.record(&stamps);
+            batched.record_through(&stamps, own);
+        }
+        for (a, b) in whole.series.iter().zip(&batched.series) {
+            assert_eq!(a.total, b.total, "{}", a.key);
+        }
+        assert_eq!(whole.report(), batched.report());
+    }
 
     /// A compact recorder keeps the series of a full one at 1 % resolution, and a reset
     /// empties it for the next window.

@@ -50,29 +50,81 @@ pub fn c_bn_from_euler(euler: &Euler) -> Matrix3<f64> {
     c_bn_of(&EulerTrig::of(euler))
 }
 
+/// Largest offset [`sin_cos_offset`] takes by its series, rad: the truncation of the
+/// series there is below 3e-18 relative, far under an ulp.
+pub const SERIES_OFFSET_MAX_RAD: f64 = 0.1;
+
+/// `(sin(a + x), cos(a + x))` from `(sin a, cos a)` and a small offset `x`, by angle addition:
+/// `sin(a + x) = sin a + (sin a (cos x - 1) + cos a sin x)`,
+/// `cos(a + x) = cos a + (cos a (cos x - 1) - sin a sin x)`, with `sin x` to `x^9` and
+/// `cos x - 1` to `x^10` (Taylor; the first term left out is `x^11 / 11!`, under
+/// 2.5e-18 relative for `|x| <=` [`SERIES_OFFSET_MAX_RAD`]). Within an ulp or two of libm's
+/// `(a + x).sin_cos()` and several times cheaper; a larger offset takes libm's.
+pub fn sin_cos_offset(a_rad: f64, (sin_a, cos_a): (f64, f64), x_rad: f64) -> (f64, f64) {
+    if x_rad.abs() > SERIES_OFFSET_MAX_RAD {
+        return (a_rad + x_rad).sin_cos();
+    }
+    let x2 = x_rad * x_rad;
+    let sin_x = x_rad * (1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (1.0 / 362_880.0)))));
+    let cos_x_minus_1 = x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40_320.0 + x2 * (-1.0 / 3_628_800.0)))));
+    (sin_a + (sin_a * cos_x_minus_1 + cos_a * sin_x), cos_a + (cos_a * cos_x_minus_1 - sin_a * sin_x))
+}
+
 /// `(sin, cos)` of each Euler angle, each computed once for [`c_bn_from_euler`] and
-/// [`body_rate_from_euler_rates`] together ([`c_bn_and_body_rate_from_euler`]).
-struct EulerTrig {
-    heading: (f64, f64),
-    pitch: (f64, f64),
-    roll: (f64, f64),
+/// [`body_rate_from_euler_rates`] together.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EulerTrig {
+    pub heading: (f64, f64),
+    pub pitch: (f64, f64),
+    pub roll: (f64, f64),
 }
 
 impl EulerTrig {
-    fn of(euler: &Euler) -> Self {
+    /// The sines and cosines of `euler`'s angles.
+    pub fn of(euler: &Euler) -> Self {
         EulerTrig { heading: euler.heading_rad.sin_cos(), pitch: euler.pitch_rad.sin_cos(), roll: euler.roll_rad.sin_cos() }
+    }
+
+    /// The sines and cosines of `base + offset`, `self` being `base`'s, by [`sin_cos_offset`].
+    pub fn offset(&self, base: &Euler, offset: &Euler) -> Self {
+        EulerTrig {
+            heading: sin_cos_offset(base.heading_rad, self.heading, offset.heading_rad),
+            pitch: sin_cos_offset(base.pitch_rad, self.pitch, offset.pitch_rad),
+            roll: sin_cos_offset(base.roll_rad, self.roll, offset.roll_rad),
+        }
+    }
+
+    /// `C_b^n` of these angles ([`c_bn_from_euler`]).
+    pub fn c_bn(&self) -> Matrix3<f64> {
+        c_bn_of(self)
+    }
+
+    /// `C_n^b v = Ry(gamma)^T Rx(theta)^T Rz(psi)^T v`, one plane rotation at a time, without
+    /// forming `C_b^n`.
+    pub fn c_nb_mul(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        let v = axis_rotation_transpose_mul(2, self.heading, v);
+        let v = axis_rotation_transpose_mul(0, self.pitch, &v);
+        axis_rotation_transpose_mul(1, self.roll, &v)
+    }
+
+    /// `w_nb^b` of these angles changing at `rates` ([`body_rate_from_euler_rates`]).
+    pub fn body_rate(&self, rates: &Euler) -> Vector3<f64> {
+        body_rate_of(self, rates)
+    }
+}
+
+/// `R_axis(angle)^T v` from the angle's `(sin, cos)`: [`axis_rotation`] transposed, applied
+/// as one plane rotation.
+pub fn axis_rotation_transpose_mul(axis: usize, (s, c): (f64, f64), v: &Vector3<f64>) -> Vector3<f64> {
+    match axis {
+        0 => Vector3::new(v.x, c * v.y + s * v.z, c * v.z - s * v.y),
+        1 => Vector3::new(c * v.x - s * v.z, v.y, c * v.z + s * v.x),
+        _ => Vector3::new(c * v.x + s * v.y, c * v.y - s * v.x, v.z),
     }
 }
 
 fn c_bn_of(trig: &EulerTrig) -> Matrix3<f64> {
     rotation_of(2, trig.heading) * rotation_of(0, trig.pitch) * rotation_of(1, trig.roll)
-}
-
-/// [`c_bn_from_euler`] and [`body_rate_from_euler_rates`] at once (the same bits as each),
-/// with each angle's sine and cosine computed once.
-pub fn c_bn_and_body_rate_from_euler(euler: &Euler, rates: &Euler) -> (Matrix3<f64>, Vector3<f64>) {
-    let trig = EulerTrig::of(euler);
-    (c_bn_of(&trig), body_rate_of(&trig, rates))
 }
 
 /// Inverse of [`c_bn_from_euler`] for pitch inside (-90, 90) deg.
@@ -149,6 +201,38 @@ mod tests {
             assert!((rotation_vector_from_quaternion(&q) - phi).norm() < 1e-15 * (1.0 + phi.norm()));
             let expected = nalgebra::Rotation3::from_scaled_axis(phi);
             assert!((q.to_rotation_matrix().matrix() - expected.matrix()).norm() < 1e-15);
+        }
+    }
+
+    /// The series angle addition stays within 2 ulp-scale units (2.3e-16 absolute, sines and
+    /// cosines are at most 1) of libm across the series range, and takes libm's beyond it.
+    #[test]
+    fn sin_cos_offset_matches_libm() {
+        let mut worst: f64 = 0.0;
+        for a in [0.0, 1e-9, 0.3, -1.2, 2.5, 3.0, 123.4, -27_000.7] {
+            for k in -200..=200 {
+                let x = SERIES_OFFSET_MAX_RAD * f64::from(k) / 200.0;
+                let (s, c) = sin_cos_offset(a, f64::sin_cos(a), x);
+                let (s_ref, c_ref) = (a + x).sin_cos();
+                // `a + x` itself rounds by half an ulp of |a + x|: the reference carries that much.
+                let slack = 0.5 * f64::EPSILON * (a + x).abs();
+                worst = worst.max(((s - s_ref).abs() - slack).max((c - c_ref).abs() - slack));
+            }
+        }
+        assert!(worst < 2.3e-16, "worst {worst:e}");
+        assert_eq!(sin_cos_offset(0.5, f64::sin_cos(0.5), 0.2), f64::sin_cos(0.7));
+    }
+
+    /// The plane rotations give the matrices' products.
+    #[test]
+    fn trig_products_match_the_matrices() {
+        let euler = Euler { heading_rad: 0.3, pitch_rad: -0.1, roll_rad: 0.2 };
+        let v = Vector3::new(0.4, -9.8, 2.0);
+        let trig = EulerTrig::of(&euler);
+        assert!((trig.c_nb_mul(&v) - c_bn_from_euler(&euler).transpose() * v).norm() < 1e-14);
+        assert_eq!(trig.c_bn(), c_bn_from_euler(&euler));
+        for axis in 0..3 {
+            assert!((axis_rotation_transpose_mul(axis, 0.7f64.sin_cos(), &v) - axis_rotation(axis, 0.7).transpose() * v).norm() < 1e-14);
         }
     }
 

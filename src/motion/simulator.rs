@@ -23,7 +23,7 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::errors::SensorErrors;
 use crate::messages::ImuSample;
 use crate::scheme::Piece;
-use crate::trajectory::{Trajectory, TrueState};
+use crate::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
 
 /// Gauss-Legendre nodes on [-1, 1] and weights, 4 points (exact for degree 7).
 const GAUSS_NODES: [f64; 4] = [-0.861_136_311_594_052_6, -0.339_981_043_584_856_3, 0.339_981_043_584_856_3, 0.861_136_311_594_052_6];
@@ -107,9 +107,11 @@ impl ImuGeometry {
         [l + self.inner_lever_arm_x_m, l + self.inner_lever_arm_y_m, l]
     }
 
-    /// True when an accelerometer is off the rotation centre (the size and off-centre effects).
-    fn has_lever_arms(&self) -> bool {
-        self.accelerometer_positions_m().iter().any(|r| *r != Vector3::zeros())
+    /// The accelerometers' positions when one is off the rotation centre (the size and
+    /// off-centre effects), else `None`.
+    fn lever_arms_m(&self) -> Option<[Vector3<f64>; 3]> {
+        let positions = self.accelerometer_positions_m();
+        positions.iter().any(|r| *r != Vector3::zeros()).then_some(positions)
     }
 }
 
@@ -152,9 +154,13 @@ impl Quantizer {
 #[derive(Clone, Debug)]
 pub struct ImuSimulator {
     trajectory: Trajectory,
+    /// The trajectory's [`Trajectory::trig`], computed once.
+    trig: TrajectoryTrig,
     errors: SensorErrors,
     noise: NoiseModel,
     geometry: ImuGeometry,
+    /// `geometry`'s [`ImuGeometry::lever_arms_m`], computed once.
+    lever_arms_m: Option<[Vector3<f64>; 3]>,
     dt_s: f64,
     sample_count: u64,
     next_index: u64,
@@ -172,10 +178,12 @@ impl ImuSimulator {
         // Whole samples only; the tolerance absorbs rounding of the scheme's length.
         let sample_count = (trajectory.timeline.duration_s() * sample_rate_hz + 1e-6).floor() as u64;
         let mut simulator = ImuSimulator {
+            trig: trajectory.trig(),
             trajectory,
             errors,
             noise,
             geometry: ImuGeometry::default(),
+            lever_arms_m: None,
             dt_s,
             sample_count,
             next_index: 0,
@@ -195,6 +203,7 @@ impl ImuSimulator {
     /// The same simulator with the accelerometers placed and timed by `geometry`.
     pub fn with_geometry(mut self, geometry: ImuGeometry) -> Self {
         self.geometry = geometry;
+        self.lever_arms_m = geometry.lever_arms_m();
         self
     }
 
@@ -224,7 +233,15 @@ impl ImuSimulator {
     /// piece by 4-node Gauss-Legendre). With `extend`, a window that reaches past either end
     /// of the timeline is integrated there too, on the end piece's motion; without it, the
     /// window is clipped to the timeline (which only ever removes rounding residue).
-    fn integrate<const N: usize>(&self, start_s: f64, end_s: f64, extend: bool, mut integrand: impl FnMut(&Piece, f64) -> [Vector3<f64>; N]) -> [Vector3<f64>; N] {
+    /// The integrand also gets the swing's phases at the middle of the piece's span
+    /// ([`Trajectory::swing_near`]), so that its nodes need no `sin_cos` of their own.
+    fn integrate<const N: usize>(
+        &self,
+        start_s: f64,
+        end_s: f64,
+        extend: bool,
+        mut integrand: impl FnMut(&Piece, f64, &SwingNear) -> [Vector3<f64>; N],
+    ) -> [Vector3<f64>; N] {
         let pieces = &self.trajectory.timeline.pieces;
         let first = pieces.partition_point(|p| p.end_s <= start_s).min(pieces.len().saturating_sub(1));
         let mut sums = [Vector3::zeros(); N];
@@ -236,8 +253,9 @@ impl ImuSimulator {
             if b - a > NEGLIGIBLE_SPAN_S {
                 let half = 0.5 * (b - a);
                 let mid = 0.5 * (a + b);
+                let near = self.trajectory.swing_near(mid, &self.trig);
                 for (node, weight) in GAUSS_NODES.iter().zip(GAUSS_WEIGHTS) {
-                    for (sum, value) in sums.iter_mut().zip(integrand(piece, mid + half * node)) {
+                    for (sum, value) in sums.iter_mut().zip(integrand(piece, mid + half * node, &near)) {
                         *sum += value * (weight * half);
                     }
                 }
@@ -256,17 +274,21 @@ impl ImuSimulator {
     /// the horizontal displacement over the Earth's radius, `g / R` = 1.5e-6 /s^2, and gravity
     /// weakens by 3.086e-6 /s^2 per metre of height), about 1.5e-7 m/s^2 (0.015 ug) for 10 cm:
     /// below any calibration target but the 1e-4 % floor of a noise-free case.
-    fn sensed_specific_force(&self, piece: &Piece, t_s: f64, state: &TrueState) -> Vector3<f64> {
-        if !self.geometry.has_lever_arms() {
+    fn sensed_specific_force(&self, piece: &Piece, t_s: f64, near: &SwingNear, state: &Sensed) -> Vector3<f64> {
+        let Some(positions) = self.lever_arms_m else {
             return state.f_b;
-        }
+        };
         let h = RATE_DERIVATIVE_STEP_S;
-        let rate = |t: f64| self.trajectory.state_in(piece, t).w_ib_b;
+        let rate = |t: f64| self.sensed(piece, t, near).w_ib_b;
         // Fourth-order central difference of the piece's own smooth motion.
         let w_dot = (rate(t_s - 2.0 * h) - rate(t_s + 2.0 * h) + 8.0 * (rate(t_s + h) - rate(t_s - h))) / (12.0 * h);
         let w = state.w_ib_b;
-        let positions = self.geometry.accelerometer_positions_m();
         Vector3::from_fn(|axis, _| state.f_b[axis] + (w_dot.cross(&positions[axis]) + w.cross(&w.cross(&positions[axis])))[axis])
+    }
+
+    /// What the perfect IMU reads at `t_s` on `piece`, near the phases `near`.
+    fn sensed(&self, piece: &Piece, t_s: f64, near: &SwingNear) -> Sensed {
+        self.trajectory.sensed_in(piece, t_s, &self.trig, near)
     }
 
     /// True increments of sample `(start_s, end_s]`: the gyros' over that interval, the
@@ -274,14 +296,14 @@ impl ImuSimulator {
     fn true_increments(&self, start_s: f64, end_s: f64) -> (Vector3<f64>, Vector3<f64>) {
         let delay = self.geometry.accel_delay_s;
         if delay == 0.0 {
-            let [dtheta, dvel] = self.integrate(start_s, end_s, false, |piece, t| {
-                let state = self.trajectory.state_in(piece, t);
-                [state.w_ib_b, self.sensed_specific_force(piece, t, &state)]
+            let [dtheta, dvel] = self.integrate(start_s, end_s, false, |piece, t, near| {
+                let state = self.sensed(piece, t, near);
+                [state.w_ib_b, self.sensed_specific_force(piece, t, near, &state)]
             });
             return (dtheta, dvel);
         }
-        let [dtheta] = self.integrate(start_s, end_s, false, |piece, t| [self.trajectory.state_in(piece, t).w_ib_b]);
-        let [dvel] = self.integrate(start_s - delay, end_s - delay, true, |piece, t| [self.sensed_specific_force(piece, t, &self.trajectory.state_in(piece, t))]);
+        let [dtheta] = self.integrate(start_s, end_s, false, |piece, t, near| [self.sensed(piece, t, near).w_ib_b]);
+        let [dvel] = self.integrate(start_s - delay, end_s - delay, true, |piece, t, near| [self.sensed_specific_force(piece, t, near, &self.sensed(piece, t, near))]);
         (dtheta, dvel)
     }
 

@@ -9,7 +9,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::attitude::{axis_rotation, c_bn_and_body_rate_from_euler, Euler};
+use crate::attitude::{axis_rotation, axis_rotation_transpose_mul, sin_cos_offset, Euler, EulerTrig};
 use crate::earth::Earth;
 use crate::scheme::{Piece, PieceMotion, Timeline};
 
@@ -21,14 +21,33 @@ pub struct Oscillation {
     pub phase_rad: f64,
 }
 
+/// One oscillation's phase `2 pi t / T + phase` at a reference time, with its sine and cosine.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Phase {
+    rad: f64,
+    sin_cos: (f64, f64),
+}
+
 impl Oscillation {
-    /// Value and rate at `t_s`.
-    fn at(&self, t_s: f64) -> (f64, f64) {
+    fn omega_rad_per_s(&self) -> f64 {
+        std::f64::consts::TAU / self.period_s
+    }
+
+    /// The phase at `t_s`, from `(sin, cos)(omega t_s)` and the phase's own `phase_sin_cos`:
+    /// `sin(omega t + phase) = sin(omega t) cos(phase) + cos(omega t) sin(phase)`, and the
+    /// cosine alike.
+    fn phase_at(&self, t_s: f64, (s, c): (f64, f64), (sin_phase, cos_phase): (f64, f64)) -> Phase {
+        Phase { rad: self.omega_rad_per_s() * t_s + self.phase_rad, sin_cos: (s * cos_phase + c * sin_phase, c * cos_phase - s * sin_phase) }
+    }
+
+    /// Value and rate `u_s` after the instant of `reference` (its phase advanced by
+    /// `omega u` by angle addition).
+    fn near(&self, reference: &Phase, u_s: f64) -> (f64, f64) {
         if self.amplitude_rad == 0.0 {
             return (0.0, 0.0);
         }
-        let omega = std::f64::consts::TAU / self.period_s;
-        let (s, c) = (omega * t_s + self.phase_rad).sin_cos();
+        let omega = self.omega_rad_per_s();
+        let (s, c) = sin_cos_offset(reference.rad, reference.sin_cos, omega * u_s);
         (self.amplitude_rad * s, self.amplitude_rad * omega * c)
     }
 }
@@ -39,6 +58,42 @@ pub struct Swing {
     pub heading: Oscillation,
     pub pitch: Oscillation,
     pub roll: Oscillation,
+}
+
+impl Swing {
+    /// Heading, pitch, roll.
+    fn oscillations(&self) -> [&Oscillation; 3] {
+        [&self.heading, &self.pitch, &self.roll]
+    }
+}
+
+/// The constant sines and cosines of a trajectory ([`Trajectory::trig`]): the base attitude's,
+/// each oscillation's phase constant's, and which earlier oscillation (heading, pitch, roll)
+/// swings at the same period, so that their `sin_cos(omega t)` is computed once.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajectoryTrig {
+    base: EulerTrig,
+    phase_sin_cos: [(f64, f64); 3],
+    same_period_as: [Option<usize>; 3],
+}
+
+/// The swing's phases at a reference time `t_ref_s`: the states at instants near it (the
+/// quadrature nodes of one sample) follow by angle addition, with one `sin_cos` per
+/// oscillation for all of them ([`Trajectory::swing_near`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SwingNear {
+    t_ref_s: f64,
+    /// Heading, pitch, roll.
+    phases: [Phase; 3],
+}
+
+/// What a perfect IMU triad reads at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sensed {
+    /// `w_ib^b`, rad/s.
+    pub w_ib_b: Vector3<f64>,
+    /// `f^b`, m/s^2.
+    pub f_b: Vector3<f64>,
 }
 
 /// The true kinematic state at one instant.
@@ -66,37 +121,81 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
-    /// Base attitude `C_p^n` and base rate `w_np^p` at `t_s`.
-    fn base(&self, t_s: f64) -> (Matrix3<f64>, Vector3<f64>) {
-        let (heading, heading_rate) = self.swing.heading.at(t_s);
-        let (pitch, pitch_rate) = self.swing.pitch.at(t_s);
-        let (roll, roll_rate) = self.swing.roll.at(t_s);
-        let euler = Euler {
-            heading_rad: self.base_attitude.heading_rad + heading,
-            pitch_rad: self.base_attitude.pitch_rad + pitch,
-            roll_rad: self.base_attitude.roll_rad + roll,
-        };
-        let rates = Euler { heading_rad: heading_rate, pitch_rad: pitch_rate, roll_rad: roll_rate };
-        c_bn_and_body_rate_from_euler(&euler, &rates)
+    /// The trajectory's constant sines and cosines, for [`Self::swing_near`] and [`Self::sensed_in`].
+    pub fn trig(&self) -> TrajectoryTrig {
+        let oscillations = self.swing.oscillations();
+        TrajectoryTrig {
+            base: EulerTrig::of(&self.base_attitude),
+            phase_sin_cos: oscillations.map(|o| o.phase_rad.sin_cos()),
+            same_period_as: std::array::from_fn(|i| (0..i).find(|&j| oscillations[j].amplitude_rad != 0.0 && oscillations[j].period_s == oscillations[i].period_s)),
+        }
     }
 
-    /// The true state at `t_s`, given the timeline piece that contains it.
-    ///
-    /// `w_nb^b = C_p^b w_np^p + w_pb^b` (base swing seen in the body, plus the turntable),
-    /// `w_ib^b = w_nb^b + C_n^b w_ie^n` (the frame is Earth-fixed and the velocity zero,
-    /// so `w_en^n = 0`), and `f^b = C_n^b (-g^n)` (`(0, 0, g)` without deflection).
-    pub fn state_in(&self, piece: &Piece, t_s: f64) -> TrueState {
+    /// The swing's phases at `t_ref_s`, for [`Self::sensed_in`] at instants near it: one
+    /// `sin_cos` per distinct period.
+    pub fn swing_near(&self, t_ref_s: f64, trig: &TrajectoryTrig) -> SwingNear {
+        let mut omega_t_sin_cos = [(0.0, 1.0); 3];
+        let mut phases = [Phase::default(); 3];
+        for (i, oscillation) in self.swing.oscillations().into_iter().enumerate() {
+            if oscillation.amplitude_rad == 0.0 {
+                continue;
+            }
+            omega_t_sin_cos[i] = match trig.same_period_as[i] {
+                Some(j) => omega_t_sin_cos[j],
+                None => (oscillation.omega_rad_per_s() * t_ref_s).sin_cos(),
+            };
+            phases[i] = oscillation.phase_at(t_ref_s, omega_t_sin_cos[i], trig.phase_sin_cos[i]);
+        }
+        SwingNear { t_ref_s, phases }
+    }
+
+    /// The sines and cosines of the base attitude `C_p^n` and the base rate `w_np^p` at `t_s`
+    /// (base attitude plus swing, in the SPEC Euler convention).
+    fn base(&self, trig: &TrajectoryTrig, near: &SwingNear, t_s: f64) -> (EulerTrig, Vector3<f64>) {
+        let u = t_s - near.t_ref_s;
+        let [(heading, heading_rate), (pitch, pitch_rate), (roll, roll_rate)] = std::array::from_fn(|i| self.swing.oscillations()[i].near(&near.phases[i], u));
+        let angles = trig.base.offset(&self.base_attitude, &Euler { heading_rad: heading, pitch_rad: pitch, roll_rad: roll });
+        let rates = Euler { heading_rad: heading_rate, pitch_rad: pitch_rate, roll_rad: roll_rate };
+        (angles, angles.body_rate(&rates))
+    }
+
+    /// The turntable's `(sin, cos)` of its angle on `piece` at `t_s` (`None` when still: no
+    /// rotation) and its rate `w_pb^b`.
+    fn table(piece: &Piece, t_s: f64) -> (Option<(f64, f64)>, Vector3<f64>) {
         let (table_rate, table_angle) = piece.rate_and_angle(t_s);
-        // Still: the turntable is at its start attitude (no rotation by a zero angle to compute).
-        let c_bp = if piece.motion == PieceMotion::Still { piece.c_bp_start } else { piece.c_bp_start * axis_rotation(piece.axis, table_angle) };
         let mut w_pb_b = Vector3::zeros();
         w_pb_b[piece.axis] = table_rate;
-        let (c_pn, w_np_p) = self.base(t_s);
-        let c_bn = c_pn * c_bp;
-        let c_nb = c_bn.transpose();
-        let w_ib_b = c_bp.transpose() * w_np_p + w_pb_b + c_nb * self.earth.w_ie_n;
-        let f_b = c_nb * self.rest_force_n;
-        TrueState { c_bn, w_ib_b, f_b }
+        // Still: the turntable is at its start attitude (no rotation by a zero angle to compute).
+        ((piece.motion != PieceMotion::Still).then(|| table_angle.sin_cos()), w_pb_b)
+    }
+
+    /// What a perfect IMU reads at `t_s` on `piece`, near the reference of `near`
+    /// (`trig` = [`Self::trig`]).
+    ///
+    /// `w_ib^b = C_p^b (w_np^p + C_n^p w_ie^n) + w_pb^b` (base swing and Earth rate seen in the
+    /// body, plus the turntable; the frame is Earth-fixed and the velocity zero, so
+    /// `w_en^n = 0`), and `f^b = C_p^b C_n^p (-g^n)` (`(0, 0, g)` without deflection), with
+    /// `C_p^b = R_axis(angle)^T C_b^p(start)^T`: plane rotations of vectors, no matrix product.
+    pub fn sensed_in(&self, piece: &Piece, t_s: f64, trig: &TrajectoryTrig, near: &SwingNear) -> Sensed {
+        let (table, w_pb_b) = Self::table(piece, t_s);
+        let (base, w_np_p) = self.base(trig, near, t_s);
+        let to_body = |v_p: Vector3<f64>| {
+            let v = piece.c_bp_start.tr_mul(&v_p);
+            table.map_or(v, |sin_cos| axis_rotation_transpose_mul(piece.axis, sin_cos, &v))
+        };
+        Sensed { w_ib_b: to_body(w_np_p + base.c_nb_mul(&self.earth.w_ie_n)) + w_pb_b, f_b: to_body(base.c_nb_mul(&self.rest_force_n)) }
+    }
+
+    /// The true state at `t_s`, given the timeline piece that contains it (for random
+    /// access; the simulator's loop takes [`Self::sensed_in`]).
+    pub fn state_in(&self, piece: &Piece, t_s: f64) -> TrueState {
+        let trig = self.trig();
+        let near = self.swing_near(t_s, &trig);
+        let Sensed { w_ib_b, f_b } = self.sensed_in(piece, t_s, &trig, &near);
+        let (table_angle, _) = piece.rate_and_angle(t_s);
+        let c_bp = if piece.motion == PieceMotion::Still { piece.c_bp_start } else { piece.c_bp_start * axis_rotation(piece.axis, table_angle) };
+        let (base, _) = self.base(&trig, &near, t_s);
+        TrueState { c_bn: base.c_bn() * c_bp, w_ib_b, f_b }
     }
 
     /// The true state at `t_s` (searches the timeline; for random access, not hot loops).
@@ -104,5 +203,51 @@ impl Trajectory {
         let pieces = &self.timeline.pieces;
         let index = pieces.partition_point(|p| p.end_s < t_s).min(pieces.len().saturating_sub(1));
         self.state_in(&pieces[index], t_s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+
+    /// The swing case's motion. In a dwell, the rates the closed form gives (near a reference
+    /// 5 ms away, by angle addition) are the attitude's own, `[w_nb^b x] = C_n^b dC_b^n/dt` by
+    /// a central difference, plus the Earth rate, and the force is `C_n^b (-g^n)`. Inside a
+    /// turn, both are the matrix form's, `w_ib^b = C_p^b w_np^p + w_pb^b + C_n^b w_ie^n` and
+    /// `f^b = C_n^b (-g^n)` with `C_p^n`, `w_np^p` from the Euler angles directly.
+    #[test]
+    fn sensed_rates_and_force_are_the_attitudes() {
+        let config = Config::from_file(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/swing.toml"))).unwrap();
+        let trajectory = config.trajectory().unwrap();
+        let trig = trajectory.trig();
+        let piece_at = |t: f64| trajectory.timeline.pieces.iter().find(|p| p.start_s <= t && t <= p.end_s).unwrap();
+        let (t, h) = (1234.567, 1e-5);
+        let sensed = trajectory.sensed_in(piece_at(t), t, &trig, &trajectory.swing_near(t - 0.005, &trig));
+        let c = trajectory.state_at(t).c_bn;
+        let w_skew = c.transpose() * (trajectory.state_at(t + h).c_bn - trajectory.state_at(t - h).c_bn) / (2.0 * h);
+        let w_ib_b = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]) + c.transpose() * trajectory.earth.w_ie_n;
+        assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-9, "{} vs {w_ib_b}", sensed.w_ib_b);
+        assert!((sensed.f_b - c.transpose() * trajectory.rest_force_n).norm() < 1e-13);
+
+        let moving = trajectory.timeline.pieces.iter().find(|p| p.motion != PieceMotion::Still).unwrap();
+        for t in [moving.start_s + 0.3, 0.5 * (moving.start_s + moving.end_s)] {
+            let piece = piece_at(t);
+            let sensed = trajectory.sensed_in(piece, t, &trig, &trajectory.swing_near(t - 0.005, &trig));
+            let value = |o: &Oscillation| {
+                let x = o.omega_rad_per_s() * t + o.phase_rad;
+                (o.amplitude_rad * x.sin(), o.amplitude_rad * o.omega_rad_per_s() * x.cos())
+            };
+            let [(h_a, h_r), (p_a, p_r), (r_a, r_r)] = trajectory.swing.oscillations().map(value);
+            let b = &trajectory.base_attitude;
+            let euler = Euler { heading_rad: b.heading_rad + h_a, pitch_rad: b.pitch_rad + p_a, roll_rad: b.roll_rad + r_a };
+            let w_np_p = crate::attitude::body_rate_from_euler_rates(&euler, &Euler { heading_rad: h_r, pitch_rad: p_r, roll_rad: r_r });
+            let (rate, angle) = piece.rate_and_angle(t);
+            let c_bp = piece.c_bp_start * axis_rotation(piece.axis, angle);
+            let c_bn = crate::attitude::c_bn_from_euler(&euler) * c_bp;
+            let w_ib_b = c_bp.transpose() * w_np_p + Vector3::from_fn(|i, _| if i == piece.axis { rate } else { 0.0 }) + c_bn.transpose() * trajectory.earth.w_ie_n;
+            assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-15, "t = {t}: {} vs {w_ib_b}", sensed.w_ib_b);
+            assert!((sensed.f_b - c_bn.transpose() * trajectory.rest_force_n).norm() < 1e-13, "t = {t}");
+        }
     }
 }

@@ -160,16 +160,24 @@ where
     /// Filters the navigation samples of one message.
     fn filter(&mut self, pass: u32, mut stamps: Stamps, batch: &[sinscal::messages::NavSample]) -> Result<(), ProtocolError> {
         self.last_published_ns = self.published_slot.and_then(|slot| stamps.get(slot)).unwrap_or(0);
+        // The samples of one message share every stamp but this stage's own "done" stamp: the
+        // series upstream of it are recorded once for the batch (the same histograms).
+        if let Some(slot) = self.done_slot {
+            self.latency.record_batch_upstream(&stamps, slot, batch.len() as u64);
+        }
         for nav in batch {
             check_sample_order(self.rx.link(), self.expected_seq, nav.seq, pass)?;
             self.expected_seq += 1;
             self.estimator.process(nav)?;
             observe_update(self.progress, pass, self.calibration.accumulated(), &self.estimator, nav, &mut self.measured)?;
             self.data_seconds = nav.time_s;
-            if let Some(slot) = self.done_slot {
-                stamps.stamp(slot);
+            match self.done_slot {
+                Some(slot) => {
+                    stamps.stamp(slot);
+                    self.latency.record_through(&stamps, slot);
+                }
+                None => self.latency.record(&stamps),
             }
-            self.latency.record(&stamps);
             let mut late = 0;
             if let (Some(threshold), Some(from), Some(to)) = (self.late_threshold_ns, self.published_slot, self.done_slot) {
                 late = u64::from(stamps.elapsed_ns(from, to).is_some_and(|ns| ns > threshold));
