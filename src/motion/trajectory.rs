@@ -192,7 +192,7 @@ impl Trajectory {
         let trig = self.trig();
         let near = self.swing_near(t_s, &trig);
         let Sensed { w_ib_b, f_b } = self.sensed_in(piece, t_s, &trig, &near);
-        let (table_angle, _) = piece.rate_and_angle(t_s);
+        let (_, table_angle) = piece.rate_and_angle(t_s);
         let c_bp = if piece.motion == PieceMotion::Still { piece.c_bp_start } else { piece.c_bp_start * axis_rotation(piece.axis, table_angle) };
         let (base, _) = self.base(&trig, &near, t_s);
         TrueState { c_bn: base.c_bn() * c_bp, w_ib_b, f_b }
@@ -215,7 +215,8 @@ mod tests {
     /// 5 ms away, by angle addition) are the attitude's own, `[w_nb^b x] = C_n^b dC_b^n/dt` by
     /// a central difference, plus the Earth rate, and the force is `C_n^b (-g^n)`. Inside a
     /// turn, both are the matrix form's, `w_ib^b = C_p^b w_np^p + w_pb^b + C_n^b w_ie^n` and
-    /// `f^b = C_n^b (-g^n)` with `C_p^n`, `w_np^p` from the Euler angles directly.
+    /// `f^b = C_n^b (-g^n)` with `C_p^n`, `w_np^p` from the Euler angles directly, and the
+    /// central difference of `state_at`'s attitude.
     #[test]
     fn sensed_rates_and_force_are_the_attitudes() {
         let config = Config::from_file(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/swing.toml"))).unwrap();
@@ -247,6 +248,11 @@ mod tests {
             let c_bn = crate::attitude::c_bn_from_euler(&euler) * c_bp;
             let w_ib_b = c_bp.transpose() * w_np_p + Vector3::from_fn(|i, _| if i == piece.axis { rate } else { 0.0 }) + c_bn.transpose() * trajectory.earth.w_ie_n;
             assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-15, "t = {t}: {} vs {w_ib_b}", sensed.w_ib_b);
+            // The random-access attitude turns with the table too: its central difference is the rate.
+            let c = trajectory.state_at(t).c_bn;
+            let w_skew = c.transpose() * (trajectory.state_at(t + h).c_bn - trajectory.state_at(t - h).c_bn) / (2.0 * h);
+            let w_difference = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]) + c.transpose() * trajectory.earth.w_ie_n;
+            assert!((sensed.w_ib_b - w_difference).norm() < 1e-9, "t = {t}: {} vs {w_difference}", sensed.w_ib_b);
             assert!((sensed.f_b - c_bn.transpose() * trajectory.rest_force_n).norm() < 1e-13, "t = {t}");
         }
     }

@@ -110,6 +110,8 @@ pub enum Divergence {
 /// The likely cause of a divergence, for the user.
 const LIKELY_CAUSE: &str =
     "the sensor errors are far beyond what the filter allows ([filter.initial_sigma] in the config; e.g. a MEMS-grade gyro bias on an RLG preset), \
+or errors the first-order model cannot follow across one turn or dwell (MEMS-grade scale factors of thousands of ppm turn the attitude \
+by a degree a half turn: shorter dwells and turns would work), \
 or the data's units or axes are not what was declared (a recording: --accel-units, --gyro-units, --axes), \
 or effects the 33-state model leaves out (accelerometers centimetres off the turntable's axis, inner lever arms: \
 the paper's model cannot calibrate such an IMU; [filter] model = \"extended\" or --model extended can)";
