@@ -22,7 +22,9 @@ use std::sync::Arc;
 
 use sinscal_pipeline::error::TransportError;
 use sinscal_pipeline::host::processes::{StageProcess, Taps};
-use sinscal_pipeline::protocol::{baseline_hop, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT};
+use sinscal_pipeline::protocol::{
+    baseline_hop, FeedbackPlan, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
+};
 use sinscal_pipeline::supervisor::{ProgressFile, PEER_FAILED_EXIT_CODE};
 
 /// The services, each one process.
@@ -373,7 +375,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
         }
         ServiceCommand::Compensator(_) => {
             let config = config()?;
-            let done = stage.compensator(Calibration::from_config(&config)?.feedback_due_s().to_vec())?;
+            let done = stage.compensator(FeedbackPlan::of(&Calibration::from_config(&config)?))?;
             Ok(format!("compensated {} messages from link \"raw\" onto \"compensated\" with {} parameter update(s)", done.sent, done.updates))
         }
         ServiceCommand::Navigator(_) => {

@@ -69,6 +69,8 @@ pub struct PassBars {
     verbosity: Verbosity,
     multi: MultiProgress,
     passes: Passes,
+    /// Stream pass 0 is the gyro-bias pre-calibration (the filter passes count from 1).
+    precalibrates: bool,
     samples_per_pass: u64,
     /// The pass shown now, its bar, when it started and the next percentage to print a line at.
     current: Option<(u32, ProgressBar, Instant, u64)>,
@@ -93,6 +95,7 @@ impl PassBars {
             verbosity,
             multi: MultiProgress::with_draw_target(ProgressDrawTarget::stderr()),
             passes,
+            precalibrates: false,
             samples_per_pass: samples_per_pass.max(1),
             current: None,
             finished: Vec::new(),
@@ -105,9 +108,14 @@ impl PassBars {
         Printer { multi: (self.mode == Mode::Bars).then(|| self.multi.clone()) }
     }
 
-    /// Most passes of the job (`--passes auto`: its cap).
+    /// The same bars, stream pass 0 being the gyro-bias pre-calibration when `precalibrates`.
+    pub fn with_precalibration(self, precalibrates: bool) -> Self {
+        PassBars { precalibrates, ..self }
+    }
+
+    /// Most stream passes of the job (`--passes auto`: its cap), the pre-calibration included.
     pub fn passes(&self) -> u32 {
-        self.passes.most()
+        self.passes.most() + u32::from(self.precalibrates)
     }
 
     /// The verbosity this was made with.
@@ -122,10 +130,12 @@ impl PassBars {
         }
     }
 
+    /// The label of stream pass `pass`.
     fn label(&self, pass: u32) -> String {
+        let Some(filter_pass) = pass.checked_sub(u32::from(self.precalibrates)) else { return "pass 0 (gyro-bias pre-calibration)".into() };
         match self.passes {
-            Passes::Fixed(passes) => format!("pass {}/{passes}", pass + 1),
-            Passes::Auto => format!("pass {} (auto)", pass + 1),
+            Passes::Fixed(passes) => format!("pass {}/{passes}", filter_pass + 1),
+            Passes::Auto => format!("pass {} (auto)", filter_pass + 1),
         }
     }
 

@@ -107,6 +107,8 @@ pub struct PipelineRun {
     pub overrides: ConfigOverrides,
     /// Passes the calibration runs (the config's, or the override), for the progress bar.
     pub passes: Passes,
+    /// The estimator runs the gyro-bias pre-calibration in stream pass 0 (for the progress bar).
+    pub precalibrates: bool,
     /// Pipeline name; `None`: unique to this run.
     pub pipeline: Option<String>,
     pub spin: bool,
@@ -442,7 +444,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     };
     let pipeline_services = [source, Service::Compensator, Service::Navigator, Service::Estimator];
     let extras = [run.baseline.then_some(Service::Baseline), run.record.as_ref().map(|_| Service::Record)];
-    let mut bars = PassBars::new(run.progress.unwrap_or(Verbosity::Quiet), run.passes, run.samples_per_pass);
+    let mut bars = PassBars::new(run.progress.unwrap_or(Verbosity::Quiet), run.passes, run.samples_per_pass).with_precalibration(run.precalibrates);
     // With bars, the services' stderr comes through one pipe to a thread that prints each
     // whole line with the bars suspended; each service writes a line in one write (at most
     // PIPE_BUF bytes are atomic), so lines never mix.
@@ -513,9 +515,12 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> R
         if now != last {
             let mut words = now.split_whitespace().map(|w| w.parse::<u64>().ok());
             if let (Some(Some(pass)), Some(Some(done))) = (words.next(), words.next()) {
-                // `<pass> 0` after a pass ended: the next one starts (the bars end the last).
-                if pass < u64::from(bars.passes()) {
-                    bars.pass_progress(pass as u32, done);
+                // `<pass> 0`: pass `pass - 1` ended (whether another follows, only the next
+                // report says: a bar started here would show an extra pass of `--passes auto`).
+                match (pass.checked_sub(1), done) {
+                    (Some(ended), 0) => bars.pass_done(ended as u32),
+                    _ if pass < u64::from(bars.passes()) => bars.pass_progress(pass as u32, done),
+                    _ => {}
                 }
             }
             last = now;

@@ -139,6 +139,55 @@ fn calibrate_carries_the_feedback_with_the_engines_bits_on_every_transport() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// The gyro-bias pre-calibration ("pass 0", `gyro_bias_precalibration = "on"` on the short
+/// scheme, with the first filter pass's closed loop) gives the library engine's bits over
+/// in-process, threads and iceoryx2, and a replay of the simulated recording (its alignment
+/// window given, the paper model) gives them too, in-process and over iceoryx2; the history
+/// counts the filter passes only.
+#[test]
+fn calibrate_runs_the_precalibration_with_the_engines_bits_on_every_transport_and_a_replay() {
+    let dir = common::scratch("montecarlo", "precalibration");
+    let text = std::fs::read_to_string(workspace("config/short.toml")).unwrap();
+    let config = dir.join("precalibration.toml");
+    let text = text.replace("[calibration]", "[calibration]\ngyro_bias_precalibration = \"on\"\nfeedback = \"navigation\"");
+    std::fs::write(&config, with_scheme(&text, &workspace("config/schemes/short.toml"))).unwrap();
+    let loaded = Config::from_file(&config).unwrap();
+    let raw: Vec<_> = loaded.simulator().unwrap().collect();
+    let mut engine = Calibration::from_config(&loaded).unwrap();
+    engine.run_in_process(&raw).unwrap();
+    assert!(engine.precalibration().is_some());
+    let expected = CalibrationResult::from_calibration(&engine).unwrap();
+    let pipeline = format!("precalibration-{}", std::process::id());
+    let (recording, history) = (dir.join("short.bin"), dir.join("history.csv"));
+    common::ok(common::sinscal(["simulate", "--config", common::s(&config), "--out", common::s(&recording)]));
+    let run = |transport: &str, extra: &[&str]| -> CalibrationResult {
+        let json = dir.join(format!("{transport}.json"));
+        let mut args = vec!["calibrate", "--config", common::s(&config), "--transport", transport, "-q", "--json", common::s(&json)];
+        args.extend(extra);
+        common::ok(common::sinscal(args));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let replay = ["--replay", common::s(&recording), "--model", "paper", "--align-seconds", "120"];
+    let runs = [
+        ("in-process", run("in-process", &[])),
+        ("threads", run("threads", &[])),
+        ("iceoryx2", run("iceoryx2", &["--pipeline", &pipeline, "--history", common::s(&history)])),
+        ("replay in-process", run("in-process", &replay)),
+        ("replay iceoryx2", run("iceoryx2", &[&replay[..], &["--pipeline", &pipeline]].concat())),
+    ];
+    for (transport, result) in runs {
+        assert_eq!(result.estimate, expected.estimate, "{transport}");
+        assert_eq!(result.passes, expected.passes, "{transport}");
+        if !transport.starts_with("replay") {
+            assert_eq!((&result.sigma, &result.covariance), (&expected.sigma, &expected.covariance), "{transport}");
+        }
+    }
+    let passes: std::collections::BTreeSet<String> =
+        std::fs::read_to_string(&history).unwrap().lines().filter(|l| !l.starts_with('#')).skip(1).map(|l| l.split(',').next().unwrap().to_string()).collect();
+    assert_eq!(passes.into_iter().collect::<Vec<_>>(), ["1", "2"]);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// `text` with its `scheme = ...` line pointing at `scheme` (the copy lives elsewhere).
 fn with_scheme(text: &str, scheme: &Path) -> String {
     text.lines()

@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes};
+use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::messages::ImuSample;
 use sinscal_pipeline::host::{in_process, threads};
-use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, ProtocolError, Silent, Simulated};
+use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, FeedbackPlan, Pacing, ProtocolError, Silent, Simulated};
 use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::local::{self, LocalReceiver, LocalSender};
@@ -44,7 +44,7 @@ fn one_pass(config: &Config) -> (Result<EstimatorOutcome, ProtocolError>, LocalR
     end.set_header(MessageKind::EndOfStream, Stamps::new(0, 1));
     verdicts_tx.commit(end).unwrap();
     run_source(&mut Simulated::new(config.simulator().unwrap(), None), &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).unwrap();
-    run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, Vec::new(), IDLE).unwrap();
+    run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, FeedbackPlan::default(), IDLE).unwrap();
     run_navigator(config.navigator_settings().unwrap(), &mut compensated_rx, &mut nav_tx, IDLE).unwrap();
     let outcome = run_estimator(Calibration::from_config(config).unwrap(), &mut nav_rx, &mut params_tx, &mut verdicts_tx, IDLE, None, &mut Silent);
     (outcome, params_rx)
@@ -103,18 +103,43 @@ fn closed_loop_feedback_gives_the_engines_bits_on_both_hosts() {
     let expected = reference(&config);
     assert!(Calibration::from_config(&config).unwrap().closes_loop());
     assert_ne!(expected.estimate().to_array(), open_loop.estimate().to_array());
+    let local = assert_both_hosts_give(&config, &expected);
+    // Every sample went through, split batches or not.
+    assert_eq!(local.latency.report().0["end_to_end"].count, 2 * config.simulator().unwrap().sample_count());
+}
+
+/// Runs `config` over the in-process and threads hosts and checks both against the engine's
+/// `expected` (pre-calibration, history, estimate, covariance); the in-process outcome.
+fn assert_both_hosts_give(config: &Config, expected: &Calibration) -> EstimatorOutcome {
     let mut source = Simulated::new(config.simulator().unwrap(), None);
-    let local = in_process::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), &mut Silent).unwrap();
+    let local = in_process::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(config).unwrap(), &mut Silent).unwrap();
     let mut source = Simulated::new(config.simulator().unwrap(), None);
     let (threaded, _) =
-        threads::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), Default::default(), &mut Silent).unwrap();
+        threads::run(&mut source, config.navigator_settings().unwrap(), Calibration::from_config(config).unwrap(), Default::default(), &mut Silent).unwrap();
     for outcome in [&local, &threaded] {
+        assert_eq!(outcome.calibration.precalibration(), expected.precalibration());
         assert_eq!(outcome.calibration.history(), expected.history());
         assert_eq!(outcome.calibration.estimate().to_array(), expected.estimate().to_array());
         assert_eq!(outcome.calibration.covariance(), expected.covariance());
     }
-    // Every sample went through, split batches or not.
-    assert_eq!(local.latency.report().0["end_to_end"].count, 2 * config.simulator().unwrap().sample_count());
+    local
+}
+
+/// The gyro-bias pre-calibration ("pass 0", `gyro_bias_precalibration = "on"`) with the
+/// closed loop of the first filter pass over the in-process and threads hosts gives the
+/// engine's bits: stream pass 0 feeds the pre-calibration, stream pass 1 is filter pass 1 and
+/// closes the loop, and the history holds the filter passes only.
+#[test]
+fn the_precalibration_and_the_first_filter_passs_feedback_give_the_engines_bits_on_both_hosts() {
+    let mut config = short_config(2);
+    config.calibration.feedback = Feedback::Navigation;
+    config.calibration.gyro_bias_precalibration = Precalibration::On;
+    let expected = reference(&config);
+    assert!(expected.precalibration().is_some());
+    assert_eq!(expected.history().len(), 2);
+    let local = assert_both_hosts_give(&config, &expected);
+    // Three stream passes went through the stamped links: pass 0 and the two filter passes.
+    assert_eq!(local.latency.report().0["end_to_end"].count, 3 * config.simulator().unwrap().sample_count());
 }
 
 #[test]
@@ -140,7 +165,7 @@ fn compensate(write: impl FnOnce(&mut LocalSender<RawBatchMsg>, &mut LocalSender
     let (mut params_tx, mut params_rx) = queue::<ParameterMsg>(Link::Params);
     let (mut compensated_tx, _compensated_rx) = queue::<CompensatedBatchMsg>(Link::Compensated);
     write(&mut raw_tx, &mut params_tx);
-    format!("{:#}", run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, Vec::new(), IDLE).expect_err("a protocol breach"))
+    format!("{:#}", run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, FeedbackPlan::default(), IDLE).expect_err("a protocol breach"))
 }
 
 fn control(raw: &mut LocalSender<RawBatchMsg>, kind: MessageKind, stamps: Stamps) {

@@ -13,7 +13,9 @@ use std::time::Duration;
 use sinscal::calibration::Calibration;
 use sinscal::navigator::NavigatorSettings;
 
-use crate::protocol::{CompensatorStage, EstimatorOutcome, EstimatorStage, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, SourceStage, Step};
+use crate::protocol::{
+    CompensatorStage, EstimatorOutcome, EstimatorStage, FeedbackPlan, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, SourceStage, Step,
+};
 use crate::topology::Link;
 use crate::transport::local::{queue, LocalReceiver, LocalSender};
 use crate::transport::Message;
@@ -47,7 +49,7 @@ pub fn run_batched(
     let (mut params_tx, mut params_rx) = link(Link::Params);
     let (mut verdicts_tx, mut verdicts_rx) = link(Link::Passes);
     let mut source = SourceStage::new(source, &mut verdicts_rx, Pacing::AsFastAsPossible, &mut raw_tx, &mut []).batch(batch);
-    let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx).with_feedback(calibration.feedback_due_s().to_vec());
+    let mut compensator = CompensatorStage::new(&mut raw_rx, &mut params_rx, &mut compensated_tx).with_feedback(FeedbackPlan::of(&calibration));
     let mut navigator = NavigatorStage::new(navigator, &mut compensated_rx, &mut nav_tx);
     let mut estimator = EstimatorStage::new(calibration, &mut nav_rx, &mut params_tx, &mut verdicts_tx, None, progress)?;
     round_robin(&mut [&mut source, &mut compensator, &mut navigator, &mut estimator])?;

@@ -18,7 +18,7 @@ use crate::error::TransportError;
 use crate::host::supervised::{Activity, ProgressFile};
 use crate::latency::LatencyRecorder;
 use crate::protocol::{
-    run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, EstimatorOutcome, Pacing, Progress, ProtocolError, SampleSource,
+    run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, EstimatorOutcome, FeedbackPlan, Pacing, Progress, ProtocolError, SampleSource,
     BASELINE_STAGES,
 };
 use crate::topology::Link;
@@ -171,13 +171,13 @@ impl<'c> StageProcess<'c> {
         Ok((tx.count(), passes))
     }
 
-    /// The compensator: `raw` and `params` in, `compensated` out; closing the loop at the
-    /// first pass's data times `feedback_s` (the estimator's `Calibration::feedback_due_s`).
-    pub fn compensator(&self, feedback_s: Vec<f64>) -> Result<Forwarded, ProtocolError> {
+    /// The compensator: `raw` and `params` in, `compensated` out; closing the loop as
+    /// `feedback` says ([`FeedbackPlan::of`] the estimator's calibration).
+    pub fn compensator(&self, feedback: FeedbackPlan) -> Result<Forwarded, ProtocolError> {
         let mut rx = self.receiver(Link::Raw.name(), Link::Raw.receiver_options())?;
         let mut params = self.receiver(Link::Params.name(), Link::Params.receiver_options())?;
         let mut tx = self.sender(Link::Compensated.name(), Link::Compensated.sender_options())?;
-        run_compensator(&mut rx, &mut params, &mut tx, feedback_s, self.idle_timeout)?;
+        run_compensator(&mut rx, &mut params, &mut tx, feedback, self.idle_timeout)?;
         Ok(Forwarded { sent: tx.count(), updates: params.count() })
     }
 

@@ -9,8 +9,8 @@ use sinscal::navigator::NavigatorSettings;
 
 use crate::latency::LatencyRecorder;
 use crate::protocol::{
-    run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, Pacing, Progress, ProtocolError, SampleSource, BASELINE_STAGES,
-    DEFAULT_IDLE_TIMEOUT,
+    run_baseline, run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, FeedbackPlan, Pacing, Progress, ProtocolError, SampleSource,
+    BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
 };
 use crate::topology::{Link, Stage};
 use crate::transport::threads::{channel, ChannelReceiver, ChannelSender};
@@ -79,9 +79,9 @@ pub fn run(
             }
             run_source(source, &mut verdicts_rx, options.pacing, &mut raw_tx, &mut taps)
         })?;
-        let feedback_s = calibration.feedback_due_s().to_vec();
+        let feedback = FeedbackPlan::of(&calibration);
         let compensator =
-            spawn(scope, Stage::Compensator.name(), move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, feedback_s, DEFAULT_IDLE_TIMEOUT))?;
+            spawn(scope, Stage::Compensator.name(), move || run_compensator(&mut raw_rx, &mut params_rx, &mut compensated_tx, feedback, DEFAULT_IDLE_TIMEOUT))?;
         let navigator = spawn(scope, Stage::Navigator.name(), move || run_navigator(navigator, &mut compensated_rx, &mut nav_tx, DEFAULT_IDLE_TIMEOUT))?;
         // The estimator's ends of its links close when it returns, so that on a failure the
         // upstream stages stop at once (their peer is gone) instead of waiting on full links.

@@ -7,7 +7,7 @@
 
 use std::time::Duration;
 
-use sinscal::calibration::feedback_reached;
+use sinscal::calibration::{feedback_reached, Calibration};
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
@@ -19,6 +19,25 @@ use crate::stamps::Stamps;
 use crate::topology::Stage;
 use crate::transport::{Receiver, Sender};
 use crate::wire::{Batch, CompensatedBatchMsg, MessageKind, ParameterMsg, RawBatchMsg, FEEDBACK_NAVIGATION, FEEDBACK_PARAMETERS};
+
+/// When the compensator closes the loop: in stream pass `pass`, the first filter pass (1
+/// when a gyro-bias pre-calibration runs in stream pass 0, else 0), before the first sample
+/// at or after each of the data times `times_s` (none: open loop).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FeedbackPlan {
+    /// The stream pass that closes the loop.
+    pub pass: u32,
+    /// Its feedback instants, data times, s.
+    pub times_s: Vec<f64>,
+}
+
+impl FeedbackPlan {
+    /// The plan of the calibration the estimator runs, before its first pass
+    /// ([`Calibration::feedback_due_s`], [`Calibration::needs_precalibration`]).
+    pub fn of(calibration: &Calibration) -> Self {
+        FeedbackPlan { pass: u32::from(calibration.needs_precalibration()), times_s: calibration.feedback_due_s().to_vec() }
+    }
+}
 
 /// Where the compensator stands.
 #[derive(Clone, Copy, Debug)]
@@ -45,8 +64,10 @@ pub struct CompensatorStage<'a, R: ?Sized, P: ?Sized, S: ?Sized> {
     compensator: Compensator,
     expected_seq: u64,
     state: State,
-    /// The first pass's feedback instants (data times, s), and the next one due this pass.
+    /// The stream pass that closes the loop, and its feedback instants (data times, s).
+    feedback_pass: u32,
     feedback_s: Vec<f64>,
+    /// The next feedback instant due this pass.
     due: usize,
     /// The raw batch being worked through around a feedback, from sample `next` on.
     pending: Batch<ImuSample>,
@@ -68,6 +89,7 @@ where
             compensator: Compensator::new(SensorErrors::zero()),
             expected_seq: 0,
             state: State::Running,
+            feedback_pass: 0,
             feedback_s: Vec::new(),
             due: 0,
             pending: Batch::default(),
@@ -75,10 +97,10 @@ where
         }
     }
 
-    /// The same stage, closing the loop in the first pass at the data times `feedback_s`
-    /// ([`sinscal::calibration::Calibration::feedback_due_s`] of the estimator's calibration).
-    pub fn with_feedback(self, feedback_s: Vec<f64>) -> Self {
-        CompensatorStage { feedback_s, ..self }
+    /// The same stage, closing the loop as `feedback` says ([`FeedbackPlan::of`] the
+    /// estimator's calibration).
+    pub fn with_feedback(self, feedback: FeedbackPlan) -> Self {
+        CompensatorStage { feedback_pass: feedback.pass, feedback_s: feedback.times_s, ..self }
     }
 
     /// True when the next feedback instant of this pass falls before one of `samples`.
@@ -178,8 +200,8 @@ where
         match kind_of(&message, self.rx.link())? {
             MessageKind::StartOfPass => {
                 self.expected_seq = 0;
-                // Only the first pass closes the loop (`Calibration::closes_loop`).
-                self.due = if pass == 0 { 0 } else { self.feedback_s.len() };
+                // Only the first filter pass closes the loop (`Calibration::closes_loop`).
+                self.due = if pass == self.feedback_pass { 0 } else { self.feedback_s.len() };
                 if pass > 0 {
                     self.state = State::AwaitingUpdate { stamps };
                     // Usually there already: take it in this poll.
@@ -230,12 +252,12 @@ fn send_compensated<S: Sender<CompensatedBatchMsg> + ?Sized>(
 }
 
 /// The compensator stage run to its end of stream (a host with a thread for it).
-/// `feedback_s`: the first pass's feedback instants ([`CompensatorStage::with_feedback`]).
-pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, feedback_s: Vec<f64>, idle_timeout: Duration) -> Result<(), ProtocolError>
+/// `feedback`: when it closes the loop ([`CompensatorStage::with_feedback`]).
+pub fn run_compensator<R, P, S>(rx: &mut R, params: &mut P, tx: &mut S, feedback: FeedbackPlan, idle_timeout: Duration) -> Result<(), ProtocolError>
 where
     R: Receiver<RawBatchMsg> + ?Sized,
     P: Receiver<ParameterMsg> + ?Sized,
     S: Sender<CompensatedBatchMsg> + ?Sized,
 {
-    run_to_end(&mut CompensatorStage::new(rx, params, tx).with_feedback(feedback_s), idle_timeout)
+    run_to_end(&mut CompensatorStage::new(rx, params, tx).with_feedback(feedback), idle_timeout)
 }

@@ -3,11 +3,18 @@
 //! feedback boundary (first pass, closed loop) it ends its propagation block, closes the loop
 //! as the library engine does ([`Calibration::feedback_step`]) and sends the compensator the
 //! new parameter set and the navigation correction ([`MessageKind::Correction`]).
+//!
+//! With the gyro-bias pre-calibration ([`Calibration::needs_precalibration`]) stream pass 0
+//! is "pass 0": its navigation samples go to the pre-calibration instead of the filter, and
+//! its end seeds the accumulated set ([`Calibration::end_precalibration`]) that the update
+//! for stream pass 1, the first filter pass, carries. The history rows count filter passes;
+//! the progress counts stream passes (the host labels pass 0).
 
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use sinscal::calibration::Calibration;
+use sinscal::calibration::precalibration::GyroBiasPrecalibration;
+use sinscal::calibration::{Calibration, CalibrationError};
 use sinscal::errors::SensorErrors;
 use sinscal::estimator::Estimator;
 use sinscal::report::CalibrationResult;
@@ -89,6 +96,8 @@ pub struct EstimatorStage<'a, R: ?Sized, S: ?Sized, V: ?Sized> {
     progress: &'a mut dyn Progress,
     calibration: Calibration,
     estimator: Estimator,
+    /// The pre-calibration running in this stream pass (pass 0), if any.
+    precalibrator: Option<GyroBiasPrecalibration>,
     /// The parameter set the compensator applies now (the pass's, until a feedback).
     applied: SensorErrors,
     latency: LatencyRecorder,
@@ -129,6 +138,7 @@ where
             verdicts,
             progress,
             estimator: calibration.estimator(),
+            precalibrator: None,
             applied: *calibration.accumulated(),
             calibration,
             latency: LatencyRecorder::new(&STAGES)?,
@@ -163,8 +173,14 @@ where
         for nav in batch {
             check_sample_order(self.rx.link(), self.expected_seq, nav.seq, pass)?;
             self.expected_seq += 1;
-            self.estimator.process(nav)?;
-            observe_update(self.progress, pass, self.calibration.accumulated(), &self.estimator, nav, &mut self.measured)?;
+            match &mut self.precalibrator {
+                Some(precalibrator) => precalibrator.process(nav),
+                None => {
+                    self.estimator.process(nav)?;
+                    let filter_pass = self.filter_pass(pass);
+                    observe_update(self.progress, filter_pass, self.calibration.accumulated(), &self.estimator, nav, &mut self.measured)?;
+                }
+            }
             self.data_seconds = nav.time_s;
             if let Some(slot) = self.done_slot {
                 stamps.stamp(slot);
@@ -191,12 +207,24 @@ where
         Ok(())
     }
 
-    /// Folds pass `pass` and sends the update for the next one, if there is one.
+    /// The filter pass (the calibration's history index) of stream pass `pass`: one less
+    /// once a pre-calibration ran in stream pass 0.
+    fn filter_pass(&self, pass: u32) -> u32 {
+        pass - u32::from(self.calibration.precalibration().is_some())
+    }
+
+    /// Folds pass `pass` (or ends the pre-calibration) and sends the update for the next
+    /// one, if there is one.
     fn end_pass(&mut self, pass: u32) -> Result<(), ProtocolError> {
         self.samples = self.expected_seq;
-        let finished = std::mem::replace(&mut self.estimator, self.calibration.estimator());
-        let estimate = self.calibration.relative_to_pass_start(&self.applied, finished.finish());
-        self.calibration.end_pass(estimate)?;
+        match self.precalibrator.take() {
+            Some(precalibrator) => self.calibration.end_precalibration(precalibrator.finish().map_err(CalibrationError::from)?),
+            None => {
+                let finished = std::mem::replace(&mut self.estimator, self.calibration.estimator());
+                let estimate = self.calibration.relative_to_pass_start(&self.applied, finished.finish());
+                self.calibration.end_pass(estimate)?;
+            }
+        }
         self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });
         self.progress.pass_done(pass);
         self.progress.live(&LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
@@ -274,6 +302,7 @@ where
         let pass = message.stamps.pass;
         match kind_of(&message, self.rx.link())? {
             MessageKind::StartOfPass => {
+                self.precalibrator = self.calibration.precalibrator();
                 self.estimator = self.calibration.estimator();
                 self.applied = *self.calibration.accumulated();
                 self.expected_seq = 0;

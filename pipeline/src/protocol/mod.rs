@@ -8,7 +8,10 @@
 //! boundary; the compensator waits for it before it compensates pass `p > 0`. The back
 //! edge estimator -> source carries the verdict at each pass end (another pass, or the
 //! end of the stream): the source waits for it, so a calibration runs as many passes as
-//! it needs (`--passes auto`). With a closed-loop feedback the first pass also stops at each
+//! it needs (`--passes auto`). With the gyro-bias pre-calibration stream pass 0 is "pass 0"
+//! (the estimator feeds it the navigation samples instead of the filter, and its update
+//! seeds pass 1) and the filter passes follow from stream pass 1 ([`estimator`]).
+//! With a closed-loop feedback the first filter pass also stops at each
 //! feedback instant (the compensator finds them in the data times): the compensator sends a
 //! `Boundary` down and waits for the estimator's `Correction` on the parameter link, and
 //! forwards its navigation part to the navigator ahead of the next sample. Those waits are
@@ -53,7 +56,7 @@ pub mod observer;
 pub mod source;
 pub mod taps;
 
-pub use compensator::{run_compensator, CompensatorStage};
+pub use compensator::{run_compensator, CompensatorStage, FeedbackPlan};
 pub use error::{BoxError, ProtocolError};
 pub use estimator::{run_estimator, write_hlog, EstimatorOutcome, EstimatorStage, PassEnd};
 pub use navigator::{run_navigator, NavigatorStage};

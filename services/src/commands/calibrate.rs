@@ -162,16 +162,6 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     let overrides = ConfigOverrides { bias_instability: args.bias_instability, feedback: args.feedback.feedback, ..overrides };
     let config = overrides.load(&args.config)?;
     Calibration::check_small_angle(&config)?;
-    if Calibration::precalibrates(&config) {
-        bail!(
-            "{}: the gyro-bias prior ({} deg/h) needs the coarse gyro-bias pre-calibration (pass 0, `[calibration] gyro_bias_precalibration`), which runs in the library engine \
-(`sinscal montecarlo`) but not yet over the pipeline's transports; use `sinscal montecarlo --config {} --runs 1`, or a prior within the small-angle limit with \
-gyro_bias_precalibration = \"off\"",
-            args.config.display(),
-            config.filter.initial_sigma.gyro_bias_deg_per_h,
-            args.config.display()
-        );
-    }
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
     }
@@ -203,7 +193,8 @@ gyro_bias_precalibration = \"off\"",
         }
         (None, false) => (None, None),
     };
-    let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass);
+    let precalibrates = Calibration::precalibrates(&config);
+    let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass).with_precalibration(precalibrates);
     let mut result = match args.transport {
         Transport::Iceoryx2 => {
             let source = match &data {
@@ -219,6 +210,7 @@ gyro_bias_precalibration = \"off\"",
                 config: args.config.clone(),
                 overrides,
                 passes: config.calibration.passes,
+                precalibrates,
                 pipeline: args.pipeline.clone(),
                 spin: args.spin,
                 max_samples: None,

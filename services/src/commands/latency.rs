@@ -99,6 +99,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
                 config: args.config.clone(),
                 overrides,
                 passes: Passes::Fixed(1),
+                precalibrates: sinscal::calibration::Calibration::precalibrates(&config),
                 pipeline: args.pipeline.clone(),
                 spin: args.spin,
                 max_samples: Some(samples),
