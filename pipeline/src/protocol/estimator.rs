@@ -199,7 +199,16 @@ where
             self.progress.stamped(&stamps, late == 1);
             if self.expected_seq.is_multiple_of(PROGRESS_CHECK_EVERY) && self.last_report.elapsed() >= PROGRESS_INTERVAL {
                 self.progress.pass_progress(pass, self.expected_seq);
-                let view = LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, Some(&self.estimator), &self.latency, self.late_samples);
+                // The live views show no running filter in the pre-calibration (the set so far).
+                let view = LiveView::new(
+                    self.filter_pass(pass),
+                    self.expected_seq,
+                    self.data_seconds,
+                    &self.calibration,
+                    self.precalibrator.is_none().then_some(&self.estimator),
+                    &self.latency,
+                    self.late_samples,
+                );
                 self.progress.live(&view);
                 self.last_report = Instant::now();
             }
@@ -210,7 +219,7 @@ where
     /// The filter pass (the calibration's history index) of stream pass `pass`: one less
     /// once a pre-calibration ran in stream pass 0.
     fn filter_pass(&self, pass: u32) -> u32 {
-        pass - u32::from(self.calibration.precalibration().is_some())
+        pass.saturating_sub(u32::from(self.calibration.precalibration().is_some()))
     }
 
     /// Folds pass `pass` (or ends the pre-calibration) and sends the update for the next
@@ -227,7 +236,7 @@ where
         }
         self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });
         self.progress.pass_done(pass);
-        self.progress.live(&LiveView::new(pass, self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
+        self.progress.live(&LiveView::new(self.filter_pass(pass), self.expected_seq, self.data_seconds, &self.calibration, None, &self.latency, self.late_samples));
         if self.calibration.is_done() {
             send_control(self.verdicts, MessageKind::EndOfStream, Stamps::new(0, pass + 1))?;
             self.verdicts.finish()?;

@@ -66,7 +66,8 @@ pub fn observe_update(
 
 /// What the estimator stage shows the live views.
 pub struct LiveView<'a> {
-    /// The pass running (or just finished, when `estimator` is `None`), from 0.
+    /// The filter pass running (or just finished, when `estimator` is `None`), from 0 (the
+    /// gyro-bias pre-calibration shows as 0 too, without a running filter).
     pub pass: u32,
     /// Samples of the pass filtered.
     pub done: u64,
