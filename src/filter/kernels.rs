@@ -88,37 +88,44 @@ impl<const R: usize, const C: usize> FromColumns<R, C> for SMatrix<f64, R, C> {
     }
 }
 
-/// The Joseph-form covariance update `P <- sym((P - K (H P)) - (L H^T) K^T + (K R) K^T)`,
-/// `sym(M) = (M + M^T) / 2`, in place and column by column, with no N x N temporary: each
-/// entry is `((P_ij - sum_k K_ik (HP)_kj) - sum_k (LH^T)_ik K_jk) + sum_k (KR)_ik K_jk`, the
-/// operations (and so the bits) of the dense `0.5 * (Q + Q^T)` with
-/// `Q = P - K * HP - LH^T * K^T + KR * K^T`.
+/// The Joseph-form covariance update `P <- (I - K H) P (I - K H)^T + K R K^T`, in place and on
+/// one triangle. With `L = P - K (H P)` it is `L - (L H^T) K^T + (K R) K^T = L + D K^T`, where
+/// `D = K R - L H^T` is given (`N x 3`): zero for the optimal gain in exact arithmetic, and the
+/// term that keeps the update right when the gain is not. Entry `(i, j)` is
+/// `(P_ij - sum_k K_ik (HP)_kj) + sum_k D_ik K_jk`.
+///
+/// The result is symmetric in exact arithmetic, so only the upper triangle (`i <= j`) is
+/// computed, then mirrored: `P` stays exactly symmetric with half the work. Debug builds also
+/// form each lower entry from the `P` before the update and check that it agrees with its
+/// mirror to rounding, so an update that is not symmetric is found, not hidden.
 #[inline(always)]
-pub(super) fn joseph_in_place<const N: usize>(
-    p: &mut SMatrix<f64, N, N>,
-    k: &SMatrix<f64, N, 3>,
-    h_p: &SMatrix<f64, 3, N>,
-    l_h_t: &SMatrix<f64, N, 3>,
-    k_r: &SMatrix<f64, N, 3>,
-) {
+pub(super) fn joseph_in_place<const N: usize>(p: &mut SMatrix<f64, N, N>, k: &SMatrix<f64, N, 3>, h_p: &SMatrix<f64, 3, N>, d: &SMatrix<f64, N, 3>) {
     let columns = |m: &SMatrix<f64, N, 3>| -> [[f64; N]; 3] { std::array::from_fn(|c| std::array::from_fn(|i| m[(i, c)])) };
-    let (kc, lc, rc) = (columns(k), columns(l_h_t), columns(k_r));
+    let (kc, dc) = (columns(k), columns(d));
+    let entry_of = |p_ij: f64, i: usize, j: usize| -> f64 {
+        let k_hp = kc[0][i] * h_p[(0, j)] + kc[1][i] * h_p[(1, j)] + kc[2][i] * h_p[(2, j)];
+        let d_k = dc[0][i] * k[(j, 0)] + dc[1][i] * k[(j, 1)] + dc[2][i] * k[(j, 2)];
+        (p_ij - k_hp) + d_k
+    };
     for (j, column) in p.as_mut_slice().chunks_exact_mut(N).enumerate() {
-        let (hp, kj) = ([h_p[(0, j)], h_p[(1, j)], h_p[(2, j)]], [k[(j, 0)], k[(j, 1)], k[(j, 2)]]);
-        for (i, entry) in column.iter_mut().enumerate() {
-            let k_hp = kc[0][i] * hp[0] + kc[1][i] * hp[1] + kc[2][i] * hp[2];
-            let l_h_t_k = lc[0][i] * kj[0] + lc[1][i] * kj[1] + lc[2][i] * kj[2];
-            let k_r_k = rc[0][i] * kj[0] + rc[1][i] * kj[1] + rc[2][i] * kj[2];
-            *entry = ((*entry - k_hp) - l_h_t_k) + k_r_k;
+        for (i, entry) in column[..=j].iter_mut().enumerate() {
+            *entry = entry_of(*entry, i, j);
         }
     }
-    super::debug_assert_symmetric(p);
-    // Symmetrise: the diagonal is its own mean.
+    if cfg!(debug_assertions) {
+        // The lower triangle still holds the P before the update.
+        let mut lower = *p;
+        for j in 0..N {
+            for i in j + 1..N {
+                lower[(i, j)] = entry_of(p[(i, j)], i, j);
+                lower[(j, i)] = p[(j, i)];
+            }
+        }
+        super::debug_assert_symmetric(&lower);
+    }
     for j in 0..N {
         for i in 0..j {
-            let mean = 0.5 * (p[(i, j)] + p[(j, i)]);
-            p[(i, j)] = mean;
-            p[(j, i)] = mean;
+            p[(j, i)] = p[(i, j)];
         }
     }
 }
@@ -150,20 +157,42 @@ mod tests {
         }
     }
 
-    /// The in-place Joseph update gives the bits of the dense expression it replaces.
+    /// The in-place Joseph update is the dense `(I - K H) P (I - K H)^T + K R K^T` to rounding,
+    /// for the optimal gain and for one that is not, and exactly symmetric.
     #[test]
-    fn joseph_in_place_is_the_dense_form_bit_for_bit() {
+    fn joseph_in_place_is_the_dense_form() {
+        const N: usize = 43;
         let mut rng = ChaCha8Rng::seed_from_u64(5);
-        for _ in 0..20 {
-            let l = random::<43, 43>(&mut rng);
-            let p = l * l.transpose();
-            let (k, h_p, l_h_t) = (random::<43, 3>(&mut rng), random::<3, 43>(&mut rng), random::<43, 3>(&mut rng));
+        for trial in 0..20 {
+            let l = random::<N, N>(&mut rng);
+            let p = l * l.transpose() + SMatrix::<f64, N, N>::identity() * 1e-12;
+            let h = SMatrix::<f64, 3, N>::from_fn(|r, c| {
+                if c == 3 + r {
+                    1.0
+                } else if c >= 40 {
+                    rng.gen_range(-1.0..1.0)
+                } else {
+                    0.0
+                }
+            });
             let r = Matrix3::from_diagonal_element(rng.gen_range(1e-8..1e-6));
-            let dense = p - k * h_p - l_h_t * k.transpose() + k * r * k.transpose();
-            let dense = 0.5 * (dense + dense.transpose());
+            let h_p = h * p;
+            let s = h_p * h.transpose() + r;
+            let optimal = p * h.transpose() * s.try_inverse().unwrap();
+            // Every other trial a gain 1 % off the optimal one: the Joseph form must still hold.
+            let k = if trial % 2 == 0 { optimal } else { optimal * 1.01 };
+            let i_kh = SMatrix::<f64, N, N>::identity() - k * h;
+            let dense = i_kh * p * i_kh.transpose() + k * r * k.transpose();
+            let l_h_t = (p - k * h_p) * h.transpose();
             let mut in_place = p;
-            joseph_in_place(&mut in_place, &k, &h_p, &l_h_t, &(k * r));
-            assert_eq!(in_place, dense);
+            joseph_in_place(&mut in_place, &k, &h_p, &(k * r - l_h_t));
+            assert_eq!(in_place, in_place.transpose());
+            for i in 0..N {
+                for j in 0..N {
+                    let scale = (dense[(i, i)] * dense[(j, j)]).abs().sqrt() + p.amax() * 1e-15;
+                    assert!((in_place[(i, j)] - dense[(i, j)]).abs() <= 1e-9 * scale, "trial {trial} ({i}, {j}): {} vs {}", in_place[(i, j)], dense[(i, j)]);
+                }
+            }
         }
     }
 }

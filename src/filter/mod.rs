@@ -591,8 +591,8 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         if let Some(h_l) = h_centre {
             l_h_t += mul_transpose(&l_columns(centre), h_l);
         }
-        let k_r = mul(&k_gain, &self.r);
-        with_avx2(|| joseph_in_place(&mut self.p, &k_gain, &h_p, &l_h_t, &k_r));
+        let d = mul(&k_gain, &self.r) - l_h_t;
+        with_avx2(|| joseph_in_place(&mut self.p, &k_gain, &h_p, &d));
         debug_assert!(self.p.diagonal().iter().all(|v| *v >= 0.0), "P lost its positive diagonal");
         Ok(nis)
     }
