@@ -39,7 +39,7 @@ where
     SA: RawStorage<f64, Const<R>, Const<K>>,
     SB: RawStorage<f64, Const<K>, Const<C>>,
 {
-    SMatrix::from_fn_columns(|j| column_sum(a, |k| b[(k, j)]))
+    product(a, |k, j| b[(k, j)])
 }
 
 /// `a * b^T` (nalgebra's `a * b.transpose()`, same bits) without forming `b^T`.
@@ -52,40 +52,57 @@ where
     SA: RawStorage<f64, Const<R>, Const<K>>,
     SB: RawStorage<f64, Const<C>, Const<K>>,
 {
-    SMatrix::from_fn_columns(|j| column_sum(a, |k| b[(j, k)]))
+    product(a, |k, j| b[(j, k)])
 }
 
-/// Column `a * v` of a product, `v_k = coefficient(k)`: `sum_k a_{., k} v_k` in order of k.
+/// Output columns formed together: each column's sum is a chain of `K` dependent additions,
+/// so a short column (the 6 rows of the navigation block) waits on the adder's latency
+/// unless several chains run side by side. Each entry's sum keeps its own order.
+const COLUMNS_TOGETHER: usize = 4;
+
+/// `y = a v` for every output column, `v_k = coefficient(k, j)`: each column
+/// `sum_k a_{., k} v_k` in order of k, [`COLUMNS_TOGETHER`] columns at a time.
 #[inline(always)]
-fn column_sum<const R: usize, const K: usize, SA>(a: &Matrix<f64, Const<R>, Const<K>, SA>, coefficient: impl Fn(usize) -> f64) -> [f64; R]
+fn product<const R: usize, const K: usize, const C: usize, SA>(a: &Matrix<f64, Const<R>, Const<K>, SA>, coefficient: impl Fn(usize, usize) -> f64) -> SMatrix<f64, R, C>
 where
     SA: RawStorage<f64, Const<R>, Const<K>>,
 {
-    let v0 = coefficient(0);
-    let mut sum: [f64; R] = std::array::from_fn(|r| a[(r, 0)] * v0);
+    let mut m = SMatrix::<f64, R, C>::zeros();
+    let mut columns = m.as_mut_slice().chunks_exact_mut(R * COLUMNS_TOGETHER);
+    let mut first = 0;
+    for out in columns.by_ref() {
+        let sums = column_sums::<R, K, COLUMNS_TOGETHER, SA>(a, |k, w| coefficient(k, first + w));
+        for (out, sum) in out.chunks_exact_mut(R).zip(&sums) {
+            out.copy_from_slice(sum);
+        }
+        first += COLUMNS_TOGETHER;
+    }
+    for (w, out) in columns.into_remainder().chunks_exact_mut(R).enumerate() {
+        out.copy_from_slice(&column_sums::<R, K, 1, SA>(a, |k, _| coefficient(k, first + w))[0]);
+    }
+    m
+}
+
+/// `W` columns of `a v`, `v_k = coefficient(k, w)`: `sum_k a_{., k} v_k` in order of k,
+/// starting from the first product, as nalgebra's product does.
+#[inline(always)]
+fn column_sums<const R: usize, const K: usize, const W: usize, SA>(a: &Matrix<f64, Const<R>, Const<K>, SA>, coefficient: impl Fn(usize, usize) -> f64) -> [[f64; R]; W]
+where
+    SA: RawStorage<f64, Const<R>, Const<K>>,
+{
+    let mut sums: [[f64; R]; W] = std::array::from_fn(|w| {
+        let v0 = coefficient(0, w);
+        std::array::from_fn(|r| a[(r, 0)] * v0)
+    });
     for k in 1..K {
-        let v = coefficient(k);
-        for (r, s) in sum.iter_mut().enumerate() {
-            *s += a[(r, k)] * v;
+        for (w, sum) in sums.iter_mut().enumerate() {
+            let v = coefficient(k, w);
+            for (r, s) in sum.iter_mut().enumerate() {
+                *s += a[(r, k)] * v;
+            }
         }
     }
-    sum
-}
-
-/// A matrix from its columns.
-trait FromColumns<const R: usize, const C: usize> {
-    fn from_fn_columns(column: impl FnMut(usize) -> [f64; R]) -> Self;
-}
-
-impl<const R: usize, const C: usize> FromColumns<R, C> for SMatrix<f64, R, C> {
-    #[inline(always)]
-    fn from_fn_columns(mut column: impl FnMut(usize) -> [f64; R]) -> Self {
-        let mut m = SMatrix::<f64, R, C>::zeros();
-        for (j, out) in m.as_mut_slice().chunks_exact_mut(R).enumerate() {
-            out.copy_from_slice(&column(j));
-        }
-        m
-    }
+    sums
 }
 
 /// The Joseph-form covariance update `P <- (I - K H) P (I - K H)^T + K R K^T`, in place and on
@@ -151,6 +168,8 @@ mod tests {
             let view = b.fixed_view::<37, 37>(6, 6);
             assert_eq!(mul(&a, &view), a * view);
             assert_eq!(mul_transpose(&a, &c), a * c.transpose());
+            assert_eq!(mul_transpose(&view, &a), view * a.transpose());
+            assert_eq!(mul(&view, &c.transpose()), view * c.transpose());
             let d = random::<6, 6>(&mut rng);
             assert_eq!(mul(&d, &a), d * a);
             assert_eq!(mul_transpose(&d, &d), d * d.transpose());

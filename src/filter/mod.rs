@@ -500,11 +500,16 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
 
         let p_ee = self.p.fixed_view::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).into_owned();
         let p_ep = self.p.fixed_view::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).into_owned();
+        let p_pe = self.p.fixed_view::<P, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0);
         let p_pp = self.p.fixed_view::<P, P>(NAV_STATE_COUNT, NAV_STATE_COUNT);
-        let (m, mut p_ee_new) = with_avx2(|| {
-            let m: SMatrix<f64, NAV_STATE_COUNT, P> = mul(&phi_ee, &p_ep) + mul(&phi_ep, &p_pp);
+        let (m, m_t, mut p_ee_new) = with_avx2(|| {
+            // The new P_pe = M^T = P_pe Phi_ee^T + P_pp Phi_ep^T: P is exactly symmetric, so
+            // each entry is the same sum in the same order as M's (the same bits), and its long
+            // columns keep the vector units busy where M's six-row ones would wait.
+            let m_t: SMatrix<f64, P, NAV_STATE_COUNT> = mul_transpose(&p_pe, &phi_ee) + mul_transpose(&p_pp, &phi_ep);
+            let m = m_t.transpose();
             let n: Matrix6<f64> = mul(&phi_ee, &p_ee) + mul_transpose(&phi_ep, &p_ep);
-            (m, mul_transpose(&n, &phi_ee) + mul_transpose(&m, &phi_ep))
+            (m, m_t, mul_transpose(&n, &phi_ee) + mul_transpose(&m, &phi_ep))
         });
         let q = Vector6::new(self.q_phi, self.q_phi, self.q_phi, self.q_dv, self.q_dv, self.q_dv) * t;
         p_ee_new += Matrix6::from_diagonal(&q);
@@ -512,7 +517,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let p_ee_new = 0.5 * (p_ee_new + p_ee_new.transpose());
         self.p.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&p_ee_new);
         self.p.fixed_view_mut::<NAV_STATE_COUNT, P>(0, NAV_STATE_COUNT).copy_from(&m);
-        self.p.fixed_view_mut::<P, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m.transpose());
+        self.p.fixed_view_mut::<P, NAV_STATE_COUNT>(NAV_STATE_COUNT, 0).copy_from(&m_t);
         if let Some(m) = markov {
             self.decay_markov_states(&m, t);
         }
