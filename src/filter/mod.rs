@@ -32,7 +32,8 @@
 //! The measurement is the velocity error, `H = [0 I 0]`, and the covariance update is
 //! the Joseph form `P = (I - K H) P (I - K H)^T + K R K^T`, chosen because it keeps `P`
 //! symmetric positive definite when the parameter variances shrink by ten orders of
-//! magnitude over a pass; `P` is re-symmetrised after it and checked in debug builds.
+//! magnitude over a pass; it is formed on one triangle and mirrored, so `P` is exactly
+//! symmetric, and debug builds form the other triangle too and check it against the mirror.
 //!
 //! The extended model (issue 10, [`ExtendedFilter`]) appends ten constant states after the
 //! 27 ([`crate::simulator::ImuGeometry`] order, [`EXTENSION`]): the inner lever arms

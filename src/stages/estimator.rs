@@ -497,7 +497,9 @@ impl Estimator {
             let (rate_start, gap_start) = self.previous_boundary.replace((rate_end, gap)).unwrap_or((rate_end, gap));
             let change = gap - gap_start;
             let g = &self.applied;
-            let body = Vector3::new(change.cross(&g.inner_lever_arm_x_m)[0], change.cross(&g.inner_lever_arm_y_m)[1], 0.0);
+            // Accelerometer i senses only component i of `change x rho_i` (x and y; z is the reference point).
+            let (rho_x, rho_y) = (&g.inner_lever_arm_x_m, &g.inner_lever_arm_y_m);
+            let body = Vector3::new(change.y * rho_x.z - change.z * rho_x.y, change.z * rho_y.x - change.x * rho_y.z, 0.0);
             self.size_effect_gap_n += c_bn_mid * body;
             let motion = BodyMotion { w_dot_rad_per_s2: (rate_end - rate_start) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
             with_filter!(&mut self.filter, f => f.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt));

@@ -73,34 +73,77 @@ pub trait SampleSource: Send {
     fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>>;
 }
 
-/// The simulator of a config: re-created for every pass from its state before the first
-/// sample, so each pass gets the same samples (the noise stream restarts from the seed).
+/// The most memory [`Simulated`] spends keeping the first pass's samples for the later passes:
+/// 512 MiB, 7.4 million samples (20 hours at 100 Hz; the paper's scheme is 1.16 million,
+/// 84 MB). A longer simulation is simulated again in every pass instead, in constant memory.
+pub const KEPT_SAMPLES_LIMIT_BYTES: usize = 512 << 20;
+
+/// The simulator of a config. The first pass simulates; its samples are kept and the later
+/// passes publish the same samples again from memory, as a lab re-processes its recording
+/// (the simulation is most of a pass's work). A simulation too long to keep
+/// ([`KEPT_SAMPLES_LIMIT_BYTES`]) is re-created for every pass from its state before the
+/// first sample instead, so each pass gets the same samples (the noise stream restarts from
+/// the seed) either way.
 pub struct Simulated {
     simulator: ImuSimulator,
     limit: u64,
-    pass: Option<(ImuSimulator, u64)>,
+    pass: Option<SimulatedPass>,
+    /// The samples of a first pass that ran to its end, once there is one.
+    kept: Option<Vec<ImuSample>>,
+    keep: bool,
+}
+
+/// Where a pass of [`Simulated`] takes its samples from.
+enum SimulatedPass {
+    /// Simulating: the simulator, the samples taken so far, and (when they are to be kept)
+    /// the samples so far.
+    Simulating { simulator: ImuSimulator, taken: u64, keeping: Option<Vec<ImuSample>> },
+    /// Replaying the kept samples: the next one's index.
+    Replaying { next: usize },
 }
 
 impl Simulated {
     /// Every pass publishes the first `limit` samples (all of them for `None`).
     pub fn new(simulator: ImuSimulator, limit: Option<u64>) -> Self {
-        Simulated { simulator, limit: limit.unwrap_or(u64::MAX), pass: None }
+        let limit = limit.unwrap_or(u64::MAX);
+        let samples = simulator.sample_count().min(limit);
+        let keep = samples.saturating_mul(std::mem::size_of::<ImuSample>() as u64) <= KEPT_SAMPLES_LIMIT_BYTES as u64;
+        Simulated { simulator, limit, pass: None, kept: None, keep }
     }
 }
 
 impl SampleSource for Simulated {
     fn start_pass(&mut self, _pass: u32) -> Result<(), BoxError> {
-        self.pass = Some((self.simulator.clone(), 0));
+        // Only a pass that ran to its end has left its samples in `kept` (`next_sample`); one
+        // that stopped early is simulated again.
+        self.pass = Some(match &self.kept {
+            Some(_) => SimulatedPass::Replaying { next: 0 },
+            None => SimulatedPass::Simulating { simulator: self.simulator.clone(), taken: 0, keeping: self.keep.then(Vec::new) },
+        });
         Ok(())
     }
 
     fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>> {
-        let (simulator, taken) = self.pass.as_mut()?;
-        if *taken >= self.limit {
-            return None;
+        match self.pass.as_mut()? {
+            SimulatedPass::Replaying { next } => {
+                let sample = self.kept.as_ref()?.get(*next).copied()?;
+                *next += 1;
+                Some(Ok(sample))
+            }
+            SimulatedPass::Simulating { simulator, taken, keeping } => {
+                let sample = if *taken < self.limit { simulator.next() } else { None };
+                match (sample, keeping) {
+                    (Some(sample), Some(samples)) => samples.push(sample),
+                    (None, samples @ Some(_)) => {
+                        // The end of the pass: the samples are complete and kept at the next start.
+                        self.kept = samples.take();
+                    }
+                    _ => {}
+                }
+                *taken += u64::from(sample.is_some());
+                sample.map(Ok)
+            }
         }
-        *taken += 1;
-        simulator.next().map(Ok)
     }
 }
 
@@ -273,4 +316,46 @@ pub fn run_source<S: Sender<RawBatchMsg> + ?Sized, V: Receiver<ParameterMsg> + ?
     let mut stage = SourceStage::new(source, verdicts, pacing, tx, taps);
     run_to_end(&mut stage, DEFAULT_IDLE_TIMEOUT)?;
     stage.passes().ok_or(ProtocolError::NoPass)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pass_of(source: &mut Simulated, pass: u32) -> Vec<ImuSample> {
+        source.start_pass(pass).unwrap();
+        std::iter::from_fn(|| source.next_sample().map(|sample| sample.unwrap())).collect()
+    }
+
+    fn simulator() -> ImuSimulator {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/short.toml");
+        sinscal::config::Config::from_file(&path).unwrap().simulator().unwrap()
+    }
+
+    /// Every pass publishes the samples a fresh simulator gives, whether the later passes come
+    /// from memory or from the simulator again; a limit holds in every pass.
+    #[test]
+    fn every_pass_publishes_the_simulators_samples() {
+        let fresh: Vec<ImuSample> = simulator().take(5_000).collect();
+        let mut kept = Simulated::new(simulator(), Some(5_000));
+        assert!(kept.keep);
+        let mut simulated_again = Simulated { keep: false, ..Simulated::new(simulator(), Some(5_000)) };
+        for pass in 0..3 {
+            assert_eq!(pass_of(&mut kept, pass), fresh, "kept, pass {pass}");
+            assert_eq!(pass_of(&mut simulated_again, pass), fresh, "simulated again, pass {pass}");
+        }
+        assert!(kept.kept.is_some() && simulated_again.kept.is_none());
+    }
+
+    /// A pass that stops before its end keeps nothing: the next pass simulates again, whole.
+    #[test]
+    fn a_pass_stopped_early_is_simulated_again() {
+        let mut source = Simulated::new(simulator(), Some(2_000));
+        source.start_pass(0).unwrap();
+        for _ in 0..100 {
+            source.next_sample().unwrap().unwrap();
+        }
+        assert_eq!(pass_of(&mut source, 1), simulator().take(2_000).collect::<Vec<_>>());
+        assert!(source.kept.is_some());
+    }
 }
