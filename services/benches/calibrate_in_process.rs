@@ -1,6 +1,7 @@
 //! Issue 10's speed bar: a 3-pass calibration of the paper's swing case (config/swing.toml,
 //! 3 x 1,163,400 samples = 34,902 s of data) on the in-process host, with the paper and the
-//! extended model, simulation included (every pass re-simulates the scheme, as
+//! extended model, simulation included (the first pass simulates the scheme and the later ones
+//! publish its samples again from memory, as
 //! `sinscal calibrate --config config/swing.toml --transport in-process --model M` does).
 //! Median of 3 runs each; the bar is 10,000x the data's duration. Figures in BENCHMARKS.md.
 //!

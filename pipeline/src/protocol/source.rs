@@ -65,7 +65,8 @@ impl Pacing {
 }
 
 /// Where a source's samples come from: the same samples in every pass, streamed one at a
-/// time and never held, so a pass over any length of data runs in constant memory.
+/// time. A recording is never held, so a pass over any length of it runs in constant memory;
+/// a simulation keeps its samples within [`KEPT_SAMPLES_LIMIT_BYTES`] ([`Simulated`]).
 pub trait SampleSource: Send {
     /// Starts pass `pass` from its first sample.
     fn start_pass(&mut self, pass: u32) -> Result<(), BoxError>;
@@ -74,9 +75,9 @@ pub trait SampleSource: Send {
 }
 
 /// The most memory [`Simulated`] spends keeping the first pass's samples for the later passes:
-/// 512 MiB, 7.4 million samples (20 hours at 100 Hz; the paper's scheme is 1.16 million,
+/// 256 MiB, 3.7 million samples (10 hours at 100 Hz; the paper's scheme is 1.16 million,
 /// 84 MB). A longer simulation is simulated again in every pass instead, in constant memory.
-pub const KEPT_SAMPLES_LIMIT_BYTES: usize = 512 << 20;
+pub const KEPT_SAMPLES_LIMIT_BYTES: usize = 256 << 20;
 
 /// The simulator of a config. The first pass simulates; its samples are kept and the later
 /// passes publish the same samples again from memory, as a lab re-processes its recording
