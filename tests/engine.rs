@@ -30,8 +30,9 @@ fn perfect(name: &str) -> Config {
 fn perfect_imu_navigates_the_swing_scheme_at_rest() {
     let config = perfect("swing.toml");
     let simulator = config.simulator().unwrap();
-    let truth_start = simulator.trajectory().state_at(0.0);
-    let truth_end = simulator.trajectory().state_at(simulator.trajectory().timeline.duration_s());
+    let (trajectory, trig) = (simulator.trajectory(), simulator.trajectory().trig());
+    let truth_start = trajectory.state_at(0.0, &trig);
+    let truth_end = trajectory.state_at(trajectory.timeline.duration_s(), &trig);
     let q_bn = UnitQuaternion::from_matrix(&truth_start.c_bn);
     let mut strapdown = Strapdown::new(config.earth(), q_bn, Vector3::zeros());
     let mut worst_speed: f64 = 0.0;
@@ -90,7 +91,7 @@ fn coarse_alignment_finds_the_attitude_without_truth() {
         config.base.heading_deg = 37.0;
         let simulator = config.simulator().unwrap();
         let window_s = simulator.trajectory().timeline.initial_dwell_s();
-        let truth = simulator.trajectory().state_at(window_s).c_bn;
+        let truth = simulator.trajectory().state_at(window_s, &simulator.trajectory().trig()).c_bn;
         let mut alignment = CoarseAlignment::new(method, config.earth(), window_s);
         for sample in simulator {
             if alignment.is_complete() {
@@ -116,7 +117,7 @@ fn analytic_alignment_fails_on_a_swing_base() {
 fn analytic_alignment_error(config: &Config) -> Matrix3<f64> {
     let simulator = config.simulator().unwrap();
     let window_s = simulator.trajectory().timeline.initial_dwell_s();
-    let truth = simulator.trajectory().state_at(window_s).c_bn;
+    let truth = simulator.trajectory().state_at(window_s, &simulator.trajectory().trig()).c_bn;
     let mut alignment = CoarseAlignment::new(AlignmentMethod::Analytic, config.earth(), window_s);
     for sample in simulator.take_while(|s| s.time_s <= window_s + 1e-9) {
         alignment.add(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);

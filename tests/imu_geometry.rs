@@ -34,13 +34,14 @@ fn off_centre_point_navigates_along_its_true_velocity() {
     let geometry = ImuGeometry { rotation_centre_offset_m: offset_m, ..ImuGeometry::default() };
     let simulator = config.simulator().unwrap().with_geometry(geometry);
     let trajectory = simulator.trajectory().clone();
+    let trig = trajectory.trig();
     let earth = config.earth();
     let true_velocity = |t: f64| {
-        let state = trajectory.state_at(t);
+        let state = trajectory.state_at(t, &trig);
         let w_nb_b = state.w_ib_b - state.c_bn.transpose() * earth.w_ie_n;
         state.c_bn * w_nb_b.cross(&offset_m)
     };
-    let mut strapdown = Strapdown::new(earth, UnitQuaternion::from_matrix(&trajectory.state_at(0.0).c_bn), true_velocity(0.0));
+    let mut strapdown = Strapdown::new(earth, UnitQuaternion::from_matrix(&trajectory.state_at(0.0, &trig).c_bn), true_velocity(0.0));
     let (mut worst_error, mut largest_speed) = (0.0_f64, 0.0_f64);
     for sample in simulator {
         strapdown.update(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);

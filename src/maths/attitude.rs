@@ -33,11 +33,11 @@ pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
 
 /// Rotation matrix by `angle_rad` about coordinate axis `axis` (0 = x, 1 = y, 2 = z).
 pub fn axis_rotation(axis: usize, angle_rad: f64) -> Matrix3<f64> {
-    rotation_of(axis, angle_rad.sin_cos())
+    axis_rotation_of(axis, angle_rad.sin_cos())
 }
 
 /// [`axis_rotation`] from the angle's `(sin, cos)`.
-fn rotation_of(axis: usize, (s, c): (f64, f64)) -> Matrix3<f64> {
+pub fn axis_rotation_of(axis: usize, (s, c): (f64, f64)) -> Matrix3<f64> {
     match axis {
         0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
         1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
@@ -124,7 +124,7 @@ pub fn axis_rotation_transpose_mul(axis: usize, (s, c): (f64, f64), v: &Vector3<
 }
 
 fn c_bn_of(trig: &EulerTrig) -> Matrix3<f64> {
-    rotation_of(2, trig.heading) * rotation_of(0, trig.pitch) * rotation_of(1, trig.roll)
+    axis_rotation_of(2, trig.heading) * axis_rotation_of(0, trig.pitch) * axis_rotation_of(1, trig.roll)
 }
 
 /// Inverse of [`c_bn_from_euler`] for pitch inside (-90, 90) deg.

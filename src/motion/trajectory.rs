@@ -9,7 +9,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::attitude::{axis_rotation, axis_rotation_transpose_mul, sin_cos_offset, Euler, EulerTrig};
+use crate::attitude::{axis_rotation_of, axis_rotation_transpose_mul, sin_cos_offset, Euler, EulerTrig};
 use crate::earth::Earth;
 use crate::scheme::{Piece, PieceMotion, Timeline};
 
@@ -107,6 +107,17 @@ pub struct TrueState {
     pub f_b: Vector3<f64>,
 }
 
+/// The motion at one instant ([`Trajectory::motion_in`]): what [`Trajectory::sensed_in`] and
+/// [`Trajectory::state_in`] share.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Motion {
+    /// The sines and cosines of the base attitude `C_p^n` (base attitude plus swing).
+    base: EulerTrig,
+    /// The turntable's `(sin, cos)` of its angle (`None` when still: no rotation).
+    table_sin_cos: Option<(f64, f64)>,
+    sensed: Sensed,
+}
+
 /// The complete true motion.
 #[derive(Clone, Debug)]
 pub struct Trajectory {
@@ -169,40 +180,51 @@ impl Trajectory {
         ((piece.motion != PieceMotion::Still).then(|| table_angle.sin_cos()), w_pb_b)
     }
 
-    /// What a perfect IMU reads at `t_s` on `piece`, near the reference of `near`
-    /// (`trig` = [`Self::trig`]).
+    /// The motion at `t_s` on `piece`, near the reference of `near` (`trig` = [`Self::trig`]):
+    /// the base attitude `C_p^n`, the turntable's angle and what a perfect IMU reads there.
     ///
     /// `w_ib^b = C_p^b (w_np^p + C_n^p w_ie^n) + w_pb^b` (base swing and Earth rate seen in the
     /// body, plus the turntable; the frame is Earth-fixed and the velocity zero, so
     /// `w_en^n = 0`), and `f^b = C_p^b C_n^p (-g^n)` (`(0, 0, g)` without deflection), with
     /// `C_p^b = R_axis(angle)^T C_b^p(start)^T`: plane rotations of vectors, no matrix product.
-    pub fn sensed_in(&self, piece: &Piece, t_s: f64, trig: &TrajectoryTrig, near: &SwingNear) -> Sensed {
-        let (table, w_pb_b) = Self::table(piece, t_s);
+    // Inlined so that the simulator's loop ([`Self::sensed_in`]) keeps no more than it reads.
+    #[inline(always)]
+    fn motion_in(&self, piece: &Piece, t_s: f64, trig: &TrajectoryTrig, near: &SwingNear) -> Motion {
+        let (table_sin_cos, w_pb_b) = Self::table(piece, t_s);
         let (base, w_np_p) = self.base(trig, near, t_s);
         let to_body = |v_p: Vector3<f64>| {
             let v = piece.c_bp_start.tr_mul(&v_p);
-            table.map_or(v, |sin_cos| axis_rotation_transpose_mul(piece.axis, sin_cos, &v))
+            table_sin_cos.map_or(v, |sin_cos| axis_rotation_transpose_mul(piece.axis, sin_cos, &v))
         };
-        Sensed { w_ib_b: to_body(w_np_p + base.c_nb_mul(&self.earth.w_ie_n)) + w_pb_b, f_b: to_body(base.c_nb_mul(&self.rest_force_n)) }
+        let sensed = Sensed { w_ib_b: to_body(w_np_p + base.c_nb_mul(&self.earth.w_ie_n)) + w_pb_b, f_b: to_body(base.c_nb_mul(&self.rest_force_n)) };
+        Motion { base, table_sin_cos, sensed }
     }
 
-    /// The true state at `t_s`, given the timeline piece that contains it (for random
-    /// access; the simulator's loop takes [`Self::sensed_in`]).
-    pub fn state_in(&self, piece: &Piece, t_s: f64) -> TrueState {
-        let trig = self.trig();
-        let near = self.swing_near(t_s, &trig);
-        let Sensed { w_ib_b, f_b } = self.sensed_in(piece, t_s, &trig, &near);
-        let (_, table_angle) = piece.rate_and_angle(t_s);
-        let c_bp = if piece.motion == PieceMotion::Still { piece.c_bp_start } else { piece.c_bp_start * axis_rotation(piece.axis, table_angle) };
-        let (base, _) = self.base(&trig, &near, t_s);
-        TrueState { c_bn: base.c_bn() * c_bp, w_ib_b, f_b }
+    /// What a perfect IMU reads at `t_s` on `piece`, near the reference of `near`
+    /// (`trig` = [`Self::trig`]; the equations at [`Self::motion_in`]).
+    pub fn sensed_in(&self, piece: &Piece, t_s: f64, trig: &TrajectoryTrig, near: &SwingNear) -> Sensed {
+        self.motion_in(piece, t_s, trig, near).sensed
     }
 
-    /// The true state at `t_s` (searches the timeline; for random access, not hot loops).
-    pub fn state_at(&self, t_s: f64) -> TrueState {
+    /// The true state at `t_s`, given the timeline piece that contains it (`trig` =
+    /// [`Self::trig`]; the simulator's loop takes [`Self::sensed_in`]):
+    /// `C_b^n = C_p^n C_b^p(start) R_axis(angle)`, and the rates and force of [`Self::sensed_in`].
+    pub fn state_in(&self, piece: &Piece, t_s: f64, trig: &TrajectoryTrig) -> TrueState {
+        let Motion { base, table_sin_cos, sensed } = self.motion_in(piece, t_s, trig, &self.swing_near(t_s, trig));
+        let c_bp = table_sin_cos.map_or(piece.c_bp_start, |sin_cos| piece.c_bp_start * axis_rotation_of(piece.axis, sin_cos));
+        TrueState { c_bn: base.c_bn() * c_bp, w_ib_b: sensed.w_ib_b, f_b: sensed.f_b }
+    }
+
+    /// The timeline piece that contains `t_s` (the last one past the end).
+    pub fn piece_at(&self, t_s: f64) -> &Piece {
         let pieces = &self.timeline.pieces;
-        let index = pieces.partition_point(|p| p.end_s < t_s).min(pieces.len().saturating_sub(1));
-        self.state_in(&pieces[index], t_s)
+        &pieces[pieces.partition_point(|p| p.end_s < t_s).min(pieces.len().saturating_sub(1))]
+    }
+
+    /// The true state at `t_s` (searches the timeline; for random access, not hot loops;
+    /// `trig` = [`Self::trig`]).
+    pub fn state_at(&self, t_s: f64, trig: &TrajectoryTrig) -> TrueState {
+        self.state_in(self.piece_at(t_s), t_s, trig)
     }
 }
 
@@ -225,8 +247,8 @@ mod tests {
         let piece_at = |t: f64| trajectory.timeline.pieces.iter().find(|p| p.start_s <= t && t <= p.end_s).unwrap();
         let (t, h) = (1234.567, 1e-5);
         let sensed = trajectory.sensed_in(piece_at(t), t, &trig, &trajectory.swing_near(t - 0.005, &trig));
-        let c = trajectory.state_at(t).c_bn;
-        let w_skew = c.transpose() * (trajectory.state_at(t + h).c_bn - trajectory.state_at(t - h).c_bn) / (2.0 * h);
+        let c = trajectory.state_at(t, &trig).c_bn;
+        let w_skew = c.transpose() * (trajectory.state_at(t + h, &trig).c_bn - trajectory.state_at(t - h, &trig).c_bn) / (2.0 * h);
         let w_ib_b = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]) + c.transpose() * trajectory.earth.w_ie_n;
         assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-9, "{} vs {w_ib_b}", sensed.w_ib_b);
         assert!((sensed.f_b - c.transpose() * trajectory.rest_force_n).norm() < 1e-13);
@@ -244,13 +266,13 @@ mod tests {
             let euler = Euler { heading_rad: b.heading_rad + h_a, pitch_rad: b.pitch_rad + p_a, roll_rad: b.roll_rad + r_a };
             let w_np_p = crate::attitude::body_rate_from_euler_rates(&euler, &Euler { heading_rad: h_r, pitch_rad: p_r, roll_rad: r_r });
             let (rate, angle) = piece.rate_and_angle(t);
-            let c_bp = piece.c_bp_start * axis_rotation(piece.axis, angle);
+            let c_bp = piece.c_bp_start * crate::attitude::axis_rotation(piece.axis, angle);
             let c_bn = crate::attitude::c_bn_from_euler(&euler) * c_bp;
             let w_ib_b = c_bp.transpose() * w_np_p + Vector3::from_fn(|i, _| if i == piece.axis { rate } else { 0.0 }) + c_bn.transpose() * trajectory.earth.w_ie_n;
             assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-15, "t = {t}: {} vs {w_ib_b}", sensed.w_ib_b);
             // The random-access attitude turns with the table too: its central difference is the rate.
-            let c = trajectory.state_at(t).c_bn;
-            let w_skew = c.transpose() * (trajectory.state_at(t + h).c_bn - trajectory.state_at(t - h).c_bn) / (2.0 * h);
+            let c = trajectory.state_at(t, &trig).c_bn;
+            let w_skew = c.transpose() * (trajectory.state_at(t + h, &trig).c_bn - trajectory.state_at(t - h, &trig).c_bn) / (2.0 * h);
             let w_difference = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]) + c.transpose() * trajectory.earth.w_ie_n;
             assert!((sensed.w_ib_b - w_difference).norm() < 1e-9, "t = {t}: {} vs {w_difference}", sensed.w_ib_b);
             assert!((sensed.f_b - c_bn.transpose() * trajectory.rest_force_n).norm() < 1e-13, "t = {t}");

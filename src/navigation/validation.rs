@@ -32,7 +32,7 @@ use crate::errors::NoRealRoot;
 use crate::mechanization::Strapdown;
 use crate::messages::ImuSample;
 use crate::navigator::NavigatorSettings;
-use crate::trajectory::Trajectory;
+use crate::trajectory::{Trajectory, TrajectoryTrig};
 use crate::units::{ARCSEC, DEG};
 
 /// Length of the blocks the error series is sampled at and the still test is made over, s.
@@ -356,7 +356,8 @@ impl Channel {
 pub struct NavigationChecker {
     settings: NavigatorSettings,
     compensator: Compensator,
-    truth: Option<Truth>,
+    /// The truth and its trajectory's constant sines and cosines ([`Trajectory::trig`]).
+    truth: Option<(Truth, TrajectoryTrig)>,
     raw: Channel,
     compensated: Channel,
     times_s: Vec<f64>,
@@ -376,7 +377,10 @@ impl NavigationChecker {
             compensated: Channel::new(&settings),
             settings,
             compensator,
-            truth,
+            truth: truth.map(|truth| {
+                let trig = truth.trajectory.trig();
+                (truth, trig)
+            }),
             times_s: Vec::new(),
             navigation_start_s: None,
             block_dtheta: Vector3::zeros(),
@@ -390,7 +394,7 @@ impl NavigationChecker {
     pub fn push(&mut self, raw: &ImuSample) -> Result<(), NavigationCheckError> {
         let compensated = self.compensator.process_checked(raw).map_err(|root| NavigationCheckError::NoRealRoot { index: raw.seq, time_s: raw.time_s, root })?;
         self.data_s += raw.dt_s;
-        let truth_state = self.truth.as_ref().map(|truth| (truth, truth.trajectory.state_at(raw.time_s)));
+        let truth_state = self.truth.as_ref().map(|(truth, trig)| (truth, truth.trajectory.state_at(raw.time_s, trig)));
         let v_true_n = truth_state.as_ref().map_or(Vector3::zeros(), |(truth, state)| {
             let w_nb_b = state.w_ib_b - state.c_bn.transpose() * truth.trajectory.earth.w_ie_n;
             state.c_bn * w_nb_b.cross(&truth.rotation_centre_offset_m)
