@@ -32,10 +32,12 @@ use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_
 
 mod builtin;
 mod passes;
+mod words;
 
 use builtin::builtin_text;
 pub use builtin::ConfigOrigin;
 pub use passes::{Passes, MAX_FIXED_PASSES};
+use words::config_words;
 
 /// One millimetre, m.
 const MM: f64 = 1e-3;
@@ -259,17 +261,7 @@ pub enum ModelName {
     Extended,
 }
 
-impl std::str::FromStr for ModelName {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "paper" => Ok(ModelName::Paper),
-            "extended" => Ok(ModelName::Extended),
-            other => Err(format!("unknown model \"{other}\": expected \"paper\" or \"extended\"")),
-        }
-    }
-}
+config_words!(ModelName { Paper => "paper", Extended => "extended" });
 
 /// Filter tuning.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
@@ -347,26 +339,7 @@ pub enum Precalibration {
     Off,
 }
 
-impl Precalibration {
-    /// The word the config and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Precalibration::Auto => "auto",
-            Precalibration::On => "on",
-            Precalibration::Off => "off",
-        }
-    }
-}
-
-impl std::str::FromStr for Precalibration {
-    type Err = String;
-    fn from_str(text: &str) -> Result<Self, String> {
-        [Precalibration::Auto, Precalibration::On, Precalibration::Off]
-            .into_iter()
-            .find(|p| p.name() == text.trim())
-            .ok_or_else(|| format!("{text:?}: expected \"auto\", \"on\" or \"off\""))
-    }
-}
+config_words!(Precalibration { Auto => "auto", On => "on", Off => "off" });
 
 /// What the first pass feeds back at each dwell end (`[calibration] feedback`, see
 /// [`crate::calibration`]).
@@ -382,26 +355,7 @@ pub enum Feedback {
     Navigation,
 }
 
-impl Feedback {
-    /// The word the config and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Feedback::None => "none",
-            Feedback::Parameters => "parameters",
-            Feedback::Navigation => "navigation",
-        }
-    }
-}
-
-impl std::str::FromStr for Feedback {
-    type Err = String;
-    fn from_str(text: &str) -> Result<Self, String> {
-        [Feedback::None, Feedback::Parameters, Feedback::Navigation]
-            .into_iter()
-            .find(|f| f.name() == text.trim())
-            .ok_or_else(|| format!("{text:?}: expected \"none\", \"parameters\" or \"navigation\""))
-    }
-}
+config_words!(Feedback { None => "none", Parameters => "parameters", Navigation => "navigation" });
 
 fn default_sample_rate() -> f64 {
     100.0
