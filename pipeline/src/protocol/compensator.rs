@@ -13,8 +13,8 @@ use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
 use sinscal::simulator::ImuGeometry;
 
-use crate::protocol::envelope::{check_batch_order, kind_of, send_control, send_payload, send_sample};
-use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
+use crate::protocol::envelope::{check_batch_order, send_control, send_payload, send_sample};
+use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};
 use crate::stamps::Stamps;
 use crate::topology::Stage;
 use crate::transport::{Receiver, Sender};
@@ -131,8 +131,7 @@ where
     /// Takes the estimator's correction at the feedback due, if it is there, and goes on
     /// with the pending batch.
     fn take_correction(&mut self, stamps: Stamps, wait: Duration) -> Result<Poll, ProtocolError> {
-        let Some(message) = self.params.recv(wait)? else { return Ok(Poll::Idle) };
-        let kind = kind_of(&message, self.params.link())?;
+        let Some((message, kind)) = next_message(self.params, wait)? else { return Ok(Poll::Idle) };
         let correction = message.payload;
         drop(message);
         if kind != MessageKind::Correction || correction.pass != stamps.pass {
@@ -158,8 +157,7 @@ where
 
     /// Takes the update of the pass starting with `stamps`, if it is there.
     fn take_update(&mut self, stamps: Stamps, wait: Duration) -> Result<Poll, ProtocolError> {
-        let Some(update) = self.params.recv(wait)? else { return Ok(Poll::Idle) };
-        kind_of(&update, self.params.link())?;
+        let Some((update, _)) = next_message(self.params, wait)? else { return Ok(Poll::Idle) };
         if update.payload.pass != stamps.pass {
             return Err(ProtocolError::WrongUpdate { link: self.params.link().to_owned(), update: update.payload.pass, pass: stamps.pass });
         }
@@ -194,10 +192,10 @@ where
             State::AwaitingCorrection { stamps } => return self.take_correction(stamps, wait),
             State::Running => {}
         }
-        let Some(message) = self.rx.recv(wait)? else { return Ok(Poll::Idle) };
+        let Some((message, kind)) = next_message(self.rx, wait)? else { return Ok(Poll::Idle) };
         let stamps = *message.stamps();
         let pass = message.stamps.pass;
-        match kind_of(&message, self.rx.link())? {
+        match kind {
             MessageKind::StartOfPass => {
                 self.expected_seq = 0;
                 // Only the first filter pass closes the loop (`Calibration::closes_loop`).
@@ -226,7 +224,7 @@ where
                 self.tx.finish()?;
                 self.state = State::Done;
             }
-            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+            MessageKind::Error => unreachable!("next_message turns errors into Err"),
             kind @ (MessageKind::Boundary | MessageKind::Correction) => {
                 return Err(ProtocolError::Unexpected { link: self.rx.link().to_owned(), what: format!("a {kind:?} on the raw link") })
             }

@@ -20,9 +20,9 @@ use sinscal::estimator::Estimator;
 use sinscal::report::CalibrationResult;
 
 use crate::latency::LatencyRecorder;
-use crate::protocol::envelope::{check_sample_order, kind_of, send_control, send_payload};
+use crate::protocol::envelope::{check_sample_order, send_control, send_payload};
 use crate::protocol::observer::{observe_update, LiveView, Progress};
-use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
+use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};
 use crate::stamps::{monotonic_now_ns, StampSlot, Stamps};
 use crate::topology::{Stage, STAGES};
 use crate::transport::{Receiver, Sender};
@@ -315,9 +315,9 @@ where
         if self.done {
             return Ok(Poll::Done);
         }
-        let Some(message) = self.rx.recv(wait)? else { return Ok(Poll::Idle) };
+        let Some((message, kind)) = next_message(self.rx, wait)? else { return Ok(Poll::Idle) };
         let pass = message.stamps.pass;
-        match kind_of(&message, self.rx.link())? {
+        match kind {
             MessageKind::StartOfPass => {
                 self.precalibrator = self.calibration.precalibrator();
                 self.estimator = self.calibration.estimator();
@@ -336,7 +336,7 @@ where
                 }
                 self.done = true;
             }
-            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+            MessageKind::Error => unreachable!("next_message turns errors into Err"),
         }
         Ok(Poll::Busy)
     }

@@ -45,7 +45,9 @@
 
 use std::time::{Duration, Instant};
 
+use crate::protocol::envelope::kind_of;
 use crate::transport::{Message, Received, Receiver};
+use crate::wire::{Envelope, MessageKind, WirePayload};
 
 pub mod compensator;
 pub mod envelope;
@@ -107,6 +109,18 @@ pub fn run_to_end(stage: &mut dyn Step, idle_timeout: Duration) -> Result<(), Pr
             }
         }
     }
+}
+
+/// A message read in place where its link put it, with its kind ([`next_message`]).
+pub type Incoming<G> = (Received<G>, MessageKind);
+
+/// The opening of a stage's poll on its input `rx`: the next message, read in place, with its
+/// kind, waiting up to `wait` for it (`None`: nothing came, the poll is idle). An upstream's
+/// failure is an `Err` naming the link ([`envelope::kind_of`]).
+pub fn next_message<T: WirePayload, R: Receiver<Envelope<T>> + ?Sized>(rx: &mut R, wait: Duration) -> Result<Option<Incoming<R::Guard>>, ProtocolError> {
+    let Some(message) = rx.recv(wait)? else { return Ok(None) };
+    let kind = kind_of(&message, rx.link())?;
+    Ok(Some((message, kind)))
 }
 
 /// Waits for the next message on `rx`, up to `idle_timeout` in all; it is read in place.

@@ -7,8 +7,8 @@ use std::time::Duration;
 use nalgebra::Vector3;
 use sinscal::navigator::{Navigator, NavigatorSettings};
 
-use crate::protocol::envelope::{kind_of, send_control, send_sample};
-use crate::protocol::{run_to_end, Poll, ProtocolError, Step};
+use crate::protocol::envelope::{send_control, send_sample};
+use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};
 use crate::topology::Stage;
 use crate::transport::{Receiver, Sender};
 use crate::wire::{CompensatedBatchMsg, MessageKind, NavBatchMsg};
@@ -50,10 +50,10 @@ where
         if self.done {
             return Ok(Poll::Done);
         }
-        let Some(message) = self.rx.recv(wait)? else { return Ok(Poll::Idle) };
+        let Some((message, kind)) = next_message(self.rx, wait)? else { return Ok(Poll::Idle) };
         let pass = message.stamps.pass;
         let stamps = *message.stamps();
-        match kind_of(&message, self.rx.link())? {
+        match kind {
             MessageKind::StartOfPass => {
                 self.navigator = Navigator::new(self.settings);
                 send_control(self.tx, MessageKind::StartOfPass, stamps)?;
@@ -81,7 +81,7 @@ where
                 self.tx.finish()?;
                 self.done = true;
             }
-            MessageKind::Error => unreachable!("kind_of turns errors into Err"),
+            MessageKind::Error => unreachable!("next_message turns errors into Err"),
         }
         Ok(Poll::Busy)
     }
