@@ -115,7 +115,7 @@ fn passes_auto_converges_on_the_tactical_grade() {
 /// A gyro-bias prior whose alignment heading error is past the small-angle model (the MEMS
 /// grade, 300 deg/h) is refused before any pass without the gyro-bias pre-calibration, saying
 /// why and what would work; with it ("auto") the pre-calibration's predicted residual counts,
-/// a run with it must close the loop in pass 1, and a residual still past the limit (a noisy
+/// a run with it must close the loop in pass 1 (a config error), and a residual still past the limit (a noisy
 /// gyro) is refused too.
 #[test]
 fn a_mems_gyro_bias_prior_is_refused_with_the_reason() {
@@ -125,9 +125,12 @@ fn a_mems_gyro_bias_prior_is_refused_with_the_reason() {
     let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
     assert!(message.contains("heading") && message.contains("small-angle") && message.contains("what would work"), "{message}");
     mems.calibration.gyro_bias_precalibration = sinscal::config::Precalibration::Auto;
+    mems.check_precalibration_feedback().unwrap();
     mems.calibration.feedback = sinscal::config::Feedback::None;
-    let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
-    assert!(message.contains("close the loop") && message.contains("\"none\" here") && message.contains("not honest"), "{message}");
+    // Past the small-angle limit either way; the open loop is the config's error, naming the file and the field.
+    Calibration::check_small_angle(&mems).unwrap();
+    let message = mems.check_precalibration_feedback().unwrap_err().to_string();
+    assert!(message.contains("mems.toml: field `calibration.feedback` = \"none\"") && message.contains("close the loop") && message.contains("not honest"), "{message}");
     mems.calibration.feedback = sinscal::config::Feedback::Navigation;
     mems.noise.arw_deg_per_sqrt_h = 10.0;
     let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();

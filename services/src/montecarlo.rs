@@ -293,6 +293,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     if let Some(precalibration) = args.gyro_bias_precalibration {
         config.calibration.gyro_bias_precalibration = precalibration;
     }
+    config.check_precalibration_feedback()?;
     Calibration::check_small_angle(&config)?;
     let bar = CountBar::new(args.verbosity.level(), args.runs as u64, "runs");
     let outcomes = run_seeds(&config, args.seed_start..=last_seed, args.jobs, &bar)?;

@@ -80,12 +80,6 @@ from the angle random walk over the dwells and the scale-factor and misalignment
 (limit {MAX_ALIGNMENT_HEADING_ERROR_DEG} deg, at most {max_deg_per_h:.1} deg/h at this latitude); what would work: longer or more dwells (the residual falls as 1/sqrt(dwell time)), \
 a tighter scale-factor and misalignment prior, or an external heading reference for the alignment")]
     BeyondPrecalibration { sigma_deg_per_h: f64, residual_deg_per_h: f64, heading_deg: f64, max_deg_per_h: f64 },
-    /// The pre-calibration runs, but pass 1 would run open loop: refused, since that path is
-    /// not shown honest (the MEMS grade converged open loop with e^T P^-1 e of 2673 over 24).
-    #[error("[filter.initial_sigma] gyro_bias_deg_per_h = {sigma_deg_per_h}: a gyro-bias prior past the small-angle limit runs the coarse gyro-bias pre-calibration, \
-and its first pass must close the loop ([calibration] feedback = \"navigation\", or --feedback navigation; it is \"{feedback_name}\" here): open loop, the first pass carries \
-the pre-calibration's residual and every uncompensated error past the first-order model, and the result's sigma is not honest (measured on the MEMS grade: e^T P^-1 e of 2673 for 24)", feedback_name = feedback.name())]
-    PrecalibrationNeedsClosedLoop { sigma_deg_per_h: f64, feedback: Feedback },
     #[error(transparent)]
     Precalibration(#[from] PrecalibrationError),
     /// `--passes auto` reached [`AUTO_MAX_PASSES`] with parameters still moving.
@@ -321,15 +315,13 @@ impl Calibration {
     /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
     /// error at the config's latitude, saying why and what would work. With the gyro-bias
     /// pre-calibration ([`Self::precalibrates`]) the residual bias it predicts for the scheme
-    /// counts instead of the prior.
+    /// counts instead of the prior (that run must also close the loop in its first pass:
+    /// [`Config::check_precalibration_feedback`]).
     pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
         let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
         let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
         let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
         if Self::precalibrates(config) {
-            if config.calibration.feedback != Feedback::Navigation {
-                return Err(CalibrationError::PrecalibrationNeedsClosedLoop { sigma_deg_per_h, feedback: config.calibration.feedback });
-            }
             let plan = Self::precalibration_plan(config).map_err(|_| PrecalibrationError::Unobservable)?;
             let residual_deg_per_h = plan.predicted_bias_sigma_rad_per_s().ok_or(PrecalibrationError::Unobservable)? / DEG_PER_H;
             let heading_deg = alignment_heading_error_deg(config, residual_deg_per_h);

@@ -593,6 +593,35 @@ impl Config {
         Ok(())
     }
 
+    /// A run that needs the gyro-bias pre-calibration ([`crate::calibration::Calibration::precalibrates`])
+    /// must close the loop in its first filter pass (`[calibration] feedback = "navigation"`):
+    /// open loop, that pass carries the pre-calibration's residual and every uncompensated error
+    /// past the first-order model, and the result's sigma is not honest (the MEMS grade converged
+    /// open loop with e^T P^-1 e of 2673 over 24). Checked with the command line's overrides
+    /// applied (`--feedback`), before the run.
+    pub fn check_precalibration_feedback(&self) -> Result<(), ConfigError> {
+        let feedback = self.calibration.feedback;
+        if feedback == Feedback::Navigation || !crate::calibration::Calibration::precalibrates(self) {
+            return Ok(());
+        }
+        let why = match self.calibration.gyro_bias_precalibration {
+            Precalibration::On => "[calibration] gyro_bias_precalibration = \"on\" runs the coarse gyro-bias pre-calibration".to_string(),
+            _ => format!(
+                "[filter.initial_sigma] gyro_bias_deg_per_h = {} is past the small-angle limit, so the coarse gyro-bias pre-calibration runs",
+                self.filter.initial_sigma.gyro_bias_deg_per_h
+            ),
+        };
+        Err(ConfigError::Range {
+            path: self.path.clone(),
+            field: "calibration.feedback".into(),
+            value: format!("{:?}", feedback.name()),
+            reason: format!(
+                "{why}, and its first pass must close the loop (feedback = \"navigation\", or --feedback navigation): open loop, the first pass carries \
+the pre-calibration's residual and every uncompensated error past the first-order model, and the result's sigma is not honest (measured on the MEMS grade: e^T P^-1 e of 2673 for 24)"
+            ),
+        })
+    }
+
     /// The filter's bias instability (`[filter] gyro_bias_instability_deg_per_h`,
     /// `accel_bias_instability_ug`, `bias_correlation_time_s`): either none of the three, or
     /// a correlation time with at least one non-zero 1-sigma. The correlation time must be

@@ -161,6 +161,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     };
     let overrides = ConfigOverrides { bias_instability: args.bias_instability, feedback: args.feedback.feedback, ..overrides };
     let config = overrides.load(&args.config)?;
+    config.check_precalibration_feedback()?;
     Calibration::check_small_angle(&config)?;
     if args.record.is_some() && args.transport != Transport::Iceoryx2 {
         bail!("--record taps the iceoryx2 raw link: use --transport iceoryx2, or `sinscal simulate` to write a recording");
