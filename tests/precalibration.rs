@@ -1,6 +1,7 @@
 //! The coarse gyro-bias pre-calibration ("pass 0") on the 10 deg/h tactical grade: alone it
 //! recovers the gyro biases within its stated sigma (noise-free and noisy), the calibration
-//! after it converges with `--passes auto`, and data that does not follow its scheme is refused.
+//! after it converges with `--passes auto`, and data that does not follow its scheme is refused;
+//! its failures are named as pass 0's.
 
 use std::path::{Path, PathBuf};
 
@@ -83,7 +84,20 @@ fn data_that_does_not_follow_the_scheme_is_refused() {
     let message = error.to_string();
     println!("{message}");
     assert!(matches!(error, CalibrationError::Precalibration(PrecalibrationError::SchemeMismatch { .. })), "{message}");
-    assert!(message.contains("does not follow the scheme"), "{message}");
+    assert!(message.starts_with("gyro-bias pre-calibration: ") && message.contains("does not follow the scheme"), "{message}");
+}
+
+/// A failure in pass 0 is named as pass 0, the pre-calibration's, not as the first filter pass:
+/// an IMU that reads nothing cannot be aligned (no gravity, no Earth rate to level and head on).
+#[test]
+fn an_alignment_failure_in_pass_0_is_named_the_precalibrations() {
+    let config = tactical_10dph();
+    let silent =
+        config.simulator().unwrap().map(|sample| Ok::<_, CalibrationError>(sinscal::messages::ImuSample { dtheta_rad: [0.0; 3], dvel_m_per_s: [0.0; 3], ..sample }));
+    let error = Calibration::from_config(&config).unwrap().precalibrate_streaming(silent).unwrap_err();
+    let message = error.to_string();
+    assert!(matches!(error, CalibrationError::PrecalibrationAlignment(_)), "{message}");
+    assert!(message.starts_with("pass 0 (gyro-bias pre-calibration): "), "{message}");
 }
 
 /// "auto" leaves every config with a prior inside the small-angle limit as it was (the paper's

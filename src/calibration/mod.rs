@@ -59,8 +59,12 @@ use precalibration::{GyroBiasPrecalibration, PrecalibrationError, Precalibration
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
+    /// The alignment failed in a filter pass (`pass` from 0, shown from 1).
     #[error("pass {pass_number}: {error}", pass_number = pass + 1)]
     Alignment { pass: u32, error: AlignmentError },
+    /// The alignment failed in pass 0, the gyro-bias pre-calibration's, before any filter pass.
+    #[error("pass 0 (gyro-bias pre-calibration): {0}")]
+    PrecalibrationAlignment(AlignmentError),
     #[error(transparent)]
     Diverged(#[from] EstimatorError),
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
@@ -262,7 +266,7 @@ impl Calibration {
         let mut compensator = self.compensator();
         let mut navigator = self.navigator();
         for sample in samples {
-            let nav = navigator.process(&compensator.process(&sample?)).map_err(|error| CalibrationError::Alignment { pass: 0, error })?;
+            let nav = navigator.process(&compensator.process(&sample?)).map_err(CalibrationError::PrecalibrationAlignment)?;
             precalibrator.process(&nav);
         }
         self.end_precalibration(precalibrator.finish().map_err(CalibrationError::from)?);
