@@ -32,10 +32,12 @@ use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_
 
 mod builtin;
 mod passes;
+mod words;
 
 use builtin::builtin_text;
 pub use builtin::ConfigOrigin;
 pub use passes::{Passes, MAX_FIXED_PASSES};
+use words::config_words;
 
 /// One millimetre, m.
 const MM: f64 = 1e-3;
@@ -259,17 +261,7 @@ pub enum ModelName {
     Extended,
 }
 
-impl std::str::FromStr for ModelName {
-    type Err = String;
-
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "paper" => Ok(ModelName::Paper),
-            "extended" => Ok(ModelName::Extended),
-            other => Err(format!("unknown model \"{other}\": expected \"paper\" or \"extended\"")),
-        }
-    }
-}
+config_words!(ModelName { Paper => "paper", Extended => "extended" });
 
 /// Filter tuning.
 #[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
@@ -347,26 +339,7 @@ pub enum Precalibration {
     Off,
 }
 
-impl Precalibration {
-    /// The word the config and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Precalibration::Auto => "auto",
-            Precalibration::On => "on",
-            Precalibration::Off => "off",
-        }
-    }
-}
-
-impl std::str::FromStr for Precalibration {
-    type Err = String;
-    fn from_str(text: &str) -> Result<Self, String> {
-        [Precalibration::Auto, Precalibration::On, Precalibration::Off]
-            .into_iter()
-            .find(|p| p.name() == text.trim())
-            .ok_or_else(|| format!("{text:?}: expected \"auto\", \"on\" or \"off\""))
-    }
-}
+config_words!(Precalibration { Auto => "auto", On => "on", Off => "off" });
 
 /// What the first pass feeds back at each dwell end (`[calibration] feedback`, see
 /// [`crate::calibration`]).
@@ -382,26 +355,7 @@ pub enum Feedback {
     Navigation,
 }
 
-impl Feedback {
-    /// The word the config and the command line use.
-    pub fn name(self) -> &'static str {
-        match self {
-            Feedback::None => "none",
-            Feedback::Parameters => "parameters",
-            Feedback::Navigation => "navigation",
-        }
-    }
-}
-
-impl std::str::FromStr for Feedback {
-    type Err = String;
-    fn from_str(text: &str) -> Result<Self, String> {
-        [Feedback::None, Feedback::Parameters, Feedback::Navigation]
-            .into_iter()
-            .find(|f| f.name() == text.trim())
-            .ok_or_else(|| format!("{text:?}: expected \"none\", \"parameters\" or \"navigation\""))
-    }
-}
+config_words!(Feedback { None => "none", Parameters => "parameters", Navigation => "navigation" });
 
 fn default_sample_rate() -> f64 {
     100.0
@@ -637,6 +591,35 @@ impl Config {
             return Err(ConfigError::Range { path: c.path.to_path_buf(), field, value, reason: format!("must be in [1, {MAX_FIXED_PASSES}] or \"auto\"") });
         }
         Ok(())
+    }
+
+    /// A run that needs the gyro-bias pre-calibration ([`crate::calibration::Calibration::precalibrates`])
+    /// must close the loop in its first filter pass (`[calibration] feedback = "navigation"`):
+    /// open loop, that pass carries the pre-calibration's residual and every uncompensated error
+    /// past the first-order model, and the result's sigma is not honest (the MEMS grade converged
+    /// open loop with e^T P^-1 e of 2673 over 24). Checked with the command line's overrides
+    /// applied (`--feedback`), before the run.
+    pub fn check_precalibration_feedback(&self) -> Result<(), ConfigError> {
+        let feedback = self.calibration.feedback;
+        if feedback == Feedback::Navigation || !crate::calibration::Calibration::precalibrates(self) {
+            return Ok(());
+        }
+        let why = match self.calibration.gyro_bias_precalibration {
+            Precalibration::On => "[calibration] gyro_bias_precalibration = \"on\" runs the coarse gyro-bias pre-calibration".to_string(),
+            _ => format!(
+                "[filter.initial_sigma] gyro_bias_deg_per_h = {} is past the small-angle limit, so the coarse gyro-bias pre-calibration runs",
+                self.filter.initial_sigma.gyro_bias_deg_per_h
+            ),
+        };
+        Err(ConfigError::Range {
+            path: self.path.clone(),
+            field: "calibration.feedback".into(),
+            value: format!("{:?}", feedback.name()),
+            reason: format!(
+                "{why}, and its first pass must close the loop (feedback = \"navigation\", or --feedback navigation): open loop, the first pass carries \
+the pre-calibration's residual and every uncompensated error past the first-order model, and the result's sigma is not honest (measured on the MEMS grade: e^T P^-1 e of 2673 for 24)"
+            ),
+        })
     }
 
     /// The filter's bias instability (`[filter] gyro_bias_instability_deg_per_h`,
