@@ -98,7 +98,7 @@ pub struct Simulated {
 enum SimulatedPass {
     /// Simulating: the simulator, the samples taken so far, and (when they are to be kept)
     /// the samples so far.
-    Simulating { simulator: ImuSimulator, taken: u64, keeping: Option<Vec<ImuSample>> },
+    Simulating { simulator: Box<ImuSimulator>, taken: u64, keeping: Option<Vec<ImuSample>> },
     /// Replaying the kept samples: the next one's index.
     Replaying { next: usize },
 }
@@ -119,7 +119,7 @@ impl SampleSource for Simulated {
         // that stopped early is simulated again.
         self.pass = Some(match &self.kept {
             Some(_) => SimulatedPass::Replaying { next: 0 },
-            None => SimulatedPass::Simulating { simulator: self.simulator.clone(), taken: 0, keeping: self.keep.then(Vec::new) },
+            None => SimulatedPass::Simulating { simulator: Box::new(self.simulator.clone()), taken: 0, keeping: self.keep.then(Vec::new) },
         });
         Ok(())
     }
