@@ -135,7 +135,6 @@ pub(super) fn joseph_in_place<const N: usize>(p: &mut SMatrix<f64, N, N>, k: &SM
         for j in 0..N {
             for i in j + 1..N {
                 lower[(i, j)] = entry_of(p[(i, j)], i, j);
-                lower[(j, i)] = p[(j, i)];
             }
         }
         super::debug_assert_symmetric(&lower);

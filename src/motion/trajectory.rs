@@ -244,9 +244,8 @@ mod tests {
         let config = Config::from_file(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/swing.toml"))).unwrap();
         let trajectory = config.trajectory().unwrap();
         let trig = trajectory.trig();
-        let piece_at = |t: f64| trajectory.timeline.pieces.iter().find(|p| p.start_s <= t && t <= p.end_s).unwrap();
         let (t, h) = (1234.567, 1e-5);
-        let sensed = trajectory.sensed_in(piece_at(t), t, &trig, &trajectory.swing_near(t - 0.005, &trig));
+        let sensed = trajectory.sensed_in(trajectory.piece_at(t), t, &trig, &trajectory.swing_near(t - 0.005, &trig));
         let c = trajectory.state_at(t, &trig).c_bn;
         let w_skew = c.transpose() * (trajectory.state_at(t + h, &trig).c_bn - trajectory.state_at(t - h, &trig).c_bn) / (2.0 * h);
         let w_ib_b = Vector3::new(w_skew[(2, 1)], w_skew[(0, 2)], w_skew[(1, 0)]) + c.transpose() * trajectory.earth.w_ie_n;
@@ -255,7 +254,7 @@ mod tests {
 
         let moving = trajectory.timeline.pieces.iter().find(|p| p.motion != PieceMotion::Still).unwrap();
         for t in [moving.start_s + 0.3, 0.5 * (moving.start_s + moving.end_s)] {
-            let piece = piece_at(t);
+            let piece = trajectory.piece_at(t);
             let sensed = trajectory.sensed_in(piece, t, &trig, &trajectory.swing_near(t - 0.005, &trig));
             let value = |o: &Oscillation| {
                 let x = o.omega_rad_per_s() * t + o.phase_rad;

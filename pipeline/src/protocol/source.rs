@@ -91,7 +91,8 @@ pub struct Simulated {
     pass: Option<SimulatedPass>,
     /// The samples of a first pass that ran to its end, once there is one.
     kept: Option<Vec<ImuSample>>,
-    keep: bool,
+    /// The samples a pass publishes, when they are few enough to keep (`None`: too many).
+    samples_to_keep: Option<usize>,
 }
 
 /// Where a pass of [`Simulated`] takes its samples from.
@@ -107,9 +108,9 @@ impl Simulated {
     /// Every pass publishes the first `limit` samples (all of them for `None`).
     pub fn new(simulator: ImuSimulator, limit: Option<u64>) -> Self {
         let limit = limit.unwrap_or(u64::MAX);
-        let samples = simulator.sample_count().min(limit);
-        let keep = samples.saturating_mul(std::mem::size_of::<ImuSample>() as u64) <= KEPT_SAMPLES_LIMIT_BYTES as u64;
-        Simulated { simulator, limit, pass: None, kept: None, keep }
+        let samples = usize::try_from(simulator.sample_count().min(limit)).unwrap_or(usize::MAX);
+        let samples_to_keep = (samples <= KEPT_SAMPLES_LIMIT_BYTES / std::mem::size_of::<ImuSample>()).then_some(samples);
+        Simulated { simulator, limit, pass: None, kept: None, samples_to_keep }
     }
 }
 
@@ -119,7 +120,7 @@ impl SampleSource for Simulated {
         // that stopped early is simulated again.
         self.pass = Some(match &self.kept {
             Some(_) => SimulatedPass::Replaying { next: 0 },
-            None => SimulatedPass::Simulating { simulator: Box::new(self.simulator.clone()), taken: 0, keeping: self.keep.then(Vec::new) },
+            None => SimulatedPass::Simulating { simulator: Box::new(self.simulator.clone()), taken: 0, keeping: self.samples_to_keep.map(Vec::with_capacity) },
         });
         Ok(())
     }
@@ -339,8 +340,8 @@ mod tests {
     fn every_pass_publishes_the_simulators_samples() {
         let fresh: Vec<ImuSample> = simulator().take(5_000).collect();
         let mut kept = Simulated::new(simulator(), Some(5_000));
-        assert!(kept.keep);
-        let mut simulated_again = Simulated { keep: false, ..Simulated::new(simulator(), Some(5_000)) };
+        assert_eq!(kept.samples_to_keep, Some(5_000));
+        let mut simulated_again = Simulated { samples_to_keep: None, ..Simulated::new(simulator(), Some(5_000)) };
         for pass in 0..3 {
             assert_eq!(pass_of(&mut kept, pass), fresh, "kept, pass {pass}");
             assert_eq!(pass_of(&mut simulated_again, pass), fresh, "simulated again, pass {pass}");
