@@ -40,7 +40,7 @@ fn history_is_the_same_on_every_transport() {
     let text = std::fs::read_to_string(&local).unwrap();
     let mut lines = text.lines().filter(|l| !l.starts_with('#'));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(&header[..4], ["pass", "time_s", "Bg_x", "Bg_x_sigma"]);
+    assert_eq!(&header[..4], ["pass", "time_s", "Bg_x", "Bg_y"]);
     for (name, _) in PARAMETER_NAMES {
         assert!(header.contains(&name) && header.contains(&format!("{name}_sigma").as_str()), "{name}");
     }
@@ -53,6 +53,34 @@ fn history_is_the_same_on_every_transport() {
         let other = dir.join(format!("{transport}.csv"));
         calibrate(transport, &["-q"], &other);
         assert!(std::fs::read_to_string(&other).unwrap() == text, "{transport} wrote another history");
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// The history read as a user reads it (a CSV parser, columns by name): the last row of the
+/// last pass holds the result's estimate and sigma under each parameter's own name.
+#[test]
+fn history_columns_hold_what_their_names_say() {
+    let dir = scratch("history-by-name");
+    let (history, json) = (dir.join("history.csv"), dir.join("result.json"));
+    calibrate("in-process", &["-q", "--json", json.to_str().unwrap()], &history);
+    let result: sinscal::report::CalibrationResult = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let mut reader = csv::ReaderBuilder::new().comment(Some(b'#')).from_path(&history).unwrap();
+    let headers = reader.headers().unwrap().clone();
+    let column = |name: &str| headers.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let last = rows.last().unwrap();
+    let value = |name: &str| -> f64 { last[column(name)].parse().unwrap() };
+    let (estimate, sigma) = (result.estimate.to_array(), result.sigma.to_array());
+    for (i, (name, _)) in PARAMETER_NAMES.iter().enumerate() {
+        let (e, s) = (value(name), value(&format!("{name}_sigma")));
+        assert!((e - estimate[i]).abs() <= 1e-3 * sigma[i] + 1e-8 * estimate[i].abs(), "{name}: history {e}, result {}", estimate[i]);
+        assert!((s - sigma[i]).abs() <= 1e-2 * sigma[i], "{name}_sigma: history {s}, result {}", sigma[i]);
+    }
+    // No sigma column holds a negative number anywhere in the file.
+    for (name, _) in PARAMETER_NAMES {
+        let at = column(&format!("{name}_sigma"));
+        assert!(rows.iter().all(|r| r[at].parse::<f64>().unwrap() >= 0.0), "{name}_sigma");
     }
     let _ = std::fs::remove_dir_all(dir);
 }

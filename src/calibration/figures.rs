@@ -316,7 +316,8 @@ mod tests {
             assert!((a - b).abs() <= 1e-9 * b.abs(), "{a} {b}");
         }
         assert_eq!(HistoryRow::header().split(',').count(), ROW_VALUES + 2);
-        assert!(HistoryRow::header().starts_with("pass,time_s,Bg_x,Bg_x_sigma,Bg_y"));
+        assert!(HistoryRow::header().starts_with("pass,time_s,Bg_x,Bg_y,Bg_z,Kg_x"));
+        assert!(HistoryRow::header().contains(",Da_z,Bg_x_sigma,Bg_y_sigma,"));
         let short = line.rsplit_once(',').unwrap().0;
         assert!(HistoryRow::parse_csv(short, 3).unwrap_err().to_string().starts_with("line 3: too few fields"));
     }

@@ -72,10 +72,18 @@ impl HistoryRow {
         HistoryRow { pass: pass + 1, time_s: nav.time_s, values }
     }
 
-    /// The CSV header: `pass,time_s,Bg_x,Bg_x_sigma,...,Da_z,Da_z_sigma,` then [`EXTRA_COLUMNS`].
+    /// The CSV header, in the order of [`HistoryRow::values`]: `pass,time_s,Bg_x,...,Da_z,`
+    /// then `Bg_x_sigma,...,Da_z_sigma,` then [`EXTRA_COLUMNS`].
     pub fn header() -> String {
-        let parameters = PARAMETER_NAMES.iter().map(|(name, _)| format!("{name},{name}_sigma"));
-        ["pass".to_string(), "time_s".to_string()].into_iter().chain(parameters).chain(EXTRA_COLUMNS.iter().map(|c| c.to_string())).collect::<Vec<_>>().join(",")
+        let estimates = PARAMETER_NAMES.iter().map(|(name, _)| name.to_string());
+        let sigmas = PARAMETER_NAMES.iter().map(|(name, _)| format!("{name}_sigma"));
+        ["pass".to_string(), "time_s".to_string()]
+            .into_iter()
+            .chain(estimates)
+            .chain(sigmas)
+            .chain(EXTRA_COLUMNS.iter().map(|c| c.to_string()))
+            .collect::<Vec<_>>()
+            .join(",")
     }
 
     /// The comment line before the header: what the file is and the units of the columns.
