@@ -226,15 +226,32 @@ pub fn load_config(path: &std::path::Path) -> Result<Config> {
     let (config, origin) = Config::load(path)?;
     static SAID: std::sync::Once = std::sync::Once::new();
     if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
-        SAID.call_once(|| {
-            say_line(&format!(
-                "sinscal: {} not found from {}; using the built-in copy of the shipped config",
-                path.display(),
-                std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())
-            ))
-        });
+        SAID.call_once(|| say_line(&format!("sinscal: {} not found from {}; using the built-in copy of the shipped config", path.display(), current_dir_text())));
+    }
+    if config.scheme_origin == ConfigOrigin::Builtin && origin == ConfigOrigin::File {
+        say_builtin_scheme(&config.scheme, &format!("next to {}", path.display()));
     }
     Ok(config)
+}
+
+/// Loads a scheme given on the command line (`plan --scheme`, `montecarlo --scheme`): the
+/// file, or the shipped scheme it names when there is no such file from here.
+pub fn load_scheme(path: &std::path::Path) -> Result<(sinscal::scheme::Scheme, ConfigOrigin)> {
+    let (scheme, origin) = sinscal::config::load_scheme(path, path)?;
+    if origin == ConfigOrigin::Builtin {
+        say_builtin_scheme(path, &format!("from {}", current_dir_text()));
+    }
+    Ok((scheme, origin))
+}
+
+fn say_builtin_scheme(scheme: &std::path::Path, looked: &str) {
+    if std::env::var_os(SUPERVISED_ENV).is_none() {
+        say_line(&format!("sinscal: scheme {} not found {looked}; using the shipped scheme of that name", scheme.display()));
+    }
+}
+
+fn current_dir_text() -> String {
+    std::env::current_dir().map(|d| d.display().to_string()).unwrap_or_else(|_| "here".into())
 }
 
 /// Writes `line` and its newline to stderr in one write: the lines of several services on

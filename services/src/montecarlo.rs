@@ -23,7 +23,6 @@ use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::is_unobservable;
-use sinscal::scheme::Scheme;
 
 use crate::args::{ConfigOverrides, VerbosityArgs};
 use crate::progress::CountBar;
@@ -284,8 +283,8 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     let Some(last_seed) = args.seed_start.checked_add(args.runs as u64 - 1) else { bail!("--seed-start {}: the seeds overflow", args.seed_start) };
     let mut config = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?;
     if let Some(scheme) = &args.scheme {
-        config.scheme_data = Some(Scheme::from_file(scheme)?);
-        config.scheme = scheme.clone();
+        let (data, origin) = crate::args::load_scheme(scheme)?;
+        (config.scheme_data, config.scheme_origin, config.scheme) = (Some(data), origin, scheme.clone());
     }
     if let Some(feedback) = args.feedback {
         config.calibration.feedback = feedback;

@@ -35,7 +35,7 @@ mod passes;
 mod words;
 
 use builtin::builtin_text;
-pub use builtin::ConfigOrigin;
+pub use builtin::{builtin_file, builtin_files, load_scheme, ConfigOrigin};
 pub use passes::{Passes, MAX_FIXED_PASSES};
 use words::config_words;
 
@@ -398,6 +398,10 @@ pub struct Config {
     /// The loaded scheme (set on load).
     #[serde(skip)]
     pub scheme_data: Option<Scheme>,
+    /// Whether the scheme was the file next to this config or, not found there, the shipped
+    /// scheme of that name (set on load).
+    #[serde(skip)]
+    pub scheme_origin: ConfigOrigin,
     /// A gravity given outside the file (command line, recording header); it takes the
     /// place of `[site] gravity_m_s2`. Set with [`Config::set_gravity`].
     #[serde(skip)]
@@ -464,12 +468,14 @@ impl Config {
         config.validate()?;
         let scheme_path = path.parent().unwrap_or(Path::new(".")).join(&config.scheme);
         let scheme_error = |source| ConfigError::Scheme { path: path.to_path_buf(), cause: source };
-        // A compiled-in config names a compiled-in scheme; a file on disk only ever a file.
-        let scheme = match builtin.then(|| builtin_text(&scheme_path)).flatten() {
-            Some((name, text)) => Scheme::from_toml_str(text, name).map_err(scheme_error)?,
-            None => Scheme::from_file(&scheme_path).map_err(scheme_error)?,
+        // A compiled-in config names a compiled-in scheme; a file on disk names the file next
+        // to it or, when there is none, the shipped scheme of that name.
+        let (scheme, origin) = match builtin.then(|| builtin_text(&scheme_path)).flatten() {
+            Some((name, text)) => (Scheme::from_toml_str(text, name).map_err(scheme_error)?, ConfigOrigin::Builtin),
+            None => load_scheme(&scheme_path, &config.scheme).map_err(scheme_error)?,
         };
         config.scheme_data = Some(scheme);
+        config.scheme_origin = origin;
         let align = config.navigation.align_seconds.unwrap_or(0.0);
         Checker { path }.check("navigation.align_seconds", align, align <= config.timeline()?.duration_s(), "longer than the scheme")?;
         config.samples_per_pass()?;

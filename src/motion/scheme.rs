@@ -84,6 +84,8 @@ pub struct Scheme {
 pub enum SchemeError {
     #[error("{origin}: cannot read scheme: {cause}")]
     Read { origin: String, cause: std::io::Error },
+    #[error("{origin}: no such scheme file, and no shipped scheme of that name (`sinscal config list` lists them)")]
+    NotFound { origin: String },
     #[error("{origin}: {message}")]
     Parse { origin: String, message: String },
     #[error("{origin}: segment {index}: {reason}")]

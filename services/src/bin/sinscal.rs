@@ -48,6 +48,11 @@ enum Command {
     /// Many noise seeds in this process on all cores: is the reported sigma honest after
     /// each pass (NEES with the full covariance, error / sigma per parameter)?
     Montecarlo(sinscal_services::montecarlo::MonteCarloArgs),
+    /// The shipped configs and schemes: list them, or print one to start from.
+    Config {
+        #[command(subcommand)]
+        command: sinscal_services::commands::config::ConfigCommand,
+    },
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -70,6 +75,7 @@ fn main() -> ExitCode {
         Command::Export(args) => sinscal_services::export::run(args),
         Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
+        Command::Config { command } => sinscal_services::commands::config::run(command),
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

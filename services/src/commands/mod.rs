@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod compensate;
+pub mod config;
 pub mod convert;
 pub mod latency;
 pub mod noise;

@@ -10,14 +10,14 @@ use serde::Serialize;
 use sinscal::errors::ParameterSet;
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
-use sinscal::scheme::Scheme;
 
-use crate::args::ConfigOverrides;
+use crate::args::{load_scheme, ConfigOverrides};
 
 /// Arguments of `sinscal plan`.
 #[derive(Args)]
 pub struct PlanArgs {
-    /// The scheme to analyse (TOML, as in config/schemes/).
+    /// The scheme to analyse (TOML, as in config/schemes/; a shipped one by name from anywhere,
+    /// see `sinscal config list`).
     #[arg(long)]
     scheme: PathBuf,
     /// Site, base, swing, rate and filter noise (the scheme named in it is replaced).
@@ -63,9 +63,10 @@ impl PlanJson {
 
 fn plan_for(config_path: &std::path::Path, scheme_path: &std::path::Path, gravity: Option<f64>) -> Result<SchemePlan> {
     let mut config = ConfigOverrides { gravity, ..ConfigOverrides::default() }.load(config_path)?;
-    let scheme = Scheme::from_file(scheme_path)?;
+    let (scheme, origin) = load_scheme(scheme_path)?;
     config.scheme = scheme_path.to_path_buf();
     config.scheme_data = Some(scheme);
+    config.scheme_origin = origin;
     SchemePlan::for_config(&config).with_context(|| format!("plan of {}", scheme_path.display()))
 }
 

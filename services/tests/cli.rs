@@ -1,0 +1,57 @@
+//! The command line as a new user meets it: paths from any directory, the shipped configs,
+//! shell completions and the man page.
+
+mod common;
+
+use common::{fails_with, ok, s, scratch, sinscal_command};
+
+/// `sinscal ARGS` run from `dir`.
+fn sinscal_in(dir: &std::path::Path, args: &[&str]) -> std::process::Output {
+    sinscal_command().current_dir(dir).args(args).output().unwrap()
+}
+
+#[test]
+fn plan_names_a_shipped_scheme_by_its_repository_path_from_another_directory() {
+    let dir = scratch("cli", "plan-elsewhere");
+    let out = ok(sinscal_in(&dir, &["plan", "--scheme", "config/schemes/z_only.toml"]));
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("NOT CALIBRATED") && stdout.contains("5480 s"), "{stdout}");
+    assert!(stderr.contains("scheme config/schemes/z_only.toml not found from") && stderr.contains("using the shipped scheme"), "{stderr}");
+    fails_with(sinscal_in(&dir, &["plan", "--scheme", "config/schemes/none.toml"]), &["config/schemes/none.toml", "no shipped scheme of that name"]);
+}
+
+#[test]
+fn a_copied_and_edited_config_finds_its_scheme_next_to_it_then_among_the_shipped_ones() {
+    let dir = scratch("cli", "copied-config");
+    let shown = ok(sinscal_in(&dir, &["config", "show", "short"]));
+    let text = String::from_utf8(shown.stdout).unwrap();
+    assert!(text.contains("scheme = \"schemes/short.toml\""), "{text}");
+    let edited = text.replace("latitude_deg = 34.0", "latitude_deg = 45.0");
+    assert_ne!(edited, text, "the shipped short.toml's latitude line changed");
+    std::fs::write(dir.join("short.toml"), edited).unwrap();
+    let json = dir.join("result.json");
+    let args = ["calibrate", "--config", "short.toml", "--passes", "1", "--transport", "in-process", "--json", s(&json)];
+    let out = ok(sinscal_in(&dir, &args));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("scheme schemes/short.toml not found next to short.toml"), "{stderr}");
+    let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(result["provenance"]["site"]["latitude_deg"].as_f64(), Some(45.0), "the edited config was not the one run");
+    assert_eq!(result["samples"].as_u64(), Some(52_800), "the shipped short scheme is 528 s at 100 Hz");
+    // A scheme file next to the config is the one used, even when a shipped one has its name.
+    std::fs::create_dir_all(dir.join("schemes")).unwrap();
+    std::fs::write(dir.join("schemes/short.toml"), "rate_deg_per_s = -1.0\n").unwrap();
+    fails_with(sinscal_in(&dir, &args), &["short.toml: scheme: schemes/short.toml"]);
+}
+
+#[test]
+fn config_show_prints_a_shipped_scheme_by_name_and_refuses_an_unknown_one() {
+    let dir = scratch("cli", "config-show");
+    let listing = String::from_utf8(ok(sinscal_in(&dir, &["config", "list"])).stdout).unwrap();
+    for name in ["config/swing.toml", "config/grades/mems.toml", "config/schemes/z_only.toml"] {
+        assert!(listing.lines().any(|line| line.starts_with(name)), "{name} not in {listing}");
+    }
+    let z_only = String::from_utf8(ok(sinscal_in(&dir, &["config", "show", "z_only"])).stdout).unwrap();
+    let shipped = std::fs::read_to_string(common::workspace().join("config/schemes/z_only.toml")).unwrap();
+    assert_eq!(z_only, shipped);
+    fails_with(sinscal_in(&dir, &["config", "show", "no_such_case"]), &["no_such_case", "not a shipped config or scheme"]);
+}
