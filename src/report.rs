@@ -260,6 +260,20 @@ pub fn relative_error_percent(estimate: f64, truth: f64) -> f64 {
     100.0 * (estimate - truth) / truth
 }
 
+/// One line of the result table, without its newline: param, unit, preset, estimate, rel.err,
+/// 1-sigma, obs; the preset and rel.err cells only `with_truth`.
+fn table_row(out: &mut String, with_truth: bool, [name, unit, preset, estimate, relative, sigma, ratio]: [&str; 7]) {
+    let _ = write!(out, "{name:<8} {unit:<11}");
+    if with_truth {
+        let _ = write!(out, " {preset:>12}");
+    }
+    let _ = write!(out, " {estimate:>16}");
+    if with_truth {
+        let _ = write!(out, " {relative:>12}");
+    }
+    let _ = write!(out, " {sigma:>12} {ratio:>9}");
+}
+
 impl CalibrationResult {
     /// The parameter part of a result, assembled from a finished calibration (every host
     /// calls this, then sets what it measured: samples, times, transport, latency).
@@ -335,7 +349,9 @@ impl CalibrationResult {
         let truth = self.truth.map(|t| t.to_array());
         let passes: Vec<[f64; 24]> = self.passes.iter().map(ParameterSet::to_array).collect();
         let mut out = String::new();
-        let _ = write!(out, "{:<8} {:<11} {:>12} {:>16} {:>12} {:>12} {:>9}", "param", "unit", "preset", "estimate", "rel.err %", "1-sigma", "obs");
+        // A recording has no preset: its table has no preset and no error columns.
+        let with_truth = truth.is_some();
+        table_row(&mut out, with_truth, ["param", "unit", "preset", "estimate", "rel.err %", "1-sigma", "obs"]);
         if truth.is_some() {
             for pass in 1..=passes.len() {
                 let _ = write!(out, " {:>11}", format!("pass{pass} %"));
@@ -355,7 +371,7 @@ impl CalibrationResult {
                 false => ("NOT CALIBRATED".to_string(), "-".to_string()),
             };
             let ratio = ratio.map_or("-".to_string(), |r| format!("{r:.1e}"));
-            let _ = write!(out, "{name:<8} {unit:<11} {preset:>12} {estimate:>16} {relative:>12} {:>12.3e} {ratio:>9}", sigma[index]);
+            table_row(&mut out, with_truth, [name, unit, &preset, &estimate, &relative, &format!("{:.3e}", sigma[index]), &ratio]);
             if let Some(t) = truth {
                 for pass in &passes {
                     let cell = if calibrated { format!("{:+.2e}", relative_error_percent(pass[index], t[index])) } else { "-".to_string() };
@@ -379,7 +395,9 @@ impl CalibrationResult {
             let preset = truth.map_or("-".to_string(), |t| format!("{:.6}", t[i] * scale));
             let error = truth.map_or("-".to_string(), |t| format!("{:+.6}", (estimate[i] - t[i]) * scale));
             let ratio = self.observability.get(*name).map_or("-".to_string(), |r| format!("{r:.1e}"));
-            let _ = writeln!(out, "{name:<8} {unit:<11} {preset:>12} {:>16.8} {error:>12} {:>12.3e} {ratio:>9}", estimate[i] * scale, sigma[i] * scale);
+            let (value, spread) = (format!("{:.8}", estimate[i] * scale), format!("{:.3e}", sigma[i] * scale));
+            table_row(out, truth.is_some(), [name, unit, &preset, &value, &error, &spread, &ratio]);
+            out.push('\n');
         }
         if truth.is_some() {
             let _ = writeln!(out, "(geometry rows: the rel.err column is the error estimate - preset, in the row's unit)");

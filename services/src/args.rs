@@ -674,13 +674,19 @@ pub struct VerbosityArgs {
     /// Nothing on stderr but errors (the result still goes to stdout).
     #[arg(short, long, conflicts_with = "verbose")]
     pub quiet: bool,
-    /// More: every service's messages (calibrate), every run (montecarlo), the files written.
-    #[arg(short, long)]
-    pub verbose: bool,
+    /// More: every service's messages (calibrate), every run (montecarlo), the files written;
+    /// again (-vv, -vvv) for debugging diagnostics (see also RUST_LOG, docs/src/cli.md).
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    pub verbose: u8,
 }
 
 impl VerbosityArgs {
     pub fn level(self) -> crate::progress::Verbosity {
-        crate::progress::Verbosity::from_flags(self.quiet, self.verbose)
+        crate::progress::Verbosity::from_flags(self.quiet, self.verbose > 0)
+    }
+
+    /// Sets the diagnostics' filter to these flags (see [`crate::logging`]).
+    pub fn apply_to_logging(self) {
+        crate::logging::set_verbosity(self.quiet, self.verbose);
     }
 }

@@ -153,7 +153,7 @@ impl PutStats {
         self.puts += 1;
         if let Err(error) = outcome {
             self.failed += 1;
-            eprintln!("sinscal-bridge: {} not sent: {error:#}", publisher.key_expr());
+            tracing::warn!("sinscal-bridge: {} not sent: {error:#}", publisher.key_expr());
         }
     }
 }

@@ -9,6 +9,7 @@ pub mod commands;
 pub mod export;
 pub mod history;
 pub mod live;
+pub mod logging;
 pub mod monitor;
 pub mod montecarlo;
 pub mod navigate;

@@ -17,6 +17,11 @@ use sinscal_pipeline::protocol::Progress;
 /// Wall time between two live samples (pass ends are published at once).
 pub const LIVE_INTERVAL: Duration = Duration::from_secs(1);
 
+/// What a late sample is, in the monitor and the result alike.
+pub const LATE_SAMPLE_DEFINITION: &str = "a sample whose end-to-end latency (published by the source to filtered by the estimator) \
+     exceeds one sample period at the paced rate, 1 / (rate x speed), counted over the paced passes only: every pass with \
+     --realtime, the first (live) pass with --online (the later passes run from the buffer as fast as they go)";
+
 // The estimator stage's view moved with it to the pipeline crate; its old path stays valid.
 pub use sinscal_pipeline::protocol::LiveView;
 
@@ -34,6 +39,10 @@ pub struct LiveProgress {
     /// histograms, 262 KB each, cost the estimator about 1 ms a second at the cost of late
     /// samples: `benches/rt_trace.sh`).
     window: LatencyRecorder,
+    /// `--online`: only the first stream pass is paced, so only its late samples count.
+    online: bool,
+    /// Late samples of the first stream pass, and whether it has ended.
+    first_pass_late: (u64, bool),
 }
 
 impl LiveProgress {
@@ -46,13 +55,14 @@ impl LiveProgress {
         pipeline: &PipelineName,
         samples_per_pass: Option<u64>,
         late_threshold: Option<Duration>,
+        online: bool,
     ) -> Box<dyn Progress> {
         let publishers = LivePublisher::new(ctx.node(), pipeline, ESTIMATE_LINK).and_then(|e| Ok((e, LivePublisher::new(ctx.node(), pipeline, HEALTH_LINK)?)));
         let views = publishers.map_err(anyhow::Error::from).and_then(|p| Ok((p, LatencyRecorder::compact(&STAGES)?)));
         let ((estimate, health), window) = match views {
             Ok(views) => views,
             Err(error) => {
-                eprintln!("sinscal-estimator: live views off (sinscal monitor will see nothing): {error}");
+                tracing::warn!("sinscal-estimator: live views off (sinscal monitor will see nothing): {error}");
                 return inner;
             }
         };
@@ -65,6 +75,8 @@ impl LiveProgress {
             last: None,
             seq: 0,
             window,
+            online,
+            first_pass_late: (0, false),
         })
     }
 
@@ -101,7 +113,7 @@ impl LiveProgress {
             header,
             samples_done: view.done,
             samples_per_pass: self.samples_per_pass,
-            late_samples: view.late_samples,
+            late_samples: if self.online { self.first_pass_late.0 } else { view.late_samples },
             late_threshold_ns: self.late_threshold_ns,
             series,
         };
@@ -117,10 +129,14 @@ impl Progress for LiveProgress {
     }
 
     fn pass_done(&mut self, pass: u32) {
+        self.first_pass_late.1 = true;
         self.inner.pass_done(pass);
     }
 
     fn stamped(&mut self, stamps: &Stamps, late: bool) {
+        if late && !self.first_pass_late.1 {
+            self.first_pass_late.0 += 1;
+        }
         self.window.record(stamps);
         self.inner.stamped(stamps, late);
     }

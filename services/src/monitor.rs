@@ -33,6 +33,8 @@ use crate::bridge::{self, BridgeResult};
 const REFRESH: Duration = Duration::from_millis(100);
 /// Estimates kept per parameter for its trend.
 const TREND_LEN: usize = 40;
+/// How long the monitor waits for a pipeline before it says what it waits for.
+const WAITING_NOTICE_AFTER: Duration = Duration::from_secs(2);
 /// Glyphs of the trend, lowest to highest.
 const SPARK: [char; 8] = ['▁', '▂', '▃', '▄', '▅', '▆', '▇', '█'];
 
@@ -61,6 +63,8 @@ struct View {
     ended: bool,
     /// The run's result, when it came over Zenoh.
     result: Option<BridgeResult>,
+    /// What the monitor waits for, once it has waited [`WAITING_NOTICE_AFTER`] for nothing.
+    waiting: Option<String>,
 }
 
 impl View {
@@ -96,7 +100,7 @@ impl View {
         match (&self.health, self.ended) {
             (_, true) if self.result.as_ref().is_some_and(|r| r.completed) => "calibration done (result received)".into(),
             (_, true) => "pipeline ended".into(),
-            (None, _) => "waiting for the pipeline's estimator".into(),
+            (None, _) => self.waiting.clone().unwrap_or_else(|| "waiting for the pipeline's estimator".into()),
             (Some(h), _) if h.header.passes_done >= h.header.passes && h.header.passes > 0 => "calibration done".into(),
             (Some(h), _) => format!("pass {} of {}", h.header.pass + 1, h.header.passes),
         }
@@ -107,6 +111,31 @@ impl View {
 trait Feed {
     /// Adds whatever arrived since the last call to `view`.
     fn poll(&mut self, view: &mut View) -> Result<()>;
+    /// What it waits for while nothing comes, in words.
+    fn waiting_for(&self) -> String;
+}
+
+/// The words for a local pipeline that has shown nothing: its live services, and the
+/// pipelines that are running here (a mistyped `--pipeline` waits forever otherwise).
+fn waiting_for_local(pipeline: &PipelineName) -> String {
+    let running = crate::supervise::running_pipelines();
+    let others = if running.is_empty() {
+        "no pipeline is running on this machine (start one: sinscal calibrate --pipeline NAME)".to_string()
+    } else {
+        format!("pipelines running on this machine: {}", running.join(", "))
+    };
+    format!("waiting for pipeline {pipeline}'s estimator (its live services {ESTIMATE_LINK} and {HEALTH_LINK}); {others}")
+}
+
+/// Notes in `view` what the monitor waits for once it has waited long enough for nothing;
+/// true the first time (for the plain mode to say it once).
+fn note_waiting(feed: &dyn Feed, view: &mut View, started: Instant) -> bool {
+    let nothing = view.estimate.is_none() && view.health.is_none() && !view.seen_publisher && !view.ended;
+    if nothing && view.waiting.is_none() && started.elapsed() >= WAITING_NOTICE_AFTER {
+        view.waiting = Some(feed.waiting_for());
+        return true;
+    }
+    false
 }
 
 /// The live services of one pipeline on this machine, opened once they exist.
@@ -140,10 +169,16 @@ impl Feed for Subscriptions {
         }
         Ok(())
     }
+
+    fn waiting_for(&self) -> String {
+        waiting_for_local(&self.pipeline)
+    }
 }
 
 /// The live views of one pipeline relayed by a `sinscal-bridge` over Zenoh.
 struct ZenohFeed {
+    /// The endpoint and key expression subscribed to, for the waiting notice.
+    source: String,
     subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     // Held for the subscriber's lifetime.
     _session: zenoh::Session,
@@ -155,7 +190,7 @@ impl ZenohFeed {
             .with_context(|| format!("--zenoh {endpoint}: is a sinscal-bridge listening there?"))?;
         let topics = bridge::key(pipeline, "*");
         let subscriber = session.declare_subscriber(&topics).wait().map_err(|e| anyhow!("{e}")).with_context(|| format!("subscribing to {topics}"))?;
-        Ok(ZenohFeed { subscriber, _session: session })
+        Ok(ZenohFeed { source: format!("{topics} on {endpoint}"), subscriber, _session: session })
     }
 }
 
@@ -185,6 +220,10 @@ impl Feed for ZenohFeed {
         }
         Ok(())
     }
+
+    fn waiting_for(&self) -> String {
+        format!("waiting for {} (is a sinscal-bridge relaying that pipeline, and its name spelt as the run's --pipeline?)", self.source)
+    }
 }
 
 /// Runs the monitor until the user quits (or, plain, until the pipeline ends).
@@ -204,9 +243,11 @@ pub fn run(args: MonitorArgs) -> Result<()> {
         return run_plain(feed.as_mut(), &mut view);
     }
     let mut terminal = ratatui::init();
+    let started = Instant::now();
     let outcome = (|| -> Result<()> {
         loop {
             feed.poll(&mut view)?;
+            note_waiting(feed.as_ref(), &mut view, started);
             terminal.draw(|frame| draw(frame, &pipeline, &view))?;
             if event::poll(REFRESH)? {
                 if let Event::Key(key) = event::read()? {
@@ -227,6 +268,9 @@ fn run_plain(feed: &mut dyn Feed, view: &mut View) -> Result<()> {
     let started = Instant::now();
     loop {
         feed.poll(view)?;
+        if note_waiting(feed, view, started) {
+            eprintln!("sinscal monitor: {}", view.waiting.as_deref().unwrap_or_default());
+        }
         if let (Some(estimate), Some(health)) = (&view.estimate, &view.health) {
             if last_seq != Some(estimate.header.seq) {
                 last_seq = Some(estimate.header.seq);
@@ -280,7 +324,7 @@ fn draw(frame: &mut Frame, pipeline: &PipelineName, view: &View) {
     let [parameters, stages] = Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(body);
     let late = view.health.map_or("-".to_string(), |h| match h.late_threshold_ns {
         0 => "not counted (not paced)".to_string(),
-        threshold => format!("{} (later than {:.0} us)", h.late_samples, us(threshold)),
+        threshold => format!("{} (end to end later than {:.0} us, one sample period, paced passes only)", h.late_samples, us(threshold)),
     });
     let data_time = view.estimate.map_or("-".to_string(), |e| format!("{:.1} s", e.data_time_s));
     let title = format!(" sinscal monitor: pipeline {pipeline} (q quits; the pipeline is not affected) ");

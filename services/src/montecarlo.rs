@@ -8,7 +8,7 @@
 //! covariance, `NEES = e^T P^-1 e` over the `k` parameters the run reports observable (all
 //! 24 on the paper's scheme; see `ResultCovariance::nees_observable` for why the others are
 //! left out): chi-square with `k` degrees of freedom for an honest filter, so the mean over
-//! `N` runs is `chi2(k N) / N`; its two-sided 95 % band (Wilson-Hilferty) and the fraction
+//! `N` runs is `chi2(k N) / N`; its two-sided 95 % band (statrs' chi-square quantiles) and the fraction
 //! of runs outside the single-run band are reported.
 
 use std::collections::BTreeMap;
@@ -20,6 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use sinscal::calibration::Calibration;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::is_unobservable;
@@ -30,7 +31,6 @@ use crate::progress::CountBar;
 /// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
 const PARAMETERS: usize = 24;
 /// Two-sided 95 %: the standard normal quantile of 0.975.
-const Z_975: f64 = 1.959_963_984_540_054;
 
 /// Arguments of `sinscal montecarlo`.
 #[derive(Args)]
@@ -124,17 +124,17 @@ struct MonteCarloJson {
     failed: Vec<String>,
 }
 
-/// The `p` quantile of chi-square with `k` degrees of freedom (Wilson-Hilferty; within
-/// 0.1 % for k >= 24), given the standard normal quantile `z` of `p`.
-pub fn chi_square_quantile(k: f64, z: f64) -> f64 {
-    let c = 2.0 / (9.0 * k);
-    k * (1.0 - c + z * c.sqrt()).powi(3)
-}
+/// The probabilities of a two-sided 95 % band's ends.
+const BAND_PROBABILITIES: [f64; 2] = [0.025, 0.975];
 
-/// The 95 % band of the mean of `runs` independent chi-square(`dof`) values.
+/// The 95 % band of the mean of `runs` independent chi-square(`dof`) values: the sum is
+/// chi-square(`dof runs`), its 2.5 % and 97.5 % quantiles divided by `runs` (NaN for no
+/// degrees of freedom).
 pub fn nees_mean_band(runs: usize, dof: usize) -> [f64; 2] {
-    let k = (dof * runs) as f64;
-    [chi_square_quantile(k, -Z_975) / runs as f64, chi_square_quantile(k, Z_975) / runs as f64]
+    match ChiSquared::new((dof * runs) as f64) {
+        Ok(chi_square) => BAND_PROBABILITIES.map(|p| chi_square.inverse_cdf(p) / runs as f64),
+        Err(_) => [f64::NAN; 2],
+    }
 }
 
 fn mean_and_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
@@ -274,6 +274,7 @@ fn csv(passes: &[PassStats]) -> String {
 
 /// Run `sinscal montecarlo`.
 pub fn run(args: MonteCarloArgs) -> Result<()> {
+    args.verbosity.apply_to_logging();
     if args.runs < 2 {
         bail!("--runs {}: at least 2 runs are needed for a spread", args.runs);
     }
@@ -306,7 +307,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         }
     }
     for failure in &failed {
-        eprintln!("sinscal: run failed: {failure}");
+        tracing::warn!("sinscal: run failed: {failure}");
     }
     let passes = per_pass(&runs);
     let most_passes = runs.iter().map(Vec::len).max().unwrap_or(0);
@@ -357,12 +358,14 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
 mod tests {
     use super::*;
 
-    /// Wilson-Hilferty against the tabulated chi-square(24) quantiles, 2.5 % 12.401 and
-    /// 97.5 % 39.364; the band of a mean of 20 is about 24 +- 1.96 sqrt(48 / 20).
+    /// Against the tabulated chi-square(24) quantiles, 2.5 % 12.401 and 97.5 % 39.364; the
+    /// band of a mean of 20 is about 24 +- 1.96 sqrt(48 / 20); no degrees of freedom, no band.
     #[test]
     fn chi_square_band() {
         let [lo, hi] = nees_mean_band(1, PARAMETERS);
-        assert!((lo - 12.401).abs() < 0.02 && (hi - 39.364).abs() < 0.02, "{lo} {hi}");
+        assert!((lo - 12.401).abs() < 0.001 && (hi - 39.364).abs() < 0.001, "{lo} {hi}");
+        assert!(nees_mean_band(5, 0).iter().all(|end| end.is_nan()));
+        const Z_975: f64 = 1.959_963_984_540_054;
         let [lo, hi] = nees_mean_band(20, PARAMETERS);
         let dof = PARAMETERS as f64;
         let half_width = Z_975 * (2.0 * dof / 20.0).sqrt();

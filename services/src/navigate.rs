@@ -86,9 +86,8 @@ pub struct NavigateArgs {
     /// Write a self-contained HTML report (provenance, summary table, plots, warnings) here.
     #[arg(long)]
     pub report: Option<PathBuf>,
-    /// No progress bar.
-    #[arg(short, long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub verbosity: crate::args::VerbosityArgs,
 }
 
 /// One row of the table (both navigations at one time).
@@ -141,9 +140,16 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     if !(args.table_interval_s.is_finite() && args.table_interval_s >= 1.0) {
         bail!("--table-interval-s {}: must be at least 1 s", args.table_interval_s);
     }
+    args.verbosity.apply_to_logging();
+    let verbosity = args.verbosity.level();
+    let say = |line: &str| {
+        if verbosity > Verbosity::Quiet {
+            eprintln!("{line}");
+        }
+    };
     let calibration = CalibrationFile::read(&args.calibration)?;
     if let Some(note) = calibration.not_applied_note(true) {
-        eprintln!("{}: {note}", args.calibration.display());
+        say(&format!("{}: {note}", args.calibration.display()));
     }
     let origin = args.recording.display().to_string();
     let mut reader = replay::open(&args.recording, &args.read)?;
@@ -163,7 +169,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     };
     let resolved = replay::resolve(&args.recording, &mut reader, &request)?;
     for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {
-        eprintln!("{line}");
+        say(line);
     }
     let config = resolved.overrides.load(args.config.as_deref().unwrap_or(Path::new(DEFAULT_CONFIG)))?;
     let settings = config.navigator_settings()?;
@@ -171,7 +177,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
     let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
     let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
-    let mut bars = PassBars::new(Verbosity::from_flags(args.quiet, false), sinscal::config::Passes::Fixed(1), resolved.samples);
+    let mut bars = PassBars::new(verbosity, sinscal::config::Passes::Fixed(1), resolved.samples).with_label("navigating");
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
         checker.push(&sample).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
@@ -256,12 +262,12 @@ fn truth_for(config: Option<&Path>, metadata: &RecordingMetadata, samples: u64) 
     });
     match loaded {
         Ok(truth) => {
-            eprintln!("attitude reference: the true motion of {}{}", path.display(), if given { "" } else { " (named in the recording's header)" });
+            tracing::info!("attitude reference: the true motion of {}{}", path.display(), if given { "" } else { " (named in the recording's header)" });
             Ok(Some((truth, path)))
         }
         Err(error) if given => Err(error.context("--config")),
         Err(error) => {
-            eprintln!("attitude reference: none from the header's config ({error:#}); the attitude drift is measured over still stretches");
+            tracing::warn!("attitude reference: none from the header's config ({error:#}); the attitude drift is measured over still stretches");
             Ok(None)
         }
     }
@@ -349,29 +355,13 @@ pub fn figures(check: &NavigationCheck) -> Vec<Figure> {
     ]
 }
 
-/// The `provenance` of the calibration file, flattened to (field path, value) rows; none
+/// The `provenance` of the calibration file as named rows (`calibration input`, ...); none
 /// when it has none.
 fn provenance_rows(calibration: &Path) -> Result<Vec<(String, String)>> {
     let text = std::fs::read_to_string(calibration).with_context(|| format!("cannot read the calibration {}", calibration.display()))?;
     let root: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", calibration.display()))?;
-    let mut rows = Vec::new();
-    fn flatten(prefix: &str, value: &serde_json::Value, rows: &mut Vec<(String, String)>) {
-        match value {
-            serde_json::Value::Object(map) => {
-                for (key, item) in map {
-                    let name = if prefix.is_empty() { key.clone() } else { format!("{prefix}.{key}") };
-                    flatten(&name, item, rows);
-                }
-            }
-            serde_json::Value::Array(items) if items.iter().all(|v| !v.is_object() && !v.is_array()) => {
-                rows.push((prefix.to_string(), items.iter().map(|v| v.as_str().map_or(v.to_string(), str::to_string)).collect::<Vec<_>>().join(" ")))
-            }
-            serde_json::Value::String(text) => rows.push((prefix.to_string(), text.clone())),
-            other => rows.push((prefix.to_string(), other.to_string())),
-        }
-    }
-    if let Some(provenance) = root.get("provenance") {
-        flatten("provenance", provenance, &mut rows);
-    }
-    Ok(rows)
+    let Some(provenance) = root.get("provenance").filter(|p| !p.is_null()) else { return Ok(Vec::new()) };
+    let provenance: sinscal::report::Provenance =
+        serde_json::from_value(provenance.clone()).with_context(|| format!("{}: provenance: not what sinscal calibrate writes", calibration.display()))?;
+    Ok(report::provenance_fields(&provenance, "calibration "))
 }

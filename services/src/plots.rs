@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, Context, Result};
+use plotters::coord::combinators::WithKeyPoints;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use sinscal::figures::{Figure, Panel, PRESET_COLOR};
@@ -290,6 +291,20 @@ fn log_tick(v: &f64) -> String {
     }
 }
 
+/// Decades a log axis may span and still be ticked at 1, 2 and 5 of each.
+const FINE_TICK_DECADES: f64 = 4.0;
+
+/// A log axis over `low..high` ticked at 1, 2 and 5 times each power of ten within it (only
+/// the powers of ten over more than [`FINE_TICK_DECADES`]): an axis within one decade still
+/// gets ticks, where plotters' own log axis ticks only the powers of ten.
+fn log_axis(low: f64, high: f64) -> WithKeyPoints<LogCoord<f64>> {
+    let decades = (high / low).log10();
+    let mantissas: &[f64] = if decades > FINE_TICK_DECADES { &[1.0] } else { &[1.0, 2.0, 5.0] };
+    let (first, last) = (low.log10().floor() as i32, high.log10().ceil() as i32);
+    let ticks = (first..=last).flat_map(|power| mantissas.iter().map(move |m| m * 10f64.powi(power))).filter(|v| (low..=high).contains(v)).collect();
+    (low..high).log_scale().with_key_points(ticks)
+}
+
 fn draw_allan<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str, unit: &str, scale: f64, group: &[sinscal::calibration::allan::SensorNoise]) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -310,7 +325,7 @@ where
         .margin(20)
         .x_label_area_size(60)
         .y_label_area_size(110)
-        .build_cartesian_2d((x.0 / 1.2..x.1 * 1.2).log_scale(), (y.0 / 1.5..y.1 * 1.5).log_scale())
+        .build_cartesian_2d(log_axis(x.0 / 1.2, x.1 * 1.2), log_axis(y.0 / 1.5, y.1 * 1.5))
         .map_err(fail)?;
     chart
         .configure_mesh()
@@ -320,7 +335,6 @@ where
         .axis_desc_style((FONT_FAMILY, LABEL_PT))
         .x_label_formatter(&log_tick)
         .y_label_formatter(&log_tick)
-        .y_labels(8)
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(210, 210, 210))
         .draw()
@@ -328,8 +342,11 @@ where
     for (index, s) in group.iter().enumerate() {
         let style = color(index).stroke_width(2);
         let line = s.curve.iter().filter(|p| p.adev > 0.0).map(|p| (p.tau_s, p.adev * scale));
+        // The marker is the curve's floor (its minimum); the legend gives the bias instability
+        // read from it, the same number and word as `sinscal noise`'s table.
         let floor = (s.terms.floor_tau_s, s.terms.bias_instability * sinscal::calibration::allan::FLICKER_FLOOR_FACTOR * scale);
-        let label = format!("{} (floor {:.3} {unit} at {:.0} s)", s.sensor, floor.1, floor.0);
+        let at = if s.terms.floor_reached { format!("{:.0} s", floor.0) } else { format!(">{:.0} s", floor.0) };
+        let label = format!("{} (bias instability {:.4} {unit} at tau {at})", s.sensor, s.terms.bias_instability * scale);
         chart.draw_series(LineSeries::new(line, style)).map_err(fail)?.label(label).legend(move |(x, y)| PathElement::new([(x, y), (x + 30, y)], style));
         chart.draw_series(std::iter::once(Circle::new(floor, 7, color(index).stroke_width(2)))).map_err(fail)?;
     }

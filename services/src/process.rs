@@ -303,7 +303,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     set_process_name(service.process_name());
     let link_args = command.link();
     for refused in crate::rt::apply(&link_args.rt) {
-        eprintln!("{}: --rt: {refused}", service.process_name());
+        tracing::warn!("{}: --rt: {refused}", service.process_name());
     }
     let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
     let load = |c: &ConfigArgs, overrides: ConfigOverrides| overrides.load(&c.config).with_context(|| format!("{}: configuration", service.process_name()));
@@ -391,7 +391,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold);
+            let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold, a.online);
             let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
             let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
             let mut traced = crate::rt::LateTrace::new(&mut observer, a.late_trace.clone());
@@ -435,6 +435,7 @@ fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
 /// blames the signal and not the service; one that failed because a peer died or left exits
 /// with [`PEER_FAILED_EXIT_CODE`], so the supervisor blames the peer.
 pub fn main_for(command: ServiceCommand) -> ExitCode {
+    crate::logging::init();
     let name = command.service().process_name();
     match run(&command) {
         Ok(summary) => {

@@ -80,6 +80,8 @@ pub struct PassBars {
     /// When the last pass ended (or the job started): when the next pass began, whenever
     /// its first report comes.
     since: Instant,
+    /// The name of a one-pass job's only pass (`navigating`), in place of `pass 1/1`.
+    job_label: Option<&'static str>,
 }
 
 impl PassBars {
@@ -100,6 +102,7 @@ impl PassBars {
             current: None,
             finished: Vec::new(),
             since: Instant::now(),
+            job_label: None,
         }
     }
 
@@ -111,6 +114,11 @@ impl PassBars {
     /// The same bars, stream pass 0 being the gyro-bias pre-calibration when `precalibrates`.
     pub fn with_precalibration(self, precalibrates: bool) -> Self {
         PassBars { precalibrates, ..self }
+    }
+
+    /// The same bars, the one pass of a job that is not a calibration named `label`.
+    pub fn with_label(self, label: &'static str) -> Self {
+        PassBars { job_label: Some(label), ..self }
     }
 
     /// Most stream passes of the job (`--passes auto`: its cap), the pre-calibration included.
@@ -132,6 +140,9 @@ impl PassBars {
 
     /// The label of stream pass `pass`.
     fn label(&self, pass: u32) -> String {
+        if let Some(label) = self.job_label {
+            return label.to_string();
+        }
         let Some(filter_pass) = pass.checked_sub(u32::from(self.precalibrates)) else { return "pass 0 (gyro-bias pre-calibration)".into() };
         match self.passes {
             Passes::Fixed(passes) => format!("pass {}/{passes}", filter_pass + 1),

@@ -11,26 +11,32 @@ use sinscal::plan::{is_unobservable, UNOBSERVABLE_RATIO};
 use sinscal::report::{relative_error_percent, CalibrationResult};
 use sinscal::validation::{NavigationCheck, NavigationSummary};
 
+/// A result's provenance as (name, value) rows in words, each name after `prefix`
+/// (`calibration ` where the report is of another run).
+pub fn provenance_fields(p: &sinscal::report::Provenance, prefix: &str) -> Vec<(String, String)> {
+    let mut rows = Vec::new();
+    let mut add = |field: &str, value: String| rows.push((format!("{prefix}{field}"), value));
+    add("tool", format!("{} {}", p.tool, p.version));
+    add("command", p.command.join(" "));
+    add("input", format!("{} {}", p.input.kind, p.input.path));
+    add("input SHA-256", p.input.sha256.clone().unwrap_or_else(|| "none: the compiled-in copy of a shipped config".into()));
+    add("config", p.input.config.clone());
+    add("site", format!("latitude {} deg, height {} m", p.site.latitude_deg, p.site.height_m));
+    add("alignment", format!("{:?}, the first {:.2} s ({})", p.alignment.method, p.alignment.seconds, p.alignment.source));
+    add("filter noise", format!("ARW {:.3e} deg/sqrt(h), VRW {:.3e} ug/sqrt(Hz) ({})", p.noise.arw_deg_per_sqrt_h, p.noise.vrw_ug_per_sqrt_hz, p.noise.source));
+    add("model", p.model.clone());
+    add("passes", p.passes.to_string());
+    rows
+}
+
 /// The provenance rows of the report, (field, value) in the order shown: the result's
 /// `provenance` (the same fields as its JSON), then what the run measured, then `notes`
 /// (how a recording was resolved, one line each).
 pub fn provenance_rows(result: &CalibrationResult, notes: &[String]) -> Vec<(String, String)> {
-    let mut rows = Vec::new();
+    let mut rows = result.provenance.as_ref().map_or_else(Vec::new, |p| provenance_fields(p, ""));
     let mut add = |field: &str, value: String| rows.push((field.to_string(), value));
-    if let Some(p) = &result.provenance {
-        add("tool", format!("{} {}", p.tool, p.version));
-        add("command", p.command.join(" "));
-        add("input", format!("{} {}", p.input.kind, p.input.path));
-        add("input SHA-256", p.input.sha256.clone().unwrap_or_else(|| "none: the compiled-in copy of a shipped config".into()));
-        add("config", p.input.config.clone());
-        add("site", format!("latitude {} deg, height {} m", p.site.latitude_deg, p.site.height_m));
-        add("alignment", format!("{:?}, the first {:.2} s ({})", p.alignment.method, p.alignment.seconds, p.alignment.source));
-        add("filter noise", format!("ARW {:.3e} deg/sqrt(h), VRW {:.3e} ug/sqrt(Hz) ({})", p.noise.arw_deg_per_sqrt_h, p.noise.vrw_ug_per_sqrt_hz, p.noise.source));
-        add("model", p.model.clone());
-        add("passes", p.passes.to_string());
-    }
-    if let Some(gravity) = &result.gravity {
-        add("gravity", gravity.describe());
+    if let Some(gravity) = crate::commands::output::gravity_text(result) {
+        add("gravity", gravity);
     }
     add("data", format!("{} samples per pass ({:.0} s), {} pass(es)", result.samples, result.data_seconds, result.passes.len()));
     add("transport", format!("{} ({:.2} s wall)", result.transport, result.wall_seconds));

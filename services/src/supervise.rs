@@ -201,6 +201,21 @@ fn runs_root() -> PathBuf {
     std::env::temp_dir().join(RUNS_DIR)
 }
 
+/// The pipelines on this machine a monitor could watch: those whose supervisor holds its run's
+/// lock, and those with iceoryx2 resources (services started by hand), sorted, each once.
+pub fn running_pipelines() -> Vec<String> {
+    let entries = std::fs::read_dir(runs_root()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
+    let mut names: Vec<String> = entries
+        .iter()
+        .filter(|entry| matches!(try_lock(&entry.path().join(LOCK_FILE), false), Ok(Lock::Busy(_))))
+        .filter_map(|entry| entry.file_name().to_str().map(str::to_string))
+        .collect();
+    names.extend(pipelines_with_files(&IoxOptions::new()).unwrap_or_default().iter().map(|name| name.to_string()));
+    names.sort();
+    names.dedup();
+    names
+}
+
 impl RunDirectory {
     /// Claims `pipeline` for this process, or says who holds it.
     fn claim(pipeline: &PipelineName) -> Result<Self> {
@@ -415,7 +430,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     let timeout = hang_timeout(run)?;
     let directory = RunDirectory::claim(&pipeline)?;
     for line in sweep_dead_runs(&pipeline) {
-        eprintln!("sinscal: {line}");
+        tracing::info!("sinscal: {line}");
     }
     let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched))?;
     // No other supervisor holds the name; services started by hand may still use it.
@@ -431,7 +446,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     // A run of this name that died left its resources: remove them first.
     let removed = env.remove_all().map_err(|e| anyhow!("pipeline {pipeline}: {e}"))?;
     if let Some(what) = describe_removal(&removed) {
-        eprintln!("sinscal: removed what a dead run of pipeline {pipeline} left: {what}");
+        tracing::info!("sinscal: removed what a dead run of pipeline {pipeline} left: {what}");
     }
     let result_path = directory.path.join(RESULT_FILE);
     let progress_path_bar = directory.path.join(PROGRESS_FILE);

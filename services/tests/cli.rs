@@ -34,6 +34,8 @@ fn a_copied_and_edited_config_finds_its_scheme_next_to_it_then_among_the_shipped
     let out = ok(sinscal_in(&dir, &args));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("scheme schemes/short.toml not found next to short.toml"), "{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.lines().any(|line| line.starts_with("param") && line.contains("preset") && line.contains("rel.err %")), "{stdout}");
     let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(result["provenance"]["site"]["latitude_deg"].as_f64(), Some(45.0), "the edited config was not the one run");
     assert_eq!(result["samples"].as_u64(), Some(52_800), "the shipped short scheme is 528 s at 100 Hz");
@@ -54,4 +56,67 @@ fn config_show_prints_a_shipped_scheme_by_name_and_refuses_an_unknown_one() {
     let shipped = std::fs::read_to_string(common::workspace().join("config/schemes/z_only.toml")).unwrap();
     assert_eq!(z_only, shipped);
     fails_with(sinscal_in(&dir, &["config", "show", "no_such_case"]), &["no_such_case", "not a shipped config or scheme"]);
+}
+
+#[test]
+fn completions_for_each_shell_name_the_subcommands_and_parse() {
+    let dir = scratch("cli", "completions");
+    for (shell, checker) in [("bash", Some(("bash", "-n"))), ("zsh", Some(("zsh", "-n"))), ("fish", Some(("fish", "--no-execute")))] {
+        let script = ok(sinscal_in(&dir, &["completions", shell])).stdout;
+        let text = String::from_utf8(script.clone()).unwrap();
+        for subcommand in ["calibrate", "navigate", "montecarlo", "config", "completions", "man"] {
+            assert!(text.contains(subcommand), "{shell}: no {subcommand}");
+        }
+        assert!(text.contains("replay") && text.contains("gyro-units"), "{shell}: calibrate's options missing");
+        // Parsed by the shell itself where it is installed (syntax only, nothing run).
+        if let Some((program, flag)) = checker {
+            let path = dir.join(format!("sinscal.{shell}"));
+            std::fs::write(&path, &script).unwrap();
+            if let Ok(out) = std::process::Command::new(program).arg(flag).arg(&path).output() {
+                assert!(out.status.success(), "{program} {flag}: {}", String::from_utf8_lossy(&out.stderr));
+            }
+        }
+    }
+    fails_with(sinscal_in(&dir, &["completions", "tcsh"]), &["tcsh"]);
+}
+
+#[test]
+fn the_man_page_is_roff_naming_every_subcommand() {
+    let dir = scratch("cli", "man");
+    let page = String::from_utf8(ok(sinscal_in(&dir, &["man"])).stdout).unwrap();
+    assert!(page.contains(".TH sinscal 1") && page.contains(".SH NAME") && page.contains(".SH SUBCOMMANDS"), "{page}");
+    for subcommand in ["calibrate", "plan", "navigate", "noise", "monitor", "montecarlo", "config", "completions"] {
+        assert!(page.contains(&format!("sinscal\\-{subcommand}")) || page.contains(subcommand), "no {subcommand}");
+    }
+}
+
+#[test]
+fn calibrate_help_groups_its_options_and_points_into_the_repository() {
+    let dir = scratch("cli", "help");
+    let help = String::from_utf8(ok(sinscal_in(&dir, &["calibrate", "--help"])).stdout).unwrap();
+    let headings: Vec<&str> = help.lines().filter(|line| !line.starts_with(' ') && line.ends_with(':')).collect();
+    assert_eq!(headings, ["Options:", "Input:", "Output:", "Filter and alignment:", "Pipeline:", "Messages:"], "{help}");
+    assert!(!help.contains("SPEC"), "calibrate --help names a SPEC outside the repository");
+    assert!(help.contains("docs/result.schema.json"));
+}
+
+#[test]
+fn a_recording_in_frd_axes_given_as_rfu_is_said_to_look_like_frd() {
+    let dir = scratch("cli", "frd");
+    let (csv, rfu, frd) = (dir.join("rfu.csv"), dir.join("rfu.bin"), dir.join("frd.bin"));
+    ok(sinscal_in(&dir, &["simulate", "--config", "config/short.toml", "--out", s(&csv)]));
+    // The CSV read as if it were FRD and written in this program's axes: z reads -g at rest.
+    let site = ["--latitude", "34", "--height", "400"];
+    ok(sinscal_in(&dir, &[&["convert", s(&csv), s(&frd), "--axes", "frd"][..], &site].concat()));
+    ok(sinscal_in(&dir, &[&["convert", s(&csv), s(&rfu)][..], &site].concat()));
+    let run = |file: &std::path::Path| sinscal_in(&dir, &["calibrate", "--replay", s(file), "--transport", "in-process", "--passes", "1"]);
+    let stderr = String::from_utf8(run(&frd).stderr).unwrap();
+    assert!(stderr.contains("the axes look like FRD/NED") && stderr.contains("--axes frd"), "{stderr}");
+    let out = ok(run(&rfu));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    assert!(!stderr.contains("warning: the axes look like"), "{stderr}");
+    // A recording has no preset: its table drops the preset and error columns.
+    let stdout = String::from_utf8(out.stdout).unwrap();
+    let header = stdout.lines().find(|line| line.starts_with("param")).unwrap();
+    assert_eq!(header.split_whitespace().collect::<Vec<_>>(), ["param", "unit", "estimate", "1-sigma", "obs"], "{stdout}");
 }

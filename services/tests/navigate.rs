@@ -181,76 +181,6 @@ fn the_c_header_compensates_as_the_rust_compensator() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// A subset of JSON Schema (draft 2020-12) as `docs/result.schema.json` uses it: `type`
-/// (one or a list), `properties`, `required`, `items`, `prefixItems`, `minItems`,
-/// `maxItems`, `additionalProperties` (a schema), `enum`, `$ref` to `#/$defs/...`.
-/// Returns the first violation, with its path.
-fn validate(schema: &Value, root: &Value, value: &Value, path: &str) -> Result<(), String> {
-    if let Some(reference) = schema.get("$ref").and_then(Value::as_str) {
-        let name = reference.strip_prefix("#/$defs/").ok_or_else(|| format!("{path}: unsupported $ref {reference}"))?;
-        return validate(&root["$defs"][name], root, value, path);
-    }
-    if let Some(types) = schema.get("type") {
-        let types: Vec<&str> = match types {
-            Value::String(t) => vec![t.as_str()],
-            Value::Array(list) => list.iter().filter_map(Value::as_str).collect(),
-            _ => return Err(format!("{path}: bad type in schema")),
-        };
-        let matches = |t: &str| match t {
-            "object" => value.is_object(),
-            "array" => value.is_array(),
-            "string" => value.is_string(),
-            "number" => value.is_number(),
-            "integer" => value.is_u64() || value.is_i64(),
-            "boolean" => value.is_boolean(),
-            "null" => value.is_null(),
-            _ => false,
-        };
-        if !types.iter().any(|t| matches(t)) {
-            return Err(format!("{path}: expected {types:?}, found {value}"));
-        }
-    }
-    if let Some(options) = schema.get("enum").and_then(Value::as_array) {
-        if !options.contains(value) {
-            return Err(format!("{path}: {value} not one of {options:?}"));
-        }
-    }
-    if let Some(object) = value.as_object() {
-        for name in schema.get("required").and_then(Value::as_array).into_iter().flatten().filter_map(Value::as_str) {
-            if !object.contains_key(name) {
-                return Err(format!("{path}: missing required {name}"));
-            }
-        }
-        let properties = schema.get("properties").and_then(Value::as_object);
-        for (name, item) in object {
-            let sub = format!("{path}.{name}");
-            match properties.and_then(|p| p.get(name)) {
-                Some(property) => validate(property, root, item, &sub)?,
-                None => match schema.get("additionalProperties") {
-                    Some(Value::Bool(false)) => return Err(format!("{sub}: not allowed")),
-                    Some(additional) if additional.is_object() => validate(additional, root, item, &sub)?,
-                    _ => {}
-                },
-            }
-        }
-    }
-    if let Some(items) = value.as_array() {
-        let count = items.len() as u64;
-        if schema.get("minItems").and_then(Value::as_u64).is_some_and(|min| count < min) || schema.get("maxItems").and_then(Value::as_u64).is_some_and(|max| count > max)
-        {
-            return Err(format!("{path}: {count} items"));
-        }
-        let prefix = schema.get("prefixItems").and_then(Value::as_array);
-        for (index, item) in items.iter().enumerate() {
-            let sub = format!("{path}[{index}]");
-            if let Some(item_schema) = prefix.and_then(|p| p.get(index)).or(schema.get("items")) {
-                validate(item_schema, root, item, &sub)?;
-            }
-        }
-    }
-    Ok(())
-}
-
 /// A real result (the short swing case, simulated, with provenance) is valid against
 /// `docs/result.schema.json`, and the validator catches a result of the wrong shape.
 #[test]
@@ -262,13 +192,15 @@ fn a_real_result_is_valid_against_the_schema() {
     assert_eq!(schema["$schema"], "https://json-schema.org/draft/2020-12/schema");
     let mut value = json(&result);
     assert!(value["provenance"]["input"]["kind"] == "simulation", "{}", value["provenance"]);
-    validate(&schema, &schema, &value, "$").unwrap();
+    let validator = jsonschema::draft202012::new(&schema).unwrap_or_else(|error| panic!("docs/result.schema.json is no valid 2020-12 schema: {error}"));
+    let errors: Vec<String> = validator.iter_errors(&value).map(|error| format!("{}: {error}", error.instance_path())).collect();
+    assert!(errors.is_empty(), "{errors:#?}");
     value["estimate"]["gyro_bias_deg_per_h"] = serde_json::json!([1.0, 2.0]);
-    let error = validate(&schema, &schema, &value, "$").unwrap_err();
-    assert!(error.contains("estimate.gyro_bias_deg_per_h"), "{error}");
+    let error = validator.validate(&value).unwrap_err();
+    assert_eq!(error.instance_path().to_string(), "/estimate/gyro_bias_deg_per_h", "{error}");
     value["estimate"]["gyro_bias_deg_per_h"] = serde_json::json!([1.0, 2.0, 3.0]);
     value["provenance"]["site"]["latitude_deg"] = serde_json::json!("34");
-    assert!(validate(&schema, &schema, &value, "$").is_err());
+    assert!(!validator.is_valid(&value));
     let _ = std::fs::remove_dir_all(dir);
 }
 
@@ -316,9 +248,10 @@ fn navigate_writes_the_plots_and_a_self_contained_report() {
         assert!(!html.contains(external), "the report holds {external:?}");
     }
     let sha = sinscal_services::calibration_file::sha256_file(&recording).unwrap();
-    for needle in [sha.as_str(), s(&recording), "provenance.input.config", "config/short.toml", "raw / compensated", "class=\"ok\""] {
+    for needle in [sha.as_str(), s(&recording), "calibration config", "config/short.toml", "raw / compensated", "class=\"ok\""] {
         assert!(html.contains(needle), "no {needle:?} in the report");
     }
+    assert!(!html.contains("provenance.input"), "the report's provenance shows dotted JSON keys, not names");
     assert_eq!(html.matches("<svg").count(), 3);
     assert!(!html.contains("class=\"warn\""));
     // No compensation at all (every parameter zero) and an extended parameter: both warnings.

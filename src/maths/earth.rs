@@ -87,8 +87,19 @@ impl Gravity {
         dg_m_s2 / self.m_s2 * 1e6
     }
 
-    /// One line for the user: the gravity used and its source; when it is only the normal
-    /// formula, what that costs the accelerometer scale factors.
+    /// The gravity used and its source, in one short line (a simulation's: its data were made
+    /// with the same gravity, so no anomaly is in them).
+    pub fn summary(&self) -> String {
+        let used = format!("gravity: {:.7} m/s^2 ({})", self.m_s2, self.source);
+        if self.source == GravitySource::NormalFormula {
+            used
+        } else {
+            self.describe()
+        }
+    }
+
+    /// One line for the user of real data: the gravity used and its source; when it is only
+    /// the normal formula, what that costs the accelerometer scale factors.
     pub fn describe(&self) -> String {
         let used = format!("gravity: {:.7} m/s^2 ({})", self.m_s2, self.source);
         if self.source == GravitySource::NormalFormula {

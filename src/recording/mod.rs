@@ -87,6 +87,7 @@
 pub mod axes;
 pub mod binary;
 pub mod csv;
+pub mod frame_hints;
 pub mod timestamps;
 pub mod units;
 

@@ -16,6 +16,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
+    sinscal_services::logging::init();
     match run(Cli::parse().args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

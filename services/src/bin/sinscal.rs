@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 
 use sinscal_services::commands::calibrate::{calibrate, CalibrateArgs};
 use sinscal_services::commands::compensate::{compensate, CompensateArgs};
@@ -12,7 +12,12 @@ use sinscal_services::commands::simulate::{simulate, SimulateArgs};
 use sinscal_services::process::ServiceCommand;
 
 #[derive(Parser)]
-#[command(name = "sinscal", version, about = "Systematic calibration of an RLG strapdown INS")]
+#[command(
+    name = "sinscal",
+    version,
+    about = "Systematic calibration of an RLG strapdown INS",
+    after_help = "The user's guide is docs/src/ (docs/src/cli.md: every command; docs/result.schema.json: the result).\nDiagnostics: RUST_LOG=info|debug|trace, or -v/-q where a command has them."
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -53,6 +58,15 @@ enum Command {
         #[command(subcommand)]
         command: sinscal_services::commands::config::ConfigCommand,
     },
+    /// Print a completion script for a shell to standard output, e.g.
+    /// `sinscal completions bash > ~/.local/share/bash-completion/completions/sinscal`.
+    Completions {
+        /// The shell.
+        #[arg(value_enum)]
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff) to standard output, e.g. `sinscal man | man -l -`.
+    Man,
     /// Run one service of a pipeline in this process (what the supervisor starts).
     #[command(hide = true)]
     Service {
@@ -61,7 +75,15 @@ enum Command {
     },
 }
 
+/// Writes generated text to stdout, a closed pipe (`| head`) an error rather than a panic.
+fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_all(bytes).and_then(|()| stdout.flush()).map_err(|error| anyhow::anyhow!("writing to standard output: {error}"))
+}
+
 fn main() -> ExitCode {
+    sinscal_services::logging::init();
     let cli = Cli::parse();
     let outcome = match cli.command {
         Command::Calibrate(args) => calibrate(args),
@@ -76,6 +98,15 @@ fn main() -> ExitCode {
         Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
         Command::Config { command } => sinscal_services::commands::config::run(command),
+        Command::Completions { shell } => {
+            let mut script = Vec::new();
+            clap_complete::generate(shell, &mut Cli::command(), "sinscal", &mut script);
+            write_stdout(&script)
+        }
+        Command::Man => {
+            let mut page = Vec::new();
+            clap_mangen::Man::new(Cli::command()).render(&mut page).map_err(anyhow::Error::from).and_then(|()| write_stdout(&page))
+        }
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };
     match outcome {

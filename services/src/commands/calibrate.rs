@@ -26,78 +26,78 @@ use crate::commands::output::*;
 #[derive(Args)]
 pub struct CalibrateArgs {
     /// Run configuration (TOML): the simulated case, or the filter tuning for a replay.
-    #[arg(long, default_value = "config/swing.toml")]
+    #[arg(help_heading = "Input", long, default_value = "config/swing.toml")]
     config: PathBuf,
-    /// How the stages exchange samples.
-    #[arg(long, value_enum, default_value_t = Transport::Iceoryx2)]
-    transport: Transport,
-    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
-    /// sigma between passes, at most 12) (overrides the config).
-    #[arg(long)]
-    passes: Option<Passes>,
-    /// Write the result (SPEC section 8 schema) to this JSON file.
-    #[arg(long)]
+    /// Calibrate this recording (CSV or binary) instead of a simulation.
+    #[arg(help_heading = "Input", long)]
+    replay: Option<PathBuf>,
+    #[command(flatten, next_help_heading = "Input")]
+    read: ReadArgs,
+    #[command(flatten, next_help_heading = "Input")]
+    site: SiteArgs,
+    /// Write the result to this JSON file (its schema: docs/result.schema.json).
+    #[arg(help_heading = "Output", long)]
     json: Option<PathBuf>,
-    /// iceoryx2: pipeline name (default: unique to this run).
-    #[arg(long)]
-    pipeline: Option<String>,
-    /// iceoryx2: busy-poll instead of sleeping on events.
-    #[arg(long)]
-    spin: bool,
-    #[command(flatten)]
-    rt: RtCli,
     /// Write the latency histograms as an HdrHistogram interval log.
-    #[arg(long)]
+    #[arg(help_heading = "Output", long)]
     hlog: Option<PathBuf>,
     /// iceoryx2: also record the raw samples to this file (sinscal-record).
-    #[arg(long)]
+    #[arg(help_heading = "Output", long)]
     record: Option<PathBuf>,
-    /// Calibrate this recording (CSV or binary) instead of a simulation.
-    #[arg(long)]
-    replay: Option<PathBuf>,
-    #[command(flatten)]
-    read: ReadArgs,
-    #[command(flatten)]
-    site: SiteArgs,
+    /// Write every parameter estimate and its 1-sigma at every velocity update, every pass, here (CSV).
+    #[arg(help_heading = "Output", long)]
+    history: Option<PathBuf>,
+    /// Write the plots (SVG and PNG) into this directory.
+    #[arg(help_heading = "Output", long)]
+    plots: Option<PathBuf>,
+    /// Write a self-contained HTML report (provenance, warnings, table, plots) here.
+    #[arg(help_heading = "Output", long)]
+    report: Option<PathBuf>,
+    /// Number of passes, or `auto` (until every parameter moves by less than 1 % of its
+    /// sigma between passes, at most 12) (overrides the config).
+    #[arg(help_heading = "Filter and alignment", long)]
+    passes: Option<Passes>,
     /// Replay: alignment window, s (default: the still stretch found in the data).
-    #[arg(long)]
+    #[arg(help_heading = "Filter and alignment", long)]
     align_seconds: Option<f64>,
     /// Replay: alignment method (default: inertial, which works on still and swinging bases).
-    #[arg(long, value_enum)]
+    #[arg(help_heading = "Filter and alignment", long, value_enum)]
     alignment: Option<AlignmentArg>,
     /// Replay: angle random walk for the filter, deg/sqrt(h) (default: estimated from the data).
-    #[arg(long)]
+    #[arg(help_heading = "Filter and alignment", long)]
     arw: Option<f64>,
     /// Replay: velocity random walk for the filter, ug/sqrt(Hz) (default: estimated from the data).
-    #[arg(long)]
+    #[arg(help_heading = "Filter and alignment", long)]
     vrw: Option<f64>,
+    /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
+    #[arg(help_heading = "Filter and alignment", long, value_enum)]
+    model: Option<ModelArg>,
+    #[command(flatten, next_help_heading = "Filter and alignment")]
+    bias_instability: BiasInstabilityArgs,
+    #[command(flatten, next_help_heading = "Filter and alignment")]
+    feedback: FeedbackArg,
+    /// How the stages exchange samples.
+    #[arg(help_heading = "Pipeline", long, value_enum, default_value_t = Transport::Iceoryx2)]
+    transport: Transport,
+    /// iceoryx2: pipeline name (default: unique to this run).
+    #[arg(help_heading = "Pipeline", long)]
+    pipeline: Option<String>,
+    /// iceoryx2: busy-poll instead of sleeping on events.
+    #[arg(help_heading = "Pipeline", long)]
+    spin: bool,
+    #[command(flatten, next_help_heading = "Pipeline")]
+    rt: RtCli,
     /// Replay over iceoryx2: pace at the recorded rate, as a live IMU would.
-    #[arg(long)]
+    #[arg(help_heading = "Pipeline", long)]
     realtime: bool,
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
-    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    #[arg(help_heading = "Pipeline", long, requires = "realtime", allow_negative_numbers = true)]
     speed: Option<f64>,
     /// With --realtime: calibrate online: the first pass paced as the samples arrive, kept in
     /// a buffer on disk, the later passes from it as fast as the pipeline goes.
-    #[arg(long, requires = "realtime")]
+    #[arg(help_heading = "Pipeline", long, requires = "realtime")]
     online: bool,
-    /// Write every parameter estimate and its 1-sigma at every velocity update, every pass, here (CSV).
-    #[arg(long)]
-    history: Option<PathBuf>,
-    /// Write the plots (SVG and PNG) into this directory.
-    #[arg(long)]
-    plots: Option<PathBuf>,
-    /// Write a self-contained HTML report (provenance, warnings, table, plots) here.
-    #[arg(long)]
-    report: Option<PathBuf>,
-    /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
-    #[arg(long, value_enum)]
-    model: Option<ModelArg>,
-    #[command(flatten)]
-    bias_instability: BiasInstabilityArgs,
-    #[command(flatten)]
-    feedback: FeedbackArg,
-    #[command(flatten)]
+    #[command(flatten, next_help_heading = "Messages")]
     verbosity: VerbosityArgs,
 }
 
@@ -125,6 +125,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     let started = Instant::now();
     check_calibrate_options(&args)?;
     let speed = args.speed.unwrap_or(1.0);
+    args.verbosity.apply_to_logging();
     let verbosity = args.verbosity.level();
     check_writable("--json", args.json.as_deref())?;
     check_writable("--hlog", args.hlog.as_deref())?;

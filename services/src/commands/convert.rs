@@ -44,7 +44,7 @@ pub fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::rec
     let window_s = match replay::still_window(path, recording, gravity, options)? {
         Ok(window_s) => window_s,
         Err(reason) => {
-            eprintln!("{}: units checked over the first seconds only: no still stretch before a rotation ({reason})", path.display());
+            tracing::warn!("{}: units checked over the first seconds only: no still stretch before a rotation ({reason})", path.display());
             return Ok(());
         }
     };

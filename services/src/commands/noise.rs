@@ -146,7 +146,7 @@ pub fn run(args: NoiseArgs) -> Result<()> {
     let arw = rms(sensors[..3].iter().map(|s| s.terms.white * GYRO_UNITS.white.0));
     let vrw = rms(sensors[3..].iter().map(|s| s.terms.white * ACCEL_UNITS.white.0));
     let mut filter = json!({"arw_deg_per_sqrt_h": arw, "vrw_ug_per_sqrt_hz": vrw});
-    println!("bias instability: the flicker floor (min ADEV / 0.664) at the first minimum of the curve ('>' : still falling at the record's end)");
+    println!("bias instability: the curve's floor (its first minimum) / 0.664, at tau s ('>': still falling at the record's end); the plots mark the floor");
     let mut keys = format!("arw_deg_per_sqrt_h = {arw:.5}, vrw_ug_per_sqrt_hz = {vrw:.3}");
     match gauss_markov(&sensors) {
         Some((gyro, accel, correlation)) => {

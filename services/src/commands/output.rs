@@ -32,6 +32,14 @@ pub fn print_latency(series: &BTreeMap<String, LatencySummary>, baseline: Option
 /// Correlations listed under the table.
 pub const STRONG_CORRELATION: f64 = 0.9;
 
+/// The gravity line of a result: for a recording what the gravity used costs the
+/// accelerometer scale factors (said here and in the report, once), for a simulation only the
+/// gravity (its data were made with it, so no anomaly is in them).
+pub fn gravity_text(result: &CalibrationResult) -> Option<String> {
+    let from_recording = result.provenance.as_ref().is_some_and(|p| p.input.kind == "recording");
+    result.gravity.map(|gravity| if from_recording { gravity.describe() } else { gravity.summary() })
+}
+
 pub fn print_result(result: &CalibrationResult) {
     println!("{}", result.table());
     if let Some(worst) = result.worst_relative_error_percent() {
@@ -57,7 +65,7 @@ pub fn print_result(result: &CalibrationResult) {
         print_latency(&result.latency_ns, None);
     }
     if let Some(late) = result.late_samples {
-        println!("samples later than one sample period end to end: {late}");
+        println!("late samples: {late} ({})", crate::live::LATE_SAMPLE_DEFINITION);
     }
     if let Some(online) = &result.online {
         println!(
@@ -65,8 +73,8 @@ pub fn print_result(result: &CalibrationResult) {
             online.last_sample_to_result_s, online.later_passes_s
         );
     }
-    if let Some(gravity) = &result.gravity {
-        println!("\n{}", gravity.describe());
+    if let Some(gravity) = gravity_text(result) {
+        println!("\n{gravity}");
     }
     println!(
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
