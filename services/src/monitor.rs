@@ -118,11 +118,12 @@ trait Feed {
 /// The words for a local pipeline that has shown nothing: its live services, and the
 /// pipelines that are running here (a mistyped `--pipeline` waits forever otherwise).
 fn waiting_for_local(pipeline: &PipelineName) -> String {
-    let running = crate::supervise::running_pipelines();
+    // This monitor's own attachment gives its pipeline iceoryx2 resources: not a sign of a run.
+    let running: Vec<String> = crate::supervise::running_pipelines().into_iter().filter(|name| name != pipeline.as_str()).collect();
     let others = if running.is_empty() {
-        "no pipeline is running on this machine (start one: sinscal calibrate --pipeline NAME)".to_string()
+        "no other pipeline is on this machine (start one: sinscal calibrate --pipeline NAME)".to_string()
     } else {
-        format!("pipelines running on this machine: {}", running.join(", "))
+        format!("other pipelines on this machine (a supervisor's run, or iceoryx2 resources of services): {}", running.join(", "))
     };
     format!("waiting for pipeline {pipeline}'s estimator (its live services {ESTIMATE_LINK} and {HEALTH_LINK}); {others}")
 }

@@ -20,17 +20,16 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use sinscal::calibration::Calibration;
-use statrs::distribution::{ChiSquared, ContinuousCDF};
 use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::is_unobservable;
+use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use crate::args::{ConfigOverrides, VerbosityArgs};
 use crate::progress::CountBar;
 
 /// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
 const PARAMETERS: usize = 24;
-/// Two-sided 95 %: the standard normal quantile of 0.975.
 
 /// Arguments of `sinscal montecarlo`.
 #[derive(Args)]

@@ -120,3 +120,24 @@ fn a_recording_in_frd_axes_given_as_rfu_is_said_to_look_like_frd() {
     let header = stdout.lines().find(|line| line.starts_with("param")).unwrap();
     assert_eq!(header.split_whitespace().collect::<Vec<_>>(), ["param", "unit", "estimate", "1-sigma", "obs"], "{stdout}");
 }
+
+#[test]
+fn a_monitor_of_a_pipeline_that_is_not_there_says_what_it_waits_for() {
+    use std::io::BufRead;
+    let dir = scratch("cli", "monitor");
+    let name = format!("h5-nosuch-{}", std::process::id());
+    let mut child = sinscal_command().current_dir(&dir).args(["monitor", "--plain", "--pipeline", &name]).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (send, receive) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let line = std::io::BufReader::new(stderr).lines().next();
+        let _ = send.send(line);
+    });
+    // A bound on a hang, not on speed: the notice comes after a couple of seconds.
+    let line = receive.recv_timeout(std::time::Duration::from_secs(120));
+    let _ = child.kill();
+    let _ = child.wait();
+    let line = line.expect("no notice from the monitor").expect("stderr closed").unwrap();
+    assert!(line.contains(&format!("waiting for pipeline {name}'s estimator")), "{line}");
+    assert!(!line.contains(&format!(": {name}")) && !line.contains(&format!(", {name}")), "the monitor lists its own pipeline as running: {line}");
+}

@@ -67,9 +67,7 @@ mod tests {
 
     /// `n` still samples of specific force `f_b` and rate `w_b`.
     fn still(f_b: [f64; 3], w_b: [f64; 3], n: u64) -> Vec<ImuSample> {
-        (0..n)
-            .map(|seq| ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: w_b.map(|w| w * DT_S), dvel_m_per_s: f_b.map(|f| f * DT_S) })
-            .collect()
+        (0..n).map(|seq| ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: w_b.map(|w| w * DT_S), dvel_m_per_s: f_b.map(|f| f * DT_S) }).collect()
     }
 
     /// The Earth's rate at 34 deg latitude in a level, north-facing body (x east, y north, z up).
