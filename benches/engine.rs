@@ -37,7 +37,8 @@ fn stages(c: &mut Criterion) {
     });
     let earth = config.earth();
     group.bench_function("mechanization_step", |b| {
-        let mut strapdown = sinscal::mechanization::Strapdown::new(earth, nalgebra::UnitQuaternion::identity(), Vector3::zeros());
+        let mut strapdown =
+            sinscal::mechanization::Strapdown::new(earth, sinscal::mechanization::CALIBRATION_FRAME, nalgebra::UnitQuaternion::identity(), Vector3::zeros());
         let mut k = 0;
         b.iter(|| {
             k = (k + 1) % raw.len();
@@ -63,7 +64,7 @@ fn stages(c: &mut Criterion) {
                 }
                 filter
             },
-            |filter| filter.propagate(&Vector3::zeros()),
+            |filter| filter.propagate(),
             BatchSize::SmallInput,
         )
     });

@@ -74,7 +74,7 @@ use kernels::{joseph_in_place, mul, mul_transpose, with_avx2};
 
 use crate::attitude::skew;
 use crate::earth::Earth;
-use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
+use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT, PHI};
 pub use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
@@ -87,6 +87,19 @@ pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 pub type ExtendedFilter = CalibrationFilter<EXTENDED_STATE_COUNT, EXTENDED_PARAMETER_COUNT>;
 /// The covariance of the extended model's 37 parameter states, SI.
 pub type ExtendedParameterCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>;
+
+/// The extended model's measurement rows besides the velocity error's identity, for the
+/// navigated velocity with the accumulated offset's velocity `u = C_b^n (w_nb^b x l_acc)` taken
+/// out. With `C_b^n(computed) = (I - [phi x]) C_b^n(true)`, the true offset velocity is
+/// `(I + [phi x]) C_b^n (w x (l_acc + dl))`, so `z = dv + C_b^n [w x] dl + phi x u` to first
+/// order: the attitude error turns the offset velocity.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct OffCentreRows {
+    /// `H_phi = -[u x]`, on the attitude error.
+    pub attitude: Matrix3<f64>,
+    /// `H_l = C_b^n [w_nb^b x]`, on the rotation-centre offset.
+    pub centre: Matrix3<f64>,
+}
 
 /// The bias instability the filter models with Gauss-Markov states (see the module doc), SI.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -367,7 +380,7 @@ fn debug_assert_symmetric<const N: usize>(p: &SMatrix<f64, N, N>) {
 /// for _ in 0..10 {
 ///     filter.accumulate(&Matrix3::identity(), &Vector3::zeros(), &f_b, 0.01);
 /// }
-/// filter.propagate(&Vector3::zeros());
+/// filter.propagate();
 /// let nis = filter.update(&Vector3::zeros()).unwrap();
 /// assert!(nis.abs() < 1e-12);
 /// assert!(filter.sigma()[3] < 0.1);
@@ -458,31 +471,28 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         self.block.duration_s
     }
 
-    /// The navigation-error dynamics `A` at velocity `v_n` and mean specific force `f_n`.
+    /// The navigation-error dynamics `A` at mean specific force `f_n`, in the frame the
+    /// calibration navigates in ([`crate::mechanization::CALIBRATION_FRAME`]: fixed at the site,
+    /// so no transport rate and no Schuler coupling):
     ///
-    /// `A = [[-[w_in x], D], [[f^n x], -[(2 w_ie + w_en) x] + [v x] D]]` with
-    /// `D = d w_en / d v` (the Schuler coupling) and `w_in = w_ie + w_en`.
-    pub fn nav_dynamics(&self, v_n: &Vector3<f64>, f_n: &Vector3<f64>) -> Matrix6<f64> {
+    /// `A = [[-[w_ie x], 0], [[f^n x], -[2 w_ie x]]]`.
+    pub fn nav_dynamics(&self, f_n: &Vector3<f64>) -> Matrix6<f64> {
         let w_ie = self.earth.w_ie_n;
-        let w_en = self.earth.w_en_n(v_n);
-        let d = self.earth.d_w_en_d_v();
         let mut a = Matrix6::zeros();
-        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&(w_ie + w_en))));
-        a.fixed_view_mut::<3, 3>(0, DV).copy_from(&d);
+        a.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&w_ie)));
         a.fixed_view_mut::<3, 3>(DV, 0).copy_from(&skew(f_n));
-        a.fixed_view_mut::<3, 3>(DV, DV).copy_from(&(-skew(&(2.0 * w_ie + w_en)) + skew(v_n) * d));
+        a.fixed_view_mut::<3, 3>(DV, DV).copy_from(&(-skew(&(2.0 * w_ie))));
         a
     }
 
     /// Propagate `x` and `P` over the accumulated block, then start a new block.
-    /// `v_n` is the navigator's velocity (for the transport-rate terms of `A`).
-    pub fn propagate(&mut self, v_n: &Vector3<f64>) {
+    pub fn propagate(&mut self) {
         let block = std::mem::replace(&mut self.block, Block::new());
         let t = block.duration_s;
         if t <= 0.0 {
             return;
         }
-        let a = self.nav_dynamics(v_n, &(block.f_n_dt / t));
+        let a = self.nav_dynamics(&(block.f_n_dt / t));
         let a_t = a * t;
         let phi_ee = Matrix6::identity() + a_t + 0.5 * a_t * a_t;
         // sum_k (I + A (T - tau_k)) B_k dt_k = S0 + A (T S0 - S_tau).
@@ -554,21 +564,21 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         self.update_off_centre(z, None)
     }
 
-    /// [`Self::update`] with the extended model's off-centre term: `H = [0 I 0 .. H_l]`,
-    /// `H_l = C_b^n [w_nb^b x]` on the rotation-centre offset (`z` already has the
-    /// accumulated offset's velocity taken out). `None`: the paper's `H`.
-    pub fn update_off_centre(&mut self, z: &Vector3<f64>, h_centre: Option<&Matrix3<f64>>) -> Result<f64, FilterError> {
+    /// [`Self::update`] with the extended model's off-centre terms (`z` already has the
+    /// accumulated offset's velocity taken out): `H = [H_phi I 0 .. H_l]` with
+    /// [`OffCentreRows`]. `None`: the paper's `H`.
+    pub fn update_off_centre(&mut self, z: &Vector3<f64>, off_centre: Option<&OffCentreRows>) -> Result<f64, FilterError> {
         let centre = NAV_STATE_COUNT + CENTRE;
-        let h_centre = h_centre.filter(|_| has_geometry(P));
+        let off_centre = off_centre.filter(|_| has_geometry(P));
         let mut h_p: SMatrix<f64, 3, N> = self.p.fixed_rows::<3>(DV).into_owned();
         let mut predicted = self.x.fixed_rows::<3>(DV).into_owned();
-        if let Some(h_l) = h_centre {
-            h_p += h_l * self.p.fixed_rows::<3>(centre);
-            predicted += h_l * self.x.fixed_rows::<3>(centre);
+        if let Some(rows) = off_centre {
+            h_p += rows.centre * self.p.fixed_rows::<3>(centre) + rows.attitude * self.p.fixed_rows::<3>(PHI);
+            predicted += rows.centre * self.x.fixed_rows::<3>(centre) + rows.attitude * self.x.fixed_rows::<3>(PHI);
         }
         let mut s = h_p.fixed_columns::<3>(DV) + self.r;
-        if let Some(h_l) = h_centre {
-            s += h_p.fixed_columns::<3>(centre) * h_l.transpose();
+        if let Some(rows) = off_centre {
+            s += h_p.fixed_columns::<3>(centre) * rows.centre.transpose() + h_p.fixed_columns::<3>(PHI) * rows.attitude.transpose();
             s = 0.5 * (s + s.transpose());
         }
         let innovation = z - predicted;
@@ -585,7 +595,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let k_gain: SMatrix<f64, N, 3> = h_p.transpose() * s_inv;
         self.x += k_gain * innovation;
         // (I - K H) P = P - K (H P) =: L; then times (I - K H)^T = L - (L H^T) K^T. L H^T needs
-        // only L's columns under H (dv, and the centre offset's).
+        // only L's columns under H (dv, and the attitude's and the centre offset's).
         // `P_{., first + m} - (K HP)_{., first + m}`, the sum over k in order (as `mul`).
         let l_columns = |first: usize| -> SMatrix<f64, N, 3> {
             SMatrix::from_fn(|i, m| {
@@ -594,8 +604,8 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
             })
         };
         let mut l_h_t = l_columns(DV);
-        if let Some(h_l) = h_centre {
-            l_h_t += mul_transpose(&l_columns(centre), h_l);
+        if let Some(rows) = off_centre {
+            l_h_t += mul_transpose(&l_columns(centre), &rows.centre) + mul_transpose(&l_columns(PHI), &rows.attitude);
         }
         let d = mul(&k_gain, &self.r) - l_h_t;
         with_avx2(|| joseph_in_place(&mut self.p, &k_gain, &h_p, &d));

@@ -48,7 +48,6 @@ fn block_propagation_matches_the_dense_form() {
     for _ in 0..5 {
         let mut filter = random_filter(&mut rng);
         let (x0, p0) = (filter.x, filter.p);
-        let v_n = Vector3::new(rng.gen_range(-1e-3..1e-3), rng.gen_range(-1e-3..1e-3), 0.0);
         let dt = 0.01;
         let steps = 10;
         let mut samples = Vec::new();
@@ -60,11 +59,11 @@ fn block_propagation_matches_the_dense_form() {
             filter.accumulate(&c_bn, &w, &f, dt);
             samples.push((c_bn, w, f));
         }
-        filter.propagate(&v_n);
+        filter.propagate();
 
         let t = dt * steps as f64;
         let f_n_mean = samples.iter().map(|(c, _, f)| c * f).sum::<Vector3<f64>>() / steps as f64;
-        let a = filter.nav_dynamics(&v_n, &f_n_mean);
+        let a = filter.nav_dynamics(&f_n_mean);
         let mut phi = Covariance::identity();
         let a_t = a * t;
         phi.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&(Matrix6::identity() + a_t + 0.5 * a_t * a_t));
@@ -164,11 +163,10 @@ fn markov_states_propagate_as_first_order_gauss_markov() {
         filter.accumulate(&c_bn, &w, &f, dt);
         samples.push((c_bn, w, f));
     }
-    let v_n = Vector3::zeros();
-    filter.propagate(&v_n);
+    filter.propagate();
 
     let t = dt * steps as f64;
-    let a = filter.nav_dynamics(&v_n, &(samples.iter().map(|(c, _, f)| c * f).sum::<Vector3<f64>>() / steps as f64));
+    let a = filter.nav_dynamics(&(samples.iter().map(|(c, _, f)| c * f).sum::<Vector3<f64>>() / steps as f64));
     let mut phi = SMatrix::<f64, N, N>::identity();
     let a_t = a * t;
     phi.fixed_view_mut::<NAV_STATE_COUNT, NAV_STATE_COUNT>(0, 0).copy_from(&(Matrix6::identity() + a_t + 0.5 * a_t * a_t));
@@ -210,7 +208,7 @@ fn markov_states_propagate_as_first_order_gauss_markov() {
         for (c_bn, w, f) in &samples {
             filter.accumulate(c_bn, w, f, dt);
         }
-        filter.propagate(&v_n);
+        filter.propagate();
     }
     for state in N - MARKOV_STATE_COUNT..N {
         let ratio = filter.p[(state, state)] / stationary[(state, state)];

@@ -177,21 +177,6 @@ impl Earth {
         let r_n = self.normal_radius_m + self.height_m;
         Vector3::new(-v_n.y / r_m, v_n.x / r_n, v_n.x * self.tan_latitude / r_n)
     }
-
-    /// The turn of the navigation frame over `dt` at ground velocity `v_n`:
-    /// `zeta = (w_ie^n + w_en^n) dt`, rad. Mechanization and the filter's midpoint attitude
-    /// both take it from here, so they turn the frame by the same bits.
-    pub fn nav_frame_turn(&self, v_n: &Vector3<f64>, dt: f64) -> Vector3<f64> {
-        (self.w_ie_n + self.w_en_n(v_n)) * dt
-    }
-
-    /// The Jacobian of `w_en^n` with respect to `v_n`: the matrix that
-    /// maps a velocity error into a navigation-frame rate error.
-    pub fn d_w_en_d_v(&self) -> nalgebra::Matrix3<f64> {
-        let r_m = self.meridian_radius_m + self.height_m;
-        let r_n = self.normal_radius_m + self.height_m;
-        nalgebra::Matrix3::new(0.0, -1.0 / r_m, 0.0, 1.0 / r_n, 0.0, 0.0, self.tan_latitude / r_n, 0.0, 0.0)
-    }
 }
 
 #[cfg(test)]

@@ -15,7 +15,8 @@
 //! v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dvel_sf^b + (g^n - (2 w_ie^n + w_en^n) x v) dt
 //! ```
 //!
-//! with `zeta = w_in^n dt` the turn of the navigation frame. A constant rate gives exactly
+//! with `zeta = w_in^n dt` the turn of the navigation frame ([`NavigationFrame`]: fixed at the
+//! site, `w_en^n = 0`, when the position is held). A constant rate gives exactly
 //! `dvel_sf^b = A (I - e^-A)^-1 dvel = (I + A/2 + A^2/12 - A^4/720 ..) dvel`, `A = [dtheta x]`
 //! (the Bernoulli series: no odd term past the first). There the two-sample sculling term is
 //! `A (I - e^A) dvel / 12 = -(A^2/12 + A^3/24 + ..) dvel` (`dvel_{k-1} = e^A dvel_k`), so the
@@ -75,10 +76,51 @@ pub fn body_rotation_vector(dtheta: &Vector3<f64>, previous_dtheta: &Vector3<f64
     dtheta + previous_dtheta.cross(dtheta) / 12.0
 }
 
+/// The navigation frame the strapdown integrates in, and so how it turns.
+///
+/// A navigator whose position is held (the calibration: the base does not travel) navigates
+/// in the local-level frame fixed at the surveyed site: `w_in^n = w_ie^n`. Its reference point
+/// may still move, a few cm about the rotation centre when it is off it, and the transport
+/// rate of that motion, `w_en^n = (-v_N / R_M, v_E / R_N, v_E tan L / R_N)`, would turn the
+/// frame as if the site had moved while gravity stays the site's: a tilt of `|dr| / R` (9e-9
+/// rad for 5.5 cm, 8e-8 m/s^2 of specific force) after every rotation, which the filter took
+/// for accelerometer bias and quadratic errors (4.5e-3 % on the paper's static scheme with
+/// the point 5.5 cm off the centre; 6.6e-5 % without the transport rate).
+/// A navigator whose position is integrated (`validation`) navigates in the local-level frame
+/// of its position: `w_in^n = w_ie^n + w_en^n`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NavigationFrame {
+    /// Fixed at the surveyed site: no transport rate.
+    SiteFixed,
+    /// Local level at the navigated position: the transport rate of the velocity.
+    LocalLevel,
+}
+
+/// The frame of the calibration's navigator and of the filter's model of it.
+pub const CALIBRATION_FRAME: NavigationFrame = NavigationFrame::SiteFixed;
+
+impl NavigationFrame {
+    /// The frame's transport rate `w_en^n` at ground velocity `v_n`, rad/s.
+    pub fn w_en_n(self, earth: &Earth, v_n: &Vector3<f64>) -> Vector3<f64> {
+        match self {
+            NavigationFrame::SiteFixed => Vector3::zeros(),
+            NavigationFrame::LocalLevel => earth.w_en_n(v_n),
+        }
+    }
+
+    /// The turn of the frame over `dt` at ground velocity `v_n`: `zeta = (w_ie^n + w_en^n) dt`,
+    /// rad. Mechanization and the filter's midpoint attitude both take it from here, so they
+    /// turn the frame by the same bits.
+    pub fn turn(self, earth: &Earth, v_n: &Vector3<f64>, dt: f64) -> Vector3<f64> {
+        (earth.w_ie_n + self.w_en_n(earth, v_n)) * dt
+    }
+}
+
 /// The navigation state and the last increments the corrections need.
 #[derive(Clone, Debug)]
 pub struct Strapdown {
     earth: Earth,
+    frame: NavigationFrame,
     q_bn: UnitQuaternion<f64>,
     v_n: Vector3<f64>,
     previous_dtheta: Vector3<f64>,
@@ -93,8 +135,8 @@ impl Strapdown {
     /// Start navigating from attitude `q_bn` and velocity `v_n`. The first update has no
     /// previous increments and so no coning or sculling term; pass the last alignment
     /// increments with [`Self::with_previous_increments`] to keep the series continuous.
-    pub fn new(earth: Earth, q_bn: UnitQuaternion<f64>, v_n: Vector3<f64>) -> Self {
-        Strapdown { earth, q_bn, v_n, previous_dtheta: Vector3::zeros(), previous_dvel: Vector3::zeros(), has_previous: false, before_previous_dtheta: None }
+    pub fn new(earth: Earth, frame: NavigationFrame, q_bn: UnitQuaternion<f64>, v_n: Vector3<f64>) -> Self {
+        Strapdown { earth, frame, q_bn, v_n, previous_dtheta: Vector3::zeros(), previous_dvel: Vector3::zeros(), has_previous: false, before_previous_dtheta: None }
     }
 
     /// Seed the coning and sculling terms with the increments just before the start.
@@ -148,8 +190,8 @@ impl Strapdown {
     /// Advance by one sample of increments `dtheta` (rad), `dvel` (m/s) over `dt` (s).
     pub fn update(&mut self, dtheta: &Vector3<f64>, dvel: &Vector3<f64>, dt: f64) {
         let w_ie_n = self.earth.w_ie_n;
-        let w_en_n = self.earth.w_en_n(&self.v_n);
-        let zeta = self.earth.nav_frame_turn(&self.v_n, dt);
+        let w_en_n = self.frame.w_en_n(&self.earth, &self.v_n);
+        let zeta = self.frame.turn(&self.earth, &self.v_n, dt);
 
         // 1. Velocity, from the attitude at the start of the interval.
         let mut dvel_sf_b = body_velocity_increment(dtheta, dvel, &self.previous_dtheta, &self.previous_dvel);
@@ -187,7 +229,7 @@ mod tests {
         let earth = Earth::at(34f64.to_radians(), 400.0);
         let q_bn = UnitQuaternion::from_matrix(&c_bn);
         let (w_b, f_b) = (c_bn.transpose() * earth.w_ie_n, c_bn.transpose() * -earth.g_n() + df_b);
-        let mut strapdown = Strapdown::new(earth, q_bn, Vector3::zeros()).with_previous_increments(w_b * DT_S, f_b * DT_S);
+        let mut strapdown = Strapdown::new(earth, NavigationFrame::SiteFixed, q_bn, Vector3::zeros()).with_previous_increments(w_b * DT_S, f_b * DT_S);
         for _ in 0..(seconds / DT_S).round() as usize {
             strapdown.update(&(w_b * DT_S), &(f_b * DT_S), DT_S);
         }
@@ -195,13 +237,15 @@ mod tests {
     }
 
     /// A still IMU, level or tilted, navigates at zero velocity and keeps its attitude for
-    /// an hour: measured 5e-8 m/s and 2.7e-11 rad tilted, the rounding of 360,000 updates (a
-    /// 1e-9 rad tilt error would give 3.5e-5 m/s).
+    /// an hour: measured 5.6e-7 m/s and 2.7e-11 rad tilted, the rounding of 360,000 updates.
+    /// In the frame fixed at the site no Schuler loop bounds the velocity a rounding tilt
+    /// gives (`g eps t`, not `g eps sin(w_s t) / w_s`: 4.6x more after an hour; it was
+    /// 5e-8 m/s with the transport rate). A 1e-9 rad tilt error would give 3.5e-5 m/s.
     #[test]
     fn a_still_imu_stays_at_rest() {
         for c_bn in [Matrix3::identity(), axis_rotation(2, 0.7) * axis_rotation(0, 0.2) * axis_rotation(1, -0.4)] {
             let strapdown = still(c_bn, Vector3::zeros(), 3600.0);
-            assert!(strapdown.v_n().amax() < 1e-7, "v = {:?} m/s", strapdown.v_n());
+            assert!(strapdown.v_n().amax() < 1e-6, "v = {:?} m/s", strapdown.v_n());
             assert!((strapdown.c_bn() - c_bn).amax() < 1e-10, "attitude moved by {:e}", (strapdown.c_bn() - c_bn).amax());
         }
     }

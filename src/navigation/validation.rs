@@ -29,7 +29,7 @@ use crate::alignment::{AlignmentError, CoarseAlignment};
 use crate::compensator::Compensator;
 use crate::earth::{normal_gravity_m_s2, Earth};
 use crate::errors::NoRealRoot;
-use crate::mechanization::Strapdown;
+use crate::mechanization::{NavigationFrame, Strapdown};
 use crate::messages::ImuSample;
 use crate::navigator::NavigatorSettings;
 use crate::trajectory::{Trajectory, TrajectoryTrig};
@@ -116,7 +116,8 @@ impl FreeInertial {
                     return Ok(None);
                 }
                 let (previous_dtheta, previous_dvel) = alignment.last_increments();
-                let strapdown = Strapdown::new(self.site, alignment.attitude()?, Vector3::zeros()).with_previous_increments(previous_dtheta, previous_dvel);
+                let strapdown = Strapdown::new(self.site, NavigationFrame::LocalLevel, alignment.attitude()?, Vector3::zeros())
+                    .with_previous_increments(previous_dtheta, previous_dvel);
                 self.phase = Phase::Navigating { strapdown, north_m: 0.0, east_m: 0.0 };
             }
             Phase::Navigating { strapdown, north_m, east_m } => {

@@ -35,8 +35,9 @@ use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
 use crate::filter::{
     parameter_state_name, BiasInstability, BodyMotion, CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, ExtendedParameterCovariance, ExtensionTuning,
-    FilterError, FilterTuning, PaperMarkovFilter, ParameterCovariance, EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT,
+    FilterError, FilterTuning, OffCentreRows, PaperMarkovFilter, ParameterCovariance, EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT,
 };
+use crate::mechanization::CALIBRATION_FRAME;
 use crate::messages::NavSample;
 use crate::model::layout;
 use crate::navigator::quaternion_from_array;
@@ -368,8 +369,8 @@ impl Estimator {
     /// End the current propagation block now (a shorter one, without a measurement), so that
     /// a feedback can happen at a sample index every stage knows from the data times alone.
     pub fn end_block(&mut self) {
-        if let (Some((_, v_n)), true) = (self.previous, self.samples_in_block > 0) {
-            with_filter!(&mut self.filter, f => f.propagate(&v_n));
+        if self.previous.is_some() && self.samples_in_block > 0 {
+            with_filter!(&mut self.filter, f => f.propagate());
             self.samples_in_block = 0;
             self.block_is_rotating = false;
         }
@@ -483,10 +484,10 @@ impl Estimator {
         let dtheta = Vector3::from(nav.dtheta_rad);
         let w_ib_b = dtheta / dt;
         let f_b = Vector3::from(nav.dvel_m_per_s) / dt;
-        let zeta = self.settings.earth.nav_frame_turn(&v_previous, dt);
+        let zeta = CALIBRATION_FRAME.turn(&self.settings.earth, &v_previous, dt);
         let q_mid = quaternion_from_rotation_vector(&(-0.5 * zeta)) * q_previous * quaternion_from_rotation_vector(&(0.5 * dtheta));
         let c_bn_mid = q_mid.to_rotation_matrix().into_inner();
-        let w_in_n = self.settings.earth.w_ie_n + self.settings.earth.w_en_n(&v_n);
+        let w_in_n = self.settings.earth.w_ie_n + CALIBRATION_FRAME.w_en_n(&self.settings.earth, &v_n);
         // Extended model: `dw/dt` between the centred rates at the interval's ends; the
         // compensator's size effect used its own extrapolated rates, and the difference of the
         // velocity it removed is carried to the measurement (module doc of `crate::rate`).
@@ -510,19 +511,24 @@ impl Estimator {
         self.samples_in_block += 1;
         self.block_is_rotating |= w_ib_b.norm() > self.settings.rotation_threshold_rad_per_s;
         if self.samples_in_block >= self.settings.measurement_interval_samples {
-            with_filter!(&mut self.filter, f => f.propagate(&v_n));
+            with_filter!(&mut self.filter, f => f.propagate());
             if measure && (self.settings.measure_while_rotating || !self.block_is_rotating) {
                 let updated = match rate_end {
                     Some(rate_end) => {
                         // The reference point moves at C_b^n (w_nb^b x l) about the rotation centre.
                         let c_bn = q_bn.to_rotation_matrix().into_inner();
                         let h_centre: Matrix3<f64> = c_bn * skew(&(rate_end - c_bn.transpose() * w_in_n));
-                        let z = v_n + self.size_effect_gap_n - h_centre * self.applied.rotation_centre_offset_m;
+                        let offset_velocity_n = h_centre * self.applied.rotation_centre_offset_m;
+                        let z = v_n + self.size_effect_gap_n - offset_velocity_n;
                         with_filter!(&mut self.filter, filter => {
+                            let centre = filter.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
+                            // Linearised about the running estimate of the offset (the EKF's point).
+                            let rows = OffCentreRows { attitude: -skew(&(offset_velocity_n + h_centre * centre)), centre: h_centre };
                             self.last_innovation = z
                                 - filter.x.fixed_rows::<3>(layout::DV).into_owned()
-                                - h_centre * filter.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
-                            filter.update_off_centre(&z, Some(&h_centre))
+                                - rows.centre * centre
+                                - rows.attitude * filter.x.fixed_rows::<3>(layout::PHI).into_owned();
+                            filter.update_off_centre(&z, Some(&rows))
                         })
                     }
                     None => with_filter!(&mut self.filter, f => {
@@ -551,8 +557,8 @@ impl Estimator {
             // Without a measurement the filter cannot diverge.
             let _ = self.process_oldest(false);
         }
-        if let Some((_, v_n)) = self.previous {
-            with_filter!(&mut self.filter, f => f.propagate(&v_n));
+        if self.previous.is_some() {
+            with_filter!(&mut self.filter, f => f.propagate());
         }
         let (residual, sigma_state, covariance_state) = with_filter!(&self.filter, f => paper_estimate(f));
         let geometry = with_filter!(&self.filter, f => geometry_estimate(f));

@@ -9,7 +9,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::alignment::{AlignmentError, AlignmentMethod, CoarseAlignment};
 use crate::earth::Earth;
-use crate::mechanization::Strapdown;
+use crate::mechanization::{Strapdown, CALIBRATION_FRAME};
 use crate::messages::{ImuSample, NavSample};
 
 /// How the navigator runs.
@@ -85,7 +85,7 @@ impl Navigator {
                 }
                 let q_bn = alignment.attitude()?;
                 let (previous_dtheta, previous_dvel) = alignment.last_increments();
-                let strapdown = Strapdown::new(self.settings.earth, q_bn, Vector3::zeros()).with_previous_increments(previous_dtheta, previous_dvel);
+                let strapdown = Strapdown::new(self.settings.earth, CALIBRATION_FRAME, q_bn, Vector3::zeros()).with_previous_increments(previous_dtheta, previous_dvel);
                 self.phase = Phase::Navigating(strapdown);
             }
             Phase::Navigating(strapdown) => strapdown.update(&dtheta, &dvel, sample.dt_s),
