@@ -10,7 +10,7 @@ use sinscal::attitude::{axis_rotation, quaternion_from_rotation_vector};
 use sinscal::config::Config;
 use sinscal::earth::GravitySource;
 use sinscal::errors::{ParameterSet, SensorErrors};
-use sinscal::mechanization::{body_rotation_vector, Strapdown};
+use sinscal::mechanization::{body_rotation_vector, NavigationFrame, Strapdown};
 use sinscal::units::{ARCSEC, DEG, MICRO_G};
 
 fn config_path(name: &str) -> PathBuf {
@@ -24,25 +24,30 @@ fn perfect(name: &str) -> Config {
 }
 
 /// An error-free, noise-free IMU on the full paper scheme with swing, started from the
-/// true attitude, must navigate with |v| < 1e-5 m/s throughout: the simulator and the
-/// mechanization agree.
+/// true attitude: the simulator and the mechanization agree. In the local-level frame the
+/// Schuler loop bounds the velocity a tilt gives, and |v| stays below 1e-5 m/s throughout; in
+/// the calibration's frame, fixed at the site, nothing bounds it and the attitude algorithm's
+/// residual tilt integrates as `g eps t` (measured 6.9e-5 m/s after the 3.2 h: a mean tilt of
+/// 6e-10 rad), so there the bound is 1e-4 m/s.
 #[test]
 fn perfect_imu_navigates_the_swing_scheme_at_rest() {
     let config = perfect("swing.toml");
-    let simulator = config.simulator().unwrap();
-    let (trajectory, trig) = (simulator.trajectory(), simulator.trajectory().trig());
-    let truth_start = trajectory.state_at(0.0, &trig);
-    let truth_end = trajectory.state_at(trajectory.timeline.duration_s(), &trig);
-    let q_bn = UnitQuaternion::from_matrix(&truth_start.c_bn);
-    let mut strapdown = Strapdown::new(config.earth(), q_bn, Vector3::zeros());
-    let mut worst_speed: f64 = 0.0;
-    for sample in simulator {
-        strapdown.update(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
-        worst_speed = worst_speed.max(strapdown.v_n().norm());
+    for (frame, speed_limit) in [(NavigationFrame::LocalLevel, 1e-5), (NavigationFrame::SiteFixed, 1e-4)] {
+        let simulator = config.simulator().unwrap();
+        let (trajectory, trig) = (simulator.trajectory(), simulator.trajectory().trig());
+        let truth_start = trajectory.state_at(0.0, &trig);
+        let truth_end = trajectory.state_at(trajectory.timeline.duration_s(), &trig);
+        let q_bn = UnitQuaternion::from_matrix(&truth_start.c_bn);
+        let mut strapdown = Strapdown::new(config.earth(), frame, q_bn, Vector3::zeros());
+        let mut worst_speed: f64 = 0.0;
+        for sample in simulator {
+            strapdown.update(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
+            worst_speed = worst_speed.max(strapdown.v_n().norm());
+        }
+        assert!(worst_speed < speed_limit, "{frame:?}: worst |v| = {worst_speed:e} m/s");
+        let attitude_error = (strapdown.c_bn() * truth_end.c_bn.transpose() - Matrix3::identity()).amax();
+        assert!(attitude_error < 1e-7, "{frame:?}: attitude error {attitude_error:e} rad");
     }
-    assert!(worst_speed < 1e-5, "worst |v| = {worst_speed:e} m/s");
-    let attitude_error = (strapdown.c_bn() * truth_end.c_bn.transpose() - Matrix3::identity()).amax();
-    assert!(attitude_error < 1e-7, "attitude error {attitude_error:e} rad");
 }
 
 /// Classical coning, `C_b^i(t) = Rz(W t) Rx(a) Rz(-W t)`, has the closed-form rate

@@ -9,7 +9,7 @@ use std::path::Path;
 use nalgebra::{UnitQuaternion, Vector3};
 use sinscal::config::Config;
 use sinscal::errors::ParameterSet;
-use sinscal::mechanization::Strapdown;
+use sinscal::mechanization::{Strapdown, CALIBRATION_FRAME};
 use sinscal::messages::ImuSample;
 use sinscal::simulator::ImuGeometry;
 
@@ -25,7 +25,8 @@ fn samples(config: &Config, geometry: ImuGeometry) -> Vec<ImuSample> {
 
 /// A point at `l` (body axes) from the centre the table and the base turn about moves with
 /// `v^n = C_b^n (w_nb^b x l)`. Navigating the increments the simulator makes for that point
-/// (started from the true state) must follow that velocity: the rigid-body force
+/// (started from the true state), in the calibration's frame fixed at the site, must follow
+/// that velocity (measured within 4.9e-7 m/s): the rigid-body force
 /// `f + dw/dt x l + w x (w x l)` and the kinematics agree only if both are right.
 #[test]
 fn off_centre_point_navigates_along_its_true_velocity() {
@@ -41,7 +42,7 @@ fn off_centre_point_navigates_along_its_true_velocity() {
         let w_nb_b = state.w_ib_b - state.c_bn.transpose() * earth.w_ie_n;
         state.c_bn * w_nb_b.cross(&offset_m)
     };
-    let mut strapdown = Strapdown::new(earth, UnitQuaternion::from_matrix(&trajectory.state_at(0.0, &trig).c_bn), true_velocity(0.0));
+    let mut strapdown = Strapdown::new(earth, CALIBRATION_FRAME, UnitQuaternion::from_matrix(&trajectory.state_at(0.0, &trig).c_bn), true_velocity(0.0));
     let (mut worst_error, mut largest_speed) = (0.0_f64, 0.0_f64);
     for sample in simulator {
         strapdown.update(&sample.dtheta_rad.into(), &sample.dvel_m_per_s.into(), sample.dt_s);
@@ -56,7 +57,7 @@ fn off_centre_point_navigates_along_its_true_velocity() {
     // most g 2|l| / R = 1.7e-7 m/s^2, 9e-5 m/s over the 528 s. Measured: 2.5e-5 m/s. A wrong
     // kinematic term would be off by the velocity itself (1e-2 m/s).
     assert!(largest_speed > 5e-3, "largest true speed {largest_speed:e} m/s");
-    assert!(worst_error < 1e-4, "worst velocity error {worst_error:e} m/s against {largest_speed:e} m/s");
+    assert!(worst_error < 1e-5, "worst velocity error {worst_error:e} m/s against {largest_speed:e} m/s");
 }
 
 /// Accelerometer i reads axis i of the force at its own position: with only accelerometer x
