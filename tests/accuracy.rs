@@ -69,7 +69,7 @@ fn estimates_follow_their_own_truth() {
     }
 }
 
-/// The site's gravity, issue 14: the accelerometer scale factors are read against gravity,
+/// The site's gravity: the accelerometer scale factors are read against gravity,
 /// so a site 60 ug above normal gravity that navigation takes for normal puts dg/g = 60 ppm
 /// into every Ka; given the site's gravity (as `--gravity` does), all 24 are within 0.01 %.
 /// The paper's swing case, noise-free (`config/swing_anomaly.toml`: swing.toml + 60 ug).

@@ -1,4 +1,4 @@
-//! Time stamps of real loggers, units, site comments, file order (issue 8).
+//! Time stamps of real loggers (jittered, drifting, with gaps), units, site comments, file order.
 
 mod recording_common;
 

@@ -7,10 +7,14 @@
 //!
 //! | link | message | payload |
 //! |---|---|---|
-//! | source -> compensator | [`RawImuMsg`] | [`ImuSample`] (raw) |
-//! | compensator -> navigator | [`CompensatedMsg`] | [`ImuSample`] (compensated) |
-//! | navigator -> estimator | [`NavMsg`] | [`NavSample`] |
-//! | estimator -> compensator | [`ParameterMsg`] | [`ParameterUpdate`] |
+//! | `raw`: source -> compensator (and the taps) | [`RawBatchMsg`] | [`Batch`] of raw [`ImuSample`]s |
+//! | `compensated`: compensator -> navigator | [`CompensatedBatchMsg`] | [`Batch`] of compensated [`ImuSample`]s |
+//! | `nav`: navigator -> estimator | [`NavBatchMsg`] | [`Batch`] of [`NavSample`]s |
+//! | `params`: estimator -> compensator | [`ParameterMsg`] | [`ParameterUpdate`] (a pass's set, or a first-pass correction) |
+//! | `passes`: estimator -> source | [`ParameterMsg`] | whether another pass is wanted |
+//!
+//! A single sample in an envelope, [`RawImuMsg`], is what the transports' own tests and the
+//! bare-hop example (`examples/hop_latency.rs`) send; the stages always send batches.
 //!
 //! # Zero-copy marker
 //!
@@ -121,12 +125,6 @@ unsafe impl WirePayload for ImuSample {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ImuSample>";
 }
 
-// SAFETY: NavSample is #[repr(C)], Copy, made of u64, u32 (with explicit padding) and f64
-// fields only, no pointers; see sinscal::messages.
-unsafe impl WirePayload for NavSample {
-    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<NavSample>";
-}
-
 /// Most samples one batch message carries.
 pub const MAX_BATCH: usize = 32;
 
@@ -184,7 +182,8 @@ unsafe impl WirePayload for Batch<ImuSample> {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<ImuSample, 32>>";
 }
 
-// SAFETY: as above, with NavSample (plain fields, explicit padding, no pointers).
+// SAFETY: as above, with NavSample: #[repr(C)], Copy, made of u64, u32 (with explicit
+// padding) and f64 fields only, no pointers; see sinscal::messages.
 unsafe impl WirePayload for Batch<NavSample> {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<NavSample, 32>>";
 }
@@ -305,12 +304,8 @@ pub type RawBatchMsg = Envelope<Batch<ImuSample>>;
 pub type CompensatedBatchMsg = Envelope<Batch<ImuSample>>;
 /// A batch of navigation samples, navigator -> estimator.
 pub type NavBatchMsg = Envelope<Batch<NavSample>>;
-/// Raw IMU sample, source -> compensator.
+/// One raw IMU sample in an envelope: what the transports' tests and the bare-hop example send.
 pub type RawImuMsg = Envelope<ImuSample>;
-/// Compensated IMU sample, compensator -> navigator.
-pub type CompensatedMsg = Envelope<ImuSample>;
-/// Navigation sample, navigator -> estimator.
-pub type NavMsg = Envelope<NavSample>;
 /// Parameter update, estimator -> compensator (at pass boundaries).
 pub type ParameterMsg = Envelope<ParameterUpdate>;
 
@@ -323,7 +318,7 @@ mod tests {
         const HEADER_BYTES: usize = 96;
         assert_eq!(core::mem::size_of::<Stamps>(), 80);
         assert_eq!(core::mem::size_of::<RawImuMsg>(), HEADER_BYTES + core::mem::size_of::<ImuSample>());
-        assert_eq!(core::mem::size_of::<NavMsg>(), HEADER_BYTES + core::mem::size_of::<NavSample>());
+        assert_eq!(core::mem::size_of::<NavBatchMsg>(), HEADER_BYTES + core::mem::size_of::<Batch<NavSample>>());
     }
 
     #[test]
@@ -332,15 +327,23 @@ mod tests {
             assert_eq!(MessageKind::from_wire(kind as u32), Ok(kind));
         }
         assert_eq!(MessageKind::from_wire(99), Err(UnknownKind(99)));
-        let err = NavMsg::error(17, Stamps::new(0, 0));
+        let err = NavBatchMsg::error(17, Stamps::new(0, 0));
         assert_eq!((err.kind(), err.error_code), (Ok(MessageKind::Error), 17));
     }
 
     #[test]
     fn type_names_are_distinct() {
         // SAFETY: type_name is only unsafe because implementors promise layout equality.
-        let names = unsafe { [<RawImuMsg as ZeroCopySend>::type_name(), <NavMsg as ZeroCopySend>::type_name(), <ParameterMsg as ZeroCopySend>::type_name()] };
-        assert_ne!(names[0], names[1]);
-        assert_ne!(names[1], names[2]);
+        let names = unsafe {
+            [
+                <RawImuMsg as ZeroCopySend>::type_name(),
+                <RawBatchMsg as ZeroCopySend>::type_name(),
+                <NavBatchMsg as ZeroCopySend>::type_name(),
+                <ParameterMsg as ZeroCopySend>::type_name(),
+            ]
+        };
+        for (i, name) in names.iter().enumerate() {
+            assert!(!names[i + 1..].contains(name), "{name} twice");
+        }
     }
 }

@@ -1,6 +1,6 @@
 //! The command-line arguments shared by the `sinscal` commands and the service processes:
 //! the config overrides, how a recording is read, the transports, the per-service options.
-//! Every other module of this crate may import it; it imports none of them.
+//! Of this crate's other modules it uses only the option types of `rt`, `online` and `progress`.
 
 use std::path::PathBuf;
 

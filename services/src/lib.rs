@@ -5,6 +5,7 @@
 pub mod args;
 pub mod bridge;
 pub mod calibration_file;
+pub mod cli;
 pub mod commands;
 pub mod export;
 pub mod history;

@@ -78,7 +78,8 @@ fn monte_carlo_nees_is_inside_the_band_after_pass_1_and_after_the_last() {
 /// Open-loop seeds of the paper-scheme check: enough to show pass 1's NEES far outside.
 const OPEN_LOOP_SEEDS: u64 = 3;
 
-/// A single pass that tells the truth (issue 11, item 4): on the paper's scheme (600 s
+/// A single pass that tells the truth (a first-pass estimate is what `--passes 1` and the
+/// live views show): on the paper's scheme (600 s
 /// dwells; the short schemes do not show the problem, 600 s dwells on the short scheme
 /// included: 27.1 open loop over 20 seeds) pass 1 open loop is far outside the band (12
 /// seeds: NEES 448.6, Ka 7-15 sigma off), and with the closed-loop feedback of the

@@ -323,7 +323,7 @@ fn compensate_refuses_a_quadratic_without_a_real_root() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// The site's gravity (issue 14): `--gravity` reaches the navigator and estimator processes
+/// The site's gravity (every Ka carries its error as dg/g): `--gravity` reaches the navigator and estimator processes
 /// (iceoryx2 gives the in-process estimate exactly), `sinscal simulate --gravity` stamps it
 /// into a recording's header (binary) or comment (CSV) and a replay takes it from there,
 /// and the result says which gravity was used and where it came from.

@@ -13,7 +13,7 @@
 //! with covariance `J^-1 P_0 J^-T`; its posterior `P_r` maps back as `J P_r J^T`. Restarting
 //! each pass at `N(0, P_0)` on the residual instead lets the prior count once per pass, so
 //! weakly observable parameters drift towards the no-prior solution while their sigma
-//! still holds the prior (issue 11: NEES 6,567 on a z-only scheme after 3 passes).
+//! still holds the prior (measured: NEES 6,567 on a z-only scheme after 3 passes).
 //!
 //! **Passes until converged** ([`Passes::Auto`]): after each pass, every parameter's
 //! change of the accumulated estimate is compared with its 1-sigma; below

@@ -35,7 +35,7 @@
 //! magnitude over a pass; it is formed on one triangle and mirrored, so `P` is exactly
 //! symmetric, and debug builds form the other triangle too and check it against the mirror.
 //!
-//! The extended model (issue 10, [`ExtendedFilter`]) appends ten constant states after the
+//! The extended model ([`ExtendedFilter`], for a real IMU on a real turntable) appends ten constant states after the
 //! 27 ([`crate::simulator::ImuGeometry`] order, [`EXTENSION`]): the inner lever arms
 //! `rho_x`, `rho_y` of accelerometers x and y relative to z (m, body), the accelerometer
 //! delay `tau` (s, positive late) and the offset `l` of the reference point from the

@@ -34,7 +34,7 @@ pub const STATE_COUNT: usize = NAV_STATE_COUNT + ERROR_STATE_COUNT;
 /// pinned at zero because the accelerometers define the body frame: xy, xz, yz.
 pub const PINNED_ACCEL_MATRIX_ENTRIES: [usize; 3] = [1, 2, 5];
 
-/// The extended model (issue 10) appends ten constant states after the 27: the inner lever
+/// The extended model (a real IMU on a real turntable) appends ten constant states after the 27: the inner lever
 /// arm of accelerometer x (3) and of y (3) relative to accelerometer z, m body axes; the
 /// accelerometer delay (1), s; the rotation-centre offset (3), m body axes
 /// (`ImuGeometry::to_state()` order).
@@ -54,7 +54,7 @@ pub const EXTENDED_PARAMETER_COUNT: usize = ERROR_STATE_COUNT + GEOMETRY_STATE_C
 /// Filter states of the extended model.
 pub const EXTENDED_STATE_COUNT: usize = NAV_STATE_COUNT + EXTENDED_PARAMETER_COUNT;
 
-/// Gauss-Markov bias states (issue 10), appended last when bias instability is configured:
+/// Gauss-Markov bias states (the biases' slow wander), appended last when bias instability is configured:
 /// 3 gyro (rad/s), then 3 accelerometer (m/s^2), each `x' = -x / tau + w`. Models:
 /// the paper's 27 (+6 = 33 parameter states) or the extended 37 (+6 = 43).
 pub const MARKOV_STATE_COUNT: usize = 6;

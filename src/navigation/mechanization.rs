@@ -32,7 +32,7 @@
 //! frequency `Omega` (`w_2 = -Omega^2 w`) that is the velocity a time offset of
 //! `-(Omega dt)^2 dt / 24` would give (-2.6e-8 s on the paper's 8 s swing at 100 Hz, the
 //! navigated velocity's component in phase with the swing angle on error-free data), which
-//! the extended model's accelerometer-delay state took up: issue 10's clean swing floor.
+//! the extended model's accelerometer-delay state took up, setting its floor on clean swing data.
 //! The second difference of the angle increments, `d2 = dtheta_k - 2 dtheta_{k-1} + dtheta_{k-2}
 //! = w_2 dt^3 + O(dt^4)`, removes it in [`Strapdown::update`]:
 //!

@@ -1,5 +1,5 @@
 //! The body rate at a sample boundary from the gyro increments around it, for the extended
-//! model's regressors (issue 10): `dw/dt` in the size effect and `w_nb^b` in the off-centre
+//! model's regressors: `dw/dt` in the size effect and `w_nb^b` in the off-centre
 //! velocity `C_b^n (w_nb^b x l)`.
 //!
 //! The rate at boundary `t_k` is the derivative there of the least-squares cubic through

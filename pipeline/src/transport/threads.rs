@@ -15,10 +15,10 @@
 //! use std::time::Duration;
 //! use sinscal_pipeline::stamps::Stamps;
 //! use sinscal_pipeline::transport::{threads, Receiver, ReceiverOptions, Sender, SenderOptions};
-//! use sinscal_pipeline::wire::{MessageKind, NavMsg};
+//! use sinscal_pipeline::wire::{MessageKind, NavBatchMsg};
 //!
 //! let (mut tx, mut rx) =
-//!     threads::channel::<NavMsg>("nav", 4, SenderOptions::new(), ReceiverOptions::new());
+//!     threads::channel::<NavBatchMsg>("nav", 4, SenderOptions::new(), ReceiverOptions::new());
 //! let producer = std::thread::spawn(move || -> Result<(), sinscal_pipeline::TransportError> {
 //!     for seq in 0..10 {
 //!         let mut loan = tx.loan()?;

@@ -1,0 +1,63 @@
+//! A measurement, printed (it checks nothing; `tests/extended_model.rs` does): each turntable
+//! effect alone, then all three, paper model against extended, static and swing base,
+//! noise-free; one `TABLE` line per case (the table of `docs/src/validation/extended-model.md`):
+//!
+//! ```text
+//! cargo run --release --example extended_model_effect_table
+//! ```
+
+#[path = "../tests/extended_model_common/mod.rs"]
+mod extended_model_common;
+
+use extended_model_common::{geometry_errors, load};
+use sinscal::calibration::Calibration;
+use sinscal::config::{Config, ModelName};
+use sinscal::report::CalibrationResult;
+use sinscal::simulator::ImuGeometry;
+
+fn main() {
+    for base in ["turntable_static.toml", "turntable_swing.toml"] {
+        let all = load(base).geometry();
+        let effects = [
+            ("inner lever arms", ImuGeometry { inner_lever_arm_x_m: all.inner_lever_arm_x_m, inner_lever_arm_y_m: all.inner_lever_arm_y_m, ..ImuGeometry::default() }),
+            ("delay", ImuGeometry { accel_delay_s: all.accel_delay_s, ..ImuGeometry::default() }),
+            ("off-centre", ImuGeometry { rotation_centre_offset_m: all.rotation_centre_offset_m, ..ImuGeometry::default() }),
+            ("all three", all),
+        ];
+        for (effect, geometry) in effects {
+            for model in [ModelName::Paper, ModelName::Extended] {
+                let mut config = load(base);
+                config.filter.model = model;
+                set_geometry(&mut config, &geometry);
+                let mut calibration = Calibration::from_config(&config).unwrap();
+                let outcome = (|| {
+                    while !calibration.is_done() {
+                        let pass = calibration.run_pass_streaming(config.simulator().unwrap().map(Ok::<_, sinscal::calibration::CalibrationError>))?;
+                        calibration.end_pass(pass)?;
+                    }
+                    Ok::<_, sinscal::calibration::CalibrationError>(())
+                })();
+                match outcome {
+                    Ok(()) => {
+                        let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
+                        let geometry_error = calibration.geometry().map(|(g, _)| geometry_errors(&g, &geometry));
+                        eprintln!(
+                            "TABLE {base} | {effect} | {model:?} | worst {:.2e} % | worst |e/sigma| {:.3} | e^T P^-1 e {:.1} | geometry {geometry_error:?}",
+                            result.worst_relative_error_percent().unwrap(),
+                            result.worst_normalized_error().unwrap(),
+                            result.nees().unwrap_or(f64::NAN)
+                        );
+                    }
+                    Err(error) => eprintln!("TABLE {base} | {effect} | {model:?} | refused: {error}"),
+                }
+            }
+        }
+    }
+}
+
+fn set_geometry(config: &mut Config, g: &ImuGeometry) {
+    config.geometry.inner_lever_arm_m.x = g.inner_lever_arm_x_m.into();
+    config.geometry.inner_lever_arm_m.y = g.inner_lever_arm_y_m.into();
+    config.geometry.accel_delay_s = g.accel_delay_s;
+    config.geometry.rotation_centre_offset_m = g.rotation_centre_offset_m.into();
+}

@@ -1,0 +1,65 @@
+//! The `sinscal` command line: its subcommands and their arguments, as clap parses them.
+//! It lives in the library rather than in the binary so that a test can parse every command
+//! line the documentation shows (`tests/docs_commands.rs`) with the very parser users run.
+
+use clap::{Parser, Subcommand};
+
+use crate::commands::calibrate::CalibrateArgs;
+use crate::commands::compensate::CompensateArgs;
+use crate::commands::convert::ConvertArgs;
+use crate::commands::latency::LatencyArgs;
+use crate::commands::noise::NoiseArgs;
+use crate::commands::plan::PlanArgs;
+use crate::commands::simulate::SimulateArgs;
+use crate::export::ExportArgs;
+use crate::monitor::MonitorArgs;
+use crate::montecarlo::MonteCarloArgs;
+use crate::navigate::NavigateArgs;
+use crate::process::ServiceCommand;
+
+/// `sinscal` and its subcommand.
+#[derive(Parser)]
+#[command(name = "sinscal", version, about = "Systematic calibration of an RLG strapdown INS")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Subcommand)]
+pub enum Command {
+    /// Calibrate: the configured scheme simulated, or a recording (--replay).
+    Calibrate(CalibrateArgs),
+    /// Run the pipeline paced in real time and report per-hop, per-stage and end-to-end
+    /// latency, with a bare baseline hop measured in the same run.
+    Latency(LatencyArgs),
+    /// Write what the simulator would publish to a recording (.csv or .bin).
+    Simulate(SimulateArgs),
+    /// Convert a recording between CSV and binary (and axes or units on the way).
+    Convert(ConvertArgs),
+    /// Apply a calibration result to a recording.
+    Compensate(CompensateArgs),
+    /// Covariance analysis of a scheme: the predicted sigma and observability of every
+    /// parameter, before the scheme is run (no data simulated).
+    Plan(PlanArgs),
+    /// Prove a calibration: free-inertial navigation of a validation recording from its own
+    /// alignment, raw and compensated, with the position, velocity and attitude errors.
+    Navigate(NavigateArgs),
+    /// The sensors' noise from a long still recording: the overlapping Allan deviation of
+    /// each, ARW, VRW, bias instability, correlation time, rate random walk.
+    Noise(NoiseArgs),
+    /// Export a calibration result for flight code (a C header).
+    Export(ExportArgs),
+    /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
+    /// stage's latency, late samples and progress (it never disturbs the pipeline).
+    Monitor(MonitorArgs),
+    /// Many noise seeds in this process on all cores: is the reported sigma honest after
+    /// each pass (NEES with the full covariance, error / sigma per parameter)?
+    Montecarlo(MonteCarloArgs),
+    /// Run one service of a pipeline in this process (what the supervisor starts).
+    #[command(hide = true)]
+    Service {
+        #[command(subcommand)]
+        service: ServiceCommand,
+    },
+}
