@@ -22,6 +22,7 @@ pub mod maths;
 pub mod model;
 pub mod motion;
 pub mod navigation;
+pub mod output_file;
 pub mod recording;
 pub mod report;
 pub mod stages;

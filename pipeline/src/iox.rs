@@ -2,8 +2,11 @@
 //!
 //! [`IoxEnv::new`] builds the pipeline's iceoryx2 [`Config`]: the settings of the repository's
 //! `config/iceoryx2.toml`, compiled into the binary (so no run depends on its working
-//! directory), or a file given explicitly, with `global.prefix` replaced by the
-//! pipeline's prefix (see [`crate::names`]). Every file the pipeline creates therefore
+//! directory) with the root path replaced by this user's ([`crate::run_state::iceoryx_root`]),
+//! or a file given explicitly, with `global.prefix` replaced by the
+//! pipeline's prefix (see [`crate::names`]). A pipeline whose name would make an event
+//! socket's path longer than Unix allows ([`MAX_SOCKET_PATH_BYTES`]) is refused here, naming
+//! the longest name that fits. Every file the pipeline creates therefore
 //! starts with `sinscal.<pipeline>.`, which is what makes [`IoxEnv::leftover_files`] and
 //! [`IoxEnv::remove_all`] exact.
 //!
@@ -222,12 +225,10 @@ impl IoxEnv {
     /// SIGTERM before the first wait is not lost).
     pub fn new(pipeline: &PipelineName, options: &IoxOptions) -> Result<Self, TransportError> {
         set_log_level_from_env_or(options.log_level);
-        let mut config = match &options.config_file {
-            Some(path) => load_config(path)?,
-            None => embedded_config()?,
-        };
+        let mut config = base_config(options)?;
         let prefix = pipeline.iceoryx_prefix();
         config.global.prefix = FileName::new(prefix.as_bytes()).map_err(|e| TransportError::Config(format!("prefix {prefix:?} is not a valid file name: {e:?}")))?;
+        check_socket_path(pipeline, &config)?;
         if options.signal_handling == SignalHandling::Surface {
             // Touching the handler installs it; a signal already pending is dropped, which
             // cannot matter before the pipeline has started.
@@ -333,14 +334,11 @@ impl IoxEnv {
 }
 
 /// The pipelines that have files under the iceoryx2 root directory of `options`' settings or
-/// in [`SHM_DIR`] (names taken from the `sinscal.<pipeline>.` prefix), alive or not.
+/// in [`SHM_DIR`] (names taken from this user's `sinscal.u<uid>.<pipeline>.` prefix), alive or not.
 pub fn pipelines_with_files(options: &IoxOptions) -> Result<Vec<PipelineName>, TransportError> {
-    let config = match &options.config_file {
-        Some(path) => load_config(path)?,
-        None => embedded_config()?,
-    };
+    let config = base_config(options)?;
     let root = String::from_utf8_lossy(config.global.root_path().as_bytes()).into_owned();
-    let root_prefix = format!("{}.", crate::names::NAME_ROOT);
+    let root_prefix = crate::names::user_prefix();
     let mut files = Vec::new();
     collect_prefixed(Path::new(&root), &root_prefix, true, &mut files);
     collect_prefixed(Path::new(SHM_DIR), &root_prefix, false, &mut files);
@@ -359,6 +357,47 @@ pub fn pipelines_with_files(options: &IoxOptions) -> Result<Vec<PipelineName>, T
 
 /// The pipeline's iceoryx2 settings, compiled in: `config/iceoryx2.toml` of the repository.
 pub const EMBEDDED_CONFIG: &str = include_str!("../../config/iceoryx2.toml");
+
+/// Longest path of a Unix socket, in bytes, without the final NUL (`sun_path` is 108 bytes).
+pub const MAX_SOCKET_PATH_BYTES: usize = 107;
+/// Longest listener id in an event socket's name (iceoryx2 0.10 writes a `u128` in decimal).
+const LISTENER_ID_DIGITS: usize = 39;
+
+/// Fails, naming the pipeline, its longest socket path and the limit, when an event socket
+/// of `pipeline` could exceed the Unix socket path limit: iceoryx2 0.10 names it
+/// `<root><prefix><listener id><event suffix>`, and the prefix holds the name.
+fn check_socket_path(pipeline: &PipelineName, config: &Config) -> Result<(), TransportError> {
+    let root = String::from_utf8_lossy(config.global.root_path().as_bytes()).into_owned();
+    let longest = root.len() + config.global.prefix.as_bytes().len() + LISTENER_ID_DIGITS + config.global.service.event_connection_suffix.as_bytes().len();
+    if longest <= MAX_SOCKET_PATH_BYTES {
+        return Ok(());
+    }
+    let fits = pipeline.as_str().len().checked_sub(longest - MAX_SOCKET_PATH_BYTES).filter(|n| *n > 0);
+    let advice = match fits {
+        Some(n) => format!("use a name of at most {n} characters"),
+        None => format!("no name fits under {root}: set {} or TMPDIR to a shorter directory", crate::run_state::RUNTIME_DIR_ENV),
+    };
+    Err(TransportError::Config(format!(
+        "pipeline name {pipeline} is too long: its event sockets under {root} would need paths of up to {longest} bytes, and Unix allows {MAX_SOCKET_PATH_BYTES}; {advice}"
+    )))
+}
+
+/// The settings before the pipeline's prefix: the file's, or the embedded ones with the root
+/// path this user's own ([`crate::run_state::iceoryx_root`]), so users never share a
+/// directory and another user's files are never opened.
+fn base_config(options: &IoxOptions) -> Result<Config, TransportError> {
+    match &options.config_file {
+        Some(path) => load_config(path),
+        None => {
+            let mut config = embedded_config()?;
+            let root = crate::run_state::iceoryx_root().map_err(|e| TransportError::Config(e.to_string()))?;
+            let text = format!("{}/", root.display());
+            let path = iceoryx2::prelude::Path::new(text.as_bytes()).map_err(|e| TransportError::Config(format!("iceoryx2 root {text}: not a valid path ({e:?})")))?;
+            config.global.set_root_path(&path);
+            Ok(config)
+        }
+    }
+}
 
 fn embedded_config() -> Result<Config, TransportError> {
     toml::from_str(EMBEDDED_CONFIG).map_err(|e| TransportError::Config(format!("embedded iceoryx2 settings: {e}")))

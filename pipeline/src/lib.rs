@@ -28,6 +28,7 @@ pub mod latency;
 pub mod live;
 pub mod names;
 pub mod protocol;
+pub mod run_state;
 pub mod stamps;
 pub mod topology;
 pub mod transport;

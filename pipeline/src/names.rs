@@ -2,18 +2,20 @@
 //!
 //! Everything a pipeline creates in iceoryx2 is scoped by its [`PipelineName`] twice:
 //! service names are `sinscal/<pipeline>/<link>`, and the iceoryx2 file prefix (the
-//! `global.prefix` of its `Config`, used for every file under `/tmp/iceoryx2` and
-//! `/dev/shm`) is `sinscal.<pipeline>.`. Two pipelines with different names never open
-//! each other's services, and one pipeline's files can be listed and removed by prefix
-//! without touching another's (`.` cannot occur in a name, so `a` never matches `a_b`'s
-//! files).
+//! `global.prefix` of its `Config`, used for every file under the iceoryx2 root directory and
+//! in `/dev/shm`) is `sinscal.u<uid>.<pipeline>.`, `<uid>` the effective user id. Two
+//! pipelines with different names never open each other's services, and one pipeline's files
+//! can be listed and removed by prefix without touching another's (`.` cannot occur in a
+//! name, so `a` never matches `a_b`'s files); `/dev/shm` is shared by all users, so the user
+//! id keeps two users' pipelines of the same name apart there.
 //!
 //! ```
 //! use sinscal_pipeline::names::PipelineName;
 //!
 //! let name = PipelineName::new("bench-1")?;
 //! assert_eq!(name.service_name("raw")?, "sinscal/bench-1/raw");
-//! assert_eq!(name.iceoryx_prefix(), "sinscal.bench-1.");
+//! let uid = sinscal_pipeline::run_state::effective_uid();
+//! assert_eq!(name.iceoryx_prefix(), format!("sinscal.u{uid}.bench-1."));
 //! assert!(PipelineName::new("no spaces").is_err());
 //! # Ok::<(), sinscal_pipeline::names::NameError>(())
 //! ```
@@ -29,6 +31,11 @@ pub const MAX_PIPELINE_NAME_LEN: usize = 64;
 
 /// Longest accepted link name, in bytes.
 pub const MAX_LINK_NAME_LEN: usize = 64;
+
+/// The start of the iceoryx2 file prefix of every pipeline of this user: `sinscal.u<uid>.`.
+pub fn user_prefix() -> String {
+    format!("{NAME_ROOT}.u{}.", crate::run_state::effective_uid())
+}
 
 /// A name was rejected.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
@@ -89,9 +96,13 @@ impl PipelineName {
         Ok(Self(name.to_owned()))
     }
 
-    /// A name unique to this run: `run-<pid>-<monotonic ns>`.
+    /// A name unique among the live runs of this user: `run-<pid>-<n>`, `n` counting this
+    /// process's names. Short, since the name is part of every event socket's path (see
+    /// [`crate::iox`]); a dead process's name that comes round again with its pid finds the
+    /// run dead and cleans what it left.
     pub fn unique() -> Self {
-        Self(format!("run-{}-{}", std::process::id(), crate::stamps::monotonic_now_ns()))
+        static COUNT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+        Self(format!("run-{}-{}", std::process::id(), COUNT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)))
     }
 
     /// The name as text.
@@ -105,9 +116,9 @@ impl PipelineName {
         Ok(format!("{NAME_ROOT}/{}/{link}", self.0))
     }
 
-    /// The iceoryx2 file prefix of this pipeline: `sinscal.<pipeline>.`.
+    /// The iceoryx2 file prefix of this pipeline: `sinscal.u<uid>.<pipeline>.`.
     pub fn iceoryx_prefix(&self) -> String {
-        format!("{NAME_ROOT}.{}.", self.0)
+        format!("{}{}.", user_prefix(), self.0)
     }
 }
 

@@ -45,7 +45,7 @@ pub fn run(args: ExportArgs) -> Result<()> {
     }
     let errors = SensorErrors::from_parameters(&calibration.estimate);
     let header = c_header(&errors, &calibration.geometry, &args.calibration.display().to_string());
-    std::fs::write(&args.c_header, header).with_context(|| format!("--c-header {}: cannot write there", args.c_header.display()))?;
+    sinscal::output_file::write_output(&args.c_header, header).with_context(|| format!("--c-header {}: cannot write there", args.c_header.display()))?;
     eprintln!("{}: the compensation of {} as a C header", args.c_header.display(), args.calibration.display());
     Ok(())
 }

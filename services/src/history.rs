@@ -5,11 +5,12 @@
 //! reads the file back for the plots.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Write};
+use std::io::{BufReader, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use sinscal::history::{read_rows, HistoryRow, HistorySummary};
+use sinscal::output_file::OutputFile;
 
 use sinscal_pipeline::protocol::Progress;
 
@@ -17,7 +18,7 @@ use sinscal_pipeline::protocol::Progress;
 /// file only the plots read).
 pub struct HistoryWriter {
     path: PathBuf,
-    file: BufWriter<File>,
+    file: OutputFile,
     line: String,
     every: u64,
     seen: u64,
@@ -26,8 +27,8 @@ pub struct HistoryWriter {
 impl HistoryWriter {
     /// Creates `path` and writes the units comment and the header.
     pub fn create(path: &Path, every: u64) -> Result<Self> {
-        let file = File::create(path).with_context(|| format!("--history {}: cannot create", path.display()))?;
-        let mut writer = HistoryWriter { path: path.to_path_buf(), file: BufWriter::with_capacity(1 << 16, file), line: String::new(), every: every.max(1), seen: 0 };
+        let file = OutputFile::create(path).with_context(|| format!("--history {}: cannot create", path.display()))?;
+        let mut writer = HistoryWriter { path: path.to_path_buf(), file, line: String::new(), every: every.max(1), seen: 0 };
         let head = format!("{}\n{}\n", HistoryRow::units_comment(), HistoryRow::header());
         writer.file.write_all(head.as_bytes()).with_context(|| writer.context())?;
         Ok(writer)
@@ -48,9 +49,11 @@ impl HistoryWriter {
         self.file.write_all(self.line.as_bytes()).with_context(|| format!("--history {}: cannot write", self.path.display()))
     }
 
-    /// Flushes the file; a failure is an error, not a silently short history.
-    pub fn finish(mut self) -> Result<()> {
-        self.file.flush().with_context(|| self.context())
+    /// Puts the whole file in place ([`OutputFile::commit`]); a failure is an error, not a
+    /// silently short history, and a run that fails before leaves the old file (or none).
+    pub fn finish(self) -> Result<()> {
+        let context = self.context();
+        self.file.commit().with_context(|| context)
     }
 }
 

@@ -331,7 +331,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         if (last.nees_band[0]..=last.nees_band[1]).contains(&last.nees_mean) { "consistent" } else { "NOT consistent: the sigma is not honest" }
     );
     if let Some(path) = &args.csv {
-        std::fs::write(path, csv(&passes)).with_context(|| format!("cannot write {}", path.display()))?;
+        sinscal::output_file::write_output(path, csv(&passes)).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let Some(path) = &args.json {
         let json = MonteCarloJson {
@@ -346,7 +346,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
             passes,
             failed: failed.clone(),
         };
-        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("cannot write {}", path.display()))?;
+        sinscal::output_file::write_output(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if !failed.is_empty() {
         bail!("{} of {} runs failed (the first: {})", failed.len(), args.runs, failed[0]);

@@ -227,7 +227,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
                 .collect(),
         };
         let text = serde_json::to_string_pretty(&json)?;
-        std::fs::write(path, text).with_context(|| format!("--json {}: cannot write there", path.display()))?;
+        sinscal::output_file::write_output(path, text).with_context(|| format!("--json {}: cannot write there", path.display()))?;
     }
     Ok(())
 }

@@ -98,7 +98,8 @@ impl SampleSource for Buffered {
         self.pass = pass;
         if pass == 0 {
             let origin = self.path.display().to_string();
-            let file = File::create(&self.path).with_context(|| format!("cannot create the online buffer {origin}"))?;
+            let file = sinscal_pipeline::run_state::open_private(&self.path, std::fs::OpenOptions::new().write(true).create(true).truncate(true))
+                .with_context(|| format!("cannot create the online buffer {origin}"))?;
             self.writer = Some(BinaryWriter::new(BufWriter::with_capacity(1 << 16, file), &origin, &self.metadata, self.samples)?);
             return self.live.start_pass(0);
         }

@@ -8,6 +8,7 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use sinscal::figures::{Figure, Panel, PRESET_COLOR};
+use sinscal::output_file::{write_output, OutputFile};
 
 static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 const FONT_FAMILY: &str = "sans-serif";
@@ -72,6 +73,14 @@ pub fn svg(figure: &Figure) -> Result<String> {
 /// (caption, SVG document) of each figure, for the report.
 pub type Svgs = Vec<(String, String)>;
 
+/// Draws `target` whole or not at all: `draw` writes the temporary file of an [`OutputFile`]
+/// by its path (plotters' backends open the file themselves), which then replaces `target`.
+fn render(target: &Path, draw: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let file = OutputFile::create(target).with_context(|| format!("cannot write {}", target.display()))?;
+    draw(file.temporary_path())?;
+    file.commit().with_context(|| format!("cannot write {}", target.display()))
+}
+
 /// Writes `DIR/<name>.svg` and `DIR/<name>.png` of every figure; returns the SVG texts
 /// (for the report) with the files written.
 pub fn write_all(dir: &Path, figures: &[Figure]) -> Result<(Svgs, Vec<PathBuf>)> {
@@ -82,13 +91,13 @@ pub fn write_all(dir: &Path, figures: &[Figure]) -> Result<(Svgs, Vec<PathBuf>)>
     for figure in figures {
         let text = svg(figure)?;
         let svg_path = dir.join(format!("{}.svg", figure.name));
-        std::fs::write(&svg_path, &text).with_context(|| format!("cannot write {}", svg_path.display()))?;
+        write_output(&svg_path, &text).with_context(|| format!("cannot write {}", svg_path.display()))?;
         let png_path = dir.join(format!("{}.png", figure.name));
-        {
-            let root = BitMapBackend::new(&png_path, size(figure)).into_drawing_area();
+        render(&png_path, |path| {
+            let root = BitMapBackend::new(path, size(figure)).into_drawing_area();
             draw(&root, figure).with_context(|| format!("cannot draw {}", png_path.display()))?;
-            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))?;
-        }
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))
+        })?;
         svgs.push((figure.title.clone(), text));
         written.extend([svg_path, png_path]);
     }
@@ -258,17 +267,17 @@ pub fn write_allan(dir: &Path, sensors: &[sinscal::calibration::allan::SensorNoi
     ] {
         let scale = crate::commands::noise::units(group[0].sensor).rate.0;
         let svg_path = dir.join(format!("{name}.svg"));
-        {
-            let root = SVGBackend::new(&svg_path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
+        render(&svg_path, |path| {
+            let root = SVGBackend::new(path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
             draw_allan(&root, title, unit, scale, group).with_context(|| format!("cannot draw {}", svg_path.display()))?;
-            root.present().map_err(|e| anyhow!("cannot write {}: {e}", svg_path.display()))?;
-        }
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", svg_path.display()))
+        })?;
         let png_path = dir.join(format!("{name}.png"));
-        {
-            let root = BitMapBackend::new(&png_path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
+        render(&png_path, |path| {
+            let root = BitMapBackend::new(path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();
             draw_allan(&root, title, unit, scale, group).with_context(|| format!("cannot draw {}", png_path.display()))?;
-            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))?;
-        }
+            root.present().map_err(|e| anyhow!("cannot write {}: {e}", png_path.display()))
+        })?;
         written.extend([svg_path, png_path]);
     }
     Ok(written)

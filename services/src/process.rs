@@ -174,7 +174,7 @@ impl FileProgress {
                 while let Ok(newer) = rx.try_recv() {
                     text = newer;
                 }
-                let _ = std::fs::write(&path, text);
+                let _ = sinscal_pipeline::run_state::write_private(&path, text);
             }
         });
         FileProgress { tx: Some(tx), writer: Some(writer) }
@@ -287,7 +287,7 @@ fn waiting_for(service: Service) -> &'static str {
 fn write_or_print(path: Option<&std::path::Path>, text: &str, what: &str) -> Result<String> {
     match path {
         Some(path) => {
-            std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+            sinscal::output_file::write_output(path, text).with_context(|| format!("cannot write {}", path.display()))?;
             Ok(format!("wrote {what} to {}", path.display()))
         }
         None => {
@@ -404,7 +404,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 if crate::is_divergence(error) {
                     // the progress writer's last line first, so this one stays
                     drop(live);
-                    let _ = std::fs::write(path, format!("{DIVERGED_PREFIX}{error:#}"));
+                    let _ = sinscal_pipeline::run_state::write_private(path, format!("{DIVERGED_PREFIX}{error:#}"));
                 }
             }
             let mut outcome = outcome?;

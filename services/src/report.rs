@@ -172,7 +172,7 @@ fn result_table(out: &mut String, result: &CalibrationResult) {
 
 /// Writes the report to `path`.
 pub fn write(path: &Path, result: &CalibrationResult, notes: &[String], svgs: &[(String, String)]) -> Result<()> {
-    std::fs::write(path, html(result, notes, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
+    sinscal::output_file::write_output(path, html(result, notes, svgs)).with_context(|| format!("--report {}: cannot write", path.display()))
 }
 
 /// What `navigate --report` shows.
@@ -253,5 +253,5 @@ pub fn navigation_html(view: &NavigationView) -> String {
 
 /// Writes the navigation report to `path`.
 pub fn write_navigation(path: &Path, view: &NavigationView) -> Result<()> {
-    std::fs::write(path, navigation_html(view)).with_context(|| format!("--report {}: cannot write", path.display()))
+    sinscal::output_file::write_output(path, navigation_html(view)).with_context(|| format!("--report {}: cannot write", path.display()))
 }

@@ -176,7 +176,7 @@ impl<'a> LateTrace<'a> {
         if self.dropped > 0 {
             text.push_str(&format!("# {} more late samples not kept (at most {LATE_TRACE_MAX})\n", self.dropped));
         }
-        std::fs::write(&path, text).with_context(|| format!("cannot write the late-sample trace {}", path.display()))
+        sinscal::output_file::write_output(&path, text).with_context(|| format!("cannot write the late-sample trace {}", path.display()))
     }
 }
 

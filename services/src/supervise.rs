@@ -22,6 +22,7 @@ use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
+use sinscal_pipeline::run_state;
 use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
@@ -48,8 +49,6 @@ const PROGRESS_FILE: &str = "progress";
 const BASELINE_FILE: &str = "baseline.json";
 /// How often the supervisor looks at its children.
 const POLL_INTERVAL: Duration = Duration::from_millis(20);
-/// Directory (under the temporary directory) holding one directory per running pipeline.
-pub const RUNS_DIR: &str = "sinscal-runs";
 /// File of a run directory that the run's supervisor holds locked (flock) while it lives,
 /// with its pid in it: a lock nobody holds is a dead run.
 const LOCK_FILE: &str = "supervisor.lock";
@@ -136,9 +135,9 @@ pub struct PipelineRun {
     pub rt: Option<Vec<usize>>,
 }
 
-/// The directory of one running pipeline (`<tmp>/sinscal-runs/<pipeline>`): the lock that
-/// says the run is alive, the result files, the services' progress files. Removed when
-/// dropped.
+/// The directory of one running pipeline (`<run state>/runs/<pipeline>`, see
+/// [`run_state`]: private to this user, mode 0700, checked): the lock that says the run is
+/// alive, the result files, the services' progress files. Removed when dropped.
 struct RunDirectory {
     path: PathBuf,
     _lock: File,
@@ -152,16 +151,17 @@ enum Lock {
     Missing,
 }
 
-/// Takes the lock file at `path` without waiting (creating it and its directory if
-/// `create`). A lock whose file was unlinked while we waited for it is not a lock: retry.
+/// Takes the lock file at `path` without waiting (creating it, mode 0600, and its private
+/// directory if `create`; a symbolic link is refused). A lock whose file was unlinked while
+/// we waited for it is not a lock: retry.
 fn try_lock(path: &Path, create: bool) -> Result<Lock> {
     loop {
         if create {
             if let Some(dir) = path.parent() {
-                std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+                run_state::private_dir(dir)?;
             }
         }
-        let file = match std::fs::OpenOptions::new().read(true).write(true).create(create).truncate(false).open(path) {
+        let file = match run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true).create(create).truncate(false)) {
             Ok(file) => file,
             // Removed by a sweep between create_dir_all and open: start again.
             Err(e) if e.kind() == std::io::ErrorKind::NotFound && create => continue,
@@ -197,14 +197,15 @@ fn process_alive(pid: i32) -> bool {
     pid > 0 && (unsafe { libc::kill(pid, 0) } == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM))
 }
 
-fn runs_root() -> PathBuf {
-    std::env::temp_dir().join(RUNS_DIR)
+/// This user's directory of run directories ([`run_state::runs_dir`]).
+pub fn runs_root() -> Result<PathBuf> {
+    Ok(run_state::runs_dir()?)
 }
 
 impl RunDirectory {
     /// Claims `pipeline` for this process, or says who holds it.
     fn claim(pipeline: &PipelineName) -> Result<Self> {
-        let path = runs_root().join(pipeline.as_str());
+        let path = runs_root()?.join(pipeline.as_str());
         for _ in 0..CLAIM_ATTEMPTS {
             match try_lock(&path.join(LOCK_FILE), true)? {
                 Lock::Held(mut file) => {
@@ -256,10 +257,15 @@ fn clean_dead_run(name: &PipelineName, remove: impl FnOnce(&IoxEnv) -> Result<Op
 /// not fatal: they concern other runs.
 fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
     let mut said = Vec::new();
-    let entries = std::fs::read_dir(runs_root()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
+    let Ok(root) = runs_root() else { return said };
+    let entries = std::fs::read_dir(&root).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
     for entry in entries {
         let Some(name) = entry.file_name().to_str().and_then(|n| PipelineName::new(n).ok()) else { continue };
         if &name == own {
+            continue;
+        }
+        // Only real private directories: what fails the check is reported by its own run.
+        if run_state::check_private(&entry.path()).is_err() {
             continue;
         }
         let Ok(Lock::Held(file)) = try_lock(&entry.path().join(LOCK_FILE), false) else { continue };
@@ -273,7 +279,7 @@ fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
         }
     }
     let names = pipelines_with_files(&IoxOptions::new()).unwrap_or_default();
-    for name in names.iter().filter(|n| *n != own && !runs_root().join(n.as_str()).exists()) {
+    for name in names.iter().filter(|n| *n != own && !root.join(n.as_str()).exists()) {
         match clean_dead_run(name, |env| env.remove_if_abandoned(ABANDONED_MIN_AGE)) {
             Ok(what) => said.extend(what.map(|what| format!("removed what dead run {name} left (no supervisor, every node dead): {what}"))),
             Err(e) => said.push(format!("could not clean dead run {name}: {e}")),
@@ -413,11 +419,12 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
         None => PipelineName::unique(),
     };
     let timeout = hang_timeout(run)?;
+    // First, so a name too long for the event sockets is refused before anything is made.
+    let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).context("--pipeline")?;
     let directory = RunDirectory::claim(&pipeline)?;
     for line in sweep_dead_runs(&pipeline) {
         eprintln!("sinscal: {line}");
     }
-    let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched))?;
     // No other supervisor holds the name; services started by hand may still use it.
     let alive: Vec<String> = env
         .nodes()?

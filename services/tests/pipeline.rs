@@ -30,10 +30,10 @@ fn read_result(path: &Path) -> CalibrationResult {
 
 /// Files a pipeline named `name` left under iceoryx2's directories.
 fn leftovers(name: &str) -> Vec<PathBuf> {
-    let prefix = format!("sinscal.{name}.");
-    ["/dev/shm", "/tmp/iceoryx2"]
+    let prefix = sinscal_pipeline::names::PipelineName::new(name).unwrap().iceoryx_prefix();
+    [PathBuf::from("/dev/shm"), sinscal_pipeline::run_state::iceoryx_root().unwrap()]
         .iter()
-        .flat_map(|dir| walk(Path::new(dir)))
+        .flat_map(|dir| walk(dir))
         .filter(|p| p.file_name().and_then(|f| f.to_str()).is_some_and(|f| f.starts_with(&prefix)))
         .collect()
 }
@@ -251,7 +251,7 @@ fn long_run(name: &str, hang_s: &str) -> std::process::Child {
 
 /// Waits until the run `name` is under way (its estimator reports progress).
 fn wait_until_running(name: &str) {
-    let progress = std::env::temp_dir().join("sinscal-runs").join(name).join("progress");
+    let progress = sinscal_services::supervise::runs_root().unwrap().join(name).join("progress");
     let started = Instant::now();
     while std::fs::metadata(&progress).map(|m| m.len()).unwrap_or(0) == 0 {
         assert!(started.elapsed() < Duration::from_secs(60), "the run {name} never made progress");
@@ -326,7 +326,7 @@ fn a_killed_supervisor_takes_its_services_along_and_the_next_run_cleans_up() {
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains(&format!("removed what dead run {name} left (supervisor pid {pid} gone)")), "{stderr}");
     assert!(leftovers(&name).is_empty(), "not cleaned: {:?}", leftovers(&name));
-    assert!(!std::env::temp_dir().join("sinscal-runs").join(&name).exists());
+    assert!(!sinscal_services::supervise::runs_root().unwrap().join(&name).exists());
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -1,13 +1,14 @@
 //! The native binary format (the fast path): header, checksummed blocks, the streaming reader and the writer.
 
 use std::fs::File;
-use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
+use crate::output_file::OutputFile;
 
 use super::*;
 
@@ -56,12 +57,14 @@ fn header_codec() -> impl bincode::Options {
     bincode::DefaultOptions::new().with_fixint_encoding().with_little_endian().with_limit(MAX_HEADER_BYTES as u64).reject_trailing_bytes()
 }
 
-/// Write a recording in the native binary format.
+/// Write a recording in the native binary format, whole or not at all ([`OutputFile`]).
 pub fn write_binary(path: &Path, recording: &Recording) -> Result<(), RecordingError> {
     let origin = path.display().to_string();
     recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
-    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), cause: source })?;
-    write_binary_to(BufWriter::with_capacity(1 << 16, file), &origin, recording)
+    let write_error = |source| RecordingError::Write { origin: origin.clone(), cause: source };
+    let mut file = OutputFile::create(path).map_err(write_error)?;
+    write_binary_to(&mut file, &origin, recording)?;
+    file.commit().map_err(write_error)
 }
 
 /// Write a recording in the native binary format to any writer; `origin` names it in errors.

@@ -2,13 +2,14 @@
 
 use std::fmt;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
 use std::path::Path;
 use std::str::FromStr;
 
 use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
+use crate::output_file::OutputFile;
 
 use super::*;
 
@@ -588,12 +589,15 @@ fn comment_text(text: &str) -> String {
     text.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
 }
 
-/// Write a recording as CSV in the given form (SI units, the recording's axes).
+/// Write a recording as CSV in the given form (SI units, the recording's axes), whole or not
+/// at all ([`OutputFile`]).
 pub fn write_csv(path: &Path, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
     let origin = path.display().to_string();
     recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
-    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), cause: source })?;
-    write_csv_to(BufWriter::with_capacity(1 << 16, file), &origin, recording, form)
+    let write_error = |source| RecordingError::Write { origin: origin.clone(), cause: source };
+    let mut file = OutputFile::create(path).map_err(write_error)?;
+    write_csv_to(&mut file, &origin, recording, form)?;
+    file.commit().map_err(write_error)
 }
 
 /// Write a recording as CSV to any writer; `origin` names it in errors. Informative `#`

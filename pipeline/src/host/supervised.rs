@@ -276,10 +276,11 @@ unsafe impl Send for ProgressFile {}
 unsafe impl Sync for ProgressFile {}
 
 impl ProgressFile {
-    /// Creates (or resets) the file at `path`, all counters zero.
+    /// Creates (or resets) the file at `path` (mode 0600, a symbolic link refused), all
+    /// counters zero.
     pub fn create(path: &Path) -> Result<Self, ProgressFileError> {
         let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(error)?;
+        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true)).map_err(error)?;
         file.set_len(PROGRESS_BYTES as u64).map_err(error)?;
         Self::map(&file, path)
     }
@@ -287,7 +288,7 @@ impl ProgressFile {
     /// Opens the file a supervisor created.
     pub fn open(path: &Path) -> Result<Self, ProgressFileError> {
         let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = std::fs::OpenOptions::new().read(true).write(true).open(path).map_err(error)?;
+        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true)).map_err(error)?;
         let len = file.metadata().map_err(error)?.len();
         if len != PROGRESS_BYTES as u64 {
             return Err(error(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{len} bytes, expected {PROGRESS_BYTES}"))));

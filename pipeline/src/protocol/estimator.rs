@@ -74,11 +74,12 @@ impl EstimatorOutcome {
     }
 }
 
-/// Writes the latency histograms as an HdrHistogram interval log to `path`.
+/// Writes the latency histograms as an HdrHistogram interval log to `path`, whole or not at all.
 pub fn write_hlog(path: &Path, latency: &mut LatencyRecorder) -> Result<(), ProtocolError> {
-    let mut file = std::fs::File::create(path).map_err(|source| ProtocolError::Write { path: path.to_owned(), source })?;
+    let error = |source| ProtocolError::Write { path: path.to_owned(), source };
+    let mut file = sinscal::output_file::OutputFile::create(path).map_err(error)?;
     latency.write_interval_log(&mut file)?;
-    Ok(())
+    file.commit().map_err(error)
 }
 
 /// How often the estimator reports progress (a supervisor takes silence for a hang).

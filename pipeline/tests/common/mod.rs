@@ -94,7 +94,7 @@ pub fn send_signal(pid: u32, signal: i32) {
     }
 }
 
-/// Files anywhere under /tmp/iceoryx2 or in /dev/shm whose name mentions `pipeline`.
+/// Files anywhere under this user's iceoryx2 root or in /dev/shm whose name mentions `pipeline`.
 pub fn files_mentioning(pipeline: &PipelineName) -> Vec<std::path::PathBuf> {
     fn walk(dir: &std::path::Path, needle: &str, out: &mut Vec<std::path::PathBuf>) {
         let Ok(entries) = std::fs::read_dir(dir) else {
@@ -110,7 +110,7 @@ pub fn files_mentioning(pipeline: &PipelineName) -> Vec<std::path::PathBuf> {
         }
     }
     let mut out = Vec::new();
-    walk(std::path::Path::new("/tmp/iceoryx2"), pipeline.as_str(), &mut out);
+    walk(&sinscal_pipeline::run_state::iceoryx_root().expect("run-state directory"), pipeline.as_str(), &mut out);
     walk(std::path::Path::new("/dev/shm"), pipeline.as_str(), &mut out);
     out
 }

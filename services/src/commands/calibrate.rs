@@ -251,7 +251,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     print_result(&result);
     if let Some(path) = &args.json {
         let text = result.to_json()?;
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        sinscal::output_file::write_output(path, text).with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
         bars.say(&format!("sinscal: wrote the history to {}", path.display()));

@@ -149,7 +149,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
     );
     print_latency(&result.latency_ns, Some(&baseline_hop));
     if let Some(path) = args.json {
-        std::fs::write(&path, serde_json::to_string_pretty(&result)?).with_context(|| format!("cannot write {}", path.display()))?;
+        sinscal::output_file::write_output(&path, serde_json::to_string_pretty(&result)?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }

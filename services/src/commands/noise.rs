@@ -175,7 +175,7 @@ pub fn run(args: NoiseArgs) -> Result<()> {
             "filter": filter,
             "sensors": by_sensor,
         });
-        std::fs::write(path, serde_json::to_string_pretty(&out)?).with_context(|| format!("--json {}: cannot write", path.display()))?;
+        sinscal::output_file::write_output(path, serde_json::to_string_pretty(&out)?).with_context(|| format!("--json {}: cannot write", path.display()))?;
     }
     Ok(())
 }

@@ -6,21 +6,20 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use sinscal::calibration::CONVERGED_FRACTION_OF_SIGMA;
+use sinscal::output_file::OutputFile;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_pipeline::latency::LatencyReport;
 
 /// Fails at once, naming the option and the path, when `path` could not be written at the
-/// end of the run: opens it for writing (no truncation), and removes it again if that
-/// created it, so a run that fails later leaves no file behind.
+/// end of the run: makes (and drops) the temporary file its [`OutputFile`] would write, so
+/// the target itself is never touched before the run has its result.
 pub fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
     let Some(path) = path else { return Ok(()) };
-    let existed = path.exists();
-    std::fs::OpenOptions::new().write(true).create(true).truncate(false).open(path).with_context(|| format!("{option} {}: cannot write there", path.display()))?;
-    if !existed {
-        std::fs::remove_file(path).with_context(|| format!("{option} {}: cannot remove the test file", path.display()))?;
+    if path.is_dir() {
+        anyhow::bail!("{option} {}: is a directory", path.display());
     }
-    Ok(())
+    OutputFile::create(path).map(drop).with_context(|| format!("{option} {}: cannot write there", path.display()))
 }
 
 /// The latency table, in us, with each hop's p99 against the baseline hop's (the one table

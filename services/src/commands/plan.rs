@@ -112,7 +112,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
     if let Some(path) = &args.json {
         let mut json = PlanJson::new(plans[0].0, &plans[0].1);
         json.compare = plans.get(1).map(|(path, plan)| Box::new(PlanJson::new(path, plan)));
-        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("cannot write {}", path.display()))?;
+        sinscal::output_file::write_output(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }

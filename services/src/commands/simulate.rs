@@ -8,6 +8,7 @@ use clap::Args;
 use crate::args::ConfigOverrides;
 use crate::process::write_recording;
 use sinscal::messages::ImuSample;
+use sinscal::output_file::OutputFile;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata};
 
 #[derive(Args)]
@@ -39,18 +40,14 @@ pub fn simulate(args: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Write `count` samples to a binary recording as they come; a failed write leaves no file.
+/// Write `count` samples to a binary recording as they come; a failed write leaves the old
+/// file, or none ([`OutputFile`]).
 pub fn stream_binary(path: &Path, metadata: &RecordingMetadata, count: u64, samples: impl Iterator<Item = ImuSample>) -> Result<()> {
-    let write = || -> Result<()> {
-        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut writer = BinaryWriter::new(std::io::BufWriter::with_capacity(1 << 16, file), &path.display().to_string(), metadata, count)?;
-        for sample in samples {
-            writer.push(&sample)?;
-        }
-        writer.finish()?;
-        Ok(())
-    };
-    write().inspect_err(|_| {
-        let _ = std::fs::remove_file(path);
-    })
+    let mut file = OutputFile::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut writer = BinaryWriter::new(&mut file, &path.display().to_string(), metadata, count)?;
+    for sample in samples {
+        writer.push(&sample)?;
+    }
+    writer.finish()?;
+    file.commit().with_context(|| format!("cannot write {}", path.display()))
 }
