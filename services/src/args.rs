@@ -219,13 +219,21 @@ impl From<AlignmentArg> for AlignmentMethod {
     }
 }
 
+/// Set by `-q`: no notes on stderr (errors still go there).
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Silences the notes of this process (`-q`): [`load_config`]'s "using the built-in copy".
+pub fn be_quiet() {
+    QUIET.store(true, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Loads a config file, or the compiled-in copy of a shipped one when `path` does not exist
 /// from here but names one (`config/swing.toml` run from another directory), saying so on
 /// stderr unless this process is a service started by the supervisor (which said it already).
 pub fn load_config(path: &std::path::Path) -> Result<Config> {
     let (config, origin) = Config::load(path)?;
     static SAID: std::sync::Once = std::sync::Once::new();
-    if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() {
+    if origin == ConfigOrigin::Builtin && std::env::var_os(SUPERVISED_ENV).is_none() && !QUIET.load(std::sync::atomic::Ordering::Relaxed) {
         SAID.call_once(|| {
             say_line(&format!(
                 "sinscal: {} not found from {}; using the built-in copy of the shipped config",

@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
@@ -251,9 +251,30 @@ fn supervised() -> bool {
     std::env::var_os(SUPERVISED_ENV).is_some()
 }
 
-/// Write a recording, binary for a `.bin` name, else CSV increments.
+/// The format a recording's file name asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RecordingFormat {
+    /// `.bin`: the native binary format.
+    Binary,
+    /// `.csv`: CSV increments.
+    Csv,
+}
+
+/// The format of `path` by its extension, `.bin` or `.csv`; any other (`.BIN`, `.csv.gz`,
+/// none) is refused by name rather than written as something it does not say.
+pub fn recording_format(path: &std::path::Path) -> Result<RecordingFormat> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("bin") => Ok(RecordingFormat::Binary),
+        Some("csv") => Ok(RecordingFormat::Csv),
+        Some("gz") => bail!("{}: compressed recordings are not written; name it .csv or .bin (and compress it afterwards)", path.display()),
+        Some(other) => bail!("{}: unknown extension .{other}; name it .bin (binary) or .csv (CSV increments)", path.display()),
+        None => bail!("{}: no extension; name it .bin (binary) or .csv (CSV increments)", path.display()),
+    }
+}
+
+/// Write a recording, binary for a `.bin` name, CSV increments for `.csv` ([`recording_format`]).
 pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::Recording) -> Result<()> {
-    let binary = path.extension().is_some_and(|e| e == "bin");
+    let binary = recording_format(path)? == RecordingFormat::Binary;
     if binary {
         sinscal::recording::write_binary(path, recording)?;
     } else {

@@ -65,3 +65,79 @@ fn a_full_disk_leaves_the_old_outputs_whole_and_no_temporary_files() {
     assert_eq!(std::fs::read_to_string(&csv).unwrap(), "old recording");
     assert_eq!(entries(&disk.0), ["filler", "result.json", "sim.csv"], "temporary files left behind");
 }
+
+/// `calibrate` of the short config in this process with `--json json`, stdout to `stdout`.
+fn calibrate_to(json: &str, stdout: std::process::Stdio) -> std::process::Child {
+    common::sinscal_command()
+        .args(["calibrate", "--config", "config/short.toml", "--transport", "in-process", "-q", "--json", json])
+        .stdout(stdout)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn parses(path: &Path) -> bool {
+    std::fs::read_to_string(path).ok().and_then(|text| serde_json::from_str::<serde_json::Value>(&text).ok()).is_some()
+}
+
+#[test]
+fn a_full_standard_output_is_an_error_not_a_panic_and_the_json_is_written() {
+    let dir = scratch("outputs", "dev-full");
+    let json = dir.join("r.json");
+    let out = calibrate_to(s(&json), std::fs::File::create("/dev/full").unwrap().into()).wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    fails_with(out, &["cannot write to standard output", "No space left on device"]);
+    assert!(parses(&json), "no --json file");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_closed_standard_output_ends_with_the_sigpipe_code_and_the_json_is_written() {
+    let dir = scratch("outputs", "epipe");
+    let json = dir.join("r.json");
+    let mut child = calibrate_to(s(&json), std::process::Stdio::piped());
+    drop(child.stdout.take()); // the reader leaves before anything is printed
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "{stderr}");
+    assert!(stderr.contains("broken pipe") && !stderr.contains("panicked"), "{stderr}");
+    assert!(parses(&json), "no --json file");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn json_dash_puts_the_json_alone_on_standard_output() {
+    let out = calibrate_to("-", std::process::Stdio::piped()).wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let result: serde_json::Value = serde_json::from_slice(&out.stdout).expect("stdout is one JSON document");
+    assert!(result["estimate"].is_object());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("Bg_x"), "the table is not on stderr");
+    assert!(!common::workspace().join("-").exists(), "a file named '-' was written");
+}
+
+#[test]
+fn quiet_silences_the_built_in_config_note() {
+    let elsewhere = scratch("outputs", "quiet");
+    let run = |quiet: bool| {
+        let mut command = common::sinscal_command();
+        command.current_dir(&elsewhere).args(["calibrate", "--config", "config/short.toml", "--transport", "in-process"]);
+        if quiet {
+            command.arg("-q");
+        }
+        String::from_utf8_lossy(&command.output().unwrap().stderr).into_owned()
+    };
+    assert!(run(false).contains("using the built-in copy"), "the note never shows: the test shows nothing");
+    assert!(!run(true).contains("using the built-in copy"));
+    std::fs::remove_dir_all(elsewhere).unwrap();
+}
+
+#[test]
+fn a_recording_name_of_unknown_or_compressed_extension_is_refused_by_name() {
+    let dir = scratch("outputs", "extensions");
+    for name in ["x.BIN", "x.csv.gz", "x.txt", "x"] {
+        let out = sinscal(["simulate", "--config", "config/short.toml", "--out", s(&dir.join(name))]);
+        fails_with(out, &[name]);
+        assert!(!dir.join(name).exists());
+    }
+    std::fs::remove_dir_all(dir).unwrap();
+}

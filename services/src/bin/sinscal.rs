@@ -74,6 +74,10 @@ fn main() -> ExitCode {
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
+        Err(error) if error.downcast_ref::<sinscal_services::commands::output::StdoutClosed>().is_some() => {
+            eprintln!("sinscal: {error:#}");
+            ExitCode::from(sinscal_services::commands::output::STDOUT_CLOSED_EXIT_CODE)
+        }
         Err(error) => {
             eprintln!("sinscal: error: {error:#}");
             ExitCode::FAILURE

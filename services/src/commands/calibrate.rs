@@ -126,10 +126,17 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     check_calibrate_options(&args)?;
     let speed = args.speed.unwrap_or(1.0);
     let verbosity = args.verbosity.level();
-    check_writable("--json", args.json.as_deref())?;
+    check_writable("--json", args.json.as_deref().filter(|path| !is_stdout(path)))?;
+    if verbosity == Verbosity::Quiet {
+        crate::args::be_quiet();
+    }
     check_writable("--hlog", args.hlog.as_deref())?;
     check_writable("--history", args.history.as_deref())?;
     check_writable("--report", args.report.as_deref())?;
+    if let Some(path) = &args.record {
+        crate::process::recording_format(path).context("--record")?;
+        check_writable("--record", Some(path))?;
+    }
     let data = match &args.replay {
         None => Data::Simulated,
         Some(path) => {
@@ -248,10 +255,20 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     result.gravity = Some(config.gravity());
     let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
     result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
-    print_result(&result);
-    if let Some(path) = &args.json {
-        let text = result.to_json()?;
-        sinscal::output_file::write_output(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    // The file first: a table that cannot be printed (a closed pipe, a full disk) must not
+    // cost the result.
+    let table = result_text(&result);
+    match &args.json {
+        Some(path) if is_stdout(path) => {
+            // Standard output holds the JSON alone, for a script; the table goes to stderr.
+            crate::args::say_line(table.trim_end());
+            print_stdout(&format!("{}\n", result.to_json()?))?;
+        }
+        Some(path) => {
+            sinscal::output_file::write_output(path, result.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
+            print_stdout(&table)?;
+        }
+        None => print_stdout(&table)?,
     }
     if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
         bars.say(&format!("sinscal: wrote the history to {}", path.display()));

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 
 use crate::args::ReadArgs;
@@ -19,13 +19,14 @@ pub struct CompensateArgs {
     calibration: PathBuf,
     /// The recording to compensate (CSV or binary).
     input: PathBuf,
-    /// The compensated recording to write: .bin for binary, otherwise CSV (increments).
+    /// The compensated recording to write: .bin for binary, .csv for CSV (increments); nothing else.
     output: PathBuf,
     #[command(flatten)]
     read: ReadArgs,
 }
 
 pub fn compensate(args: CompensateArgs) -> Result<()> {
+    crate::process::recording_format(&args.output).context("the output recording")?;
     // The tolerant reader: a result with the extended model's fields (or a newer version's) reads.
     let calibration = CalibrationFile::read(&args.calibration)?;
     if let Some(note) = calibration.not_applied_note(true) {

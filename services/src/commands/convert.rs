@@ -14,7 +14,7 @@ use sinscal::recording::Recording;
 pub struct ConvertArgs {
     /// The recording to read (CSV or binary).
     input: PathBuf,
-    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    /// The recording to write: .bin for binary, .csv for CSV (increments); nothing else.
     output: PathBuf,
     #[command(flatten)]
     read: ReadArgs,
@@ -23,6 +23,7 @@ pub struct ConvertArgs {
 }
 
 pub fn convert(args: ConvertArgs) -> Result<()> {
+    crate::process::recording_format(&args.output).context("the output recording")?;
     let mut options = args.read.options()?;
     options.latitude_deg = args.site.latitude;
     options.height_m = args.site.height;

@@ -147,7 +147,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
         "{} Hz for {} s over {}: {} samples, {} later than one period ({:.0} us) end to end",
         result.rate_hz, result.seconds, result.transport, result.samples, result.late_samples, period_us
     );
-    print_latency(&result.latency_ns, Some(&baseline_hop));
+    print_stdout(&latency_text(&result.latency_ns, Some(&baseline_hop)))?;
     if let Some(path) = args.json {
         sinscal::output_file::write_output(&path, serde_json::to_string_pretty(&result)?).with_context(|| format!("cannot write {}", path.display()))?;
     }

@@ -22,52 +22,94 @@ pub fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
     OutputFile::create(path).map(drop).with_context(|| format!("{option} {}: cannot write there", path.display()))
 }
 
+/// The `--json` value that means standard output.
+pub const STDOUT_PATH: &str = "-";
+
+/// True when an output option names standard output (`-`).
+pub fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == STDOUT_PATH
+}
+
+/// Standard output was closed by its reader (`EPIPE`, as under `| head`).
+#[derive(Debug)]
+pub struct StdoutClosed;
+
+impl std::fmt::Display for StdoutClosed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("standard output was closed before all was written (broken pipe)")
+    }
+}
+
+impl std::error::Error for StdoutClosed {}
+
+/// Exit code after [`StdoutClosed`]: 128 + SIGPIPE, what a shell reports for a program the
+/// closed pipe ended, so `cmd | head` scripts see the same as with any Unix tool.
+pub const STDOUT_CLOSED_EXIT_CODE: u8 = 128 + 13;
+
+/// Writes `text` to standard output; a closed pipe is [`StdoutClosed`], any other failure (a
+/// full disk under `> file`) an error saying so: never the panic of `println!`.
+pub fn print_stdout(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Ok(()) => Ok(()),
+        Err(error) if error.kind() == std::io::ErrorKind::BrokenPipe => Err(StdoutClosed.into()),
+        Err(error) => Err(anyhow::Error::new(error).context("cannot write to standard output")),
+    }
+}
+
 /// The latency table, in us, with each hop's p99 against the baseline hop's (the one table
 /// printer, [`LatencyReport::to_table`]).
-pub fn print_latency(series: &BTreeMap<String, LatencySummary>, baseline: Option<&LatencySummary>) {
-    print!("\nlatency\n{}", LatencyReport(series.clone()).to_table(baseline));
+pub fn latency_text(series: &BTreeMap<String, LatencySummary>, baseline: Option<&LatencySummary>) -> String {
+    format!("\nlatency\n{}", LatencyReport(series.clone()).to_table(baseline))
 }
 
 /// Correlations listed under the table.
 pub const STRONG_CORRELATION: f64 = 0.9;
 
-pub fn print_result(result: &CalibrationResult) {
-    println!("{}", result.table());
+/// The result as the table and lines `calibrate` prints.
+pub fn result_text(result: &CalibrationResult) -> String {
+    use std::fmt::Write;
+    let mut text = String::new();
+    // Writing to a String cannot fail: the results of writeln! are dropped.
+    let _ = writeln!(text, "{}", result.table());
     if let Some(worst) = result.worst_relative_error_percent() {
-        println!("worst relative error: {worst:.3e} %");
+        let _ = writeln!(text, "worst relative error: {worst:.3e} %");
     }
     if let (Some((nees, dof)), Some(worst_sigma)) = (result.nees_observable(), result.worst_normalized_error()) {
         let over = if dof == 24 { "24".to_string() } else { format!("the {dof} observable") };
-        println!("e^T P^-1 e over {over} (full covariance; chi-square({dof}) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
+        let _ = writeln!(text, "e^T P^-1 e over {over} (full covariance; chi-square({dof}) if the sigma is honest): {nees:.2}; worst |error/sigma|: {worst_sigma:.2}");
     }
     if !result.convergence.is_empty() {
         let passes: Vec<String> = result.convergence.iter().map(|c| format!("{:.3e} ({})", c.change_sigma, c.parameter)).collect();
-        println!("largest change per pass, in 1-sigma (converged below {CONVERGED_FRACTION_OF_SIGMA}): {}", passes.join(", "));
+        let _ = writeln!(text, "largest change per pass, in 1-sigma (converged below {CONVERGED_FRACTION_OF_SIGMA}): {}", passes.join(", "));
     }
     let correlations = result.strong_correlations(STRONG_CORRELATION);
     if !correlations.is_empty() {
         let listed: Vec<String> = correlations.iter().map(|(a, b, rho)| format!("{a}/{b} {rho:+.2}")).collect();
-        println!("correlations beyond {STRONG_CORRELATION}: {}", listed.join(", "));
+        let _ = writeln!(text, "correlations beyond {STRONG_CORRELATION}: {}", listed.join(", "));
     }
     if !result.unobservable.is_empty() {
-        println!("NOT CALIBRATED (sigma above {UNOBSERVABLE_RATIO} of its prior: the data do not determine it): {}", result.unobservable.join(", "));
+        let _ = writeln!(text, "NOT CALIBRATED (sigma above {UNOBSERVABLE_RATIO} of its prior: the data do not determine it): {}", result.unobservable.join(", "));
     }
     if !result.latency_ns.is_empty() {
-        print_latency(&result.latency_ns, None);
+        text.push_str(&latency_text(&result.latency_ns, None));
     }
     if let Some(late) = result.late_samples {
-        println!("samples later than one sample period end to end: {late}");
+        let _ = writeln!(text, "samples later than one sample period end to end: {late}");
     }
     if let Some(online) = &result.online {
-        println!(
+        let _ = writeln!(
+            text,
             "online: the result came {:.2} s after the last live sample, {:.2} s of it the later passes from the buffer",
             online.last_sample_to_result_s, online.later_passes_s
         );
     }
     if let Some(gravity) = &result.gravity {
-        println!("\n{}", gravity.describe());
+        let _ = writeln!(text, "\n{}", gravity.describe());
     }
-    println!(
+    let _ = writeln!(
+        text,
         "\n{} samples x {} passes ({:.0} s of data each) in {:.2} s wall, transport {}",
         result.samples,
         result.passes.len(),
@@ -75,4 +117,5 @@ pub fn print_result(result: &CalibrationResult) {
         result.wall_seconds,
         result.transport
     );
+    text
 }

@@ -16,7 +16,7 @@ pub struct SimulateArgs {
     /// Run configuration (TOML).
     #[arg(long, default_value = "config/swing.toml")]
     config: PathBuf,
-    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    /// The recording to write: .bin for binary, .csv for CSV (increments); nothing else.
     #[arg(long)]
     out: PathBuf,
     /// The site's measured gravity, m/s^2, for the recording's header (overrides the
@@ -30,7 +30,7 @@ pub fn simulate(args: SimulateArgs) -> Result<()> {
     let simulator = config.simulator()?;
     let metadata = RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display()));
     let count = simulator.sample_count();
-    if args.out.extension().is_some_and(|e| e == "bin") {
+    if crate::process::recording_format(&args.out)? == crate::process::RecordingFormat::Binary {
         // Streamed to the file block by block: a recording of any length in constant memory.
         stream_binary(&args.out, &metadata, count, simulator)?;
     } else {
