@@ -250,6 +250,33 @@ fn clean_dead_run(name: &PipelineName, remove: impl FnOnce(&IoxEnv) -> Result<Op
     Ok(removed.filter(|r| !r.dead_nodes.is_empty() || files > 0).map(|r| format!("{} stale node(s), {files} file(s) ({:.1} MB)", r.dead_nodes.len(), bytes as f64 / 1e6)))
 }
 
+/// Shared memory a pipeline needs in [`sinscal_pipeline::iox::SHM_DIR`]: its files there
+/// measured 11.3 MB (`calibrate --config config/swing.toml`, the sizes in `/dev/shm` during
+/// the run); the margin covers the record and baseline taps.
+pub const SHM_NEEDED_BYTES: u64 = 16 << 20;
+
+/// Fails, naming the directory and both sizes, when the shared memory file system has less
+/// room than a pipeline needs: without it a service dies of SIGBUS when it first touches a
+/// page that cannot be backed.
+fn check_shared_memory(dir: &Path, needed_bytes: u64) -> Result<()> {
+    let text = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).context("shared memory directory")?;
+    // SAFETY: statvfs writes only into the struct we pass; the path is NUL-terminated.
+    let mut stats: libc::statvfs = unsafe { std::mem::zeroed() };
+    if unsafe { libc::statvfs(text.as_ptr(), &mut stats) } != 0 {
+        return Err(std::io::Error::last_os_error()).with_context(|| format!("cannot see the free space of {}", dir.display()));
+    }
+    let free = stats.f_bavail.saturating_mul(stats.f_frsize);
+    if free < needed_bytes {
+        bail!(
+            "{} has {:.1} MB free, and a pipeline needs about {:.1} MB of shared memory there: free some (other runs' leftovers?) or enlarge it",
+            dir.display(),
+            free as f64 / 1e6,
+            needed_bytes as f64 / 1e6
+        );
+    }
+    Ok(())
+}
+
 /// Removes what dead runs left behind, saying what: the iceoryx2 resources and run
 /// directory of every run whose supervisor is gone (its lock is free), and the iceoryx2 files
 /// of pipelines without a run directory whose nodes are all dead ([`ABANDONED_MIN_AGE`]).
@@ -425,6 +452,8 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     for line in sweep_dead_runs(&pipeline) {
         eprintln!("sinscal: {line}");
     }
+    // After the sweep, which may have freed some.
+    check_shared_memory(Path::new(sinscal_pipeline::iox::SHM_DIR), SHM_NEEDED_BYTES)?;
     // No other supervisor holds the name; services started by hand may still use it.
     let alive: Vec<String> = env
         .nodes()?
@@ -549,5 +578,17 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> R
             return Ok(());
         }
         std::thread::sleep(POLL_INTERVAL);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn too_little_shared_memory_is_refused_naming_the_directory_and_sizes() {
+        let error = check_shared_memory(Path::new("/dev/shm"), u64::MAX).unwrap_err().to_string();
+        assert!(error.contains("/dev/shm has") && error.contains("MB free") && error.contains("needs about"), "{error}");
+        check_shared_memory(Path::new("/dev/shm"), 0).unwrap();
     }
 }

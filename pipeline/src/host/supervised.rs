@@ -164,6 +164,12 @@ fn signal_name(signal: i32) -> String {
 impl fmt::Display for Incident {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Self::Died { name, pid, signal: Some(libc::SIGBUS), .. } => write!(
+                f,
+                "{name} (pid {pid}) was killed by SIGBUS: most likely the shared memory in {} ran out (check `df {}`)",
+                crate::iox::SHM_DIR,
+                crate::iox::SHM_DIR
+            ),
             Self::Died { name, pid, signal: Some(signal), .. } => write!(f, "{name} (pid {pid}) was killed by {}", signal_name(*signal)),
             Self::Died { name, pid, code, .. } => match code {
                 Some(code) => write!(f, "{name} (pid {pid}) exited with code {code}"),
@@ -678,6 +684,14 @@ mod tests {
         let mut sup = Supervisor::new();
         sup.spawn("t", &mut Command::new("true")).unwrap();
         sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap();
+    }
+
+    #[test]
+    fn a_child_killed_by_sigbus_is_explained_as_shared_memory_exhaustion() {
+        let mut sup = Supervisor::new();
+        sup.spawn("shm", Command::new("sh").args(["-c", "kill -BUS $$"])).unwrap();
+        let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err().to_string();
+        assert!(err.contains("SIGBUS") && err.contains("shared memory") && err.contains("/dev/shm"), "{err}");
     }
 
     #[test]
