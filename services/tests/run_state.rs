@@ -147,3 +147,12 @@ fn two_users_run_pipelines_of_one_name_side_by_side() {
     }
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn a_pipeline_name_too_long_for_the_event_socket_paths_is_refused_before_the_run() {
+    let runtime = runtime_dir("n");
+    let name = "n".repeat(60);
+    fails_with(calibrate(&runtime, &name, &runtime.join("r.json")), &["--pipeline", "is too long", "Unix allows 107", "use a name of at most"]);
+    assert!(!runtime.join("sinscal").join("runs").join(&name).exists(), "a run directory was made");
+    std::fs::remove_dir_all(runtime).unwrap();
+}
