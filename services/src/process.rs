@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
@@ -174,7 +174,7 @@ impl FileProgress {
                 while let Ok(newer) = rx.try_recv() {
                     text = newer;
                 }
-                let _ = std::fs::write(&path, text);
+                let _ = sinscal_pipeline::run_state::write_private(&path, text);
             }
         });
         FileProgress { tx: Some(tx), writer: Some(writer) }
@@ -251,9 +251,30 @@ fn supervised() -> bool {
     std::env::var_os(SUPERVISED_ENV).is_some()
 }
 
-/// Write a recording, binary for a `.bin` name, else CSV increments.
+/// The format a recording's file name asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RecordingFormat {
+    /// `.bin`: the native binary format.
+    Binary,
+    /// `.csv`: CSV increments.
+    Csv,
+}
+
+/// The format of `path` by its extension, `.bin` or `.csv`; any other (`.BIN`, `.csv.gz`,
+/// none) is refused by name rather than written as something it does not say.
+pub fn recording_format(path: &std::path::Path) -> Result<RecordingFormat> {
+    match path.extension().and_then(|e| e.to_str()) {
+        Some("bin") => Ok(RecordingFormat::Binary),
+        Some("csv") => Ok(RecordingFormat::Csv),
+        Some("gz") => bail!("{}: compressed recordings are not written; name it .csv or .bin (and compress it afterwards)", path.display()),
+        Some(other) => bail!("{}: unknown extension .{other}; name it .bin (binary) or .csv (CSV increments)", path.display()),
+        None => bail!("{}: no extension; name it .bin (binary) or .csv (CSV increments)", path.display()),
+    }
+}
+
+/// Write a recording, binary for a `.bin` name, CSV increments for `.csv` ([`recording_format`]).
 pub fn write_recording(path: &std::path::Path, recording: &sinscal::recording::Recording) -> Result<()> {
-    let binary = path.extension().is_some_and(|e| e == "bin");
+    let binary = recording_format(path)? == RecordingFormat::Binary;
     if binary {
         sinscal::recording::write_binary(path, recording)?;
     } else {
@@ -287,7 +308,7 @@ fn waiting_for(service: Service) -> &'static str {
 fn write_or_print(path: Option<&std::path::Path>, text: &str, what: &str) -> Result<String> {
     match path {
         Some(path) => {
-            std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+            sinscal::output_file::write_output(path, text).with_context(|| format!("cannot write {}", path.display()))?;
             Ok(format!("wrote {what} to {}", path.display()))
         }
         None => {
@@ -404,7 +425,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 if crate::is_divergence(error) {
                     // the progress writer's last line first, so this one stays
                     drop(live);
-                    let _ = std::fs::write(path, format!("{DIVERGED_PREFIX}{error:#}"));
+                    let _ = sinscal_pipeline::run_state::write_private(path, format!("{DIVERGED_PREFIX}{error:#}"));
                 }
             }
             let mut outcome = outcome?;

@@ -164,6 +164,12 @@ fn signal_name(signal: i32) -> String {
 impl fmt::Display for Incident {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
+            Self::Died { name, pid, signal: Some(libc::SIGBUS), .. } => write!(
+                f,
+                "{name} (pid {pid}) was killed by SIGBUS: most likely the shared memory in {} ran out (check `df {}`)",
+                crate::iox::SHM_DIR,
+                crate::iox::SHM_DIR
+            ),
             Self::Died { name, pid, signal: Some(signal), .. } => write!(f, "{name} (pid {pid}) was killed by {}", signal_name(*signal)),
             Self::Died { name, pid, code, .. } => match code {
                 Some(code) => write!(f, "{name} (pid {pid}) exited with code {code}"),
@@ -276,10 +282,11 @@ unsafe impl Send for ProgressFile {}
 unsafe impl Sync for ProgressFile {}
 
 impl ProgressFile {
-    /// Creates (or resets) the file at `path`, all counters zero.
+    /// Creates (or resets) the file at `path` (mode 0600, a symbolic link refused), all
+    /// counters zero.
     pub fn create(path: &Path) -> Result<Self, ProgressFileError> {
         let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true).open(path).map_err(error)?;
+        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true)).map_err(error)?;
         file.set_len(PROGRESS_BYTES as u64).map_err(error)?;
         Self::map(&file, path)
     }
@@ -287,7 +294,7 @@ impl ProgressFile {
     /// Opens the file a supervisor created.
     pub fn open(path: &Path) -> Result<Self, ProgressFileError> {
         let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = std::fs::OpenOptions::new().read(true).write(true).open(path).map_err(error)?;
+        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true)).map_err(error)?;
         let len = file.metadata().map_err(error)?.len();
         if len != PROGRESS_BYTES as u64 {
             return Err(error(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{len} bytes, expected {PROGRESS_BYTES}"))));
@@ -677,6 +684,14 @@ mod tests {
         let mut sup = Supervisor::new();
         sup.spawn("t", &mut Command::new("true")).unwrap();
         sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap();
+    }
+
+    #[test]
+    fn a_child_killed_by_sigbus_is_explained_as_shared_memory_exhaustion() {
+        let mut sup = Supervisor::new();
+        sup.spawn("shm", Command::new("sh").args(["-c", "kill -BUS $$"])).unwrap();
+        let err = sup.wait(Some(Duration::from_secs(5)), |_| {}).unwrap_err().to_string();
+        assert!(err.contains("SIGBUS") && err.contains("shared memory") && err.contains("/dev/shm"), "{err}");
     }
 
     #[test]

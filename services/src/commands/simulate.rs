@@ -8,6 +8,7 @@ use clap::Args;
 use crate::args::ConfigOverrides;
 use crate::process::write_recording;
 use sinscal::messages::ImuSample;
+use sinscal::output_file::OutputFile;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata};
 
 #[derive(Args)]
@@ -15,7 +16,7 @@ pub struct SimulateArgs {
     /// Run configuration (TOML).
     #[arg(long, default_value = "config/swing.toml")]
     config: PathBuf,
-    /// The recording to write: .bin for binary, otherwise CSV (increments).
+    /// The recording to write: .bin for binary, .csv for CSV (increments); nothing else.
     #[arg(long)]
     out: PathBuf,
     /// The site's measured gravity, m/s^2, for the recording's header (overrides the
@@ -29,7 +30,7 @@ pub fn simulate(args: SimulateArgs) -> Result<()> {
     let simulator = config.simulator()?;
     let metadata = RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display()));
     let count = simulator.sample_count();
-    if args.out.extension().is_some_and(|e| e == "bin") {
+    if crate::process::recording_format(&args.out)? == crate::process::RecordingFormat::Binary {
         // Streamed to the file block by block: a recording of any length in constant memory.
         stream_binary(&args.out, &metadata, count, simulator)?;
     } else {
@@ -39,18 +40,14 @@ pub fn simulate(args: SimulateArgs) -> Result<()> {
     Ok(())
 }
 
-/// Write `count` samples to a binary recording as they come; a failed write leaves no file.
+/// Write `count` samples to a binary recording as they come; a failed write leaves the old
+/// file, or none ([`OutputFile`]).
 pub fn stream_binary(path: &Path, metadata: &RecordingMetadata, count: u64, samples: impl Iterator<Item = ImuSample>) -> Result<()> {
-    let write = || -> Result<()> {
-        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut writer = BinaryWriter::new(std::io::BufWriter::with_capacity(1 << 16, file), &path.display().to_string(), metadata, count)?;
-        for sample in samples {
-            writer.push(&sample)?;
-        }
-        writer.finish()?;
-        Ok(())
-    };
-    write().inspect_err(|_| {
-        let _ = std::fs::remove_file(path);
-    })
+    let mut file = OutputFile::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut writer = BinaryWriter::new(&mut file, &path.display().to_string(), metadata, count)?;
+    for sample in samples {
+        writer.push(&sample)?;
+    }
+    writer.finish()?;
+    file.commit().with_context(|| format!("cannot write {}", path.display()))
 }
