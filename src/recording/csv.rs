@@ -1,205 +1,77 @@
-//! The CSV exchange format (SPEC section 9): the header, the rows, the streaming reader and the writer.
+//! Reading the CSV exchange format (SPEC section 9): the rows (parsed by the `csv` crate), their
+//! checks and the streaming reader; plain or gzip-compressed input.
 
 use std::fmt;
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::io::{self, BufRead, BufReader, Read};
 use std::path::Path;
-use std::str::FromStr;
 
-use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
-use crate::earth::GRAVITY_RANGE_M_S2;
+use ::csv::ByteRecord;
+
 use crate::messages::ImuSample;
 
 use super::*;
 
-/// The two forms of a CSV recording.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum CsvForm {
-    /// Mean angular rate (rad/s) and mean specific force (m/s^2) over each interval.
-    Rates,
-    /// Angle increment (rad) and velocity increment (m/s) over each interval.
-    Increments,
-}
-
-/// Columns of the rates form, in canonical order.
-pub const RATE_COLUMNS: [&str; 7] = ["time_s", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z"];
-/// Columns of the increments form, in canonical order.
-pub const INCREMENT_COLUMNS: [&str; 7] = ["time_s", "dtheta_x", "dtheta_y", "dtheta_z", "dvel_x", "dvel_y", "dvel_z"];
-
-impl CsvForm {
-    /// The header columns of this form, in canonical order.
-    pub fn columns(self) -> [&'static str; 7] {
-        match self {
-            CsvForm::Rates => RATE_COLUMNS,
-            CsvForm::Increments => INCREMENT_COLUMNS,
-        }
+/// Rows that carry no data: blank (spaces only) and `#` comments with leading spaces (the
+/// `csv` crate skips empty lines and comments that start their line).
+fn is_skippable_record(record: &ByteRecord) -> bool {
+    match record.get(0).map(<[u8]>::trim_ascii) {
+        Some(first) if first.starts_with(b"#") => true,
+        Some(first) => record.len() == 1 && first.is_empty(),
+        None => true,
     }
 }
 
-impl fmt::Display for CsvForm {
+/// What passes from the input to the CSV parser: whether the input has ended and its last
+/// byte (a row cut short has no line ending), and the length of the line being read, so a
+/// file without line breaks is refused at [`MAX_LINE_BYTES`] rather than taken in whole.
+struct ByteWatch<R> {
+    inner: R,
+    last_byte: Option<u8>,
+    at_end: bool,
+    line_bytes: usize,
+}
+
+/// The error [`ByteWatch`] raises on a line longer than [`MAX_LINE_BYTES`].
+#[derive(Debug)]
+struct LineTooLong;
+
+impl fmt::Display for LineTooLong {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            CsvForm::Rates => "rates",
-            CsvForm::Increments => "increments",
-        })
+        write!(f, "a line longer than {MAX_LINE_BYTES} bytes")
     }
 }
 
-impl FromStr for CsvForm {
-    type Err = RecordingError;
+impl std::error::Error for LineTooLong {}
 
-    fn from_str(text: &str) -> Result<Self, Self::Err> {
-        match text.trim().to_ascii_lowercase().as_str() {
-            "rates" => Ok(CsvForm::Rates),
-            "increments" => Ok(CsvForm::Increments),
-            _ => Err(option_error("CSV form", text, "expected `rates` or `increments`")),
-        }
-    }
-}
-
-/// Reads lines with their numbers, bounded in length, as UTF-8.
-struct LineReader<R> {
-    reader: R,
-    origin: String,
-    buffer: Vec<u8>,
-    line: u64,
-}
-
-impl<R: BufRead> LineReader<R> {
-    /// The next line (number, text without the line ending), or `None` at the end.
-    fn next_line(&mut self) -> Result<Option<(u64, &str)>, RecordingError> {
-        self.buffer.clear();
-        let line = self.line + 1;
-        let read = (&mut self.reader).take(MAX_LINE_BYTES as u64 + 1).read_until(b'\n', &mut self.buffer).map_err(|source| RecordingError::Io {
-            origin: self.origin.clone(),
-            line,
-            cause: source,
-        })?;
-        if read == 0 {
-            return Ok(None);
-        }
-        self.line = line;
-        if self.buffer.last() == Some(&b'\n') {
-            self.buffer.pop();
-        } else if self.buffer.len() > MAX_LINE_BYTES {
-            return Err(RecordingError::LineTooLong { origin: self.origin.clone(), line });
-        }
-        if self.buffer.last() == Some(&b'\r') {
-            self.buffer.pop();
-        }
-        let text = std::str::from_utf8(&self.buffer).map_err(|_| RecordingError::NotText { origin: self.origin.clone(), line })?;
-        // A UTF-8 byte-order mark may open the file.
-        Ok(Some((line, if line == 1 { text.trim_start_matches('\u{feff}') } else { text })))
-    }
-}
-
-/// The gravity a `# gravity_m_s2: VALUE` comment line before the header gives (`not
-/// given`: none); other comments say nothing. A value that is not a surface gravity is an error.
-fn gravity_comment(text: &str, origin: &str, line: u64) -> Result<Option<f64>, RecordingError> {
-    let Some(value) = text.trim_start().trim_start_matches('#').trim_start().strip_prefix(CSV_GRAVITY_COMMENT).map(str::trim) else {
-        return Ok(None);
-    };
-    if value == NOT_GIVEN {
-        return Ok(None);
-    }
-    match value.parse::<f64>() {
-        Ok(gravity) if GRAVITY_RANGE_M_S2.contains(&gravity) => Ok(Some(gravity)),
-        _ => {
-            Err(RecordingError::Header { origin: origin.to_string(), line, reason: format!("comment `{CSV_GRAVITY_COMMENT} {}`: {GRAVITY_RANGE_REASON}", quote(value)) })
-        }
-    }
-}
-
-/// What the CSV comments say for a site value the recording does not know.
-const NOT_GIVEN: &str = "not given";
-
-/// Blank and `#` comment lines carry no data.
-fn is_skippable(text: &str) -> bool {
-    let trimmed = text.trim_start();
-    trimmed.is_empty() || trimmed.starts_with('#')
-}
-
-/// A parsed header: the form and, per file column, its name and canonical index.
-struct CsvHeader {
-    form: CsvForm,
-    names: Vec<String>,
-    canonical: Vec<usize>,
-}
-
-impl CsvHeader {
-    fn parse(text: &str, origin: &str, line: u64) -> Result<Self, RecordingError> {
-        let error = |reason: String| RecordingError::Header { origin: origin.to_string(), line, reason };
-        let names: Vec<String> = text.split(',').map(|n| n.trim().to_string()).collect();
-        let expected = format!("expected the rates form `{}` or the increments form `{}`", RATE_COLUMNS.join(","), INCREMENT_COLUMNS.join(","));
-        if names.first().is_some_and(|n| n.parse::<f64>().is_ok()) {
-            return Err(error(format!("no header: the first line `{}` is data; {expected}", quote(text))));
-        }
-        let mut form: Option<(CsvForm, &str)> = None;
-        let mut canonical = Vec::with_capacity(names.len());
-        for name in &names {
-            if name.is_empty() {
-                return Err(error(format!("empty column name; {expected}")));
+impl<R: Read> Read for ByteWatch<R> {
+    fn read(&mut self, buffer: &mut [u8]) -> io::Result<usize> {
+        // Chunks of at most the line limit: a longer line then spans two or more of them.
+        let limit = buffer.len().min(MAX_LINE_BYTES);
+        let read = self.inner.read(&mut buffer[..limit])?;
+        let chunk = &buffer[..read];
+        let Some(&last) = chunk.last() else {
+            self.at_end = true;
+            return Ok(0);
+        };
+        self.last_byte = Some(last);
+        let first_line_end = chunk.iter().position(|&b| b == b'\n');
+        let too_long = match first_line_end {
+            Some(first) => {
+                let longest = self.line_bytes + first;
+                self.line_bytes = chunk.len() - 1 - chunk.iter().rposition(|&b| b == b'\n').unwrap_or(first);
+                longest
             }
-            let (index, column_form) = if let Some(i) = RATE_COLUMNS.iter().position(|c| c == name) {
-                (i, (i > 0).then_some(CsvForm::Rates))
-            } else if let Some(i) = INCREMENT_COLUMNS.iter().position(|c| c == name) {
-                (i, Some(CsvForm::Increments))
-            } else {
-                return Err(error(format!("unknown column `{}`; {expected}", quote(name))));
-            };
-            if let Some(column_form) = column_form {
-                match form {
-                    None => form = Some((column_form, name)),
-                    Some((f, first)) if f != column_form => {
-                        return Err(error(format!("column `{name}` belongs to the {column_form} form but `{first}` to the {f} form")));
-                    }
-                    Some(_) => {}
-                }
+            None => {
+                self.line_bytes += chunk.len();
+                self.line_bytes
             }
-            if canonical.contains(&index) {
-                return Err(error(format!("column `{name}` appears twice")));
-            }
-            canonical.push(index);
+        } > MAX_LINE_BYTES;
+        if too_long {
+            return Err(io::Error::other(LineTooLong));
         }
-        let form = form.map_or(CsvForm::Rates, |(f, _)| f);
-        let missing: Vec<&str> = form.columns().iter().enumerate().filter(|(i, _)| !canonical.contains(i)).map(|(_, c)| *c).collect();
-        if !missing.is_empty() {
-            return Err(error(format!("missing column(s) `{}`; {expected}", missing.join("`, `"))));
-        }
-        Ok(CsvHeader { form, names, canonical })
+        Ok(read)
     }
-
-    /// Parse one data row into canonical order.
-    fn parse_row(&self, text: &str, origin: &str, line: u64) -> Result<RawRow, RecordingError> {
-        let mut values = [0.0; 7];
-        let mut count = 0;
-        for (position, field) in text.split(',').enumerate() {
-            if position >= self.names.len() {
-                return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: text.split(',').count(), expected: self.names.len() });
-            }
-            let field = field.trim();
-            let value: f64 =
-                field.parse().map_err(|_| RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) })?;
-            if !value.is_finite() {
-                return Err(RecordingError::NotFinite { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) });
-            }
-            values[self.canonical[position]] = value;
-            count += 1;
-        }
-        if count != self.names.len() {
-            return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: count, expected: self.names.len() });
-        }
-        Ok(RawRow { line, time_s: values[0], gyro: [values[1], values[2], values[3]], accel: [values[4], values[5], values[6]] })
-    }
-}
-
-/// A data row as written, in canonical column order.
-#[derive(Clone, Copy, Debug)]
-struct RawRow {
-    line: u64,
-    time_s: f64,
-    gyro: [f64; 3],
-    accel: [f64; 3],
 }
 
 /// Fewest steps whose median may judge the steps before a later error.
@@ -370,10 +242,10 @@ fn scale_to_clock(samples: &mut [ImuSample], form: CsvForm, clock: &ClockFit) {
     }
 }
 
-/// Read a CSV recording (SPEC section 9) from a file. See the module doc for the format.
+/// Read a CSV recording (SPEC section 9) from a file (gzip-compressed if it opens with the
+/// gzip magic bytes). See the module doc for the format.
 pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
-    let file = File::open(path).map_err(|source| RecordingError::Open { path: path.to_path_buf(), cause: source })?;
-    read_csv_from(BufReader::with_capacity(1 << 16, file), &path.display().to_string(), options)
+    read_csv_from(open_input(path)?, &path.display().to_string(), options)
 }
 
 /// Read a CSV recording from any buffered reader; `origin` names it in errors. One pass:
@@ -386,15 +258,16 @@ pub fn read_csv_from(reader: impl BufRead, origin: &str, options: &ReadOptions) 
     Ok(Recording { metadata: rows.metadata, samples })
 }
 
-/// A CSV recording read row by row: an iterator over its samples that holds one row at a
-/// time, so a pass over a file of any length runs in constant memory. Every interval is the
-/// step of the clock fitted over all the time stamps, so [`CsvReader::new`] first reads the
-/// whole file once (every row checked, the clock fitted in bounded memory by a
-/// [`TimestampCheck`]) and goes back to the first row; the same checks and errors as
-/// [`read_csv_from`], which collects it. [`CsvReader::with_clock`] starts a later pass over
-/// the same file without checking it again. After an error it ends.
+/// A CSV recording read row by row (the `csv` crate parses the rows): an iterator over its
+/// samples that holds one row at a time, so a pass over a file of any length runs in
+/// constant memory. Every interval is the step of the clock fitted over all the time stamps,
+/// so [`CsvReader::open`] first reads the whole input once (every row checked, the clock
+/// fitted in bounded memory by a [`TimestampCheck`]) and then opens it again; the same checks
+/// and errors as [`read_csv_from`], which collects it. [`CsvReader::with_clock`] starts a
+/// later pass over the same input without checking it again. After an error it ends.
 pub struct CsvReader<R> {
-    lines: LineReader<R>,
+    rows: ::csv::Reader<ByteWatch<R>>,
+    record: ByteRecord,
     header: CsvHeader,
     header_line: u64,
     builder: SampleBuilder,
@@ -403,22 +276,14 @@ pub struct CsvReader<R> {
     done: bool,
 }
 
-impl<R: BufRead + Seek> CsvReader<R> {
-    /// Check the whole file and fit its clock (one pass over the rows, bounded memory), then
-    /// back to the first row: the metadata (the clock's rate) are then known.
-    pub fn new(reader: R, origin: &str, options: &ReadOptions) -> Result<Self, RecordingError> {
-        let mut reader = reader;
-        let seek_error = |source| RecordingError::Io { origin: origin.to_string(), line: 0, cause: source };
-        let start = reader.stream_position().map_err(seek_error)?;
-        let mut checking = CsvReader::start(reader, origin, options, None)?;
-        let clock = checking.check_pass(|_| ())?;
-        let mut reader = checking.lines.reader;
-        reader.seek(SeekFrom::Start(start)).map_err(seek_error)?;
-        CsvReader::with_clock(reader, origin, options, clock)
-    }
-}
-
 impl<R: BufRead> CsvReader<R> {
+    /// Check the whole input from `open` and fit its clock (one pass over the rows, bounded
+    /// memory), then open it again for the samples: the metadata (the clock's rate) are then known.
+    pub fn open(mut open: impl FnMut() -> Result<R, RecordingError>, origin: &str, options: &ReadOptions) -> Result<Self, RecordingError> {
+        let clock = CsvReader::start(open()?, origin, options, None)?.check_pass(|_| ())?;
+        CsvReader::with_clock(open()?, origin, options, clock)
+    }
+
     /// A pass over a CSV whose clock an earlier pass over the same file fitted (and whose
     /// rows it checked): each sample is built as its row is read.
     pub fn with_clock(reader: R, origin: &str, options: &ReadOptions, clock: ClockFit) -> Result<Self, RecordingError> {
@@ -471,21 +336,47 @@ impl<R: BufRead> CsvReader<R> {
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
         };
-        Ok(CsvReader { lines, header, header_line, builder, metadata, clock, done: false })
+        let watch = ByteWatch { inner: lines.reader, last_byte: None, at_end: false, line_bytes: 0 };
+        let rows = ::csv::ReaderBuilder::new().has_headers(false).flexible(true).comment(Some(b'#')).buffer_capacity(1 << 16).from_reader(watch);
+        Ok(CsvReader { rows, record: ByteRecord::new(), header, header_line, builder, metadata, clock, done: false })
+    }
+
+    /// The next data row; `None` at the end of the input.
+    fn next_row(&mut self) -> Result<Option<RawRow>, RecordingError> {
+        let origin = &self.builder.origin;
+        loop {
+            // The parser counts lines from 1 where it starts, the line after the header.
+            let line = self.header_line + self.rows.position().line();
+            let more = self.rows.read_byte_record(&mut self.record).map_err(|error| match error.into_kind() {
+                ::csv::ErrorKind::Io(cause) if cause.get_ref().is_some_and(|e| e.is::<LineTooLong>()) => RecordingError::LineTooLong { origin: origin.clone(), line },
+                ::csv::ErrorKind::Io(cause) => RecordingError::Io { origin: origin.clone(), line, cause },
+                other => RecordingError::Io { origin: origin.clone(), line, cause: io::Error::other(format!("{other:?}")) },
+            })?;
+            if !more {
+                return Ok(None);
+            }
+            if is_skippable_record(&self.record) {
+                continue;
+            }
+            let line = self.header_line + self.record.position().map_or(line - self.header_line, ::csv::Position::line);
+            let row = self.header.parse_row(&self.record, origin, line)?;
+            // The parser gives back a row before the end of the input only once its line
+            // ending is read: a row returned at the end has none, and a cut file ends so.
+            let watch = self.rows.get_ref();
+            if watch.at_end && !matches!(watch.last_byte, Some(b'\n' | b'\r')) {
+                return Err(RecordingError::UnterminatedRow { origin: origin.clone(), line });
+            }
+            return Ok(Some(row));
+        }
     }
 
     /// Read every row (each sample to `keep`, its interval not yet known) and fit the
     /// clock; the first error in file order.
     fn check_pass(&mut self, mut keep: impl FnMut(ImuSample)) -> Result<ClockFit, RecordingError> {
         loop {
-            let row = match self.lines.next_line() {
+            match self.next_row() {
                 Ok(None) => break,
-                Ok(Some((_, text))) if is_skippable(text) => continue,
-                Ok(Some((line, text))) => self.header.parse_row(text, &self.builder.origin, line),
-                Err(error) => Err(error),
-            };
-            match row {
-                Ok(row) => keep(self.builder.push(row)?),
+                Ok(Some(row)) => keep(self.builder.push(row)?),
                 Err(error) => return Err(self.builder.earlier_error(error)),
             }
         }
@@ -507,25 +398,14 @@ impl<R: BufRead> CsvReader<R> {
     pub fn clock(&self) -> Option<ClockFit> {
         self.clock
     }
-
-    /// The sample of the next data row; `None` at the end of the file.
-    fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
-        loop {
-            match self.lines.next_line()? {
-                None => return Ok(None),
-                Some((_, text)) if is_skippable(text) => continue,
-                Some((line, text)) => {
-                    let row = self.header.parse_row(text, &self.builder.origin, line)?;
-                    return self.builder.push(row).map(Some);
-                }
-            }
-        }
-    }
 }
 
 impl<R: BufRead> SampleStream for CsvReader<R> {
     fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
-        CsvReader::next_sample(self)
+        match self.next_row()? {
+            None => Ok(None),
+            Some(row) => self.builder.push(row).map(Some),
+        }
     }
 
     fn done(&mut self) -> &mut bool {
@@ -541,92 +421,14 @@ impl<R: BufRead> Iterator for CsvReader<R> {
     }
 }
 
-/// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` / `# gravity_m_s2: <m/s^2>`
-/// comments before the header state (as [`write_csv`] writes them; `not given` is none).
-#[derive(Default)]
-struct CommentSite {
-    latitude_deg: Option<f64>,
-    height_m: Option<f64>,
-    /// `# gravity_m_s2: <m/s^2>` ([`CSV_GRAVITY_COMMENT`]).
-    gravity_m_s2: Option<f64>,
+/// A recording's bytes: the file's, or, when it opens with the gzip magic bytes, the
+/// decompressed stream (`flate2`).
+pub fn open_input(path: &Path) -> Result<Box<dyn BufRead + Send>, RecordingError> {
+    let open_error = |cause| RecordingError::Open { path: path.to_path_buf(), cause };
+    let mut file = BufReader::with_capacity(1 << 16, File::open(path).map_err(open_error)?);
+    let gzip = file.fill_buf().map_err(open_error)?.starts_with(&GZIP_MAGIC);
+    Ok(if gzip { Box::new(BufReader::with_capacity(1 << 16, flate2::bufread::MultiGzDecoder::new(file))) } else { Box::new(file) })
 }
 
-impl CommentSite {
-    fn read(&mut self, text: &str, origin: &str, line: u64) -> Result<(), RecordingError> {
-        self.gravity_m_s2 = gravity_comment(text, origin, line)?.or(self.gravity_m_s2);
-        let Some(comment) = text.trim_start().strip_prefix('#') else { return Ok(()) };
-        let Some((key, value)) = comment.split_once(':') else { return Ok(()) };
-        let (slot, in_range, reason): (_, fn(f64) -> bool, _) = match key.trim() {
-            "latitude_deg" => (&mut self.latitude_deg, latitude_in_range, LATITUDE_RANGE_REASON),
-            "height_m" => (&mut self.height_m, height_in_range, HEIGHT_RANGE_REASON),
-            _ => return Ok(()),
-        };
-        let value = value.trim();
-        if value == NOT_GIVEN {
-            return Ok(());
-        }
-        match value.parse::<f64>() {
-            Ok(v) if in_range(v) => {
-                *slot = Some(v);
-                Ok(())
-            }
-            _ => Err(RecordingError::Header {
-                origin: origin.to_string(),
-                line,
-                reason: format!("comment `{}`: {} {reason} (or `not given`)", quote(text.trim()), key.trim()),
-            }),
-        }
-    }
-}
-
-// ---------------------------------------------------------------------------------------
-// CSV writing
-// ---------------------------------------------------------------------------------------
-
-/// One line of free text for a `#` comment: line breaks and other controls become spaces.
-fn comment_text(text: &str) -> String {
-    text.chars().map(|c| if c.is_control() { ' ' } else { c }).collect()
-}
-
-/// Write a recording as CSV in the given form (SI units, the recording's axes).
-pub fn write_csv(path: &Path, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
-    let origin = path.display().to_string();
-    recording.validate(&origin)?; // before creating the file, so a bad recording leaves none
-    let file = File::create(path).map_err(|source| RecordingError::Write { origin: origin.clone(), cause: source })?;
-    write_csv_to(BufWriter::with_capacity(1 << 16, file), &origin, recording, form)
-}
-
-/// Write a recording as CSV to any writer; `origin` names it in errors. Informative `#`
-/// comments (source, rate, site, axes, units) precede the header; readers ignore them.
-pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, form: CsvForm) -> Result<(), RecordingError> {
-    recording.validate(origin)?;
-    let mut w = writer;
-    let write_error = |source| RecordingError::Write { origin: origin.to_string(), cause: source };
-    let m = &recording.metadata;
-    let optional = |v: Option<f64>| v.map_or(NOT_GIVEN.to_string(), |v| v.to_string());
-    let units = match form {
-        CsvForm::Rates => "time s; gyro rad/s; accel m/s^2 (means over the interval ending at time_s)",
-        CsvForm::Increments => "time s; dtheta rad; dvel m/s (increments over the interval ending at time_s)",
-    };
-    let comments = format!(
-        "# sinscal IMU recording, CSV {form} form: one row per sample; time_s is the END of the sample interval\n\
-         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# {CSV_GRAVITY_COMMENT} {}\n# axes: {}\n# units: {units}\n",
-        comment_text(&m.source),
-        m.sample_rate_hz,
-        optional(m.latitude_deg),
-        optional(m.height_m),
-        optional(m.gravity_m_s2),
-        comment_text(&m.axes),
-    );
-    w.write_all(comments.as_bytes()).map_err(write_error)?;
-    writeln!(w, "{}", form.columns().join(",")).map_err(write_error)?;
-    for s in &recording.samples {
-        let (g, a) = match form {
-            CsvForm::Rates => (s.dtheta_rad.map(|v| v / s.dt_s), s.dvel_m_per_s.map(|v| v / s.dt_s)),
-            CsvForm::Increments => (s.dtheta_rad, s.dvel_m_per_s),
-        };
-        // `{}` / `{:e}` print the shortest text that parses back to the same f64.
-        writeln!(w, "{},{:e},{:e},{:e},{:e},{:e},{:e}", s.time_s, g[0], g[1], g[2], a[0], a[1], a[2]).map_err(write_error)?;
-    }
-    w.flush().map_err(write_error)
-}
+/// The first two bytes of a gzip stream (RFC 1952).
+pub const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];

@@ -87,12 +87,16 @@
 pub mod axes;
 pub mod binary;
 pub mod csv;
+pub mod csv_header;
+pub mod csv_write;
 pub mod timestamps;
 pub mod units;
 
 pub use axes::*;
 pub use binary::*;
 pub use csv::*;
+pub use csv_header::*;
+pub use csv_write::*;
 pub use timestamps::*;
 pub use units::*;
 // The alignment window and the noise found in data are calibration logic; their old paths stay valid.
@@ -100,7 +104,7 @@ pub use crate::calibration::noise::*;
 pub use crate::calibration::window::*;
 
 use std::fs::File;
-use std::io::{self, BufReader, Seek, SeekFrom};
+use std::io::{self, BufRead, BufReader, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -162,6 +166,8 @@ pub enum RecordingError {
     TooShort { origin: String, rows: usize, reason: String },
     #[error("{origin}: line {line}: header: {reason}")]
     Header { origin: String, line: u64, reason: String },
+    #[error("{origin}: line {line}: the last row has no line ending, so the file looks cut short (a number cut in its last digits still parses); a complete recording ends every row with a newline")]
+    UnterminatedRow { origin: String, line: u64 },
     #[error("{origin}: line {line}: {found} fields, the header has {expected}")]
     FieldCount { origin: String, line: u64, found: usize, expected: usize },
     #[error("{origin}: line {line}, column `{column}`: `{value}` is not a number")]
@@ -441,7 +447,7 @@ pub struct RecordingReader {
 #[allow(clippy::large_enum_variant)] // one per open recording
 enum RecordingFormat {
     Binary(BinaryReader<BufReader<File>>),
-    Csv(CsvReader<BufReader<File>>),
+    Csv(CsvReader<Box<dyn BufRead + Send>>),
 }
 
 impl RecordingReader {
@@ -456,8 +462,17 @@ impl RecordingReader {
         let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
         file.seek(SeekFrom::Start(0)).map_err(open_error)?;
         let reader = BufReader::with_capacity(1 << 16, file);
+        if head.starts_with(&GZIP_MAGIC) {
+            let mut input = open_input(path)?;
+            if input.fill_buf().is_ok_and(|bytes| bytes.starts_with(&BINARY_MAGIC)) {
+                return Err(RecordingError::Empty {
+                    origin,
+                    reason: "a gzip-compressed binary recording: the binary format is read uncompressed (gunzip it first)".into(),
+                });
+            }
+        }
         if got < head.len() || head != BINARY_MAGIC {
-            let format = RecordingFormat::Csv(CsvReader::new(reader, &origin, options)?);
+            let format = RecordingFormat::Csv(CsvReader::open(|| open_input(path), &origin, options)?);
             return Ok(RecordingReader { path: path.to_path_buf(), options: *options, format });
         }
         for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
@@ -534,13 +549,11 @@ impl RecordingReader {
         match &mut self.format {
             RecordingFormat::Binary(reader) => reader.rewind(),
             RecordingFormat::Csv(reader) => {
-                let file = File::open(&self.path).map_err(|source| RecordingError::Open { path: self.path.clone(), cause: source })?;
-                let file = BufReader::with_capacity(1 << 16, file);
                 let origin = self.path.display().to_string();
                 // The file was checked and its clock fitted when it was opened.
                 *reader = match reader.clock() {
-                    Some(clock) => CsvReader::with_clock(file, &origin, &self.options, clock)?,
-                    None => CsvReader::new(file, &origin, &self.options)?,
+                    Some(clock) => CsvReader::with_clock(open_input(&self.path)?, &origin, &self.options, clock)?,
+                    None => CsvReader::open(|| open_input(&self.path), &origin, &self.options)?,
                 };
                 Ok(())
             }
