@@ -574,14 +574,22 @@ pub struct ReadArgs {
     /// `x=+y,y=+x,z=-z` (each IMU axis as a signed recording axis).
     #[arg(long)]
     pub axes: Option<String>,
-    /// Gyro units of a CSV: rad/s, deg/s, deg/h (rates), rad, deg (increments), pulses:<arcsec per pulse>.
-    #[arg(long)]
+    /// Gyro units of a CSV: rad/s, deg/s, deg/h (rates), rad, deg (increments), pulses:<arcsec per pulse>,
+    /// or raw counts counts:OFFSET:COUNTS_PER_UNIT:UNIT (e.g. counts:-447,156,-86:131:deg/s; one
+    /// number or three per axis; see docs/src/recordings.md).
+    #[arg(long, allow_hyphen_values = true)]
     pub gyro_units: Option<String>,
-    /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>.
-    #[arg(long)]
+    /// Accelerometer units of a CSV: m/s2, g (rates), m/s (increments), pulses:<m/s per pulse>,
+    /// or raw counts counts:OFFSET:COUNTS_PER_UNIT:UNIT (e.g. counts:0:16384:g).
+    #[arg(long, allow_hyphen_values = true)]
     pub accel_units: Option<String>,
+    /// Units of a CSV's time column: s, ms, us or ns (default: the header's time_s, time_ms,
+    /// time_us or time_ns; this overrides it).
+    #[arg(long)]
+    pub time_units: Option<String>,
     /// The sample rate, Hz, for a user who knows it (default: a least-squares clock fit over
-    /// all the time stamps); the time stamps must follow it within the jitter tolerance.
+    /// all the time stamps); the time stamps must follow it within the jitter tolerance. A CSV
+    /// without a time column needs it.
     #[arg(long)]
     pub rate_hz: Option<f64>,
 }
@@ -599,6 +607,9 @@ impl ReadArgs {
         if let Some(units) = &self.accel_units {
             options.accel_units = Some(units.parse().with_context(|| "--accel-units")?);
         }
+        if let Some(units) = &self.time_units {
+            options.time_units = Some(units.parse().with_context(|| "--time-units")?);
+        }
         options.sample_rate_hz = self.rate_hz;
         options.validate().map_err(|e| anyhow::anyhow!("--rate-hz: {e}"))?;
         Ok(options)
@@ -607,7 +618,7 @@ impl ReadArgs {
     /// The same as command-line arguments, for a child process.
     pub fn to_args(&self) -> Vec<String> {
         let rate = self.rate_hz.map(|r| r.to_string());
-        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--rate-hz", &rate)]
+        [("--axes", &self.axes), ("--gyro-units", &self.gyro_units), ("--accel-units", &self.accel_units), ("--time-units", &self.time_units), ("--rate-hz", &rate)]
             .into_iter()
             .filter_map(|(flag, value)| value.as_ref().map(|v| [flag.to_string(), v.clone()]))
             .flatten()

@@ -139,8 +139,8 @@ impl SampleBuilder {
             (Some(step), CsvForm::Increments) => (step, 1.0),
             (None, _) => (f64::NAN, 1.0),
         };
-        let gyro = row.gyro.map(|v| v * self.gyro_unit.to_si() * per);
-        let accel = row.accel.map(|v| v * self.accel_unit.to_si() * per);
+        let gyro = self.gyro_unit.to_si_axes(row.gyro).map(|v| v * per);
+        let accel = self.accel_unit.to_si_axes(row.accel).map(|v| v * per);
         let seq = self.emitted;
         self.emitted += 1;
         Ok(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(gyro), dvel_m_per_s: self.options.axes.apply(accel) })
@@ -180,9 +180,10 @@ impl SampleBuilder {
     /// 1 for the rates form).
     fn check_range(&self, row: &RawRow, dt_s: f64) -> Result<(), RecordingError> {
         let columns = self.form.columns();
+        let (rates, forces) = (self.gyro_unit.to_si_axes(row.gyro), self.accel_unit.to_si_axes(row.accel));
         for axis in 0..3 {
-            let rate = row.gyro[axis] * self.gyro_unit.to_si() / dt_s;
-            let force = row.accel[axis] * self.accel_unit.to_si() / dt_s;
+            let rate = rates[axis] / dt_s;
+            let force = forces[axis] / dt_s;
             let error = |column: usize, value: f64, reason: String| RecordingError::OutOfRange {
                 origin: self.origin.to_string(),
                 line: row.line,
@@ -270,6 +271,11 @@ pub struct CsvReader<R> {
     record: ByteRecord,
     header: CsvHeader,
     header_line: u64,
+    /// Seconds per unit of the time column; `None`: no time column, the row's index on the
+    /// stated rate gives its time.
+    time_to_s: Option<f64>,
+    /// Data rows read so far.
+    rows_read: u64,
     builder: SampleBuilder,
     metadata: RecordingMetadata,
     clock: Option<ClockFit>,
@@ -295,13 +301,21 @@ impl<R: BufRead> CsvReader<R> {
         options.validate()?;
         let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
         let mut site = CommentSite::default();
+        let mut logger = LoggerPreamble::default();
         let (header_line, header) = loop {
             match lines.next_line()? {
                 None => return Err(RecordingError::Empty { origin: origin.to_string(), reason: "no header line".into() }),
                 Some((line, text)) if is_skippable(text) => site.read(text, origin, line)?,
+                Some((line, text)) if logger.read(text, origin, line)? => {}
                 Some((line, text)) => break (line, CsvHeader::parse(text, origin, line)?),
             }
         };
+        let options = &logger_options(options, &logger, origin, header_line)?;
+        if header.time_unit.is_none() && options.sample_rate_hz.is_none() {
+            let reason = "no time column (time_s, time_ms, time_us or time_ns): a file without one needs its sample rate stated (--rate-hz)".to_string();
+            return Err(RecordingError::Header { origin: origin.to_string(), line: header_line, reason });
+        }
+        let time_unit = options.time_units.or(header.time_unit);
         let form = header.form;
         let gyro_unit = options.gyro_units.unwrap_or(GyroUnit::si(form));
         let accel_unit = options.accel_units.unwrap_or(AccelUnit::si(form));
@@ -327,7 +341,8 @@ impl<R: BufRead> CsvReader<R> {
             step_s: clock.map(|c| c.step_s),
             emitted: 0,
         };
-        let source = format!("{origin} (CSV, {form} form; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
+        let time = time_unit.map_or_else(|| format!("no time column, {} Hz stated", number(options.sample_rate_hz.unwrap_or(f64::NAN))), |unit| format!("time {unit}"));
+        let source = format!("{origin} (CSV, {form} form; {time}; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
         let metadata = RecordingMetadata {
             sample_rate_hz: clock.map_or(f64::NAN, |c| c.sample_rate_hz),
             latitude_deg: options.latitude_deg.or(site.latitude_deg),
@@ -338,7 +353,8 @@ impl<R: BufRead> CsvReader<R> {
         };
         let watch = ByteWatch { inner: lines.reader, last_byte: None, at_end: false, line_bytes: 0 };
         let rows = ::csv::ReaderBuilder::new().has_headers(false).flexible(true).comment(Some(b'#')).buffer_capacity(1 << 16).from_reader(watch);
-        Ok(CsvReader { rows, record: ByteRecord::new(), header, header_line, builder, metadata, clock, done: false })
+        let time_to_s = time_unit.map(TimeUnit::to_s);
+        Ok(CsvReader { rows, record: ByteRecord::new(), header, header_line, time_to_s, rows_read: 0, builder, metadata, clock, done: false })
     }
 
     /// The next data row; `None` at the end of the input.
@@ -359,7 +375,13 @@ impl<R: BufRead> CsvReader<R> {
                 continue;
             }
             let line = self.header_line + self.record.position().map_or(line - self.header_line, ::csv::Position::line);
-            let row = self.header.parse_row(&self.record, origin, line)?;
+            let mut row = self.header.parse_row(&self.record, origin, line)?;
+            self.rows_read += 1;
+            row.time_s = match (self.time_to_s, self.builder.options.sample_rate_hz) {
+                (Some(to_s), _) => row.time_s * to_s,
+                (None, Some(rate_hz)) => self.rows_read as f64 / rate_hz,
+                (None, None) => unreachable!("start() refuses a file without a time column or a rate"),
+            };
             // The parser gives back a row before the end of the input only once its line
             // ending is read: a row returned at the end has none, and a cut file ends so.
             let watch = self.rows.get_ref();
@@ -384,9 +406,37 @@ impl<R: BufRead> CsvReader<R> {
             return Err(RecordingError::Empty { origin: self.builder.origin.clone(), reason: format!("no data rows after the header on line {}", self.header_line) });
         }
         let clock = self.builder.finish()?;
+        if self.builder.options.time_units.is_none() && self.header.time_unit == Some(TimeUnit::S) && clock.sample_rate_hz < MIN_SECONDS_RATE_HZ {
+            return Err(self.slow_clock(&clock));
+        }
         self.metadata.sample_rate_hz = clock.sample_rate_hz;
         self.clock = Some(clock);
         Ok(clock)
+    }
+
+    /// The error of `time_s` stamps that step too slowly for an IMU: the unit they look like.
+    fn slow_clock(&self, clock: &ClockFit) -> RecordingError {
+        let rate = clock.sample_rate_hz;
+        let looks = TimeUnit::ALL[1..].iter().find(|unit| (MIN_SECONDS_RATE_HZ..=MAX_SAMPLE_RATE_HZ).contains(&(rate / unit.to_s())));
+        let advice = match looks {
+            Some(unit) => format!(
+                "they look like {} ({} Hz): name the column `{}` or give --time-units {unit}",
+                match unit {
+                    TimeUnit::Ms => "milliseconds",
+                    TimeUnit::Us => "microseconds",
+                    _ => "nanoseconds",
+                },
+                number(rate / unit.to_s()),
+                unit.column()
+            ),
+            None => "name the column's unit (time_ms, time_us, time_ns) or give --time-units".to_string(),
+        };
+        let reason = format!(
+            "column `time_s`: the time stamps step by {} ({} Hz if they are seconds, below the {MIN_SECONDS_RATE_HZ} Hz of any IMU); {advice} (--time-units s keeps seconds)",
+            number(clock.step_s),
+            number(rate)
+        );
+        RecordingError::Header { origin: self.builder.origin.clone(), line: self.header_line, reason }
     }
 
     /// What the recording says about itself.
@@ -419,6 +469,33 @@ impl<R: BufRead> Iterator for CsvReader<R> {
     fn next(&mut self) -> Option<Self::Item> {
         next_item(self)
     }
+}
+
+/// Slowest clock of `time_s` stamps taken as seconds without `--time-units s`, Hz: slower
+/// stamps are almost surely in a smaller unit.
+pub const MIN_SECONDS_RATE_HZ: f64 = 1.0;
+
+/// The options with what a logger's own lines state: the MPU6050 logger's `Fs` rate (a
+/// given rate must agree), and its raw counts, which need a stated offset and scale.
+fn logger_options(options: &ReadOptions, logger: &LoggerPreamble, origin: &str, header_line: u64) -> Result<ReadOptions, RecordingError> {
+    let mut options = *options;
+    if !logger.mpu6050 {
+        return Ok(options);
+    }
+    if let Some(rate) = logger.sample_rate_hz {
+        match options.sample_rate_hz {
+            Some(given) if (given - rate).abs() > RATE_SNAP_TOLERANCE * rate => {
+                return Err(option_error("sample_rate_hz", &number(given), &format!("{origin} states Fs = {} Hz", number(rate))));
+            }
+            _ => options.sample_rate_hz = Some(rate),
+        }
+    }
+    if !matches!(options.gyro_units, Some(GyroUnit::Counts(_))) || !matches!(options.accel_units, Some(AccelUnit::Counts(_))) {
+        let reason = "the MPU6050 logger writes raw counts: give their offsets and scales, e.g. the datasheet's nominal ones at the default ranges \
+                      --gyro-units counts:0:131:deg/s --accel-units counts:0:16384:g (offsets 0 leave the biases to the calibration)";
+        return Err(RecordingError::Header { origin: origin.to_string(), line: header_line, reason: reason.to_string() });
+    }
+    Ok(options)
 }
 
 /// A recording's bytes: the file's, or, when it opens with the gzip magic bytes, the

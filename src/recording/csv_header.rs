@@ -120,9 +120,53 @@ pub(crate) fn is_skippable(text: &str) -> bool {
     trimmed.is_empty() || trimmed.starts_with('#')
 }
 
+/// The names other loggers give the rates form's columns (the MPU6050 logger's
+/// `ax,ay,az,gx,gy,gz`), with the column each stands for.
+pub const COLUMN_ALIASES: [(&str, &str); 6] = [("ax", "accel_x"), ("ay", "accel_y"), ("az", "accel_z"), ("gx", "gyro_x"), ("gy", "gyro_y"), ("gz", "gyro_z")];
+
+/// The keys of the four lines the MPU6050 logger writes before its header (`Fs,100`,
+/// `Logging Type,0`, `Initialization time,36.5`, `Waiting time,3`); `Fs` is the sample rate, Hz.
+pub const MPU6050_PREAMBLE_KEYS: [&str; 4] = ["Fs", "Logging Type", "Initialization time", "Waiting time"];
+
+/// What a logger's own lines before the header say: the MPU6050 logger's sample rate.
+#[derive(Default)]
+pub(crate) struct LoggerPreamble {
+    /// The `Fs` line's rate, Hz.
+    pub(crate) sample_rate_hz: Option<f64>,
+    /// Whether the MPU6050 logger's lines were seen.
+    pub(crate) mpu6050: bool,
+}
+
+impl LoggerPreamble {
+    /// Take `text` if it is one of the MPU6050 logger's lines (true), else leave it (false).
+    pub(crate) fn read(&mut self, text: &str, origin: &str, line: u64) -> Result<bool, RecordingError> {
+        let Some((key, value)) = text.split_once(',') else { return Ok(false) };
+        let key = key.trim();
+        if !MPU6050_PREAMBLE_KEYS.contains(&key) {
+            return Ok(false);
+        }
+        self.mpu6050 = true;
+        if key == MPU6050_PREAMBLE_KEYS[0] {
+            match value.trim().parse::<f64>() {
+                Ok(rate) if rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ => self.sample_rate_hz = Some(rate),
+                _ => {
+                    return Err(RecordingError::Header {
+                        origin: origin.to_string(),
+                        line,
+                        reason: format!("`{}`: the sample rate Fs must be in (0, 1e6] Hz", quote(text)),
+                    })
+                }
+            }
+        }
+        Ok(true)
+    }
+}
+
 /// A parsed header: the form and, per file column, its name and canonical index.
 pub(crate) struct CsvHeader {
     pub(crate) form: CsvForm,
+    /// The time column's unit; `None`: no time column.
+    pub(crate) time_unit: Option<TimeUnit>,
     pub(crate) names: Vec<String>,
     pub(crate) canonical: Vec<usize>,
 }
@@ -131,19 +175,31 @@ impl CsvHeader {
     pub(crate) fn parse(text: &str, origin: &str, line: u64) -> Result<Self, RecordingError> {
         let error = |reason: String| RecordingError::Header { origin: origin.to_string(), line, reason };
         let names: Vec<String> = text.split(',').map(|n| n.trim().to_string()).collect();
-        let expected = format!("expected the rates form `{}` or the increments form `{}`", RATE_COLUMNS.join(","), INCREMENT_COLUMNS.join(","));
+        let expected = format!(
+            "expected the rates form `{}` or the increments form `{}` (time in time_s, time_ms, time_us or time_ns, or no time column and a stated sample rate)",
+            RATE_COLUMNS.join(","),
+            INCREMENT_COLUMNS.join(",")
+        );
         if names.first().is_some_and(|n| n.parse::<f64>().is_ok()) {
             return Err(error(format!("no header: the first line `{}` is data; {expected}", quote(text))));
         }
         let mut form: Option<(CsvForm, &str)> = None;
         let mut canonical = Vec::with_capacity(names.len());
+        let mut time_unit = None;
         for name in &names {
             if name.is_empty() {
                 return Err(error(format!("empty column name; {expected}")));
             }
-            let (index, column_form) = if let Some(i) = RATE_COLUMNS.iter().position(|c| c == name) {
+            let time = TimeUnit::ALL.into_iter().find(|unit| unit.column() == name);
+            time_unit = time_unit.or(time);
+            let column = match (time, COLUMN_ALIASES.iter().find(|(alias, _)| alias == name)) {
+                (Some(_), _) => RATE_COLUMNS[0],
+                (None, Some((_, column))) => column,
+                (None, None) => name.as_str(),
+            };
+            let (index, column_form) = if let Some(i) = RATE_COLUMNS.iter().position(|c| *c == column) {
                 (i, (i > 0).then_some(CsvForm::Rates))
-            } else if let Some(i) = INCREMENT_COLUMNS.iter().position(|c| c == name) {
+            } else if let Some(i) = INCREMENT_COLUMNS.iter().position(|c| *c == column) {
                 (i, Some(CsvForm::Increments))
             } else {
                 return Err(error(format!("unknown column `{}`; {expected}", quote(name))));
@@ -163,11 +219,11 @@ impl CsvHeader {
             canonical.push(index);
         }
         let form = form.map_or(CsvForm::Rates, |(f, _)| f);
-        let missing: Vec<&str> = form.columns().iter().enumerate().filter(|(i, _)| !canonical.contains(i)).map(|(_, c)| *c).collect();
+        let missing: Vec<&str> = form.columns().iter().enumerate().skip(1).filter(|(i, _)| !canonical.contains(i)).map(|(_, c)| *c).collect();
         if !missing.is_empty() {
             return Err(error(format!("missing column(s) `{}`; {expected}", missing.join("`, `"))));
         }
-        Ok(CsvHeader { form, names, canonical })
+        Ok(CsvHeader { form, time_unit, names, canonical })
     }
 
     /// Parse one data row (a record of the `csv` crate, on file line `line`) into canonical order.
@@ -233,5 +289,16 @@ impl CommentSite {
                 reason: format!("comment `{}`: {} {reason} (or `not given`)", quote(text.trim()), key.trim()),
             }),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quoted_values_are_bounded_and_escaped() {
+        assert_eq!(quote("a\nb"), "a\\nb");
+        assert!(quote(&"x".repeat(100)).ends_with("..."));
     }
 }

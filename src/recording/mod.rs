@@ -226,8 +226,12 @@ pub struct ReadOptions {
     pub gyro_units: Option<GyroUnit>,
     /// Accelerometer units; `None`: SI for the header's form (m/s^2 or m/s).
     pub accel_units: Option<AccelUnit>,
+    /// Units of a CSV's time column; `None`: the header's (`time_s`, `time_ms`, `time_us`,
+    /// `time_ns`). When given, it overrides the header's.
+    pub time_units: Option<TimeUnit>,
     /// Nominal sample rate, Hz; `None`: from a clock fit over all the time stamps. When given,
-    /// the time stamps must follow it (within `jitter_tolerance` of the step).
+    /// the time stamps must follow it (within `jitter_tolerance` of the step); a CSV without
+    /// a time column needs it (row `k`, from 0, then ends at `(k + 1) / sample_rate_hz`).
     pub sample_rate_hz: Option<f64>,
     /// Site latitude, deg (for the metadata; takes precedence over a binary header's).
     pub latitude_deg: Option<f64>,
@@ -250,6 +254,7 @@ impl Default for ReadOptions {
             axes: AxisMap::IDENTITY,
             gyro_units: None,
             accel_units: None,
+            time_units: None,
             sample_rate_hz: None,
             latitude_deg: None,
             height_m: None,
@@ -475,7 +480,11 @@ impl RecordingReader {
             let format = RecordingFormat::Csv(CsvReader::open(|| open_input(path), &origin, options)?);
             return Ok(RecordingReader { path: path.to_path_buf(), options: *options, format });
         }
-        for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
+        for (option, given) in [
+            ("gyro units", options.gyro_units.map(|u| u.to_string())),
+            ("accel units", options.accel_units.map(|u| u.to_string())),
+            ("time units", options.time_units.map(|u| u.to_string())),
+        ] {
             if let Some(value) = given {
                 return Err(option_error(
                     option,
@@ -586,15 +595,4 @@ pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, R
     let mut reader = RecordingReader::open(path, options)?;
     let samples = reader.by_ref().collect::<Result<Vec<_>, _>>()?;
     Ok(Recording { metadata: reader.metadata().clone(), samples })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quoted_values_are_bounded_and_escaped() {
-        assert_eq!(quote("a\nb"), "a\\nb");
-        assert!(quote(&"x".repeat(100)).ends_with("..."));
-    }
 }
