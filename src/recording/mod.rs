@@ -88,12 +88,16 @@ pub mod axes;
 pub mod binary;
 pub mod csv;
 pub mod frame_hints;
+pub mod csv_header;
+pub mod csv_write;
 pub mod timestamps;
 pub mod units;
 
 pub use axes::*;
 pub use binary::*;
 pub use csv::*;
+pub use csv_header::*;
+pub use csv_write::*;
 pub use timestamps::*;
 pub use units::*;
 // The alignment window and the noise found in data are calibration logic; their old paths stay valid.
@@ -101,7 +105,7 @@ pub use crate::calibration::noise::*;
 pub use crate::calibration::window::*;
 
 use std::fs::File;
-use std::io::{self, BufReader, Seek, SeekFrom};
+use std::io::{self, BufRead, BufReader, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -163,6 +167,8 @@ pub enum RecordingError {
     TooShort { origin: String, rows: usize, reason: String },
     #[error("{origin}: line {line}: header: {reason}")]
     Header { origin: String, line: u64, reason: String },
+    #[error("{origin}: line {line}: the last row has no line ending, so the file looks cut short (a number cut in its last digits still parses); a complete recording ends every row with a newline")]
+    UnterminatedRow { origin: String, line: u64 },
     #[error("{origin}: line {line}: {found} fields, the header has {expected}")]
     FieldCount { origin: String, line: u64, found: usize, expected: usize },
     #[error("{origin}: line {line}, column `{column}`: `{value}` is not a number")]
@@ -221,8 +227,12 @@ pub struct ReadOptions {
     pub gyro_units: Option<GyroUnit>,
     /// Accelerometer units; `None`: SI for the header's form (m/s^2 or m/s).
     pub accel_units: Option<AccelUnit>,
+    /// Units of a CSV's time column; `None`: the header's (`time_s`, `time_ms`, `time_us`,
+    /// `time_ns`). When given, it overrides the header's.
+    pub time_units: Option<TimeUnit>,
     /// Nominal sample rate, Hz; `None`: from a clock fit over all the time stamps. When given,
-    /// the time stamps must follow it (within `jitter_tolerance` of the step).
+    /// the time stamps must follow it (within `jitter_tolerance` of the step); a CSV without
+    /// a time column needs it (row `k`, from 0, then ends at `(k + 1) / sample_rate_hz`).
     pub sample_rate_hz: Option<f64>,
     /// Site latitude, deg (for the metadata; takes precedence over a binary header's).
     pub latitude_deg: Option<f64>,
@@ -245,6 +255,7 @@ impl Default for ReadOptions {
             axes: AxisMap::IDENTITY,
             gyro_units: None,
             accel_units: None,
+            time_units: None,
             sample_rate_hz: None,
             latitude_deg: None,
             height_m: None,
@@ -442,7 +453,7 @@ pub struct RecordingReader {
 #[allow(clippy::large_enum_variant)] // one per open recording
 enum RecordingFormat {
     Binary(BinaryReader<BufReader<File>>),
-    Csv(CsvReader<BufReader<File>>),
+    Csv(CsvReader<Box<dyn BufRead + Send>>),
 }
 
 impl RecordingReader {
@@ -457,11 +468,24 @@ impl RecordingReader {
         let got = OffsetReader { inner: &mut file, origin: &origin, offset: 0 }.fill(&mut head)?;
         file.seek(SeekFrom::Start(0)).map_err(open_error)?;
         let reader = BufReader::with_capacity(1 << 16, file);
+        if head.starts_with(&GZIP_MAGIC) {
+            let mut input = open_input(path)?;
+            if input.fill_buf().is_ok_and(|bytes| bytes.starts_with(&BINARY_MAGIC)) {
+                return Err(RecordingError::Empty {
+                    origin,
+                    reason: "a gzip-compressed binary recording: the binary format is read uncompressed (gunzip it first)".into(),
+                });
+            }
+        }
         if got < head.len() || head != BINARY_MAGIC {
-            let format = RecordingFormat::Csv(CsvReader::new(reader, &origin, options)?);
+            let format = RecordingFormat::Csv(CsvReader::open(|| open_input(path), &origin, options)?);
             return Ok(RecordingReader { path: path.to_path_buf(), options: *options, format });
         }
-        for (option, given) in [("gyro units", options.gyro_units.map(|u| u.to_string())), ("accel units", options.accel_units.map(|u| u.to_string()))] {
+        for (option, given) in [
+            ("gyro units", options.gyro_units.map(|u| u.to_string())),
+            ("accel units", options.accel_units.map(|u| u.to_string())),
+            ("time units", options.time_units.map(|u| u.to_string())),
+        ] {
             if let Some(value) = given {
                 return Err(option_error(
                     option,
@@ -535,13 +559,11 @@ impl RecordingReader {
         match &mut self.format {
             RecordingFormat::Binary(reader) => reader.rewind(),
             RecordingFormat::Csv(reader) => {
-                let file = File::open(&self.path).map_err(|source| RecordingError::Open { path: self.path.clone(), cause: source })?;
-                let file = BufReader::with_capacity(1 << 16, file);
                 let origin = self.path.display().to_string();
                 // The file was checked and its clock fitted when it was opened.
                 *reader = match reader.clock() {
-                    Some(clock) => CsvReader::with_clock(file, &origin, &self.options, clock)?,
-                    None => CsvReader::new(file, &origin, &self.options)?,
+                    Some(clock) => CsvReader::with_clock(open_input(&self.path)?, &origin, &self.options, clock)?,
+                    None => CsvReader::open(|| open_input(&self.path), &origin, &self.options)?,
                 };
                 Ok(())
             }
@@ -574,15 +596,4 @@ pub fn read_recording(path: &Path, options: &ReadOptions) -> Result<Recording, R
     let mut reader = RecordingReader::open(path, options)?;
     let samples = reader.by_ref().collect::<Result<Vec<_>, _>>()?;
     Ok(Recording { metadata: reader.metadata().clone(), samples })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quoted_values_are_bounded_and_escaped() {
-        assert_eq!(quote("a\nb"), "a\\nb");
-        assert!(quote(&"x".repeat(100)).ends_with("..."));
-    }
 }
