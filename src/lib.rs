@@ -30,6 +30,6 @@ pub mod stages;
 pub use calibration::{figures, history, plan};
 pub use maths::{attitude, earth, units};
 pub use model::errors;
-pub use motion::{scheme, simulator, trajectory};
+pub use motion::{scheme, simulator, trajectory, transient};
 pub use navigation::{alignment, mechanization, validation};
-pub use stages::{compensator, estimator, messages, navigator, rate};
+pub use stages::{adequacy, compensator, estimator, messages, navigator, rate};

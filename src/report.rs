@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use nalgebra::{SMatrix, SVector};
 
+use crate::adequacy::ResultAdequacy;
 use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
@@ -65,6 +66,10 @@ pub struct CalibrationResult {
     /// many of its 1-sigma (`--passes auto` stops when this is below 1 %).
     #[serde(default)]
     pub convergence: Vec<PassChange>,
+    /// Whether the model fits the data: the adequacy checks of the last pass
+    /// ([`crate::adequacy`]; absent in results of older versions).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub adequacy: Option<ResultAdequacy>,
     /// Online runs (`calibrate --online`): how soon the result followed the live data.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub online: Option<OnlineTiming>,
@@ -280,6 +285,7 @@ impl CalibrationResult {
             late_samples: None,
             gravity: None,
             covariance: calibration.covariance(),
+            adequacy: calibration.adequacy().as_ref().map(ResultAdequacy::from),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).chain(geometry_observability.into_iter().flatten()).collect(),
             unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
             provenance: None,
@@ -432,6 +438,7 @@ mod tests {
             latency_ns: BTreeMap::new(),
             late_samples: None,
             gravity: None,
+            adequacy: None,
             covariance: None,
             observability: BTreeMap::new(),
             unobservable: Vec::new(),

@@ -22,6 +22,7 @@ use serde::Serialize;
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
+pub use sinscal::maths::chi_square::{chi_square_quantile, Z_975};
 use sinscal::plan::is_unobservable;
 use sinscal::scheme::Scheme;
 
@@ -30,8 +31,6 @@ use crate::progress::CountBar;
 
 /// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
 const PARAMETERS: usize = 24;
-/// Two-sided 95 %: the standard normal quantile of 0.975.
-const Z_975: f64 = 1.959_963_984_540_054;
 
 /// Arguments of `sinscal montecarlo`.
 #[derive(Args)]
@@ -123,13 +122,6 @@ struct MonteCarloJson {
     passes: Vec<PassStats>,
     /// Runs that failed, with the reason.
     failed: Vec<String>,
-}
-
-/// The `p` quantile of chi-square with `k` degrees of freedom (Wilson-Hilferty; within
-/// 0.1 % for k >= 24), given the standard normal quantile `z` of `p`.
-pub fn chi_square_quantile(k: f64, z: f64) -> f64 {
-    let c = 2.0 / (9.0 * k);
-    k * (1.0 - c + z * c.sqrt()).powi(3)
 }
 
 /// The 95 % band of the mean of `runs` independent chi-square(`dof`) values.

@@ -37,6 +37,7 @@ pub mod history;
 pub mod noise;
 pub mod plan;
 pub mod precalibration;
+pub mod widening;
 pub mod window;
 
 use nalgebra::{SVector, Vector3};
@@ -518,6 +519,11 @@ impl Calibration {
         let (FilterModel::Extended(extension), Some(g)) = (self.estimator.model, self.last_pass?.geometry) else { return None };
         let prior = self.estimator.tuning.extended_initial_covariance(&extension).diagonal();
         Some(std::array::from_fn(|i| g.sigma_state[i] / prior[crate::filter::NAV_STATE_COUNT + crate::filter::EXTENSION + i].sqrt()))
+    }
+
+    /// The adequacy checks of the last pass ([`crate::adequacy`]).
+    pub fn adequacy(&self) -> Option<crate::adequacy::AdequacyReport> {
+        Some(self.last_pass?.adequacy)
     }
 
     /// The estimate after each pass.

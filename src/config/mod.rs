@@ -28,6 +28,7 @@ use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
 use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
+use crate::transient::TurnOnTransient;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
 
 mod builtin;
@@ -168,6 +169,25 @@ pub struct NoiseConfig {
     pub accel_bias_instability_ug: f64,
     pub bias_correlation_time_s: f64,
 }
+
+/// A turn-on transient of the simulated IMU's biases ([`crate::transient`]): above the
+/// settled values of `[errors]`, decaying as `exp(-t / time_constant_s)` from the start of
+/// the scheme. Absent: constant biases.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TransientConfig {
+    /// Gyro bias above the settled value at turn-on, deg/h.
+    pub gyro_bias_deg_per_h: [f64; 3],
+    /// Accelerometer bias above the settled value at turn-on, ug.
+    pub accel_bias_ug: [f64; 3],
+    /// Time constant of the decay, s (required when either bias is non-zero).
+    pub time_constant_s: f64,
+}
+
+/// Largest turn-on transient the config accepts: gyro deg/h, accelerometer ug (beyond the
+/// model limits of a constant bias the first-order filter does not hold either).
+const MAX_TRANSIENT_GYRO_DEG_PER_H: f64 = 100.0;
+const MAX_TRANSIENT_ACCEL_UG: f64 = 10_000.0;
 
 /// Where the simulated IMU's accelerometers sit and when they sample (SPEC section 8, the
 /// extended model's effects). Absent: the paper's ideal IMU.
@@ -386,6 +406,9 @@ pub struct Config {
     /// Accelerometer placement and timing of the simulated IMU.
     #[serde(default)]
     pub geometry: GeometryConfig,
+    /// The simulated IMU's turn-on transient (absent: none).
+    #[serde(default)]
+    pub transient: TransientConfig,
     #[serde(default)]
     pub navigation: NavigationConfig,
     #[serde(default)]
@@ -549,6 +572,19 @@ impl Config {
                 c.check(&format!("{field}[{axis}]"), *value, value.abs() <= MAX_LEVER_ARM_M, "must be within +-1 m")?;
             }
         }
+        let t = &self.transient;
+        for axis in 0..3 {
+            let (gyro, accel) = (t.gyro_bias_deg_per_h[axis], t.accel_bias_ug[axis]);
+            c.check(&format!("transient.gyro_bias_deg_per_h[{axis}]"), gyro, gyro.abs() <= MAX_TRANSIENT_GYRO_DEG_PER_H, "must be within +-100 deg/h")?;
+            c.check(&format!("transient.accel_bias_ug[{axis}]"), accel, accel.abs() <= MAX_TRANSIENT_ACCEL_UG, "must be within +-10000 ug")?;
+        }
+        let any_transient = t.gyro_bias_deg_per_h.iter().chain(&t.accel_bias_ug).any(|v| *v != 0.0);
+        c.check(
+            "transient.time_constant_s",
+            t.time_constant_s,
+            if any_transient { t.time_constant_s > 0.0 } else { t.time_constant_s >= 0.0 },
+            "must be a finite number > 0 with a transient",
+        )?;
         c.check("geometry.accel_delay_s", g.accel_delay_s, g.accel_delay_s.abs() <= MAX_ACCEL_DELAY_S, "must be within +-0.1 s")?;
         if let Some(align) = self.navigation.align_seconds {
             c.positive("navigation.align_seconds", align)?;
@@ -837,6 +873,17 @@ the pre-calibration's residual and every uncompensated error past the first-orde
     /// The simulated IMU of this config.
     pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
         self.samples_per_pass()?;
-        Ok(ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed).with_geometry(self.geometry()))
+        let simulator = ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed);
+        Ok(simulator.with_geometry(self.geometry()).with_transient(self.transient()))
+    }
+
+    /// The simulated IMU's turn-on transient, SI.
+    pub fn transient(&self) -> TurnOnTransient {
+        let t = &self.transient;
+        TurnOnTransient {
+            gyro_bias_rad_per_s: nalgebra::Vector3::from(t.gyro_bias_deg_per_h) * DEG_PER_H,
+            accel_bias_m_per_s2: nalgebra::Vector3::from(t.accel_bias_ug) * MICRO_G,
+            time_constant_s: t.time_constant_s,
+        }
     }
 }

@@ -388,6 +388,9 @@ pub struct CalibrationFilter<const N: usize = STATE_COUNT, const P: usize = ERRO
     /// The Markov states' model (only with `P` carrying them).
     markov: Option<BiasInstability>,
     block: Block<P>,
+    /// The last update's innovation whitened, `L^-1 nu` (`S = L L^T`): unit normal and
+    /// white while the model holds ([`crate::stages::adequacy`]).
+    pub whitened_innovation: Vector3<f64>,
 }
 
 impl CalibrationFilter {
@@ -426,6 +429,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
             r: Matrix3::from_diagonal_element(measurement_variance),
             markov: None,
             block: Block::new(),
+            whitened_innovation: Vector3::zeros(),
         }
     }
 
@@ -578,6 +582,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
         let not_positive_definite = FilterError::NotPositiveDefinite { variance_m2_per_s2: s.diagonal().into() };
         let cholesky = s.cholesky().ok_or(not_positive_definite)?;
         let nis = innovation.dot(&cholesky.solve(&innovation));
+        self.whitened_innovation = cholesky.l().solve_lower_triangular(&innovation).unwrap_or_default();
         // The gain keeps the closed-form 3x3 inverse of the (now known positive definite) S:
         // `K = (L L^T)^-1`-solved instead changes the estimates by up to 1e-8 relative
         // (rounding only), and this keeps them bit-identical with earlier results.

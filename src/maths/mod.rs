@@ -2,5 +2,6 @@
 //! (gravity, rotation, radii), attitude (rotation matrices, quaternions, Euler angles).
 
 pub mod attitude;
+pub mod chi_square;
 pub mod earth;
 pub mod units;

@@ -4,3 +4,4 @@
 pub mod scheme;
 pub mod simulator;
 pub mod trajectory;
+pub mod transient;

@@ -9,7 +9,8 @@
 //!    `e_i . (f^b + dw/dt x r_i + w x (w x r_i))`, `w = w_ib^b`, and its increments cover
 //!    `(t_{k-1} - tau, t_k - tau]` for an accelerometer delay `tau`;
 //! 2. the error model applied to the mean rate and mean specific force;
-//! 3. white noise (ARW, VRW) and optional Gauss-Markov bias instability on the means;
+//! 3. white noise (ARW, VRW), optional Gauss-Markov bias instability and an optional
+//!    turn-on transient ([`TurnOnTransient`], its exact interval mean) on the means;
 //! 4. back to increments, then optional quantization with the remainder carried,
 //!    as a pulse-counting RLG does.
 //!
@@ -24,6 +25,7 @@ use crate::errors::SensorErrors;
 use crate::messages::ImuSample;
 use crate::scheme::Piece;
 use crate::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
+use crate::transient::TurnOnTransient;
 
 /// Gauss-Legendre nodes on [-1, 1] and weights, 4 points (exact for degree 7).
 const GAUSS_NODES: [f64; 4] = [-0.861_136_311_594_052_6, -0.339_981_043_584_856_3, 0.339_981_043_584_856_3, 0.861_136_311_594_052_6];
@@ -159,6 +161,7 @@ pub struct ImuSimulator {
     errors: SensorErrors,
     noise: NoiseModel,
     geometry: ImuGeometry,
+    transient: TurnOnTransient,
     /// `geometry`'s [`ImuGeometry::lever_arms_m`], computed once.
     lever_arms_m: Option<[Vector3<f64>; 3]>,
     dt_s: f64,
@@ -183,6 +186,7 @@ impl ImuSimulator {
             errors,
             noise,
             geometry: ImuGeometry::default(),
+            transient: TurnOnTransient::default(),
             lever_arms_m: None,
             dt_s,
             sample_count,
@@ -204,6 +208,12 @@ impl ImuSimulator {
     pub fn with_geometry(mut self, geometry: ImuGeometry) -> Self {
         self.geometry = geometry;
         self.lever_arms_m = geometry.lever_arms_m();
+        self
+    }
+
+    /// The same simulator with the biases settling after turn-on as `transient` says.
+    pub fn with_transient(mut self, transient: TurnOnTransient) -> Self {
+        self.transient = transient;
         self
     }
 
@@ -347,8 +357,9 @@ impl ImuSimulator {
         let sqrt_dt = dt.sqrt();
         let gyro_white = self.white(self.noise.arw_rad_per_sqrt_s / sqrt_dt);
         let accel_white = self.white(self.noise.vrw_m_per_s_per_sqrt_s / sqrt_dt);
-        let w_measured = self.errors.corrupt_rate(&w_mean) + gyro_white + self.gyro_drift_rad_per_s;
-        let f_measured = self.errors.corrupt_specific_force(&f_mean) + accel_white + self.accel_drift_m_per_s2;
+        let (gyro_transient, accel_transient) = self.transient.mean_over(start_s, end_s);
+        let w_measured = self.errors.corrupt_rate(&w_mean) + gyro_white + self.gyro_drift_rad_per_s + gyro_transient;
+        let f_measured = self.errors.corrupt_specific_force(&f_mean) + accel_white + self.accel_drift_m_per_s2 + accel_transient;
 
         let dtheta = self.gyro_quantizer.quantize(w_measured * dt, self.noise.gyro_quantum_rad);
         let dvel = self.accel_quantizer.quantize(f_measured * dt, self.noise.accel_quantum_m_per_s);

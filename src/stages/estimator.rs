@@ -29,6 +29,7 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
+use crate::adequacy::{AdequacyMonitor, AdequacyReport};
 use crate::attitude::{quaternion_from_rotation_vector, skew};
 use crate::compensator::rate_at_end;
 use crate::earth::Earth;
@@ -144,6 +145,8 @@ pub struct PassEstimate {
     pub worst_mean_nis: f64,
     /// The extended model's geometry states; `None` with the paper model.
     pub geometry: Option<GeometryEstimate>,
+    /// Whether the model fits these data ([`crate::adequacy`]).
+    pub adequacy: AdequacyReport,
 }
 
 /// What one pass of the extended model concludes about the geometry.
@@ -301,6 +304,7 @@ pub struct Estimator {
     measurements: u64,
     pass: u32,
     nis: NisWindow,
+    adequacy: AdequacyMonitor,
     /// Innovation `nu = z - H x` of the last velocity update, m/s (ENU).
     last_innovation: Vector3<f64>,
     /// 1-sigma of every state at the start, for the explosion checks.
@@ -329,6 +333,7 @@ impl Estimator {
             measurements: 0,
             pass: 0,
             nis: NisWindow::default(),
+            adequacy: AdequacyMonitor::default(),
             last_innovation: Vector3::zeros(),
         }
     }
@@ -391,6 +396,7 @@ impl Estimator {
     /// this estimator remembers is corrected the same way. Call only
     /// [`Self::at_block_boundary`].
     pub fn feed_back(&mut self, transform: &ParameterCovariance, navigation: bool) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        self.adequacy.change_coordinates(transform, &self.running_parameters().0);
         let navigation_errors = with_filter!(&mut self.filter, filter => {
             filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).fill(0.0);
             let rows = transform * filter.p.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT);
@@ -531,9 +537,14 @@ impl Estimator {
                         f.update(&v_n)
                     }),
                 };
-                let checked = updated.map_err(Divergence::from).and_then(|nis| self.check(nis));
-                checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
+                let checked = updated.map_err(Divergence::from).and_then(|nis| self.check(nis).map(|()| nis));
+                let nis = checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
                 self.measurements += 1;
+                let whitened = with_filter!(&self.filter, f => f.whitened_innovation);
+                if self.adequacy.after_update(nav.time_s, nis, &whitened) {
+                    let (estimate, _) = self.running_parameters();
+                    self.adequacy.snapshot(nav.time_s, estimate, self.running_covariance());
+                }
             }
             self.samples_in_block = 0;
             self.block_is_rotating = false;
@@ -556,7 +567,17 @@ impl Estimator {
         }
         let (residual, sigma_state, covariance_state) = with_filter!(&self.filter, f => paper_estimate(f));
         let geometry = with_filter!(&self.filter, f => geometry_estimate(f));
-        PassEstimate { residual, sigma_state, covariance_state, samples: self.samples, measurements: self.measurements, worst_mean_nis: self.nis.worst_mean, geometry }
+        let adequacy = self.adequacy.finish(&self.running_parameters().0, &covariance_state);
+        PassEstimate {
+            residual,
+            sigma_state,
+            covariance_state,
+            samples: self.samples,
+            measurements: self.measurements,
+            worst_mean_nis: self.nis.worst_mean,
+            geometry,
+            adequacy,
+        }
     }
 }
 

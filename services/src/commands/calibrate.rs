@@ -13,6 +13,7 @@ use crate::provenance::{provenance, Given};
 use crate::replay::{self, ReplayRequest};
 use crate::rt::RtCli;
 use crate::supervise::{self, PipelineRun, Source};
+use sinscal::calibration::widening::{calibrate_adequately, Verdict};
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName, Passes};
 use sinscal::recording::RecordingReader;
@@ -134,18 +135,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         None => Data::Simulated,
         Some(path) => {
             let mut reader = replay::open(path, &args.read)?;
-            let request = ReplayRequest {
-                latitude: args.site.latitude,
-                height: args.site.height,
-                align_seconds: args.align_seconds,
-                arw: args.arw,
-                vrw: args.vrw,
-                alignment: args.alignment,
-                passes: args.passes,
-                read: args.read.options()?,
-                gravity: args.site.gravity,
-                model: args.model,
-            };
+            let request = replay_request(&args)?;
             let resolved = replay::resolve(path, &mut reader, &request)?;
             if verbosity > Verbosity::Quiet {
                 for line in &resolved.report {
@@ -194,9 +184,80 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
         (None, false) => (None, None),
     };
-    let precalibrates = Calibration::precalibrates(&config);
+    // A failed adequacy check that looks like drift widens the model with Gauss-Markov bias
+    // states tuned from the data and runs again (sinscal::calibration::widening).
+    let mut first_data = Some(data);
+    let (mut result, verdict) = calibrate_adequately(&config, |config| {
+        let data = match first_data.take() {
+            Some(data) => data,
+            None => reopen(&args)?,
+        };
+        let f = &config.filter;
+        let bias_instability = BiasInstabilityArgs {
+            gyro_bias_instability: f.gyro_bias_instability_deg_per_h,
+            accel_bias_instability: f.accel_bias_instability_ug,
+            bias_correlation_s: f.bias_correlation_time_s,
+        };
+        let overrides = ConfigOverrides { bias_instability, ..overrides.clone() };
+        run_once(&args, config, &overrides, data, samples_per_pass, &history, verbosity, speed)
+    })?;
+    result.truth = truth;
+    result.wall_seconds = started.elapsed().as_secs_f64();
+    result.transport = args.transport.name().to_string();
+    // This process knows where the gravity came from (a service only sees `--gravity`).
+    result.gravity = Some(config.gravity());
+    let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
+    result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
+    print_result(&result);
+    print_adequacy(&result);
+    // The progress printer of a finished run, for the closing lines.
+    let bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass);
+    if let Some(path) = &args.json {
+        let text = result.to_json()?;
+        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Verdict::Inadequate(reason) = &verdict {
+        bail!("the model does not fit these data, so the sigma is not honest (adequacy checks, docs/src/adequacy.md): {reason}");
+    }
+    if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
+        bars.say(&format!("sinscal: wrote the history to {}", path.display()));
+    }
+    if let Some((history_path, _)) = &history {
+        if args.plots.is_some() || args.report.is_some() {
+            let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
+            let svgs = match &args.plots {
+                Some(dir) => {
+                    let (svgs, written) = crate::plots::write_all(dir, &figures)?;
+                    bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
+                    svgs
+                }
+                None => figures.iter().map(|f| Ok((f.title.clone(), crate::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+            };
+            if let Some(path) = &args.report {
+                crate::report::write(path, &result, &replay_report, &svgs)?;
+                bars.say(&format!("sinscal: wrote the report to {}", path.display()));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One run of the calibration over `data` with `config` (its `[filter]` bias instability
+/// carried to the services by `overrides`).
+#[allow(clippy::too_many_arguments)]
+fn run_once(
+    args: &CalibrateArgs,
+    config: &Config,
+    overrides: &ConfigOverrides,
+    data: Data,
+    samples_per_pass: u64,
+    history: &Option<(PathBuf, u64)>,
+    verbosity: Verbosity,
+    speed: f64,
+) -> Result<CalibrationResult> {
+    let precalibrates = Calibration::precalibrates(config);
     let mut bars = PassBars::new(verbosity, config.calibration.passes, samples_per_pass).with_precalibration(precalibrates);
-    let mut result = match args.transport {
+    let result = match args.transport {
         Transport::Iceoryx2 => {
             let source = match &data {
                 Data::Simulated => Source::Simulator,
@@ -209,7 +270,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
                 source,
                 record: args.record.clone(),
                 config: args.config.clone(),
-                overrides,
+                overrides: overrides.clone(),
                 passes: config.calibration.passes,
                 precalibrates,
                 pipeline: args.pipeline.clone(),
@@ -235,45 +296,43 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             };
             let writer = history.as_ref().map(|(path, every)| HistoryWriter::create(path, *every)).transpose()?;
             let mut observer = WithHistory { inner: &mut bars, history: writer };
-            let result = calibrate_here(&config, source.as_mut(), args.transport, args.hlog.as_deref(), &mut observer)?;
+            let result = calibrate_here(config, source.as_mut(), args.transport, args.hlog.as_deref(), &mut observer)?;
             observer.finish()?;
             bars.finish();
             result
         }
     };
-    result.truth = truth;
-    result.wall_seconds = started.elapsed().as_secs_f64();
-    result.transport = args.transport.name().to_string();
-    // This process knows where the gravity came from (a service only sees `--gravity`).
-    result.gravity = Some(config.gravity());
-    let given = Given { align_seconds: args.align_seconds.is_some(), arw: args.arw.is_some(), vrw: args.vrw.is_some() };
-    result.provenance = Some(provenance(&args.config, &config, args.replay.as_deref().map(|path| (path, given)))?);
-    print_result(&result);
-    if let Some(path) = &args.json {
-        let text = result.to_json()?;
-        std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))?;
-    }
-    if let (Some(path), Verbosity::Verbose) = (&args.history, verbosity) {
-        bars.say(&format!("sinscal: wrote the history to {}", path.display()));
-    }
-    if let Some((history_path, _)) = &history {
-        if args.plots.is_some() || args.report.is_some() {
-            let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
-            let svgs = match &args.plots {
-                Some(dir) => {
-                    let (svgs, written) = crate::plots::write_all(dir, &figures)?;
-                    bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
-                    svgs
-                }
-                None => figures.iter().map(|f| Ok((f.title.clone(), crate::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
-            };
-            if let Some(path) = &args.report {
-                crate::report::write(path, &result, &replay_report, &svgs)?;
-                bars.say(&format!("sinscal: wrote the report to {}", path.display()));
-            }
+    Ok(result)
+}
+
+/// What a replay asks of the recording's resolution (site, alignment, noise, model).
+fn replay_request(args: &CalibrateArgs) -> Result<ReplayRequest> {
+    Ok(ReplayRequest {
+        latitude: args.site.latitude,
+        height: args.site.height,
+        align_seconds: args.align_seconds,
+        arw: args.arw,
+        vrw: args.vrw,
+        alignment: args.alignment,
+        passes: args.passes,
+        read: args.read.options()?,
+        gravity: args.site.gravity,
+        model: args.model,
+    })
+}
+
+/// The data of a run again, for a run after a widening: the simulator is re-created from the
+/// config by the run; a recording is opened again.
+fn reopen(args: &CalibrateArgs) -> Result<Data> {
+    match &args.replay {
+        None => Ok(Data::Simulated),
+        Some(path) => {
+            let mut reader = replay::open(path, &args.read)?;
+            let request = replay_request(args)?;
+            let resolved = replay::resolve(path, &mut reader, &request)?;
+            Ok(Data::Replayed { reader, resolved })
         }
     }
-    Ok(())
 }
 
 /// Every figure of a calibration: the motion and the IMU outputs (one more pass over the

@@ -77,3 +77,29 @@ pub fn print_result(result: &CalibrationResult) {
         result.transport
     );
 }
+
+/// The adequacy checks (docs/src/adequacy.md): each with its value and bound, and the model
+/// widening when one was made.
+pub fn print_adequacy(result: &CalibrationResult) {
+    let Some(adequacy) = &result.adequacy else { return };
+    println!();
+    println!("adequacy checks (99.9 % bounds): {}", if adequacy.pass { "pass" } else { "FAIL" });
+    for check in &adequacy.checks {
+        let verdict = match (check.evaluated, check.judged, check.pass) {
+            (false, _, _) => "not evaluated",
+            (true, false, _) => "reported",
+            (true, true, true) => "pass",
+            (true, true, false) => "FAIL",
+        };
+        println!("  {:<28} {:>12.4} bound {:>10.4}  {verdict}", check.name, check.value, check.bound);
+    }
+    if let Some(w) = &adequacy.widened {
+        println!(
+            "  the model was widened: Gauss-Markov bias states tuned from the data ({:.4} deg/h, {:.3} ug, correlation {:.0} s), because {} failed",
+            w.gyro_bias_instability_deg_per_h,
+            w.accel_bias_instability_ug,
+            w.bias_correlation_s,
+            w.because.join(", ")
+        );
+    }
+}
