@@ -22,8 +22,8 @@ use serde::Serialize;
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
+use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;
-use statrs::distribution::{ChiSquared, ContinuousCDF};
 
 use crate::args::{ConfigOverrides, VerbosityArgs};
 use crate::progress::CountBar;
@@ -123,17 +123,11 @@ struct MonteCarloJson {
     failed: Vec<String>,
 }
 
-/// The probabilities of a two-sided 95 % band's ends.
-const BAND_PROBABILITIES: [f64; 2] = [0.025, 0.975];
-
 /// The 95 % band of the mean of `runs` independent chi-square(`dof`) values: the sum is
 /// chi-square(`dof runs`), its 2.5 % and 97.5 % quantiles divided by `runs` (NaN for no
 /// degrees of freedom).
 pub fn nees_mean_band(runs: usize, dof: usize) -> [f64; 2] {
-    match ChiSquared::new((dof * runs) as f64) {
-        Ok(chi_square) => BAND_PROBABILITIES.map(|p| chi_square.inverse_cdf(p) / runs as f64),
-        Err(_) => [f64::NAN; 2],
-    }
+    BAND_95.map(|p| chi_square_quantile((dof * runs) as f64, p) / runs as f64)
 }
 
 fn mean_and_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {

@@ -205,7 +205,7 @@ pub fn runs_root() -> Result<PathBuf> {
 /// The pipelines on this machine a monitor could watch: those whose supervisor holds its run's
 /// lock, and those with iceoryx2 resources (services started by hand), sorted, each once.
 pub fn running_pipelines() -> Vec<String> {
-    let entries = std::fs::read_dir(runs_root()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
+    let entries = runs_root().ok().and_then(|root| std::fs::read_dir(root).ok()).map(|d| d.flatten().collect::<Vec<_>>()).unwrap_or_default();
     let mut names: Vec<String> = entries
         .iter()
         .filter(|entry| matches!(try_lock(&entry.path().join(LOCK_FILE), false), Ok(Lock::Busy(_))))

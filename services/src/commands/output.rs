@@ -127,3 +127,33 @@ pub fn result_text(result: &CalibrationResult) -> String {
     );
     text
 }
+
+/// The adequacy checks (docs/src/adequacy.md): each with its value and bound, and the model
+/// widening when one was made; empty when the result has none.
+pub fn adequacy_text(result: &CalibrationResult) -> String {
+    use std::fmt::Write;
+    let mut text = String::new();
+    let Some(adequacy) = &result.adequacy else { return text };
+    // Writing to a String cannot fail: the results of writeln! are dropped.
+    let _ = writeln!(text, "\nadequacy checks (99.9 % bounds): {}", if adequacy.pass { "pass" } else { "FAIL" });
+    for check in &adequacy.checks {
+        let verdict = match (check.evaluated, check.judged, check.pass) {
+            (false, _, _) => "not evaluated",
+            (true, false, _) => "reported",
+            (true, true, true) => "pass",
+            (true, true, false) => "FAIL",
+        };
+        let _ = writeln!(text, "  {:<28} {:>12.4} bound {:>10.4}  {verdict}", check.name, check.value, check.bound);
+    }
+    if let Some(w) = &adequacy.widened {
+        let _ = writeln!(
+            text,
+            "  the model was widened: Gauss-Markov bias states tuned from the data ({:.4} deg/h, {:.3} ug, correlation {:.0} s), because {} failed",
+            w.gyro_bias_instability_deg_per_h,
+            w.accel_bias_instability_ug,
+            w.bias_correlation_s,
+            w.because.join(", ")
+        );
+    }
+    text
+}
