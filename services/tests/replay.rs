@@ -98,6 +98,7 @@ fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
         convergence: vec![],
         gravity: None,
         provenance: None,
+        adequacy: None,
     }
 }
 
