@@ -36,6 +36,7 @@ pub mod figures;
 pub mod history;
 pub mod noise;
 pub mod plan;
+pub mod poses;
 pub mod precalibration;
 pub mod window;
 
