@@ -12,7 +12,7 @@ use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
-use crate::plan::{is_unobservable, unobservable_names};
+use crate::plan::unobservable_names;
 use crate::simulator::{GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 
 /// Percentiles of one latency series, ns.
@@ -349,7 +349,8 @@ impl CalibrationResult {
             };
             let ratio = self.observability.get(*name).copied();
             // Not calibrated: no number that reads as a calibrated value or its error.
-            let calibrated = !ratio.is_some_and(is_unobservable);
+            // `unobservable` lists them (for the filter, the ratios above the threshold).
+            let calibrated = !self.unobservable.iter().any(|u| u == name);
             let (estimate, relative) = match calibrated {
                 true => (format!("{:.8}", estimate[index]), relative),
                 false => ("NOT CALIBRATED".to_string(), "-".to_string()),

@@ -63,6 +63,13 @@ impl CalibrationFile {
                 bail!("`estimate.{name}`: expected {shape} of numbers: {error}");
             }
         }
+        let g_field = "gyro_g_sensitivity_deg_per_h_per_g";
+        if let Some(value) = object.get(g_field) {
+            if serde_json::from_value::<[[f64; 3]; 3]>(value.clone()).map_or(true, |rows| rows.iter().flatten().any(|v| !v.is_finite())) {
+                bail!("`estimate.{g_field}`: expected 3 rows of 3 numbers (row i gyro i, column j specific force j), found {value}");
+            }
+            known.insert(g_field.to_string(), value.clone());
+        }
         let estimate: ParameterSet = serde_json::from_value(Value::Object(known)).context("`estimate`")?;
         if let Some((name, unit, value)) = estimate.out_of_bounds() {
             bail!("estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude");

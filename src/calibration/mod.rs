@@ -33,7 +33,9 @@
 
 pub mod allan;
 pub mod figures;
+pub mod grade;
 pub mod history;
+pub mod multipose;
 pub mod noise;
 pub mod plan;
 pub mod poses;

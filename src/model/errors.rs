@@ -264,6 +264,34 @@ pub struct ParameterSet {
     /// Extended model only: the reference point relative to the rotation centre, body axes, m.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub rotation_centre_offset_m: Option<[f64; 3]>,
+    /// Multi-pose (MEMS) calibrations only: the gyros' g-sensitivity `G`, deg/h per g
+    /// (1 g = 9.80665 m/s^2): row i is gyro i, column j the specific force along j, so
+    /// `w~ = Bg + (I + dKg) w + G f` ([`G_SENSITIVITY_UNIT`] converts to rad/s per m/s^2).
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub gyro_g_sensitivity_deg_per_h_per_g: Option<[[f64; 3]; 3]>,
+}
+
+/// The compensated rate with the gyros' g-sensitivity `G` (rad/s per m/s^2) removed:
+/// `w = (I + dKg)^-1 (w~ - Bg - G f)`, `f` the compensated specific force and
+/// `gyro_inverse` = [`SensorErrors::gyro_inverse`].
+pub fn compensate_rate_with_g_sensitivity(
+    errors: &SensorErrors,
+    gyro_inverse: &Matrix3<f64>,
+    g_sensitivity: &Matrix3<f64>,
+    w_measured: &Vector3<f64>,
+    f_b: &Vector3<f64>,
+) -> Vector3<f64> {
+    gyro_inverse * (w_measured - errors.gyro_bias_rad_per_s - g_sensitivity * f_b)
+}
+
+/// One deg/h per g in SI, rad/s per m/s^2.
+pub const G_SENSITIVITY_UNIT: f64 = DEG_PER_H / crate::units::STANDARD_GRAVITY_M_PER_S2;
+
+impl ParameterSet {
+    /// The gyros' g-sensitivity in SI (rad/s per m/s^2; zero when the set has none).
+    pub fn gyro_g_sensitivity(&self) -> Matrix3<f64> {
+        self.gyro_g_sensitivity_deg_per_h_per_g.map_or_else(Matrix3::zeros, |rows| Matrix3::from_fn(|i, j| rows[i][j] * G_SENSITIVITY_UNIT))
+    }
 }
 
 /// `{"x": [3], "y": [3]}`: the inner lever arms of accelerometers x and y, m.

@@ -19,7 +19,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::attitude::skew;
-use crate::errors::{NoRealRoot, SensorErrors};
+use crate::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
 use crate::simulator::ImuGeometry;
 
@@ -66,13 +66,21 @@ pub struct Compensator {
     errors: SensorErrors,
     gyro_inverse: Matrix3<f64>,
     geometry: ImuGeometry,
+    /// The gyros' g-sensitivity `G`, rad/s per m/s^2, when the calibration has one.
+    g_sensitivity: Option<Matrix3<f64>>,
     previous: Option<History>,
 }
 
 impl Compensator {
     /// A compensator for the parameter set `errors`.
     pub fn new(errors: SensorErrors) -> Self {
-        Compensator { gyro_inverse: errors.gyro_inverse(), errors, geometry: ImuGeometry::default(), previous: None }
+        Compensator { gyro_inverse: errors.gyro_inverse(), errors, geometry: ImuGeometry::default(), g_sensitivity: None, previous: None }
+    }
+
+    /// The same compensator, also removing the gyros' g-sensitivity `G` (rad/s per m/s^2):
+    /// the specific force is compensated first, then `w = (I + dKg)^-1 (w~ - Bg - G f)`.
+    pub fn with_gyro_g_sensitivity(self, g_sensitivity: Matrix3<f64>) -> Self {
+        Compensator { g_sensitivity: (g_sensitivity != Matrix3::zeros()).then_some(g_sensitivity), ..self }
     }
 
     /// The same compensator, also undoing the time offset and the size effect of `geometry`
@@ -117,8 +125,11 @@ impl Compensator {
         let dt = raw.dt_s;
         let w_measured = Vector3::from(raw.dtheta_rad) / dt;
         let f_measured = Vector3::from(raw.dvel_m_per_s) / dt;
-        let w = self.gyro_inverse * (w_measured - self.errors.gyro_bias_rad_per_s);
         let f = solve(&f_measured)?;
+        let w = match &self.g_sensitivity {
+            None => self.gyro_inverse * (w_measured - self.errors.gyro_bias_rad_per_s),
+            Some(g) => compensate_rate_with_g_sensitivity(&self.errors, &self.gyro_inverse, g, &w_measured, &f),
+        };
         let (w, f) = if self.geometry.is_ideal() { (w, f) } else { self.undo_geometry(w, f, dt) };
         Ok(ImuSample { dtheta_rad: (w * dt).into(), dvel_m_per_s: (f * dt).into(), ..*raw })
     }

@@ -21,6 +21,7 @@ use sinscal_pipeline::host::threads::ThreadsOptions;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{Progress, Replayed, SampleSource, Simulated};
 
+use crate::commands::multipose::{self as poses_path, GradeArg, Outcome, PoseRequest, SchemeArg};
 use crate::commands::output::*;
 
 #[derive(Args)]
@@ -99,6 +100,17 @@ pub struct CalibrateArgs {
     feedback: FeedbackArg,
     #[command(flatten)]
     verbosity: VerbosityArgs,
+    /// Replay: `detect` finds the still poses and the motion between them in the data (no
+    /// scheme needed); a MEMS grade is then calibrated from the poses.
+    #[arg(long, value_enum, requires = "replay")]
+    scheme: Option<SchemeArg>,
+    /// Replay: the still poses from a section list (JSON, imucal's form:
+    /// `{"name": {"start": S, "end": E}}` in samples, or `start_s`/`end_s` in seconds).
+    #[arg(long, requires = "replay")]
+    poses: Option<PathBuf>,
+    /// With --scheme detect or --poses: the IMU's grade (default: found from the data).
+    #[arg(long, value_enum)]
+    grade: Option<GradeArg>,
 }
 
 /// History rows per pass kept in the temporary history of a run that only plots or
@@ -130,6 +142,40 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     check_writable("--hlog", args.hlog.as_deref())?;
     check_writable("--history", args.history.as_deref())?;
     check_writable("--report", args.report.as_deref())?;
+    if let (Some(path), true) = (&args.replay, args.scheme.is_some() || args.poses.is_some()) {
+        let request = PoseRequest {
+            recording: path,
+            read: &args.read,
+            poses: args.poses.as_deref(),
+            grade: args.grade,
+            latitude_deg: args.site.latitude,
+            height_m: args.site.height,
+            gravity_m_s2: args.site.gravity,
+        };
+        let mut say = |line: &str| {
+            if verbosity > Verbosity::Quiet {
+                eprintln!("{line}");
+            }
+        };
+        match poses_path::run(&request, &mut say)? {
+            Outcome::Fitted(result) => {
+                print_result(&result);
+                if let (Some(g), Some(sigma)) = (result.estimate.gyro_g_sensitivity_deg_per_h_per_g, result.sigma.gyro_g_sensitivity_deg_per_h_per_g) {
+                    println!("gyro g-sensitivity G, deg/h per g (row: gyro x, y, z; column: f_x, f_y, f_z), +- 1-sigma:");
+                    for (row, sigma_row) in g.iter().zip(&sigma) {
+                        println!("  {}", row.iter().zip(sigma_row).map(|(v, s)| format!("{v:>10.1} +- {s:<8.1}")).collect::<Vec<_>>().join(" "));
+                    }
+                }
+                if let Some(path) = &args.json {
+                    std::fs::write(path, result.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
+                }
+                return Ok(());
+            }
+            Outcome::Filter(lines) => lines.iter().for_each(|line| say(line)),
+        }
+    } else if args.grade.is_some() {
+        bail!("--grade applies with --scheme detect or --poses");
+    }
     let data = match &args.replay {
         None => Data::Simulated,
         Some(path) => {

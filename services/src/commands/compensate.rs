@@ -31,7 +31,9 @@ pub fn compensate(args: CompensateArgs) -> Result<()> {
     if let Some(note) = calibration.not_applied_note(true) {
         eprintln!("{}: {note}", args.calibration.display());
     }
-    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
+    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate))
+        .with_geometry(calibration.geometry)
+        .with_gyro_g_sensitivity(calibration.estimate.gyro_g_sensitivity());
     let mut recording = replay::load(&args.input, &args.read)?;
     for (index, sample) in recording.samples.iter_mut().enumerate() {
         *sample = compensator.process_checked(sample).map_err(|root| {

@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod compensate;
 pub mod convert;
 pub mod latency;
+pub mod multipose;
 pub mod noise;
 pub mod output;
 pub mod plan;

@@ -1,0 +1,194 @@
+//! `sinscal calibrate --replay FILE --scheme detect` (or `--poses LIST.json`): a recording
+//! calibrated from its still poses, no scheme needed. The grade is found from the data; a
+//! MEMS grade is fitted from the poses ([`sinscal::calibration::multipose`]); navigation and
+//! tactical grades go on to the systematic filter, as without `--scheme`.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::ValueEnum;
+
+use sinscal::calibration::grade::{self, Grade};
+use sinscal::calibration::multipose::{self, MultiPoseFit, MultiPoseSettings, PARAMETER_COUNT, PARAMETER_NAMES};
+use sinscal::calibration::poses::{self, DetectionSettings, Pose};
+use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource};
+use sinscal::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
+use sinscal::messages::ImuSample;
+use sinscal::report::{CalibrationResult, ResultCovariance};
+use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
+
+use crate::args::ReadArgs;
+
+/// `--scheme`: how the poses and the motion between them are known.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SchemeArg {
+    /// Found in the data: the still poses and the motion between them.
+    Detect,
+}
+
+/// `--grade`: the IMU's grade, when the one found from the data is not wanted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum GradeArg {
+    Mems,
+    Tactical,
+    Navigation,
+}
+
+impl From<GradeArg> for Grade {
+    fn from(g: GradeArg) -> Grade {
+        match g {
+            GradeArg::Mems => Grade::Mems,
+            GradeArg::Tactical => Grade::Tactical,
+            GradeArg::Navigation => Grade::Navigation,
+        }
+    }
+}
+
+/// What the pose-based path decided: a finished MEMS result, or the grade that goes on to the filter.
+pub enum Outcome {
+    Fitted(Box<CalibrationResult>),
+    Filter(Vec<String>),
+}
+
+/// The site gravity for the fit: given, else normal gravity at a given site, else standard gravity.
+fn gravity_of(latitude_deg: Option<f64>, height_m: Option<f64>, given: Option<f64>) -> Gravity {
+    let normal = normal_gravity_m_s2(latitude_deg.unwrap_or(45.0) * DEG, height_m.unwrap_or(0.0));
+    match (given, latitude_deg) {
+        (Some(g), _) => Gravity { m_s2: g, source: GravitySource::CommandLine, normal_m_s2: normal },
+        (None, Some(_)) => Gravity { m_s2: normal, source: GravitySource::NormalFormula, normal_m_s2: normal },
+        (None, None) => Gravity { m_s2: STANDARD_GRAVITY_M_PER_S2, source: GravitySource::NormalFormula, normal_m_s2: STANDARD_GRAVITY_M_PER_S2 },
+    }
+}
+
+/// The request of the pose-based path.
+pub struct PoseRequest<'a> {
+    pub recording: &'a Path,
+    pub read: &'a ReadArgs,
+    pub poses: Option<&'a Path>,
+    pub grade: Option<GradeArg>,
+    pub latitude_deg: Option<f64>,
+    pub height_m: Option<f64>,
+    pub gravity_m_s2: Option<f64>,
+}
+
+/// Find the poses and the grade; fit a MEMS grade.
+pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> {
+    let started = Instant::now();
+    let origin = request.recording.display().to_string();
+    let recording = crate::replay::load(request.recording, request.read)?;
+    let samples: &[ImuSample] = &recording.samples;
+    let poses: Vec<Pose> = match request.poses {
+        None => poses::detect(samples, &DetectionSettings::default(), &origin)?,
+        Some(list) => {
+            let text = std::fs::read_to_string(list).with_context(|| format!("cannot read the section list {}", list.display()))?;
+            poses::from_section_list(&text, &list.display().to_string(), samples)?
+        }
+    };
+    let how = if request.poses.is_some() { "from the section list" } else { "found in the data" };
+    let dt = poses::median_interval_s(samples).unwrap_or(0.0);
+    say(&format!(
+        "sinscal: {} still poses {how}: {}",
+        poses.len(),
+        poses.iter().map(|p| format!("{:.1}-{:.1} s", p.start as f64 * dt, p.end as f64 * dt)).collect::<Vec<_>>().join(", ")
+    ));
+    let found = grade::of_poses(samples, &poses);
+    let grade = match request.grade {
+        Some(g) => {
+            say(&format!("sinscal: grade {} (--grade; the data look {}: {})", Grade::from(g).name(), found.grade.name(), found.reason));
+            Grade::from(g)
+        }
+        None => {
+            say(&format!("sinscal: grade {} (found from the data: {}; --grade overrides)", found.grade.name(), found.reason));
+            found.grade
+        }
+    };
+    if grade != Grade::Mems {
+        return Ok(Outcome::Filter(vec![format!("grade {}: the systematic filter with the Earth rate, as without --scheme", grade.name())]));
+    }
+    let gravity = gravity_of(request.latitude_deg, request.height_m, request.gravity_m_s2);
+    let settings = MultiPoseSettings { gravity_m_per_s2: gravity.m_s2, gyro_g_sensitivity: true };
+    let fit = multipose::fit(samples, &poses, &settings).with_context(|| format!("{origin}: the multi-pose fit"))?;
+    say(&format!(
+        "sinscal: multi-pose fit over {} poses (no Earth rate: a MEMS gyro cannot see it): rms |f| - g {:.5} m/s^2, still rate {:.4} deg/s, gravity carried {:.3} deg",
+        fit.poses,
+        fit.residual_rms[0],
+        fit.residual_rms[1] / DEG,
+        fit.residual_rms[2] / DEG
+    ));
+    let mut result = result_of(&fit, samples, gravity);
+    result.wall_seconds = started.elapsed().as_secs_f64();
+    Ok(Outcome::Fitted(Box::new(result)))
+}
+
+/// Each fit parameter's result unit (SI per result unit).
+fn unit_of(k: usize) -> f64 {
+    match PARAMETER_NAMES[k].split('_').next() {
+        Some("Ba") => MICRO_G,
+        Some("Ka") | Some("Kg") => PPM,
+        Some("Ma") | Some("Mg") => ARCSEC,
+        Some("Da") => MICRO_S2_PER_M,
+        Some("Bg") => DEG_PER_H,
+        _ => G_SENSITIVITY_UNIT,
+    }
+}
+
+/// The fit as an ordinary calibration result (result units); NOT CALIBRATED parameters are
+/// zero, with the largest size the model describes as their sigma.
+fn result_of(fit: &MultiPoseFit, samples: &[ImuSample], gravity: Gravity) -> CalibrationResult {
+    let mut estimate = fit.errors.to_parameters();
+    let sigma_si: [f64; PARAMETER_COUNT] = std::array::from_fn(|k| fit.covariance[(k, k)].max(0.0).sqrt());
+    let mut sigma_24 = [0.0; 24];
+    let names: Vec<&str> = errors::PARAMETER_NAMES.iter().map(|(n, _)| *n).collect();
+    let mut observability = BTreeMap::new();
+    let mut unobservable = Vec::new();
+    for k in 0..PARAMETER_COUNT {
+        let name = PARAMETER_NAMES[k];
+        let position = names.iter().position(|n| *n == name);
+        let unit_name = position.map_or("deg/h/g", |i| errors::PARAMETER_NAMES[i].1);
+        let sigma = if fit.free[k] { sigma_si[k] / unit_of(k) } else { errors::model_limit(unit_name) };
+        if let Some(i) = position {
+            sigma_24[i] = sigma;
+        }
+        observability.insert(name.to_string(), if fit.free[k] { fit.observability[k] } else { 1.0 });
+        if !fit.free[k] {
+            unobservable.push(name.to_string());
+        }
+    }
+    let g_rows = |m: &nalgebra::Matrix3<f64>| std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)] / G_SENSITIVITY_UNIT));
+    let mut sigma = ParameterSet::from_array(&sigma_24);
+    let g_free = fit.free[PARAMETER_COUNT - 9..].iter().any(|f| *f);
+    if g_free {
+        estimate.gyro_g_sensitivity_deg_per_h_per_g = Some(g_rows(&fit.gyro_g_sensitivity));
+        let g_sigma =
+            nalgebra::Matrix3::from_fn(|i, j| if fit.free[24 + 3 * i + j] { sigma_si[24 + 3 * i + j] } else { errors::model_limit("deg/h/g") * G_SENSITIVITY_UNIT });
+        sigma.gyro_g_sensitivity_deg_per_h_per_g = Some(g_rows(&g_sigma));
+    }
+    // The covariance over the fitted parameters, result units.
+    let kept: Vec<usize> = (0..PARAMETER_COUNT).filter(|&k| fit.free[k]).collect();
+    let covariance = ResultCovariance {
+        parameters: kept.iter().map(|&k| PARAMETER_NAMES[k].to_string()).collect(),
+        matrix: kept.iter().map(|&i| kept.iter().map(|&j| fit.covariance[(i, j)] / (unit_of(i) * unit_of(j))).collect()).collect(),
+    };
+    let data_seconds = samples.iter().map(|s| s.dt_s).sum();
+    CalibrationResult {
+        estimate,
+        sigma,
+        truth: None,
+        passes: vec![estimate],
+        samples: samples.len() as u64,
+        data_seconds,
+        wall_seconds: 0.0,
+        transport: "none (multi-pose least squares in this process)".into(),
+        latency_ns: BTreeMap::new(),
+        late_samples: None,
+        gravity: Some(gravity),
+        covariance: Some(covariance),
+        observability,
+        unobservable,
+        convergence: Vec::new(),
+        online: None,
+        provenance: None,
+    }
+}

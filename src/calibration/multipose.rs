@@ -1,0 +1,341 @@
+//! Multi-pose calibration: the sensor errors from still poses and the motion between them,
+//! with no turntable, no scheme and no Earth rate (hand-placed MEMS recordings).
+//!
+//! The model is sinscal's forward error model (SPEC section 2) plus, optionally, the gyros'
+//! sensitivity to specific force `G` (3 x 3, rad/s per m/s^2):
+//!
+//! ```text
+//! w~ = Bg + (I + dKg) w + G f        f~ = Ba + (I + dKa) f + Da .* f.^2
+//! ```
+//!
+//! so the result is an ordinary parameter set whose compensation is the exact inverse
+//! ([`SensorErrors::compensate_specific_force`]) followed by
+//! `w = (I + dKg)^-1 (w~ - Bg - G f)` with the compensated `f`.
+//!
+//! Three groups of residuals, over the poses `p` (means over the pose, compensated with the
+//! current parameters) and the pairs of consecutive poses:
+//!
+//! ```text
+//! accelerometers  r_a,p = |f_p| - g                          (1 per pose)
+//! still rates     r_s,p = mean over pose p of w              (3 per pose)
+//! gravity carried r_d,p = u_{p+1} x (C_{p,p+1}^T u_p)        (3 per pair, 2 independent)
+//! ```
+//!
+//! `u_p = f_p / |f_p|`, and `C_{p,p+1}` the attitude of the body at mid-pose `p+1` relative to
+//! mid-pose `p`, integrated from the compensated rates sample by sample
+//! (`q <- q (x) q(w_k dt_k)`). The Earth rate is left out (under 0.03 deg over a hand move; a
+//! MEMS gyro's noise and bias dwarf it), so nothing depends on the heading or gyrocompassing.
+//! `g` is the site's gravity.
+//!
+//! Levenberg-Marquardt minimises `sum_groups r_g^T r_g / s_g^2` over the free parameters with a
+//! forward-difference Jacobian `J`. Each group's scale `s_g` is the residuals' own scatter at
+//! the solution, `s_g^2 = r_g^T r_g / (m_g - n m_g / m)` (`m_g` the group's independent
+//! residuals, `m` all of them, `n` the free parameters: the degrees of freedom shared in
+//! proportion), and the fit is repeated with the new scales until they settle. The covariance
+//! is `P = (J^T W J)^-1`, `W = diag(1 / s_g^2)`.
+//!
+//! A parameter is NOT CALIBRATED (fixed at zero, left out of `P`) when the poses do not
+//! determine it: its variance inflation `VIF_k = H_kk (H^-1)_kk` (`H = J^T W J`: how much
+//! the others' uncertainty widens its sigma) exceeds [`MAX_VARIANCE_INFLATION`], or too few
+//! residuals remain. The observability reported is `sqrt(1 - 1 / VIF_k)`: 0 when the data
+//! determine the parameter independently of the others, near 1 when only a combination of it
+//! with others is determined.
+
+use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
+
+use crate::calibration::poses::Pose;
+use crate::errors::{compensate_rate_with_g_sensitivity, SensorErrors};
+use crate::messages::ImuSample;
+
+/// Parameters in the fit's vector (SI): Ba, Ka, Ma (yx, zx, zy), Da, Bg, dKg (row-major), G (row-major).
+pub const PARAMETER_COUNT: usize = 33;
+const BA: usize = 0;
+const KA: usize = 3;
+const MA: usize = 6;
+const DA: usize = 9;
+const BG: usize = 12;
+const DKG: usize = 15;
+const G: usize = 24;
+/// `(row, column)` of Ma_yx, Ma_zx, Ma_zy in dKa.
+const MA_ENTRIES: [(usize, usize); 3] = [(1, 0), (2, 0), (2, 1)];
+/// The fit's parameter names (the result's for the 24; `Gg_ij` the g-sensitivity of gyro i to f_j).
+pub const PARAMETER_NAMES: [&str; PARAMETER_COUNT] = [
+    "Ba_x", "Ba_y", "Ba_z", "Ka_x", "Ka_y", "Ka_z", "Ma_yx", "Ma_zx", "Ma_zy", "Da_x", "Da_y", "Da_z", "Bg_x", "Bg_y", "Bg_z", "Kg_x", "Mg_xy", "Mg_xz", "Mg_yx", "Kg_y",
+    "Mg_yz", "Mg_zx", "Mg_zy", "Kg_z", "Gg_xx", "Gg_xy", "Gg_xz", "Gg_yx", "Gg_yy", "Gg_yz", "Gg_zx", "Gg_zy", "Gg_zz",
+];
+/// Forward-difference steps, SI, per parameter kind (about 1e-7 of each one's MEMS size
+/// relative to the residuals' resolution).
+const STEP: [f64; 7] = [1e-6, 1e-7, 1e-7, 1e-8, 1e-8, 1e-7, 1e-8];
+
+/// Above this variance inflation a parameter is NOT CALIBRATED: its sigma is more than 100
+/// times what the data would give it alone.
+pub const MAX_VARIANCE_INFLATION: f64 = 1e4;
+/// Rounds of rescaling the groups by their scatter.
+const SCALE_ROUNDS: usize = 4;
+/// Levenberg-Marquardt iterations per round, at most.
+const MAX_ITERATIONS: usize = 50;
+
+/// What to fit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MultiPoseSettings {
+    /// The site's gravity, m/s^2.
+    pub gravity_m_per_s2: f64,
+    /// Fit the gyros' g-sensitivity `G` (MEMS gyros need it; ring-laser gyros have none).
+    pub gyro_g_sensitivity: bool,
+}
+
+/// The result of a multi-pose fit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MultiPoseFit {
+    /// The 24 parameters (zero where NOT CALIBRATED).
+    pub errors: SensorErrors,
+    /// `G`, rad/s per m/s^2 (zero when not fitted).
+    pub gyro_g_sensitivity: Matrix3<f64>,
+    /// The whole parameter vector, SI, [`PARAMETER_NAMES`] order.
+    pub parameters: [f64; PARAMETER_COUNT],
+    /// Which parameters were fitted.
+    pub free: [bool; PARAMETER_COUNT],
+    /// Covariance of the whole vector, SI: zero rows and columns for the fixed ones.
+    pub covariance: DMatrix<f64>,
+    /// `sqrt(1 - 1 / VIF)` of each fitted parameter (0 for fixed ones).
+    pub observability: [f64; PARAMETER_COUNT],
+    /// Rms of each group at the solution: |f| - g (m/s^2), still rates (rad/s), gravity carried (rad).
+    pub residual_rms: [f64; 3],
+    /// Poses and pairs used.
+    pub poses: usize,
+}
+
+/// Why the fit could not be made.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum MultiPoseError {
+    #[error("{poses} still poses: the accelerometer fit needs at least {needed} (9 parameters from |f| = g, one residual each, and some to spare)")]
+    TooFewPoses { poses: usize, needed: usize },
+    #[error("the fit did not converge: {0}")]
+    Singular(String),
+}
+
+/// Fewest poses for a fit: 9 accelerometer parameters plus spare residuals for the scatter.
+pub const MIN_POSES: usize = 12;
+
+/// The data of the fit: raw mean rates and specific forces, and the poses.
+struct Data<'a> {
+    rates: Vec<Vector3<f64>>,
+    forces: Vec<Vector3<f64>>,
+    dt_s: Vec<f64>,
+    poses: &'a [Pose],
+    raw_force_means: Vec<Vector3<f64>>,
+    gravity: f64,
+}
+
+/// The 24 and `G` of a parameter vector.
+fn unpack(x: &[f64; PARAMETER_COUNT]) -> (SensorErrors, Matrix3<f64>) {
+    let mut accel_matrix = Matrix3::from_diagonal(&Vector3::new(x[KA], x[KA + 1], x[KA + 2]));
+    for (k, &(i, j)) in MA_ENTRIES.iter().enumerate() {
+        accel_matrix[(i, j)] = x[MA + k];
+    }
+    let errors = SensorErrors {
+        gyro_bias_rad_per_s: Vector3::new(x[BG], x[BG + 1], x[BG + 2]),
+        gyro_matrix: Matrix3::from_row_slice(&x[DKG..G]),
+        accel_bias_m_per_s2: Vector3::new(x[BA], x[BA + 1], x[BA + 2]),
+        accel_matrix,
+        accel_quadratic_s2_per_m: Vector3::new(x[DA], x[DA + 1], x[DA + 2]),
+    };
+    (errors, Matrix3::from_row_slice(&x[G..PARAMETER_COUNT]))
+}
+
+impl Data<'_> {
+    /// The residual groups (accelerometers, still rates, gravity carried) for `x`.
+    fn residuals(&self, x: &[f64; PARAMETER_COUNT]) -> [Vec<f64>; 3] {
+        let (errors, g_sensitivity) = unpack(x);
+        let gyro_inverse = errors.gyro_inverse();
+        let force_means: Vec<Vector3<f64>> = self.raw_force_means.iter().map(|f| errors.compensate_specific_force(f)).collect();
+        let accel = force_means.iter().map(|f| f.norm() - self.gravity).collect();
+        let rate = |k: usize| {
+            let f = errors.compensate_specific_force(&self.forces[k]);
+            compensate_rate_with_g_sensitivity(&errors, &gyro_inverse, &g_sensitivity, &self.rates[k], &f)
+        };
+        let mut still = Vec::with_capacity(3 * self.poses.len());
+        for pose in self.poses {
+            let (mut sum, mut time) = (Vector3::zeros(), 0.0);
+            for k in pose.start..pose.end {
+                sum += rate(k) * self.dt_s[k];
+                time += self.dt_s[k];
+            }
+            still.extend((sum / time).iter());
+        }
+        let mut carried = Vec::with_capacity(3 * self.poses.len());
+        for (p, pair) in self.poses.windows(2).enumerate() {
+            let (from, to) = (pair[0].end - pair[0].len() / 2, pair[1].start + pair[1].len() / 2);
+            let mut q = UnitQuaternion::identity();
+            for k in from..to {
+                q *= UnitQuaternion::from_scaled_axis(rate(k) * self.dt_s[k]);
+            }
+            let predicted = q.inverse() * force_means[p].normalize();
+            carried.extend(force_means[p + 1].normalize().cross(&predicted).iter());
+        }
+        [accel, still, carried]
+    }
+}
+
+/// Independent residuals per group for `poses` poses: 1 and 3 per pose, 2 per pair.
+fn independent_counts(poses: usize) -> [f64; 3] {
+    [poses as f64, 3.0 * poses as f64, 2.0 * (poses as f64 - 1.0)]
+}
+
+/// Fit the poses of `samples` (at least [`MIN_POSES`]).
+pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) -> Result<MultiPoseFit, MultiPoseError> {
+    let needed = MIN_POSES;
+    if poses.len() < needed {
+        return Err(MultiPoseError::TooFewPoses { poses: poses.len(), needed });
+    }
+    let (rates, forces) = crate::calibration::poses::means_of(samples);
+    let raw_force_means = poses.iter().map(|p| p.means(samples).1).collect();
+    let data = Data { rates, forces, dt_s: samples.iter().map(|s| s.dt_s).collect(), poses, raw_force_means, gravity: settings.gravity_m_per_s2 };
+    let mut free = [true; PARAMETER_COUNT];
+    if !settings.gyro_g_sensitivity {
+        free[G..].iter_mut().for_each(|f| *f = false);
+    }
+    // Start: no error but the gyro bias, the mean rate over the stills.
+    let mut x = [0.0; PARAMETER_COUNT];
+    let bias: Vector3<f64> = poses.iter().map(|p| p.means(samples).0).sum::<Vector3<f64>>() / poses.len() as f64;
+    x[BG..BG + 3].copy_from_slice(bias.as_slice());
+    loop {
+        let (solution, scales) = solve(&data, x, &free)?;
+        let h = information(&data, &solution, &free, &scales);
+        let inflation = variance_inflation(&h);
+        // Fix the worst-determined parameter and fit again, until every free one is determined.
+        let worst = inflation.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, v)| (k, *v));
+        match worst {
+            Some((k, v)) if !(v <= MAX_VARIANCE_INFLATION) => {
+                let index = free_indices(&free)[k];
+                free[index] = false;
+                x = solution;
+                x[index] = 0.0;
+            }
+            _ => return Ok(finish(&data, solution, free, &h, &inflation)),
+        }
+    }
+}
+
+fn free_indices(free: &[bool; PARAMETER_COUNT]) -> Vec<usize> {
+    (0..PARAMETER_COUNT).filter(|&k| free[k]).collect()
+}
+
+/// `H_kk (H^-1)_kk` of each free parameter (infinite when `H` is singular).
+fn variance_inflation(h: &DMatrix<f64>) -> Vec<f64> {
+    // On the correlation form, so the parameters' units do not matter.
+    let d = DVector::from_iterator(h.nrows(), h.diagonal().iter().map(|v| 1.0 / v.max(f64::MIN_POSITIVE).sqrt()));
+    let normalized = DMatrix::from_fn(h.nrows(), h.ncols(), |i, j| h[(i, j)] * d[i] * d[j]);
+    match normalized.clone().cholesky() {
+        Some(c) => c.inverse().diagonal().iter().copied().collect(),
+        None => {
+            // The singular direction's largest components are the parameters to blame.
+            let eigen = normalized.symmetric_eigen();
+            let weakest = eigen.eigenvalues.iter().enumerate().min_by(|a, b| a.1.total_cmp(b.1)).map_or(0, |(k, _)| k);
+            eigen.eigenvectors.column(weakest).iter().map(|v| if v.abs() > 0.3 { f64::INFINITY } else { 1.0 }).collect()
+        }
+    }
+}
+
+/// The weighted, stacked residuals.
+fn stacked(groups: &[Vec<f64>; 3], scales: &[f64; 3]) -> DVector<f64> {
+    DVector::from_iterator(groups.iter().map(Vec::len).sum(), groups.iter().zip(scales).flat_map(|(g, s)| g.iter().map(move |r| r / s)))
+}
+
+/// The weighted Jacobian over the free parameters, by forward differences.
+fn jacobian(data: &Data, x: &[f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COUNT], scales: &[f64; 3], at: &DVector<f64>) -> DMatrix<f64> {
+    let indices = free_indices(free);
+    let mut j = DMatrix::zeros(at.len(), indices.len());
+    for (column, &k) in indices.iter().enumerate() {
+        let step = STEP[[BA, KA, MA, DA, BG, DKG, G].iter().rposition(|&start| k >= start).unwrap_or(0)];
+        let mut shifted = *x;
+        shifted[k] += step;
+        let r = stacked(&data.residuals(&shifted), scales);
+        j.set_column(column, &((r - at) / step));
+    }
+    j
+}
+
+fn information(data: &Data, x: &[f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COUNT], scales: &[f64; 3]) -> DMatrix<f64> {
+    let at = stacked(&data.residuals(x), scales);
+    let j = jacobian(data, x, free, scales, &at);
+    j.transpose() * j
+}
+
+/// Levenberg-Marquardt from `x` over the free parameters, rescaling the groups by their
+/// scatter between rounds; the solution and the final scales.
+fn solve(data: &Data, mut x: [f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COUNT]) -> Result<([f64; PARAMETER_COUNT], [f64; 3]), MultiPoseError> {
+    // First scales: a MEMS IMU's sizes (m/s^2, rad/s, rad); the rounds replace them.
+    let mut scales = [1e-2, 1e-3, 1e-2];
+    let indices = free_indices(free);
+    let counts = independent_counts(data.poses.len());
+    let total: f64 = counts.iter().sum();
+    let dof = total - indices.len() as f64;
+    if dof < 1.0 {
+        return Err(MultiPoseError::TooFewPoses { poses: data.poses.len(), needed: MIN_POSES });
+    }
+    for _ in 0..SCALE_ROUNDS {
+        let mut lambda = 1e-3;
+        let mut r = stacked(&data.residuals(&x), &scales);
+        let mut cost = r.norm_squared();
+        for _ in 0..MAX_ITERATIONS {
+            let j = jacobian(data, &x, free, &scales, &r);
+            let h = j.transpose() * &j;
+            let gradient = j.transpose() * &r;
+            let mut improved = false;
+            while lambda < 1e12 {
+                let damped = &h + DMatrix::from_diagonal(&h.diagonal().map(|v| lambda * v.max(1e-30)));
+                let Some(step) = damped.cholesky().map(|c| c.solve(&(-&gradient))) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let mut trial = x;
+                for (s, &k) in step.iter().zip(&indices) {
+                    trial[k] += s;
+                }
+                let r_trial = stacked(&data.residuals(&trial), &scales);
+                let cost_trial = r_trial.norm_squared();
+                if cost_trial.is_finite() && cost_trial < cost {
+                    let relative = (cost - cost_trial) / cost.max(f64::MIN_POSITIVE);
+                    (x, r, cost, lambda, improved) = (trial, r_trial, cost_trial, (lambda / 10.0).max(1e-12), relative > 1e-12);
+                    break;
+                }
+                lambda *= 10.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+        let groups = data.residuals(&x);
+        let rescaled: [f64; 3] = std::array::from_fn(|g| {
+            let share = dof * counts[g] / total;
+            (groups[g].iter().map(|v| v * v).sum::<f64>() / share).sqrt().max(f64::MIN_POSITIVE)
+        });
+        let settled = rescaled.iter().zip(&scales).all(|(a, b)| (a / b - 1.0).abs() < 1e-3);
+        scales = rescaled;
+        if settled {
+            break;
+        }
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(MultiPoseError::Singular("a parameter is not finite".into()));
+    }
+    Ok((x, scales))
+}
+
+fn finish(data: &Data, x: [f64; PARAMETER_COUNT], free: [bool; PARAMETER_COUNT], h: &DMatrix<f64>, inflation: &[f64]) -> MultiPoseFit {
+    let indices = free_indices(&free);
+    let inverse = h.clone().cholesky().map_or_else(|| DMatrix::zeros(h.nrows(), h.ncols()), |c| c.inverse());
+    let mut covariance = DMatrix::zeros(PARAMETER_COUNT, PARAMETER_COUNT);
+    let mut observability = [0.0; PARAMETER_COUNT];
+    for (a, &i) in indices.iter().enumerate() {
+        observability[i] = (1.0 - 1.0 / inflation[a]).max(0.0).sqrt();
+        for (b, &j) in indices.iter().enumerate() {
+            covariance[(i, j)] = inverse[(a, b)];
+        }
+    }
+    let groups = data.residuals(&x);
+    let residual_rms = std::array::from_fn(|g| (groups[g].iter().map(|v| v * v).sum::<f64>() / groups[g].len().max(1) as f64).sqrt());
+    let (errors, gyro_g_sensitivity) = unpack(&x);
+    MultiPoseFit { errors, gyro_g_sensitivity, parameters: x, free, covariance, observability, residual_rms, poses: data.poses.len() }
+}
