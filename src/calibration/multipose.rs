@@ -108,14 +108,14 @@ pub struct MultiPoseFit {
 /// Why the fit could not be made.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum MultiPoseError {
-    #[error("{poses} still poses: the accelerometer fit needs at least {needed} (9 parameters from |f| = g, one residual each, and some to spare)")]
+    #[error("{poses} still poses: the fit needs at least {needed}")]
     TooFewPoses { poses: usize, needed: usize },
     #[error("the fit did not converge: {0}")]
     Singular(String),
 }
 
-/// Fewest poses for a fit: 9 accelerometer parameters plus spare residuals for the scatter.
-pub const MIN_POSES: usize = 12;
+/// Fewest poses for a fit (with fewer than 13, some accelerometer parameters are NOT CALIBRATED).
+pub const MIN_POSES: usize = 4;
 
 /// The data of the fit: raw mean rates and specific forces, and the poses.
 struct Data<'a> {
@@ -199,6 +199,7 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
     let mut x = [0.0; PARAMETER_COUNT];
     let bias: Vector3<f64> = poses.iter().map(|p| p.means(samples).0).sum::<Vector3<f64>>() / poses.len() as f64;
     x[BG..BG + 3].copy_from_slice(bias.as_slice());
+    fix_undetermined_accelerometers(&data, &x, &mut free);
     loop {
         let (solution, scales) = solve(&data, x, &free)?;
         let h = information(&data, &solution, &free, &scales);
@@ -216,6 +217,43 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
         }
     }
 }
+
+/// The accelerometer parameters must be determined by `|f| = g` alone (the gravity carried
+/// between poses would otherwise lend them the gyros' information, and an underdetermined
+/// `Ba`/`Da` pair would be fitted to the gyros' residuals): with fewer poses than free
+/// accelerometer parameters plus [`SPARE_ACCEL_RESIDUALS`], the quadratic terms go first; then
+/// the worst-inflated one, until all are below [`MAX_VARIANCE_INFLATION`] on that group.
+fn fix_undetermined_accelerometers(data: &Data, x: &[f64; PARAMETER_COUNT], free: &mut [bool; PARAMETER_COUNT]) {
+    loop {
+        let accel: Vec<usize> = (BA..BG).filter(|&k| free[k]).collect();
+        let at = DVector::from_vec(data.residuals(x)[0].clone());
+        let mut j = DMatrix::zeros(at.len(), accel.len());
+        for (column, &k) in accel.iter().enumerate() {
+            let step = STEP[[BA, KA, MA, DA].iter().rposition(|&start| k >= start).unwrap_or(0)];
+            let mut shifted = *x;
+            shifted[k] += step;
+            j.set_column(column, &((DVector::from_vec(data.residuals(&shifted)[0].clone()) - &at) / step));
+        }
+        let inflation = variance_inflation(&(j.transpose() * j));
+        let too_many = accel.len() + SPARE_ACCEL_RESIDUALS > data.poses.len();
+        let quadratic = accel.iter().rposition(|&k| k >= DA);
+        let worst = inflation.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, v)| (k, *v));
+        let _ = worst;
+        let worst_quadratic = (0..accel.len()).filter(|&k| accel[k] >= DA).max_by(|&a, &b| inflation[a].total_cmp(&inflation[b]));
+        let fix = match (too_many, quadratic, worst_quadratic) {
+            (true, Some(q), _) => Some(q),
+            (false, _, Some(k)) if !(inflation[k] <= MAX_VARIANCE_INFLATION) => Some(k),
+            _ => None,
+        };
+        match fix {
+            Some(k) => free[accel[k]] = false,
+            None => return,
+        }
+    }
+}
+
+/// Residuals of `|f| = g` kept beyond the accelerometer parameters fitted, for their scatter.
+const SPARE_ACCEL_RESIDUALS: usize = 3;
 
 fn free_indices(free: &[bool; PARAMETER_COUNT]) -> Vec<usize> {
     (0..PARAMETER_COUNT).filter(|&k| free[k]).collect()
