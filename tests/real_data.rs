@@ -1,0 +1,87 @@
+//! Real recordings (not written by this project) from `../shared/realdata`, relative to the
+//! workspace root: calibrated from their still poses, compensated, and scored here with the
+//! two figures of `score.py` (computed in this test: the spread of |f| over the still poses,
+//! and the error of the gravity direction carried from pose to pose by the integrated gyros),
+//! against the peers' figures. Skipped, with a message, when the folder is absent.
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{UnitQuaternion, Vector3};
+use sinscal::calibration::multipose::{fit, MultiPoseSettings};
+use sinscal::calibration::poses::{detect, DetectionSettings, Pose};
+use sinscal::compensator::Compensator;
+use sinscal::messages::ImuSample;
+use sinscal::recording::{read_recording, ReadOptions};
+use sinscal::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
+
+fn realdata() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        println!("skipped: {} is absent (the real recordings are not part of the repository)", dir.display());
+        None
+    }
+}
+
+/// `score.py`'s still poses: 1 s windows whose variances stay under 8x the quietest 1 %'s,
+/// runs of at least 1.5 s trimmed 0.25 s at each end (and the detector's steady-rate check,
+/// which score.py does not have): the scorer's settings, not the calibration's.
+fn scoring_poses(samples: &[ImuSample]) -> Vec<Pose> {
+    let settings = DetectionSettings { window_s: 1.0, threshold_factor: 8.0, quiet_quantile: 0.01, min_pose_s: 1.5, trim_s: 0.25 };
+    detect(samples, &settings, "scoring").unwrap()
+}
+
+/// `(accel_norm_spread_m_s2, gravity_prediction_deg)` over the poses starting after `from_s`.
+fn score(samples: &[ImuSample], from_s: f64) -> (f64, f64, usize) {
+    let poses: Vec<Pose> = scoring_poses(samples).into_iter().filter(|p| samples[p.start].time_s >= from_s).collect();
+    assert!(poses.len() >= 3, "{} poses to score", poses.len());
+    let means: Vec<Vector3<f64>> = poses.iter().map(|p| p.means(samples).1).collect();
+    let norms: Vec<f64> = means.iter().map(|m| m.norm()).collect();
+    let mean_norm = norms.iter().sum::<f64>() / norms.len() as f64;
+    let spread = (norms.iter().map(|n| (n - mean_norm).powi(2)).sum::<f64>() / norms.len() as f64).sqrt();
+    let mut squares = 0.0;
+    for (pair, u) in poses.windows(2).zip(means.windows(2)) {
+        let mut q = UnitQuaternion::identity();
+        for s in &samples[pair[0].end - pair[0].len() / 2..pair[1].start + pair[1].len() / 2] {
+            q *= UnitQuaternion::from_scaled_axis(Vector3::from(s.dtheta_rad));
+        }
+        let predicted = q.inverse() * u[0].normalize();
+        squares += predicted.dot(&u[1].normalize()).clamp(-1.0, 1.0).acos().powi(2);
+    }
+    (spread, (squares / (poses.len() - 1) as f64).sqrt() / DEG, poses.len())
+}
+
+/// Calibrate on the samples up to `until_s`, compensate all, score from `from_s`.
+fn calibrate_and_score(samples: &[ImuSample], until_s: f64, from_s: f64) -> (f64, f64, usize) {
+    let training: Vec<ImuSample> = samples.iter().copied().filter(|s| s.time_s <= until_s).collect();
+    let poses = detect(&training, &DetectionSettings::default(), "training").unwrap();
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    let result = fit(&training, &poses, &settings).unwrap();
+    let mut compensator = Compensator::new(result.errors).with_gyro_g_sensitivity(result.gyro_g_sensitivity);
+    let compensated: Vec<ImuSample> = samples.iter().map(|s| compensator.process_checked(s).unwrap()).collect();
+    score(&compensated, from_s)
+}
+
+#[test]
+fn ferraris_session_beats_imucal_in_sample() {
+    let Some(dir) = realdata() else { return };
+    let recording = read_recording(&dir.join("imucal_ferraris/ferraris_session_si.csv"), &ReadOptions::default()).unwrap();
+    let raw = score(&recording.samples, f64::NEG_INFINITY);
+    println!("as recorded: {raw:?}");
+    let (spread, gravity_deg, poses) = calibrate_and_score(&recording.samples, f64::INFINITY, f64::NEG_INFINITY);
+    println!("in-sample: accel_norm_spread_m_s2 {spread:.5} gravity_prediction_deg {gravity_deg:.4} over {poses} poses");
+    // imucal 2.6's FerrarisCalibration on its own section list: 0.00310 m/s^2, 0.669 deg.
+    assert!(spread <= 0.0031 && gravity_deg <= 0.669, "{spread} m/s^2, {gravity_deg} deg");
+}
+
+#[test]
+fn ferraris_session_held_out_after_67_s() {
+    let Some(dir) = realdata() else { return };
+    let recording = read_recording(&dir.join("imucal_ferraris/ferraris_session_si.csv"), &ReadOptions::default()).unwrap();
+    let (spread, gravity_deg, poses) = calibrate_and_score(&recording.samples, 67.0, 67.0);
+    println!("held out (calibrated on 0-67 s, scored after): accel_norm_spread_m_s2 {spread:.5} gravity_prediction_deg {gravity_deg:.4} over {poses} poses");
+    // imu_tk's held-out figures on the kept-back recording: 0.00133 m/s^2, 1.56 deg; the
+    // uncalibrated file scores 0.58 m/s^2 and 3.1 deg on these poses.
+    assert!(spread <= 0.00133 && gravity_deg <= 1.56, "{spread} m/s^2, {gravity_deg} deg");
+}
