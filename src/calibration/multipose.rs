@@ -207,7 +207,7 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
         // Fix the worst-determined parameter and fit again, until every free one is determined.
         let worst = inflation.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, v)| (k, *v));
         match worst {
-            Some((k, v)) if !(v <= MAX_VARIANCE_INFLATION) => {
+            Some((k, v)) if v.is_nan() || v > MAX_VARIANCE_INFLATION => {
                 let index = free_indices(&free)[k];
                 free[index] = false;
                 x = solution;
@@ -237,12 +237,10 @@ fn fix_undetermined_accelerometers(data: &Data, x: &[f64; PARAMETER_COUNT], free
         let inflation = variance_inflation(&(j.transpose() * j));
         let too_many = accel.len() + SPARE_ACCEL_RESIDUALS > data.poses.len();
         let quadratic = accel.iter().rposition(|&k| k >= DA);
-        let worst = inflation.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, v)| (k, *v));
-        let _ = worst;
         let worst_quadratic = (0..accel.len()).filter(|&k| accel[k] >= DA).max_by(|&a, &b| inflation[a].total_cmp(&inflation[b]));
         let fix = match (too_many, quadratic, worst_quadratic) {
             (true, Some(q), _) => Some(q),
-            (false, _, Some(k)) if !(inflation[k] <= MAX_VARIANCE_INFLATION) => Some(k),
+            (false, _, Some(k)) if inflation[k].is_nan() || inflation[k] > MAX_VARIANCE_INFLATION => Some(k),
             _ => None,
         };
         match fix {
