@@ -33,9 +33,12 @@
 
 pub mod allan;
 pub mod figures;
+pub mod grade;
 pub mod history;
+pub mod multipose;
 pub mod noise;
 pub mod plan;
+pub mod poses;
 pub mod precalibration;
 pub mod widening;
 pub mod window;

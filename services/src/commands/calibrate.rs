@@ -22,6 +22,7 @@ use sinscal_pipeline::host::threads::ThreadsOptions;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{Progress, Replayed, SampleSource, Simulated};
 
+use crate::commands::multipose::{self as poses_path, GradeArg, Outcome, PoseRequest, SchemeArg};
 use crate::commands::output::*;
 
 #[derive(Args)]
@@ -100,6 +101,17 @@ pub struct CalibrateArgs {
     online: bool,
     #[command(flatten, next_help_heading = "Messages")]
     verbosity: VerbosityArgs,
+    /// Replay: `detect` finds the still poses and the motion between them in the data (no
+    /// scheme needed); a MEMS grade is then calibrated from the poses.
+    #[arg(long, value_enum, requires = "replay")]
+    scheme: Option<SchemeArg>,
+    /// Replay: the still poses from a section list (JSON, imucal's form:
+    /// `{"name": {"start": S, "end": E}}` in samples, or `start_s`/`end_s` in seconds).
+    #[arg(long, requires = "replay")]
+    poses: Option<PathBuf>,
+    /// With --scheme detect or --poses: the IMU's grade (default: found from the data).
+    #[arg(long, value_enum)]
+    grade: Option<GradeArg>,
 }
 
 /// History rows per pass kept in the temporary history of a run that only plots or
@@ -138,6 +150,38 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     if let Some(path) = &args.record {
         crate::process::recording_format(path).context("--record")?;
         check_writable("--record", Some(path))?;
+    }
+    if let (Some(path), true) = (&args.replay, args.scheme.is_some() || args.poses.is_some()) {
+        let request = PoseRequest {
+            recording: path,
+            read: &args.read,
+            poses: args.poses.as_deref(),
+            grade: args.grade,
+            latitude_deg: args.site.latitude,
+            height_m: args.site.height,
+            gravity_m_s2: args.site.gravity,
+        };
+        let mut say = |line: &str| {
+            if verbosity > Verbosity::Quiet {
+                eprintln!("{line}");
+            }
+        };
+        match poses_path::run(&request, &mut say)? {
+            Outcome::Fitted(result) => {
+                let mut table = result_text(&result);
+                if let (Some(g), Some(sigma)) = (result.estimate.gyro_g_sensitivity_deg_per_h_per_g, result.sigma.gyro_g_sensitivity_deg_per_h_per_g) {
+                    table.push_str("gyro g-sensitivity G, deg/h per g (row: gyro x, y, z; column: f_x, f_y, f_z), +- 1-sigma:\n");
+                    for (row, sigma_row) in g.iter().zip(&sigma) {
+                        table.push_str(&format!("  {}\n", row.iter().zip(sigma_row).map(|(v, s)| format!("{v:>10.1} +- {s:<8.1}")).collect::<Vec<_>>().join(" ")));
+                    }
+                }
+                write_result(&result, &table, args.json.as_deref())?;
+                return Ok(());
+            }
+            Outcome::Filter(lines) => lines.iter().for_each(|line| say(line)),
+        }
+    } else if args.grade.is_some() {
+        bail!("--grade applies with --scheme detect or --poses");
     }
     let data = match &args.replay {
         None => Data::Simulated,
@@ -221,18 +265,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     // The file first: a table that cannot be printed (a closed pipe, a full disk) must not
     // cost the result.
     let table = result_text(&result) + &adequacy_text(&result);
-    match &args.json {
-        Some(path) if is_stdout(path) => {
-            // Standard output holds the JSON alone, for a script; the table goes to stderr.
-            crate::args::say_line(table.trim_end());
-            print_stdout(&format!("{}\n", result.to_json()?))?;
-        }
-        Some(path) => {
-            sinscal::output_file::write_output(path, result.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
-            print_stdout(&table)?;
-        }
-        None => print_stdout(&table)?,
-    }
+    write_result(&result, &table, args.json.as_deref())?;
     if let Verdict::Inadequate(reason) = &verdict {
         bail!("the model does not fit these data, so the sigma is not honest (adequacy checks, docs/src/adequacy.md): {reason}");
     }

@@ -5,6 +5,7 @@ pub mod compensate;
 pub mod config;
 pub mod convert;
 pub mod latency;
+pub mod multipose;
 pub mod noise;
 pub mod output;
 pub mod plan;

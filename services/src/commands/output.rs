@@ -128,6 +128,24 @@ pub fn result_text(result: &CalibrationResult) -> String {
     text
 }
 
+/// Writes a result: the JSON to `json` (whole or not at all; `-` is standard output, which
+/// then holds the JSON alone and the table goes to stderr) before the table to standard
+/// output, so a table that cannot be printed (a closed pipe, a full disk) does not cost the
+/// result.
+pub fn write_result(result: &CalibrationResult, table: &str, json: Option<&Path>) -> Result<()> {
+    match json {
+        Some(path) if is_stdout(path) => {
+            crate::args::say_line(table.trim_end());
+            print_stdout(&format!("{}\n", result.to_json()?))
+        }
+        Some(path) => {
+            sinscal::output_file::write_output(path, result.to_json()?).with_context(|| format!("cannot write {}", path.display()))?;
+            print_stdout(table)
+        }
+        None => print_stdout(table),
+    }
+}
+
 /// The adequacy checks (docs/src/adequacy.md): each with its value and bound, and the model
 /// widening when one was made; empty when the result has none.
 pub fn adequacy_text(result: &CalibrationResult) -> String {
