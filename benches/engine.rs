@@ -79,7 +79,7 @@ fn stages(c: &mut Criterion) {
         let mut p: Covariance = filter.p;
         b.iter(|| {
             let mut f_full = SMatrix::<f64, STATE_COUNT, STATE_COUNT>::zeros();
-            f_full.fixed_view_mut::<6, 6>(0, 0).copy_from(&filter.nav_dynamics(&Vector3::zeros(), &(c_bn * f)));
+            f_full.fixed_view_mut::<6, 6>(0, 0).copy_from(&filter.nav_dynamics(&(c_bn * f)));
             f_full.fixed_view_mut::<NAV_STATE_COUNT, ERROR_STATE_COUNT>(0, NAV_STATE_COUNT).copy_from(&sensor_coupling(&c_bn, &w, &f));
             let f_dt = f_full * 0.01;
             let phi = Covariance::identity() + f_dt + 0.5 * f_dt * f_dt;

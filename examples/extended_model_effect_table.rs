@@ -11,7 +11,7 @@ mod extended_model_common;
 
 use extended_model_common::{geometry_errors, load, set_geometry};
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName};
+use sinscal::config::ModelName;
 use sinscal::report::CalibrationResult;
 use sinscal::simulator::ImuGeometry;
 

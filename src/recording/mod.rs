@@ -87,9 +87,9 @@
 pub mod axes;
 pub mod binary;
 pub mod csv;
-pub mod frame_hints;
 pub mod csv_header;
 pub mod csv_write;
+pub mod frame_hints;
 pub mod timestamps;
 pub mod units;
 

@@ -190,5 +190,6 @@ fn result_of(fit: &MultiPoseFit, samples: &[ImuSample], gravity: Gravity) -> Cal
         convergence: Vec::new(),
         online: None,
         provenance: None,
+        adequacy: None,
     }
 }
