@@ -13,6 +13,7 @@ pub mod live;
 pub mod logging;
 pub mod monitor;
 pub mod montecarlo;
+pub mod montecarlo_plots;
 pub mod navigate;
 pub mod online;
 pub mod plots;

@@ -67,6 +67,10 @@ pub struct MonteCarloArgs {
     /// Write the per-pass, per-parameter statistics as CSV.
     #[arg(long)]
     csv: Option<PathBuf>,
+    /// Write the histograms of error / sigma and of the NEES against its chi-square density
+    /// (SVG and PNG) into this directory.
+    #[arg(long)]
+    plots: Option<PathBuf>,
     #[command(flatten)]
     verbosity: VerbosityArgs,
 }
@@ -323,6 +327,9 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         last.nees_band[1],
         if (last.nees_band[0]..=last.nees_band[1]).contains(&last.nees_mean) { "consistent" } else { "NOT consistent: the sigma is not honest" }
     );
+    if let Some(dir) = &args.plots {
+        crate::plots::write_all(dir, &crate::montecarlo_plots::figures(&finals))?;
+    }
     if let Some(path) = &args.csv {
         sinscal::output_file::write_output(path, csv(&passes)).with_context(|| format!("cannot write {}", path.display()))?;
     }

@@ -1,7 +1,7 @@
 //! Quantiles of the chi-square distribution, for the consistency tests (the NEES of a Monte
 //! Carlo, the adequacy checks of every run), from `statrs`.
 
-use statrs::distribution::{ChiSquared, ContinuousCDF};
+use statrs::distribution::{ChiSquared, Continuous, ContinuousCDF};
 
 /// Probability of the one-sided 99.9 % bounds of the adequacy checks.
 pub const P_999: f64 = 0.999;
@@ -17,4 +17,9 @@ pub const BAND_95: [f64; 2] = [0.025, 0.975];
 /// ```
 pub fn chi_square_quantile(k: f64, p: f64) -> f64 {
     ChiSquared::new(k).map(|chi_square| chi_square.inverse_cdf(p)).unwrap_or(f64::NAN)
+}
+
+/// The density of chi-square with `k` degrees of freedom at `x`; NaN for `k` not positive.
+pub fn chi_square_density(k: f64, x: f64) -> f64 {
+    ChiSquared::new(k).map(|chi_square| chi_square.pdf(x)).unwrap_or(f64::NAN)
 }
