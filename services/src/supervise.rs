@@ -464,8 +464,9 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
     // First, so a name too long for the event sockets is refused before anything is made.
     let env = IoxEnv::new(&pipeline, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).context("--pipeline")?;
     let directory = RunDirectory::claim(&pipeline)?;
+    // A dead run's leftovers are this user's state changing under them: said by default.
     for line in sweep_dead_runs(&pipeline) {
-        tracing::info!("sinscal: {line}");
+        tracing::warn!("sinscal: {line}");
     }
     // After the sweep, which may have freed some.
     check_shared_memory(Path::new(sinscal_pipeline::iox::SHM_DIR), SHM_NEEDED_BYTES)?;

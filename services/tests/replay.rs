@@ -344,7 +344,8 @@ fn the_site_gravity_reaches_every_service_and_the_result_says_where_it_came_from
     let (normal, stdout) = calibrate(&["--transport", "in-process"], "normal.json");
     let gravity = normal.gravity.unwrap();
     assert_eq!((gravity.source, gravity.m_s2), (GravitySource::NormalFormula, config.normal_gravity_m_s2()));
-    assert!(stdout.contains("normal formula (WGS-84)") && stdout.contains("moves every Ka by 51.0 ppm"), "{stdout}");
+    // A simulation's data were made with the gravity it navigates on: one line, no anomaly paragraph.
+    assert!(stdout.contains("normal formula (WGS-84)") && !stdout.contains("moves every Ka"), "{stdout}");
     let (given, stdout) = calibrate(&["--transport", "in-process", "--gravity", &g], "given.json");
     assert_eq!((given.gravity.unwrap().source, given.gravity.unwrap().m_s2), (GravitySource::CommandLine, site_gravity));
     assert!(stdout.contains("(command line), +58.8 mGal (+60.0 ug) from normal gravity"), "{stdout}");
