@@ -85,3 +85,20 @@ fn ferraris_session_held_out_after_67_s() {
     // uncalibrated file scores 0.58 m/s^2 and 3.1 deg on these poses.
     assert!(spread <= 0.00133 && gravity_deg <= 1.56, "{spread} m/s^2, {gravity_deg} deg");
 }
+
+/// The MPU6050 recording (raw counts at the datasheet's scales): its 3 s hand-placed waits
+/// leave too few poses of 2 s after trimming, and the fit says so with the count it needs,
+/// instead of a number with a sigma.
+#[test]
+fn mpu6050_recording_with_too_few_poses_is_refused_naming_what_is_needed() {
+    let Some(dir) = realdata() else { return };
+    let options =
+        ReadOptions { gyro_units: Some("counts:0:131:deg/s".parse().unwrap()), accel_units: Some("counts:0:16384:g".parse().unwrap()), ..ReadOptions::default() };
+    let recording = read_recording(&dir.join("mpu6050/example_data_calibration.csv"), &options).unwrap();
+    let poses = detect(&recording.samples, &DetectionSettings::default(), "mpu6050").unwrap();
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    match fit(&recording.samples, &poses, &settings) {
+        Err(error) => assert!(error.to_string().contains("record at least"), "{error}"),
+        Ok(_) => panic!("{} poses fitted: the recording was expected to be too short of poses", poses.len()),
+    }
+}

@@ -110,6 +110,8 @@ pub struct MultiPoseFit {
 pub enum MultiPoseError {
     #[error("{poses} still poses: the fit needs at least {needed}")]
     TooFewPoses { poses: usize, needed: usize },
+    #[error("{poses} still poses give {residuals} independent residuals for {parameters} free parameters: record at least {needed} poses (more attitudes, each still for 2 s or more)")]
+    TooFewResiduals { poses: usize, residuals: usize, parameters: usize, needed: usize },
     #[error("the fit did not converge: {0}")]
     Singular(String),
 }
@@ -308,7 +310,9 @@ fn solve(data: &Data, mut x: [f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COU
     let total: f64 = counts.iter().sum();
     let dof = total - indices.len() as f64;
     if dof < 1.0 {
-        return Err(MultiPoseError::TooFewPoses { poses: data.poses.len(), needed: MIN_POSES });
+        // 6 p - 2 residuals (independent_counts) must exceed the free parameters.
+        let needed = (indices.len() + 3).div_ceil(6);
+        return Err(MultiPoseError::TooFewResiduals { poses: data.poses.len(), residuals: total as usize, parameters: indices.len(), needed });
     }
     for _ in 0..SCALE_ROUNDS {
         let mut lambda = 1e-3;
