@@ -55,7 +55,8 @@ const MA: usize = 6;
 const DA: usize = 9;
 const BG: usize = 12;
 const DKG: usize = 15;
-const G: usize = 24;
+/// Index of the first g-sensitivity entry (`G`, row-major) in the fit's vector.
+pub const G_SENSITIVITY_AT: usize = 24;
 /// `(row, column)` of Ma_yx, Ma_zx, Ma_zy in dKa.
 const MA_ENTRIES: [(usize, usize); 3] = [(1, 0), (2, 0), (2, 1)];
 /// The fit's parameter names (the result's for the 24; `Gg_ij` the g-sensitivity of gyro i to f_j).
@@ -137,12 +138,12 @@ fn unpack(x: &[f64; PARAMETER_COUNT]) -> (SensorErrors, Matrix3<f64>) {
     }
     let errors = SensorErrors {
         gyro_bias_rad_per_s: Vector3::new(x[BG], x[BG + 1], x[BG + 2]),
-        gyro_matrix: Matrix3::from_row_slice(&x[DKG..G]),
+        gyro_matrix: Matrix3::from_row_slice(&x[DKG..G_SENSITIVITY_AT]),
         accel_bias_m_per_s2: Vector3::new(x[BA], x[BA + 1], x[BA + 2]),
         accel_matrix,
         accel_quadratic_s2_per_m: Vector3::new(x[DA], x[DA + 1], x[DA + 2]),
     };
-    (errors, Matrix3::from_row_slice(&x[G..PARAMETER_COUNT]))
+    (errors, Matrix3::from_row_slice(&x[G_SENSITIVITY_AT..PARAMETER_COUNT]))
 }
 
 impl Data<'_> {
@@ -195,7 +196,7 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
     let data = Data { rates, forces, dt_s: samples.iter().map(|s| s.dt_s).collect(), poses, raw_force_means, gravity: settings.gravity_m_per_s2 };
     let mut free = [true; PARAMETER_COUNT];
     if !settings.gyro_g_sensitivity {
-        free[G..].iter_mut().for_each(|f| *f = false);
+        free[G_SENSITIVITY_AT..].iter_mut().for_each(|f| *f = false);
     }
     // Start: no error but the gyro bias, the mean rate over the stills.
     let mut x = [0.0; PARAMETER_COUNT];
@@ -285,7 +286,7 @@ fn jacobian(data: &Data, x: &[f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COU
     let indices = free_indices(free);
     let mut j = DMatrix::zeros(at.len(), indices.len());
     for (column, &k) in indices.iter().enumerate() {
-        let step = STEP[[BA, KA, MA, DA, BG, DKG, G].iter().rposition(|&start| k >= start).unwrap_or(0)];
+        let step = STEP[[BA, KA, MA, DA, BG, DKG, G_SENSITIVITY_AT].iter().rposition(|&start| k >= start).unwrap_or(0)];
         let mut shifted = *x;
         shifted[k] += step;
         let r = stacked(&data.residuals(&shifted), scales);

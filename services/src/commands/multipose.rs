@@ -7,15 +7,17 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 
 use sinscal::calibration::grade::{self, Grade};
-use sinscal::calibration::multipose::{self, MultiPoseFit, MultiPoseSettings, PARAMETER_COUNT, PARAMETER_NAMES};
+use sinscal::calibration::multipose::{self, MultiPoseFit, MultiPoseSettings, G_SENSITIVITY_AT, PARAMETER_COUNT, PARAMETER_NAMES};
 use sinscal::calibration::poses::{self, DetectionSettings, Pose};
-use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource};
+use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use sinscal::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
 use sinscal::messages::ImuSample;
+use sinscal::recording::RecordingMetadata;
 use sinscal::report::{CalibrationResult, ResultCovariance};
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 
@@ -53,13 +55,29 @@ pub enum Outcome {
 }
 
 /// The site gravity for the fit: given, else normal gravity at a given site, else standard gravity.
-fn gravity_of(latitude_deg: Option<f64>, height_m: Option<f64>, given: Option<f64>) -> Gravity {
-    let normal = normal_gravity_m_s2(latitude_deg.unwrap_or(45.0) * DEG, height_m.unwrap_or(0.0));
-    match (given, latitude_deg) {
-        (Some(g), _) => Gravity { m_s2: g, source: GravitySource::CommandLine, normal_m_s2: normal },
-        (None, Some(_)) => Gravity { m_s2: normal, source: GravitySource::NormalFormula, normal_m_s2: normal },
-        (None, None) => Gravity { m_s2: STANDARD_GRAVITY_M_PER_S2, source: GravitySource::NormalFormula, normal_m_s2: STANDARD_GRAVITY_M_PER_S2 },
+/// The gravity the fit holds `|f|` to: the one given, else the recording's, else normal gravity
+/// at the site (given or the recording's; standard gravity where no site is known), with the
+/// same range checks as a replay's site and gravity.
+fn gravity_of(request: &PoseRequest, recording: &RecordingMetadata) -> Result<Gravity> {
+    let latitude_deg = request.latitude_deg.or(recording.latitude_deg);
+    let height_m = request.height_m.or(recording.height_m).unwrap_or(0.0);
+    if let Some(latitude) = latitude_deg.filter(|l| !latitude_in_range(*l)) {
+        bail!("--latitude {latitude}: {LATITUDE_RANGE_REASON}");
     }
+    if !height_in_range(height_m) {
+        bail!("--height {height_m}: {HEIGHT_RANGE_REASON}");
+    }
+    let chosen = request.gravity_m_s2.map(|g| (g, GravitySource::CommandLine)).or(recording.gravity_m_s2.map(|g| (g, GravitySource::RecordingHeader)));
+    let Some(latitude_deg) = latitude_deg else {
+        let (m_s2, source) = chosen.unwrap_or((STANDARD_GRAVITY_M_PER_S2, GravitySource::NormalFormula));
+        return Ok(Gravity { m_s2, source, normal_m_s2: STANDARD_GRAVITY_M_PER_S2 });
+    };
+    let normal = normal_gravity_m_s2(latitude_deg * DEG, height_m);
+    let (m_s2, source) = chosen.unwrap_or((normal, GravitySource::NormalFormula));
+    if (m_s2 - normal).abs() > MAX_GRAVITY_ANOMALY_M_S2 {
+        bail!("gravity {m_s2} m/s^2 ({source}): must be within {MAX_GRAVITY_ANOMALY_M_S2} m/s^2 (1000 mGal) of normal gravity at the site, {normal:.6} m/s^2");
+    }
+    Ok(Gravity { m_s2, source, normal_m_s2: normal })
 }
 
 /// The request of the pose-based path.
@@ -107,7 +125,7 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
     if grade != Grade::Mems {
         return Ok(Outcome::Filter(vec![format!("grade {}: the systematic filter with the Earth rate, as without --scheme", grade.name())]));
     }
-    let gravity = gravity_of(request.latitude_deg, request.height_m, request.gravity_m_s2);
+    let gravity = gravity_of(request, &recording.metadata)?;
     let settings = MultiPoseSettings { gravity_m_per_s2: gravity.m_s2, gyro_g_sensitivity: true };
     let fit = multipose::fit(samples, &poses, &settings).with_context(|| format!("{origin}: the multi-pose fit"))?;
     say(&format!(
@@ -158,11 +176,16 @@ fn result_of(fit: &MultiPoseFit, samples: &[ImuSample], gravity: Gravity) -> Cal
     }
     let g_rows = |m: &nalgebra::Matrix3<f64>| std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)] / G_SENSITIVITY_UNIT));
     let mut sigma = ParameterSet::from_array(&sigma_24);
-    let g_free = fit.free[PARAMETER_COUNT - 9..].iter().any(|f| *f);
+    let g_free = fit.free[G_SENSITIVITY_AT..].iter().any(|f| *f);
     if g_free {
         estimate.gyro_g_sensitivity_deg_per_h_per_g = Some(g_rows(&fit.gyro_g_sensitivity));
-        let g_sigma =
-            nalgebra::Matrix3::from_fn(|i, j| if fit.free[24 + 3 * i + j] { sigma_si[24 + 3 * i + j] } else { errors::model_limit("deg/h/g") * G_SENSITIVITY_UNIT });
+        let g_sigma = nalgebra::Matrix3::from_fn(|i, j| {
+            if fit.free[G_SENSITIVITY_AT + 3 * i + j] {
+                sigma_si[G_SENSITIVITY_AT + 3 * i + j]
+            } else {
+                errors::model_limit("deg/h/g") * G_SENSITIVITY_UNIT
+            }
+        });
         sigma.gyro_g_sensitivity_deg_per_h_per_g = Some(g_rows(&g_sigma));
     }
     // The covariance over the fitted parameters, result units.
