@@ -157,8 +157,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         "units: still |f| {:.5} m/s^2 (gravity {still_gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
         levels.specific_force_m_per_s2, levels.rate_rad_per_s
     ));
-    let still: Vec<_> = scan.prefix.iter().take_while(|sample| sample.time_s - scan.prefix[0].time_s + sample.dt_s <= align_seconds).copied().collect();
-    report.extend(sinscal::recording::frame_hints::frame_hints(&still, still_gravity));
+    report.extend(sinscal::calibration::frame_hints::frame_hints(&levels, still_gravity));
     let (arw, vrw) = match (request.arw, request.vrw) {
         (Some(arw), Some(vrw)) => {
             report.push(format!("filter noise: ARW {arw} deg/sqrt(h), VRW {vrw} ug/sqrt(Hz) (given)"));

@@ -33,6 +33,7 @@
 
 pub mod allan;
 pub mod figures;
+pub mod frame_hints;
 pub mod grade;
 pub mod history;
 pub mod multipose;

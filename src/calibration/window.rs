@@ -215,6 +215,9 @@ pub struct StillLevels {
     pub specific_force_m_per_s2: f64,
     /// `|sum dtheta| / sum dt`, rad/s (a vector mean: noise and quantization average out).
     pub rate_rad_per_s: f64,
+    /// `sum dvel / sum dt`, body axes, m/s^2: the mean specific force as a vector (which way
+    /// gravity points in the body).
+    pub mean_specific_force_m_per_s2: [f64; 3],
 }
 
 /// The levels of the first `window_s` seconds of the samples.
@@ -228,7 +231,14 @@ pub fn still_levels(samples: &[ImuSample], window_s: f64) -> Result<StillLevels,
     let span_s: f64 = window.iter().map(|s| s.dt_s).sum();
     let force = window.iter().map(|s| norm(s.dvel_m_per_s) / s.dt_s).sum::<f64>() / window.len() as f64;
     let angle = window.iter().fold([0.0; 3], |sum, s| std::array::from_fn(|i| sum[i] + s.dtheta_rad[i]));
-    Ok(StillLevels { window_s, samples: window.len(), specific_force_m_per_s2: force, rate_rad_per_s: norm(angle) / span_s })
+    let velocity = window.iter().fold([0.0; 3], |sum, s| std::array::from_fn(|i| sum[i] + s.dvel_m_per_s[i]));
+    Ok(StillLevels {
+        window_s,
+        samples: window.len(),
+        specific_force_m_per_s2: force,
+        rate_rad_per_s: norm(angle) / span_s,
+        mean_specific_force_m_per_s2: velocity.map(|v| v / span_s),
+    })
 }
 
 fn norm(v: [f64; 3]) -> f64 {

@@ -89,7 +89,6 @@ pub mod binary;
 pub mod csv;
 pub mod csv_header;
 pub mod csv_write;
-pub mod frame_hints;
 pub mod timestamps;
 pub mod units;
 

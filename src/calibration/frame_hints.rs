@@ -3,8 +3,8 @@
 //! against what the data say. They name the likely mistake and how to declare it; they refuse
 //! nothing (the units check does that), since a tilted mount or a poor gyro can explain them.
 
+use crate::calibration::window::StillLevels;
 use crate::earth::EARTH_RATE_RAD_PER_S;
-use crate::stages::messages::ImuSample;
 use crate::units::DEG_PER_H;
 
 /// A still z accelerometer reading below this fraction of -g points the body z axis down:
@@ -16,28 +16,16 @@ pub const Z_DOWN_FRACTION_OF_G: f64 = 0.8;
 /// read 57.3 times too small.
 pub const EARTH_RATE_FRACTION_TOO_SMALL: f64 = 0.1;
 
-/// The hints for the still samples `still` (the alignment window) at a site of gravity
-/// `gravity_m_s2`, one sentence each; empty when the data look as declared.
+/// The hints for the still stretch measured by `levels` (the alignment window, as the units
+/// check measured it) at a site of gravity `gravity_m_s2`, one sentence each; empty when the
+/// data look as declared.
 ///
-/// With `f = sum(dvel) / sum(dt)` and `w = sum(dtheta) / sum(dt)` the mean specific force and
-/// rate over the window: `f_z < -0.8 g` says z points down; `|w| < 0.1 w_ie` says the gyros
-/// read far less than the Earth's rate.
-pub fn frame_hints(still: &[ImuSample], gravity_m_s2: f64) -> Vec<String> {
-    let duration_s: f64 = still.iter().map(|s| s.dt_s).sum();
-    if still.is_empty() || duration_s <= 0.0 {
-        return Vec::new();
-    }
-    let mean = |pick: fn(&ImuSample) -> [f64; 3]| -> [f64; 3] {
-        let mut sum = [0.0; 3];
-        for sample in still {
-            for (total, value) in sum.iter_mut().zip(pick(sample)) {
-                *total += value;
-            }
-        }
-        sum.map(|total| total / duration_s)
-    };
-    let f_b = mean(|s| s.dvel_m_per_s);
-    let w_b = mean(|s| s.dtheta_rad);
+/// With `f` the mean specific force and `|w|` the vector-mean rate magnitude over the window:
+/// `f_z < -0.8 g` says z points down; `|w| < 0.1 w_ie` says the gyros read far less than the
+/// Earth's rate.
+pub fn frame_hints(levels: &StillLevels, gravity_m_s2: f64) -> Vec<String> {
+    let f_b = levels.mean_specific_force_m_per_s2;
+    let w_norm = levels.rate_rad_per_s;
     let mut hints = Vec::new();
     if f_b[2] < -Z_DOWN_FRACTION_OF_G * gravity_m_s2 {
         hints.push(format!(
@@ -46,7 +34,6 @@ pub fn frame_hints(still: &[ImuSample], gravity_m_s2: f64) -> Vec<String> {
             f_b[2]
         ));
     }
-    let w_norm = w_b.iter().map(|w| w * w).sum::<f64>().sqrt();
     if w_norm < EARTH_RATE_FRACTION_TOO_SMALL * EARTH_RATE_RAD_PER_S {
         hints.push(format!(
             "warning: the gyro units look like rad/s declared as deg/s: at rest the gyros read {:.3} deg/h, under a tenth of the Earth's rate ({:.2} deg/h) that every gyro at rest senses: \
@@ -61,13 +48,18 @@ pub fn frame_hints(still: &[ImuSample], gravity_m_s2: f64) -> Vec<String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::calibration::window::still_levels;
+    use crate::stages::messages::ImuSample;
 
     const G: f64 = 9.8;
     const DT_S: f64 = 0.01;
 
-    /// `n` still samples of specific force `f_b` and rate `w_b`.
-    fn still(f_b: [f64; 3], w_b: [f64; 3], n: u64) -> Vec<ImuSample> {
-        (0..n).map(|seq| ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: w_b.map(|w| w * DT_S), dvel_m_per_s: f_b.map(|f| f * DT_S) }).collect()
+    /// The levels of `n` still samples of specific force `f_b` and rate `w_b`.
+    fn still(f_b: [f64; 3], w_b: [f64; 3], n: u64) -> StillLevels {
+        let samples: Vec<ImuSample> = (0..n)
+            .map(|seq| ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: w_b.map(|w| w * DT_S), dvel_m_per_s: f_b.map(|f| f * DT_S) })
+            .collect();
+        still_levels(&samples, n as f64 * DT_S).unwrap()
     }
 
     /// The Earth's rate at 34 deg latitude in a level, north-facing body (x east, y north, z up).
@@ -79,7 +71,6 @@ mod tests {
     #[test]
     fn a_level_imu_at_rest_in_the_declared_frame_and_units_gets_no_hint() {
         assert!(frame_hints(&still([0.01, -0.02, G], earth_rate_level(), 1000), G).is_empty());
-        assert!(frame_hints(&[], G).is_empty());
     }
 
     #[test]
