@@ -258,11 +258,28 @@ fn inventory(env: &IoxEnv) -> (usize, u64) {
 
 /// Removes what the dead run `name` left if `remove` finds it dead (`Ok(None)`: it does
 /// not), described as "N stale node(s), M file(s) (B bytes)".
-fn clean_dead_run(name: &PipelineName, remove: impl FnOnce(&IoxEnv) -> Result<Option<RemovalReport>, CleanupError>) -> Result<Option<String>, String> {
-    let env = IoxEnv::new(name, &IoxOptions::new().signal_handling(SignalHandling::Untouched)).map_err(|e| e.to_string())?;
+fn clean_dead_run(name: &PipelineName, remove: impl FnOnce(&IoxEnv) -> Result<Option<RemovalReport>, CleanupError>) -> Result<Option<String>, CleanupError> {
+    let env = IoxEnv::new(name, &IoxOptions::new().signal_handling(SignalHandling::Untouched))?;
     let (files, bytes) = inventory(&env);
-    let removed = remove(&env).map_err(|e| e.to_string())?;
+    let removed = remove(&env)?;
     Ok(removed.filter(|r| !r.dead_nodes.is_empty() || files > 0).map(|r| format!("{} stale node(s), {files} file(s) ({:.1} MB)", r.dead_nodes.len(), bytes as f64 / 1e6)))
+}
+
+/// How long a run whose supervisor is gone may still show live nodes: its services were
+/// killed with it (parent-death signal) but a process being torn down holds its iceoryx2
+/// lock until the kernel closes its files, after its command line has already gone.
+const EXITING_SERVICES_GRACE: Duration = Duration::from_secs(2);
+
+/// [`clean_dead_run`] of a run whose supervisor lock is free, waiting up to
+/// [`EXITING_SERVICES_GRACE`] for services that are still exiting.
+fn clean_run_of_gone_supervisor(name: &PipelineName) -> Result<Option<String>, CleanupError> {
+    let started = Instant::now();
+    loop {
+        match clean_dead_run(name, |env| env.remove_all().map(Some)) {
+            Err(CleanupError::StillAlive { .. }) if started.elapsed() < EXITING_SERVICES_GRACE => std::thread::sleep(Duration::from_millis(50)),
+            done => return done,
+        }
+    }
 }
 
 /// Shared memory a pipeline needs in [`sinscal_pipeline::iox::SHM_DIR`]: its files there
@@ -312,7 +329,7 @@ fn sweep_dead_runs(own: &PipelineName) -> Vec<String> {
         }
         let Ok(Lock::Held(file)) = try_lock(&entry.path().join(LOCK_FILE), false) else { continue };
         let why = read_pid(&file).map_or("its supervisor is gone".to_string(), |pid| format!("supervisor pid {pid} gone"));
-        match clean_dead_run(&name, |env| env.remove_all().map(Some)) {
+        match clean_run_of_gone_supervisor(&name) {
             Ok(what) => {
                 said.extend(what.map(|what| format!("removed what dead run {name} left ({why}): {what}")));
                 let _ = std::fs::remove_dir_all(entry.path());
