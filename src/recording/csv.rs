@@ -352,7 +352,7 @@ impl<R: BufRead> CsvReader<R> {
             source,
         };
         let watch = ByteWatch { inner: lines.reader, last_byte: None, at_end: false, line_bytes: 0 };
-        let rows = ::csv::ReaderBuilder::new().has_headers(false).flexible(true).comment(Some(b'#')).buffer_capacity(1 << 16).from_reader(watch);
+        let rows = ::csv::ReaderBuilder::new().has_headers(false).flexible(true).quoting(false).comment(Some(b'#')).buffer_capacity(1 << 16).from_reader(watch);
         let time_to_s = time_unit.map(TimeUnit::to_s);
         Ok(CsvReader { rows, record: ByteRecord::new(), header, header_line, time_to_s, rows_read: 0, builder, metadata, clock, done: false })
     }

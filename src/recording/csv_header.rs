@@ -233,11 +233,16 @@ impl CsvHeader {
         }
         let mut values = [0.0; 7];
         for (position, bytes) in record.iter().enumerate() {
-            let field = std::str::from_utf8(bytes).map_err(|_| RecordingError::NotText { origin: origin.to_string(), line })?.trim();
-            let value: f64 =
-                field.parse().map_err(|_| RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) })?;
+            // Parsed from the bytes (the same grammar and rounding as `f64::from_str`): the
+            // text is decoded only to quote a field that is not a number.
+            let bytes = bytes.trim_ascii();
+            let text = || std::str::from_utf8(bytes).map_err(|_| RecordingError::NotText { origin: origin.to_string(), line });
+            let value: f64 = match fast_float2::parse(bytes) {
+                Ok(value) => value,
+                Err(_) => return Err(RecordingError::NotNumeric { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(text()?) }),
+            };
             if !value.is_finite() {
-                return Err(RecordingError::NotFinite { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(field) });
+                return Err(RecordingError::NotFinite { origin: origin.to_string(), line, column: self.names[position].clone(), value: quote(text()?) });
             }
             values[self.canonical[position]] = value;
         }
