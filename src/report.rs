@@ -13,7 +13,7 @@ use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
-use crate::plan::unobservable_names;
+use crate::plan::{is_unobservable, unobservable_names};
 use crate::simulator::{GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 
 /// Percentiles of one latency series, ns.
@@ -286,6 +286,9 @@ impl CalibrationResult {
     pub fn from_calibration(calibration: &Calibration) -> Option<Self> {
         let observability = calibration.observability()?;
         let geometry_observability = calibration.geometry_observability().map(|ratios| GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
+        let geometry_unobservable = calibration
+            .geometry_observability()
+            .map(|ratios| GEOMETRY_STATE_NAMES.iter().zip(ratios).filter(|(_, ratio)| is_unobservable(*ratio)).map(|(name, _)| name.to_string()).collect::<Vec<_>>());
         Some(CalibrationResult {
             estimate: calibration.estimate(),
             sigma: calibration.sigma()?,
@@ -301,7 +304,9 @@ impl CalibrationResult {
             covariance: calibration.covariance(),
             adequacy: calibration.adequacy().as_ref().map(ResultAdequacy::from),
             observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).chain(geometry_observability.into_iter().flatten()).collect(),
-            unobservable: unobservable_names(&observability).into_iter().map(String::from).collect(),
+            // The extended model's geometry states too: a lever arm the data do not
+            // determine is as uncalibrated as a bias.
+            unobservable: unobservable_names(&observability).into_iter().map(String::from).chain(geometry_unobservable.into_iter().flatten()).collect(),
             provenance: None,
             online: None,
             convergence: calibration
@@ -402,7 +407,10 @@ impl CalibrationResult {
             let preset = truth.map_or("-".to_string(), |t| format!("{:.6}", t[i] * scale));
             let error = truth.map_or("-".to_string(), |t| format!("{:+.6}", (estimate[i] - t[i]) * scale));
             let ratio = self.observability.get(*name).map_or("-".to_string(), |r| format!("{r:.1e}"));
-            let (value, spread) = (format!("{:.8}", estimate[i] * scale), format!("{:.3e}", sigma[i] * scale));
+            let calibrated = !self.unobservable.iter().any(|u| u == name);
+            let value = if calibrated { format!("{:.8}", estimate[i] * scale) } else { "NOT CALIBRATED".to_string() };
+            let error = if calibrated { error } else { "-".to_string() };
+            let spread = format!("{:.3e}", sigma[i] * scale);
             table_row(out, truth.is_some(), [name, unit, &preset, &value, &error, &spread, &ratio]);
             out.push('\n');
         }

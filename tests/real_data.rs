@@ -102,3 +102,26 @@ fn mpu6050_recording_with_too_few_poses_is_refused_naming_what_is_needed() {
         Ok(_) => panic!("{} poses fitted: the recording was expected to be too short of poses", poses.len()),
     }
 }
+
+/// PSINS's ring-laser-gyro record, read as written (pulses, no time column): a parked vehicle
+/// with people moving. Its Allan curves still fall at the longest tau (allantools: 1.7, 2.1,
+/// 0.18 deg/h at 200 s), the record is disturbed, and it has no rotation to calibrate from.
+#[test]
+fn psins_laser_gyro_record_is_read_and_judged_plainly() {
+    let Some(dir) = realdata() else { return };
+    let recording = read_recording(&dir.join("psins_lasergyro/lasergyro.imu"), &ReadOptions::default()).unwrap();
+    assert_eq!(recording.samples.len(), 184_718);
+    assert_eq!(recording.metadata.sample_rate_hz, 100.0);
+    assert_eq!(recording.metadata.latitude_deg, Some(34.246048));
+    assert_eq!(recording.metadata.height_m, Some(380.0));
+    let sensors = sinscal::calibration::allan::analyse(&recording.samples).unwrap();
+    for gyro in &sensors[..3] {
+        assert!(!gyro.terms.floor_reached, "{}: {:?}", gyro.sensor, gyro.terms);
+        let at_most_deg_per_h = gyro.terms.bias_instability / sinscal::units::DEG_PER_H;
+        assert!(at_most_deg_per_h < 3.0, "{}: {at_most_deg_per_h} deg/h, not the first-minimum bump's 40-60", gyro.sensor);
+    }
+    let disturbed = sinscal::calibration::allan::disturbance(&recording.samples).expect("the record is disturbed");
+    assert!(disturbed.windows > 50, "{disturbed:?}");
+    let error = sinscal::calibration::window::detect_alignment_window(&recording.samples).unwrap_err().to_string();
+    assert!(error.contains("no rotation in the record"), "{error}");
+}

@@ -24,7 +24,7 @@ fn alignment_window_errors_when_there_is_no_still_start_or_no_rotation() {
     let message = detect_alignment_window(&samples[..5_000]).unwrap_err().to_string();
     assert!(message.contains("50 s long") && message.contains("at least 60 s"), "{message}");
     let message = detect_alignment_window(&samples[..59_000]).unwrap_err().to_string();
-    assert!(message.contains("no turntable rotation found"), "{message}");
+    assert!(message.contains("no rotation in the record") && message.contains("nothing in it can be calibrated"), "{message}");
     // Starting 30 s before the first turn: the still stretch is too short.
     let message = detect_alignment_window(&samples[57_000..]).unwrap_err().to_string();
     assert!(message.contains("still stretch at the start is only") || message.contains("no still stretch"), "{message}");

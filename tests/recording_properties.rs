@@ -155,5 +155,5 @@ fn rounding_is_not_a_pulse_weight() {
     let noise = estimate_noise(&samples, 590.0).unwrap();
     assert_eq!(noise.gyro_quantum_rad, [None; 3], "{noise:?}");
     assert!(noise.arw_separable);
-    assert_eq!(sinscal::recording::detect_quantum([3.0, 6.0, 9.0, 3.0, 6.0, 0.0, -3.0].into_iter().cycle().take(1000)), Some(3.0));
+    assert_eq!(sinscal::calibration::noise::detect_quantum([3.0, 6.0, 9.0, 3.0, 6.0, 0.0, -3.0].into_iter().cycle().take(1000)), Some(3.0));
 }

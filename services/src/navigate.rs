@@ -16,10 +16,11 @@ use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, Navig
 
 use sinscal::figures::{Figure, Line, Panel};
 
+use crate::args::ReadArgs;
 use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
 use crate::progress::{PassBars, Verbosity};
-use crate::replay::{self, ReadArgs, ReplayRequest};
+use crate::replay::{self, ReplayRequest};
 use crate::{plots, report};
 use sinscal_pipeline::protocol::Progress;
 

@@ -11,19 +11,16 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
+use sinscal::calibration::noise::estimate_noise;
+use sinscal::calibration::window::{check_units, detect_alignment_window, AlignmentWindowDetector, MIN_STILL_S};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
 use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::messages::ImuSample;
-use sinscal::recording::{
-    check_units, detect_alignment_window, estimate_noise, read_recording, AlignmentWindowDetector, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError,
-    RecordingReader, MIN_STILL_S,
-};
+use sinscal::recording::{read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
-// `ReadArgs` moved to `crate::args`; its old path stays valid.
-pub use crate::args::ReadArgs;
-use crate::args::{AlignmentArg, ConfigOverrides, ModelArg};
+use crate::args::{AlignmentArg, ConfigOverrides, ModelArg, ReadArgs};
 
 /// Read a recording with these arguments.
 pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {

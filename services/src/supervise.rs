@@ -25,9 +25,9 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::run_state;
 use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
+use crate::args::ReadArgs;
 use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use crate::progress::{PassBars, Printer, Verbosity};
-use crate::replay::ReadArgs;
 use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods

@@ -364,3 +364,27 @@ fn the_site_gravity_reaches_every_service_and_the_result_says_where_it_came_from
     fails_with(sinscal(["calibrate", "--config", "config/short.toml", "--gravity", "98.1", "--transport", "in-process"]), &["--gravity 98.1", "normal gravity"]);
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// PSINS's ring-laser-gyro record (`../shared/realdata`, skipped when absent) has no rotation:
+/// `calibrate` says so; forced on a stated window it runs, fails its adequacy checks, and
+/// marks every parameter, the extended model's geometry included, NOT CALIBRATED.
+#[test]
+fn a_record_without_rotation_is_said_to_determine_nothing() {
+    let record = workspace().join("../shared/realdata/psins_lasergyro/lasergyro.imu");
+    if !record.exists() {
+        println!("skipped: {} is absent", record.display());
+        return;
+    }
+    let out = sinscal(["calibrate", "--replay", s(&record), "--transport", "in-process"]);
+    fails_with(out, &["no rotation in the record", "nothing in it can be calibrated"]);
+    let out = sinscal(["calibrate", "--replay", s(&record), "--transport", "in-process", "--align-seconds", "300"]);
+    assert!(!out.status.success(), "a record that determines nothing must not pass");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let listed = stdout.lines().find(|l| l.starts_with("NOT CALIBRATED")).unwrap_or_else(|| panic!("no NOT CALIBRATED line: {stdout}"));
+    for name in ["Bg_x", "Ka_z", "Lx_x", "tau", "l_z"] {
+        assert!(listed.contains(name), "{name} not listed: {listed}");
+    }
+    for row in stdout.lines().filter(|l| l.starts_with("Lx_x ") || l.starts_with("l_z ") || l.starts_with("tau ")) {
+        assert!(row.contains("NOT CALIBRATED"), "a number printed for a state the data do not determine: {row}");
+    }
+}

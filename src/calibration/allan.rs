@@ -22,7 +22,12 @@
 //! The four are fitted to the curve (least squares in relative error, coefficients kept
 //! non-negative, the correlation time searched on a grid); the bias instability is read off
 //! the curve itself, as IEEE 952 does: the flicker floor `B = min ADEV / sqrt(2 ln 2 / pi)`
-//! (`= min / 0.664`) at the first minimum of the curve, with the averaging time there.
+//! (`= min / 0.664`) at the curve's lowest point, with the averaging time there; when that
+//! point is the last one the curve still falls and B is only an upper bound ("not reached").
+//!
+//! A record is *disturbed* when some of its 1 s mean rates stand far out of the rest (a
+//! vehicle parked with people moving, a bench knocked): [`disturbance`] says which and how
+//! much, since such bursts lift the curve where they last and are no sensor noise.
 
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
@@ -265,9 +270,12 @@ pub fn noise_terms(curve: &[AllanPoint]) -> NoiseTerms {
     let (coefficients, t) = fit(curve);
     let model = |tau: f64| basis(tau, t).iter().zip(&coefficients).map(|(f, c)| f * c).sum::<f64>();
     let seen = |term: usize| curve.iter().any(|p| basis(p.tau_s, t)[term] * coefficients[term] >= SIGNIFICANT_SHARE * model(p.tau_s));
-    // The floor: the first point no higher than its neighbours, else the last point.
-    let floor = (1..curve.len().saturating_sub(1)).find(|&i| curve[i].adev <= curve[i - 1].adev && curve[i].adev <= curve[i + 1].adev);
-    let floor_point = curve[floor.unwrap_or(curve.len() - 1)];
+    // The floor: the curve's lowest point. A first local minimum can be a bump of a
+    // disturbance or a correlated bias with the curve falling below it later; the lowest
+    // point at the end means the curve still falls there (the floor lies beyond the record).
+    let lowest = (0..curve.len()).min_by(|&a, &b| curve[a].adev.total_cmp(&curve[b].adev)).unwrap_or(0);
+    let floor_point = curve[lowest];
+    let floor_reached = lowest + 1 < curve.len();
     // A Gauss-Markov term of short correlation time is white noise on most of the curve
     // (the two trade off in the fit): only a hump well inside the curve counts.
     let gauss_markov = (seen(2) && t * GAUSS_MARKOV_PEAK_TAU >= MIN_HUMP_FACTOR * curve[0].tau_s).then_some((t, coefficients[2].sqrt()));
@@ -275,12 +283,72 @@ pub fn noise_terms(curve: &[AllanPoint]) -> NoiseTerms {
         white: white_from_curve(curve).unwrap_or(coefficients[1].sqrt()),
         bias_instability: floor_point.adev / FLICKER_FLOOR_FACTOR,
         floor_tau_s: floor_point.tau_s,
-        floor_reached: floor.is_some(),
+        floor_reached,
         correlation_time_s: gauss_markov.map(|g| g.0),
         gauss_markov_sigma: gauss_markov.map(|g| g.1),
         rate_random_walk: seen(3).then(|| coefficients[3].sqrt()),
         quantization: seen(0).then(|| coefficients[0].sqrt()),
     }
+}
+
+/// A 1 s mean rate further than this many robust sigmas (1.4826 x the median absolute
+/// deviation over the record's 1 s windows) from the record's median marks the record as
+/// disturbed: Gaussian noise over a day of windows reaches about 5.
+pub const DISTURBANCE_SIGMAS: f64 = 10.0;
+
+/// Bursts of rotation in a still record (see [`disturbance`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Disturbance {
+    /// 1 s windows with a gyro's mean rate beyond [`DISTURBANCE_SIGMAS`].
+    pub windows: usize,
+    /// All 1 s windows of the record.
+    pub of_windows: usize,
+    /// The largest departure of a 1 s mean rate from the median, rad/s ...
+    pub largest_rad_per_s: f64,
+    /// ... on this gyro (`gyro_x` ...) ...
+    pub sensor: &'static str,
+    /// ... in the window ending at this time, s.
+    pub time_s: f64,
+}
+
+/// Whether a still record is disturbed: its gyros' 1 s mean rates against their median, in
+/// robust sigmas. `None` when no window stands out (or a gyro's rates are too coarse to
+/// judge: every window the same count). The samples are those [`analyse`] accepted.
+pub fn disturbance(samples: &[ImuSample]) -> Option<Disturbance> {
+    let dt_s = samples.first()?.dt_s;
+    let window = ((STILL_CHECK_S / dt_s).round() as usize).max(1);
+    let means: Vec<([f64; 3], f64)> = samples
+        .chunks_exact(window)
+        .map(|chunk| {
+            let span: f64 = chunk.iter().map(|s| s.dt_s).sum();
+            let sum = chunk.iter().fold([0.0; 3], |acc, s| std::array::from_fn(|i| acc[i] + s.dtheta_rad[i]));
+            (sum.map(|v| v / span), chunk[chunk.len() - 1].time_s)
+        })
+        .collect();
+    let median = |mut values: Vec<f64>| {
+        values.sort_by(f64::total_cmp);
+        values[values.len() / 2]
+    };
+    let mut outliers = vec![false; means.len()];
+    let mut largest: Option<(f64, usize, f64)> = None;
+    for axis in 0..3 {
+        let centre = median(means.iter().map(|m| m.0[axis]).collect());
+        let sigma = 1.4826 * median(means.iter().map(|m| (m.0[axis] - centre).abs()).collect());
+        if sigma <= 0.0 {
+            continue;
+        }
+        for (flag, (rate, time_s)) in outliers.iter_mut().zip(&means) {
+            let departure = (rate[axis] - centre).abs();
+            if departure > DISTURBANCE_SIGMAS * sigma {
+                *flag = true;
+                if largest.is_none_or(|l| departure > l.0) {
+                    largest = Some((departure, axis, *time_s));
+                }
+            }
+        }
+    }
+    let (largest_rad_per_s, axis, time_s) = largest?;
+    Some(Disturbance { windows: outliers.iter().filter(|&&o| o).count(), of_windows: means.len(), largest_rad_per_s, sensor: SENSORS[axis], time_s })
 }
 
 /// Checks that `samples` are evenly spaced, finite and still (see the constants).

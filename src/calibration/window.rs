@@ -144,7 +144,8 @@ impl AlignmentWindowDetector {
         let threshold = (STILL_THRESHOLD_FACTOR * still_level).max(STILL_THRESHOLD_FLOOR_RAD_PER_S);
         let crossing = self.crossing.ok_or_else(|| {
             data_error(format!(
-                "alignment window: no turntable rotation found: the 1 s mean rate never exceeds {:.4} deg/s ({STILL_THRESHOLD_FACTOR} x the still level {:.4} deg/s, at least {} deg/s)",
+                "alignment window: no rotation in the record: the 1 s mean rate never exceeds {:.4} deg/s ({STILL_THRESHOLD_FACTOR} x the still level {:.4} deg/s, at least {} deg/s); \
+                 a calibration needs the IMU turned through several attitudes, so nothing in it can be calibrated (a still record gives its noise: sinscal noise FILE)",
                 threshold / DEG,
                 still_level / DEG,
                 STILL_THRESHOLD_FLOOR_RAD_PER_S / DEG

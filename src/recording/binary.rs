@@ -1,4 +1,19 @@
 //! The native binary format (the fast path): header, checksummed blocks, the streaming reader and the writer.
+//!
+//! Little-endian throughout:
+//!
+//! | bytes | content |
+//! |---|---|
+//! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
+//! | 4 | format version, u32 ([`BINARY_VERSION`]) |
+//! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
+//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, and (version 2) the site's gravity |
+//! | 4 | CRC32 of the header bytes |
+//! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
+//! | 4 | end marker: a block count of 0; nothing may follow |
+//!
+//! Samples are stored in SI increments (`rad`, `m/s`); `seq` is not stored (it is the
+//! index). Errors name the byte offset (and the block for a checksum mismatch).
 
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};

@@ -299,7 +299,7 @@ impl<R: BufRead> CsvReader<R> {
     /// Read the comments and the header, up to the first data row.
     fn start(reader: R, origin: &str, options: &ReadOptions, clock: Option<ClockFit>) -> Result<Self, RecordingError> {
         options.validate()?;
-        let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0 };
+        let mut lines = LineReader { reader, origin: origin.to_string(), buffer: Vec::with_capacity(256), line: 0, terminated: true };
         let mut site = CommentSite::default();
         let mut logger = LoggerPreamble::default();
         let (header_line, header) = loop {

@@ -64,6 +64,8 @@ pub(crate) struct LineReader<R> {
     pub(crate) origin: String,
     pub(crate) buffer: Vec<u8>,
     pub(crate) line: u64,
+    /// Whether the line last read ended with a line break (a file cut short ends without).
+    pub(crate) terminated: bool,
 }
 
 impl<R: BufRead> LineReader<R> {
@@ -80,7 +82,8 @@ impl<R: BufRead> LineReader<R> {
             return Ok(None);
         }
         self.line = line;
-        if self.buffer.last() == Some(&b'\n') {
+        self.terminated = self.buffer.last() == Some(&b'\n');
+        if self.terminated {
             self.buffer.pop();
         } else if self.buffer.len() > MAX_LINE_BYTES {
             return Err(RecordingError::LineTooLong { origin: self.origin.clone(), line });

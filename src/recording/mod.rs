@@ -54,22 +54,9 @@
 //! `dtheta / dt`; reading multiplies by `dt` again, which can differ from the original
 //! increment in the last bit (1 ulp), so it round-trips to within 1 ulp.
 //!
-//! # Binary (native, fast path)
+//! # Binary
 //!
-//! Little-endian throughout:
-//!
-//! | bytes | content |
-//! |---|---|
-//! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
-//! | 4 | format version, u32 ([`BINARY_VERSION`]) |
-//! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
-//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, and (version 2) the site's gravity |
-//! | 4 | CRC32 of the header bytes |
-//! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
-//! | 4 | end marker: a block count of 0; nothing may follow |
-//!
-//! Samples are stored in SI increments (`rad`, `m/s`); `seq` is not stored (it is the
-//! index). Errors name the byte offset (and the block for a checksum mismatch).
+//! The native format, the fast path: see [`binary`].
 //!
 //! ```
 //! use sinscal::recording::{read_csv_from, ReadOptions};
@@ -89,6 +76,7 @@ pub mod binary;
 pub mod csv;
 pub mod csv_header;
 pub mod csv_write;
+pub mod psins;
 pub mod timestamps;
 pub mod units;
 
@@ -97,11 +85,9 @@ pub use binary::*;
 pub use csv::*;
 pub use csv_header::*;
 pub use csv_write::*;
+pub use psins::*;
 pub use timestamps::*;
 pub use units::*;
-// The alignment window and the noise found in data are calibration logic; their old paths stay valid.
-pub use crate::calibration::noise::*;
-pub use crate::calibration::window::*;
 
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Seek, SeekFrom};
@@ -109,8 +95,6 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-// The site limits are the config's (one place); `MAX_HEIGHT_M` keeps its old path here.
-pub use crate::config::MAX_HEIGHT_M;
 use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::earth::GRAVITY_RANGE_M_S2;
 use crate::messages::ImuSample;
@@ -209,6 +193,20 @@ pub enum RecordingError {
 /// A bad option value, named with the reason.
 pub(crate) fn option_error(option: &str, value: &str, reason: &str) -> RecordingError {
     RecordingError::Option { option: option.to_string(), value: quote(value), reason: reason.to_string() }
+}
+
+/// Refuses the unit options for a format that states its own units (`why`: what it is).
+pub(crate) fn refuse_unit_options(options: &ReadOptions, why: &str) -> Result<(), RecordingError> {
+    for (option, given) in [
+        ("gyro units", options.gyro_units.map(|u| u.to_string())),
+        ("accel units", options.accel_units.map(|u| u.to_string())),
+        ("time units", options.time_units.map(|u| u.to_string())),
+    ] {
+        if let Some(value) = given {
+            return Err(option_error(option, &value, &format!("{why}; unit options apply to CSV only")));
+        }
+    }
+    Ok(())
 }
 
 /// Data that do not allow an answer.
@@ -438,8 +436,8 @@ fn next_item(stream: &mut impl SampleStream) -> Option<Result<ImuSample, Recordi
     next.transpose()
 }
 
-/// A recording of either format opened for streaming: binary if the file opens with
-/// [`BINARY_MAGIC`], else CSV, with the same option rules as [`read_recording`] (which
+/// A recording opened for streaming: binary if the file opens with [`BINARY_MAGIC`], a
+/// PSINS log if with [`PSINS_MAGIC`], else CSV, with the same option rules as [`read_recording`] (which
 /// collects it). An iterator over the samples in constant memory; [`RecordingReader::rewind`]
 /// starts the next pass (a binary seeks back to its first block, a CSV is opened again and
 /// read row by row: no copy of the data is made).
@@ -453,6 +451,7 @@ pub struct RecordingReader {
 enum RecordingFormat {
     Binary(BinaryReader<BufReader<File>>),
     Csv(CsvReader<Box<dyn BufRead + Send>>),
+    Psins(PsinsReader<Box<dyn BufRead + Send>>),
 }
 
 impl RecordingReader {
@@ -477,22 +476,15 @@ impl RecordingReader {
             }
         }
         if got < head.len() || head != BINARY_MAGIC {
-            let format = RecordingFormat::Csv(CsvReader::open(|| open_input(path), &origin, options)?);
+            let mut input = open_input(path)?;
+            let format = if input.fill_buf().is_ok_and(|bytes| bytes.starts_with(PSINS_MAGIC.as_bytes())) {
+                RecordingFormat::Psins(PsinsReader::new(input, &origin, options)?)
+            } else {
+                RecordingFormat::Csv(CsvReader::open(|| open_input(path), &origin, options)?)
+            };
             return Ok(RecordingReader { path: path.to_path_buf(), options: *options, format });
         }
-        for (option, given) in [
-            ("gyro units", options.gyro_units.map(|u| u.to_string())),
-            ("accel units", options.accel_units.map(|u| u.to_string())),
-            ("time units", options.time_units.map(|u| u.to_string())),
-        ] {
-            if let Some(value) = given {
-                return Err(option_error(
-                    option,
-                    &value,
-                    &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS}); unit options apply to CSV only"),
-                ));
-            }
-        }
+        refuse_unit_options(options, &format!("{origin} is a binary recording, stored in SI ({BINARY_GYRO_UNITS}, {BINARY_ACCEL_UNITS})"))?;
         let mut binary = BinaryReader::new(reader, &origin)?;
         if !options.axes.is_identity() {
             if binary.metadata.axes == SINSCAL_BODY_AXES {
@@ -536,6 +528,7 @@ impl RecordingReader {
         match &self.format {
             RecordingFormat::Binary(reader) => reader.metadata(),
             RecordingFormat::Csv(reader) => reader.metadata(),
+            RecordingFormat::Psins(reader) => reader.metadata(),
         }
     }
 
@@ -545,6 +538,7 @@ impl RecordingReader {
         match &self.format {
             RecordingFormat::Binary(reader) => reader.clock(),
             RecordingFormat::Csv(reader) => reader.clock(),
+            RecordingFormat::Psins(reader) => Some(reader.clock()),
         }
     }
 
@@ -566,6 +560,10 @@ impl RecordingReader {
                 };
                 Ok(())
             }
+            RecordingFormat::Psins(reader) => {
+                *reader = PsinsReader::new(open_input(&self.path)?, &self.path.display().to_string(), &self.options)?;
+                Ok(())
+            }
         }
     }
 }
@@ -577,12 +575,13 @@ impl Iterator for RecordingReader {
         match &mut self.format {
             RecordingFormat::Binary(reader) => reader.next(),
             RecordingFormat::Csv(reader) => reader.next(),
+            RecordingFormat::Psins(reader) => reader.next(),
         }
     }
 }
 
-/// Read a recording of either format: binary if the file opens with [`BINARY_MAGIC`],
-/// else CSV.
+/// Read a recording: binary if the file opens with [`BINARY_MAGIC`], a PSINS log if with
+/// [`PSINS_MAGIC`] ([`psins`]), else CSV.
 ///
 /// For a binary recording the samples are already SI, so unit options are an error; an
 /// axis map other than the identity applies only to a recording not already labelled

@@ -7,13 +7,15 @@ pub use std::path::{Path, PathBuf};
 pub use std::time::Instant;
 
 pub use proptest::prelude::*;
+pub use sinscal::calibration::noise::estimate_noise;
+pub use sinscal::calibration::window::{check_units, detect_alignment_window};
 pub use sinscal::config::Config;
 pub use sinscal::earth::EARTH_RATE_RAD_PER_S;
 pub use sinscal::messages::ImuSample;
 pub use sinscal::recording::{
-    check_units, clock_of, detect_alignment_window, estimate_noise, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary,
-    write_binary_to, write_csv, write_csv_to, AccelUnit, AxisMap, CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC,
-    BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES, MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
+    clock_of, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv, write_csv_to, AccelUnit, AxisMap,
+    CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES,
+    MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
 };
 pub use sinscal::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
 

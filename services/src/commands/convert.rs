@@ -49,6 +49,7 @@ pub fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::rec
             return Ok(());
         }
     };
-    sinscal::recording::check_units(&recording.samples, window_s, gravity, options.gyro_units, options.accel_units).with_context(|| replay::units_context(path))?;
+    sinscal::calibration::window::check_units(&recording.samples, window_s, gravity, options.gyro_units, options.accel_units)
+        .with_context(|| replay::units_context(path))?;
     Ok(())
 }

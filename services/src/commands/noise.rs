@@ -10,7 +10,7 @@ use serde_json::{json, Value};
 
 use crate::args::ReadArgs;
 use crate::commands::output::check_writable;
-use sinscal::calibration::allan::{analyse, SensorNoise};
+use sinscal::calibration::allan::{analyse, disturbance, SensorNoise, DISTURBANCE_SIGMAS};
 use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
 
 #[derive(Args)]
@@ -107,6 +107,16 @@ fn gauss_markov(sensors: &[SensorNoise]) -> Option<(f64, f64, f64)> {
     Some((rms(sigmas[..3].iter().copied()), rms(sigmas[3..].iter().copied()), (times[2] + times[3]) / 2.0))
 }
 
+/// An averaging time as written in the table: whole seconds from 10 s, two significant
+/// digits below (0.02, 1.5).
+fn tau_text(tau_s: f64) -> String {
+    if tau_s >= 10.0 {
+        format!("{tau_s:.0}")
+    } else {
+        format!("{}", (tau_s * 100.0).round() / 100.0)
+    }
+}
+
 fn text(value: Option<f64>, scale: f64) -> String {
     value.map_or("-".into(), |v| format!("{:.4}", v * scale))
 }
@@ -131,7 +141,7 @@ pub fn run(args: NoiseArgs) -> Result<()> {
     );
     for s in &sensors {
         let (u, t) = (units(s.sensor), &s.terms);
-        let floor = if t.floor_reached { format!("{:.0}", t.floor_tau_s) } else { format!(">{:.0}", t.floor_tau_s) };
+        let floor = if t.floor_reached { tau_text(t.floor_tau_s) } else { format!(">{}", tau_text(t.floor_tau_s)) };
         println!(
             "{:<8} {:>22} {:>18} {:>9} {:>12} {:>16} {:>22}",
             s.sensor,
@@ -146,7 +156,26 @@ pub fn run(args: NoiseArgs) -> Result<()> {
     let arw = rms(sensors[..3].iter().map(|s| s.terms.white * GYRO_UNITS.white.0));
     let vrw = rms(sensors[3..].iter().map(|s| s.terms.white * ACCEL_UNITS.white.0));
     let mut filter = json!({"arw_deg_per_sqrt_h": arw, "vrw_ug_per_sqrt_hz": vrw});
-    println!("bias instability: the curve's floor (its first minimum) / 0.664, at tau s ('>': still falling at the record's end); the plots mark the floor");
+    println!("bias instability: the curve's floor (its lowest point) / 0.664, at tau s; the plots mark the floor");
+    let falling: Vec<&str> = sensors.iter().filter(|s| !s.terms.floor_reached).map(|s| s.sensor).collect();
+    if !falling.is_empty() {
+        println!(
+            "floor not reached on {} ('>'): the curve still falls at the longest tau, so the figure is at most that (a longer record shows the floor; a Gauss-Markov bias, where one is seen, falls for ever past its hump: use its sigma and time)",
+            falling.join(", ")
+        );
+    }
+    let disturbed = disturbance(&recording.samples);
+    if let Some(d) = &disturbed {
+        println!(
+            "disturbed record: {} of {} 1 s windows have a gyro's mean rate more than {DISTURBANCE_SIGMAS} robust sigmas from the median (largest {:.4} deg/s, {} at t = {:.0} s); \
+             the bursts lift the curve and are not sensor noise: the figures are upper bounds, cut a quiet stretch for better ones",
+            d.windows,
+            d.of_windows,
+            d.largest_rad_per_s.to_degrees(),
+            d.sensor,
+            d.time_s
+        );
+    }
     let mut keys = format!("arw_deg_per_sqrt_h = {arw:.5}, vrw_ug_per_sqrt_hz = {vrw:.3}");
     match gauss_markov(&sensors) {
         Some((gyro, accel, correlation)) => {
@@ -173,6 +202,13 @@ pub fn run(args: NoiseArgs) -> Result<()> {
             "sample_rate_hz": recording.metadata.sample_rate_hz,
             "duration_s": recording.duration_s(),
             "filter": filter,
+            "disturbance": disturbed.map(|d| json!({
+                "windows": d.windows,
+                "of_windows": d.of_windows,
+                "largest_deg_per_s": d.largest_rad_per_s.to_degrees(),
+                "sensor": d.sensor,
+                "time_s": d.time_s,
+            })),
             "sensors": by_sensor,
         });
         sinscal::output_file::write_output(path, serde_json::to_string_pretty(&out)?).with_context(|| format!("--json {}: cannot write", path.display()))?;
