@@ -32,6 +32,8 @@ use std::path::{Path, PathBuf};
 
 /// Mode of a new output before the umask, as `File::create` gives.
 const NEW_FILE_MODE: u32 = 0o666;
+/// Mode of a private output (a secret): its owner may read and write it, nobody else.
+const PRIVATE_FILE_MODE: u32 = 0o600;
 /// Permission bits of a mode (no file type).
 const PERMISSION_BITS: u32 = 0o7777;
 /// Buffer of the writer: large writes, few system calls.
@@ -49,6 +51,18 @@ impl OutputFile {
     /// stays on one file system). A target that exists keeps its permissions; a new one gets
     /// `File::create`'s (0666 less the umask).
     pub fn create(target: &Path) -> io::Result<Self> {
+        let mode = std::fs::metadata(target).ok().filter(|m| m.is_file()).map_or(NEW_FILE_MODE, |m| m.permissions().mode() & PERMISSION_BITS);
+        Self::create_with_mode(target, mode)
+    }
+
+    /// Starts writing a file only its owner may read or write (mode 0600, whatever the umask
+    /// and whatever mode an existing target has): for secrets such as keys. The temporary
+    /// file has that mode from its creation, so the secret is never readable by others.
+    pub fn create_private(target: &Path) -> io::Result<Self> {
+        Self::create_with_mode(target, PRIVATE_FILE_MODE)
+    }
+
+    fn create_with_mode(target: &Path, mode: u32) -> io::Result<Self> {
         let dir = match target.parent() {
             Some(parent) if !parent.as_os_str().is_empty() => parent,
             _ => Path::new("."),
@@ -63,7 +77,6 @@ impl OutputFile {
             suffix.push(".");
             suffix.push(extension);
         }
-        let mode = std::fs::metadata(target).ok().filter(|m| m.is_file()).map_or(NEW_FILE_MODE, |m| m.permissions().mode() & PERMISSION_BITS);
         let temporary = tempfile::Builder::new().prefix(&prefix).suffix(&suffix).permissions(Permissions::from_mode(mode)).tempfile_in(dir)?;
         Ok(Self { writer: BufWriter::with_capacity(BUFFER_BYTES, temporary), target: target.to_path_buf() })
     }
@@ -85,6 +98,16 @@ impl OutputFile {
         let temporary = self.writer.into_inner().map_err(io::IntoInnerError::into_error)?;
         temporary.as_file().sync_all()?;
         temporary.persist(&self.target).map_err(|e| e.error)?;
+        Ok(())
+    }
+
+    /// Like [`Self::commit`], but an existing target is kept and the commit fails with
+    /// [`io::ErrorKind::AlreadyExists`] (the link is made without replacing anything, so two
+    /// writers cannot both win).
+    pub fn commit_new(self) -> io::Result<()> {
+        let temporary = self.writer.into_inner().map_err(io::IntoInnerError::into_error)?;
+        temporary.as_file().sync_all()?;
+        temporary.persist_noclobber(&self.target).map_err(|e| e.error)?;
         Ok(())
     }
 }
@@ -162,6 +185,22 @@ mod tests {
         std::fs::set_permissions(&target, Permissions::from_mode(0o600)).unwrap();
         write_output(&target, b"new").unwrap();
         assert_eq!(std::fs::metadata(&target).unwrap().permissions().mode() & PERMISSION_BITS, 0o600);
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn a_private_file_is_0600_whatever_the_target_had_and_commit_new_keeps_an_existing_file() {
+        let dir = scratch("private");
+        let target = dir.join("key");
+        let mut file = OutputFile::create_private(&target).unwrap();
+        file.write_all(b"secret").unwrap();
+        file.commit_new().unwrap();
+        assert_eq!(std::fs::metadata(&target).unwrap().permissions().mode() & PERMISSION_BITS, PRIVATE_FILE_MODE);
+        let mut second = OutputFile::create_private(&target).unwrap();
+        second.write_all(b"other").unwrap();
+        assert_eq!(second.commit_new().unwrap_err().kind(), io::ErrorKind::AlreadyExists);
+        assert_eq!(std::fs::read(&target).unwrap(), b"secret");
+        assert_eq!(entries(&dir), ["key"]);
         std::fs::remove_dir_all(dir).unwrap();
     }
 

@@ -61,6 +61,11 @@ pub enum Command {
     /// Many noise seeds in this process on all cores: is the reported sigma honest after
     /// each pass (NEES with the full covariance, error / sigma per parameter)?
     Montecarlo(MonteCarloArgs),
+    /// The shared key of `sinscal-bridge` and `sinscal monitor --zenoh`: make one.
+    ZenohKey {
+        #[command(subcommand)]
+        command: crate::zenoh_key::ZenohKeyCommand,
+    },
     /// The shipped configs and schemes: list them, or print one to start from.
     Config {
         #[command(subcommand)]

@@ -4,6 +4,7 @@
 
 pub mod args;
 pub mod bridge;
+pub mod bridge_seal;
 pub mod calibration_file;
 pub mod cli;
 pub mod commands;
@@ -24,6 +25,7 @@ pub mod replay;
 pub mod report;
 pub mod rt;
 pub mod supervise;
+pub mod zenoh_key;
 
 // The stage loops and the threads host moved to the pipeline crate; their old paths stay valid.
 pub use sinscal_pipeline::host::threads;

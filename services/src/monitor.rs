@@ -6,10 +6,13 @@
 //!
 //! `sinscal monitor --zenoh ENDPOINT --pipeline NAME` shows the same from another host: it
 //! connects to a `sinscal-bridge` (or a Zenoh router it publishes to) and subscribes to
-//! `sinscal/NAME/*` (see [`crate::bridge`]); with `--plain` it exits on the run's result.
+//! `sinscal/NAME/*` (see [`crate::bridge`]); with `--plain` it exits on the run's result. It
+//! shows only samples that open with the key of `--zenoh-key` and are not replays
+//! ([`crate::bridge_seal`]); the others are counted and said, never shown or acted on.
 
 use std::collections::VecDeque;
 use std::io::IsTerminal;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, Context, Result};
@@ -28,6 +31,8 @@ use sinscal_pipeline::transport::ipc::IpcContext;
 use zenoh::Wait;
 
 use crate::bridge::{self, BridgeResult};
+use crate::bridge_seal::{Opener, Refusal};
+use crate::zenoh_key::ZenohKey;
 
 /// How often the monitor looks for new samples and keys.
 const REFRESH: Duration = Duration::from_millis(100);
@@ -45,8 +50,13 @@ pub struct MonitorArgs {
     pipeline: String,
     /// Watch from another host: connect to this Zenoh endpoint (a `sinscal-bridge
     /// --zenoh-listen` endpoint or a Zenoh router), e.g. tcp/10.0.0.1:7447.
-    #[arg(long, value_name = "ENDPOINT")]
+    #[arg(long, value_name = "ENDPOINT", requires = "zenoh_key")]
     zenoh: Option<String>,
+    /// With --zenoh (required there): the bridge's shared key file (the one given to
+    /// `sinscal-bridge --zenoh-key`; mode 0600, yours). Samples that do not open with it are
+    /// refused and counted, never shown.
+    #[arg(long = "zenoh-key", value_name = "FILE", requires = "zenoh")]
+    zenoh_key: Option<PathBuf>,
     /// One text line per update instead of the terminal UI (also when stdout is not a terminal);
     /// exits when the pipeline ends.
     #[arg(long)]
@@ -65,6 +75,40 @@ struct View {
     result: Option<BridgeResult>,
     /// What the monitor waits for, once it has waited [`WAITING_NOTICE_AFTER`] for nothing.
     waiting: Option<String>,
+    /// The Zenoh samples refused.
+    refused: Refused,
+}
+
+/// The Zenoh samples the monitor refused (none is shown or acted on).
+#[derive(Clone, Default)]
+struct Refused {
+    /// Samples that were not sealed with the key (or were changed on the way).
+    unsealed: u64,
+    /// Samples sealed with the key that were replays (an older run, or not newer).
+    replays: u64,
+    /// The first refusal: its key expression and why.
+    first: Option<String>,
+}
+
+impl Refused {
+    fn count(&mut self, key: &str, refusal: &Refusal) {
+        match refusal.is_replay() {
+            true => self.replays += 1,
+            false => self.unsealed += 1,
+        }
+        self.first.get_or_insert_with(|| format!("a Zenoh sample on {key} refused: {refusal}; such samples are counted, never shown"));
+    }
+
+    /// What was refused, in words; `None` when nothing was.
+    fn summary(&self) -> Option<String> {
+        let unsealed = (self.unsealed > 0).then(|| format!("refused {} Zenoh samples that were not sealed with the key", self.unsealed));
+        let replays = (self.replays > 0)
+            .then(|| format!("refused {} replayed Zenoh samples (sealed with the key, but of an older run or not newer than the last one shown)", self.replays));
+        match (unsealed, replays) {
+            (Some(u), Some(r)) => Some(format!("{u}; {r}")),
+            (u, r) => u.or(r),
+        }
+    }
 }
 
 impl View {
@@ -96,7 +140,17 @@ impl View {
         (spark, change)
     }
 
+    /// Forgets what came before a new run began (the refusal counts stay).
+    fn begin_new_run(&mut self) {
+        *self = View { refused: std::mem::take(&mut self.refused), ..View::default() };
+    }
+
     fn status(&self) -> String {
+        let refused = self.refused.summary().map_or(String::new(), |summary| format!(" [{summary}]"));
+        format!("{}{refused}", self.progress())
+    }
+
+    fn progress(&self) -> String {
         match (&self.health, self.ended) {
             (_, true) if self.result.as_ref().is_some_and(|r| r.completed) => "calibration done (result received)".into(),
             (_, true) => "pipeline ended".into(),
@@ -181,35 +235,49 @@ struct ZenohFeed {
     /// The endpoint and key expression subscribed to, for the waiting notice.
     source: String,
     subscriber: zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    /// Opens the sealed samples and refuses the others and replays.
+    opener: Opener,
     // Held for the subscriber's lifetime.
     _session: zenoh::Session,
 }
 
 impl ZenohFeed {
-    fn connect(endpoint: &str, pipeline: &PipelineName) -> Result<Self> {
+    fn connect(endpoint: &str, key: &ZenohKey, pipeline: &PipelineName) -> Result<Self> {
         let session = bridge::open_session(bridge::Role::Monitor, &[], &[endpoint.to_owned()])
             .with_context(|| format!("--zenoh {endpoint}: is a sinscal-bridge listening there?"))?;
         let topics = bridge::key(pipeline, "*");
-        let subscriber = session.declare_subscriber(&topics).wait().map_err(|e| anyhow!("{e}")).with_context(|| format!("subscribing to {topics}"))?;
-        Ok(ZenohFeed { source: format!("{topics} on {endpoint}"), subscriber, _session: session })
+        let subscriber =
+            session.declare_subscriber(&topics).wait().map_err(|e| anyhow!("{}", bridge::zenoh_error_text(&e))).with_context(|| format!("subscribing to {topics}"))?;
+        Ok(ZenohFeed { source: format!("{topics} on {endpoint}"), subscriber, opener: Opener::new(key), _session: session })
     }
 }
 
-/// `payload` (JSON) as a `T`, the error naming the key.
-fn decode<T: serde::de::DeserializeOwned>(key: &str, payload: &[u8]) -> Result<T> {
-    serde_json::from_slice(payload).with_context(|| format!("the payload on {key} is not what sinscal-bridge publishes there"))
+/// An opened sample's `body` as a `T`, the error naming the key.
+fn decode<T: serde::de::DeserializeOwned>(key: &str, body: serde_json::Value) -> Result<T> {
+    serde_json::from_value(body).with_context(|| format!("the sample on {key} is not what sinscal-bridge publishes there (another version of sinscal?)"))
 }
 
 impl Feed for ZenohFeed {
     fn poll(&mut self, view: &mut View) -> Result<()> {
         while let Ok(Some(sample)) = self.subscriber.try_recv() {
             let key = sample.key_expr().as_str();
-            let payload = sample.payload().to_bytes();
+            let opened = match self.opener.open(key, &sample.payload().to_bytes()) {
+                Ok(opened) => opened,
+                Err(Refusal::NotAnEnvelope(error)) => anyhow::bail!("the sample on {key} {}", Refusal::NotAnEnvelope(error)),
+                Err(refusal) => {
+                    view.refused.count(key, &refusal);
+                    continue;
+                }
+            };
+            if opened.new_run {
+                view.begin_new_run();
+            }
+            let body = opened.body;
             match key.rsplit('/').next() {
-                Some("estimate") => view.add_estimate(decode(key, &payload)?),
-                Some("health") => view.health = Some(decode(key, &payload)?),
+                Some("estimate") => view.add_estimate(decode(key, body)?),
+                Some("health") => view.health = Some(decode(key, body)?),
                 Some("result") => {
-                    let result: BridgeResult = decode(key, &payload)?;
+                    let result: BridgeResult = decode(key, body)?;
                     if let Some(estimate) = result.estimate.filter(|_| result.completed) {
                         view.add_estimate(estimate);
                     }
@@ -230,9 +298,13 @@ impl Feed for ZenohFeed {
 /// Runs the monitor until the user quits (or, plain, until the pipeline ends).
 pub fn run(args: MonitorArgs) -> Result<()> {
     let pipeline = PipelineName::new(&args.pipeline).context("--pipeline")?;
-    let mut feed: Box<dyn Feed> = match &args.zenoh {
-        Some(endpoint) => Box::new(ZenohFeed::connect(endpoint, &pipeline)?),
-        None => {
+    let mut feed: Box<dyn Feed> = match (&args.zenoh, &args.zenoh_key) {
+        (Some(endpoint), Some(key)) => {
+            let key = ZenohKey::read(key).context("--zenoh-key")?;
+            Box::new(ZenohFeed::connect(endpoint, &key, &pipeline)?)
+        }
+        (Some(_), None) => anyhow::bail!("--zenoh needs --zenoh-key FILE: the bridge's samples are sealed with it (make one with: sinscal zenoh-key new FILE)"),
+        (None, _) => {
             let options = IoxOptions::new().log_level(iceoryx2::prelude::LogLevel::Fatal).signal_handling(SignalHandling::Untouched);
             let env = IoxEnv::new(&pipeline, &options)?;
             let ctx = IpcContext::new(&env, OBSERVER_NODE)?;
@@ -261,14 +333,27 @@ pub fn run(args: MonitorArgs) -> Result<()> {
         }
     })();
     ratatui::restore();
+    say_refused(&view);
     outcome
+}
+
+/// Says what was refused, once, when the monitor ends.
+fn say_refused(view: &View) {
+    if let Some(summary) = view.refused.summary() {
+        tracing::warn!("sinscal monitor: {summary}");
+    }
 }
 
 fn run_plain(feed: &mut dyn Feed, view: &mut View) -> Result<()> {
     let mut last_seq = None;
     let started = Instant::now();
+    let mut said_refusal = false;
     loop {
         feed.poll(view)?;
+        if let Some(first) = view.refused.first.as_deref().filter(|_| !said_refusal) {
+            tracing::warn!("sinscal monitor: {first}");
+            said_refusal = true;
+        }
         if note_waiting(feed, view, started) {
             eprintln!("sinscal monitor: {}", view.waiting.as_deref().unwrap_or_default());
         }
@@ -285,6 +370,7 @@ fn run_plain(feed: &mut dyn Feed, view: &mut View) -> Result<()> {
                 None => {}
             }
             println!("pipeline ended after {:.1} s", started.elapsed().as_secs_f64());
+            say_refused(view);
             return Ok(());
         }
         std::thread::sleep(REFRESH);

@@ -34,6 +34,7 @@ fn main() -> ExitCode {
         Command::Export(args) => sinscal_services::export::run(args),
         Command::Monitor(args) => sinscal_services::monitor::run(args),
         Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
+        Command::ZenohKey { command } => sinscal_services::zenoh_key::run(command),
         Command::Config { command } => sinscal_services::commands::config::run(command),
         Command::Completions { shell } => {
             let mut script = Vec::new();
