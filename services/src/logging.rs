@@ -10,8 +10,10 @@ use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::{reload, EnvFilter, Registry};
 
-/// The filter shown without `RUST_LOG` and without `-q`/`-v`.
-pub const DEFAULT_FILTER: &str = "warn";
+/// The filter shown without `RUST_LOG` and without `-q`/`-v`: warnings, but only errors of
+/// the zenoh crates (the bridge and `monitor --zenoh`), whose warnings repeat the failure the
+/// command reports itself, with source paths of the build machine in them.
+pub const DEFAULT_FILTER: &str = "warn,zenoh=error";
 
 static FILTER: OnceLock<reload::Handle<EnvFilter, Registry>> = OnceLock::new();
 
@@ -59,6 +61,6 @@ mod tests {
     fn quiet_shows_errors_only_and_each_v_shows_more() {
         assert_eq!(filter_for(true, 2), "error");
         let levels: Vec<&str> = (0..5).map(|v| filter_for(false, v)).collect();
-        assert_eq!(levels, ["warn", "info", "debug", "trace", "trace"]);
+        assert_eq!(levels, [DEFAULT_FILTER, "info", "debug", "trace", "trace"]);
     }
 }
