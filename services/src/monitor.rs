@@ -80,7 +80,7 @@ struct View {
 }
 
 /// The Zenoh samples the monitor refused (none is shown or acted on).
-#[derive(Clone, Default)]
+#[derive(Default)]
 struct Refused {
     /// Samples that were not sealed with the key (or were changed on the way).
     unsealed: u64,
@@ -263,7 +263,7 @@ impl Feed for ZenohFeed {
             let key = sample.key_expr().as_str();
             let opened = match self.opener.open(key, &sample.payload().to_bytes()) {
                 Ok(opened) => opened,
-                Err(Refusal::NotAnEnvelope(error)) => anyhow::bail!("the sample on {key} {}", Refusal::NotAnEnvelope(error)),
+                Err(Refusal::NotAnEnvelope(error)) => anyhow::bail!("the sample on {key}: {}", Refusal::NotAnEnvelope(error)),
                 Err(refusal) => {
                     view.refused.count(key, &refusal);
                     continue;

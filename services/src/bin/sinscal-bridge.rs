@@ -7,7 +7,7 @@ use clap::Parser;
 
 use sinscal_services::bridge::{run, BridgeArgs};
 
-/// Republishes a sinscal pipeline's live views on Zenoh (sinscal/<pipeline>/estimate|health|result, JSON).
+/// Republishes a sinscal pipeline's live views on Zenoh (sinscal/<pipeline>/estimate|health|result), sealed with a shared key (make one: sinscal zenoh-key new FILE).
 #[derive(Parser)]
 #[command(name = "sinscal-bridge", version)]
 struct Cli {
