@@ -19,7 +19,8 @@
 //! Read-only for the network: the bridge declares no subscriber and no queryable, its
 //! access control drops every put, delete, query and reply that comes in over TCP (so a
 //! remote client cannot put a sample that the bridge would route to a monitor, nor query the
-//! session's admin space `@/**`), and Zenoh's admin space is off. The threat model is in
+//! queryable zenoh's session keeps for itself on `@/<zid>/session/**`), and Zenoh's admin
+//! space is off. The threat model is in
 //! docs/src/bridge-security.md.
 
 use std::path::PathBuf;
