@@ -114,10 +114,12 @@ pub enum TransportError {
 
     /// SIGTERM or SIGINT arrived while waiting (only with
     /// `SignalHandling::Surface`): shut down cleanly.
-    #[error("termination requested while waiting on {link:?}")]
+    #[error("{signal} arrived while waiting on {link:?}")]
     TerminationRequested {
         /// The link being waited on.
         link: String,
+        /// Which signal.
+        signal: crate::iox::TerminationSignal,
     },
 }
 
@@ -127,8 +129,11 @@ impl TransportError {
         Self::Iceoryx { operation, link: link.to_owned(), detail: format!("{detail:?}") }
     }
 
-    /// True when the error means "stop now, cleanly" rather than a failure.
-    pub fn is_termination(&self) -> bool {
-        matches!(self, Self::TerminationRequested { .. })
+    /// The signal, when the error means "stop now, cleanly" rather than a failure.
+    pub fn termination(&self) -> Option<crate::iox::TerminationSignal> {
+        match self {
+            Self::TerminationRequested { signal, .. } => Some(*signal),
+            _ => None,
+        }
     }
 }

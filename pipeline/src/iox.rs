@@ -42,7 +42,7 @@ use std::path::{Path, PathBuf};
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::{ipc, set_log_level_from_env_or, CallbackProgression, FileName, FilePath, LogLevel, Node, NodeState, SemanticString, SignalHandlingMode};
-use iceoryx2_bb_posix::signal::SignalHandler;
+use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
 use crate::error::TransportError;
 use crate::names::PipelineName;
@@ -74,10 +74,48 @@ impl SignalHandling {
         }
     }
 
-    /// True when a termination signal arrived (always false for [`Self::Untouched`]).
-    /// Consumes the signal, as iceoryx2's WaitSet does.
-    pub(crate) fn termination_requested(self) -> bool {
-        self == Self::Surface && SignalHandler::termination_requested()
+    /// The termination signal that arrived, if any (always `None` for [`Self::Untouched`]).
+    /// Consumes the signal, as iceoryx2's WaitSet does. Read from iceoryx2's last captured
+    /// signal rather than `SignalHandler::termination_requested`, which folds SIGINT and
+    /// SIGTERM into one answer: a service must die by the signal it was sent, so that its
+    /// supervisor names that one.
+    pub(crate) fn termination_requested(self) -> Option<TerminationSignal> {
+        if self != Self::Surface {
+            return None;
+        }
+        match SignalHandler::last_signal()? {
+            NonFatalFetchableSignal::Interrupt => Some(TerminationSignal::Interrupt),
+            NonFatalFetchableSignal::Terminate => Some(TerminationSignal::Terminate),
+            _ => None,
+        }
+    }
+}
+
+/// A signal asking a stage to stop cleanly (caught under [`SignalHandling::Surface`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TerminationSignal {
+    /// SIGINT (Ctrl-C).
+    Interrupt,
+    /// SIGTERM.
+    Terminate,
+}
+
+impl TerminationSignal {
+    /// The signal's number, to re-raise it after a clean stop.
+    pub fn number(self) -> i32 {
+        match self {
+            Self::Interrupt => libc::SIGINT,
+            Self::Terminate => libc::SIGTERM,
+        }
+    }
+}
+
+impl core::fmt::Display for TerminationSignal {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::Interrupt => "SIGINT",
+            Self::Terminate => "SIGTERM",
+        })
     }
 }
 

@@ -46,7 +46,7 @@ fn drain_until_terminated<R: Receiver<RawImuMsg>>(rx: &mut R) -> Result<(), Tran
         match rx.recv(Duration::from_secs(1)) {
             Ok(Some(msg)) if msg.kind() == Ok(MessageKind::EndOfStream) => return Ok(()),
             Ok(_) => {}
-            Err(e) if e.is_termination() => return Ok(()),
+            Err(e) if e.termination().is_some() => return Ok(()),
             Err(e) => return Err(e),
         }
     }
@@ -70,7 +70,7 @@ fn relay(env: &IoxEnv, stage: Stage) -> Result<(), TransportError> {
             Some(ref mut rx) => match rx.recv(Duration::from_millis(100)) {
                 Ok(Some(m)) => *m,
                 Ok(None) => continue,
-                Err(e) if e.is_termination() => return Ok(()),
+                Err(e) if e.termination().is_some() => return Ok(()),
                 Err(e) => return Err(e),
             },
             None => {
@@ -82,7 +82,7 @@ fn relay(env: &IoxEnv, stage: Stage) -> Result<(), TransportError> {
         if let Some(ref mut tx) = output {
             match tx.send(&msg) {
                 Ok(()) => {}
-                Err(e) if e.is_termination() => return Ok(()),
+                Err(e) if e.termination().is_some() => return Ok(()),
                 Err(e) => return Err(e),
             }
         }

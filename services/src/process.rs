@@ -452,7 +452,7 @@ fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
 }
 
 /// `main` of a service: run it, report a failure by the service's name. A service stopped
-/// by SIGTERM / SIGINT (after dropping its iceoryx2 node) dies by SIGTERM, so a supervisor
+/// by SIGTERM / SIGINT (after dropping its iceoryx2 node) dies by that signal, so a supervisor
 /// blames the signal and not the service; one that failed because a peer died or left exits
 /// with [`PEER_FAILED_EXIT_CODE`], so the supervisor blames the peer.
 pub fn main_for(command: ServiceCommand) -> ExitCode {
@@ -467,15 +467,15 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
         }
         Err(error) => {
             let cause = transport_error(&error);
-            if cause.is_some_and(TransportError::is_termination) {
+            if let Some(signal) = cause.and_then(TransportError::termination) {
                 if !supervised() {
-                    say_line(&format!("{name}: stopped by a termination signal"));
+                    say_line(&format!("{name}: stopped by {signal}"));
                 }
                 // SAFETY: restoring the default action and raising a signal have no memory
                 // preconditions; the process ends here.
                 unsafe {
-                    libc::signal(libc::SIGTERM, libc::SIG_DFL);
-                    libc::raise(libc::SIGTERM);
+                    libc::signal(signal.number(), libc::SIG_DFL);
+                    libc::raise(signal.number());
                 }
             }
             say_line(&format!("{name}: error: {error:#}"));

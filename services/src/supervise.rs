@@ -76,15 +76,6 @@ fn catch_interrupts() {
     }
 }
 
-fn signal_name(signal: i32) -> String {
-    match signal {
-        libc::SIGINT => "SIGINT".into(),
-        libc::SIGTERM => "SIGTERM".into(),
-        libc::SIGHUP => "SIGHUP".into(),
-        other => format!("signal {other}"),
-    }
-}
-
 /// Where the samples come from.
 #[derive(Clone, Debug)]
 pub enum Source {
@@ -596,7 +587,7 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> R
         }
         let signal = INTERRUPTED.load(Ordering::SeqCst);
         if signal != 0 {
-            bail!("interrupted by {} after {:.1} s", signal_name(signal), started.elapsed().as_secs_f64());
+            bail!("interrupted by {} after {:.1} s", sinscal_pipeline::host::supervised::signal_name(signal), started.elapsed().as_secs_f64());
         }
         if let Some(incident) = supervisor.poll_blamed()? {
             // A child killed or hung is the cause; otherwise a divergence the estimator

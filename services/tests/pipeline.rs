@@ -305,6 +305,13 @@ fn a_terminated_navigator_is_blamed_on_the_navigator() {
 }
 
 #[test]
+fn an_interrupted_navigator_is_reported_as_interrupted_not_terminated() {
+    let output = fault_service("int-nav", "sinscal-navigat", libc::SIGINT);
+    let error = final_error(&output);
+    assert!(error.contains("service sinscal-navigator (pid") && error.contains("SIGINT") && !error.contains("SIGTERM"), "{error}");
+}
+
+#[test]
 fn a_killed_supervisor_takes_its_services_along_and_the_next_run_cleans_up() {
     let name = format!("kill-sup-{}", std::process::id());
     let run = long_run(&name, "20");

@@ -147,7 +147,8 @@ impl Incident {
     }
 }
 
-fn signal_name(signal: i32) -> String {
+/// The usual name of `signal` (`SIGTERM`), or `signal N` for one not listed.
+pub fn signal_name(signal: i32) -> String {
     const NAMES: [(i32, &str); 8] = [
         (libc::SIGKILL, "SIGKILL"),
         (libc::SIGTERM, "SIGTERM"),

@@ -127,7 +127,9 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo, SendError};
-use iceoryx2::prelude::{ipc, BackpressureStrategy, CallbackProgression, Node, NodeBuilder, NodeName, NodeState, ServiceName, WaitSet, WaitSetBuilder, ZeroCopySend};
+use iceoryx2::prelude::{
+    ipc, BackpressureStrategy, CallbackProgression, Node, NodeBuilder, NodeName, NodeState, ServiceName, SignalHandlingMode, WaitSet, WaitSetBuilder, ZeroCopySend,
+};
 use iceoryx2::sample::Sample;
 use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::port_factory::{event, publish_subscribe, PortFactory};
@@ -430,7 +432,7 @@ impl<M: Message + ZeroCopySend + Debug> StallWatch<M> {
         if let Some(dead) = self.dead_receiver(receiver) {
             return Some(dead);
         }
-        self.signal.termination_requested().then(|| TransportError::TerminationRequested { link: self.link.clone() })
+        self.signal.termination_requested().map(|signal| TransportError::TerminationRequested { link: self.link.clone(), signal })
     }
 
     fn dead_receiver(&self, receiver: Option<u128>) -> Option<TransportError> {
@@ -487,8 +489,8 @@ impl<M: Message + ZeroCopySend + Debug> IpcSender<M> {
             if waited >= self.options.connect_timeout {
                 return Err(TransportError::NotConnected { link: self.link.clone(), peer: self.options.peer.clone(), expected, connected, waited });
             }
-            if self.signal.termination_requested() {
-                return Err(TransportError::TerminationRequested { link: self.link.clone() });
+            if let Some(signal) = self.signal.termination_requested() {
+                return Err(TransportError::TerminationRequested { link: self.link.clone(), signal });
             }
             std::thread::sleep(HANDSHAKE_POLL);
         }
@@ -600,24 +602,35 @@ struct Waker {
     _event: EventService,
     listener: Listener<ipc::Service>,
     waitset: WaitSet<ipc::Service>,
+    signal: SignalHandling,
 }
 
 impl Waker {
     fn new(event: EventService, signal: SignalHandling, link: &str) -> Result<Self, TransportError> {
         let listener = event.listener_builder().create().map_err(|e| TransportError::iceoryx("create listener", link, e))?;
-        let waitset =
-            WaitSetBuilder::new().signal_handling_mode(signal.iceoryx_mode()).create::<ipc::Service>().map_err(|e| TransportError::iceoryx("create waitset", link, e))?;
-        Ok(Self { _event: event, listener, waitset })
+        // The WaitSet's own signal handling stays off: it would consume a signal without
+        // saying which; `wait` asks `signal` before and after instead (a signal interrupts
+        // the wait).
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| TransportError::iceoryx("create waitset", link, e))?;
+        Ok(Self { _event: event, listener, waitset, signal })
     }
 
-    /// Sleeps until notified or `timeout`, then consumes the notifications.
+    /// Sleeps until notified, a signal or `timeout`, then consumes the notifications.
     fn wait(&self, timeout: Duration, link: &str) -> Result<(), TransportError> {
+        let stop = |signal| TransportError::TerminationRequested { link: link.to_owned(), signal };
+        if let Some(signal) = self.signal.termination_requested() {
+            return Err(stop(signal));
+        }
         let guard = self.waitset.attach_notification(&self.listener).map_err(|e| TransportError::iceoryx("attach listener", link, e))?;
         let result = self.waitset.wait_and_process_once_with_timeout(|_| CallbackProgression::Continue, timeout).map_err(|e| TransportError::iceoryx("wait", link, e))?;
         drop(guard);
         self.listener.try_wait(|_| {}).map_err(|e| TransportError::iceoryx("consume notifications", link, e))?;
         match result {
-            WaitSetRunResult::TerminationRequest | WaitSetRunResult::Interrupt => Err(TransportError::TerminationRequested { link: link.to_owned() }),
+            // Another signal (SIGCONT after a SIGSTOP, say) only woke the wait early.
+            WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest => self.signal.termination_requested().map_or(Ok(()), |signal| Err(stop(signal))),
             WaitSetRunResult::StopRequest | WaitSetRunResult::AllEventsHandled => Ok(()),
         }
     }
@@ -667,8 +680,8 @@ impl<M: Message + ZeroCopySend + Debug> IpcReceiver<M> {
     }
 
     fn check_peer(&mut self) -> Result<PeerState, TransportError> {
-        if self.signal.termination_requested() {
-            return Err(TransportError::TerminationRequested { link: self.link.clone() });
+        if let Some(signal) = self.signal.termination_requested() {
+            return Err(TransportError::TerminationRequested { link: self.link.clone(), signal });
         }
         let mut publishers = Vec::new();
         self.service.dynamic_config().list_publishers(|p| {
