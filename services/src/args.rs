@@ -101,10 +101,10 @@ pub struct RateArg {
 #[derive(Args, Clone, Debug, Default)]
 pub struct SiteOverrideArgs {
     /// Latitude of the site, deg (overrides the config).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub latitude: Option<f64>,
     /// Height of the site, m (overrides the config).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub height: Option<f64>,
     /// The site's measured gravity, m/s^2 (overrides the config's `[site] gravity_m_s2`
     /// and WGS-84 normal gravity): alignment and mechanization run on it.
@@ -437,7 +437,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub realtime: bool,
     /// With --realtime: play this many times faster than recorded (see [`SPEED_RANGE`]).
-    #[arg(long, requires = "realtime", allow_negative_numbers = true)]
+    #[arg(long, requires = "realtime")]
     pub speed: Option<f64>,
     /// Online calibration: keep the first (real-time) pass in this buffer file and publish the
     /// later passes from it as fast as the pipeline takes them.
@@ -675,11 +675,11 @@ impl Transport {
 /// Where a recording was made, when it does not say (a CSV never does).
 #[derive(Args, Clone, Copy)]
 pub struct SiteArgs {
-    /// Site latitude, deg (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    /// Site latitude, deg (default: a recording's header; a simulation: the config's `[site]`).
+    #[arg(long)]
     pub latitude: Option<f64>,
-    /// Site height, m (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    /// Site height, m (default: a recording's header; a simulation: the config's `[site]`).
+    #[arg(long)]
     pub height: Option<f64>,
     /// The site's measured gravity, m/s^2 (default: the recording's header, else the
     /// config's `[site] gravity_m_s2`, else WGS-84 normal gravity). Simulated runs too.

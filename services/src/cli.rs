@@ -1,8 +1,14 @@
 //! The `sinscal` command line: its subcommands and their arguments, as clap parses them.
 //! It lives in the library rather than in the binary so that a test can parse every command
 //! line the documentation shows (`tests/docs_commands.rs`) with the very parser users run.
+//!
+//! Every option and positional that takes a value takes a negative number too
+//! ([`numbers_may_be_negative`]): `--latitude -33.9` is a southern site, and `--gravity -1`
+//! must reach the option's own range check rather than stop at clap's "unexpected argument
+//! '-1'". A value that is not a number still cannot start with `-`, so a forgotten value
+//! (`--replay --realtime`) is still caught.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 use crate::commands::calibrate::CalibrateArgs;
 use crate::commands::compensate::CompensateArgs;
@@ -28,6 +34,34 @@ use crate::process::ServiceCommand;
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
+}
+
+impl Cli {
+    /// The command tree users run: clap's derive with [`numbers_may_be_negative`].
+    pub fn tree() -> clap::Command {
+        numbers_may_be_negative(Self::command())
+    }
+
+    /// Parses `argv` (the program name first) with [`Self::tree`].
+    pub fn try_parse_args<I, T>(argv: I) -> Result<Self, clap::Error>
+    where
+        I: IntoIterator<Item = T>,
+        T: Into<std::ffi::OsString> + Clone,
+    {
+        Self::from_arg_matches(&Self::tree().try_get_matches_from(argv)?)
+    }
+
+    /// Parses the process's arguments with [`Self::tree`]; on an error, prints clap's
+    /// message and exits.
+    pub fn parse_args() -> Self {
+        Self::try_parse_args(std::env::args_os()).unwrap_or_else(|e| e.exit())
+    }
+}
+
+/// `command` and all its subcommands with every value-taking argument accepting a negative
+/// number (clap 4 sets this per argument only).
+pub fn numbers_may_be_negative(command: clap::Command) -> clap::Command {
+    command.mut_args(|arg| if arg.get_action().takes_values() { arg.allow_negative_numbers(true) } else { arg }).mut_subcommands(numbers_may_be_negative)
 }
 
 /// The subcommands.

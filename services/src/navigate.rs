@@ -57,10 +57,10 @@ pub struct NavigateArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Site latitude, deg (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub latitude: Option<f64>,
     /// Site height, m (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub height: Option<f64>,
     /// The site's measured gravity, m/s^2 (default: the recording's header, else normal gravity).
     #[arg(long)]

@@ -491,7 +491,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
 
 /// `main` of a `sinscal-<service>` binary: parse its own options `A` (and only those), run it.
 pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'static str, wrap: fn(A) -> ServiceCommand) -> ExitCode {
-    let command = A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about);
+    let command = crate::cli::numbers_may_be_negative(A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about));
     let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     main_for(wrap(args))
 }

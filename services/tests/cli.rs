@@ -141,3 +141,21 @@ fn a_monitor_of_a_pipeline_that_is_not_there_says_what_it_waits_for() {
     assert!(line.contains(&format!("waiting for pipeline {name}'s estimator")), "{line}");
     assert!(!line.contains(&format!(": {name}")) && !line.contains(&format!(", {name}")), "the monitor lists its own pipeline as running: {line}");
 }
+
+#[test]
+fn a_negative_number_is_a_value_and_reaches_the_option_s_own_check() {
+    let dir = scratch("cli", "negative");
+    let json = dir.join("south.json");
+    let args = ["calibrate", "--config", "config/short.toml", "--latitude", "-33.9", "--passes", "1", "--transport", "in-process", "--json", s(&json)];
+    ok(sinscal_in(&common::workspace(), &args));
+    let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(result["provenance"]["site"]["latitude_deg"].as_f64(), Some(-33.9), "the southern site was not the one simulated");
+    fails_with(sinscal_in(&dir, &["latency", "--seconds", "-1"]), &["--seconds -1: must be in"]);
+    fails_with(sinscal_in(&dir, &["plan", "--scheme", "z_only", "--gravity", "-9.8"]), &["-9.8"]);
+    fails_with(sinscal_command().args(["service", "estimator", "--pipeline", "x", "--gravity", "-1"]).output().unwrap(), &["--gravity -1"]);
+    for output in [sinscal_in(&dir, &["latency", "--seconds", "-1"]), sinscal_in(&dir, &["plan", "--scheme", "z_only", "--gravity", "-9.8"])] {
+        assert!(!String::from_utf8_lossy(&output.stderr).contains("unexpected argument"), "{}", String::from_utf8_lossy(&output.stderr));
+    }
+    // The replay's filter options said nothing on a simulated run: now refused.
+    fails_with(sinscal_in(&dir, &["calibrate", "--config", "config/short.toml", "--arw", "0.01"]), &["--replay"]);
+}

@@ -149,7 +149,7 @@ enum Checker {
 /// Parse `argv` as the binary would; `Err` holds clap's first line of complaint.
 fn parse(parser: Checker, argv: &[String]) -> Result<(), String> {
     let outcome = match parser {
-        Checker::Sinscal => Cli::try_parse_from(argv).map(drop),
+        Checker::Sinscal => Cli::try_parse_args(argv).map(drop),
         Checker::Bridge => BridgeArgs::augment_args(clap::Command::new("sinscal-bridge").version("0"))
             .try_get_matches_from(argv)
             .and_then(|matches| BridgeArgs::from_arg_matches(&matches))

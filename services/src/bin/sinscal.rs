@@ -3,8 +3,6 @@
 
 use std::process::ExitCode;
 
-use clap::{CommandFactory, Parser};
-
 use sinscal_services::cli::{Cli, Command};
 use sinscal_services::commands::calibrate::calibrate;
 use sinscal_services::commands::compensate::compensate;
@@ -21,7 +19,7 @@ fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
 
 fn main() -> ExitCode {
     sinscal_services::logging::init();
-    let cli = Cli::parse();
+    let cli = Cli::parse_args();
     let outcome = match cli.command {
         Command::Calibrate(args) => calibrate(args),
         Command::Latency(args) => latency(args),
@@ -37,12 +35,12 @@ fn main() -> ExitCode {
         Command::Config { command } => sinscal_services::commands::config::run(command),
         Command::Completions { shell } => {
             let mut script = Vec::new();
-            clap_complete::generate(shell, &mut Cli::command(), "sinscal", &mut script);
+            clap_complete::generate(shell, &mut Cli::tree(), "sinscal", &mut script);
             write_stdout(&script)
         }
         Command::Man => {
             let mut page = Vec::new();
-            clap_mangen::Man::new(Cli::command()).render(&mut page).map_err(anyhow::Error::from).and_then(|()| write_stdout(&page))
+            clap_mangen::Man::new(Cli::tree()).render(&mut page).map_err(anyhow::Error::from).and_then(|()| write_stdout(&page))
         }
         Command::Service { service } => return sinscal_services::process::main_for(service),
     };

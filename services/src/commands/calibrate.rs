@@ -60,16 +60,16 @@ pub struct CalibrateArgs {
     #[arg(help_heading = "Filter and alignment", long)]
     passes: Option<Passes>,
     /// Replay: alignment window, s (default: the still stretch found in the data).
-    #[arg(help_heading = "Filter and alignment", long)]
+    #[arg(help_heading = "Filter and alignment", long, requires = "replay")]
     align_seconds: Option<f64>,
     /// Replay: alignment method (default: inertial, which works on still and swinging bases).
-    #[arg(help_heading = "Filter and alignment", long, value_enum)]
+    #[arg(help_heading = "Filter and alignment", long, value_enum, requires = "replay")]
     alignment: Option<AlignmentArg>,
     /// Replay: angle random walk for the filter, deg/sqrt(h) (default: estimated from the data).
-    #[arg(help_heading = "Filter and alignment", long)]
+    #[arg(help_heading = "Filter and alignment", long, requires = "replay")]
     arw: Option<f64>,
     /// Replay: velocity random walk for the filter, ug/sqrt(Hz) (default: estimated from the data).
-    #[arg(help_heading = "Filter and alignment", long)]
+    #[arg(help_heading = "Filter and alignment", long, requires = "replay")]
     vrw: Option<f64>,
     /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
     #[arg(help_heading = "Filter and alignment", long, value_enum)]
@@ -93,7 +93,7 @@ pub struct CalibrateArgs {
     #[arg(help_heading = "Pipeline", long)]
     realtime: bool,
     /// With --realtime: this many times faster than recorded (0.001 to 10000; default 1).
-    #[arg(help_heading = "Pipeline", long, requires = "realtime", allow_negative_numbers = true)]
+    #[arg(help_heading = "Pipeline", long, requires = "realtime")]
     speed: Option<f64>,
     /// With --realtime: calibrate online: the first pass paced as the samples arrive, kept in
     /// a buffer on disk, the later passes from it as fast as the pipeline goes.
@@ -198,7 +198,16 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         }
     };
     let overrides = match &data {
-        Data::Simulated => ConfigOverrides { passes: args.passes, gravity: args.site.gravity, model: args.model, ..ConfigOverrides::default() },
+        // The simulated site is the config's unless given (the simulator and the estimator
+        // both read it from the overridden config).
+        Data::Simulated => ConfigOverrides {
+            passes: args.passes,
+            latitude: args.site.latitude,
+            height: args.site.height,
+            gravity: args.site.gravity,
+            model: args.model,
+            ..ConfigOverrides::default()
+        },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
     };
     let overrides = ConfigOverrides { bias_instability: args.bias_instability, feedback: args.feedback.feedback, ..overrides };
