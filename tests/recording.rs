@@ -321,6 +321,26 @@ fn a_bad_recorded_gravity_is_rejected() {
     assert!(error.to_string().contains("gravity_m_s2"), "{error}");
 }
 
+/// A binary header's site out of range is refused as that header's field (file, field,
+/// value, range), like the CSV's comments and the config's `[site]`.
+#[test]
+fn a_binary_header_site_out_of_range_is_refused_naming_the_field() {
+    for (latitude, height, needle) in
+        [(Some(91.0), Some(0.0), "field latitude_deg 91.0: must be within +-89 deg"), (Some(30.0), Some(1e308), "field height_m 1e308: must be within")]
+    {
+        let mut recording = simulated(&config("static.toml"), 10);
+        (recording.metadata.latitude_deg, recording.metadata.height_m) = (latitude, height);
+        let (error, message) = binary_error(&binary_bytes(&recording));
+        assert!(matches!(error, RecordingError::BinaryHeader { .. }), "{error:?}");
+        assert!(message.starts_with("file.bin: ") && message.contains("header") && message.contains(needle), "{message}");
+    }
+    for (comment, needle) in [("latitude_deg: 91", "latitude_deg must be within +-89 deg"), ("height_m: 1e308", "height_m must be within")] {
+        let (error, message) = expect_err(read(&format!("# {comment}\n{INCREMENTS}\n{}", rows(3))));
+        assert!(matches!(error, RecordingError::Header { line: 1, .. }), "{error:?}");
+        assert!(message.contains(comment) && message.contains(needle), "{message}");
+    }
+}
+
 #[test]
 fn six_hundred_thousand_rows_read_fast() {
     const ROWS: usize = 600_000;

@@ -213,6 +213,17 @@ fn bad_command_lines_fail_clearly() {
     std::fs::write(&config, "scheme = \"schemes/paper.toml\"\n[site]\nlatitude_deg = \"thirty\"\n").unwrap();
     fails_with(sinscal(["calibrate", "--config", s(&config), "--transport", "in-process"]), &["bad.toml", "latitude_deg"]);
     fails_with(sinscal(["calibrate", "--passes", "0", "--transport", "in-process"]), &["--passes"]);
+    // A recording's own site out of range is that file's header field, not an option.
+    let mut south_pole = sinscal::recording::read_csv(&ok_csv, &Default::default()).unwrap();
+    (south_pole.metadata.latitude_deg, south_pole.metadata.height_m) = (Some(91.0), Some(0.0));
+    let bin = dir.join("lat91.bin");
+    sinscal::recording::write_binary(&bin, &south_pole).unwrap();
+    let output = sinscal(["calibrate", "--replay", s(&bin), "--transport", "in-process"]);
+    assert!(!String::from_utf8_lossy(&output.stderr).contains("--latitude"), "{}", String::from_utf8_lossy(&output.stderr));
+    fails_with(output, &["lat91.bin", "header", "latitude_deg 91", "+-89 deg"]);
+    let csv_91 = dir.join("lat91.csv");
+    std::fs::write(&csv_91, format!("# latitude_deg: 91\n{}", std::fs::read_to_string(&ok_csv).unwrap())).unwrap();
+    fails_with(sinscal(["calibrate", "--replay", s(&csv_91), "--transport", "in-process"]), &["lat91.csv", "line 1", "latitude_deg: 91", "+-89 deg"]);
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -62,7 +62,10 @@ pub const MIN_SWING_PERIOD_S: f64 = 0.5;
 /// Fewest samples per swing period: below it the coning and sculling corrections, which
 /// assume the motion is smooth over a sample, no longer hold.
 pub const MIN_SAMPLES_PER_SWING_PERIOD: f64 = 20.0;
-/// Largest |height| accepted, m.
+/// Largest |height| accepted, m: every land site (the Dead Sea shore at -430 m, Everest at
+/// 8849 m) and a high-altitude balloon, while a height that is a typo or a unit slip (feet,
+/// millimetres) is refused. Within it the linear free-air term of normal gravity leaves out
+/// at most 3 g h^2 / a^2 = 3e-4 m/s^2, well inside [`MAX_GRAVITY_ANOMALY_M_S2`].
 pub const MAX_HEIGHT_M: f64 = 20_000.0;
 /// Why a latitude is refused (the config, recordings and the command line say the same).
 pub const LATITUDE_RANGE_REASON: &str = "must be within +-89 deg";

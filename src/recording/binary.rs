@@ -410,9 +410,13 @@ impl<R: Read> BinaryReader<R> {
                 quote(&header.accel_units)
             )));
         }
-        for (name, value) in [("latitude_deg", header.latitude_deg), ("height_m", header.height_m)] {
-            if value.is_some_and(|v| !v.is_finite()) {
-                return Err(header_error(format!("{name} is not finite")));
+        // The site's own range checks, as the config's and the CSV comments' (a header is
+        // not the command line: it is reported as the header's field).
+        let site: [(&str, Option<f64>, fn(f64) -> bool, &str); 2] =
+            [("latitude_deg", header.latitude_deg, latitude_in_range, LATITUDE_RANGE_REASON), ("height_m", header.height_m, height_in_range, HEIGHT_RANGE_REASON)];
+        for (name, value, in_range, reason) in site {
+            if let Some(value) = value.filter(|v| !in_range(*v)) {
+                return Err(header_error(format!("field {name} {value:?}: {reason}")));
             }
         }
         if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
