@@ -26,6 +26,7 @@ use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;
 
 use crate::args::{ConfigOverrides, VerbosityArgs};
+use crate::commands::output::{check_writable, check_writable_dir};
 use crate::progress::CountBar;
 
 /// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
@@ -278,6 +279,9 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     if args.jobs == Some(0) {
         bail!("--jobs 0: at least one");
     }
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--csv", args.csv.as_deref())?;
+    check_writable_dir("--plots", args.plots.as_deref())?;
     let Some(last_seed) = args.seed_start.checked_add(args.runs as u64 - 1) else { bail!("--seed-start {}: the seeds overflow", args.seed_start) };
     let mut config = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?;
     if let Some(scheme) = &args.scheme {

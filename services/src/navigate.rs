@@ -18,6 +18,7 @@ use sinscal::figures::{Figure, Line, Panel};
 
 use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
+use crate::commands::output::{check_writable, check_writable_dir};
 use crate::progress::{PassBars, Verbosity};
 use crate::replay::{self, ReadArgs, ReplayRequest};
 use crate::{plots, report};
@@ -140,6 +141,9 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     if !(args.table_interval_s.is_finite() && args.table_interval_s >= 1.0) {
         bail!("--table-interval-s {}: must be at least 1 s", args.table_interval_s);
     }
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--report", args.report.as_deref())?;
+    check_writable_dir("--plots", args.plots.as_deref())?;
     args.verbosity.apply_to_logging();
     let verbosity = args.verbosity.level();
     let say = |line: &str| {

@@ -528,13 +528,34 @@ fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
 #[test]
 fn an_unwritable_output_path_is_refused_before_the_run() {
     let dir = scratch("unwritable");
-    for (option, transport) in [("--json", "in-process"), ("--hlog", "threads")] {
-        let path = dir.join("no-such-directory").join("out");
-        let out = sinscal().args(["calibrate", "--config", "config/swing.toml", "--transport", transport, option]).arg(&path).output().unwrap();
+    let file = dir.join("no-such-directory").join("out");
+    // A directory option whose parent is a file: no directory can be made there, even by root.
+    std::fs::write(dir.join("a-file"), "").unwrap();
+    let plots = dir.join("a-file").join("plots");
+    let calibrate = ["calibrate", "--config", "config/swing.toml", "--transport", "in-process"];
+    let navigate = ["navigate", "--calibration", "result.json", "--recording", "validation.bin"];
+    let montecarlo = ["montecarlo", "--config", "config/short.toml", "--runs", "2"];
+    let cases: [(&[&str], &str, &Path); 13] = [
+        (&calibrate, "--json", &file),
+        (&["calibrate", "--config", "config/swing.toml", "--transport", "threads"], "--hlog", &file),
+        (&calibrate, "--history", &file),
+        (&calibrate, "--report", &file),
+        (&calibrate, "--plots", &plots),
+        (&navigate, "--json", &file),
+        (&navigate, "--report", &file),
+        (&navigate, "--plots", &plots),
+        (&montecarlo, "--json", &file),
+        (&montecarlo, "--csv", &file),
+        (&montecarlo, "--plots", &plots),
+        (&["noise", "still.bin"], "--plot", &plots),
+        (&["plan", "--scheme", "z_only"], "--json", &file),
+    ];
+    for (command, option, path) in cases {
+        let out = sinscal().args(command).arg(option).arg(path).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && stderr.contains(option) && stderr.contains(&*path.to_string_lossy()), "{stderr}");
+        assert!(!out.status.success() && stderr.contains(option) && stderr.contains(&*path.to_string_lossy()), "{command:?} {option}: {stderr}");
         // The check comes first: no run, so no result table.
-        assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+        assert!(out.stdout.is_empty(), "{command:?} {option}: {}", String::from_utf8_lossy(&out.stdout));
     }
     let _ = std::fs::remove_dir_all(dir);
 }

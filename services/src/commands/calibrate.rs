@@ -147,6 +147,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     check_writable("--hlog", args.hlog.as_deref())?;
     check_writable("--history", args.history.as_deref())?;
     check_writable("--report", args.report.as_deref())?;
+    check_writable_dir("--plots", args.plots.as_deref())?;
     if let Some(path) = &args.record {
         crate::process::recording_format(path).context("--record")?;
         check_writable("--record", Some(path))?;

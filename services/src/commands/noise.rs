@@ -9,7 +9,7 @@ use clap::Args;
 use serde_json::{json, Value};
 
 use crate::args::ReadArgs;
-use crate::commands::output::check_writable;
+use crate::commands::output::{check_writable, check_writable_dir};
 use sinscal::calibration::allan::{analyse, SensorNoise};
 use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
 
@@ -113,6 +113,7 @@ fn text(value: Option<f64>, scale: f64) -> String {
 
 pub fn run(args: NoiseArgs) -> Result<()> {
     check_writable("--json", args.json.as_deref())?;
+    check_writable_dir("--plot", args.plot.as_deref())?;
     let options = args.read.options()?;
     let recording = sinscal::recording::read_recording(&args.file, &options)?;
     let sensors = analyse(&recording.samples).with_context(|| format!("{}", args.file.display()))?;

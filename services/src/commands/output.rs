@@ -22,6 +22,18 @@ pub fn check_writable(option: &str, path: Option<&Path>) -> Result<()> {
     OutputFile::create(path).map(drop).with_context(|| format!("{option} {}: cannot write there", path.display()))
 }
 
+/// [`check_writable`] for an output directory (`--plots`): fails at once, naming the option
+/// and the directory, when no file could be written in it at the end of the run. Creates
+/// the directory, as the run would, and makes (and drops) a temporary file in it.
+pub fn check_writable_dir(option: &str, dir: Option<&Path>) -> Result<()> {
+    let Some(dir) = dir else { return Ok(()) };
+    if dir.exists() && !dir.is_dir() {
+        anyhow::bail!("{option} {}: is not a directory", dir.display());
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("{option} {}: cannot create the directory", dir.display()))?;
+    OutputFile::create(&dir.join("write-check")).map(drop).with_context(|| format!("{option} {}: cannot write there", dir.display()))
+}
+
 /// The `--json` value that means standard output.
 pub const STDOUT_PATH: &str = "-";
 

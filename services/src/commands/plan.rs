@@ -104,6 +104,7 @@ fn table(plans: &[(&std::path::Path, SchemePlan)]) -> String {
 
 /// Run `sinscal plan`.
 pub fn run(args: PlanArgs) -> Result<()> {
+    crate::commands::output::check_writable("--json", args.json.as_deref())?;
     let mut plans = vec![(args.scheme.as_path(), plan_for(&args.config, &args.scheme, args.gravity)?)];
     if let Some(other) = &args.compare {
         plans.push((other.as_path(), plan_for(&args.config, other, args.gravity)?));
