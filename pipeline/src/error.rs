@@ -16,7 +16,7 @@ pub enum TransportError {
     Name(#[from] NameError),
 
     /// iceoryx2 reported a failure.
-    #[error("iceoryx2 {operation} failed on {link:?}: {detail}")]
+    #[error("iceoryx2 {operation} failed on {link:?}: {detail}{}", context.as_deref().map(|c| format!(" ({c})")).unwrap_or_default())]
     Iceoryx {
         /// What was being done ("open service", "create publisher", ...).
         operation: &'static str,
@@ -24,6 +24,18 @@ pub enum TransportError {
         link: String,
         /// iceoryx2's error, as text.
         detail: String,
+        /// The pipeline, where its files are and the likely cause, where known
+        /// (`IoxEnv::explain`): iceoryx2's own errors name neither.
+        context: Option<String>,
+    },
+
+    /// A file of the pipeline cannot be used safely.
+    #[error("iceoryx2 file {}: {reason}", path.display())]
+    File {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong with it.
+        reason: String,
     },
 
     /// Loading or adapting the iceoryx2 configuration failed.
@@ -126,7 +138,7 @@ pub enum TransportError {
 impl TransportError {
     /// Wraps an iceoryx2 error.
     pub(crate) fn iceoryx(operation: &'static str, link: &str, detail: impl core::fmt::Debug) -> Self {
-        Self::Iceoryx { operation, link: link.to_owned(), detail: format!("{detail:?}") }
+        Self::Iceoryx { operation, link: link.to_owned(), detail: format!("{detail:?}"), context: None }
     }
 
     /// The signal, when the error means "stop now, cleanly" rather than a failure.

@@ -47,6 +47,8 @@ use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 use crate::error::TransportError;
 use crate::names::PipelineName;
 
+pub mod files;
+
 /// iceoryx2 log level set by [`IoxEnv::new`] unless `IOX2_LOG_LEVEL` is set.
 pub const DEFAULT_LOG_LEVEL: LogLevel = LogLevel::Error;
 
@@ -288,6 +290,17 @@ impl IoxEnv {
     /// The signal handling chosen at construction.
     pub fn signal_handling(&self) -> SignalHandling {
         self.signal_handling
+    }
+
+    /// `error` with the pipeline, where its files are and the likely cause
+    /// ([`files::diagnosis`]) when it is iceoryx2's own.
+    pub fn explain(&self, error: TransportError) -> TransportError {
+        match error {
+            TransportError::Iceoryx { operation, link, detail, context: None } => {
+                TransportError::Iceoryx { operation, link, detail, context: Some(files::diagnosis(self)) }
+            }
+            other => other,
+        }
     }
 
     /// All iceoryx2 nodes of this pipeline, alive or dead.

@@ -39,21 +39,12 @@ pub fn check_buffer_room(path: &Path, samples: u64, max_mib: u64) -> Result<()> 
         bail!("--online: one pass of {samples} samples needs a {:.1} MiB buffer, beyond --online-buffer-max-mib {max_mib}", mib(needed));
     }
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    if let Some(free) = free_bytes(dir) {
+    if let Ok(free) = sinscal_pipeline::iox::files::free_bytes(dir) {
         if needed > free {
             bail!("--online: the buffer of {:.1} MiB does not fit in the {:.1} MiB free in {}", mib(needed), mib(free), dir.display());
         }
     }
     Ok(())
-}
-
-/// Free bytes of the file system holding `dir` for this user (`statvfs`), if it can be read.
-fn free_bytes(dir: &Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let path = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
-    // SAFETY: statvfs writes into the zeroed struct we own; the path is NUL-terminated.
-    let mut stat: libc::statvfs = unsafe { std::mem::zeroed() };
-    (unsafe { libc::statvfs(path.as_ptr(), &mut stat) } == 0).then(|| stat.f_bavail as u64 * stat.f_frsize as u64)
 }
 
 /// A live source whose first pass is kept on disk for the later passes.

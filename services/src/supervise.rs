@@ -20,6 +20,7 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
+use sinscal_pipeline::iox::files::{free_bytes, SHM_NEEDED_BYTES};
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::run_state;
@@ -273,22 +274,11 @@ fn clean_run_of_gone_supervisor(name: &PipelineName) -> Result<Option<String>, C
     }
 }
 
-/// Shared memory a pipeline needs in [`sinscal_pipeline::iox::SHM_DIR`]: its files there
-/// measured 11.3 MB (`calibrate --config config/swing.toml`, the sizes in `/dev/shm` during
-/// the run); the margin covers the record and baseline taps.
-pub const SHM_NEEDED_BYTES: u64 = 16 << 20;
-
 /// Fails, naming the directory and both sizes, when the shared memory file system has less
 /// room than a pipeline needs: without it a service dies of SIGBUS when it first touches a
 /// page that cannot be backed.
 fn check_shared_memory(dir: &Path, needed_bytes: u64) -> Result<()> {
-    let text = std::ffi::CString::new(dir.as_os_str().as_encoded_bytes()).context("shared memory directory")?;
-    // SAFETY: statvfs writes only into the struct we pass; the path is NUL-terminated.
-    let mut stats: libc::statvfs = unsafe { std::mem::zeroed() };
-    if unsafe { libc::statvfs(text.as_ptr(), &mut stats) } != 0 {
-        return Err(std::io::Error::last_os_error()).with_context(|| format!("cannot see the free space of {}", dir.display()));
-    }
-    let free = stats.f_bavail.saturating_mul(stats.f_frsize);
+    let free = free_bytes(dir).with_context(|| format!("cannot see the free space of {}", dir.display()))?;
     if free < needed_bytes {
         bail!(
             "{} has {:.1} MB free, and a pipeline needs about {:.1} MB of shared memory there: free some (other runs' leftovers?) or enlarge it",

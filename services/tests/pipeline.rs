@@ -1,6 +1,7 @@
 //! The multi-process pipeline end to end: same bits as the in-process loop, every sample
 //! counted, a killed service named and cleaned up after, two pipelines side by side.
 
+use std::os::unix::fs::MetadataExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -302,6 +303,23 @@ fn a_terminated_navigator_is_blamed_on_the_navigator() {
     let output = fault_service("term-nav", "sinscal-navigat", libc::SIGTERM);
     let error = final_error(&output);
     assert!(error.contains("service sinscal-navigator (pid") && error.contains("SIGTERM"), "{error}");
+}
+
+/// No file of a running pipeline can be written by another user (iceoryx2 makes its node
+/// counter 0666; the pipeline restricts it to 0600).
+#[test]
+fn no_file_of_a_running_pipeline_is_writable_by_group_or_others() {
+    let name = format!("modes-{}", std::process::id());
+    let run = long_run(&name, "60");
+    wait_until_running(&name);
+    let modes: Vec<(PathBuf, u32)> = leftovers(&name).into_iter().filter_map(|p| std::fs::symlink_metadata(&p).ok().map(|m| (p, m.mode() & 0o7777))).collect();
+    signal(run.id(), libc::SIGTERM);
+    let output = run.wait_with_output().unwrap();
+    assert!(leftovers(&name).is_empty(), "stale resources: {:?}; {}", leftovers(&name), String::from_utf8_lossy(&output.stderr));
+    let counter: Vec<_> = modes.iter().filter(|(p, _)| p.to_string_lossy().ends_with(".global_mgmt")).collect();
+    assert!(counter.len() == 1 && counter[0].1 == 0o600, "the node counter: {:?} mode {:o}", counter.first().map(|c| &c.0), counter.first().map_or(0, |c| c.1));
+    let open: Vec<String> = modes.iter().filter(|(_, mode)| mode & 0o022 != 0).map(|(p, mode)| format!("{} {mode:o}", p.display())).collect();
+    assert!(open.is_empty(), "writable by group or others: {open:?}");
 }
 
 #[test]

@@ -216,7 +216,8 @@ impl IpcContext {
             .config(env.config())
             .signal_handling_mode(env.signal_handling().iceoryx_mode())
             .create::<ipc::Service>()
-            .map_err(|e| TransportError::iceoryx("create node", stage, e))?;
+            .map_err(|e| env.explain(TransportError::iceoryx("create node", stage, e)))?;
+        crate::iox::files::restrict_node_counter(env)?;
         Ok(Self { env: env.clone(), node, stage: stage.to_owned(), qos: LinkQos::default() })
     }
 
@@ -243,7 +244,11 @@ impl IpcContext {
 
     /// Opens the sending end of `link`. Does not wait for receivers yet (see the module
     /// docs on readiness).
-    pub fn sender<M>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError>
+    pub fn sender<M: Message + ZeroCopySend + Debug>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError> {
+        self.open_sender(link, options).map_err(|e| self.env.explain(e))
+    }
+
+    fn open_sender<M>(&self, link: &str, options: SenderOptions) -> Result<IpcSender<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
@@ -306,7 +311,11 @@ impl IpcContext {
 
     /// Opens the receiving end of `link`; it is visible to the sender's handshake as soon
     /// as this returns.
-    pub fn receiver<M>(&self, link: &str, options: ReceiverOptions) -> Result<IpcReceiver<M>, TransportError>
+    pub fn receiver<M: Message + ZeroCopySend + Debug>(&self, link: &str, options: ReceiverOptions) -> Result<IpcReceiver<M>, TransportError> {
+        self.open_receiver(link, options).map_err(|e| self.env.explain(e))
+    }
+
+    fn open_receiver<M>(&self, link: &str, options: ReceiverOptions) -> Result<IpcReceiver<M>, TransportError>
     where
         M: Message + ZeroCopySend + Debug,
     {
