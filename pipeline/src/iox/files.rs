@@ -81,7 +81,9 @@ pub(crate) fn restrict_node_counter(env: &IoxEnv) -> Result<(), TransportError> 
 /// directory missing, not a directory, not ours or not writable; [`SHM_DIR`] nearly full;
 /// files of the pipeline that belong to another user or that their owner cannot read.
 pub(crate) fn diagnosis(env: &IoxEnv) -> String {
-    let root = PathBuf::from(String::from_utf8_lossy(env.config().global.root_path().as_bytes()).into_owned());
+    let root_text = String::from_utf8_lossy(env.config().global.root_path().as_bytes()).into_owned();
+    // Its components: without the trailing `/` iceoryx2 keeps, and `/` stays `/`.
+    let root: PathBuf = Path::new(&root_text).components().collect();
     let prefix = env.pipeline().iceoryx_prefix();
     let mut causes = Vec::new();
     match std::fs::metadata(&root) {
