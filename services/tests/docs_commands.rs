@@ -9,7 +9,7 @@ mod common;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use clap::{Args, CommandFactory, FromArgMatches, Parser};
+use clap::{Args, FromArgMatches};
 use sinscal_services::bridge::BridgeArgs;
 use sinscal_services::cli::Cli;
 
@@ -216,5 +216,5 @@ fn a_command_line_the_cli_refuses_is_reported_with_its_file_and_line() {
 
 #[test]
 fn the_cli_definition_is_consistent() {
-    Cli::command().debug_assert();
+    Cli::tree().debug_assert();
 }

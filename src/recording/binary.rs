@@ -412,13 +412,12 @@ impl<R: Read> BinaryReader<R> {
         }
         // The site's own range checks, as the config's and the CSV comments' (a header is
         // not the command line: it is reported as the header's field).
-        let site: [(&str, Option<f64>, fn(f64) -> bool, &str); 2] =
-            [("latitude_deg", header.latitude_deg, latitude_in_range, LATITUDE_RANGE_REASON), ("height_m", header.height_m, height_in_range, HEIGHT_RANGE_REASON)];
-        for (name, value, in_range, reason) in site {
-            if let Some(value) = value.filter(|v| !in_range(*v)) {
-                return Err(header_error(format!("field {name} {value:?}: {reason}")));
-            }
-        }
+        let check_site = |name: &str, value: Option<f64>, in_range: fn(f64) -> bool, reason: &str| match value {
+            Some(value) if !in_range(value) => Err(header_error(format!("field {name} {value:?}: {reason}"))),
+            _ => Ok(()),
+        };
+        check_site("latitude_deg", header.latitude_deg, latitude_in_range, LATITUDE_RANGE_REASON)?;
+        check_site("height_m", header.height_m, height_in_range, HEIGHT_RANGE_REASON)?;
         if header.axes != SINSCAL_BODY_AXES && header.axes.parse::<AxisMap>().is_err() {
             return Err(header_error(format!(
                 "axes `{}`: neither `{SINSCAL_BODY_AXES}` nor an axis map (identity, frd, flu, or e.g. x=+y,y=+x,z=-z)",
