@@ -19,6 +19,7 @@ use sinscal::figures::{Figure, Line, Panel};
 use crate::args::ReadArgs;
 use crate::args::{load_config, AlignmentArg};
 use crate::calibration_file::{sha256_file, CalibrationFile};
+use crate::commands::output::{check_writable, check_writable_dir};
 use crate::progress::{PassBars, Verbosity};
 use crate::replay::{self, ReplayRequest};
 use crate::{plots, report};
@@ -58,10 +59,10 @@ pub struct NavigateArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Site latitude, deg (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub latitude: Option<f64>,
     /// Site height, m (default: the recording's header).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long)]
     pub height: Option<f64>,
     /// The site's measured gravity, m/s^2 (default: the recording's header, else normal gravity).
     #[arg(long)]
@@ -141,6 +142,9 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     if !(args.table_interval_s.is_finite() && args.table_interval_s >= 1.0) {
         bail!("--table-interval-s {}: must be at least 1 s", args.table_interval_s);
     }
+    check_writable("--json", args.json.as_deref())?;
+    check_writable("--report", args.report.as_deref())?;
+    check_writable_dir("--plots", args.plots.as_deref())?;
     args.verbosity.apply_to_logging();
     let verbosity = args.verbosity.level();
     let say = |line: &str| {

@@ -9,7 +9,7 @@ mod common;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use clap::{Args, CommandFactory, FromArgMatches, Parser};
+use clap::{Args, FromArgMatches};
 use sinscal_services::bridge::BridgeArgs;
 use sinscal_services::cli::Cli;
 
@@ -149,7 +149,7 @@ enum Checker {
 /// Parse `argv` as the binary would; `Err` holds clap's first line of complaint.
 fn parse(parser: Checker, argv: &[String]) -> Result<(), String> {
     let outcome = match parser {
-        Checker::Sinscal => Cli::try_parse_from(argv).map(drop),
+        Checker::Sinscal => Cli::try_parse_args(argv).map(drop),
         Checker::Bridge => BridgeArgs::augment_args(clap::Command::new("sinscal-bridge").version("0"))
             .try_get_matches_from(argv)
             .and_then(|matches| BridgeArgs::from_arg_matches(&matches))
@@ -216,5 +216,5 @@ fn a_command_line_the_cli_refuses_is_reported_with_its_file_and_line() {
 
 #[test]
 fn the_cli_definition_is_consistent() {
-    Cli::command().debug_assert();
+    Cli::tree().debug_assert();
 }

@@ -1,6 +1,7 @@
 //! The multi-process pipeline end to end: same bits as the in-process loop, every sample
 //! counted, a killed service named and cleaned up after, two pipelines side by side.
 
+use std::os::unix::fs::MetadataExt;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -304,6 +305,30 @@ fn a_terminated_navigator_is_blamed_on_the_navigator() {
     assert!(error.contains("service sinscal-navigator (pid") && error.contains("SIGTERM"), "{error}");
 }
 
+/// No file of a running pipeline can be written by another user (iceoryx2 makes its node
+/// counter 0666; the pipeline restricts it to 0600).
+#[test]
+fn no_file_of_a_running_pipeline_is_writable_by_group_or_others() {
+    let name = format!("modes-{}", std::process::id());
+    let run = long_run(&name, "60");
+    wait_until_running(&name);
+    let modes: Vec<(PathBuf, u32)> = leftovers(&name).into_iter().filter_map(|p| std::fs::symlink_metadata(&p).ok().map(|m| (p, m.mode() & 0o7777))).collect();
+    signal(run.id(), libc::SIGTERM);
+    let output = run.wait_with_output().unwrap();
+    assert!(leftovers(&name).is_empty(), "stale resources: {:?}; {}", leftovers(&name), String::from_utf8_lossy(&output.stderr));
+    let counter: Vec<_> = modes.iter().filter(|(p, _)| p.to_string_lossy().ends_with(".global_mgmt")).collect();
+    assert!(counter.len() == 1 && counter[0].1 == 0o600, "the node counter: {:?} mode {:o}", counter.first().map(|c| &c.0), counter.first().map_or(0, |c| c.1));
+    let open: Vec<String> = modes.iter().filter(|(_, mode)| mode & 0o022 != 0).map(|(p, mode)| format!("{} {mode:o}", p.display())).collect();
+    assert!(open.is_empty(), "writable by group or others: {open:?}");
+}
+
+#[test]
+fn an_interrupted_navigator_is_reported_as_interrupted_not_terminated() {
+    let output = fault_service("int-nav", "sinscal-navigat", libc::SIGINT);
+    let error = final_error(&output);
+    assert!(error.contains("service sinscal-navigator (pid") && error.contains("SIGINT") && !error.contains("SIGTERM"), "{error}");
+}
+
 #[test]
 fn a_killed_supervisor_takes_its_services_along_and_the_next_run_cleans_up() {
     let name = format!("kill-sup-{}", std::process::id());
@@ -521,13 +546,34 @@ fn a_diverging_run_fails_on_every_transport_and_writes_no_result() {
 #[test]
 fn an_unwritable_output_path_is_refused_before_the_run() {
     let dir = scratch("unwritable");
-    for (option, transport) in [("--json", "in-process"), ("--hlog", "threads")] {
-        let path = dir.join("no-such-directory").join("out");
-        let out = sinscal().args(["calibrate", "--config", "config/swing.toml", "--transport", transport, option]).arg(&path).output().unwrap();
+    let file = dir.join("no-such-directory").join("out");
+    // A directory option whose parent is a file: no directory can be made there, even by root.
+    std::fs::write(dir.join("a-file"), "").unwrap();
+    let plots = dir.join("a-file").join("plots");
+    let calibrate = ["calibrate", "--config", "config/swing.toml", "--transport", "in-process"];
+    let navigate = ["navigate", "--calibration", "result.json", "--recording", "validation.bin"];
+    let montecarlo = ["montecarlo", "--config", "config/short.toml", "--runs", "2"];
+    let cases: [(&[&str], &str, &Path); 13] = [
+        (&calibrate, "--json", &file),
+        (&["calibrate", "--config", "config/swing.toml", "--transport", "threads"], "--hlog", &file),
+        (&calibrate, "--history", &file),
+        (&calibrate, "--report", &file),
+        (&calibrate, "--plots", &plots),
+        (&navigate, "--json", &file),
+        (&navigate, "--report", &file),
+        (&navigate, "--plots", &plots),
+        (&montecarlo, "--json", &file),
+        (&montecarlo, "--csv", &file),
+        (&montecarlo, "--plots", &plots),
+        (&["noise", "still.bin"], "--plot", &plots),
+        (&["plan", "--scheme", "z_only"], "--json", &file),
+    ];
+    for (command, option, path) in cases {
+        let out = sinscal().args(command).arg(option).arg(path).output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && stderr.contains(option) && stderr.contains(&*path.to_string_lossy()), "{stderr}");
+        assert!(!out.status.success() && stderr.contains(option) && stderr.contains(&*path.to_string_lossy()), "{command:?} {option}: {stderr}");
         // The check comes first: no run, so no result table.
-        assert!(out.stdout.is_empty(), "{}", String::from_utf8_lossy(&out.stdout));
+        assert!(out.stdout.is_empty(), "{command:?} {option}: {}", String::from_utf8_lossy(&out.stdout));
     }
     let _ = std::fs::remove_dir_all(dir);
 }
