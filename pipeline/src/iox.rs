@@ -40,7 +40,7 @@
 use std::path::{Path, PathBuf};
 
 use iceoryx2::config::Config;
-use iceoryx2::node::NodeView;
+use iceoryx2::node::{NodeCleanupFailure, NodeView};
 use iceoryx2::prelude::{ipc, set_log_level_from_env_or, CallbackProgression, FileName, FilePath, LogLevel, Node, NodeState, SemanticString, SignalHandlingMode};
 use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
@@ -321,7 +321,12 @@ impl IoxEnv {
         })?;
         let mut removed = Vec::with_capacity(dead.len());
         for (info, view) in dead {
-            view.try_remove_stale_resources().map_err(|e| CleanupError::StaleNode { node: info.name.clone(), detail: format!("{e:?}") })?;
+            match view.try_remove_stale_resources() {
+                // Its resources went with an earlier clean-up cut short (its files are
+                // removed with the rest below): nothing is left to do for it.
+                Ok(()) | Err(NodeCleanupFailure::ResourcesAlreadyCleanedUp) => {}
+                Err(e) => return Err(CleanupError::StaleNode { node: info.name.clone(), detail: format!("{e:?}") }),
+            }
             removed.push(info);
         }
         Ok(removed)
@@ -344,6 +349,16 @@ impl IoxEnv {
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                 Err(source) => return Err(CleanupError::Io { path: path.clone(), cause: source }),
             }
+        }
+        // A dead node's own directory (named by its node id, all digits) goes once empty;
+        // iceoryx2's shared `nodes` and `services` directories stay.
+        let node_dirs: std::collections::BTreeSet<&Path> = files
+            .iter()
+            .filter_map(|f| f.parent())
+            .filter(|d| d.file_name().and_then(|n| n.to_str()).is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit())))
+            .collect();
+        for dir in node_dirs {
+            let _ = std::fs::remove_dir(dir);
         }
         Ok(RemovalReport { dead_nodes, files })
     }
