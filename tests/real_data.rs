@@ -28,7 +28,7 @@ fn realdata() -> Option<PathBuf> {
 /// runs of at least 1.5 s trimmed 0.25 s at each end (and the detector's steady-rate check,
 /// which score.py does not have): the scorer's settings, not the calibration's.
 fn scoring_poses(samples: &[ImuSample]) -> Vec<Pose> {
-    let settings = DetectionSettings { window_s: 1.0, threshold_factor: 8.0, quiet_quantile: 0.01, min_pose_s: 1.5, trim_s: 0.25 };
+    let settings = DetectionSettings { window_s: 1.0, threshold_factor: 8.0, quiet_quantile: 0.01, min_pose_s: 1.5, trim_s: 0.25, gyros_judge: true };
     detect(samples, &settings, "scoring").unwrap()
 }
 
@@ -101,6 +101,30 @@ fn mpu6050_recording_with_too_few_poses_is_refused_naming_what_is_needed() {
         Err(error) => assert!(error.to_string().contains("record at least"), "{error}"),
         Ok(_) => panic!("{} poses fitted: the recording was expected to be too short of poses", poses.len()),
     }
+}
+
+/// The same MPU6050 recording with its poses found by the accelerometers alone (what
+/// `calibrate --scheme detect` falls back to when the gyro-quiet poses are too few): 10
+/// poses, and the compensated file scores far better than as recorded (0.145 m/s^2 and
+/// 47.8 deg on the scorer's 4 poses).
+#[test]
+fn mpu6050_recording_calibrates_on_accelerometer_poses() {
+    let Some(dir) = realdata() else { return };
+    let options =
+        ReadOptions { gyro_units: Some("counts:0:131:deg/s".parse().unwrap()), accel_units: Some("counts:0:16384:g".parse().unwrap()), ..ReadOptions::default() };
+    let recording = read_recording(&dir.join("mpu6050/example_data_calibration.csv"), &options).unwrap();
+    let raw = score(&recording.samples, f64::NEG_INFINITY);
+    let accel_only = DetectionSettings { gyros_judge: false, ..DetectionSettings::default() };
+    let poses = detect(&recording.samples, &accel_only, "mpu6050").unwrap();
+    assert_eq!(poses.len(), 10, "{poses:?}");
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    let result = fit(&recording.samples, &poses, &settings).unwrap();
+    let mut compensator = Compensator::new(result.errors).with_gyro_g_sensitivity(result.gyro_g_sensitivity);
+    let compensated: Vec<ImuSample> = recording.samples.iter().map(|s| compensator.process_checked(s).unwrap()).collect();
+    let (spread, gravity_deg, scored) = score(&compensated, f64::NEG_INFINITY);
+    println!("as recorded {raw:?}; calibrated in-sample: {spread:.5} m/s^2, {gravity_deg:.4} deg over {scored} poses");
+    assert!(raw.0 > 0.1 && raw.1 > 10.0, "{raw:?}");
+    assert!(spread <= 0.002 && gravity_deg <= 0.3, "{spread} m/s^2, {gravity_deg} deg");
 }
 
 /// PSINS's ring-laser-gyro record, read as written (pulses, no time column): a parked vehicle

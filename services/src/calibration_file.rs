@@ -71,8 +71,8 @@ impl CalibrationFile {
             known.insert(g_field.to_string(), value.clone());
         }
         let estimate: ParameterSet = serde_json::from_value(Value::Object(known)).context("`estimate`")?;
-        if let Some((name, unit, value)) = estimate.out_of_bounds() {
-            bail!("estimate {name} = {value} {unit}: must be a finite number below 1e5 in magnitude");
+        if let Some((name, unit, value, limit)) = estimate.out_of_bounds() {
+            bail!("estimate {name} = {value} {unit}: must be a finite number below {limit:e} in magnitude");
         }
         let mut extended = Vec::new();
         for (name, shape) in EXTENDED_FIELDS {

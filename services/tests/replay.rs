@@ -399,3 +399,23 @@ fn a_record_without_rotation_is_said_to_determine_nothing() {
         assert!(row.contains("NOT CALIBRATED"), "a number printed for a state the data do not determine: {row}");
     }
 }
+
+/// The MPU6050 recording (`../shared/realdata`, skipped when absent): too few poses with
+/// quiet gyros, so `--scheme detect` says so and fits the accelerometers' poses; its result,
+/// with a -0.11 g accelerometer bias, is read back by `compensate`.
+#[test]
+fn a_hand_placed_mems_record_falls_back_to_the_accelerometers_poses_and_compensates() {
+    let record = workspace().join("../shared/realdata/mpu6050/example_data_calibration.csv");
+    if !record.exists() {
+        println!("skipped: {} is absent", record.display());
+        return;
+    }
+    let dir = scratch("mpu6050");
+    let (json, out) = (dir.join("r.json"), dir.join("c.csv"));
+    let units = ["--gyro-units", "counts:0:131:deg/s", "--accel-units", "counts:0:16384:g"];
+    let output = ok(sinscal(["calibrate", "--replay", s(&record), "--scheme", "detect", "--json", s(&json)].into_iter().chain(units)));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("record at least 6 poses") && stderr.contains("the accelerometers alone find 10 still poses"), "{stderr}");
+    ok(sinscal(["compensate", "--calibration", s(&json)].into_iter().chain(units).chain([s(&record), s(&out)])));
+    let _ = std::fs::remove_dir_all(dir);
+}

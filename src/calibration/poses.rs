@@ -51,11 +51,15 @@ pub struct DetectionSettings {
     pub min_pose_s: f64,
     /// Trimmed from each end of a still run, s.
     pub trim_s: f64,
+    /// Whether the gyros must be quiet and steady too; `false`: the accelerometers alone
+    /// judge (as imu_tk does), for a hand-placed MEMS record whose gyros wobble while the
+    /// specific force holds still.
+    pub gyros_judge: bool,
 }
 
 impl Default for DetectionSettings {
     fn default() -> Self {
-        DetectionSettings { window_s: 0.5, threshold_factor: 8.0, quiet_quantile: 0.01, min_pose_s: 2.0, trim_s: 0.25 }
+        DetectionSettings { window_s: 0.5, threshold_factor: 8.0, quiet_quantile: 0.01, min_pose_s: 2.0, trim_s: 0.25, gyros_judge: true }
     }
 }
 
@@ -169,14 +173,14 @@ pub fn detect(samples: &[ImuSample], settings: &DetectionSettings, origin: &str)
     // the still level, the median over the quiet windows of their mean rates (the bias; most
     // quiet time is still time).
     let mean_w = moving_mean(&rates, n);
-    let quiet: Vec<usize> = (0..var_w.len()).filter(|&k| var_w[k] < limit_w && var_f[k] < limit_f).collect();
+    let quiet: Vec<usize> = (0..var_w.len()).filter(|&k| (!settings.gyros_judge || var_w[k] < limit_w) && var_f[k] < limit_f).collect();
     if quiet.is_empty() {
         return Ok(Vec::new());
     }
     let level = Vector3::from_fn(|axis, _| quantile(&quiet.iter().map(|&k| mean_w[k][axis]).collect::<Vec<_>>(), 0.5));
     let limit_rate = (STEADY_RATE_SIGMAS * (limit_w / n as f64).sqrt()).max(STEADY_RATE_FLOOR_RAD_PER_S);
     let mut still = vec![false; samples.len()];
-    for k in quiet.into_iter().filter(|&k| (mean_w[k] - level).norm() < limit_rate) {
+    for k in quiet.into_iter().filter(|&k| !settings.gyros_judge || (mean_w[k] - level).norm() < limit_rate) {
         still[k..k + n].iter_mut().for_each(|s| *s = true);
     }
     let trim = (settings.trim_s / dt_s).round() as usize;

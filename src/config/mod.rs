@@ -546,8 +546,8 @@ impl Config {
                 c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
             }
         }
-        if let Some((name, unit, value)) = self.errors.out_of_bounds() {
-            c.check(&format!("errors ({name}, {unit})"), value, false, "must be a finite number below 1e5 in magnitude")?;
+        if let Some((name, unit, value, limit)) = self.errors.out_of_bounds() {
+            c.check(&format!("errors ({name}, {unit})"), value, false, &format!("must be a finite number below {limit:e} in magnitude"))?;
         }
         if let Some((name, unit, value, limit)) = self.errors.beyond_model_limits() {
             c.check(

@@ -335,9 +335,19 @@ pub struct NoRealRoot {
     pub discriminant: f64,
 }
 
-/// Largest magnitude of a parameter in its report unit (ppm, arcsec, deg/h, ug,
-/// 1e-6 s^2/m): it keeps `I + dKg` and `I + dKa` diagonally dominant, so invertible.
+/// Largest magnitude of a scale factor, misalignment or quadratic coefficient in its report
+/// unit (ppm, arcsec, 1e-6 s^2/m): it keeps `I + dKg` and `I + dKa` diagonally dominant, so
+/// invertible.
 pub const MAX_PARAMETER_MAGNITUDE: f64 = 1e5;
+/// Largest magnitude of a bias, ug and deg/h: a bias does not enter the matrices, and a MEMS
+/// sensor's reach well past 1e5 (accelerometers to 0.2 g = 2e5 ug, gyros to 10 deg/s =
+/// 36,000 deg/h): 1 g and 1,000 deg/s keep only the absurd out.
+pub const MAX_BIAS_MAGNITUDE: [(&str, f64); 2] = [("ug", 1e6), ("deg/h", 3.6e6)];
+
+/// The largest magnitude a parameter of report unit `unit` may have.
+pub fn magnitude_limit(unit: &str) -> f64 {
+    MAX_BIAS_MAGNITUDE.iter().find(|(u, _)| *u == unit).map_or(MAX_PARAMETER_MAGNITUDE, |(_, limit)| *limit)
+}
 
 /// The largest magnitude of a preset error the model describes, per report unit: 1000 deg/h
 /// of gyro bias (a MEMS gyro's; whether the calibration can start from such a bias is
@@ -399,14 +409,14 @@ impl ParameterSet {
         }
     }
 
-    /// The first parameter that is not finite or exceeds [`MAX_PARAMETER_MAGNITUDE`] in its
-    /// report unit, with its name, unit and value.
-    pub fn out_of_bounds(&self) -> Option<(&'static str, &'static str, f64)> {
+    /// The first parameter that is not finite or exceeds its [`magnitude_limit`] in its
+    /// report unit, with its name, unit, value and that limit.
+    pub fn out_of_bounds(&self) -> Option<(&'static str, &'static str, f64, f64)> {
         self.to_array()
             .into_iter()
             .zip(PARAMETER_NAMES)
-            .find(|(value, _)| !(value.is_finite() && value.abs() < MAX_PARAMETER_MAGNITUDE))
-            .map(|(value, (name, unit))| (name, unit, value))
+            .find(|(value, (_, unit))| !(value.is_finite() && value.abs() < magnitude_limit(unit)))
+            .map(|(value, (name, unit))| (name, unit, value, magnitude_limit(unit)))
     }
 
     /// The first parameter beyond what the error model can describe

@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 use clap::ValueEnum;
 
 use sinscal::calibration::grade::{self, Grade};
-use sinscal::calibration::multipose::{self, MultiPoseFit, MultiPoseSettings, G_SENSITIVITY_AT, PARAMETER_COUNT, PARAMETER_NAMES};
+use sinscal::calibration::multipose::{self, MultiPoseError, MultiPoseFit, MultiPoseSettings, G_SENSITIVITY_AT, PARAMETER_COUNT, PARAMETER_NAMES};
 use sinscal::calibration::poses::{self, DetectionSettings, Pose};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
@@ -127,7 +127,25 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
     }
     let gravity = gravity_of(request, &recording.metadata)?;
     let settings = MultiPoseSettings { gravity_m_per_s2: gravity.m_s2, gyro_g_sensitivity: true };
-    let fit = multipose::fit(samples, &poses, &settings).with_context(|| format!("{origin}: the multi-pose fit"))?;
+    let fit = match multipose::fit(samples, &poses, &settings) {
+        // Too few poses with quiet gyros: a hand-placed MEMS sensor's gyros may wobble while
+        // its specific force holds still. The accelerometers alone then find the poses (as
+        // imu_tk does), said so; never when the user gave the poses.
+        Err(too_few @ (MultiPoseError::TooFewResiduals { .. } | MultiPoseError::TooFewPoses { .. })) if request.poses.is_none() => {
+            let accel_only = poses::detect(samples, &DetectionSettings { gyros_judge: false, ..DetectionSettings::default() }, &origin)?;
+            if accel_only.len() <= poses.len() {
+                return Err(anyhow::Error::new(too_few).context(format!("{origin}: the multi-pose fit")));
+            }
+            say(&format!(
+                "sinscal: {too_few}; the accelerometers alone find {} still poses (the gyros move in some of them, so the gyro bias and the carried gravity are judged over a wobble): {}",
+                accel_only.len(),
+                accel_only.iter().map(|p| format!("{:.1}-{:.1} s", p.start as f64 * dt, p.end as f64 * dt)).collect::<Vec<_>>().join(", ")
+            ));
+            multipose::fit(samples, &accel_only, &settings)
+        }
+        other => other,
+    }
+    .with_context(|| format!("{origin}: the multi-pose fit"))?;
     say(&format!(
         "sinscal: multi-pose fit over {} poses (no Earth rate: a MEMS gyro cannot see it): rms |f| - g {:.5} m/s^2, still rate {:.4} deg/s, gravity carried {:.3} deg",
         fit.poses,
