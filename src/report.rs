@@ -285,9 +285,9 @@ impl CalibrationResult {
     /// `None` before the first pass has ended.
     pub fn from_calibration(calibration: &Calibration) -> Option<Self> {
         let observability = calibration.observability()?;
-        let geometry_observability = calibration.geometry_observability().map(|ratios| GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
-        let geometry_unobservable = calibration
-            .geometry_observability()
+        let geometry_ratios = calibration.geometry_observability();
+        let geometry_observability = geometry_ratios.map(|ratios| GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
+        let geometry_unobservable = geometry_ratios
             .map(|ratios| GEOMETRY_STATE_NAMES.iter().zip(ratios).filter(|(_, ratio)| is_unobservable(*ratio)).map(|(name, _)| name.to_string()).collect::<Vec<_>>());
         Some(CalibrationResult {
             estimate: calibration.estimate(),

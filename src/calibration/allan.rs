@@ -316,15 +316,7 @@ pub struct Disturbance {
 /// judge: every window the same count). The samples are those [`analyse`] accepted.
 pub fn disturbance(samples: &[ImuSample]) -> Option<Disturbance> {
     let dt_s = samples.first()?.dt_s;
-    let window = ((STILL_CHECK_S / dt_s).round() as usize).max(1);
-    let means: Vec<([f64; 3], f64)> = samples
-        .chunks_exact(window)
-        .map(|chunk| {
-            let span: f64 = chunk.iter().map(|s| s.dt_s).sum();
-            let sum = chunk.iter().fold([0.0; 3], |acc, s| std::array::from_fn(|i| acc[i] + s.dtheta_rad[i]));
-            (sum.map(|v| v / span), chunk[chunk.len() - 1].time_s)
-        })
-        .collect();
+    let means: Vec<([f64; 3], f64)> = window_means(samples, dt_s).map(|(rate, _, time_s)| (rate, time_s)).collect();
     let median = |mut values: Vec<f64>| {
         values.sort_by(f64::total_cmp);
         values[values.len() / 2]
@@ -351,13 +343,23 @@ pub fn disturbance(samples: &[ImuSample]) -> Option<Disturbance> {
     Some(Disturbance { windows: outliers.iter().filter(|&&o| o).count(), of_windows: means.len(), largest_rad_per_s, sensor: SENSORS[axis], time_s })
 }
 
+/// The mean rate and mean specific force over each whole [`STILL_CHECK_S`] window of
+/// samples of step `dt_s`, with the time the window ends (a partial last window is left out).
+fn window_means(samples: &[ImuSample], dt_s: f64) -> impl Iterator<Item = ([f64; 3], [f64; 3], f64)> + '_ {
+    let window = ((STILL_CHECK_S / dt_s).round() as usize).max(1);
+    samples.chunks_exact(window).map(|chunk| {
+        let span: f64 = chunk.iter().map(|s| s.dt_s).sum();
+        let sum = |f: &dyn Fn(&ImuSample) -> [f64; 3]| chunk.iter().fold([0.0; 3], |acc, s| std::array::from_fn(|i| acc[i] + f(s)[i]));
+        (sum(&|s| s.dtheta_rad).map(|v| v / span), sum(&|s| s.dvel_m_per_s).map(|v| v / span), chunk[chunk.len() - 1].time_s)
+    })
+}
+
 /// Checks that `samples` are evenly spaced, finite and still (see the constants).
 fn check(samples: &[ImuSample]) -> Result<f64, AllanError> {
     if samples.len() < MIN_NOISE_SAMPLES {
         return Err(AllanError::TooShort { samples: samples.len(), min: MIN_NOISE_SAMPLES });
     }
     let nominal_s = samples[0].dt_s;
-    let window = ((STILL_CHECK_S / nominal_s).round() as usize).max(1);
     let mut force_sum = [0.0; 3];
     for (index, s) in samples.iter().enumerate() {
         if !(s.dt_s.is_finite() && s.time_s.is_finite() && s.dtheta_rad.iter().chain(&s.dvel_m_per_s).all(|v| v.is_finite())) {
@@ -372,12 +374,7 @@ fn check(samples: &[ImuSample]) -> Result<f64, AllanError> {
     }
     let duration: f64 = samples.iter().map(|s| s.dt_s).sum();
     let mean_force = force_sum.map(|v| v / duration);
-    for chunk in samples.chunks_exact(window) {
-        let span: f64 = chunk.iter().map(|s| s.dt_s).sum();
-        let sum = |f: &dyn Fn(&ImuSample) -> [f64; 3]| chunk.iter().fold([0.0; 3], |acc, s| std::array::from_fn(|i| acc[i] + f(s)[i]));
-        let rate = sum(&|s| s.dtheta_rad).map(|v| v / span);
-        let force = sum(&|s| s.dvel_m_per_s).map(|v| v / span);
-        let time_s = chunk[chunk.len() - 1].time_s;
+    for (rate, force, time_s) in window_means(samples, nominal_s) {
         let rate_norm = rate.iter().map(|v| v * v).sum::<f64>().sqrt();
         if rate_norm > MAX_STILL_RATE_RAD_S {
             return Err(AllanError::NotStill {

@@ -35,6 +35,9 @@ const MICRO: f64 = 1e-6;
 /// A PSINS log read line by line: an iterator over its samples in constant memory.
 pub struct PsinsReader<R> {
     lines: LineReader<R>,
+    /// Names the log in errors (a field of its own, so a sample's line can be borrowed
+    /// from `lines` while an error is made).
+    origin: String,
     gyro_weight_rad: [f64; 3],
     accel_weight_m_per_s: [f64; 3],
     t0_s: f64,
@@ -44,6 +47,12 @@ pub struct PsinsReader<R> {
     previous_time_s: f64,
     metadata: RecordingMetadata,
     done: bool,
+}
+
+/// Lines that carry no numbers: `%` comments and blank lines.
+fn is_comment_or_blank(text: &str) -> bool {
+    let text = text.trim_start();
+    text.is_empty() || text.starts_with('%')
 }
 
 /// The six numbers of a line; the error names the line and the field.
@@ -76,7 +85,7 @@ impl<R: BufRead> PsinsReader<R> {
             let Some((line, text)) = lines.next_line()? else {
                 return Err(RecordingError::Empty { origin: origin.to_string(), reason: format!("a PSINS log needs three header lines; it has {}", header.len()) });
             };
-            if text.trim_start().starts_with('%') || text.trim().is_empty() {
+            if is_comment_or_blank(text) {
                 continue;
             }
             header.push((line, numbers(text, origin, line, &format!("header line {}", header.len() + 1))?));
@@ -133,6 +142,7 @@ impl<R: BufRead> PsinsReader<R> {
         };
         Ok(PsinsReader {
             lines,
+            origin: origin.to_string(),
             gyro_weight_rad: [weights[0], weights[1], weights[2]].map(|w| w * ARCSEC),
             accel_weight_m_per_s: [weights[3], weights[4], weights[5]].map(|w| w * MICRO * g_unit_m_s2),
             t0_s,
@@ -166,22 +176,21 @@ impl<R: BufRead> PsinsReader<R> {
 
 impl<R: BufRead> SampleStream for PsinsReader<R> {
     fn next_sample(&mut self) -> Result<Option<ImuSample>, RecordingError> {
-        let origin = self.lines.origin.clone();
         let (line, pulses) = loop {
             let Some((line, text)) = self.lines.next_line()? else {
                 if self.emitted == 0 {
-                    return Err(RecordingError::Empty { origin, reason: "no samples after the three header lines".into() });
+                    return Err(RecordingError::Empty { origin: self.origin.clone(), reason: "no samples after the three header lines".into() });
                 }
                 return Ok(None);
             };
-            if text.trim().is_empty() || text.trim_start().starts_with('%') {
+            if is_comment_or_blank(text) {
                 continue;
             }
-            let pulses = numbers(text, &origin, line, "sample")?;
+            let pulses = numbers(text, &self.origin, line, "sample")?;
             let cut = !self.lines.terminated;
             // Only the last line can lack a line break: a file cut inside a count.
             if cut {
-                return Err(RecordingError::UnterminatedRow { origin, line });
+                return Err(RecordingError::UnterminatedRow { origin: self.origin.clone(), line });
             }
             break (line, pulses);
         };
@@ -193,7 +202,11 @@ impl<R: BufRead> SampleStream for PsinsReader<R> {
             dtheta_rad: self.axes.apply(std::array::from_fn(|i| pulses[i] * self.gyro_weight_rad[i])),
             dvel_m_per_s: self.axes.apply(std::array::from_fn(|i| pulses[3 + i] * self.accel_weight_m_per_s[i])),
         };
-        check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::Header { origin, line, reason: format!("sample: {reason}") })?;
+        check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::Header {
+            origin: self.origin.clone(),
+            line,
+            reason: format!("sample: {reason}"),
+        })?;
         self.previous_time_s = time_s;
         self.emitted += 1;
         Ok(Some(sample))

@@ -106,11 +106,7 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
     };
     let how = if request.poses.is_some() { "from the section list" } else { "found in the data" };
     let dt = poses::median_interval_s(samples).unwrap_or(0.0);
-    say(&format!(
-        "sinscal: {} still poses {how}: {}",
-        poses.len(),
-        poses.iter().map(|p| format!("{:.1}-{:.1} s", p.start as f64 * dt, p.end as f64 * dt)).collect::<Vec<_>>().join(", ")
-    ));
+    say(&format!("sinscal: {} still poses {how}: {}", poses.len(), spans(&poses, dt)));
     let found = grade::of_poses(samples, &poses);
     let grade = match request.grade {
         Some(g) => {
@@ -139,7 +135,7 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
             say(&format!(
                 "sinscal: {too_few}; the accelerometers alone find {} still poses (the gyros move in some of them, so the gyro bias and the carried gravity are judged over a wobble): {}",
                 accel_only.len(),
-                accel_only.iter().map(|p| format!("{:.1}-{:.1} s", p.start as f64 * dt, p.end as f64 * dt)).collect::<Vec<_>>().join(", ")
+                spans(&accel_only, dt)
             ));
             multipose::fit(samples, &accel_only, &settings)
         }
@@ -156,6 +152,11 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
     let mut result = result_of(&fit, samples, gravity);
     result.wall_seconds = started.elapsed().as_secs_f64();
     Ok(Outcome::Fitted(Box::new(result)))
+}
+
+/// The poses' time spans as said to the user (`0.2-37.4 s, ...`), `dt` the sample interval.
+fn spans(poses: &[Pose], dt: f64) -> String {
+    poses.iter().map(|p| format!("{:.1}-{:.1} s", p.start as f64 * dt, p.end as f64 * dt)).collect::<Vec<_>>().join(", ")
 }
 
 /// Each fit parameter's result unit (SI per result unit).
