@@ -4,9 +4,12 @@
 //! [`sinscal::compensator::Compensator`]:
 //!
 //! ```text
-//! w = (I + dKg)^-1 (w~ - Bg)
+//! w = (I + dKg)^-1 (w~ - Bg - G f)
 //! f_i = 2 r_i / (b_i + sqrt(b_i^2 + 4 Da_i r_i)),  r_i = f~_i - Ba_i - sum_{j<i} Ma_ij f_j,  b_i = 1 + Ka_i
 //! ```
+//!
+//! `G` is the gyros' g-sensitivity of a multi-pose (MEMS) result, zero for any other, so the
+//! rates are compensated after the specific force.
 //!
 //! An extended-model result's inner lever arms and time offset need the neighbouring samples:
 //! the header also holds a `struct sinscal_stream` and `sinscal_compensate_stream()`, the same
@@ -44,7 +47,8 @@ pub fn run(args: ExportArgs) -> Result<()> {
         eprintln!("{}: {note}", args.calibration.display());
     }
     let errors = SensorErrors::from_parameters(&calibration.estimate);
-    let header = c_header(&errors, &calibration.geometry, &args.calibration.display().to_string());
+    let g_sensitivity = calibration.estimate.gyro_g_sensitivity();
+    let header = c_header(&errors, &g_sensitivity, &calibration.geometry, &args.calibration.display().to_string());
     sinscal::output_file::write_output(&args.c_header, header).with_context(|| format!("--c-header {}: cannot write there", args.c_header.display()))?;
     eprintln!("{}: the compensation of {} as a C header", args.c_header.display(), args.calibration.display());
     Ok(())
@@ -64,9 +68,9 @@ fn c_matrix(name: &str, what: &str, m: &Matrix3<f64>) -> String {
     format!("/* {what} (row-major, dimensionless) */\nstatic const double {name}[3][3] = {{\n{}\n}};\n", rows.join(",\n"))
 }
 
-/// The C header of `errors` and of the inner lever arms and time offset of `geometry`,
-/// naming `source` in its comment.
-pub fn c_header(errors: &SensorErrors, geometry: &ImuGeometry, source: &str) -> String {
+/// The C header of `errors`, of the gyros' g-sensitivity `g_sensitivity` (rad/s per m/s^2)
+/// and of the inner lever arms and time offset of `geometry`, naming `source` in its comment.
+pub fn c_header(errors: &SensorErrors, g_sensitivity: &Matrix3<f64>, geometry: &ImuGeometry, source: &str) -> String {
     let mut out = String::new();
     let _ = write!(
         out,
@@ -74,9 +78,10 @@ pub fn c_header(errors: &SensorErrors, geometry: &ImuGeometry, source: &str) -> 
          *\n\
          * The sensor error model (body frame right-forward-up, per sample on the interval means\n\
          * w~ = dtheta / dt and f~ = dvel / dt):\n\
-         *   w~ = Bg + (I + dKg) w            f~ = Ba + (I + dKa) f + Da .* f.^2\n\
-         * and its exact inverse, applied by sinscal_compensate():\n\
-         *   w = (I + dKg)^-1 (w~ - Bg)\n\
+         *   w~ = Bg + (I + dKg) w + G f      f~ = Ba + (I + dKa) f + Da .* f.^2\n\
+         * (G the gyros' g-sensitivity, zero but for a multi-pose MEMS result) and its exact\n\
+         * inverse, applied by sinscal_compensate(), the specific force first:\n\
+         *   w = (I + dKg)^-1 (w~ - Bg - G f)\n\
          *   f_i = 2 r_i / (b_i + sqrt(b_i^2 + 4 Da_i r_i)), r_i = f~_i - Ba_i - sum_{{j<i}} dKa_ij f_j, b_i = 1 + dKa_ii\n\
          * (dKa is lower triangular, so the rows are solved in order x, y, z). SI units.\n\
          */\n\
@@ -89,19 +94,14 @@ pub fn c_header(errors: &SensorErrors, geometry: &ImuGeometry, source: &str) -> 
     out += &c_vector("SINSCAL_ACCEL_BIAS_M_S2", "m/s^2", "Accelerometer bias Ba", &errors.accel_bias_m_per_s2);
     out += &c_matrix("SINSCAL_ACCEL_ERROR_MATRIX", "Accelerometer error matrix dKa: diagonal Ka, strictly lower Ma", &errors.accel_matrix);
     out += &c_vector("SINSCAL_ACCEL_QUADRATIC_S2_M", "s^2/m", "Accelerometer quadratic Da", &errors.accel_quadratic_s2_per_m);
+    out += &c_matrix("SINSCAL_GYRO_G_SENSITIVITY_RAD_S_PER_M_S2", "Gyro g-sensitivity G, rad/s per m/s^2", g_sensitivity);
     out += "
 /* Compensate one sample's mean rate w_meas (rad/s) and mean specific force f_meas (m/s^2)
  * into w and f. Returns 0, or 1 + the axis whose quadratic has no real root (the reading
- * does not fit the calibration; f is then incomplete). */
+ * does not fit the calibration; f is then incomplete and w not written). */
 static inline int sinscal_compensate(const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
     double d[3];
     int i, j;
-    for (i = 0; i < 3; i++) {
-        d[i] = w_meas[i] - SINSCAL_GYRO_BIAS_RAD_S[i];
-    }
-    for (i = 0; i < 3; i++) {
-        w[i] = SINSCAL_GYRO_INVERSE[i][0] * d[0] + SINSCAL_GYRO_INVERSE[i][1] * d[1] + SINSCAL_GYRO_INVERSE[i][2] * d[2];
-    }
     for (i = 0; i < 3; i++) {
         double r = f_meas[i] - SINSCAL_ACCEL_BIAS_M_S2[i];
         double b = 1.0 + SINSCAL_ACCEL_ERROR_MATRIX[i][i];
@@ -114,6 +114,13 @@ static inline int sinscal_compensate(const double w_meas[3], const double f_meas
             return 1 + i;
         }
         f[i] = 2.0 * r / (b + sqrt(discriminant));
+    }
+    for (i = 0; i < 3; i++) {
+        const double *g = SINSCAL_GYRO_G_SENSITIVITY_RAD_S_PER_M_S2[i];
+        d[i] = w_meas[i] - SINSCAL_GYRO_BIAS_RAD_S[i] - (g[0] * f[0] + g[1] * f[1] + g[2] * f[2]);
+    }
+    for (i = 0; i < 3; i++) {
+        w[i] = SINSCAL_GYRO_INVERSE[i][0] * d[0] + SINSCAL_GYRO_INVERSE[i][1] * d[1] + SINSCAL_GYRO_INVERSE[i][2] * d[2];
     }
     return 0;
 }

@@ -108,8 +108,9 @@ fn bad_navigate_inputs_are_refused() {
 /// compensator gives (to 1e-14 relative: the same operations, in the same order): the
 /// per-sample `sinscal_compensate` against `Compensator::new`, and the streaming
 /// `sinscal_compensate_stream` of an extended-model result (inner lever arms, the
-/// accelerometers late and then ahead) against `Compensator::with_geometry`. Skipped only
-/// when no C compiler is found.
+/// accelerometers late and then ahead) against `Compensator::with_geometry`, the second
+/// time with a MEMS result's gyro g-sensitivity as well. Skipped only when no C compiler is
+/// found.
 #[test]
 fn the_c_header_compensates_as_the_rust_compensator() {
     if Command::new("cc").arg("--version").output().is_err() {
@@ -138,7 +139,9 @@ fn the_c_header_compensates_as_the_rust_compensator() {
         })
         .collect();
     let input: String = samples.iter().map(|v| v.map(|x| format!("{x:e}")).join(" ") + "\n").collect();
-    for accel_delay_s in [5e-4, -3e-4] {
+    // deg/h per g: row gyro i, column specific force j (a MEMS gyro's size).
+    let g_rows = [[17.2, 1.0, -17.8], [16.7, 21.1, 25.6], [-0.2, -14.0, 10.2]];
+    for (accel_delay_s, g_sensitivity) in [(5e-4, None), (-3e-4, Some(g_rows))] {
         let geometry = ImuGeometry {
             inner_lever_arm_x_m: Vector3::new(0.03, -0.01, 0.02),
             inner_lever_arm_y_m: Vector3::new(-0.02, 0.04, 0.01),
@@ -150,6 +153,9 @@ fn the_c_header_compensates_as_the_rust_compensator() {
         let mut result = serde_json::json!({ "estimate": estimate, "provenance": {"tool": "test"} });
         result["estimate"]["inner_lever_arm_m"] = arms;
         result["estimate"]["accel_delay_s"] = accel_delay_s.into();
+        if let Some(rows) = g_sensitivity {
+            result["estimate"]["gyro_g_sensitivity_deg_per_h_per_g"] = serde_json::json!(rows);
+        }
         std::fs::write(&calibration, result.to_string()).unwrap();
         let header = dir.join("sinscal_calibration.h");
         ok(sinscal(["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
@@ -161,8 +167,9 @@ fn the_c_header_compensates_as_the_rust_compensator() {
         let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
         assert_eq!(lines.len(), samples.len());
         let errors = SensorErrors::from_parameters(&estimate);
-        let mut per_sample = Compensator::new(errors);
-        let mut stream = Compensator::new(errors).with_geometry(geometry);
+        let g = ParameterSet { gyro_g_sensitivity_deg_per_h_per_g: g_sensitivity, ..estimate }.gyro_g_sensitivity();
+        let mut per_sample = Compensator::new(errors).with_gyro_g_sensitivity(g);
+        let mut stream = Compensator::new(errors).with_gyro_g_sensitivity(g).with_geometry(geometry);
         for (sample, c) in samples.iter().zip(&lines) {
             let raw = ImuSample {
                 seq: 0,
@@ -174,7 +181,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
             let means = |out: ImuSample| -> Vec<f64> { out.dtheta_rad.iter().chain(&out.dvel_m_per_s).map(|x| x / DT_S).collect() };
             let rust: Vec<f64> = means(per_sample.process(&raw)).into_iter().chain(means(stream.process(&raw))).collect();
             for (r, c) in rust.iter().zip(c) {
-                assert!((r - c).abs() <= 1e-13 * r.abs().max(1e-3), "C {c} vs Rust {r} for {sample:?} (delay {accel_delay_s} s)");
+                assert!((r - c).abs() <= 1e-13 * r.abs().max(1e-3), "C {c} vs Rust {r} for {sample:?} (delay {accel_delay_s} s, G {g_sensitivity:?})");
             }
         }
     }
