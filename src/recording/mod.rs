@@ -184,6 +184,10 @@ pub enum RecordingError {
     Jitter { origin: String, index: u64, time_s: f64, reason: String },
     #[error("{origin}: sample {index}: {reason}")]
     InvalidRecording { origin: String, index: usize, reason: String },
+    /// A text line that parsed but whose sample is not physical (beyond the rate or force
+    /// limits, a step in time): named by its line and its index among the samples.
+    #[error("{origin}: line {line}: sample {index}: {reason}")]
+    SampleRow { origin: String, line: u64, index: u64, reason: String },
     #[error("{origin}: cannot write: {cause}")]
     Write { origin: String, cause: io::Error },
     #[error("{reason}")]

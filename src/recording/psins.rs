@@ -202,11 +202,7 @@ impl<R: BufRead> SampleStream for PsinsReader<R> {
             dtheta_rad: self.axes.apply(std::array::from_fn(|i| pulses[i] * self.gyro_weight_rad[i])),
             dvel_m_per_s: self.axes.apply(std::array::from_fn(|i| pulses[3 + i] * self.accel_weight_m_per_s[i])),
         };
-        check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::Header {
-            origin: self.origin.clone(),
-            line,
-            reason: format!("sample: {reason}"),
-        })?;
+        check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::SampleRow { origin: self.origin.clone(), line, index: self.emitted, reason })?;
         self.previous_time_s = time_s;
         self.emitted += 1;
         Ok(Some(sample))
@@ -265,6 +261,8 @@ mod tests {
         assert!(error.contains("no samples"), "{error}");
         let error = read(&format!("{HEAD}0 0 2 0 0 80\n0 0 2 0 0 8")).unwrap_err().to_string();
         assert!(error.contains("line 8"), "a cut last line: {error}");
+        let error = read(&format!("{HEAD}0 0 2 0 0 80\n0 0 1e9 0 0 80\n")).unwrap_err().to_string();
+        assert!(error.contains("log.imu: line 8: sample 1: rate") && !error.contains("header"), "a sample beyond the rate limit: {error}");
         let options = ReadOptions { gyro_units: Some("deg/s".parse().unwrap()), ..ReadOptions::default() };
         let error = PsinsReader::new(HEAD.as_bytes(), "log.imu", &options).err().unwrap().to_string();
         assert!(error.contains("PSINS log") && error.contains("gyro units"), "{error}");
