@@ -100,9 +100,9 @@ fn binary_time_stamps_are_checked_as_strictly_as_csv() {
 fn units_are_checked_against_gravity_and_the_earth_rate_in_the_still_stretch() {
     let recording = simulated(&config("static.toml"), 10_000);
     let gravity = config("static.toml").earth().gravity_m_per_s2;
-    let levels = check_units(&recording.samples, 60.0, Some(gravity), None, None).unwrap();
+    let levels = check_units(&recording.samples, 60.0, Some(gravity), None, None).and_then(UnitsCheck::into_result).unwrap();
     assert!((levels.specific_force_m_per_s2 / gravity - 1.0).abs() < 1e-3 && (levels.rate_rad_per_s / EARTH_RATE_RAD_PER_S - 1.0).abs() < 0.05, "{levels:?}");
-    check_units(&recording.samples, 60.0, None, None, None).unwrap();
+    check_units(&recording.samples, 60.0, None, None, None).and_then(UnitsCheck::into_result).unwrap();
     // Written in g and deg/s, read with the wrong units.
     let text = csv_text(&recording, CsvForm::Rates);
     let scaled = |column: usize, factor: f64| -> String {
@@ -120,15 +120,15 @@ fn units_are_checked_against_gravity_and_the_earth_rate_in_the_still_stretch() {
             .collect()
     };
     let in_g = read(&scaled(4, 1.0 / STANDARD_GRAVITY_M_PER_S2)).unwrap();
-    let message = check_units(&in_g.samples, 60.0, Some(gravity), None, None).unwrap_err().to_string();
+    let message = check_units(&in_g.samples, 60.0, Some(gravity), None, None).and_then(UnitsCheck::into_result).unwrap_err().to_string();
     assert!(message.contains("specific force") && message.contains("`g` read as `SI") && message.contains("--accel-units g"), "{message}");
     let given_g = read_with(&scaled(4, 1.0 / STANDARD_GRAVITY_M_PER_S2), &ReadOptions { accel_units: Some(AccelUnit::G), ..ReadOptions::default() }).unwrap();
-    check_units(&given_g.samples, 60.0, Some(gravity), None, Some(AccelUnit::G)).unwrap();
+    check_units(&given_g.samples, 60.0, Some(gravity), None, Some(AccelUnit::G)).and_then(UnitsCheck::into_result).unwrap();
     let read_as_g = read_with(&text, &ReadOptions { accel_units: Some(AccelUnit::G), ..ReadOptions::default() }).unwrap();
-    let message = check_units(&read_as_g.samples, 60.0, Some(gravity), None, Some(AccelUnit::G)).unwrap_err().to_string();
+    let message = check_units(&read_as_g.samples, 60.0, Some(gravity), None, Some(AccelUnit::G)).and_then(UnitsCheck::into_result).unwrap_err().to_string();
     assert!(message.contains("`m/s2` read as `g`") && message.contains("--accel-units m/s2"), "{message}");
     let in_deg = read(&scaled(1, 1.0 / DEG)).unwrap();
-    let message = check_units(&in_deg.samples, 60.0, Some(gravity), Some(GyroUnit::RadPerS), None).unwrap_err().to_string();
+    let message = check_units(&in_deg.samples, 60.0, Some(gravity), Some(GyroUnit::RadPerS), None).and_then(UnitsCheck::into_result).unwrap_err().to_string();
     assert!(message.contains("angular rate") && message.contains("`deg/s` read as `rad/s`") && message.contains("--gyro-units deg/s"), "{message}");
 }
 

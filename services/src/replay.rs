@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use sinscal::calibration::noise::estimate_noise;
-use sinscal::calibration::window::{check_units, detect_alignment_window, AlignmentWindowDetector, MIN_STILL_S};
+use sinscal::calibration::window::{check_units, detect_alignment_window, AlignmentWindowDetector, StillLevels, MIN_STILL_S};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
 use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
@@ -149,7 +149,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             seconds
         }
     };
-    let levels = check_units(&scan.prefix, align_seconds, Some(still_gravity), request.read.gyro_units, request.read.accel_units).with_context(|| units_context(path))?;
+    let levels = units_checked(path, &scan.prefix, align_seconds, Some(still_gravity), &request.read)?;
     report.push(format!(
         "units: still |f| {:.5} m/s^2 (gravity {still_gravity:.5}), |w| {:.3e} rad/s (Earth rate {EARTH_RATE_RAD_PER_S:e})",
         levels.specific_force_m_per_s2, levels.rate_rad_per_s
@@ -235,9 +235,30 @@ fn units_if_not_still(
 ) -> Result<Result<f64, RecordingError>> {
     if window.is_err() {
         let first_s = MIN_STILL_S.min(duration_s);
-        check_units(leading, first_s, gravity_m_per_s2, read.gyro_units, read.accel_units).with_context(|| units_context(path))?;
+        units_checked(path, leading, first_s, gravity_m_per_s2, read)?;
     }
     Ok(window)
+}
+
+/// The units check of the first `window_s` of `samples` with the user's word kept: a sensor
+/// whose units were given (`--accel-units`, `--gyro-units`) is read in them, a level that
+/// looks odd only a warning (a MEMS accelerometer's bias can move |f| by several per cent);
+/// one read in the default SI units is refused, the error naming the unit the data fit, if
+/// one does. `gravity_m_per_s2` as [`check_units`]'s.
+pub fn units_checked(path: &Path, samples: &[ImuSample], window_s: f64, gravity_m_per_s2: Option<f64>, read: &ReadOptions) -> Result<StillLevels> {
+    let check = check_units(samples, window_s, gravity_m_per_s2, read.gyro_units, read.accel_units).with_context(|| units_context(path))?;
+    let sensors = [
+        (&check.accel_mismatch, read.accel_units.map(|unit| unit.to_string()), "--accel-units"),
+        (&check.gyro_mismatch, read.gyro_units.map(|unit| unit.to_string()), "--gyro-units"),
+    ];
+    for (mismatch, given, option) in sensors {
+        match (mismatch, given) {
+            (Some(reason), Some(unit)) => tracing::warn!("{}: {reason}; read as given ({option} {unit})", path.display()),
+            (Some(reason), None) => return Err(anyhow::Error::new(RecordingError::Data { reason: reason.clone() }).context(units_context(path))),
+            (None, _) => {}
+        }
+    }
+    Ok(check.levels)
 }
 
 /// The context of a failed units check.

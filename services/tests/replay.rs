@@ -283,7 +283,8 @@ fn jittered_time_stamps_calibrate_like_clean_ones() {
 }
 
 /// Accelerometers in g or gyros in deg/s read as SI: the still stretch says which unit is
-/// wrong and which option fixes it, in `calibrate` and in `convert`.
+/// wrong and which option fixes it, in `calibrate` and in `convert`; units given explicitly
+/// are honoured with a warning.
 #[test]
 fn wrong_units_are_found_in_the_still_stretch() {
     let dir = scratch("units");
@@ -300,6 +301,12 @@ fn wrong_units_are_found_in_the_still_stretch() {
     ok(sinscal(["convert", s(&in_g), s(&dir.join("out.bin")), "--accel-units", "g"]));
     fails_with(sinscal(["calibrate", "--replay", s(&in_deg), "--transport", "in-process"]), &["in_deg.csv", "angular rate", "--gyro-units deg/s"]);
     fails_with(sinscal(["convert", s(&in_deg), s(&dir.join("out.bin"))]), &["in_deg.csv", "--gyro-units deg/s"]);
+    // Units the user gives are the user's word: read in them, the odd still level a warning
+    // that names the unit the data fit; the sensor left at the default is still checked.
+    let given = ok(sinscal(["convert", s(&in_g), s(&dir.join("given.bin")), "--accel-units", "m/s2"]));
+    let warning = String::from_utf8_lossy(&given.stderr);
+    assert!(warning.contains("in_g.csv") && warning.contains("--accel-units g") && warning.contains("read as given (--accel-units m/s2)"), "{warning}");
+    fails_with(sinscal(["convert", s(&in_deg), s(&dir.join("out.bin")), "--accel-units", "m/s2"]), &["in_deg.csv", "--gyro-units deg/s"]);
     let _ = std::fs::remove_dir_all(dir);
 }
 

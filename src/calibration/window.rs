@@ -259,11 +259,35 @@ fn suggest_unit(candidates: &[(&str, f64)], read_as_si: f64, ratio: f64, band: f
     }
 }
 
+/// What the units check found in the still stretch: its levels, and for each sensor whose
+/// level does not fit an IMU at rest the reason (naming the unit the data fit better, if one
+/// does). Whether a mismatch refuses the data is the caller's choice: units the user gave are
+/// the user's word, a default is only a guess.
+#[derive(Clone, Debug, PartialEq)]
+pub struct UnitsCheck {
+    /// The still stretch's levels, in the units the data were read with.
+    pub levels: StillLevels,
+    /// Why the accelerometers' level does not fit gravity, if it does not.
+    pub accel_mismatch: Option<String>,
+    /// Why the gyros' level does not fit the Earth rate, if it does not.
+    pub gyro_mismatch: Option<String>,
+}
+
+impl UnitsCheck {
+    /// The levels, or the first mismatch (the accelerometers' first) as the error.
+    pub fn into_result(self) -> Result<StillLevels, RecordingError> {
+        match self.accel_mismatch.or(self.gyro_mismatch) {
+            Some(reason) => Err(data_error(reason)),
+            None => Ok(self.levels),
+        }
+    }
+}
+
 /// Check the units of a recording against physics in its still stretch (the first
 /// `window_s` s): the mean `|f|` against gravity (`gravity_m_per_s2`, the site's; `None`
 /// if unknown: the standard gravity with [`UNKNOWN_SITE_GRAVITY_SPREAD`] more tolerance)
 /// within [`GRAVITY_TOLERANCE`], and the mean rate against the Earth rate within a factor
-/// [`EARTH_RATE_FACTOR`]. The units the data were read with (`None`: SI) let the error say
+/// [`EARTH_RATE_FACTOR`]. The units the data were read with (`None`: SI) let a mismatch say
 /// which unit the data are probably in and which option fixes it.
 pub fn check_units(
     samples: &[ImuSample],
@@ -271,8 +295,9 @@ pub fn check_units(
     gravity_m_per_s2: Option<f64>,
     gyro: Option<GyroUnit>,
     accel: Option<AccelUnit>,
-) -> Result<StillLevels, RecordingError> {
+) -> Result<UnitsCheck, RecordingError> {
     let levels = still_levels(samples, window_s)?;
+    let mut check = UnitsCheck { levels, accel_mismatch: None, gyro_mismatch: None };
     let (gravity, tolerance, site) = match gravity_m_per_s2 {
         Some(g) => (g, GRAVITY_TOLERANCE, "the site's gravity"),
         None => (STANDARD_GRAVITY_M_PER_S2, GRAVITY_TOLERANCE + UNKNOWN_SITE_GRAVITY_SPREAD, "standard gravity (site unknown)"),
@@ -281,7 +306,9 @@ pub fn check_units(
     let ratio = levels.specific_force_m_per_s2 / gravity;
     if ratio.is_nan() || (ratio - 1.0).abs() > tolerance {
         let read_as = accel.map_or("SI (m/s2 or m/s)".to_string(), |u| u.to_string());
+        // Raw counts have the user's own offset and scale: no other unit fits them better.
         let candidates: &[(&str, f64)] = match accel.map(AccelUnit::form) {
+            _ if matches!(accel, Some(AccelUnit::Counts(_))) => &[],
             Some(CsvForm::Increments) => &[("m/s", 1.0)],
             Some(CsvForm::Rates) => &[("m/s2", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
             None => &[("m/s2 (rates) or m/s (increments)", 1.0), ("g", STANDARD_GRAVITY_M_PER_S2)],
@@ -291,17 +318,18 @@ pub fn check_units(
             Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --accel-units {}", unit.split(' ').next().unwrap_or(&unit)),
             None => format!("check --accel-units (read as `{read_as}`) and the data"),
         };
-        return Err(data_error(format!(
+        check.accel_mismatch = Some(format!(
             "units check: the mean specific force {stretch} is {} m/s^2, {}x {site} {gravity:.4} m/s^2 (a real accelerometer is within {} %): {hint}",
             number(levels.specific_force_m_per_s2),
             number((ratio * 1e4).round() / 1e4),
             100.0 * tolerance
-        )));
+        ));
     }
     let ratio = levels.rate_rad_per_s / EARTH_RATE_RAD_PER_S;
     if !(1.0 / EARTH_RATE_FACTOR..=EARTH_RATE_FACTOR).contains(&ratio) {
         let read_as = gyro.map_or("SI (rad/s or rad)".to_string(), |u| u.to_string());
         let candidates: &[(&str, f64)] = match gyro.map(GyroUnit::form) {
+            _ if matches!(gyro, Some(GyroUnit::Counts(_))) => &[],
             Some(CsvForm::Increments) => &[("rad", 1.0), ("deg", DEG)],
             Some(CsvForm::Rates) => &[("rad/s", 1.0), ("deg/s", DEG), ("deg/h", DEG_PER_H)],
             None => &[("rad/s (rates) or rad (increments)", 1.0), ("deg/s (rates) or deg (increments)", DEG), ("deg/h", DEG_PER_H)],
@@ -311,11 +339,11 @@ pub fn check_units(
             Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --gyro-units {}", unit.split(' ').next().unwrap_or(&unit)),
             None => format!("check --gyro-units (read as `{read_as}`) and the data"),
         };
-        return Err(data_error(format!(
+        check.gyro_mismatch = Some(format!(
             "units check: the mean angular rate {stretch} is {} rad/s, {}x the Earth rate {EARTH_RATE_RAD_PER_S} rad/s (a real gyro on a still or swinging base is within {EARTH_RATE_FACTOR}x): {hint}",
             number(levels.rate_rad_per_s),
             number((ratio * 1e4).round() / 1e4)
-        )));
+        ));
     }
-    Ok(levels)
+    Ok(check)
 }

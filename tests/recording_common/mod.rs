@@ -8,7 +8,7 @@ pub use std::time::Instant;
 
 pub use proptest::prelude::*;
 pub use sinscal::calibration::noise::estimate_noise;
-pub use sinscal::calibration::window::{check_units, detect_alignment_window};
+pub use sinscal::calibration::window::{check_units, detect_alignment_window, UnitsCheck};
 pub use sinscal::config::Config;
 pub use sinscal::earth::EARTH_RATE_RAD_PER_S;
 pub use sinscal::messages::ImuSample;

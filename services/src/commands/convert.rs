@@ -49,7 +49,6 @@ pub fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::rec
             return Ok(());
         }
     };
-    sinscal::calibration::window::check_units(&recording.samples, window_s, gravity, options.gyro_units, options.accel_units)
-        .with_context(|| replay::units_context(path))?;
+    replay::units_checked(path, &recording.samples, window_s, gravity, options)?;
     Ok(())
 }
