@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use sinscal::calibration::noise::estimate_noise;
+use sinscal::calibration::poses::{detect as detect_poses, DetectionSettings};
 use sinscal::calibration::window::{check_units, detect_alignment_window, AlignmentWindowDetector, StillLevels, MIN_STILL_S};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
@@ -234,10 +235,26 @@ fn units_if_not_still(
     read: &ReadOptions,
 ) -> Result<Result<f64, RecordingError>> {
     if window.is_err() {
-        let first_s = MIN_STILL_S.min(duration_s);
+        let first_s = leading_pose_s(leading).unwrap_or(MIN_STILL_S.min(duration_s));
         units_checked(path, leading, first_s, gravity_m_per_s2, read)?;
     }
     Ok(window)
+}
+
+/// How far the first still pose may start after the first sample and still be the still
+/// stretch the units are checked over, s: what a hand takes to let go of the IMU.
+const LEADING_POSE_START_S: f64 = 1.0;
+
+/// The end (s from the start of the data) of the still pose the data open with, if they open
+/// with one: a hand-placed record's first pose of a few seconds, whose level the units check
+/// reads where no still stretch is long enough to align. The accelerometers alone judge, as
+/// their variance does not depend on the units the data were read in.
+fn leading_pose_s(samples: &[ImuSample]) -> Option<f64> {
+    let settings = DetectionSettings { gyros_judge: false, ..DetectionSettings::default() };
+    let first = detect_poses(samples, &settings, "").ok()?.into_iter().next()?;
+    let start_s = samples.first().map(|s| s.time_s - s.dt_s)?;
+    let pose_start_s = samples[first.start].time_s - samples[first.start].dt_s;
+    (pose_start_s - start_s <= LEADING_POSE_START_S).then(|| samples[first.end - 1].time_s - start_s)
 }
 
 /// The units check of the first `window_s` of `samples` with the user's word kept: a sensor

@@ -409,7 +409,8 @@ fn a_record_without_rotation_is_said_to_determine_nothing() {
 
 /// The MPU6050 recording (`../shared/realdata`, skipped when absent): too few poses with
 /// quiet gyros, so `--scheme detect` says so and fits the accelerometers' poses; its result,
-/// with a -0.11 g accelerometer bias, is read back by `compensate`.
+/// with a -0.11 g accelerometer bias, is read back by `compensate`; `convert` reads it in the
+/// units given.
 #[test]
 fn a_hand_placed_mems_record_falls_back_to_the_accelerometers_poses_and_compensates() {
     let record = workspace().join("../shared/realdata/mpu6050/example_data_calibration.csv");
@@ -424,5 +425,12 @@ fn a_hand_placed_mems_record_falls_back_to_the_accelerometers_poses_and_compensa
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(stderr.contains("record at least 6 poses") && stderr.contains("the accelerometers alone find 10 still poses"), "{stderr}");
     ok(sinscal(["compensate", "--calibration", s(&json)].into_iter().chain(units).chain([s(&record), s(&out)])));
+    // `convert` honours the units given; its units check reads the 37 s still the record opens
+    // with (not a fixed 60 s reaching into the first hand move) and only warns of the MEMS
+    // levels (|f| 0.91 g, the gyros 839 Earth rates), suggesting no other unit for counts.
+    let converted = ok(sinscal(["convert", s(&record), s(&dir.join("r.bin"))].into_iter().chain(units)));
+    let stderr = String::from_utf8_lossy(&converted.stderr);
+    assert!(stderr.contains("(the first 37.4 s, 3736 samples)") && stderr.contains("read as given (--gyro-units counts:0:131:deg/s)"), "{stderr}");
+    assert!(!stderr.contains("look like"), "a unit suggested for raw counts: {stderr}");
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -193,9 +193,10 @@ pub fn detect_alignment_window(samples: &[ImuSample]) -> Result<f64, RecordingEr
 }
 
 /// How far the mean `|f|` of the still stretch may be from the site's gravity, relative:
-/// a real accelerometer's bias (up to 10 mg) and scale factor error (up to 1 %) stay
-/// within 2 %, while a unit error is a factor of 9.8 (g against m/s^2) or more.
-pub const GRAVITY_TOLERANCE: f64 = 0.02;
+/// any grade's accelerometers stay within it (a MEMS bias up to 0.2 g with a scale error up to
+/// 5 %; a navigation-grade one is within 2 % by far), while a unit error is a factor of 3.3
+/// (ft/s^2 against m/s^2), 9.8 (g against m/s^2) or 1000 (mg against g).
+pub const GRAVITY_TOLERANCE: f64 = 0.25;
 /// Added to [`GRAVITY_TOLERANCE`] when the site is unknown: normal gravity over +-89 deg
 /// and +-20 km spans 9.72 to 9.90 m/s^2, within 1 % of the standard 9.80665 m/s^2.
 pub const UNKNOWN_SITE_GRAVITY_SPREAD: f64 = 0.01;
@@ -336,7 +337,11 @@ pub fn check_units(
         };
         let pulses = matches!(gyro, Some(GyroUnit::Pulses { .. })).then_some(("arcsec per pulse", ARCSEC));
         let hint = match suggest_unit(candidates, gyro.map_or(1.0, GyroUnit::to_si), ratio, EARTH_RATE_FACTOR, pulses) {
-            Some(unit) => format!("the data look like `{unit}` read as `{read_as}`: give --gyro-units {}", unit.split(' ').next().unwrap_or(&unit)),
+            Some(unit) => format!(
+                "the data look like `{unit}` read as `{read_as}`: give --gyro-units {} (or, if `{read_as}` is right, this is a MEMS gyro's bias of {:.3} deg/s: say so with --gyro-units, and the data are read as given)",
+                unit.split(' ').next().unwrap_or(&unit),
+                levels.rate_rad_per_s / DEG
+            ),
             None => format!("check --gyro-units (read as `{read_as}`) and the data"),
         };
         check.gyro_mismatch = Some(format!(
