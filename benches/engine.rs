@@ -100,8 +100,7 @@ fn full_calibration(c: &mut Criterion) {
     for (name, config) in [("swing_3_passes_in_process", &config), ("swing_3_passes_in_process_extended_model", &extended)] {
         group.bench_function(name, |b| {
             b.iter(|| {
-                let mut calibration = Calibration::from_config(config).unwrap();
-                calibration.run_in_process(&raw).unwrap();
+                let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
                 black_box(calibration.estimate())
             })
         });

@@ -12,8 +12,8 @@ mod extended_model_common;
 use extended_model_common::{geometry_errors, load, set_geometry};
 use sinscal::calibration::Calibration;
 use sinscal::config::ModelName;
+use sinscal::model::geometry::ImuGeometry;
 use sinscal::report::CalibrationResult;
-use sinscal::simulator::ImuGeometry;
 
 fn main() {
     for base in ["turntable_static.toml", "turntable_swing.toml"] {
@@ -29,16 +29,9 @@ fn main() {
                 let mut config = load(base);
                 config.filter.model = model;
                 set_geometry(&mut config, &geometry);
-                let mut calibration = Calibration::from_config(&config).unwrap();
-                let outcome = (|| {
-                    while !calibration.is_done() {
-                        let pass = calibration.run_pass_streaming(config.simulator().unwrap().map(Ok::<_, sinscal::calibration::CalibrationError>))?;
-                        calibration.end_pass(pass)?;
-                    }
-                    Ok::<_, sinscal::calibration::CalibrationError>(())
-                })();
-                match outcome {
-                    Ok(()) => {
+                let raw: Vec<_> = config.simulator().unwrap().collect();
+                match sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()) {
+                    Ok(calibration) => {
                         let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
                         let geometry_error = calibration.geometry().map(|(g, _)| geometry_errors(&g, &geometry));
                         eprintln!(
@@ -48,7 +41,7 @@ fn main() {
                             result.nees().unwrap_or(f64::NAN)
                         );
                     }
-                    Err(error) => eprintln!("TABLE {base} | {effect} | {model:?} | refused: {error}"),
+                    Err(error) => eprintln!("TABLE {base} | {effect} | {model:?} | refused: {}", error.root()),
                 }
             }
         }

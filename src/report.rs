@@ -13,8 +13,9 @@ use crate::calibration::Calibration;
 use crate::earth::Gravity;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
+use crate::model::geometry::GEOMETRY_STATE_NAMES;
+use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::plan::{is_unobservable, unobservable_names};
-use crate::simulator::{GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 
 /// Percentiles of one latency series, ns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -399,7 +400,7 @@ impl CalibrationResult {
     }
 
     /// The extended model's rows: lever arms and offset in mm, delay in us.
-    fn geometry_rows(&self, out: &mut String, estimate: &crate::simulator::ImuGeometry, sigma: &crate::simulator::ImuGeometry) {
+    fn geometry_rows(&self, out: &mut String, estimate: &crate::model::geometry::ImuGeometry, sigma: &crate::model::geometry::ImuGeometry) {
         let truth = self.truth.and_then(|t| t.geometry()).map(|g| g.to_state());
         let (estimate, sigma) = (estimate.to_state(), sigma.to_state());
         for (i, name) in GEOMETRY_STATE_NAMES.iter().enumerate() {

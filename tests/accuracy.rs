@@ -13,8 +13,7 @@ use sinscal::units::MICRO_G;
 
 fn calibrate(config: &Config) -> CalibrationResult {
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
     CalibrationResult {
         truth: Some(config.errors),
         samples: raw.len() as u64,

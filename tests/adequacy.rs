@@ -7,10 +7,11 @@
 use std::path::Path;
 
 use sinscal::calibration::widening::{calibrate_adequately, Verdict};
-use sinscal::calibration::{Calibration, CalibrationError};
+use sinscal::calibration::Calibration;
 use sinscal::config::Config;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::report::CalibrationResult;
+use sinscal_pipeline::host::in_process;
 
 const SEEDS: u64 = 20;
 
@@ -24,8 +25,8 @@ fn transient(seed: u64) -> Config {
 fn calibrate(config: &Config) -> (CalibrationResult, Verdict) {
     let raw: Vec<_> = config.simulator().unwrap().collect();
     calibrate_adequately(config, |config| {
-        let mut calibration = Calibration::from_config(config).map_err(|e| e.to_string())?;
-        calibration.run_in_process(&raw).map_err(|e: CalibrationError| e.to_string())?;
+        let calibration = Calibration::from_config(config).map_err(|e| e.to_string())?;
+        let calibration = in_process::calibrate(&raw, calibration).map_err(|e| e.root().to_string())?;
         Ok::<_, String>(CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() })
     })
     .unwrap()

@@ -159,8 +159,7 @@ fn filter_estimates_a_single_injected_bias() {
     .unwrap();
     config.errors.accel_bias_ug = [0.0, 120.0, 0.0];
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = sinscal::calibration::Calibration::from_config(&config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, sinscal::calibration::Calibration::from_config(&config).unwrap()).unwrap();
     let estimate = calibration.estimate();
     let bias = estimate.accel_bias_ug[1];
     assert!((bias - 120.0).abs() < 0.5, "Ba_y = {bias} ug");
@@ -224,11 +223,9 @@ fn accelerometers_in_g_read_as_m_per_s2_stop_the_run() {
             sample
         })
         .collect();
-    let mut calibration = sinscal::calibration::Calibration::from_config(&config).unwrap();
-    let error = calibration.run_in_process(&in_g).unwrap_err();
-    let message = error.to_string();
-    let sinscal::calibration::CalibrationError::Diverged(diverged) = error else { panic!("not a divergence: {message}") };
+    let error = sinscal_pipeline::host::in_process::calibrate(&in_g, sinscal::calibration::Calibration::from_config(&config).unwrap()).unwrap_err();
+    let message = error.root().to_string();
+    let sinscal_pipeline::protocol::ProtocolError::Diverged(diverged) = error.root() else { panic!("not a divergence: {message}") };
     assert_eq!(diverged.pass, 0, "{message}");
     assert!(message.contains("diverged in pass 1 at data time") && message.contains("units"), "{message}");
-    assert_eq!(calibration.passes_done(), 0);
 }

@@ -6,16 +6,13 @@ mod extended_model_common;
 use extended_model_common::{geometry_errors, load, set_geometry};
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName};
+use sinscal::model::geometry::ImuGeometry;
 use sinscal::report::CalibrationResult;
-use sinscal::simulator::ImuGeometry;
 
 /// Three passes in-process; the result (truth attached) and the calibration.
 fn calibrate(config: &Config) -> (CalibrationResult, Calibration) {
-    let mut calibration = Calibration::from_config(config).unwrap();
-    while !calibration.is_done() {
-        let pass = calibration.run_pass_streaming(config.simulator().unwrap().map(Ok::<_, sinscal::calibration::CalibrationError>)).unwrap();
-        calibration.end_pass(pass).unwrap();
-    }
+    let raw: Vec<_> = config.simulator().unwrap().collect();
+    let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
     let result = CalibrationResult { truth: Some(config.errors), gravity: Some(config.gravity()), ..CalibrationResult::from_calibration(&calibration).unwrap() };
     (result, calibration)
 }

@@ -11,7 +11,7 @@ use sinscal::config::Config;
 use sinscal::errors::ParameterSet;
 use sinscal::mechanization::{Strapdown, CALIBRATION_FRAME};
 use sinscal::messages::ImuSample;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 fn perfect(name: &str) -> Config {
     let mut config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)).unwrap();

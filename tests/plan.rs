@@ -9,6 +9,7 @@ use sinscal::config::{Config, Feedback, Passes};
 use sinscal::plan::SchemePlan;
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
+use sinscal_pipeline::host::in_process;
 
 fn workspace(relative: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(relative)
@@ -22,8 +23,7 @@ fn realistic_on(scheme: &str) -> Config {
 
 fn calibrate(config: &Config) -> CalibrationResult {
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
     CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() }
 }
 
@@ -101,8 +101,7 @@ fn passes_auto_converges_on_the_tactical_grade() {
     config.calibration.feedback = Feedback::Navigation;
     assert_eq!(config.calibration.passes, Passes::Auto);
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(&config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()).unwrap();
     let changes = calibration.changes_in_sigmas();
     assert!(calibration.is_done() && (2..=AUTO_MAX_PASSES as usize).contains(&changes.len()), "{} passes", changes.len());
     assert!(changes.last().unwrap().iter().all(|c| *c < CONVERGED_FRACTION_OF_SIGMA), "{changes:?}");

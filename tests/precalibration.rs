@@ -1,14 +1,16 @@
 //! The coarse gyro-bias pre-calibration ("pass 0") on the 10 deg/h tactical grade: alone it
 //! recovers the gyro biases within its stated sigma (noise-free and noisy), the calibration
 //! after it converges with `--passes auto`, and data that does not follow its scheme is refused;
-//! its failures are named as pass 0's.
+//! its failures stop the run in pass 0.
 
 use std::path::{Path, PathBuf};
 
 use sinscal::calibration::precalibration::{PrecalibrationError, PrecalibrationEstimate};
 use sinscal::calibration::{Calibration, CalibrationError};
-use sinscal::config::Config;
+use sinscal::config::{Config, Passes};
 use sinscal::units::DEG_PER_H;
+use sinscal_pipeline::host::in_process;
+use sinscal_pipeline::protocol::ProtocolError;
 
 fn workspace(path: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(path)
@@ -18,12 +20,14 @@ fn tactical_10dph() -> Config {
     Config::from_file(&workspace("config/grades/tactical_10dph.toml")).unwrap()
 }
 
-/// Pass 0 alone over the config's simulated data.
-fn precalibrate(config: &Config) -> Result<PrecalibrationEstimate, CalibrationError> {
-    let mut calibration = Calibration::from_config(config).unwrap();
+/// Pass 0 over the config's simulated data (and the one filter pass the protocol runs after it).
+fn precalibrate(config: &Config) -> Result<PrecalibrationEstimate, ProtocolError> {
+    let calibration = Calibration::new(config.navigator_settings().unwrap(), config.estimator_settings(), Passes::Fixed(1))
+        .with_precalibration(Calibration::precalibration_plan(config).unwrap())
+        .with_feedback(config.calibration.feedback, config.timeline().unwrap().dwell_boundaries_s());
     assert!(calibration.needs_precalibration());
-    calibration.precalibrate_streaming(config.simulator().unwrap().map(Ok::<_, CalibrationError>))?;
-    Ok(*calibration.precalibration().unwrap())
+    let raw: Vec<_> = config.simulator().unwrap().collect();
+    Ok(*in_process::calibrate(&raw, calibration)?.precalibration().unwrap())
 }
 
 /// Each axis's error over its stated sigma.
@@ -61,8 +65,7 @@ fn passes_auto_converges_on_the_10_deg_per_h_tactical_grade() {
         config.seed = seed;
         Calibration::check_small_angle(&config).unwrap();
         let raw: Vec<_> = config.simulator().unwrap().collect();
-        let mut calibration = Calibration::from_config(&config).unwrap();
-        calibration.run_in_process(&raw).unwrap();
+        let calibration = in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()).unwrap();
         let truth = config.errors.to_array();
         let (estimate, sigma) = (calibration.estimate().to_array(), calibration.sigma().unwrap().to_array());
         let worst = (0..3).map(|i| ((estimate[i] - truth[i]) / sigma[i]).abs()).fold(0.0, f64::max);
@@ -79,25 +82,24 @@ fn data_that_does_not_follow_the_scheme_is_refused() {
     let text = std::fs::read_to_string(workspace("config/grades/tactical_10dph.toml")).unwrap().replace("../schemes/paper.toml", "../schemes/paper_xyz.toml");
     let other = Config::from_toml_str(&text, &workspace("config/grades/tactical_10dph.toml")).unwrap();
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(&other).unwrap();
-    let error = calibration.precalibrate_streaming(raw.iter().map(|s| Ok::<_, CalibrationError>(*s))).unwrap_err();
-    let message = error.to_string();
+    let error = in_process::calibrate(&raw, Calibration::from_config(&other).unwrap()).unwrap_err();
+    let message = error.root().to_string();
     println!("{message}");
-    assert!(matches!(error, CalibrationError::Precalibration(PrecalibrationError::SchemeMismatch { .. })), "{message}");
+    assert!(matches!(error.root(), ProtocolError::Calibration(CalibrationError::Precalibration(PrecalibrationError::SchemeMismatch { .. }))), "{message}");
     assert!(message.starts_with("gyro-bias pre-calibration: ") && message.contains("does not follow the scheme"), "{message}");
 }
 
-/// A failure in pass 0 is named as pass 0, the pre-calibration's, not as the first filter pass:
-/// an IMU that reads nothing cannot be aligned (no gravity, no Earth rate to level and head on).
+/// A failure in the pre-calibration's pass stops the run in stream pass 0, before any filter
+/// pass: an IMU that reads nothing cannot be aligned (no gravity, no Earth rate to level and
+/// head on).
 #[test]
-fn an_alignment_failure_in_pass_0_is_named_the_precalibrations() {
+fn an_alignment_failure_in_pass_0_stops_the_run_before_the_filter() {
     let config = tactical_10dph();
-    let silent =
-        config.simulator().unwrap().map(|sample| Ok::<_, CalibrationError>(sinscal::messages::ImuSample { dtheta_rad: [0.0; 3], dvel_m_per_s: [0.0; 3], ..sample }));
-    let error = Calibration::from_config(&config).unwrap().precalibrate_streaming(silent).unwrap_err();
-    let message = error.to_string();
-    assert!(matches!(error, CalibrationError::PrecalibrationAlignment(_)), "{message}");
-    assert!(message.starts_with("pass 0 (gyro-bias pre-calibration): "), "{message}");
+    let silent: Vec<_> = config.simulator().unwrap().map(|sample| sinscal::messages::ImuSample { dtheta_rad: [0.0; 3], dvel_m_per_s: [0.0; 3], ..sample }).collect();
+    let error = in_process::calibrate(&silent, Calibration::from_config(&config).unwrap()).unwrap_err();
+    let message = error.root().to_string();
+    assert!(matches!(error.root(), ProtocolError::Navigation { pass: 0, .. }), "{message}");
+    assert!(message.starts_with("pass 0, sample "), "{message}");
 }
 
 /// "auto" leaves every config with a prior inside the small-angle limit as it was (the paper's

@@ -12,6 +12,8 @@ use sinscal::recording::{
     read_binary, read_csv, write_binary, write_binary_to, write_csv, BinaryReader, BinaryWriter, CsvForm, ReadOptions, Recording, RecordingMetadata, RecordingReader,
     BLOCK_SAMPLES,
 };
+use sinscal_pipeline::host::in_process;
+use sinscal_pipeline::protocol::{Silent, Simulated};
 
 fn config(name: &str) -> Config {
     Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)).unwrap()
@@ -115,15 +117,14 @@ fn recording_reader_streams_a_csv_row_by_row_on_every_pass() {
 }
 
 #[test]
-fn a_streamed_pass_gives_the_slice_estimate_bit_for_bit() {
+fn a_streamed_simulation_gives_the_slice_estimate_bit_for_bit() {
     let config = config("short.toml");
     let raw: Vec<ImuSample> = config.simulator().unwrap().collect();
-    let calibration = Calibration::from_config(&config).unwrap();
-    let from_slice = calibration.run_pass_in_process(&raw).unwrap();
-    let simulator = config.simulator().unwrap();
-    let streamed = calibration.run_pass_streaming(simulator.map(Ok::<_, sinscal::calibration::CalibrationError>)).unwrap();
-    assert_eq!(streamed.residual.to_parameters(), from_slice.residual.to_parameters());
-    assert_eq!(streamed.sigma_state, from_slice.sigma_state);
+    let from_slice = in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()).unwrap();
+    let mut simulated = Simulated::new(config.simulator().unwrap(), None);
+    let streamed = in_process::run(&mut simulated, config.navigator_settings().unwrap(), Calibration::from_config(&config).unwrap(), &mut Silent).unwrap().calibration;
+    assert_eq!(streamed.estimate(), from_slice.estimate());
+    assert_eq!(streamed.last_sigma_state(), from_slice.last_sigma_state());
 }
 
 /// A config over `scheme` (TOML text), both in the temp dir.

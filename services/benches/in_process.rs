@@ -1,8 +1,7 @@
-//! The in-process host against the engine's own loop: one pass of the paper's swing case
-//! (1,163,400 samples, the simulator re-created for it), as main's `--transport in-process`
-//! ran it (`Calibration::run_pass_streaming`, no messages) and as it runs now (the protocol's
-//! four stages polled round-robin over `transport::local`), in batches of 32 samples a
-//! message and one sample a message. Median of 3 runs each. Figures in BENCHMARKS.md.
+//! The in-process host: one pass of the paper's swing case (1,163,400 samples, the simulator
+//! re-created for it) through the protocol's four stages polled round-robin over
+//! `transport::local` (the one implementation of a pass), in batches of 32 samples a message
+//! and one sample a message. Median of 3 runs each. Figures in BENCHMARKS.md.
 //!
 //! `cargo bench -p sinscal-services --bench in_process`
 
@@ -26,13 +25,6 @@ fn main() {
     let mut config = Config::from_file(&path).expect("config/swing.toml");
     config.calibration.passes = Passes::Fixed(1);
     let samples = config.simulator().expect("simulator").sample_count() as f64;
-    let engine = || {
-        let calibration = Calibration::from_config(&config).expect("calibration");
-        let started = Instant::now();
-        let estimate = calibration.run_pass_streaming(config.simulator().expect("simulator").map(Ok::<_, sinscal::calibration::CalibrationError>)).expect("pass");
-        std::hint::black_box(estimate);
-        started.elapsed().as_secs_f64()
-    };
     let host = |batch: usize| {
         let mut source = Simulated::new(config.simulator().expect("simulator"), None);
         let started = Instant::now();
@@ -49,8 +41,6 @@ fn main() {
         (wall, end_to_end)
     };
     println!("{:<44} {:>10} {:>12} {:>26}", "one pass of config/swing.toml", "median", "samples/s", "end to end p50/p99/max us");
-    let wall = median((0..RUNS).map(|_| engine()).collect());
-    println!("{:<44} {wall:>8.2} s {:>12.0} {:>26}", "engine loop (main's in-process)", samples / wall, "(no messages)");
     for batch in [32, 1] {
         let runs: Vec<_> = (0..RUNS).map(|_| host(batch)).collect();
         let wall = median(runs.iter().map(|r| r.0).collect());

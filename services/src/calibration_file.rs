@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
 use sinscal::errors::{InnerLeverArms, ParameterSet};
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 /// The fields of `estimate` that make up the 24 parameters, and the shape each has.
 const PARAMETER_FIELDS: [(&str, &str); 7] = [

@@ -22,7 +22,7 @@ use clap::Args;
 use nalgebra::{Matrix3, Vector3};
 
 use sinscal::errors::SensorErrors;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 use crate::calibration_file::CalibrationFile;
 

@@ -24,6 +24,8 @@ use sinscal::config::{Config, Feedback, Passes, Precalibration};
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;
+use sinscal_pipeline::host::in_process;
+use sinscal_pipeline::protocol::{BoxError, Progress, Simulated};
 
 use crate::args::{ConfigOverrides, VerbosityArgs};
 use crate::commands::output::{check_writable, check_writable_dir};
@@ -171,26 +173,36 @@ pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
     }
 }
 
-/// One calibration of `config` in this thread, the simulator re-created for every pass;
-/// the state after every pass.
+/// One calibration of `config` in this thread, through the pipeline's in-process host (the
+/// first pass simulates, the later ones replay its samples); the state after every pass.
 pub fn run_one(config: &Config) -> Result<Vec<PassSample>> {
-    let truth = config.errors.to_array();
-    let simulator = config.simulator()?;
-    let mut calibration = Calibration::from_config(config)?;
-    let mut passes = Vec::new();
-    calibration.precalibrate_streaming(simulator.clone().map(Ok::<_, anyhow::Error>))?;
-    while !calibration.is_done() {
-        let estimate = calibration.run_pass_streaming(simulator.clone().map(Ok::<_, anyhow::Error>))?;
-        calibration.end_pass(estimate)?;
+    let mut source = Simulated::new(config.simulator()?, None);
+    let mut passes = PassSamples { truth: config.errors.to_array(), passes: Vec::new() };
+    in_process::run(&mut source, config.navigator_settings()?, Calibration::from_config(config)?, &mut passes)?;
+    Ok(passes.passes)
+}
+
+/// The [`Progress`] of a Monte Carlo run: each filter pass's error, sigma and NEES against
+/// the simulator's truth, as the pass is folded.
+struct PassSamples {
+    truth: [f64; 24],
+    passes: Vec<PassSample>,
+}
+
+impl Progress for PassSamples {
+    fn pass_progress(&mut self, _pass: u32, _done: u64) {}
+    fn pass_done(&mut self, _pass: u32) {}
+
+    fn pass_folded(&mut self, calibration: &Calibration) -> Result<(), BoxError> {
         let estimate = calibration.estimate().to_array();
-        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
-        let sigma = calibration.sigma().context("no sigma after a pass")?.to_array();
-        let ratios = calibration.observability().context("no observability after a pass")?;
+        let error: [f64; 24] = std::array::from_fn(|i| estimate[i] - self.truth[i]);
+        let sigma = calibration.sigma().ok_or("no sigma after a pass")?.to_array();
+        let ratios = calibration.observability().ok_or("no observability after a pass")?;
         let observable: [bool; 24] = std::array::from_fn(|i| !is_unobservable(ratios[i]));
         let (nees, dof) = calibration.covariance().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
-        passes.push(PassSample { error, sigma, nees, dof });
+        self.passes.push(PassSample { error, sigma, nees, dof });
+        Ok(())
     }
-    Ok(passes)
 }
 
 /// The calibration of `config` once per seed of `seeds`, on `jobs` threads (default: every

@@ -12,7 +12,7 @@ use sinscal::compensator::Compensator;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
 use sinscal::errors::SensorErrors;
 use sinscal::recording::RecordingMetadata;
-use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationChecker, NavigationSummary, Truth};
+use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationCheckError, NavigationChecker, NavigationSummary, Truth};
 
 use sinscal::figures::{Figure, Line, Panel};
 
@@ -180,12 +180,13 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let settings = config.navigator_settings()?;
     let truth = truth_for(args.config.as_deref(), reader.metadata(), resolved.samples)?;
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
-    let compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
-    let mut checker = NavigationChecker::new(settings, compensator, truth.map(|(truth, _)| truth));
+    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
+    let mut checker = NavigationChecker::new(settings, truth.map(|(truth, _)| truth));
     let mut bars = PassBars::new(verbosity, sinscal::config::Passes::Fixed(1), resolved.samples).with_label("navigating");
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
-        checker.push(&sample).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
+        let compensated = compensator.process_checked(&sample).map_err(|root| NavigationCheckError::NoRealRoot { index: sample.seq, time_s: sample.time_s, root });
+        compensated.and_then(|compensated| checker.push(&sample, &compensated)).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
         if taken.is_multiple_of(PROGRESS_EVERY) {
             bars.pass_progress(0, taken);
         }

@@ -8,6 +8,7 @@ use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes};
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
+use sinscal_pipeline::host::in_process;
 use sinscal_services::montecarlo::{per_pass, run_seeds, PassStats};
 use sinscal_services::progress::{CountBar, Verbosity};
 
@@ -102,7 +103,7 @@ fn closed_loop_feedback_makes_pass_1_honest_on_the_paper_scheme() {
 /// The closed loop carried by the pipeline's protocol: `calibrate` with feedback =
 /// navigation gives the same bits over in-process, threads (`[calibration] feedback` in the
 /// config) and iceoryx2 (`--feedback navigation`, which the supervisor hands the compensator
-/// and the estimator) as the library engine (the Monte Carlo's path), and not those of the
+/// and the estimator) as the library call of the in-process host (the Monte Carlo's path), and not those of the
 /// open loop.
 #[test]
 fn calibrate_carries_the_feedback_with_the_engines_bits_on_every_transport() {
@@ -115,8 +116,7 @@ fn calibrate_carries_the_feedback_with_the_engines_bits_on_every_transport() {
     let loaded = Config::from_file(&config).unwrap();
     assert_eq!(loaded.calibration.feedback, Feedback::Navigation);
     let raw: Vec<_> = loaded.simulator().unwrap().collect();
-    let mut engine = Calibration::from_config(&loaded).unwrap();
-    engine.run_in_process(&raw).unwrap();
+    let engine = in_process::calibrate(&raw, Calibration::from_config(&loaded).unwrap()).unwrap();
     let expected = CalibrationResult::from_calibration(&engine).unwrap();
     let pipeline = format!("feedback-{}", std::process::id());
     let run = |config: &Path, transport: &str, extra: &[&str]| -> CalibrationResult {
@@ -141,7 +141,7 @@ fn calibrate_carries_the_feedback_with_the_engines_bits_on_every_transport() {
 }
 
 /// The gyro-bias pre-calibration ("pass 0", `gyro_bias_precalibration = "on"` on the short
-/// scheme, with the first filter pass's closed loop) gives the library engine's bits over
+/// scheme, with the first filter pass's closed loop) gives the in-process library call's bits over
 /// in-process, threads and iceoryx2, and a replay of the simulated recording (its alignment
 /// window given, the paper model) gives them too, in-process and over iceoryx2; the history
 /// counts the filter passes only.
@@ -154,8 +154,7 @@ fn calibrate_runs_the_precalibration_with_the_engines_bits_on_every_transport_an
     std::fs::write(&config, with_scheme(&text, &workspace("config/schemes/short.toml"))).unwrap();
     let loaded = Config::from_file(&config).unwrap();
     let raw: Vec<_> = loaded.simulator().unwrap().collect();
-    let mut engine = Calibration::from_config(&loaded).unwrap();
-    engine.run_in_process(&raw).unwrap();
+    let engine = in_process::calibrate(&raw, Calibration::from_config(&loaded).unwrap()).unwrap();
     assert!(engine.precalibration().is_some());
     let expected = CalibrationResult::from_calibration(&engine).unwrap();
     let pipeline = format!("precalibration-{}", std::process::id());

@@ -10,7 +10,7 @@ use serde_json::Value;
 use sinscal::compensator::Compensator;
 use sinscal::errors::{ParameterSet, SensorErrors};
 use sinscal::messages::ImuSample;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 mod common;
 use common::{fails_with, ok, s, sinscal, workspace};

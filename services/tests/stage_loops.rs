@@ -50,12 +50,11 @@ fn one_pass(config: &Config) -> (Result<EstimatorOutcome, ProtocolError>, LocalR
     (outcome, params_rx)
 }
 
-/// The engine's own single-threaded pass over the same samples.
+/// The in-process host's calibration of the same samples (the stages polled round-robin in
+/// one thread), against which the loops run one after another and the threads host are checked.
 fn reference(config: &Config) -> Calibration {
     let raw: Vec<ImuSample> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
-    calibration
+    in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap()
 }
 
 #[test]

@@ -3,8 +3,7 @@
 //! A pass runs the same raw data through compensator -> navigator -> estimator; at its
 //! end the estimated residual is folded into the accumulated parameter set, which the
 //! next pass's compensator applies, with navigation re-aligned. Within a pass the data
-//! flow is feed-forward, so any host (this in-process loop, threads, processes) gives the
-//! same bits.
+//! flow is feed-forward, so any host (in-process, threads, processes) gives the same bits.
 //!
 //! **The prior stays anchored** (an iterated filter): the total error `p` has the prior
 //! `N(0, P_0)` in every pass. The fold is affine in the residual `r`,
@@ -21,13 +20,17 @@
 //! not converged after [`AUTO_MAX_PASSES`] passes stops with
 //! [`CalibrationError::NotConverged`] naming what still moves.
 //!
+//! This module holds the state across passes and the per-sample steps (the closed-loop step,
+//! the fold at a pass end); the loop over the samples is the pipeline's protocol, the one
+//! implementation every host runs (`sinscal_pipeline::host::in_process::calibrate` in one
+//! thread):
+//!
 //! ```no_run
 //! use sinscal::calibration::Calibration;
 //! use sinscal::config::Config;
 //! let config = Config::from_file(std::path::Path::new("config/static.toml")).unwrap();
 //! let raw: Vec<_> = config.simulator().unwrap().collect();
-//! let mut calibration = Calibration::from_config(&config).unwrap();
-//! calibration.run_in_process(&raw).unwrap();
+//! let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()).unwrap();
 //! println!("{:?}", calibration.estimate());
 //! ```
 
@@ -46,30 +49,24 @@ pub mod window;
 
 use nalgebra::{SVector, Vector3};
 
-use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError, Feedback, Passes, Precalibration};
 use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, NAV_STATE_COUNT};
-use crate::messages::{ImuSample, NavSample};
+use crate::messages::ImuSample;
+use crate::model::geometry::{ImuGeometry, GEOMETRY_STATE_NAMES};
+use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
 use crate::report::ResultCovariance;
-use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
 use crate::units::{DEG, DEG_PER_H};
 use precalibration::{GyroBiasPrecalibration, PrecalibrationError, PrecalibrationEstimate, PrecalibrationPlan};
 
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
-    /// The alignment failed in a filter pass (`pass` from 0, shown from 1).
-    #[error("pass {pass_number}: {error}", pass_number = pass + 1)]
-    Alignment { pass: u32, error: AlignmentError },
-    /// The alignment failed in pass 0, the gyro-bias pre-calibration's, before any filter pass.
-    #[error("pass 0 (gyro-bias pre-calibration): {0}")]
-    PrecalibrationAlignment(AlignmentError),
     #[error(transparent)]
     Diverged(#[from] EstimatorError),
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
@@ -264,20 +261,6 @@ impl Calibration {
         self.precalibration = Some(estimate);
     }
 
-    /// Pass 0 over a stream of samples in this thread: compensator and navigator as in a pass
-    /// (the same samples a pipeline's estimator stage sees), the dwells into the pre-calibration.
-    pub fn precalibrate_streaming<E: From<CalibrationError>>(&mut self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<(), E> {
-        let Some(mut precalibrator) = self.precalibrator() else { return Ok(()) };
-        let mut compensator = self.compensator();
-        let mut navigator = self.navigator();
-        for sample in samples {
-            let nav = navigator.process(&compensator.process(&sample?)).map_err(CalibrationError::PrecalibrationAlignment)?;
-            precalibrator.process(&nav);
-        }
-        self.end_precalibration(precalibrator.finish().map_err(CalibrationError::from)?);
-        Ok(())
-    }
-
     /// Whether a config runs the gyro-bias pre-calibration: "auto" when its gyro-bias prior
     /// turns the first alignment's heading past [`MAX_ALIGNMENT_HEADING_ERROR_DEG`].
     pub fn precalibrates(config: &Config) -> bool {
@@ -367,6 +350,11 @@ impl Calibration {
     /// The compensator of the next pass.
     pub fn compensator(&self) -> Compensator {
         Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry)
+    }
+
+    /// The navigator's settings (a host's navigator stage is made from them).
+    pub fn navigator_settings(&self) -> NavigatorSettings {
+        self.navigator
     }
 
     /// A fresh navigator for the next pass.
@@ -535,49 +523,6 @@ impl Calibration {
         &self.history
     }
 
-    /// One pass over `raw` in this thread: the plain in-process host.
-    pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, CalibrationError> {
-        self.run_pass_streaming(raw.iter().map(|sample| Ok::<_, CalibrationError>(*sample)))
-    }
-
-    /// One pass over a stream of samples in this thread, one sample in memory at a time
-    /// (a simulator re-created for the pass, or a recording read block by block); the
-    /// stream's first error ends the pass, and so does an alignment failure or a divergence.
-    pub fn run_pass_streaming<E: From<CalibrationError>>(&self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<PassEstimate, E> {
-        self.run_pass_observed(samples, |_, _| Ok(()))
-    }
-
-    /// [`Self::run_pass_streaming`], handing `observe` the estimator after every navigation
-    /// sample it took (a history, a progress report); an error from `observe` ends the pass.
-    pub fn run_pass_observed<E: From<CalibrationError>>(
-        &self,
-        samples: impl IntoIterator<Item = Result<ImuSample, E>>,
-        mut observe: impl FnMut(&Estimator, &NavSample) -> Result<(), E>,
-    ) -> Result<PassEstimate, E> {
-        let mut compensator = self.compensator();
-        let mut navigator = self.navigator();
-        let mut estimator = self.estimator();
-        let pass = self.history.len() as u32;
-        let mut due_s = self.feedback_due_s();
-        for sample in samples {
-            let sample = sample?;
-            while let Some((&time_s, later)) = due_s.split_first() {
-                if !feedback_reached(&sample, time_s) {
-                    break;
-                }
-                if estimator.is_navigating() {
-                    estimator.end_block();
-                    self.close_loop(&mut compensator, &mut navigator, &mut estimator);
-                }
-                due_s = later; // (an instant still in the alignment has nothing to feed back)
-            }
-            let nav = navigator.process(&compensator.process(&sample)).map_err(|error| CalibrationError::Alignment { pass, error })?;
-            estimator.process(&nav).map_err(CalibrationError::from)?;
-            observe(&estimator, &nav)?;
-        }
-        Ok(self.relative_to_pass_start(compensator.errors(), estimator.finish()))
-    }
-
     /// True when this pass feeds back: the first, with a feedback configured. Later passes
     /// linearise about the previous pass's estimate while their prior stays anchored at the
     /// original one, so their running estimate starts at "no error" for whatever the data
@@ -642,16 +587,6 @@ impl Calibration {
             geometry,
             ..estimate
         }
-    }
-
-    /// All remaining passes in this thread (the pre-calibration first, if it is to run).
-    pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), CalibrationError> {
-        self.precalibrate_streaming(raw.iter().map(|sample| Ok::<_, CalibrationError>(*sample)))?;
-        while !self.is_done() {
-            let estimate = self.run_pass_in_process(raw)?;
-            self.end_pass(estimate)?;
-        }
-        Ok(())
     }
 }
 

@@ -24,9 +24,10 @@ use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVI
 use crate::errors::{ParameterSet, SensorErrors};
 use crate::estimator::{EstimatorSettings, FilterModel};
 use crate::filter::{BiasInstability, ExtensionTuning, FilterTuning};
+use crate::model::geometry::ImuGeometry;
 use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
-use crate::simulator::{ImuGeometry, ImuSimulator, NoiseModel};
+use crate::simulator::{ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::transient::TurnOnTransient;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};

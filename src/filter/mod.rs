@@ -36,7 +36,7 @@
 //! symmetric, and debug builds form the other triangle too and check it against the mirror.
 //!
 //! The extended model ([`ExtendedFilter`], for a real IMU on a real turntable) appends ten constant states after the
-//! 27 ([`crate::simulator::ImuGeometry`] order, [`EXTENSION`]): the inner lever arms
+//! 27 ([`crate::model::geometry::ImuGeometry`] order, [`EXTENSION`]): the inner lever arms
 //! `rho_x`, `rho_y` of accelerometers x and y relative to z (m, body), the accelerometer
 //! delay `tau` (s, positive late) and the offset `l` of the reference point from the
 //! rotation centre (m, body). Their couplings, with `W = [w_ib^b x]`, `dW = [dw/dt x]`:
@@ -301,7 +301,7 @@ pub fn parameter_state_name(state: usize) -> String {
         return format!("b{}_{}", if state < EXTENDED_PARAMETER_COUNT + 3 { "g" } else { "a" }, AXES[(state - EXTENDED_PARAMETER_COUNT) % 3]);
     }
     if state >= EXTENSION {
-        return crate::simulator::GEOMETRY_STATE_NAMES.get(state - EXTENSION).map_or_else(|| format!("state {state}"), |name| name.to_string());
+        return crate::model::geometry::GEOMETRY_STATE_NAMES.get(state - EXTENSION).map_or_else(|| format!("state {state}"), |name| name.to_string());
     }
     let (group, index) = match state {
         s if s < BA => ("Bg", s - BG),

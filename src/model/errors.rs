@@ -304,7 +304,7 @@ pub struct InnerLeverArms {
 
 impl ParameterSet {
     /// The same set, carrying the extended model's `geometry` (SI) too.
-    pub fn with_geometry(self, geometry: &crate::simulator::ImuGeometry) -> Self {
+    pub fn with_geometry(self, geometry: &crate::model::geometry::ImuGeometry) -> Self {
         ParameterSet {
             inner_lever_arm_m: Some(InnerLeverArms { x: geometry.inner_lever_arm_x_m.into(), y: geometry.inner_lever_arm_y_m.into() }),
             accel_delay_s: Some(geometry.accel_delay_s),
@@ -314,9 +314,9 @@ impl ParameterSet {
     }
 
     /// The extended model's geometry, when the set carries one.
-    pub fn geometry(&self) -> Option<crate::simulator::ImuGeometry> {
+    pub fn geometry(&self) -> Option<crate::model::geometry::ImuGeometry> {
         let arms = self.inner_lever_arm_m?;
-        Some(crate::simulator::ImuGeometry {
+        Some(crate::model::geometry::ImuGeometry {
             inner_lever_arm_x_m: arms.x.into(),
             inner_lever_arm_y_m: arms.y.into(),
             accel_delay_s: self.accel_delay_s?,

@@ -2,4 +2,5 @@
 //! (SPEC section 5) that the filter, the fold, the wire types and the report all read.
 
 pub mod errors;
+pub mod geometry;
 pub mod layout;

@@ -26,7 +26,6 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::alignment::{AlignmentError, CoarseAlignment};
-use crate::compensator::Compensator;
 use crate::earth::{normal_gravity_m_s2, Earth};
 use crate::errors::NoRealRoot;
 use crate::mechanization::{NavigationFrame, Strapdown};
@@ -45,6 +44,7 @@ pub const STILL_RATE_THRESHOLD_RAD_PER_S: f64 = 0.02 * DEG;
 /// Why a navigation check could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum NavigationCheckError {
+    /// The compensation of sample `index` has no real root (the caller's compensator found it).
     #[error("sample {index} (time {time_s} s): {root}: the calibration's Da does not fit this recording's specific force")]
     NoRealRoot { index: u64, time_s: f64, root: NoRealRoot },
     #[error("alignment failed: {0}")]
@@ -330,25 +330,24 @@ impl Channel {
     }
 }
 
-/// Runs the raw and the compensated navigation side by side over a stream of raw samples
-/// (nothing is held but the error series).
+/// Runs the raw and the compensated navigation side by side over a stream of samples, each
+/// raw and as the calibration under test compensates it (the caller's compensator: this
+/// check sits below the pipeline's stages); nothing is held but the error series.
 ///
 /// ```
 /// use sinscal::alignment::AlignmentMethod;
-/// use sinscal::compensator::Compensator;
 /// use sinscal::earth::Earth;
-/// use sinscal::errors::SensorErrors;
 /// use sinscal::messages::ImuSample;
 /// use sinscal::navigator::NavigatorSettings;
 /// use sinscal::validation::NavigationChecker;
 /// let earth = Earth::at(0.6, 0.0);
 /// let settings = NavigatorSettings { earth, alignment: AlignmentMethod::Analytic, align_seconds: 60.0 };
-/// let mut checker = NavigationChecker::new(settings, Compensator::new(SensorErrors::zero()), None);
+/// let mut checker = NavigationChecker::new(settings, None);
 /// let dt = 0.01;
 /// for seq in 0..12_000 {
 ///     let sample = ImuSample { seq, time_s: (seq + 1) as f64 * dt, dt_s: dt,
 ///         dtheta_rad: [0.0, earth.w_ie_n.y * dt, earth.w_ie_n.z * dt], dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * dt] };
-///     checker.push(&sample).unwrap();
+///     checker.push(&sample, &sample).unwrap(); // a perfect IMU: compensated = raw
 /// }
 /// let check = checker.finish().unwrap();
 /// assert!(check.raw_summary.max_horizontal_position_error_m < 1e-3);
@@ -356,7 +355,6 @@ impl Channel {
 #[derive(Clone, Debug)]
 pub struct NavigationChecker {
     settings: NavigatorSettings,
-    compensator: Compensator,
     /// The truth and its trajectory's constant sines and cosines ([`Trajectory::trig`]).
     truth: Option<(Truth, TrajectoryTrig)>,
     raw: Channel,
@@ -370,14 +368,13 @@ pub struct NavigationChecker {
 }
 
 impl NavigationChecker {
-    /// A check of `compensator` on samples aligned and navigated with `settings`, against
+    /// A check of a calibration on samples aligned and navigated with `settings`, against
     /// `truth` if the recording was simulated.
-    pub fn new(settings: NavigatorSettings, compensator: Compensator, truth: Option<Truth>) -> Self {
+    pub fn new(settings: NavigatorSettings, truth: Option<Truth>) -> Self {
         NavigationChecker {
             raw: Channel::new(&settings),
             compensated: Channel::new(&settings),
             settings,
-            compensator,
             truth: truth.map(|truth| {
                 let trig = truth.trajectory.trig();
                 (truth, trig)
@@ -391,9 +388,8 @@ impl NavigationChecker {
         }
     }
 
-    /// One raw sample.
-    pub fn push(&mut self, raw: &ImuSample) -> Result<(), NavigationCheckError> {
-        let compensated = self.compensator.process_checked(raw).map_err(|root| NavigationCheckError::NoRealRoot { index: raw.seq, time_s: raw.time_s, root })?;
+    /// One raw sample and the same sample compensated.
+    pub fn push(&mut self, raw: &ImuSample, compensated: &ImuSample) -> Result<(), NavigationCheckError> {
         self.data_s += raw.dt_s;
         let truth_state = self.truth.as_ref().map(|(truth, trig)| (truth, truth.trajectory.state_at(raw.time_s, trig)));
         let v_true_n = truth_state.as_ref().map_or(Vector3::zeros(), |(truth, state)| {
@@ -401,7 +397,7 @@ impl NavigationChecker {
             state.c_bn * w_nb_b.cross(&truth.rotation_centre_offset_m)
         });
         let navigating = self.raw.process(raw, &v_true_n)?;
-        self.compensated.process(&compensated, &v_true_n)?;
+        self.compensated.process(compensated, &v_true_n)?;
         if !navigating {
             return Ok(());
         }

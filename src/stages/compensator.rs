@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::attitude::skew;
 use crate::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
-use crate::simulator::ImuGeometry;
+use crate::model::geometry::ImuGeometry;
 
 /// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
 #[derive(Clone, Copy, Debug, PartialEq)]

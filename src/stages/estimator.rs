@@ -40,10 +40,11 @@ use crate::filter::{
 };
 use crate::mechanization::CALIBRATION_FRAME;
 use crate::messages::NavSample;
+use crate::model::geometry::ImuGeometry;
 use crate::model::layout;
+use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::navigator::quaternion_from_array;
 use crate::rate::CentredRate;
-use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT};
 
 /// Which error model the filter carries.
 #[derive(Clone, Copy, Debug, PartialEq)]

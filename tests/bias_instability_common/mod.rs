@@ -9,8 +9,8 @@ use std::path::Path;
 
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName, NoiseConfig, Passes};
+use sinscal::model::layout::GEOMETRY_STATE_COUNT;
 use sinscal::report::CalibrationResult;
-use sinscal::simulator::GEOMETRY_STATE_COUNT;
 
 /// Parameters judged: the 24 and the ten geometry states.
 pub const PARAMETERS: usize = 24 + GEOMETRY_STATE_COUNT;
@@ -62,9 +62,8 @@ pub struct Run {
 }
 
 pub fn run(config: &Config) -> Run {
-    let mut calibration = Calibration::from_config(config).unwrap();
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
     let result = CalibrationResult { truth: Some(config.errors), ..CalibrationResult::from_calibration(&calibration).unwrap() };
     let (estimate, truth) = (result.estimate.to_array(), config.errors.to_array());
     let error_24: [f64; 24] = std::array::from_fn(|i| estimate[i] - truth[i]);
@@ -109,7 +108,8 @@ impl Verdict {
 
     pub fn describe(&self, name: &str) -> String {
         let (lo, hi) = self.worst_std();
-        let names = sinscal::errors::PARAMETER_NAMES.iter().map(|(n, _)| n.to_string()).chain(sinscal::simulator::GEOMETRY_STATE_NAMES.iter().map(|n| n.to_string()));
+        let names =
+            sinscal::errors::PARAMETER_NAMES.iter().map(|(n, _)| n.to_string()).chain(sinscal::model::geometry::GEOMETRY_STATE_NAMES.iter().map(|n| n.to_string()));
         let names: Vec<String> = names.collect();
         let outside: Vec<String> = names.iter().zip(self.normalized_std).filter(|(_, s)| !(0.8..=1.2).contains(s)).map(|(n, s)| format!("{n} {s:.2}")).collect();
         let offset: Vec<String> = names.iter().zip(self.normalized_mean).filter(|(_, m)| m.abs() > 1.0).map(|(n, m)| format!("{n} {m:.1}")).collect();

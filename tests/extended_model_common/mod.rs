@@ -5,7 +5,7 @@
 use std::path::Path;
 
 use sinscal::config::Config;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 /// The shipped config `config/<name>`.
 pub fn load(name: &str) -> Config {

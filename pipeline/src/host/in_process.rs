@@ -11,10 +11,12 @@
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
+use sinscal::messages::ImuSample;
 use sinscal::navigator::NavigatorSettings;
 
 use crate::protocol::{
-    CompensatorStage, EstimatorOutcome, EstimatorStage, FeedbackPlan, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, SourceStage, Step,
+    CompensatorStage, EstimatorOutcome, EstimatorStage, FeedbackPlan, InMemory, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, Silent, SourceStage,
+    Step,
 };
 use crate::topology::Link;
 use crate::transport::local::{queue, LocalReceiver, LocalSender};
@@ -33,6 +35,14 @@ pub fn run(
     progress: &mut dyn Progress,
 ) -> Result<EstimatorOutcome, ProtocolError> {
     run_batched(source, navigator, calibration, progress, MAX_BATCH)
+}
+
+/// Every remaining pass of `calibration` (the gyro-bias pre-calibration first, if it is to run)
+/// over the same `samples`, in this thread, silently: the library's whole calibration as a
+/// test, a bench or an example calls it. The calibration comes back, every pass folded.
+pub fn calibrate(samples: &[ImuSample], calibration: Calibration) -> Result<Calibration, ProtocolError> {
+    let navigator = calibration.navigator_settings();
+    Ok(run(&mut InMemory::new(samples), navigator, calibration, &mut Silent)?.calibration)
 }
 
 /// [`run`] with at most `batch` samples per message (benches: the cost of a message).

@@ -11,7 +11,7 @@ use sinscal::calibration::{feedback_reached, Calibration};
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 use crate::protocol::envelope::{check_batch_order, send_control, send_payload, send_sample};
 use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};

@@ -241,6 +241,7 @@ where
                 let finished = std::mem::replace(&mut self.estimator, self.calibration.estimator());
                 let estimate = self.calibration.relative_to_pass_start(&self.applied, finished.finish());
                 self.calibration.end_pass(estimate)?;
+                self.progress.pass_folded(&self.calibration).map_err(ProtocolError::Observer)?;
             }
         }
         self.pass_ends.push(PassEnd { last_sample_published_ns: self.last_published_ns, folded_ns: monotonic_now_ns() });

@@ -63,7 +63,7 @@ pub use error::{BoxError, ProtocolError};
 pub use estimator::{run_estimator, write_hlog, EstimatorOutcome, EstimatorStage, PassEnd};
 pub use navigator::{run_navigator, NavigatorStage};
 pub use observer::{observe_update, LiveView, Progress, Silent};
-pub use source::{run_source, Pacing, Replayed, SampleSource, Simulated, SourceStage};
+pub use source::{run_source, InMemory, Pacing, Replayed, SampleSource, Simulated, SourceStage};
 pub use taps::{baseline_hop, run_baseline, run_recorder, BASELINE_STAGES};
 
 /// How long a stage waits for its next message before it counts as hung: long enough

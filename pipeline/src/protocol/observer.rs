@@ -18,6 +18,12 @@ pub trait Progress {
     fn pass_progress(&mut self, pass: u32, done: u64);
     /// `pass` has ended.
     fn pass_done(&mut self, pass: u32);
+    /// A filter pass has been folded into `calibration` (not the gyro-bias pre-calibration):
+    /// its estimate, sigma and covariance after that pass (a Monte Carlo's per-pass rows); an
+    /// error ends the run. Nothing by default.
+    fn pass_folded(&mut self, _calibration: &Calibration) -> Result<(), BoxError> {
+        Ok(())
+    }
     /// True when [`Self::history`] wants the rows (they are computed only then).
     fn wants_history(&self) -> bool {
         false

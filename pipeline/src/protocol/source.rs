@@ -149,6 +149,32 @@ impl SampleSource for Simulated {
     }
 }
 
+/// Samples already in memory (a test's or a bench's, altered or not), the same slice in every pass.
+pub struct InMemory<'a> {
+    samples: &'a [ImuSample],
+    next: usize,
+}
+
+impl<'a> InMemory<'a> {
+    /// Every pass publishes all of `samples`.
+    pub fn new(samples: &'a [ImuSample]) -> Self {
+        InMemory { samples, next: 0 }
+    }
+}
+
+impl SampleSource for InMemory<'_> {
+    fn start_pass(&mut self, _pass: u32) -> Result<(), BoxError> {
+        self.next = 0;
+        Ok(())
+    }
+
+    fn next_sample(&mut self) -> Option<Result<ImuSample, BoxError>> {
+        let sample = *self.samples.get(self.next)?;
+        self.next += 1;
+        Some(Ok(sample))
+    }
+}
+
 /// A recording on disk, read again from its start for every pass (block by block for a
 /// binary, row by row for a CSV).
 pub struct Replayed {
