@@ -13,7 +13,8 @@
 mod bias_instability_common;
 
 use bias_instability_common::{monte_carlo, noisy_turntable, Verdict, GYRO_QUANTUM_ARCSEC};
-use sinscal::config::{NoiseConfig, Passes};
+use sinscal::calibration::passes::Passes;
+use sinscal::config::NoiseConfig;
 
 fn main() {
     let seeds: u64 = std::env::var("SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(4);

@@ -6,15 +6,13 @@ use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 
-use nalgebra::{SMatrix, SVector};
-
 use crate::adequacy::ResultAdequacy;
+use crate::calibration::passes::Passes;
 use crate::calibration::Calibration;
 use crate::earth::Gravity;
-use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
+use crate::errors::{ParameterSet, PARAMETER_NAMES};
+use crate::model::covariance::ResultCovariance;
 use crate::model::geometry::GEOMETRY_STATE_NAMES;
-use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::plan::{is_unobservable, unobservable_names};
 
 /// Percentiles of one latency series, ns.
@@ -104,7 +102,7 @@ pub struct Provenance {
     pub noise: ProvenanceNoise,
     /// The error model estimated, e.g. `paper-24 (33-state filter)`.
     pub model: String,
-    pub passes: crate::config::Passes,
+    pub passes: Passes,
 }
 
 /// The data a result was computed from.
@@ -153,104 +151,6 @@ pub struct ProvenanceNoise {
 pub struct PassChange {
     pub parameter: String,
     pub change_sigma: f64,
-}
-
-/// A covariance over named parameters, in the result's units: `matrix[i][j]` is the
-/// covariance of `parameters[i]` and `parameters[j]`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct ResultCovariance {
-    pub parameters: Vec<String>,
-    pub matrix: Vec<Vec<f64>>,
-}
-
-impl ResultCovariance {
-    /// The covariance of the 27 filter states (SI) mapped to the 24 result parameters:
-    /// `J P J^T`, where column `j` of `J` is what state `j` alone becomes in result units
-    /// (one entry `1 / unit`, none for the three pinned states).
-    pub fn from_state(covariance_state: &ParameterCovariance) -> Self {
-        let mut jacobian = SMatrix::<f64, 24, ERROR_STATE_COUNT>::zeros();
-        for state in 0..ERROR_STATE_COUNT {
-            let mut unit = [0.0; ERROR_STATE_COUNT];
-            unit[state] = 1.0;
-            jacobian.set_column(state, &SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
-        }
-        let matrix = jacobian * covariance_state * jacobian.transpose();
-        ResultCovariance {
-            parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).collect(),
-            matrix: matrix.row_iter().map(|row| row.iter().copied().collect()).collect(),
-        }
-    }
-
-    /// The covariance of the extended model's 37 parameter states (SI): the 24 as
-    /// [`Self::from_state`], then the ten geometry states in SI (m, s), named
-    /// [`GEOMETRY_STATE_NAMES`] after `Da_z`.
-    pub fn from_extended_state(covariance_state: &ExtendedParameterCovariance) -> Self {
-        const N: usize = 24 + GEOMETRY_STATE_COUNT;
-        let mut jacobian = SMatrix::<f64, N, EXTENDED_PARAMETER_COUNT>::zeros();
-        for state in 0..ERROR_STATE_COUNT {
-            let mut unit = [0.0; ERROR_STATE_COUNT];
-            unit[state] = 1.0;
-            jacobian.fixed_view_mut::<24, 1>(0, state).copy_from(&SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
-        }
-        for i in 0..GEOMETRY_STATE_COUNT {
-            jacobian[(24 + i, ERROR_STATE_COUNT + i)] = 1.0;
-        }
-        let matrix = jacobian * covariance_state * jacobian.transpose();
-        ResultCovariance {
-            parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).chain(GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string())).collect(),
-            matrix: matrix.row_iter().map(|row| row.iter().copied().collect()).collect(),
-        }
-    }
-
-    /// `e^T P^-1 e` over the first 24 (the paper's parameters), `None` when that block is
-    /// not positive definite; with the extended model's geometry error `geometry` (SI, state
-    /// order), over all 34.
-    pub fn nees_with_geometry(&self, error: &[f64; 24], geometry: &[f64; GEOMETRY_STATE_COUNT]) -> Option<f64> {
-        const N: usize = 24 + GEOMETRY_STATE_COUNT;
-        if self.matrix.len() != N || self.matrix.iter().any(|row| row.len() != N) {
-            return None;
-        }
-        let p = SMatrix::<f64, N, N>::from_fn(|i, j| self.matrix[i][j]);
-        let e = SVector::<f64, N>::from_fn(|i, _| if i < 24 { error[i] } else { geometry[i - 24] });
-        let cholesky = p.cholesky()?;
-        Some(e.dot(&cholesky.solve(&e)))
-    }
-
-    /// `e^T P^-1 e` for the error `e` (result units, [`PARAMETER_NAMES`] order), by Cholesky;
-    /// `None` when the covariance is not positive definite or not 24 x 24.
-    pub fn nees(&self, error: &[f64; 24]) -> Option<f64> {
-        if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
-            return None;
-        }
-        // The paper's 24 block (the marginal covariance of the 24 in an extended result).
-        let p = SMatrix::<f64, 24, 24>::from_fn(|i, j| self.matrix[i][j]);
-        let cholesky = p.cholesky()?;
-        let e = SVector::<f64, 24>::from(*error);
-        Some(e.dot(&cholesky.solve(&e)))
-    }
-
-    /// `e^T P^-1 e` over the parameters `observable` marks, with the marginal covariance of
-    /// those (their block of `P`), and its degrees of freedom (how many). An honest filter
-    /// makes it chi-square with that many degrees of freedom. The parameters a scheme leaves
-    /// unobservable are left out: their posterior is their prior, so their error measures how
-    /// far the IMU's true error is from the prior's mean, not whether the filter is honest
-    /// (and a nearly singular direction of `P` would weigh that error without bound).
-    /// `None` when that block is not positive definite.
-    pub fn nees_observable(&self, error: &[f64; 24], observable: &[bool; 24]) -> Option<(f64, usize)> {
-        if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
-            return None;
-        }
-        let kept: Vec<usize> = (0..24).filter(|i| observable[*i]).collect();
-        let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |i, j| self.matrix[kept[i]][kept[j]]);
-        let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|i| error[*i]));
-        let cholesky = p.cholesky()?;
-        Some((e.dot(&cholesky.solve(&e)), kept.len()))
-    }
-
-    /// The correlation of parameters `i` and `j`.
-    pub fn correlation(&self, i: usize, j: usize) -> f64 {
-        self.matrix[i][j] / (self.matrix[i][i] * self.matrix[j][j]).sqrt()
-    }
 }
 
 /// A result that holds a NaN or an infinity, which JSON cannot (serde_json writes `null`).

@@ -4,8 +4,10 @@
 
 use std::path::Path;
 
-use sinscal::calibration::{Calibration, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
-use sinscal::config::{Config, Feedback, Passes};
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::{Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
+use sinscal::calibration::Calibration;
+use sinscal::config::Config;
 use sinscal::plan::SchemePlan;
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
@@ -120,17 +122,17 @@ fn passes_auto_converges_on_the_tactical_grade() {
 fn a_mems_gyro_bias_prior_is_refused_with_the_reason() {
     let mut mems = Config::from_file(&workspace("config/grades/mems.toml")).unwrap();
     Calibration::check_small_angle(&mems).unwrap();
-    mems.calibration.gyro_bias_precalibration = sinscal::config::Precalibration::Off;
+    mems.calibration.gyro_bias_precalibration = sinscal::calibration::precalibration::Precalibration::Off;
     let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
     assert!(message.contains("heading") && message.contains("small-angle") && message.contains("what would work"), "{message}");
-    mems.calibration.gyro_bias_precalibration = sinscal::config::Precalibration::Auto;
+    mems.calibration.gyro_bias_precalibration = sinscal::calibration::precalibration::Precalibration::Auto;
     mems.check_precalibration_feedback().unwrap();
-    mems.calibration.feedback = sinscal::config::Feedback::None;
+    mems.calibration.feedback = Feedback::None;
     // Past the small-angle limit either way; the open loop is the config's error, naming the file and the field.
     Calibration::check_small_angle(&mems).unwrap();
     let message = mems.check_precalibration_feedback().unwrap_err().to_string();
     assert!(message.contains("mems.toml: field `calibration.feedback` = \"none\"") && message.contains("close the loop") && message.contains("not honest"), "{message}");
-    mems.calibration.feedback = sinscal::config::Feedback::Navigation;
+    mems.calibration.feedback = Feedback::Navigation;
     mems.noise.arw_deg_per_sqrt_h = 10.0;
     let message = Calibration::check_small_angle(&mems).unwrap_err().to_string();
     assert!(message.contains("pre-calibration") && message.contains("residual") && message.contains("what would work"), "{message}");

@@ -5,9 +5,10 @@
 
 use std::path::{Path, PathBuf};
 
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::precalibration::{PrecalibrationError, PrecalibrationEstimate};
 use sinscal::calibration::{Calibration, CalibrationError};
-use sinscal::config::{Config, Passes};
+use sinscal::config::Config;
 use sinscal::units::DEG_PER_H;
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::ProtocolError;

@@ -10,8 +10,9 @@
 use std::path::Path;
 use std::time::Instant;
 
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName, Passes};
+use sinscal::config::{Config, ModelName};
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::{Silent, Simulated};
 

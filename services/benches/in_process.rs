@@ -8,8 +8,9 @@
 use std::path::Path;
 use std::time::Instant;
 
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Passes};
+use sinscal::config::Config;
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::{Silent, Simulated};
 

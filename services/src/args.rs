@@ -7,9 +7,9 @@ use std::path::PathBuf;
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::alignment::AlignmentMethod;
-use sinscal::config::{
-    height_in_range, latitude_in_range, Config, ConfigOrigin, Feedback, ModelName, Passes, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON, MAX_FIXED_PASSES,
-};
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::{Passes, MAX_FIXED_PASSES};
+use sinscal::config::{height_in_range, latitude_in_range, Config, ConfigOrigin, ModelName, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::earth::GravitySource;
 use sinscal::recording::ReadOptions;
 

@@ -19,8 +19,11 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::Passes;
+use sinscal::calibration::precalibration::Precalibration;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes, Precalibration};
+use sinscal::config::Config;
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;

@@ -182,7 +182,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
     let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
     let mut checker = NavigationChecker::new(settings, truth.map(|(truth, _)| truth));
-    let mut bars = PassBars::new(verbosity, sinscal::config::Passes::Fixed(1), resolved.samples).with_label("navigating");
+    let mut bars = PassBars::new(verbosity, sinscal::calibration::passes::Passes::Fixed(1), resolved.samples).with_label("navigating");
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
         let compensated = compensator.process_checked(&sample).map_err(|root| NavigationCheckError::NoRealRoot { index: sample.seq, time_s: sample.time_s, root });

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressState, ProgressStyle};
 
-use sinscal::config::Passes;
+use sinscal::calibration::passes::Passes;
 
 use sinscal_pipeline::protocol::Progress;
 

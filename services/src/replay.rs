@@ -99,7 +99,7 @@ pub struct ReplayRequest {
     pub arw: Option<f64>,
     pub vrw: Option<f64>,
     pub alignment: Option<AlignmentArg>,
-    pub passes: Option<sinscal::config::Passes>,
+    pub passes: Option<sinscal::calibration::passes::Passes>,
     /// How the recording was read (units for the units check, the jitter tolerance).
     pub read: ReadOptions,
     /// The site's measured gravity, m/s^2 (`--gravity`).

@@ -18,7 +18,7 @@ use std::sync::atomic::{AtomicI32, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{anyhow, bail, Context, Result};
-use sinscal::config::Passes;
+use sinscal::calibration::passes::Passes;
 use sinscal::report::CalibrationResult;
 use sinscal_pipeline::iox::files::{free_bytes, SHM_NEEDED_BYTES};
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};

@@ -4,8 +4,10 @@
 
 use std::path::Path;
 
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes};
+use sinscal::config::Config;
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
 use sinscal_pipeline::host::in_process;

@@ -7,8 +7,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::Passes;
+use sinscal::calibration::precalibration::Precalibration;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes, Precalibration};
+use sinscal::config::Config;
 use sinscal::messages::ImuSample;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, FeedbackPlan, Pacing, ProtocolError, Silent, Simulated};

@@ -35,33 +35,33 @@
 //! ```
 
 pub mod allan;
+pub mod feedback;
 pub mod figures;
 pub mod frame_hints;
 pub mod grade;
 pub mod history;
 pub mod multipose;
 pub mod noise;
+pub mod passes;
 pub mod plan;
 pub mod poses;
 pub mod precalibration;
 pub mod widening;
 pub mod window;
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::SVector;
 
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError, Feedback, Passes, Precalibration};
-use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, NAV_STATE_COUNT};
-use crate::messages::ImuSample;
+use crate::model::covariance::ResultCovariance;
 use crate::model::geometry::{ImuGeometry, GEOMETRY_STATE_NAMES};
 use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
-use crate::report::ResultCovariance;
-use crate::units::{DEG, DEG_PER_H};
+use feedback::{Feedback, FeedbackStep};
+use passes::{change_in_sigmas, describe_moving, moving_parameters, Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
 use precalibration::{GyroBiasPrecalibration, PrecalibrationError, PrecalibrationEstimate, PrecalibrationPlan};
 
 /// Why a calibration stopped.
@@ -102,46 +102,8 @@ or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", movin
 /// 2 deg/h (9 deg) converge, 4.5 deg/h (20 deg) diverge.
 pub const MAX_ALIGNMENT_HEADING_ERROR_DEG: f64 = 15.0;
 
-/// `atan(b / (W cos L))`, deg: the heading error a gyro bias `b` (deg/h) gives a
-/// gyrocompassing alignment at the config's latitude.
-fn alignment_heading_error_deg(config: &Config, bias_deg_per_h: f64) -> f64 {
-    let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
-    (bias_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG
-}
-
 /// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
 const DKA_STATE_OFFSET: usize = 15;
-
-/// Most passes [`Passes::Auto`] runs before it reports that the calibration did not converge.
-pub const AUTO_MAX_PASSES: u32 = 12;
-/// [`Passes::Auto`] stops after the pass in which every parameter's estimate moved by less
-/// than this fraction of its 1-sigma: another pass would change nothing the sigma can see.
-pub const CONVERGED_FRACTION_OF_SIGMA: f64 = 0.01;
-/// Parameters a non-convergence message names, the largest changes first.
-const MOVING_NAMED: usize = 6;
-
-fn describe_moving(moving: &[(&'static str, f64)]) -> String {
-    let named: Vec<String> = moving.iter().take(MOVING_NAMED).map(|(name, sigmas)| format!("{name} ({sigmas:.3} sigma)")).collect();
-    let more = moving.len().saturating_sub(MOVING_NAMED);
-    let rest = if more > 0 { format!(" and {more} more") } else { String::new() };
-    format!("{}{rest}", named.join(", "))
-}
-
-/// The change of every parameter's estimate in one pass over its 1-sigma after that pass,
-/// [`PARAMETER_NAMES`] order.
-pub fn change_in_sigmas(before: &ParameterSet, after: &ParameterSet, sigma: &ParameterSet) -> [f64; 24] {
-    let (before, after, sigma) = (before.to_array(), after.to_array(), sigma.to_array());
-    std::array::from_fn(|i| (after[i] - before[i]).abs() / sigma[i])
-}
-
-/// The parameters whose change in sigmas is not below [`CONVERGED_FRACTION_OF_SIGMA`],
-/// the largest first (a NaN counts as moving).
-pub fn moving_parameters(change_sigmas: &[f64; 24]) -> Vec<(&'static str, f64)> {
-    let mut moving: Vec<(&'static str, f64)> =
-        PARAMETER_NAMES.iter().zip(change_sigmas).filter(|(_, c)| c.is_nan() || **c >= CONVERGED_FRACTION_OF_SIGMA).map(|((name, _), c)| (*name, *c)).collect();
-    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
-    moving
-}
 
 /// The fold's Jacobian at the accumulated set `accumulated`: `fold(A, r) = A + J r` holds
 /// exactly (every term of the fold is linear in the residual), so column `j` is
@@ -194,26 +156,6 @@ pub struct Calibration {
     precalibration: Option<PrecalibrationEstimate>,
 }
 
-/// A data time this close to a feedback instant counts as reached, s (sample times are
-/// sums of intervals, the scheme's instants exact).
-const FEEDBACK_TIME_TOLERANCE_S: f64 = 1e-9;
-
-/// True when `sample` starts at or after the feedback instant `time_s`: the feedback due
-/// then happens before it (every stage decides this from the data times alone).
-pub fn feedback_reached(sample: &ImuSample, time_s: f64) -> bool {
-    (sample.time_s - sample.dt_s).partial_cmp(&(time_s - FEEDBACK_TIME_TOLERANCE_S)) != Some(std::cmp::Ordering::Less)
-}
-
-/// One closed-loop step ([`Calibration::feedback_step`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FeedbackStep {
-    /// The parameter set the compensator applies from now on.
-    pub errors: SensorErrors,
-    /// The attitude error `phi` (rad) and velocity error `dv` (m/s) the navigator removes
-    /// ([`Feedback::Navigation`] only).
-    pub navigation: Option<(Vector3<f64>, Vector3<f64>)>,
-}
-
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
     pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: Passes) -> Self {
@@ -261,25 +203,6 @@ impl Calibration {
         self.precalibration = Some(estimate);
     }
 
-    /// Whether a config runs the gyro-bias pre-calibration: "auto" when its gyro-bias prior
-    /// turns the first alignment's heading past [`MAX_ALIGNMENT_HEADING_ERROR_DEG`].
-    pub fn precalibrates(config: &Config) -> bool {
-        match config.calibration.gyro_bias_precalibration {
-            Precalibration::On => true,
-            Precalibration::Off => false,
-            Precalibration::Auto => {
-                let heading_deg = alignment_heading_error_deg(config, config.filter.initial_sigma.gyro_bias_deg_per_h);
-                heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG
-            }
-        }
-    }
-
-    /// The pre-calibration plan of a config (its scheme's dwells, site, noise and prior).
-    pub fn precalibration_plan(config: &Config) -> Result<PrecalibrationPlan, ConfigError> {
-        let tuning = config.estimator_settings().tuning;
-        Ok(PrecalibrationPlan::new(&config.timeline()?, config.earth(), tuning.arw_rad_per_sqrt_s, tuning.gyro_scale_sigma.max(tuning.gyro_misalignment_sigma_rad)))
-    }
-
     /// The same calibration, feeding back `feedback` in its first pass at the data times
     /// `times_s` (each before the first sample that starts at or after it; the estimator
     /// ends its propagation block there).
@@ -290,43 +213,6 @@ impl Calibration {
     /// What the first pass feeds back.
     pub fn feedback(&self) -> Feedback {
         self.feedback
-    }
-
-    /// The calibration a config describes.
-    pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
-        let mut calibration = Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes);
-        if Self::precalibrates(config) {
-            calibration = calibration.with_precalibration(Self::precalibration_plan(config)?);
-        }
-        Ok(match config.calibration.feedback {
-            Feedback::None => calibration,
-            feedback => calibration.with_feedback(feedback, config.timeline()?.dwell_boundaries_s()),
-        })
-    }
-
-    /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
-    /// error at the config's latitude, saying why and what would work. With the gyro-bias
-    /// pre-calibration ([`Self::precalibrates`]) the residual bias it predicts for the scheme
-    /// counts instead of the prior (that run must also close the loop in its first pass:
-    /// [`Config::check_precalibration_feedback`]).
-    pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
-        let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
-        let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
-        let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
-        if Self::precalibrates(config) {
-            let plan = Self::precalibration_plan(config).map_err(|_| PrecalibrationError::Unobservable)?;
-            let residual_deg_per_h = plan.predicted_bias_sigma_rad_per_s().ok_or(PrecalibrationError::Unobservable)? / DEG_PER_H;
-            let heading_deg = alignment_heading_error_deg(config, residual_deg_per_h);
-            if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
-                return Err(CalibrationError::BeyondPrecalibration { sigma_deg_per_h, residual_deg_per_h, heading_deg, max_deg_per_h });
-            }
-            return Ok(());
-        }
-        let heading_deg = alignment_heading_error_deg(config, sigma_deg_per_h);
-        if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
-            return Err(CalibrationError::BeyondSmallAngle { sigma_deg_per_h, heading_deg, max_deg_per_h });
-        }
-        Ok(())
     }
 
     /// Passes configured.
@@ -586,47 +472,6 @@ impl Calibration {
             covariance_state,
             geometry,
             ..estimate
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A closed-loop step changes the coordinates, not the estimate: the total error's mean
-    /// `fold(A, r^)` and covariance `J(A) P J(A)^T` are the same before and after it, to
-    /// rounding, and the parameter states are zero after it.
-    #[test]
-    fn a_closed_loop_step_keeps_the_total_estimate_and_its_covariance() {
-        let mut config = Config::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/short.toml")).unwrap();
-        config.calibration.feedback = Feedback::Navigation;
-        let calibration = Calibration::from_config(&config).unwrap();
-        let (mut compensator, mut navigator, mut estimator) = (calibration.compensator(), calibration.navigator(), calibration.estimator());
-        // Past the alignment and the first rotation, stopped at a block boundary.
-        for (k, sample) in config.simulator().unwrap().enumerate() {
-            if k > 15_000 && estimator.at_block_boundary() {
-                break;
-            }
-            estimator.process(&navigator.process(&compensator.process(&sample)).unwrap()).unwrap();
-        }
-        let total = |compensator: &Compensator, estimator: &Estimator| {
-            let applied = *compensator.errors();
-            let jacobian = fold_jacobian(&applied);
-            let mean = SVector::<f64, ERROR_STATE_COUNT>::from(applied.fold(&SensorErrors::from_state(&estimator.running_parameters().0)).to_state());
-            (mean, jacobian * estimator.running_covariance() * jacobian.transpose())
-        };
-        let (mean_before, covariance_before) = total(&compensator, &estimator);
-        assert!(mean_before.amax() > 0.0);
-        calibration.close_loop(&mut compensator, &mut navigator, &mut estimator);
-        assert_eq!(estimator.running_parameters().0, [0.0; ERROR_STATE_COUNT]);
-        let (mean_after, covariance_after) = total(&compensator, &estimator);
-        for i in 0..ERROR_STATE_COUNT {
-            assert!((mean_after[i] - mean_before[i]).abs() <= 1e-12 * mean_before[i].abs().max(1e-12), "state {i}: {} vs {}", mean_after[i], mean_before[i]);
-            for j in 0..ERROR_STATE_COUNT {
-                let scale = (covariance_before[(i, i)] * covariance_before[(j, j)]).sqrt();
-                assert!((covariance_after[(i, j)] - covariance_before[(i, j)]).abs() <= 1e-9 * scale, "covariance ({i}, {j})");
-            }
         }
     }
 }

@@ -19,14 +19,8 @@
 //! assert!(plan.unobservable().is_empty());
 //! ```
 
-use crate::alignment::AlignmentError;
-use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError};
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::estimator::{Estimator, EstimatorError};
 use crate::filter::{FilterTuning, NAV_STATE_COUNT};
-use crate::navigator::Navigator;
-use crate::simulator::{ImuSimulator, NoiseModel};
 
 /// A parameter whose posterior sigma is above this fraction of its prior sigma is not
 /// calibrated by the scheme: the data have removed less than 90 % of the prior
@@ -46,38 +40,7 @@ pub struct SchemePlan {
     pub duration_s: f64,
 }
 
-/// A plan that cannot be made.
-#[derive(Debug, thiserror::Error)]
-pub enum PlanError {
-    #[error(transparent)]
-    Config(#[from] ConfigError),
-    #[error("the alignment of the nominal motion failed: {0}")]
-    Alignment(#[from] AlignmentError),
-    #[error("the filter failed on the nominal motion: {0}")]
-    Estimator(#[from] EstimatorError),
-}
-
 impl SchemePlan {
-    /// The plan of the config's scheme, base, site, rate and filter tuning.
-    pub fn for_config(config: &Config) -> Result<Self, PlanError> {
-        let perfect = ImuSimulator::new(config.trajectory()?, SensorErrors::zero(), NoiseModel::default(), config.sample_rate_hz, config.seed);
-        let estimator_settings = config.estimator_settings();
-        let mut compensator = Compensator::new(SensorErrors::zero());
-        let mut navigator = Navigator::new(config.navigator_settings()?);
-        let mut estimator = Estimator::new(estimator_settings);
-        for sample in perfect {
-            estimator.process(&navigator.process(&compensator.process(&sample))?)?;
-        }
-        let pass = estimator.finish();
-        let prior_state = prior_parameter_sigma(&estimator_settings.tuning);
-        Ok(SchemePlan {
-            sigma: state_sigma_to_parameters(&pass.sigma_state),
-            prior_sigma: state_sigma_to_parameters(&prior_state),
-            observability: observability_ratios(&pass.sigma_state, &prior_state),
-            duration_s: config.timeline()?.duration_s(),
-        })
-    }
-
     /// Names of the parameters the scheme leaves unobservable.
     pub fn unobservable(&self) -> Vec<&'static str> {
         unobservable_names(&self.observability)

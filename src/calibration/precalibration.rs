@@ -32,10 +32,25 @@
 
 use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
+use serde::Deserialize;
+
 use crate::earth::Earth;
 use crate::messages::NavSample;
 use crate::scheme::{PieceMotion, Timeline};
 use crate::units::{DEG, DEG_PER_H};
+
+/// When the gyro-bias pre-calibration runs (`[calibration] gyro_bias_precalibration`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precalibration {
+    /// When the gyro-bias prior passes the small-angle limit of the first alignment.
+    #[default]
+    Auto,
+    /// Always.
+    On,
+    /// Never.
+    Off,
+}
 
 /// Largest angle between a dwell's measured up direction and the scheme's, deg: far above the
 /// accelerometer errors and the swing (a few mrad), far below any turntable step (90 deg).

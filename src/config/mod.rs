@@ -10,7 +10,7 @@
 //!     [site]
 //!     latitude_deg = 34.0
 //! "#, std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/inline.toml"))).unwrap();
-//! assert_eq!(config.calibration.passes, sinscal::config::Passes::Auto);
+//! assert_eq!(config.calibration.passes, sinscal::calibration::passes::Passes::Auto);
 //! assert!(Config::from_toml_str("colour = 1", std::path::Path::new("x.toml")).unwrap_err().to_string().contains("colour"));
 //! ```
 
@@ -20,6 +20,10 @@ use serde::Deserialize;
 
 use crate::alignment::AlignmentMethod;
 use crate::attitude::Euler;
+use crate::calibration::feedback::Feedback;
+use crate::calibration::passes::{Passes, MAX_FIXED_PASSES};
+use crate::calibration::precalibration::Precalibration;
+use crate::calibration::Calibration;
 use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use crate::errors::{ParameterSet, SensorErrors};
 use crate::estimator::{EstimatorSettings, FilterModel};
@@ -32,13 +36,12 @@ use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::transient::TurnOnTransient;
 use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
 
+pub mod builders;
 mod builtin;
-mod passes;
 mod words;
 
 use builtin::builtin_text;
 pub use builtin::{builtin_file, builtin_files, load_scheme, ConfigOrigin};
-pub use passes::{Passes, MAX_FIXED_PASSES};
 use words::config_words;
 
 /// One millimetre, m.
@@ -350,34 +353,7 @@ impl Default for CalibrationConfig {
     }
 }
 
-/// When the gyro-bias pre-calibration runs (`[calibration] gyro_bias_precalibration`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Precalibration {
-    /// When the gyro-bias prior passes the small-angle limit of the first alignment.
-    #[default]
-    Auto,
-    /// Always.
-    On,
-    /// Never.
-    Off,
-}
-
 config_words!(Precalibration { Auto => "auto", On => "on", Off => "off" });
-
-/// What the first pass feeds back at each dwell end (`[calibration] feedback`, see
-/// [`crate::calibration`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Feedback {
-    /// Open loop: the pass compensates with the previous pass's estimate throughout.
-    #[default]
-    None,
-    /// The parameter estimate so far, into the compensator.
-    Parameters,
-    /// The parameters, and the navigation errors (attitude, velocity) into the navigator.
-    Navigation,
-}
 
 config_words!(Feedback { None => "none", Parameters => "parameters", Navigation => "navigation" });
 
@@ -647,7 +623,7 @@ impl Config {
     /// applied (`--feedback`), before the run.
     pub fn check_precalibration_feedback(&self) -> Result<(), ConfigError> {
         let feedback = self.calibration.feedback;
-        if feedback == Feedback::Navigation || !crate::calibration::Calibration::precalibrates(self) {
+        if feedback == Feedback::Navigation || !Calibration::precalibrates(self) {
             return Ok(());
         }
         let why = match self.calibration.gyro_bias_precalibration {

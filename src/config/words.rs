@@ -41,7 +41,9 @@ pub(crate) use config_words;
 
 #[cfg(test)]
 mod tests {
-    use crate::config::{Feedback, ModelName, Precalibration};
+    use crate::calibration::feedback::Feedback;
+    use crate::calibration::precalibration::Precalibration;
+    use crate::config::ModelName;
 
     /// Every word names its variant and back; any other text is refused, listing the words.
     #[test]

@@ -7,8 +7,9 @@
 
 use std::path::Path;
 
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, ModelName, NoiseConfig, Passes};
+use sinscal::config::{Config, ModelName, NoiseConfig};
 use sinscal::model::layout::GEOMETRY_STATE_COUNT;
 use sinscal::report::CalibrationResult;
 

@@ -7,7 +7,8 @@
 
 use std::time::Duration;
 
-use sinscal::calibration::{feedback_reached, Calibration};
+use sinscal::calibration::feedback::feedback_reached;
+use sinscal::calibration::Calibration;
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
 use sinscal::messages::ImuSample;

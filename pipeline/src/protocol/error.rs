@@ -4,8 +4,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use sinscal::alignment::AlignmentError;
+use sinscal::calibration::passes::Passes;
 use sinscal::calibration::CalibrationError;
-use sinscal::config::Passes;
 use sinscal::estimator::EstimatorError;
 
 use crate::error::TransportError;

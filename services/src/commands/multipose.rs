@@ -17,8 +17,9 @@ use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, L
 use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use sinscal::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
 use sinscal::messages::ImuSample;
+use sinscal::model::covariance::ResultCovariance;
 use sinscal::recording::RecordingMetadata;
-use sinscal::report::{CalibrationResult, ResultCovariance};
+use sinscal::report::CalibrationResult;
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 
 use crate::args::ReadArgs;

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 
-use sinscal::calibration::CONVERGED_FRACTION_OF_SIGMA;
+use sinscal::calibration::passes::CONVERGED_FRACTION_OF_SIGMA;
 use sinscal::output_file::OutputFile;
 use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::report::{CalibrationResult, LatencySummary};

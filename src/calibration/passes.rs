@@ -1,6 +1,9 @@
-//! How many passes a calibration runs: a fixed count or `auto`.
+//! How many passes a calibration runs: a fixed count, or `auto` (until the estimate stops
+//! moving against its sigma, within a cap).
 
 use serde::Deserialize;
+
+use crate::errors::{ParameterSet, PARAMETER_NAMES};
 
 /// Most passes `Passes::Fixed` accepts.
 pub const MAX_FIXED_PASSES: u32 = 50;
@@ -65,10 +68,10 @@ impl std::fmt::Display for Passes {
 }
 
 impl Passes {
-    /// The most passes a calibration runs: the count, or [`crate::calibration::AUTO_MAX_PASSES`].
+    /// The most passes a calibration runs: the count, or [`AUTO_MAX_PASSES`].
     pub fn most(self) -> u32 {
         match self {
-            Passes::Auto => crate::calibration::AUTO_MAX_PASSES,
+            Passes::Auto => AUTO_MAX_PASSES,
             Passes::Fixed(n) => n,
         }
     }
@@ -80,4 +83,36 @@ impl Passes {
             Passes::Fixed(n) => (1..=MAX_FIXED_PASSES).contains(&n),
         }
     }
+}
+
+/// Most passes [`Passes::Auto`] runs before it reports that the calibration did not converge.
+pub const AUTO_MAX_PASSES: u32 = 12;
+/// [`Passes::Auto`] stops after the pass in which every parameter's estimate moved by less
+/// than this fraction of its 1-sigma: another pass would change nothing the sigma can see.
+pub const CONVERGED_FRACTION_OF_SIGMA: f64 = 0.01;
+/// Parameters a non-convergence message names, the largest changes first.
+const MOVING_NAMED: usize = 6;
+
+/// The moving parameters as a non-convergence message names them.
+pub(crate) fn describe_moving(moving: &[(&'static str, f64)]) -> String {
+    let named: Vec<String> = moving.iter().take(MOVING_NAMED).map(|(name, sigmas)| format!("{name} ({sigmas:.3} sigma)")).collect();
+    let more = moving.len().saturating_sub(MOVING_NAMED);
+    let rest = if more > 0 { format!(" and {more} more") } else { String::new() };
+    format!("{}{rest}", named.join(", "))
+}
+
+/// The change of every parameter's estimate in one pass over its 1-sigma after that pass,
+/// [`PARAMETER_NAMES`] order.
+pub fn change_in_sigmas(before: &ParameterSet, after: &ParameterSet, sigma: &ParameterSet) -> [f64; 24] {
+    let (before, after, sigma) = (before.to_array(), after.to_array(), sigma.to_array());
+    std::array::from_fn(|i| (after[i] - before[i]).abs() / sigma[i])
+}
+
+/// The parameters whose change in sigmas is not below [`CONVERGED_FRACTION_OF_SIGMA`],
+/// the largest first (a NaN counts as moving).
+pub fn moving_parameters(change_sigmas: &[f64; 24]) -> Vec<(&'static str, f64)> {
+    let mut moving: Vec<(&'static str, f64)> =
+        PARAMETER_NAMES.iter().zip(change_sigmas).filter(|(_, c)| c.is_nan() || **c >= CONVERGED_FRACTION_OF_SIGMA).map(|((name, _), c)| (*name, *c)).collect();
+    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
+    moving
 }
