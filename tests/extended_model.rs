@@ -75,7 +75,7 @@ fn a_measuring_point_off_the_centre_does_not_tilt_the_held_frame() {
 
 /// The attitude row alone: on the swinging base the point moves all the time, and the
 /// attitude error turns the offset velocity the measurement takes out (`H_phi = -[u x]`,
-/// `filter::OffCentreRows`). Without that row (the frame term already right) the extended
+/// `filter::update::OffCentreRows`). Without that row (the frame term already right) the extended
 /// model stopped at 3.4e-3 % (Bg_z, Mg_zx, Mg_zy); with it 1.7e-4 %.
 #[test]
 fn the_attitude_error_turns_the_off_centre_velocity_on_a_swing() {

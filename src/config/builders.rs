@@ -16,6 +16,8 @@ use crate::navigator::Navigator;
 use crate::simulator::{ImuSimulator, NoiseModel};
 use crate::units::{DEG, DEG_PER_H};
 
+use super::*;
+
 /// `atan(b / (W cos L))`, deg: the heading error a gyro bias `b` (deg/h) gives a
 /// gyrocompassing alignment at the config's latitude.
 fn alignment_heading_error_deg(config: &Config, bias_deg_per_h: f64) -> f64 {
@@ -111,5 +113,159 @@ impl SchemePlan {
             observability: observability_ratios(&pass.sigma_state, &prior_state),
             duration_s: config.timeline()?.duration_s(),
         })
+    }
+}
+
+/// The domain objects of a config's sections.
+impl Config {
+    /// The filter's bias instability, SI; `None` when not configured.
+    pub fn bias_instability(&self) -> Option<BiasInstability> {
+        let f = &self.filter;
+        Some(BiasInstability {
+            gyro_sigma_rad_per_s: f.gyro_bias_instability_deg_per_h.unwrap_or(0.0) * DEG_PER_H,
+            accel_sigma_m_per_s2: f.accel_bias_instability_ug.unwrap_or(0.0) * MICRO_G,
+            correlation_time_s: f.bias_correlation_time_s?,
+        })
+    }
+
+    /// The Earth model navigation runs on at the site, with the gravity of [`Config::gravity`]
+    /// and the Earth rate of the plumb-line frame (`[site] deflection_north_arcsec`).
+    pub fn earth(&self) -> Earth {
+        Earth::at(self.site.latitude_deg * DEG, self.site.height_m).with_gravity(self.gravity().m_s2).with_deflection_north(self.site.deflection_north_arcsec * ARCSEC)
+    }
+
+    /// The simulated site's true gravity, `-g^n` in ENU (what a body at rest feels as
+    /// specific force): normal gravity plus the anomaly, along the plumb line, which a
+    /// deflection (xi north, eta east) tilts from the ellipsoid normal:
+    /// `f^n = g (sin eta, sin xi cos eta, cos xi cos eta)`.
+    fn true_rest_force_n(&self) -> nalgebra::Vector3<f64> {
+        let g = self.normal_gravity_m_s2() + self.site.gravity_anomaly_ug * MICRO_G;
+        let [xi, eta] = self.site.simulated_deflection_arcsec.map(|a| a * ARCSEC);
+        g * nalgebra::Vector3::new(eta.sin(), xi.sin() * eta.cos(), xi.cos() * eta.cos())
+    }
+
+    /// The scheme's timeline.
+    pub fn timeline(&self) -> Result<Timeline, ConfigError> {
+        let scheme = self.scheme_data.as_ref().ok_or_else(|| ConfigError::Parse { path: self.path.clone(), message: "scheme not loaded".into() })?;
+        scheme.timeline().map_err(|source| ConfigError::Scheme { path: self.path.clone(), cause: source })
+    }
+
+    /// The true motion of a simulated run.
+    pub fn trajectory(&self) -> Result<Trajectory, ConfigError> {
+        let oscillation = |o: Option<OscillationConfig>| {
+            o.map_or(Oscillation::default(), |o| Oscillation { amplitude_rad: o.amplitude_deg * DEG, period_s: o.period_s, phase_rad: o.phase_deg * DEG })
+        };
+        Ok(Trajectory {
+            timeline: self.timeline()?,
+            base_attitude: Euler { heading_rad: self.base.heading_deg * DEG, pitch_rad: self.base.pitch_deg * DEG, roll_rad: self.base.roll_deg * DEG },
+            swing: Swing { heading: oscillation(self.swing.heading), pitch: oscillation(self.swing.pitch), roll: oscillation(self.swing.roll) },
+            earth: Earth::at(self.site.latitude_deg * DEG, self.site.height_m),
+            rest_force_n: self.true_rest_force_n(),
+        })
+    }
+
+    /// The preset errors of the simulated IMU, SI.
+    pub fn sensor_errors(&self) -> SensorErrors {
+        SensorErrors::from_parameters(&self.errors)
+    }
+
+    /// The simulated IMU's noise, SI.
+    pub fn noise_model(&self) -> NoiseModel {
+        let n = &self.noise;
+        NoiseModel {
+            arw_rad_per_sqrt_s: n.arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
+            vrw_m_per_s_per_sqrt_s: n.vrw_ug_per_sqrt_hz * MICRO_G_PER_SQRT_HZ,
+            gyro_quantum_rad: n.gyro_quantum_arcsec * ARCSEC,
+            accel_quantum_m_per_s: n.accel_quantum_m_per_s,
+            gyro_bias_instability_rad_per_s: n.gyro_bias_instability_deg_per_h * DEG_PER_H,
+            accel_bias_instability_m_per_s2: n.accel_bias_instability_ug * MICRO_G,
+            bias_correlation_time_s: n.bias_correlation_time_s,
+        }
+    }
+
+    /// The navigator's settings.
+    pub fn navigator_settings(&self) -> Result<NavigatorSettings, ConfigError> {
+        let align_seconds = match self.navigation.align_seconds {
+            Some(seconds) => seconds,
+            None => self.timeline()?.initial_dwell_s(),
+        };
+        Checker { path: &self.path }.positive("navigation.align_seconds (default: the scheme's initial dwell)", align_seconds)?;
+        Ok(NavigatorSettings { earth: self.earth(), alignment: self.navigation.alignment, align_seconds })
+    }
+
+    /// The estimator's settings.
+    pub fn estimator_settings(&self) -> EstimatorSettings {
+        let f = &self.filter;
+        let s = &f.initial_sigma;
+        let arw = f.arw_deg_per_sqrt_h.unwrap_or(if self.noise.arw_deg_per_sqrt_h > 0.0 { self.noise.arw_deg_per_sqrt_h } else { FILTER_ARW_FLOOR_DEG_PER_SQRT_H });
+        let vrw = f.vrw_ug_per_sqrt_hz.unwrap_or(if self.noise.vrw_ug_per_sqrt_hz > 0.0 { self.noise.vrw_ug_per_sqrt_hz } else { FILTER_VRW_FLOOR_UG_PER_SQRT_HZ });
+        EstimatorSettings {
+            earth: self.earth(),
+            tuning: FilterTuning {
+                attitude_sigma_rad: s.attitude_deg.map(|a| a * DEG),
+                velocity_sigma_m_per_s: s.velocity_m_per_s,
+                gyro_bias_sigma_rad_per_s: s.gyro_bias_deg_per_h * DEG_PER_H,
+                accel_bias_sigma_m_per_s2: s.accel_bias_ug * MICRO_G,
+                gyro_scale_sigma: s.gyro_scale_ppm * PPM,
+                gyro_misalignment_sigma_rad: s.gyro_misalignment_arcsec * ARCSEC,
+                accel_scale_sigma: s.accel_scale_ppm * PPM,
+                accel_misalignment_sigma_rad: s.accel_misalignment_arcsec * ARCSEC,
+                accel_quadratic_sigma_s2_per_m: s.accel_quadratic_micro_s2_per_m * MICRO_S2_PER_M,
+                arw_rad_per_sqrt_s: arw * DEG_PER_SQRT_H,
+                vrw_m_per_s_per_sqrt_s: vrw * MICRO_G_PER_SQRT_HZ,
+                measurement_sigma_m_per_s: f.measurement_sigma_m_per_s,
+            },
+            measurement_interval_samples: f.measurement_interval_samples,
+            measure_while_rotating: f.measure_while_rotating,
+            rotation_threshold_rad_per_s: f.rotation_threshold_deg_per_s * DEG,
+            model: match f.model {
+                ModelName::Paper => FilterModel::Paper,
+                ModelName::Extended => FilterModel::Extended(ExtensionTuning {
+                    inner_lever_arm_sigma_m: s.inner_lever_arm_mm * MM,
+                    accel_delay_sigma_s: s.accel_delay_us * MICROSECOND,
+                    rotation_centre_offset_sigma_m: s.rotation_centre_offset_mm * MM,
+                }),
+            },
+            bias_instability: self.bias_instability(),
+            rate_half_window_samples: crate::rate::half_window_for_quantum(f.gyro_quantum_arcsec * ARCSEC, 1.0 / self.sample_rate_hz, f.measurement_sigma_m_per_s),
+        }
+    }
+
+    /// The simulated IMU's accelerometer placement and timing, SI.
+    pub fn geometry(&self) -> ImuGeometry {
+        let g = &self.geometry;
+        ImuGeometry {
+            inner_lever_arm_x_m: g.inner_lever_arm_m.x.into(),
+            inner_lever_arm_y_m: g.inner_lever_arm_m.y.into(),
+            accel_delay_s: g.accel_delay_s,
+            rotation_centre_offset_m: g.rotation_centre_offset_m.into(),
+        }
+    }
+
+    /// Samples in one pass of the simulated scheme (its duration x the sample rate), refused
+    /// beyond [`MAX_SAMPLES_PER_PASS`].
+    pub fn samples_per_pass(&self) -> Result<u64, ConfigError> {
+        let duration_s = self.timeline()?.duration_s();
+        let samples = duration_s * self.sample_rate_hz;
+        let reason = format!("the scheme's {duration_s} s at {} Hz: more than MAX_SAMPLES_PER_PASS = {MAX_SAMPLES_PER_PASS} samples per pass", self.sample_rate_hz);
+        Checker { path: &self.path }.check("scheme duration x sample_rate_hz (samples per pass)", samples, samples <= MAX_SAMPLES_PER_PASS as f64, &reason)?;
+        Ok(samples as u64)
+    }
+
+    /// The simulated IMU of this config.
+    pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
+        self.samples_per_pass()?;
+        let simulator = ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed);
+        Ok(simulator.with_geometry(self.geometry()).with_transient(self.transient()))
+    }
+
+    /// The simulated IMU's turn-on transient, SI.
+    pub fn transient(&self) -> TurnOnTransient {
+        let t = &self.transient;
+        TurnOnTransient {
+            gyro_bias_rad_per_s: nalgebra::Vector3::from(t.gyro_bias_deg_per_h) * DEG_PER_H,
+            accel_bias_m_per_s2: nalgebra::Vector3::from(t.accel_bias_ug) * MICRO_G,
+            time_constant_s: t.time_constant_s,
+        }
     }
 }

@@ -25,23 +25,24 @@ use crate::calibration::passes::{Passes, MAX_FIXED_PASSES};
 use crate::calibration::precalibration::Precalibration;
 use crate::calibration::Calibration;
 use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
-use crate::errors::{ParameterSet, SensorErrors};
+use crate::errors::ParameterSet;
 use crate::estimator::{EstimatorSettings, FilterModel};
 use crate::filter::{BiasInstability, ExtensionTuning, FilterTuning};
 use crate::model::geometry::ImuGeometry;
 use crate::navigator::NavigatorSettings;
 use crate::scheme::{Scheme, SchemeError, Timeline};
-use crate::simulator::{ImuSimulator, NoiseModel};
 use crate::trajectory::{Oscillation, Swing, Trajectory};
 use crate::transient::TurnOnTransient;
-use crate::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
+use crate::units::{ARCSEC, DEG, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
 
 pub mod builders;
 mod builtin;
+mod validation;
 mod words;
 
 use builtin::builtin_text;
 pub use builtin::{builtin_file, builtin_files, load_scheme, ConfigOrigin};
+use validation::Checker;
 use words::config_words;
 
 /// One millimetre, m.
@@ -411,28 +412,6 @@ pub struct Config {
     pub gravity_given: Option<(f64, GravitySource)>,
 }
 
-/// Checks a value against a range and names the field if it is outside.
-struct Checker<'a> {
-    path: &'a Path,
-}
-
-impl Checker<'_> {
-    fn check(&self, field: &str, value: f64, ok: bool, reason: &str) -> Result<(), ConfigError> {
-        if value.is_finite() && ok {
-            return Ok(());
-        }
-        Err(ConfigError::Range { path: self.path.to_path_buf(), field: field.to_string(), value: value.to_string(), reason: reason.to_string() })
-    }
-
-    fn non_negative(&self, field: &str, value: f64) -> Result<(), ConfigError> {
-        self.check(field, value, value >= 0.0, "must be a finite number >= 0")
-    }
-
-    fn positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
-        self.check(field, value, value > 0.0, "must be a finite number > 0")
-    }
-}
-
 impl Config {
     /// Load and validate a config file (and the scheme it names).
     pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
@@ -485,230 +464,9 @@ impl Config {
         Ok(config)
     }
 
-    fn validate(&self) -> Result<(), ConfigError> {
-        let c = Checker { path: &self.path };
-        let latitude = self.site.latitude_deg;
-        c.check("site.latitude_deg", latitude, latitude_in_range(latitude), LATITUDE_RANGE_REASON)?;
-        c.check("site.height_m", self.site.height_m, height_in_range(self.site.height_m), HEIGHT_RANGE_REASON)?;
-        if let Some(gravity) = self.site.gravity_m_s2 {
-            self.check_gravity("site.gravity_m_s2", gravity)?;
-        }
-        let anomaly = self.site.gravity_anomaly_ug;
-        c.check("site.gravity_anomaly_ug", anomaly, anomaly.abs() * MICRO_G <= MAX_GRAVITY_ANOMALY_M_S2, "must be within +-1000 mGal (1020 ug)")?;
-        let deflections = [
-            ("site.deflection_north_arcsec", self.site.deflection_north_arcsec),
-            ("site.simulated_deflection_arcsec[0]", self.site.simulated_deflection_arcsec[0]),
-            ("site.simulated_deflection_arcsec[1]", self.site.simulated_deflection_arcsec[1]),
-        ];
-        for (field, value) in deflections {
-            c.check(field, value, value.abs() <= MAX_DEFLECTION_ARCSEC, "must be within +-300 arcsec")?;
-        }
-        c.check("sample_rate_hz", self.sample_rate_hz, (1.0..=100_000.0).contains(&self.sample_rate_hz), "must be in [1, 100000] Hz")?;
-        c.check("base.pitch_deg", self.base.pitch_deg, self.base.pitch_deg.abs() < 80.0, "must be within +-80 deg")?;
-        c.non_negative("base.heading_deg", self.base.heading_deg.abs())?;
-        c.non_negative("base.roll_deg", self.base.roll_deg.abs())?;
-        for (name, oscillation) in [("heading", self.swing.heading), ("pitch", self.swing.pitch), ("roll", self.swing.roll)] {
-            if let Some(o) = oscillation {
-                c.check(&format!("swing.{name}.amplitude_deg"), o.amplitude_deg, o.amplitude_deg.abs() <= 30.0, "must be within +-30 deg")?;
-                let shortest = MIN_SWING_PERIOD_S.max(MIN_SAMPLES_PER_SWING_PERIOD / self.sample_rate_hz);
-                c.check(
-                    &format!("swing.{name}.period_s"),
-                    o.period_s,
-                    o.period_s >= shortest,
-                    &format!(
-                        "must be at least {shortest} s (a swing base moves at most at {} Hz, and a period needs {MIN_SAMPLES_PER_SWING_PERIOD} samples)",
-                        1.0 / MIN_SWING_PERIOD_S
-                    ),
-                )?;
-                c.non_negative(&format!("swing.{name}.phase_deg"), o.phase_deg.abs())?;
-            }
-        }
-        if let Some((name, unit, value, limit)) = self.errors.out_of_bounds() {
-            c.check(&format!("errors ({name}, {unit})"), value, false, &format!("must be a finite number below {limit:e} in magnitude"))?;
-        }
-        if let Some((name, unit, value, limit)) = self.errors.beyond_model_limits() {
-            c.check(
-                &format!("errors ({name}, {unit})"),
-                value,
-                false,
-                &format!("must be within +-{limit} {unit}: beyond it the linear error model does not hold (see errors::model_limit)"),
-            )?;
-        }
-        let n = &self.noise;
-        let noise_fields = [
-            ("noise.arw_deg_per_sqrt_h", n.arw_deg_per_sqrt_h),
-            ("noise.vrw_ug_per_sqrt_hz", n.vrw_ug_per_sqrt_hz),
-            ("noise.gyro_quantum_arcsec", n.gyro_quantum_arcsec),
-            ("noise.accel_quantum_m_per_s", n.accel_quantum_m_per_s),
-            ("noise.gyro_bias_instability_deg_per_h", n.gyro_bias_instability_deg_per_h),
-            ("noise.accel_bias_instability_ug", n.accel_bias_instability_ug),
-            ("noise.bias_correlation_time_s", n.bias_correlation_time_s),
-        ];
-        for (field, value) in noise_fields {
-            c.non_negative(field, value)?;
-        }
-        let g = &self.geometry;
-        let lengths = [
-            ("geometry.inner_lever_arm_m.x", g.inner_lever_arm_m.x),
-            ("geometry.inner_lever_arm_m.y", g.inner_lever_arm_m.y),
-            ("geometry.rotation_centre_offset_m", g.rotation_centre_offset_m),
-        ];
-        for (field, vector) in lengths {
-            for (axis, value) in vector.iter().enumerate() {
-                c.check(&format!("{field}[{axis}]"), *value, value.abs() <= MAX_LEVER_ARM_M, "must be within +-1 m")?;
-            }
-        }
-        let t = &self.transient;
-        for axis in 0..3 {
-            let (gyro, accel) = (t.gyro_bias_deg_per_h[axis], t.accel_bias_ug[axis]);
-            c.check(&format!("transient.gyro_bias_deg_per_h[{axis}]"), gyro, gyro.abs() <= MAX_TRANSIENT_GYRO_DEG_PER_H, "must be within +-100 deg/h")?;
-            c.check(&format!("transient.accel_bias_ug[{axis}]"), accel, accel.abs() <= MAX_TRANSIENT_ACCEL_UG, "must be within +-10000 ug")?;
-        }
-        let any_transient = t.gyro_bias_deg_per_h.iter().chain(&t.accel_bias_ug).any(|v| *v != 0.0);
-        c.check(
-            "transient.time_constant_s",
-            t.time_constant_s,
-            if any_transient { t.time_constant_s > 0.0 } else { t.time_constant_s >= 0.0 },
-            "must be a finite number > 0 with a transient",
-        )?;
-        c.check("geometry.accel_delay_s", g.accel_delay_s, g.accel_delay_s.abs() <= MAX_ACCEL_DELAY_S, "must be within +-0.1 s")?;
-        if let Some(align) = self.navigation.align_seconds {
-            c.positive("navigation.align_seconds", align)?;
-        }
-        let f = &self.filter;
-        c.check("filter.measurement_interval_samples", f.measurement_interval_samples as f64, f.measurement_interval_samples >= 1, "must be >= 1")?;
-        c.positive("filter.measurement_sigma_m_per_s", f.measurement_sigma_m_per_s)?;
-        c.non_negative("filter.rotation_threshold_deg_per_s", f.rotation_threshold_deg_per_s)?;
-        c.non_negative("filter.gyro_quantum_arcsec", f.gyro_quantum_arcsec)?;
-        if let Some(v) = f.arw_deg_per_sqrt_h {
-            c.non_negative("filter.arw_deg_per_sqrt_h", v)?;
-        }
-        if let Some(v) = f.vrw_ug_per_sqrt_hz {
-            c.non_negative("filter.vrw_ug_per_sqrt_hz", v)?;
-        }
-        let s = &f.initial_sigma;
-        for (axis, value) in s.attitude_deg.iter().enumerate() {
-            c.positive(&format!("filter.initial_sigma.attitude_deg[{axis}]"), *value)?;
-        }
-        let sigma_fields = [
-            ("velocity_m_per_s", s.velocity_m_per_s),
-            ("gyro_bias_deg_per_h", s.gyro_bias_deg_per_h),
-            ("accel_bias_ug", s.accel_bias_ug),
-            ("gyro_scale_ppm", s.gyro_scale_ppm),
-            ("gyro_misalignment_arcsec", s.gyro_misalignment_arcsec),
-            ("accel_scale_ppm", s.accel_scale_ppm),
-            ("accel_misalignment_arcsec", s.accel_misalignment_arcsec),
-            ("accel_quadratic_micro_s2_per_m", s.accel_quadratic_micro_s2_per_m),
-            ("inner_lever_arm_mm", s.inner_lever_arm_mm),
-            ("accel_delay_us", s.accel_delay_us),
-            ("rotation_centre_offset_mm", s.rotation_centre_offset_mm),
-        ];
-        for (field, value) in sigma_fields {
-            c.positive(&format!("filter.initial_sigma.{field}"), value)?;
-        }
-        self.check_bias_instability()?;
-        let passes = self.calibration.passes;
-        if !passes.is_valid() {
-            let (field, value) = ("calibration.passes".to_string(), passes.to_string());
-            return Err(ConfigError::Range { path: c.path.to_path_buf(), field, value, reason: format!("must be in [1, {MAX_FIXED_PASSES}] or \"auto\"") });
-        }
-        Ok(())
-    }
-
-    /// A run that needs the gyro-bias pre-calibration ([`crate::calibration::Calibration::precalibrates`])
-    /// must close the loop in its first filter pass (`[calibration] feedback = "navigation"`):
-    /// open loop, that pass carries the pre-calibration's residual and every uncompensated error
-    /// past the first-order model, and the result's sigma is not honest (the MEMS grade converged
-    /// open loop with e^T P^-1 e of 2673 over 24). Checked with the command line's overrides
-    /// applied (`--feedback`), before the run.
-    pub fn check_precalibration_feedback(&self) -> Result<(), ConfigError> {
-        let feedback = self.calibration.feedback;
-        if feedback == Feedback::Navigation || !Calibration::precalibrates(self) {
-            return Ok(());
-        }
-        let why = match self.calibration.gyro_bias_precalibration {
-            Precalibration::On => "[calibration] gyro_bias_precalibration = \"on\" runs the coarse gyro-bias pre-calibration".to_string(),
-            _ => format!(
-                "[filter.initial_sigma] gyro_bias_deg_per_h = {} is past the small-angle limit, so the coarse gyro-bias pre-calibration runs",
-                self.filter.initial_sigma.gyro_bias_deg_per_h
-            ),
-        };
-        Err(ConfigError::Range {
-            path: self.path.clone(),
-            field: "calibration.feedback".into(),
-            value: format!("{:?}", feedback.name()),
-            reason: format!(
-                "{why}, and its first pass must close the loop (feedback = \"navigation\", or --feedback navigation): open loop, the first pass carries \
-the pre-calibration's residual and every uncompensated error past the first-order model, and the result's sigma is not honest (measured on the MEMS grade: e^T P^-1 e of 2673 for 24)"
-            ),
-        })
-    }
-
-    /// The filter's bias instability (`[filter] gyro_bias_instability_deg_per_h`,
-    /// `accel_bias_instability_ug`, `bias_correlation_time_s`): either none of the three, or
-    /// a correlation time with at least one non-zero 1-sigma. The correlation time must be
-    /// at least [`MIN_CORRELATION_MEASUREMENT_INTERVALS`] measurement intervals (the
-    /// filter's discretisation is first order in interval / correlation time).
-    pub fn check_bias_instability(&self) -> Result<(), ConfigError> {
-        let c = Checker { path: &self.path };
-        let f = &self.filter;
-        let sigmas = [("filter.gyro_bias_instability_deg_per_h", f.gyro_bias_instability_deg_per_h), ("filter.accel_bias_instability_ug", f.accel_bias_instability_ug)];
-        for (field, value) in sigmas {
-            if let Some(value) = value {
-                c.non_negative(field, value)?;
-            }
-        }
-        let absent = |field: &str, reason: &str| ConfigError::Range { path: self.path.clone(), field: field.into(), value: "absent".into(), reason: reason.into() };
-        let any_sigma = sigmas.iter().any(|(_, v)| v.is_some());
-        match f.bias_correlation_time_s {
-            None if any_sigma => Err(absent(
-                "filter.bias_correlation_time_s",
-                "required with filter.gyro_bias_instability_deg_per_h or filter.accel_bias_instability_ug (command line: --bias-correlation-s)",
-            )),
-            None => Ok(()),
-            Some(_) if !any_sigma => Err(absent(
-                "filter.gyro_bias_instability_deg_per_h",
-                "filter.bias_correlation_time_s is set but neither bias instability is (command line: --gyro-bias-instability, --accel-bias-instability)",
-            )),
-            Some(tau) => {
-                let shortest = MIN_CORRELATION_MEASUREMENT_INTERVALS * f64::from(f.measurement_interval_samples) / self.sample_rate_hz;
-                c.check(
-                    "filter.bias_correlation_time_s",
-                    tau,
-                    tau >= shortest,
-                    &format!("must be at least {MIN_CORRELATION_MEASUREMENT_INTERVALS} measurement intervals ({shortest} s): the filter's Gauss-Markov discretisation is first order in interval / correlation time"),
-                )?;
-                let zero = sigmas.iter().all(|(_, v)| v.unwrap_or(0.0) == 0.0);
-                c.check(
-                    "filter.gyro_bias_instability_deg_per_h",
-                    f.gyro_bias_instability_deg_per_h.unwrap_or(0.0),
-                    !zero,
-                    "and filter.accel_bias_instability_ug are both zero: give at least one",
-                )
-            }
-        }
-    }
-
-    /// The filter's bias instability, SI; `None` when not configured.
-    pub fn bias_instability(&self) -> Option<BiasInstability> {
-        let f = &self.filter;
-        Some(BiasInstability {
-            gyro_sigma_rad_per_s: f.gyro_bias_instability_deg_per_h.unwrap_or(0.0) * DEG_PER_H,
-            accel_sigma_m_per_s2: f.accel_bias_instability_ug.unwrap_or(0.0) * MICRO_G,
-            correlation_time_s: f.bias_correlation_time_s?,
-        })
-    }
-
     /// WGS-84 normal gravity at the site, m/s^2.
     pub fn normal_gravity_m_s2(&self) -> f64 {
         normal_gravity_m_s2(self.site.latitude_deg * DEG, self.site.height_m)
-    }
-
-    /// A given gravity must lie within [`MAX_GRAVITY_ANOMALY_M_S2`] of normal gravity at the site.
-    fn check_gravity(&self, field: &str, gravity_m_s2: f64) -> Result<(), ConfigError> {
-        let normal = self.normal_gravity_m_s2();
-        let reason = format!("must be within {MAX_GRAVITY_ANOMALY_M_S2} m/s^2 (1000 mGal) of normal gravity at the site, {normal:.6} m/s^2");
-        Checker { path: &self.path }.check(field, gravity_m_s2, (gravity_m_s2 - normal).abs() <= MAX_GRAVITY_ANOMALY_M_S2, &reason)
     }
 
     /// Use `gravity_m_s2` from `source` (the command line, a recording's header) in place of
@@ -730,146 +488,5 @@ the pre-calibration's residual and every uncompensated error past the first-orde
             None => (normal_m_s2, GravitySource::NormalFormula),
         });
         Gravity { m_s2, source, normal_m_s2 }
-    }
-
-    /// The Earth model navigation runs on at the site, with the gravity of [`Config::gravity`]
-    /// and the Earth rate of the plumb-line frame (`[site] deflection_north_arcsec`).
-    pub fn earth(&self) -> Earth {
-        Earth::at(self.site.latitude_deg * DEG, self.site.height_m).with_gravity(self.gravity().m_s2).with_deflection_north(self.site.deflection_north_arcsec * ARCSEC)
-    }
-
-    /// The simulated site's true gravity, `-g^n` in ENU (what a body at rest feels as
-    /// specific force): normal gravity plus the anomaly, along the plumb line, which a
-    /// deflection (xi north, eta east) tilts from the ellipsoid normal:
-    /// `f^n = g (sin eta, sin xi cos eta, cos xi cos eta)`.
-    fn true_rest_force_n(&self) -> nalgebra::Vector3<f64> {
-        let g = self.normal_gravity_m_s2() + self.site.gravity_anomaly_ug * MICRO_G;
-        let [xi, eta] = self.site.simulated_deflection_arcsec.map(|a| a * ARCSEC);
-        g * nalgebra::Vector3::new(eta.sin(), xi.sin() * eta.cos(), xi.cos() * eta.cos())
-    }
-
-    /// The scheme's timeline.
-    pub fn timeline(&self) -> Result<Timeline, ConfigError> {
-        let scheme = self.scheme_data.as_ref().ok_or_else(|| ConfigError::Parse { path: self.path.clone(), message: "scheme not loaded".into() })?;
-        scheme.timeline().map_err(|source| ConfigError::Scheme { path: self.path.clone(), cause: source })
-    }
-
-    /// The true motion of a simulated run.
-    pub fn trajectory(&self) -> Result<Trajectory, ConfigError> {
-        let oscillation = |o: Option<OscillationConfig>| {
-            o.map_or(Oscillation::default(), |o| Oscillation { amplitude_rad: o.amplitude_deg * DEG, period_s: o.period_s, phase_rad: o.phase_deg * DEG })
-        };
-        Ok(Trajectory {
-            timeline: self.timeline()?,
-            base_attitude: Euler { heading_rad: self.base.heading_deg * DEG, pitch_rad: self.base.pitch_deg * DEG, roll_rad: self.base.roll_deg * DEG },
-            swing: Swing { heading: oscillation(self.swing.heading), pitch: oscillation(self.swing.pitch), roll: oscillation(self.swing.roll) },
-            earth: Earth::at(self.site.latitude_deg * DEG, self.site.height_m),
-            rest_force_n: self.true_rest_force_n(),
-        })
-    }
-
-    /// The preset errors of the simulated IMU, SI.
-    pub fn sensor_errors(&self) -> SensorErrors {
-        SensorErrors::from_parameters(&self.errors)
-    }
-
-    /// The simulated IMU's noise, SI.
-    pub fn noise_model(&self) -> NoiseModel {
-        let n = &self.noise;
-        NoiseModel {
-            arw_rad_per_sqrt_s: n.arw_deg_per_sqrt_h * DEG_PER_SQRT_H,
-            vrw_m_per_s_per_sqrt_s: n.vrw_ug_per_sqrt_hz * MICRO_G_PER_SQRT_HZ,
-            gyro_quantum_rad: n.gyro_quantum_arcsec * ARCSEC,
-            accel_quantum_m_per_s: n.accel_quantum_m_per_s,
-            gyro_bias_instability_rad_per_s: n.gyro_bias_instability_deg_per_h * DEG_PER_H,
-            accel_bias_instability_m_per_s2: n.accel_bias_instability_ug * MICRO_G,
-            bias_correlation_time_s: n.bias_correlation_time_s,
-        }
-    }
-
-    /// The navigator's settings.
-    pub fn navigator_settings(&self) -> Result<NavigatorSettings, ConfigError> {
-        let align_seconds = match self.navigation.align_seconds {
-            Some(seconds) => seconds,
-            None => self.timeline()?.initial_dwell_s(),
-        };
-        Checker { path: &self.path }.positive("navigation.align_seconds (default: the scheme's initial dwell)", align_seconds)?;
-        Ok(NavigatorSettings { earth: self.earth(), alignment: self.navigation.alignment, align_seconds })
-    }
-
-    /// The estimator's settings.
-    pub fn estimator_settings(&self) -> EstimatorSettings {
-        let f = &self.filter;
-        let s = &f.initial_sigma;
-        let arw = f.arw_deg_per_sqrt_h.unwrap_or(if self.noise.arw_deg_per_sqrt_h > 0.0 { self.noise.arw_deg_per_sqrt_h } else { FILTER_ARW_FLOOR_DEG_PER_SQRT_H });
-        let vrw = f.vrw_ug_per_sqrt_hz.unwrap_or(if self.noise.vrw_ug_per_sqrt_hz > 0.0 { self.noise.vrw_ug_per_sqrt_hz } else { FILTER_VRW_FLOOR_UG_PER_SQRT_HZ });
-        EstimatorSettings {
-            earth: self.earth(),
-            tuning: FilterTuning {
-                attitude_sigma_rad: s.attitude_deg.map(|a| a * DEG),
-                velocity_sigma_m_per_s: s.velocity_m_per_s,
-                gyro_bias_sigma_rad_per_s: s.gyro_bias_deg_per_h * DEG_PER_H,
-                accel_bias_sigma_m_per_s2: s.accel_bias_ug * MICRO_G,
-                gyro_scale_sigma: s.gyro_scale_ppm * PPM,
-                gyro_misalignment_sigma_rad: s.gyro_misalignment_arcsec * ARCSEC,
-                accel_scale_sigma: s.accel_scale_ppm * PPM,
-                accel_misalignment_sigma_rad: s.accel_misalignment_arcsec * ARCSEC,
-                accel_quadratic_sigma_s2_per_m: s.accel_quadratic_micro_s2_per_m * MICRO_S2_PER_M,
-                arw_rad_per_sqrt_s: arw * DEG_PER_SQRT_H,
-                vrw_m_per_s_per_sqrt_s: vrw * MICRO_G_PER_SQRT_HZ,
-                measurement_sigma_m_per_s: f.measurement_sigma_m_per_s,
-            },
-            measurement_interval_samples: f.measurement_interval_samples,
-            measure_while_rotating: f.measure_while_rotating,
-            rotation_threshold_rad_per_s: f.rotation_threshold_deg_per_s * DEG,
-            model: match f.model {
-                ModelName::Paper => FilterModel::Paper,
-                ModelName::Extended => FilterModel::Extended(ExtensionTuning {
-                    inner_lever_arm_sigma_m: s.inner_lever_arm_mm * MM,
-                    accel_delay_sigma_s: s.accel_delay_us * MICROSECOND,
-                    rotation_centre_offset_sigma_m: s.rotation_centre_offset_mm * MM,
-                }),
-            },
-            bias_instability: self.bias_instability(),
-            rate_half_window_samples: crate::rate::half_window_for_quantum(f.gyro_quantum_arcsec * ARCSEC, 1.0 / self.sample_rate_hz, f.measurement_sigma_m_per_s),
-        }
-    }
-
-    /// The simulated IMU's accelerometer placement and timing, SI.
-    pub fn geometry(&self) -> ImuGeometry {
-        let g = &self.geometry;
-        ImuGeometry {
-            inner_lever_arm_x_m: g.inner_lever_arm_m.x.into(),
-            inner_lever_arm_y_m: g.inner_lever_arm_m.y.into(),
-            accel_delay_s: g.accel_delay_s,
-            rotation_centre_offset_m: g.rotation_centre_offset_m.into(),
-        }
-    }
-
-    /// Samples in one pass of the simulated scheme (its duration x the sample rate), refused
-    /// beyond [`MAX_SAMPLES_PER_PASS`].
-    pub fn samples_per_pass(&self) -> Result<u64, ConfigError> {
-        let duration_s = self.timeline()?.duration_s();
-        let samples = duration_s * self.sample_rate_hz;
-        let reason = format!("the scheme's {duration_s} s at {} Hz: more than MAX_SAMPLES_PER_PASS = {MAX_SAMPLES_PER_PASS} samples per pass", self.sample_rate_hz);
-        Checker { path: &self.path }.check("scheme duration x sample_rate_hz (samples per pass)", samples, samples <= MAX_SAMPLES_PER_PASS as f64, &reason)?;
-        Ok(samples as u64)
-    }
-
-    /// The simulated IMU of this config.
-    pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
-        self.samples_per_pass()?;
-        let simulator = ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed);
-        Ok(simulator.with_geometry(self.geometry()).with_transient(self.transient()))
-    }
-
-    /// The simulated IMU's turn-on transient, SI.
-    pub fn transient(&self) -> TurnOnTransient {
-        let t = &self.transient;
-        TurnOnTransient {
-            gyro_bias_rad_per_s: nalgebra::Vector3::from(t.gyro_bias_deg_per_h) * DEG_PER_H,
-            accel_bias_m_per_s2: nalgebra::Vector3::from(t.accel_bias_ug) * MICRO_G,
-            time_constant_s: t.time_constant_s,
-        }
     }
 }

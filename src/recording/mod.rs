@@ -73,6 +73,7 @@
 
 pub mod axes;
 pub mod binary;
+mod binary_checks;
 pub mod csv;
 pub mod csv_header;
 pub mod csv_write;

@@ -14,13 +14,13 @@
 //! A run that diverges stops with an [`EstimatorError`] naming the pass, the data time and
 //! the likely cause, never a result. After every update the estimator checks:
 //! - the state and covariance are finite (no NaN, no infinity);
-//! - no parameter estimate is beyond [`EXPLODED_ESTIMATE_SIGMAS`] of its initial 1-sigma,
+//! - no parameter estimate is beyond [`EXPLODED_ESTIMATE_SIGMAS`](crate::stages::divergence::EXPLODED_ESTIMATE_SIGMAS) of its initial 1-sigma,
 //!   and no parameter variance has grown (it can only shrink: there is no process noise
-//!   on the parameters) beyond [`GROWN_SIGMA_FACTOR`] of its initial 1-sigma;
+//!   on the parameters) beyond [`GROWN_SIGMA_FACTOR`](crate::stages::divergence::GROWN_SIGMA_FACTOR) of its initial 1-sigma;
 //! - the time-averaged normalised innovation squared (Bar-Shalom's consistency test),
 //!   `mean NIS = (1/W) sum_{k in window} nu_k^T S_k^-1 nu_k` over consecutive windows of
-//!   [`NIS_WINDOW_MEASUREMENTS`] updates, is not above [`NIS_DIVERGENCE_LIMIT`] in
-//!   [`NIS_DIVERGED_WINDOWS`] windows in a row. For a consistent filter `W mean NIS` is
+//!   [`NIS_WINDOW_MEASUREMENTS`](crate::stages::divergence::NIS_WINDOW_MEASUREMENTS) updates, is not above [`NIS_DIVERGENCE_LIMIT`](crate::stages::divergence::NIS_DIVERGENCE_LIMIT) in
+//!   [`NIS_DIVERGED_WINDOWS`](crate::stages::divergence::NIS_DIVERGED_WINDOWS) windows in a row. For a consistent filter `W mean NIS` is
 //!   chi-square with `3 W` degrees of freedom (mean 3); the limit is far beyond any chance
 //!   value, and one outlier, however large, spoils only one window: only innovations far
 //!   beyond their covariance for a sustained stretch trip it.
@@ -34,17 +34,16 @@ use crate::attitude::{quaternion_from_rotation_vector, skew};
 use crate::compensator::rate_at_end;
 use crate::earth::Earth;
 use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
-use crate::filter::{
-    parameter_state_name, BiasInstability, BodyMotion, CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, ExtendedParameterCovariance, ExtensionTuning,
-    FilterError, FilterTuning, OffCentreRows, PaperMarkovFilter, ParameterCovariance, EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT,
-};
+use crate::filter::{BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance};
+use crate::filter::{CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, PaperMarkovFilter};
 use crate::mechanization::CALIBRATION_FRAME;
 use crate::messages::NavSample;
 use crate::model::geometry::ImuGeometry;
-use crate::model::layout;
 use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::navigator::quaternion_from_array;
 use crate::rate::CentredRate;
+use crate::stages::divergence::{Divergence, NisWindow};
+use crate::stages::model_filter::ModelFilter;
 
 /// Which error model the filter carries.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,40 +73,6 @@ pub struct EstimatorSettings {
     /// Extended model: half window of the centred rate estimate ([`crate::rate`]), samples;
     /// the estimator runs this many samples behind its input.
     pub rate_half_window_samples: usize,
-}
-
-/// Velocity updates per window of the time-averaged NIS test (10 s at the default
-/// 10 Hz measurement rate).
-pub const NIS_WINDOW_MEASUREMENTS: u32 = 100;
-/// Mean NIS over one window beyond which the filter has diverged: innovations 10 times
-/// their predicted sigma (rms per axis) for a whole window. A consistent filter averages 3;
-/// the shipped configs peak at 11.9 (`static.toml`, pass 1, where the first-order error
-/// model meets the full preset errors; later passes below 1e-5) and `realistic.toml` at
-/// 3.3 in every pass (`PassEstimate::worst_mean_nis`).
-pub const NIS_DIVERGENCE_LIMIT: f64 = 300.0;
-/// Consecutive windows above [`NIS_DIVERGENCE_LIMIT`] that make a divergence (30 s at the
-/// default rate).
-pub const NIS_DIVERGED_WINDOWS: u32 = 3;
-/// A parameter estimate this many initial 1-sigmas from zero has exploded.
-pub const EXPLODED_ESTIMATE_SIGMAS: f64 = 1e3;
-/// A parameter 1-sigma this many times its initial value has grown, which a filter
-/// without process noise on the parameters cannot do: the covariance broke down.
-pub const GROWN_SIGMA_FACTOR: f64 = 2.0;
-
-/// How the filter diverged.
-#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-pub enum Divergence {
-    #[error("{0}")]
-    Update(#[from] FilterError),
-    #[error("the filter state or covariance is not finite (NaN or infinity)")]
-    NotFinite,
-    #[error("the velocity innovations averaged {mean_nis:.3e} times their variance over the last {NIS_WINDOW_MEASUREMENTS} updates, {NIS_DIVERGED_WINDOWS} such windows in a row (normalised innovation squared; consistent: 3, limit {NIS_DIVERGENCE_LIMIT})")]
-    Innovations { mean_nis: f64 },
-    #[error("parameter {} estimated at {estimate:.3e} (SI), {sigmas:.1e} times its initial 1-sigma (limit {EXPLODED_ESTIMATE_SIGMAS:e})", parameter_state_name(*state))]
-    /// `state` in the parameter order of [`layout::canonical_state`] (the 27, the geometry, the Markov states).
-    ExplodedEstimate { state: usize, estimate: f64, sigmas: f64 },
-    #[error("the 1-sigma of parameter {} grew to {factor:.3} times its initial value (limit {GROWN_SIGMA_FACTOR}): the covariance broke down", parameter_state_name(*state))]
-    GrownSigma { state: usize, factor: f64 },
 }
 
 /// The likely cause of a divergence, for the user.
@@ -162,118 +127,14 @@ pub struct GeometryEstimate {
     pub covariance_state: ExtendedParameterCovariance,
 }
 
-/// The filter of either model.
-#[derive(Clone, Debug)]
-enum ModelFilter {
-    Paper(Box<CalibrationFilter>),
-    Extended(Box<ExtendedFilter>),
-    PaperMarkov(Box<PaperMarkovFilter>),
-    ExtendedMarkov(Box<ExtendedMarkovFilter>),
-}
-
-impl ModelFilter {
-    fn new(settings: &EstimatorSettings) -> Self {
-        let (earth, tuning, markov) = (settings.earth, &settings.tuning, settings.bias_instability.as_ref());
-        match (settings.model, markov) {
-            (FilterModel::Paper, None) => ModelFilter::Paper(Box::new(CalibrationFilter::new(earth, tuning))),
-            (FilterModel::Extended(extension), None) => ModelFilter::Extended(Box::new(ExtendedFilter::extended(earth, tuning, &extension))),
-            (FilterModel::Paper, Some(_)) => ModelFilter::PaperMarkov(Box::new(CalibrationFilter::for_model(earth, tuning, None, markov))),
-            (FilterModel::Extended(extension), Some(_)) => ModelFilter::ExtendedMarkov(Box::new(CalibrationFilter::for_model(earth, tuning, Some(&extension), markov))),
-        }
-    }
-
-    /// True when the filter carries the extended model's geometry.
-    fn has_geometry(&self) -> bool {
-        matches!(self, ModelFilter::Extended(_) | ModelFilter::ExtendedMarkov(_))
-    }
-}
-
-/// Runs `$body` with `$f` bound to the filter of either model.
-macro_rules! with_filter {
-    ($filter:expr, $f:ident => $body:expr) => {
-        match $filter {
-            ModelFilter::Paper($f) => $body,
-            ModelFilter::Extended($f) => $body,
-            ModelFilter::PaperMarkov($f) => $body,
-            ModelFilter::ExtendedMarkov($f) => $body,
-        }
-    };
-}
-
-/// The divergence checks on a filter's state after an update (see the module doc).
-fn check_filter<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>, initial_sigma: &[f64]) -> Result<(), Divergence> {
-    if !(filter.x.iter().all(|v| v.is_finite()) && filter.p.diagonal().iter().all(|v| v.is_finite())) {
-        return Err(Divergence::NotFinite);
-    }
-    let sigma = filter.sigma();
-    for state in NAV_STATE_COUNT..N {
-        let initial = initial_sigma[state];
-        if initial == 0.0 {
-            continue; // a pinned state
-        }
-        let sigmas = filter.x[state].abs() / initial;
-        if sigmas > EXPLODED_ESTIMATE_SIGMAS {
-            return Err(Divergence::ExplodedEstimate { state: layout::canonical_state(P, state - NAV_STATE_COUNT), estimate: filter.x[state], sigmas });
-        }
-        let factor = sigma[state] / initial;
-        if factor > GROWN_SIGMA_FACTOR {
-            return Err(Divergence::GrownSigma { state: layout::canonical_state(P, state - NAV_STATE_COUNT), factor });
-        }
-    }
-    Ok(())
-}
-
-/// The first 27 of a parameter vector.
-fn paper_part<const P: usize>(v: &[f64; P]) -> [f64; ERROR_STATE_COUNT] {
-    std::array::from_fn(|i| v[i])
-}
-
-/// The paper's part of a pass's result from either filter.
-fn paper_estimate<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>) -> (SensorErrors, [f64; ERROR_STATE_COUNT], ParameterCovariance) {
-    let covariance = filter.parameter_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).into_owned();
-    (SensorErrors::from_state(&paper_part(&filter.parameter_estimate())), paper_part(&filter.parameter_sigma()), covariance)
-}
-
-/// The geometry part of a pass's result; `None` from a filter without the geometry states.
-fn geometry_estimate<const N: usize, const P: usize>(filter: &CalibrationFilter<N, P>) -> Option<GeometryEstimate> {
-    if !layout::has_geometry(P) {
-        return None;
-    }
-    let (estimate, sigma) = (filter.parameter_estimate(), filter.parameter_sigma());
-    let extension = |v: &[f64; P]| -> [f64; GEOMETRY_STATE_COUNT] { std::array::from_fn(|i| v[EXTENSION + i]) };
-    Some(GeometryEstimate {
-        residual: ImuGeometry::from_state(&extension(&estimate)),
-        sigma_state: extension(&sigma),
-        covariance_state: filter.parameter_covariance().fixed_view::<EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>(0, 0).into_owned(),
-    })
-}
-
-/// The time-averaged NIS over consecutive windows of [`NIS_WINDOW_MEASUREMENTS`].
-#[derive(Clone, Copy, Debug, Default)]
-struct NisWindow {
-    sum: f64,
-    count: u32,
-    /// Full windows in a row whose mean was above the limit.
-    windows_over: u32,
-    worst_mean: f64,
-}
-
-impl NisWindow {
-    /// Add one update's NIS; an error when it completes the last of
-    /// [`NIS_DIVERGED_WINDOWS`] windows in a row above the limit.
-    fn add(&mut self, nis: f64) -> Result<(), Divergence> {
-        self.sum += nis;
-        self.count += 1;
-        if self.count < NIS_WINDOW_MEASUREMENTS {
-            return Ok(());
-        }
-        let mean_nis = self.sum / f64::from(self.count);
-        let over = mean_nis.is_nan() || mean_nis > NIS_DIVERGENCE_LIMIT;
-        *self = NisWindow { windows_over: if over { self.windows_over + 1 } else { 0 }, worst_mean: self.worst_mean.max(mean_nis), ..NisWindow::default() };
-        match self.windows_over >= NIS_DIVERGED_WINDOWS {
-            true => Err(Divergence::Innovations { mean_nis }),
-            false => Ok(()),
-        }
+/// The filter the settings ask for, chosen once.
+fn model_filter(settings: &EstimatorSettings) -> Box<dyn ModelFilter> {
+    let (earth, tuning, markov) = (settings.earth, &settings.tuning, settings.bias_instability.as_ref());
+    match (settings.model, markov) {
+        (FilterModel::Paper, None) => Box::new(CalibrationFilter::new(earth, tuning)),
+        (FilterModel::Extended(extension), None) => Box::new(ExtendedFilter::extended(earth, tuning, &extension)),
+        (FilterModel::Paper, Some(_)) => Box::new(PaperMarkovFilter::for_model(earth, tuning, None, markov)),
+        (FilterModel::Extended(extension), Some(_)) => Box::new(ExtendedMarkovFilter::for_model(earth, tuning, Some(&extension), markov)),
     }
 }
 
@@ -281,7 +142,8 @@ impl NisWindow {
 #[derive(Clone, Debug)]
 pub struct Estimator {
     settings: EstimatorSettings,
-    filter: ModelFilter,
+    /// The filter of the settings' model, chosen once ([`model_filter`]).
+    filter: Box<dyn ModelFilter>,
     previous: Option<(UnitQuaternion<f64>, Vector3<f64>)>,
     /// Extended model: the last two samples' mean rates, newest first (the compensator's
     /// extrapolated rate at the end of each interval, [`rate_at_end`]).
@@ -316,9 +178,9 @@ pub struct Estimator {
 impl Estimator {
     /// An estimator at the start of a pass (parameter states at zero).
     pub fn new(settings: EstimatorSettings) -> Self {
-        let filter = ModelFilter::new(&settings);
+        let filter = model_filter(&settings);
         Estimator {
-            initial_sigma: with_filter!(&filter, f => f.sigma().iter().copied().collect()),
+            initial_sigma: filter.sigma(),
             filter,
             settings,
             previous: None,
@@ -358,11 +220,8 @@ impl Estimator {
     /// extended model's geometry states keep their own prior. The divergence checks measure
     /// against this prior.
     pub fn with_parameter_prior(mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance) -> Self {
-        with_filter!(&mut self.filter, filter => {
-            filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from_slice(mean);
-            filter.p.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).copy_from(covariance);
-            self.initial_sigma = filter.sigma().iter().copied().collect();
-        });
+        self.filter.set_parameter_prior(mean, covariance);
+        self.initial_sigma = self.filter.sigma();
         self
     }
 
@@ -376,7 +235,7 @@ impl Estimator {
     /// a feedback can happen at a sample index every stage knows from the data times alone.
     pub fn end_block(&mut self) {
         if self.previous.is_some() && self.samples_in_block > 0 {
-            with_filter!(&mut self.filter, f => f.propagate());
+            self.filter.propagate();
             self.samples_in_block = 0;
             self.block_is_rotating = false;
         }
@@ -399,19 +258,7 @@ impl Estimator {
     /// [`Self::at_block_boundary`].
     pub fn feed_back(&mut self, transform: &ParameterCovariance, navigation: bool) -> Option<(Vector3<f64>, Vector3<f64>)> {
         self.adequacy.change_coordinates(transform, &self.running_parameters().0);
-        let navigation_errors = with_filter!(&mut self.filter, filter => {
-            filter.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).fill(0.0);
-            let rows = transform * filter.p.fixed_rows::<ERROR_STATE_COUNT>(NAV_STATE_COUNT);
-            filter.p.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from(&rows);
-            let columns = filter.p.fixed_columns::<ERROR_STATE_COUNT>(NAV_STATE_COUNT) * transform.transpose();
-            filter.p.fixed_columns_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from(&columns);
-            filter.p = 0.5 * (filter.p + filter.p.transpose());
-            navigation.then(|| {
-                let errors = (filter.x.fixed_rows::<3>(layout::PHI).into_owned(), filter.x.fixed_rows::<3>(layout::DV).into_owned());
-                filter.x.fixed_rows_mut::<NAV_STATE_COUNT>(0).fill(0.0);
-                errors
-            })
-        });
+        let navigation_errors = self.filter.change_coordinates(transform, navigation);
         if let (Some((phi, dv)), Some((q, v))) = (navigation_errors, self.previous.as_mut()) {
             *q = quaternion_from_rotation_vector(&phi) * *q;
             *v -= dv;
@@ -421,18 +268,18 @@ impl Estimator {
 
     /// The divergence checks after an update with normalised innovation squared `nis`.
     fn check(&mut self, nis: f64) -> Result<(), Divergence> {
-        with_filter!(&self.filter, f => check_filter(f, &self.initial_sigma))?;
+        self.filter.check(&self.initial_sigma)?;
         self.nis.add(nis)
     }
 
     /// The running estimate and 1-sigma of the 27 paper parameter states (SI), either model.
     pub fn running_parameters(&self) -> ([f64; ERROR_STATE_COUNT], [f64; ERROR_STATE_COUNT]) {
-        with_filter!(&self.filter, f => (paper_part(&f.parameter_estimate()), paper_part(&f.parameter_sigma())))
+        self.filter.running_parameters()
     }
 
     /// The running covariance of the 27 paper parameter states (SI), either model.
     pub fn running_covariance(&self) -> ParameterCovariance {
-        with_filter!(&self.filter, f => f.parameter_covariance().fixed_view::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).into_owned())
+        self.filter.running_covariance()
     }
 
     /// Velocity measurements applied so far in this pass (a history records a row each time it grows).
@@ -510,15 +357,15 @@ impl Estimator {
             let body = Vector3::new(change.y * rho_x.z - change.z * rho_x.y, change.z * rho_y.x - change.x * rho_y.z, 0.0);
             self.size_effect_gap_n += c_bn_mid * body;
             let motion = BodyMotion { w_dot_rad_per_s2: (rate_end - rate_start) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
-            with_filter!(&mut self.filter, f => f.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt));
+            self.filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt);
         } else {
-            with_filter!(&mut self.filter, f => f.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt));
+            self.filter.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt);
         }
         self.samples += 1;
         self.samples_in_block += 1;
         self.block_is_rotating |= w_ib_b.norm() > self.settings.rotation_threshold_rad_per_s;
         if self.samples_in_block >= self.settings.measurement_interval_samples {
-            with_filter!(&mut self.filter, f => f.propagate());
+            self.filter.propagate();
             if measure && (self.settings.measure_while_rotating || !self.block_is_rotating) {
                 let updated = match rate_end {
                     Some(rate_end) => {
@@ -527,27 +374,20 @@ impl Estimator {
                         let h_centre: Matrix3<f64> = c_bn * skew(&(rate_end - c_bn.transpose() * w_in_n));
                         let offset_velocity_n = h_centre * self.applied.rotation_centre_offset_m;
                         let z = v_n + self.size_effect_gap_n - offset_velocity_n;
-                        with_filter!(&mut self.filter, filter => {
-                            let centre = filter.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
-                            // Linearised about the running estimate of the offset (the EKF's point).
-                            let rows = OffCentreRows { attitude: -skew(&(offset_velocity_n + h_centre * centre)), centre: h_centre };
-                            self.last_innovation = z
-                                - filter.x.fixed_rows::<3>(layout::DV).into_owned()
-                                - rows.centre * centre
-                                - rows.attitude * filter.x.fixed_rows::<3>(layout::PHI).into_owned();
-                            filter.update_off_centre(&z, Some(&rows))
-                        })
+                        let (innovation, updated) = self.filter.update_off_centre(&z, &offset_velocity_n, &h_centre);
+                        self.last_innovation = innovation;
+                        updated
                     }
-                    None => with_filter!(&mut self.filter, f => {
-                        // The velocity-error states (`H = [0 I 0]`).
-                        self.last_innovation = v_n - f.x.fixed_rows::<3>(layout::DV).into_owned();
-                        f.update(&v_n)
-                    }),
+                    None => {
+                        let (innovation, updated) = self.filter.update_velocity(&v_n);
+                        self.last_innovation = innovation;
+                        updated
+                    }
                 };
                 let checked = updated.map_err(Divergence::from).and_then(|nis| self.check(nis).map(|()| nis));
                 let nis = checked.map_err(|divergence| EstimatorError { pass: self.pass, time_s: nav.time_s, divergence })?;
                 self.measurements += 1;
-                let whitened = with_filter!(&self.filter, f => f.whitened_innovation);
+                let whitened = self.filter.whitened_innovation();
                 if self.adequacy.after_update(nav.time_s, nis, &whitened) {
                     let (estimate, _) = self.running_parameters();
                     self.adequacy.snapshot(nav.time_s, estimate, self.running_covariance());
@@ -570,10 +410,10 @@ impl Estimator {
             let _ = self.process_oldest(false);
         }
         if self.previous.is_some() {
-            with_filter!(&mut self.filter, f => f.propagate());
+            self.filter.propagate();
         }
-        let (residual, sigma_state, covariance_state) = with_filter!(&self.filter, f => paper_estimate(f));
-        let geometry = with_filter!(&self.filter, f => geometry_estimate(f));
+        let (residual, sigma_state, covariance_state) = self.filter.paper_estimate();
+        let geometry = self.filter.geometry_estimate().map(|(residual, sigma_state, covariance_state)| GeometryEstimate { residual, sigma_state, covariance_state });
         let adequacy = self.adequacy.finish(&self.running_parameters().0, &covariance_state);
         PassEstimate {
             residual,
@@ -591,22 +431,7 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// One outlier, however large, spoils one window and is forgotten; innovations far
-    /// beyond their covariance for three windows in a row are a divergence.
-    #[test]
-    fn nis_test_trips_on_sustained_innovations_not_on_one_outlier() {
-        let mut window = NisWindow::default();
-        let consistent = 3.0;
-        for k in 0..10 * NIS_WINDOW_MEASUREMENTS {
-            let nis = if k % (2 * NIS_WINDOW_MEASUREMENTS) == 7 { 1e12 } else { consistent };
-            assert_eq!(window.add(nis), Ok(()), "update {k}");
-        }
-        let sustained = 2.0 * NIS_DIVERGENCE_LIMIT;
-        let trips = (0..NIS_DIVERGED_WINDOWS * NIS_WINDOW_MEASUREMENTS).map(|_| window.add(sustained)).position(|r| r.is_err());
-        assert_eq!(trips, Some((NIS_DIVERGED_WINDOWS * NIS_WINDOW_MEASUREMENTS - 1) as usize));
-        assert!(window.worst_mean > 1e9);
-    }
+    use crate::filter::NAV_STATE_COUNT;
 
     fn settings() -> EstimatorSettings {
         let config = crate::config::Config::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/short.toml")).unwrap();

@@ -3,7 +3,9 @@
 
 pub mod adequacy;
 pub mod compensator;
+pub mod divergence;
 pub mod estimator;
 pub mod messages;
+mod model_filter;
 pub mod navigator;
 pub mod rate;
