@@ -1,4 +1,4 @@
-//! The calibration result (SPEC section 8) and its printed table in the layout of the
+//! The calibration result (docs/src/formats.md, the result) and its printed table in the layout of the
 //! paper's Table 1.
 
 use std::collections::BTreeMap;
@@ -25,7 +25,7 @@ pub struct LatencySummary {
     pub max: u64,
 }
 
-/// The result of a calibration run, exactly the SPEC section 8 schema.
+/// The result of a calibration run, exactly the result schema of docs/src/formats.md.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationResult {
     pub estimate: ParameterSet,

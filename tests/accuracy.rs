@@ -1,4 +1,4 @@
-//! The reproduction targets (SPEC section 7, issue 2): the paper's static and swing
+//! The reproduction targets (the paper's Table 1 case): the paper's static and swing
 //! cases to 0.01% on all 24 parameters, and an honest 1-sigma on noisy data. Run in
 //! release mode (`cargo test --release`): each is a full three-pass paper scheme.
 

@@ -1,4 +1,4 @@
-//! The simulator's physics of a real IMU on a real turntable (SPEC section 8): accelerometers
+//! The simulator's physics of a real IMU on a real turntable (docs/src/formats.md, the result): accelerometers
 //! off the rotation centre, inner lever arms, an accelerometer time offset, and a bias
 //! instability that starts from its stationary distribution. Each is checked against
 //! something the simulator does not share: the mechanization, or the same motion sampled

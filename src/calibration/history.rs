@@ -29,7 +29,7 @@ pub const ATTITUDE_AT: usize = 54;
 
 /// The columns after the parameters: the navigated velocity (the filter's measurement, ENU,
 /// the velocity error since the true velocity is zero), the innovation `z - H x` (the
-/// velocity residual), and the navigated attitude (SPEC section 1 Euler angles).
+/// velocity residual), and the navigated attitude (Euler angles as docs/src/conventions.md defines them).
 pub const EXTRA_COLUMNS: [&str; 9] = ["v_e_m_s", "v_n_m_s", "v_u_m_s", "nu_e_m_s", "nu_n_m_s", "nu_u_m_s", "heading_deg", "pitch_deg", "roll_deg"];
 
 /// Why a history file could not be read.

@@ -1,4 +1,4 @@
-//! The calibration loop (SPEC section 6, the paper's Steps 1-7).
+//! The calibration loop (the paper's Steps 1-7; docs/src/design.md, "Passes and the fold").
 //!
 //! A pass runs the same raw data through compensator -> navigator -> estimator; at its
 //! end the estimated residual is folded into the accumulated parameter set, which the

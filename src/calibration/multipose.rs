@@ -1,7 +1,7 @@
 //! Multi-pose calibration: the sensor errors from still poses and the motion between them,
 //! with no turntable, no scheme and no Earth rate (hand-placed MEMS recordings).
 //!
-//! The model is sinscal's forward error model (SPEC section 2) plus, optionally, the gyros'
+//! The model is sinscal's forward error model (docs/src/design.md, "The sensor error model") plus, optionally, the gyros'
 //! sensitivity to specific force `G` (3 x 3, rad/s per m/s^2):
 //!
 //! ```text

@@ -197,7 +197,7 @@ pub struct TransientConfig {
 const MAX_TRANSIENT_GYRO_DEG_PER_H: f64 = 100.0;
 const MAX_TRANSIENT_ACCEL_UG: f64 = 10_000.0;
 
-/// Where the simulated IMU's accelerometers sit and when they sample (SPEC section 8, the
+/// Where the simulated IMU's accelerometers sit and when they sample (docs/src/formats.md, the
 /// extended model's effects). Absent: the paper's ideal IMU.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

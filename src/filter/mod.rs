@@ -1,4 +1,4 @@
-//! The 33-state calibration Kalman filter (SPEC section 5).
+//! The 33-state calibration Kalman filter (docs/src/design.md, "The Kalman filter").
 //!
 //! State `x = [phi (3), dv (3), Bg (3), Ba (3), dKg (9), dKa (9), Da (3)]`: the first six
 //! are the navigation errors `e`, the other 27 the constant sensor-error parameters `p`.

@@ -1,7 +1,7 @@
 //! Attitude algebra on nalgebra static types: skew matrices, rotation vectors,
 //! the project's Euler convention.
 //!
-//! Convention (SPEC section 1): navigation frame ENU, attitude `C_b^n` maps body
+//! Convention (docs/src/conventions.md): navigation frame ENU, attitude `C_b^n` maps body
 //! vectors into the navigation frame, and
 //! `C_b^n = Rz(psi) Rx(theta) Ry(gamma)` with heading `psi` about Up (positive turns
 //! North toward West), pitch `theta` about x, roll `gamma` about y.
@@ -15,7 +15,7 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
-/// Euler angles in the SPEC section 1 convention.
+/// Euler angles in the convention of docs/src/conventions.md.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Euler {
     /// Heading psi, rad, about Up; positive turns North toward West.

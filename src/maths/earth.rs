@@ -1,5 +1,5 @@
 //! The Earth model: WGS-84 ellipsoid, normal gravity, Earth rate, and the
-//! navigation-frame rates of an ENU frame at a point (SPEC section 1).
+//! navigation-frame rates of an ENU frame at a point (docs/src/conventions.md).
 //!
 //! ```
 //! use sinscal::earth::Earth;
@@ -35,7 +35,7 @@ pub const MAX_GRAVITY_ANOMALY_M_S2: f64 = 0.01;
 pub const GRAVITY_RANGE_M_S2: std::ops::RangeInclusive<f64> = 9.7..=9.9;
 
 /// WGS-84 normal gravity at latitude `latitude_rad` and height `height_m`, m/s^2:
-/// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h` (SPEC section 1).
+/// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h` (docs/src/conventions.md).
 pub fn normal_gravity_m_s2(latitude_rad: f64, height_m: f64) -> f64 {
     let sin_l = latitude_rad.sin();
     let sin2_l = sin_l * sin_l;

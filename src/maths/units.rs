@@ -1,7 +1,7 @@
 //! Units at the public edges and the physical constants they rest on.
 //!
 //! Everything inside the library is SI (rad, s, m). These constants convert the
-//! units the navigation community quotes parameters in (SPEC section 1).
+//! units the navigation community quotes parameters in (docs/src/conventions.md).
 //!
 //! ```
 //! use sinscal::units::{DEG_PER_H, PPM};
@@ -30,5 +30,5 @@ pub const STANDARD_GRAVITY_M_PER_S2: f64 = 9.80665;
 pub const MICRO_G: f64 = 1e-6 * STANDARD_GRAVITY_M_PER_S2;
 /// One ug/sqrt(Hz) (velocity random walk) in m/s/sqrt(s).
 pub const MICRO_G_PER_SQRT_HZ: f64 = MICRO_G;
-/// The accelerometer quadratic unit of SPEC section 1, 1e-6 s^2/m, in s^2/m.
+/// The accelerometer quadratic unit of docs/src/conventions.md, 1e-6 s^2/m, in s^2/m.
 pub const MICRO_S2_PER_M: f64 = 1e-6;

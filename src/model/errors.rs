@@ -1,4 +1,4 @@
-//! The sensor error model (SPEC section 2): 24 parameters, the forward model that
+//! The sensor error model (docs/src/design.md, "The sensor error model"): 24 parameters, the forward model that
 //! corrupts true rates and specific forces, its exact inverse, and the fold that
 //! composes a residual estimate into an accumulated parameter set.
 //!
@@ -123,7 +123,7 @@ impl SensorErrors {
         Ok(f)
     }
 
-    /// The 27 filter states of this parameter set, in the SPEC section 5 order:
+    /// The 27 filter states of this parameter set, in the filter's state order (docs/src/design.md, "The Kalman filter"):
     /// Bg (3), Ba (3), dKg (9, row-major), dKa (9, row-major), Da (3).
     pub fn to_state(&self) -> [f64; ERROR_STATE_COUNT] {
         let mut state = [0.0; ERROR_STATE_COUNT];
@@ -180,7 +180,7 @@ impl SensorErrors {
         }
     }
 
-    /// The parameter set in the units of the result schema (SPEC section 8).
+    /// The parameter set in the units of the result schema (docs/src/formats.md, the result).
     pub fn to_parameters(&self) -> ParameterSet {
         let g = &self.gyro_matrix;
         let a = &self.accel_matrix;
@@ -244,7 +244,7 @@ pub struct AccelMisalignment {
     pub zy: f64,
 }
 
-/// The 24 parameters in the units of SPEC section 8 (also the config's preset errors).
+/// The 24 parameters in the units of the result schema (docs/src/formats.md) (also the config's preset errors).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ParameterSet {
@@ -353,7 +353,7 @@ pub fn magnitude_limit(unit: &str) -> f64 {
 /// of gyro bias (a MEMS gyro's; whether the calibration can start from such a bias is
 /// the prior's question, `Calibration::check_small_angle`), 1 % of scale factor, 1 deg of misalignment, 10 mg of accelerometer bias,
 /// and a quadratic of 1e-3 s^2/m (10 mg at 1 g). The filter's model is linear in the
-/// errors (SPEC section 5 drops their products); at these sizes a product is about 1e-4,
+/// errors (the filter's first-order model drops their products); at these sizes a product is about 1e-4,
 /// the accuracy the calibration aims at, and beyond them the estimates would not mean
 /// what they say (a 99999 ppm scale factor is a different sensor, not an error).
 pub fn model_limit(unit: &str) -> f64 {
@@ -395,7 +395,7 @@ pub const PARAMETER_NAMES: [(&str, &str); 24] = [
 ];
 
 impl ParameterSet {
-    /// The paper's preset errors (SPEC section 7, Table 1).
+    /// The paper's preset errors (the paper's Table 1).
     pub fn paper_preset() -> Self {
         ParameterSet {
             gyro_bias_deg_per_h: [0.03, 0.05, 0.04],

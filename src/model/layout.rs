@@ -1,4 +1,4 @@
-//! The one table of the filter's state layout (SPEC section 5): which state is where.
+//! The one table of the filter's state layout (docs/src/design.md, "The Kalman filter"): which state is where.
 //!
 //! The state vector is `x = [e; p]`: the 6 navigation errors `e = [phi (3); dv (3)]`, then the
 //! 27 sensor-error states `p = [Bg (3); Ba (3); dKg (9, row-major); dKa (9, row-major); Da (3)]`.

@@ -1,5 +1,5 @@
-//! The sensor error model (SPEC section 2) and the one table of the filter's state layout
-//! (SPEC section 5) that the filter, the fold, the wire types and the report all read.
+//! The sensor error model (docs/src/design.md, "The sensor error model") and the one table of the filter's state layout
+//! (docs/src/design.md, "The Kalman filter") that the filter, the fold, the wire types and the report all read.
 
 pub mod covariance;
 pub mod errors;

@@ -1,5 +1,5 @@
 //! Excitation schemes as data: a list of `dwell` and `rotate` segments read from TOML
-//! (SPEC section 3), and the timeline of smooth motion pieces they expand into.
+//! (docs/src/schemes.md), and the timeline of smooth motion pieces they expand into.
 //!
 //! ```
 //! use sinscal::scheme::Scheme;

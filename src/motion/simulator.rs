@@ -1,5 +1,5 @@
 //! The IMU source stage for simulated runs: exact increments of the true motion,
-//! corrupted by the sensor error model and noise (SPEC section 2).
+//! corrupted by the sensor error model and noise (docs/src/design.md, "The sensor error model").
 //!
 //! Per sample `k` over `(t_{k-1}, t_k]`:
 //! 1. true increments `dtheta = int w_ib^b dt`, `dvel = int f^b dt`, by 4-node

@@ -1,5 +1,5 @@
 //! The true motion of the IMU: the turntable timeline on top of a base that may swing,
-//! at a fixed point on the rotating Earth (SPEC section 3).
+//! at a fixed point on the rotating Earth (docs/src/schemes.md).
 //!
 //! Frames: n is the local ENU frame, p the turntable base (platform), b the IMU body.
 //! `C_b^n(t) = C_p^n(t) C_b^p(t)`, where `C_p^n` is the base attitude (initial attitude

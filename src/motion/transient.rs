@@ -5,7 +5,7 @@
 //! Per axis the bias above its settled value (the settled value is the preset `Bg`, `Ba`):
 //! `b(t) = b_0 exp(-t / tau)`, `t` from the start of the recording. The simulator applies
 //! the model to the mean over each sample interval `(t_0, t_1]`, as the error model of
-//! SPEC section 2 does, and that mean is exact:
+//! the sensor error model does (docs/src/design.md), and that mean is exact:
 //! `(1 / (t_1 - t_0)) int b(t) dt = b_0 tau (exp(-t_0 / tau) - exp(-t_1 / tau)) / (t_1 - t_0)`.
 
 use nalgebra::Vector3;

@@ -1,5 +1,5 @@
 //! Self-alignment from the IMU's own data over a still (or gently swinging) window
-//! (SPEC section 4). No truth attitude enters here.
+//! (docs/src/design.md, "Navigation"). No truth attitude enters here.
 //!
 //! * Analytic coarse alignment (static base): the mean specific force and mean rate
 //!   over the window are the body-frame images of `-g^n` and `w_ie^n`; TRIAD with

@@ -1,4 +1,4 @@
-//! ENU strapdown mechanization for a base that does not travel (SPEC section 4).
+//! ENU strapdown mechanization for a base that does not travel (docs/src/design.md, "Navigation").
 //!
 //! Each update runs, in this order (KF-GINS style): velocity from the attitude at the
 //! start of the interval, then position (held: the base does not travel, so latitude,

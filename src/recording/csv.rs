@@ -1,4 +1,4 @@
-//! Reading the CSV exchange format (SPEC section 9): the rows (parsed by the `csv` crate), their
+//! Reading the CSV exchange format (docs/src/formats.md, the CSV format): the rows (parsed by the `csv` crate), their
 //! checks and the streaming reader; plain or gzip-compressed input.
 
 use std::fmt;
@@ -243,7 +243,7 @@ fn scale_to_clock(samples: &mut [ImuSample], form: CsvForm, clock: &ClockFit) {
     }
 }
 
-/// Read a CSV recording (SPEC section 9) from a file (gzip-compressed if it opens with the
+/// Read a CSV recording (docs/src/formats.md, the CSV format) from a file (gzip-compressed if it opens with the
 /// gzip magic bytes). See the module doc for the format.
 pub fn read_csv(path: &Path, options: &ReadOptions) -> Result<Recording, RecordingError> {
     read_csv_from(open_input(path)?, &path.display().to_string(), options)

@@ -1,4 +1,4 @@
-//! Recorded IMU data: the CSV exchange format (SPEC section 9), the native binary
+//! Recorded IMU data: the CSV exchange format (docs/src/formats.md, the CSV format), the native binary
 //! format (the fast path), axis and unit mapping onto the IMU body frame, and what can
 //! be learned from the data alone (the alignment window and the sensor noise).
 //!

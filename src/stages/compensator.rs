@@ -1,5 +1,5 @@
 //! The compensator stage: raw IMU samples in, compensated samples out, with the exact
-//! inverse of the sensor error model (SPEC section 2) on the mean rate and mean
+//! inverse of the sensor error model (docs/src/design.md, "The sensor error model") on the mean rate and mean
 //! specific force of each interval.
 //!
 //! With a geometry ([`ImuGeometry`], the extended model), after that inverse:
