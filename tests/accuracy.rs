@@ -1,4 +1,4 @@
-//! The reproduction targets (SPEC section 7, issue 2): the paper's static and swing
+//! The reproduction targets (the paper's Table 1 case): the paper's static and swing
 //! cases to 0.01% on all 24 parameters, and an honest 1-sigma on noisy data. Run in
 //! release mode (`cargo test --release`): each is a full three-pass paper scheme.
 
@@ -13,8 +13,7 @@ use sinscal::units::MICRO_G;
 
 fn calibrate(config: &Config) -> CalibrationResult {
     let raw: Vec<_> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
+    let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap();
     CalibrationResult {
         truth: Some(config.errors),
         samples: raw.len() as u64,

@@ -1,4 +1,4 @@
-//! The simulator's physics of a real IMU on a real turntable (SPEC section 8): accelerometers
+//! The simulator's physics of a real IMU on a real turntable (docs/src/formats.md, the result): accelerometers
 //! off the rotation centre, inner lever arms, an accelerometer time offset, and a bias
 //! instability that starts from its stationary distribution. Each is checked against
 //! something the simulator does not share: the mechanization, or the same motion sampled
@@ -11,7 +11,7 @@ use sinscal::config::Config;
 use sinscal::errors::ParameterSet;
 use sinscal::mechanization::{Strapdown, CALIBRATION_FRAME};
 use sinscal::messages::ImuSample;
-use sinscal::simulator::ImuGeometry;
+use sinscal::model::geometry::ImuGeometry;
 
 fn perfect(name: &str) -> Config {
     let mut config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)).unwrap();

@@ -7,8 +7,11 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use sinscal::calibration::feedback::Feedback;
+use sinscal::calibration::passes::Passes;
+use sinscal::calibration::precalibration::Precalibration;
 use sinscal::calibration::Calibration;
-use sinscal::config::{Config, Feedback, Passes, Precalibration};
+use sinscal::config::Config;
 use sinscal::messages::ImuSample;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, FeedbackPlan, Pacing, ProtocolError, Silent, Simulated};
@@ -50,12 +53,11 @@ fn one_pass(config: &Config) -> (Result<EstimatorOutcome, ProtocolError>, LocalR
     (outcome, params_rx)
 }
 
-/// The engine's own single-threaded pass over the same samples.
+/// The in-process host's calibration of the same samples (the stages polled round-robin in
+/// one thread), against which the loops run one after another and the threads host are checked.
 fn reference(config: &Config) -> Calibration {
     let raw: Vec<ImuSample> = config.simulator().unwrap().collect();
-    let mut calibration = Calibration::from_config(config).unwrap();
-    calibration.run_in_process(&raw).unwrap();
-    calibration
+    in_process::calibrate(&raw, Calibration::from_config(config).unwrap()).unwrap()
 }
 
 #[test]

@@ -1,10 +1,9 @@
-//! The calibration loop (SPEC section 6, the paper's Steps 1-7).
+//! The calibration loop (the paper's Steps 1-7; docs/src/design.md, "Passes and the fold").
 //!
 //! A pass runs the same raw data through compensator -> navigator -> estimator; at its
 //! end the estimated residual is folded into the accumulated parameter set, which the
 //! next pass's compensator applies, with navigation re-aligned. Within a pass the data
-//! flow is feed-forward, so any host (this in-process loop, threads, processes) gives the
-//! same bits.
+//! flow is feed-forward, so any host (in-process, threads, processes) gives the same bits.
 //!
 //! **The prior stays anchored** (an iterated filter): the total error `p` has the prior
 //! `N(0, P_0)` in every pass. The fold is affine in the residual `r`,
@@ -21,55 +20,53 @@
 //! not converged after [`AUTO_MAX_PASSES`] passes stops with
 //! [`CalibrationError::NotConverged`] naming what still moves.
 //!
+//! This module holds the state across passes and the per-sample steps (the closed-loop step,
+//! the fold at a pass end); the loop over the samples is the pipeline's protocol, the one
+//! implementation every host runs (`sinscal_pipeline::host::in_process::calibrate` in one
+//! thread):
+//!
 //! ```no_run
 //! use sinscal::calibration::Calibration;
 //! use sinscal::config::Config;
 //! let config = Config::from_file(std::path::Path::new("config/static.toml")).unwrap();
 //! let raw: Vec<_> = config.simulator().unwrap().collect();
-//! let mut calibration = Calibration::from_config(&config).unwrap();
-//! calibration.run_in_process(&raw).unwrap();
+//! let calibration = sinscal_pipeline::host::in_process::calibrate(&raw, Calibration::from_config(&config).unwrap()).unwrap();
 //! println!("{:?}", calibration.estimate());
 //! ```
 
 pub mod allan;
+pub mod feedback;
 pub mod figures;
 pub mod frame_hints;
 pub mod grade;
 pub mod history;
 pub mod multipose;
 pub mod noise;
+pub mod passes;
 pub mod plan;
 pub mod poses;
 pub mod precalibration;
 pub mod widening;
 pub mod window;
 
-use nalgebra::{SVector, Vector3};
+use nalgebra::SVector;
 
-use crate::alignment::AlignmentError;
 use crate::compensator::Compensator;
-use crate::config::{Config, ConfigError, Feedback, Passes, Precalibration};
-use crate::earth::EARTH_RATE_RAD_PER_S;
 use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
 use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
 use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, NAV_STATE_COUNT};
-use crate::messages::{ImuSample, NavSample};
+use crate::model::covariance::ResultCovariance;
+use crate::model::geometry::{ImuGeometry, GEOMETRY_STATE_NAMES};
+use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::navigator::{Navigator, NavigatorSettings};
 use crate::plan::{observability_ratios, prior_parameter_sigma};
-use crate::report::ResultCovariance;
-use crate::simulator::{ImuGeometry, GEOMETRY_STATE_COUNT, GEOMETRY_STATE_NAMES};
-use crate::units::{DEG, DEG_PER_H};
+use feedback::{Feedback, FeedbackStep};
+use passes::{change_in_sigmas, describe_moving, moving_parameters, Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
 use precalibration::{GyroBiasPrecalibration, PrecalibrationError, PrecalibrationEstimate, PrecalibrationPlan};
 
 /// Why a calibration stopped.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum CalibrationError {
-    /// The alignment failed in a filter pass (`pass` from 0, shown from 1).
-    #[error("pass {pass_number}: {error}", pass_number = pass + 1)]
-    Alignment { pass: u32, error: AlignmentError },
-    /// The alignment failed in pass 0, the gyro-bias pre-calibration's, before any filter pass.
-    #[error("pass 0 (gyro-bias pre-calibration): {0}")]
-    PrecalibrationAlignment(AlignmentError),
     #[error(transparent)]
     Diverged(#[from] EstimatorError),
     /// The fold of a pass's residual into the accumulated set left a NaN or infinity.
@@ -105,46 +102,8 @@ or a scheme that leaves them unobservable (`sinscal plan --scheme FILE`)", movin
 /// 2 deg/h (9 deg) converge, 4.5 deg/h (20 deg) diverge.
 pub const MAX_ALIGNMENT_HEADING_ERROR_DEG: f64 = 15.0;
 
-/// `atan(b / (W cos L))`, deg: the heading error a gyro bias `b` (deg/h) gives a
-/// gyrocompassing alignment at the config's latitude.
-fn alignment_heading_error_deg(config: &Config, bias_deg_per_h: f64) -> f64 {
-    let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
-    (bias_deg_per_h / horizontal_earth_rate_deg_per_h).atan() / DEG
-}
-
 /// Offset of dKa in the 27 states ([`SensorErrors::to_state`]), for its pinned entries.
 const DKA_STATE_OFFSET: usize = 15;
-
-/// Most passes [`Passes::Auto`] runs before it reports that the calibration did not converge.
-pub const AUTO_MAX_PASSES: u32 = 12;
-/// [`Passes::Auto`] stops after the pass in which every parameter's estimate moved by less
-/// than this fraction of its 1-sigma: another pass would change nothing the sigma can see.
-pub const CONVERGED_FRACTION_OF_SIGMA: f64 = 0.01;
-/// Parameters a non-convergence message names, the largest changes first.
-const MOVING_NAMED: usize = 6;
-
-fn describe_moving(moving: &[(&'static str, f64)]) -> String {
-    let named: Vec<String> = moving.iter().take(MOVING_NAMED).map(|(name, sigmas)| format!("{name} ({sigmas:.3} sigma)")).collect();
-    let more = moving.len().saturating_sub(MOVING_NAMED);
-    let rest = if more > 0 { format!(" and {more} more") } else { String::new() };
-    format!("{}{rest}", named.join(", "))
-}
-
-/// The change of every parameter's estimate in one pass over its 1-sigma after that pass,
-/// [`PARAMETER_NAMES`] order.
-pub fn change_in_sigmas(before: &ParameterSet, after: &ParameterSet, sigma: &ParameterSet) -> [f64; 24] {
-    let (before, after, sigma) = (before.to_array(), after.to_array(), sigma.to_array());
-    std::array::from_fn(|i| (after[i] - before[i]).abs() / sigma[i])
-}
-
-/// The parameters whose change in sigmas is not below [`CONVERGED_FRACTION_OF_SIGMA`],
-/// the largest first (a NaN counts as moving).
-pub fn moving_parameters(change_sigmas: &[f64; 24]) -> Vec<(&'static str, f64)> {
-    let mut moving: Vec<(&'static str, f64)> =
-        PARAMETER_NAMES.iter().zip(change_sigmas).filter(|(_, c)| c.is_nan() || **c >= CONVERGED_FRACTION_OF_SIGMA).map(|((name, _), c)| (*name, *c)).collect();
-    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
-    moving
-}
 
 /// The fold's Jacobian at the accumulated set `accumulated`: `fold(A, r) = A + J r` holds
 /// exactly (every term of the fold is linear in the residual), so column `j` is
@@ -197,26 +156,6 @@ pub struct Calibration {
     precalibration: Option<PrecalibrationEstimate>,
 }
 
-/// A data time this close to a feedback instant counts as reached, s (sample times are
-/// sums of intervals, the scheme's instants exact).
-const FEEDBACK_TIME_TOLERANCE_S: f64 = 1e-9;
-
-/// True when `sample` starts at or after the feedback instant `time_s`: the feedback due
-/// then happens before it (every stage decides this from the data times alone).
-pub fn feedback_reached(sample: &ImuSample, time_s: f64) -> bool {
-    (sample.time_s - sample.dt_s).partial_cmp(&(time_s - FEEDBACK_TIME_TOLERANCE_S)) != Some(std::cmp::Ordering::Less)
-}
-
-/// One closed-loop step ([`Calibration::feedback_step`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct FeedbackStep {
-    /// The parameter set the compensator applies from now on.
-    pub errors: SensorErrors,
-    /// The attitude error `phi` (rad) and velocity error `dv` (m/s) the navigator removes
-    /// ([`Feedback::Navigation`] only).
-    pub navigation: Option<(Vector3<f64>, Vector3<f64>)>,
-}
-
 impl Calibration {
     /// A calibration that starts from a perfect-IMU parameter set.
     pub fn new(navigator: NavigatorSettings, estimator: EstimatorSettings, passes: Passes) -> Self {
@@ -264,39 +203,6 @@ impl Calibration {
         self.precalibration = Some(estimate);
     }
 
-    /// Pass 0 over a stream of samples in this thread: compensator and navigator as in a pass
-    /// (the same samples a pipeline's estimator stage sees), the dwells into the pre-calibration.
-    pub fn precalibrate_streaming<E: From<CalibrationError>>(&mut self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<(), E> {
-        let Some(mut precalibrator) = self.precalibrator() else { return Ok(()) };
-        let mut compensator = self.compensator();
-        let mut navigator = self.navigator();
-        for sample in samples {
-            let nav = navigator.process(&compensator.process(&sample?)).map_err(CalibrationError::PrecalibrationAlignment)?;
-            precalibrator.process(&nav);
-        }
-        self.end_precalibration(precalibrator.finish().map_err(CalibrationError::from)?);
-        Ok(())
-    }
-
-    /// Whether a config runs the gyro-bias pre-calibration: "auto" when its gyro-bias prior
-    /// turns the first alignment's heading past [`MAX_ALIGNMENT_HEADING_ERROR_DEG`].
-    pub fn precalibrates(config: &Config) -> bool {
-        match config.calibration.gyro_bias_precalibration {
-            Precalibration::On => true,
-            Precalibration::Off => false,
-            Precalibration::Auto => {
-                let heading_deg = alignment_heading_error_deg(config, config.filter.initial_sigma.gyro_bias_deg_per_h);
-                heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG
-            }
-        }
-    }
-
-    /// The pre-calibration plan of a config (its scheme's dwells, site, noise and prior).
-    pub fn precalibration_plan(config: &Config) -> Result<PrecalibrationPlan, ConfigError> {
-        let tuning = config.estimator_settings().tuning;
-        Ok(PrecalibrationPlan::new(&config.timeline()?, config.earth(), tuning.arw_rad_per_sqrt_s, tuning.gyro_scale_sigma.max(tuning.gyro_misalignment_sigma_rad)))
-    }
-
     /// The same calibration, feeding back `feedback` in its first pass at the data times
     /// `times_s` (each before the first sample that starts at or after it; the estimator
     /// ends its propagation block there).
@@ -307,43 +213,6 @@ impl Calibration {
     /// What the first pass feeds back.
     pub fn feedback(&self) -> Feedback {
         self.feedback
-    }
-
-    /// The calibration a config describes.
-    pub fn from_config(config: &Config) -> Result<Self, ConfigError> {
-        let mut calibration = Self::new(config.navigator_settings()?, config.estimator_settings(), config.calibration.passes);
-        if Self::precalibrates(config) {
-            calibration = calibration.with_precalibration(Self::precalibration_plan(config)?);
-        }
-        Ok(match config.calibration.feedback {
-            Feedback::None => calibration,
-            feedback => calibration.with_feedback(feedback, config.timeline()?.dwell_boundaries_s()),
-        })
-    }
-
-    /// Refuses a gyro-bias prior beyond [`MAX_ALIGNMENT_HEADING_ERROR_DEG`] of alignment heading
-    /// error at the config's latitude, saying why and what would work. With the gyro-bias
-    /// pre-calibration ([`Self::precalibrates`]) the residual bias it predicts for the scheme
-    /// counts instead of the prior (that run must also close the loop in its first pass:
-    /// [`Config::check_precalibration_feedback`]).
-    pub fn check_small_angle(config: &Config) -> Result<(), CalibrationError> {
-        let horizontal_earth_rate_deg_per_h = EARTH_RATE_RAD_PER_S * (config.site.latitude_deg * DEG).cos() / DEG_PER_H;
-        let max_deg_per_h = horizontal_earth_rate_deg_per_h * (MAX_ALIGNMENT_HEADING_ERROR_DEG * DEG).tan();
-        let sigma_deg_per_h = config.filter.initial_sigma.gyro_bias_deg_per_h;
-        if Self::precalibrates(config) {
-            let plan = Self::precalibration_plan(config).map_err(|_| PrecalibrationError::Unobservable)?;
-            let residual_deg_per_h = plan.predicted_bias_sigma_rad_per_s().ok_or(PrecalibrationError::Unobservable)? / DEG_PER_H;
-            let heading_deg = alignment_heading_error_deg(config, residual_deg_per_h);
-            if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
-                return Err(CalibrationError::BeyondPrecalibration { sigma_deg_per_h, residual_deg_per_h, heading_deg, max_deg_per_h });
-            }
-            return Ok(());
-        }
-        let heading_deg = alignment_heading_error_deg(config, sigma_deg_per_h);
-        if heading_deg.is_nan() || heading_deg > MAX_ALIGNMENT_HEADING_ERROR_DEG {
-            return Err(CalibrationError::BeyondSmallAngle { sigma_deg_per_h, heading_deg, max_deg_per_h });
-        }
-        Ok(())
     }
 
     /// Passes configured.
@@ -367,6 +236,11 @@ impl Calibration {
     /// The compensator of the next pass.
     pub fn compensator(&self) -> Compensator {
         Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry)
+    }
+
+    /// The navigator's settings (a host's navigator stage is made from them).
+    pub fn navigator_settings(&self) -> NavigatorSettings {
+        self.navigator
     }
 
     /// A fresh navigator for the next pass.
@@ -535,49 +409,6 @@ impl Calibration {
         &self.history
     }
 
-    /// One pass over `raw` in this thread: the plain in-process host.
-    pub fn run_pass_in_process(&self, raw: &[ImuSample]) -> Result<PassEstimate, CalibrationError> {
-        self.run_pass_streaming(raw.iter().map(|sample| Ok::<_, CalibrationError>(*sample)))
-    }
-
-    /// One pass over a stream of samples in this thread, one sample in memory at a time
-    /// (a simulator re-created for the pass, or a recording read block by block); the
-    /// stream's first error ends the pass, and so does an alignment failure or a divergence.
-    pub fn run_pass_streaming<E: From<CalibrationError>>(&self, samples: impl IntoIterator<Item = Result<ImuSample, E>>) -> Result<PassEstimate, E> {
-        self.run_pass_observed(samples, |_, _| Ok(()))
-    }
-
-    /// [`Self::run_pass_streaming`], handing `observe` the estimator after every navigation
-    /// sample it took (a history, a progress report); an error from `observe` ends the pass.
-    pub fn run_pass_observed<E: From<CalibrationError>>(
-        &self,
-        samples: impl IntoIterator<Item = Result<ImuSample, E>>,
-        mut observe: impl FnMut(&Estimator, &NavSample) -> Result<(), E>,
-    ) -> Result<PassEstimate, E> {
-        let mut compensator = self.compensator();
-        let mut navigator = self.navigator();
-        let mut estimator = self.estimator();
-        let pass = self.history.len() as u32;
-        let mut due_s = self.feedback_due_s();
-        for sample in samples {
-            let sample = sample?;
-            while let Some((&time_s, later)) = due_s.split_first() {
-                if !feedback_reached(&sample, time_s) {
-                    break;
-                }
-                if estimator.is_navigating() {
-                    estimator.end_block();
-                    self.close_loop(&mut compensator, &mut navigator, &mut estimator);
-                }
-                due_s = later; // (an instant still in the alignment has nothing to feed back)
-            }
-            let nav = navigator.process(&compensator.process(&sample)).map_err(|error| CalibrationError::Alignment { pass, error })?;
-            estimator.process(&nav).map_err(CalibrationError::from)?;
-            observe(&estimator, &nav)?;
-        }
-        Ok(self.relative_to_pass_start(compensator.errors(), estimator.finish()))
-    }
-
     /// True when this pass feeds back: the first, with a feedback configured. Later passes
     /// linearise about the previous pass's estimate while their prior stays anchored at the
     /// original one, so their running estimate starts at "no error" for whatever the data
@@ -641,57 +472,6 @@ impl Calibration {
             covariance_state,
             geometry,
             ..estimate
-        }
-    }
-
-    /// All remaining passes in this thread (the pre-calibration first, if it is to run).
-    pub fn run_in_process(&mut self, raw: &[ImuSample]) -> Result<(), CalibrationError> {
-        self.precalibrate_streaming(raw.iter().map(|sample| Ok::<_, CalibrationError>(*sample)))?;
-        while !self.is_done() {
-            let estimate = self.run_pass_in_process(raw)?;
-            self.end_pass(estimate)?;
-        }
-        Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A closed-loop step changes the coordinates, not the estimate: the total error's mean
-    /// `fold(A, r^)` and covariance `J(A) P J(A)^T` are the same before and after it, to
-    /// rounding, and the parameter states are zero after it.
-    #[test]
-    fn a_closed_loop_step_keeps_the_total_estimate_and_its_covariance() {
-        let mut config = Config::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/short.toml")).unwrap();
-        config.calibration.feedback = Feedback::Navigation;
-        let calibration = Calibration::from_config(&config).unwrap();
-        let (mut compensator, mut navigator, mut estimator) = (calibration.compensator(), calibration.navigator(), calibration.estimator());
-        // Past the alignment and the first rotation, stopped at a block boundary.
-        for (k, sample) in config.simulator().unwrap().enumerate() {
-            if k > 15_000 && estimator.at_block_boundary() {
-                break;
-            }
-            estimator.process(&navigator.process(&compensator.process(&sample)).unwrap()).unwrap();
-        }
-        let total = |compensator: &Compensator, estimator: &Estimator| {
-            let applied = *compensator.errors();
-            let jacobian = fold_jacobian(&applied);
-            let mean = SVector::<f64, ERROR_STATE_COUNT>::from(applied.fold(&SensorErrors::from_state(&estimator.running_parameters().0)).to_state());
-            (mean, jacobian * estimator.running_covariance() * jacobian.transpose())
-        };
-        let (mean_before, covariance_before) = total(&compensator, &estimator);
-        assert!(mean_before.amax() > 0.0);
-        calibration.close_loop(&mut compensator, &mut navigator, &mut estimator);
-        assert_eq!(estimator.running_parameters().0, [0.0; ERROR_STATE_COUNT]);
-        let (mean_after, covariance_after) = total(&compensator, &estimator);
-        for i in 0..ERROR_STATE_COUNT {
-            assert!((mean_after[i] - mean_before[i]).abs() <= 1e-12 * mean_before[i].abs().max(1e-12), "state {i}: {} vs {}", mean_after[i], mean_before[i]);
-            for j in 0..ERROR_STATE_COUNT {
-                let scale = (covariance_before[(i, i)] * covariance_before[(j, j)]).sqrt();
-                assert!((covariance_after[(i, j)] - covariance_before[(i, j)]).abs() <= 1e-9 * scale, "covariance ({i}, {j})");
-            }
         }
     }
 }

@@ -1,5 +1,5 @@
 //! The compensator stage: raw IMU samples in, compensated samples out, with the exact
-//! inverse of the sensor error model (SPEC section 2) on the mean rate and mean
+//! inverse of the sensor error model (docs/src/design.md, "The sensor error model") on the mean rate and mean
 //! specific force of each interval.
 //!
 //! With a geometry ([`ImuGeometry`], the extended model), after that inverse:
@@ -21,7 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::attitude::skew;
 use crate::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::messages::ImuSample;
-use crate::simulator::ImuGeometry;
+use crate::model::geometry::ImuGeometry;
 
 /// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
