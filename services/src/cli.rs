@@ -13,15 +13,15 @@ use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use crate::commands::calibrate::CalibrateArgs;
 use crate::commands::compensate::CompensateArgs;
 use crate::commands::convert::ConvertArgs;
+use crate::commands::export::ExportArgs;
 use crate::commands::latency::LatencyArgs;
+use crate::commands::monitor::MonitorArgs;
+use crate::commands::montecarlo::MonteCarloArgs;
+use crate::commands::navigate::NavigateArgs;
 use crate::commands::noise::NoiseArgs;
 use crate::commands::plan::PlanArgs;
 use crate::commands::simulate::SimulateArgs;
-use crate::export::ExportArgs;
-use crate::monitor::MonitorArgs;
-use crate::montecarlo::MonteCarloArgs;
-use crate::navigate::NavigateArgs;
-use crate::process::ServiceCommand;
+use crate::service::entry::ServiceCommand;
 
 /// `sinscal` and its subcommand.
 #[derive(Parser)]
@@ -98,7 +98,7 @@ pub enum Command {
     /// The shared key of `sinscal-bridge` and `sinscal monitor --zenoh`: make one.
     ZenohKey {
         #[command(subcommand)]
-        command: crate::zenoh_key::ZenohKeyCommand,
+        command: crate::commands::zenoh_key::ZenohKeyCommand,
     },
     /// The shipped configs and schemes: list them, or print one to start from.
     Config {

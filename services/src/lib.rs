@@ -2,37 +2,11 @@
 //! options and outputs, the supervisor's progress bars; the protocol and its hosts are in
 //! `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
 
-pub mod args;
-pub mod bridge;
-pub mod bridge_seal;
-pub mod calibration_file;
 pub mod cli;
 pub mod commands;
-pub mod export;
-pub mod history;
-pub mod live;
-pub mod logging;
-pub mod monitor;
-pub mod montecarlo;
-pub mod montecarlo_plots;
-pub mod navigate;
-pub mod online;
-pub mod plots;
-pub mod process;
-pub mod progress;
-pub mod provenance;
-pub mod replay;
-pub mod report;
-pub mod rt;
-pub mod supervise;
-pub mod zenoh_key;
-
-// The stage loops and the threads host moved to the pipeline crate; their old paths stay valid.
-pub use sinscal_pipeline::host::threads;
-pub use sinscal_pipeline::protocol as stages;
-
-// `sinscal plan` moved to `commands::plan`; its old path stays valid.
-pub use commands::plan;
+pub mod options;
+pub mod outputs;
+pub mod service;
 
 use std::collections::BTreeMap;
 

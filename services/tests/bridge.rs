@@ -17,9 +17,9 @@ use std::time::Duration;
 
 use common::{command, fails_with, ok, s, scratch, sinscal_command as sinscal};
 use sinscal::report::CalibrationResult;
-use sinscal_services::bridge::{self, BridgeResult, Role};
-use sinscal_services::bridge_seal::Sealer;
-use sinscal_services::zenoh_key::ZenohKey;
+use sinscal_services::commands::zenoh_key::ZenohKey;
+use sinscal_services::service::bridge::seal::Sealer;
+use sinscal_services::service::bridge::{self, BridgeResult, Role};
 use zenoh::Wait;
 
 fn bridge() -> Command {

@@ -10,8 +10,8 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use clap::{Args, FromArgMatches};
-use sinscal_services::bridge::BridgeArgs;
 use sinscal_services::cli::Cli;
+use sinscal_services::service::bridge::BridgeArgs;
 
 /// The service binaries whose options are those of `sinscal service <name>` (each binary's
 /// `main` parses the same argument struct as that subcommand).

@@ -8,8 +8,8 @@ use sinscal::calibration::Calibration;
 use sinscal::config::{Config, Feedback, Passes};
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
-use sinscal_services::montecarlo::{per_pass, run_seeds, PassStats};
-use sinscal_services::progress::{CountBar, Verbosity};
+use sinscal_services::commands::montecarlo::{per_pass, run_seeds, PassStats};
+use sinscal_services::outputs::progress_bars::{CountBar, Verbosity};
 
 mod common;
 

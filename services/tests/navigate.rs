@@ -215,7 +215,7 @@ fn the_provenance_names_the_recording_and_its_hash() {
     let provenance = &json(&result)["provenance"];
     assert_eq!(provenance["input"]["kind"], "recording");
     assert_eq!(provenance["input"]["path"], s(&recording));
-    assert_eq!(provenance["input"]["sha256"], sinscal_services::calibration_file::sha256_file(&recording).unwrap().as_str());
+    assert_eq!(provenance["input"]["sha256"], sinscal_services::outputs::result_file::sha256_file(&recording).unwrap().as_str());
     assert_eq!((provenance["site"]["latitude_deg"].as_f64(), provenance["site"]["height_m"].as_f64()), (Some(34.0), Some(400.0)));
     assert_eq!((provenance["alignment"]["seconds"].as_f64(), provenance["alignment"]["source"].as_str()), (Some(120.0), Some("command line")));
     let noise = provenance["noise"]["source"].as_str().unwrap();
@@ -247,7 +247,7 @@ fn navigate_writes_the_plots_and_a_self_contained_report() {
     for external in ["http://", "https://", "src=", "<link", "<script"] {
         assert!(!html.contains(external), "the report holds {external:?}");
     }
-    let sha = sinscal_services::calibration_file::sha256_file(&recording).unwrap();
+    let sha = sinscal_services::outputs::result_file::sha256_file(&recording).unwrap();
     for needle in [sha.as_str(), s(&recording), "calibration config", "config/short.toml", "raw / compensated", "class=\"ok\""] {
         assert!(html.contains(needle), "no {needle:?} in the report");
     }

@@ -17,7 +17,7 @@ use sinscal_pipeline::topology::Link;
 use sinscal_pipeline::transport::local::{self, LocalReceiver, LocalSender};
 use sinscal_pipeline::transport::{Message, Receiver, Sender};
 use sinscal_pipeline::wire::{CompensatedBatchMsg, MessageKind, NavBatchMsg, ParameterMsg, RawBatchMsg};
-use sinscal_services::args::ConfigOverrides;
+use sinscal_services::options::overrides::ConfigOverrides;
 
 /// Local queues never wait; a loop that finds its queue empty gives up after this.
 const IDLE: Duration = Duration::from_millis(1);

@@ -106,10 +106,10 @@ fn report_is_self_contained_and_holds_every_parameter() {
     assert!(html.contains("SHA-256") && html.contains("Provenance"));
     // Every warning of the result is in a warning box (short.toml: two passes on a short scheme).
     let result: sinscal::report::CalibrationResult = serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
-    let warnings = sinscal_services::report::warnings(&result);
+    let warnings = sinscal_services::outputs::html_report::warnings(&result);
     assert!(!warnings.is_empty());
     for warning in warnings {
-        assert!(html.contains(&format!("<div class=\"warn\"><b>Warning.</b> {}</div>", sinscal_services::report::escape(&warning))), "{warning}");
+        assert!(html.contains(&format!("<div class=\"warn\"><b>Warning.</b> {}</div>", sinscal_services::outputs::html_report::escape(&warning))), "{warning}");
     }
     let svgs = html.matches("<svg").count();
     assert_eq!(svgs, PARAMETER_GROUPS.len() + 6, "every figure inline");

@@ -1,11 +1,11 @@
 //! `sinscal-bridge`: republishes a running pipeline's live estimate, health and result on
-//! Zenoh for `sinscal monitor --zenoh` on another host (see `sinscal_services::bridge`).
+//! Zenoh for `sinscal monitor --zenoh` on another host (see `sinscal_services::service::bridge`).
 
 use std::process::ExitCode;
 
 use clap::Parser;
 
-use sinscal_services::bridge::{run, BridgeArgs};
+use sinscal_services::service::bridge::{run, BridgeArgs};
 
 /// Republishes a sinscal pipeline's live views on Zenoh (sinscal/<pipeline>/estimate|health|result), sealed with a shared key (make one: sinscal zenoh-key new FILE).
 #[derive(Parser)]
@@ -16,7 +16,7 @@ struct Cli {
 }
 
 fn main() -> ExitCode {
-    sinscal_services::logging::init();
+    sinscal_services::service::logging::init();
     match run(Cli::parse().args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

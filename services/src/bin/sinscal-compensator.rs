@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use sinscal_services::process::{main_with, ServiceCommand};
+use sinscal_services::service::entry::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
     main_with("sinscal-compensator", "The compensator stage of a sinscal pipeline", ServiceCommand::Compensator)

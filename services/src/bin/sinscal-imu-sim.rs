@@ -2,7 +2,7 @@
 
 use std::process::ExitCode;
 
-use sinscal_services::process::{main_with, ServiceCommand};
+use sinscal_services::service::entry::{main_with, ServiceCommand};
 
 fn main() -> ExitCode {
     main_with("sinscal-imu-sim", "The simulated IMU of a sinscal pipeline (the source)", ServiceCommand::ImuSim)

@@ -18,7 +18,7 @@ fn write_stdout(bytes: &[u8]) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    sinscal_services::logging::init();
+    sinscal_services::service::logging::init();
     let cli = Cli::parse_args();
     let outcome = match cli.command {
         Command::Calibrate(args) => calibrate(args),
@@ -27,12 +27,12 @@ fn main() -> ExitCode {
         Command::Convert(args) => convert(args),
         Command::Compensate(args) => compensate(args),
         Command::Plan(args) => sinscal_services::commands::plan::run(args),
-        Command::Navigate(args) => sinscal_services::navigate::run(args),
+        Command::Navigate(args) => sinscal_services::commands::navigate::run(args),
         Command::Noise(args) => sinscal_services::commands::noise::run(args),
-        Command::Export(args) => sinscal_services::export::run(args),
-        Command::Monitor(args) => sinscal_services::monitor::run(args),
-        Command::Montecarlo(args) => sinscal_services::montecarlo::run(args),
-        Command::ZenohKey { command } => sinscal_services::zenoh_key::run(command),
+        Command::Export(args) => sinscal_services::commands::export::run(args),
+        Command::Monitor(args) => sinscal_services::commands::monitor::run(args),
+        Command::Montecarlo(args) => sinscal_services::commands::montecarlo::run(args),
+        Command::ZenohKey { command } => sinscal_services::commands::zenoh_key::run(command),
         Command::Config { command } => sinscal_services::commands::config::run(command),
         Command::Completions { shell } => {
             let mut script = Vec::new();
@@ -43,13 +43,13 @@ fn main() -> ExitCode {
             let mut page = Vec::new();
             clap_mangen::Man::new(Cli::tree()).render(&mut page).map_err(anyhow::Error::from).and_then(|()| write_stdout(&page))
         }
-        Command::Service { service } => return sinscal_services::process::main_for(service),
+        Command::Service { service } => return sinscal_services::service::entry::main_for(service),
     };
     match outcome {
         Ok(()) => ExitCode::SUCCESS,
-        Err(error) if error.downcast_ref::<sinscal_services::commands::output::StdoutClosed>().is_some() => {
+        Err(error) if error.downcast_ref::<sinscal_services::outputs::tables::StdoutClosed>().is_some() => {
             eprintln!("sinscal: {error:#}");
-            ExitCode::from(sinscal_services::commands::output::STDOUT_CLOSED_EXIT_CODE)
+            ExitCode::from(sinscal_services::outputs::tables::STDOUT_CLOSED_EXIT_CODE)
         }
         Err(error) => {
             eprintln!("sinscal: error: {error:#}");

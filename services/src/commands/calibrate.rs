@@ -1,18 +1,20 @@
 //! `sinscal calibrate`: the configured scheme simulated, or a recording, over any transport.
 
+pub mod multipose;
+
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, FeedbackArg, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
-use crate::history::{HistoryWriter, WithHistory};
-use crate::progress::{PassBars, Verbosity};
-use crate::provenance::{provenance, Given};
-use crate::replay::{self, ReplayRequest};
-use crate::rt::RtCli;
-use crate::supervise::{self, PipelineRun, Source};
+use crate::options::overrides::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, FeedbackArg, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
+use crate::outputs::progress_bars::{PassBars, Verbosity};
+use crate::outputs::provenance::{provenance, Given};
+use crate::service::history_writer::{HistoryWriter, WithHistory};
+use crate::service::pipeline_run::{self, PipelineRun, Source};
+use crate::service::realtime::RtCli;
+use crate::service::replay::{self, ReplayRequest};
 use sinscal::calibration::widening::{calibrate_adequately, Verdict};
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ModelName, Passes};
@@ -22,8 +24,8 @@ use sinscal_pipeline::host::threads::ThreadsOptions;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{Progress, Replayed, SampleSource, Simulated};
 
-use crate::commands::multipose::{self as poses_path, GradeArg, Outcome, PoseRequest, SchemeArg};
-use crate::commands::output::*;
+use crate::commands::calibrate::multipose::{self as poses_path, GradeArg, Outcome, PoseRequest, SchemeArg};
+use crate::outputs::tables::*;
 
 #[derive(Args)]
 pub struct CalibrateArgs {
@@ -142,14 +144,14 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     let verbosity = args.verbosity.level();
     check_writable("--json", args.json.as_deref().filter(|path| !is_stdout(path)))?;
     if verbosity == Verbosity::Quiet {
-        crate::args::be_quiet();
+        crate::options::overrides::be_quiet();
     }
     check_writable("--hlog", args.hlog.as_deref())?;
     check_writable("--history", args.history.as_deref())?;
     check_writable("--report", args.report.as_deref())?;
     check_writable_dir("--plots", args.plots.as_deref())?;
     if let Some(path) = &args.record {
-        crate::process::recording_format(path).context("--record")?;
+        crate::service::entry::recording_format(path).context("--record")?;
         check_writable("--record", Some(path))?;
     }
     if let (Some(path), true) = (&args.replay, args.scheme.is_some() || args.poses.is_some()) {
@@ -287,14 +289,14 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             let figures = figures_of(&args, &config, history_path, result.truth.as_ref())?;
             let svgs = match &args.plots {
                 Some(dir) => {
-                    let (svgs, written) = crate::plots::write_all(dir, &figures)?;
+                    let (svgs, written) = crate::outputs::plots::write_all(dir, &figures)?;
                     bars.say(&format!("sinscal: wrote {} plots (SVG and PNG) to {}", written.len() / 2, dir.display()));
                     svgs
                 }
-                None => figures.iter().map(|f| Ok((f.title.clone(), crate::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
+                None => figures.iter().map(|f| Ok((f.title.clone(), crate::outputs::plots::svg(f)?))).collect::<Result<Vec<_>>>()?,
             };
             if let Some(path) = &args.report {
-                crate::report::write(path, &result, &replay_report, &svgs)?;
+                crate::outputs::html_report::write(path, &result, &replay_report, &svgs)?;
                 bars.say(&format!("sinscal: wrote the report to {}", path.display()));
             }
         }
@@ -326,7 +328,7 @@ fn run_once(
                 }
             };
             let late_threshold_us = args.realtime.then(|| 1e6 / (config.sample_rate_hz * speed));
-            let outcome = supervise::run(&PipelineRun {
+            let outcome = pipeline_run::run(&PipelineRun {
                 source,
                 record: args.record.clone(),
                 config: args.config.clone(),
@@ -400,7 +402,7 @@ fn reopen(args: &CalibrateArgs) -> Result<Data> {
 /// the velocities, all from bounded memory.
 pub fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Option<&sinscal::errors::ParameterSet>) -> Result<Vec<sinscal::figures::Figure>> {
     use sinscal::figures;
-    let summary = crate::history::summarize(history)?;
+    let summary = crate::service::history_writer::summarize(history)?;
     let imu = match &args.replay {
         None => figures::imu_envelope(config.simulator()?, sinscal::history::SUMMARY_BUCKETS),
         Some(path) => {

@@ -5,10 +5,10 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::args::ReadArgs;
-use crate::calibration_file::CalibrationFile;
-use crate::process::write_recording;
-use crate::replay;
+use crate::options::overrides::ReadArgs;
+use crate::outputs::result_file::CalibrationFile;
+use crate::service::entry::write_recording;
+use crate::service::replay;
 use sinscal::compensator::Compensator;
 use sinscal::errors::SensorErrors;
 
@@ -26,7 +26,7 @@ pub struct CompensateArgs {
 }
 
 pub fn compensate(args: CompensateArgs) -> Result<()> {
-    crate::process::recording_format(&args.output).context("the output recording")?;
+    crate::service::entry::recording_format(&args.output).context("the output recording")?;
     // The tolerant reader: a result with the extended model's fields (or a newer version's) reads.
     let calibration = CalibrationFile::read(&args.calibration)?;
     if let Some(note) = calibration.not_applied_note(true) {

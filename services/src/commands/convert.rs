@@ -5,9 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::args::{ReadArgs, SiteArgs};
-use crate::process::write_recording;
-use crate::replay;
+use crate::options::overrides::{ReadArgs, SiteArgs};
+use crate::service::entry::write_recording;
+use crate::service::replay;
 use sinscal::recording::Recording;
 
 #[derive(Args)]
@@ -23,7 +23,7 @@ pub struct ConvertArgs {
 }
 
 pub fn convert(args: ConvertArgs) -> Result<()> {
-    crate::process::recording_format(&args.output).context("the output recording")?;
+    crate::service::entry::recording_format(&args.output).context("the output recording")?;
     let mut options = args.read.options()?;
     options.latitude_deg = args.site.latitude;
     options.height_m = args.site.height;

@@ -24,7 +24,7 @@ use nalgebra::{Matrix3, Vector3};
 use sinscal::errors::SensorErrors;
 use sinscal::simulator::ImuGeometry;
 
-use crate::calibration_file::CalibrationFile;
+use crate::outputs::result_file::CalibrationFile;
 
 /// Arguments of `sinscal export`.
 #[derive(Args)]

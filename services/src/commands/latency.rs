@@ -7,16 +7,16 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::args::{ConfigOverrides, Transport};
-use crate::rt::RtCli;
-use crate::supervise::{self, PipelineRun, Source};
+use crate::options::overrides::{ConfigOverrides, Transport};
+use crate::service::pipeline_run::{self, PipelineRun, Source};
+use crate::service::realtime::RtCli;
 use sinscal::calibration::Calibration;
 use sinscal::config::Passes;
 use sinscal::report::LatencySummary;
 use sinscal_pipeline::host::threads::{self, ThreadsOptions};
 use sinscal_pipeline::protocol::{baseline_hop, write_hlog, Pacing, Silent, Simulated};
 
-use crate::commands::output::*;
+use crate::outputs::tables::*;
 
 #[derive(Args)]
 pub struct LatencyArgs {
@@ -93,7 +93,7 @@ pub fn latency(args: LatencyArgs) -> Result<()> {
     let period_us = 1e6 / args.rate_hz;
     let (latency_ns, late_samples, baseline_hop) = match args.transport {
         Transport::Iceoryx2 => {
-            let outcome = supervise::run(&PipelineRun {
+            let outcome = pipeline_run::run(&PipelineRun {
                 source: Source::Simulator,
                 record: None,
                 config: args.config.clone(),

@@ -6,9 +6,9 @@
 //!
 //! `sinscal monitor --zenoh ENDPOINT --pipeline NAME` shows the same from another host: it
 //! connects to a `sinscal-bridge` (or a Zenoh router it publishes to) and subscribes to
-//! `sinscal/NAME/*` (see [`crate::bridge`]); with `--plain` it exits on the run's result. It
+//! `sinscal/NAME/*` (see [`crate::service::bridge`]); with `--plain` it exits on the run's result. It
 //! shows only samples that open with the key of `--zenoh-key` and are not replays
-//! ([`crate::bridge_seal`]); the others are counted and said, never shown or acted on.
+//! ([`crate::service::bridge::seal`]); the others are counted and said, never shown or acted on.
 
 use std::collections::VecDeque;
 use std::io::IsTerminal;
@@ -30,9 +30,9 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::transport::ipc::IpcContext;
 use zenoh::Wait;
 
-use crate::bridge::{self, BridgeResult};
-use crate::bridge_seal::{Opener, Refusal};
-use crate::zenoh_key::ZenohKey;
+use crate::commands::zenoh_key::ZenohKey;
+use crate::service::bridge::seal::{Opener, Refusal};
+use crate::service::bridge::{self, BridgeResult};
 
 /// How often the monitor looks for new samples and keys.
 const REFRESH: Duration = Duration::from_millis(100);
@@ -173,7 +173,7 @@ trait Feed {
 /// pipelines that are running here (a mistyped `--pipeline` waits forever otherwise).
 fn waiting_for_local(pipeline: &PipelineName) -> String {
     // This monitor's own attachment gives its pipeline iceoryx2 resources: not a sign of a run.
-    let running: Vec<String> = crate::supervise::running_pipelines().into_iter().filter(|name| name != pipeline.as_str()).collect();
+    let running: Vec<String> = crate::service::pipeline_run::running_pipelines().into_iter().filter(|name| name != pipeline.as_str()).collect();
     let others = if running.is_empty() {
         "no other pipeline is on this machine (start one: sinscal calibrate --pipeline NAME)".to_string()
     } else {

@@ -11,6 +11,8 @@
 //! `N` runs is `chi2(k N) / N`; its two-sided 95 % band (statrs' chi-square quantiles) and the fraction
 //! of runs outside the single-run band are reported.
 
+pub mod figures;
+
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -25,9 +27,9 @@ use sinscal::errors::PARAMETER_NAMES;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;
 
-use crate::args::{ConfigOverrides, VerbosityArgs};
-use crate::commands::output::{check_writable, check_writable_dir};
-use crate::progress::CountBar;
+use crate::options::overrides::{ConfigOverrides, VerbosityArgs};
+use crate::outputs::progress_bars::CountBar;
+use crate::outputs::tables::{check_writable, check_writable_dir};
 
 /// Parameters of the paper's model: the NEES's degrees of freedom when all are observable.
 const PARAMETERS: usize = 24;
@@ -285,7 +287,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     let Some(last_seed) = args.seed_start.checked_add(args.runs as u64 - 1) else { bail!("--seed-start {}: the seeds overflow", args.seed_start) };
     let mut config = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?;
     if let Some(scheme) = &args.scheme {
-        let (data, origin) = crate::args::load_scheme(scheme)?;
+        let (data, origin) = crate::options::overrides::load_scheme(scheme)?;
         (config.scheme_data, config.scheme_origin, config.scheme) = (Some(data), origin, scheme.clone());
     }
     if let Some(feedback) = args.feedback {
@@ -332,7 +334,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
         if (last.nees_band[0]..=last.nees_band[1]).contains(&last.nees_mean) { "consistent" } else { "NOT consistent: the sigma is not honest" }
     );
     if let Some(dir) = &args.plots {
-        crate::plots::write_all(dir, &crate::montecarlo_plots::figures(&finals))?;
+        crate::outputs::plots::write_all(dir, &crate::commands::montecarlo::figures::figures(&finals))?;
     }
     if let Some(path) = &args.csv {
         sinscal::output_file::write_output(path, csv(&passes)).with_context(|| format!("cannot write {}", path.display()))?;

@@ -16,13 +16,13 @@ use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, Navig
 
 use sinscal::figures::{Figure, Line, Panel};
 
-use crate::args::ReadArgs;
-use crate::args::{load_config, AlignmentArg};
-use crate::calibration_file::{sha256_file, CalibrationFile};
-use crate::commands::output::{check_writable, check_writable_dir};
-use crate::progress::{PassBars, Verbosity};
-use crate::replay::{self, ReplayRequest};
-use crate::{plots, report};
+use crate::options::overrides::ReadArgs;
+use crate::options::overrides::{load_config, AlignmentArg};
+use crate::outputs::progress_bars::{PassBars, Verbosity};
+use crate::outputs::result_file::{sha256_file, CalibrationFile};
+use crate::outputs::tables::{check_writable, check_writable_dir};
+use crate::outputs::{html_report, plots};
+use crate::service::replay::{self, ReplayRequest};
 use sinscal_pipeline::protocol::Progress;
 
 /// Samples between progress reports.
@@ -89,7 +89,7 @@ pub struct NavigateArgs {
     #[arg(long)]
     pub report: Option<PathBuf>,
     #[command(flatten)]
-    pub verbosity: crate::args::VerbosityArgs,
+    pub verbosity: crate::options::overrides::VerbosityArgs,
 }
 
 /// One row of the table (both navigations at one time).
@@ -212,8 +212,8 @@ pub fn run(args: NavigateArgs) -> Result<()> {
             rows.push(("attitude reference".into(), truth_config.as_ref().map_or("still stretches only (no truth)".into(), |c| format!("the true attitude of {c}"))));
             rows.push(("vertical channel".into(), VERTICAL_CHANNEL.into()));
             rows.push(("alignment".into(), format!("{:.1} s", check.align_seconds)));
-            let view = report::NavigationView { check: &check, provenance: &rows, not_applied: calibration.not_applied_note(true), svgs: &svgs };
-            report::write_navigation(path, &view)?;
+            let view = html_report::NavigationView { check: &check, provenance: &rows, not_applied: calibration.not_applied_note(true), svgs: &svgs };
+            html_report::write_navigation(path, &view)?;
             bars.say(&format!("sinscal: wrote the report to {}", path.display()));
         }
     }
@@ -368,5 +368,5 @@ fn provenance_rows(calibration: &Path) -> Result<Vec<(String, String)>> {
     let Some(provenance) = root.get("provenance").filter(|p| !p.is_null()) else { return Ok(Vec::new()) };
     let provenance: sinscal::report::Provenance =
         serde_json::from_value(provenance.clone()).with_context(|| format!("{}: provenance: not what sinscal calibrate writes", calibration.display()))?;
-    Ok(report::provenance_fields(&provenance, "calibration "))
+    Ok(html_report::provenance_fields(&provenance, "calibration "))
 }

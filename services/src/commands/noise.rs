@@ -8,8 +8,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::{json, Value};
 
-use crate::args::ReadArgs;
-use crate::commands::output::{check_writable, check_writable_dir};
+use crate::options::overrides::ReadArgs;
+use crate::outputs::tables::{check_writable, check_writable_dir};
 use sinscal::calibration::allan::{analyse, disturbance, SensorNoise, DISTURBANCE_SIGMAS};
 use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
 
@@ -189,7 +189,7 @@ pub fn run(args: NoiseArgs) -> Result<()> {
     }
     println!("for the filter (RMS over the axes), config [filter]: {keys}");
     if let Some(dir) = &args.plot {
-        let written = crate::plots::write_allan(dir, &sensors)?;
+        let written = crate::outputs::plots::write_allan(dir, &sensors)?;
         eprintln!("wrote {}", written.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", "));
     }
     if let Some(path) = &args.json {

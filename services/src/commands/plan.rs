@@ -11,7 +11,7 @@ use sinscal::errors::ParameterSet;
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
 
-use crate::args::{load_scheme, ConfigOverrides};
+use crate::options::overrides::{load_scheme, ConfigOverrides};
 
 /// Arguments of `sinscal plan`.
 #[derive(Args)]
@@ -104,7 +104,7 @@ fn table(plans: &[(&std::path::Path, SchemePlan)]) -> String {
 
 /// Run `sinscal plan`.
 pub fn run(args: PlanArgs) -> Result<()> {
-    crate::commands::output::check_writable("--json", args.json.as_deref())?;
+    crate::outputs::tables::check_writable("--json", args.json.as_deref())?;
     let mut plans = vec![(args.scheme.as_path(), plan_for(&args.config, &args.scheme, args.gravity)?)];
     if let Some(other) = &args.compare {
         plans.push((other.as_path(), plan_for(&args.config, other, args.gravity)?));

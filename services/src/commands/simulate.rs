@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::args::ConfigOverrides;
-use crate::process::write_recording;
+use crate::options::overrides::ConfigOverrides;
+use crate::service::entry::write_recording;
 use sinscal::messages::ImuSample;
 use sinscal::output_file::OutputFile;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata};
@@ -30,7 +30,7 @@ pub fn simulate(args: SimulateArgs) -> Result<()> {
     let simulator = config.simulator()?;
     let metadata = RecordingMetadata::for_config(&config, format!("sinscal simulate --config {}", args.config.display()));
     let count = simulator.sample_count();
-    if crate::process::recording_format(&args.out)? == crate::process::RecordingFormat::Binary {
+    if crate::service::entry::recording_format(&args.out)? == crate::service::entry::RecordingFormat::Binary {
         // Streamed to the file block by block: a recording of any length in constant memory.
         stream_binary(&args.out, &metadata, count, simulator)?;
     } else {

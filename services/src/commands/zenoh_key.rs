@@ -1,6 +1,6 @@
 //! The shared secret of the Zenoh bridge: a 256-bit key in a file of its own, given to
 //! `sinscal-bridge --zenoh-key FILE` and `sinscal monitor --zenoh ENDPOINT --zenoh-key FILE`
-//! (see [`crate::bridge_seal`] for what it seals).
+//! (see [`crate::service::bridge::seal`] for what it seals).
 //!
 //! The file holds the key as 64 hex digits and a newline; `sinscal zenoh-key new FILE` makes
 //! one from the system's random source, mode 0600, written whole or not at all, and never over

@@ -379,7 +379,7 @@ pub struct LinkArgs {
     #[arg(long)]
     pub spin: bool,
     #[command(flatten)]
-    pub rt: crate::rt::RtArgs,
+    pub rt: crate::service::realtime::RtArgs,
 }
 
 /// The run configuration, for the services that read it (each with the overrides of its
@@ -447,7 +447,7 @@ pub struct ReplayArgs {
     #[arg(long, requires = "online_buffer")]
     pub online_samples: Option<u64>,
     /// With --online-buffer: the most the buffer may take, MiB.
-    #[arg(long, requires = "online_buffer", default_value_t = crate::online::DEFAULT_BUFFER_MAX_MIB)]
+    #[arg(long, requires = "online_buffer", default_value_t = crate::service::online_buffer::DEFAULT_BUFFER_MAX_MIB)]
     pub online_buffer_max_mib: u64,
 }
 
@@ -700,12 +700,12 @@ pub struct VerbosityArgs {
 }
 
 impl VerbosityArgs {
-    pub fn level(self) -> crate::progress::Verbosity {
-        crate::progress::Verbosity::from_flags(self.quiet, self.verbose > 0)
+    pub fn level(self) -> crate::outputs::progress_bars::Verbosity {
+        crate::outputs::progress_bars::Verbosity::from_flags(self.quiet, self.verbose > 0)
     }
 
-    /// Sets the diagnostics' filter to these flags (see [`crate::logging`]).
+    /// Sets the diagnostics' filter to these flags (see [`crate::service::logging`]).
     pub fn apply_to_logging(self) {
-        crate::logging::set_verbosity(self.quiet, self.verbose);
+        crate::service::logging::set_verbosity(self.quiet, self.verbose);
     }
 }

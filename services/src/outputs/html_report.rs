@@ -35,7 +35,7 @@ pub fn provenance_fields(p: &sinscal::report::Provenance, prefix: &str) -> Vec<(
 pub fn provenance_rows(result: &CalibrationResult, notes: &[String]) -> Vec<(String, String)> {
     let mut rows = result.provenance.as_ref().map_or_else(Vec::new, |p| provenance_fields(p, ""));
     let mut add = |field: &str, value: String| rows.push((field.to_string(), value));
-    if let Some(gravity) = crate::commands::output::gravity_text(result) {
+    if let Some(gravity) = crate::outputs::tables::gravity_text(result) {
         add("gravity", gravity);
     }
     add("data", format!("{} samples per pass ({:.0} s), {} pass(es)", result.samples, result.data_seconds, result.passes.len()));

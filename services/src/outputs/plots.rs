@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use sinscal::figures::{Figure, Panel, PRESET_COLOR};
 use sinscal::output_file::{write_output, OutputFile};
 
-static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 const FONT_FAMILY: &str = "sans-serif";
 
 /// Width of every figure, px.

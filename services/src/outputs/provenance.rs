@@ -8,7 +8,7 @@ use anyhow::Result;
 use sinscal::config::{Config, ModelName};
 use sinscal::report::{Provenance, ProvenanceAlignment, ProvenanceInput, ProvenanceNoise, ProvenanceSite};
 
-use crate::calibration_file::sha256_file;
+use crate::outputs::result_file::sha256_file;
 
 /// The paper's model the filter estimates.
 pub const MODEL: &str = "paper-24: the 24 parameters of the sensor error model (Bg, Kg, Mg, Ba, Ka, Ma, Da), 33-state Kalman filter";

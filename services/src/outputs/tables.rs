@@ -116,7 +116,7 @@ pub fn result_text(result: &CalibrationResult) -> String {
         text.push_str(&latency_text(&result.latency_ns, None));
     }
     if let Some(late) = result.late_samples {
-        let _ = writeln!(text, "late samples: {late} ({})", crate::live::LATE_SAMPLE_DEFINITION);
+        let _ = writeln!(text, "late samples: {late} ({})", crate::service::live_publisher::LATE_SAMPLE_DEFINITION);
     }
     if let Some(online) = &result.online {
         let _ = writeln!(
@@ -147,7 +147,7 @@ pub fn result_text(result: &CalibrationResult) -> String {
 pub fn write_result(result: &CalibrationResult, table: &str, json: Option<&Path>) -> Result<()> {
     match json {
         Some(path) if is_stdout(path) => {
-            crate::args::say_line(table.trim_end());
+            crate::options::overrides::say_line(table.trim_end());
             print_stdout(&format!("{}\n", result.to_json()?))
         }
         Some(path) => {

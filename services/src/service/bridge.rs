@@ -3,7 +3,7 @@
 //! The bridge subscribes to a pipeline's live services on iceoryx2 (see
 //! [`sinscal_pipeline::live`]: safe overflow, so the estimator never waits for the bridge) and
 //! republishes every new sample on Zenoh, each sealed with the shared key of `--zenoh-key`
-//! ([`crate::bridge_seal`]: only a holder of the key reads it, and a sample not sealed with it
+//! ([`crate::service::bridge::seal`]: only a holder of the key reads it, and a sample not sealed with it
 //! is refused), the `body` of the sealed envelope being JSON (the serde form of the live types):
 //!
 //! | key expression | payload |
@@ -23,6 +23,8 @@
 //! space is off. The threat model is in
 //! docs/src/bridge-security.md.
 
+pub mod seal;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -36,8 +38,8 @@ use sinscal_pipeline::transport::ipc::IpcContext;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-use crate::bridge_seal::Sealer;
-use crate::zenoh_key::ZenohKey;
+use crate::commands::zenoh_key::ZenohKey;
+use crate::service::bridge::seal::Sealer;
 
 /// First chunk of every key expression the bridge publishes.
 pub const KEY_ROOT: &str = "sinscal";

@@ -99,8 +99,8 @@ impl Service {
     }
 }
 
-// The arguments moved to `crate::args`; their old paths stay valid.
-pub use crate::args::*;
+// The arguments moved to `crate::options::overrides`; their old paths stay valid.
+pub use crate::options::overrides::*;
 
 /// One service and its own options (`sinscal service <name> ...`).
 #[derive(Subcommand, Clone, Debug)]
@@ -168,7 +168,7 @@ impl FileProgress {
     fn new(path: PathBuf) -> Self {
         let (tx, rx) = std::sync::mpsc::channel::<String>();
         let writer = std::thread::spawn(move || {
-            crate::rt::normal_scheduling();
+            crate::service::realtime::normal_scheduling();
             while let Ok(mut text) = rx.recv() {
                 // only the newest line matters
                 while let Ok(newer) = rx.try_recv() {
@@ -323,7 +323,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
     let service = command.service();
     set_process_name(service.process_name());
     let link_args = command.link();
-    for refused in crate::rt::apply(&link_args.rt) {
+    for refused in crate::service::realtime::apply(&link_args.rt) {
         tracing::warn!("{}: --rt: {refused}", service.process_name());
     }
     let pipeline = PipelineName::new(&link_args.pipeline).context("--pipeline")?;
@@ -361,7 +361,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             // Streamed for every pass, never held: memory does not grow with the data.
             let (mut samples, metadata): (Box<dyn SampleSource>, _) = match command {
                 ServiceCommand::Replay(a) => {
-                    let reader = crate::replay::open(&a.recording, &a.read)?;
+                    let reader = crate::service::replay::open(&a.recording, &a.read)?;
                     let metadata = reader.metadata().clone();
                     (Box::new(Replayed::new(reader, source.max_samples)), metadata)
                 }
@@ -372,8 +372,8 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             if let (ServiceCommand::Replay(a), Some(path), Pacing::RealTime { rate_hz }) = (command, online_buffer(command), pacing) {
                 let count = a.online_samples.context("--online-buffer needs --online-samples (the samples of one pass)")?;
                 let count = source.max_samples.map_or(count, |max| max.min(count));
-                crate::online::check_buffer_room(path, count, a.online_buffer_max_mib)?;
-                samples = Box::new(crate::online::Buffered::new(samples, path.to_path_buf(), metadata, count));
+                crate::service::online_buffer::check_buffer_room(path, count, a.online_buffer_max_mib)?;
+                samples = Box::new(crate::service::online_buffer::Buffered::new(samples, path.to_path_buf(), metadata, count));
                 pacing = Pacing::Online { rate_hz };
             }
             let (published, passes) = stage.source(samples.as_mut(), pacing, Taps { baseline: source.baseline, record: source.record_tap })?;
@@ -412,10 +412,10 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 None => Box::new(Silent),
             };
             let late_threshold = a.late_threshold_us.map(|us| Duration::from_secs_f64(us.max(0.0) * 1e-6));
-            let mut live = crate::live::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold, a.online);
-            let history = a.history.as_deref().map(|path| crate::history::HistoryWriter::create(path, a.history_every)).transpose()?;
-            let mut observer = crate::history::WithHistory { inner: live.as_mut(), history };
-            let mut traced = crate::rt::LateTrace::new(&mut observer, a.late_trace.clone());
+            let mut live = crate::service::live_publisher::LiveProgress::wrap(bar, &ctx, &pipeline, a.samples_per_pass, late_threshold, a.online);
+            let history = a.history.as_deref().map(|path| crate::service::history_writer::HistoryWriter::create(path, a.history_every)).transpose()?;
+            let mut observer = crate::service::history_writer::WithHistory { inner: live.as_mut(), history };
+            let mut traced = crate::service::realtime::LateTrace::new(&mut observer, a.late_trace.clone());
             let outcome = stage.estimator(calibration, late_threshold, &mut traced).map_err(anyhow::Error::from);
             let outcome = outcome.and_then(|outcome| traced.finish().map(|()| outcome));
             let outcome = outcome.and_then(|outcome| observer.finish().map(|()| outcome));
@@ -429,7 +429,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
                 }
             }
             let mut outcome = outcome?;
-            let online = a.online.then(|| crate::online::timing(&outcome.pass_ends, sinscal_pipeline::stamps::monotonic_now_ns())).flatten();
+            let online = a.online.then(|| crate::service::online_buffer::timing(&outcome.pass_ends, sinscal_pipeline::stamps::monotonic_now_ns())).flatten();
             if a.online {
                 outcome.late_samples = outcome.late_by_pass.first().copied().unwrap_or(0);
             }
@@ -456,7 +456,7 @@ fn transport_error(error: &anyhow::Error) -> Option<&TransportError> {
 /// blames the signal and not the service; one that failed because a peer died or left exits
 /// with [`PEER_FAILED_EXIT_CODE`], so the supervisor blames the peer.
 pub fn main_for(command: ServiceCommand) -> ExitCode {
-    crate::logging::init();
+    crate::service::logging::init();
     let name = command.service().process_name();
     match run(&command) {
         Ok(summary) => {

@@ -26,9 +26,9 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::run_state;
 use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
-use crate::args::ReadArgs;
-use crate::process::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
-use crate::progress::{PassBars, Printer, Verbosity};
+use crate::options::overrides::ReadArgs;
+use crate::outputs::progress_bars::{PassBars, Printer, Verbosity};
+use crate::service::entry::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
 use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
@@ -334,7 +334,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     std::os::unix::process::CommandExt::arg0(&mut command, service.process_name());
     command
         .args(["service", service.arg(), "--pipeline", pipeline.as_str()])
-        .env(crate::process::SUPERVISED_ENV, "1")
+        .env(crate::service::entry::SUPERVISED_ENV, "1")
         .env(PROGRESS_ENV, progress_path(directory, service))
         .stdin(Stdio::null())
         .stdout(Stdio::null());
@@ -342,8 +342,8 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
         command.arg("--spin");
     }
     if let Some(cpus) = &run.rt {
-        command.args(["--rt-priority", &crate::rt::priority_of(service).to_string()]);
-        if let Some(cpu) = crate::rt::cpu_of(service, cpus) {
+        command.args(["--rt-priority", &crate::service::realtime::priority_of(service).to_string()]);
+        if let Some(cpu) = crate::service::realtime::cpu_of(service, cpus) {
             command.args(["--cpu", &cpu.to_string()]);
         }
     }
@@ -359,7 +359,10 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
                     command.args(["--realtime", "--speed", &speed.to_string()]);
                 }
                 if *online {
-                    command.arg("--online-buffer").arg(directory.join(crate::online::BUFFER_FILE)).args(["--online-samples", &run.samples_per_pass.to_string()]);
+                    command
+                        .arg("--online-buffer")
+                        .arg(directory.join(crate::service::online_buffer::BUFFER_FILE))
+                        .args(["--online-samples", &run.samples_per_pass.to_string()]);
                 }
             }
             if run.record.is_some() {
@@ -509,7 +512,7 @@ pub fn run(run: &PipelineRun) -> Result<PipelineOutcome> {
         let progress = ProgressFile::create(&progress_path(&directory.path, service))?;
         let mut command = service_command(&exe, service, run, &pipeline, &directory.path);
         if run.progress == Some(Verbosity::Verbose) {
-            command.env(crate::process::VERBOSE_ENV, "1");
+            command.env(crate::service::entry::VERBOSE_ENV, "1");
         }
         if let Some(writer) = &services_stderr {
             command.stderr(writer.try_clone().context("cannot share the services' message pipe")?);
@@ -583,7 +586,7 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> R
             // A child killed or hung is the cause; otherwise a divergence the estimator
             // reported is, whichever of the exits (it and its neighbours) came first.
             let report = std::fs::read_to_string(progress).unwrap_or_default();
-            match report.strip_prefix(crate::process::DIVERGED_PREFIX) {
+            match report.strip_prefix(crate::service::entry::DIVERGED_PREFIX) {
                 Some(message) if matches!(incident, Incident::Died { signal: None, .. }) => bail!("service {estimator} failed: {message}"),
                 _ => bail!("service {incident}"),
             }

@@ -20,7 +20,7 @@ use sinscal::messages::ImuSample;
 use sinscal::recording::{read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
-use crate::args::{AlignmentArg, ConfigOverrides, ModelArg, ReadArgs};
+use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg, ReadArgs};
 
 /// Read a recording with these arguments.
 pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {

@@ -21,7 +21,7 @@ use sinscal::recording::RecordingMetadata;
 use sinscal::report::{CalibrationResult, ResultCovariance};
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 
-use crate::args::ReadArgs;
+use crate::options::overrides::ReadArgs;
 
 /// `--scheme`: how the poses and the motion between them are known.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -95,7 +95,7 @@ pub struct PoseRequest<'a> {
 pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> {
     let started = Instant::now();
     let origin = request.recording.display().to_string();
-    let recording = crate::replay::load(request.recording, request.read)?;
+    let recording = crate::service::replay::load(request.recording, request.read)?;
     let samples: &[ImuSample] = &recording.samples;
     let poses: Vec<Pose> = match request.poses {
         None => poses::detect(samples, &DetectionSettings::default(), &origin)?,

@@ -5,7 +5,7 @@
 use sinscal::figures::{Figure, Line, Panel};
 use sinscal::maths::chi_square::{chi_square_density, chi_square_quantile, BAND_95};
 
-use crate::montecarlo::PassSample;
+use crate::commands::montecarlo::PassSample;
 
 /// Bins of each histogram.
 const BINS: usize = 30;

@@ -1,4 +1,4 @@
-//! The bridge's samples sealed with the shared key ([`crate::zenoh_key`]), so that only a
+//! The bridge's samples sealed with the shared key ([`crate::commands::zenoh_key`]), so that only a
 //! holder of the key can read them and a sample nobody with the key sent is refused.
 //!
 //! A sealed sample on key expression `K` is
@@ -39,7 +39,7 @@ use chacha20poly1305::aead::{Aead, KeyInit, Payload};
 use chacha20poly1305::{XChaCha20Poly1305, XNonce};
 use serde::{Deserialize, Serialize};
 
-use crate::zenoh_key::ZenohKey;
+use crate::commands::zenoh_key::ZenohKey;
 
 /// First byte of a sealed sample: the layout above.
 pub const SEAL_VERSION: u8 = 1;
@@ -59,7 +59,7 @@ pub struct Envelope<T> {
     pub run_started_unix_ms: u64,
     /// The sample's number in its run, from 1.
     pub seq: u64,
-    /// What the topic carries (see [`crate::bridge`]).
+    /// What the topic carries (see [`crate::service::bridge`]).
     pub body: T,
 }
 
@@ -226,7 +226,7 @@ mod tests {
     const RESULT: &str = "sinscal/p1/result";
 
     fn key(byte: u8) -> ZenohKey {
-        ZenohKey::from_bytes([byte; crate::zenoh_key::KEY_BYTES])
+        ZenohKey::from_bytes([byte; crate::commands::zenoh_key::KEY_BYTES])
     }
 
     #[test]

@@ -1,0 +1,6 @@
+//! The command-line options that several commands and services share: the config overrides
+//! and how a config is loaded, how a recording is read, the transports, the site, verbosity.
+//! A command's own options are beside it in [`crate::commands`]; a service's in
+//! [`crate::service::args`].
+
+pub mod overrides;
