@@ -2,13 +2,11 @@
 //! It lives in the library rather than in the binary so that a test can parse every command
 //! line the documentation shows (`tests/docs_commands.rs`) with the very parser users run.
 //!
-//! Every option and positional that takes a value takes a negative number too
-//! ([`numbers_may_be_negative`]): `--latitude -33.9` is a southern site, and `--gravity -1`
-//! must reach the option's own range check rather than stop at clap's "unexpected argument
-//! '-1'". A value that is not a number still cannot start with `-`, so a forgotten value
-//! (`--replay --realtime`) is still caught.
+//! Every value-taking option takes a negative number too ([`numbers_may_be_negative`]).
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+
+use crate::options::negative_numbers::numbers_may_be_negative;
 
 use crate::commands::calibrate::CalibrateArgs;
 use crate::commands::compensate::CompensateArgs;
@@ -56,12 +54,6 @@ impl Cli {
     pub fn parse_args() -> Self {
         Self::try_parse_args(std::env::args_os()).unwrap_or_else(|e| e.exit())
     }
-}
-
-/// `command` and all its subcommands with every value-taking argument accepting a negative
-/// number (clap 4 sets this per argument only).
-pub fn numbers_may_be_negative(command: clap::Command) -> clap::Command {
-    command.mut_args(|arg| if arg.get_action().takes_values() { arg.allow_negative_numbers(true) } else { arg }).mut_subcommands(numbers_may_be_negative)
 }
 
 /// The subcommands.

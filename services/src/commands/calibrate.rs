@@ -8,7 +8,12 @@ use std::time::Instant;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::options::overrides::{check_speed, AlignmentArg, BiasInstabilityArgs, ConfigOverrides, FeedbackArg, ModelArg, ReadArgs, SiteArgs, Transport, VerbosityArgs};
+use crate::options::overrides::{AlignmentArg, BiasInstabilityArgs, ConfigOverrides, FeedbackArg, ModelArg};
+use crate::options::pacing::check_speed;
+use crate::options::recording::ReadArgs;
+use crate::options::site::SiteArgs;
+use crate::options::transport::Transport;
+use crate::options::verbosity::VerbosityArgs;
 use crate::outputs::progress_bars::{PassBars, Verbosity};
 use crate::outputs::provenance::{provenance, Given};
 use crate::service::history_writer::{HistoryWriter, WithHistory};
@@ -144,7 +149,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
     let verbosity = args.verbosity.level();
     check_writable("--json", args.json.as_deref().filter(|path| !is_stdout(path)))?;
     if verbosity == Verbosity::Quiet {
-        crate::options::overrides::be_quiet();
+        crate::options::config_file::be_quiet();
     }
     check_writable("--hlog", args.hlog.as_deref())?;
     check_writable("--history", args.history.as_deref())?;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::options::overrides::ReadArgs;
+use crate::options::recording::ReadArgs;
 use crate::outputs::result_file::CalibrationFile;
 use crate::service::entry::write_recording;
 use crate::service::replay;

@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use clap::Args;
 
-use crate::options::overrides::{ReadArgs, SiteArgs};
+use crate::options::recording::ReadArgs;
+use crate::options::site::SiteArgs;
 use crate::service::entry::write_recording;
 use crate::service::replay;
 use sinscal::recording::Recording;

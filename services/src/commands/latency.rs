@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 
-use crate::options::overrides::{ConfigOverrides, Transport};
+use crate::options::overrides::ConfigOverrides;
+use crate::options::transport::Transport;
 use crate::service::pipeline_run::{self, PipelineRun, Source};
 use crate::service::realtime::RtCli;
 use sinscal::calibration::Calibration;

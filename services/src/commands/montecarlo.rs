@@ -27,7 +27,8 @@ use sinscal::errors::PARAMETER_NAMES;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::plan::is_unobservable;
 
-use crate::options::overrides::{ConfigOverrides, VerbosityArgs};
+use crate::options::overrides::ConfigOverrides;
+use crate::options::verbosity::VerbosityArgs;
 use crate::outputs::progress_bars::CountBar;
 use crate::outputs::tables::{check_writable, check_writable_dir};
 
@@ -287,7 +288,7 @@ pub fn run(args: MonteCarloArgs) -> Result<()> {
     let Some(last_seed) = args.seed_start.checked_add(args.runs as u64 - 1) else { bail!("--seed-start {}: the seeds overflow", args.seed_start) };
     let mut config = ConfigOverrides { passes: args.passes, ..ConfigOverrides::default() }.load(&args.config)?;
     if let Some(scheme) = &args.scheme {
-        let (data, origin) = crate::options::overrides::load_scheme(scheme)?;
+        let (data, origin) = crate::options::config_file::load_scheme(scheme)?;
         (config.scheme_data, config.scheme_origin, config.scheme) = (Some(data), origin, scheme.clone());
     }
     if let Some(feedback) = args.feedback {

@@ -16,8 +16,9 @@ use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, Navig
 
 use sinscal::figures::{Figure, Line, Panel};
 
-use crate::options::overrides::ReadArgs;
-use crate::options::overrides::{load_config, AlignmentArg};
+use crate::options::config_file::load_config;
+use crate::options::overrides::AlignmentArg;
+use crate::options::recording::ReadArgs;
 use crate::outputs::progress_bars::{PassBars, Verbosity};
 use crate::outputs::result_file::{sha256_file, CalibrationFile};
 use crate::outputs::tables::{check_writable, check_writable_dir};
@@ -89,7 +90,7 @@ pub struct NavigateArgs {
     #[arg(long)]
     pub report: Option<PathBuf>,
     #[command(flatten)]
-    pub verbosity: crate::options::overrides::VerbosityArgs,
+    pub verbosity: crate::options::verbosity::VerbosityArgs,
 }
 
 /// One row of the table (both navigations at one time).

@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde_json::{json, Value};
 
-use crate::options::overrides::ReadArgs;
+use crate::options::recording::ReadArgs;
 use crate::outputs::tables::{check_writable, check_writable_dir};
 use sinscal::calibration::allan::{analyse, disturbance, SensorNoise, DISTURBANCE_SIGMAS};
 use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};

@@ -11,7 +11,8 @@ use sinscal::errors::ParameterSet;
 use sinscal::errors::PARAMETER_NAMES;
 use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
 
-use crate::options::overrides::{load_scheme, ConfigOverrides};
+use crate::options::config_file::load_scheme;
+use crate::options::overrides::ConfigOverrides;
 
 /// Arguments of `sinscal plan`.
 #[derive(Args)]

@@ -147,7 +147,7 @@ pub fn result_text(result: &CalibrationResult) -> String {
 pub fn write_result(result: &CalibrationResult, table: &str, json: Option<&Path>) -> Result<()> {
     match json {
         Some(path) if is_stdout(path) => {
-            crate::options::overrides::say_line(table.trim_end());
+            crate::options::config_file::say_line(table.trim_end());
             print_stdout(&format!("{}\n", result.to_json()?))
         }
         Some(path) => {

@@ -10,6 +10,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand, ValueEnum};
 use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
+use sinscal_pipeline::host::processes::RECORD_NODE;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::topology::Stage;
@@ -26,6 +27,11 @@ use sinscal_pipeline::protocol::{
     baseline_hop, FeedbackPlan, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
 };
 use sinscal_pipeline::supervisor::{ProgressFile, PEER_FAILED_EXIT_CODE};
+
+use crate::options::config_file::{say_line, SUPERVISED_ENV};
+use crate::options::overrides::{overrides_of, ConfigOverrides, OverrideGroup};
+use crate::options::pacing::{check_pace_hz, check_speed};
+use crate::service::args::{BaselineArgs, CompensatorArgs, ConfigArgs, EstimatorArgs, ImuSimArgs, LinkArgs, NavigatorArgs, RecordArgs, ReplayArgs};
 
 /// The services, each one process.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -100,8 +106,6 @@ impl Service {
 }
 
 // The arguments moved to `crate::options::overrides`; their old paths stay valid.
-pub use crate::options::overrides::*;
-
 /// One service and its own options (`sinscal service <name> ...`).
 #[derive(Subcommand, Clone, Debug)]
 pub enum ServiceCommand {
@@ -205,9 +209,6 @@ impl Progress for FileProgress {
         self.write(format!("{} 0\n", pass + 1));
     }
 }
-
-// The link names of the taps moved with the processes host; their old paths stay valid.
-pub use sinscal_pipeline::host::processes::{BASELINE_LINK, RECORD_LINK, RECORD_NODE};
 
 /// The online buffer a replay was given, if any.
 fn online_buffer(command: &ServiceCommand) -> Option<&std::path::Path> {
@@ -491,7 +492,7 @@ pub fn main_for(command: ServiceCommand) -> ExitCode {
 
 /// `main` of a `sinscal-<service>` binary: parse its own options `A` (and only those), run it.
 pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'static str, wrap: fn(A) -> ServiceCommand) -> ExitCode {
-    let command = crate::cli::numbers_may_be_negative(A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about));
+    let command = crate::options::negative_numbers::numbers_may_be_negative(A::augment_args(clap::Command::new(name)).version(env!("CARGO_PKG_VERSION")).about(about));
     let args = A::from_arg_matches(&command.get_matches()).unwrap_or_else(|e| e.exit());
     main_for(wrap(args))
 }

@@ -3,6 +3,7 @@
 //! scheduling, the estimator's live views and history, online calibration's buffer, the
 //! replayed recording, the Zenoh bridge and the diagnostics' logging.
 
+pub mod args;
 pub mod bridge;
 pub mod entry;
 pub mod history_writer;

@@ -26,9 +26,11 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::run_state;
 use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
-use crate::options::overrides::ReadArgs;
+use crate::options::overrides::ConfigOverrides;
+use crate::options::pacing::{check_pace_hz, check_speed};
+use crate::options::recording::ReadArgs;
 use crate::outputs::progress_bars::{PassBars, Printer, Verbosity};
-use crate::service::entry::{check_pace_hz, check_speed, BaselineResult, ConfigOverrides, Service, PROGRESS_ENV};
+use crate::service::entry::{BaselineResult, Service, PROGRESS_ENV};
 use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods
@@ -334,7 +336,7 @@ fn service_command(exe: &Path, service: Service, run: &PipelineRun, pipeline: &P
     std::os::unix::process::CommandExt::arg0(&mut command, service.process_name());
     command
         .args(["service", service.arg(), "--pipeline", pipeline.as_str()])
-        .env(crate::service::entry::SUPERVISED_ENV, "1")
+        .env(crate::options::config_file::SUPERVISED_ENV, "1")
         .env(PROGRESS_ENV, progress_path(directory, service))
         .stdin(Stdio::null())
         .stdout(Stdio::null());

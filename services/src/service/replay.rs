@@ -20,7 +20,8 @@ use sinscal::messages::ImuSample;
 use sinscal::recording::{read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
 use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 
-use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg, ReadArgs};
+use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg};
+use crate::options::recording::ReadArgs;
 
 /// Read a recording with these arguments.
 pub fn load(path: &Path, read: &ReadArgs) -> Result<Recording> {

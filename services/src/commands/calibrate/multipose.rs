@@ -21,7 +21,7 @@ use sinscal::recording::RecordingMetadata;
 use sinscal::report::{CalibrationResult, ResultCovariance};
 use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 
-use crate::options::overrides::ReadArgs;
+use crate::options::recording::ReadArgs;
 
 /// `--scheme`: how the poses and the motion between them are known.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
