@@ -1,6 +1,16 @@
-//! The binaries' side of the sinscal pipeline: the command line, the service processes'
-//! options and outputs, the supervisor's progress bars; the protocol and its hosts are in
-//! `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
+//! The binaries' side of the sinscal pipeline, by role:
+//!
+//! - [`cli`]: the `sinscal` command tree (clap), each subcommand's options beside it in
+//!   [`commands`];
+//! - [`commands`]: one module per subcommand;
+//! - [`options`]: the options several commands and services share (config overrides, how a
+//!   recording is read, transports, site, verbosity);
+//! - [`service`]: the service runtime (one stage per process, the supervisor starting them,
+//!   real-time scheduling, live views, history, online buffer, replay, the Zenoh bridge);
+//! - [`outputs`]: what the commands write (tables, HTML report, plots, provenance, the result
+//!   file read back, progress bars).
+//!
+//! The protocol and its hosts are in `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
 
 pub mod cli;
 pub mod commands;

@@ -17,7 +17,7 @@ use std::time::Duration;
 
 use common::{command, fails_with, ok, s, scratch, sinscal_command as sinscal};
 use sinscal::report::CalibrationResult;
-use sinscal_services::commands::zenoh_key::ZenohKey;
+use sinscal_services::service::bridge::key::ZenohKey;
 use sinscal_services::service::bridge::seal::Sealer;
 use sinscal_services::service::bridge::{self, BridgeResult, Role};
 use zenoh::Wait;

@@ -30,7 +30,7 @@ use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::transport::ipc::IpcContext;
 use zenoh::Wait;
 
-use crate::commands::zenoh_key::ZenohKey;
+use crate::service::bridge::key::ZenohKey;
 use crate::service::bridge::seal::{Opener, Refusal};
 use crate::service::bridge::{self, BridgeResult};
 

@@ -2,6 +2,7 @@
 //! report, the plots, the provenance, the result file read back, the progress bars.
 
 pub mod html_report;
+pub mod noise_units;
 pub mod plots;
 pub mod progress_bars;
 pub mod provenance;

@@ -266,7 +266,7 @@ pub fn write_allan(dir: &Path, sensors: &[sinscal::calibration::allan::SensorNoi
         ("allan_gyros", "Gyros: overlapping Allan deviation", "deg/h", &sensors[..3]),
         ("allan_accels", "Accelerometers: overlapping Allan deviation", "ug", &sensors[3..]),
     ] {
-        let scale = crate::commands::noise::units(group[0].sensor).rate.0;
+        let scale = crate::outputs::noise_units::units(group[0].sensor).rate.0;
         let svg_path = dir.join(format!("{name}.svg"));
         render(&svg_path, |path| {
             let root = SVGBackend::new(path, (WIDTH_PX, ALLAN_HEIGHT_PX)).into_drawing_area();

@@ -23,6 +23,7 @@
 //! space is off. The threat model is in
 //! docs/src/bridge-security.md.
 
+pub mod key;
 pub mod seal;
 
 use std::path::PathBuf;
@@ -38,7 +39,7 @@ use sinscal_pipeline::transport::ipc::IpcContext;
 use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
-use crate::commands::zenoh_key::ZenohKey;
+use crate::service::bridge::key::ZenohKey;
 use crate::service::bridge::seal::Sealer;
 
 /// First chunk of every key expression the bridge publishes.

@@ -7,13 +7,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Subcommand, ValueEnum};
+use clap::{Args, Subcommand};
 use sinscal::calibration::Calibration;
 use sinscal::report::CalibrationResult;
-use sinscal_pipeline::host::processes::RECORD_NODE;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::names::PipelineName;
-use sinscal_pipeline::topology::Stage;
 use sinscal_pipeline::transport::ipc::IpcContext;
 use sinscal_pipeline::transport::WaitMode;
 
@@ -23,89 +21,15 @@ use std::sync::Arc;
 
 use sinscal_pipeline::error::TransportError;
 use sinscal_pipeline::host::processes::{StageProcess, Taps};
-use sinscal_pipeline::protocol::{
-    baseline_hop, FeedbackPlan, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, BASELINE_STAGES, DEFAULT_IDLE_TIMEOUT,
-};
+use sinscal_pipeline::protocol::{baseline_hop, FeedbackPlan, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, DEFAULT_IDLE_TIMEOUT};
 use sinscal_pipeline::supervisor::{ProgressFile, PEER_FAILED_EXIT_CODE};
 
 use crate::options::config_file::{say_line, SUPERVISED_ENV};
-use crate::options::overrides::{overrides_of, ConfigOverrides, OverrideGroup};
+use crate::options::overrides::{overrides_of, ConfigOverrides};
 use crate::options::pacing::{check_pace_hz, check_speed};
 use crate::service::args::{BaselineArgs, CompensatorArgs, ConfigArgs, EstimatorArgs, ImuSimArgs, LinkArgs, NavigatorArgs, RecordArgs, ReplayArgs};
+use crate::service::roles::Service;
 
-/// The services, each one process.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
-pub enum Service {
-    ImuSim,
-    Compensator,
-    Navigator,
-    Estimator,
-    /// A bare receiver of the source's samples: the baseline hop of latency runs.
-    Baseline,
-    /// The source for recorded data: publishes a recording on the raw link.
-    Replay,
-    /// A tap of the raw samples (the source's `--record-tap` link): writes what the source
-    /// publishes (its first pass) to a file.
-    Record,
-}
-
-impl Service {
-    /// The process name, as `ps` shows it.
-    pub fn process_name(self) -> &'static str {
-        match self {
-            Service::ImuSim => "sinscal-imu-sim",
-            Service::Compensator => "sinscal-compensator",
-            Service::Navigator => "sinscal-navigator",
-            Service::Estimator => "sinscal-estimator",
-            Service::Baseline => "sinscal-baseline",
-            Service::Replay => "sinscal-replay",
-            Service::Record => "sinscal-record",
-        }
-    }
-
-    /// The iceoryx2 node name.
-    pub fn node_name(self) -> &'static str {
-        match self {
-            Service::ImuSim => Stage::Imu.name(),
-            Service::Compensator => Stage::Compensator.name(),
-            Service::Navigator => Stage::Navigator.name(),
-            Service::Estimator => Stage::Estimator.name(),
-            Service::Baseline => BASELINE_STAGES[1],
-            Service::Replay => Stage::Imu.name(),
-            Service::Record => RECORD_NODE,
-        }
-    }
-
-    /// The config overrides its stage reads: the options it takes besides its own (the
-    /// supervisor passes it these and no others).
-    pub fn override_groups(self) -> &'static [OverrideGroup] {
-        use OverrideGroup::*;
-        match self {
-            Service::ImuSim => &[Rate, Site],
-            Service::Replay => &[],
-            Service::Navigator => &[Site, Navigation],
-            Service::Estimator => &[Passes, Site, Navigation, Filter, Feedback],
-            Service::Record => &[Rate, Site],
-            Service::Compensator => &[Feedback],
-            Service::Baseline => &[],
-        }
-    }
-
-    /// The subcommand value naming it.
-    pub fn arg(self) -> &'static str {
-        match self {
-            Service::ImuSim => "imu-sim",
-            Service::Compensator => "compensator",
-            Service::Navigator => "navigator",
-            Service::Estimator => "estimator",
-            Service::Baseline => "baseline",
-            Service::Replay => "replay",
-            Service::Record => "record",
-        }
-    }
-}
-
-// The arguments moved to `crate::options::overrides`; their old paths stay valid.
 /// One service and its own options (`sinscal service <name> ...`).
 #[derive(Subcommand, Clone, Debug)]
 pub enum ServiceCommand {
@@ -500,6 +424,7 @@ pub fn main_with<A: clap::FromArgMatches + Args>(name: &'static str, about: &'st
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::options::overrides::OverrideGroup;
 
     /// The override flags each group stands for.
     const GROUP_FLAGS: [(OverrideGroup, &[&str]); 6] = [

@@ -70,7 +70,7 @@ impl Progress for WithHistory<'_> {
     fn pass_done(&mut self, pass: u32) {
         self.inner.pass_done(pass);
     }
-    fn live(&mut self, view: &crate::service::live_publisher::LiveView<'_>) {
+    fn live(&mut self, view: &sinscal_pipeline::protocol::LiveView<'_>) {
         self.inner.live(view);
     }
     fn stamped(&mut self, stamps: &sinscal_pipeline::stamps::Stamps, late: bool) {

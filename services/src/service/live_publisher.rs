@@ -23,7 +23,7 @@ pub const LATE_SAMPLE_DEFINITION: &str = "a sample whose end-to-end latency (pub
      --realtime, the first (live) pass with --online (the later passes run from the buffer as fast as they go)";
 
 // The estimator stage's view moved with it to the pipeline crate; its old path stays valid.
-pub use sinscal_pipeline::protocol::LiveView;
+use sinscal_pipeline::protocol::LiveView;
 
 /// Publishes the live views of the estimator; forwards progress to `inner`.
 pub struct LiveProgress {

@@ -13,3 +13,4 @@ pub mod online_buffer;
 pub mod pipeline_run;
 pub mod realtime;
 pub mod replay;
+pub mod roles;

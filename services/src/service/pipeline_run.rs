@@ -30,7 +30,8 @@ use crate::options::overrides::ConfigOverrides;
 use crate::options::pacing::{check_pace_hz, check_speed};
 use crate::options::recording::ReadArgs;
 use crate::outputs::progress_bars::{PassBars, Printer, Verbosity};
-use crate::service::entry::{BaselineResult, Service, PROGRESS_ENV};
+use crate::service::entry::{BaselineResult, PROGRESS_ENV};
+use crate::service::roles::Service;
 use sinscal_pipeline::protocol::Progress;
 
 /// A service that reports no progress for this long (plus [`PACING_PERIODS`] sample periods

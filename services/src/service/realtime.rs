@@ -13,7 +13,7 @@ use sinscal_pipeline::protocol::{BoxError, LiveView, Progress};
 use sinscal_pipeline::stamps::{StampSlot, Stamps};
 use sinscal_pipeline::topology::STAGES;
 
-use crate::service::entry::Service;
+use crate::service::roles::Service;
 
 /// The real-time options of one service (`sinscal service <name> ...`).
 #[derive(Args, Clone, Debug, Default)]

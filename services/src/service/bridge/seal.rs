@@ -39,7 +39,7 @@ use chacha20poly1305::aead::{Aead, KeyInit, Payload};
 use chacha20poly1305::{XChaCha20Poly1305, XNonce};
 use serde::{Deserialize, Serialize};
 
-use crate::commands::zenoh_key::ZenohKey;
+use crate::service::bridge::key::ZenohKey;
 
 /// First byte of a sealed sample: the layout above.
 pub const SEAL_VERSION: u8 = 1;
@@ -226,7 +226,7 @@ mod tests {
     const RESULT: &str = "sinscal/p1/result";
 
     fn key(byte: u8) -> ZenohKey {
-        ZenohKey::from_bytes([byte; crate::commands::zenoh_key::KEY_BYTES])
+        ZenohKey::from_bytes([byte; crate::service::bridge::key::KEY_BYTES])
     }
 
     #[test]
