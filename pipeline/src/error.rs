@@ -131,7 +131,7 @@ pub enum TransportError {
         /// The link being waited on.
         link: String,
         /// Which signal.
-        signal: crate::iox::TerminationSignal,
+        signal: crate::termination::TerminationSignal,
     },
 }
 
@@ -142,7 +142,7 @@ impl TransportError {
     }
 
     /// The signal, when the error means "stop now, cleanly" rather than a failure.
-    pub fn termination(&self) -> Option<crate::iox::TerminationSignal> {
+    pub fn termination(&self) -> Option<crate::termination::TerminationSignal> {
         match self {
             Self::TerminationRequested { signal, .. } => Some(*signal),
             _ => None,

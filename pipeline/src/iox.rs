@@ -46,6 +46,7 @@ use iceoryx2_bb_posix::signal::{NonFatalFetchableSignal, SignalHandler};
 
 use crate::error::TransportError;
 use crate::names::PipelineName;
+use crate::termination::TerminationSignal;
 
 pub mod files;
 
@@ -90,34 +91,6 @@ impl SignalHandling {
             NonFatalFetchableSignal::Terminate => Some(TerminationSignal::Terminate),
             _ => None,
         }
-    }
-}
-
-/// A signal asking a stage to stop cleanly (caught under [`SignalHandling::Surface`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum TerminationSignal {
-    /// SIGINT (Ctrl-C).
-    Interrupt,
-    /// SIGTERM.
-    Terminate,
-}
-
-impl TerminationSignal {
-    /// The signal's number, to re-raise it after a clean stop.
-    pub fn number(self) -> i32 {
-        match self {
-            Self::Interrupt => libc::SIGINT,
-            Self::Terminate => libc::SIGTERM,
-        }
-    }
-}
-
-impl core::fmt::Display for TerminationSignal {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        f.write_str(match self {
-            Self::Interrupt => "SIGINT",
-            Self::Terminate => "SIGTERM",
-        })
     }
 }
 

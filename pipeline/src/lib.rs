@@ -12,6 +12,7 @@
 //!   iceoryx2 ([`transport::ipc`]), crossbeam ([`transport::threads`]) and a plain
 //!   in-process queue ([`transport::local`]);
 //! - [`iox`]: the pipeline's iceoryx2 configuration, nodes and resource clean-up;
+//! - [`termination`]: the signals that stop a stage cleanly;
 //! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
 //!   report and HdrHistogram interval logs;
 //! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
@@ -30,10 +31,7 @@ pub mod names;
 pub mod protocol;
 pub mod run_state;
 pub mod stamps;
+pub mod termination;
 pub mod topology;
 pub mod transport;
 pub mod wire;
-
-pub use error::TransportError;
-/// The supervisor moved to [`host::supervised`]; its old path stays valid.
-pub use host::supervised as supervisor;

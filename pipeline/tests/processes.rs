@@ -8,15 +8,15 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use iceoryx2::prelude::{ipc, NodeBuilder, ServiceName};
+use sinscal_pipeline::error::TransportError;
+use sinscal_pipeline::host::supervised::{Incident, StopKind, Supervisor, SupervisorError};
 use sinscal_pipeline::iox::IoxEnv;
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::stamps::Stamps;
-use sinscal_pipeline::supervisor::{Incident, StopKind, Supervisor, SupervisorError};
 use sinscal_pipeline::topology::{Link, Stage, STAGES};
 use sinscal_pipeline::transport::ipc::{IpcContext, IpcReceiver, DEFAULT_LINK_BUFFER};
 use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions};
 use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
-use sinscal_pipeline::TransportError;
 
 const ENTRY: &str = "peer_entry";
 const LOSSLESS_COUNT: u64 = 200_000;

@@ -31,7 +31,7 @@
 //! ```no_run
 //! use std::process::Command;
 //! use std::time::Duration;
-//! use sinscal_pipeline::supervisor::Supervisor;
+//! use sinscal_pipeline::host::supervised::Supervisor;
 //!
 //! let mut sup = Supervisor::new().grace(Duration::from_secs(2));
 //! sup.spawn("sinscal-navigator", Command::new("sinscal-navigator").args(["--pipeline", "p1"]))?;
@@ -41,7 +41,7 @@
 //!     Ok(()) => println!("all stages ended cleanly"),
 //!     Err(e) => eprintln!("pipeline failed: {e}"), // e.g. "sinscal-estimator (pid 4711) was killed by SIGKILL"
 //! }
-//! # Ok::<(), sinscal_pipeline::supervisor::SupervisorError>(())
+//! # Ok::<(), sinscal_pipeline::host::supervised::SupervisorError>(())
 //! ```
 
 use core::fmt;

@@ -21,7 +21,7 @@
 //! tx.commit(loan)?;
 //! assert_eq!(rx.recv(Duration::ZERO)?.map(|m| m.link_seq), Some(0));
 //! assert!(rx.recv(Duration::from_secs(1))?.is_none()); // returns at once
-//! # Ok::<(), sinscal_pipeline::TransportError>(())
+//! # Ok::<(), sinscal_pipeline::error::TransportError>(())
 //! ```
 
 use std::cell::RefCell;

@@ -56,7 +56,7 @@
 //! let got = rx.recv(Duration::from_secs(1))?.expect("a message");
 //! assert_eq!(got.link_seq, 0);
 //! assert!(got.stamps().elapsed_ns(StampSlot::leave(0).unwrap(), StampSlot::enter(1).unwrap()).is_some());
-//! # Ok::<(), sinscal_pipeline::TransportError>(())
+//! # Ok::<(), sinscal_pipeline::error::TransportError>(())
 //! ```
 
 use core::fmt::Debug;

@@ -19,7 +19,7 @@
 //!
 //! let (mut tx, mut rx) =
 //!     threads::channel::<NavBatchMsg>("nav", 4, SenderOptions::new(), ReceiverOptions::new());
-//! let producer = std::thread::spawn(move || -> Result<(), sinscal_pipeline::TransportError> {
+//! let producer = std::thread::spawn(move || -> Result<(), sinscal_pipeline::error::TransportError> {
 //!     for seq in 0..10 {
 //!         let mut loan = tx.loan()?;
 //!         loan.set_header(MessageKind::StartOfPass, Stamps::new(seq, 0));
@@ -31,7 +31,7 @@
 //!     assert_eq!(rx.recv(Duration::from_secs(1))?.map(|m| m.stamps().seq), Some(seq));
 //! }
 //! producer.join().expect("producer thread")?;
-//! # Ok::<(), sinscal_pipeline::TransportError>(())
+//! # Ok::<(), sinscal_pipeline::error::TransportError>(())
 //! ```
 
 use std::time::Duration;

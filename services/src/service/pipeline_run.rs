@@ -20,11 +20,11 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
+use sinscal_pipeline::host::supervised::{Incident, ProgressFile, Supervisor};
 use sinscal_pipeline::iox::files::{free_bytes, SHM_NEEDED_BYTES};
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::run_state;
-use sinscal_pipeline::supervisor::{Incident, ProgressFile, Supervisor};
 
 use crate::options::overrides::ConfigOverrides;
 use crate::options::pacing::{check_pace_hz, check_speed};
