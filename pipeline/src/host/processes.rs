@@ -15,7 +15,7 @@ use sinscal::messages::ImuSample;
 use sinscal::navigator::NavigatorSettings;
 
 use crate::error::TransportError;
-use crate::host::supervised::{Activity, ProgressFile};
+use crate::host::supervised::progress_file::{Activity, ProgressFile};
 use crate::latency::LatencyRecorder;
 use crate::protocol::{
     run_baseline, run_compensator, run_estimator, run_navigator, run_recorder, run_source, EstimatorOutcome, FeedbackPlan, Pacing, Progress, ProtocolError, SampleSource,

@@ -22,7 +22,7 @@
 //! stuck while working, or waiting on a neighbour. The incidents of the first
 //! [`DEFAULT_SETTLE`] after the first one are ranked ([`Incident::blame_rank`]) so that the
 //! child that caused a failure is named, not the neighbours that failed because of it (a
-//! child that exits with [`PEER_FAILED_EXIT_CODE`] says it failed because of a peer).
+//! child that exits with [`incident::PEER_FAILED_EXIT_CODE`] says it failed because of a peer).
 //!
 //! After a crash, [`Supervisor::stop_and_clean`] also removes the pipeline's iceoryx2
 //! resources ([`IoxEnv::remove_all`]: dead-node clean-up, then every remaining file with
@@ -44,15 +44,17 @@
 //! # Ok::<(), sinscal_pipeline::host::supervised::SupervisorError>(())
 //! ```
 
-use core::fmt;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
-use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus};
-use std::ptr::NonNull;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use crate::iox::{CleanupError, IoxEnv, RemovalReport};
+
+pub mod incident;
+pub mod progress_file;
+
+use incident::{HangCause, Incident};
+use progress_file::{Activity, ProgressFile};
 
 /// Time between SIGTERM and SIGKILL in [`Supervisor::stop_all`], by default.
 pub const DEFAULT_GRACE: Duration = Duration::from_secs(2);
@@ -64,128 +66,6 @@ pub const DEFAULT_POLL_INTERVAL: Duration = Duration::from_millis(20);
 /// How long [`Supervisor::wait`] keeps collecting incidents after the first one, by default,
 /// before it blames one: a neighbour of a failed child often fails within milliseconds.
 pub const DEFAULT_SETTLE: Duration = Duration::from_millis(500);
-
-/// Exit code of a child that failed because one of its peers failed or left (it says which
-/// on stderr): blamed after every other incident.
-pub const PEER_FAILED_EXIT_CODE: i32 = 3;
-
-/// Why a child counts as hung.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum HangCause {
-    /// The process is stopped (SIGSTOP, SIGTSTP, a debugger).
-    Stopped,
-    /// It was working (not waiting on a link) and made no progress.
-    Working,
-    /// It was waiting to receive: the cause is more likely upstream.
-    Receiving,
-    /// It was waiting for room or a receiver: the cause is more likely downstream.
-    Sending,
-    /// It reports no activity (no [`ProgressFile`]).
-    Silent,
-}
-
-impl HangCause {
-    fn describe(self) -> &'static str {
-        match self {
-            Self::Stopped => "stopped by a signal (SIGSTOP?)",
-            Self::Working => "while working",
-            Self::Receiving => "while waiting to receive",
-            Self::Sending => "while waiting to send",
-            Self::Silent => "",
-        }
-    }
-}
-
-/// Something went wrong with one child.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub enum Incident {
-    /// The child ended with a non-zero exit code or by a signal.
-    Died {
-        /// The child's name.
-        name: String,
-        /// Its process id.
-        pid: u32,
-        /// Its exit code, if it exited.
-        code: Option<i32>,
-        /// The signal that ended it, if any.
-        signal: Option<i32>,
-    },
-    /// The child reported no progress for longer than its hang timeout.
-    Hung {
-        /// The child's name.
-        name: String,
-        /// Its process id.
-        pid: u32,
-        /// Time since its last progress.
-        silent_for: Duration,
-        /// What it was doing.
-        cause: HangCause,
-    },
-}
-
-impl Incident {
-    /// Order in which simultaneous incidents are blamed (lowest first): a child killed by a
-    /// signal, then one stopped by a signal, one stuck while working, one that exited with
-    /// an error of its own, one that exited because of a peer ([`PEER_FAILED_EXIT_CODE`]),
-    /// and last one that hung waiting on a neighbour (the neighbour is the likelier cause).
-    pub fn blame_rank(&self) -> u8 {
-        match self {
-            Self::Died { signal: Some(_), .. } => 0,
-            Self::Hung { cause: HangCause::Stopped, .. } => 1,
-            Self::Hung { cause: HangCause::Working | HangCause::Silent, .. } => 2,
-            Self::Died { code: Some(PEER_FAILED_EXIT_CODE), .. } => 4,
-            Self::Died { .. } => 3,
-            Self::Hung { .. } => 5,
-        }
-    }
-
-    /// The name of the child concerned.
-    pub fn name(&self) -> &str {
-        match self {
-            Self::Died { name, .. } | Self::Hung { name, .. } => name,
-        }
-    }
-}
-
-/// The usual name of `signal` (`SIGTERM`), or `signal N` for one not listed.
-pub fn signal_name(signal: i32) -> String {
-    const NAMES: [(i32, &str); 8] = [
-        (libc::SIGKILL, "SIGKILL"),
-        (libc::SIGTERM, "SIGTERM"),
-        (libc::SIGINT, "SIGINT"),
-        (libc::SIGHUP, "SIGHUP"),
-        (libc::SIGSEGV, "SIGSEGV"),
-        (libc::SIGABRT, "SIGABRT"),
-        (libc::SIGBUS, "SIGBUS"),
-        (libc::SIGFPE, "SIGFPE"),
-    ];
-    NAMES.iter().find(|(n, _)| *n == signal).map_or_else(|| format!("signal {signal}"), |(_, name)| (*name).to_owned())
-}
-
-impl fmt::Display for Incident {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Died { name, pid, signal: Some(libc::SIGBUS), .. } => write!(
-                f,
-                "{name} (pid {pid}) was killed by SIGBUS: most likely the shared memory in {} ran out (check `df {}`)",
-                crate::iox::SHM_DIR,
-                crate::iox::SHM_DIR
-            ),
-            Self::Died { name, pid, signal: Some(signal), .. } => write!(f, "{name} (pid {pid}) was killed by {}", signal_name(*signal)),
-            Self::Died { name, pid, code, .. } => match code {
-                Some(code) => write!(f, "{name} (pid {pid}) exited with code {code}"),
-                None => write!(f, "{name} (pid {pid}) ended abnormally"),
-            },
-            Self::Hung { name, pid, silent_for, cause } => {
-                write!(f, "{name} (pid {pid}) hung: no progress for {:.1} s", silent_for.as_secs_f64())?;
-                match cause {
-                    HangCause::Silent => Ok(()),
-                    cause => write!(f, ", {}", cause.describe()),
-                }
-            }
-        }
-    }
-}
 
 /// Errors of the supervisor.
 #[derive(Debug, thiserror::Error)]
@@ -240,126 +120,6 @@ pub struct Stopped {
     pub name: String,
     /// How it ended.
     pub kind: StopKind,
-}
-
-/// What a child is doing, as it tells its [`ProgressFile`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Activity {
-    /// Computing (or anything but waiting on a link).
-    Working = 0,
-    /// Waiting for a message.
-    Receiving = 1,
-    /// Waiting for room on a link, or for a receiver.
-    Sending = 2,
-}
-
-/// Words of a progress file: the message counter, the [`Activity`].
-const PROGRESS_WORDS: usize = 2;
-const PROGRESS_BYTES: usize = PROGRESS_WORDS * std::mem::size_of::<u64>();
-
-/// Errors of [`ProgressFile`].
-#[derive(Debug, thiserror::Error)]
-#[error("progress file {path}: {cause}")]
-pub struct ProgressFileError {
-    /// The file.
-    pub path: PathBuf,
-    /// The OS error.
-    pub cause: std::io::Error,
-}
-
-/// Counters a child shares with its supervisor through a small memory-mapped file: the
-/// number of messages it has handled and what it is doing. Updating them is one atomic store
-/// (no system call), so a stage can do it for every message. The supervisor creates the
-/// file ([`Self::create`]), the child opens it ([`Self::open`]).
-#[derive(Debug)]
-pub struct ProgressFile {
-    words: NonNull<AtomicU64>,
-    path: PathBuf,
-}
-
-// SAFETY: the mapping is only accessed through atomics, and it lives until drop.
-unsafe impl Send for ProgressFile {}
-// SAFETY: as above: every access is an atomic operation.
-unsafe impl Sync for ProgressFile {}
-
-impl ProgressFile {
-    /// Creates (or resets) the file at `path` (mode 0600, a symbolic link refused), all
-    /// counters zero.
-    pub fn create(path: &Path) -> Result<Self, ProgressFileError> {
-        let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true).create(true).truncate(true)).map_err(error)?;
-        file.set_len(PROGRESS_BYTES as u64).map_err(error)?;
-        Self::map(&file, path)
-    }
-
-    /// Opens the file a supervisor created.
-    pub fn open(path: &Path) -> Result<Self, ProgressFileError> {
-        let error = |cause| ProgressFileError { path: path.to_path_buf(), cause };
-        let file = crate::run_state::open_private(path, std::fs::OpenOptions::new().read(true).write(true)).map_err(error)?;
-        let len = file.metadata().map_err(error)?.len();
-        if len != PROGRESS_BYTES as u64 {
-            return Err(error(std::io::Error::new(std::io::ErrorKind::InvalidData, format!("{len} bytes, expected {PROGRESS_BYTES}"))));
-        }
-        Self::map(&file, path)
-    }
-
-    fn map(file: &std::fs::File, path: &Path) -> Result<Self, ProgressFileError> {
-        use std::os::fd::AsRawFd;
-        // SAFETY: a fresh shared mapping of a file of exactly PROGRESS_BYTES (checked or set
-        // above); the fd may be closed afterwards, the mapping stays valid until munmap.
-        let ptr = unsafe { libc::mmap(std::ptr::null_mut(), PROGRESS_BYTES, libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, file.as_raw_fd(), 0) };
-        if ptr == libc::MAP_FAILED {
-            return Err(ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::last_os_error() });
-        }
-        let words =
-            NonNull::new(ptr.cast::<AtomicU64>()).ok_or_else(|| ProgressFileError { path: path.to_path_buf(), cause: std::io::Error::other("mmap returned null") })?;
-        Ok(Self { words, path: path.to_path_buf() })
-    }
-
-    fn word(&self, index: usize) -> &AtomicU64 {
-        debug_assert!(index < PROGRESS_WORDS);
-        // SAFETY: index < PROGRESS_WORDS, inside the mapping; mmap returns page-aligned
-        // memory, so every u64 word is aligned; the mapping lives as long as self.
-        unsafe { &*self.words.as_ptr().add(index) }
-    }
-
-    /// The file's path.
-    pub fn path(&self) -> &Path {
-        &self.path
-    }
-
-    /// Messages handled so far.
-    pub fn count(&self) -> u64 {
-        self.word(0).load(Ordering::Relaxed)
-    }
-
-    /// Counts `n` more messages.
-    pub fn add(&self, n: u64) {
-        self.word(0).fetch_add(n, Ordering::Relaxed);
-    }
-
-    /// What the child is doing.
-    pub fn activity(&self) -> Activity {
-        match self.word(1).load(Ordering::Relaxed) {
-            1 => Activity::Receiving,
-            2 => Activity::Sending,
-            _ => Activity::Working,
-        }
-    }
-
-    /// Tells what the child is doing.
-    pub fn set_activity(&self, activity: Activity) {
-        self.word(1).store(activity as u64, Ordering::Relaxed);
-    }
-}
-
-impl Drop for ProgressFile {
-    fn drop(&mut self) {
-        // SAFETY: the mapping made in `map`, unmapped once.
-        unsafe {
-            libc::munmap(self.words.as_ptr().cast(), PROGRESS_BYTES);
-        }
-    }
 }
 
 /// True when the process `pid` is stopped (state `T` or `t` in `/proc/<pid>/stat`).
@@ -672,6 +432,8 @@ impl Drop for Supervisor {
 
 #[cfg(test)]
 mod tests {
+    use std::path::PathBuf;
+
     use super::*;
 
     fn sleeper(seconds: &str) -> Command {
@@ -722,19 +484,6 @@ mod tests {
         (ProgressFile::create(&path).unwrap(), path)
     }
 
-    #[test]
-    fn progress_file_is_shared_between_two_maps() {
-        let (supervisor_side, path) = progress_file("shared");
-        let child_side = ProgressFile::open(&path).unwrap();
-        child_side.add(3);
-        child_side.set_activity(Activity::Sending);
-        assert_eq!(supervisor_side.count(), 3);
-        assert_eq!(supervisor_side.activity(), Activity::Sending);
-        std::fs::write(&path, b"short").unwrap();
-        assert!(ProgressFile::open(&path).is_err(), "a file of the wrong size is refused");
-        let _ = std::fs::remove_file(path);
-    }
-
     /// Of a stopped child and a child waiting on it, the stopped one is blamed, though both
     /// are silent; a waiting child is blamed last.
     #[test]
@@ -755,22 +504,6 @@ mod tests {
         assert!(err.to_string().contains("stopped by a signal"), "{err}");
         assert!(sup.running().is_empty(), "a stopped child is killed too");
         let _ = (std::fs::remove_file(waiting_path), std::fs::remove_file(stopped_path));
-    }
-
-    /// A child that exits because its peer failed is blamed after one killed by a signal.
-    #[test]
-    fn blame_order() {
-        let died = |code, signal| Incident::Died { name: "x".into(), pid: 1, code, signal };
-        let hung = |cause| Incident::Hung { name: "x".into(), pid: 1, silent_for: Duration::ZERO, cause };
-        let order = [
-            died(None, Some(libc::SIGKILL)),
-            hung(HangCause::Stopped),
-            hung(HangCause::Working),
-            died(Some(1), None),
-            died(Some(PEER_FAILED_EXIT_CODE), None),
-            hung(HangCause::Receiving),
-        ];
-        assert!(order.windows(2).all(|w| w[0].blame_rank() < w[1].blame_rank()));
     }
 
     /// The parent-death signal: a child goes with its supervisor. The kernel sends it when

@@ -21,7 +21,8 @@ use std::sync::Arc;
 
 use sinscal_pipeline::error::TransportError;
 use sinscal_pipeline::host::processes::{StageProcess, Taps};
-use sinscal_pipeline::host::supervised::{ProgressFile, PEER_FAILED_EXIT_CODE};
+use sinscal_pipeline::host::supervised::incident::PEER_FAILED_EXIT_CODE;
+use sinscal_pipeline::host::supervised::progress_file::ProgressFile;
 use sinscal_pipeline::protocol::{baseline_hop, FeedbackPlan, Pacing, Progress, ProtocolError, Replayed, SampleSource, Silent, Simulated, DEFAULT_IDLE_TIMEOUT};
 
 use crate::options::config_file::{say_line, SUPERVISED_ENV};

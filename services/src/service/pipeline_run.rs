@@ -20,7 +20,9 @@ use std::time::{Duration, Instant};
 use anyhow::{anyhow, bail, Context, Result};
 use sinscal::config::Passes;
 use sinscal::report::CalibrationResult;
-use sinscal_pipeline::host::supervised::{Incident, ProgressFile, Supervisor};
+use sinscal_pipeline::host::supervised::incident::Incident;
+use sinscal_pipeline::host::supervised::progress_file::ProgressFile;
+use sinscal_pipeline::host::supervised::Supervisor;
 use sinscal_pipeline::iox::files::{free_bytes, SHM_NEEDED_BYTES};
 use sinscal_pipeline::iox::{pipelines_with_files, CleanupError, IoxEnv, IoxOptions, NodeLiveness, RemovalReport, SignalHandling};
 use sinscal_pipeline::names::PipelineName;
@@ -583,7 +585,7 @@ fn watch(supervisor: &mut Supervisor, progress: &Path, bars: &mut PassBars) -> R
         }
         let signal = INTERRUPTED.load(Ordering::SeqCst);
         if signal != 0 {
-            bail!("interrupted by {} after {:.1} s", sinscal_pipeline::host::supervised::signal_name(signal), started.elapsed().as_secs_f64());
+            bail!("interrupted by {} after {:.1} s", sinscal_pipeline::host::supervised::incident::signal_name(signal), started.elapsed().as_secs_f64());
         }
         if let Some(incident) = supervisor.poll_blamed()? {
             // A child killed or hung is the cause; otherwise a divergence the estimator
