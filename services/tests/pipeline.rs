@@ -252,7 +252,7 @@ fn long_run(name: &str, hang_s: &str) -> std::process::Child {
 
 /// Waits until the run `name` is under way (its estimator reports progress).
 fn wait_until_running(name: &str) {
-    let progress = sinscal_services::service::pipeline_run::runs_root().unwrap().join(name).join("progress");
+    let progress = sinscal_services::service::pipeline_run::run_directory::runs_root().unwrap().join(name).join("progress");
     let started = Instant::now();
     while std::fs::metadata(&progress).map(|m| m.len()).unwrap_or(0) == 0 {
         assert!(started.elapsed() < Duration::from_secs(60), "the run {name} never made progress");
@@ -351,7 +351,7 @@ fn a_killed_supervisor_takes_its_services_along_and_the_next_run_cleans_up() {
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains(&format!("removed what dead run {name} left (supervisor pid {pid} gone)")), "{stderr}");
     assert!(leftovers(&name).is_empty(), "not cleaned: {:?}", leftovers(&name));
-    assert!(!sinscal_services::service::pipeline_run::runs_root().unwrap().join(&name).exists());
+    assert!(!sinscal_services::service::pipeline_run::run_directory::runs_root().unwrap().join(&name).exists());
     let _ = std::fs::remove_dir_all(dir);
 }
 

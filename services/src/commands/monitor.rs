@@ -173,7 +173,7 @@ trait Feed {
 /// pipelines that are running here (a mistyped `--pipeline` waits forever otherwise).
 fn waiting_for_local(pipeline: &PipelineName) -> String {
     // This monitor's own attachment gives its pipeline iceoryx2 resources: not a sign of a run.
-    let running: Vec<String> = crate::service::pipeline_run::running_pipelines().into_iter().filter(|name| name != pipeline.as_str()).collect();
+    let running: Vec<String> = crate::service::pipeline_run::run_directory::running_pipelines().into_iter().filter(|name| name != pipeline.as_str()).collect();
     let others = if running.is_empty() {
         "no other pipeline is on this machine (start one: sinscal calibrate --pipeline NAME)".to_string()
     } else {
