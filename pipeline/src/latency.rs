@@ -14,7 +14,7 @@
 //! A series skips messages that lack one of its two stamps. Recorders of the same stage
 //! list merge ([`LatencyRecorder::merge`]), e.g. across passes or processes.
 //!
-//! [`LatencyReport`] serialises into the SPEC section 8 `latency_ns` form; the recorder can
+//! [`LatencyReport`] serialises into the result's `latency_ns` form (`docs/result.schema.json`); the recorder can
 //! also write an HdrHistogram interval log (one tagged histogram per series and interval,
 //! V2 + deflate, readable by HdrHistogram's `HistogramLogProcessor` and
 //! `hdrhistogram::serialization::interval_log::IntervalLogIterator`).
@@ -79,7 +79,7 @@ pub enum LatencyError {
     Io(#[from] std::io::Error),
 }
 
-/// Summary of one latency series, in ns: the SPEC section 8 form. The one summary type is the
+/// Summary of one latency series, in ns: the form of the result's `latency_ns` entries. The one summary type is the
 /// result schema's [`LatencySummary`]; this name stays for the pipeline's users.
 pub type LatencyStats = LatencySummary;
 
@@ -89,7 +89,7 @@ fn summary_of(h: &Histogram<u64>) -> LatencySummary {
 }
 
 /// All series by key (`hop:a->b`, `stage:a`, `end_to_end`): serialises as the JSON object
-/// `latency_ns` of SPEC section 8.
+/// `latency_ns` of the result (`docs/result.schema.json`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
 pub struct LatencyReport(pub BTreeMap<String, LatencyStats>);

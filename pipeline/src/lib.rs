@@ -2,7 +2,7 @@
 //!
 //! The calibration pipeline runs as four stages, imu source -> compensator -> navigator ->
 //! estimator, with a parameter-update back edge estimator -> compensator used at pass
-//! boundaries (SPEC section 6). This crate carries messages between them:
+//! boundaries (the closed loop of the systematic calibration). This crate carries messages between them:
 //!
 //! - [`stamps`]: per-message sequence number, pass and `CLOCK_MONOTONIC` time stamps;
 //! - [`wire`]: the fixed-size `#[repr(C)]` message types ([`wire::Envelope`] and its
@@ -13,8 +13,8 @@
 //!   in-process queue ([`transport::local`]);
 //! - [`iox`]: the pipeline's iceoryx2 configuration, nodes and resource clean-up;
 //! - [`termination`]: the signals that stop a stage cleanly;
-//! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the SPEC section 8
-//!   report and HdrHistogram interval logs;
+//! - [`latency`]: hop / stage / end-to-end histograms from the stamps, the result's
+//!   latency report and HdrHistogram interval logs;
 //! - [`live`]: the running estimate and the pipeline's health for viewers (lossy services);
 //! - [`topology`]: the four stages and their links by name;
 //! - [`protocol`]: the stage loops as state machines, the envelope rules, typed errors;

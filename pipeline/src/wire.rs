@@ -47,7 +47,7 @@ pub use sinscal::messages::{ImuSample, NavSample};
 use crate::stamps::Stamps;
 
 /// Number of sensor-error filter states a parameter update carries (the core's
-/// `SensorErrors::to_state()` order, SPEC section 5; the one table is `sinscal::model::layout`).
+/// `SensorErrors::to_state()` order; the one table is `sinscal::model::layout`).
 pub const PARAMETER_STATES: usize = sinscal::model::layout::ERROR_STATE_COUNT;
 
 /// Number of geometry states a parameter update carries (the extended model's lever arms,

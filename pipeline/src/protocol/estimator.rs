@@ -56,7 +56,7 @@ pub struct PassEnd {
 }
 
 impl EstimatorOutcome {
-    /// The run's result (SPEC section 8) from what the estimator handed back: its samples,
+    /// The run's result (the schema of `docs/result.schema.json`) from what the estimator handed back: its samples,
     /// latency series and late count (when `count_late`), the hlog written first when given.
     /// The one place a result is put together, for every host.
     pub fn into_result(mut self, transport: &str, hlog: Option<&Path>, count_late: bool) -> Result<CalibrationResult, ProtocolError> {

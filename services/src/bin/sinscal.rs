@@ -1,5 +1,7 @@
 //! `sinscal`: the command-line tool. It parses the command line ([`sinscal_services::cli`])
-//! and runs the subcommand's module.
+//! and runs the subcommand's module (`sinscal_services::commands`); the completion script and
+//! the man page are generated here from the same tree, and the hidden `service` subcommand
+//! runs one stage of a supervised pipeline (`sinscal_services::service::entry`).
 
 use std::process::ExitCode;
 

@@ -1,4 +1,4 @@
-//! The provenance of a calibration result (SPEC section 8 `provenance`): what a reader of
+//! The provenance of a calibration result (the result's `provenance` object): what a reader of
 //! the JSON needs to know where the numbers came from.
 
 use std::path::Path;

@@ -23,7 +23,7 @@ const PARAMETER_FIELDS: [(&str, &str); 7] = [
     ("accel_quadratic_micro_s2_per_m", "[x, y, z]"),
 ];
 
-/// The extended-model fields of `estimate` (SPEC section 8), with their shapes.
+/// The extended-model fields of the result's `estimate` (`docs/result.schema.json`), with their shapes.
 const EXTENDED_FIELDS: [(&str, &str); 3] = [("inner_lever_arm_m", "{x: [3], y: [3]}"), ("accel_delay_s", "a number"), ("rotation_centre_offset_m", "[3]")];
 
 /// A calibration result as the applying commands need it.
