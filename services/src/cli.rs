@@ -2,26 +2,24 @@
 //! It lives in the library rather than in the binary so that a test can parse every command
 //! line the documentation shows (`tests/docs_commands.rs`) with the very parser users run.
 //!
-//! Every option and positional that takes a value takes a negative number too
-//! ([`numbers_may_be_negative`]): `--latitude -33.9` is a southern site, and `--gravity -1`
-//! must reach the option's own range check rather than stop at clap's "unexpected argument
-//! '-1'". A value that is not a number still cannot start with `-`, so a forgotten value
-//! (`--replay --realtime`) is still caught.
+//! Every value-taking option takes a negative number too ([`numbers_may_be_negative`]).
 
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+
+use crate::options::negative_numbers::numbers_may_be_negative;
 
 use crate::commands::calibrate::CalibrateArgs;
 use crate::commands::compensate::CompensateArgs;
 use crate::commands::convert::ConvertArgs;
+use crate::commands::export::ExportArgs;
 use crate::commands::latency::LatencyArgs;
+use crate::commands::monitor::MonitorArgs;
+use crate::commands::montecarlo::MonteCarloArgs;
+use crate::commands::navigate::NavigateArgs;
 use crate::commands::noise::NoiseArgs;
 use crate::commands::plan::PlanArgs;
 use crate::commands::simulate::SimulateArgs;
-use crate::export::ExportArgs;
-use crate::monitor::MonitorArgs;
-use crate::montecarlo::MonteCarloArgs;
-use crate::navigate::NavigateArgs;
-use crate::process::ServiceCommand;
+use crate::service::entry::ServiceCommand;
 
 /// `sinscal` and its subcommand.
 #[derive(Parser)]
@@ -58,12 +56,6 @@ impl Cli {
     }
 }
 
-/// `command` and all its subcommands with every value-taking argument accepting a negative
-/// number (clap 4 sets this per argument only).
-pub fn numbers_may_be_negative(command: clap::Command) -> clap::Command {
-    command.mut_args(|arg| if arg.get_action().takes_values() { arg.allow_negative_numbers(true) } else { arg }).mut_subcommands(numbers_may_be_negative)
-}
-
 /// The subcommands.
 #[derive(Subcommand)]
 pub enum Command {
@@ -98,7 +90,7 @@ pub enum Command {
     /// The shared key of `sinscal-bridge` and `sinscal monitor --zenoh`: make one.
     ZenohKey {
         #[command(subcommand)]
-        command: crate::zenoh_key::ZenohKeyCommand,
+        command: crate::commands::zenoh_key::ZenohKeyCommand,
     },
     /// The shipped configs and schemes: list them, or print one to start from.
     Config {

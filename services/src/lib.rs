@@ -1,38 +1,22 @@
-//! The binaries' side of the sinscal pipeline: the command line, the service processes'
-//! options and outputs, the supervisor's progress bars; the protocol and its hosts are in
-//! `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
+//! The binaries' side of the sinscal pipeline, by role:
+//!
+//! - [`cli`]: the `sinscal` command tree (clap), each subcommand's options beside it in
+//!   [`commands`];
+//! - [`commands`]: one module per subcommand;
+//! - [`options`]: the options several commands and services share (config overrides, how a
+//!   recording is read, transports, site, verbosity);
+//! - [`service`]: the service runtime (one stage per process, the supervisor starting them,
+//!   real-time scheduling, live views, history, online buffer, replay, the Zenoh bridge);
+//! - [`outputs`]: what the commands write (tables, HTML report, plots, provenance, the result
+//!   file read back, progress bars).
+//!
+//! The protocol and its hosts are in `sinscal_pipeline::protocol` and `sinscal_pipeline::host`.
 
-pub mod args;
-pub mod bridge;
-pub mod bridge_seal;
-pub mod calibration_file;
 pub mod cli;
 pub mod commands;
-pub mod export;
-pub mod history;
-pub mod live;
-pub mod logging;
-pub mod monitor;
-pub mod montecarlo;
-pub mod montecarlo_plots;
-pub mod navigate;
-pub mod online;
-pub mod plots;
-pub mod process;
-pub mod progress;
-pub mod provenance;
-pub mod replay;
-pub mod report;
-pub mod rt;
-pub mod supervise;
-pub mod zenoh_key;
-
-// The stage loops and the threads host moved to the pipeline crate; their old paths stay valid.
-pub use sinscal_pipeline::host::threads;
-pub use sinscal_pipeline::protocol as stages;
-
-// `sinscal plan` moved to `commands::plan`; its old path stays valid.
-pub use commands::plan;
+pub mod options;
+pub mod outputs;
+pub mod service;
 
 use std::collections::BTreeMap;
 

@@ -10,9 +10,9 @@ use sinscal::calibration::Calibration;
 use sinscal::config::Config;
 use sinscal::report::CalibrationResult;
 use sinscal::scheme::Scheme;
+use sinscal_services::commands::montecarlo::{per_pass, run_seeds, PassStats};
+use sinscal_services::outputs::progress_bars::{CountBar, Verbosity};
 use sinscal_pipeline::host::in_process;
-use sinscal_services::montecarlo::{per_pass, run_seeds, PassStats};
-use sinscal_services::progress::{CountBar, Verbosity};
 
 mod common;
 
