@@ -11,8 +11,9 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::filter::{sensor_coupling, CalibrationFilter, Covariance, ERROR_STATE_COUNT, NAV_STATE_COUNT, STATE_COUNT};
-use sinscal::messages::ImuSample;
+use sinscal::filter::{sensor_coupling, CalibrationFilter, Covariance};
+use sinscal::model::layout::{ERROR_STATE_COUNT, NAV_STATE_COUNT, STATE_COUNT};
+use sinscal::stages::messages::ImuSample;
 
 fn swing_config() -> Config {
     Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config/swing.toml")).unwrap()
@@ -37,8 +38,12 @@ fn stages(c: &mut Criterion) {
     });
     let earth = config.earth();
     group.bench_function("mechanization_step", |b| {
-        let mut strapdown =
-            sinscal::mechanization::Strapdown::new(earth, sinscal::mechanization::CALIBRATION_FRAME, nalgebra::UnitQuaternion::identity(), Vector3::zeros());
+        let mut strapdown = sinscal::navigation::mechanization::Strapdown::new(
+            earth,
+            sinscal::navigation::mechanization::CALIBRATION_FRAME,
+            nalgebra::UnitQuaternion::identity(),
+            Vector3::zeros(),
+        );
         let mut k = 0;
         b.iter(|| {
             k = (k + 1) % raw.len();

@@ -8,10 +8,10 @@
 //!
 //! | stage | type | per sample |
 //! |---|---|---|
-//! | source | [`simulator::ImuSimulator`] | `next_sample() -> ImuSample` |
-//! | compensator | [`compensator::Compensator`] | `process(&ImuSample) -> ImuSample` |
-//! | navigator | [`navigator::Navigator`] | `process(&ImuSample) -> NavSample` |
-//! | estimator | [`estimator::Estimator`] | `process(&NavSample)`, `finish() -> PassEstimate` |
+//! | source | [`motion::simulator::ImuSimulator`] | `next_sample() -> ImuSample` |
+//! | compensator | [`stages::compensator::Compensator`] | `process(&ImuSample) -> ImuSample` |
+//! | navigator | [`stages::navigator::Navigator`] | `process(&ImuSample) -> NavSample` |
+//! | estimator | [`stages::estimator::Estimator`] | `process(&NavSample)`, `finish() -> PassEstimate` |
 //!
 //! [`calibration::Calibration`] ties them into passes.
 
@@ -26,11 +26,3 @@ pub mod output_file;
 pub mod recording;
 pub mod report;
 pub mod stages;
-
-// The flat paths of the first layout (`sinscal::earth`, `crate::filter`, ...) stay valid.
-pub use calibration::{figures, history, plan};
-pub use maths::{attitude, earth, units};
-pub use model::errors;
-pub use motion::{scheme, simulator, trajectory, transient};
-pub use navigation::{alignment, mechanization, validation};
-pub use stages::{adequacy, compensator, estimator, messages, navigator, rate};

@@ -6,14 +6,14 @@ use std::fmt::Write;
 
 use serde::{Deserialize, Serialize};
 
-use crate::adequacy::ResultAdequacy;
 use crate::calibration::passes::Passes;
+use crate::calibration::plan::{is_unobservable, unobservable_names};
 use crate::calibration::Calibration;
-use crate::earth::Gravity;
-use crate::errors::{ParameterSet, PARAMETER_NAMES};
+use crate::maths::earth::Gravity;
 use crate::model::covariance::ResultCovariance;
+use crate::model::errors::{ParameterSet, PARAMETER_NAMES};
 use crate::model::geometry::GEOMETRY_STATE_NAMES;
-use crate::plan::{is_unobservable, unobservable_names};
+use crate::stages::adequacy::ResultAdequacy;
 
 /// Percentiles of one latency series, ns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -57,7 +57,7 @@ pub struct CalibrationResult {
     /// `sigma_posterior / sigma_prior` of each parameter in the last pass.
     #[serde(default)]
     pub observability: BTreeMap<String, f64>,
-    /// The parameters whose observability ratio is above [`crate::plan::UNOBSERVABLE_RATIO`]: the data
+    /// The parameters whose observability ratio is above [`crate::calibration::plan::UNOBSERVABLE_RATIO`]: the data
     /// did not determine them, and their estimate is mostly the prior.
     #[serde(default)]
     pub unobservable: Vec<String>,
@@ -66,7 +66,7 @@ pub struct CalibrationResult {
     #[serde(default)]
     pub convergence: Vec<PassChange>,
     /// Whether the model fits the data: the adequacy checks of the last pass
-    /// ([`crate::adequacy`]; absent in results of older versions).
+    /// ([`crate::stages::adequacy`]; absent in results of older versions).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub adequacy: Option<ResultAdequacy>,
     /// Online runs (`calibrate --online`): how soon the result followed the live data.
@@ -124,14 +124,14 @@ pub struct ProvenanceSite {
     pub latitude_deg: f64,
     pub height_m: f64,
     pub gravity_m_s2: f64,
-    pub gravity_source: crate::earth::GravitySource,
+    pub gravity_source: crate::maths::earth::GravitySource,
 }
 
 /// The alignment window: the first `seconds` of the data.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ProvenanceAlignment {
     /// `analytic` or `inertial`.
-    pub method: crate::alignment::AlignmentMethod,
+    pub method: crate::navigation::alignment::AlignmentMethod,
     pub seconds: f64,
     /// How the window was chosen: `config`, `command line`, `found in the data`.
     pub source: String,

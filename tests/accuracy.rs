@@ -6,10 +6,10 @@ use std::path::Path;
 
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::earth::GravitySource;
-use sinscal::errors::ParameterSet;
+use sinscal::maths::earth::GravitySource;
+use sinscal::maths::units::MICRO_G;
+use sinscal::model::errors::ParameterSet;
 use sinscal::report::CalibrationResult;
-use sinscal::units::MICRO_G;
 
 fn calibrate(config: &Config) -> CalibrationResult {
     let raw: Vec<_> = config.simulator().unwrap().collect();

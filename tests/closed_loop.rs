@@ -6,10 +6,11 @@ use std::path::Path;
 use nalgebra::SVector;
 use sinscal::calibration::feedback::Feedback;
 use sinscal::calibration::{fold_jacobian, Calibration};
-use sinscal::compensator::Compensator;
 use sinscal::config::Config;
-use sinscal::errors::{SensorErrors, ERROR_STATE_COUNT};
-use sinscal::estimator::Estimator;
+use sinscal::model::errors::SensorErrors;
+use sinscal::model::layout::ERROR_STATE_COUNT;
+use sinscal::stages::compensator::Compensator;
+use sinscal::stages::estimator::Estimator;
 
 /// A closed-loop step changes the coordinates, not the estimate: the total error's mean
 /// `fold(A, r^)` and covariance `J(A) P J(A)^T` are the same before and after it, to

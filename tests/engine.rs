@@ -5,13 +5,13 @@
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
-use sinscal::alignment::{AlignmentMethod, CoarseAlignment};
-use sinscal::attitude::{axis_rotation, quaternion_from_rotation_vector};
 use sinscal::config::Config;
-use sinscal::earth::GravitySource;
-use sinscal::errors::{ParameterSet, SensorErrors};
-use sinscal::mechanization::{body_rotation_vector, NavigationFrame, Strapdown};
-use sinscal::units::{ARCSEC, DEG, MICRO_G};
+use sinscal::maths::attitude::{axis_rotation, quaternion_from_rotation_vector};
+use sinscal::maths::earth::GravitySource;
+use sinscal::maths::units::{ARCSEC, DEG, MICRO_G};
+use sinscal::model::errors::{ParameterSet, SensorErrors};
+use sinscal::navigation::alignment::{AlignmentMethod, CoarseAlignment};
+use sinscal::navigation::mechanization::{body_rotation_vector, NavigationFrame, Strapdown};
 
 fn config_path(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
@@ -165,7 +165,7 @@ fn filter_estimates_a_single_injected_bias() {
     assert!((bias - 120.0).abs() < 0.5, "Ba_y = {bias} ug");
     let others = SensorErrors::from_parameters(&ParameterSet { accel_bias_ug: [estimate.accel_bias_ug[0], 0.0, estimate.accel_bias_ug[2]], ..estimate });
     assert!(others.accel_bias_m_per_s2.amax() < 0.5 * MICRO_G, "{estimate:?}");
-    assert!(others.gyro_bias_rad_per_s.amax() < 1e-3 * sinscal::units::DEG_PER_H, "{estimate:?}");
+    assert!(others.gyro_bias_rad_per_s.amax() < 1e-3 * sinscal::maths::units::DEG_PER_H, "{estimate:?}");
 }
 
 #[test]
@@ -195,7 +195,7 @@ fn bad_configs_name_the_field() {
 fn the_gravity_used_is_the_one_given_never_the_simulated_truth() {
     let text = "scheme = \"schemes/short.toml\"\n[site]\nlatitude_deg = 34.0\nheight_m = 400.0\ngravity_anomaly_ug = 60.0\n";
     let mut config = Config::from_toml_str(text, &config_path("inline.toml")).unwrap();
-    let normal = sinscal::earth::Earth::at(34.0 * DEG, 400.0).gravity_m_per_s2;
+    let normal = sinscal::maths::earth::Earth::at(34.0 * DEG, 400.0).gravity_m_per_s2;
     assert_eq!((config.gravity().m_s2, config.gravity().source), (normal, GravitySource::NormalFormula));
     assert_eq!(config.earth().gravity_m_per_s2, normal, "the simulated anomaly reached navigation");
     let true_force = config.trajectory().unwrap().rest_force_n;
@@ -219,7 +219,7 @@ fn accelerometers_in_g_read_as_m_per_s2_stop_the_run() {
         .simulator()
         .unwrap()
         .map(|mut sample| {
-            sample.dvel_m_per_s = sample.dvel_m_per_s.map(|v| v / sinscal::units::STANDARD_GRAVITY_M_PER_S2);
+            sample.dvel_m_per_s = sample.dvel_m_per_s.map(|v| v / sinscal::maths::units::STANDARD_GRAVITY_M_PER_S2);
             sample
         })
         .collect();

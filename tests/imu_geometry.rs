@@ -8,10 +8,10 @@ use std::path::Path;
 
 use nalgebra::{UnitQuaternion, Vector3};
 use sinscal::config::Config;
-use sinscal::errors::ParameterSet;
-use sinscal::mechanization::{Strapdown, CALIBRATION_FRAME};
-use sinscal::messages::ImuSample;
+use sinscal::model::errors::ParameterSet;
 use sinscal::model::geometry::ImuGeometry;
+use sinscal::navigation::mechanization::{Strapdown, CALIBRATION_FRAME};
+use sinscal::stages::messages::ImuSample;
 
 fn perfect(name: &str) -> Config {
     let mut config = Config::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)).unwrap();
@@ -129,7 +129,7 @@ fn bias_instability_starts_stationary() {
     for seed in 0..seeds {
         config.seed = seed;
         let first = config.simulator().unwrap().next().unwrap();
-        let bias_ug = (first.dvel_m_per_s[0] - reference.dvel_m_per_s[0]) / first.dt_s / sinscal::units::MICRO_G;
+        let bias_ug = (first.dvel_m_per_s[0] - reference.dvel_m_per_s[0]) / first.dt_s / sinscal::maths::units::MICRO_G;
         sum_squares += bias_ug * bias_ug;
     }
     let spread_ug = (sum_squares / seeds as f64).sqrt();

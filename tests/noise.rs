@@ -6,8 +6,8 @@ use std::path::Path;
 
 use sinscal::calibration::allan::{analyse, disturbance, AllanError, SENSORS};
 use sinscal::config::Config;
-use sinscal::messages::ImuSample;
-use sinscal::units::{DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
+use sinscal::maths::units::{DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
+use sinscal::stages::messages::ImuSample;
 
 fn still() -> (Config, Vec<ImuSample>) {
     let config = Config::from_file(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/noise_still.toml"))).unwrap();

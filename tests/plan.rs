@@ -6,11 +6,11 @@ use std::path::Path;
 
 use sinscal::calibration::feedback::Feedback;
 use sinscal::calibration::passes::{Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
+use sinscal::calibration::plan::SchemePlan;
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::plan::SchemePlan;
+use sinscal::motion::scheme::Scheme;
 use sinscal::report::CalibrationResult;
-use sinscal::scheme::Scheme;
 use sinscal_pipeline::host::in_process;
 
 fn workspace(relative: &str) -> std::path::PathBuf {
@@ -57,7 +57,7 @@ fn plan_predicts_the_reported_sigma() {
     let config = realistic_on("config/schemes/paper.toml");
     let plan = SchemePlan::for_config(&config).unwrap();
     let result = calibrate(&config);
-    for ((predicted, reported), (name, _)) in plan.sigma.to_array().iter().zip(result.sigma.to_array()).zip(sinscal::errors::PARAMETER_NAMES) {
+    for ((predicted, reported), (name, _)) in plan.sigma.to_array().iter().zip(result.sigma.to_array()).zip(sinscal::model::errors::PARAMETER_NAMES) {
         assert!((predicted / reported - 1.0).abs() < 0.02, "{name}: predicted {predicted:e}, reported {reported:e}");
     }
 }

@@ -9,7 +9,7 @@ use sinscal::calibration::passes::Passes;
 use sinscal::calibration::precalibration::{PrecalibrationError, PrecalibrationEstimate};
 use sinscal::calibration::{Calibration, CalibrationError};
 use sinscal::config::Config;
-use sinscal::units::DEG_PER_H;
+use sinscal::maths::units::DEG_PER_H;
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::ProtocolError;
 
@@ -96,7 +96,8 @@ fn data_that_does_not_follow_the_scheme_is_refused() {
 #[test]
 fn an_alignment_failure_in_pass_0_stops_the_run_before_the_filter() {
     let config = tactical_10dph();
-    let silent: Vec<_> = config.simulator().unwrap().map(|sample| sinscal::messages::ImuSample { dtheta_rad: [0.0; 3], dvel_m_per_s: [0.0; 3], ..sample }).collect();
+    let silent: Vec<_> =
+        config.simulator().unwrap().map(|sample| sinscal::stages::messages::ImuSample { dtheta_rad: [0.0; 3], dvel_m_per_s: [0.0; 3], ..sample }).collect();
     let error = in_process::calibrate(&silent, Calibration::from_config(&config).unwrap()).unwrap_err();
     let message = error.root().to_string();
     assert!(matches!(error.root(), ProtocolError::Navigation { pass: 0, .. }), "{message}");

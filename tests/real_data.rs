@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use nalgebra::{UnitQuaternion, Vector3};
 use sinscal::calibration::multipose::{fit, MultiPoseSettings};
 use sinscal::calibration::poses::{detect, DetectionSettings, Pose};
-use sinscal::compensator::Compensator;
-use sinscal::messages::ImuSample;
+use sinscal::maths::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
 use sinscal::recording::{read_recording, ReadOptions};
-use sinscal::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
+use sinscal::stages::compensator::Compensator;
+use sinscal::stages::messages::ImuSample;
 
 fn realdata() -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/realdata");
@@ -141,7 +141,7 @@ fn psins_laser_gyro_record_is_read_and_judged_plainly() {
     let sensors = sinscal::calibration::allan::analyse(&recording.samples).unwrap();
     for gyro in &sensors[..3] {
         assert!(!gyro.terms.floor_reached, "{}: {:?}", gyro.sensor, gyro.terms);
-        let at_most_deg_per_h = gyro.terms.bias_instability / sinscal::units::DEG_PER_H;
+        let at_most_deg_per_h = gyro.terms.bias_instability / sinscal::maths::units::DEG_PER_H;
         assert!(at_most_deg_per_h < 3.0, "{}: {at_most_deg_per_h} deg/h, not the first-minimum bump's 40-60", gyro.sensor);
     }
     let disturbed = sinscal::calibration::allan::disturbance(&recording.samples).expect("the record is disturbed");

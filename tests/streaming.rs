@@ -7,11 +7,11 @@ use std::path::{Path, PathBuf};
 
 use sinscal::calibration::Calibration;
 use sinscal::config::{Config, ConfigError};
-use sinscal::messages::ImuSample;
 use sinscal::recording::{
     read_binary, read_csv, write_binary, write_binary_to, write_csv, BinaryReader, BinaryWriter, CsvForm, ReadOptions, Recording, RecordingMetadata, RecordingReader,
     BLOCK_SAMPLES,
 };
+use sinscal::stages::messages::ImuSample;
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::{Silent, Simulated};
 

@@ -13,13 +13,14 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use sinscal::stages::messages::ImuSample;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions};
 use sinscal_pipeline::latency::{LatencyRecorder, LatencyReport};
 use sinscal_pipeline::names::PipelineName;
 use sinscal_pipeline::stamps::{StampSlot, Stamps};
 use sinscal_pipeline::transport::ipc::IpcContext;
 use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions, WaitMode};
-use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
+use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 
 const LINK: &str = "hop";
 const STAGES: [&str; 2] = ["publisher", "subscriber"];

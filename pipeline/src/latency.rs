@@ -46,9 +46,9 @@ use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::Histogram;
 use serde::{Deserialize, Serialize};
-pub use sinscal::report::LatencySummary;
 
 use crate::stamps::{monotonic_now_ns, StampSlot, Stamps, MAX_STAGES};
+use sinscal::report::LatencySummary;
 
 /// Largest latency a histogram tracks exactly (larger values are clamped to it): 1 h.
 pub const MAX_TRACKABLE_NS: u64 = 3_600_000_000_000;
@@ -79,10 +79,6 @@ pub enum LatencyError {
     Io(#[from] std::io::Error),
 }
 
-/// Summary of one latency series, in ns: the form of the result's `latency_ns` entries. The one summary type is the
-/// result schema's [`LatencySummary`]; this name stays for the pipeline's users.
-pub type LatencyStats = LatencySummary;
-
 /// The summary of one histogram.
 fn summary_of(h: &Histogram<u64>) -> LatencySummary {
     LatencySummary { count: h.len(), p50: h.value_at_quantile(0.50), p99: h.value_at_quantile(0.99), p999: h.value_at_quantile(0.999), max: h.max() }
@@ -92,11 +88,11 @@ fn summary_of(h: &Histogram<u64>) -> LatencySummary {
 /// `latency_ns` of the result (`docs/result.schema.json`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
-pub struct LatencyReport(pub BTreeMap<String, LatencyStats>);
+pub struct LatencyReport(pub BTreeMap<String, LatencySummary>);
 
 impl LatencyReport {
     /// The series `key`.
-    pub fn get(&self, key: &str) -> Option<&LatencyStats> {
+    pub fn get(&self, key: &str) -> Option<&LatencySummary> {
         self.0.get(key)
     }
 

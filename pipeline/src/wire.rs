@@ -29,7 +29,7 @@
 //! [`ZeroCopySend`] directly.
 //!
 //! ```
-//! use sinscal::messages::ImuSample;
+//! use sinscal::stages::messages::ImuSample;
 //! use sinscal_pipeline::stamps::Stamps;
 //! use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 //!
@@ -42,7 +42,7 @@
 use core::fmt::Debug;
 
 use iceoryx2::prelude::ZeroCopySend;
-pub use sinscal::messages::{ImuSample, NavSample};
+use sinscal::stages::messages::{ImuSample, NavSample};
 
 use crate::stamps::Stamps;
 
@@ -120,7 +120,7 @@ pub unsafe trait WirePayload: Copy + Debug + Default + Send + 'static {
 }
 
 // SAFETY: ImuSample is #[repr(C)], Copy, made of u64 and f64 fields only (no padding, no
-// pointers; see sinscal::messages), so any process can read what another wrote.
+// pointers; see sinscal::stages::messages), so any process can read what another wrote.
 unsafe impl WirePayload for ImuSample {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ImuSample>";
 }
@@ -183,7 +183,7 @@ unsafe impl WirePayload for Batch<ImuSample> {
 }
 
 // SAFETY: as above, with NavSample: #[repr(C)], Copy, made of u64, u32 (with explicit
-// padding) and f64 fields only, no pointers; see sinscal::messages.
+// padding) and f64 fields only, no pointers; see sinscal::stages::messages.
 unsafe impl WirePayload for Batch<NavSample> {
     const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<NavSample, 32>>";
 }

@@ -8,6 +8,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use iceoryx2::prelude::{ipc, NodeBuilder, ServiceName};
+use sinscal::stages::messages::ImuSample;
 use sinscal_pipeline::error::TransportError;
 use sinscal_pipeline::host::supervised::incident::Incident;
 use sinscal_pipeline::host::supervised::{StopKind, Supervisor, SupervisorError};
@@ -17,7 +18,7 @@ use sinscal_pipeline::stamps::Stamps;
 use sinscal_pipeline::topology::{Link, Stage, STAGES};
 use sinscal_pipeline::transport::ipc::{IpcContext, IpcReceiver, DEFAULT_LINK_BUFFER};
 use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions};
-use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
+use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 
 const ENTRY: &str = "peer_entry";
 const LOSSLESS_COUNT: u64 = 200_000;

@@ -2,11 +2,12 @@
 
 use std::time::{Duration, Instant};
 
+use sinscal::stages::messages::ImuSample;
 use sinscal_pipeline::error::TransportError;
 use sinscal_pipeline::stamps::{StampSlot, Stamps};
 use sinscal_pipeline::topology::{Link, Stage};
 use sinscal_pipeline::transport::{local, threads, Receiver, Sender, WaitMode};
-use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
+use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 
 const COUNT: u64 = 200_000;
 const CAPACITY: usize = 256;

@@ -27,7 +27,7 @@ use sinscal_pipeline::latency::LatencyRecorder;
 /// consequence of another stage failing): the root cause to report on every transport.
 pub fn is_divergence(error: &anyhow::Error) -> bool {
     error.chain().any(|cause| {
-        cause.is::<sinscal::estimator::EstimatorError>()
+        cause.is::<sinscal::stages::estimator::EstimatorError>()
             || cause.is::<sinscal::calibration::CalibrationError>()
             || cause.downcast_ref::<sinscal_pipeline::protocol::ProtocolError>().is_some_and(sinscal_pipeline::protocol::ProtocolError::is_divergence)
     })

@@ -41,7 +41,7 @@ fn s(path: &Path) -> &str {
     path.to_str().unwrap()
 }
 
-fn estimate(path: &Path) -> sinscal::errors::ParameterSet {
+fn estimate(path: &Path) -> sinscal::model::errors::ParameterSet {
     serde_json::from_str::<CalibrationResult>(&std::fs::read_to_string(path).unwrap()).unwrap().estimate
 }
 

@@ -8,11 +8,11 @@ use sinscal::calibration::feedback::Feedback;
 use sinscal::calibration::passes::Passes;
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
+use sinscal::motion::scheme::Scheme;
 use sinscal::report::CalibrationResult;
-use sinscal::scheme::Scheme;
+use sinscal_pipeline::host::in_process;
 use sinscal_services::commands::montecarlo::{per_pass, run_seeds, PassStats};
 use sinscal_services::outputs::progress_bars::{CountBar, Verbosity};
-use sinscal_pipeline::host::in_process;
 
 mod common;
 

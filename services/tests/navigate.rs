@@ -7,10 +7,10 @@ use std::process::Command;
 
 use nalgebra::Vector3;
 use serde_json::Value;
-use sinscal::compensator::Compensator;
-use sinscal::errors::{ParameterSet, SensorErrors};
-use sinscal::messages::ImuSample;
+use sinscal::model::errors::{ParameterSet, SensorErrors};
 use sinscal::model::geometry::ImuGeometry;
+use sinscal::stages::compensator::Compensator;
+use sinscal::stages::messages::ImuSample;
 
 mod common;
 use common::{fails_with, ok, s, sinscal, workspace};

@@ -5,11 +5,11 @@
 use std::path::{Path, PathBuf};
 
 use sinscal::config::Config;
-use sinscal::earth::GravitySource;
-use sinscal::errors::ParameterSet;
+use sinscal::maths::earth::GravitySource;
+use sinscal::maths::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
+use sinscal::model::errors::ParameterSet;
 use sinscal::recording::{write_csv, CsvForm, Recording};
 use sinscal::report::CalibrationResult;
-use sinscal::units::{DEG, STANDARD_GRAVITY_M_PER_S2};
 
 mod common;
 use common::{fails_with, ok, s, sinscal, workspace};
@@ -128,7 +128,7 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
 }
 
 /// The worst and the rms difference of the velocity increments of `recording` from `reference`, m/s.
-fn dvel_difference(recording: &[sinscal::messages::ImuSample], reference: impl IntoIterator<Item = sinscal::messages::ImuSample>) -> (f64, f64) {
+fn dvel_difference(recording: &[sinscal::stages::messages::ImuSample], reference: impl IntoIterator<Item = sinscal::stages::messages::ImuSample>) -> (f64, f64) {
     let (mut worst, mut sum_squares, mut count): (f64, f64, f64) = (0.0, 0.0, 0.0);
     for (got, want) in recording.iter().zip(reference) {
         for axis in 0..3 {
@@ -350,7 +350,7 @@ fn compensate_refuses_a_quadratic_without_a_real_root() {
 fn the_site_gravity_reaches_every_service_and_the_result_says_where_it_came_from() {
     let dir = scratch("gravity");
     let config = Config::from_file(&workspace().join("config/short.toml")).unwrap();
-    let site_gravity = config.normal_gravity_m_s2() + 60.0 * sinscal::units::MICRO_G;
+    let site_gravity = config.normal_gravity_m_s2() + 60.0 * sinscal::maths::units::MICRO_G;
     let g = site_gravity.to_string();
     let calibrate = |extra: &[&str], name: &str| {
         let out = dir.join(name);

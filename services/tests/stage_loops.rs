@@ -12,7 +12,7 @@ use sinscal::calibration::passes::Passes;
 use sinscal::calibration::precalibration::Precalibration;
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::messages::ImuSample;
+use sinscal::stages::messages::ImuSample;
 use sinscal_pipeline::host::{in_process, threads};
 use sinscal_pipeline::protocol::{run_compensator, run_estimator, run_navigator, run_source, EstimatorOutcome, FeedbackPlan, Pacing, ProtocolError, Silent, Simulated};
 use sinscal_pipeline::stamps::Stamps;

@@ -4,8 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use sinscal::errors::PARAMETER_NAMES;
-use sinscal::figures::PARAMETER_GROUPS;
+use sinscal::calibration::figures::PARAMETER_GROUPS;
+use sinscal::model::errors::PARAMETER_NAMES;
 
 fn workspace() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()

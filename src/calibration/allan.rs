@@ -32,7 +32,7 @@
 use nalgebra::{DMatrix, DVector};
 use thiserror::Error;
 
-use crate::messages::ImuSample;
+use crate::stages::messages::ImuSample;
 
 /// `sqrt(2 ln 2 / pi)`: the Allan deviation of flicker noise of bias instability B is 0.664 B.
 pub const FLICKER_FLOOR_FACTOR: f64 = 0.664_282_518_1;

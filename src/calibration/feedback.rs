@@ -4,8 +4,8 @@
 use nalgebra::Vector3;
 use serde::Deserialize;
 
-use crate::errors::SensorErrors;
-use crate::messages::ImuSample;
+use crate::model::errors::SensorErrors;
+use crate::stages::messages::ImuSample;
 
 /// What the first pass feeds back at each dwell end (`[calibration] feedback`, see
 /// [`crate::calibration`]).

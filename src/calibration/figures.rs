@@ -4,10 +4,10 @@
 //! filter measured and its residuals. Every series comes from an [`Envelope`], so a plot
 //! of any length of data is built from bounded memory and shows every excursion.
 
-use crate::errors::{ParameterSet, PARAMETER_NAMES};
-use crate::history::{Envelope, HistorySummary, ATTITUDE_AT, INNOVATION_AT, SIGMA_AT, VELOCITY_AT};
-use crate::messages::ImuSample;
-use crate::units::DEG;
+use crate::calibration::history::{Envelope, HistorySummary, ATTITUDE_AT, INNOVATION_AT, SIGMA_AT, VELOCITY_AT};
+use crate::maths::units::DEG;
+use crate::model::errors::{ParameterSet, PARAMETER_NAMES};
+use crate::stages::messages::ImuSample;
 
 /// A figure: panels stacked vertically over one time axis.
 #[derive(Clone, Debug, PartialEq)]
@@ -264,7 +264,7 @@ pub fn imu_figures(envelope: &Envelope) -> Vec<Figure> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::history::{HistoryRow, ROW_VALUES};
+    use crate::calibration::history::{HistoryRow, ROW_VALUES};
 
     /// The envelope keeps every excursion however many rows it summarises, in bounded memory.
     #[test]

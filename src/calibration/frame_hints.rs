@@ -4,8 +4,8 @@
 //! nothing (the units check does that), since a tilted mount or a poor gyro can explain them.
 
 use crate::calibration::window::StillLevels;
-use crate::earth::EARTH_RATE_RAD_PER_S;
-use crate::units::DEG_PER_H;
+use crate::maths::earth::EARTH_RATE_RAD_PER_S;
+use crate::maths::units::DEG_PER_H;
 
 /// A still z accelerometer reading below this fraction of -g points the body z axis down:
 /// an FRD or NED body frame, where this program's is x-right, y-forward, z-up.

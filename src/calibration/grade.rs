@@ -11,9 +11,9 @@
 //! - **tactical** otherwise.
 
 use crate::calibration::poses::{means_of, Pose};
-use crate::earth::EARTH_RATE_RAD_PER_S;
-use crate::messages::ImuSample;
-use crate::units::DEG_PER_SQRT_H;
+use crate::maths::earth::EARTH_RATE_RAD_PER_S;
+use crate::maths::units::DEG_PER_SQRT_H;
+use crate::stages::messages::ImuSample;
 
 /// A still mean rate beyond this many Earth rates is a MEMS gyro's bias.
 pub const MEMS_BIAS_EARTH_RATES: f64 = 10.0;

@@ -9,12 +9,12 @@
 
 use std::fmt::Write;
 
-use crate::attitude::euler_from_c_bn;
-use crate::errors::{SensorErrors, PARAMETER_NAMES};
-use crate::estimator::Estimator;
-use crate::messages::NavSample;
-use crate::navigator::quaternion_from_array;
-use crate::units::DEG;
+use crate::maths::attitude::euler_from_c_bn;
+use crate::maths::units::DEG;
+use crate::model::errors::{SensorErrors, PARAMETER_NAMES};
+use crate::stages::estimator::Estimator;
+use crate::stages::messages::NavSample;
+use crate::stages::navigator::quaternion_from_array;
 
 /// Values in a row after `pass` and `time_s`: 24 estimates, 24 sigmas and [`EXTRA_COLUMNS`].
 pub const ROW_VALUES: usize = 48 + EXTRA_COLUMNS.len();

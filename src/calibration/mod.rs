@@ -51,15 +51,17 @@ pub mod window;
 
 use nalgebra::SVector;
 
-use crate::compensator::Compensator;
-use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES, PINNED_ACCEL_MATRIX_ENTRIES};
-use crate::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
-use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, NAV_STATE_COUNT};
+use crate::calibration::plan::{observability_ratios, prior_parameter_sigma};
+use crate::filter::{ExtendedParameterCovariance, ParameterCovariance};
 use crate::model::covariance::ResultCovariance;
+use crate::model::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
 use crate::model::geometry::{ImuGeometry, GEOMETRY_STATE_NAMES};
 use crate::model::layout::GEOMETRY_STATE_COUNT;
-use crate::navigator::{Navigator, NavigatorSettings};
-use crate::plan::{observability_ratios, prior_parameter_sigma};
+use crate::model::layout::NAV_STATE_COUNT;
+use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
+use crate::stages::compensator::Compensator;
+use crate::stages::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
+use crate::stages::navigator::{Navigator, NavigatorSettings};
 use feedback::{Feedback, FeedbackStep};
 use passes::{change_in_sigmas, describe_moving, moving_parameters, Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
 use precalibration::{GyroBiasPrecalibration, PrecalibrationError, PrecalibrationEstimate, PrecalibrationPlan};
@@ -348,7 +350,7 @@ impl Calibration {
 
     /// 1-sigma of the 27 states of the accumulated estimate after the last pass (mapped
     /// through the fold), SI (the parameter update's `sigma`).
-    pub fn last_sigma_state(&self) -> Option<[f64; crate::errors::ERROR_STATE_COUNT]> {
+    pub fn last_sigma_state(&self) -> Option<[f64; crate::model::layout::ERROR_STATE_COUNT]> {
         Some(self.last_pass?.sigma_state)
     }
 
@@ -378,7 +380,7 @@ impl Calibration {
     }
 
     /// Covariance of the estimate from the last pass's filter (mapped through the fold),
-    /// result units, in [`PARAMETER_NAMES`](crate::errors::PARAMETER_NAMES) order.
+    /// result units, in [`PARAMETER_NAMES`](crate::model::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
         let last = self.last_pass?;
         Some(match last.geometry {
@@ -387,7 +389,7 @@ impl Calibration {
         })
     }
 
-    /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::plan`]).
+    /// `sigma_posterior / sigma_prior` of the 24 parameters in the last pass (see [`crate::calibration::plan`]).
     pub fn observability(&self) -> Option<[f64; 24]> {
         Some(observability_ratios(&self.last_pass?.sigma_state, &prior_parameter_sigma(&self.estimator.tuning)))
     }
@@ -396,11 +398,11 @@ impl Calibration {
     pub fn geometry_observability(&self) -> Option<[f64; GEOMETRY_STATE_COUNT]> {
         let (FilterModel::Extended(extension), Some(g)) = (self.estimator.model, self.last_pass?.geometry) else { return None };
         let prior = self.estimator.tuning.extended_initial_covariance(&extension).diagonal();
-        Some(std::array::from_fn(|i| g.sigma_state[i] / prior[crate::filter::NAV_STATE_COUNT + crate::filter::EXTENSION + i].sqrt()))
+        Some(std::array::from_fn(|i| g.sigma_state[i] / prior[crate::model::layout::NAV_STATE_COUNT + crate::model::layout::EXTENSION + i].sqrt()))
     }
 
-    /// The adequacy checks of the last pass ([`crate::adequacy`]).
-    pub fn adequacy(&self) -> Option<crate::adequacy::AdequacyReport> {
+    /// The adequacy checks of the last pass ([`crate::stages::adequacy`]).
+    pub fn adequacy(&self) -> Option<crate::stages::adequacy::AdequacyReport> {
         Some(self.last_pass?.adequacy)
     }
 

@@ -44,8 +44,8 @@
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 
 use crate::calibration::poses::Pose;
-use crate::errors::{compensate_rate_with_g_sensitivity, SensorErrors};
-use crate::messages::ImuSample;
+use crate::model::errors::{compensate_rate_with_g_sensitivity, SensorErrors};
+use crate::stages::messages::ImuSample;
 
 /// Parameters in the fit's vector (SI): Ba, Ka, Ma (yx, zx, zy), Da, Bg, dKg (row-major), G (row-major).
 pub const PARAMETER_COUNT: usize = 33;

@@ -1,7 +1,7 @@
 //! The sensor noise found in data: white-noise densities from a still stretch, and the
 //! pulse quantization detected in the increments.
 
-use crate::messages::ImuSample;
+use crate::stages::messages::ImuSample;
 
 use crate::recording::{data_error, RecordingError};
 

@@ -3,7 +3,7 @@
 
 use serde::Deserialize;
 
-use crate::errors::{ParameterSet, PARAMETER_NAMES};
+use crate::model::errors::{ParameterSet, PARAMETER_NAMES};
 
 /// Most passes `Passes::Fixed` accepts.
 pub const MAX_FIXED_PASSES: u32 = 50;

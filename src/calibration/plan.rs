@@ -13,14 +13,17 @@
 //!
 //! ```no_run
 //! use sinscal::config::Config;
-//! use sinscal::plan::SchemePlan;
+//! use sinscal::calibration::plan::SchemePlan;
 //! let config = Config::from_file(std::path::Path::new("config/realistic.toml")).unwrap();
 //! let plan = SchemePlan::for_config(&config).unwrap();
 //! assert!(plan.unobservable().is_empty());
 //! ```
 
-use crate::errors::{ParameterSet, SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::filter::{FilterTuning, NAV_STATE_COUNT};
+use crate::filter::FilterTuning;
+
+use crate::model::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
+use crate::model::layout::ERROR_STATE_COUNT;
+use crate::model::layout::NAV_STATE_COUNT;
 
 /// A parameter whose posterior sigma is above this fraction of its prior sigma is not
 /// calibrated by the scheme: the data have removed less than 90 % of the prior

@@ -25,8 +25,8 @@
 
 use nalgebra::Vector3;
 
-use crate::messages::ImuSample;
-use crate::units::DEG;
+use crate::maths::units::DEG;
+use crate::stages::messages::ImuSample;
 
 /// A section whose mean angular rate magnitude, after removing the quietest pose's mean
 /// rate (the bias), exceeds this is motion, not a still pose (rad/s; 2 deg/s).

@@ -34,10 +34,10 @@ use nalgebra::{Matrix3, SMatrix, SVector, UnitQuaternion, Vector3};
 
 use serde::Deserialize;
 
-use crate::earth::Earth;
-use crate::messages::NavSample;
-use crate::scheme::{PieceMotion, Timeline};
-use crate::units::{DEG, DEG_PER_H};
+use crate::maths::earth::Earth;
+use crate::maths::units::{DEG, DEG_PER_H};
+use crate::motion::scheme::{PieceMotion, Timeline};
+use crate::stages::messages::NavSample;
 
 /// When the gyro-bias pre-calibration runs (`[calibration] gyro_bias_precalibration`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]

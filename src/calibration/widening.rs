@@ -1,4 +1,4 @@
-//! What a run does when the adequacy checks ([`crate::adequacy`]) fail: widen the model
+//! What a run does when the adequacy checks ([`crate::stages::adequacy`]) fail: widen the model
 //! honestly or say that it cannot.
 //!
 //! A failed split check (the early estimate disagrees with the late one) or a failed
@@ -18,9 +18,9 @@
 //! that is `--arw`, `--vrw`, not drift). Either, or a ladder that never passes, is an
 //! inadequate model: the caller reports the failed checks and exits non-zero.
 
-use crate::adequacy::{CheckKind, ResultAdequacy, ResultCheck, Widening};
 use crate::config::{Config, MIN_CORRELATION_MEASUREMENT_INTERVALS};
 use crate::report::CalibrationResult;
+use crate::stages::adequacy::{CheckKind, ResultAdequacy, ResultCheck, Widening};
 
 /// Factors on the data's bias-change excess tried in turn, smallest first: the smallest
 /// widening that passes is kept (a larger one only costs sigma).

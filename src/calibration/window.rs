@@ -3,9 +3,9 @@
 
 use std::collections::VecDeque;
 
-use crate::earth::EARTH_RATE_RAD_PER_S;
-use crate::messages::ImuSample;
-use crate::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
+use crate::maths::earth::EARTH_RATE_RAD_PER_S;
+use crate::maths::units::{ARCSEC, DEG, DEG_PER_H, STANDARD_GRAVITY_M_PER_S2};
+use crate::stages::messages::ImuSample;
 
 use crate::recording::{data_error, number, AccelUnit, CsvForm, GyroUnit, RecordingError};
 

@@ -2,19 +2,19 @@
 //! calibration, its pre-calibration plan, the scheme's observability plan) and checks the
 //! prior against the small-angle limit; the domain never reads the config.
 
-use crate::alignment::AlignmentError;
 use crate::calibration::feedback::Feedback;
 use crate::calibration::plan::{observability_ratios, prior_parameter_sigma, state_sigma_to_parameters, SchemePlan};
 use crate::calibration::precalibration::{Precalibration, PrecalibrationError, PrecalibrationPlan};
 use crate::calibration::{Calibration, CalibrationError, MAX_ALIGNMENT_HEADING_ERROR_DEG};
-use crate::compensator::Compensator;
 use crate::config::{Config, ConfigError};
-use crate::earth::EARTH_RATE_RAD_PER_S;
-use crate::errors::SensorErrors;
-use crate::estimator::{Estimator, EstimatorError};
-use crate::navigator::Navigator;
-use crate::simulator::{ImuSimulator, NoiseModel};
-use crate::units::{DEG, DEG_PER_H};
+use crate::maths::earth::EARTH_RATE_RAD_PER_S;
+use crate::maths::units::{DEG, DEG_PER_H};
+use crate::model::errors::SensorErrors;
+use crate::motion::simulator::{ImuSimulator, NoiseModel};
+use crate::navigation::alignment::AlignmentError;
+use crate::stages::compensator::Compensator;
+use crate::stages::estimator::{Estimator, EstimatorError};
+use crate::stages::navigator::Navigator;
 
 use super::*;
 
@@ -227,7 +227,11 @@ impl Config {
                 }),
             },
             bias_instability: self.bias_instability(),
-            rate_half_window_samples: crate::rate::half_window_for_quantum(f.gyro_quantum_arcsec * ARCSEC, 1.0 / self.sample_rate_hz, f.measurement_sigma_m_per_s),
+            rate_half_window_samples: crate::stages::rate::half_window_for_quantum(
+                f.gyro_quantum_arcsec * ARCSEC,
+                1.0 / self.sample_rate_hz,
+                f.measurement_sigma_m_per_s,
+            ),
         }
     }
 

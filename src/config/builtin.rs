@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::scheme::{Scheme, SchemeError};
+use crate::motion::scheme::{Scheme, SchemeError};
 
 /// The configs and schemes shipped in the repository's `config/`, compiled in, keyed by
 /// their path from the repository root. They make the shipped cases run from any working

@@ -18,22 +18,22 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::alignment::AlignmentMethod;
-use crate::attitude::Euler;
 use crate::calibration::feedback::Feedback;
 use crate::calibration::passes::{Passes, MAX_FIXED_PASSES};
 use crate::calibration::precalibration::Precalibration;
 use crate::calibration::Calibration;
-use crate::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
-use crate::errors::ParameterSet;
-use crate::estimator::{EstimatorSettings, FilterModel};
 use crate::filter::{BiasInstability, ExtensionTuning, FilterTuning};
+use crate::maths::attitude::Euler;
+use crate::maths::earth::{normal_gravity_m_s2, Earth, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
+use crate::maths::units::{ARCSEC, DEG, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
+use crate::model::errors::ParameterSet;
 use crate::model::geometry::ImuGeometry;
-use crate::navigator::NavigatorSettings;
-use crate::scheme::{Scheme, SchemeError, Timeline};
-use crate::trajectory::{Oscillation, Swing, Trajectory};
-use crate::transient::TurnOnTransient;
-use crate::units::{ARCSEC, DEG, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ, MICRO_S2_PER_M, PPM};
+use crate::motion::scheme::{Scheme, SchemeError, Timeline};
+use crate::motion::trajectory::{Oscillation, Swing, Trajectory};
+use crate::motion::transient::TurnOnTransient;
+use crate::navigation::alignment::AlignmentMethod;
+use crate::stages::estimator::{EstimatorSettings, FilterModel};
+use crate::stages::navigator::NavigatorSettings;
 
 pub mod builders;
 mod builtin;
@@ -178,7 +178,7 @@ pub struct NoiseConfig {
     pub bias_correlation_time_s: f64,
 }
 
-/// A turn-on transient of the simulated IMU's biases ([`crate::transient`]): above the
+/// A turn-on transient of the simulated IMU's biases ([`crate::motion::transient`]): above the
 /// settled values of `[errors]`, decaying as `exp(-t / time_constant_s)` from the start of
 /// the scheme. Absent: constant biases.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Deserialize)]
@@ -313,7 +313,7 @@ pub struct FilterConfig {
     /// Correlation time of the bias instability, s.
     pub bias_correlation_time_s: Option<f64>,
     /// The gyros' pulse weight (angle quantum), arcsec; 0: not quantized. Sets the window
-    /// of the extended model's rate estimate ([`crate::rate::half_window_for_quantum`]).
+    /// of the extended model's rate estimate ([`crate::stages::rate::half_window_for_quantum`]).
     pub gyro_quantum_arcsec: f64,
 }
 

@@ -72,10 +72,10 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
 use kernels::{mul, mul_transpose, with_avx2};
 
-use crate::attitude::skew;
-use crate::earth::Earth;
+use crate::maths::attitude::skew;
+use crate::maths::earth::Earth;
 use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
-pub use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
+use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
@@ -280,7 +280,7 @@ fn for_each_coupling<const P: usize>(
     }
 }
 
-/// The name of parameter state `state` (0..27, the [`crate::errors::SensorErrors::to_state`]
+/// The name of parameter state `state` (0..27, the [`crate::model::errors::SensorErrors::to_state`]
 /// order), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
 pub fn parameter_state_name(state: usize) -> String {
     const AXES: [&str; 3] = ["x", "y", "z"];
@@ -352,7 +352,7 @@ fn debug_assert_symmetric<const N: usize>(p: &SMatrix<f64, N, N>) {
 ///
 /// ```
 /// use nalgebra::{Matrix3, Vector3};
-/// use sinscal::earth::Earth;
+/// use sinscal::maths::earth::Earth;
 /// use sinscal::filter::{CalibrationFilter, FilterTuning};
 /// let tuning = FilterTuning {
 ///     attitude_sigma_rad: [1e-3; 3], velocity_sigma_m_per_s: 0.1,
@@ -463,7 +463,7 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     }
 
     /// The navigation-error dynamics `A` at mean specific force `f_n`, in the frame the
-    /// calibration navigates in ([`crate::mechanization::CALIBRATION_FRAME`]: fixed at the site,
+    /// calibration navigates in ([`crate::navigation::mechanization::CALIBRATION_FRAME`]: fixed at the site,
     /// so no transport rate and no Schuler coupling):
     ///
     /// `A = [[-[w_ie x], 0], [[f^n x], -[2 w_ie x]]]`.

@@ -7,7 +7,7 @@
 //! North toward West), pitch `theta` about x, roll `gamma` about y.
 //!
 //! ```
-//! use sinscal::attitude::{c_bn_from_euler, euler_from_c_bn, Euler};
+//! use sinscal::maths::attitude::{c_bn_from_euler, euler_from_c_bn, Euler};
 //! let euler = Euler { heading_rad: 0.3, pitch_rad: -0.1, roll_rad: 0.2 };
 //! let back = euler_from_c_bn(&c_bn_from_euler(&euler));
 //! assert!((back.heading_rad - 0.3).abs() < 1e-15);

@@ -2,7 +2,7 @@
 //! navigation-frame rates of an ENU frame at a point (docs/src/conventions.md).
 //!
 //! ```
-//! use sinscal::earth::Earth;
+//! use sinscal::maths::earth::Earth;
 //! let earth = Earth::at(45f64.to_radians(), 0.0);
 //! assert!((earth.gravity_m_per_s2 - 9.806199).abs() < 1e-5);
 //! ```
@@ -111,7 +111,7 @@ impl Gravity {
             )
         } else {
             let dg = self.m_s2 - self.normal_m_s2;
-            format!("{used}, {:+.1} mGal ({:+.1} ug) from normal gravity", dg / MILLIGAL_M_S2, dg / crate::units::MICRO_G)
+            format!("{used}, {:+.1} mGal ({:+.1} ug) from normal gravity", dg / MILLIGAL_M_S2, dg / crate::maths::units::MICRO_G)
         }
     }
 }

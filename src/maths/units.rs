@@ -4,7 +4,7 @@
 //! units the navigation community quotes parameters in (docs/src/conventions.md).
 //!
 //! ```
-//! use sinscal::units::{DEG_PER_H, PPM};
+//! use sinscal::maths::units::{DEG_PER_H, PPM};
 //! let bias_rad_per_s = 0.03 * DEG_PER_H;
 //! assert!((bias_rad_per_s - 1.454441e-7).abs() < 1e-12);
 //! assert_eq!(150.0 * PPM, 1.5e-4);

@@ -4,9 +4,12 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::errors::{SensorErrors, ERROR_STATE_COUNT, PARAMETER_NAMES};
-use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, EXTENDED_PARAMETER_COUNT};
+use crate::filter::{ExtendedParameterCovariance, ParameterCovariance};
+
+use crate::model::errors::{SensorErrors, PARAMETER_NAMES};
 use crate::model::geometry::GEOMETRY_STATE_NAMES;
+use crate::model::layout::ERROR_STATE_COUNT;
+use crate::model::layout::EXTENDED_PARAMETER_COUNT;
 use crate::model::layout::GEOMETRY_STATE_COUNT;
 
 /// A covariance over named parameters, in the result's units: `matrix[i][j]` is the

@@ -16,7 +16,7 @@
 //!
 //! ```
 //! use nalgebra::Vector3;
-//! use sinscal::errors::{ParameterSet, SensorErrors};
+//! use sinscal::model::errors::{ParameterSet, SensorErrors};
 //! let errors = SensorErrors::from_parameters(&ParameterSet::paper_preset());
 //! let f = Vector3::new(0.1, -0.2, 9.8);
 //! let back = errors.compensate_specific_force(&errors.corrupt_specific_force(&f));
@@ -24,11 +24,11 @@
 //! ```
 
 use crate::model::layout::{BA, BG, DA, DKA, DKG};
-pub use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
+use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::units::{ARCSEC, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM};
+use crate::maths::units::{ARCSEC, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM};
 
 /// The 24 error parameters in SI units, in the matrix form the equations use.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -285,7 +285,7 @@ pub fn compensate_rate_with_g_sensitivity(
 }
 
 /// One deg/h per g in SI, rad/s per m/s^2.
-pub const G_SENSITIVITY_UNIT: f64 = DEG_PER_H / crate::units::STANDARD_GRAVITY_M_PER_S2;
+pub const G_SENSITIVITY_UNIT: f64 = DEG_PER_H / crate::maths::units::STANDARD_GRAVITY_M_PER_S2;
 
 impl ParameterSet {
     /// The gyros' g-sensitivity in SI (rad/s per m/s^2; zero when the set has none).

@@ -2,7 +2,7 @@
 //! (docs/src/schemes.md), and the timeline of smooth motion pieces they expand into.
 //!
 //! ```
-//! use sinscal::scheme::Scheme;
+//! use sinscal::motion::scheme::Scheme;
 //! let scheme: Scheme = Scheme::from_toml_str(r#"
 //!     rate_deg_per_s = 10.0
 //!     ramp_s = 1.0
@@ -26,8 +26,8 @@ use std::path::Path;
 use nalgebra::Matrix3;
 use serde::Deserialize;
 
-use crate::attitude::axis_rotation;
-use crate::units::DEG;
+use crate::maths::attitude::axis_rotation;
+use crate::maths::units::DEG;
 
 /// Longest dwell accepted, s (about 11.6 days; a calibration dwell is minutes): a longer one is
 /// a typo, refused when the scheme is read, before any sample exists.

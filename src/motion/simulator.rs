@@ -21,12 +21,12 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::errors::SensorErrors;
-use crate::messages::ImuSample;
+use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
-use crate::scheme::Piece;
-use crate::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
-use crate::transient::TurnOnTransient;
+use crate::motion::scheme::Piece;
+use crate::motion::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
+use crate::motion::transient::TurnOnTransient;
+use crate::stages::messages::ImuSample;
 
 /// Gauss-Legendre nodes on [-1, 1] and weights, 4 points (exact for degree 7).
 const GAUSS_NODES: [f64; 4] = [-0.861_136_311_594_052_6, -0.339_981_043_584_856_3, 0.339_981_043_584_856_3, 0.861_136_311_594_052_6];
@@ -82,7 +82,7 @@ impl Quantizer {
 ///
 /// ```
 /// use sinscal::config::Config;
-/// use sinscal::simulator::ImuSimulator;
+/// use sinscal::motion::simulator::ImuSimulator;
 /// let config = Config::from_file(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/config/static.toml"))).unwrap();
 /// let mut imu = config.simulator().unwrap();
 /// let first = imu.next_sample().unwrap();

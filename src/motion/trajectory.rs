@@ -9,9 +9,9 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::attitude::{axis_rotation_of, axis_rotation_transpose_mul, sin_cos_offset, Euler, EulerTrig};
-use crate::earth::Earth;
-use crate::scheme::{Piece, PieceMotion, Timeline};
+use crate::maths::attitude::{axis_rotation_of, axis_rotation_transpose_mul, sin_cos_offset, Euler, EulerTrig};
+use crate::maths::earth::Earth;
+use crate::motion::scheme::{Piece, PieceMotion, Timeline};
 
 /// One Euler angle's oscillation `A sin(2 pi t / T + phase)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -263,10 +263,10 @@ mod tests {
             let [(h_a, h_r), (p_a, p_r), (r_a, r_r)] = trajectory.swing.oscillations().map(value);
             let b = &trajectory.base_attitude;
             let euler = Euler { heading_rad: b.heading_rad + h_a, pitch_rad: b.pitch_rad + p_a, roll_rad: b.roll_rad + r_a };
-            let w_np_p = crate::attitude::body_rate_from_euler_rates(&euler, &Euler { heading_rad: h_r, pitch_rad: p_r, roll_rad: r_r });
+            let w_np_p = crate::maths::attitude::body_rate_from_euler_rates(&euler, &Euler { heading_rad: h_r, pitch_rad: p_r, roll_rad: r_r });
             let (rate, angle) = piece.rate_and_angle(t);
-            let c_bp = piece.c_bp_start * crate::attitude::axis_rotation(piece.axis, angle);
-            let c_bn = crate::attitude::c_bn_from_euler(&euler) * c_bp;
+            let c_bp = piece.c_bp_start * crate::maths::attitude::axis_rotation(piece.axis, angle);
+            let c_bn = crate::maths::attitude::c_bn_from_euler(&euler) * c_bp;
             let w_ib_b = c_bp.transpose() * w_np_p + Vector3::from_fn(|i, _| if i == piece.axis { rate } else { 0.0 }) + c_bn.transpose() * trajectory.earth.w_ie_n;
             assert!((sensed.w_ib_b - w_ib_b).norm() < 1e-15, "t = {t}: {} vs {w_ib_b}", sensed.w_ib_b);
             // The random-access attitude turns with the table too: its central difference is the rate.

@@ -13,9 +13,9 @@
 
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::attitude::quaternion_from_rotation_vector;
-use crate::earth::Earth;
-use crate::mechanization::{body_rotation_vector, body_velocity_increment};
+use crate::maths::attitude::quaternion_from_rotation_vector;
+use crate::maths::earth::Earth;
+use crate::navigation::mechanization::{body_rotation_vector, body_velocity_increment};
 
 /// Which coarse alignment to run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
@@ -63,8 +63,8 @@ fn integral_of_rotating_vector(w: &Vector3<f64>, u: &Vector3<f64>, t: f64) -> Ve
 /// Accumulates an alignment window sample by sample.
 ///
 /// ```
-/// use sinscal::alignment::{AlignmentMethod, CoarseAlignment};
-/// use sinscal::earth::Earth;
+/// use sinscal::navigation::alignment::{AlignmentMethod, CoarseAlignment};
+/// use sinscal::maths::earth::Earth;
 /// let earth = Earth::at(0.6, 0.0);
 /// let mut alignment = CoarseAlignment::new(AlignmentMethod::Analytic, earth, 10.0);
 /// let dt = 0.01;

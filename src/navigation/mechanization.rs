@@ -51,8 +51,8 @@
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::attitude::{quaternion_from_rotation_vector, skew};
-use crate::earth::Earth;
+use crate::maths::attitude::{quaternion_from_rotation_vector, skew};
+use crate::maths::earth::Earth;
 
 /// Rotation- and sculling-compensated velocity increment in the body frame at the
 /// start of the interval, `dvel_sf^b` above. Shared by navigation and alignment.
@@ -219,7 +219,7 @@ impl Strapdown {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::attitude::axis_rotation;
+    use crate::maths::attitude::axis_rotation;
 
     const DT_S: f64 = 0.01;
 

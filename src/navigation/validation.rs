@@ -2,13 +2,13 @@
 //! recording from its own alignment, once on the raw samples and once compensated, with the
 //! navigation errors over time against a reference that needs no truth on a still base.
 //!
-//! * **Alignment**: the coarse alignment of [`crate::alignment`] over the recording's still
+//! * **Alignment**: the coarse alignment of [`crate::navigation::alignment`] over the recording's still
 //!   start, never the true attitude. On a still base the alignment's tilt and heading errors
 //!   cancel the sensor errors exactly (the accelerometer bias tilts the levelling so that the
 //!   specific force it reads is gravity): a recording that stays at its alignment attitude
 //!   tests nothing. After a turn to another attitude they no longer cancel.
 //! * **Navigation** ([`FreeInertial`]): the strapdown mechanization of
-//!   [`crate::mechanization`], free in the horizontal: the north and east distances
+//!   [`crate::navigation::mechanization`], free in the horizontal: the north and east distances
 //!   `n' = v_N`, `e' = v_E` are integrated (trapezoid) and the Earth model (Earth rate,
 //!   gravity, radii) follows the latitude the navigator believes it is at. The vertical
 //!   channel is held (height fixed at the surveyed value, `v_U = 0`), as navigation
@@ -25,14 +25,14 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::alignment::{AlignmentError, CoarseAlignment};
-use crate::earth::{normal_gravity_m_s2, Earth};
-use crate::errors::NoRealRoot;
-use crate::mechanization::{NavigationFrame, Strapdown};
-use crate::messages::ImuSample;
-use crate::navigator::NavigatorSettings;
-use crate::trajectory::{Trajectory, TrajectoryTrig};
-use crate::units::{ARCSEC, DEG};
+use crate::maths::earth::{normal_gravity_m_s2, Earth};
+use crate::maths::units::{ARCSEC, DEG};
+use crate::model::errors::NoRealRoot;
+use crate::motion::trajectory::{Trajectory, TrajectoryTrig};
+use crate::navigation::alignment::{AlignmentError, CoarseAlignment};
+use crate::navigation::mechanization::{NavigationFrame, Strapdown};
+use crate::stages::messages::ImuSample;
+use crate::stages::navigator::NavigatorSettings;
 
 /// Length of the blocks the error series is sampled at and the still test is made over, s.
 pub const SERIES_INTERVAL_S: f64 = 1.0;
@@ -335,11 +335,11 @@ impl Channel {
 /// check sits below the pipeline's stages); nothing is held but the error series.
 ///
 /// ```
-/// use sinscal::alignment::AlignmentMethod;
-/// use sinscal::earth::Earth;
-/// use sinscal::messages::ImuSample;
-/// use sinscal::navigator::NavigatorSettings;
-/// use sinscal::validation::NavigationChecker;
+/// use sinscal::navigation::alignment::AlignmentMethod;
+/// use sinscal::maths::earth::Earth;
+/// use sinscal::stages::messages::ImuSample;
+/// use sinscal::stages::navigator::NavigatorSettings;
+/// use sinscal::navigation::validation::NavigationChecker;
 /// let earth = Earth::at(0.6, 0.0);
 /// let settings = NavigatorSettings { earth, alignment: AlignmentMethod::Analytic, align_seconds: 60.0 };
 /// let mut checker = NavigationChecker::new(settings, None);
@@ -442,7 +442,7 @@ impl NavigationChecker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::attitude::axis_rotation;
+    use crate::maths::attitude::axis_rotation;
 
     #[test]
     fn rotation_angle_is_accurate_small_and_large() {
@@ -458,7 +458,7 @@ mod tests {
     #[test]
     fn a_specific_force_error_gives_the_schuler_position_error() {
         let earth = Earth::at(34f64.to_radians(), 0.0);
-        let settings = NavigatorSettings { earth, alignment: crate::alignment::AlignmentMethod::Analytic, align_seconds: 60.0 };
+        let settings = NavigatorSettings { earth, alignment: crate::navigation::alignment::AlignmentMethod::Analytic, align_seconds: 60.0 };
         let mut navigator = FreeInertial::new(&settings);
         let (dt, b) = (0.01, 1e-4);
         let schuler_rad_per_s = (earth.gravity_m_per_s2 / (earth.normal_radius_m + earth.height_m)).sqrt();

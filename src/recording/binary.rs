@@ -21,9 +21,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::earth::GRAVITY_RANGE_M_S2;
-use crate::messages::ImuSample;
+use crate::maths::earth::GRAVITY_RANGE_M_S2;
 use crate::output_file::OutputFile;
+use crate::stages::messages::ImuSample;
 
 use super::binary_checks::StreamChecks;
 use super::*;

@@ -1,7 +1,7 @@
 //! The checks a binary recording's samples pass as they are read or written ([`StreamChecks`]):
 //! each sample valid after the previous one and, reading, held to the header's clock.
 
-use crate::messages::ImuSample;
+use crate::stages::messages::ImuSample;
 
 use super::*;
 

@@ -8,7 +8,7 @@ use std::path::Path;
 
 use ::csv::ByteRecord;
 
-use crate::messages::ImuSample;
+use crate::stages::messages::ImuSample;
 
 use super::*;
 

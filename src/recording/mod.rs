@@ -7,7 +7,7 @@
 //! A row's (or a sample's) timestamp is the **end** of its interval: the row at
 //! `time_s = t_k` holds the mean rate / mean specific force (rates form) or the
 //! increments (increments form) over `(t_{k-1}, t_k]`, exactly as
-//! [`ImuSample`](crate::messages::ImuSample) holds `(time_s - dt_s, time_s]`.
+//! [`ImuSample`](crate::stages::messages::ImuSample) holds `(time_s - dt_s, time_s]`.
 //!
 //! Every row's interval `dt_s` is the **nominal step** of the recording's clock, never
 //! the difference of two (jittered) time stamps: a hardware-clocked IMU integrates over
@@ -71,15 +71,15 @@
 //! assert!(error.to_string().contains("line 2"), "{error}");
 //! ```
 
-pub mod axes;
-pub mod binary;
+mod axes;
+mod binary;
 mod binary_checks;
-pub mod csv;
-pub mod csv_header;
-pub mod csv_write;
-pub mod psins;
-pub mod timestamps;
-pub mod units;
+mod csv;
+mod csv_header;
+mod csv_write;
+mod psins;
+mod timestamps;
+mod units;
 
 pub use axes::*;
 pub use binary::*;
@@ -97,8 +97,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
-use crate::earth::GRAVITY_RANGE_M_S2;
-use crate::messages::ImuSample;
+use crate::maths::earth::GRAVITY_RANGE_M_S2;
+use crate::stages::messages::ImuSample;
 
 /// Largest angular rate accepted, rad/s (any axis): far beyond any turntable or vehicle.
 pub const MAX_RATE_RAD_PER_S: f64 = 1e3;
@@ -329,7 +329,7 @@ impl RecordingMetadata {
             height_m: Some(config.site.height_m),
             // The gravity the site is said to have, never the simulator's truth; only the
             // normal formula says nothing about the site.
-            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != crate::earth::GravitySource::NormalFormula).map(|g| g.m_s2),
+            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != crate::maths::earth::GravitySource::NormalFormula).map(|g| g.m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
         }

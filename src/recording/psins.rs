@@ -21,7 +21,7 @@ use std::io::BufRead;
 
 use super::csv_header::LineReader;
 use super::*;
-use crate::units::ARCSEC;
+use crate::maths::units::ARCSEC;
 
 /// The first line of a PSINS log (its writer's own words).
 pub const PSINS_MAGIC: &str = "% PSINS-format";

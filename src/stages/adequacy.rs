@@ -36,10 +36,10 @@
 
 use nalgebra::{SymmetricEigen, Vector3};
 
-use crate::errors::ERROR_STATE_COUNT;
 use crate::filter::ParameterCovariance;
 use crate::maths::chi_square::{chi_square_quantile, P_999};
-use crate::units::{DEG_PER_H, MICRO_G};
+use crate::maths::units::{DEG_PER_H, MICRO_G};
+use crate::model::layout::ERROR_STATE_COUNT;
 
 /// Updates per stretch of the per-stretch NIS (60 s at the default 10 Hz measurement rate).
 pub const STRETCH_MEASUREMENTS: u64 = 600;

@@ -13,15 +13,15 @@
 //!    the sample's mean rate and `dW` from the rate at the interval's ends, each
 //!    extrapolated from the last three means ([`rate_at_end`]), so that the
 //!    velocity this removes, `int dW rho dt = [(w(t_k) - w(t_{k-1})) x] rho`, telescopes too.
-//!    Being causal, this rate is not the estimator's (centred, [`crate::rate`]); the estimator
+//!    Being causal, this rate is not the estimator's (centred, [`crate::stages::rate`]); the estimator
 //!    adds back the velocity by which the two differ, so its model matches these data.
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::attitude::skew;
-use crate::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
-use crate::messages::ImuSample;
+use crate::maths::attitude::skew;
+use crate::model::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::model::geometry::ImuGeometry;
+use crate::stages::messages::ImuSample;
 
 /// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,9 +54,9 @@ pub fn rate_at_end(w: &Vector3<f64>, previous: &[Vector3<f64>; 2]) -> Vector3<f6
 /// Applies a parameter set to IMU samples.
 ///
 /// ```
-/// use sinscal::compensator::Compensator;
-/// use sinscal::errors::SensorErrors;
-/// use sinscal::messages::ImuSample;
+/// use sinscal::stages::compensator::Compensator;
+/// use sinscal::model::errors::SensorErrors;
+/// use sinscal::stages::messages::ImuSample;
 /// let mut compensator = Compensator::new(SensorErrors::zero());
 /// let raw = ImuSample { seq: 0, time_s: 0.01, dt_s: 0.01, dtheta_rad: [1e-6; 3], dvel_m_per_s: [0.0, 0.0, 0.098] };
 /// assert_eq!(compensator.process(&raw), raw);
@@ -174,7 +174,7 @@ mod tests {
         let end = rate_at_end(&mean(t_k), &[mean(t_k - dt), mean(t_k - 2.0 * dt)]);
         assert!((end - rate(t_k)).amax() < 1e-12, "{:e}", (end - rate(t_k)).amax());
     }
-    use crate::errors::ParameterSet;
+    use crate::model::errors::ParameterSet;
 
     /// Corrupting a sample with a parameter set (ten times the paper's preset) and
     /// compensating it with the same set gives the sample back, to rounding.

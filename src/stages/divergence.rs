@@ -1,9 +1,11 @@
 //! When the estimator has diverged: the checks after every update (finite state, no exploded
 //! estimate, no grown sigma, the time-averaged NIS over windows), what they found, and the
-//! error that stops a pass (see the module doc of [`crate::estimator`]).
+//! error that stops a pass (see the module doc of [`crate::stages::estimator`]).
 
-use crate::filter::{parameter_state_name, CalibrationFilter, FilterError, NAV_STATE_COUNT};
+use crate::filter::{parameter_state_name, CalibrationFilter, FilterError};
+
 use crate::model::layout;
+use crate::model::layout::NAV_STATE_COUNT;
 
 /// Velocity updates per window of the time-averaged NIS test (10 s at the default
 /// 10 Hz measurement rate).

@@ -9,7 +9,7 @@
 //! 10 deg/s and 100 Hz), add the sample to the filter's block, and every
 //! `measurement_interval_samples` propagate the filter and update it with the velocity.
 //! The extended model needs the body rate at sample boundaries (`dw/dt`, and `w_nb^b` in the
-//! off-centre velocity): centred estimates ([`crate::rate`]), so it runs `h` samples behind.
+//! off-centre velocity): centred estimates ([`crate::stages::rate`]), so it runs `h` samples behind.
 //!
 //! A run that diverges stops with an [`EstimatorError`] naming the pass, the data time and
 //! the likely cause, never a result. After every update the estimator checks:
@@ -29,21 +29,22 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::adequacy::{AdequacyMonitor, AdequacyReport};
-use crate::attitude::{quaternion_from_rotation_vector, skew};
-use crate::compensator::rate_at_end;
-use crate::earth::Earth;
-use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
 use crate::filter::{BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance};
 use crate::filter::{CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, PaperMarkovFilter};
-use crate::mechanization::CALIBRATION_FRAME;
-use crate::messages::NavSample;
+use crate::maths::attitude::{quaternion_from_rotation_vector, skew};
+use crate::maths::earth::Earth;
+use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
+use crate::model::layout::ERROR_STATE_COUNT;
 use crate::model::layout::GEOMETRY_STATE_COUNT;
-use crate::navigator::quaternion_from_array;
-use crate::rate::CentredRate;
+use crate::navigation::mechanization::CALIBRATION_FRAME;
+use crate::stages::adequacy::{AdequacyMonitor, AdequacyReport};
+use crate::stages::compensator::rate_at_end;
 use crate::stages::divergence::{Divergence, NisWindow};
+use crate::stages::messages::NavSample;
 use crate::stages::model_filter::ModelFilter;
+use crate::stages::navigator::quaternion_from_array;
+use crate::stages::rate::CentredRate;
 
 /// Which error model the filter carries.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -70,7 +71,7 @@ pub struct EstimatorSettings {
     pub model: FilterModel,
     /// Gauss-Markov bias states on top of either model; `None`: constant biases only.
     pub bias_instability: Option<BiasInstability>,
-    /// Extended model: half window of the centred rate estimate ([`crate::rate`]), samples;
+    /// Extended model: half window of the centred rate estimate ([`crate::stages::rate`]), samples;
     /// the estimator runs this many samples behind its input.
     pub rate_half_window_samples: usize,
 }
@@ -112,7 +113,7 @@ pub struct PassEstimate {
     pub worst_mean_nis: f64,
     /// The extended model's geometry states; `None` with the paper model.
     pub geometry: Option<GeometryEstimate>,
-    /// Whether the model fits these data ([`crate::adequacy`]).
+    /// Whether the model fits these data ([`crate::stages::adequacy`]).
     pub adequacy: AdequacyReport,
 }
 
@@ -252,7 +253,7 @@ impl Estimator {
     /// and the covariance `P <- T_full P T_full^T` with `T_full` = `T` on the 27 and the
     /// identity elsewhere (the navigation-error, geometry and Gauss-Markov states keep their
     /// coordinates). With `navigation`, the navigation errors `phi`, `dv` are handed back
-    /// for the navigator to remove ([`crate::navigator::Navigator::correct`]), their states
+    /// for the navigator to remove ([`crate::stages::navigator::Navigator::correct`]), their states
     /// zeroed (a shift of the mean: the covariance stays), and the last navigation sample
     /// this estimator remembers is corrected the same way. Call only
     /// [`Self::at_block_boundary`].
@@ -296,7 +297,7 @@ impl Estimator {
     /// Process one navigation sample; an error when the filter has diverged.
     ///
     /// Extended model: the sample is processed once the `h` after it have arrived (the rate
-    /// at its end is centred, [`crate::rate`]); before the first sample the rate is taken as
+    /// at its end is centred, [`crate::stages::rate`]); before the first sample the rate is taken as
     /// constant, and [`Self::finish`] takes it as constant after the last.
     pub fn process(&mut self, nav: &NavSample) -> Result<(), EstimatorError> {
         if nav.navigating == 0 {
@@ -344,7 +345,7 @@ impl Estimator {
         let w_in_n = self.settings.earth.w_ie_n + CALIBRATION_FRAME.w_en_n(&self.settings.earth, &v_n);
         // Extended model: `dw/dt` between the centred rates at the interval's ends; the
         // compensator's size effect used its own extrapolated rates, and the difference of the
-        // velocity it removed is carried to the measurement (module doc of `crate::rate`).
+        // velocity it removed is carried to the measurement (module doc of `crate::stages::rate`).
         if let Some(rate_end) = rate_end {
             let previous = self.previous_rate.unwrap_or([w_ib_b; 2]);
             self.previous_rate = Some([w_ib_b, previous[0]]);
@@ -431,7 +432,7 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::filter::NAV_STATE_COUNT;
+    use crate::model::layout::NAV_STATE_COUNT;
 
     fn settings() -> EstimatorSettings {
         let config = crate::config::Config::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/short.toml")).unwrap();

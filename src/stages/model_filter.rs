@@ -5,11 +5,13 @@
 
 use nalgebra::{Matrix3, Vector3};
 
-use crate::errors::{SensorErrors, ERROR_STATE_COUNT};
 use crate::filter::update::OffCentreRows;
-use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance, EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT};
+use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance};
+use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
+use crate::model::layout::ERROR_STATE_COUNT;
 use crate::model::layout::{self, GEOMETRY_STATE_COUNT};
+use crate::model::layout::{EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT};
 use crate::stages::divergence::{check_filter, Divergence};
 
 /// What the estimator asks of its filter, whichever model it carries.
@@ -37,7 +39,7 @@ pub(crate) trait ModelFilter: std::fmt::Debug {
     /// The last update's whitened innovation.
     fn whitened_innovation(&self) -> Vector3<f64>;
     /// The closed-loop change of coordinates of the 27 parameter states (see
-    /// [`crate::estimator::Estimator::feed_back`]); with `navigation`, the navigation errors
+    /// [`crate::stages::estimator::Estimator::feed_back`]); with `navigation`, the navigation errors
     /// `phi`, `dv`, their states zeroed.
     fn change_coordinates(&mut self, transform: &ParameterCovariance, navigation: bool) -> Option<(Vector3<f64>, Vector3<f64>)>;
     /// The divergence checks against the initial 1-sigma of every state.
@@ -100,7 +102,7 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
 
     fn update_off_centre(&mut self, z: &Vector3<f64>, offset_velocity_n: &Vector3<f64>, h_centre: &Matrix3<f64>) -> (Vector3<f64>, Result<f64, FilterError>) {
         let centre = self.x.fixed_rows::<3>(layout::NAV_STATE_COUNT + layout::CENTRE).into_owned();
-        let rows = OffCentreRows { attitude: -crate::attitude::skew(&(offset_velocity_n + h_centre * centre)), centre: *h_centre };
+        let rows = OffCentreRows { attitude: -crate::maths::attitude::skew(&(offset_velocity_n + h_centre * centre)), centre: *h_centre };
         let innovation = z - self.x.fixed_rows::<3>(layout::DV).into_owned() - rows.centre * centre - rows.attitude * self.x.fixed_rows::<3>(layout::PHI).into_owned();
         (innovation, CalibrationFilter::update_off_centre(self, z, Some(&rows)))
     }

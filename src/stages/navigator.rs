@@ -7,10 +7,10 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::alignment::{AlignmentError, AlignmentMethod, CoarseAlignment};
-use crate::earth::Earth;
-use crate::mechanization::{Strapdown, CALIBRATION_FRAME};
-use crate::messages::{ImuSample, NavSample};
+use crate::maths::earth::Earth;
+use crate::navigation::alignment::{AlignmentError, AlignmentMethod, CoarseAlignment};
+use crate::navigation::mechanization::{Strapdown, CALIBRATION_FRAME};
+use crate::stages::messages::{ImuSample, NavSample};
 
 /// How the navigator runs.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,10 +30,10 @@ enum Phase {
 /// Alignment, then strapdown navigation.
 ///
 /// ```
-/// use sinscal::alignment::AlignmentMethod;
-/// use sinscal::earth::Earth;
-/// use sinscal::messages::ImuSample;
-/// use sinscal::navigator::{Navigator, NavigatorSettings};
+/// use sinscal::navigation::alignment::AlignmentMethod;
+/// use sinscal::maths::earth::Earth;
+/// use sinscal::stages::messages::ImuSample;
+/// use sinscal::stages::navigator::{Navigator, NavigatorSettings};
 /// let earth = Earth::at(0.6, 0.0);
 /// let mut navigator = Navigator::new(NavigatorSettings { earth, alignment: AlignmentMethod::Analytic, align_seconds: 1.0 });
 /// let dt = 0.01;

@@ -109,8 +109,10 @@ impl Verdict {
 
     pub fn describe(&self, name: &str) -> String {
         let (lo, hi) = self.worst_std();
-        let names =
-            sinscal::errors::PARAMETER_NAMES.iter().map(|(n, _)| n.to_string()).chain(sinscal::model::geometry::GEOMETRY_STATE_NAMES.iter().map(|n| n.to_string()));
+        let names = sinscal::model::errors::PARAMETER_NAMES
+            .iter()
+            .map(|(n, _)| n.to_string())
+            .chain(sinscal::model::geometry::GEOMETRY_STATE_NAMES.iter().map(|n| n.to_string()));
         let names: Vec<String> = names.collect();
         let outside: Vec<String> = names.iter().zip(self.normalized_std).filter(|(_, s)| !(0.8..=1.2).contains(s)).map(|(n, s)| format!("{n} {s:.2}")).collect();
         let offset: Vec<String> = names.iter().zip(self.normalized_mean).filter(|(_, m)| m.abs() > 1.0).map(|(n, m)| format!("{n} {m:.1}")).collect();

@@ -10,14 +10,14 @@ pub use proptest::prelude::*;
 pub use sinscal::calibration::noise::estimate_noise;
 pub use sinscal::calibration::window::{check_units, detect_alignment_window, UnitsCheck};
 pub use sinscal::config::Config;
-pub use sinscal::earth::EARTH_RATE_RAD_PER_S;
-pub use sinscal::messages::ImuSample;
+pub use sinscal::maths::earth::EARTH_RATE_RAD_PER_S;
+pub use sinscal::maths::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
 pub use sinscal::recording::{
     clock_of, read_binary, read_binary_from, read_csv, read_csv_from, read_recording, write_binary, write_binary_to, write_csv, write_csv_to, AccelUnit, AxisMap,
     CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES,
     MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
 };
-pub use sinscal::units::{ARCSEC, DEG, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ, STANDARD_GRAVITY_M_PER_S2};
+pub use sinscal::stages::messages::ImuSample;
 
 pub const INCREMENTS: &str = "time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z";
 pub const RATES: &str = "time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";

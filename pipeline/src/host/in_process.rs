@@ -11,8 +11,8 @@
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::messages::ImuSample;
-use sinscal::navigator::NavigatorSettings;
+use sinscal::stages::messages::ImuSample;
+use sinscal::stages::navigator::NavigatorSettings;
 
 use crate::protocol::{
     CompensatorStage, EstimatorOutcome, EstimatorStage, FeedbackPlan, InMemory, NavigatorStage, Pacing, Poll, Progress, ProtocolError, SampleSource, Silent, SourceStage,

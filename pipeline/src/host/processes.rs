@@ -11,8 +11,8 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::messages::ImuSample;
-use sinscal::navigator::NavigatorSettings;
+use sinscal::stages::messages::ImuSample;
+use sinscal::stages::navigator::NavigatorSettings;
 
 use crate::error::TransportError;
 use crate::host::supervised::progress_file::{Activity, ProgressFile};

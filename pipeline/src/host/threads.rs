@@ -5,7 +5,7 @@ use std::thread;
 use std::time::Duration;
 
 use sinscal::calibration::Calibration;
-use sinscal::navigator::NavigatorSettings;
+use sinscal::stages::navigator::NavigatorSettings;
 
 use crate::latency::LatencyRecorder;
 use crate::protocol::{

@@ -9,10 +9,10 @@ use std::time::Duration;
 
 use sinscal::calibration::feedback::feedback_reached;
 use sinscal::calibration::Calibration;
-use sinscal::compensator::Compensator;
-use sinscal::errors::SensorErrors;
-use sinscal::messages::ImuSample;
+use sinscal::model::errors::SensorErrors;
 use sinscal::model::geometry::ImuGeometry;
+use sinscal::stages::compensator::Compensator;
+use sinscal::stages::messages::ImuSample;
 
 use crate::protocol::envelope::{check_batch_order, send_control, send_payload, send_sample};
 use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};

@@ -3,10 +3,10 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use sinscal::alignment::AlignmentError;
 use sinscal::calibration::passes::Passes;
 use sinscal::calibration::CalibrationError;
-use sinscal::estimator::EstimatorError;
+use sinscal::navigation::alignment::AlignmentError;
+use sinscal::stages::estimator::EstimatorError;
 
 use crate::error::TransportError;
 use crate::latency::LatencyError;

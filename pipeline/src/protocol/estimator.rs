@@ -15,9 +15,9 @@ use std::time::{Duration, Instant};
 
 use sinscal::calibration::precalibration::GyroBiasPrecalibration;
 use sinscal::calibration::{Calibration, CalibrationError};
-use sinscal::errors::SensorErrors;
-use sinscal::estimator::Estimator;
+use sinscal::model::errors::SensorErrors;
 use sinscal::report::CalibrationResult;
+use sinscal::stages::estimator::Estimator;
 
 use crate::latency::LatencyRecorder;
 use crate::protocol::envelope::{check_sample_order, send_control, send_payload};
@@ -169,7 +169,7 @@ where
     }
 
     /// Filters the navigation samples of one message.
-    fn filter(&mut self, pass: u32, mut stamps: Stamps, batch: &[sinscal::messages::NavSample]) -> Result<(), ProtocolError> {
+    fn filter(&mut self, pass: u32, mut stamps: Stamps, batch: &[sinscal::stages::messages::NavSample]) -> Result<(), ProtocolError> {
         self.last_published_ns = self.published_slot.and_then(|slot| stamps.get(slot)).unwrap_or(0);
         // The samples of one message share every stamp but this stage's own "done" stamp: the
         // series upstream of it are recorded once for the batch (the same histograms).

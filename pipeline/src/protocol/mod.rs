@@ -49,14 +49,14 @@ use crate::protocol::envelope::kind_of;
 use crate::transport::{Message, Received, Receiver};
 use crate::wire::{Envelope, MessageKind, WirePayload};
 
-pub mod compensator;
-pub mod envelope;
-pub mod error;
-pub mod estimator;
-pub mod navigator;
-pub mod observer;
-pub mod source;
-pub mod taps;
+mod compensator;
+mod envelope;
+mod error;
+mod estimator;
+mod navigator;
+mod observer;
+mod source;
+mod taps;
 
 pub use compensator::{run_compensator, CompensatorStage, FeedbackPlan};
 pub use error::{BoxError, ProtocolError};

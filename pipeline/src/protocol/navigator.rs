@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use nalgebra::Vector3;
-use sinscal::navigator::{Navigator, NavigatorSettings};
+use sinscal::stages::navigator::{Navigator, NavigatorSettings};
 
 use crate::protocol::envelope::{send_control, send_sample};
 use crate::protocol::{next_message, run_to_end, Poll, ProtocolError, Step};

@@ -1,11 +1,11 @@
 //! What the estimator stage tells its host while it runs: progress, the history rows, the
 //! running state for live views.
 
+use sinscal::calibration::history::HistoryRow;
 use sinscal::calibration::Calibration;
-use sinscal::errors::SensorErrors;
-use sinscal::estimator::Estimator;
-use sinscal::history::HistoryRow;
-use sinscal::messages::NavSample;
+use sinscal::model::errors::SensorErrors;
+use sinscal::stages::estimator::Estimator;
+use sinscal::stages::messages::NavSample;
 
 use crate::latency::LatencyRecorder;
 use crate::live::LIVE_PARAMETERS;

@@ -3,9 +3,9 @@
 
 use std::time::{Duration, Instant};
 
-use sinscal::messages::ImuSample;
+use sinscal::motion::simulator::ImuSimulator;
 use sinscal::recording::RecordingReader;
-use sinscal::simulator::ImuSimulator;
+use sinscal::stages::messages::ImuSample;
 
 use crate::protocol::envelope::{kind_of, publish, publish_control};
 use crate::protocol::{run_to_end, BoxError, Poll, ProtocolError, Step, DEFAULT_IDLE_TIMEOUT};

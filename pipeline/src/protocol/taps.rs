@@ -3,8 +3,8 @@
 
 use std::time::Duration;
 
-use sinscal::messages::ImuSample;
 use sinscal::report::LatencySummary;
+use sinscal::stages::messages::ImuSample;
 
 use crate::latency::LatencyRecorder;
 use crate::protocol::envelope::kind_of;

@@ -82,7 +82,8 @@
 //! use sinscal_pipeline::stamps::{StampSlot, Stamps};
 //! use sinscal_pipeline::transport::ipc::IpcContext;
 //! use sinscal_pipeline::transport::{Receiver, ReceiverOptions, Sender, SenderOptions};
-//! use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
+//! use sinscal::stages::messages::ImuSample;
+//! use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 //!
 //! let env = IoxEnv::new(&PipelineName::new("demo")?, &IoxOptions::new())?;
 //!

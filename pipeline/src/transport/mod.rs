@@ -41,7 +41,8 @@
 //! use std::time::Duration;
 //! use sinscal_pipeline::stamps::{StampSlot, Stamps};
 //! use sinscal_pipeline::transport::{threads, Receiver, ReceiverOptions, Sender, SenderOptions};
-//! use sinscal_pipeline::wire::{ImuSample, MessageKind, RawImuMsg};
+//! use sinscal::stages::messages::ImuSample;
+//! use sinscal_pipeline::wire::{MessageKind, RawImuMsg};
 //!
 //! let (mut tx, mut rx) = threads::channel::<RawImuMsg>(
 //!     "raw",

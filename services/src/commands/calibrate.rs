@@ -406,16 +406,21 @@ fn reopen(args: &CalibrateArgs) -> Result<Data> {
 /// Every figure of a calibration: the motion and the IMU outputs (one more pass over the
 /// data: the simulator again, or the recording read again), the parameters' histories and
 /// the velocities, all from bounded memory.
-pub fn figures_of(args: &CalibrateArgs, config: &Config, history: &Path, truth: Option<&sinscal::errors::ParameterSet>) -> Result<Vec<sinscal::figures::Figure>> {
-    use sinscal::figures;
+pub fn figures_of(
+    args: &CalibrateArgs,
+    config: &Config,
+    history: &Path,
+    truth: Option<&sinscal::model::errors::ParameterSet>,
+) -> Result<Vec<sinscal::calibration::figures::Figure>> {
+    use sinscal::calibration::figures;
     let summary = crate::service::history_writer::summarize(history)?;
     let imu = match &args.replay {
-        None => figures::imu_envelope(config.simulator()?, sinscal::history::SUMMARY_BUCKETS),
+        None => figures::imu_envelope(config.simulator()?, sinscal::calibration::history::SUMMARY_BUCKETS),
         Some(path) => {
             let reader = replay::open(path, &args.read)?;
             let mut failed = None;
             let samples = reader.map_while(|sample| sample.map_err(|e| failed = Some(e)).ok());
-            let envelope = figures::imu_envelope(samples, sinscal::history::SUMMARY_BUCKETS);
+            let envelope = figures::imu_envelope(samples, sinscal::calibration::history::SUMMARY_BUCKETS);
             if let Some(error) = failed {
                 return Err(anyhow::Error::from(error).context(format!("reading {} again for the IMU plots", path.display())));
             }

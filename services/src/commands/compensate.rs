@@ -9,8 +9,8 @@ use crate::options::recording::ReadArgs;
 use crate::outputs::result_file::CalibrationFile;
 use crate::service::entry::write_recording;
 use crate::service::replay;
-use sinscal::compensator::Compensator;
-use sinscal::errors::SensorErrors;
+use sinscal::model::errors::SensorErrors;
+use sinscal::stages::compensator::Compensator;
 
 #[derive(Args)]
 pub struct CompensateArgs {

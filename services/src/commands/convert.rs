@@ -41,7 +41,7 @@ pub fn convert(args: ConvertArgs) -> Result<()> {
 /// give the site, else against standard gravity with a tolerance covering every site.
 pub fn check_units_of(path: &Path, recording: &Recording, options: &sinscal::recording::ReadOptions) -> Result<()> {
     let m = &recording.metadata;
-    let normal = m.latitude_deg.map(|latitude| sinscal::earth::normal_gravity_m_s2(latitude * sinscal::units::DEG, m.height_m.unwrap_or(0.0)));
+    let normal = m.latitude_deg.map(|latitude| sinscal::maths::earth::normal_gravity_m_s2(latitude * sinscal::maths::units::DEG, m.height_m.unwrap_or(0.0)));
     let gravity = m.gravity_m_s2.or(normal);
     let window_s = match replay::still_window(path, recording, gravity, options)? {
         Ok(window_s) => window_s,

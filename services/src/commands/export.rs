@@ -1,7 +1,7 @@
 //! `sinscal export`: a calibration result as code for flight software. `--c-header OUT.h`
 //! writes a self-contained C99 header with the matrices and vectors of the compensation (SI
 //! units) and an inline function applying it, the same exact inverse as
-//! [`sinscal::compensator::Compensator`]:
+//! [`sinscal::stages::compensator::Compensator`]:
 //!
 //! ```text
 //! w = (I + dKg)^-1 (w~ - Bg - G f)
@@ -24,7 +24,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use nalgebra::{Matrix3, Vector3};
 
-use sinscal::errors::SensorErrors;
+use sinscal::model::errors::SensorErrors;
 use sinscal::model::geometry::ImuGeometry;
 
 use crate::outputs::result_file::CalibrationFile;

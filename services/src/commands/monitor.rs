@@ -23,7 +23,7 @@ use ratatui::style::{Modifier, Style};
 use ratatui::text::Line;
 use ratatui::widgets::{Block, Gauge, Paragraph, Row, Table};
 use ratatui::Frame;
-use sinscal::errors::PARAMETER_NAMES;
+use sinscal::model::errors::PARAMETER_NAMES;
 use sinscal_pipeline::iox::{IoxEnv, IoxOptions, SignalHandling};
 use sinscal_pipeline::live::{Health, LiveEstimate, LiveSubscriber, ESTIMATE_LINK, HEALTH_LINK, HEALTH_SERIES, LIVE_PARAMETERS, OBSERVER_NODE};
 use sinscal_pipeline::names::PipelineName;

@@ -23,12 +23,12 @@ use serde::Serialize;
 
 use sinscal::calibration::feedback::Feedback;
 use sinscal::calibration::passes::Passes;
+use sinscal::calibration::plan::is_unobservable;
 use sinscal::calibration::precalibration::Precalibration;
 use sinscal::calibration::Calibration;
 use sinscal::config::Config;
-use sinscal::errors::PARAMETER_NAMES;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
-use sinscal::plan::is_unobservable;
+use sinscal::model::errors::PARAMETER_NAMES;
 use sinscal_pipeline::host::in_process;
 use sinscal_pipeline::protocol::{BoxError, Progress, Simulated};
 

@@ -1,5 +1,5 @@
 //! `sinscal navigate`: prove a calibration by navigating with it (see
-//! [`sinscal::validation`]). The recording is streamed once; the raw and the compensated
+//! [`sinscal::navigation::validation`]). The recording is streamed once; the raw and the compensated
 //! navigation run side by side on each sample.
 
 use std::path::{Path, PathBuf};
@@ -8,13 +8,13 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use sinscal::compensator::Compensator;
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
-use sinscal::errors::SensorErrors;
+use sinscal::model::errors::SensorErrors;
+use sinscal::navigation::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationCheckError, NavigationChecker, NavigationSummary, Truth};
 use sinscal::recording::RecordingMetadata;
-use sinscal::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationCheckError, NavigationChecker, NavigationSummary, Truth};
+use sinscal::stages::compensator::Compensator;
 
-use sinscal::figures::{Figure, Line, Panel};
+use sinscal::calibration::figures::{Figure, Line, Panel};
 
 use crate::options::config_file::load_config;
 use crate::options::overrides::AlignmentArg;

@@ -1,5 +1,5 @@
 //! `sinscal plan`: what a scheme can determine, before anyone runs it (see
-//! [`sinscal::plan`]).
+//! [`sinscal::calibration::plan`]).
 
 use std::path::PathBuf;
 
@@ -7,9 +7,9 @@ use anyhow::{Context, Result};
 use clap::Args;
 use serde::Serialize;
 
-use sinscal::errors::ParameterSet;
-use sinscal::errors::PARAMETER_NAMES;
-use sinscal::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
+use sinscal::calibration::plan::{is_unobservable, SchemePlan, UNOBSERVABLE_RATIO};
+use sinscal::model::errors::ParameterSet;
+use sinscal::model::errors::PARAMETER_NAMES;
 
 use crate::options::config_file::load_scheme;
 use crate::options::overrides::ConfigOverrides;

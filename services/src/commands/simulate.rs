@@ -7,9 +7,9 @@ use clap::Args;
 
 use crate::options::overrides::ConfigOverrides;
 use crate::service::entry::write_recording;
-use sinscal::messages::ImuSample;
 use sinscal::output_file::OutputFile;
 use sinscal::recording::{BinaryWriter, Recording, RecordingMetadata};
+use sinscal::stages::messages::ImuSample;
 
 #[derive(Args)]
 pub struct SimulateArgs {

@@ -29,7 +29,7 @@ pub fn load_config(path: &std::path::Path) -> Result<Config> {
 
 /// Loads a scheme given on the command line (`plan --scheme`, `montecarlo --scheme`): the
 /// file, or the shipped scheme it names when there is no such file from here.
-pub fn load_scheme(path: &std::path::Path) -> Result<(sinscal::scheme::Scheme, ConfigOrigin)> {
+pub fn load_scheme(path: &std::path::Path) -> Result<(sinscal::motion::scheme::Scheme, ConfigOrigin)> {
     let (scheme, origin) = sinscal::config::load_scheme(path, path)?;
     if origin == ConfigOrigin::Builtin {
         say_builtin_scheme(path, &format!("from {}", current_dir_text()));

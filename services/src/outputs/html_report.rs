@@ -6,10 +6,10 @@ use std::fmt::Write;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use sinscal::errors::PARAMETER_NAMES;
-use sinscal::plan::{is_unobservable, UNOBSERVABLE_RATIO};
+use sinscal::calibration::plan::{is_unobservable, UNOBSERVABLE_RATIO};
+use sinscal::model::errors::PARAMETER_NAMES;
+use sinscal::navigation::validation::{NavigationCheck, NavigationSummary};
 use sinscal::report::{relative_error_percent, CalibrationResult};
-use sinscal::validation::{NavigationCheck, NavigationSummary};
 
 /// A result's provenance as (name, value) rows in words, each name after `prefix`
 /// (`calibration ` where the report is of another run).

@@ -1,7 +1,7 @@
 //! The units the noise terms are reported in, per sensor kind: `sinscal noise`'s table and
 //! JSON, and the scale of its Allan deviation plots.
 
-use sinscal::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
+use sinscal::maths::units::{ARCSEC, DEG_PER_H, DEG_PER_SQRT_H, MICRO_G, MICRO_G_PER_SQRT_HZ};
 
 /// A sensor kind's report units: the scale from SI and the unit's name.
 pub struct Units {

@@ -1,4 +1,4 @@
-//! Draws the figures of [`sinscal::figures`] with plotters: an SVG (for the report and
+//! Draws the figures of [`sinscal::calibration::figures`] with plotters: an SVG (for the report and
 //! for print) and a PNG (to look at) of each. The font is embedded (DejaVu Sans, see
 //! `assets/DejaVuSans.LICENSE`), so a plot looks the same on every machine.
 
@@ -8,7 +8,7 @@ use anyhow::{anyhow, Context, Result};
 use plotters::coord::combinators::WithKeyPoints;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use sinscal::figures::{Figure, Panel, PRESET_COLOR};
+use sinscal::calibration::figures::{Figure, Panel, PRESET_COLOR};
 use sinscal::output_file::{write_output, OutputFile};
 
 static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");

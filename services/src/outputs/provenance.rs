@@ -71,8 +71,8 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
             None => "the floor (noise-free data)".into(),
         }
     };
-    let arw = tuning.arw_rad_per_sqrt_s / sinscal::units::DEG_PER_SQRT_H;
-    let vrw = tuning.vrw_m_per_s_per_sqrt_s / sinscal::units::MICRO_G_PER_SQRT_HZ;
+    let arw = tuning.arw_rad_per_sqrt_s / sinscal::maths::units::DEG_PER_SQRT_H;
+    let vrw = tuning.vrw_m_per_s_per_sqrt_s / sinscal::maths::units::MICRO_G_PER_SQRT_HZ;
     let (arw_floor, vrw_floor) = (sinscal::config::FILTER_ARW_FLOOR_DEG_PER_SQRT_H, sinscal::config::FILTER_VRW_FLOOR_UG_PER_SQRT_HZ);
     let arw_source = noise_source(given.is_some_and(|g| g.arw), config.filter.arw_deg_per_sqrt_h, config.noise.arw_deg_per_sqrt_h, arw, arw_floor);
     let vrw_source = noise_source(given.is_some_and(|g| g.vrw), config.filter.vrw_ug_per_sqrt_hz, config.noise.vrw_ug_per_sqrt_hz, vrw, vrw_floor);

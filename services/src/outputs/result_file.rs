@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
-use sinscal::errors::{InnerLeverArms, ParameterSet};
+use sinscal::model::errors::{InnerLeverArms, ParameterSet};
 use sinscal::model::geometry::ImuGeometry;
 
 /// The fields of `estimate` that make up the 24 parameters, and the shape each has.
@@ -121,8 +121,8 @@ impl CalibrationFile {
 /// One of the 24's fields on its own, to name it in the error.
 fn check_field(name: &str, value: &Value) -> Result<(), serde_json::Error> {
     match name {
-        "gyro_misalignment_arcsec" => serde_json::from_value::<sinscal::errors::GyroMisalignment>(value.clone()).map(|_| ()),
-        "accel_misalignment_arcsec" => serde_json::from_value::<sinscal::errors::AccelMisalignment>(value.clone()).map(|_| ()),
+        "gyro_misalignment_arcsec" => serde_json::from_value::<sinscal::model::errors::GyroMisalignment>(value.clone()).map(|_| ()),
+        "accel_misalignment_arcsec" => serde_json::from_value::<sinscal::model::errors::AccelMisalignment>(value.clone()).map(|_| ()),
         _ => serde_json::from_value::<[f64; 3]>(value.clone()).map(|_| ()),
     }
 }

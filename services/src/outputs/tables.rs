@@ -6,8 +6,8 @@ use std::path::Path;
 use anyhow::{Context, Result};
 
 use sinscal::calibration::passes::CONVERGED_FRACTION_OF_SIGMA;
+use sinscal::calibration::plan::UNOBSERVABLE_RATIO;
 use sinscal::output_file::OutputFile;
-use sinscal::plan::UNOBSERVABLE_RATIO;
 use sinscal::report::{CalibrationResult, LatencySummary};
 use sinscal_pipeline::latency::LatencyReport;
 

@@ -9,7 +9,7 @@ use std::io::{BufReader, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use sinscal::history::{read_rows, HistoryRow, HistorySummary};
+use sinscal::calibration::history::{read_rows, HistoryRow, HistorySummary};
 use sinscal::output_file::OutputFile;
 
 use sinscal_pipeline::protocol::Progress;

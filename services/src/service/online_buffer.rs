@@ -9,9 +9,9 @@ use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use sinscal::messages::ImuSample;
 use sinscal::recording::{BinaryWriter, ReadOptions, RecordingMetadata, RecordingReader, BLOCK_SAMPLES};
 use sinscal::report::OnlineTiming;
+use sinscal::stages::messages::ImuSample;
 
 use sinscal_pipeline::protocol::{BoxError, PassEnd, SampleSource};
 

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
-use sinscal::history::HistoryRow;
+use sinscal::calibration::history::HistoryRow;
 use sinscal_pipeline::protocol::{BoxError, LiveView, Progress};
 use sinscal_pipeline::stamps::{StampSlot, Stamps};
 use sinscal_pipeline::topology::STAGES;

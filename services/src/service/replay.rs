@@ -16,10 +16,10 @@ use sinscal::calibration::poses::{detect as detect_poses, DetectionSettings};
 use sinscal::calibration::window::{check_units, detect_alignment_window, AlignmentWindowDetector, StillLevels, MIN_STILL_S};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
-use sinscal::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
-use sinscal::messages::ImuSample;
+use sinscal::maths::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
+use sinscal::maths::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
 use sinscal::recording::{read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
-use sinscal::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
+use sinscal::stages::messages::ImuSample;
 
 use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg};
 use crate::options::recording::ReadArgs;
@@ -165,7 +165,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         (arw_given, vrw_given) => {
             let noise = estimate_noise(&scan.prefix, align_seconds).with_context(|| format!("{origin}: estimating the noise (or give --arw and --vrw)"))?;
             if arw_given.is_none() && !noise.arw_separable {
-                let quantum = noise.gyro_quantum_rad.iter().flatten().next().map_or(0.0, |q| q / sinscal::units::ARCSEC);
+                let quantum = noise.gyro_quantum_rad.iter().flatten().next().map_or(0.0, |q| q / sinscal::maths::units::ARCSEC);
                 bail!(
                     "{origin}: the gyro increments are {quantum:.4} arcsec pulses, whose quantization swamps the angle random walk \
                      in the still stretch ({:.2} s): it cannot be estimated from these data without inflating the sigma; give --arw DEG_PER_SQRT_H",

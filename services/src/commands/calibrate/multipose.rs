@@ -14,13 +14,13 @@ use sinscal::calibration::grade::{self, Grade};
 use sinscal::calibration::multipose::{self, MultiPoseError, MultiPoseFit, MultiPoseSettings, G_SENSITIVITY_AT, PARAMETER_COUNT, PARAMETER_NAMES};
 use sinscal::calibration::poses::{self, DetectionSettings, Pose};
 use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
-use sinscal::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
-use sinscal::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
-use sinscal::messages::ImuSample;
+use sinscal::maths::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
+use sinscal::maths::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 use sinscal::model::covariance::ResultCovariance;
+use sinscal::model::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
 use sinscal::recording::RecordingMetadata;
 use sinscal::report::CalibrationResult;
-use sinscal::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
+use sinscal::stages::messages::ImuSample;
 
 use crate::options::recording::ReadArgs;
 

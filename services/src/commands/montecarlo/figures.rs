@@ -2,7 +2,7 @@
 //! parameter of every run against the standard normal density, and each run's NEES against
 //! the chi-square density of its degrees of freedom with the single-run 95 % band marked.
 
-use sinscal::figures::{Figure, Line, Panel};
+use sinscal::calibration::figures::{Figure, Line, Panel};
 use sinscal::maths::chi_square::{chi_square_density, chi_square_quantile, BAND_95};
 
 use crate::commands::montecarlo::PassSample;
