@@ -6,8 +6,8 @@
 
 use std::path::Path;
 
-use sinscal::calibration::widening::{calibrate_adequately, Verdict};
 use sinscal::calibration::Calibration;
+use sinscal::config::widening::{calibrate_adequately, Verdict};
 use sinscal::config::Config;
 use sinscal::maths::chi_square::{chi_square_quantile, BAND_95};
 use sinscal::report::CalibrationResult;

@@ -46,7 +46,6 @@ pub mod passes;
 pub mod plan;
 pub mod poses;
 pub mod precalibration;
-pub mod widening;
 pub mod window;
 
 use nalgebra::SVector;

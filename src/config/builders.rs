@@ -7,11 +7,12 @@ use crate::calibration::plan::{observability_ratios, prior_parameter_sigma, stat
 use crate::calibration::precalibration::{Precalibration, PrecalibrationError, PrecalibrationPlan};
 use crate::calibration::{Calibration, CalibrationError, MAX_ALIGNMENT_HEADING_ERROR_DEG};
 use crate::config::{Config, ConfigError};
-use crate::maths::earth::EARTH_RATE_RAD_PER_S;
+use crate::maths::earth::{GravitySource, EARTH_RATE_RAD_PER_S};
 use crate::maths::units::{DEG, DEG_PER_H};
 use crate::model::errors::SensorErrors;
 use crate::motion::simulator::{ImuSimulator, NoiseModel};
 use crate::navigation::alignment::AlignmentError;
+use crate::recording::{RecordingMetadata, SINSCAL_BODY_AXES};
 use crate::stages::compensator::Compensator;
 use crate::stages::estimator::{Estimator, EstimatorError};
 use crate::stages::navigator::Navigator;
@@ -270,6 +271,22 @@ impl Config {
             gyro_bias_rad_per_s: nalgebra::Vector3::from(t.gyro_bias_deg_per_h) * DEG_PER_H,
             accel_bias_m_per_s2: nalgebra::Vector3::from(t.accel_bias_ug) * MICRO_G,
             time_constant_s: t.time_constant_s,
+        }
+    }
+}
+
+impl RecordingMetadata {
+    /// The metadata of body-frame samples taken with `config`'s sample rate at its site.
+    pub fn for_config(config: &Config, source: String) -> Self {
+        RecordingMetadata {
+            sample_rate_hz: config.sample_rate_hz,
+            latitude_deg: Some(config.site.latitude_deg),
+            height_m: Some(config.site.height_m),
+            // The gravity the site is said to have, never the simulator's truth; only the
+            // normal formula says nothing about the site.
+            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != GravitySource::NormalFormula).map(|g| g.m_s2),
+            axes: SINSCAL_BODY_AXES.to_string(),
+            source,
         }
     }
 }

@@ -38,6 +38,7 @@ use crate::stages::navigator::NavigatorSettings;
 pub mod builders;
 mod builtin;
 mod validation;
+pub mod widening;
 mod words;
 
 use builtin::builtin_text;
@@ -58,8 +59,6 @@ pub const MIN_CORRELATION_MEASUREMENT_INTERVALS: f64 = 10.0;
 pub const FILTER_ARW_FLOOR_DEG_PER_SQRT_H: f64 = 1e-4;
 /// See [`FILTER_ARW_FLOOR_DEG_PER_SQRT_H`].
 pub const FILTER_VRW_FLOOR_UG_PER_SQRT_HZ: f64 = 1.0;
-/// Largest latitude accepted: the ENU equations divide by cos L.
-pub const MAX_LATITUDE_DEG: f64 = 89.0;
 /// Shortest swing period accepted, s: a swing base (a ship, a motion table) moves at a
 /// few tenths of a hertz; 2 Hz is already beyond any, and faster is vibration, which the
 /// small-angle swing model is not.
@@ -67,25 +66,6 @@ pub const MIN_SWING_PERIOD_S: f64 = 0.5;
 /// Fewest samples per swing period: below it the coning and sculling corrections, which
 /// assume the motion is smooth over a sample, no longer hold.
 pub const MIN_SAMPLES_PER_SWING_PERIOD: f64 = 20.0;
-/// Largest |height| accepted, m: every land site (the Dead Sea shore at -430 m, Everest at
-/// 8849 m) and a high-altitude balloon, while a height that is a typo or a unit slip (feet,
-/// millimetres) is refused. Within it the linear free-air term of normal gravity leaves out
-/// at most 3 g h^2 / a^2 = 3e-4 m/s^2, well inside [`MAX_GRAVITY_ANOMALY_M_S2`].
-pub const MAX_HEIGHT_M: f64 = 20_000.0;
-/// Why a latitude is refused (the config, recordings and the command line say the same).
-pub const LATITUDE_RANGE_REASON: &str = "must be within +-89 deg";
-/// Why a height is refused.
-pub const HEIGHT_RANGE_REASON: &str = "must be within +-20000 m";
-
-/// The one range check of a site latitude, deg: finite and within [`MAX_LATITUDE_DEG`].
-pub fn latitude_in_range(latitude_deg: f64) -> bool {
-    latitude_deg.is_finite() && latitude_deg.abs() <= MAX_LATITUDE_DEG
-}
-
-/// The one range check of a site height, m: finite and within [`MAX_HEIGHT_M`].
-pub fn height_in_range(height_m: f64) -> bool {
-    height_m.is_finite() && height_m.abs() <= MAX_HEIGHT_M
-}
 /// Most samples one pass of a simulated scheme may have (scheme duration x sample rate):
 /// 1e9, about 11.6 days at 1 kHz and some 15 minutes of computing per pass. The samples are
 /// streamed, never held, so the limit bounds run time, not memory; it is checked when the

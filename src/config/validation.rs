@@ -3,6 +3,7 @@
 //! gravity at the site.
 
 use super::*;
+use crate::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 
 /// Checks a value against a range and names the field if it is outside.
 pub(super) struct Checker<'a> {

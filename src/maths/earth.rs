@@ -34,6 +34,28 @@ pub const MAX_GRAVITY_ANOMALY_M_S2: f64 = 0.01;
 /// m/s^2: normal gravity spans 9.780 to 9.832 on the ellipsoid, less 0.06 at 20 km.
 pub const GRAVITY_RANGE_M_S2: std::ops::RangeInclusive<f64> = 9.7..=9.9;
 
+/// Largest latitude accepted: the ENU equations divide by cos L.
+pub const MAX_LATITUDE_DEG: f64 = 89.0;
+/// Largest |height| accepted, m: every land site (the Dead Sea shore at -430 m, Everest at
+/// 8849 m) and a high-altitude balloon, while a height that is a typo or a unit slip (feet,
+/// millimetres) is refused. Within it the linear free-air term of normal gravity leaves out
+/// at most 3 g h^2 / a^2 = 3e-4 m/s^2, well inside [`MAX_GRAVITY_ANOMALY_M_S2`].
+pub const MAX_HEIGHT_M: f64 = 20_000.0;
+/// Why a latitude is refused (the config, recordings and the command line say the same).
+pub const LATITUDE_RANGE_REASON: &str = "must be within +-89 deg";
+/// Why a height is refused.
+pub const HEIGHT_RANGE_REASON: &str = "must be within +-20000 m";
+
+/// The one range check of a site latitude, deg: finite and within [`MAX_LATITUDE_DEG`].
+pub fn latitude_in_range(latitude_deg: f64) -> bool {
+    latitude_deg.is_finite() && latitude_deg.abs() <= MAX_LATITUDE_DEG
+}
+
+/// The one range check of a site height, m: finite and within [`MAX_HEIGHT_M`].
+pub fn height_in_range(height_m: f64) -> bool {
+    height_m.is_finite() && height_m.abs() <= MAX_HEIGHT_M
+}
+
 /// WGS-84 normal gravity at latitude `latitude_rad` and height `height_m`, m/s^2:
 /// `g = g_e (1 + k sin^2 L) / sqrt(1 - e^2 sin^2 L) - 3.086e-6 h` (docs/src/conventions.md).
 pub fn normal_gravity_m_s2(latitude_rad: f64, height_m: f64) -> f64 {

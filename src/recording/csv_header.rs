@@ -7,8 +7,8 @@ use std::str::FromStr;
 
 use ::csv::ByteRecord;
 
-use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::maths::earth::GRAVITY_RANGE_M_S2;
+use crate::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 
 use super::*;
 

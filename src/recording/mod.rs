@@ -96,8 +96,8 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::maths::earth::GRAVITY_RANGE_M_S2;
+use crate::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use crate::stages::messages::ImuSample;
 
 /// Largest angular rate accepted, rad/s (any axis): far beyond any turntable or vehicle.
@@ -318,22 +318,6 @@ pub struct RecordingMetadata {
     pub axes: String,
     /// Where the data came from and how they were read.
     pub source: String,
-}
-
-impl RecordingMetadata {
-    /// The metadata of body-frame samples taken with `config`'s sample rate at its site.
-    pub fn for_config(config: &crate::config::Config, source: String) -> Self {
-        RecordingMetadata {
-            sample_rate_hz: config.sample_rate_hz,
-            latitude_deg: Some(config.site.latitude_deg),
-            height_m: Some(config.site.height_m),
-            // The gravity the site is said to have, never the simulator's truth; only the
-            // normal formula says nothing about the site.
-            gravity_m_s2: Some(config.gravity()).filter(|g| g.source != crate::maths::earth::GravitySource::NormalFormula).map(|g| g.m_s2),
-            axes: SINSCAL_BODY_AXES.to_string(),
-            source,
-        }
-    }
 }
 
 /// A whole recording: metadata and the samples in SI increments.

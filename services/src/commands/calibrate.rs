@@ -21,8 +21,8 @@ use crate::service::pipeline_run::{self, PipelineRun, Source};
 use crate::service::realtime::RtCli;
 use crate::service::replay::{self, ReplayRequest};
 use sinscal::calibration::passes::Passes;
-use sinscal::calibration::widening::{calibrate_adequately, Verdict};
 use sinscal::calibration::Calibration;
+use sinscal::config::widening::{calibrate_adequately, Verdict};
 use sinscal::config::{Config, ModelName};
 use sinscal::recording::RecordingReader;
 use sinscal::report::CalibrationResult;
@@ -255,7 +255,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
         (None, false) => (None, None),
     };
     // A failed adequacy check that looks like drift widens the model with Gauss-Markov bias
-    // states tuned from the data and runs again (sinscal::calibration::widening).
+    // states tuned from the data and runs again (sinscal::config::widening).
     let mut first_data = Some(data);
     let (mut result, verdict) = calibrate_adequately(&config, |config| {
         let data = match first_data.take() {

@@ -5,8 +5,9 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use sinscal::calibration::feedback::Feedback;
 use sinscal::calibration::passes::{Passes, MAX_FIXED_PASSES};
-use sinscal::config::{height_in_range, latitude_in_range, Config, ModelName, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::config::{Config, ModelName};
 use sinscal::maths::earth::GravitySource;
+use sinscal::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::navigation::alignment::AlignmentMethod;
 
 use crate::options::config_file::load_config;

@@ -13,7 +13,7 @@ use clap::ValueEnum;
 use sinscal::calibration::grade::{self, Grade};
 use sinscal::calibration::multipose::{self, MultiPoseError, MultiPoseFit, MultiPoseSettings, G_SENSITIVITY_AT, PARAMETER_COUNT, PARAMETER_NAMES};
 use sinscal::calibration::poses::{self, DetectionSettings, Pose};
-use sinscal::config::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
+use sinscal::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::maths::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRAVITY_ANOMALY_M_S2};
 use sinscal::maths::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 use sinscal::model::covariance::ResultCovariance;

@@ -7,7 +7,7 @@
 //! the data, and the run is made again:
 //! - correlation time: half the data time of the earliest failed split (a drift that shows
 //!   before `t_s` and not after has settled within about `t_s / 2`), at least the filter's
-//!   shortest ([`crate::config::MIN_CORRELATION_MEASUREMENT_INTERVALS`] measurement intervals);
+//!   shortest ([`super::MIN_CORRELATION_MEASUREMENT_INTERVALS`] measurement intervals);
 //! - 1-sigma: per sensor, the largest excess of a bias change over its predicted 1-sigma
 //!   at a failed split, `sqrt(max(d_i^2 - s_i^2, 0))` over the axes (gyro deg/h,
 //!   accelerometer ug), times the factors of [`SIGMA_LADDER`] in turn until a run passes
@@ -18,7 +18,7 @@
 //! that is `--arw`, `--vrw`, not drift). Either, or a ladder that never passes, is an
 //! inadequate model: the caller reports the failed checks and exits non-zero.
 
-use crate::config::{Config, MIN_CORRELATION_MEASUREMENT_INTERVALS};
+use super::{Config, MIN_CORRELATION_MEASUREMENT_INTERVALS};
 use crate::report::CalibrationResult;
 use crate::stages::adequacy::{CheckKind, ResultAdequacy, ResultCheck, Widening};
 
