@@ -349,7 +349,14 @@ fn six_hundred_thousand_rows_read_fast() {
         .map(|k| {
             let t = (k + 1) as f64 * dt;
             let s = (0.785 * t).sin();
-            ImuSample { seq: k as u64, time_s: t, dt_s: dt, dtheta_rad: [2.7e-4 * s, -1.3e-4 * s, 7.3e-7], dvel_m_per_s: [1.2e-3 * s, 3.4e-4, 0.0979 + 1e-6 * s] }
+            ImuSample {
+                seq: k as u64,
+                time_s: t,
+                dt_s: dt,
+                dtheta_rad: [2.7e-4 * s, -1.3e-4 * s, 7.3e-7],
+                dvel_m_per_s: [1.2e-3 * s, 3.4e-4, 0.0979 + 1e-6 * s],
+                temperature_c: NO_TEMPERATURE_C,
+            }
         })
         .collect();
     let recording = Recording {

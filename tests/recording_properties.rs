@@ -60,6 +60,7 @@ fn arbitrary_recording() -> impl Strategy<Value = Recording> {
                     dt_s: dt,
                     dtheta_rad: [v[0] * 1e-3, v[1] * 1e-6, v[2] * 1e-9],
                     dvel_m_per_s: [v[3] * 1e-1, v[4] * 1e-4, v[5] * 1e-7],
+                    temperature_c: NO_TEMPERATURE_C,
                 })
                 .collect();
             Recording {

@@ -122,7 +122,7 @@ pub unsafe trait WirePayload: Copy + Debug + Default + Send + 'static {
 // SAFETY: ImuSample is #[repr(C)], Copy, made of u64 and f64 fields only (no padding, no
 // pointers; see sinscal::stages::messages), so any process can read what another wrote.
 unsafe impl WirePayload for ImuSample {
-    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ImuSample>";
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ImuSample, with temperature>";
 }
 
 /// Most samples one batch message carries.
@@ -179,13 +179,13 @@ impl<T: Copy + Default> Batch<T> {
 // SAFETY: Batch<ImuSample> is #[repr(C)]: two u32 then an array of ImuSample, itself
 // WirePayload (plain u64/f64 fields, no padding, no pointers).
 unsafe impl WirePayload for Batch<ImuSample> {
-    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<ImuSample, 32>>";
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<ImuSample with temperature, 32>>";
 }
 
 // SAFETY: as above, with NavSample: #[repr(C)], Copy, made of u64, u32 (with explicit
 // padding) and f64 fields only, no pointers; see sinscal::stages::messages.
 unsafe impl WirePayload for Batch<NavSample> {
-    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<NavSample, 32>>";
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<Batch<NavSample with temperature, 32>>";
 }
 
 /// Parameter corrections from the estimator, folded into the compensator's parameter set at

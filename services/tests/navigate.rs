@@ -10,7 +10,7 @@ use serde_json::Value;
 use sinscal::model::errors::{ParameterSet, SensorErrors};
 use sinscal::model::geometry::ImuGeometry;
 use sinscal::stages::compensator::Compensator;
-use sinscal::stages::messages::ImuSample;
+use sinscal::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 mod common;
 use common::{fails_with, ok, s, sinscal, workspace};
@@ -177,6 +177,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
                 dt_s: DT_S,
                 dtheta_rad: [sample[0], sample[1], sample[2]].map(|x| x * DT_S),
                 dvel_m_per_s: [sample[3], sample[4], sample[5]].map(|x| x * DT_S),
+                temperature_c: NO_TEMPERATURE_C,
             };
             let means = |out: ImuSample| -> Vec<f64> { out.dtheta_rad.iter().chain(&out.dvel_m_per_s).map(|x| x / DT_S).collect() };
             let rust: Vec<f64> = means(per_sample.process(&raw)).into_iter().chain(means(stream.process(&raw))).collect();

@@ -49,7 +49,7 @@ pub fn frame_hints(levels: &StillLevels, gravity_m_s2: f64) -> Vec<String> {
 mod tests {
     use super::*;
     use crate::calibration::window::still_levels;
-    use crate::stages::messages::ImuSample;
+    use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
     const G: f64 = 9.8;
     const DT_S: f64 = 0.01;
@@ -57,7 +57,14 @@ mod tests {
     /// The levels of `n` still samples of specific force `f_b` and rate `w_b`.
     fn still(f_b: [f64; 3], w_b: [f64; 3], n: u64) -> StillLevels {
         let samples: Vec<ImuSample> = (0..n)
-            .map(|seq| ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: w_b.map(|w| w * DT_S), dvel_m_per_s: f_b.map(|f| f * DT_S) })
+            .map(|seq| ImuSample {
+                seq,
+                time_s: (seq + 1) as f64 * DT_S,
+                dt_s: DT_S,
+                dtheta_rad: w_b.map(|w| w * DT_S),
+                dvel_m_per_s: f_b.map(|f| f * DT_S),
+                temperature_c: NO_TEMPERATURE_C,
+            })
             .collect();
         still_levels(&samples, n as f64 * DT_S).unwrap()
     }

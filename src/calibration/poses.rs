@@ -270,6 +270,7 @@ fn index_at_time(samples: &[ImuSample], time_s: f64) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::stages::messages::NO_TEMPERATURE_C;
 
     /// Still stretches with a bias, joined by rotations at 30 deg/s, with white noise.
     fn record(stills_s: &[f64], move_s: f64, dt: f64) -> (Vec<ImuSample>, Vec<(f64, f64)>) {
@@ -291,7 +292,7 @@ mod tests {
                     let w = [0.02 + rate + 1e-3 * noise.sample(&mut rng), -0.01 + 1e-3 * noise.sample(&mut rng), 1e-3 * noise.sample(&mut rng)];
                     let f = [0.3 + 0.01 * noise.sample(&mut rng), 0.01 * noise.sample(&mut rng), 9.8 + 0.01 * noise.sample(&mut rng)];
                     let seq = samples.len() as u64;
-                    samples.push(ImuSample { seq, time_s: t, dt_s: dt, dtheta_rad: w.map(|v| v * dt), dvel_m_per_s: f.map(|v| v * dt) });
+                    samples.push(ImuSample { seq, time_s: t, dt_s: dt, dtheta_rad: w.map(|v| v * dt), dvel_m_per_s: f.map(|v| v * dt), temperature_c: NO_TEMPERATURE_C });
                 }
             }
         }

@@ -26,7 +26,7 @@ use crate::model::geometry::ImuGeometry;
 use crate::motion::scheme::Piece;
 use crate::motion::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
 use crate::motion::transient::TurnOnTransient;
-use crate::stages::messages::ImuSample;
+use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 /// Gauss-Legendre nodes on [-1, 1] and weights, 4 points (exact for degree 7).
 const GAUSS_NODES: [f64; 4] = [-0.861_136_311_594_052_6, -0.339_981_043_584_856_3, 0.339_981_043_584_856_3, 0.861_136_311_594_052_6];
@@ -299,7 +299,7 @@ impl ImuSimulator {
 
         let dtheta = self.gyro_quantizer.quantize(w_measured * dt, self.noise.gyro_quantum_rad);
         let dvel = self.accel_quantizer.quantize(f_measured * dt, self.noise.accel_quantum_m_per_s);
-        Some(ImuSample { seq, time_s: end_s, dt_s: dt, dtheta_rad: dtheta.into(), dvel_m_per_s: dvel.into() })
+        Some(ImuSample { seq, time_s: end_s, dt_s: dt, dtheta_rad: dtheta.into(), dvel_m_per_s: dvel.into(), temperature_c: NO_TEMPERATURE_C })
     }
 }
 

@@ -346,7 +346,7 @@ impl Channel {
 /// let dt = 0.01;
 /// for seq in 0..12_000 {
 ///     let sample = ImuSample { seq, time_s: (seq + 1) as f64 * dt, dt_s: dt,
-///         dtheta_rad: [0.0, earth.w_ie_n.y * dt, earth.w_ie_n.z * dt], dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * dt] };
+///         dtheta_rad: [0.0, earth.w_ie_n.y * dt, earth.w_ie_n.z * dt], dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * dt], ..ImuSample::default() };
 ///     checker.push(&sample, &sample).unwrap(); // a perfect IMU: compensated = raw
 /// }
 /// let check = checker.finish().unwrap();
@@ -473,6 +473,7 @@ mod tests {
                 dt_s: dt,
                 dtheta_rad: [0.0, earth.w_ie_n.y * dt, earth.w_ie_n.z * dt],
                 dvel_m_per_s: [bias * dt, 0.0, earth.gravity_m_per_s2 * dt],
+                ..ImuSample::default()
             };
             state = navigator.process(&sample).unwrap().or(state);
         }

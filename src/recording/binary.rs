@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::maths::earth::GRAVITY_RANGE_M_S2;
 use crate::output_file::OutputFile;
-use crate::stages::messages::ImuSample;
+use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 use super::binary_checks::StreamChecks;
 use super::*;
@@ -462,8 +462,14 @@ impl<R: Read> BinaryReader<R> {
             b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
             f64::from_le_bytes(b)
         };
-        let sample =
-            ImuSample { seq: self.produced, time_s: value(0), dt_s: value(1), dtheta_rad: [value(2), value(3), value(4)], dvel_m_per_s: [value(5), value(6), value(7)] };
+        let sample = ImuSample {
+            seq: self.produced,
+            time_s: value(0),
+            dt_s: value(1),
+            dtheta_rad: [value(2), value(3), value(4)],
+            dvel_m_per_s: [value(5), value(6), value(7)],
+            temperature_c: NO_TEMPERATURE_C,
+        };
         let offset = self.payload_offset + (i * SAMPLE_BYTES) as u64;
         self.checks.check(&sample, offset).map_err(|refusal| RecordingError::BinaryData {
             origin: self.origin.clone(),

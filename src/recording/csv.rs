@@ -8,7 +8,7 @@ use std::path::Path;
 
 use ::csv::ByteRecord;
 
-use crate::stages::messages::ImuSample;
+use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 use super::*;
 
@@ -143,7 +143,14 @@ impl SampleBuilder {
         let accel = self.accel_unit.to_si_axes(row.accel).map(|v| v * per);
         let seq = self.emitted;
         self.emitted += 1;
-        Ok(ImuSample { seq, time_s: row.time_s, dt_s: dt, dtheta_rad: self.options.axes.apply(gyro), dvel_m_per_s: self.options.axes.apply(accel) })
+        Ok(ImuSample {
+            seq,
+            time_s: row.time_s,
+            dt_s: dt,
+            dtheta_rad: self.options.axes.apply(gyro),
+            dvel_m_per_s: self.options.axes.apply(accel),
+            temperature_c: NO_TEMPERATURE_C,
+        })
     }
 
     /// The checking pass: the row's time stamp against the clock so far, and its ranges.

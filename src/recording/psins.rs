@@ -22,6 +22,7 @@ use std::io::BufRead;
 use super::csv_header::LineReader;
 use super::*;
 use crate::maths::units::ARCSEC;
+use crate::stages::messages::NO_TEMPERATURE_C;
 
 /// The first line of a PSINS log (its writer's own words).
 pub const PSINS_MAGIC: &str = "% PSINS-format";
@@ -201,6 +202,7 @@ impl<R: BufRead> SampleStream for PsinsReader<R> {
             dt_s: self.step_s,
             dtheta_rad: self.axes.apply(std::array::from_fn(|i| pulses[i] * self.gyro_weight_rad[i])),
             dvel_m_per_s: self.axes.apply(std::array::from_fn(|i| pulses[3 + i] * self.accel_weight_m_per_s[i])),
+            temperature_c: NO_TEMPERATURE_C,
         };
         check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::SampleRow { origin: self.origin.clone(), line, index: self.emitted, reason })?;
         self.previous_time_s = time_s;

@@ -58,7 +58,7 @@ pub fn rate_at_end(w: &Vector3<f64>, previous: &[Vector3<f64>; 2]) -> Vector3<f6
 /// use sinscal::model::errors::SensorErrors;
 /// use sinscal::stages::messages::ImuSample;
 /// let mut compensator = Compensator::new(SensorErrors::zero());
-/// let raw = ImuSample { seq: 0, time_s: 0.01, dt_s: 0.01, dtheta_rad: [1e-6; 3], dvel_m_per_s: [0.0, 0.0, 0.098] };
+/// let raw = ImuSample { seq: 0, time_s: 0.01, dt_s: 0.01, dtheta_rad: [1e-6; 3], dvel_m_per_s: [0.0, 0.0, 0.098], ..ImuSample::default() };
 /// assert_eq!(compensator.process(&raw), raw);
 /// ```
 #[derive(Clone, Debug)]
@@ -194,6 +194,7 @@ mod tests {
                 dt_s: dt,
                 dtheta_rad: (errors.corrupt_rate(&w) * dt).into(),
                 dvel_m_per_s: (errors.corrupt_specific_force(&f) * dt).into(),
+                temperature_c: 25.0,
             };
             let back = compensator.process(&raw);
             let (dtheta, dvel) = (Vector3::from(back.dtheta_rad), Vector3::from(back.dvel_m_per_s));

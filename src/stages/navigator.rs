@@ -41,6 +41,7 @@ enum Phase {
 ///     seq, time_s: (seq + 1) as f64 * dt, dt_s: dt,
 ///     dtheta_rad: [0.0, earth.w_ie_n.y * dt, earth.w_ie_n.z * dt],
 ///     dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * dt],
+///     ..ImuSample::default()
 /// };
 /// let outputs: Vec<_> = (0..200).map(|k| navigator.process(&sample(k)).unwrap()).collect();
 /// assert_eq!(outputs[98].navigating, 0);
@@ -75,6 +76,7 @@ impl Navigator {
             dt_s: sample.dt_s,
             dtheta_rad: sample.dtheta_rad,
             dvel_m_per_s: sample.dvel_m_per_s,
+            temperature_c: sample.temperature_c,
             ..NavSample::default()
         };
         match &mut self.phase {
@@ -128,7 +130,14 @@ mod tests {
 
     /// A still IMU whose body axes are the ENU axes: it measures the Earth rate and gravity.
     fn still(earth: &Earth, seq: u64) -> ImuSample {
-        ImuSample { seq, time_s: (seq + 1) as f64 * DT_S, dt_s: DT_S, dtheta_rad: (earth.w_ie_n * DT_S).into(), dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * DT_S] }
+        ImuSample {
+            seq,
+            time_s: (seq + 1) as f64 * DT_S,
+            dt_s: DT_S,
+            dtheta_rad: (earth.w_ie_n * DT_S).into(),
+            dvel_m_per_s: [0.0, 0.0, earth.gravity_m_per_s2 * DT_S],
+            ..ImuSample::default()
+        }
     }
 
     fn settings() -> NavigatorSettings {

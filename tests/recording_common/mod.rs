@@ -17,7 +17,7 @@ pub use sinscal::recording::{
     CsvForm, GyroUnit, ReadOptions, Recording, RecordingError, RecordingMetadata, BINARY_MAGIC, BINARY_VERSION, BINARY_VERSION_NO_GRAVITY, BLOCK_SAMPLES,
     MAX_RATE_RAD_PER_S, SINSCAL_BODY_AXES,
 };
-pub use sinscal::stages::messages::ImuSample;
+pub use sinscal::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 pub const INCREMENTS: &str = "time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z";
 pub const RATES: &str = "time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z";
