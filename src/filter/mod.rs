@@ -75,6 +75,7 @@ use kernels::{mul, mul_transpose, with_avx2};
 use crate::maths::attitude::skew;
 use crate::maths::earth::Earth;
 use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
+use crate::model::layout::{CANONICAL_MARKOV, CANONICAL_THERMAL};
 use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
@@ -280,12 +281,15 @@ fn for_each_coupling<const P: usize>(
     }
 }
 
-/// The name of parameter state `state` (0..27, the [`crate::model::errors::SensorErrors::to_state`]
-/// order), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
+/// The name of parameter state `state` (the longest layout's order, [`crate::model::layout::canonical_state`]:
+/// the 27 of [`crate::model::errors::SensorErrors::to_state`], the geometry, the thermal states, the Markov states), e.g. `Bg_x`, `dKg_xy`, `Da_z`, for messages.
 pub fn parameter_state_name(state: usize) -> String {
     const AXES: [&str; 3] = ["x", "y", "z"];
-    if state >= EXTENDED_PARAMETER_COUNT {
-        return format!("b{}_{}", if state < EXTENDED_PARAMETER_COUNT + 3 { "g" } else { "a" }, AXES[(state - EXTENDED_PARAMETER_COUNT) % 3]);
+    if state >= CANONICAL_MARKOV {
+        return format!("b{}_{}", if state < CANONICAL_MARKOV + 3 { "g" } else { "a" }, AXES[(state - CANONICAL_MARKOV) % 3]);
+    }
+    if state >= CANONICAL_THERMAL {
+        return crate::model::thermal::THERMAL_STATE_NAMES.get(state - CANONICAL_THERMAL).map_or_else(|| format!("state {state}"), |name| name.to_string());
     }
     if state >= EXTENSION {
         return crate::model::geometry::GEOMETRY_STATE_NAMES.get(state - EXTENSION).map_or_else(|| format!("state {state}"), |name| name.to_string());

@@ -269,6 +269,10 @@ pub struct ParameterSet {
     /// `w~ = Bg + (I + dKg) w + G f` ([`G_SENSITIVITY_UNIT`] converts to rad/s per m/s^2).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub gyro_g_sensitivity_deg_per_h_per_g: Option<[[f64; 3]; 3]>,
+    /// How the parameters change with temperature ([`crate::model::thermal`]); the 24 above
+    /// are then at `thermal.reference_c`.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub thermal: Option<crate::model::thermal::ThermalTerms>,
 }
 
 /// The compensated rate with the gyros' g-sensitivity `G` (rad/s per m/s^2) removed:

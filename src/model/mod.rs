@@ -5,3 +5,4 @@ pub mod covariance;
 pub mod errors;
 pub mod geometry;
 pub mod layout;
+pub mod thermal;

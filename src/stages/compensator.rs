@@ -21,7 +21,8 @@ use nalgebra::{Matrix3, Vector3};
 use crate::maths::attitude::skew;
 use crate::model::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::model::geometry::ImuGeometry;
-use crate::stages::messages::ImuSample;
+use crate::model::thermal::ThermalModel;
+use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
 /// What the geometry compensation remembers: the last two samples (`[k-1, k-2]`).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -63,7 +64,14 @@ pub fn rate_at_end(w: &Vector3<f64>, previous: &[Vector3<f64>; 2]) -> Vector3<f6
 /// ```
 #[derive(Clone, Debug)]
 pub struct Compensator {
+    /// The parameter set at the thermal model's reference temperature (the set, without one).
     errors: SensorErrors,
+    /// How the parameters change with temperature, when the calibration has a thermal model.
+    thermal: Option<ThermalModel>,
+    /// The parameter set applied to the last sample and `(I + dKg)^-1` of it, with the
+    /// temperature it was evaluated at (the same temperature needs no new inverse).
+    applied: SensorErrors,
+    applied_temperature_c: f64,
     gyro_inverse: Matrix3<f64>,
     geometry: ImuGeometry,
     /// The gyros' g-sensitivity `G`, rad/s per m/s^2, when the calibration has one.
@@ -74,7 +82,29 @@ pub struct Compensator {
 impl Compensator {
     /// A compensator for the parameter set `errors`.
     pub fn new(errors: SensorErrors) -> Self {
-        Compensator { gyro_inverse: errors.gyro_inverse(), errors, geometry: ImuGeometry::default(), g_sensitivity: None, previous: None }
+        Compensator {
+            gyro_inverse: errors.gyro_inverse(),
+            errors,
+            thermal: None,
+            applied: errors,
+            applied_temperature_c: NO_TEMPERATURE_C,
+            geometry: ImuGeometry::default(),
+            g_sensitivity: None,
+            previous: None,
+        }
+    }
+
+    /// The same compensator, applying the parameter set at each sample's temperature:
+    /// `p(T) = p(T_ref) + sum_k c_k (T - T_ref)^k` ([`ThermalModel`]; the set given to
+    /// [`Self::new`] is `p(T_ref)`). A sample without a temperature ([`NO_TEMPERATURE_C`]) gets
+    /// `p(T_ref)`: the commands refuse a thermal calibration for a recording without one.
+    pub fn with_thermal(self, thermal: ThermalModel) -> Self {
+        Compensator { thermal: Some(thermal), applied_temperature_c: NO_TEMPERATURE_C, ..self }
+    }
+
+    /// The thermal model applied, if any.
+    pub fn thermal(&self) -> Option<&ThermalModel> {
+        self.thermal.as_ref()
     }
 
     /// The same compensator, also removing the gyros' g-sensitivity `G` (rad/s per m/s^2):
@@ -99,6 +129,29 @@ impl Compensator {
     pub fn set_errors(&mut self, errors: SensorErrors) {
         self.gyro_inverse = errors.gyro_inverse();
         self.errors = errors;
+        self.applied = errors;
+        self.applied_temperature_c = NO_TEMPERATURE_C;
+    }
+
+    /// The parameter set for a sample at `temperature_c` (the set itself without a thermal
+    /// model or a temperature), with `(I + dKg)^-1` of it kept for the next sample.
+    fn errors_at(&mut self, temperature_c: f64) -> SensorErrors {
+        match &self.thermal {
+            Some(thermal) if temperature_c.is_finite() => {
+                if temperature_c != self.applied_temperature_c {
+                    self.applied = thermal.errors_at(&self.errors, temperature_c);
+                    self.gyro_inverse = self.applied.gyro_inverse();
+                    self.applied_temperature_c = temperature_c;
+                }
+            }
+            _ if self.applied_temperature_c.is_finite() || self.applied != self.errors => {
+                self.applied = self.errors;
+                self.gyro_inverse = self.errors.gyro_inverse();
+                self.applied_temperature_c = NO_TEMPERATURE_C;
+            }
+            _ => {}
+        }
+        self.applied
     }
 
     /// The parameter set applied.
@@ -109,26 +162,26 @@ impl Compensator {
     /// Compensate one sample: `w = (I + dKg)^-1 (w~ - Bg)`, and `f` the exact root of
     /// `f~ = Ba + (I + dKa) f + Da .* f.^2`, each on the interval means.
     pub fn process(&mut self, raw: &ImuSample) -> ImuSample {
-        let errors = self.errors;
-        self.compensate(raw, |f| Ok(errors.compensate_specific_force(f))).unwrap_or(*raw)
+        let errors = self.errors_at(raw.temperature_c);
+        self.compensate(raw, &errors, |f| Ok(errors.compensate_specific_force(f))).unwrap_or(*raw)
     }
 
     /// [`Self::process`], refusing a specific force whose quadratic has no real root
     /// instead of clamping it (for recorded data, where it means the calibration does
     /// not fit).
     pub fn process_checked(&mut self, raw: &ImuSample) -> Result<ImuSample, NoRealRoot> {
-        let errors = self.errors;
-        self.compensate(raw, |f| errors.try_compensate_specific_force(f))
+        let errors = self.errors_at(raw.temperature_c);
+        self.compensate(raw, &errors, |f| errors.try_compensate_specific_force(f))
     }
 
-    fn compensate(&mut self, raw: &ImuSample, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
+    fn compensate(&mut self, raw: &ImuSample, errors: &SensorErrors, solve: impl Fn(&Vector3<f64>) -> Result<Vector3<f64>, NoRealRoot>) -> Result<ImuSample, NoRealRoot> {
         let dt = raw.dt_s;
         let w_measured = Vector3::from(raw.dtheta_rad) / dt;
         let f_measured = Vector3::from(raw.dvel_m_per_s) / dt;
         let f = solve(&f_measured)?;
         let w = match &self.g_sensitivity {
-            None => self.gyro_inverse * (w_measured - self.errors.gyro_bias_rad_per_s),
-            Some(g) => compensate_rate_with_g_sensitivity(&self.errors, &self.gyro_inverse, g, &w_measured, &f),
+            None => self.gyro_inverse * (w_measured - errors.gyro_bias_rad_per_s),
+            Some(g) => compensate_rate_with_g_sensitivity(errors, &self.gyro_inverse, g, &w_measured, &f),
         };
         let (w, f) = if self.geometry.is_ideal() { (w, f) } else { self.undo_geometry(w, f, dt) };
         Ok(ImuSample { dtheta_rad: (w * dt).into(), dvel_m_per_s: (f * dt).into(), ..*raw })
@@ -201,6 +254,37 @@ mod tests {
             assert!((dtheta - w * dt).amax() < 1e-15 * (w * dt).amax().max(1e-3 * dt), "sample {k}: dtheta {dtheta:?}");
             assert!((dvel - f * dt).amax() < 1e-14 * (f * dt).amax(), "sample {k}: dvel {dvel:?}");
             assert_eq!((back.seq, back.time_s, back.dt_s), (raw.seq, raw.time_s, raw.dt_s));
+        }
+    }
+
+    /// With a thermal model, each sample is compensated with the parameters at its own
+    /// temperature: corrupting with `p(T)` and compensating gives the sample back, and a
+    /// sample without a temperature gets `p(T_ref)`.
+    #[test]
+    fn a_thermal_model_applies_the_parameters_at_each_sample_s_temperature() {
+        use crate::model::layout::THERMAL_STATE_COUNT;
+        use crate::model::thermal::ThermalModel;
+        let base = SensorErrors::from_parameters(&ParameterSet::paper_preset());
+        let k: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| [1e-8, 2e-5, 3e-6, 4e-6][i / 3] * (1.0 + i as f64 % 3.0));
+        let thermal = ThermalModel::linear(25.0, &k);
+        let mut compensator = Compensator::new(base).with_thermal(thermal.clone());
+        let dt = 0.01;
+        let (w, f) = (Vector3::new(0.1, -0.2, 0.3), Vector3::new(1.0, -2.0, 9.0));
+        for (seq, temperature_c) in [20.0, 20.0, 31.5, f64::NAN, 40.0].into_iter().enumerate() {
+            let errors = if temperature_c.is_nan() { base } else { thermal.errors_at(&base, temperature_c) };
+            let raw = ImuSample {
+                seq: seq as u64,
+                time_s: (seq + 1) as f64 * dt,
+                dt_s: dt,
+                dtheta_rad: (errors.corrupt_rate(&w) * dt).into(),
+                dvel_m_per_s: (errors.corrupt_specific_force(&f) * dt).into(),
+                temperature_c,
+            };
+            let back = compensator.process(&raw);
+            assert!((Vector3::from(back.dtheta_rad) / dt - w).amax() < 1e-14, "at {temperature_c} C: {:?}", back.dtheta_rad);
+            assert!((Vector3::from(back.dvel_m_per_s) / dt - f).amax() < 1e-13, "at {temperature_c} C: {:?}", back.dvel_m_per_s);
+            let plain = Compensator::new(base).process(&raw);
+            assert_eq!(temperature_c.is_nan() || temperature_c == 25.0, plain == back, "at {temperature_c} C the model must change the sample");
         }
     }
 }
