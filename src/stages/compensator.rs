@@ -137,13 +137,12 @@ impl Compensator {
     /// model or a temperature), with `(I + dKg)^-1` of it kept for the next sample.
     fn errors_at(&mut self, temperature_c: f64) -> SensorErrors {
         match &self.thermal {
-            Some(thermal) if temperature_c.is_finite() => {
-                if temperature_c != self.applied_temperature_c {
-                    self.applied = thermal.errors_at(&self.errors, temperature_c);
-                    self.gyro_inverse = self.applied.gyro_inverse();
-                    self.applied_temperature_c = temperature_c;
-                }
+            Some(thermal) if temperature_c.is_finite() && temperature_c != self.applied_temperature_c => {
+                self.applied = thermal.errors_at(&self.errors, temperature_c);
+                self.gyro_inverse = self.applied.gyro_inverse();
+                self.applied_temperature_c = temperature_c;
             }
+            Some(_) if temperature_c.is_finite() => {}
             _ if self.applied_temperature_c.is_finite() || self.applied != self.errors => {
                 self.applied = self.errors;
                 self.gyro_inverse = self.errors.gyro_inverse();
