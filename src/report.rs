@@ -72,10 +72,36 @@ pub struct CalibrationResult {
     /// Online runs (`calibrate --online`): how soon the result followed the live data.
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub online: Option<OnlineTiming>,
+    /// The IMU's temperature over the data, when the recording (or the simulation) has one.
+    #[serde(skip_serializing_if = "Option::is_none", default)]
+    pub temperature: Option<TemperatureSpan>,
     /// Where the result came from: tool, input and its hash, site, alignment, noise, model,
     /// passes (absent in results of older versions).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub provenance: Option<Provenance>,
+}
+
+/// The temperature a result's data were taken at, deg C: what `sinscal thermal` fits against.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TemperatureSpan {
+    /// Mean over the samples.
+    pub mean_c: f64,
+    pub min_c: f64,
+    pub max_c: f64,
+}
+
+impl TemperatureSpan {
+    /// The span of the measured temperatures (`None` when no sample has one).
+    pub fn of(temperatures_c: impl IntoIterator<Item = f64>) -> Option<Self> {
+        let (mut sum, mut count, mut min_c, mut max_c) = (0.0, 0u64, f64::INFINITY, f64::NEG_INFINITY);
+        for t in temperatures_c.into_iter().filter(|t| t.is_finite()) {
+            sum += t;
+            count += 1;
+            min_c = min_c.min(t);
+            max_c = max_c.max(t);
+        }
+        (count > 0).then(|| TemperatureSpan { mean_c: sum / count as f64, min_c, max_c })
+    }
 }
 
 /// When an online calibration's result arrived: the first pass ran paced on the live samples,
@@ -210,6 +236,7 @@ impl CalibrationResult {
             unobservable: unobservable_names(&observability).into_iter().map(String::from).chain(geometry_unobservable.into_iter().flatten()).collect(),
             provenance: None,
             online: None,
+            temperature: None,
             convergence: calibration
                 .changes_in_sigmas()
                 .iter()
@@ -372,6 +399,7 @@ mod tests {
             unobservable: Vec::new(),
             provenance: None,
             online: None,
+            temperature: None,
             convergence: Vec::new(),
         }
     }

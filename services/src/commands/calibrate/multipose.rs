@@ -19,7 +19,7 @@ use sinscal::maths::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM
 use sinscal::model::covariance::ResultCovariance;
 use sinscal::model::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
 use sinscal::recording::RecordingMetadata;
-use sinscal::report::CalibrationResult;
+use sinscal::report::{CalibrationResult, TemperatureSpan};
 use sinscal::stages::messages::ImuSample;
 
 use crate::options::recording::ReadArgs;
@@ -232,6 +232,7 @@ fn result_of(fit: &MultiPoseFit, samples: &[ImuSample], gravity: Gravity) -> Cal
         unobservable,
         convergence: Vec::new(),
         online: None,
+        temperature: TemperatureSpan::of(samples.iter().map(|s| s.temperature_c)),
         provenance: None,
         adequacy: None,
     }
