@@ -95,6 +95,7 @@ fn calibration_of(estimate: ParameterSet) -> CalibrationResult {
         observability: Default::default(),
         unobservable: vec![],
         online: None,
+        temperature: None,
         convergence: vec![],
         gravity: None,
         provenance: None,
