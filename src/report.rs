@@ -13,6 +13,7 @@ use crate::maths::earth::Gravity;
 use crate::model::covariance::ResultCovariance;
 use crate::model::errors::{ParameterSet, PARAMETER_NAMES};
 use crate::model::geometry::GEOMETRY_STATE_NAMES;
+use crate::model::thermal::{THERMAL_STATE_NAMES, THERMAL_STATE_UNITS};
 use crate::stages::adequacy::ResultAdequacy;
 
 /// Percentiles of one latency series, ns.
@@ -74,34 +75,11 @@ pub struct CalibrationResult {
     pub online: Option<OnlineTiming>,
     /// The IMU's temperature over the data, when the recording (or the simulation) has one.
     #[serde(skip_serializing_if = "Option::is_none", default)]
-    pub temperature: Option<TemperatureSpan>,
+    pub temperature: Option<crate::model::thermal::TemperatureSpan>,
     /// Where the result came from: tool, input and its hash, site, alignment, noise, model,
     /// passes (absent in results of older versions).
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub provenance: Option<Provenance>,
-}
-
-/// The temperature a result's data were taken at, deg C: what `sinscal thermal` fits against.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct TemperatureSpan {
-    /// Mean over the samples.
-    pub mean_c: f64,
-    pub min_c: f64,
-    pub max_c: f64,
-}
-
-impl TemperatureSpan {
-    /// The span of the measured temperatures (`None` when no sample has one).
-    pub fn of(temperatures_c: impl IntoIterator<Item = f64>) -> Option<Self> {
-        let (mut sum, mut count, mut min_c, mut max_c) = (0.0, 0u64, f64::INFINITY, f64::NEG_INFINITY);
-        for t in temperatures_c.into_iter().filter(|t| t.is_finite()) {
-            sum += t;
-            count += 1;
-            min_c = min_c.min(t);
-            max_c = max_c.max(t);
-        }
-        (count > 0).then(|| TemperatureSpan { mean_c: sum / count as f64, min_c, max_c })
-    }
 }
 
 /// When an online calibration's result arrived: the first pass ran paced on the live samples,
@@ -216,6 +194,11 @@ impl CalibrationResult {
         let geometry_observability = geometry_ratios.map(|ratios| GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
         let geometry_unobservable = geometry_ratios
             .map(|ratios| GEOMETRY_STATE_NAMES.iter().zip(ratios).filter(|(_, ratio)| is_unobservable(*ratio)).map(|(name, _)| name.to_string()).collect::<Vec<_>>());
+        // The thermal states alike: a temperature that does not vary determines none of them.
+        let thermal_ratios = calibration.thermal_observability();
+        let thermal_observability = thermal_ratios.map(|ratios| THERMAL_STATE_NAMES.iter().map(|name| name.to_string()).zip(ratios));
+        let thermal_unobservable = thermal_ratios
+            .map(|ratios| THERMAL_STATE_NAMES.iter().zip(ratios).filter(|(_, ratio)| is_unobservable(*ratio)).map(|(name, _)| name.to_string()).collect::<Vec<_>>());
         Some(CalibrationResult {
             estimate: calibration.estimate(),
             sigma: calibration.sigma()?,
@@ -230,13 +213,24 @@ impl CalibrationResult {
             gravity: None,
             covariance: calibration.covariance(),
             adequacy: calibration.adequacy().as_ref().map(ResultAdequacy::from),
-            observability: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).zip(observability).chain(geometry_observability.into_iter().flatten()).collect(),
+            observability: PARAMETER_NAMES
+                .iter()
+                .map(|(name, _)| name.to_string())
+                .zip(observability)
+                .chain(geometry_observability.into_iter().flatten())
+                .chain(thermal_observability.into_iter().flatten())
+                .collect(),
             // The extended model's geometry states too: a lever arm the data do not
             // determine is as uncalibrated as a bias.
-            unobservable: unobservable_names(&observability).into_iter().map(String::from).chain(geometry_unobservable.into_iter().flatten()).collect(),
+            unobservable: unobservable_names(&observability)
+                .into_iter()
+                .map(String::from)
+                .chain(geometry_unobservable.into_iter().flatten())
+                .chain(thermal_unobservable.into_iter().flatten())
+                .collect(),
             provenance: None,
             online: None,
-            temperature: None,
+            temperature: calibration.temperature(),
             convergence: calibration
                 .changes_in_sigmas()
                 .iter()
@@ -323,7 +317,36 @@ impl CalibrationResult {
         if let (Some(estimate), Some(sigma)) = (self.estimate.geometry(), self.sigma.geometry()) {
             self.geometry_rows(&mut out, &estimate, &sigma);
         }
+        self.thermal_rows(&mut out);
         out
+    }
+
+    /// The thermal states' rows (per C, at the reference temperature's 24), when estimated.
+    fn thermal_rows(&self, out: &mut String) {
+        let states = |terms: Option<crate::model::thermal::ThermalTerms>| {
+            let per_c = terms?.per_c?;
+            Some(crate::model::thermal::ThermalModel { reference_c: 0.0, terms: vec![per_c.to_state()] }.linear_states())
+        };
+        let (Some(estimate), Some(sigma)) = (states(self.estimate.thermal), states(self.sigma.thermal)) else { return };
+        let truth = states(self.truth.and_then(|t| t.thermal));
+        for (i, name) in THERMAL_STATE_NAMES.iter().enumerate() {
+            let (unit, scale) = THERMAL_STATE_UNITS[i / 3];
+            let preset = truth.map_or("-".to_string(), |t| format!("{:.6}", t[i] / scale));
+            let error = truth.map_or("-".to_string(), |t| format!("{:+.6}", (estimate[i] - t[i]) / scale));
+            let ratio = self.observability.get(*name).map_or("-".to_string(), |r| format!("{r:.1e}"));
+            let calibrated = !self.unobservable.iter().any(|u| u == name);
+            let value = if calibrated { format!("{:.8}", estimate[i] / scale) } else { "NOT CALIBRATED".to_string() };
+            let error = if calibrated { error } else { "-".to_string() };
+            table_row(out, truth.is_some(), [name, unit, &preset, &value, &error, &format!("{:.3e}", sigma[i] / scale), &ratio]);
+            out.push('\n');
+        }
+        if let Some(reference_c) = self.estimate.thermal.and_then(|t| t.reference_c) {
+            let _ = writeln!(
+                out,
+                "(thermal rows: change per C; the 24 above are at {reference_c} C{})",
+                if truth.is_some() { ", the rel.err column is estimate - preset in the row's unit" } else { "" }
+            );
+        }
     }
 
     /// The extended model's rows: lever arms and offset in mm, delay in us.

@@ -54,6 +54,8 @@ pub const PARAMETER_STATES: usize = sinscal::model::layout::ERROR_STATE_COUNT;
 /// accelerometer delay and rotation-centre offset, `ImuGeometry::to_state()` order; zero
 /// with the paper model).
 pub const GEOMETRY_STATES: usize = sinscal::model::layout::GEOMETRY_STATE_COUNT;
+/// Number of thermal states a parameter update carries (biases and scale factors per C).
+pub const THERMAL_STATES: usize = sinscal::model::layout::THERMAL_STATE_COUNT;
 
 /// What an envelope carries.
 #[repr(u32)]
@@ -193,7 +195,7 @@ unsafe impl WirePayload for Batch<NavSample> {
 /// navigation correction inside pass `pass`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, ZeroCopySend)]
-#[type_name("sinscal::ParameterUpdate")]
+#[type_name("sinscal::ParameterUpdate with thermal")]
 pub struct ParameterUpdate {
     /// The pass these corrections apply to.
     pub pass: u32,
@@ -207,6 +209,11 @@ pub struct ParameterUpdate {
     pub sigma: [f64; PARAMETER_STATES],
     /// The accumulated geometry (SI, `ImuGeometry::to_state()` order; zero with the paper model).
     pub geometry: [f64; GEOMETRY_STATES],
+    /// The accumulated thermal states (SI per C, the layout's thermal block order; zero
+    /// without a temperature).
+    pub thermal: [f64; THERMAL_STATES],
+    /// The thermal states' reference temperature, deg C.
+    pub thermal_reference_c: f64,
     /// A correction's attitude error `phi` (rad, 0..3) and velocity error `dv` (m/s, 3..6).
     pub navigation: [f64; 6],
 }
@@ -218,14 +225,23 @@ pub const FEEDBACK_NAVIGATION: u32 = 2;
 
 impl Default for ParameterUpdate {
     fn default() -> Self {
-        Self { pass: 0, feedback: 0, state: [0.0; PARAMETER_STATES], sigma: [0.0; PARAMETER_STATES], geometry: [0.0; GEOMETRY_STATES], navigation: [0.0; 6] }
+        Self {
+            pass: 0,
+            feedback: 0,
+            state: [0.0; PARAMETER_STATES],
+            sigma: [0.0; PARAMETER_STATES],
+            geometry: [0.0; GEOMETRY_STATES],
+            thermal: [0.0; THERMAL_STATES],
+            thermal_reference_c: 0.0,
+            navigation: [0.0; 6],
+        }
     }
 }
 
 // SAFETY: #[repr(C)], Copy, u32 and f64 fields only, no pointers (the ZeroCopySend derive
 // above checks the fields too).
 unsafe impl WirePayload for ParameterUpdate {
-    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ParameterUpdate>";
+    const ENVELOPE_TYPE_NAME: &'static str = "sinscal::Envelope<ParameterUpdate with thermal>";
 }
 
 /// One message on a link: header plus payload.

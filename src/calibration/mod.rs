@@ -57,9 +57,11 @@ use crate::model::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
 use crate::model::geometry::{ImuGeometry, GEOMETRY_STATE_NAMES};
 use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::model::layout::NAV_STATE_COUNT;
+use crate::model::layout::THERMAL_STATE_COUNT;
 use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
+use crate::model::thermal::{ThermalGroups, ThermalModel, ThermalTerms, THERMAL_STATE_NAMES};
 use crate::stages::compensator::Compensator;
-use crate::stages::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate};
+use crate::stages::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate, ThermalEstimate};
 use crate::stages::navigator::{Navigator, NavigatorSettings};
 use feedback::{Feedback, FeedbackStep};
 use passes::{change_in_sigmas, describe_moving, moving_parameters, Passes, AUTO_MAX_PASSES, CONVERGED_FRACTION_OF_SIGMA};
@@ -140,6 +142,9 @@ pub struct Calibration {
     accumulated: SensorErrors,
     /// The extended model's accumulated geometry (zero with the paper model).
     accumulated_geometry: ImuGeometry,
+    /// The accumulated thermal states (change per C of the biases and scale factors, SI;
+    /// zero without a temperature), about [`EstimatorSettings::thermal`]'s reference.
+    accumulated_thermal: [f64; THERMAL_STATE_COUNT],
     history: Vec<ParameterSet>,
     /// The last pass's estimate with its covariance mapped through the fold: the
     /// covariance of the accumulated estimate (the total error), SI states.
@@ -166,6 +171,7 @@ impl Calibration {
             passes,
             accumulated: SensorErrors::zero(),
             accumulated_geometry: ImuGeometry::default(),
+            accumulated_thermal: [0.0; THERMAL_STATE_COUNT],
             history: Vec::new(),
             last_pass: None,
             changes: Vec::new(),
@@ -236,7 +242,43 @@ impl Calibration {
 
     /// The compensator of the next pass.
     pub fn compensator(&self) -> Compensator {
-        Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry)
+        let compensator = Compensator::new(self.accumulated).with_geometry(self.accumulated_geometry);
+        match self.estimator.thermal {
+            Some(t) => compensator.with_linear_thermal(t.reference_c, &self.accumulated_thermal),
+            None => compensator,
+        }
+    }
+
+    /// The accumulated thermal states (SI per C, the thermal block's order; zero without a temperature).
+    pub fn accumulated_thermal(&self) -> &[f64; THERMAL_STATE_COUNT] {
+        &self.accumulated_thermal
+    }
+
+    /// A calibration resumed with these accumulated thermal states (a pipeline stage that received them).
+    pub fn set_accumulated_thermal(&mut self, thermal: [f64; THERMAL_STATE_COUNT]) {
+        self.accumulated_thermal = thermal;
+    }
+
+    /// The reference temperature of the thermal states, deg C (`None` without a temperature).
+    pub fn thermal_reference_c(&self) -> Option<f64> {
+        self.estimator.thermal.map(|t| t.reference_c)
+    }
+
+    /// The temperature of the data the last pass used (`None` when they have none).
+    pub fn temperature(&self) -> Option<crate::model::thermal::TemperatureSpan> {
+        self.last_pass?.temperature
+    }
+
+    /// `sigma_posterior / sigma_prior` of the twelve thermal states in the last pass.
+    pub fn thermal_observability(&self) -> Option<[f64; THERMAL_STATE_COUNT]> {
+        let (Some(tuning), Some(t)) = (self.estimator.thermal, self.last_pass?.thermal) else { return None };
+        let prior = tuning.sigma();
+        Some(std::array::from_fn(|i| t.sigma_state[i] / prior[i]))
+    }
+
+    /// The accumulated thermal estimate with the 1-sigma and covariance of the last pass (SI per C).
+    pub fn thermal(&self) -> Option<([f64; THERMAL_STATE_COUNT], ThermalEstimate)> {
+        Some((self.accumulated_thermal, self.last_pass?.thermal?))
     }
 
     /// The navigator's settings (a host's navigator stage is made from them).
@@ -311,12 +353,22 @@ impl Calibration {
             .zip(PARAMETER_NAMES.map(|(name, _)| name))
             .chain(sigma.into_iter().zip(PARAMETER_NAMES.map(|(name, _)| name)));
         let values = values.chain(geometry.to_state().into_iter().chain(geometry_sigma).zip(GEOMETRY_STATE_NAMES.into_iter().chain(GEOMETRY_STATE_NAMES)));
+        // The thermal states add, as the geometry does: their fold's Jacobian is I to first order.
+        let mut thermal = self.accumulated_thermal;
+        if let Some(t) = &estimate.thermal {
+            for (k, r) in thermal.iter_mut().zip(t.residual) {
+                *k += r;
+            }
+        }
+        let thermal_sigma = estimate.thermal.map_or([0.0; THERMAL_STATE_COUNT], |t| t.sigma_state);
+        let values = values.chain(thermal.into_iter().chain(thermal_sigma).zip(THERMAL_STATE_NAMES.into_iter().chain(THERMAL_STATE_NAMES)));
         if let Some((value, name)) = values.into_iter().find(|(v, _)| !v.is_finite()) {
             return Err(CalibrationError::NotFinite { pass, parameter: name, value });
         }
         let before = self.accumulated.to_parameters();
         self.accumulated = accumulated;
         self.accumulated_geometry = geometry;
+        self.accumulated_thermal = thermal;
         self.history.push(self.estimate_with(estimate.geometry.is_some()));
         // The extended covariance through the fold: the geometry adds (its Jacobian is I).
         let mut extended_jacobian = ExtendedParameterCovariance::identity();
@@ -359,12 +411,14 @@ impl Calibration {
     }
 
     fn estimate_with(&self, geometry: bool) -> ParameterSet {
-        let set = self.accumulated.to_parameters();
+        let mut set = self.accumulated.to_parameters();
         if geometry {
-            set.with_geometry(&self.accumulated_geometry)
-        } else {
-            set
+            set = set.with_geometry(&self.accumulated_geometry);
         }
+        if let Some(reference_c) = self.thermal_reference_c() {
+            set.thermal = Some(ThermalModel::linear(reference_c, &self.accumulated_thermal).to_terms(ThermalGroups::FILTER));
+        }
+        set
     }
 
     /// 1-sigma of the estimate from the last pass's filter, report units.
@@ -372,10 +426,15 @@ impl Calibration {
         let last = self.last_pass?;
         let sigma = SensorErrors::from_state(&last.sigma_state).to_parameters();
         let sigma = ParameterSet::from_array(&sigma.to_array().map(f64::abs));
-        Some(match last.geometry {
+        let mut sigma = match last.geometry {
             Some(g) => sigma.with_geometry(&ImuGeometry::from_state(&g.sigma_state)),
             None => sigma,
-        })
+        };
+        if let Some(t) = last.thermal {
+            let per_c = ThermalModel::linear(0.0, &t.sigma_state).to_terms(ThermalGroups::FILTER).per_c;
+            sigma.thermal = Some(ThermalTerms { per_c, ..ThermalTerms::default() });
+        }
+        Some(sigma)
     }
 
     /// Covariance of the estimate from the last pass's filter (mapped through the fold),

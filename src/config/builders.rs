@@ -7,10 +7,13 @@ use crate::calibration::plan::{observability_ratios, prior_parameter_sigma, stat
 use crate::calibration::precalibration::{Precalibration, PrecalibrationError, PrecalibrationPlan};
 use crate::calibration::{Calibration, CalibrationError, MAX_ALIGNMENT_HEADING_ERROR_DEG};
 use crate::config::{Config, ConfigError};
+use crate::filter::ThermalTuning;
 use crate::maths::earth::{GravitySource, EARTH_RATE_RAD_PER_S};
 use crate::maths::units::{DEG, DEG_PER_H};
 use crate::model::errors::SensorErrors;
+use crate::model::thermal::ThermalModel;
 use crate::motion::simulator::{ImuSimulator, NoiseModel};
+use crate::motion::temperature::WarmUp;
 use crate::navigation::alignment::AlignmentError;
 use crate::recording::{RecordingMetadata, SINSCAL_BODY_AXES};
 use crate::stages::compensator::Compensator;
@@ -200,22 +203,23 @@ impl Config {
         let s = &f.initial_sigma;
         let arw = f.arw_deg_per_sqrt_h.unwrap_or(if self.noise.arw_deg_per_sqrt_h > 0.0 { self.noise.arw_deg_per_sqrt_h } else { FILTER_ARW_FLOOR_DEG_PER_SQRT_H });
         let vrw = f.vrw_ug_per_sqrt_hz.unwrap_or(if self.noise.vrw_ug_per_sqrt_hz > 0.0 { self.noise.vrw_ug_per_sqrt_hz } else { FILTER_VRW_FLOOR_UG_PER_SQRT_HZ });
+        let tuning = FilterTuning {
+            attitude_sigma_rad: s.attitude_deg.map(|a| a * DEG),
+            velocity_sigma_m_per_s: s.velocity_m_per_s,
+            gyro_bias_sigma_rad_per_s: s.gyro_bias_deg_per_h * DEG_PER_H,
+            accel_bias_sigma_m_per_s2: s.accel_bias_ug * MICRO_G,
+            gyro_scale_sigma: s.gyro_scale_ppm * PPM,
+            gyro_misalignment_sigma_rad: s.gyro_misalignment_arcsec * ARCSEC,
+            accel_scale_sigma: s.accel_scale_ppm * PPM,
+            accel_misalignment_sigma_rad: s.accel_misalignment_arcsec * ARCSEC,
+            accel_quadratic_sigma_s2_per_m: s.accel_quadratic_micro_s2_per_m * MICRO_S2_PER_M,
+            arw_rad_per_sqrt_s: arw * DEG_PER_SQRT_H,
+            vrw_m_per_s_per_sqrt_s: vrw * MICRO_G_PER_SQRT_HZ,
+            measurement_sigma_m_per_s: f.measurement_sigma_m_per_s,
+        };
         EstimatorSettings {
             earth: self.earth(),
-            tuning: FilterTuning {
-                attitude_sigma_rad: s.attitude_deg.map(|a| a * DEG),
-                velocity_sigma_m_per_s: s.velocity_m_per_s,
-                gyro_bias_sigma_rad_per_s: s.gyro_bias_deg_per_h * DEG_PER_H,
-                accel_bias_sigma_m_per_s2: s.accel_bias_ug * MICRO_G,
-                gyro_scale_sigma: s.gyro_scale_ppm * PPM,
-                gyro_misalignment_sigma_rad: s.gyro_misalignment_arcsec * ARCSEC,
-                accel_scale_sigma: s.accel_scale_ppm * PPM,
-                accel_misalignment_sigma_rad: s.accel_misalignment_arcsec * ARCSEC,
-                accel_quadratic_sigma_s2_per_m: s.accel_quadratic_micro_s2_per_m * MICRO_S2_PER_M,
-                arw_rad_per_sqrt_s: arw * DEG_PER_SQRT_H,
-                vrw_m_per_s_per_sqrt_s: vrw * MICRO_G_PER_SQRT_HZ,
-                measurement_sigma_m_per_s: f.measurement_sigma_m_per_s,
-            },
+            tuning,
             measurement_interval_samples: f.measurement_interval_samples,
             measure_while_rotating: f.measure_while_rotating,
             rotation_threshold_rad_per_s: f.rotation_threshold_deg_per_s * DEG,
@@ -228,6 +232,7 @@ impl Config {
                 }),
             },
             bias_instability: self.bias_instability(),
+            thermal: self.has_temperature().then(|| ThermalTuning::from_prior(f.reference_temperature_c, &tuning)),
             rate_half_window_samples: crate::stages::rate::half_window_for_quantum(
                 f.gyro_quantum_arcsec * ARCSEC,
                 1.0 / self.sample_rate_hz,
@@ -261,7 +266,22 @@ impl Config {
     pub fn simulator(&self) -> Result<ImuSimulator, ConfigError> {
         self.samples_per_pass()?;
         let simulator = ImuSimulator::new(self.trajectory()?, self.sensor_errors(), self.noise_model(), self.sample_rate_hz, self.seed);
-        Ok(simulator.with_geometry(self.geometry()).with_transient(self.transient()))
+        let simulator = simulator.with_geometry(self.geometry()).with_transient(self.transient());
+        Ok(match self.temperature {
+            Some(t) => simulator.with_temperature(WarmUp { start_c: t.start_c, settled_c: t.settled_c, time_constant_s: t.time_constant_s }, self.true_thermal()),
+            None => simulator,
+        })
+    }
+
+    /// Whether the data carry the IMU's temperature: a simulated `[temperature]`, or a
+    /// recording with one ([`Config::recorded_temperature`]).
+    pub fn has_temperature(&self) -> bool {
+        self.temperature.is_some() || self.recorded_temperature
+    }
+
+    /// How the simulated IMU's errors change with temperature (`[errors.thermal]`), checked on load.
+    pub fn true_thermal(&self) -> Option<ThermalModel> {
+        self.errors.thermal.and_then(|t| t.to_model().ok())
     }
 
     /// The simulated IMU's turn-on transient, SI.

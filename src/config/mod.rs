@@ -172,6 +172,17 @@ pub struct TransientConfig {
     pub time_constant_s: f64,
 }
 
+/// The simulated IMU's temperature over the run, a warm-up ([`crate::motion::temperature`]):
+/// from `start_c` at turn-on towards `settled_c` with time constant `time_constant_s`. Absent:
+/// the samples carry no temperature. With `[errors.thermal]` the errors follow it.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TemperatureConfig {
+    pub start_c: f64,
+    pub settled_c: f64,
+    pub time_constant_s: f64,
+}
+
 /// Largest turn-on transient the config accepts: gyro deg/h, accelerometer ug (beyond the
 /// model limits of a constant bias the first-order filter does not hold either).
 const MAX_TRANSIENT_GYRO_DEG_PER_H: f64 = 100.0;
@@ -295,6 +306,9 @@ pub struct FilterConfig {
     /// The gyros' pulse weight (angle quantum), arcsec; 0: not quantized. Sets the window
     /// of the extended model's rate estimate ([`crate::stages::rate::half_window_for_quantum`]).
     pub gyro_quantum_arcsec: f64,
+    /// The temperature the 24 are estimated at when the data carry a temperature, deg C (the
+    /// filter then has thermal states, [`crate::model::thermal`]).
+    pub reference_temperature_c: f64,
 }
 
 impl Default for FilterConfig {
@@ -312,6 +326,7 @@ impl Default for FilterConfig {
             accel_bias_instability_ug: None,
             bias_correlation_time_s: None,
             gyro_quantum_arcsec: 0.0,
+            reference_temperature_c: crate::model::thermal::DEFAULT_REFERENCE_TEMPERATURE_C,
         }
     }
 }
@@ -370,6 +385,9 @@ pub struct Config {
     /// The simulated IMU's turn-on transient (absent: none).
     #[serde(default)]
     pub transient: TransientConfig,
+    /// The simulated IMU's temperature (absent: none recorded).
+    #[serde(default)]
+    pub temperature: Option<TemperatureConfig>,
     #[serde(default)]
     pub navigation: NavigationConfig,
     #[serde(default)]
@@ -386,6 +404,10 @@ pub struct Config {
     /// scheme of that name (set on load).
     #[serde(skip)]
     pub scheme_origin: ConfigOrigin,
+    /// The recording replayed has a temperature for every sample (set by the replay): the
+    /// filter carries thermal states, as with a simulated `[temperature]`.
+    #[serde(skip)]
+    pub recorded_temperature: bool,
     /// A gravity given outside the file (command line, recording header); it takes the
     /// place of `[site] gravity_m_s2`. Set with [`Config::set_gravity`].
     #[serde(skip)]

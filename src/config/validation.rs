@@ -115,6 +115,27 @@ impl Config {
             if any_transient { t.time_constant_s > 0.0 } else { t.time_constant_s >= 0.0 },
             "must be a finite number > 0 with a transient",
         )?;
+        let (coldest, hottest) = crate::model::thermal::TEMPERATURE_RANGE_C;
+        let range_reason = format!("must be within {coldest}..{hottest} deg C");
+        if let Some(t) = &self.temperature {
+            for (field, value) in [("temperature.start_c", t.start_c), ("temperature.settled_c", t.settled_c)] {
+                c.check(field, value, (coldest..=hottest).contains(&value), &range_reason)?;
+            }
+            c.positive("temperature.time_constant_s", t.time_constant_s)?;
+        }
+        let reference = self.filter.reference_temperature_c;
+        c.check("filter.reference_temperature_c", reference, (coldest..=hottest).contains(&reference), &range_reason)?;
+        if let Some(thermal) = &self.errors.thermal {
+            if let Err(error) = thermal.to_model() {
+                return Err(ConfigError::Parse { path: self.path.clone(), message: format!("[errors.thermal]: {error}") });
+            }
+            if self.temperature.is_none() {
+                return Err(ConfigError::Parse {
+                    path: self.path.clone(),
+                    message: "errors.thermal: the errors follow the temperature, but the config has no [temperature] for them to follow".into(),
+                });
+            }
+        }
         c.check("geometry.accel_delay_s", g.accel_delay_s, g.accel_delay_s.abs() <= MAX_ACCEL_DELAY_S, "must be within +-0.1 s")?;
         if let Some(align) = self.navigation.align_seconds {
             c.positive("navigation.align_seconds", align)?;

@@ -67,6 +67,18 @@
 //! with `A T`; the drive `w` entering `phi`, `dv` within one block is third order and left out). `P_0` on `b` is `sigma^2 I`: the bias has wandered
 //! long before the data starts. Without bias instability these states are compiled out and the
 //! filters are bit-identical to the ones without.
+//!
+//! Temperature ([`ThermalTuning`], either model, when the data carry the IMU's temperature):
+//! twelve constant states `k` after the geometry (if any) and before the Markov states
+//! ([`crate::model::layout::THERMAL_STATE_COUNT`]), the change per C of the biases and scale
+//! factors, so that at the sample's temperature `T`, with `dT = T - T_ref`,
+//!
+//! ```text
+//! dw_ib^b += (k_Bg + k_Kg .* w_ib^b) dT     -> phi' -= C_b^n (k_Bg + k_Kg .* w) dT
+//! df^b    += (k_Ba + k_Ka .* f^b) dT        -> dv'  += C_b^n (k_Ba + k_Ka .* f) dT
+//! ```
+//!
+//! and the 27 are the errors at `T_ref`. Without a temperature they are compiled out.
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, SVector, Vector3, Vector6};
 
@@ -74,9 +86,13 @@ use kernels::{mul, mul_transpose, with_avx2};
 
 use crate::maths::attitude::skew;
 use crate::maths::earth::Earth;
-use crate::model::layout::{has_geometry, has_markov, markov_accel, markov_gyro, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y, MARKOV_STATE_COUNT};
+use crate::model::layout::{
+    has_geometry, has_markov, has_thermal, markov_accel, markov_gyro, parameter_count, thermal, BA, BG, CENTRE, DA, DELAY, DKA, DKG, DV, LEVER_X, LEVER_Y,
+    MARKOV_STATE_COUNT,
+};
 use crate::model::layout::{CANONICAL_MARKOV, CANONICAL_THERMAL};
 use crate::model::layout::{ERROR_STATE_COUNT, EXTENDED_PARAMETER_COUNT, EXTENDED_STATE_COUNT, EXTENSION, NAV_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES, STATE_COUNT};
+use crate::model::layout::{THERMAL_ACCEL_BIAS, THERMAL_ACCEL_SCALE, THERMAL_GYRO_BIAS, THERMAL_GYRO_SCALE};
 
 pub type StateVector = SVector<f64, STATE_COUNT>;
 pub type Covariance = SMatrix<f64, STATE_COUNT, STATE_COUNT>;
@@ -86,6 +102,8 @@ pub type ParameterCovariance = SMatrix<f64, ERROR_STATE_COUNT, ERROR_STATE_COUNT
 pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 /// The extended model's filter: 6 + 27 + 10 states.
 pub type ExtendedFilter = CalibrationFilter<EXTENDED_STATE_COUNT, EXTENDED_PARAMETER_COUNT>;
+/// The covariance of the twelve thermal states, SI per C^2.
+pub type ThermalCovariance = SMatrix<f64, { crate::model::layout::THERMAL_STATE_COUNT }, { crate::model::layout::THERMAL_STATE_COUNT }>;
 /// The covariance of the extended model's 37 parameter states, SI.
 pub type ExtendedParameterCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>;
 
@@ -107,12 +125,61 @@ impl BiasInstability {
     }
 }
 
+/// The thermal states' reference temperature and prior (see the module doc), SI per C.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThermalTuning {
+    /// `T_ref`, deg C: the 27 are the errors there.
+    pub reference_c: f64,
+    /// Gyro bias change, rad/s per C.
+    pub gyro_bias_sigma_rad_per_s_per_c: f64,
+    /// Accelerometer bias change, m/s^2 per C.
+    pub accel_bias_sigma_m_per_s2_per_c: f64,
+    /// Gyro scale-factor change, per C.
+    pub gyro_scale_sigma_per_c: f64,
+    /// Accelerometer scale-factor change, per C.
+    pub accel_scale_sigma_per_c: f64,
+}
+
+/// The span over which the default thermal prior lets a parameter change by its own prior
+/// 1-sigma, C ([`ThermalTuning::from_prior`]): a warm-up's or a chamber's range.
+pub const THERMAL_PRIOR_SPAN_C: f64 = 10.0;
+
+impl ThermalTuning {
+    /// The thermal prior implied by the parameters' own: each may change by its prior 1-sigma
+    /// over [`THERMAL_PRIOR_SPAN_C`], whatever the grade.
+    pub fn from_prior(reference_c: f64, tuning: &FilterTuning) -> Self {
+        ThermalTuning {
+            reference_c,
+            gyro_bias_sigma_rad_per_s_per_c: tuning.gyro_bias_sigma_rad_per_s / THERMAL_PRIOR_SPAN_C,
+            accel_bias_sigma_m_per_s2_per_c: tuning.accel_bias_sigma_m_per_s2 / THERMAL_PRIOR_SPAN_C,
+            gyro_scale_sigma_per_c: tuning.gyro_scale_sigma / THERMAL_PRIOR_SPAN_C,
+            accel_scale_sigma_per_c: tuning.accel_scale_sigma / THERMAL_PRIOR_SPAN_C,
+        }
+    }
+
+    /// The prior 1-sigma of the twelve states, in their block order.
+    pub fn sigma(&self) -> [f64; crate::model::layout::THERMAL_STATE_COUNT] {
+        std::array::from_fn(|i| {
+            [self.gyro_bias_sigma_rad_per_s_per_c, self.accel_bias_sigma_m_per_s2_per_c, self.gyro_scale_sigma_per_c, self.accel_scale_sigma_per_c][i / 3]
+        })
+    }
+}
+
 /// The paper model with Gauss-Markov bias states: 6 + 27 + 6.
 pub type PaperMarkovFilter =
     CalibrationFilter<{ NAV_STATE_COUNT + crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT }, { crate::model::layout::PAPER_MARKOV_PARAMETER_COUNT }>;
 /// The extended model with Gauss-Markov bias states: 6 + 37 + 6.
 pub type ExtendedMarkovFilter =
     CalibrationFilter<{ NAV_STATE_COUNT + crate::model::layout::EXTENDED_MARKOV_PARAMETER_COUNT }, { crate::model::layout::EXTENDED_MARKOV_PARAMETER_COUNT }>;
+
+/// The paper model with thermal states: 6 + 27 + 12.
+pub type PaperThermalFilter = CalibrationFilter<{ NAV_STATE_COUNT + parameter_count(false, true, false) }, { parameter_count(false, true, false) }>;
+/// The extended model with thermal states: 6 + 37 + 12.
+pub type ExtendedThermalFilter = CalibrationFilter<{ NAV_STATE_COUNT + parameter_count(true, true, false) }, { parameter_count(true, true, false) }>;
+/// The paper model with thermal and Gauss-Markov bias states: 6 + 27 + 12 + 6.
+pub type PaperThermalMarkovFilter = CalibrationFilter<{ NAV_STATE_COUNT + parameter_count(false, true, true) }, { parameter_count(false, true, true) }>;
+/// The extended model with thermal and Gauss-Markov bias states: 6 + 37 + 12 + 6.
+pub type ExtendedThermalMarkovFilter = CalibrationFilter<{ NAV_STATE_COUNT + parameter_count(true, true, true) }, { parameter_count(true, true, true) }>;
 
 /// Initial 1-sigma of the extended model's extra states, SI.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -175,9 +242,21 @@ impl FilterTuning {
     }
 
     /// `P_0` of the model with `N` states: the extension's states when `extension` is given,
-    /// the Markov states (stationary variance) when `markov` is.
-    pub fn model_initial_covariance<const N: usize>(&self, extension: Option<&ExtensionTuning>, markov: Option<&BiasInstability>) -> SMatrix<f64, N, N> {
+    /// the thermal states when `thermal_tuning` is, the Markov states (stationary variance)
+    /// when `markov` is.
+    pub fn model_initial_covariance<const N: usize>(
+        &self,
+        extension: Option<&ExtensionTuning>,
+        thermal_tuning: Option<&ThermalTuning>,
+        markov: Option<&BiasInstability>,
+    ) -> SMatrix<f64, N, N> {
         let mut p0 = self.initial_covariance_of::<N>(extension);
+        if let Some(t) = thermal_tuning {
+            let first = NAV_STATE_COUNT + thermal(N - NAV_STATE_COUNT);
+            for (i, sigma) in t.sigma().into_iter().enumerate() {
+                p0[(first + i, first + i)] = sigma * sigma;
+            }
+        }
         if let Some(m) = markov {
             let first = N - MARKOV_STATE_COUNT;
             for (i, sigma) in m.sigma().into_iter().enumerate() {
@@ -231,18 +310,20 @@ pub fn sensor_coupling(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3
 /// (i = x, y) and `C_b^n (w_nb^b x f^b)` on `tau`.
 pub fn coupling<const P: usize>(c_bn: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>) -> SMatrix<f64, NAV_STATE_COUNT, P> {
     let mut b = SMatrix::<f64, NAV_STATE_COUNT, P>::zeros();
-    for_each_coupling::<P>(c_bn, w_ib_b, f_b, motion, |row, column, value| b[(row, column)] = value);
+    for_each_coupling::<P>(c_bn, w_ib_b, f_b, motion, 0.0, |row, column, value| b[(row, column)] = value);
     b
 }
 
 /// Calls `entry(row, column, value)` once for every entry of [`coupling`] that is not zero by
 /// its structure (the rest of `B` is zero whatever the motion): 81 entries of the paper's 162,
-/// 102 of the extended model's 222.
+/// 102 of the extended model's 222; the thermal states add 36, scaled by the temperature
+/// offset `temperature_offset_c` (`T - T_ref`).
 fn for_each_coupling<const P: usize>(
     c_bn: &Matrix3<f64>,
     w_ib_b: &Vector3<f64>,
     f_b: &Vector3<f64>,
     motion: Option<&BodyMotion>,
+    temperature_offset_c: f64,
     mut entry: impl FnMut(usize, usize, f64),
 ) {
     for r in 0..3 {
@@ -263,6 +344,19 @@ fn for_each_coupling<const P: usize>(
             for i in 0..3 {
                 entry(r, markov_gyro(P) + i, -c_bn[(r, i)]);
                 entry(DV + r, markov_accel(P) + i, c_bn[(r, i)]);
+            }
+        }
+    }
+    if has_thermal(P) {
+        // The biases and scale factors at T: theirs at T_ref plus k (T - T_ref).
+        let first = thermal(P);
+        for r in 0..3 {
+            for i in 0..3 {
+                let c = c_bn[(r, i)] * temperature_offset_c;
+                entry(r, first + THERMAL_GYRO_BIAS + i, -c);
+                entry(r, first + THERMAL_GYRO_SCALE + i, -c * w_ib_b[i]);
+                entry(DV + r, first + THERMAL_ACCEL_BIAS + i, c);
+                entry(DV + r, first + THERMAL_ACCEL_SCALE + i, c * f_b[i]);
             }
         }
     }
@@ -413,11 +507,18 @@ impl ExtendedFilter {
 
 impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     /// The filter of any model at rest: the extension's states when `extension` is given, the
-    /// Markov states when `markov` is; `N` and `P` must be the matching counts
-    /// ([`CalibrationFilter`], [`ExtendedFilter`], [`PaperMarkovFilter`], [`ExtendedMarkovFilter`]).
-    pub fn for_model(earth: Earth, tuning: &FilterTuning, extension: Option<&ExtensionTuning>, markov: Option<&BiasInstability>) -> Self {
-        debug_assert_eq!((has_geometry(P), has_markov(P)), (extension.is_some(), markov.is_some()));
-        let filter = Self::with_covariance(earth, tuning, tuning.model_initial_covariance::<N>(extension, markov));
+    /// thermal states when `thermal_tuning` is, the Markov states when `markov` is; `N` and
+    /// `P` must be the matching counts ([`CalibrationFilter`], [`ExtendedFilter`],
+    /// [`PaperMarkovFilter`], [`PaperThermalFilter`], ...).
+    pub fn for_model(
+        earth: Earth,
+        tuning: &FilterTuning,
+        extension: Option<&ExtensionTuning>,
+        thermal_tuning: Option<&ThermalTuning>,
+        markov: Option<&BiasInstability>,
+    ) -> Self {
+        debug_assert_eq!((has_geometry(P), has_thermal(P), has_markov(P)), (extension.is_some(), thermal_tuning.is_some(), markov.is_some()));
+        let filter = Self::with_covariance(earth, tuning, tuning.model_initial_covariance::<N>(extension, thermal_tuning, markov));
         CalibrationFilter { markov: markov.copied().filter(|_| has_markov(P)), ..filter }
     }
 
@@ -443,17 +544,26 @@ impl<const N: usize, const P: usize> CalibrationFilter<N, P> {
     /// `B_k` has rows phi: `-C` on Bg, `-C[r][i] w_j` on dKg(i, j); rows dv: `C` on Ba,
     /// `C[r][i] f_j` on dKa(i, j), `C[r][i] f_i^2` on Da(i).
     pub fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64) {
-        self.accumulate_moving(c_bn_mid, w_ib_b, f_b, None, dt);
+        self.accumulate_moving(c_bn_mid, w_ib_b, f_b, None, 0.0, dt);
     }
 
-    /// [`Self::accumulate`] with the body motion the extended model's couplings need.
-    pub fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, dt: f64) {
+    /// [`Self::accumulate`] with the body motion the extended model's couplings need and the
+    /// sample's temperature offset `T - T_ref` the thermal states' couplings need (C).
+    pub fn accumulate_moving(
+        &mut self,
+        c_bn_mid: &Matrix3<f64>,
+        w_ib_b: &Vector3<f64>,
+        f_b: &Vector3<f64>,
+        motion: Option<&BodyMotion>,
+        temperature_offset_c: f64,
+        dt: f64,
+    ) {
         let block = &mut self.block;
         let tau = block.duration_s + 0.5 * dt;
         // Only the structurally non-zero entries of `B_k`: the others add zeros.
         let dt_tau = dt * tau;
         let (b_dt, b_dt_tau) = (&mut block.b_dt, &mut block.b_dt_tau);
-        for_each_coupling::<P>(c_bn_mid, w_ib_b, f_b, motion, |row, column, value| {
+        for_each_coupling::<P>(c_bn_mid, w_ib_b, f_b, motion, temperature_offset_c, |row, column, value| {
             b_dt[(row, column)] += value * dt;
             b_dt_tau[(row, column)] += value * dt_tau;
         });

@@ -146,7 +146,7 @@ fn markov_states_propagate_as_first_order_gauss_markov() {
     const N: usize = NAV_STATE_COUNT + P;
     let markov = BiasInstability { gyro_sigma_rad_per_s: 2e-8, accel_sigma_m_per_s2: 5e-5, correlation_time_s: 3.0 };
     let mut rng = ChaCha8Rng::seed_from_u64(17);
-    let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, Some(&markov));
+    let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, None, Some(&markov));
     let stationary = filter.p;
     let scale = filter.p.diagonal().map(|v| v.sqrt().max(1e-7));
     let l = SMatrix::<f64, N, N>::from_fn(|i, j| if j <= i { scale[i] * rng.gen_range(-1.0..1.0) } else { 0.0 }) + SMatrix::<f64, N, N>::from_diagonal(&scale);
@@ -203,7 +203,7 @@ fn markov_states_propagate_as_first_order_gauss_markov() {
     assert_eq!(filter.p, filter.p.transpose());
 
     // With no measurement the Markov block of the stationary prior stays at sigma^2.
-    let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, Some(&markov));
+    let mut filter = PaperMarkovFilter::for_model(Earth::at(0.6, 400.0), &tuning(), None, None, Some(&markov));
     for _ in 0..50 {
         for (c_bn, w, f) in &samples {
             filter.accumulate(c_bn, w, f, dt);
@@ -244,7 +244,7 @@ fn sparse_accumulation_is_the_dense_sum_bit_for_bit() {
         let w = Vector3::new(rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2));
         let f = c_bn.transpose() * Vector3::new(0.0, 0.0, 9.8);
         let motion = BodyMotion { w_dot_rad_per_s2: w * 3.0, w_nb_rad_per_s: w * 0.9 };
-        filter.accumulate_moving(&c_bn, &w, &f, Some(&motion), dt);
+        filter.accumulate_moving(&c_bn, &w, &f, Some(&motion), 0.0, dt);
         let b = coupling::<P>(&c_bn, &w, &f, Some(&motion));
         b_dt += b * dt;
         b_dt_tau += b * (dt * (duration + 0.5 * dt));

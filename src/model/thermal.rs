@@ -254,6 +254,56 @@ pub const THERMAL_STATE_UNITS: [(&str, f64); 4] = [("deg/h/C", DEG_PER_H), ("ug/
 pub const THERMAL_STATE_NAMES: [&str; THERMAL_STATE_COUNT] =
     ["Bg_x/C", "Bg_y/C", "Bg_z/C", "Ba_x/C", "Ba_y/C", "Ba_z/C", "Kg_x/C", "Kg_y/C", "Kg_z/C", "Ka_x/C", "Ka_y/C", "Ka_z/C"];
 
+/// The temperature a result's data were taken at, deg C: what `sinscal thermal` fits against.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TemperatureSpan {
+    /// Mean over the samples.
+    pub mean_c: f64,
+    pub min_c: f64,
+    pub max_c: f64,
+}
+
+impl TemperatureSpan {
+    /// The span of the measured temperatures (`None` when no sample has one).
+    pub fn of(temperatures_c: impl IntoIterator<Item = f64>) -> Option<Self> {
+        let mut tally = TemperatureTally::default();
+        temperatures_c.into_iter().for_each(|t| tally.add(t));
+        tally.span()
+    }
+}
+
+/// A running [`TemperatureSpan`] of samples as they pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TemperatureTally {
+    sum_c: f64,
+    count: u64,
+    min_c: f64,
+    max_c: f64,
+}
+
+impl Default for TemperatureTally {
+    fn default() -> Self {
+        TemperatureTally { sum_c: 0.0, count: 0, min_c: f64::INFINITY, max_c: f64::NEG_INFINITY }
+    }
+}
+
+impl TemperatureTally {
+    /// Counts a sample's temperature (an unmeasured one, NaN, is not a temperature).
+    pub fn add(&mut self, temperature_c: f64) {
+        if temperature_c.is_finite() {
+            self.sum_c += temperature_c;
+            self.count += 1;
+            self.min_c = self.min_c.min(temperature_c);
+            self.max_c = self.max_c.max(temperature_c);
+        }
+    }
+
+    /// The span so far (`None` before any measured temperature).
+    pub fn span(&self) -> Option<TemperatureSpan> {
+        (self.count > 0).then(|| TemperatureSpan { mean_c: self.sum_c / self.count as f64, min_c: self.min_c, max_c: self.max_c })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,5 +3,6 @@
 
 pub mod scheme;
 pub mod simulator;
+pub mod temperature;
 pub mod trajectory;
 pub mod transient;

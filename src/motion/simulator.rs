@@ -10,7 +10,9 @@
 //!    `(t_{k-1} - tau, t_k - tau]` for an accelerometer delay `tau`;
 //! 2. the error model applied to the mean rate and mean specific force;
 //! 3. white noise (ARW, VRW), optional Gauss-Markov bias instability and an optional
-//!    turn-on transient ([`TurnOnTransient`], its exact interval mean) on the means;
+//!    turn-on transient ([`TurnOnTransient`], its exact interval mean) on the means; with a
+//!    warm-up ([`WarmUp`]) the sample carries its mean temperature and step 2 uses the
+//!    errors at that temperature ([`ThermalModel`]);
 //! 4. back to increments, then optional quantization with the remainder carried,
 //!    as a pulse-counting RLG does.
 //!
@@ -23,7 +25,9 @@ use rand_distr::{Distribution, StandardNormal};
 
 use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
+use crate::model::thermal::ThermalModel;
 use crate::motion::scheme::Piece;
+use crate::motion::temperature::WarmUp;
 use crate::motion::trajectory::{Sensed, SwingNear, Trajectory, TrajectoryTrig};
 use crate::motion::transient::TurnOnTransient;
 use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
@@ -98,6 +102,9 @@ pub struct ImuSimulator {
     noise: NoiseModel,
     geometry: ImuGeometry,
     transient: TurnOnTransient,
+    /// The IMU's temperature over the run and how the errors change with it; `None`: no
+    /// temperature (the samples carry [`NO_TEMPERATURE_C`]) and constant errors.
+    temperature: Option<(WarmUp, Option<ThermalModel>)>,
     /// `geometry`'s [`ImuGeometry::lever_arms_m`], computed once.
     lever_arms_m: Option<[Vector3<f64>; 3]>,
     dt_s: f64,
@@ -123,6 +130,7 @@ impl ImuSimulator {
             noise,
             geometry: ImuGeometry::default(),
             transient: TurnOnTransient::default(),
+            temperature: None,
             lever_arms_m: None,
             dt_s,
             sample_count,
@@ -150,6 +158,14 @@ impl ImuSimulator {
     /// The same simulator with the biases settling after turn-on as `transient` says.
     pub fn with_transient(mut self, transient: TurnOnTransient) -> Self {
         self.transient = transient;
+        self
+    }
+
+    /// The same simulator with the IMU warming up as `warm_up` says, each sample carrying its
+    /// mean temperature, and with `thermal` the errors at that temperature (the preset errors
+    /// being those at `thermal.reference_c`).
+    pub fn with_temperature(mut self, warm_up: WarmUp, thermal: Option<ThermalModel>) -> Self {
+        self.temperature = Some((warm_up, thermal));
         self
     }
 
@@ -294,12 +310,19 @@ impl ImuSimulator {
         let gyro_white = self.white(self.noise.arw_rad_per_sqrt_s / sqrt_dt);
         let accel_white = self.white(self.noise.vrw_m_per_s_per_sqrt_s / sqrt_dt);
         let (gyro_transient, accel_transient) = self.transient.mean_over(start_s, end_s);
-        let w_measured = self.errors.corrupt_rate(&w_mean) + gyro_white + self.gyro_drift_rad_per_s + gyro_transient;
-        let f_measured = self.errors.corrupt_specific_force(&f_mean) + accel_white + self.accel_drift_m_per_s2 + accel_transient;
+        let (temperature_c, errors) = match &self.temperature {
+            None => (NO_TEMPERATURE_C, self.errors),
+            Some((warm_up, thermal)) => {
+                let temperature_c = warm_up.mean_over(start_s, end_s);
+                (temperature_c, thermal.as_ref().map_or(self.errors, |t| t.errors_at(&self.errors, temperature_c)))
+            }
+        };
+        let w_measured = errors.corrupt_rate(&w_mean) + gyro_white + self.gyro_drift_rad_per_s + gyro_transient;
+        let f_measured = errors.corrupt_specific_force(&f_mean) + accel_white + self.accel_drift_m_per_s2 + accel_transient;
 
         let dtheta = self.gyro_quantizer.quantize(w_measured * dt, self.noise.gyro_quantum_rad);
         let dvel = self.accel_quantizer.quantize(f_measured * dt, self.noise.accel_quantum_m_per_s);
-        Some(ImuSample { seq, time_s: end_s, dt_s: dt, dtheta_rad: dtheta.into(), dvel_m_per_s: dvel.into(), temperature_c: NO_TEMPERATURE_C })
+        Some(ImuSample { seq, time_s: end_s, dt_s: dt, dtheta_rad: dtheta.into(), dvel_m_per_s: dvel.into(), temperature_c })
     }
 }
 

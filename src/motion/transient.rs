@@ -30,14 +30,7 @@ impl TurnOnTransient {
     /// The mean of `exp(-t / tau)` over `(start_s, end_s]`: the factor that turns the
     /// turn-on values into the interval's mean bias.
     pub fn mean_decay(&self, start_s: f64, end_s: f64) -> f64 {
-        let tau = self.time_constant_s;
-        if tau <= 0.0 {
-            return 0.0;
-        }
-        // exp(-a) - exp(-b) = exp(-a) (1 - exp(-(b - a))), with exp_m1 keeping the short
-        // interval's difference exact to rounding.
-        let span = end_s - start_s;
-        (-start_s / tau).exp() * -(-span / tau).exp_m1() * tau / span
+        mean_exponential_decay(self.time_constant_s, start_s, end_s)
     }
 
     /// The mean extra gyro bias (rad/s) and accelerometer bias (m/s^2) over `(start_s, end_s]`.
@@ -45,6 +38,17 @@ impl TurnOnTransient {
         let decay = self.mean_decay(start_s, end_s);
         (self.gyro_bias_rad_per_s * decay, self.accel_bias_m_per_s2 * decay)
     }
+}
+
+/// The mean of `exp(-t / tau)` over `(start_s, end_s]`, exact (0 for `tau <= 0`: no decay to follow).
+pub fn mean_exponential_decay(tau: f64, start_s: f64, end_s: f64) -> f64 {
+    if tau <= 0.0 {
+        return 0.0;
+    }
+    // exp(-a) - exp(-b) = exp(-a) (1 - exp(-(b - a))), with exp_m1 keeping the short
+    // interval's difference exact to rounding.
+    let span = end_s - start_s;
+    (-start_s / tau).exp() * -(-span / tau).exp_m1() * tau / span
 }
 
 #[cfg(test)]

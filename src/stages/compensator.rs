@@ -21,6 +21,7 @@ use nalgebra::{Matrix3, Vector3};
 use crate::maths::attitude::skew;
 use crate::model::errors::{compensate_rate_with_g_sensitivity, NoRealRoot, SensorErrors};
 use crate::model::geometry::ImuGeometry;
+use crate::model::layout::THERMAL_STATE_COUNT;
 use crate::model::thermal::ThermalModel;
 use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
 
@@ -100,6 +101,15 @@ impl Compensator {
     /// `p(T_ref)`: the commands refuse a thermal calibration for a recording without one.
     pub fn with_thermal(self, thermal: ThermalModel) -> Self {
         Compensator { thermal: Some(thermal), applied_temperature_c: NO_TEMPERATURE_C, ..self }
+    }
+
+    /// [`Self::with_thermal`] of the filter's thermal states `k` ([`ThermalModel::linear`]); the
+    /// same compensator when they are all zero (a first pass), so it costs nothing there.
+    pub fn with_linear_thermal(self, reference_c: f64, k: &[f64; THERMAL_STATE_COUNT]) -> Self {
+        if k.iter().all(|v| *v == 0.0) {
+            return self;
+        }
+        self.with_thermal(ThermalModel::linear(reference_c, k))
     }
 
     /// The thermal model applied, if any.

@@ -29,14 +29,16 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::filter::{BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance};
+use crate::filter::{BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance, ThermalCovariance, ThermalTuning};
 use crate::filter::{CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, PaperMarkovFilter};
+use crate::filter::{ExtendedThermalFilter, ExtendedThermalMarkovFilter, PaperThermalFilter, PaperThermalMarkovFilter};
 use crate::maths::attitude::{quaternion_from_rotation_vector, skew};
 use crate::maths::earth::Earth;
 use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
 use crate::model::layout::ERROR_STATE_COUNT;
-use crate::model::layout::GEOMETRY_STATE_COUNT;
+use crate::model::layout::{GEOMETRY_STATE_COUNT, THERMAL_STATE_COUNT};
+use crate::model::thermal::{TemperatureSpan, TemperatureTally};
 use crate::navigation::mechanization::CALIBRATION_FRAME;
 use crate::stages::adequacy::{AdequacyMonitor, AdequacyReport};
 use crate::stages::compensator::rate_at_end;
@@ -71,6 +73,9 @@ pub struct EstimatorSettings {
     pub model: FilterModel,
     /// Gauss-Markov bias states on top of either model; `None`: constant biases only.
     pub bias_instability: Option<BiasInstability>,
+    /// Thermal states on top of either model, when the data carry the IMU's temperature;
+    /// `None`: parameters independent of temperature.
+    pub thermal: Option<ThermalTuning>,
     /// Extended model: half window of the centred rate estimate ([`crate::stages::rate`]), samples;
     /// the estimator runs this many samples behind its input.
     pub rate_half_window_samples: usize,
@@ -113,6 +118,10 @@ pub struct PassEstimate {
     pub worst_mean_nis: f64,
     /// The extended model's geometry states; `None` with the paper model.
     pub geometry: Option<GeometryEstimate>,
+    /// The thermal states; `None` without a temperature.
+    pub thermal: Option<ThermalEstimate>,
+    /// The temperature of the samples the filter used (`None` when they have none).
+    pub temperature: Option<TemperatureSpan>,
     /// Whether the model fits these data ([`crate::stages::adequacy`]).
     pub adequacy: AdequacyReport,
 }
@@ -128,14 +137,34 @@ pub struct GeometryEstimate {
     pub covariance_state: ExtendedParameterCovariance,
 }
 
+/// What one pass concludes about the thermal states.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThermalEstimate {
+    /// Estimated residual change per C of the data as compensated in this pass (the
+    /// thermal block's order, [`crate::model::layout`]), SI per C.
+    pub residual: [f64; THERMAL_STATE_COUNT],
+    /// Their 1-sigma.
+    pub sigma_state: [f64; THERMAL_STATE_COUNT],
+    /// Their covariance.
+    pub covariance_state: ThermalCovariance,
+}
+
 /// The filter the settings ask for, chosen once.
 fn model_filter(settings: &EstimatorSettings) -> Box<dyn ModelFilter> {
-    let (earth, tuning, markov) = (settings.earth, &settings.tuning, settings.bias_instability.as_ref());
-    match (settings.model, markov) {
-        (FilterModel::Paper, None) => Box::new(CalibrationFilter::new(earth, tuning)),
-        (FilterModel::Extended(extension), None) => Box::new(ExtendedFilter::extended(earth, tuning, &extension)),
-        (FilterModel::Paper, Some(_)) => Box::new(PaperMarkovFilter::for_model(earth, tuning, None, markov)),
-        (FilterModel::Extended(extension), Some(_)) => Box::new(ExtendedMarkovFilter::for_model(earth, tuning, Some(&extension), markov)),
+    let (earth, tuning, markov, thermal) = (settings.earth, &settings.tuning, settings.bias_instability.as_ref(), settings.thermal.as_ref());
+    let extension = match &settings.model {
+        FilterModel::Paper => None,
+        FilterModel::Extended(extension) => Some(extension),
+    };
+    match (extension.is_some(), thermal.is_some(), markov.is_some()) {
+        (false, false, false) => Box::new(CalibrationFilter::new(earth, tuning)),
+        (true, false, false) => Box::new(ExtendedFilter::for_model(earth, tuning, extension, None, None)),
+        (false, false, true) => Box::new(PaperMarkovFilter::for_model(earth, tuning, None, None, markov)),
+        (true, false, true) => Box::new(ExtendedMarkovFilter::for_model(earth, tuning, extension, None, markov)),
+        (false, true, false) => Box::new(PaperThermalFilter::for_model(earth, tuning, None, thermal, None)),
+        (true, true, false) => Box::new(ExtendedThermalFilter::for_model(earth, tuning, extension, thermal, None)),
+        (false, true, true) => Box::new(PaperThermalMarkovFilter::for_model(earth, tuning, None, thermal, markov)),
+        (true, true, true) => Box::new(ExtendedThermalMarkovFilter::for_model(earth, tuning, extension, thermal, markov)),
     }
 }
 
@@ -174,6 +203,8 @@ pub struct Estimator {
     last_innovation: Vector3<f64>,
     /// 1-sigma of every state at the start, for the explosion checks.
     initial_sigma: Vec<f64>,
+    /// The temperatures of the samples used.
+    temperature: TemperatureTally,
 }
 
 impl Estimator {
@@ -200,6 +231,7 @@ impl Estimator {
             nis: NisWindow::default(),
             adequacy: AdequacyMonitor::default(),
             last_innovation: Vector3::zeros(),
+            temperature: TemperatureTally::default(),
         }
     }
 
@@ -336,6 +368,11 @@ impl Estimator {
             return Ok(()); // the first navigating sample is the starting point
         };
         let dt = nav.dt_s;
+        // The thermal states' coupling: the sample's temperature from the reference (a run has
+        // thermal states only when every sample has a temperature; one without couples nothing).
+        let temperature_offset_c = self.settings.thermal.map_or(0.0, |t| nav.temperature_c - t.reference_c);
+        let temperature_offset_c = if temperature_offset_c.is_finite() { temperature_offset_c } else { 0.0 };
+        self.temperature.add(nav.temperature_c);
         let dtheta = Vector3::from(nav.dtheta_rad);
         let w_ib_b = dtheta / dt;
         let f_b = Vector3::from(nav.dvel_m_per_s) / dt;
@@ -358,9 +395,9 @@ impl Estimator {
             let body = Vector3::new(change.y * rho_x.z - change.z * rho_x.y, change.z * rho_y.x - change.x * rho_y.z, 0.0);
             self.size_effect_gap_n += c_bn_mid * body;
             let motion = BodyMotion { w_dot_rad_per_s2: (rate_end - rate_start) / dt, w_nb_rad_per_s: w_ib_b - c_bn_mid.transpose() * w_in_n };
-            self.filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), dt);
+            self.filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, Some(&motion), temperature_offset_c, dt);
         } else {
-            self.filter.accumulate(&c_bn_mid, &w_ib_b, &f_b, dt);
+            self.filter.accumulate_moving(&c_bn_mid, &w_ib_b, &f_b, None, temperature_offset_c, dt);
         }
         self.samples += 1;
         self.samples_in_block += 1;
@@ -415,6 +452,7 @@ impl Estimator {
         }
         let (residual, sigma_state, covariance_state) = self.filter.paper_estimate();
         let geometry = self.filter.geometry_estimate().map(|(residual, sigma_state, covariance_state)| GeometryEstimate { residual, sigma_state, covariance_state });
+        let thermal = self.filter.thermal_estimate().map(|(residual, sigma_state, covariance_state)| ThermalEstimate { residual, sigma_state, covariance_state });
         let adequacy = self.adequacy.finish(&self.running_parameters().0, &covariance_state);
         PassEstimate {
             residual,
@@ -424,6 +462,8 @@ impl Estimator {
             measurements: self.measurements,
             worst_mean_nis: self.nis.worst_mean,
             geometry,
+            thermal,
+            temperature: self.temperature.span(),
             adequacy,
         }
     }

@@ -1,17 +1,17 @@
 //! The filter of either model, chosen once per estimator (`Estimator::new`): the paper's 33
-//! states or the extended model's 43, each with or without the Gauss-Markov bias states, behind
-//! one trait object. Every method is the same generic code for each state count, monomorphised,
+//! states or the extended model's 43, each with or without the thermal states and the
+//! Gauss-Markov bias states, behind one trait object. Every method is the same generic code for each state count, monomorphised,
 //! so the arithmetic and its order are the concrete filter's: the dispatch changes no bit.
 
 use nalgebra::{Matrix3, Vector3};
 
 use crate::filter::update::OffCentreRows;
-use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance};
+use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance, ThermalCovariance};
 use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
 use crate::model::layout::ERROR_STATE_COUNT;
 use crate::model::layout::{self, GEOMETRY_STATE_COUNT};
-use crate::model::layout::{EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT};
+use crate::model::layout::{EXTENDED_PARAMETER_COUNT, EXTENSION, NAV_STATE_COUNT, THERMAL_STATE_COUNT};
 use crate::stages::divergence::{check_filter, Divergence};
 
 /// What the estimator asks of its filter, whichever model it carries.
@@ -24,10 +24,9 @@ pub(crate) trait ModelFilter: std::fmt::Debug {
     fn sigma(&self) -> Vec<f64>;
     /// The 27 paper parameter states start from `mean` with `covariance` (SI).
     fn set_parameter_prior(&mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance);
-    /// Adds a sample to the block ([`CalibrationFilter::accumulate`]).
-    fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64);
-    /// Adds a sample with the body's motion to the block ([`CalibrationFilter::accumulate_moving`]).
-    fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, dt: f64);
+    /// Adds a sample, with the body's motion (extended model) and its temperature offset
+    /// `T - T_ref` (thermal states), to the block ([`CalibrationFilter::accumulate_moving`]).
+    fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, temperature_offset_c: f64, dt: f64);
     /// Propagates over the block.
     fn propagate(&mut self);
     /// The velocity update (`H = [0 I 0]`): the innovation, and the NIS or why it failed.
@@ -52,6 +51,8 @@ pub(crate) trait ModelFilter: std::fmt::Debug {
     fn paper_estimate(&self) -> (SensorErrors, [f64; ERROR_STATE_COUNT], ParameterCovariance);
     /// The geometry part (extended model): residual, 1-sigma of the ten, covariance of all 37.
     fn geometry_estimate(&self) -> Option<(ImuGeometry, [f64; GEOMETRY_STATE_COUNT], ExtendedParameterCovariance)>;
+    /// The thermal part (with a temperature): residual, 1-sigma and covariance of the twelve.
+    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance)>;
 }
 
 impl Clone for Box<dyn ModelFilter> {
@@ -83,12 +84,8 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
         self.p.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).copy_from(covariance);
     }
 
-    fn accumulate(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, dt: f64) {
-        CalibrationFilter::accumulate(self, c_bn_mid, w_ib_b, f_b, dt)
-    }
-
-    fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, dt: f64) {
-        CalibrationFilter::accumulate_moving(self, c_bn_mid, w_ib_b, f_b, motion, dt)
+    fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, temperature_offset_c: f64, dt: f64) {
+        CalibrationFilter::accumulate_moving(self, c_bn_mid, w_ib_b, f_b, motion, temperature_offset_c, dt)
     }
 
     fn propagate(&mut self) {
@@ -150,5 +147,16 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
         let extension = |v: &[f64; P]| -> [f64; GEOMETRY_STATE_COUNT] { std::array::from_fn(|i| v[EXTENSION + i]) };
         let covariance = self.parameter_covariance().fixed_view::<EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>(0, 0).into_owned();
         Some((ImuGeometry::from_state(&extension(&estimate)), extension(&sigma), covariance))
+    }
+
+    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance)> {
+        if !layout::has_thermal(P) {
+            return None;
+        }
+        let first = layout::thermal(P);
+        let (estimate, sigma) = (self.parameter_estimate(), self.parameter_sigma());
+        let block = |v: &[f64; P]| -> [f64; THERMAL_STATE_COUNT] { std::array::from_fn(|i| v[first + i]) };
+        let covariance = self.p.fixed_view::<THERMAL_STATE_COUNT, THERMAL_STATE_COUNT>(NAV_STATE_COUNT + first, NAV_STATE_COUNT + first).into_owned();
+        Some((block(&estimate), block(&sigma), covariance))
     }
 }

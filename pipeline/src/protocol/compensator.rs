@@ -162,7 +162,10 @@ where
         if update.payload.pass != stamps.pass {
             return Err(ProtocolError::WrongUpdate { link: self.params.link().to_owned(), update: update.payload.pass, pass: stamps.pass });
         }
-        self.compensator = Compensator::new(SensorErrors::from_state(&update.payload.state)).with_geometry(ImuGeometry::from_state(&update.payload.geometry));
+        let u = &update.payload;
+        self.compensator = Compensator::new(SensorErrors::from_state(&u.state))
+            .with_geometry(ImuGeometry::from_state(&u.geometry))
+            .with_linear_thermal(u.thermal_reference_c, &u.thermal);
         send_control(self.tx, MessageKind::StartOfPass, stamps)?;
         self.state = State::Running;
         Ok(Poll::Busy)

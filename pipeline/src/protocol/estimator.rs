@@ -257,6 +257,8 @@ where
                 state: calibration.accumulated().to_state(),
                 sigma: calibration.last_sigma_state().unwrap_or_default(),
                 geometry: calibration.accumulated_geometry().to_state(),
+                thermal: *calibration.accumulated_thermal(),
+                thermal_reference_c: calibration.thermal_reference_c().unwrap_or(0.0),
                 ..ParameterUpdate::default()
             };
             // The same update to the compensator and, as the verdict "another pass", to the source.

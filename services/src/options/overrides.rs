@@ -44,6 +44,11 @@ pub struct ConfigOverrides {
     pub bias_instability: BiasInstabilityArgs,
     /// The first pass's closed-loop feedback.
     pub feedback: Option<Feedback>,
+    /// The temperature the 24 are estimated at when the data carry one, deg C.
+    pub reference_temperature: Option<f64>,
+    /// The recording replayed has a temperature for every sample: the filter carries the
+    /// thermal states (set by the replay, not by a user).
+    pub recorded_temperature: bool,
 }
 
 /// The groups of config overrides, by the stage that reads them.
@@ -136,6 +141,15 @@ pub struct FilterOverrideArgs {
     pub model: Option<ModelArg>,
     #[command(flatten)]
     pub bias_instability: BiasInstabilityArgs,
+    /// The temperature the 24 are reported at when the recording has a temperature column,
+    /// deg C (the filter then estimates how the biases and scale factors change per C; overrides
+    /// `[filter] reference_temperature_c`, default 25).
+    #[arg(long, value_name = "C")]
+    pub reference_temperature: Option<f64>,
+    /// The recording's samples all carry a temperature (the replay's note to the estimator
+    /// service; a user never gives it).
+    #[arg(long, hide = true)]
+    pub recorded_temperature: bool,
 }
 
 /// The bias instability the filter models with Gauss-Markov states (overrides `[filter]`).
@@ -181,6 +195,7 @@ impl NavigationOverrideArgs {
 impl FilterOverrideArgs {
     fn apply(&self, o: &mut ConfigOverrides) {
         (o.arw, o.vrw, o.model, o.bias_instability) = (self.arw, self.vrw, self.model, self.bias_instability);
+        (o.reference_temperature, o.recorded_temperature) = (self.reference_temperature, self.recorded_temperature);
     }
 }
 
@@ -261,6 +276,14 @@ impl ConfigOverrides {
             }
             config.site.height_m = height;
         }
+        if let Some(reference) = self.reference_temperature {
+            let (coldest, hottest) = sinscal::model::thermal::TEMPERATURE_RANGE_C;
+            if !(coldest..=hottest).contains(&reference) {
+                bail!("--reference-temperature {reference}: must be within {coldest}..{hottest} deg C");
+            }
+            config.filter.reference_temperature_c = reference;
+        }
+        config.recorded_temperature |= self.recorded_temperature;
         let filter = &mut config.filter;
         let noise_flags = [
             ("--arw", self.arw, &mut filter.arw_deg_per_sqrt_h),
@@ -307,10 +330,15 @@ impl ConfigOverrides {
         push(OverrideGroup::Site, "--gravity", self.gravity.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--model", name(self.model.and_then(|v| v.to_possible_value())));
         push(OverrideGroup::Feedback, "--feedback", self.feedback.map(|v| v.name().to_string()));
+        push(OverrideGroup::Filter, "--reference-temperature", self.reference_temperature.map(|v| v.to_string()));
+
         let b = &self.bias_instability;
         push(OverrideGroup::Filter, "--gyro-bias-instability", b.gyro_bias_instability.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--accel-bias-instability", b.accel_bias_instability.map(|v| v.to_string()));
         push(OverrideGroup::Filter, "--bias-correlation-s", b.bias_correlation_s.map(|v| v.to_string()));
+        if self.recorded_temperature && groups.contains(&OverrideGroup::Filter) {
+            args.push("--recorded-temperature".to_string());
+        }
         args
     }
 }

@@ -18,8 +18,9 @@ use sinscal::maths::earth::{normal_gravity_m_s2, Gravity, GravitySource, MAX_GRA
 use sinscal::maths::units::{ARCSEC, DEG, DEG_PER_H, MICRO_G, MICRO_S2_PER_M, PPM, STANDARD_GRAVITY_M_PER_S2};
 use sinscal::model::covariance::ResultCovariance;
 use sinscal::model::errors::{self, ParameterSet, G_SENSITIVITY_UNIT};
+use sinscal::model::thermal::TemperatureSpan;
 use sinscal::recording::RecordingMetadata;
-use sinscal::report::{CalibrationResult, TemperatureSpan};
+use sinscal::report::CalibrationResult;
 use sinscal::stages::messages::ImuSample;
 
 use crate::options::recording::ReadArgs;
