@@ -290,18 +290,9 @@ fn the_site_gravity_round_trips_and_version_1_files_still_read() {
     let given = ReadOptions { gravity_m_s2: Some(9.8), ..ReadOptions::default() };
     assert_eq!(read_with(&text, &given).unwrap().metadata.gravity_m_s2, Some(9.8), "a given gravity takes precedence");
 
-    // Version 1: the same header without the trailing `Option<f64>` (None: one zero byte).
-    let mut v1 = binary_bytes(&simulated(&config("static.toml"), 10));
-    let header_end = first_block_offset(&v1) - 4;
-    assert_eq!(v1[header_end - 1], 0, "a None gravity encodes as one zero byte");
-    v1.remove(header_end - 1);
-    let header_length = u32::from_le_bytes(v1[12..16].try_into().unwrap()) - 1;
-    v1[8..12].copy_from_slice(&BINARY_VERSION_NO_GRAVITY.to_le_bytes());
-    v1[12..16].copy_from_slice(&header_length.to_le_bytes());
-    let crc = crc32fast::hash(&v1[16..header_end - 1]);
-    v1[header_end - 1..header_end + 3].copy_from_slice(&crc.to_le_bytes());
-    let old = read_binary_from(&v1[..], "v1.bin").unwrap();
-    assert_eq!((old.metadata.gravity_m_s2, old.samples.len()), (None, 10));
+    // Version 1: the header without the gravity, as that version wrote it.
+    let old = read_binary_from(&old_version_bytes(BINARY_VERSION_NO_GRAVITY, &recording)[..], "v1.bin").unwrap();
+    assert_eq!((old.metadata.gravity_m_s2, old.samples), (None, recording.samples));
 }
 
 /// A gravity comment or header field that is not a surface gravity is an error naming it.
@@ -367,6 +358,7 @@ fn six_hundred_thousand_rows_read_fast() {
             gravity_m_s2: None,
             axes: SINSCAL_BODY_AXES.into(),
             source: "synthetic".into(),
+            has_temperature: false,
         },
         samples,
     };

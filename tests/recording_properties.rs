@@ -41,15 +41,17 @@ fn arbitrary_options() -> impl Strategy<Value = ReadOptions> {
     )
 }
 
-/// A valid recording: `n` samples at a common rate from `t0`, random increments.
+/// A valid recording: `n` samples at a common rate from `t0`, random increments, with a
+/// temperature anywhere in the accepted range or without one.
 fn arbitrary_recording() -> impl Strategy<Value = Recording> {
     (
         prop_oneof![Just(50.0), Just(100.0), Just(125.0), Just(200.0), Just(256.0), Just(400.0), Just(1000.0), Just(2000.0)],
         0.0f64..1e6,
-        prop::collection::vec(prop::array::uniform6(-1.0f64..1.0), 2..300),
+        prop::collection::vec(prop::array::uniform7(-1.0f64..1.0), 2..300),
         prop::option::of(-89.0f64..89.0),
+        any::<bool>(),
     )
-        .prop_map(|(rate, t0, values, latitude)| {
+        .prop_map(|(rate, t0, values, latitude, has_temperature)| {
             let dt = 1.0 / rate;
             let samples = values
                 .iter()
@@ -60,7 +62,8 @@ fn arbitrary_recording() -> impl Strategy<Value = Recording> {
                     dt_s: dt,
                     dtheta_rad: [v[0] * 1e-3, v[1] * 1e-6, v[2] * 1e-9],
                     dvel_m_per_s: [v[3] * 1e-1, v[4] * 1e-4, v[5] * 1e-7],
-                    temperature_c: NO_TEMPERATURE_C,
+                    // -80..200 deg C, the accepted range.
+                    temperature_c: if has_temperature { 60.0 + 140.0 * v[6] } else { NO_TEMPERATURE_C },
                 })
                 .collect();
             Recording {
@@ -71,6 +74,7 @@ fn arbitrary_recording() -> impl Strategy<Value = Recording> {
                     gravity_m_s2: None,
                     axes: SINSCAL_BODY_AXES.into(),
                     source: "proptest\nline".into(),
+                    has_temperature,
                 },
                 samples,
             }
@@ -112,14 +116,14 @@ proptest! {
         write_csv_to(&mut text, "memory", &recording, CsvForm::Increments).unwrap();
         let back = read_csv_from(&text[..], "memory", &ReadOptions::default()).unwrap();
         prop_assert_eq!(&back.samples, &recording.samples);
-        prop_assert_eq!(back.metadata.sample_rate_hz, recording.metadata.sample_rate_hz);
+        prop_assert_eq!((back.metadata.sample_rate_hz, back.metadata.has_temperature), (recording.metadata.sample_rate_hz, recording.metadata.has_temperature));
 
         let mut text = Vec::new();
         write_csv_to(&mut text, "memory", &recording, CsvForm::Rates).unwrap();
         let back = read_csv_from(&text[..], "memory", &ReadOptions::default()).unwrap();
         prop_assert_eq!(back.samples.len(), recording.samples.len());
         for (a, b) in recording.samples.iter().zip(&back.samples) {
-            prop_assert_eq!((a.time_s, a.dt_s), (b.time_s, b.dt_s));
+            prop_assert_eq!((a.time_s, a.dt_s, a.temperature_c.to_bits()), (b.time_s, b.dt_s, b.temperature_c.to_bits()));
             for (x, y) in a.dtheta_rad.iter().chain(&a.dvel_m_per_s).zip(b.dtheta_rad.iter().chain(&b.dvel_m_per_s)) {
                 prop_assert!((x - y).abs() <= x.abs() * f64::EPSILON, "{:e} vs {:e}", x, y);
             }

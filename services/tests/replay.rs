@@ -127,6 +127,38 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// A recording with the IMU's temperature keeps every reading bit for bit through `convert`
+/// (CSV to binary and back) and `compensate`, and `convert` says its range.
+#[test]
+fn the_temperature_survives_convert_and_compensate() {
+    let dir = scratch("temperature");
+    let (_, mut recording) = simulate_short(&dir);
+    for sample in &mut recording.samples {
+        sample.temperature_c = 20.0 + 15.0 * (1.0 - (-sample.time_s / 170.0).exp());
+    }
+    recording.metadata.has_temperature = true;
+    let bits = |recording: &Recording| recording.samples.iter().map(|s| s.temperature_c.to_bits()).collect::<Vec<_>>();
+    let (csv, bin, back, compensated) = (dir.join("warm.csv"), dir.join("warm.bin"), dir.join("back.csv"), dir.join("compensated.csv"));
+    write_csv(&csv, &recording, CsvForm::Increments).unwrap();
+    let output = ok(sinscal(["convert", s(&csv), s(&bin)]));
+    let range = sinscal::recording::TemperatureRange::of(&recording.samples).unwrap().to_string();
+    assert!(String::from_utf8_lossy(&output.stderr).contains(&range), "no {range:?} in {}", String::from_utf8_lossy(&output.stderr));
+    let binary = sinscal::recording::read_binary(&bin).unwrap();
+    assert_eq!((binary.metadata.has_temperature, bits(&binary)), (true, bits(&recording)));
+    assert_eq!(binary.samples, recording.samples);
+    ok(sinscal(["convert", s(&bin), s(&back)]));
+    let text = sinscal::recording::read_csv(&back, &Default::default()).unwrap();
+    assert_eq!((text.metadata.has_temperature, bits(&text)), (true, bits(&recording)));
+    assert_eq!(text.samples, recording.samples);
+    let truth = dir.join("truth.json");
+    let config = Config::from_file(&workspace().join("config/short.toml")).unwrap();
+    std::fs::write(&truth, serde_json::to_string(&calibration_of(config.errors)).unwrap()).unwrap();
+    ok(sinscal(["compensate", "--calibration", s(&truth), s(&bin), s(&compensated)]));
+    let compensated = sinscal::recording::read_csv(&compensated, &Default::default()).unwrap();
+    assert_eq!((compensated.metadata.has_temperature, bits(&compensated)), (true, bits(&recording)));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// The worst and the rms difference of the velocity increments of `recording` from `reference`, m/s.
 fn dvel_difference(recording: &[sinscal::stages::messages::ImuSample], reference: impl IntoIterator<Item = sinscal::stages::messages::ImuSample>) -> (f64, f64) {
     let (mut worst, mut sum_squares, mut count): (f64, f64, f64) = (0.0, 0.0, 0.0);

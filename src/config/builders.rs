@@ -287,6 +287,8 @@ impl RecordingMetadata {
             gravity_m_s2: Some(config.gravity()).filter(|g| g.source != GravitySource::NormalFormula).map(|g| g.m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
+            // The simulator's samples carry no temperature (NO_TEMPERATURE_C) for now.
+            has_temperature: false,
         }
     }
 }

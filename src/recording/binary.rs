@@ -7,13 +7,15 @@
 //! | 8 | magic [`BINARY_MAGIC`] `b"SINSCAL\0"` |
 //! | 4 | format version, u32 ([`BINARY_VERSION`]) |
 //! | 4 | header length `H`, u32 (at most [`MAX_HEADER_BYTES`]) |
-//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, and (version 2) the site's gravity |
+//! | H | header, bincode 1.3 (fixed-int little-endian): sample rate, latitude, height, units, axes, source, sample count, then (version 2) the site's gravity `Option<f64>` and (version 3) whether the samples carry a temperature, `bool` |
 //! | 4 | CRC32 of the header bytes |
-//! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64 |
+//! | per block | u32 sample count `n` (1..=[`BLOCK_SAMPLES`]), u32 CRC32 of the payload, payload `n` x 64 bytes: `time_s, dt_s, dtheta_rad[3], dvel_m_per_s[3]` as f64, or with a temperature `n` x 72 bytes: the same then `temperature_c` (deg C) |
 //! | 4 | end marker: a block count of 0; nothing may follow |
 //!
 //! Samples are stored in SI increments (`rad`, `m/s`); `seq` is not stored (it is the
-//! index). Errors name the byte offset (and the block for a checksum mismatch).
+//! index). The temperature is stored only when the recording has one (the header's flag), so
+//! a recording without one costs what it did in version 2. Errors name the byte offset (and
+//! the block for a checksum mismatch).
 
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom, Write};
@@ -30,12 +32,16 @@ use super::*;
 
 /// First bytes of a native binary recording.
 pub const BINARY_MAGIC: [u8; 8] = *b"SINSCAL\0";
-/// The binary format version this build writes (and reads, with version 1).
-/// Version 2 adds the site's measured gravity to the header; a version 1 file is read as
-/// one that gives no gravity.
-pub const BINARY_VERSION: u32 = 2;
+/// The binary format version this build writes (and reads, with versions 1 and 2).
+/// Version 2 adds the site's measured gravity to the header; version 3 a flag saying
+/// whether every sample carries the IMU's temperature (then stored after its increments).
+/// Older files read as they always did: version 1 as giving no gravity, both as having no
+/// temperature.
+pub const BINARY_VERSION: u32 = 3;
 /// The first binary format version, still read: its header has no gravity.
 pub const BINARY_VERSION_NO_GRAVITY: u32 = 1;
+/// The second binary format version, still read: its samples have no temperature.
+pub const BINARY_VERSION_NO_TEMPERATURE: u32 = 2;
 /// Samples per block of a binary recording (the writer fills blocks to this).
 pub const BLOCK_SAMPLES: usize = 4096;
 /// Largest binary header accepted, bytes.
@@ -44,13 +50,16 @@ pub const MAX_HEADER_BYTES: u32 = 64 * 1024;
 pub const BINARY_GYRO_UNITS: &str = "rad";
 /// Accelerometer units of the samples in a binary recording.
 pub const BINARY_ACCEL_UNITS: &str = "m/s";
-/// Bytes per stored sample: eight f64.
-const SAMPLE_BYTES: usize = 64;
+/// Bytes per stored sample: eight f64, nine with a temperature.
+fn sample_bytes(has_temperature: bool) -> usize {
+    8 * if has_temperature { 9 } else { 8 }
+}
 /// Byte offset of the binary header (after magic, version and header length).
 const HEADER_OFFSET: u64 = 16;
 
 /// The bincode-encoded header of a binary recording as version 1 has it; version 2
-/// encodes `(BinaryHeader, gravity_m_s2: Option<f64>)`, the same fields then the gravity.
+/// encodes `(BinaryHeader, gravity_m_s2: Option<f64>)`, the same fields then the gravity,
+/// and version 3 `(BinaryHeader, gravity_m_s2: Option<f64>, has_temperature: bool)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 struct BinaryHeader {
     sample_rate_hz: f64,
@@ -100,6 +109,8 @@ pub struct BinaryWriter<W: Write> {
     declared: u64,
     written: u64,
     checks: StreamChecks,
+    /// Whether each sample's temperature is stored (the header's flag).
+    has_temperature: bool,
     payload: Vec<u8>,
     in_block: usize,
 }
@@ -124,7 +135,7 @@ impl<W: Write> BinaryWriter<W> {
             source: metadata.source.clone(),
             sample_count,
         };
-        let header_bytes = header_codec().serialize(&(header, metadata.gravity_m_s2)).map_err(|e| RecordingError::InvalidRecording {
+        let header_bytes = header_codec().serialize(&(header, metadata.gravity_m_s2, metadata.has_temperature)).map_err(|e| RecordingError::InvalidRecording {
             origin: origin.to_string(),
             index: 0,
             reason: format!("metadata cannot be encoded (at most {MAX_HEADER_BYTES} bytes): {e}"),
@@ -134,8 +145,10 @@ impl<W: Write> BinaryWriter<W> {
         w.write_all(&(header_bytes.len() as u32).to_le_bytes()).map_err(write_error)?;
         w.write_all(&header_bytes).map_err(write_error)?;
         w.write_all(&crc32fast::hash(&header_bytes).to_le_bytes()).map_err(write_error)?;
-        let payload = Vec::with_capacity(BLOCK_SAMPLES * SAMPLE_BYTES);
-        Ok(BinaryWriter { w, origin: origin.to_string(), declared: sample_count, written: 0, checks: StreamChecks::new(), payload, in_block: 0 })
+        let has_temperature = metadata.has_temperature;
+        let payload = Vec::with_capacity(BLOCK_SAMPLES * sample_bytes(has_temperature));
+        let checks = StreamChecks::new(has_temperature);
+        Ok(BinaryWriter { w, origin: origin.to_string(), declared: sample_count, written: 0, checks, has_temperature, payload, in_block: 0 })
     }
 
     fn write_error(&self, source: io::Error) -> RecordingError {
@@ -150,7 +163,8 @@ impl<W: Write> BinaryWriter<W> {
             return Err(invalid(format!("more samples than the {} declared in the header", self.declared)));
         }
         self.checks.check(s, 0).map_err(|refusal| invalid(refusal.reason))?;
-        for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
+        let temperature = self.has_temperature.then_some(s.temperature_c);
+        for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s).chain(temperature) {
             self.payload.extend_from_slice(&v.to_le_bytes());
         }
         self.written += 1;
@@ -268,6 +282,8 @@ pub struct BinaryReader<R> {
     checks: StreamChecks,
     /// The clock over the whole file, once a pass has reached the end marker.
     clock: Option<ClockFit>,
+    /// Bytes per stored sample (with the temperature or without).
+    sample_bytes: usize,
     payload: Vec<u8>,
     block: u64,
     block_samples: usize,
@@ -299,7 +315,7 @@ impl<R: Read> BinaryReader<R> {
             return Err(RecordingError::BadMagic { origin: origin.to_string(), found: format!("{:02x?}", &magic[..got]), expected: format!("{:02x?}", BINARY_MAGIC) });
         }
         let version = r.u32("format version")?;
-        if version != BINARY_VERSION && version != BINARY_VERSION_NO_GRAVITY {
+        if !(BINARY_VERSION_NO_GRAVITY..=BINARY_VERSION).contains(&version) {
             return Err(RecordingError::Version { origin: origin.to_string(), offset: 8, found: version, supported: BINARY_VERSION });
         }
         let header_length = r.u32("header length")?;
@@ -319,10 +335,11 @@ impl<R: Read> BinaryReader<R> {
         }
         let header_error = |reason: String| RecordingError::BinaryHeader { origin: origin.to_string(), offset: HEADER_OFFSET, reason };
         let decoded = match version {
-            BINARY_VERSION_NO_GRAVITY => header_codec().deserialize::<BinaryHeader>(&header_bytes).map(|header| (header, None)),
-            _ => header_codec().deserialize::<(BinaryHeader, Option<f64>)>(&header_bytes),
+            BINARY_VERSION_NO_GRAVITY => header_codec().deserialize::<BinaryHeader>(&header_bytes).map(|header| (header, None, false)),
+            BINARY_VERSION_NO_TEMPERATURE => header_codec().deserialize::<(BinaryHeader, Option<f64>)>(&header_bytes).map(|(header, gravity)| (header, gravity, false)),
+            _ => header_codec().deserialize::<(BinaryHeader, Option<f64>, bool)>(&header_bytes),
         };
-        let (header, gravity_m_s2): (BinaryHeader, Option<f64>) = decoded.map_err(|e| header_error(format!("cannot decode: {e}")))?;
+        let (header, gravity_m_s2, has_temperature) = decoded.map_err(|e| header_error(format!("cannot decode (version {version}): {e}")))?;
         let rate = header.sample_rate_hz;
         if !(rate.is_finite() && rate > 0.0 && rate <= MAX_SAMPLE_RATE_HZ) {
             return Err(header_error(format!("sample rate {rate} Hz must be in (0, 1e6]")));
@@ -358,6 +375,7 @@ impl<R: Read> BinaryReader<R> {
             gravity_m_s2,
             axes: header.axes,
             source: header.source,
+            has_temperature,
         };
         Ok(BinaryReader {
             offset: r.offset,
@@ -367,9 +385,10 @@ impl<R: Read> BinaryReader<R> {
             metadata,
             sample_count: header.sample_count,
             axes: AxisMap::IDENTITY,
-            checks: StreamChecks::reading(rate),
+            checks: StreamChecks::reading(rate, has_temperature),
             clock: None,
-            payload: vec![0u8; BLOCK_SAMPLES * SAMPLE_BYTES],
+            sample_bytes: sample_bytes(has_temperature),
+            payload: vec![0u8; BLOCK_SAMPLES * sample_bytes(has_temperature)],
             block: 0,
             block_samples: 0,
             next_in_block: 0,
@@ -436,7 +455,7 @@ impl<R: Read> BinaryReader<R> {
         }
         let stored = r.u32(&format!("block {block} checksum"))?;
         let payload_offset = r.offset;
-        let bytes = &mut self.payload[..count * SAMPLE_BYTES];
+        let bytes = &mut self.payload[..count * self.sample_bytes];
         r.exact(bytes, &format!("block {block} samples"))?;
         let computed = crc32fast::hash(bytes);
         if stored != computed {
@@ -456,7 +475,7 @@ impl<R: Read> BinaryReader<R> {
             return Ok(None);
         }
         let i = self.next_in_block;
-        let chunk = &self.payload[i * SAMPLE_BYTES..(i + 1) * SAMPLE_BYTES];
+        let chunk = &self.payload[i * self.sample_bytes..(i + 1) * self.sample_bytes];
         let value = |k: usize| {
             let mut b = [0u8; 8];
             b.copy_from_slice(&chunk[8 * k..8 * k + 8]);
@@ -468,9 +487,9 @@ impl<R: Read> BinaryReader<R> {
             dt_s: value(1),
             dtheta_rad: [value(2), value(3), value(4)],
             dvel_m_per_s: [value(5), value(6), value(7)],
-            temperature_c: NO_TEMPERATURE_C,
+            temperature_c: if self.metadata.has_temperature { value(8) } else { NO_TEMPERATURE_C },
         };
-        let offset = self.payload_offset + (i * SAMPLE_BYTES) as u64;
+        let offset = self.payload_offset + (i * self.sample_bytes) as u64;
         self.checks.check(&sample, offset).map_err(|refusal| RecordingError::BinaryData {
             origin: self.origin.clone(),
             offset: refusal.offset,
@@ -491,7 +510,7 @@ impl<R: Read + Seek> BinaryReader<R> {
             cause: source,
         })?;
         self.offset = self.data_offset;
-        self.checks = StreamChecks::reading(self.metadata.sample_rate_hz);
+        self.checks = StreamChecks::reading(self.metadata.sample_rate_hz, self.metadata.has_temperature);
         (self.block, self.block_samples, self.next_in_block, self.produced, self.done) = (0, 0, 0, 0, false);
         Ok(())
     }

@@ -18,6 +18,8 @@ pub const DT_AGREEMENT_TOLERANCE: f64 = 1e-9;
 #[derive(Clone, Debug)]
 pub(super) struct StreamChecks {
     previous_time_s: f64,
+    /// Whether every sample carries a temperature (the header's flag).
+    has_temperature: bool,
     /// Samples checked.
     count: u64,
     clock: Option<HeaderClock>,
@@ -41,22 +43,23 @@ pub(super) struct Refusal {
 }
 
 impl StreamChecks {
-    /// A writer's checks: each sample valid on its own and after the previous one.
-    pub(super) fn new() -> Self {
-        StreamChecks { previous_time_s: f64::NEG_INFINITY, count: 0, clock: None }
+    /// A writer's checks: each sample valid on its own (with a temperature or without, as
+    /// `has_temperature` says) and after the previous one.
+    pub(super) fn new(has_temperature: bool) -> Self {
+        StreamChecks { previous_time_s: f64::NEG_INFINITY, has_temperature, count: 0, clock: None }
     }
 
     /// A reader's checks: also the header's clock of `rate_hz`.
-    pub(super) fn reading(rate_hz: f64) -> Self {
+    pub(super) fn reading(rate_hz: f64, has_temperature: bool) -> Self {
         let timestamps = TimestampCheck::new(Some(rate_hz), "header sample rate", DEFAULT_MAX_GAP_FACTOR, DEFAULT_JITTER_TOLERANCE);
-        StreamChecks { clock: Some(HeaderClock { rate_hz, timestamps, first_offsets: Vec::with_capacity(NOMINAL_DT_STEPS + 1) }), ..StreamChecks::new() }
+        StreamChecks { clock: Some(HeaderClock { rate_hz, timestamps, first_offsets: Vec::with_capacity(NOMINAL_DT_STEPS + 1) }), ..StreamChecks::new(has_temperature) }
     }
 
     /// Why `sample` (stored at byte `offset`) is refused, if it is.
     pub(super) fn check(&mut self, sample: &ImuSample, offset: u64) -> Result<(), Refusal> {
         let index = self.count;
         let refuse = |reason: String| Refusal { index, offset, reason };
-        check_sample(sample, self.previous_time_s).map_err(refuse)?;
+        check_sample(sample, self.previous_time_s, self.has_temperature).map_err(refuse)?;
         if let Some(clock) = &mut self.clock {
             // Every sample holds one interval of the header's clock.
             let step_s = 1.0 / clock.rate_hz;

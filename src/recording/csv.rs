@@ -8,7 +8,7 @@ use std::path::Path;
 
 use ::csv::ByteRecord;
 
-use crate::stages::messages::{ImuSample, NO_TEMPERATURE_C};
+use crate::stages::messages::ImuSample;
 
 use super::*;
 
@@ -149,7 +149,7 @@ impl SampleBuilder {
             dt_s: dt,
             dtheta_rad: self.options.axes.apply(gyro),
             dvel_m_per_s: self.options.axes.apply(accel),
-            temperature_c: NO_TEMPERATURE_C,
+            temperature_c: row.temperature_c,
         })
     }
 
@@ -160,6 +160,16 @@ impl SampleBuilder {
         }
         if let Err(issue) = self.timestamps.push(row.time_s) {
             return Err(self.time_error(issue, row.line));
+        }
+        // NaN only without the column; a read value is finite (the parser's check).
+        if !row.temperature_c.is_nan() && !temperature_in_range(row.temperature_c) {
+            return Err(RecordingError::OutOfRange {
+                origin: self.origin.to_string(),
+                line: row.line,
+                column: TEMPERATURE_COLUMN.to_string(),
+                value: number(row.temperature_c),
+                reason: TEMPERATURE_RANGE_REASON.to_string(),
+            });
         }
         // The range of an increment is that of its mean rate: over the row's own step
         // until the whole file's clock is known (the first row: the stated step or the
@@ -349,7 +359,8 @@ impl<R: BufRead> CsvReader<R> {
             emitted: 0,
         };
         let time = time_unit.map_or_else(|| format!("no time column, {} Hz stated", number(options.sample_rate_hz.unwrap_or(f64::NAN))), |unit| format!("time {unit}"));
-        let source = format!("{origin} (CSV, {form} form; {time}; gyro {gyro_unit}, accel {accel_unit}; axes {})", options.axes);
+        let temperature = if header.has_temperature { format!("; {TEMPERATURE_COLUMN} deg C") } else { String::new() };
+        let source = format!("{origin} (CSV, {form} form; {time}; gyro {gyro_unit}, accel {accel_unit}{temperature}; axes {})", options.axes);
         let metadata = RecordingMetadata {
             sample_rate_hz: clock.map_or(f64::NAN, |c| c.sample_rate_hz),
             latitude_deg: options.latitude_deg.or(site.latitude_deg),
@@ -357,6 +368,7 @@ impl<R: BufRead> CsvReader<R> {
             gravity_m_s2: options.gravity_m_s2.or(site.gravity_m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
+            has_temperature: header.has_temperature,
         };
         let watch = ByteWatch { inner: lines.reader, last_byte: None, at_end: false, line_bytes: 0 };
         let rows = ::csv::ReaderBuilder::new().has_headers(false).flexible(true).quoting(false).comment(Some(b'#')).buffer_capacity(1 << 16).from_reader(watch);

@@ -10,6 +10,8 @@ use ::csv::ByteRecord;
 use crate::maths::earth::GRAVITY_RANGE_M_S2;
 use crate::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 
+use crate::stages::messages::NO_TEMPERATURE_C;
+
 use super::*;
 
 /// The two forms of a CSV recording.
@@ -165,11 +167,16 @@ impl LoggerPreamble {
     }
 }
 
+/// The canonical index of the [`TEMPERATURE_COLUMN`], after a form's seven.
+const TEMPERATURE_INDEX: usize = 7;
+
 /// A parsed header: the form and, per file column, its name and canonical index.
 pub(crate) struct CsvHeader {
     pub(crate) form: CsvForm,
     /// The time column's unit; `None`: no time column.
     pub(crate) time_unit: Option<TimeUnit>,
+    /// Whether the file has the [`TEMPERATURE_COLUMN`].
+    pub(crate) has_temperature: bool,
     pub(crate) names: Vec<String>,
     pub(crate) canonical: Vec<usize>,
 }
@@ -179,7 +186,7 @@ impl CsvHeader {
         let error = |reason: String| RecordingError::Header { origin: origin.to_string(), line, reason };
         let names: Vec<String> = text.split(',').map(|n| n.trim().to_string()).collect();
         let expected = format!(
-            "expected the rates form `{}` or the increments form `{}` (time in time_s, time_ms, time_us or time_ns, or no time column and a stated sample rate)",
+            "expected the rates form `{}` or the increments form `{}` (time in time_s, time_ms, time_us or time_ns, or no time column and a stated sample rate; optionally `{TEMPERATURE_COLUMN}`)",
             RATE_COLUMNS.join(","),
             INCREMENT_COLUMNS.join(",")
         );
@@ -200,7 +207,9 @@ impl CsvHeader {
                 (None, Some((_, column))) => column,
                 (None, None) => name.as_str(),
             };
-            let (index, column_form) = if let Some(i) = RATE_COLUMNS.iter().position(|c| *c == column) {
+            let (index, column_form) = if column == TEMPERATURE_COLUMN {
+                (TEMPERATURE_INDEX, None)
+            } else if let Some(i) = RATE_COLUMNS.iter().position(|c| *c == column) {
                 (i, (i > 0).then_some(CsvForm::Rates))
             } else if let Some(i) = INCREMENT_COLUMNS.iter().position(|c| *c == column) {
                 (i, Some(CsvForm::Increments))
@@ -226,7 +235,8 @@ impl CsvHeader {
         if !missing.is_empty() {
             return Err(error(format!("missing column(s) `{}`; {expected}", missing.join("`, `"))));
         }
-        Ok(CsvHeader { form, time_unit, names, canonical })
+        let has_temperature = canonical.contains(&TEMPERATURE_INDEX);
+        Ok(CsvHeader { form, time_unit, has_temperature, names, canonical })
     }
 
     /// Parse one data row (a record of the `csv` crate, on file line `line`) into canonical order.
@@ -234,7 +244,8 @@ impl CsvHeader {
         if record.len() != self.names.len() {
             return Err(RecordingError::FieldCount { origin: origin.to_string(), line, found: record.len(), expected: self.names.len() });
         }
-        let mut values = [0.0; 7];
+        let mut values = [0.0; 8];
+        values[TEMPERATURE_INDEX] = NO_TEMPERATURE_C;
         for (position, bytes) in record.iter().enumerate() {
             // Parsed from the bytes (the same grammar and rounding as `f64::from_str`): the
             // text is decoded only to quote a field that is not a number.
@@ -249,7 +260,13 @@ impl CsvHeader {
             }
             values[self.canonical[position]] = value;
         }
-        Ok(RawRow { line, time_s: values[0], gyro: [values[1], values[2], values[3]], accel: [values[4], values[5], values[6]] })
+        Ok(RawRow {
+            line,
+            time_s: values[0],
+            gyro: [values[1], values[2], values[3]],
+            accel: [values[4], values[5], values[6]],
+            temperature_c: values[TEMPERATURE_INDEX],
+        })
     }
 }
 
@@ -260,6 +277,8 @@ pub(crate) struct RawRow {
     pub(crate) time_s: f64,
     pub(crate) gyro: [f64; 3],
     pub(crate) accel: [f64; 3],
+    /// deg C; [`NO_TEMPERATURE_C`] for a file without the [`TEMPERATURE_COLUMN`].
+    pub(crate) temperature_c: f64,
 }
 
 /// The site a CSV's `# latitude_deg: <deg>` / `# height_m: <m>` / `# gravity_m_s2: <m/s^2>`

@@ -35,9 +35,10 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
         CsvForm::Rates => "time s; gyro rad/s; accel m/s^2 (means over the interval ending at time_s)",
         CsvForm::Increments => "time s; dtheta rad; dvel m/s (increments over the interval ending at time_s)",
     };
+    let temperature_units = if m.has_temperature { format!("; {TEMPERATURE_COLUMN} deg C") } else { String::new() };
     let comments = format!(
         "# sinscal IMU recording, CSV {form} form: one row per sample; time_s is the END of the sample interval\n\
-         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# {CSV_GRAVITY_COMMENT} {}\n# axes: {}\n# units: {units}\n",
+         # source: {}\n# sample_rate_hz: {}\n# latitude_deg: {}\n# height_m: {}\n# {CSV_GRAVITY_COMMENT} {}\n# axes: {}\n# units: {units}{temperature_units}\n",
         comment_text(&m.source),
         m.sample_rate_hz,
         optional(m.latitude_deg),
@@ -46,14 +47,19 @@ pub fn write_csv_to(writer: impl Write, origin: &str, recording: &Recording, for
         comment_text(&m.axes),
     );
     w.write_all(comments.as_bytes()).map_err(write_error)?;
-    writeln!(w, "{}", form.columns().join(",")).map_err(write_error)?;
+    let temperature_column = if m.has_temperature { format!(",{TEMPERATURE_COLUMN}") } else { String::new() };
+    writeln!(w, "{}{temperature_column}", form.columns().join(",")).map_err(write_error)?;
     for s in &recording.samples {
         let (g, a) = match form {
             CsvForm::Rates => (s.dtheta_rad.map(|v| v / s.dt_s), s.dvel_m_per_s.map(|v| v / s.dt_s)),
             CsvForm::Increments => (s.dtheta_rad, s.dvel_m_per_s),
         };
         // `{}` / `{:e}` print the shortest text that parses back to the same f64.
-        writeln!(w, "{},{:e},{:e},{:e},{:e},{:e},{:e}", s.time_s, g[0], g[1], g[2], a[0], a[1], a[2]).map_err(write_error)?;
+        write!(w, "{},{:e},{:e},{:e},{:e},{:e},{:e}", s.time_s, g[0], g[1], g[2], a[0], a[1], a[2]).map_err(write_error)?;
+        if m.has_temperature {
+            write!(w, ",{}", s.temperature_c).map_err(write_error)?;
+        }
+        writeln!(w).map_err(write_error)?;
     }
     w.flush().map_err(write_error)
 }

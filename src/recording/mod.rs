@@ -36,6 +36,8 @@
 //! | rates | `time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z` | s; rad/s; m/s^2: means over the interval ending at `time_s` |
 //! | increments | `time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z` | s; rad; m/s over that interval |
 //!
+//! An optional [`TEMPERATURE_COLUMN`] (deg C, in [`TEMPERATURE_RANGE_C`], either form) gives the IMU's temperature.
+//!
 //! Other units and axis conventions are declared in [`ReadOptions`] (parsed from strings
 //! so a command line can take them): see [`GyroUnit`], [`AccelUnit`], [`AxisMap`].
 //! Latitude and height come from the options (the command line or the config), not from
@@ -78,6 +80,7 @@ mod csv;
 mod csv_header;
 mod csv_write;
 mod psins;
+mod temperature;
 mod timestamps;
 mod units;
 
@@ -87,6 +90,7 @@ pub use csv::*;
 pub use csv_header::*;
 pub use csv_write::*;
 pub use psins::*;
+pub use temperature::*;
 pub use timestamps::*;
 pub use units::*;
 
@@ -318,6 +322,10 @@ pub struct RecordingMetadata {
     pub axes: String,
     /// Where the data came from and how they were read.
     pub source: String,
+    /// Whether every sample carries the IMU's temperature (a CSV's `temperature_c` column,
+    /// binary version 3's flag); without, every sample's is `NO_TEMPERATURE_C`.
+    #[serde(default)]
+    pub has_temperature: bool,
 }
 
 /// A whole recording: metadata and the samples in SI increments.
@@ -354,16 +362,17 @@ impl Recording {
             return Err(RecordingError::InvalidRecording { origin: origin.to_string(), index: 0, reason: format!("metadata sample rate {rate} Hz must be in (0, 1e6]") });
         }
         let mut previous = f64::NEG_INFINITY;
+        let has_temperature = self.metadata.has_temperature;
         for (index, sample) in self.samples.iter().enumerate() {
-            check_sample(sample, previous).map_err(|reason| RecordingError::InvalidRecording { origin: origin.to_string(), index, reason })?;
+            check_sample(sample, previous, has_temperature).map_err(|reason| RecordingError::InvalidRecording { origin: origin.to_string(), index, reason })?;
             previous = sample.time_s;
         }
         Ok(())
     }
 }
 
-/// The checks a stored sample must pass; the reason if it does not.
-fn check_sample(sample: &ImuSample, previous_time_s: f64) -> Result<(), String> {
+/// The checks a stored sample (of a recording with a temperature or not) must pass; why not.
+fn check_sample(sample: &ImuSample, previous_time_s: f64, has_temperature: bool) -> Result<(), String> {
     let values = [sample.time_s, sample.dt_s].into_iter().chain(sample.dtheta_rad).chain(sample.dvel_m_per_s);
     if values.into_iter().any(|v| !v.is_finite()) {
         return Err("a value is not finite (NaN or infinity)".into());
@@ -384,7 +393,7 @@ fn check_sample(sample: &ImuSample, previous_time_s: f64) -> Result<(), String> 
             return Err(format!("specific force {force} m/s^2 along {name} exceeds MAX_SPECIFIC_FORCE_M_PER_S2 = {MAX_SPECIFIC_FORCE_M_PER_S2} m/s^2"));
         }
     }
-    Ok(())
+    check_temperature(sample, has_temperature)
 }
 
 /// A field value as quoted in messages: at most [`QUOTE_CHARS`] characters, controls escaped.

@@ -140,6 +140,8 @@ impl<R: BufRead> PsinsReader<R> {
             gravity_m_s2: options.gravity_m_s2,
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
+            // A PSINS log has no thermometer column.
+            has_temperature: false,
         };
         Ok(PsinsReader {
             lines,
@@ -204,7 +206,12 @@ impl<R: BufRead> SampleStream for PsinsReader<R> {
             dvel_m_per_s: self.axes.apply(std::array::from_fn(|i| pulses[3 + i] * self.accel_weight_m_per_s[i])),
             temperature_c: NO_TEMPERATURE_C,
         };
-        check_sample(&sample, self.previous_time_s).map_err(|reason| RecordingError::SampleRow { origin: self.origin.clone(), line, index: self.emitted, reason })?;
+        check_sample(&sample, self.previous_time_s, false).map_err(|reason| RecordingError::SampleRow {
+            origin: self.origin.clone(),
+            line,
+            index: self.emitted,
+            reason,
+        })?;
         self.previous_time_s = time_s;
         self.emitted += 1;
         Ok(Some(sample))

@@ -83,3 +83,52 @@ pub fn binary_error(bytes: &[u8]) -> (RecordingError, String) {
     let message = error.to_string();
     (error, message)
 }
+
+/// The bytes `recording` had as a binary of an older `version` (1: no gravity; 2: the
+/// gravity, no temperature), encoded here by hand as those versions laid them out (bincode
+/// 1.3 fixed-int little-endian header, 64-byte samples), not by the writer: what a file
+/// written by an older build holds.
+pub fn old_version_bytes(version: u32, recording: &Recording) -> Vec<u8> {
+    assert!(version == 1 || version == 2, "versions 1 and 2 only");
+    let m = &recording.metadata;
+    let mut header = Vec::new();
+    let option = |out: &mut Vec<u8>, value: Option<f64>| match value {
+        None => out.push(0),
+        Some(v) => {
+            out.push(1);
+            out.extend_from_slice(&v.to_le_bytes());
+        }
+    };
+    let string = |out: &mut Vec<u8>, text: &str| {
+        out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+        out.extend_from_slice(text.as_bytes());
+    };
+    header.extend_from_slice(&m.sample_rate_hz.to_le_bytes());
+    option(&mut header, m.latitude_deg);
+    option(&mut header, m.height_m);
+    for text in ["rad", "m/s", &m.axes, &m.source] {
+        string(&mut header, text);
+    }
+    header.extend_from_slice(&(recording.samples.len() as u64).to_le_bytes());
+    if version == 2 {
+        option(&mut header, m.gravity_m_s2);
+    }
+    let mut bytes = BINARY_MAGIC.to_vec();
+    bytes.extend_from_slice(&version.to_le_bytes());
+    bytes.extend_from_slice(&(header.len() as u32).to_le_bytes());
+    bytes.extend_from_slice(&header);
+    bytes.extend_from_slice(&crc32fast::hash(&header).to_le_bytes());
+    for block in recording.samples.chunks(BLOCK_SAMPLES) {
+        let mut payload = Vec::new();
+        for s in block {
+            for v in [s.time_s, s.dt_s].into_iter().chain(s.dtheta_rad).chain(s.dvel_m_per_s) {
+                payload.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        bytes.extend_from_slice(&(block.len() as u32).to_le_bytes());
+        bytes.extend_from_slice(&crc32fast::hash(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+    }
+    bytes.extend_from_slice(&0u32.to_le_bytes());
+    bytes
+}

@@ -32,7 +32,8 @@ pub fn convert(args: ConvertArgs) -> Result<()> {
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
     check_units_of(&args.input, &recording, &options)?;
     write_recording(&args.output, &recording)?;
-    eprintln!("{} -> {}: {} samples", args.input.display(), args.output.display(), recording.samples.len());
+    let temperature = sinscal::recording::describe_temperature(sinscal::recording::TemperatureRange::of(&recording.samples));
+    eprintln!("{} -> {}: {} samples, {temperature}", args.input.display(), args.output.display(), recording.samples.len());
     Ok(())
 }
 

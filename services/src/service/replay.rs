@@ -18,7 +18,7 @@ use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_S
 use sinscal::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::maths::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::maths::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
-use sinscal::recording::{read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
+use sinscal::recording::{describe_temperature, read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader, TemperatureRange};
 use sinscal::stages::messages::ImuSample;
 
 use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg};
@@ -49,6 +49,8 @@ struct Scan {
     alignment: AlignmentWindowDetector,
     /// The clock of the time stamps at the recording's rate, and the jitter about it.
     clock: ClockFit,
+    /// The coldest and hottest temperature readings, if the recording has them.
+    temperature: Option<TemperatureRange>,
 }
 
 /// Read `reader` to the end (every sample checked), then rewind it. The prefix runs up to
@@ -59,8 +61,10 @@ fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, read: &ReadOpt
     let mut clock = ClockCheck::new(reader.metadata(), read);
     let (mut samples, mut start_s, mut end_s) = (0, None, 0.0);
     let mut prefix = Vec::new();
+    let mut temperature = None;
     for sample in reader.by_ref() {
         let sample = sample?;
+        temperature = TemperatureRange::extend(temperature, &sample);
         let start_s = *start_s.get_or_insert(sample.time_s - sample.dt_s);
         samples += 1;
         end_s = sample.time_s;
@@ -77,7 +81,7 @@ fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, read: &ReadOpt
     }
     let clock = clock.finish().context("time stamps")?;
     reader.rewind()?;
-    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment, clock })
+    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment, clock, temperature })
 }
 
 /// Settings resolved for calibrating one recording.
@@ -116,7 +120,7 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
     let origin = path.display();
     let metadata = reader.metadata().clone();
     let scan = scan(reader, request.align_seconds, &request.read)?;
-    let mut report = vec![format!("{origin}: {} samples at {}, {:.1} s", scan.samples, scan.clock, scan.duration_s)];
+    let mut report = vec![format!("{origin}: {} samples at {}, {:.1} s, {}", scan.samples, scan.clock, scan.duration_s, describe_temperature(scan.temperature))];
     if let Some(latitude) = request.latitude.filter(|l| !latitude_in_range(*l)) {
         bail!("--latitude {latitude}: {LATITUDE_RANGE_REASON}");
     }
