@@ -128,9 +128,10 @@ fn compensate_with_the_truth_recovers_the_perfect_imu() {
 }
 
 /// A recording with the IMU's temperature keeps every reading bit for bit through `convert`
-/// (CSV to binary and back) and `compensate`, and `convert` says its range.
+/// (CSV to binary and back), `compensate` and the record tap of its replay, and `convert`
+/// and `calibrate --replay` say its range.
 #[test]
-fn the_temperature_survives_convert_and_compensate() {
+fn the_temperature_survives_convert_compensate_and_the_record_tap() {
     let dir = scratch("temperature");
     let (_, mut recording) = simulate_short(&dir);
     for sample in &mut recording.samples {
@@ -156,6 +157,11 @@ fn the_temperature_survives_convert_and_compensate() {
     ok(sinscal(["compensate", "--calibration", s(&truth), s(&bin), s(&compensated)]));
     let compensated = sinscal::recording::read_csv(&compensated, &Default::default()).unwrap();
     assert_eq!((compensated.metadata.has_temperature, bits(&compensated)), (true, bits(&recording)));
+    let tap = dir.join("tap.bin");
+    let output = ok(sinscal(["calibrate", "--replay", s(&bin), "--record", s(&tap), "--json", s(&dir.join("replayed.json"))]));
+    assert!(String::from_utf8_lossy(&output.stderr).contains(&format!("528.0 s, {range}")), "{}", String::from_utf8_lossy(&output.stderr));
+    let tapped = sinscal::recording::read_binary(&tap).unwrap();
+    assert_eq!((tapped.metadata.has_temperature, bits(&tapped)), (true, bits(&recording)));
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -1,7 +1,7 @@
 //! The IMU's temperature in a recording: the range a reading must lie in, the check every
 //! stored sample passes, and the range a recording spans (for the summaries).
 //!
-//! A recording has a temperature or not, as a whole ([`RecordingMetadata::has_temperature`]):
+//! A recording has a temperature or not, as a whole ([`RecordingMetadata::has_temperature`](super::RecordingMetadata::has_temperature)):
 //! with one, every sample carries a finite reading in [`TEMPERATURE_RANGE_C`]; without, every
 //! sample carries [`NO_TEMPERATURE_C`](crate::stages::messages::NO_TEMPERATURE_C). There are no per-sample holes: a thermometer that
 //! missed a reading is a defect of the file, named where it is, not a sample to guess.
