@@ -115,7 +115,7 @@ impl Config {
             if any_transient { t.time_constant_s > 0.0 } else { t.time_constant_s >= 0.0 },
             "must be a finite number > 0 with a transient",
         )?;
-        let (coldest, hottest) = crate::model::thermal::TEMPERATURE_RANGE_C;
+        let (coldest, hottest) = (*crate::model::thermal::TEMPERATURE_RANGE_C.start(), *crate::model::thermal::TEMPERATURE_RANGE_C.end());
         let range_reason = format!("must be within {coldest}..{hottest} deg C");
         if let Some(t) = &self.temperature {
             for (field, value) in [("temperature.start_c", t.start_c), ("temperature.settled_c", t.settled_c)] {

@@ -20,6 +20,8 @@
 //! the units of the 24 per C^k (`per_c.gyro_bias_deg_per_h` is deg/h per C); a group that is
 //! absent does not change with temperature.
 
+use std::ops::RangeInclusive;
+
 use serde::{Deserialize, Serialize};
 
 use crate::maths::units::{DEG_PER_H, MICRO_G, PPM};
@@ -149,16 +151,23 @@ pub enum ThermalModelError {
     NotFinite { term: &'static str, group: &'static str, value: f64 },
 }
 
-/// The lowest and highest temperature a thermal model or a recording may state, deg C: wider
-/// than any IMU's operating range (-55 to +125 C for military parts), narrow enough to catch
-/// a reading in the wrong unit (kelvin, or tenths of a degree).
-pub const TEMPERATURE_RANGE_C: (f64, f64) = (-80.0, 200.0);
+/// The temperatures a reading, a recording or a thermal model may state, deg C. -80 C is
+/// below the cold end of the thermal chambers IMUs are calibrated in (-55 to -70 C) and
+/// +200 C above any IMU's survival temperature, so every real reading passes; a column in
+/// kelvin (room temperature 293 K) or in tenths of a degree, or a sensor's error code (-273,
+/// 999), does not.
+pub const TEMPERATURE_RANGE_C: RangeInclusive<f64> = -80.0..=200.0;
+
+/// Whether `temperature_c` is a temperature a reading may have: finite, in [`TEMPERATURE_RANGE_C`].
+pub fn temperature_in_range(temperature_c: f64) -> bool {
+    TEMPERATURE_RANGE_C.contains(&temperature_c)
+}
 
 impl ThermalTerms {
     /// The model these terms describe, checked.
     pub fn to_model(&self) -> Result<ThermalModel, ThermalModelError> {
         let reference_c = self.reference_c.ok_or(ThermalModelError::NoReference)?;
-        if !(TEMPERATURE_RANGE_C.0..=TEMPERATURE_RANGE_C.1).contains(&reference_c) {
+        if !temperature_in_range(reference_c) {
             return Err(ThermalModelError::ReferenceOutOfRange(reference_c));
         }
         let named = [("per_c", self.per_c), ("per_c2", self.per_c2), ("per_c3", self.per_c3)];

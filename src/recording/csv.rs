@@ -1,6 +1,7 @@
 //! Reading the CSV exchange format (docs/src/formats.md, the CSV format): the rows (parsed by the `csv` crate), their
 //! checks and the streaming reader; plain or gzip-compressed input.
 
+use crate::model::thermal::temperature_in_range;
 use std::fmt;
 use std::fs::File;
 use std::io::{self, BufRead, BufReader, Read};

@@ -36,7 +36,7 @@
 //! | rates | `time_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z` | s; rad/s; m/s^2: means over the interval ending at `time_s` |
 //! | increments | `time_s,dtheta_x,dtheta_y,dtheta_z,dvel_x,dvel_y,dvel_z` | s; rad; m/s over that interval |
 //!
-//! An optional [`TEMPERATURE_COLUMN`] (deg C, in [`TEMPERATURE_RANGE_C`], either form) gives the IMU's temperature.
+//! An optional [`TEMPERATURE_COLUMN`] (deg C, in [`TEMPERATURE_RANGE_C`](crate::model::thermal::TEMPERATURE_RANGE_C), either form) gives the IMU's temperature.
 //!
 //! Other units and axis conventions are declared in [`ReadOptions`] (parsed from strings
 //! so a command line can take them): see [`GyroUnit`], [`AccelUnit`], [`AxisMap`].

@@ -7,8 +7,8 @@
 //! missed a reading is a defect of the file, named where it is, not a sample to guess.
 
 use std::fmt;
-use std::ops::RangeInclusive;
 
+use crate::model::thermal::temperature_in_range;
 use crate::stages::messages::ImuSample;
 
 use super::number;
@@ -16,20 +16,9 @@ use super::number;
 /// The CSV column of the IMU's temperature, deg C (optional, in either form).
 pub const TEMPERATURE_COLUMN: &str = "temperature_c";
 
-/// The temperatures a reading may have, deg C. -80 C is below the cold end of the thermal
-/// chambers IMUs are calibrated in (-55 to -70 C) and +200 C above any IMU's survival
-/// temperature, so every real reading passes; a column in kelvin (room temperature 293 K)
-/// or in tenths of a degree, or a sensor's error code (-273, 999), does not.
-pub const TEMPERATURE_RANGE_C: RangeInclusive<f64> = -80.0..=200.0;
-
 /// Why a temperature reading is refused.
 pub const TEMPERATURE_RANGE_REASON: &str =
     "a temperature must be in [-80, 200] deg C (TEMPERATURE_RANGE_C: colder than any thermal chamber, hotter than any IMU survives; is the column in kelvin?)";
-
-/// Whether `temperature_c` is a reading a recording may hold: finite, in [`TEMPERATURE_RANGE_C`].
-pub fn temperature_in_range(temperature_c: f64) -> bool {
-    TEMPERATURE_RANGE_C.contains(&temperature_c)
-}
 
 /// The check of a stored sample's temperature against its recording's
 /// (`has_temperature`): a reading in range, or [`NO_TEMPERATURE_C`](crate::stages::messages::NO_TEMPERATURE_C) for a recording without one.

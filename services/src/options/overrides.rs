@@ -277,7 +277,7 @@ impl ConfigOverrides {
             config.site.height_m = height;
         }
         if let Some(reference) = self.reference_temperature {
-            let (coldest, hottest) = sinscal::model::thermal::TEMPERATURE_RANGE_C;
+            let (coldest, hottest) = (*sinscal::model::thermal::TEMPERATURE_RANGE_C.start(), *sinscal::model::thermal::TEMPERATURE_RANGE_C.end());
             if !(coldest..=hottest).contains(&reference) {
                 bail!("--reference-temperature {reference}: must be within {coldest}..{hottest} deg C");
             }
