@@ -19,6 +19,7 @@ use crate::commands::navigate::NavigateArgs;
 use crate::commands::noise::NoiseArgs;
 use crate::commands::plan::PlanArgs;
 use crate::commands::simulate::SimulateArgs;
+use crate::commands::thermal::ThermalArgs;
 use crate::service::entry::ServiceCommand;
 
 /// `sinscal` and its subcommand.
@@ -81,6 +82,9 @@ pub enum Command {
     Noise(NoiseArgs),
     /// Export a calibration result for flight code (a C header).
     Export(ExportArgs),
+    /// Fit calibrations made at several temperatures (a thermal chamber) into a thermal
+    /// model: each parameter a polynomial in temperature, with the fit's chi-square check.
+    Thermal(ThermalArgs),
     /// Watch a running pipeline: each parameter's running estimate, sigma and trend, each
     /// stage's latency, late samples and progress (it never disturbs the pipeline).
     Monitor(MonitorArgs),

@@ -104,6 +104,108 @@ fn bad_navigate_inputs_are_refused() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// `sinscal export --c-header` of `calibration` into `dir`, `program` (C, including
+/// "sinscal_calibration.h") compiled with it and run on `input`: its output lines as numbers.
+fn exported_c_output(dir: &Path, calibration: &Path, program: &Path, input: &str) -> Vec<Vec<f64>> {
+    let header = dir.join("sinscal_calibration.h");
+    ok(sinscal(["export", "--calibration", s(calibration), "--c-header", s(&header)]));
+    let binary = dir.join("apply");
+    ok(Command::new("cc").args(["-std=c99", "-Wall", "-Werror", "-O2", "-o", s(&binary), s(program), "-lm"]).output().unwrap());
+    let mut child = Command::new(&binary).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
+    std::io::Write::write_all(child.stdin.as_mut().unwrap(), input.as_bytes()).unwrap();
+    let output = ok(child.wait_with_output().unwrap());
+    String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect()
+}
+
+/// A turning and accelerating IMU: mean rate and specific force (rad/s, m/s^2) of `count` samples.
+fn turning_samples(count: usize) -> Vec<[f64; 6]> {
+    (0..count)
+        .map(|k| {
+            let p = k as f64 * 0.41;
+            [0.2 * p.sin(), -0.1 * p.cos(), 0.05 + 0.3 * (2.0 * p).sin(), 3.0 * p.cos(), -2.0 * p.sin(), 9.8 * (0.5 * p).cos()]
+        })
+        .collect()
+}
+
+/// The header of a calibration with a cubic thermal model (every one of the 24 changing,
+/// reference 20 C, with inner lever arms): `sinscal_compensate_at` and
+/// `sinscal_compensate_stream_at` at temperatures from -30 to +70 C (the reference among them)
+/// agree with `Compensator::with_thermal` to 1e-13, and a NaN temperature is refused (-1).
+/// Skipped only when no C compiler is found.
+#[test]
+fn the_c_header_applies_the_thermal_model_as_the_rust_compensator() {
+    use sinscal::model::thermal::{ThermalGroups, ThermalModel};
+    if Command::new("cc").arg("--version").output().is_err() {
+        eprintln!("no C compiler (cc): skipped");
+        return;
+    }
+    const DT_S: f64 = 0.01;
+    let dir = scratch("c-thermal");
+    let estimate = ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|v| 10.0 * v));
+    // Per C^k, each of the 24 a few per mille of the preset per C, smaller for higher powers.
+    let terms: Vec<[f64; 27]> = (1..=3)
+        .map(|k| {
+            let p = ParameterSet::from_array(&std::array::from_fn(|j| estimate.to_array()[j] * (0.004 + 0.001 * (j % 5) as f64) * [1.0, -0.05, 0.002][k - 1]));
+            SensorErrors::from_parameters(&p).to_state()
+        })
+        .collect();
+    let written = ThermalModel { reference_c: 20.0, terms }.to_terms(ThermalGroups::ALL);
+    let model = written.to_model().unwrap();
+    let geometry = ImuGeometry { inner_lever_arm_x_m: Vector3::new(0.03, -0.01, 0.02), inner_lever_arm_y_m: Vector3::new(-0.02, 0.04, 0.01), ..ImuGeometry::default() };
+    let mut result = serde_json::json!({ "estimate": estimate });
+    result["estimate"]["thermal"] = serde_json::to_value(written).unwrap();
+    result["estimate"]["inner_lever_arm_m"] = serde_json::json!({ "x": geometry.inner_lever_arm_x_m.as_slice(), "y": geometry.inner_lever_arm_y_m.as_slice() });
+    result["estimate"]["accel_delay_s"] = 0.0.into();
+    let calibration = dir.join("calibration.json");
+    std::fs::write(&calibration, result.to_string()).unwrap();
+    let program = dir.join("apply.c");
+    std::fs::write(
+        &program,
+        r#"#include <stdio.h>
+#include "sinscal_calibration.h"
+int main(void) {
+    double t, wm[3], fm[3], w[3], f[3], ws[3], fs[3];
+    struct sinscal_stream stream;
+    sinscal_stream_init(&stream);
+    if (SINSCAL_THERMAL_ORDER != 3 || SINSCAL_THERMAL_REFERENCE_C != 20.0) return 4;
+    while (scanf("%lf %lf %lf %lf %lf %lf %lf", &t, &wm[0], &wm[1], &wm[2], &fm[0], &fm[1], &fm[2]) == 7) {
+        if (sinscal_compensate_at(NAN, wm, fm, w, f) != -1) return 3;
+        if (sinscal_compensate_at(t, wm, fm, w, f) != 0 || sinscal_compensate_stream_at(&stream, 0.01, t, wm, fm, ws, fs) != 0) return 2;
+        printf("%.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n", w[0], w[1], w[2], f[0], f[1], f[2], ws[0], ws[1], ws[2], fs[0], fs[1], fs[2]);
+    }
+    return 0;
+}
+"#,
+    )
+    .unwrap();
+    let samples = turning_samples(40);
+    let temperatures: Vec<f64> = (0..samples.len()).map(|k| if k % 7 == 3 { 20.0 } else { -30.0 + 100.0 * ((k as f64 * 0.37).sin() * 0.5 + 0.5) }).collect();
+    let input: String = samples.iter().zip(&temperatures).map(|(v, t)| format!("{t:e} ") + &v.map(|x| format!("{x:e}")).join(" ") + "\n").collect();
+    let lines = exported_c_output(&dir, &calibration, &program, &input);
+    assert_eq!(lines.len(), samples.len());
+    let errors = SensorErrors::from_parameters(&estimate);
+    let mut per_sample = Compensator::new(errors).with_thermal(model.clone());
+    let mut stream = Compensator::new(errors).with_thermal(model).with_geometry(geometry);
+    for ((sample, temperature_c), c) in samples.iter().zip(&temperatures).zip(&lines) {
+        let raw = ImuSample {
+            seq: 0,
+            time_s: 1.0,
+            dt_s: DT_S,
+            dtheta_rad: [sample[0], sample[1], sample[2]].map(|x| x * DT_S),
+            dvel_m_per_s: [sample[3], sample[4], sample[5]].map(|x| x * DT_S),
+            temperature_c: *temperature_c,
+        };
+        let means = |out: ImuSample| -> Vec<f64> { out.dtheta_rad.iter().chain(&out.dvel_m_per_s).map(|x| x / DT_S).collect() };
+        let plain = means(Compensator::new(errors).process(&raw));
+        let rust: Vec<f64> = means(per_sample.process(&raw)).into_iter().chain(means(stream.process(&raw))).collect();
+        assert_eq!(*temperature_c == 20.0, plain == rust[..6], "at {temperature_c} C the model must change the sample, at the reference not");
+        for (r, c) in rust.iter().zip(c) {
+            assert!((r - c).abs() <= 1e-13 * r.abs().max(1e-3), "C {c} vs Rust {r} at {temperature_c} C for {sample:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// The generated C header, compiled with `cc` and applied to samples, gives what the Rust
 /// compensator gives (to 1e-14 relative: the same operations, in the same order): the
 /// per-sample `sinscal_compensate` against `Compensator::new`, and the streaming
@@ -131,13 +233,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
          w[0], w[1], w[2], f[0], f[1], f[2], ws[0], ws[1], ws[2], fs[0], fs[1], fs[2]);\n  }\n  return 0;\n}\n",
     )
     .unwrap();
-    // Mean rate and specific force (rad/s, m/s^2), a turning and accelerating IMU.
-    let samples: Vec<[f64; 6]> = (0..40)
-        .map(|k| {
-            let p = k as f64 * 0.41;
-            [0.2 * p.sin(), -0.1 * p.cos(), 0.05 + 0.3 * (2.0 * p).sin(), 3.0 * p.cos(), -2.0 * p.sin(), 9.8 * (0.5 * p).cos()]
-        })
-        .collect();
+    let samples = turning_samples(40);
     let input: String = samples.iter().map(|v| v.map(|x| format!("{x:e}")).join(" ") + "\n").collect();
     // deg/h per g: row gyro i, column specific force j (a MEMS gyro's size).
     let g_rows = [[17.2, 1.0, -17.8], [16.7, 21.1, 25.6], [-0.2, -14.0, 10.2]];
@@ -157,14 +253,7 @@ fn the_c_header_compensates_as_the_rust_compensator() {
             result["estimate"]["gyro_g_sensitivity_deg_per_h_per_g"] = serde_json::json!(rows);
         }
         std::fs::write(&calibration, result.to_string()).unwrap();
-        let header = dir.join("sinscal_calibration.h");
-        ok(sinscal(["export", "--calibration", s(&calibration), "--c-header", s(&header)]));
-        let binary = dir.join("apply");
-        ok(Command::new("cc").args(["-std=c99", "-Wall", "-Werror", "-O2", "-o", s(&binary), s(&program), "-lm"]).output().unwrap());
-        let mut child = Command::new(&binary).stdin(std::process::Stdio::piped()).stdout(std::process::Stdio::piped()).spawn().unwrap();
-        std::io::Write::write_all(child.stdin.as_mut().unwrap(), input.as_bytes()).unwrap();
-        let output = ok(child.wait_with_output().unwrap());
-        let lines: Vec<Vec<f64>> = String::from_utf8(output.stdout).unwrap().lines().map(|l| l.split(' ').map(|x| x.parse().unwrap()).collect()).collect();
+        let lines = exported_c_output(&dir, &calibration, &program, &input);
         assert_eq!(lines.len(), samples.len());
         let errors = SensorErrors::from_parameters(&estimate);
         let g = ParameterSet { gyro_g_sensitivity_deg_per_h_per_g: g_sensitivity, ..estimate }.gyro_g_sensitivity();

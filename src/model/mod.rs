@@ -6,3 +6,4 @@ pub mod errors;
 pub mod geometry;
 pub mod layout;
 pub mod thermal;
+pub mod thermal_fit;

@@ -32,6 +32,7 @@ fn main() -> ExitCode {
         Command::Navigate(args) => sinscal_services::commands::navigate::run(args),
         Command::Noise(args) => sinscal_services::commands::noise::run(args),
         Command::Export(args) => sinscal_services::commands::export::run(args),
+        Command::Thermal(args) => sinscal_services::commands::thermal::run(args),
         Command::Monitor(args) => sinscal_services::commands::monitor::run(args),
         Command::Montecarlo(args) => sinscal_services::commands::montecarlo::run(args),
         Command::ZenohKey { command } => sinscal_services::commands::zenoh_key::run(command),

@@ -1,4 +1,5 @@
-//! `sinscal compensate`: a calibration result applied to a recording.
+//! `sinscal compensate`: a calibration result applied to a recording (with each sample's
+//! temperature when the result has a thermal model).
 
 use std::path::PathBuf;
 
@@ -9,8 +10,6 @@ use crate::options::recording::ReadArgs;
 use crate::outputs::result_file::CalibrationFile;
 use crate::service::entry::write_recording;
 use crate::service::replay;
-use sinscal::model::errors::SensorErrors;
-use sinscal::stages::compensator::Compensator;
 
 #[derive(Args)]
 pub struct CompensateArgs {
@@ -32,10 +31,11 @@ pub fn compensate(args: CompensateArgs) -> Result<()> {
     if let Some(note) = calibration.not_applied_note(true) {
         eprintln!("{}: {note}", args.calibration.display());
     }
-    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate))
-        .with_geometry(calibration.geometry)
-        .with_gyro_g_sensitivity(calibration.estimate.gyro_g_sensitivity());
+    let mut compensator = calibration.compensator();
     let mut recording = replay::load(&args.input, &args.read)?;
+    if let Some(first) = recording.samples.first() {
+        calibration.check_temperature(first, &args.input)?;
+    }
     for (index, sample) in recording.samples.iter_mut().enumerate() {
         *sample = compensator.process_checked(sample).map_err(|root| {
             anyhow::anyhow!(

@@ -26,6 +26,8 @@ use nalgebra::{Matrix3, Vector3};
 
 use sinscal::model::errors::SensorErrors;
 use sinscal::model::geometry::ImuGeometry;
+use sinscal::model::layout::ERROR_STATE_COUNT;
+use sinscal::model::thermal::{ThermalModel, DEFAULT_REFERENCE_TEMPERATURE_C};
 
 use crate::outputs::result_file::CalibrationFile;
 
@@ -48,7 +50,7 @@ pub fn run(args: ExportArgs) -> Result<()> {
     }
     let errors = SensorErrors::from_parameters(&calibration.estimate);
     let g_sensitivity = calibration.estimate.gyro_g_sensitivity();
-    let header = c_header(&errors, &g_sensitivity, &calibration.geometry, &args.calibration.display().to_string());
+    let header = c_header(&errors, &g_sensitivity, &calibration.geometry, calibration.thermal.as_ref(), &args.calibration.display().to_string());
     sinscal::output_file::write_output(&args.c_header, header).with_context(|| format!("--c-header {}: cannot write there", args.c_header.display()))?;
     eprintln!("{}: the compensation of {} as a C header", args.c_header.display(), args.calibration.display());
     Ok(())
@@ -68,9 +70,10 @@ fn c_matrix(name: &str, what: &str, m: &Matrix3<f64>) -> String {
     format!("/* {what} (row-major, dimensionless) */\nstatic const double {name}[3][3] = {{\n{}\n}};\n", rows.join(",\n"))
 }
 
-/// The C header of `errors`, of the gyros' g-sensitivity `g_sensitivity` (rad/s per m/s^2)
-/// and of the inner lever arms and time offset of `geometry`, naming `source` in its comment.
-pub fn c_header(errors: &SensorErrors, g_sensitivity: &Matrix3<f64>, geometry: &ImuGeometry, source: &str) -> String {
+/// The C header of `errors` (at the thermal model's reference), of the gyros' g-sensitivity
+/// `g_sensitivity` (rad/s per m/s^2), of the inner lever arms and time offset of `geometry`
+/// and of `thermal`, naming `source` in its comment.
+pub fn c_header(errors: &SensorErrors, g_sensitivity: &Matrix3<f64>, geometry: &ImuGeometry, thermal: Option<&ThermalModel>, source: &str) -> String {
     let mut out = String::new();
     let _ = write!(
         out,
@@ -95,36 +98,8 @@ pub fn c_header(errors: &SensorErrors, g_sensitivity: &Matrix3<f64>, geometry: &
     out += &c_matrix("SINSCAL_ACCEL_ERROR_MATRIX", "Accelerometer error matrix dKa: diagonal Ka, strictly lower Ma", &errors.accel_matrix);
     out += &c_vector("SINSCAL_ACCEL_QUADRATIC_S2_M", "s^2/m", "Accelerometer quadratic Da", &errors.accel_quadratic_s2_per_m);
     out += &c_matrix("SINSCAL_GYRO_G_SENSITIVITY_RAD_S_PER_M_S2", "Gyro g-sensitivity G, rad/s per m/s^2", g_sensitivity);
-    out += "
-/* Compensate one sample's mean rate w_meas (rad/s) and mean specific force f_meas (m/s^2)
- * into w and f. Returns 0, or 1 + the axis whose quadratic has no real root (the reading
- * does not fit the calibration; f is then incomplete and w not written). */
-static inline int sinscal_compensate(const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
-    double d[3];
-    int i, j;
-    for (i = 0; i < 3; i++) {
-        double r = f_meas[i] - SINSCAL_ACCEL_BIAS_M_S2[i];
-        double b = 1.0 + SINSCAL_ACCEL_ERROR_MATRIX[i][i];
-        double discriminant;
-        for (j = 0; j < i; j++) {
-            r -= SINSCAL_ACCEL_ERROR_MATRIX[i][j] * f[j];
-        }
-        discriminant = b * b + 4.0 * SINSCAL_ACCEL_QUADRATIC_S2_M[i] * r;
-        if (!(discriminant >= 0.0)) {
-            return 1 + i;
-        }
-        f[i] = 2.0 * r / (b + sqrt(discriminant));
-    }
-    for (i = 0; i < 3; i++) {
-        const double *g = SINSCAL_GYRO_G_SENSITIVITY_RAD_S_PER_M_S2[i];
-        d[i] = w_meas[i] - SINSCAL_GYRO_BIAS_RAD_S[i] - (g[0] * f[0] + g[1] * f[1] + g[2] * f[2]);
-    }
-    for (i = 0; i < 3; i++) {
-        w[i] = SINSCAL_GYRO_INVERSE[i][0] * d[0] + SINSCAL_GYRO_INVERSE[i][1] * d[1] + SINSCAL_GYRO_INVERSE[i][2] * d[2];
-    }
-    return 0;
-}
-";
+    out += &c_thermal(thermal);
+    out += C_COMPENSATE;
     out += "\n";
     out += &c_vector("SINSCAL_INNER_LEVER_ARM_X_M", "m", "Inner lever arm of accelerometer x relative to accelerometer z, body axes", &geometry.inner_lever_arm_x_m);
     out += &c_vector("SINSCAL_INNER_LEVER_ARM_Y_M", "m", "Inner lever arm of accelerometer y relative to accelerometer z, body axes", &geometry.inner_lever_arm_y_m);
@@ -137,6 +112,158 @@ static inline int sinscal_compensate(const double w_meas[3], const double f_meas
     out
 }
 
+/// The thermal model's constants in C: the reference, the order and the coefficients (27-state
+/// order, SI per C^k; one row of zeros without a model, C having no empty arrays).
+fn c_thermal(thermal: Option<&ThermalModel>) -> String {
+    let (reference_c, terms) = thermal.map_or((DEFAULT_REFERENCE_TEMPERATURE_C, &[][..]), |t| (t.reference_c, &t.terms[..]));
+    let zeros = [[0.0; ERROR_STATE_COUNT]];
+    let rows: Vec<String> = if terms.is_empty() { &zeros[..] } else { terms }.iter().map(|row| format!("    {{{}}}", row.map(c_number).join(", "))).collect();
+    format!(
+        "\n/* Temperature: each parameter at temperature T (deg C) is\n\
+         *   p(T) = p(T_ref) + sum_{{k=1..SINSCAL_THERMAL_ORDER}} c_k (T - T_ref)^k\n\
+         * over the 27 error states in the order Bg (3, rad/s), Ba (3, m/s^2), dKg (9, row-major),\n\
+         * dKa (9, row-major), Da (3, s^2/m); p(T_ref) the constants above, c_k = SINSCAL_THERMAL_COEFFICIENTS[k - 1]\n\
+         * in those units per C^k. Order 0: no thermal model (the row is zeros). */\n\
+         #define SINSCAL_THERMAL_ORDER {}\n\
+         static const double SINSCAL_THERMAL_REFERENCE_C = {};\n\
+         static const double SINSCAL_THERMAL_COEFFICIENTS[{}][27] = {{\n{}\n}};\n",
+        terms.len(),
+        c_number(reference_c),
+        rows.len(),
+        rows.join(",\n")
+    )
+}
+
+/// The compensation at a temperature in C: the parameters at `T` ([`ThermalModel::errors_at`]
+/// and `(I + dKg)^-1`, the cofactor form nalgebra's 3 x 3 inverse uses) and the exact inverse
+/// of the model with them, the same operations as `Compensator::process`.
+const C_COMPENSATE: &str = "
+/* The compensation's parameters at one temperature. */
+struct sinscal_errors {
+    double gyro_bias[3];       /* Bg, rad/s */
+    double gyro_inverse[3][3]; /* (I + dKg)^-1 */
+    double accel_bias[3];      /* Ba, m/s^2 */
+    double accel_matrix[3][3]; /* dKa */
+    double accel_quadratic[3]; /* Da, s^2/m */
+};
+
+/* The parameters at temperature_c (deg C) into e. Returns 0, or -1 when the header has a thermal
+ * model and temperature_c is not a finite number (e not written). At the reference (and always
+ * without a thermal model) they are the constants above. */
+static inline int sinscal_errors_at(double temperature_c, struct sinscal_errors *e) {
+    double state[27], offset[27], power = 1.0, delta = temperature_c - SINSCAL_THERMAL_REFERENCE_C;
+    double m11, m12, m13, m21, m22, m23, m31, m32, m33, minor_23, minor_13, minor_12, determinant;
+    int i, j, k;
+    if (SINSCAL_THERMAL_ORDER > 0 && !isfinite(temperature_c)) {
+        return -1;
+    }
+    for (i = 0; i < 3; i++) {
+        e->gyro_bias[i] = SINSCAL_GYRO_BIAS_RAD_S[i];
+        e->accel_bias[i] = SINSCAL_ACCEL_BIAS_M_S2[i];
+        e->accel_quadratic[i] = SINSCAL_ACCEL_QUADRATIC_S2_M[i];
+        for (j = 0; j < 3; j++) {
+            e->gyro_inverse[i][j] = SINSCAL_GYRO_INVERSE[i][j];
+            e->accel_matrix[i][j] = SINSCAL_ACCEL_ERROR_MATRIX[i][j];
+        }
+    }
+    if (SINSCAL_THERMAL_ORDER == 0 || delta == 0.0) {
+        return 0;
+    }
+    for (i = 0; i < 27; i++) {
+        offset[i] = 0.0;
+    }
+    for (k = 0; k < SINSCAL_THERMAL_ORDER; k++) {
+        power *= delta;
+        for (i = 0; i < 27; i++) {
+            offset[i] += SINSCAL_THERMAL_COEFFICIENTS[k][i] * power;
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        state[i] = SINSCAL_GYRO_BIAS_RAD_S[i];
+        state[3 + i] = SINSCAL_ACCEL_BIAS_M_S2[i];
+        state[24 + i] = SINSCAL_ACCEL_QUADRATIC_S2_M[i];
+        for (j = 0; j < 3; j++) {
+            state[6 + 3 * i + j] = SINSCAL_GYRO_ERROR_MATRIX[i][j];
+            state[15 + 3 * i + j] = SINSCAL_ACCEL_ERROR_MATRIX[i][j];
+        }
+    }
+    for (i = 0; i < 27; i++) {
+        state[i] += offset[i];
+    }
+    for (i = 0; i < 3; i++) {
+        e->gyro_bias[i] = state[i];
+        e->accel_bias[i] = state[3 + i];
+        e->accel_quadratic[i] = state[24 + i];
+        for (j = 0; j < 3; j++) {
+            e->accel_matrix[i][j] = state[15 + 3 * i + j];
+        }
+    }
+    m11 = 1.0 + state[6]; m12 = state[7]; m13 = state[8];
+    m21 = state[9]; m22 = 1.0 + state[10]; m23 = state[11];
+    m31 = state[12]; m32 = state[13]; m33 = 1.0 + state[14];
+    minor_23 = m22 * m33 - m32 * m23;
+    minor_13 = m21 * m33 - m31 * m23;
+    minor_12 = m21 * m32 - m31 * m22;
+    determinant = m11 * minor_23 - m12 * minor_13 + m13 * minor_12;
+    e->gyro_inverse[0][0] = minor_23 / determinant;
+    e->gyro_inverse[0][1] = (m13 * m32 - m33 * m12) / determinant;
+    e->gyro_inverse[0][2] = (m12 * m23 - m22 * m13) / determinant;
+    e->gyro_inverse[1][0] = -minor_13 / determinant;
+    e->gyro_inverse[1][1] = (m11 * m33 - m31 * m13) / determinant;
+    e->gyro_inverse[1][2] = (m13 * m21 - m23 * m11) / determinant;
+    e->gyro_inverse[2][0] = minor_12 / determinant;
+    e->gyro_inverse[2][1] = (m12 * m31 - m32 * m11) / determinant;
+    e->gyro_inverse[2][2] = (m11 * m22 - m21 * m12) / determinant;
+    return 0;
+}
+
+/* Compensate one sample's mean rate w_meas (rad/s) and mean specific force f_meas (m/s^2)
+ * into w and f with the parameters e. Returns 0, or 1 + the axis whose quadratic has no real
+ * root (the reading does not fit the calibration; f is then incomplete and w not written). */
+static inline int sinscal_compensate_with(const struct sinscal_errors *e, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+    double d[3];
+    int i, j;
+    for (i = 0; i < 3; i++) {
+        double r = f_meas[i] - e->accel_bias[i];
+        double b = 1.0 + e->accel_matrix[i][i];
+        double discriminant;
+        for (j = 0; j < i; j++) {
+            r -= e->accel_matrix[i][j] * f[j];
+        }
+        discriminant = b * b + 4.0 * e->accel_quadratic[i] * r;
+        if (!(discriminant >= 0.0)) {
+            return 1 + i;
+        }
+        f[i] = 2.0 * r / (b + sqrt(discriminant));
+    }
+    for (i = 0; i < 3; i++) {
+        const double *g = SINSCAL_GYRO_G_SENSITIVITY_RAD_S_PER_M_S2[i];
+        d[i] = w_meas[i] - e->gyro_bias[i] - (g[0] * f[0] + g[1] * f[1] + g[2] * f[2]);
+    }
+    for (i = 0; i < 3; i++) {
+        w[i] = e->gyro_inverse[i][0] * d[0] + e->gyro_inverse[i][1] * d[1] + e->gyro_inverse[i][2] * d[2];
+    }
+    return 0;
+}
+
+/* sinscal_compensate_with() with the parameters at temperature_c (deg C): -1 when the header has a
+ * thermal model and temperature_c is not finite. Flight code whose temperature changes slowly may
+ * call sinscal_errors_at() once per temperature reading and sinscal_compensate_with() per sample. */
+static inline int sinscal_compensate_at(double temperature_c, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+    struct sinscal_errors e;
+    if (sinscal_errors_at(temperature_c, &e) != 0) {
+        return -1;
+    }
+    return sinscal_compensate_with(&e, w_meas, f_meas, w, f);
+}
+
+/* sinscal_compensate_with() with the parameters at the reference temperature (all of them, for a
+ * calibration without a thermal model). */
+static inline int sinscal_compensate(const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+    return sinscal_compensate_at(SINSCAL_THERMAL_REFERENCE_C, w_meas, f_meas, w, f);
+}
+";
+
 /// The streaming compensation of the extended model in C: the same operations in the same
 /// order as `Compensator::with_geometry`, so both agree to rounding.
 const C_STREAM: &str = "
@@ -147,7 +274,8 @@ const C_STREAM: &str = "
  *      x_k (1 - 3r/2 + r^2/2) + x_{k-1} (2r - r^2) + x_{k-2} (r^2/2 - r/2)
  *   2. f_i -= e_i^T (dW + W^2) rho_i for i = x, y, W = [w x] of the time-aligned mean rate and
  *      dW = [(w_end,k - w_end,k-1) / dt x], w_end,k = (11 w_k - 7 w_{k-1} + 2 w_{k-2}) / 6.
- * Same return as sinscal_compensate(). */
+ * sinscal_compensate_stream_at() takes the sample's temperature (deg C) as sinscal_compensate_at()
+ * does. Same return as sinscal_compensate_at(). */
 struct sinscal_stream {
     int primed;
     double w[2][3], f[2][3], w_aligned[2][3], w_end[3];
@@ -172,10 +300,10 @@ static inline void sinscal_skew(const double v[3], double m[3][3]) {
     m[2][0] = -v[1]; m[2][1] = v[0]; m[2][2] = 0.0;
 }
 
-static inline int sinscal_compensate_stream(struct sinscal_stream *s, double dt, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+static inline int sinscal_compensate_stream_at(struct sinscal_stream *s, double dt, double temperature_c, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
     double w_in[3], f_in[3], w_end[3], w_dot[3], ws[3][3], dws[3][3], lever[3][3];
     const double *rho[2];
-    int i, j, k, axis, status = sinscal_compensate(w_meas, f_meas, w_in, f_in);
+    int i, j, k, axis, status = sinscal_compensate_at(temperature_c, w_meas, f_meas, w_in, f_in);
     if (status != 0) {
         return status;
     }
@@ -232,6 +360,11 @@ static inline int sinscal_compensate_stream(struct sinscal_stream *s, double dt,
         s->w_end[i] = w_end[i];
     }
     return 0;
+}
+
+/* sinscal_compensate_stream_at() at the reference temperature. */
+static inline int sinscal_compensate_stream(struct sinscal_stream *s, double dt, const double w_meas[3], const double f_meas[3], double w[3], double f[3]) {
+    return sinscal_compensate_stream_at(s, dt, SINSCAL_THERMAL_REFERENCE_C, w_meas, f_meas, w, f);
 }
 
 #endif /* SINSCAL_CALIBRATION_H */

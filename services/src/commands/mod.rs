@@ -12,4 +12,5 @@ pub mod navigate;
 pub mod noise;
 pub mod plan;
 pub mod simulate;
+pub mod thermal;
 pub mod zenoh_key;

@@ -9,10 +9,8 @@ use clap::Args;
 use serde::Serialize;
 
 use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_SQRT_HZ};
-use sinscal::model::errors::SensorErrors;
 use sinscal::navigation::validation::{AttitudeReference, ErrorSeries, NavigationCheck, NavigationCheckError, NavigationChecker, NavigationSummary, Truth};
 use sinscal::recording::RecordingMetadata;
-use sinscal::stages::compensator::Compensator;
 
 use sinscal::calibration::figures::{Figure, Line, Panel};
 
@@ -181,11 +179,14 @@ pub fn run(args: NavigateArgs) -> Result<()> {
     let settings = config.navigator_settings()?;
     let truth = truth_for(args.config.as_deref(), reader.metadata(), resolved.samples)?;
     let truth_config = truth.as_ref().map(|(_, path)| path.display().to_string());
-    let mut compensator = Compensator::new(SensorErrors::from_parameters(&calibration.estimate)).with_geometry(calibration.geometry);
+    let mut compensator = calibration.compensator();
     let mut checker = NavigationChecker::new(settings, truth.map(|(truth, _)| truth));
     let mut bars = PassBars::new(verbosity, sinscal::calibration::passes::Passes::Fixed(1), resolved.samples).with_label("navigating");
     for (taken, sample) in (1u64..).zip(reader.by_ref()) {
         let sample = sample?;
+        if taken == 1 {
+            calibration.check_temperature(&sample, &args.recording)?;
+        }
         let compensated = compensator.process_checked(&sample).map_err(|root| NavigationCheckError::NoRealRoot { index: sample.seq, time_s: sample.time_s, root });
         compensated.and_then(|compensated| checker.push(&sample, &compensated)).with_context(|| format!("{origin} compensated with {}", args.calibration.display()))?;
         if taken.is_multiple_of(PROGRESS_EVERY) {

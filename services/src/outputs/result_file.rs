@@ -1,16 +1,21 @@
-//! Reading a calibration result written by `sinscal calibrate --json` for the commands that
-//! apply it (`navigate`, `export`): the 24 parameters of `estimate`, each field checked by
-//! name; the extended parameters (`inner_lever_arm_m`, `accel_delay_s`,
-//! `rotation_centre_offset_m`) checked for shape; every other field ignored, so results of
-//! newer versions with more fields still read.
+//! Reading a calibration result written by `sinscal calibrate --json` (or `sinscal thermal`)
+//! for the commands that apply or fit it (`compensate`, `navigate`, `export`, `thermal`): the
+//! 24 parameters of `estimate`, each field checked by name ([`parameters`], which `thermal`
+//! also reads `sigma` with); the extended parameters (`inner_lever_arm_m`, `accel_delay_s`,
+//! `rotation_centre_offset_m`) checked for shape; the thermal model `estimate.thermal` checked
+//! when present; every other field ignored, so results of newer versions with more fields
+//! still read.
 
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
-use sinscal::model::errors::{InnerLeverArms, ParameterSet};
+use sinscal::model::errors::{InnerLeverArms, ParameterSet, SensorErrors};
 use sinscal::model::geometry::ImuGeometry;
+use sinscal::model::thermal::{ThermalModel, ThermalTerms};
+use sinscal::stages::compensator::Compensator;
+use sinscal::stages::messages::ImuSample;
 
 /// The fields of `estimate` that make up the 24 parameters, and the shape each has.
 const PARAMETER_FIELDS: [(&str, &str); 7] = [
@@ -37,6 +42,8 @@ pub struct CalibrationFile {
     /// which a streaming compensator undoes (`Compensator::with_geometry`); the
     /// rotation-centre offset is the turntable's, not the IMU's, and is left at zero.
     pub geometry: ImuGeometry,
+    /// How the 24 change with temperature (`estimate.thermal`; the 24 are then at its reference).
+    pub thermal: Option<ThermalModel>,
 }
 
 /// The extended field that describes the turntable, not the IMU: no command applies it to samples.
@@ -52,28 +59,19 @@ impl CalibrationFile {
     /// Parse the text of a result.
     pub fn parse(text: &str) -> Result<Self> {
         let root: Value = serde_json::from_str(text).context("not valid JSON")?;
-        let estimate = root.get("estimate").context("no field `estimate`")?;
-        let object = estimate.as_object().context("`estimate`: expected an object of parameters")?;
-        let mut known = serde_json::Map::new();
-        for (name, shape) in PARAMETER_FIELDS {
-            let value = object.get(name).with_context(|| format!("`estimate.{name}`: missing ({shape})"))?;
-            known.insert(name.to_string(), value.clone());
-            // Each field alone, so the error names the field.
-            if let Err(error) = check_field(name, value) {
-                bail!("`estimate.{name}`: expected {shape} of numbers: {error}");
-            }
-        }
-        let g_field = "gyro_g_sensitivity_deg_per_h_per_g";
-        if let Some(value) = object.get(g_field) {
-            if serde_json::from_value::<[[f64; 3]; 3]>(value.clone()).map_or(true, |rows| rows.iter().flatten().any(|v| !v.is_finite())) {
-                bail!("`estimate.{g_field}`: expected 3 rows of 3 numbers (row i gyro i, column j specific force j), found {value}");
-            }
-            known.insert(g_field.to_string(), value.clone());
-        }
-        let estimate: ParameterSet = serde_json::from_value(Value::Object(known)).context("`estimate`")?;
+        let estimate_value = root.get("estimate").context("no field `estimate`")?;
+        let object = estimate_value.as_object().context("`estimate`: expected an object of parameters")?;
+        let estimate = parameters(estimate_value, "estimate")?;
         if let Some((name, unit, value, limit)) = estimate.out_of_bounds() {
             bail!("estimate {name} = {value} {unit}: must be a finite number below {limit:e} in magnitude");
         }
+        let thermal = match object.get("thermal") {
+            None => None,
+            Some(value) => {
+                let terms: ThermalTerms = serde_json::from_value(value.clone()).map_err(|error| anyhow::anyhow!("`estimate.thermal`: {error}"))?;
+                Some(terms.to_model().map_err(|error| anyhow::anyhow!("`estimate.{}", error.to_string().trim_start_matches('`')))?)
+            }
+        };
         let mut extended = Vec::new();
         for (name, shape) in EXTENDED_FIELDS {
             let Some(value) = object.get(name) else { continue };
@@ -97,7 +95,28 @@ impl CalibrationFile {
             accel_delay_s: object.get("accel_delay_s").and_then(Value::as_f64).unwrap_or(0.0),
             ..ImuGeometry::default()
         };
-        Ok(CalibrationFile { estimate, extended, geometry })
+        Ok(CalibrationFile { estimate, extended, geometry, thermal })
+    }
+
+    /// The streaming compensator of this calibration: the 24 (at the thermal model's
+    /// reference), the gyros' g-sensitivity, the geometry and the thermal model, as the file has them.
+    pub fn compensator(&self) -> Compensator {
+        let compensator =
+            Compensator::new(SensorErrors::from_parameters(&self.estimate)).with_geometry(self.geometry).with_gyro_g_sensitivity(self.estimate.gyro_g_sensitivity());
+        match &self.thermal {
+            Some(thermal) => compensator.with_thermal(thermal.clone()),
+            None => compensator,
+        }
+    }
+
+    /// Refuses a recording without temperature (its first sample `first`) for a calibration
+    /// with a thermal model: its parameters at the reference would be applied at an unknown
+    /// temperature. `recording` names it.
+    pub fn check_temperature(&self, first: &ImuSample, recording: &Path) -> Result<()> {
+        if self.thermal.is_some() && !first.temperature_c.is_finite() {
+            bail!("the calibration has a thermal model (estimate.thermal) but {} has no temperature_c column", recording.display());
+        }
+        Ok(())
     }
 
     /// What is not applied, for the user; `None` when everything is. `with_geometry`: the
@@ -116,6 +135,28 @@ impl CalibrationFile {
             format!("not applied: {} ({why})", left.join(", "))
         })
     }
+}
+
+/// The 24 parameters of `value`, the object `field` of the result (`estimate` or `sigma`),
+/// each checked on its own so that an error names it; its other fields are left to the caller.
+pub fn parameters(value: &Value, field: &str) -> Result<ParameterSet> {
+    let object = value.as_object().with_context(|| format!("`{field}`: expected an object of parameters"))?;
+    let mut known = serde_json::Map::new();
+    for (name, shape) in PARAMETER_FIELDS {
+        let value = object.get(name).with_context(|| format!("`{field}.{name}`: missing ({shape})"))?;
+        known.insert(name.to_string(), value.clone());
+        if let Err(error) = check_field(name, value) {
+            bail!("`{field}.{name}`: expected {shape} of numbers: {error}");
+        }
+    }
+    let g_field = "gyro_g_sensitivity_deg_per_h_per_g";
+    if let Some(value) = object.get(g_field) {
+        if serde_json::from_value::<[[f64; 3]; 3]>(value.clone()).map_or(true, |rows| rows.iter().flatten().any(|v| !v.is_finite())) {
+            bail!("`{field}.{g_field}`: expected 3 rows of 3 numbers (row i gyro i, column j specific force j), found {value}");
+        }
+        known.insert(g_field.to_string(), value.clone());
+    }
+    serde_json::from_value(Value::Object(known)).with_context(|| format!("`{field}`"))
 }
 
 /// One of the 24's fields on its own, to name it in the error.
