@@ -138,7 +138,7 @@ fn read_input(path: &Path, given_temperature_c: Option<f64>, notes: &mut Vec<Str
     };
     let (covariance, sigma, span) = read().with_context(not_a_result)?;
     let (covariance, uncertainty_from) = match (covariance, sigma) {
-        (Some(c), _) => (covariance_24(&c).with_context(|| format!("{file}"))?, "covariance"),
+        (Some(c), _) => (covariance_24(&c).with_context(|| file.clone())?, "covariance"),
         (None, Some(sigma)) => {
             notes.push(format!("{file}: no `covariance`: its sigma squared on the diagonal (its correlations unknown, taken as none)"));
             (ParameterCovariance24::from_diagonal(&sigma.to_array().map(|s| s * s).into()), "sigma")
@@ -215,8 +215,8 @@ fn table(fitted: &ThermalFit, inputs: &[FitInput]) -> String {
     let mut lines = vec![header];
     for (j, (name, unit)) in PARAMETER_NAMES.iter().enumerate() {
         let mut line = format!("{name:<7} {unit:<11}");
-        for k in 0..=fitted.order {
-            line += &format!(" {:>12.5e} +- {:<10.3e}", fitted.coefficients[k][j], sigma[k][j]);
+        for (value, sigma) in fitted.coefficients.iter().zip(&sigma) {
+            line += &format!(" {:>12.5e} +- {:<10.3e}", value[j], sigma[j]);
         }
         if let Some(worst) = &worst {
             let (z, i) = worst[j];
@@ -274,7 +274,8 @@ pub fn run(args: ThermalArgs) -> Result<()> {
                 .collect()
         })
         .unwrap_or_default();
-    if let Some(bound) = bound.filter(|bound| !(fitted.chi_square <= *bound)) {
+    // A NaN chi-square (a degenerate covariance) fails too.
+    if let Some(bound) = bound.filter(|bound| fitted.chi_square.is_nan() || fitted.chi_square > *bound) {
         let w = worst.iter().max_by(|a, b| a.worst_residual_sigma.abs().total_cmp(&b.worst_residual_sigma.abs())).context("no residuals")?;
         bail!(
             "the polynomial does not fit: chi-square {:.1} over {} degrees of freedom, beyond its 99.9 % bound {bound:.1}; worst {} ({:+.1} sigma in {}): \

@@ -214,6 +214,36 @@ mod tests {
         assert!(error.contains("estimate.gyro_scale_ppm"), "{error}");
     }
 
+    /// `estimate.thermal` reads into the model (SI per C), and a malformed one is named by
+    /// its field: a gap in the powers, a group of the wrong shape, a missing reference.
+    #[test]
+    fn the_thermal_model_is_read_and_its_errors_name_the_field() {
+        let mut root = serde_json::json!({ "estimate": estimate_json() });
+        root["estimate"]["thermal"] = serde_json::json!({ "reference_c": 20, "per_c": { "gyro_bias_deg_per_h": [0.01, 0, 0] } });
+        let file = CalibrationFile::parse(&root.to_string()).unwrap();
+        let thermal = file.thermal.expect("a thermal model");
+        assert_eq!((thermal.reference_c, thermal.terms.len()), (20.0, 1));
+        assert!((thermal.terms[0][0] - 0.01 * sinscal::maths::units::DEG_PER_H).abs() < 1e-22);
+        let first = ImuSample::default();
+        let error = file_error(&root, |r| r["estimate"]["thermal"]["per_c3"] = serde_json::json!({ "accel_bias_ug": [1, 2, 3] }));
+        assert!(error.contains("`estimate.thermal.per_c3` is given but `thermal.per_c2` is not"), "{error}");
+        let error = file_error(&root, |r| r["estimate"]["thermal"]["per_c"]["accel_bias_ug"] = serde_json::json!([1, 2]));
+        assert!(error.contains("`estimate.thermal`: invalid length 2"), "{error}");
+        let error = file_error(&root, |r| r["estimate"]["thermal"].as_object_mut().unwrap().remove("reference_c").map(|_| ()).unwrap());
+        assert!(error.contains("`estimate.thermal.reference_c` is missing"), "{error}");
+        let with_model = CalibrationFile::parse(&root.to_string()).unwrap();
+        let refused = format!("{:#}", with_model.check_temperature(&first, Path::new("raw.csv")).unwrap_err());
+        assert_eq!(refused, "the calibration has a thermal model (estimate.thermal) but raw.csv has no temperature_c column");
+        assert!(with_model.check_temperature(&ImuSample { temperature_c: 21.0, ..first }, Path::new("raw.csv")).is_ok());
+    }
+
+    /// The error of parsing `root` changed by `change`.
+    fn file_error(root: &Value, change: impl FnOnce(&mut Value)) -> String {
+        let mut changed = root.clone();
+        change(&mut changed);
+        format!("{:#}", CalibrationFile::parse(&changed.to_string()).unwrap_err())
+    }
+
     #[test]
     fn sha256_of_a_known_text() {
         let path = std::env::temp_dir().join(format!("sinscal-sha-{}.txt", std::process::id()));
