@@ -243,3 +243,65 @@ fn compensate_refuses_a_recording_without_temperature() {
     );
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// A still CSV recording whose samples were corrupted by hand with the parameters at each
+/// sample's temperature (a cubic model, 10 .. 50 C), compensated with that thermal model:
+/// the true rate and specific force come back to rounding, while the same parameters without
+/// their thermal model leave the change with temperature in (a check that can fail).
+#[test]
+fn compensate_removes_the_errors_at_each_sample_s_temperature() {
+    use nalgebra::Vector3;
+    use sinscal::model::errors::SensorErrors;
+    use sinscal::model::thermal::{ThermalGroups, ThermalModel};
+    let dir = scratch("compensate-thermal");
+    let estimate = ParameterSet::from_array(&ParameterSet::paper_preset().to_array().map(|v| 10.0 * v));
+    let terms: Vec<[f64; 27]> = (1..=3)
+        .map(|k| {
+            let per_c = ParameterSet::from_array(&std::array::from_fn(|j| estimate.to_array()[j] * 0.005 * [1.0, -0.03, 0.001][k - 1]));
+            SensorErrors::from_parameters(&per_c).to_state()
+        })
+        .collect();
+    let written = ThermalModel { reference_c: 25.0, terms }.to_terms(ThermalGroups::ALL);
+    let model = written.to_model().unwrap();
+    let base = SensorErrors::from_parameters(&estimate);
+    let (rows, dt) = (400, 0.01);
+    let temperature_c = |k: usize| 10.0 + 40.0 * k as f64 / rows as f64;
+    let (w, f) = (Vector3::new(1e-5, 2e-5, 6e-5), Vector3::new(0.01, -0.02, 9.79));
+    let mut text = String::from("# latitude_deg: 34\n# height_m: 400\ntime_s,gyro_x,gyro_y,gyro_z,accel_x,accel_y,accel_z,temperature_c\n");
+    for k in 0..rows {
+        let errors = model.errors_at(&base, temperature_c(k));
+        let (w_raw, f_raw) = (errors.corrupt_rate(&w), errors.corrupt_specific_force(&f));
+        text += &format!("{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}\n", (k + 1) as f64 * dt, w_raw.x, w_raw.y, w_raw.z, f_raw.x, f_raw.y, f_raw.z, temperature_c(k));
+    }
+    let recording = dir.join("warm.csv");
+    std::fs::write(&recording, text).unwrap();
+    let mut calibration = json!({ "estimate": estimate });
+    let plain = dir.join("plain.json");
+    std::fs::write(&plain, calibration.to_string()).unwrap();
+    calibration["estimate"]["thermal"] = serde_json::to_value(written).unwrap();
+    let thermal_model = dir.join("model.json");
+    std::fs::write(&thermal_model, calibration.to_string()).unwrap();
+    // The largest error of the compensated means against the truth: rad/s and m/s^2.
+    let worst = |calibration: &Path| -> (f64, f64) {
+        let out = dir.join("out.csv");
+        ok(sinscal(["compensate", "--calibration", s(calibration), s(&recording), s(&out)]));
+        let mut reader = csv::ReaderBuilder::new().comment(Some(b'#')).from_path(&out).unwrap();
+        let headers = reader.headers().unwrap().clone();
+        assert_eq!(headers.get(7), Some("temperature_c"), "{headers:?}");
+        let (mut gyro, mut accel) = (0.0f64, 0.0f64);
+        for record in reader.records() {
+            let v: Vec<f64> = record.unwrap().iter().map(|x| x.parse().unwrap()).collect();
+            for i in 0..3 {
+                gyro = gyro.max((v[1 + i] / dt - w[i]).abs());
+                accel = accel.max((v[4 + i] / dt - f[i]).abs());
+            }
+        }
+        (gyro, accel)
+    };
+    let (gyro, accel) = worst(&thermal_model);
+    assert!(gyro < 1e-12 && accel < 1e-9, "with the thermal model: gyro {gyro:e} rad/s, accel {accel:e} m/s^2");
+    let (gyro, accel) = worst(&plain);
+    assert!(gyro > 1e-7 && accel > 1e-5, "without it the change with temperature must remain: gyro {gyro:e} rad/s, accel {accel:e} m/s^2");
+    eprintln!("without the thermal model: gyro {gyro:e} rad/s, accel {accel:e} m/s^2 left");
+    let _ = std::fs::remove_dir_all(dir);
+}
