@@ -16,6 +16,12 @@
 //! steps as `Compensator::with_geometry` (the delay interpolated through the last three sample
 //! boundaries, then `f_i -= e_i^T (dW + W^2) rho_i` for i = x, y). The rotation-centre offset
 //! describes the turntable, not the IMU, and is not exported.
+//!
+//! A thermal model (`estimate.thermal`, docs/src/thermal.md) is written as
+//! `SINSCAL_THERMAL_ORDER`, `SINSCAL_THERMAL_REFERENCE_C` and `SINSCAL_THERMAL_COEFFICIENTS`
+//! (27-state order, SI per C^k), with `sinscal_errors_at()` evaluating the parameters at a
+//! temperature and `sinscal_compensate_at()` / `sinscal_compensate_stream_at()` applying them;
+//! the constants above are the parameters at the reference, and without a model the order is 0.
 
 use std::fmt::Write;
 use std::path::PathBuf;
