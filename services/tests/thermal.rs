@@ -209,6 +209,36 @@ fn bad_inputs_are_refused_with_the_reason() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
+/// A result whose data span more than 2 C is fitted with a warning; a result with its own
+/// thermal model is fitted at its reference when its data span it, and refused when its 24
+/// are an extrapolation to a temperature its data were not at.
+#[test]
+fn wide_spans_are_warned_of_and_warm_up_results_used_only_at_their_own_temperature() {
+    let dir = scratch("warm-up");
+    let files = write_results(&dir, &[0.0, 25.0, 50.0], 11);
+    let model = dir.join("model.json");
+    let mut wide = json(&files[0]);
+    wide["temperature"] = json!({"mean_c": 0.0, "min_c": -3.0, "max_c": 4.0});
+    std::fs::write(&files[0], wide.to_string()).unwrap();
+    let output = ok(thermal(&files, &model, "2", &[]));
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("warning: ") && stderr.contains("r0.json: its data span -3.0 .. 4.0 C (more than 2 C)"), "{stderr}");
+    let mut warm = json(&files[2]);
+    warm["estimate"]["thermal"] = json!({"reference_c": 50.0, "per_c": {"gyro_bias_deg_per_h": [0.001, 0.0, 0.0]}});
+    warm["temperature"] = json!({"mean_c": 48.0, "min_c": 40.0, "max_c": 56.0});
+    std::fs::write(&files[2], warm.to_string()).unwrap();
+    let output = ok(thermal(&files, &model, "2", &[]));
+    assert!(String::from_utf8_lossy(&output.stderr).contains("r2.json: its own thermal model (estimate.thermal) is not used: its 24 are fitted at its reference, 50 C"));
+    assert_eq!(json(&model)["thermal_fit"]["inputs"][2]["temperature_from"], "estimate.thermal.reference_c");
+    warm["estimate"]["thermal"]["reference_c"] = json!(25.0);
+    std::fs::write(&files[2], warm.to_string()).unwrap();
+    fails_with(
+        thermal(&files, &model, "2", &[]),
+        &["r2.json: it has its own thermal model (estimate.thermal) with its 24 at 25 C, outside the temperatures of its data (40.0 .. 56.0 C)"],
+    );
+    let _ = std::fs::remove_dir_all(dir);
+}
+
 /// A still CSV recording of `rows` samples at 100 Hz (rates), with a temperature column when given.
 fn still_csv(path: &Path, rows: usize, temperature_c: Option<&dyn Fn(usize) -> f64>) {
     let mut text = String::from("# latitude_deg: 34\n# height_m: 400\n");
