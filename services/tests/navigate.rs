@@ -75,8 +75,9 @@ fn navigating_with_the_calibration_shrinks_the_position_error() {
     let _ = std::fs::remove_dir_all(dir);
 }
 
-/// A missing recording, a result of the wrong shape and a recording too short to align are
-/// refused with a message naming the problem, never a panic.
+/// A missing recording, a result of the wrong shape, a recording too short to align and a
+/// recording without temperature for a thermal calibration are refused with a message naming
+/// the problem, never a panic.
 #[test]
 fn bad_navigate_inputs_are_refused() {
     let dir = scratch("bad");
@@ -101,6 +102,15 @@ fn bad_navigate_inputs_are_refused() {
         |seconds: &str| sinscal(["navigate", "--calibration", s(&good), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", seconds]);
     fails_with(with_window("100"), &["--align-seconds 100: beyond the data (60.50 s)"]);
     fails_with(with_window("60"), &["short.csv", "too short to align and navigate: 60.50 s of data"]);
+    // A calibration with a thermal model needs each sample's temperature.
+    let thermal = dir.join("thermal.json");
+    let mut result = serde_json::json!({ "estimate": ParameterSet::paper_preset() });
+    result["estimate"]["thermal"] = serde_json::json!({ "reference_c": 25, "per_c": { "gyro_bias_deg_per_h": [0.001, 0, 0] } });
+    std::fs::write(&thermal, result.to_string()).unwrap();
+    fails_with(
+        sinscal(["navigate", "--calibration", s(&thermal), "--recording", s(&short), "--latitude", "34", "--height", "400", "--align-seconds", "60"]),
+        &["the calibration has a thermal model (estimate.thermal) but", "short.csv has no temperature_c column"],
+    );
     let _ = std::fs::remove_dir_all(dir);
 }
 

@@ -145,14 +145,6 @@ fn read_input(path: &Path, given_temperature_c: Option<f64>, notes: &mut Vec<Str
         }
         (None, None) => bail!("{file}: neither `covariance` nor `sigma`: the fit weighs each result by its uncertainty"),
     };
-    if let Some(span) = span.filter(|s| s.max_c - s.min_c > WIDE_SPAN_C) {
-        notes.push(format!(
-            "warning: {file}: its data span {:.1} .. {:.1} C (more than {WIDE_SPAN_C} C): it was not calibrated at one temperature, and is fitted at {:.2} C",
-            span.min_c,
-            span.max_c,
-            given_temperature_c.unwrap_or(span.mean_c)
-        ));
-    }
     let (temperature_c, temperature_from) = match (&calibration.thermal, span, given_temperature_c) {
         (Some(thermal), Some(span), given) if (span.min_c - REFERENCE_INSIDE_DATA_C..=span.max_c + REFERENCE_INSIDE_DATA_C).contains(&thermal.reference_c) => {
             if let Some(given) = given.filter(|t| (t - thermal.reference_c).abs() > REFERENCE_INSIDE_DATA_C) {
@@ -171,6 +163,12 @@ fn read_input(path: &Path, given_temperature_c: Option<f64>, notes: &mut Vec<Str
         (None, Some(span), None) => (span.mean_c, "temperature.mean_c"),
         (None, None, None) => bail!("{file}: no `temperature` (its recording had no temperature_c column): give each result's temperature with --temperatures"),
     };
+    if let Some(span) = span.filter(|s| s.max_c - s.min_c > WIDE_SPAN_C) {
+        notes.push(format!(
+            "warning: {file}: its data span {:.1} .. {:.1} C (more than {WIDE_SPAN_C} C): it was not calibrated at one temperature, and is fitted at {temperature_c:.2} C",
+            span.min_c, span.max_c
+        ));
+    }
     if !(TEMPERATURE_RANGE_C.0..=TEMPERATURE_RANGE_C.1).contains(&temperature_c) {
         bail!("{file}: temperature {temperature_c} C ({temperature_from}): expected {} .. {} C", TEMPERATURE_RANGE_C.0, TEMPERATURE_RANGE_C.1);
     }
