@@ -131,7 +131,8 @@ fn read_input(path: &Path, given_temperature_c: Option<f64>, notes: &mut Vec<Str
     let read = || -> Result<_> {
         let covariance: Option<ResultCovariance> =
             root.get("covariance").map(|v| serde_json::from_value(v.clone())).transpose().context("`covariance`: expected {parameters, matrix}")?;
-        let sigma = root.get("sigma").map(|v| parameters(v, "sigma")).transpose()?;
+        // The sigma only without a covariance: it is then the fallback.
+        let sigma = if covariance.is_none() { root.get("sigma").map(|v| parameters(v, "sigma")).transpose()? } else { None };
         let span: Option<TemperatureSpan> =
             root.get("temperature").map(|v| serde_json::from_value(v.clone())).transpose().context("`temperature`: expected {mean_c, min_c, max_c}")?;
         Ok((covariance, sigma, span))
