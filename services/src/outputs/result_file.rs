@@ -69,7 +69,7 @@ impl CalibrationFile {
             None => None,
             Some(value) => {
                 let terms: ThermalTerms = serde_json::from_value(value.clone()).map_err(|error| anyhow::anyhow!("`estimate.thermal`: {error}"))?;
-                Some(terms.to_model().map_err(|error| anyhow::anyhow!("`estimate.{}", error.to_string().trim_start_matches('`')))?)
+                Some(terms.to_model().map_err(|error| anyhow::anyhow!("{}", error.to_string().replace("`thermal.", "`estimate.thermal.")))?)
             }
         };
         let mut extended = Vec::new();
@@ -226,7 +226,7 @@ mod tests {
         assert!((thermal.terms[0][0] - 0.01 * sinscal::maths::units::DEG_PER_H).abs() < 1e-22);
         let first = ImuSample::default();
         let error = file_error(&root, |r| r["estimate"]["thermal"]["per_c3"] = serde_json::json!({ "accel_bias_ug": [1, 2, 3] }));
-        assert!(error.contains("`estimate.thermal.per_c3` is given but `thermal.per_c2` is not"), "{error}");
+        assert!(error.contains("`estimate.thermal.per_c3` is given but `estimate.thermal.per_c2` is not"), "{error}");
         let error = file_error(&root, |r| r["estimate"]["thermal"]["per_c"]["accel_bias_ug"] = serde_json::json!([1, 2]));
         assert!(error.contains("`estimate.thermal`: invalid length 2"), "{error}");
         let error = file_error(&root, |r| r["estimate"]["thermal"].as_object_mut().unwrap().remove("reference_c").map(|_| ()).unwrap());
