@@ -26,7 +26,7 @@ use sinscal::model::covariance::ResultCovariance;
 use sinscal::model::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
 use sinscal::model::thermal::{ThermalGroups, ThermalTerm, ThermalTerms, DEFAULT_REFERENCE_TEMPERATURE_C, MAX_THERMAL_ORDER, TEMPERATURE_RANGE_C};
 use sinscal::model::thermal_fit::{fit, ParameterCovariance24, ThermalFit, ThermalObservation, FITTED_PARAMETERS};
-use sinscal::report::TemperatureSpan;
+use sinscal::model::thermal::TemperatureSpan;
 
 /// A result whose own data span more than this was not calibrated at one temperature, deg C.
 pub const WIDE_SPAN_C: f64 = 2.0;
@@ -170,8 +170,8 @@ fn read_input(path: &Path, given_temperature_c: Option<f64>, notes: &mut Vec<Str
             span.min_c, span.max_c
         ));
     }
-    if !(TEMPERATURE_RANGE_C.0..=TEMPERATURE_RANGE_C.1).contains(&temperature_c) {
-        bail!("{file}: temperature {temperature_c} C ({temperature_from}): expected {} .. {} C", TEMPERATURE_RANGE_C.0, TEMPERATURE_RANGE_C.1);
+    if !TEMPERATURE_RANGE_C.contains(&temperature_c) {
+        bail!("{file}: temperature {temperature_c} C ({temperature_from}): expected {} .. {} C", TEMPERATURE_RANGE_C.start(), TEMPERATURE_RANGE_C.end());
     }
     let beyond: Vec<&str> =
         calibration.extended.iter().copied().chain(calibration.estimate.gyro_g_sensitivity_deg_per_h_per_g.map(|_| "gyro_g_sensitivity_deg_per_h_per_g")).collect();
@@ -231,8 +231,8 @@ pub fn run(args: ThermalArgs) -> Result<()> {
     if args.order > MAX_THERMAL_ORDER {
         bail!("--order {}: at most {MAX_THERMAL_ORDER}", args.order);
     }
-    if !(TEMPERATURE_RANGE_C.0..=TEMPERATURE_RANGE_C.1).contains(&args.reference_temperature) {
-        bail!("--reference-temperature {}: expected {} .. {} C", args.reference_temperature, TEMPERATURE_RANGE_C.0, TEMPERATURE_RANGE_C.1);
+    if !TEMPERATURE_RANGE_C.contains(&args.reference_temperature) {
+        bail!("--reference-temperature {}: expected {} .. {} C", args.reference_temperature, TEMPERATURE_RANGE_C.start(), TEMPERATURE_RANGE_C.end());
     }
     if let Some(given) = &args.temperatures {
         if given.len() != args.results.len() {
