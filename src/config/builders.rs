@@ -307,8 +307,8 @@ impl RecordingMetadata {
             gravity_m_s2: Some(config.gravity()).filter(|g| g.source != GravitySource::NormalFormula).map(|g| g.m_s2),
             axes: SINSCAL_BODY_AXES.to_string(),
             source,
-            // The simulator's samples carry no temperature (NO_TEMPERATURE_C) for now.
-            has_temperature: false,
+            // A simulated warm-up gives every sample its temperature.
+            has_temperature: config.temperature.is_some(),
         }
     }
 }

@@ -82,6 +82,11 @@ pub struct CalibrateArgs {
     /// The filter's error model (overrides the config's `[filter] model`; a replay defaults to extended).
     #[arg(help_heading = "Filter and alignment", long, value_enum)]
     model: Option<ModelArg>,
+    /// The temperature the 24 are reported at when the data carry one, deg C: the filter
+    /// then estimates how the biases and scale factors change per C (default 25, or a
+    /// recording's own temperature when it hardly changes; overrides `[filter] reference_temperature_c`).
+    #[arg(long, value_name = "C")]
+    reference_temperature: Option<f64>,
     #[command(flatten, next_help_heading = "Filter and alignment")]
     bias_instability: BiasInstabilityArgs,
     #[command(flatten, next_help_heading = "Filter and alignment")]
@@ -199,7 +204,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             let request = replay_request(&args)?;
             let resolved = replay::resolve(path, &mut reader, &request)?;
             if verbosity > Verbosity::Quiet {
-                for line in &resolved.report {
+                for line in resolved.report.iter().chain(&resolved.thermal_note) {
                     eprintln!("{line}");
                 }
             }
@@ -215,6 +220,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             height: args.site.height,
             gravity: args.site.gravity,
             model: args.model,
+            reference_temperature: args.reference_temperature,
             ..ConfigOverrides::default()
         },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
@@ -386,6 +392,7 @@ fn replay_request(args: &CalibrateArgs) -> Result<ReplayRequest> {
         read: args.read.options()?,
         gravity: args.site.gravity,
         model: args.model,
+        reference_temperature: args.reference_temperature,
     })
 }
 

@@ -13,6 +13,8 @@
 
 pub mod figures;
 
+use sinscal::filter::ThermalCovariance;
+use sinscal::model::layout::THERMAL_STATE_COUNT;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -92,6 +94,9 @@ pub struct PassSample {
     pub sigma: [f64; 24],
     pub nees: f64,
     pub dof: usize,
+    /// With thermal states: the NEES of the observable ones against the simulated IMU's
+    /// change per C, and how many those are.
+    pub thermal_nees: Option<(f64, usize)>,
 }
 
 /// Statistics of one parameter over the runs.
@@ -118,6 +123,18 @@ pub struct PassStats {
     /// Fraction of runs whose NEES is outside the single-run 95 % band.
     pub outside_fraction: f64,
     pub parameters: BTreeMap<String, ParameterStats>,
+    /// With thermal states: the mean NEES of the observable thermal states, its degrees of
+    /// freedom and the 95 % band of the mean.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub thermal: Option<ThermalNeesStats>,
+}
+
+/// The thermal states' NEES over the runs.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ThermalNeesStats {
+    pub nees_dof: usize,
+    pub nees_mean: f64,
+    pub nees_band: [f64; 2],
 }
 
 /// The JSON of `sinscal montecarlo`: the last pass at the top level, every pass in `passes`.
@@ -168,6 +185,12 @@ pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
             (name.to_string(), ParameterStats { mean_error, std_error, mean_sigma, std_z })
         })
         .collect();
+    let thermal: Vec<(f64, usize)> = samples.iter().filter_map(|s| s.thermal_nees).collect();
+    let thermal = (thermal.len() == samples.len() && !thermal.is_empty()).then(|| {
+        let dof = thermal.iter().map(|t| t.1).min().unwrap_or(0);
+        let (nees_mean, _) = mean_and_std(thermal.iter().map(|t| t.0));
+        ThermalNeesStats { nees_dof: dof, nees_mean, nees_band: nees_mean_band(thermal.len(), dof) }
+    });
     PassStats {
         pass,
         runs: samples.len(),
@@ -176,6 +199,7 @@ pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
         nees_band: nees_mean_band(samples.len(), dof),
         outside_fraction: outside as f64 / samples.len() as f64,
         parameters,
+        thermal,
     }
 }
 
@@ -183,7 +207,8 @@ pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
 /// first pass simulates, the later ones replay its samples); the state after every pass.
 pub fn run_one(config: &Config) -> Result<Vec<PassSample>> {
     let mut source = Simulated::new(config.simulator()?, None);
-    let mut passes = PassSamples { truth: config.errors.to_array(), passes: Vec::new() };
+    let thermal_truth = config.true_thermal().map(|t| t.linear_states());
+    let mut passes = PassSamples { truth: config.errors.to_array(), thermal_truth, passes: Vec::new() };
     in_process::run(&mut source, config.navigator_settings()?, Calibration::from_config(config)?, &mut passes)?;
     Ok(passes.passes)
 }
@@ -192,7 +217,19 @@ pub fn run_one(config: &Config) -> Result<Vec<PassSample>> {
 /// the simulator's truth, as the pass is folded.
 struct PassSamples {
     truth: [f64; 24],
+    /// The simulated IMU's change per C of the biases and scale factors (SI, the thermal states' order).
+    thermal_truth: Option<[f64; THERMAL_STATE_COUNT]>,
     passes: Vec<PassSample>,
+}
+
+/// `e^T P^-1 e` over the states marked `observable`, and how many those are (`None` when
+/// their covariance is not positive definite).
+fn thermal_nees(error: &[f64; THERMAL_STATE_COUNT], covariance: &ThermalCovariance, observable: &[bool; THERMAL_STATE_COUNT]) -> Option<(f64, usize)> {
+    let kept: Vec<usize> = (0..THERMAL_STATE_COUNT).filter(|&i| observable[i]).collect();
+    let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |a, b| covariance[(kept[a], kept[b])]);
+    let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|&i| error[i]));
+    let solved = p.cholesky()?.solve(&e);
+    Some((e.dot(&solved), kept.len()))
 }
 
 impl Progress for PassSamples {
@@ -206,7 +243,14 @@ impl Progress for PassSamples {
         let ratios = calibration.observability().ok_or("no observability after a pass")?;
         let observable: [bool; 24] = std::array::from_fn(|i| !is_unobservable(ratios[i]));
         let (nees, dof) = calibration.covariance().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
-        self.passes.push(PassSample { error, sigma, nees, dof });
+        let thermal_nees = match (self.thermal_truth, calibration.thermal(), calibration.thermal_observability()) {
+            (Some(truth), Some((estimate, last)), Some(ratios)) => {
+                let error: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| estimate[i] - truth[i]);
+                thermal_nees(&error, &last.covariance_state, &ratios.map(|r| !is_unobservable(r)))
+            }
+            _ => None,
+        };
+        self.passes.push(PassSample { error, sigma, nees, dof, thermal_nees });
         Ok(())
     }
 }
@@ -256,6 +300,12 @@ fn table(stats: &PassStats) -> String {
         nees_mean_band(1, stats.nees_dof)[0],
         nees_mean_band(1, stats.nees_dof)[1]
     );
+    if let Some(t) = &stats.thermal {
+        out += &format!(
+            "thermal states: NEES over {} observable: mean {:.2} (95 % band of the mean [{:.2}, {:.2}])\n",
+            t.nees_dof, t.nees_mean, t.nees_band[0], t.nees_band[1]
+        );
+    }
     out += &format!("{:<8} {:<11} {:>12} {:>12} {:>12} {:>8}\n", "param", "unit", "mean error", "std error", "mean sigma", "std z");
     for (name, unit) in PARAMETER_NAMES {
         let p = &stats.parameters[name];

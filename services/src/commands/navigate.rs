@@ -170,6 +170,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
         gravity: args.gravity,
         // No filter runs here.
         model: None,
+        reference_temperature: None,
     };
     let resolved = replay::resolve(&args.recording, &mut reader, &request)?;
     for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {

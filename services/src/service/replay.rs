@@ -92,6 +92,9 @@ pub struct ResolvedReplay {
     pub overrides: ConfigOverrides,
     /// What was resolved and how, one line each, for the user.
     pub report: Vec<String>,
+    /// For a calibration of a recording with a temperature: the reference temperature the 24
+    /// are reported at, and why.
+    pub thermal_note: Option<String>,
     /// Samples in the recording (one pass).
     pub samples: u64,
 }
@@ -112,6 +115,31 @@ pub struct ReplayRequest {
     pub gravity: Option<f64>,
     /// The filter's model (`--model`; default for a recording: extended).
     pub model: Option<ModelArg>,
+    /// The temperature to report the 24 at (`--reference-temperature`), deg C.
+    pub reference_temperature: Option<f64>,
+}
+
+/// A recording whose temperature spans less than this, C, is taken as at one temperature:
+/// the 24 are reported at its own (the middle of its range), not at a reference it never
+/// reached, where they would rest on temperature coefficients the data cannot determine.
+pub const STEADY_TEMPERATURE_SPAN_C: f64 = 2.0;
+
+/// The reference temperature of a replay and the line that says why (module doc of
+/// `sinscal::model::thermal`): given, the recording's own when it is steady, else the default.
+fn reference_temperature(range: &TemperatureRange, given: Option<f64>) -> (f64, String) {
+    let span = range.max_c - range.min_c;
+    let thermal = "the filter estimates how the biases and scale factors change per C";
+    match given {
+        Some(reference) => (reference, format!("{range}: {thermal}; the 24 at {reference} C (given)")),
+        None if span < STEADY_TEMPERATURE_SPAN_C => {
+            let own = (0.5 * (range.min_c + range.max_c) * 10.0).round() / 10.0;
+            (own, format!("{range}, steady (under {STEADY_TEMPERATURE_SPAN_C} C): the 24 at {own} C, the recording's own; the change per C cannot be determined from it"))
+        }
+        None => {
+            let reference = sinscal::model::thermal::DEFAULT_REFERENCE_TEMPERATURE_C;
+            (reference, format!("{range}: {thermal}; the 24 at {reference} C (the default; --reference-temperature to choose)"))
+        }
+    }
 }
 
 /// Resolve site, alignment window and noise for the recording `reader` streams, in one
@@ -187,8 +215,11 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             (arw, vrw)
         }
     };
+    let thermal = scan.temperature.map(|range| reference_temperature(&range, request.reference_temperature));
     let overrides = ConfigOverrides {
         passes: request.passes,
+        reference_temperature: thermal.as_ref().map(|(reference, _)| *reference),
+        recorded_temperature: thermal.is_some(),
         sample_rate_hz: Some(metadata.sample_rate_hz),
         align_seconds: Some(align_seconds),
         // The inertial-frame alignment works on a still and a swinging base alike, and a
@@ -204,7 +235,8 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         model: Some(request.model.unwrap_or(ModelArg::Extended)),
         ..ConfigOverrides::default()
     };
-    Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, samples: scan.samples })
+    let thermal_note = thermal.map(|(_, line)| line);
+    Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, thermal_note, samples: scan.samples })
 }
 
 /// A given alignment window must lie within the data and be at least [`MIN_STILL_S`]: the
