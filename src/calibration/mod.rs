@@ -295,6 +295,8 @@ impl Calibration {
     /// original prior carried through the fold (`r_0 = -J^-1 A`, `J^-1 P_0 J^-T`).
     pub fn estimator(&self) -> Estimator {
         let estimator = Estimator::new(self.estimator).for_pass(self.history.len() as u32).with_applied_geometry(self.accumulated_geometry);
+        // The thermal states' prior anchored as the 27's: their fold's Jacobian is I.
+        let estimator = estimator.with_thermal_prior_mean(&self.accumulated_thermal.map(|k| -k));
         if self.history.is_empty() && self.precalibration.is_none() {
             return estimator; // A = 0, J = I: the prior as it is
         }

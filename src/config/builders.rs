@@ -232,7 +232,7 @@ impl Config {
                 }),
             },
             bias_instability: self.bias_instability(),
-            thermal: self.has_temperature().then(|| ThermalTuning::from_prior(f.reference_temperature_c, &tuning)),
+            thermal: (f.thermal && self.has_temperature()).then(|| ThermalTuning::from_prior(f.reference_temperature_c, &tuning)),
             rate_half_window_samples: crate::stages::rate::half_window_for_quantum(
                 f.gyro_quantum_arcsec * ARCSEC,
                 1.0 / self.sample_rate_hz,

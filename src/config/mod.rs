@@ -306,9 +306,11 @@ pub struct FilterConfig {
     /// The gyros' pulse weight (angle quantum), arcsec; 0: not quantized. Sets the window
     /// of the extended model's rate estimate ([`crate::stages::rate::half_window_for_quantum`]).
     pub gyro_quantum_arcsec: f64,
-    /// The temperature the 24 are estimated at when the data carry a temperature, deg C (the
-    /// filter then has thermal states, [`crate::model::thermal`]).
+    /// The temperature the 24 are estimated at with `thermal`, deg C.
     pub reference_temperature_c: f64,
+    /// Estimate how the biases and scale factors change per C (twelve thermal states,
+    /// [`crate::model::thermal`]); needs data that carry the IMU's temperature.
+    pub thermal: bool,
 }
 
 impl Default for FilterConfig {
@@ -327,6 +329,7 @@ impl Default for FilterConfig {
             bias_correlation_time_s: None,
             gyro_quantum_arcsec: 0.0,
             reference_temperature_c: crate::model::thermal::DEFAULT_REFERENCE_TEMPERATURE_C,
+            thermal: false,
         }
     }
 }

@@ -258,6 +258,15 @@ impl Estimator {
         self
     }
 
+    /// The same estimator with its thermal states (if any) starting from `mean` (SI per C)
+    /// instead of zero: the original prior of the total change per C, carried into the
+    /// coordinates of a later pass (the residual's prior mean is minus what the compensator
+    /// already applies), so that the prior counts once, however many passes run.
+    pub fn with_thermal_prior_mean(mut self, mean: &[f64; THERMAL_STATE_COUNT]) -> Self {
+        self.filter.set_thermal_prior_mean(mean);
+        self
+    }
+
     /// True between propagation blocks (no sample accumulated since the last propagation):
     /// the only instants at which [`Self::feed_back`] is exact.
     pub fn at_block_boundary(&self) -> bool {

@@ -24,6 +24,8 @@ pub(crate) trait ModelFilter: std::fmt::Debug {
     fn sigma(&self) -> Vec<f64>;
     /// The 27 paper parameter states start from `mean` with `covariance` (SI).
     fn set_parameter_prior(&mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance);
+    /// The thermal states (if any) start from `mean` (SI per C), their covariance kept.
+    fn set_thermal_prior_mean(&mut self, mean: &[f64; THERMAL_STATE_COUNT]);
     /// Adds a sample, with the body's motion (extended model) and its temperature offset
     /// `T - T_ref` (thermal states), to the block ([`CalibrationFilter::accumulate_moving`]).
     fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, temperature_offset_c: f64, dt: f64);
@@ -82,6 +84,12 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
     fn set_parameter_prior(&mut self, mean: &[f64; ERROR_STATE_COUNT], covariance: &ParameterCovariance) {
         self.x.fixed_rows_mut::<ERROR_STATE_COUNT>(NAV_STATE_COUNT).copy_from_slice(mean);
         self.p.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(NAV_STATE_COUNT, NAV_STATE_COUNT).copy_from(covariance);
+    }
+
+    fn set_thermal_prior_mean(&mut self, mean: &[f64; THERMAL_STATE_COUNT]) {
+        if layout::has_thermal(P) {
+            self.x.fixed_rows_mut::<THERMAL_STATE_COUNT>(NAV_STATE_COUNT + layout::thermal(P)).copy_from_slice(mean);
+        }
     }
 
     fn accumulate_moving(&mut self, c_bn_mid: &Matrix3<f64>, w_ib_b: &Vector3<f64>, f_b: &Vector3<f64>, motion: Option<&BodyMotion>, temperature_offset_c: f64, dt: f64) {

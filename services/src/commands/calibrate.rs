@@ -87,6 +87,11 @@ pub struct CalibrateArgs {
     /// recording's own temperature when it hardly changes; overrides `[filter] reference_temperature_c`).
     #[arg(long, value_name = "C")]
     reference_temperature: Option<f64>,
+    /// Estimate how the biases and scale factors change per C (twelve thermal states) from a
+    /// temperature that changes during the data (a warm-up); needs a temperature_c column or a
+    /// simulated [temperature] (`[filter] thermal = true` in a config).
+    #[arg(long)]
+    thermal: bool,
     #[command(flatten, next_help_heading = "Filter and alignment")]
     bias_instability: BiasInstabilityArgs,
     #[command(flatten, next_help_heading = "Filter and alignment")]
@@ -221,6 +226,7 @@ pub fn calibrate(args: CalibrateArgs) -> Result<()> {
             gravity: args.site.gravity,
             model: args.model,
             reference_temperature: args.reference_temperature,
+            thermal: args.thermal,
             ..ConfigOverrides::default()
         },
         Data::Replayed { resolved, .. } => resolved.overrides.clone(),
@@ -393,6 +399,7 @@ fn replay_request(args: &CalibrateArgs) -> Result<ReplayRequest> {
         gravity: args.site.gravity,
         model: args.model,
         reference_temperature: args.reference_temperature,
+        thermal: args.thermal,
     })
 }
 

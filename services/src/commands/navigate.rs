@@ -171,6 +171,7 @@ pub fn run(args: NavigateArgs) -> Result<()> {
         // No filter runs here.
         model: None,
         reference_temperature: None,
+        thermal: false,
     };
     let resolved = replay::resolve(&args.recording, &mut reader, &request)?;
     for line in resolved.report.iter().filter(|line| !line.starts_with("filter noise")) {

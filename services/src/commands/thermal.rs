@@ -24,9 +24,9 @@ use crate::outputs::tables::print_stdout;
 use sinscal::maths::chi_square::{chi_square_quantile, P_999};
 use sinscal::model::covariance::ResultCovariance;
 use sinscal::model::errors::{ParameterSet, SensorErrors, PARAMETER_NAMES};
+use sinscal::model::thermal::TemperatureSpan;
 use sinscal::model::thermal::{ThermalGroups, ThermalTerm, ThermalTerms, DEFAULT_REFERENCE_TEMPERATURE_C, MAX_THERMAL_ORDER, TEMPERATURE_RANGE_C};
 use sinscal::model::thermal_fit::{fit, ParameterCovariance24, ThermalFit, ThermalObservation, FITTED_PARAMETERS};
-use sinscal::model::thermal::TemperatureSpan;
 
 /// A result whose own data span more than this was not calibrated at one temperature, deg C.
 pub const WIDE_SPAN_C: f64 = 2.0;

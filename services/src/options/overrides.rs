@@ -46,9 +46,10 @@ pub struct ConfigOverrides {
     pub feedback: Option<Feedback>,
     /// The temperature the 24 are estimated at when the data carry one, deg C.
     pub reference_temperature: Option<f64>,
-    /// The recording replayed has a temperature for every sample: the filter carries the
-    /// thermal states (set by the replay, not by a user).
+    /// The recording replayed has a temperature for every sample (set by the replay, not by a user).
     pub recorded_temperature: bool,
+    /// Estimate how the biases and scale factors change per C.
+    pub thermal: bool,
 }
 
 /// The groups of config overrides, by the stage that reads them.
@@ -150,6 +151,10 @@ pub struct FilterOverrideArgs {
     /// service; a user never gives it).
     #[arg(long, hide = true)]
     pub recorded_temperature: bool,
+    /// Estimate how the biases and scale factors change per C (twelve thermal states; needs a
+    /// temperature in the data; `[filter] thermal = true` in a config).
+    #[arg(long)]
+    pub thermal: bool,
 }
 
 /// The bias instability the filter models with Gauss-Markov states (overrides `[filter]`).
@@ -195,7 +200,7 @@ impl NavigationOverrideArgs {
 impl FilterOverrideArgs {
     fn apply(&self, o: &mut ConfigOverrides) {
         (o.arw, o.vrw, o.model, o.bias_instability) = (self.arw, self.vrw, self.model, self.bias_instability);
-        (o.reference_temperature, o.recorded_temperature) = (self.reference_temperature, self.recorded_temperature);
+        (o.reference_temperature, o.recorded_temperature, o.thermal) = (self.reference_temperature, self.recorded_temperature, self.thermal);
     }
 }
 
@@ -284,6 +289,10 @@ impl ConfigOverrides {
             config.filter.reference_temperature_c = reference;
         }
         config.recorded_temperature |= self.recorded_temperature;
+        config.filter.thermal |= self.thermal;
+        if config.filter.thermal && !config.has_temperature() {
+            bail!("--thermal (or [filter] thermal = true): the data carry no temperature (a recording's temperature_c column, or a simulated [temperature]) to estimate the change per C from");
+        }
         let filter = &mut config.filter;
         let noise_flags = [
             ("--arw", self.arw, &mut filter.arw_deg_per_sqrt_h),
@@ -338,6 +347,9 @@ impl ConfigOverrides {
         push(OverrideGroup::Filter, "--bias-correlation-s", b.bias_correlation_s.map(|v| v.to_string()));
         if self.recorded_temperature && groups.contains(&OverrideGroup::Filter) {
             args.push("--recorded-temperature".to_string());
+        }
+        if self.thermal && groups.contains(&OverrideGroup::Filter) {
+            args.push("--thermal".to_string());
         }
         args
     }

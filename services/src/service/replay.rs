@@ -117,6 +117,8 @@ pub struct ReplayRequest {
     pub model: Option<ModelArg>,
     /// The temperature to report the 24 at (`--reference-temperature`), deg C.
     pub reference_temperature: Option<f64>,
+    /// Estimate the change per C (`--thermal`).
+    pub thermal: bool,
 }
 
 /// A recording whose temperature spans less than this, C, is taken as at one temperature:
@@ -215,11 +217,15 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             (arw, vrw)
         }
     };
-    let thermal = scan.temperature.map(|range| reference_temperature(&range, request.reference_temperature));
+    let thermal = scan.temperature.map(|range| match request.thermal {
+        true => reference_temperature(&range, request.reference_temperature),
+        false => (0.0, format!("{range}: carried, not modelled (--thermal estimates how the biases and scale factors change per C)")),
+    });
     let overrides = ConfigOverrides {
         passes: request.passes,
-        reference_temperature: thermal.as_ref().map(|(reference, _)| *reference),
+        reference_temperature: thermal.as_ref().filter(|_| request.thermal).map(|(reference, _)| *reference),
         recorded_temperature: thermal.is_some(),
+        thermal: request.thermal,
         sample_rate_hz: Some(metadata.sample_rate_hz),
         align_seconds: Some(align_seconds),
         // The inertial-frame alignment works on a still and a swinging base alike, and a
