@@ -323,10 +323,7 @@ impl CalibrationResult {
 
     /// The thermal states' rows (per C, at the reference temperature's 24), when estimated.
     fn thermal_rows(&self, out: &mut String) {
-        let states = |terms: Option<crate::model::thermal::ThermalTerms>| {
-            let per_c = terms?.per_c?;
-            Some(crate::model::thermal::ThermalModel { reference_c: 0.0, terms: vec![per_c.to_state()] }.linear_states())
-        };
+        let states = |terms: Option<crate::model::thermal::ThermalTerms>| Some(terms?.per_c?.filter_states());
         let (Some(estimate), Some(sigma)) = (states(self.estimate.thermal), states(self.sigma.thermal)) else { return };
         let truth = states(self.truth.and_then(|t| t.thermal));
         for (i, name) in THERMAL_STATE_NAMES.iter().enumerate() {

@@ -6,7 +6,8 @@
 mod recording_common;
 
 use recording_common::*;
-use sinscal::recording::{RecordingReader, TemperatureRange, INCREMENT_COLUMNS, TEMPERATURE_COLUMN};
+use sinscal::model::thermal::TemperatureSpan;
+use sinscal::recording::{RecordingReader, INCREMENT_COLUMNS, TEMPERATURE_COLUMN};
 
 /// Five rows of (time, three gyro values, three accel values, temperature).
 const ROWS: [[f64; 8]; 5] = [
@@ -99,7 +100,7 @@ fn a_file_without_the_column_reads_as_before() {
         .collect();
     assert_eq!(recording.samples, expected);
     assert!(recording.samples.iter().all(|s| s.temperature_c.is_nan()));
-    assert_eq!(TemperatureRange::of(&recording.samples), None);
+    assert_eq!(TemperatureSpan::of(recording.samples.iter().map(|s| s.temperature_c)), None);
     let mut text = Vec::new();
     write_csv_to(&mut text, "memory", &recording, CsvForm::Increments).unwrap();
     let text = String::from_utf8(text).unwrap();

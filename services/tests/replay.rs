@@ -143,7 +143,7 @@ fn the_temperature_survives_convert_compensate_and_the_record_tap() {
     let (csv, bin, back, compensated) = (dir.join("warm.csv"), dir.join("warm.bin"), dir.join("back.csv"), dir.join("compensated.csv"));
     write_csv(&csv, &recording, CsvForm::Increments).unwrap();
     let output = ok(sinscal(["convert", s(&csv), s(&bin)]));
-    let range = sinscal::recording::TemperatureRange::of(&recording.samples).unwrap().to_string();
+    let range = sinscal::recording::describe_temperature(sinscal::model::thermal::TemperatureSpan::of(recording.samples.iter().map(|s| s.temperature_c)));
     assert!(String::from_utf8_lossy(&output.stderr).contains(&range), "no {range:?} in {}", String::from_utf8_lossy(&output.stderr));
     let binary = sinscal::recording::read_binary(&bin).unwrap();
     assert_eq!((binary.metadata.has_temperature, bits(&binary)), (true, bits(&recording)));

@@ -21,7 +21,7 @@ fn scratch(name: &str) -> PathBuf {
 fn thermal_states(value: &Value) -> [f64; THERMAL_STATE_COUNT] {
     let terms: ThermalTerms = serde_json::from_value(value.clone()).expect("a thermal object");
     let per_c = terms.per_c.expect("a per_c term");
-    sinscal::model::thermal::ThermalModel { reference_c: 0.0, terms: vec![per_c.to_state()] }.linear_states()
+    per_c.filter_states()
 }
 
 fn calibrate(config: &str, json: &std::path::Path) -> (Value, String) {

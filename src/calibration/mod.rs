@@ -59,7 +59,7 @@ use crate::model::layout::GEOMETRY_STATE_COUNT;
 use crate::model::layout::NAV_STATE_COUNT;
 use crate::model::layout::THERMAL_STATE_COUNT;
 use crate::model::layout::{ERROR_STATE_COUNT, PINNED_ACCEL_MATRIX_ENTRIES};
-use crate::model::thermal::{ThermalGroups, ThermalModel, ThermalTerms, THERMAL_STATE_NAMES};
+use crate::model::thermal::{ThermalGroups, ThermalModel, ThermalTerm, ThermalTerms, THERMAL_STATE_NAMES};
 use crate::stages::compensator::Compensator;
 use crate::stages::estimator::{Estimator, EstimatorError, EstimatorSettings, FilterModel, GeometryEstimate, PassEstimate, ThermalEstimate};
 use crate::stages::navigator::{Navigator, NavigatorSettings};
@@ -433,8 +433,7 @@ impl Calibration {
             None => sigma,
         };
         if let Some(t) = last.thermal {
-            let per_c = ThermalModel::linear(0.0, &t.sigma_state).to_terms(ThermalGroups::FILTER).per_c;
-            sigma.thermal = Some(ThermalTerms { per_c, ..ThermalTerms::default() });
+            sigma.thermal = Some(ThermalTerms { per_c: Some(ThermalTerm::of_filter_states(&t.sigma_state)), ..ThermalTerms::default() });
         }
         Some(sigma)
     }

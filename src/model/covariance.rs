@@ -20,6 +20,17 @@ pub struct ResultCovariance {
     pub matrix: Vec<Vec<f64>>,
 }
 
+/// `e^T P^-1 e` over the entries `observable` marks, with their block of the covariance
+/// `covariance(i, j)` (the marginal covariance of those), and how many they are; `None` when
+/// that block is not positive definite.
+pub fn nees_over(covariance: impl Fn(usize, usize) -> f64, error: &[f64], observable: &[bool]) -> Option<(f64, usize)> {
+    let kept: Vec<usize> = (0..error.len()).filter(|i| observable[*i]).collect();
+    let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |i, j| covariance(kept[i], kept[j]));
+    let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|i| error[*i]));
+    let cholesky = p.cholesky()?;
+    Some((e.dot(&cholesky.solve(&e)), kept.len()))
+}
+
 impl ResultCovariance {
     /// The covariance of the 27 filter states (SI) mapped to the 24 result parameters:
     /// `J P J^T`, where column `j` of `J` is what state `j` alone becomes in result units
@@ -97,11 +108,7 @@ impl ResultCovariance {
         if self.matrix.len() < 24 || self.matrix.iter().any(|row| row.len() < 24) {
             return None;
         }
-        let kept: Vec<usize> = (0..24).filter(|i| observable[*i]).collect();
-        let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |i, j| self.matrix[kept[i]][kept[j]]);
-        let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|i| error[*i]));
-        let cholesky = p.cholesky()?;
-        Some((e.dot(&cholesky.solve(&e)), kept.len()))
+        nees_over(|i, j| self.matrix[i][j], error, observable)
     }
 
     /// The correlation of parameters `i` and `j`.

@@ -71,29 +71,13 @@ impl ThermalModel {
     /// The linear model of the filter's thermal states `k` ([`crate::model::layout`] thermal
     /// block order: gyro bias, accelerometer bias, gyro scale, accelerometer scale, per C, SI).
     pub fn linear(reference_c: f64, k: &[f64; THERMAL_STATE_COUNT]) -> Self {
-        let mut term = [0.0; ERROR_STATE_COUNT];
-        for i in 0..3 {
-            term[BG + i] = k[THERMAL_GYRO_BIAS + i];
-            term[BA + i] = k[THERMAL_ACCEL_BIAS + i];
-            term[DKG + 4 * i] = k[THERMAL_GYRO_SCALE + i];
-            term[DKA + 4 * i] = k[THERMAL_ACCEL_SCALE + i];
-        }
-        ThermalModel { reference_c, terms: vec![term] }
+        ThermalModel { reference_c, terms: vec![filter_term(k)] }
     }
 
     /// The filter's thermal states of the power-1 term (the inverse of [`Self::linear`] on
     /// the groups the filter has; zero without a power-1 term).
     pub fn linear_states(&self) -> [f64; THERMAL_STATE_COUNT] {
-        let mut k = [0.0; THERMAL_STATE_COUNT];
-        if let Some(term) = self.terms.first() {
-            for i in 0..3 {
-                k[THERMAL_GYRO_BIAS + i] = term[BG + i];
-                k[THERMAL_ACCEL_BIAS + i] = term[BA + i];
-                k[THERMAL_GYRO_SCALE + i] = term[DKG + 4 * i];
-                k[THERMAL_ACCEL_SCALE + i] = term[DKA + 4 * i];
-            }
-        }
-        k
+        self.terms.first().map_or([0.0; THERMAL_STATE_COUNT], filter_states)
     }
 
     /// The model in the result's units (module doc); `groups` says which groups to write
@@ -102,6 +86,32 @@ impl ThermalModel {
         let term = |k: usize| self.terms.get(k).map(|t| ThermalTerm::from_state(t, groups));
         ThermalTerms { reference_c: Some(self.reference_c), per_c: term(0), per_c2: term(1), per_c3: term(2) }
     }
+}
+
+/// The 27-state term of the filter's thermal states `k` (their block order, SI per C): the
+/// biases and the diagonals of dKg and dKa.
+fn filter_term(k: &[f64; THERMAL_STATE_COUNT]) -> [f64; ERROR_STATE_COUNT] {
+    let mut term = [0.0; ERROR_STATE_COUNT];
+    for i in 0..3 {
+        term[BG + i] = k[THERMAL_GYRO_BIAS + i];
+        term[BA + i] = k[THERMAL_ACCEL_BIAS + i];
+        term[DKG + 4 * i] = k[THERMAL_GYRO_SCALE + i];
+        term[DKA + 4 * i] = k[THERMAL_ACCEL_SCALE + i];
+    }
+    term
+}
+
+/// The filter's thermal states of a 27-state term: the inverse of [`filter_term`] on the
+/// groups the filter has.
+fn filter_states(term: &[f64; ERROR_STATE_COUNT]) -> [f64; THERMAL_STATE_COUNT] {
+    let mut k = [0.0; THERMAL_STATE_COUNT];
+    for i in 0..3 {
+        k[THERMAL_GYRO_BIAS + i] = term[BG + i];
+        k[THERMAL_ACCEL_BIAS + i] = term[BA + i];
+        k[THERMAL_GYRO_SCALE + i] = term[DKG + 4 * i];
+        k[THERMAL_ACCEL_SCALE + i] = term[DKA + 4 * i];
+    }
+    k
 }
 
 /// Which groups of the 24 a thermal model carries.
@@ -221,6 +231,16 @@ impl ThermalTerm {
         }
     }
 
+    /// The term of the filter's thermal states `k` (SI per C), in the result's units.
+    pub fn of_filter_states(k: &[f64; THERMAL_STATE_COUNT]) -> Self {
+        ThermalTerm::from_state(&filter_term(k), ThermalGroups::FILTER)
+    }
+
+    /// The filter's thermal states of this term (SI per C; the groups the filter has).
+    pub fn filter_states(&self) -> [f64; THERMAL_STATE_COUNT] {
+        filter_states(&self.to_state())
+    }
+
     /// The 27 states of this term, SI per C^k (absent groups zero).
     pub fn to_state(&self) -> [f64; ERROR_STATE_COUNT] {
         SensorErrors::from_parameters(&self.to_parameters()).to_state()
@@ -278,6 +298,11 @@ impl TemperatureSpan {
         let mut tally = TemperatureTally::default();
         temperatures_c.into_iter().for_each(|t| tally.add(t));
         tally.span()
+    }
+
+    /// The difference between the hottest and the coldest reading, deg C.
+    pub fn span_c(&self) -> f64 {
+        self.max_c - self.min_c
     }
 }
 

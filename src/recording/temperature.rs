@@ -6,9 +6,7 @@
 //! sample carries [`NO_TEMPERATURE_C`](crate::stages::messages::NO_TEMPERATURE_C). There are no per-sample holes: a thermometer that
 //! missed a reading is a defect of the file, named where it is, not a sample to guess.
 
-use std::fmt;
-
-use crate::model::thermal::temperature_in_range;
+use crate::model::thermal::{temperature_in_range, TemperatureSpan};
 use crate::stages::messages::ImuSample;
 
 use super::number;
@@ -33,53 +31,20 @@ pub(crate) fn check_temperature(sample: &ImuSample, has_temperature: bool) -> Re
     }
 }
 
-/// The coldest and hottest readings of a recording, deg C.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TemperatureRange {
-    pub min_c: f64,
-    pub max_c: f64,
-}
-
-impl TemperatureRange {
-    /// The range of the samples' readings; `None` when none has one ([`NO_TEMPERATURE_C`](crate::stages::messages::NO_TEMPERATURE_C)).
-    pub fn of<'a>(samples: impl IntoIterator<Item = &'a ImuSample>) -> Option<Self> {
-        samples.into_iter().fold(None, TemperatureRange::extend)
-    }
-
-    /// `range` widened by the sample's reading (unchanged for a sample without one), for a
-    /// summary built as a recording streams past.
-    pub fn extend(range: Option<Self>, sample: &ImuSample) -> Option<Self> {
-        let t = sample.temperature_c;
-        if t.is_nan() {
-            return range;
-        }
-        Some(match range {
-            None => TemperatureRange { min_c: t, max_c: t },
-            Some(r) => TemperatureRange { min_c: r.min_c.min(t), max_c: r.max_c.max(t) },
-        })
-    }
-
-    /// The difference between the hottest and the coldest reading, deg C.
-    pub fn span_c(&self) -> f64 {
-        self.max_c - self.min_c
-    }
-}
-
-impl fmt::Display for TemperatureRange {
-    /// `temperature 21.5 to 34.25 deg C (span 12.75 deg C)`: the readings as stored, the
-    /// span to a micro-degree (the difference's rounding, 14.329999999999998, is no reading).
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let span_c = (self.span_c() * SPAN_STEPS_PER_C).round() / SPAN_STEPS_PER_C;
-        write!(f, "temperature {} to {} deg C (span {} deg C)", number(self.min_c), number(self.max_c), number(span_c))
-    }
-}
-
-/// The span of a [`TemperatureRange`] is shown to 1 / this, deg C.
+/// The span of a recording's temperature is shown to 1 / this, deg C.
 const SPAN_STEPS_PER_C: f64 = 1e6;
 
-/// What a summary says of a recording's temperature: its range, or that it has none.
-pub fn describe_temperature(range: Option<TemperatureRange>) -> String {
-    range.map_or_else(|| "no temperature".to_string(), |r| r.to_string())
+/// What a summary says of a recording's temperature: `temperature 21.5 to 34.25 deg C (span
+/// 12.75 deg C)`, the readings as stored and the span to a micro-degree (the difference's
+/// rounding, 14.329999999999998, is no reading), or that it has none.
+pub fn describe_temperature(span: Option<TemperatureSpan>) -> String {
+    span.map_or_else(
+        || "no temperature".to_string(),
+        |r| {
+            let span_c = (r.span_c() * SPAN_STEPS_PER_C).round() / SPAN_STEPS_PER_C;
+            format!("temperature {} to {} deg C (span {} deg C)", number(r.min_c), number(r.max_c), number(span_c))
+        },
+    )
 }
 
 #[cfg(test)]
@@ -104,12 +69,13 @@ mod tests {
 
     #[test]
     fn the_range_skips_samples_without_a_reading() {
-        assert_eq!(TemperatureRange::of(&[at(NO_TEMPERATURE_C)]), None);
-        let range = TemperatureRange::of(&[at(30.0), at(21.5), at(34.25)]).unwrap();
+        let span = |samples: &[ImuSample]| TemperatureSpan::of(samples.iter().map(|s| s.temperature_c));
+        assert_eq!(span(&[at(NO_TEMPERATURE_C)]), None);
+        let range = span(&[at(30.0), at(21.5), at(34.25)]).unwrap();
         assert_eq!((range.min_c, range.max_c, range.span_c()), (21.5, 34.25, 12.75));
-        assert_eq!(range.to_string(), "temperature 21.5 to 34.25 deg C (span 12.75 deg C)");
+        assert_eq!(describe_temperature(Some(range)), "temperature 21.5 to 34.25 deg C (span 12.75 deg C)");
         assert_eq!(describe_temperature(None), "no temperature");
-        let rounded = TemperatureRange { min_c: 20.0, max_c: 34.33 };
-        assert_eq!(rounded.to_string(), "temperature 20 to 34.33 deg C (span 14.33 deg C)", "span {}", rounded.span_c());
+        let rounded = TemperatureSpan { mean_c: 27.0, min_c: 20.0, max_c: 34.33 };
+        assert_eq!(describe_temperature(Some(rounded)), "temperature 20 to 34.33 deg C (span 14.33 deg C)", "span {}", rounded.span_c());
     }
 }

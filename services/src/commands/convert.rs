@@ -32,7 +32,7 @@ pub fn convert(args: ConvertArgs) -> Result<()> {
     let recording = sinscal::recording::read_recording(&args.input, &options)?;
     check_units_of(&args.input, &recording, &options)?;
     write_recording(&args.output, &recording)?;
-    let temperature = sinscal::recording::describe_temperature(sinscal::recording::TemperatureRange::of(&recording.samples));
+    let temperature = sinscal::recording::describe_temperature(sinscal::model::thermal::TemperatureSpan::of(recording.samples.iter().map(|s| s.temperature_c)));
     eprintln!("{} -> {}: {} samples, {temperature}", args.input.display(), args.output.display(), recording.samples.len());
     Ok(())
 }

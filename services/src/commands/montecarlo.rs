@@ -13,7 +13,7 @@
 
 pub mod figures;
 
-use sinscal::filter::ThermalCovariance;
+use sinscal::model::covariance::nees_over;
 use sinscal::model::layout::THERMAL_STATE_COUNT;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -222,16 +222,6 @@ struct PassSamples {
     passes: Vec<PassSample>,
 }
 
-/// `e^T P^-1 e` over the states marked `observable`, and how many those are (`None` when
-/// their covariance is not positive definite).
-fn thermal_nees(error: &[f64; THERMAL_STATE_COUNT], covariance: &ThermalCovariance, observable: &[bool; THERMAL_STATE_COUNT]) -> Option<(f64, usize)> {
-    let kept: Vec<usize> = (0..THERMAL_STATE_COUNT).filter(|&i| observable[i]).collect();
-    let p = nalgebra::DMatrix::from_fn(kept.len(), kept.len(), |a, b| covariance[(kept[a], kept[b])]);
-    let e = nalgebra::DVector::from_iterator(kept.len(), kept.iter().map(|&i| error[i]));
-    let solved = p.cholesky()?.solve(&e);
-    Some((e.dot(&solved), kept.len()))
-}
-
 impl Progress for PassSamples {
     fn pass_progress(&mut self, _pass: u32, _done: u64) {}
     fn pass_done(&mut self, _pass: u32) {}
@@ -246,7 +236,7 @@ impl Progress for PassSamples {
         let thermal_nees = match (self.thermal_truth, calibration.thermal(), calibration.thermal_observability()) {
             (Some(truth), Some((estimate, last)), Some(ratios)) => {
                 let error: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| estimate[i] - truth[i]);
-                thermal_nees(&error, &last.covariance_state, &ratios.map(|r| !is_unobservable(r)))
+                nees_over(|i, j| last.covariance_state[(i, j)], &error, &ratios.map(|r| !is_unobservable(r)))
             }
             _ => None,
         };

@@ -311,7 +311,7 @@ pub fn run(command: &ServiceCommand) -> Result<String> {
             let mut metadata = sinscal::recording::RecordingMetadata::for_config(&config, format!("sinscal-record of pipeline {pipeline}"));
             // The tapped source's samples say whether they carry a temperature (a replayed
             // recording's, kept on the way); the writer refuses a mixture.
-            metadata.has_temperature = sinscal::recording::TemperatureRange::of(&samples).is_some();
+            metadata.has_temperature = sinscal::model::thermal::TemperatureSpan::of(samples.iter().map(|s| s.temperature_c)).is_some();
             let recording = sinscal::recording::Recording { metadata, samples };
             write_recording(&a.out, &recording)?;
             Ok(format!("wrote {} samples to {}", recording.samples.len(), a.out.display()))

@@ -18,7 +18,8 @@ use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_S
 use sinscal::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::maths::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::maths::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
-use sinscal::recording::{describe_temperature, read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader, TemperatureRange};
+use sinscal::model::thermal::{TemperatureSpan, TemperatureTally};
+use sinscal::recording::{describe_temperature, read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
 use sinscal::stages::messages::ImuSample;
 
 use crate::options::overrides::{AlignmentArg, ConfigOverrides, ModelArg};
@@ -50,7 +51,7 @@ struct Scan {
     /// The clock of the time stamps at the recording's rate, and the jitter about it.
     clock: ClockFit,
     /// The coldest and hottest temperature readings, if the recording has them.
-    temperature: Option<TemperatureRange>,
+    temperature: Option<TemperatureSpan>,
 }
 
 /// Read `reader` to the end (every sample checked), then rewind it. The prefix runs up to
@@ -61,10 +62,10 @@ fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, read: &ReadOpt
     let mut clock = ClockCheck::new(reader.metadata(), read);
     let (mut samples, mut start_s, mut end_s) = (0, None, 0.0);
     let mut prefix = Vec::new();
-    let mut temperature = None;
+    let mut temperature = TemperatureTally::default();
     for sample in reader.by_ref() {
         let sample = sample?;
-        temperature = TemperatureRange::extend(temperature, &sample);
+        temperature.add(sample.temperature_c);
         let start_s = *start_s.get_or_insert(sample.time_s - sample.dt_s);
         samples += 1;
         end_s = sample.time_s;
@@ -81,7 +82,7 @@ fn scan(reader: &mut RecordingReader, align_seconds: Option<f64>, read: &ReadOpt
     }
     let clock = clock.finish().context("time stamps")?;
     reader.rewind()?;
-    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment, clock, temperature })
+    Ok(Scan { samples, duration_s: start_s.map_or(0.0, |start| end_s - start), prefix, alignment, clock, temperature: temperature.span() })
 }
 
 /// Settings resolved for calibrating one recording.
@@ -128,18 +129,24 @@ pub const STEADY_TEMPERATURE_SPAN_C: f64 = 2.0;
 
 /// The reference temperature of a replay and the line that says why (module doc of
 /// `sinscal::model::thermal`): given, the recording's own when it is steady, else the default.
-fn reference_temperature(range: &TemperatureRange, given: Option<f64>) -> (f64, String) {
-    let span = range.max_c - range.min_c;
+fn reference_temperature(range: &TemperatureSpan, given: Option<f64>) -> (f64, String) {
+    let span = range.span_c();
+    let described = describe_temperature(Some(*range));
     let thermal = "the filter estimates how the biases and scale factors change per C";
     match given {
-        Some(reference) => (reference, format!("{range}: {thermal}; the 24 at {reference} C (given)")),
+        Some(reference) => (reference, format!("{described}: {thermal}; the 24 at {reference} C (given)")),
         None if span < STEADY_TEMPERATURE_SPAN_C => {
             let own = (0.5 * (range.min_c + range.max_c) * 10.0).round() / 10.0;
-            (own, format!("{range}, steady (under {STEADY_TEMPERATURE_SPAN_C} C): the 24 at {own} C, the recording's own; the change per C cannot be determined from it"))
+            (
+                own,
+                format!(
+                    "{described}, steady (under {STEADY_TEMPERATURE_SPAN_C} C): the 24 at {own} C, the recording's own; the change per C cannot be determined from it"
+                ),
+            )
         }
         None => {
             let reference = sinscal::model::thermal::DEFAULT_REFERENCE_TEMPERATURE_C;
-            (reference, format!("{range}: {thermal}; the 24 at {reference} C (the default; --reference-temperature to choose)"))
+            (reference, format!("{described}: {thermal}; the 24 at {reference} C (the default; --reference-temperature to choose)"))
         }
     }
 }
@@ -217,14 +224,21 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             (arw, vrw)
         }
     };
-    let thermal = scan.temperature.map(|range| match request.thermal {
-        true => reference_temperature(&range, request.reference_temperature),
-        false => (0.0, format!("{range}: carried, not modelled (--thermal estimates how the biases and scale factors change per C)")),
-    });
+    // The reference temperature (with --thermal only) and the line that says what is done with the temperature.
+    let (reference, thermal_note) = match (scan.temperature, request.thermal) {
+        (Some(range), true) => {
+            let (reference, line) = reference_temperature(&range, request.reference_temperature);
+            (Some(reference), Some(line))
+        }
+        (Some(range), false) => {
+            (None, Some(format!("{}: carried, not modelled (--thermal estimates how the biases and scale factors change per C)", describe_temperature(Some(range)))))
+        }
+        (None, _) => (None, None),
+    };
     let overrides = ConfigOverrides {
         passes: request.passes,
-        reference_temperature: thermal.as_ref().filter(|_| request.thermal).map(|(reference, _)| *reference),
-        recorded_temperature: thermal.is_some(),
+        reference_temperature: reference,
+        recorded_temperature: scan.temperature.is_some(),
         thermal: request.thermal,
         sample_rate_hz: Some(metadata.sample_rate_hz),
         align_seconds: Some(align_seconds),
@@ -241,7 +255,6 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
         model: Some(request.model.unwrap_or(ModelArg::Extended)),
         ..ConfigOverrides::default()
     };
-    let thermal_note = thermal.map(|(_, line)| line);
     Ok(ResolvedReplay { recording: path.to_path_buf(), overrides, report, thermal_note, samples: scan.samples })
 }
 
