@@ -48,7 +48,9 @@ fn a_warm_up_gives_the_change_per_c_within_its_sigma_and_the_24_at_the_reference
         assert!(z.abs() < 4.0, "{name}: estimate {} truth {} sigma {} ({z:.2} sigma)\n{table}", estimate[i], truth[i], sigma[i]);
         checked += 1;
     }
-    assert!(checked >= 8, "only {checked} thermal states determined: {unobservable:?}\n{table}");
+    assert_eq!(checked, THERMAL_STATE_COUNT, "thermal states not determined: {unobservable:?}\n{table}");
+    // The 600 s initial dwell is cut: the filter sees the warm-up from 300 s on (24.3 C).
+    assert_eq!(result["provenance"]["alignment"]["seconds"], 300.0, "{}", result["provenance"]["alignment"]);
     let temperature = &result["temperature"];
     assert!(temperature["min_c"].as_f64().unwrap() > 19.9 && temperature["max_c"].as_f64().unwrap() < 35.0, "{temperature}");
     assert!(table.contains("Ba_x/C") && table.contains("the 24 above are at 25 C"), "{table}");
@@ -94,6 +96,7 @@ fn a_recording_with_a_temperature_column_turns_the_thermal_states_on() {
     };
     let (text, result) = run(&["--thermal"]);
     assert!(text.contains("the filter estimates how the biases and scale factors change per C; the 24 at 25 C"), "{text}");
+    assert!(text.contains("alignment window: cut to 300 s with --thermal"), "{text}");
     let result = result.expect("a result");
     assert_eq!(result["estimate"]["thermal"]["reference_c"], 25.0);
     assert!(result["observability"].get("Ka_x/C").is_some(), "{}", result["observability"]);

@@ -11,7 +11,7 @@ use crate::filter::ThermalTuning;
 use crate::maths::earth::{GravitySource, EARTH_RATE_RAD_PER_S};
 use crate::maths::units::{DEG, DEG_PER_H};
 use crate::model::errors::SensorErrors;
-use crate::model::thermal::ThermalModel;
+use crate::model::thermal::{ThermalModel, MAX_THERMAL_ALIGNMENT_S};
 use crate::motion::simulator::{ImuSimulator, NoiseModel};
 use crate::motion::temperature::WarmUp;
 use crate::navigation::alignment::AlignmentError;
@@ -191,9 +191,10 @@ impl Config {
     pub fn navigator_settings(&self) -> Result<NavigatorSettings, ConfigError> {
         let align_seconds = match self.navigation.align_seconds {
             Some(seconds) => seconds,
+            None if self.filter.thermal && self.has_temperature() => self.timeline()?.initial_dwell_s().min(MAX_THERMAL_ALIGNMENT_S),
             None => self.timeline()?.initial_dwell_s(),
         };
-        Checker { path: &self.path }.positive("navigation.align_seconds (default: the scheme's initial dwell)", align_seconds)?;
+        Checker { path: &self.path }.positive("navigation.align_seconds (default: the scheme's initial dwell, at most 300 s with thermal states)", align_seconds)?;
         Ok(NavigatorSettings { earth: self.earth(), alignment: self.navigation.alignment, align_seconds })
     }
 

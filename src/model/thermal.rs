@@ -161,6 +161,20 @@ pub enum ThermalModelError {
     NotFinite { term: &'static str, group: &'static str, value: f64 },
 }
 
+/// Longest alignment window, s, when the filter carries thermal states (the default window,
+/// the scheme's initial dwell or the still stretch found in a recording, is cut to it).
+///
+/// The filter never sees the alignment's samples, so it calibrates the temperatures they were
+/// taken at only by extrapolating the coefficients. A later pass aligns on data compensated
+/// with that extrapolation, and its gyro-bias error `dBg` turns the gyrocompassed heading by
+/// `dBg / (W_ie cos L)` (0.01 deg/h is 2.8 arcmin at 34 deg): on a warm-up that is several
+/// arcminutes, whose second-order effects the filter's small-angle model does not carry, and
+/// the sigma stops being honest after the first pass. A shorter window puts more of the warm-up
+/// in the filter's data at the price of a noisier alignment (`ARW / sqrt(T)`); over 20 seeds
+/// of `config/warmup.toml` (docs/src/thermal.md) 60 s and the 600 s dwell fail the Monte Carlo,
+/// 120 s and 300 s pass it.
+pub const MAX_THERMAL_ALIGNMENT_S: f64 = 300.0;
+
 /// The temperatures a reading, a recording or a thermal model may state, deg C. -80 C is
 /// below the cold end of the thermal chambers IMUs are calibrated in (-55 to -70 C) and
 /// +200 C above any IMU's survival temperature, so every real reading passes; a column in

@@ -89,7 +89,8 @@ pub struct CalibrateArgs {
     reference_temperature: Option<f64>,
     /// Estimate how the biases and scale factors change per C (twelve thermal states) from a
     /// temperature that changes during the data (a warm-up); needs a temperature_c column or a
-    /// simulated [temperature] (`[filter] thermal = true` in a config).
+    /// simulated [temperature] (`[filter] thermal = true` in a config). The default alignment
+    /// window is then at most 300 s, so that the filter sees the warm-up's start.
     #[arg(long)]
     thermal: bool,
     #[command(flatten, next_help_heading = "Filter and alignment")]

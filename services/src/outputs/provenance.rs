@@ -6,6 +6,7 @@ use std::path::Path;
 use anyhow::Result;
 
 use sinscal::config::{Config, ModelName};
+use sinscal::model::thermal::MAX_THERMAL_ALIGNMENT_S;
 use sinscal::report::{Provenance, ProvenanceAlignment, ProvenanceInput, ProvenanceNoise, ProvenanceSite};
 
 use crate::outputs::result_file::sha256_file;
@@ -54,9 +55,13 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
     let gravity = config.gravity();
     let settings = config.navigator_settings()?;
     let given = recording.map(|(_, given)| given);
+    // With thermal states a longer default window is cut (`MAX_THERMAL_ALIGNMENT_S`).
+    let cut = config.filter.thermal && config.has_temperature() && settings.align_seconds == MAX_THERMAL_ALIGNMENT_S;
     let alignment_source = match given {
         Some(given) if given.align_seconds => "command line",
+        Some(_) if cut => "found in the data (the still stretch before the first rotation), cut with thermal states (at most MAX_THERMAL_ALIGNMENT_S)",
         Some(_) => "found in the data (the still stretch before the first rotation)",
+        None if cut && config.navigation.align_seconds.is_none() => "the scheme's initial dwell, cut with thermal states (at most MAX_THERMAL_ALIGNMENT_S)",
         None if config.navigation.align_seconds.is_some() => "config [navigation] align_seconds",
         None => "the scheme's initial dwell",
     };

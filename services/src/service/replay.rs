@@ -18,7 +18,7 @@ use sinscal::config::{FILTER_ARW_FLOOR_DEG_PER_SQRT_H, FILTER_VRW_FLOOR_UG_PER_S
 use sinscal::maths::earth::{height_in_range, latitude_in_range, HEIGHT_RANGE_REASON, LATITUDE_RANGE_REASON};
 use sinscal::maths::earth::{normal_gravity_m_s2, GravitySource, EARTH_RATE_RAD_PER_S};
 use sinscal::maths::units::{DEG, DEG_PER_SQRT_H, MICRO_G_PER_SQRT_HZ};
-use sinscal::model::thermal::{TemperatureSpan, TemperatureTally};
+use sinscal::model::thermal::{TemperatureSpan, TemperatureTally, MAX_THERMAL_ALIGNMENT_S};
 use sinscal::recording::{describe_temperature, read_recording, ClockCheck, ClockFit, ReadOptions, Recording, RecordingError, RecordingReader};
 use sinscal::stages::messages::ImuSample;
 
@@ -189,7 +189,15 @@ pub fn resolve(path: &Path, reader: &mut RecordingReader, request: &ReplayReques
             let window = units_if_not_still(path, scan.alignment.finish(), &scan.prefix, scan.duration_s, Some(still_gravity), &request.read)?;
             let seconds = window.with_context(|| format!("{origin}: finding the alignment window (or give --align-seconds)"))?;
             report.push(format!("alignment window: {seconds:.2} s (the still stretch before the first rotation, found in the data)"));
-            seconds
+            let warming = scan.temperature.is_some_and(|t| t.span_c() >= STEADY_TEMPERATURE_SPAN_C);
+            if request.thermal && warming && seconds > MAX_THERMAL_ALIGNMENT_S {
+                report.push(format!(
+                    "alignment window: cut to {MAX_THERMAL_ALIGNMENT_S} s with --thermal (the filter does not see the alignment's samples, so a long window leaves the warm-up's start to extrapolation)"
+                ));
+                MAX_THERMAL_ALIGNMENT_S
+            } else {
+                seconds
+            }
         }
     };
     let levels = units_checked(path, &scan.prefix, align_seconds, Some(still_gravity), &request.read)?;
