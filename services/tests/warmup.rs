@@ -49,6 +49,22 @@ fn a_warm_up_gives_the_change_per_c_within_its_sigma_and_the_24_at_the_reference
         checked += 1;
     }
     assert_eq!(checked, THERMAL_STATE_COUNT, "thermal states not determined: {unobservable:?}\n{table}");
+    // The covariance carries the thermal states after the 24, in the result's units per C,
+    // their diagonal the sigma's and their correlations with the 24 there.
+    let covariance = &result["covariance"];
+    let names: Vec<&str> = covariance["parameters"].as_array().unwrap().iter().filter_map(Value::as_str).collect();
+    assert_eq!(names.len(), 24 + THERMAL_STATE_COUNT, "{names:?}");
+    let sigma_result = &result["sigma"]["thermal"]["per_c"];
+    for (k, (name, group, axis)) in [("Ba_x/C", "accel_bias_ug", 0), ("Kg_z/C", "gyro_scale_ppm", 2), ("Ka_y/C", "accel_scale_ppm", 1)].into_iter().enumerate() {
+        let i = names.iter().position(|n| *n == name).unwrap_or_else(|| panic!("no {name} in {names:?}"));
+        let variance = covariance["matrix"][i][i].as_f64().unwrap();
+        let sigma = sigma_result[group][axis].as_f64().unwrap();
+        assert!((variance.sqrt() / sigma - 1.0).abs() < 1e-6, "{k}: {name} sqrt(P) {} against sigma {sigma}", variance.sqrt());
+    }
+    let (ba_x, ba_x_per_c) = (names.iter().position(|n| *n == "Ba_x").unwrap(), names.iter().position(|n| *n == "Ba_x/C").unwrap());
+    let m = &covariance["matrix"];
+    let correlation = m[ba_x][ba_x_per_c].as_f64().unwrap() / (m[ba_x][ba_x].as_f64().unwrap() * m[ba_x_per_c][ba_x_per_c].as_f64().unwrap()).sqrt();
+    assert!(correlation.abs() > 0.1 && correlation.abs() < 1.0, "Ba_x with Ba_x/C: correlation {correlation}");
     // The 600 s initial dwell is cut: the filter sees the warm-up from 300 s on (24.3 C).
     assert_eq!(result["provenance"]["alignment"]["seconds"], 300.0, "{}", result["provenance"]["alignment"]);
     let temperature = &result["temperature"];

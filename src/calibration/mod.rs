@@ -381,6 +381,7 @@ impl Calibration {
             geometry: estimate
                 .geometry
                 .map(|g| GeometryEstimate { covariance_state: symmetric(extended_jacobian * g.covariance_state * extended_jacobian.transpose()), ..g }),
+            thermal: estimate.thermal.map(|t| ThermalEstimate { cross_covariance_state: extended_jacobian * t.cross_covariance_state, ..t }),
             ..estimate
         });
         let change = change_in_sigmas(&before, &self.accumulated.to_parameters(), &ParameterSet::from_array(&sigma));
@@ -442,9 +443,13 @@ impl Calibration {
     /// result units, in [`PARAMETER_NAMES`](crate::model::errors::PARAMETER_NAMES) order.
     pub fn covariance(&self) -> Option<ResultCovariance> {
         let last = self.last_pass?;
-        Some(match last.geometry {
+        let covariance = match last.geometry {
             Some(g) => ResultCovariance::from_extended_state(&g.covariance_state),
             None => ResultCovariance::from_state(&last.covariance_state),
+        };
+        Some(match last.thermal {
+            Some(t) => covariance.with_thermal(&t.cross_covariance_state, &t.covariance_state),
+            None => covariance,
         })
     }
 
@@ -527,11 +532,13 @@ impl Calibration {
         let mut extended_map = ExtendedParameterCovariance::identity();
         extended_map.fixed_view_mut::<ERROR_STATE_COUNT, ERROR_STATE_COUNT>(0, 0).copy_from(&map);
         let geometry = estimate.geometry.map(|g| GeometryEstimate { covariance_state: symmetric(extended_map * g.covariance_state * extended_map.transpose()), ..g });
+        let thermal = estimate.thermal.map(|t| ThermalEstimate { cross_covariance_state: extended_map * t.cross_covariance_state, ..t });
         PassEstimate {
             residual: SensorErrors::from_state(&residual.into()),
             sigma_state: covariance_state.diagonal().map(|v| v.max(0.0).sqrt()).into(),
             covariance_state,
             geometry,
+            thermal,
             ..estimate
         }
     }

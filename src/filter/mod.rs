@@ -104,6 +104,9 @@ pub type Coupling = SMatrix<f64, NAV_STATE_COUNT, ERROR_STATE_COUNT>;
 pub type ExtendedFilter = CalibrationFilter<EXTENDED_STATE_COUNT, EXTENDED_PARAMETER_COUNT>;
 /// The covariance of the twelve thermal states, SI per C^2.
 pub type ThermalCovariance = SMatrix<f64, { crate::model::layout::THERMAL_STATE_COUNT }, { crate::model::layout::THERMAL_STATE_COUNT }>;
+/// The covariance of the parameter states before the thermal ones (the 27, and the ten
+/// geometry states of the extended model; rows past them zero) with the twelve, SI.
+pub type ThermalCrossCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, { crate::model::layout::THERMAL_STATE_COUNT }>;
 /// The covariance of the extended model's 37 parameter states, SI.
 pub type ExtendedParameterCovariance = SMatrix<f64, EXTENDED_PARAMETER_COUNT, EXTENDED_PARAMETER_COUNT>;
 

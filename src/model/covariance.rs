@@ -4,7 +4,9 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::filter::{ExtendedParameterCovariance, ParameterCovariance};
+use crate::filter::{ExtendedParameterCovariance, ParameterCovariance, ThermalCovariance, ThermalCrossCovariance};
+use crate::model::layout::THERMAL_STATE_COUNT;
+use crate::model::thermal::{THERMAL_STATE_NAMES, THERMAL_STATE_UNITS};
 
 use crate::model::errors::{SensorErrors, PARAMETER_NAMES};
 use crate::model::geometry::GEOMETRY_STATE_NAMES;
@@ -31,17 +33,35 @@ pub fn nees_over(covariance: impl Fn(usize, usize) -> f64, error: &[f64], observ
     Some((e.dot(&cholesky.solve(&e)), kept.len()))
 }
 
+/// What each of the 27 filter states alone becomes in the 24 result parameters (one entry
+/// `1 / unit` per column, none for the three pinned states).
+fn result_jacobian() -> SMatrix<f64, 24, ERROR_STATE_COUNT> {
+    let mut jacobian = SMatrix::<f64, 24, ERROR_STATE_COUNT>::zeros();
+    for state in 0..ERROR_STATE_COUNT {
+        let mut unit = [0.0; ERROR_STATE_COUNT];
+        unit[state] = 1.0;
+        jacobian.set_column(state, &SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
+    }
+    jacobian
+}
+
+/// [`result_jacobian`] for the extended model's 37 parameter states: the ten geometry states
+/// stay in SI after the 24.
+fn extended_result_jacobian() -> SMatrix<f64, { 24 + GEOMETRY_STATE_COUNT }, EXTENDED_PARAMETER_COUNT> {
+    let mut jacobian = SMatrix::<f64, { 24 + GEOMETRY_STATE_COUNT }, EXTENDED_PARAMETER_COUNT>::zeros();
+    jacobian.fixed_view_mut::<24, ERROR_STATE_COUNT>(0, 0).copy_from(&result_jacobian());
+    for i in 0..GEOMETRY_STATE_COUNT {
+        jacobian[(24 + i, ERROR_STATE_COUNT + i)] = 1.0;
+    }
+    jacobian
+}
+
 impl ResultCovariance {
     /// The covariance of the 27 filter states (SI) mapped to the 24 result parameters:
     /// `J P J^T`, where column `j` of `J` is what state `j` alone becomes in result units
     /// (one entry `1 / unit`, none for the three pinned states).
     pub fn from_state(covariance_state: &ParameterCovariance) -> Self {
-        let mut jacobian = SMatrix::<f64, 24, ERROR_STATE_COUNT>::zeros();
-        for state in 0..ERROR_STATE_COUNT {
-            let mut unit = [0.0; ERROR_STATE_COUNT];
-            unit[state] = 1.0;
-            jacobian.set_column(state, &SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
-        }
+        let jacobian = result_jacobian();
         let matrix = jacobian * covariance_state * jacobian.transpose();
         ResultCovariance {
             parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).collect(),
@@ -53,16 +73,7 @@ impl ResultCovariance {
     /// [`Self::from_state`], then the ten geometry states in SI (m, s), named
     /// [`GEOMETRY_STATE_NAMES`] after `Da_z`.
     pub fn from_extended_state(covariance_state: &ExtendedParameterCovariance) -> Self {
-        const N: usize = 24 + GEOMETRY_STATE_COUNT;
-        let mut jacobian = SMatrix::<f64, N, EXTENDED_PARAMETER_COUNT>::zeros();
-        for state in 0..ERROR_STATE_COUNT {
-            let mut unit = [0.0; ERROR_STATE_COUNT];
-            unit[state] = 1.0;
-            jacobian.fixed_view_mut::<24, 1>(0, state).copy_from(&SVector::<f64, 24>::from(SensorErrors::from_state(&unit).to_parameters().to_array()));
-        }
-        for i in 0..GEOMETRY_STATE_COUNT {
-            jacobian[(24 + i, ERROR_STATE_COUNT + i)] = 1.0;
-        }
+        let jacobian = extended_result_jacobian();
         let matrix = jacobian * covariance_state * jacobian.transpose();
         ResultCovariance {
             parameters: PARAMETER_NAMES.iter().map(|(name, _)| name.to_string()).chain(GEOMETRY_STATE_NAMES.iter().map(|name| name.to_string())).collect(),
@@ -70,12 +81,33 @@ impl ResultCovariance {
         }
     }
 
+    /// The same covariance with the twelve thermal states appended, named
+    /// [`THERMAL_STATE_NAMES`] in the result's units per C: `thermal` their covariance (SI per
+    /// C^2), `cross` that of the parameter states with them (the 27, then the geometry's ten
+    /// when this covariance has them), mapped as [`Self::from_state`] maps the 27.
+    pub fn with_thermal(self, cross: &ThermalCrossCovariance, thermal: &ThermalCovariance) -> Self {
+        let per_unit = |i: usize| 1.0 / THERMAL_STATE_UNITS[i / 3].1;
+        let cross_result = extended_result_jacobian() * cross;
+        let n = self.parameters.len();
+        let mut matrix = self.matrix;
+        for (i, row) in matrix.iter_mut().enumerate() {
+            row.extend((0..THERMAL_STATE_COUNT).map(|j| cross_result[(i, j)] * per_unit(j)));
+        }
+        for i in 0..THERMAL_STATE_COUNT {
+            let row = (0..n).map(|j| cross_result[(j, i)] * per_unit(i)).chain((0..THERMAL_STATE_COUNT).map(|j| thermal[(i, j)] * per_unit(i) * per_unit(j)));
+            matrix.push(row.collect());
+        }
+        let parameters = self.parameters.into_iter().chain(THERMAL_STATE_NAMES.iter().map(|name| name.to_string())).collect();
+        ResultCovariance { parameters, matrix }
+    }
+
     /// `e^T P^-1 e` over the first 24 (the paper's parameters), `None` when that block is
     /// not positive definite; with the extended model's geometry error `geometry` (SI, state
     /// order), over all 34.
     pub fn nees_with_geometry(&self, error: &[f64; 24], geometry: &[f64; GEOMETRY_STATE_COUNT]) -> Option<f64> {
         const N: usize = 24 + GEOMETRY_STATE_COUNT;
-        if self.matrix.len() != N || self.matrix.iter().any(|row| row.len() != N) {
+        // The leading block: the thermal states, when present, follow the geometry.
+        if self.parameters.get(24).map(String::as_str) != Some(GEOMETRY_STATE_NAMES[0]) || self.matrix.len() < N || self.matrix.iter().any(|row| row.len() < N) {
             return None;
         }
         let p = SMatrix::<f64, N, N>::from_fn(|i, j| self.matrix[i][j]);

@@ -29,7 +29,10 @@ use std::collections::VecDeque;
 
 use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 
-use crate::filter::{BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance, ThermalCovariance, ThermalTuning};
+use crate::filter::{
+    BiasInstability, BodyMotion, ExtendedParameterCovariance, ExtensionTuning, FilterTuning, ParameterCovariance, ThermalCovariance, ThermalCrossCovariance,
+    ThermalTuning,
+};
 use crate::filter::{CalibrationFilter, ExtendedFilter, ExtendedMarkovFilter, PaperMarkovFilter};
 use crate::filter::{ExtendedThermalFilter, ExtendedThermalMarkovFilter, PaperThermalFilter, PaperThermalMarkovFilter};
 use crate::maths::attitude::{quaternion_from_rotation_vector, skew};
@@ -147,6 +150,9 @@ pub struct ThermalEstimate {
     pub sigma_state: [f64; THERMAL_STATE_COUNT],
     /// Their covariance.
     pub covariance_state: ThermalCovariance,
+    /// The covariance of the parameter states (the 27, then the geometry's ten; rows the
+    /// model does not have zero) with them.
+    pub cross_covariance_state: ThermalCrossCovariance,
 }
 
 /// The filter the settings ask for, chosen once.
@@ -461,7 +467,12 @@ impl Estimator {
         }
         let (residual, sigma_state, covariance_state) = self.filter.paper_estimate();
         let geometry = self.filter.geometry_estimate().map(|(residual, sigma_state, covariance_state)| GeometryEstimate { residual, sigma_state, covariance_state });
-        let thermal = self.filter.thermal_estimate().map(|(residual, sigma_state, covariance_state)| ThermalEstimate { residual, sigma_state, covariance_state });
+        let thermal = self.filter.thermal_estimate().map(|(residual, sigma_state, covariance_state, cross_covariance_state)| ThermalEstimate {
+            residual,
+            sigma_state,
+            covariance_state,
+            cross_covariance_state,
+        });
         let adequacy = self.adequacy.finish(&self.running_parameters().0, &covariance_state);
         PassEstimate {
             residual,

@@ -6,7 +6,7 @@
 use nalgebra::{Matrix3, Vector3};
 
 use crate::filter::update::OffCentreRows;
-use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance, ThermalCovariance};
+use crate::filter::{BodyMotion, CalibrationFilter, ExtendedParameterCovariance, FilterError, ParameterCovariance, ThermalCovariance, ThermalCrossCovariance};
 use crate::model::errors::SensorErrors;
 use crate::model::geometry::ImuGeometry;
 use crate::model::layout::ERROR_STATE_COUNT;
@@ -53,8 +53,10 @@ pub(crate) trait ModelFilter: std::fmt::Debug {
     fn paper_estimate(&self) -> (SensorErrors, [f64; ERROR_STATE_COUNT], ParameterCovariance);
     /// The geometry part (extended model): residual, 1-sigma of the ten, covariance of all 37.
     fn geometry_estimate(&self) -> Option<(ImuGeometry, [f64; GEOMETRY_STATE_COUNT], ExtendedParameterCovariance)>;
-    /// The thermal part (with a temperature): residual, 1-sigma and covariance of the twelve.
-    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance)>;
+    /// The thermal part (with a temperature): residual, 1-sigma and covariance of the twelve,
+    /// and the covariance of the parameter states before them (27, or 37 with the geometry;
+    /// the rows past them zero) with them.
+    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance, ThermalCrossCovariance)>;
 }
 
 impl Clone for Box<dyn ModelFilter> {
@@ -157,7 +159,7 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
         Some((ImuGeometry::from_state(&extension(&estimate)), extension(&sigma), covariance))
     }
 
-    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance)> {
+    fn thermal_estimate(&self) -> Option<([f64; THERMAL_STATE_COUNT], [f64; THERMAL_STATE_COUNT], ThermalCovariance, ThermalCrossCovariance)> {
         if !layout::has_thermal(P) {
             return None;
         }
@@ -165,6 +167,7 @@ impl<const N: usize, const P: usize> ModelFilter for CalibrationFilter<N, P> {
         let (estimate, sigma) = (self.parameter_estimate(), self.parameter_sigma());
         let block = |v: &[f64; P]| -> [f64; THERMAL_STATE_COUNT] { std::array::from_fn(|i| v[first + i]) };
         let covariance = self.p.fixed_view::<THERMAL_STATE_COUNT, THERMAL_STATE_COUNT>(NAV_STATE_COUNT + first, NAV_STATE_COUNT + first).into_owned();
-        Some((block(&estimate), block(&sigma), covariance))
+        let cross = ThermalCrossCovariance::from_fn(|i, j| if i < first { self.p[(NAV_STATE_COUNT + i, NAV_STATE_COUNT + first + j)] } else { 0.0 });
+        Some((block(&estimate), block(&sigma), covariance, cross))
     }
 }

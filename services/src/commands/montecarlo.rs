@@ -15,6 +15,7 @@ pub mod figures;
 
 use sinscal::model::covariance::nees_over;
 use sinscal::model::layout::THERMAL_STATE_COUNT;
+use sinscal::model::thermal::{THERMAL_STATE_NAMES, THERMAL_STATE_UNITS};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -97,6 +98,9 @@ pub struct PassSample {
     /// With thermal states: the NEES of the observable ones against the simulated IMU's
     /// change per C, and how many those are.
     pub thermal_nees: Option<(f64, usize)>,
+    /// With thermal states: the NEES of the observable 24 and thermal states together, over
+    /// their joint covariance, and how many those are.
+    pub joint_nees: Option<(f64, usize)>,
 }
 
 /// Statistics of one parameter over the runs.
@@ -135,6 +139,10 @@ pub struct ThermalNeesStats {
     pub nees_dof: usize,
     pub nees_mean: f64,
     pub nees_band: [f64; 2],
+    /// The same for the observable 24 and thermal states together (their joint covariance).
+    pub joint_nees_dof: usize,
+    pub joint_nees_mean: f64,
+    pub joint_nees_band: [f64; 2],
 }
 
 /// The JSON of `sinscal montecarlo`: the last pass at the top level, every pass in `passes`.
@@ -185,11 +193,18 @@ pub fn pass_stats(pass: usize, samples: &[&PassSample]) -> PassStats {
             (name.to_string(), ParameterStats { mean_error, std_error, mean_sigma, std_z })
         })
         .collect();
-    let thermal: Vec<(f64, usize)> = samples.iter().filter_map(|s| s.thermal_nees).collect();
+    let thermal: Vec<((f64, usize), (f64, usize))> = samples.iter().filter_map(|s| s.thermal_nees.zip(s.joint_nees)).collect();
     let thermal = (thermal.len() == samples.len() && !thermal.is_empty()).then(|| {
-        let dof = thermal.iter().map(|t| t.1).min().unwrap_or(0);
-        let (nees_mean, _) = mean_and_std(thermal.iter().map(|t| t.0));
-        ThermalNeesStats { nees_dof: dof, nees_mean, nees_band: nees_mean_band(thermal.len(), dof) }
+        let (dof, joint_dof) = (thermal.iter().map(|t| t.0 .1).min().unwrap_or(0), thermal.iter().map(|t| t.1 .1).min().unwrap_or(0));
+        let ((nees_mean, _), (joint_nees_mean, _)) = (mean_and_std(thermal.iter().map(|t| t.0 .0)), mean_and_std(thermal.iter().map(|t| t.1 .0)));
+        ThermalNeesStats {
+            nees_dof: dof,
+            nees_mean,
+            nees_band: nees_mean_band(thermal.len(), dof),
+            joint_nees_dof: joint_dof,
+            joint_nees_mean,
+            joint_nees_band: nees_mean_band(thermal.len(), joint_dof),
+        }
     });
     PassStats {
         pass,
@@ -233,14 +248,21 @@ impl Progress for PassSamples {
         let ratios = calibration.observability().ok_or("no observability after a pass")?;
         let observable: [bool; 24] = std::array::from_fn(|i| !is_unobservable(ratios[i]));
         let (nees, dof) = calibration.covariance().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
-        let thermal_nees = match (self.thermal_truth, calibration.thermal(), calibration.thermal_observability()) {
-            (Some(truth), Some((estimate, last)), Some(ratios)) => {
-                let error: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| estimate[i] - truth[i]);
-                nees_over(|i, j| last.covariance_state[(i, j)], &error, &ratios.map(|r| !is_unobservable(r)))
-            }
-            _ => None,
-        };
-        self.passes.push(PassSample { error, sigma, nees, dof, thermal_nees });
+        let (mut thermal_nees, mut joint_nees) = (None, None);
+        if let (Some(truth), Some((estimate, last)), Some(ratios), Some(covariance)) =
+            (self.thermal_truth, calibration.thermal(), calibration.thermal_observability(), calibration.covariance())
+        {
+            let thermal_error: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| estimate[i] - truth[i]);
+            let thermal_observable = ratios.map(|r| !is_unobservable(r));
+            thermal_nees = nees_over(|i, j| last.covariance_state[(i, j)], &thermal_error, &thermal_observable);
+            // Over the result's covariance: the 24 first, the thermal states (result units per C) after the geometry if any.
+            let first = covariance.parameters.iter().position(|name| name == THERMAL_STATE_NAMES[0]).ok_or("no thermal states in the covariance")?;
+            let at = |i: usize| if i < PARAMETERS { i } else { first + i - PARAMETERS };
+            let joint_error: Vec<f64> = error.iter().copied().chain((0..THERMAL_STATE_COUNT).map(|i| thermal_error[i] / THERMAL_STATE_UNITS[i / 3].1)).collect();
+            let joint_observable: Vec<bool> = observable.iter().chain(&thermal_observable).copied().collect();
+            joint_nees = nees_over(|i, j| covariance.matrix[at(i)][at(j)], &joint_error, &joint_observable);
+        }
+        self.passes.push(PassSample { error, sigma, nees, dof, thermal_nees, joint_nees });
         Ok(())
     }
 }
@@ -292,8 +314,8 @@ fn table(stats: &PassStats) -> String {
     );
     if let Some(t) = &stats.thermal {
         out += &format!(
-            "thermal states: NEES over {} observable: mean {:.2} (95 % band of the mean [{:.2}, {:.2}])\n",
-            t.nees_dof, t.nees_mean, t.nees_band[0], t.nees_band[1]
+            "thermal states: NEES over {} observable: mean {:.2} (95 % band of the mean [{:.2}, {:.2}]); with the 24, over their joint covariance: {} observable, mean {:.2} ([{:.2}, {:.2}])\n",
+            t.nees_dof, t.nees_mean, t.nees_band[0], t.nees_band[1], t.joint_nees_dof, t.joint_nees_mean, t.joint_nees_band[0], t.joint_nees_band[1]
         );
     }
     out += &format!("{:<8} {:<11} {:>12} {:>12} {:>12} {:>8}\n", "param", "unit", "mean error", "std error", "mean sigma", "std z");
