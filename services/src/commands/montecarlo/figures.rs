@@ -77,8 +77,9 @@ mod tests {
     /// marks its band's ends.
     #[test]
     fn histograms_are_densities_and_the_band_is_marked() {
-        let samples: Vec<PassSample> =
-            (0..50).map(|i| PassSample { error: [(i as f64 - 25.0) / 10.0; 24], sigma: [1.0; 24], nees: 20.0 + i as f64 * 0.2, dof: 24, thermal_nees: None, joint_nees: None }).collect();
+        let samples: Vec<PassSample> = (0..50)
+            .map(|i| PassSample { error: [(i as f64 - 25.0) / 10.0; 24], sigma: [1.0; 24], nees: 20.0 + i as f64 * 0.2, dof: 24, thermal_nees: None, joint_nees: None })
+            .collect();
         let finals: Vec<&PassSample> = samples.iter().collect();
         let figures = figures(&finals);
         assert_eq!(figures.len(), 2);
