@@ -56,7 +56,7 @@ fn score(samples: &[ImuSample], from_s: f64) -> (f64, f64, usize) {
 fn calibrate_and_score(samples: &[ImuSample], until_s: f64, from_s: f64) -> (f64, f64, usize) {
     let training: Vec<ImuSample> = samples.iter().copied().filter(|s| s.time_s <= until_s).collect();
     let poses = detect(&training, &DetectionSettings::default(), "training").unwrap();
-    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true, poses_still_for_gyros: true };
     let result = fit(&training, &poses, &settings).unwrap();
     let mut compensator = Compensator::new(result.errors).with_gyro_g_sensitivity(result.gyro_g_sensitivity);
     let compensated: Vec<ImuSample> = samples.iter().map(|s| compensator.process_checked(s).unwrap()).collect();
@@ -96,7 +96,7 @@ fn mpu6050_recording_with_too_few_poses_is_refused_naming_what_is_needed() {
         ReadOptions { gyro_units: Some("counts:0:131:deg/s".parse().unwrap()), accel_units: Some("counts:0:16384:g".parse().unwrap()), ..ReadOptions::default() };
     let recording = read_recording(&dir.join("mpu6050/example_data_calibration.csv"), &options).unwrap();
     let poses = detect(&recording.samples, &DetectionSettings::default(), "mpu6050").unwrap();
-    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true, poses_still_for_gyros: true };
     match fit(&recording.samples, &poses, &settings) {
         Err(error) => assert!(error.to_string().contains("record at least"), "{error}"),
         Ok(_) => panic!("{} poses fitted: the recording was expected to be too short of poses", poses.len()),
@@ -117,7 +117,7 @@ fn mpu6050_recording_calibrates_on_accelerometer_poses() {
     let accel_only = DetectionSettings { gyros_judge: false, ..DetectionSettings::default() };
     let poses = detect(&recording.samples, &accel_only, "mpu6050").unwrap();
     assert_eq!(poses.len(), 10, "{poses:?}");
-    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true };
+    let settings = MultiPoseSettings { gravity_m_per_s2: STANDARD_GRAVITY_M_PER_S2, gyro_g_sensitivity: true, poses_still_for_gyros: false };
     let result = fit(&recording.samples, &poses, &settings).unwrap();
     let mut compensator = Compensator::new(result.errors).with_gyro_g_sensitivity(result.gyro_g_sensitivity);
     let compensated: Vec<ImuSample> = recording.samples.iter().map(|s| compensator.process_checked(s).unwrap()).collect();

@@ -21,18 +21,28 @@
 //! gravity carried r_d,p = u_{p+1} x (C_{p,p+1}^T u_p)        (3 per pair, 2 independent)
 //! ```
 //!
-//! `u_p = f_p / |f_p|`, and `C_{p,p+1}` the attitude of the body at mid-pose `p+1` relative to
-//! mid-pose `p`, integrated from the compensated rates sample by sample
-//! (`q <- q (x) q(w_k dt_k)`). The Earth rate is left out (under 0.03 deg over a hand move; a
-//! MEMS gyro's noise and bias dwarf it), so nothing depends on the heading or gyrocompassing.
-//! `g` is the site's gravity.
+//! `u_p = f_p / |f_p|`, and `C_{p,p+1}` the attitude of the body at the start of pose `p+1`
+//! relative to the end of pose `p` (both still, so any instant of a pose has its attitude),
+//! integrated from the compensated rates sample by sample (`q <- q (x) q(w_k dt_k)`); no
+//! sample is then in both a still rate and a carried gravity, whose noises would be correlated.
+//! Poses the accelerometers alone found (the gyros may move in them) carry it from mid-pose
+//! to mid-pose instead ([`MultiPoseSettings::poses_still_for_gyros`]). The Earth rate is left
+//! out (under 0.03 deg over a hand move; a MEMS gyro's noise and bias dwarf it), so nothing
+//! depends on the heading or gyrocompassing. `g` is the site's gravity.
 //!
 //! Levenberg-Marquardt minimises `sum_groups r_g^T r_g / s_g^2` over the free parameters with a
-//! forward-difference Jacobian `J`. Each group's scale `s_g` is the residuals' own scatter at
-//! the solution, `s_g^2 = r_g^T r_g / (m_g - n m_g / m)` (`m_g` the group's independent
-//! residuals, `m` all of them, `n` the free parameters: the degrees of freedom shared in
-//! proportion), and the fit is repeated with the new scales until they settle. The covariance
-//! is `P = (J^T W J)^-1`, `W = diag(1 / s_g^2)`.
+//! forward-difference Jacobian `J`. Each group's scale `s_g` comes from its residuals at the
+//! solution, `s_g^2 = r_g^T r_g / (m_g - h_g)`: `m_g` the group's independent residuals, `h_g`
+//! its leverage (how many of the parameters it determines, the diagonal of `J H^-1 J^T` summed
+//! over its rows; the accelerometers' `|f| = g` alone determines their dozen). When the white
+//! noise explains that scatter (below its 97.5 % chi-square point; the noise's own scale is
+//! known from the samples within the poses) the noise's scale is taken, as a scatter over a
+//! few degrees of freedom is small by chance as often as not. The fit is repeated with the new
+//! scales until they settle. The covariance is `P = (J^T W J)^-1`, `W = diag(1 / s_g^2)`; over
+//! 30 noise seeds of a simulated 18-pose MEMS session its mean `e^T P^-1 e` over the 33 is
+//! 31.35, inside the 95 % band [30.16, 35.97] (`tests/multipose_monte_carlo.rs`). Poses the
+//! accelerometers alone found keep a share of the degrees of freedom in proportion to `m_g`
+//! and the scatter's scale: their sigma is not shown honest.
 //!
 //! A parameter is NOT CALIBRATED (fixed at zero, left out of `P`) when the poses do not
 //! determine it: its variance inflation `VIF_k = H_kk (H^-1)_kk` (`H = J^T W J`: how much
@@ -44,6 +54,7 @@
 use nalgebra::{DMatrix, DVector, Matrix3, UnitQuaternion, Vector3};
 
 use crate::calibration::poses::Pose;
+use crate::maths::chi_square::chi_square_quantile;
 use crate::model::errors::{compensate_rate_with_g_sensitivity, SensorErrors};
 use crate::stages::messages::ImuSample;
 
@@ -71,6 +82,8 @@ const STEP: [f64; 7] = [1e-6, 1e-7, 1e-7, 1e-8, 1e-8, 1e-7, 1e-8];
 /// Above this variance inflation a parameter is NOT CALIBRATED: its sigma is more than 100
 /// times what the data would give it alone.
 pub const MAX_VARIANCE_INFLATION: f64 = 1e4;
+/// The chi-square point below which a group's scatter counts as the white noise's alone.
+const WHITE_NOISE_QUANTILE: f64 = 0.975;
 /// Rounds of rescaling the groups by their scatter.
 const SCALE_ROUNDS: usize = 4;
 /// Levenberg-Marquardt iterations per round, at most.
@@ -83,6 +96,12 @@ pub struct MultiPoseSettings {
     pub gravity_m_per_s2: f64,
     /// Fit the gyros' g-sensitivity `G` (MEMS gyros need it; ring-laser gyros have none).
     pub gyro_g_sensitivity: bool,
+    /// The poses are still for the gyros too (found from the rates and the specific force, or
+    /// given): the gravity is carried from one pose's end to the next one's start, so that no
+    /// sample of a pose is in both its still rate and a carried gravity. `false` for poses the
+    /// accelerometers alone found, in which the gyros may move: it is carried from mid-pose to
+    /// mid-pose, through the half of each pose nearest the move.
+    pub poses_still_for_gyros: bool,
 }
 
 /// The result of a multi-pose fit.
@@ -128,6 +147,9 @@ struct Data<'a> {
     poses: &'a [Pose],
     raw_force_means: Vec<Vector3<f64>>,
     gravity: f64,
+    /// Each group's scale from the samples' white noise alone ([`white_noise_scales`]).
+    noise_floor: [f64; 3],
+    poses_still_for_gyros: bool,
 }
 
 /// The 24 and `G` of a parameter vector.
@@ -168,7 +190,7 @@ impl Data<'_> {
         }
         let mut carried = Vec::with_capacity(3 * self.poses.len());
         for (p, pair) in self.poses.windows(2).enumerate() {
-            let (from, to) = (pair[0].end - pair[0].len() / 2, pair[1].start + pair[1].len() / 2);
+            let (from, to) = carried_span(pair, self.poses_still_for_gyros);
             let mut q = UnitQuaternion::identity();
             for k in from..to {
                 q *= UnitQuaternion::from_scaled_axis(rate(k) * self.dt_s[k]);
@@ -180,9 +202,56 @@ impl Data<'_> {
     }
 }
 
+/// The samples the gravity of a pair of consecutive poses is carried over ([`MultiPoseSettings::poses_still_for_gyros`]).
+fn carried_span(pair: &[Pose], still_for_gyros: bool) -> (usize, usize) {
+    if still_for_gyros {
+        (pair[0].end, pair[1].start)
+    } else {
+        (pair[0].end - pair[0].len() / 2, pair[1].start + pair[1].len() / 2)
+    }
+}
+
 /// Independent residuals per group for `poses` poses: 1 and 3 per pose, 2 per pair.
 fn independent_counts(poses: usize) -> [f64; 3] {
     [poses as f64, 3.0 * poses as f64, 2.0 * (poses as f64 - 1.0)]
+}
+
+/// The groups' scales that the sensors' white noise alone gives, from the scatter of the
+/// samples within the poses: `|f| - g` of a pose has the variance of its samples' specific
+/// force along gravity over their number, a still rate that of its samples' rates over their
+/// number, and the gravity carried across a move the integrated rate noise
+/// `sigma_w^2 dt^2 n` (`n` samples between the poses) plus the two poses' gravity directions'
+/// noise. A floor under the scatter of the residuals, which carries every error of the model.
+fn white_noise_scales(rates: &[Vector3<f64>], forces: &[Vector3<f64>], samples: &[ImuSample], poses: &[Pose], still_for_gyros: bool) -> [f64; 3] {
+    let mean_square = |values: &[f64]| values.iter().sum::<f64>() / values.len().max(1) as f64;
+    let (mut along, mut across, mut rate, mut rate_per_sample, mut dt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for pose in poses {
+        let n = pose.len().max(2) as f64;
+        let (w_mean, f_mean) = pose.means(samples);
+        let u = f_mean.normalize();
+        let (mut f_along, mut f_total, mut w_total) = (0.0, 0.0, 0.0);
+        for k in pose.start..pose.end {
+            let df = forces[k] - f_mean;
+            f_along += df.dot(&u).powi(2);
+            f_total += df.norm_squared();
+            w_total += (rates[k] - w_mean).norm_squared();
+            dt.push(samples[k].dt_s);
+        }
+        along.push(f_along / (n - 1.0) / n);
+        // The two components across gravity, in rad^2 per component.
+        across.push((f_total - f_along) / (n - 1.0) / n / 2.0 / f_mean.norm_squared().max(f64::MIN_POSITIVE));
+        rate.push(w_total / (n - 1.0) / n / 3.0);
+        rate_per_sample.push(w_total / (n - 1.0) / 3.0);
+    }
+    let (sigma_w2, dt) = (mean_square(&rate_per_sample), mean_square(&dt));
+    let carried: Vec<f64> = poses
+        .windows(2)
+        .map(|pair| {
+            let (from, to) = carried_span(pair, still_for_gyros);
+            sigma_w2 * dt * dt * (to - from) as f64 + 2.0 * mean_square(&across)
+        })
+        .collect();
+    [mean_square(&along).sqrt(), mean_square(&rate).sqrt(), mean_square(&carried).sqrt()]
 }
 
 /// Fit the poses of `samples` (at least [`MIN_POSES`]).
@@ -193,7 +262,17 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
     }
     let (rates, forces) = crate::calibration::poses::means_of(samples);
     let raw_force_means = poses.iter().map(|p| p.means(samples).1).collect();
-    let data = Data { rates, forces, dt_s: samples.iter().map(|s| s.dt_s).collect(), poses, raw_force_means, gravity: settings.gravity_m_per_s2 };
+    let noise_floor = white_noise_scales(&rates, &forces, samples, poses, settings.poses_still_for_gyros);
+    let data = Data {
+        rates,
+        forces,
+        dt_s: samples.iter().map(|s| s.dt_s).collect(),
+        poses,
+        raw_force_means,
+        gravity: settings.gravity_m_per_s2,
+        noise_floor,
+        poses_still_for_gyros: settings.poses_still_for_gyros,
+    };
     let mut free = [true; PARAMETER_COUNT];
     if !settings.gyro_g_sensitivity {
         free[G_SENSITIVITY_AT..].iter_mut().for_each(|f| *f = false);
@@ -301,6 +380,27 @@ fn information(data: &Data, x: &[f64; PARAMETER_COUNT], free: &[bool; PARAMETER_
     j.transpose() * j
 }
 
+/// Each group's leverage `h_g = sum over its rows of (J H^-1 J^T)_ii` (`J` the weighted
+/// Jacobian, `H = J^T J`): how many of the free parameters its residuals determine (the `h_g`
+/// sum to their number). A group's scatter has `m_g - h_g` degrees of freedom (variance
+/// component estimation); a share in proportion to `m_g` gets it wrong when one group alone
+/// determines many parameters, as `|f| = g` does the accelerometers'. `None` when `H` is singular.
+fn group_leverage(data: &Data, x: &[f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COUNT], scales: &[f64; 3], groups: &[Vec<f64>; 3]) -> Option<[f64; 3]> {
+    let at = stacked(groups, scales);
+    let j = jacobian(data, x, free, scales, &at);
+    let h_inverse = (j.transpose() * &j).cholesky()?.inverse();
+    let mut leverage = [0.0; 3];
+    let mut row = 0;
+    for (g, group) in groups.iter().enumerate() {
+        for i in row..row + group.len() {
+            let j_i = j.row(i);
+            leverage[g] += (j_i * &h_inverse * j_i.transpose())[(0, 0)];
+        }
+        row += group.len();
+    }
+    Some(leverage)
+}
+
 /// Levenberg-Marquardt from `x` over the free parameters, rescaling the groups by their
 /// scatter between rounds; the solution and the final scales.
 fn solve(data: &Data, mut x: [f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COUNT]) -> Result<([f64; PARAMETER_COUNT], [f64; 3]), MultiPoseError> {
@@ -348,9 +448,25 @@ fn solve(data: &Data, mut x: [f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COU
             }
         }
         let groups = data.residuals(&x);
+        // Poses the accelerometers alone found keep the proportional share: with wobbling
+        // gyros the model is rough there, and the leverage's exact count of degrees of freedom
+        // gave a worse fit on the MPU6050 record (docs/src/real-recordings.md).
+        let leverage = if data.poses_still_for_gyros { group_leverage(data, &x, free, &scales, &groups) } else { None };
         let rescaled: [f64; 3] = std::array::from_fn(|g| {
-            let share = dof * counts[g] / total;
-            (groups[g].iter().map(|v| v * v).sum::<f64>() / share).sqrt().max(f64::MIN_POSITIVE)
+            // The group's own degrees of freedom: its independent residuals less the part of
+            // the parameters it determines (its leverage); the proportional share when the
+            // information is singular.
+            let share = leverage.map_or(dof * counts[g] / total, |h| (counts[g] - h[g]).max(1.0));
+            let scatter = groups[g].iter().map(|v| v * v).sum::<f64>() / share;
+            // A scatter the white noise explains (below its 97.5 % chi-square point) takes the
+            // white noise's scale, known from thousands of samples: the scatter over a few
+            // degrees of freedom (the accelerometers' with a dozen poses) is small or large by
+            // chance, and a sigma from it is too small as often as not. A larger scatter has
+            // errors beyond the noise in it, and it is the scale.
+            // (Not for poses the accelerometers alone found: their gyros' scatter is the wobble's.)
+            let floor = data.noise_floor[g];
+            let explained = leverage.is_some() && scatter <= floor * floor * chi_square_quantile(share, WHITE_NOISE_QUANTILE) / share;
+            (if explained { floor } else { scatter.sqrt() }).max(f64::MIN_POSITIVE)
         });
         let settled = rescaled.iter().zip(&scales).all(|(a, b)| (a / b - 1.0).abs() < 1e-3);
         scales = rescaled;

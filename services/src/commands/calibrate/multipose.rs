@@ -124,7 +124,7 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
         return Ok(Outcome::Filter(vec![format!("grade {}: the systematic filter with the Earth rate, as without --scheme", grade.name())]));
     }
     let gravity = gravity_of(request, &recording.metadata)?;
-    let settings = MultiPoseSettings { gravity_m_per_s2: gravity.m_s2, gyro_g_sensitivity: true };
+    let settings = MultiPoseSettings { gravity_m_per_s2: gravity.m_s2, gyro_g_sensitivity: true, poses_still_for_gyros: true };
     let fit = match multipose::fit(samples, &poses, &settings) {
         // Too few poses with quiet gyros: a hand-placed MEMS sensor's gyros may wobble while
         // its specific force holds still. The accelerometers alone then find the poses (as
@@ -139,7 +139,7 @@ pub fn run(request: &PoseRequest, say: &mut dyn FnMut(&str)) -> Result<Outcome> 
                 accel_only.len(),
                 spans(&accel_only, dt)
             ));
-            multipose::fit(samples, &accel_only, &settings)
+            multipose::fit(samples, &accel_only, &MultiPoseSettings { poses_still_for_gyros: false, ..settings })
         }
         other => other,
     }
