@@ -147,8 +147,9 @@ struct Data<'a> {
     poses: &'a [Pose],
     raw_force_means: Vec<Vector3<f64>>,
     gravity: f64,
-    /// Each group's scale from the samples' white noise alone ([`white_noise_scales`]).
-    noise_floor: [f64; 3],
+    /// Each group's scale from the samples' white noise alone ([`white_noise_scales`]); none
+    /// for poses the accelerometers alone found, whose gyros' scatter is the wobble's.
+    noise_floor: Option<[f64; 3]>,
     poses_still_for_gyros: bool,
 }
 
@@ -217,14 +218,15 @@ fn independent_counts(poses: usize) -> [f64; 3] {
 }
 
 /// The groups' scales that the sensors' white noise alone gives, from the scatter of the
-/// samples within the poses: `|f| - g` of a pose has the variance of its samples' specific
-/// force along gravity over their number, a still rate that of its samples' rates over their
-/// number, and the gravity carried across a move the integrated rate noise
+/// samples within poses still for the gyros: `|f| - g` of a pose has the variance of its
+/// samples' specific force along gravity over their number, a still rate that of its samples'
+/// rates over their number, and the gravity carried across a move the integrated rate noise
 /// `sigma_w^2 dt^2 n` (`n` samples between the poses) plus the two poses' gravity directions'
 /// noise. A floor under the scatter of the residuals, which carries every error of the model.
-fn white_noise_scales(rates: &[Vector3<f64>], forces: &[Vector3<f64>], samples: &[ImuSample], poses: &[Pose], still_for_gyros: bool) -> [f64; 3] {
-    let mean_square = |values: &[f64]| values.iter().sum::<f64>() / values.len().max(1) as f64;
-    let (mut along, mut across, mut rate, mut rate_per_sample, mut dt) = (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+fn white_noise_scales(rates: &[Vector3<f64>], forces: &[Vector3<f64>], samples: &[ImuSample], poses: &[Pose]) -> [f64; 3] {
+    let mean = |values: &[f64]| values.iter().sum::<f64>() / values.len().max(1) as f64;
+    let (mut along, mut across, mut rate, mut rate_per_sample) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut dt_sum, mut dt_count) = (0.0, 0usize);
     for pose in poses {
         let n = pose.len().max(2) as f64;
         let (w_mean, f_mean) = pose.means(samples);
@@ -235,7 +237,8 @@ fn white_noise_scales(rates: &[Vector3<f64>], forces: &[Vector3<f64>], samples: 
             f_along += df.dot(&u).powi(2);
             f_total += df.norm_squared();
             w_total += (rates[k] - w_mean).norm_squared();
-            dt.push(samples[k].dt_s);
+            dt_sum += samples[k].dt_s;
+            dt_count += 1;
         }
         along.push(f_along / (n - 1.0) / n);
         // The two components across gravity, in rad^2 per component.
@@ -243,15 +246,15 @@ fn white_noise_scales(rates: &[Vector3<f64>], forces: &[Vector3<f64>], samples: 
         rate.push(w_total / (n - 1.0) / n / 3.0);
         rate_per_sample.push(w_total / (n - 1.0) / 3.0);
     }
-    let (sigma_w2, dt) = (mean_square(&rate_per_sample), mean_square(&dt));
+    let (sigma_w2, dt) = (mean(&rate_per_sample), dt_sum / dt_count.max(1) as f64);
     let carried: Vec<f64> = poses
         .windows(2)
         .map(|pair| {
-            let (from, to) = carried_span(pair, still_for_gyros);
-            sigma_w2 * dt * dt * (to - from) as f64 + 2.0 * mean_square(&across)
+            let (from, to) = carried_span(pair, true);
+            sigma_w2 * dt * dt * (to - from) as f64 + 2.0 * mean(&across)
         })
         .collect();
-    [mean_square(&along).sqrt(), mean_square(&rate).sqrt(), mean_square(&carried).sqrt()]
+    [mean(&along).sqrt(), mean(&rate).sqrt(), mean(&carried).sqrt()]
 }
 
 /// Fit the poses of `samples` (at least [`MIN_POSES`]).
@@ -262,7 +265,7 @@ pub fn fit(samples: &[ImuSample], poses: &[Pose], settings: &MultiPoseSettings) 
     }
     let (rates, forces) = crate::calibration::poses::means_of(samples);
     let raw_force_means = poses.iter().map(|p| p.means(samples).1).collect();
-    let noise_floor = white_noise_scales(&rates, &forces, samples, poses, settings.poses_still_for_gyros);
+    let noise_floor = settings.poses_still_for_gyros.then(|| white_noise_scales(&rates, &forces, samples, poses));
     let data = Data {
         rates,
         forces,
@@ -463,10 +466,13 @@ fn solve(data: &Data, mut x: [f64; PARAMETER_COUNT], free: &[bool; PARAMETER_COU
             // degrees of freedom (the accelerometers' with a dozen poses) is small or large by
             // chance, and a sigma from it is too small as often as not. A larger scatter has
             // errors beyond the noise in it, and it is the scale.
-            // (Not for poses the accelerometers alone found: their gyros' scatter is the wobble's.)
-            let floor = data.noise_floor[g];
-            let explained = leverage.is_some() && scatter <= floor * floor * chi_square_quantile(share, WHITE_NOISE_QUANTILE) / share;
-            (if explained { floor } else { scatter.sqrt() }).max(f64::MIN_POSITIVE)
+            // Only with the leverage's count of degrees of freedom, which the quantile needs.
+            let floor = data.noise_floor.filter(|_| leverage.is_some()).map(|floor| floor[g]);
+            match floor {
+                Some(floor) if scatter <= floor * floor * chi_square_quantile(share, WHITE_NOISE_QUANTILE) / share => floor,
+                _ => scatter.sqrt(),
+            }
+            .max(f64::MIN_POSITIVE)
         });
         let settled = rescaled.iter().zip(&scales).all(|(a, b)| (a / b - 1.0).abs() < 1e-3);
         scales = rescaled;

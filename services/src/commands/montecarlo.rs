@@ -247,10 +247,11 @@ impl Progress for PassSamples {
         let sigma = calibration.sigma().ok_or("no sigma after a pass")?.to_array();
         let ratios = calibration.observability().ok_or("no observability after a pass")?;
         let observable: [bool; 24] = std::array::from_fn(|i| !is_unobservable(ratios[i]));
-        let (nees, dof) = calibration.covariance().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
+        let covariance = calibration.covariance();
+        let (nees, dof) = covariance.as_ref().and_then(|c| c.nees_observable(&error, &observable)).unwrap_or((f64::NAN, PARAMETERS));
         let (mut thermal_nees, mut joint_nees) = (None, None);
         if let (Some(truth), Some((estimate, last)), Some(ratios), Some(covariance)) =
-            (self.thermal_truth, calibration.thermal(), calibration.thermal_observability(), calibration.covariance())
+            (self.thermal_truth, calibration.thermal(), calibration.thermal_observability(), &covariance)
         {
             let thermal_error: [f64; THERMAL_STATE_COUNT] = std::array::from_fn(|i| estimate[i] - truth[i]);
             let thermal_observable = ratios.map(|r| !is_unobservable(r));

@@ -55,15 +55,17 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
     let gravity = config.gravity();
     let settings = config.navigator_settings()?;
     let given = recording.map(|(_, given)| given);
-    // With thermal states a longer default window is cut (`MAX_THERMAL_ALIGNMENT_S`).
-    let cut = config.filter.thermal && config.has_temperature() && settings.align_seconds == MAX_THERMAL_ALIGNMENT_S;
+    // With thermal states the default window is cut to `MAX_THERMAL_ALIGNMENT_S` (a replay's
+    // found stretch by the replay, the scheme's dwell by the config).
+    let thermal = config.filter.thermal && config.has_temperature();
+    let cut = format!("cut to {MAX_THERMAL_ALIGNMENT_S} s with thermal states");
     let alignment_source = match given {
-        Some(given) if given.align_seconds => "command line",
-        Some(_) if cut => "found in the data (the still stretch before the first rotation), cut with thermal states (at most MAX_THERMAL_ALIGNMENT_S)",
-        Some(_) => "found in the data (the still stretch before the first rotation)",
-        None if cut && config.navigation.align_seconds.is_none() => "the scheme's initial dwell, cut with thermal states (at most MAX_THERMAL_ALIGNMENT_S)",
-        None if config.navigation.align_seconds.is_some() => "config [navigation] align_seconds",
-        None => "the scheme's initial dwell",
+        Some(given) if given.align_seconds => "command line".to_string(),
+        Some(_) if thermal && settings.align_seconds == MAX_THERMAL_ALIGNMENT_S => format!("found in the data (the still stretch before the first rotation), {cut}"),
+        Some(_) => "found in the data (the still stretch before the first rotation)".to_string(),
+        None if config.navigation.align_seconds.is_some() => "config [navigation] align_seconds".to_string(),
+        None if thermal && config.timeline()?.initial_dwell_s() > MAX_THERMAL_ALIGNMENT_S => format!("the scheme's initial dwell, {cut}"),
+        None => "the scheme's initial dwell".to_string(),
     };
     let tuning = config.estimator_settings().tuning;
     let noise_source = |given_here: bool, from_filter: Option<f64>, simulated: f64, value: f64, floor: f64| -> String {
@@ -87,7 +89,7 @@ pub fn provenance(config_path: &Path, config: &Config, recording: Option<(&Path,
         command: std::env::args().collect(),
         input,
         site: ProvenanceSite { latitude_deg: config.site.latitude_deg, height_m: config.site.height_m, gravity_m_s2: gravity.m_s2, gravity_source: gravity.source },
-        alignment: ProvenanceAlignment { method: settings.alignment, seconds: settings.align_seconds, source: alignment_source.into() },
+        alignment: ProvenanceAlignment { method: settings.alignment, seconds: settings.align_seconds, source: alignment_source },
         noise: ProvenanceNoise {
             arw_deg_per_sqrt_h: arw,
             vrw_ug_per_sqrt_hz: vrw,
